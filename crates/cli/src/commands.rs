@@ -1,0 +1,165 @@
+//! The subcommands.
+
+use crate::models::{ProceduralSdf, load_procedural, parse_params};
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use idrag_render::{Camera, FieldStyle, field_image, trace_image};
+use std::path::PathBuf;
+
+/// implicit-drag: train neural implicit shape models and edit them, and procedural
+/// implicit models, by dragging points on the surface.
+#[derive(Parser, Debug)]
+#[command(name = "idrag", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// List the built-in procedural models, or show one with its parameters.
+    Models(ModelsArgs),
+    /// Render a model to PNG: 2D the field with its contour, 3D sphere tracing.
+    Render(RenderArgs),
+}
+
+/// Which procedural model, and its parameters.
+#[derive(Args, Debug, Clone)]
+pub struct ModelArgs {
+    /// A built-in model name (see `idrag models`) or a model JSON file.
+    #[arg(long)]
+    pub model: String,
+    /// Parameter overrides, NAME=VALUE (repeatable).
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    pub params: Vec<String>,
+}
+
+#[derive(Args, Debug)]
+pub struct ModelsArgs {
+    /// Show one model's parameters.
+    pub name: Option<String>,
+    /// Print JSON: name, dimension, parameters with default, min, max and meaning.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Output PNG file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Image size, WxH.
+    #[arg(long, default_value = "512x512")]
+    pub size: String,
+    /// Camera orbit (degrees about the vertical axis), 3D only.
+    #[arg(long, default_value_t = 35.0)]
+    pub orbit: f32,
+    /// Camera elevation (degrees), 3D only.
+    #[arg(long, default_value_t = 20.0)]
+    pub elevation: f32,
+    /// Camera distance from the centre, 3D only.
+    #[arg(long, default_value_t = 3.2)]
+    pub distance: f32,
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Models(a) => models(a),
+        Command::Render(a) => render(a),
+    }
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32)> {
+    let (w, h) = s
+        .split_once('x')
+        .with_context(|| format!("--size `{s}` is not WxH"))?;
+    let w: u32 = w
+        .parse()
+        .with_context(|| format!("--size `{s}`: bad width"))?;
+    let h: u32 = h
+        .parse()
+        .with_context(|| format!("--size `{s}`: bad height"))?;
+    anyhow::ensure!(
+        (8..=8192).contains(&w) && (8..=8192).contains(&h),
+        "--size `{s}`: each side must be 8 to 8192 pixels"
+    );
+    Ok((w, h))
+}
+
+fn models(a: ModelsArgs) -> Result<()> {
+    let fams = idrag_shape::families::all();
+    let chosen: Vec<_> = match &a.name {
+        Some(n) => vec![idrag_shape::families::builtin(n)?],
+        None => fams.iter().map(|f| (f.build)()).collect(),
+    };
+    if a.json {
+        let v: Vec<serde_json::Value> = chosen
+            .iter()
+            .map(|m| {
+                serde_json::json!({
+                    "name": m.name, "dimension": m.dim, "description": m.description,
+                    "parameters": m.params,
+                })
+            })
+            .collect();
+        let out = if a.name.is_some() {
+            v[0].clone()
+        } else {
+            serde_json::Value::Array(v)
+        };
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
+    for m in &chosen {
+        println!(
+            "{} ({}D, {} parameters): {}",
+            m.name,
+            m.dim,
+            m.params.len(),
+            m.description
+        );
+        if a.name.is_some() {
+            println!(
+                "  {:<18} {:>9} {:>9} {:>9}  meaning",
+                "parameter", "default", "min", "max"
+            );
+            for p in &m.params {
+                println!(
+                    "  {:<18} {:>9.4} {:>9.4} {:>9.4}  {}",
+                    p.name, p.default, p.min, p.max, p.meaning
+                );
+            }
+        }
+    }
+    if a.name.is_none() {
+        println!("\n`idrag models NAME` lists a model's parameters; `--json` for machines.");
+    }
+    Ok(())
+}
+
+fn render(a: RenderArgs) -> Result<()> {
+    let model = load_procedural(&a.model.model)?;
+    let theta = model.with_overrides(&parse_params(&a.model.params)?)?;
+    let sdf = ProceduralSdf {
+        model: &model,
+        theta: theta.iter().map(|&t| t as f32).collect(),
+    };
+    let (w, h) = parse_size(&a.size)?;
+    let img = if model.dim == 2 {
+        field_image(&sdf, w, h, &FieldStyle::default())
+    } else {
+        let cam = Camera {
+            orbit_deg: a.orbit,
+            elevation_deg: a.elevation,
+            distance: a.distance,
+            ..Default::default()
+        };
+        trace_image(&sdf, &cam, w, h, [200, 170, 120])
+    };
+    img.save(&a.out)
+        .with_context(|| format!("cannot write `{}`", a.out.display()))?;
+    println!("wrote {}", a.out.display());
+    Ok(())
+}
