@@ -1,0 +1,156 @@
+//! Shape metrics: Chamfer distance, normal consistency, IoU.
+
+use crate::{Bvh, Mesh, add, len, normalise, scale, sub};
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// Points sampled uniformly by area on a mesh, with the normals of their faces.
+#[derive(Clone, Debug)]
+pub struct SurfaceSamples {
+    pub points: Vec<[f32; 3]>,
+    pub normals: Vec<[f32; 3]>,
+}
+
+/// `n` points uniformly by area (deterministic for `seed`).
+pub fn sample_surface(mesh: &Mesh, n: usize, seed: u64) -> SurfaceSamples {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let areas: Vec<f64> = (0..mesh.faces.len())
+        .map(|f| 0.5 * len(mesh.face_cross(f)) as f64)
+        .collect();
+    let mut cdf = Vec::with_capacity(areas.len());
+    let mut acc = 0.0;
+    for a in &areas {
+        acc += a;
+        cdf.push(acc);
+    }
+    let mut points = Vec::with_capacity(n);
+    let mut normals = Vec::with_capacity(n);
+    if acc <= 0.0 {
+        return SurfaceSamples { points, normals };
+    }
+    for _ in 0..n {
+        let u = rng.random::<f64>() * acc;
+        let f = cdf.partition_point(|&c| c < u).min(cdf.len() - 1);
+        let [a, b, c] = mesh.triangle(f);
+        let (mut r1, mut r2) = (rng.random::<f32>(), rng.random::<f32>());
+        if r1 + r2 > 1.0 {
+            r1 = 1.0 - r1;
+            r2 = 1.0 - r2;
+        }
+        points.push(add(a, add(scale(sub(b, a), r1), scale(sub(c, a), r2))));
+        normals.push(normalise(mesh.face_cross(f)));
+    }
+    SurfaceSamples { points, normals }
+}
+
+/// Symmetric Chamfer distance between two surfaces.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct ChamferReport {
+    /// `½ (mean d(a, B)² + mean d(b, A)²)`.
+    pub chamfer_l2: f64,
+    /// `½ (mean d(a, B) + mean d(b, A))`.
+    pub chamfer_l1: f64,
+    /// Largest of all sample distances (one-sided Hausdorff, both ways).
+    pub hausdorff: f64,
+}
+
+fn one_sided(from: &SurfaceSamples, to: &Bvh) -> (f64, f64, f64, Vec<u32>) {
+    let res: Vec<(f32, u32)> = from
+        .points
+        .par_iter()
+        .map(|&p| {
+            to.closest(p)
+                .map_or((f32::INFINITY, 0), |c| (c.distance, c.face))
+        })
+        .collect();
+    let n = res.len().max(1) as f64;
+    let l1 = res.iter().map(|r| r.0 as f64).sum::<f64>() / n;
+    let l2 = res.iter().map(|r| (r.0 as f64).powi(2)).sum::<f64>() / n;
+    let max = res.iter().map(|r| r.0 as f64).fold(0.0, f64::max);
+    (l1, l2, max, res.into_iter().map(|r| r.1).collect())
+}
+
+/// Chamfer distance between samples of `a` and `b`, distances measured to the other
+/// *surface* (exact, through its BVH) rather than to its samples.
+pub fn chamfer(a: &Mesh, b: &Mesh, samples: usize, seed: u64) -> ChamferReport {
+    let (sa, sb) = (
+        sample_surface(a, samples, seed),
+        sample_surface(b, samples, seed + 1),
+    );
+    let (ba, bb) = (Bvh::new(a), Bvh::new(b));
+    let (l1a, l2a, ma, _) = one_sided(&sa, &bb);
+    let (l1b, l2b, mb, _) = one_sided(&sb, &ba);
+    ChamferReport {
+        chamfer_l2: 0.5 * (l2a + l2b),
+        chamfer_l1: 0.5 * (l1a + l1b),
+        hausdorff: ma.max(mb),
+    }
+}
+
+/// Mean `|n_a · n_b|` between each sample's normal and the normal of the closest face of
+/// the other mesh, both ways (1 for identical surfaces).
+pub fn normal_consistency(a: &Mesh, b: &Mesh, samples: usize, seed: u64) -> f64 {
+    let (sa, sb) = (
+        sample_surface(a, samples, seed),
+        sample_surface(b, samples, seed + 1),
+    );
+    let (ba, bb) = (Bvh::new(a), Bvh::new(b));
+    let side = |s: &SurfaceSamples, other: &Bvh, m: &Mesh| {
+        let (_, _, _, faces) = one_sided(s, other);
+        let n = faces.len().max(1) as f64;
+        faces
+            .iter()
+            .zip(&s.normals)
+            .map(|(&f, na)| {
+                let nb = normalise(m.face_cross(f as usize));
+                (na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2]).abs() as f64
+            })
+            .sum::<f64>()
+            / n
+    };
+    0.5 * (side(&sa, &bb, b) + side(&sb, &ba, a))
+}
+
+/// Intersection over union of two inside tests over the same sample points.
+pub fn iou_from_inside(a: &[bool], b: &[bool]) -> f64 {
+    let inter = a.iter().zip(b).filter(|(x, y)| **x && **y).count();
+    let uni = a.iter().zip(b).filter(|(x, y)| **x || **y).count();
+    if uni == 0 {
+        1.0
+    } else {
+        inter as f64 / uni as f64
+    }
+}
+
+/// Uniform random points in `[-extent, extent]^3`.
+pub fn uniform_points(n: usize, extent: f32, seed: u64) -> Vec<[f32; 3]> {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| [0; 3].map(|_: i32| rng.random_range(-extent..extent)))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::icosphere;
+
+    #[test]
+    fn chamfer_of_concentric_spheres_is_the_radius_gap() {
+        let (a, b) = (icosphere(4, 0.5), icosphere(4, 0.6));
+        let c = chamfer(&a, &b, 4000, 1);
+        assert!((c.chamfer_l1 - 0.1).abs() < 3e-3, "{c:?}");
+        assert!((c.chamfer_l2 - 0.01).abs() < 6e-4, "{c:?}");
+        let same = chamfer(&a, &a, 2000, 1);
+        assert!(same.chamfer_l1 < 1e-6, "{same:?}");
+        assert!(normal_consistency(&a, &b, 2000, 1) > 0.99);
+    }
+
+    #[test]
+    fn iou_counts_by_hand() {
+        let a = [true, true, false, false];
+        let b = [true, false, true, false];
+        assert!((iou_from_inside(&a, &b) - 1.0 / 3.0).abs() < 1e-12);
+    }
+}
