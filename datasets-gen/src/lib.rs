@@ -1,1 +1,74 @@
-//! idrag-datasets
+//! Signed-distance training data in DeepSDF's format, from procedural models,
+//! meshes and fonts.
+//!
+//! Sampling follows DeepSDF (SPEC §4): of `N` samples per shape, `47/50` lie near
+//! the surface (surface points drawn uniformly by area, each perturbed twice with
+//! Gaussian noise of variance 0.005 and 0.0005) and the rest are uniform in
+//! `[-1, 1]^D`. Each shape is one `.npz` with arrays `pos` (sdf ≥ 0) and `neg`
+//! (sdf < 0), rows `(x, y, z, sdf)` float32 (2D: `(x, y, sdf)`), and a
+//! `manifest.json` lists the shapes with their parameters and normalisation.
+//!
+//! The distances are true Euclidean distances to the zero set. A procedural
+//! model's field is only a bound away from its primitives (CSG, blends, warps),
+//! so a [`ProceduralSource`] re-distances: it meshes the zero set finely,
+//! projects the mesh onto it and measures distances to that mesh, with the
+//! sign of the field. Fonts give exact distances to their outlines.
+//!
+//! ```
+//! use idrag_datasets::{sample, ProceduralSource, SampleConfig};
+//! let model = idrag_shape::families::builtin("circle").unwrap();
+//! let source = ProceduralSource::new(&model, &model.defaults(), 256).unwrap();
+//! let s = sample(&source, &SampleConfig { samples: 1000, seed: 1, ..Default::default() });
+//! assert_eq!(s.pos.shape[1], 3); // (x, y, sdf)
+//! assert_eq!(s.pos.shape[0] + s.neg.shape[0], 1000);
+//! ```
+
+mod font;
+mod generate;
+mod manifest;
+mod npz;
+mod procedural;
+mod sampling;
+
+pub use font::{Outline, Segment, font_files, load_glyph};
+pub use generate::{GenerateOptions, Progress, generate_family, generate_fonts, generate_meshes};
+pub use manifest::{Manifest, ShapeEntry};
+pub use npz::{Array, read_npz, write_npz};
+pub use procedural::ProceduralSource;
+pub use sampling::{DistanceSource, MeshSource, SampleConfig, Samples, sample};
+
+use std::path::{Path, PathBuf};
+
+/// Marching-cubes resolution used to re-distance procedural 3D shapes (2D: 4× this).
+/// At 320 the distances of the built-in families stay within a fifth of the
+/// `1e-3 + 2 %` tolerance of an independent computation (test in `procedural`).
+pub const DEFAULT_RESOLUTION: usize = 320;
+
+/// What can go wrong while making or reading a dataset.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    #[error("`{path}`: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("`{path}` is not a valid .npz sample file: {message}")]
+    Npz { path: PathBuf, message: String },
+    #[error("`{path}`: {message}")]
+    Manifest { path: PathBuf, message: String },
+    #[error("font `{path}`: {message}")]
+    Font { path: PathBuf, message: String },
+    #[error(transparent)]
+    Shape(#[from] idrag_shape::ShapeError),
+    #[error(transparent)]
+    Mesh(#[from] idrag_mesh::MeshError),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl DatasetError {
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> DatasetError {
+        DatasetError::Io { path: path.into(), source }
+    }
+}

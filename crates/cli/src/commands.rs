@@ -21,6 +21,118 @@ pub enum Command {
     Models(ModelsArgs),
     /// Render a model to PNG: 2D the field with its contour, 3D sphere tracing.
     Render(RenderArgs),
+    /// Generate DeepSDF training samples (.npz + manifest.json).
+    #[command(subcommand)]
+    Gen(GenCommand),
+    /// Mesh a model's zero set by marching cubes (2D: marching squares) to OBJ.
+    Mesh(MeshArgs),
+    /// Compare two meshes: Chamfer distance, normal consistency, volumetric IoU.
+    Metrics(MetricsArgs),
+}
+
+/// Where and how many samples.
+#[derive(Args, Debug, Clone)]
+pub struct GenOutput {
+    /// Output directory (created; a rerun resumes, skipping finished shapes).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Samples per shape (DeepSDF: 500000).
+    #[arg(long, default_value_t = 500_000)]
+    pub samples: usize,
+    /// Random seed: the same seed gives the same files.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Marching-cubes resolution for re-distancing procedural 3D shapes (2D: 4x).
+    #[arg(long, default_value_t = idrag_datasets::DEFAULT_RESOLUTION)]
+    pub resolution: usize,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum GenCommand {
+    /// Random tables (12 continuous parameters).
+    Table(GenFamily),
+    /// Random vases (23 continuous parameters).
+    Vase(GenFamily),
+    /// Random procedural letters "a" (2D).
+    Glyph(GenFamily),
+    /// Random instances of any procedural model (built-in name or model JSON).
+    Model(GenModel),
+    /// One 2D shape per font file: the outline of one character.
+    Font(GenFont),
+    /// One shape per OBJ mesh (files, or directories of .obj files).
+    Mesh(GenMesh),
+}
+
+#[derive(Args, Debug)]
+pub struct GenFamily {
+    /// Number of shapes.
+    #[arg(long)]
+    pub count: usize,
+    #[command(flatten)]
+    pub output: GenOutput,
+}
+
+#[derive(Args, Debug)]
+pub struct GenModel {
+    /// A built-in model name or a model JSON file.
+    #[arg(long)]
+    pub model: String,
+    #[arg(long)]
+    pub count: usize,
+    #[command(flatten)]
+    pub output: GenOutput,
+}
+
+#[derive(Args, Debug)]
+pub struct GenFont {
+    /// A directory searched recursively for .ttf/.otf files, or one font file.
+    #[arg(long)]
+    pub fonts: PathBuf,
+    /// The character to take from each font.
+    #[arg(long = "char", default_value = "a")]
+    pub ch: char,
+    #[command(flatten)]
+    pub output: GenOutput,
+}
+
+#[derive(Args, Debug)]
+pub struct GenMesh {
+    /// OBJ files or directories of them.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    #[command(flatten)]
+    pub output: GenOutput,
+}
+
+#[derive(Args, Debug)]
+pub struct MeshArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Output OBJ file (2D: an OBJ polyline of `l` lines).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Grid cells per side over the domain.
+    #[arg(long, default_value_t = 128)]
+    pub resolution: usize,
+}
+
+#[derive(Args, Debug)]
+pub struct MetricsArgs {
+    /// First mesh (OBJ).
+    pub a: PathBuf,
+    /// Second mesh (OBJ).
+    pub b: PathBuf,
+    /// Surface samples per mesh.
+    #[arg(long, default_value_t = 100_000)]
+    pub samples: usize,
+    /// Random points for the volumetric IoU.
+    #[arg(long, default_value_t = 200_000)]
+    pub iou_points: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Which procedural model, and its parameters.
@@ -68,10 +180,13 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Models(a) => models(a),
         Command::Render(a) => render(a),
+        Command::Gen(g) => crate::gen_cmd::gen_command(g),
+        Command::Mesh(a) => crate::gen_cmd::mesh(a),
+        Command::Metrics(a) => crate::gen_cmd::metrics(a),
     }
 }
 
-fn parse_size(s: &str) -> Result<(u32, u32)> {
+pub(crate) fn parse_size(s: &str) -> Result<(u32, u32)> {
     let (w, h) = s
         .split_once('x')
         .with_context(|| format!("--size `{s}` is not WxH"))?;

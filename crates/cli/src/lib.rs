@@ -5,6 +5,7 @@
 //! crate only parses arguments, shows progress and reports errors.
 
 mod commands;
+mod gen_cmd;
 mod models;
 mod progress;
 

@@ -33,7 +33,7 @@ pub(super) fn table() -> Model {
             "rounding of the top's edge profile",
         ),
         Param::new("height", 0.75, 0.5, 0.85, "total height, floor to top"),
-        Param::new("leg_radius", 0.035, 0.02, 0.06, "leg radius under the top"),
+        Param::new("leg_radius", 0.035, 0.025, 0.06, "leg radius under the top"),
         Param::new(
             "leg_taper",
             0.8,
@@ -114,7 +114,7 @@ pub(super) fn table() -> Model {
 
     // Stretchers between the legs, at a fraction of the leg length above the floor.
     let sy: Scalar = -half_h + leg_len * p("stretcher_height");
-    let sr = p("leg_radius") * 0.5;
+    let sr = p("leg_radius") * 0.6;
     let str_x = capsule(
         [-lx.clone(), sy.clone(), lz.clone()],
         [lx.clone(), sy.clone(), lz.clone()],

@@ -1,0 +1,231 @@
+//! Whole datasets: N random shapes of a family, one shape per font, one per mesh.
+//! Each shape's `.npz` is written atomically and the manifest after it, so a killed
+//! run keeps every finished shape and a rerun skips them.
+
+use crate::font::{font_files, load_glyph};
+use crate::manifest::{Manifest, Normalisation, ShapeEntry};
+use crate::npz::write_npz;
+use crate::procedural::ProceduralSource;
+use crate::sampling::{DistanceSource, MeshSource, SampleConfig, sample};
+use crate::DatasetError;
+use idrag_mesh::Mesh;
+use rand::{SeedableRng, rngs::StdRng};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Settings shared by the generators.
+#[derive(Clone, Debug)]
+pub struct GenerateOptions {
+    pub out: PathBuf,
+    pub samples: usize,
+    pub seed: u64,
+    /// Marching-cubes resolution for re-distancing procedural 3D shapes (2D: 4×).
+    pub resolution: usize,
+    /// Recorded in the manifest.
+    pub command: String,
+}
+
+impl Default for GenerateOptions {
+    fn default() -> Self {
+        GenerateOptions { out: PathBuf::from("data"), samples: 500_000, seed: 0, resolution: crate::DEFAULT_RESOLUTION, command: String::new() }
+    }
+}
+
+/// Called after each shape: (done, total, name, skipped because already complete).
+pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, &str, bool);
+
+fn prepare(opts: &GenerateOptions, dim: u8) -> Result<Manifest, DatasetError> {
+    if opts.samples == 0 {
+        return Err(DatasetError::Invalid("--samples must be at least 1".into()));
+    }
+    std::fs::create_dir_all(&opts.out).map_err(|e| DatasetError::io(&opts.out, e))?;
+    // Probe that the directory is writable before any work.
+    let probe = opts.out.join(".idrag-write-test");
+    std::fs::write(&probe, b"").map_err(|e| DatasetError::io(&opts.out, e))?;
+    let _ = std::fs::remove_file(&probe);
+    if opts.out.join("manifest.json").exists() {
+        let m = Manifest::load(&opts.out)?;
+        if m.dim != dim || m.samples_per_shape != opts.samples || m.seed != opts.seed {
+            return Err(DatasetError::Manifest {
+                path: opts.out.join("manifest.json"),
+                message: format!(
+                    "the directory holds a {}D dataset with {} samples per shape and seed {}; \
+                     use another --out or the same settings to resume",
+                    m.dim, m.samples_per_shape, m.seed
+                ),
+            });
+        }
+        return Ok(m);
+    }
+    Ok(Manifest::new(dim, opts.samples, opts.seed, &opts.command))
+}
+
+/// Whether a shape is already complete: listed, with its sample file present.
+fn complete(m: &Manifest, dir: &Path, name: &str) -> bool {
+    m.find(name).is_some_and(|e| dir.join(&e.file).is_file())
+}
+
+fn write_shape(
+    manifest: &mut Manifest,
+    opts: &GenerateOptions,
+    mut entry: ShapeEntry,
+    source: &dyn DistanceSource,
+    seed: u64,
+) -> Result<(), DatasetError> {
+    let cfg = SampleConfig { samples: opts.samples, seed, ..Default::default() };
+    let s = sample(source, &cfg);
+    entry.file = format!("{}.npz", entry.name);
+    entry.pos = s.pos.shape[0];
+    entry.neg = s.neg.shape[0];
+    entry.surface_points = s.surface;
+    entry.uniform = s.uniform;
+    write_npz(&opts.out.join(&entry.file), &[("pos", &s.pos), ("neg", &s.neg)])?;
+    manifest.shapes.retain(|e| e.name != entry.name);
+    manifest.shapes.push(entry);
+    manifest.save(&opts.out)
+}
+
+/// A per-shape seed derived from the run's seed, so shapes are independent of order.
+fn shape_seed(seed: u64, i: usize) -> u64 {
+    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(i as u64 * 0xD1B5_4A32_D192_ED03 + 1)
+}
+
+/// `count` shapes of a built-in family (or any model) with uniformly random parameters.
+pub fn generate_family(
+    model: &idrag_shape::Model,
+    count: usize,
+    opts: &GenerateOptions,
+    progress: Progress,
+) -> Result<Manifest, DatasetError> {
+    if count == 0 {
+        return Err(DatasetError::Invalid("--count must be at least 1".into()));
+    }
+    let mut manifest = prepare(opts, model.dim)?;
+    for i in 0..count {
+        let name = format!("{}_{i:04}", model.name);
+        if complete(&manifest, &opts.out, &name) {
+            progress(i + 1, count, &name, true);
+            continue;
+        }
+        let mut rng = StdRng::seed_from_u64(shape_seed(opts.seed, i));
+        let theta = model.sample(&mut rng);
+        let src = ProceduralSource::new(model, &theta, opts.resolution)?;
+        let params: BTreeMap<String, f64> = model.params.iter().map(|p| p.name.clone()).zip(theta.iter().copied()).collect();
+        let entry = ShapeEntry {
+            name: name.clone(),
+            family: model.name.clone(),
+            params,
+            source: None,
+            file: String::new(),
+            pos: 0,
+            neg: 0,
+            surface_points: 0,
+            uniform: 0,
+            normalisation: None,
+        };
+        write_shape(&mut manifest, opts, entry, &src, shape_seed(opts.seed, i) ^ 0x5555)?;
+        progress(i + 1, count, &name, false);
+    }
+    Ok(manifest)
+}
+
+fn stem(p: &Path) -> String {
+    p.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "shape".into())
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .collect()
+}
+
+/// One shape per font file under `fonts` (or the files given), the glyph of `ch`.
+pub fn generate_fonts(fonts: &Path, ch: char, opts: &GenerateOptions, progress: Progress) -> Result<Manifest, DatasetError> {
+    let files = if fonts.is_file() { vec![fonts.to_path_buf()] } else { font_files(fonts)? };
+    if files.is_empty() {
+        return Err(DatasetError::Font { path: fonts.into(), message: "no .ttf or .otf files found".into() });
+    }
+    // Read every glyph first: a bad font is reported before any file is written.
+    let outlines: Vec<_> = files.iter().map(|f| load_glyph(f, ch)).collect::<Result<_, _>>()?;
+    let mut manifest = prepare(opts, 2)?;
+    let n = files.len();
+    for (i, (file, outline)) in files.iter().zip(&outlines).enumerate() {
+        let name = format!("font_{}", stem(file));
+        if complete(&manifest, &opts.out, &name) {
+            progress(i + 1, n, &name, true);
+            continue;
+        }
+        let entry = ShapeEntry {
+            name: name.clone(),
+            family: "font".into(),
+            params: BTreeMap::new(),
+            source: Some(file.display().to_string()),
+            file: String::new(),
+            pos: 0,
+            neg: 0,
+            surface_points: 0,
+            uniform: 0,
+            normalisation: Some(Normalisation { centre: outline.centre.to_vec(), scale: outline.scale }),
+        };
+        write_shape(&mut manifest, opts, entry, outline, shape_seed(opts.seed, i))?;
+        progress(i + 1, n, &name, false);
+    }
+    Ok(manifest)
+}
+
+/// One shape per OBJ file (a directory stands for the OBJ files in it).
+pub fn generate_meshes(inputs: &[PathBuf], opts: &GenerateOptions, progress: Progress, warn: &mut dyn FnMut(String)) -> Result<Manifest, DatasetError> {
+    let mut files = Vec::new();
+    for p in inputs {
+        if p.is_dir() {
+            let mut v: Vec<PathBuf> = std::fs::read_dir(p)
+                .map_err(|e| DatasetError::io(p, e))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.extension().is_some_and(|x| x.eq_ignore_ascii_case("obj")))
+                .collect();
+            v.sort();
+            if v.is_empty() {
+                return Err(DatasetError::Invalid(format!("`{}` has no .obj files", p.display())));
+            }
+            files.extend(v);
+        } else {
+            files.push(p.clone());
+        }
+    }
+    // Load and check every mesh before writing anything.
+    let mut meshes = Vec::new();
+    for f in &files {
+        let (mut m, report): (Mesh, _) = Mesh::load_obj(f)?;
+        if report.degenerate_faces + report.duplicate_faces > 0 {
+            warn(format!(
+                "`{}`: skipped {} degenerate and {} duplicate faces",
+                f.display(),
+                report.degenerate_faces,
+                report.duplicate_faces
+            ));
+        }
+        let t = m.normalise_unit_ball().map_err(|e| DatasetError::Invalid(format!("`{}`: {e}", f.display())))?;
+        meshes.push((m, t));
+    }
+    let mut manifest = prepare(opts, 3)?;
+    let n = files.len();
+    for (i, (file, (mesh, t))) in files.iter().zip(meshes).enumerate() {
+        let name = format!("mesh_{}", stem(file));
+        if complete(&manifest, &opts.out, &name) {
+            progress(i + 1, n, &name, true);
+            continue;
+        }
+        let entry = ShapeEntry {
+            name: name.clone(),
+            family: "mesh".into(),
+            params: BTreeMap::new(),
+            source: Some(file.display().to_string()),
+            file: String::new(),
+            pos: 0,
+            neg: 0,
+            surface_points: 0,
+            uniform: 0,
+            normalisation: Some(Normalisation { centre: t.centre.iter().map(|&c| c as f64).collect(), scale: t.scale as f64 }),
+        };
+        write_shape(&mut manifest, opts, entry, &MeshSource::new(mesh), shape_seed(opts.seed, i))?;
+        progress(i + 1, n, &name, false);
+    }
+    Ok(manifest)
+}

@@ -1,0 +1,93 @@
+//! `manifest.json`: what a dataset directory holds.
+
+use crate::DatasetError;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// One shape of a dataset.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShapeEntry {
+    /// Unique within the dataset; the sample file is `<name>.npz`.
+    pub name: String,
+    /// `table`, `vase`, `glyph`, `font`, `mesh`, or a model file's name.
+    pub family: String,
+    /// Parameter values (procedural shapes).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub params: BTreeMap<String, f64>,
+    /// The source file (fonts and meshes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<String>,
+    /// Sample file, relative to the manifest.
+    pub file: String,
+    pub pos: usize,
+    pub neg: usize,
+    pub surface_points: usize,
+    pub uniform: usize,
+    /// Map from the source's coordinates into the dataset's: `(x − centre) · scale`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normalisation: Option<Normalisation>,
+}
+
+/// Centre and scale of a normalisation (meshes: 3 entries; fonts: 2, in font units).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Normalisation {
+    pub centre: Vec<f64>,
+    pub scale: f64,
+}
+
+/// The dataset: its dimension, how it was sampled, and its shapes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub format: String,
+    /// 2 or 3.
+    pub dim: u8,
+    pub samples_per_shape: usize,
+    pub seed: u64,
+    /// The generator's command, for the record.
+    #[serde(default)]
+    pub command: String,
+    pub shapes: Vec<ShapeEntry>,
+}
+
+pub const FORMAT: &str = "implicit-drag/deepsdf-npz/1";
+
+impl Manifest {
+    pub fn new(dim: u8, samples_per_shape: usize, seed: u64, command: &str) -> Manifest {
+        Manifest { format: FORMAT.into(), dim, samples_per_shape, seed, command: command.into(), shapes: Vec::new() }
+    }
+
+    /// Reads `DIR/manifest.json`.
+    pub fn load(dir: &Path) -> Result<Manifest, DatasetError> {
+        let path = dir.join("manifest.json");
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            if e.kind() == std::io::ErrorKind::NotFound {
+                DatasetError::Manifest {
+                    path: path.clone(),
+                    message: "no manifest.json: is this a dataset directory made by `idrag gen`?".into(),
+                }
+            } else {
+                DatasetError::io(&path, e)
+            }
+        })?;
+        let m: Manifest = serde_json::from_str(&text).map_err(|e| DatasetError::Manifest {
+            path: path.clone(),
+            message: format!("malformed at line {}, column {}: {e}", e.line(), e.column()),
+        })?;
+        if m.dim != 2 && m.dim != 3 {
+            return Err(DatasetError::Manifest { path, message: format!("dim is {}, expected 2 or 3", m.dim) });
+        }
+        Ok(m)
+    }
+
+    /// Writes `DIR/manifest.json` atomically.
+    pub fn save(&self, dir: &Path) -> Result<(), DatasetError> {
+        let path = dir.join("manifest.json");
+        let text = serde_json::to_string_pretty(self).expect("a manifest always serialises");
+        idrag_mesh::write_atomic(&path, text.as_bytes()).map_err(|e| DatasetError::io(&path, e))
+    }
+
+    pub fn find(&self, name: &str) -> Option<&ShapeEntry> {
+        self.shapes.iter().find(|s| s.name == name)
+    }
+}
