@@ -28,6 +28,53 @@ pub enum Command {
     Mesh(MeshArgs),
     /// Compare two meshes: Chamfer distance, normal consistency, volumetric IoU.
     Metrics(MetricsArgs),
+    /// Train a SIREN DeepSDF auto-decoder on a dataset directory.
+    Train(TrainArgs),
+    /// Fit a latent code to an unseen shape's samples with frozen weights.
+    Reconstruct(ReconstructArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Dataset directory (from `idrag gen`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Run directory: config, checkpoints, train_log.csv, loss.png.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Training config JSON (see README); default: the SPEC §5 settings for the data's dimension.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Total epochs (overrides the config; with --resume, extends the run).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Seed (overrides the config).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Continue the run in --out from its newest checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    #[arg(long, value_enum, default_value_t)]
+    pub device: crate::device::DeviceKind,
+}
+
+#[derive(Args, Debug)]
+pub struct ReconstructArgs {
+    /// Run directory of a trained decoder (e.g. checkpoints/glyphs).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// DeepSDF samples of the shape (.npz with pos and neg).
+    #[arg(long)]
+    pub samples: PathBuf,
+    /// Output directory: latent.json, shape.png, shape.obj (3D).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 800)]
+    pub iterations: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, value_enum, default_value_t)]
+    pub device: crate::device::DeviceKind,
 }
 
 /// Where and how many samples.
@@ -183,6 +230,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Gen(g) => crate::gen_cmd::gen_command(g),
         Command::Mesh(a) => crate::gen_cmd::mesh(a),
         Command::Metrics(a) => crate::gen_cmd::metrics(a),
+        Command::Train(a) => crate::train_cmd::train(a),
+        Command::Reconstruct(a) => crate::train_cmd::reconstruct(a),
     }
 }
 

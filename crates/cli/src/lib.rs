@@ -5,9 +5,11 @@
 //! crate only parses arguments, shows progress and reports errors.
 
 mod commands;
+mod device;
 mod gen_cmd;
 mod models;
 mod progress;
+mod train_cmd;
 
 use clap::Parser;
 

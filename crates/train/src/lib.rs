@@ -1,1 +1,55 @@
-//! idrag-train
+//! Training SIREN auto-decoders (SPEC §5): the loop, its schedule, logs and
+//! checkpoints; fitting a latent for an unseen shape; decoding fields in batches.
+//!
+//! Training reads top to bottom in [`train`]: load the dataset, build (or resume)
+//! the decoder and the latent table, then for each epoch shuffle the shapes, and for
+//! each batch of shapes draw samples, compute the clamped L1 loss plus the latent and
+//! Lipschitz terms, and step two Adam optimisers (weights, latents).
+//!
+//! ```no_run
+//! use idrag_train::{TrainConfig, train};
+//! let config = TrainConfig { epochs: 10, ..TrainConfig::new(2) };
+//! let summary = train("data/glyphs".as_ref(), "runs/glyphs".as_ref(), &config, false,
+//!                     &burn::tensor::Device::flex().autodiff(), &mut |_| {}).unwrap();
+//! println!("final loss {}", summary.last.loss);
+//! ```
+
+mod config;
+mod dataset;
+mod decode;
+mod log;
+mod reconstruct;
+mod trainer;
+
+pub use config::TrainConfig;
+pub use dataset::{Dataset, ShapeSamples, read_samples};
+pub use decode::{DecoderField, decode_grid, decode_points};
+pub use log::{EpochRecord, read_log};
+pub use reconstruct::{ReconstructConfig, Reconstruction, reconstruct};
+pub use trainer::{TrainEvent, TrainSummary, load_for_inference, train};
+
+use std::path::PathBuf;
+
+/// Errors of training and reconstruction.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Model(#[from] idrag_model::ModelError),
+    #[error(transparent)]
+    Dataset(#[from] idrag_datasets::DatasetError),
+    #[error("`{path}`: {message}")]
+    Input { path: PathBuf, message: String },
+    #[error("{0}")]
+    Config(String),
+    #[error(
+        "the loss became {value} at epoch {epoch}; stopped. The last good checkpoint (epoch {kept}) is kept; \
+         lower the learning rates or check the data"
+    )]
+    NonFinite { epoch: usize, value: f64, kept: usize },
+    #[error("`{path}`: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+}
+
+pub(crate) fn io(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
+    move |e| TrainError::Io { path: path.into(), source: e }
+}

@@ -1,0 +1,77 @@
+//! Training settings (SPEC §5), saved in `RUN/config.json` with the decoder's.
+
+use idrag_model::DecoderConfig;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    pub decoder: DecoderConfig,
+    pub seed: u64,
+    /// Total epochs (one epoch visits every shape once).
+    pub epochs: usize,
+    pub shapes_per_batch: usize,
+    /// Samples per shape per batch, half from `pos` and half from `neg` (DeepSDF).
+    pub samples_per_shape: usize,
+    pub lr_weights: f64,
+    pub lr_latents: f64,
+    /// Both learning rates halve every this many epochs (DeepSDF: 500).
+    pub lr_half_every: usize,
+    /// Clamp of the L1 loss, δ.
+    pub clamp: f64,
+    /// Weight λ of `λ mean ‖z‖²`.
+    pub code_reg: f64,
+    /// Standard deviation of the initial codes.
+    pub latent_sigma: f64,
+    /// A checkpoint every this many epochs (and at the end).
+    pub checkpoint_every: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig::new(3)
+    }
+}
+
+impl TrainConfig {
+    pub fn new(dim: usize) -> TrainConfig {
+        TrainConfig {
+            decoder: DecoderConfig::new(dim),
+            seed: 0,
+            epochs: 500,
+            shapes_per_batch: 4,
+            samples_per_shape: 4096,
+            lr_weights: 5e-4,
+            lr_latents: 1e-3,
+            lr_half_every: 500,
+            clamp: 0.1,
+            code_reg: 1e-4,
+            latent_sigma: 0.01,
+            checkpoint_every: 25,
+        }
+    }
+
+    /// Learning rates `(weights, latents)` for an epoch: halved every `lr_half_every`.
+    pub fn learning_rates(&self, epoch: usize) -> (f64, f64) {
+        let f = 0.5f64.powi((epoch / self.lr_half_every.max(1)) as i32);
+        (self.lr_weights * f, self.lr_latents * f)
+    }
+
+    pub fn validate(&self) -> Result<(), crate::TrainError> {
+        self.decoder.validate()?;
+        let bad = |m: &str| Err(crate::TrainError::Config(m.into()));
+        if self.shapes_per_batch == 0 || self.samples_per_shape < 2 {
+            return bad("shapes_per_batch must be ≥ 1 and samples_per_shape ≥ 2");
+        }
+        if !(self.lr_weights > 0.0 && self.lr_latents > 0.0 && self.lr_weights.is_finite() && self.lr_latents.is_finite()) {
+            return bad("learning rates must be positive");
+        }
+        if !(self.clamp > 0.0) {
+            return bad("clamp must be positive");
+        }
+        if self.checkpoint_every == 0 {
+            return bad("checkpoint_every must be ≥ 1");
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,98 @@
+//! `RUN/train_log.csv` (one row per epoch) and `RUN/loss.png`.
+
+use crate::{TrainError, io};
+use idrag_render::{Series, line_plot};
+use std::path::Path;
+
+/// One epoch's figures.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpochRecord {
+    pub epoch: usize,
+    /// Total loss, mean over the epoch's batches.
+    pub loss: f64,
+    /// Clamped L1 term.
+    pub l1: f64,
+    pub code_reg: f64,
+    pub lipschitz: f64,
+    pub lr_weights: f64,
+    pub lr_latents: f64,
+    /// Wall time of the epoch.
+    pub seconds: f64,
+    pub samples_per_second: f64,
+    /// `ω₀ Π ‖Wᵢ‖∞`, the decoder's Lipschitz bound at the end of the epoch.
+    pub lipschitz_bound: f64,
+}
+
+const HEADER: &str = "epoch,loss,l1,code_reg,lipschitz,lr_weights,lr_latents,seconds,samples_per_second,lipschitz_bound";
+
+impl EpochRecord {
+    fn row(&self) -> String {
+        format!(
+            "{},{:.8e},{:.8e},{:.8e},{:.8e},{:e},{:e},{:.3},{:.0},{:.6e}",
+            self.epoch,
+            self.loss,
+            self.l1,
+            self.code_reg,
+            self.lipschitz,
+            self.lr_weights,
+            self.lr_latents,
+            self.seconds,
+            self.samples_per_second,
+            self.lipschitz_bound
+        )
+    }
+}
+
+/// Reads a training log (rows of [`EpochRecord`]).
+pub fn read_log(path: &Path) -> Result<Vec<EpochRecord>, TrainError> {
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    let text = std::fs::read_to_string(path).map_err(io(path))?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let v: Vec<f64> = line.split(',').map(|s| s.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| {
+            TrainError::Input { path: path.into(), message: format!("line {}: {e}", i + 1) }
+        })?;
+        if v.len() != 10 {
+            return Err(TrainError::Input { path: path.into(), message: format!("line {}: expected 10 columns", i + 1) });
+        }
+        out.push(EpochRecord {
+            epoch: v[0] as usize,
+            loss: v[1],
+            l1: v[2],
+            code_reg: v[3],
+            lipschitz: v[4],
+            lr_weights: v[5],
+            lr_latents: v[6],
+            seconds: v[7],
+            samples_per_second: v[8],
+            lipschitz_bound: v[9],
+        });
+    }
+    Ok(out)
+}
+
+/// Rewrites the log atomically (after a resume it holds the rows up to the checkpoint).
+pub(crate) fn write_log(path: &Path, rows: &[EpochRecord]) -> Result<(), TrainError> {
+    let mut text = String::from(HEADER);
+    text.push('\n');
+    for r in rows {
+        text.push_str(&r.row());
+        text.push('\n');
+    }
+    idrag_mesh::write_atomic(path, text.as_bytes()).map_err(io(path))
+}
+
+/// `loss.png`: total loss and L1 term per epoch, log scale.
+pub(crate) fn plot_log(path: &Path, rows: &[EpochRecord]) -> Result<(), TrainError> {
+    let series = vec![
+        Series { label: "loss".into(), points: rows.iter().map(|r| (r.epoch as f64, r.loss)).collect() },
+        Series { label: "clamped L1".into(), points: rows.iter().map(|r| (r.epoch as f64, r.l1)).collect() },
+    ];
+    let img = line_plot(&series, 640, 400, true);
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .map_err(|e| TrainError::Input { path: path.into(), message: e.to_string() })?;
+    idrag_mesh::write_atomic(path, &bytes).map_err(io(path))
+}
