@@ -1,25 +1,28 @@
-//! Fields `f(θ, x)` on burn tensors and their differential quantities.
+//! Fields `f(θ, x)` on burn tensors and their differential quantities (SPEC §2).
 //!
-//! This crate will hold the `Field` abstraction over procedural, mesh and
-//! decoder fields (SPEC §2). Its first piece is [`tensor::T`]: procedural shape
-//! trees evaluated as burn tensor expressions, on any backend, including stacked
-//! `Autodiff<Autodiff<..>>` backends for second derivatives.
+//! A [`Field`] is a procedural model with its parameters ([`ProceduralField`]) or a
+//! trained decoder with its latent code ([`NeuralField`]); both are written with
+//! burn backend ops, so one implementation runs on plain tensors and on stacked
+//! `Autodiff<Autodiff<..>>` backends. From it, [`reference::jet`] gives the value,
+//! gradient `∇ₓf` and Hessian `∇ₓ²f` as tensors still differentiable in θ, and
+//! [`curvature`] turns them into normals and principal curvatures.
 //!
 //! ```
-//! use burn_autodiff::Autodiff;
-//! use burn_backend::{AutodiffBackend, Backend, FloatDType, ops::FloatTensorOps};
-//! use burn_flex::Flex;
-//! use idrag_field::tensor::T;
-//! type B = Autodiff<Flex>;
+//! use idrag_field::{ProceduralField, probe};
 //! let model = idrag_shape::families::builtin("sphere").unwrap();
-//! let dev = Default::default();
-//! let theta: Vec<T<B>> = [0.5, 0.0, 0.0, 0.0].iter().map(|&v| T::from_f64(&[v], &dev, FloatDType::F64)).collect();
-//! let x = T::<B>(B::float_set_require_grad(T::<B>::from_f64(&[0.3], &dev, FloatDType::F64).0, true));
-//! let (y, z) = (T::from_f64(&[0.4], &dev, FloatDType::F64), T::from_f64(&[0.0], &dev, FloatDType::F64));
-//! let f = model.eval(&theta, &[x.clone(), y, z]);
-//! let grads = B::backward(B::float_sum(f.0));
-//! let gx = T::<Flex>(B::grad(&x.0, &grads).unwrap()).to_f64();
-//! assert!((gx[0] - 0.6).abs() < 1e-9); // ∂/∂x |p| = x / |p| = 0.3 / 0.5
+//! let theta = model.with_overrides(&[("radius".into(), 0.5)]).unwrap();
+//! let field = ProceduralField::new(model, theta.clone());
+//! let p = &probe(&field, &theta, &[vec![0.5, 0.0, 0.0]])[0];
+//! assert!((p.curvatures[0] - 2.0).abs() < 1e-5 && (p.curvatures[1] - 2.0).abs() < 1e-5);
 //! ```
 
+#[cfg(test)]
+mod conformance;
+pub mod curvature;
+mod field;
+mod probe;
+pub mod reference;
 pub mod tensor;
+
+pub use field::{Field, NeuralField, ProceduralField};
+pub use probe::{Probe, probe};

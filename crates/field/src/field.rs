@@ -1,0 +1,173 @@
+//! The [`Field`] abstraction: `f(θ, x)` for a batch of points, written with burn
+//! backend ops so that the same code runs on plain tensors and on any depth of
+//! stacked `Autodiff` backends (SPEC §2).
+
+use crate::tensor::T;
+use burn_backend::{Backend, FloatDType, Shape, tensor::FloatTensor};
+use idrag_model::PlainMlp;
+use idrag_shape::Model;
+
+/// A parametric field `f(θ, x)`: negative inside, the shape is `f = 0` (SPEC §1).
+///
+/// θ is a flat vector; [`theta_split`](Field::theta_split) says how it is cut into
+/// tensors for [`eval`](Field::eval) (procedural: one `[1]` per parameter; neural:
+/// one `[latent]`).
+pub trait Field: Sync {
+    /// 2 or 3.
+    fn dim(&self) -> usize;
+    /// The parameters the field was loaded with, θ₀.
+    fn theta0(&self) -> Vec<f64>;
+    /// One name per entry of θ.
+    fn theta_names(&self) -> Vec<String>;
+    /// Ranges of θ's entries, if bounded (procedural parameters).
+    fn theta_bounds(&self) -> Option<Vec<(f64, f64)>> {
+        None
+    }
+    /// Lengths of the tensors θ is given as.
+    fn theta_split(&self) -> Vec<usize>;
+    /// `f` at `N` points: `xs` holds `dim` coordinate tensors of shape `[N]`,
+    /// `theta` the tensors of [`theta_split`](Field::theta_split). Returns `[N]`.
+    fn eval<B: Backend>(&self, theta: &[FloatTensor<B>], xs: &[FloatTensor<B>]) -> FloatTensor<B>;
+    /// `f(θ, x)` at one point in plain `f64` (no graph), for meshing and checks.
+    fn value(&self, theta: &[f64], x: &[f64]) -> f64;
+    /// What the field is, for reports.
+    fn describe(&self) -> String;
+}
+
+/// A procedural model with its named, bounded parameters.
+#[derive(Clone, Debug)]
+pub struct ProceduralField {
+    pub model: Model,
+    pub theta: Vec<f64>,
+}
+
+impl ProceduralField {
+    pub fn new(model: Model, theta: Vec<f64>) -> ProceduralField {
+        ProceduralField { model, theta }
+    }
+}
+
+impl Field for ProceduralField {
+    fn dim(&self) -> usize {
+        self.model.dim as usize
+    }
+    fn theta0(&self) -> Vec<f64> {
+        self.theta.clone()
+    }
+    fn theta_names(&self) -> Vec<String> {
+        self.model.params.iter().map(|p| p.name.clone()).collect()
+    }
+    fn theta_bounds(&self) -> Option<Vec<(f64, f64)>> {
+        Some(self.model.params.iter().map(|p| (p.min, p.max)).collect())
+    }
+    fn theta_split(&self) -> Vec<usize> {
+        vec![1; self.model.params.len()]
+    }
+    fn eval<B: Backend>(&self, theta: &[FloatTensor<B>], xs: &[FloatTensor<B>]) -> FloatTensor<B> {
+        let th: Vec<T<B>> = theta.iter().cloned().map(T).collect();
+        // 2D trees ignore z; give them a zero coordinate of the right shape.
+        let z = match xs.get(2) {
+            Some(z) => z.clone(),
+            None => B::float_mul_scalar(xs[0].clone(), burn_backend::Scalar::Float(0.0)),
+        };
+        let x = [T(xs[0].clone()), T(xs[1].clone()), T(z)];
+        self.model.eval(&th, &x).0
+    }
+    fn value(&self, theta: &[f64], x: &[f64]) -> f64 {
+        let p = [x[0], x[1], x.get(2).copied().unwrap_or(0.0)];
+        self.model.eval_f64(theta, &p)
+    }
+    fn describe(&self) -> String {
+        format!("procedural model `{}` ({}D, {} parameters)", self.model.name, self.model.dim, self.model.params.len())
+    }
+}
+
+/// A trained SIREN decoder with a latent code as θ.
+#[derive(Clone, Debug)]
+pub struct NeuralField {
+    pub mlp: PlainMlp,
+    pub code: Vec<f64>,
+    /// The weights as `[fan_in, fan_out]` rows for tensors (burn's layout), the
+    /// first layer split into its latent and point parts.
+    layers_t: Vec<(Vec<f64>, usize, usize)>,
+}
+
+impl NeuralField {
+    pub fn new(mlp: PlainMlp, code: Vec<f64>) -> NeuralField {
+        let layers_t = mlp
+            .layers
+            .iter()
+            .map(|l| {
+                let mut t = vec![0.0; l.fan_in * l.fan_out];
+                for j in 0..l.fan_out {
+                    for k in 0..l.fan_in {
+                        t[k * l.fan_out + j] = l.w[j * l.fan_in + k];
+                    }
+                }
+                (t, l.fan_in, l.fan_out)
+            })
+            .collect();
+        NeuralField { mlp, code, layers_t }
+    }
+}
+
+fn constant<B: Backend>(values: &[f64], shape: [usize; 2], like: &FloatTensor<B>) -> FloatTensor<B> {
+    use burn_backend::TensorMetadata;
+    let t = T::<B>::from_f64(values, &like.device(), FloatDType::from(like.dtype())).0;
+    B::float_reshape(t, Shape::new(shape))
+}
+
+impl Field for NeuralField {
+    fn dim(&self) -> usize {
+        self.mlp.dim
+    }
+    fn theta0(&self) -> Vec<f64> {
+        self.code.clone()
+    }
+    fn theta_names(&self) -> Vec<String> {
+        (0..self.mlp.latent).map(|i| format!("z{i}")).collect()
+    }
+    fn theta_split(&self) -> Vec<usize> {
+        vec![self.mlp.latent]
+    }
+    /// `[z, x]` through the layers; the first layer as `z W_z + x W_x + b`, so the
+    /// code is never copied per point.
+    fn eval<B: Backend>(&self, theta: &[FloatTensor<B>], xs: &[FloatTensor<B>]) -> FloatTensor<B> {
+        use burn_backend::TensorMetadata;
+        let n = xs[0].shape().dims::<1>()[0];
+        let (lat, dim) = (self.mlp.latent, self.mlp.dim);
+        let z = B::float_reshape(theta[0].clone(), Shape::new([1, lat]));
+        let cols: Vec<FloatTensor<B>> = xs.iter().map(|c| B::float_reshape(c.clone(), Shape::new([n, 1]))).collect();
+        let x = B::float_cat(cols, 1);
+        let ones = constant::<B>(&vec![1.0; n], [n, 1], &xs[0]);
+        let u = || B::float_cat(vec![B::float_matmul(ones.clone(), z.clone()), x.clone()], 1);
+        let last = self.mlp.layers.len() - 1;
+        let mut h = x.clone();
+        for (i, (l, (wt, fan_in, fan_out))) in self.mlp.layers.iter().zip(&self.layers_t).enumerate() {
+            let b = constant::<B>(&l.b, [1, *fan_out], &xs[0]);
+            let a = if i == 0 {
+                let wz = constant::<B>(&wt[..lat * fan_out], [lat, *fan_out], &xs[0]);
+                let wx = constant::<B>(&wt[lat * fan_out..], [dim, *fan_out], &xs[0]);
+                B::float_add(B::float_add(B::float_matmul(x.clone(), wx), B::float_matmul(z.clone(), wz)), b)
+            } else {
+                if self.mlp.latent_in == Some(i) {
+                    h = B::float_cat(vec![h, u()], 1);
+                }
+                let w = constant::<B>(wt, [*fan_in, *fan_out], &xs[0]);
+                B::float_add(B::float_matmul(h, w), b)
+            };
+            h = if l.sine { B::float_sin(a) } else { a };
+            let _ = last;
+        }
+        B::float_reshape(h, Shape::new([n]))
+    }
+    fn value(&self, theta: &[f64], x: &[f64]) -> f64 {
+        let mut u = theta.to_vec();
+        u.extend_from_slice(&x[..self.mlp.dim]);
+        self.mlp.eval(&u)
+    }
+    fn describe(&self) -> String {
+        let l = &self.mlp.layers;
+        format!("SIREN decoder {}D, {} × {}, latent {}", self.mlp.dim, l.len() - 1, l[0].fan_out, self.mlp.latent)
+    }
+}
