@@ -1,1 +1,44 @@
-//! idrag-drag
+//! Drag editing (SPEC §3): constraints on a field's surface, the energy that
+//! measures them, and the solver that moves θ (a latent code or procedural
+//! parameters) until a dragged point lands on its target while local orientation
+//! and curvature are kept.
+//!
+//! ```
+//! use idrag_drag::{EditSpec, solve};
+//! use idrag_field::ProceduralField;
+//! let model = idrag_shape::families::builtin("circle").unwrap();
+//! let theta = model.with_overrides(&[("radius".into(), 0.3)]).unwrap();
+//! let field = ProceduralField::new(model, theta);
+//! // Drag the rightmost point of the circle outward by 0.1, centre frozen.
+//! let spec = EditSpec::from_json(r#"{
+//!   "constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.4, 0.0]}],
+//!   "solver": {"iterations": 400, "learning_rate": 0.005},
+//!   "freeze": ["cx", "cy"]
+//! }"#).unwrap();
+//! let edit = solve(&field, &spec, false, &mut |_, _, _| {}).unwrap();
+//! assert!((edit.theta[0] - 0.4).abs() < 1e-3);
+//! ```
+
+mod constraint;
+mod energy;
+mod solver;
+mod spec;
+
+pub use constraint::{Constraint, Kind, NEAR_SURFACE, ON_SURFACE, Terms, resolve};
+pub use energy::{Evaluation, TermValues, evaluate};
+pub use solver::{ConstraintReport, EditResult, Report, StopReason, solve};
+pub use spec::{ConstraintSpec, CurvatureSpec, EditSpec, SolverSpec, TermsSpec, TiltSpec};
+
+/// Errors of an edit; each names the place in the edit file.
+#[derive(Debug, thiserror::Error)]
+pub enum DragError {
+    #[error("edit file, {at}: {message}")]
+    Spec { at: String, message: String },
+    #[error("edit file, `{at}` {message}")]
+    Constraint { at: String, message: String },
+    #[error("the energy became NaN or infinite at iteration {iteration}; lower the learning rate")]
+    NonFinite { iteration: usize },
+}
+
+#[cfg(test)]
+mod tests;

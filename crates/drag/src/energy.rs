@@ -1,0 +1,102 @@
+//! The edit energy (SPEC §3, eqs. 1–7) as one burn graph on the reference path:
+//! `E = Σ w_L (f(θ,q) − f(θ₀,p))² + w_O (1 − (n·n₀)²) + w_T (1 − (n·R n₀)²)
+//!      + w_K Σᵢ (κᵢ − α κᵢ⁰)²`, with its gradient in θ and in the floating points.
+
+use crate::constraint::{Constraint, Kind};
+use burn_autodiff::Autodiff;
+use burn_backend::{AutodiffBackend, FloatDType, ops::FloatTensorOps, tensor::FloatTensor};
+use burn_flex::Flex;
+use idrag_field::curvature::{curvatures, normal};
+use idrag_field::reference::{jet, split_theta};
+use idrag_field::tensor::T;
+use idrag_field::Field;
+use idrag_shape::Real;
+use serde::Serialize;
+
+type L1 = Autodiff<Flex>;
+
+/// The terms of one constraint, unweighted.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct TermValues {
+    pub level_set: f64,
+    pub orientation: f64,
+    pub tilt: f64,
+    pub curvature: f64,
+}
+
+/// The energy at (θ, x) with what the report needs.
+#[derive(Clone, Debug)]
+pub struct Evaluation {
+    pub energy: f64,
+    pub terms: Vec<TermValues>,
+    /// `f(θ, x)` at each constraint's point.
+    pub values: Vec<f64>,
+    pub curvatures: Vec<Vec<f64>>,
+    pub grad_theta: Vec<f64>,
+    /// `∂E/∂x` at each constraint's point (used for floating points only).
+    pub grad_x: Vec<Vec<f64>>,
+}
+
+/// Weights with the baseline applied: level-set terms only (libfive's drag).
+pub(crate) fn weights(c: &Constraint, baseline: bool) -> [f64; 4] {
+    let t = &c.terms;
+    if baseline {
+        [t.level_set, 0.0, 0.0, 0.0]
+    } else {
+        [t.level_set, t.orientation, t.tilt, t.curvature]
+    }
+}
+
+/// Evaluates `E` at θ and the constraint points `xs`, with gradients.
+pub fn evaluate<F: Field>(field: &F, constraints: &[Constraint], theta: &[f64], xs: &[Vec<f64>], baseline: bool) -> Evaluation {
+    let dev = Default::default();
+    let dim = field.dim();
+    let m = constraints.len();
+    let th: Vec<FloatTensor<L1>> =
+        split_theta::<L1>(field, theta, &dev).into_iter().map(|t| L1::float_set_require_grad(t, true)).collect();
+    let col = |f: &dyn Fn(usize) -> f64| T::<L1>::from_f64(&(0..m).map(f).collect::<Vec<_>>(), &dev, FloatDType::F64);
+    let x: Vec<FloatTensor<L1>> = (0..dim).map(|c| L1::float_set_require_grad(col(&|i| xs[i][c]).0, true)).collect();
+    let j = jet::<Flex, F>(field, &th, &x);
+    let f = T(j.value);
+    let g: Vec<T<L1>> = j.grad.into_iter().map(T).collect();
+    let h: Vec<T<L1>> = j.hess.into_iter().map(T).collect();
+    let n = normal(&g);
+    let k = curvatures(&g, &h);
+    let dot = |a: &[T<L1>], b: &dyn Fn(usize, usize) -> f64| {
+        (0..dim).map(|c| a[c].clone() * col(&|i| b(i, c))).reduce(|p, q| p + q).expect("dim ≥ 2")
+    };
+    let e_l = (f.clone() - col(&|i| constraints[i].f0)).sq();
+    let e_o = -dot(&n, &|i, c| constraints[i].n0[c]).sq() + f.lit(1.0);
+    let e_t = -dot(&n, &|i, c| constraints[i].tilted_n0[c]).sq() + f.lit(1.0);
+    let e_k = k
+        .iter()
+        .enumerate()
+        .map(|(r, kr)| (kr.clone() - col(&|i| constraints[i].terms.alpha * constraints[i].k0[r])).sq())
+        .reduce(|p, q| p + q)
+        .expect("at least one curvature");
+    let w = |t: usize| col(&|i| weights(&constraints[i], baseline)[t]);
+    let total = w(0) * e_l.clone() + w(1) * e_o.clone() + w(2) * e_t.clone() + w(3) * e_k.clone();
+    let total = L1::float_sum(total.0);
+    let read = |t: &T<L1>| T::<Flex>(L1::inner(t.0.clone())).to_f64();
+    let (vl, vo, vt, vk) = (read(&e_l), read(&e_o), read(&e_t), read(&e_k));
+    let values = read(&f);
+    let kv: Vec<Vec<f64>> = k.iter().map(read).collect();
+    let energy = T::<Flex>(L1::inner(total.clone())).to_f64()[0];
+    let grads = L1::backward(total);
+    let mut grad_theta = Vec::with_capacity(theta.len());
+    for (t, len) in th.iter().zip(field.theta_split()) {
+        match L1::grad(t, &grads) {
+            Some(g) => grad_theta.extend(T::<Flex>(g).to_f64()),
+            None => grad_theta.extend(std::iter::repeat_n(0.0, len)),
+        }
+    }
+    let gx: Vec<Vec<f64>> = x.iter().map(|c| L1::grad(c, &grads).map(|g| T::<Flex>(g).to_f64()).unwrap_or(vec![0.0; m])).collect();
+    Evaluation {
+        energy,
+        terms: (0..m).map(|i| TermValues { level_set: vl[i], orientation: vo[i], tilt: vt[i], curvature: vk[i] }).collect(),
+        values,
+        curvatures: (0..m).map(|i| kv.iter().map(|r| r[i]).collect()).collect(),
+        grad_theta,
+        grad_x: (0..m).map(|i| if constraints[i].kind == Kind::Floating { gx.iter().map(|c| c[i]).collect() } else { vec![0.0; dim] }).collect(),
+    }
+}

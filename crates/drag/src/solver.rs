@@ -1,0 +1,246 @@
+//! The solver: Adam on θ (and on the floating points) from θ₀ (SPEC §3), with
+//! parameters kept in their ranges, frozen parameters, an optional stopping rule,
+//! and multi-step drags.
+
+use crate::constraint::{Constraint, Kind, resolve};
+use crate::energy::{TermValues, evaluate};
+use crate::spec::EditSpec;
+use crate::DragError;
+use idrag_field::Field;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Adam's moments for a vector (β₁ 0.9, β₂ 0.999, ε 1e-8, as Optax).
+struct Adam {
+    m: Vec<f64>,
+    v: Vec<f64>,
+    t: i32,
+}
+
+impl Adam {
+    fn new(n: usize) -> Adam {
+        Adam { m: vec![0.0; n], v: vec![0.0; n], t: 0 }
+    }
+    fn step(&mut self, x: &mut [f64], g: &[f64], lr: f64) {
+        self.t += 1;
+        let (b1, b2) = (0.9f64, 0.999f64);
+        let (c1, c2) = (1.0 - b1.powi(self.t), 1.0 - b2.powi(self.t));
+        for i in 0..x.len() {
+            self.m[i] = b1 * self.m[i] + (1.0 - b1) * g[i];
+            self.v[i] = b2 * self.v[i] + (1.0 - b2) * g[i] * g[i];
+            x[i] -= lr * (self.m[i] / c1) / ((self.v[i] / c2).sqrt() + 1e-8);
+        }
+    }
+}
+
+/// Why the solver stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// All iterations ran.
+    Iterations,
+    /// The stopping rule fired.
+    Converged,
+}
+
+/// One constraint in the report.
+#[derive(Clone, Debug, Serialize)]
+pub struct ConstraintReport {
+    pub kind: Kind,
+    pub source: Vec<f64>,
+    pub target: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub given: Option<Vec<f64>>,
+    pub weights: TermValues,
+    pub terms_before: TermValues,
+    pub terms_after: TermValues,
+    /// `|f(θ, q)|` for drags and pins; for floating points, the distance moved.
+    pub residual: f64,
+    /// Floating points: where the point ended.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_position: Option<Vec<f64>>,
+    pub curvature_target: Vec<f64>,
+    pub curvature_before: Vec<f64>,
+    pub curvature_after: Vec<f64>,
+}
+
+/// `report.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Report {
+    pub field: String,
+    pub baseline: bool,
+    pub parameter_names: Vec<String>,
+    pub theta0: Vec<f64>,
+    pub theta: Vec<f64>,
+    pub frozen: Vec<String>,
+    pub energy_before: f64,
+    pub energy_after: f64,
+    pub iterations: usize,
+    pub steps: usize,
+    pub stop_reason: StopReason,
+    pub stop_tolerance: Option<f64>,
+    pub seconds: f64,
+    pub notes: Vec<String>,
+    pub constraints: Vec<ConstraintReport>,
+    /// The energy every 10 iterations (of the last step).
+    pub energy_trace: Vec<f64>,
+}
+
+/// The edited parameters and the report.
+#[derive(Clone, Debug)]
+pub struct EditResult {
+    pub theta: Vec<f64>,
+    pub constraints: Vec<Constraint>,
+    pub floating: Vec<Vec<f64>>,
+    pub report: Report,
+}
+
+/// Runs an edit on `field` (from its θ₀). `baseline` keeps only level-set terms.
+pub fn solve<F: Field>(
+    field: &F,
+    spec: &EditSpec,
+    baseline: bool,
+    progress: &mut dyn FnMut(usize, usize, f64),
+) -> Result<EditResult, DragError> {
+    let started = Instant::now();
+    let s = &spec.solver;
+    if s.iterations == 0 || s.steps == 0 || !(s.learning_rate > 0.0 && s.learning_rate.is_finite()) {
+        return Err(DragError::Constraint {
+            at: "solver".into(),
+            message: "iterations and steps must be ≥ 1 and learning_rate > 0".into(),
+        });
+    }
+    let names = field.theta_names();
+    let mut frozen = vec![false; names.len()];
+    for f in &spec.freeze {
+        let i = names.iter().position(|n| n == f).ok_or_else(|| DragError::Constraint {
+            at: "freeze".into(),
+            message: format!("`{f}` is not a parameter of this model (it has: {})", names.join(", ")),
+        })?;
+        frozen[i] = true;
+    }
+    let (constraints, notes) = resolve(field, spec)?;
+    let theta0 = field.theta0();
+    let bounds = field.theta_bounds();
+    let mut theta = theta0.clone();
+    let mut xs: Vec<Vec<f64>> = constraints.iter().map(|c| c.target.clone()).collect();
+    let before = evaluate(field, &constraints, &theta0, &targets(&constraints, 1, 1), baseline);
+    let (mut iterations, mut stop_reason, mut trace) = (0, StopReason::Iterations, Vec::new());
+    for step in 1..=s.steps {
+        // Multi-step drags: the targets move in `steps` increments (SPEC §3, Fig. 8).
+        let goal = targets(&constraints, step, s.steps);
+        for (i, c) in constraints.iter().enumerate() {
+            if c.kind != Kind::Floating {
+                xs[i] = goal[i].clone();
+            }
+        }
+        let mut adam_theta = Adam::new(theta.len());
+        let mut adam_x = Adam::new(xs.len() * field.dim());
+        let mut history: Vec<f64> = Vec::new();
+        trace.clear();
+        stop_reason = StopReason::Iterations;
+        for it in 0..s.iterations {
+            let ev = evaluate(field, &constraints, &theta, &xs, baseline);
+            if !ev.energy.is_finite() {
+                return Err(DragError::NonFinite { iteration: it });
+            }
+            history.push(ev.energy);
+            if it % 10 == 0 {
+                trace.push(ev.energy);
+            }
+            progress((step - 1) * s.iterations + it, s.steps * s.iterations, ev.energy);
+            iterations += 1;
+            if let Some(tol) = s.stop_tolerance {
+                let w = s.stop_window.max(1);
+                if history.len() > w {
+                    let old = history[history.len() - 1 - w];
+                    if (old - ev.energy).abs() <= tol * old.abs().max(1e-12) {
+                        stop_reason = StopReason::Converged;
+                        break;
+                    }
+                }
+            }
+            let mut g = ev.grad_theta.clone();
+            for (gi, f) in g.iter_mut().zip(&frozen) {
+                if *f {
+                    *gi = 0.0;
+                }
+            }
+            adam_theta.step(&mut theta, &g, s.learning_rate);
+            if let Some(b) = &bounds {
+                for (t, (lo, hi)) in theta.iter_mut().zip(b) {
+                    *t = t.clamp(*lo, *hi);
+                }
+            }
+            for (t, (f, t0)) in theta.iter_mut().zip(frozen.iter().zip(&theta0)) {
+                if *f {
+                    *t = *t0;
+                }
+            }
+            let mut flat: Vec<f64> = xs.iter().flatten().copied().collect();
+            let gx: Vec<f64> = ev.grad_x.iter().flatten().copied().collect();
+            adam_x.step(&mut flat, &gx, s.learning_rate);
+            for (i, c) in constraints.iter().enumerate() {
+                if c.kind == Kind::Floating {
+                    let d = field.dim();
+                    xs[i] = flat[i * d..(i + 1) * d].to_vec();
+                }
+            }
+        }
+    }
+    let after = evaluate(field, &constraints, &theta, &xs, baseline);
+    let reports = constraints
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let w = crate::energy::weights(c, baseline);
+            let floating = c.kind == Kind::Floating;
+            ConstraintReport {
+                kind: c.kind,
+                source: c.source.clone(),
+                target: c.target.clone(),
+                given: c.given.clone(),
+                weights: TermValues { level_set: w[0], orientation: w[1], tilt: w[2], curvature: w[3] },
+                terms_before: before.terms[i].clone(),
+                terms_after: after.terms[i].clone(),
+                residual: if floating {
+                    xs[i].iter().zip(&c.source).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt()
+                } else {
+                    after.values[i].abs()
+                },
+                final_position: floating.then(|| xs[i].clone()),
+                curvature_target: c.k0.iter().map(|k| k * c.terms.alpha).collect(),
+                curvature_before: before.curvatures[i].clone(),
+                curvature_after: after.curvatures[i].clone(),
+            }
+        })
+        .collect();
+    let report = Report {
+        field: field.describe(),
+        baseline,
+        parameter_names: names,
+        theta0,
+        theta: theta.clone(),
+        frozen: spec.freeze.clone(),
+        energy_before: before.energy,
+        energy_after: after.energy,
+        iterations,
+        steps: s.steps,
+        stop_reason,
+        stop_tolerance: s.stop_tolerance,
+        seconds: started.elapsed().as_secs_f64(),
+        notes,
+        constraints: reports,
+        energy_trace: trace,
+    };
+    Ok(EditResult { theta, constraints, floating: xs, report })
+}
+
+/// The evaluation points at step `k` of `steps`: `p + (q − p) k / steps`.
+fn targets(constraints: &[Constraint], k: usize, steps: usize) -> Vec<Vec<f64>> {
+    let t = k as f64 / steps as f64;
+    constraints
+        .iter()
+        .map(|c| c.source.iter().zip(&c.target).map(|(p, q)| p + (q - p) * t).collect())
+        .collect()
+}

@@ -1,0 +1,128 @@
+//! The edit file (README "Edit files"): constraints, solver settings, frozen
+//! parameters. Unknown fields are errors that name them.
+
+use serde::{Deserialize, Serialize};
+
+/// A whole edit.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EditSpec {
+    pub constraints: Vec<ConstraintSpec>,
+    #[serde(default)]
+    pub solver: SolverSpec,
+    /// Parameter names (procedural) that the edit must not change.
+    #[serde(default)]
+    pub freeze: Vec<String>,
+}
+
+/// One constraint, tagged by `kind`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ConstraintSpec {
+    /// Move the surface point `source` to `target`.
+    Drag {
+        source: Vec<f64>,
+        target: Vec<f64>,
+        /// Project `source` onto the surface along this direction (else along ∇f).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        direction: Option<Vec<f64>>,
+        #[serde(default)]
+        terms: TermsSpec,
+    },
+    /// Keep the surface point `point` where it is (a drag with `q = p`).
+    Pin {
+        point: Vec<f64>,
+        #[serde(default)]
+        terms: TermsSpec,
+    },
+    /// Keep orientation and/or curvature at a point that moves freely.
+    Floating {
+        point: Vec<f64>,
+        #[serde(default)]
+        terms: TermsSpec,
+    },
+}
+
+/// The energy terms of a constraint; a term given as a number is its weight.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TermsSpec {
+    /// Weight of `E_L`; default 1.0 on drags and pins, absent on floating points.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub level_set: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub curvature: Option<CurvatureSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tilt: Option<TiltSpec>,
+}
+
+/// `E_Curv` with target scale α: a number (weight, α = 1) or `{weight, alpha}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum CurvatureSpec {
+    Weight(f64),
+    Full {
+        weight: f64,
+        #[serde(default = "one")]
+        alpha: f64,
+    },
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl CurvatureSpec {
+    pub fn weight(&self) -> f64 {
+        match self {
+            CurvatureSpec::Weight(w) | CurvatureSpec::Full { weight: w, .. } => *w,
+        }
+    }
+    pub fn alpha(&self) -> f64 {
+        match self {
+            CurvatureSpec::Weight(_) => 1.0,
+            CurvatureSpec::Full { alpha, .. } => *alpha,
+        }
+    }
+}
+
+/// `E_Tilt`: the source normal rotated by `angle_deg` (about `axis` in 3D).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TiltSpec {
+    pub weight: f64,
+    pub angle_deg: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axis: Option<Vec<f64>>,
+}
+
+/// The optimiser (SPEC §3: Adam, 2000 iterations, no stopping rule by default).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverSpec {
+    pub iterations: usize,
+    pub learning_rate: f64,
+    /// Move the targets in this many increments, each solved from the last.
+    pub steps: usize,
+    /// Stop when the energy changes by less than this, relatively, over `stop_window` iterations.
+    pub stop_tolerance: Option<f64>,
+    pub stop_window: usize,
+}
+
+impl Default for SolverSpec {
+    fn default() -> Self {
+        SolverSpec { iterations: 2000, learning_rate: 1e-3, steps: 1, stop_tolerance: None, stop_window: 50 }
+    }
+}
+
+impl EditSpec {
+    /// Parses an edit file's text; errors give the line, column and field.
+    pub fn from_json(text: &str) -> Result<EditSpec, crate::DragError> {
+        serde_json::from_str(text).map_err(|e| crate::DragError::Spec {
+            at: format!("line {}, column {}", e.line(), e.column()),
+            message: e.to_string(),
+        })
+    }
+}

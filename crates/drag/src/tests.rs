@@ -1,0 +1,149 @@
+//! Edits with known answers (issue "Drag editing", Tests).
+
+use crate::*;
+use idrag_field::{Field, NeuralField, ProceduralField, probe};
+use idrag_shape::families::builtin;
+
+fn field(name: &str, overrides: &[(&str, f64)]) -> ProceduralField {
+    let m = builtin(name).unwrap();
+    let o: Vec<(String, f64)> = overrides.iter().map(|(n, v)| (n.to_string(), *v)).collect();
+    let theta = m.with_overrides(&o).unwrap();
+    ProceduralField::new(m, theta)
+}
+
+fn edit(f: &impl Field, json: &str, baseline: bool) -> EditResult {
+    solve(f, &EditSpec::from_json(json).unwrap(), baseline, &mut |_, _, _| {}).unwrap()
+}
+
+#[test]
+fn dragging_a_circle_outward_grows_its_radius_by_the_drag_length() {
+    let f = field("circle", &[("radius", 0.3)]);
+    let e = edit(
+        &f,
+        r#"{"constraints": [{"kind": "drag", "source": [0.0, 0.3], "target": [0.0, 0.42],
+             "terms": {"orientation": 0.01, "curvature": 0.01}}],
+           "solver": {"iterations": 1500, "learning_rate": 0.003}, "freeze": ["cx", "cy"]}"#,
+        false,
+    );
+    assert!((e.theta[0] - 0.42).abs() < 2e-3, "radius {}", e.theta[0]);
+    assert!(e.report.energy_after < e.report.energy_before);
+    assert!(e.report.constraints[0].residual < 2e-3);
+}
+
+#[test]
+fn a_tangential_drag_on_an_ellipse_tip_moves_the_tip_with_curvature_and_not_with_the_baseline() {
+    // Ellipse 0.45 × 0.25 (radius 0.25 stretched 1.8 in x): tip at (0.45, 0).
+    let f = field("ellipse", &[("radius", 0.25), ("sx", 1.8), ("sy", 1.0)]);
+    let spec = r#"{"constraints": [{"kind": "drag", "source": [0.45, 0.0], "target": [0.45, 0.08],
+         "terms": {"level_set": 1.0, "curvature": 0.01}}],
+       "solver": {"iterations": 1500, "learning_rate": 0.003}}"#;
+    let k_tip = probe(&f, &f.theta0(), &[vec![0.45, 0.0]])[0].curvatures[0];
+    let ours = edit(&f, spec, false);
+    let base = edit(&f, spec, true);
+    // Ours: the tip (and its curvature) arrive at the target.
+    let k_ours = ours.report.constraints[0].curvature_after[0];
+    let k_base = base.report.constraints[0].curvature_after[0];
+    eprintln!("ours {:?} κ {k_ours}; baseline {:?} κ {k_base}; tip κ {k_tip}", ours.theta, base.theta);
+    assert!(ours.report.constraints[0].residual < 2e-3, "{:?}", ours.report.constraints[0]);
+    assert!((k_ours - k_tip).abs() < 0.05 * k_tip, "ours κ {k_ours} vs tip {k_tip}");
+    // Ours carries the tip along (the centre follows the drag); the baseline barely moves it.
+    assert!(ours.theta[4] > 3.0 * base.theta[4].abs() && ours.theta[4] > 0.02, "cy {} vs {}", ours.theta[4], base.theta[4]);
+    // The baseline meets the level set with whatever part of the boundary is nearest:
+    // the curvature at the target is far from the tip's.
+    assert!(base.report.constraints[0].residual < 2e-3);
+    assert!((k_base - k_tip).abs() > 0.15 * k_tip, "baseline κ {k_base} vs tip {k_tip}");
+}
+
+#[test]
+fn a_pin_holds_its_point_while_a_drag_changes_the_shape() {
+    let f = field("ellipse", &[("radius", 0.25), ("sx", 1.2), ("sy", 1.0)]);
+    let e = edit(
+        &f,
+        r#"{"constraints": [
+              {"kind": "drag", "source": [0.3, 0.0], "target": [0.4, 0.0]},
+              {"kind": "pin", "point": [-0.3, 0.0], "terms": {"orientation": 0.01}}],
+            "solver": {"iterations": 1500, "learning_rate": 0.003}}"#,
+        false,
+    );
+    let pin = &e.report.constraints[1];
+    assert!(pin.residual < 1e-3, "pin residual {}", pin.residual);
+    assert!(e.report.constraints[0].residual < 2e-3);
+    let changed = e.theta.iter().zip(&e.report.theta0).any(|(a, b)| (a - b).abs() > 0.01);
+    assert!(changed);
+}
+
+#[test]
+fn a_floating_curvature_constraint_keeps_its_curvature() {
+    let f = field("ellipse", &[("radius", 0.25), ("sx", 1.5), ("sy", 1.0)]);
+    let e = edit(
+        &f,
+        r#"{"constraints": [
+              {"kind": "drag", "source": [0.0, 0.25], "target": [0.0, 0.3]},
+              {"kind": "floating", "point": [0.375, 0.0], "terms": {"curvature": 0.01}}],
+            "solver": {"iterations": 1500, "learning_rate": 0.003}, "freeze": ["cx", "cy"]}"#,
+        false,
+    );
+    let fl = &e.report.constraints[1];
+    let (k0, k1) = (fl.curvature_target[0], fl.curvature_after[0]);
+    assert!((k1 - k0).abs() < 0.05 * k0.abs(), "floating κ {k1} vs {k0}");
+    assert!(e.report.constraints[0].residual < 2e-3);
+    assert!(fl.final_position.is_some());
+}
+
+#[test]
+fn an_edit_on_a_decoder_lowers_the_energy_and_moves_the_surface() {
+    let cfg = idrag_model::DecoderConfig::new(2).with_hidden(32).with_layers(2).with_latent(4);
+    let dec = cfg.init(&burn::tensor::Device::flex(), 3);
+    let f = NeuralField::new(dec.to_plain(), vec![0.2, -0.1, 0.3, 0.05]);
+    // A surface point: walk along x from the origin until f changes sign, then project.
+    let th = f.theta0();
+    let mut a = 0.0;
+    let (mut lo, mut hi) = (0.0, 0.0);
+    while a < 1.0 {
+        if f.value(&th, &[a, 0.1]).signum() != f.value(&th, &[a + 0.01, 0.1]).signum() {
+            (lo, hi) = (a, a + 0.01);
+            break;
+        }
+        a += 0.01;
+    }
+    assert!(hi > 0.0, "the random decoder has no zero crossing on the test line");
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if f.value(&th, &[lo, 0.1]).signum() == f.value(&th, &[mid, 0.1]).signum() { lo = mid } else { hi = mid }
+    }
+    let p = [0.5 * (lo + hi), 0.1];
+    let spec = format!(
+        r#"{{"constraints": [{{"kind": "drag", "source": [{}, {}], "target": [{}, {}], "terms": {{"curvature": 0.01}}}}],
+            "solver": {{"iterations": 300, "learning_rate": 0.01}}}}"#,
+        p[0], p[1], p[0] + 0.03, p[1]
+    );
+    let e = edit(&f, &spec, false);
+    assert!(e.report.energy_after < 0.1 * e.report.energy_before, "{} -> {}", e.report.energy_before, e.report.energy_after);
+    assert!(f.value(&e.theta, &[p[0] + 0.03, p[1]]).abs() < 0.1 * f.value(&th, &[p[0] + 0.03, p[1]]).abs());
+}
+
+#[test]
+fn bad_edit_files_name_the_field() {
+    let f = field("circle", &[("radius", 0.3)]);
+    let err = |json: &str| match EditSpec::from_json(json) {
+        Err(e) => e.to_string(),
+        Ok(s) => solve(&f, &s, false, &mut |_, _, _| {}).unwrap_err().to_string(),
+    };
+    let e = err(r#"{"constraints": [{"kind": "shove", "point": [0.3, 0]}]}"#);
+    assert!(e.contains("shove"), "{e}");
+    let e = err(r#"{"constraints": [{"kind": "pin", "point": [0.3, 0, 0]}]}"#);
+    assert!(e.contains("constraints[0].point") && e.contains("2D"), "{e}");
+    let e = err(r#"{"constraints": [{"kind": "drag", "source": [0.0, 0.0], "target": [0.1, 0]}]}"#);
+    assert!(e.contains("constraints[0].source") && e.contains("not on the surface"), "{e}");
+    let e = err(r#"{"constraints": [{"kind": "pin", "point": [0.3, 0], "colour": 1}]}"#);
+    assert!(e.contains("colour"), "{e}");
+    let e = err(r#"{"constraints": [{"kind": "pin", "point": [0.3, NaN]}]}"#);
+    assert!(e.contains("line 1"), "{e}");
+    let e = err(r#"{"constraints": [{"kind": "pin", "point": [0.3, 0]}], "freeze": ["radiuz"]}"#);
+    assert!(e.contains("radiuz") && e.contains("radius"), "{e}");
+    // A point slightly off the surface is projected, and the report says so.
+    let s = EditSpec::from_json(r#"{"constraints": [{"kind": "pin", "point": [0.31, 0]}], "solver": {"iterations": 2}}"#).unwrap();
+    let r = solve(&f, &s, false, &mut |_, _, _| {}).unwrap();
+    assert!(r.report.notes[0].contains("projected"));
+    assert!((r.constraints[0].source[0] - 0.3).abs() < 1e-9);
+}
