@@ -60,7 +60,11 @@ impl Segment {
         if let Segment::Line(a, b) = *self {
             let e = [b[0] - a[0], b[1] - a[1]];
             let ee = e[0] * e[0] + e[1] * e[1];
-            let t = if ee > 0.0 { (((p[0] - a[0]) * e[0] + (p[1] - a[1]) * e[1]) / ee).clamp(0.0, 1.0) } else { 0.0 };
+            let t = if ee > 0.0 {
+                (((p[0] - a[0]) * e[0] + (p[1] - a[1]) * e[1]) / ee).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             return d2([a[0] + t * e[0], a[1] + t * e[1]]);
         }
         let n = 16;
@@ -81,7 +85,8 @@ impl Segment {
                 (b[0] - p[0]) * db[0] + (b[1] - p[1]) * db[1]
             };
             let gt = (b[0] - p[0]) * db[0] + (b[1] - p[1]) * db[1];
-            let dg = (g((t + h).min(1.0)) - g((t - h).max(0.0))) / ((t + h).min(1.0) - (t - h).max(0.0));
+            let dg =
+                (g((t + h).min(1.0)) - g((t - h).max(0.0))) / ((t + h).min(1.0) - (t - h).max(0.0));
             if dg.abs() < 1e-18 {
                 break;
             }
@@ -92,7 +97,10 @@ impl Segment {
             }
             t = nt;
         }
-        best.0.min(d2(self.at(t))).min(d2(self.at(0.0))).min(d2(self.at(1.0)))
+        best.0
+            .min(d2(self.at(t)))
+            .min(d2(self.at(0.0)))
+            .min(d2(self.at(1.0)))
     }
 }
 
@@ -138,7 +146,12 @@ impl ttf_parser::OutlineBuilder for Builder {
     fn curve_to(&mut self, x1: f32, y1: f32, x2: f32, y2: f32, x: f32, y: f32) {
         let p = [x as f64, y as f64];
         if let Some(c) = self.contours.last_mut() {
-            c.push(Segment::Cubic(self.last, [x1 as f64, y1 as f64], [x2 as f64, y2 as f64], p));
+            c.push(Segment::Cubic(
+                self.last,
+                [x1 as f64, y1 as f64],
+                [x2 as f64, y2 as f64],
+                p,
+            ));
         }
         self.last = p;
     }
@@ -163,7 +176,11 @@ impl Outline {
         let flatten = |c: &Vec<Segment>| -> Vec<P> {
             c.iter()
                 .flat_map(|s| {
-                    let steps = if matches!(s, Segment::Line(..)) { 1 } else { FLAT_STEPS };
+                    let steps = if matches!(s, Segment::Line(..)) {
+                        1
+                    } else {
+                        FLAT_STEPS
+                    };
                     (0..steps).map(move |i| s.at(i as f64 / steps as f64))
                 })
                 .collect()
@@ -181,20 +198,36 @@ impl Outline {
             }
         }
         let centre = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
-        let far = all.iter().map(|p| ((p[0] - centre[0]).powi(2) + (p[1] - centre[1]).powi(2)).sqrt()).fold(0.0, f64::max);
+        let far = all
+            .iter()
+            .map(|p| ((p[0] - centre[0]).powi(2) + (p[1] - centre[1]).powi(2)).sqrt())
+            .fold(0.0, f64::max);
         if far <= 0.0 {
             return None;
         }
         let scale = 1.0 / (1.03 * far);
         let f = |p: P| [(p[0] - centre[0]) * scale, (p[1] - centre[1]) * scale];
-        let contours: Vec<Vec<Segment>> = contours.iter().map(|c| c.iter().map(|s| s.map(f)).collect()).collect();
+        let contours: Vec<Vec<Segment>> = contours
+            .iter()
+            .map(|c| c.iter().map(|s| s.map(f)).collect())
+            .collect();
         let flat = contours.iter().map(flatten).collect();
-        Some(Outline { contours, flat, centre, scale })
+        Some(Outline {
+            contours,
+            flat,
+            centre,
+            scale,
+        })
     }
 
     /// Exact distance to the outline.
     pub fn distance(&self, p: P) -> f64 {
-        self.contours.iter().flatten().map(|s| s.dist2(p)).fold(f64::INFINITY, f64::min).sqrt()
+        self.contours
+            .iter()
+            .flatten()
+            .map(|s| s.dist2(p))
+            .fold(f64::INFINITY, f64::min)
+            .sqrt()
     }
 
     /// Winding number of the outline around `p` (crossings of the ray to +x).
@@ -225,13 +258,25 @@ impl Outline {
 
 /// Loads the outline of `ch` from a TrueType/OpenType font file.
 pub fn load_glyph(path: &Path, ch: char) -> Result<Outline, DatasetError> {
-    let bad = |message: String| DatasetError::Font { path: path.into(), message };
+    let bad = |message: String| DatasetError::Font {
+        path: path.into(),
+        message,
+    };
     let data = std::fs::read(path).map_err(|e| DatasetError::io(path, e))?;
-    let face = ttf_parser::Face::parse(&data, 0).map_err(|e| bad(format!("not a TrueType/OpenType font ({e})")))?;
-    let id = face.glyph_index(ch).ok_or_else(|| bad(format!("has no glyph for {ch:?}")))?;
-    let mut b = Builder { contours: Vec::new(), start: [0.0; 2], last: [0.0; 2] };
-    face.outline_glyph(id, &mut b).ok_or_else(|| bad(format!("the glyph for {ch:?} has no outline")))?;
-    Outline::from_contours(b.contours).ok_or_else(|| bad(format!("the glyph for {ch:?} has an empty outline")))
+    let face = ttf_parser::Face::parse(&data, 0)
+        .map_err(|e| bad(format!("not a TrueType/OpenType font ({e})")))?;
+    let id = face
+        .glyph_index(ch)
+        .ok_or_else(|| bad(format!("has no glyph for {ch:?}")))?;
+    let mut b = Builder {
+        contours: Vec::new(),
+        start: [0.0; 2],
+        last: [0.0; 2],
+    };
+    face.outline_glyph(id, &mut b)
+        .ok_or_else(|| bad(format!("the glyph for {ch:?} has no outline")))?;
+    Outline::from_contours(b.contours)
+        .ok_or_else(|| bad(format!("the glyph for {ch:?} has an empty outline")))
 }
 
 /// Every `.ttf`/`.otf` file under `dir` (recursively), sorted.
@@ -260,7 +305,11 @@ impl DistanceSource for Outline {
         2
     }
     fn surface_points(&self, n: usize, rng: &mut StdRng) -> Vec<[f32; 3]> {
-        let segs: Vec<(P, P)> = self.flat.iter().flat_map(|c| (0..c.len()).map(move |i| (c[i], c[(i + 1) % c.len()]))).collect();
+        let segs: Vec<(P, P)> = self
+            .flat
+            .iter()
+            .flat_map(|c| (0..c.len()).map(move |i| (c[i], c[(i + 1) % c.len()])))
+            .collect();
         let mut cdf = Vec::with_capacity(segs.len());
         let mut acc = 0.0;
         for (a, b) in &segs {
@@ -273,7 +322,11 @@ impl DistanceSource for Outline {
                 let i = cdf.partition_point(|&c| c < u).min(cdf.len() - 1);
                 let t: f64 = rng.random();
                 let (a, b) = segs[i];
-                [(a[0] + t * (b[0] - a[0])) as f32, (a[1] + t * (b[1] - a[1])) as f32, 0.0]
+                [
+                    (a[0] + t * (b[0] - a[0])) as f32,
+                    (a[1] + t * (b[1] - a[1])) as f32,
+                    0.0,
+                ]
             })
             .collect()
     }
@@ -323,7 +376,10 @@ mod tests {
         for (x, y) in [(0.0, 0.0), (0.3, 0.2), (0.9, 0.5), (-0.2, -0.99)] {
             let exact = (x * x + y * y as f64).sqrt() - r;
             let d = o.signed_distance([x, y]);
-            assert!((d - exact).abs() < 3e-4 * r + 1e-6, "({x}, {y}): {d} vs {exact}");
+            assert!(
+                (d - exact).abs() < 3e-4 * r + 1e-6,
+                "({x}, {y}): {d} vs {exact}"
+            );
         }
     }
 }

@@ -2,12 +2,12 @@
 //! Each shape's `.npz` is written atomically and the manifest after it, so a killed
 //! run keeps every finished shape and a rerun skips them.
 
+use crate::DatasetError;
 use crate::font::{font_files, load_glyph};
 use crate::manifest::{Manifest, Normalisation, ShapeEntry};
 use crate::npz::write_npz;
 use crate::procedural::ProceduralSource;
 use crate::sampling::{DistanceSource, MeshSource, SampleConfig, sample};
-use crate::DatasetError;
 use idrag_mesh::Mesh;
 use rand::{SeedableRng, rngs::StdRng};
 use std::collections::BTreeMap;
@@ -27,7 +27,13 @@ pub struct GenerateOptions {
 
 impl Default for GenerateOptions {
     fn default() -> Self {
-        GenerateOptions { out: PathBuf::from("data"), samples: 500_000, seed: 0, resolution: crate::DEFAULT_RESOLUTION, command: String::new() }
+        GenerateOptions {
+            out: PathBuf::from("data"),
+            samples: 500_000,
+            seed: 0,
+            resolution: crate::DEFAULT_RESOLUTION,
+            command: String::new(),
+        }
     }
 }
 
@@ -72,14 +78,21 @@ fn write_shape(
     source: &dyn DistanceSource,
     seed: u64,
 ) -> Result<(), DatasetError> {
-    let cfg = SampleConfig { samples: opts.samples, seed, ..Default::default() };
+    let cfg = SampleConfig {
+        samples: opts.samples,
+        seed,
+        ..Default::default()
+    };
     let s = sample(source, &cfg);
     entry.file = format!("{}.npz", entry.name);
     entry.pos = s.pos.shape[0];
     entry.neg = s.neg.shape[0];
     entry.surface_points = s.surface;
     entry.uniform = s.uniform;
-    write_npz(&opts.out.join(&entry.file), &[("pos", &s.pos), ("neg", &s.neg)])?;
+    write_npz(
+        &opts.out.join(&entry.file),
+        &[("pos", &s.pos), ("neg", &s.neg)],
+    )?;
     manifest.shapes.retain(|e| e.name != entry.name);
     manifest.shapes.push(entry);
     manifest.save(&opts.out)
@@ -87,7 +100,8 @@ fn write_shape(
 
 /// A per-shape seed derived from the run's seed, so shapes are independent of order.
 fn shape_seed(seed: u64, i: usize) -> u64 {
-    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(i as u64 * 0xD1B5_4A32_D192_ED03 + 1)
+    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(i as u64 * 0xD1B5_4A32_D192_ED03 + 1)
 }
 
 /// `count` shapes of a built-in family (or any model) with uniformly random parameters.
@@ -110,7 +124,12 @@ pub fn generate_family(
         let mut rng = StdRng::seed_from_u64(shape_seed(opts.seed, i));
         let theta = model.sample(&mut rng);
         let src = ProceduralSource::new(model, &theta, opts.resolution)?;
-        let params: BTreeMap<String, f64> = model.params.iter().map(|p| p.name.clone()).zip(theta.iter().copied()).collect();
+        let params: BTreeMap<String, f64> = model
+            .params
+            .iter()
+            .map(|p| p.name.clone())
+            .zip(theta.iter().copied())
+            .collect();
         let entry = ShapeEntry {
             name: name.clone(),
             family: model.name.clone(),
@@ -123,27 +142,56 @@ pub fn generate_family(
             uniform: 0,
             normalisation: None,
         };
-        write_shape(&mut manifest, opts, entry, &src, shape_seed(opts.seed, i) ^ 0x5555)?;
+        write_shape(
+            &mut manifest,
+            opts,
+            entry,
+            &src,
+            shape_seed(opts.seed, i) ^ 0x5555,
+        )?;
         progress(i + 1, count, &name, false);
     }
     Ok(manifest)
 }
 
 fn stem(p: &Path) -> String {
-    p.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "shape".into())
+    p.file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "shape".into())
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect()
 }
 
 /// One shape per font file under `fonts` (or the files given), the glyph of `ch`.
-pub fn generate_fonts(fonts: &Path, ch: char, opts: &GenerateOptions, progress: Progress) -> Result<Manifest, DatasetError> {
-    let files = if fonts.is_file() { vec![fonts.to_path_buf()] } else { font_files(fonts)? };
+pub fn generate_fonts(
+    fonts: &Path,
+    ch: char,
+    opts: &GenerateOptions,
+    progress: Progress,
+) -> Result<Manifest, DatasetError> {
+    let files = if fonts.is_file() {
+        vec![fonts.to_path_buf()]
+    } else {
+        font_files(fonts)?
+    };
     if files.is_empty() {
-        return Err(DatasetError::Font { path: fonts.into(), message: "no .ttf or .otf files found".into() });
+        return Err(DatasetError::Font {
+            path: fonts.into(),
+            message: "no .ttf or .otf files found".into(),
+        });
     }
     // Read every glyph first: a bad font is reported before any file is written.
-    let outlines: Vec<_> = files.iter().map(|f| load_glyph(f, ch)).collect::<Result<_, _>>()?;
+    let outlines: Vec<_> = files
+        .iter()
+        .map(|f| load_glyph(f, ch))
+        .collect::<Result<_, _>>()?;
     let mut manifest = prepare(opts, 2)?;
     let n = files.len();
     for (i, (file, outline)) in files.iter().zip(&outlines).enumerate() {
@@ -162,16 +210,30 @@ pub fn generate_fonts(fonts: &Path, ch: char, opts: &GenerateOptions, progress: 
             neg: 0,
             surface_points: 0,
             uniform: 0,
-            normalisation: Some(Normalisation { centre: outline.centre.to_vec(), scale: outline.scale }),
+            normalisation: Some(Normalisation {
+                centre: outline.centre.to_vec(),
+                scale: outline.scale,
+            }),
         };
-        write_shape(&mut manifest, opts, entry, outline, shape_seed(opts.seed, i))?;
+        write_shape(
+            &mut manifest,
+            opts,
+            entry,
+            outline,
+            shape_seed(opts.seed, i),
+        )?;
         progress(i + 1, n, &name, false);
     }
     Ok(manifest)
 }
 
 /// One shape per OBJ file (a directory stands for the OBJ files in it).
-pub fn generate_meshes(inputs: &[PathBuf], opts: &GenerateOptions, progress: Progress, warn: &mut dyn FnMut(String)) -> Result<Manifest, DatasetError> {
+pub fn generate_meshes(
+    inputs: &[PathBuf],
+    opts: &GenerateOptions,
+    progress: Progress,
+    warn: &mut dyn FnMut(String),
+) -> Result<Manifest, DatasetError> {
     let mut files = Vec::new();
     for p in inputs {
         if p.is_dir() {
@@ -182,7 +244,10 @@ pub fn generate_meshes(inputs: &[PathBuf], opts: &GenerateOptions, progress: Pro
                 .collect();
             v.sort();
             if v.is_empty() {
-                return Err(DatasetError::Invalid(format!("`{}` has no .obj files", p.display())));
+                return Err(DatasetError::Invalid(format!(
+                    "`{}` has no .obj files",
+                    p.display()
+                )));
             }
             files.extend(v);
         } else {
@@ -201,7 +266,9 @@ pub fn generate_meshes(inputs: &[PathBuf], opts: &GenerateOptions, progress: Pro
                 report.duplicate_faces
             ));
         }
-        let t = m.normalise_unit_ball().map_err(|e| DatasetError::Invalid(format!("`{}`: {e}", f.display())))?;
+        let t = m
+            .normalise_unit_ball()
+            .map_err(|e| DatasetError::Invalid(format!("`{}`: {e}", f.display())))?;
         meshes.push((m, t));
     }
     let mut manifest = prepare(opts, 3)?;
@@ -222,9 +289,18 @@ pub fn generate_meshes(inputs: &[PathBuf], opts: &GenerateOptions, progress: Pro
             neg: 0,
             surface_points: 0,
             uniform: 0,
-            normalisation: Some(Normalisation { centre: t.centre.iter().map(|&c| c as f64).collect(), scale: t.scale as f64 }),
+            normalisation: Some(Normalisation {
+                centre: t.centre.iter().map(|&c| c as f64).collect(),
+                scale: t.scale as f64,
+            }),
         };
-        write_shape(&mut manifest, opts, entry, &MeshSource::new(mesh), shape_seed(opts.seed, i))?;
+        write_shape(
+            &mut manifest,
+            opts,
+            entry,
+            &MeshSource::new(mesh),
+            shape_seed(opts.seed, i),
+        )?;
         progress(i + 1, n, &name, false);
     }
     Ok(manifest)

@@ -69,6 +69,9 @@ pub enum DatasetError {
 
 impl DatasetError {
     pub(crate) fn io(path: &Path, source: std::io::Error) -> DatasetError {
-        DatasetError::Io { path: path.into(), source }
+        DatasetError::Io {
+            path: path.into(),
+            source,
+        }
     }
 }

@@ -54,7 +54,14 @@ pub const FORMAT: &str = "implicit-drag/deepsdf-npz/1";
 
 impl Manifest {
     pub fn new(dim: u8, samples_per_shape: usize, seed: u64, command: &str) -> Manifest {
-        Manifest { format: FORMAT.into(), dim, samples_per_shape, seed, command: command.into(), shapes: Vec::new() }
+        Manifest {
+            format: FORMAT.into(),
+            dim,
+            samples_per_shape,
+            seed,
+            command: command.into(),
+            shapes: Vec::new(),
+        }
     }
 
     /// Reads `DIR/manifest.json`.
@@ -64,7 +71,8 @@ impl Manifest {
             if e.kind() == std::io::ErrorKind::NotFound {
                 DatasetError::Manifest {
                     path: path.clone(),
-                    message: "no manifest.json: is this a dataset directory made by `idrag gen`?".into(),
+                    message: "no manifest.json: is this a dataset directory made by `idrag gen`?"
+                        .into(),
                 }
             } else {
                 DatasetError::io(&path, e)
@@ -75,7 +83,10 @@ impl Manifest {
             message: format!("malformed at line {}, column {}: {e}", e.line(), e.column()),
         })?;
         if m.dim != 2 && m.dim != 3 {
-            return Err(DatasetError::Manifest { path, message: format!("dim is {}, expected 2 or 3", m.dim) });
+            return Err(DatasetError::Manifest {
+                path,
+                message: format!("dim is {}, expected 2 or 3", m.dim),
+            });
         }
         Ok(m)
     }

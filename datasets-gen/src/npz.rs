@@ -32,7 +32,14 @@ fn npy_bytes(a: &Array) -> Vec<u8> {
     let shape = match a.shape.len() {
         0 => "()".to_string(),
         1 => format!("({},)", a.shape[0]),
-        _ => format!("({})", a.shape.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")),
+        _ => format!(
+            "({})",
+            a.shape
+                .iter()
+                .map(|s| s.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
     };
     let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
     // Magic (6) + version (2) + length (2) + header + '\n' is a multiple of 64.
@@ -59,10 +66,17 @@ pub fn write_npz(path: &Path, arrays: &[(&str, &Array)]) -> Result<(), DatasetEr
             .compression_method(zip::CompressionMethod::Stored)
             .large_file(true);
         for (name, a) in arrays {
-            zip.start_file(format!("{name}.npy"), opts).map_err(|e| DatasetError::Npz { path: path.into(), message: e.to_string() })?;
+            zip.start_file(format!("{name}.npy"), opts)
+                .map_err(|e| DatasetError::Npz {
+                    path: path.into(),
+                    message: e.to_string(),
+                })?;
             zip.write_all(&npy_bytes(a)).map_err(io)?;
         }
-        zip.finish().map_err(|e| DatasetError::Npz { path: path.into(), message: e.to_string() })?;
+        zip.finish().map_err(|e| DatasetError::Npz {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
     }
     idrag_mesh::write_atomic(path, buf.get_ref()).map_err(io)
 }
@@ -73,14 +87,26 @@ fn parse_npy(bytes: &[u8], what: &str) -> Result<Array, String> {
     }
     let (hlen, start) = match bytes[6] {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
         v => return Err(format!("`{what}`: unsupported .npy version {v}")),
     };
-    let header = std::str::from_utf8(bytes.get(start..start + hlen).ok_or(format!("`{what}`: truncated header"))?)
-        .map_err(|_| format!("`{what}`: header is not text"))?;
+    let header = std::str::from_utf8(
+        bytes
+            .get(start..start + hlen)
+            .ok_or(format!("`{what}`: truncated header"))?,
+    )
+    .map_err(|_| format!("`{what}`: header is not text"))?;
     let field = |key: &str| -> Option<&str> {
         let i = header.find(&format!("'{key}'"))?;
-        Some(header[i + key.len() + 2..].trim_start().trim_start_matches(':').trim_start())
+        Some(
+            header[i + key.len() + 2..]
+                .trim_start()
+                .trim_start_matches(':')
+                .trim_start(),
+        )
     };
     let descr = field("descr").ok_or(format!("`{what}`: no dtype"))?;
     let elem = if descr.starts_with("'<f4'") {
@@ -88,27 +114,44 @@ fn parse_npy(bytes: &[u8], what: &str) -> Result<Array, String> {
     } else if descr.starts_with("'<f8'") {
         8
     } else {
-        return Err(format!("`{what}`: dtype {} is not float32 or float64", descr.split(',').next().unwrap_or("?")));
+        return Err(format!(
+            "`{what}`: dtype {} is not float32 or float64",
+            descr.split(',').next().unwrap_or("?")
+        ));
     };
     if field("fortran_order").is_some_and(|f| f.starts_with("True")) {
-        return Err(format!("`{what}`: Fortran-ordered arrays are not supported"));
+        return Err(format!(
+            "`{what}`: Fortran-ordered arrays are not supported"
+        ));
     }
     let shape_txt = field("shape").ok_or(format!("`{what}`: no shape"))?;
     let inner = shape_txt.trim_start_matches('(');
-    let inner = &inner[..inner.find(')').ok_or(format!("`{what}`: malformed shape"))?];
+    let inner = &inner[..inner
+        .find(')')
+        .ok_or(format!("`{what}`: malformed shape"))?];
     let shape: Vec<usize> = inner
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| s.parse::<usize>().map_err(|_| format!("`{what}`: malformed shape `{inner}`")))
+        .map(|s| {
+            s.parse::<usize>()
+                .map_err(|_| format!("`{what}`: malformed shape `{inner}`"))
+        })
         .collect::<Result<_, _>>()?;
     let n: usize = shape.iter().product();
     let body = &bytes[start + hlen..];
     if body.len() < n * elem {
-        return Err(format!("`{what}`: truncated data ({} of {} bytes)", body.len(), n * elem));
+        return Err(format!(
+            "`{what}`: truncated data ({} of {} bytes)",
+            body.len(),
+            n * elem
+        ));
     }
     let data = if elem == 4 {
-        body[..4 * n].chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+        body[..4 * n]
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
     } else {
         body[..8 * n]
             .chunks_exact(8)
@@ -121,14 +164,19 @@ fn parse_npy(bytes: &[u8], what: &str) -> Result<Array, String> {
 /// Reads every float array of an `.npz` file.
 pub fn read_npz(path: &Path) -> Result<BTreeMap<String, Array>, DatasetError> {
     let file = std::fs::File::open(path).map_err(|e| DatasetError::io(path, e))?;
-    let bad = |message: String| DatasetError::Npz { path: path.into(), message };
+    let bad = |message: String| DatasetError::Npz {
+        path: path.into(),
+        message,
+    };
     let mut zip = zip::ZipArchive::new(file).map_err(|e| bad(format!("not a zip archive: {e}")))?;
     let mut out = BTreeMap::new();
     for i in 0..zip.len() {
         let mut entry = zip.by_index(i).map_err(|e| bad(e.to_string()))?;
         let name = entry.name().trim_end_matches(".npy").to_string();
         let mut bytes = Vec::with_capacity(entry.size() as usize);
-        entry.read_to_end(&mut bytes).map_err(|e| bad(format!("entry `{name}`: {e}")))?;
+        entry
+            .read_to_end(&mut bytes)
+            .map_err(|e| bad(format!("entry `{name}`: {e}")))?;
         out.insert(name.clone(), parse_npy(&bytes, &name).map_err(bad)?);
     }
     Ok(out)

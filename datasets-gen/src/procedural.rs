@@ -48,7 +48,10 @@ fn project(model: &Model, theta: &[f64], p: [f32; 3], dim: usize) -> [f32; 3] {
         }
     }
     // Keep the step only when it improved the field and stayed local.
-    let moved: f64 = (0..3).map(|k| (x[k] - start[k]).powi(2)).sum::<f64>().sqrt();
+    let moved: f64 = (0..3)
+        .map(|k| (x[k] - start[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
     if f(&x).abs() < f0 && moved < 0.02 {
         [x[0] as f32, x[1] as f32, x[2] as f32]
     } else {
@@ -58,7 +61,11 @@ fn project(model: &Model, theta: &[f64], p: [f32; 3], dim: usize) -> [f32; 3] {
 
 impl ProceduralSource {
     /// Meshes the zero set at `resolution` cells per side (3D; 2D uses 4× that).
-    pub fn new(model: &Model, theta: &[f64], resolution: usize) -> Result<ProceduralSource, DatasetError> {
+    pub fn new(
+        model: &Model,
+        theta: &[f64],
+        resolution: usize,
+    ) -> Result<ProceduralSource, DatasetError> {
         if theta.len() != model.params.len() {
             return Err(DatasetError::Invalid(format!(
                 "model `{}` has {} parameters, got {}",
@@ -74,7 +81,12 @@ impl ProceduralSource {
             let h = 2.0 / (n - 1) as f32;
             let vals: Vec<f32> = (0..n * n)
                 .into_par_iter()
-                .map(|i| model.eval_f32(&theta32, [-1.0 + h * (i % n) as f32, -1.0 + h * (i / n) as f32, 0.0]))
+                .map(|i| {
+                    model.eval_f32(
+                        &theta32,
+                        [-1.0 + h * (i % n) as f32, -1.0 + h * (i / n) as f32, 0.0],
+                    )
+                })
                 .collect();
             let ms = marching_squares([n, n], [-1.0, -1.0], h, &vals);
             let pts: Vec<[f32; 2]> = ms
@@ -85,19 +97,27 @@ impl ProceduralSource {
                     [q[0], q[1]]
                 })
                 .collect();
-            let segs: Vec<([f32; 2], [f32; 2])> =
-                ms.segments.iter().map(|s| (pts[s[0] as usize], pts[s[1] as usize])).collect();
+            let segs: Vec<([f32; 2], [f32; 2])> = ms
+                .segments
+                .iter()
+                .map(|s| (pts[s[0] as usize], pts[s[1] as usize]))
+                .collect();
             let mut m = Mesh::default();
             for (a, b) in &segs {
                 let i = m.vertices.len() as u32;
-                m.vertices.extend([[a[0], a[1], 0.0], [b[0], b[1], 0.0], [b[0], b[1], 1.0]]);
+                m.vertices
+                    .extend([[a[0], a[1], 0.0], [b[0], b[1], 0.0], [b[0], b[1], 1.0]]);
                 m.faces.push([i, i + 1, i + 2]);
             }
             (m, segs)
         } else {
             let grid = band_grid(model, &theta32, resolution);
             let mut m = marching_cubes(&grid);
-            m.vertices = m.vertices.par_iter().map(|&p| project(model, theta, p, 3)).collect();
+            m.vertices = m
+                .vertices
+                .par_iter()
+                .map(|&p| project(model, theta, p, 3))
+                .collect();
             m.compute_normals();
             (m, Vec::new())
         };
@@ -108,7 +128,14 @@ impl ProceduralSource {
             )));
         }
         let bvh = Bvh::new(&surface);
-        Ok(ProceduralSource { model: model.clone(), theta: theta.to_vec(), theta32, bvh, surface, segments })
+        Ok(ProceduralSource {
+            model: model.clone(),
+            theta: theta.to_vec(),
+            theta32,
+            bvh,
+            surface,
+            segments,
+        })
     }
 
     /// The fine mesh of the zero set (3D), projected onto it.
@@ -134,7 +161,14 @@ fn band_grid(model: &Model, theta: &[f32], res: usize) -> Grid {
         .into_par_iter()
         .map(|i| {
             let (a, b, c) = (i % cn, (i / cn) % cn, i / (cn * cn));
-            model.eval_f32(theta, [-1.0 + hc * a as f32, -1.0 + hc * b as f32, -1.0 + hc * c as f32])
+            model.eval_f32(
+                theta,
+                [
+                    -1.0 + hc * a as f32,
+                    -1.0 + hc * b as f32,
+                    -1.0 + hc * c as f32,
+                ],
+            )
         })
         .collect();
     // A coarse cell is refined when a corner is within 3 coarse cells' diagonal of the
@@ -148,7 +182,8 @@ fn band_grid(model: &Model, theta: &[f32], res: usize) -> Grid {
                 let mut lo = f32::INFINITY;
                 let (mut neg, mut pos) = (false, false);
                 for d in 0..8 {
-                    let v = cvals[(a + (d & 1)) + cn * ((b + (d >> 1 & 1)) + cn * (c + (d >> 2 & 1)))];
+                    let v =
+                        cvals[(a + (d & 1)) + cn * ((b + (d >> 1 & 1)) + cn * (c + (d >> 2 & 1)))];
                     lo = lo.min(v.abs());
                     neg |= v < 0.0;
                     pos |= v >= 0.0;
@@ -164,7 +199,9 @@ fn band_grid(model: &Model, theta: &[f32], res: usize) -> Grid {
         .flat_map(|&(a, b, c)| {
             let g = &grid;
             (0..=block).flat_map(move |k| {
-                (0..=block).flat_map(move |j| (0..=block).map(move |i| g.index(a * block + i, b * block + j, c * block + k)))
+                (0..=block).flat_map(move |j| {
+                    (0..=block).map(move |i| g.index(a * block + i, b * block + j, c * block + k))
+                })
             })
         })
         .collect();
@@ -174,7 +211,16 @@ fn band_grid(model: &Model, theta: &[f32], res: usize) -> Grid {
     let h = grid.spacing;
     let vals: Vec<f32> = idx
         .par_iter()
-        .map(|&i| model.eval_f32(theta, [-1.0 + h * (i % n) as f32, -1.0 + h * ((i / n) % n) as f32, -1.0 + h * (i / (n * n)) as f32]))
+        .map(|&i| {
+            model.eval_f32(
+                theta,
+                [
+                    -1.0 + h * (i % n) as f32,
+                    -1.0 + h * ((i / n) % n) as f32,
+                    -1.0 + h * (i / (n * n)) as f32,
+                ],
+            )
+        })
         .collect();
     for (i, v) in idx.into_iter().zip(vals) {
         grid.values[i] = v;
@@ -212,9 +258,17 @@ impl DistanceSource for ProceduralSource {
             .collect()
     }
     fn signed_distance(&self, p: [f32; 3]) -> f32 {
-        let q = if self.model.dim == 2 { [p[0], p[1], 0.0] } else { p };
+        let q = if self.model.dim == 2 {
+            [p[0], p[1], 0.0]
+        } else {
+            p
+        };
         let d = self.bvh.closest(q).map_or(f32::INFINITY, |c| c.distance);
-        if self.model.eval_f32(&self.theta32, q) < 0.0 { -d } else { d }
+        if self.model.eval_f32(&self.theta32, q) < 0.0 {
+            -d
+        } else {
+            d
+        }
     }
 }
 
@@ -224,11 +278,19 @@ mod tests {
 
     /// An independent estimate of the distance: the nearest of many points near `q`
     /// projected onto the zero set by Newton steps (no mesh involved).
-    pub(crate) fn brute_distance(model: &Model, theta: &[f64], q: [f32; 3], guess: f32, seed: u64) -> f32 {
+    pub(crate) fn brute_distance(
+        model: &Model,
+        theta: &[f64],
+        q: [f32; 3],
+        guess: f32,
+        seed: u64,
+    ) -> f32 {
         let dim = model.dim as usize;
         let mut s = seed;
         let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 33) as f32 / (1u64 << 31) as f32) * 2.0 - 1.0
         };
         let r = guess.abs() * 1.3 + 0.01;
@@ -242,7 +304,11 @@ mod tests {
             for _ in 0..3 {
                 x = project(model, theta, x, dim);
             }
-            if model.eval_f64(theta, &[x[0] as f64, x[1] as f64, x[2] as f64][..dim]).abs() < 1e-5 {
+            if model
+                .eval_f64(theta, &[x[0] as f64, x[1] as f64, x[2] as f64][..dim])
+                .abs()
+                < 1e-5
+            {
                 let d = (0..dim).map(|k| (x[k] - q[k]).powi(2)).sum::<f32>().sqrt();
                 best = best.min(d);
             }
@@ -254,10 +320,18 @@ mod tests {
     fn sphere_and_circle_distances_are_exact() {
         let sphere = idrag_shape::families::builtin("sphere").unwrap();
         let src = ProceduralSource::new(&sphere, &[0.5, 0.0, 0.0, 0.0], 128).unwrap();
-        for q in [[0.0f32, 0.0, 0.0], [0.55, 0.1, 0.0], [0.2, -0.3, 0.1], [0.9, 0.9, 0.0]] {
+        for q in [
+            [0.0f32, 0.0, 0.0],
+            [0.55, 0.1, 0.0],
+            [0.2, -0.3, 0.1],
+            [0.9, 0.9, 0.0],
+        ] {
             let exact = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt() - 0.5;
             let d = src.signed_distance(q);
-            assert!((d - exact).abs() < 1e-3 + 0.02 * exact.abs(), "{q:?}: {d} vs {exact}");
+            assert!(
+                (d - exact).abs() < 1e-3 + 0.02 * exact.abs(),
+                "{q:?}: {d} vs {exact}"
+            );
         }
         let circle = idrag_shape::families::builtin("circle").unwrap();
         let src = ProceduralSource::new(&circle, &[0.4, 0.1, 0.0], 128).unwrap();
@@ -290,7 +364,10 @@ mod tests {
                 let b = brute_distance(&m, &theta, q, d, i as u64);
                 let err = (d.abs() - b).abs();
                 worst = worst.max(err / (1e-3 + 0.02 * b));
-                assert!(err <= 1e-3 + 0.02 * b, "{name} at {q:?}: mesh {d}, independent {b}");
+                assert!(
+                    err <= 1e-3 + 0.02 * b,
+                    "{name} at {q:?}: mesh {d}, independent {b}"
+                );
             }
             eprintln!("{name}: worst error / tolerance = {worst:.3}");
         }

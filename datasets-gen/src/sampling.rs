@@ -31,7 +31,12 @@ pub struct SampleConfig {
 
 impl Default for SampleConfig {
     fn default() -> Self {
-        SampleConfig { samples: 500_000, near_fraction: 47.0 / 50.0, variances: [0.005, 0.0005], seed: 0 }
+        SampleConfig {
+            samples: 500_000,
+            near_fraction: 47.0 / 50.0,
+            variances: [0.005, 0.0005],
+            seed: 0,
+        }
     }
 }
 
@@ -53,7 +58,9 @@ pub fn sample(source: &dyn DistanceSource, cfg: &SampleConfig) -> Samples {
     let n_surface = n_near.div_ceil(2);
     let surf = source.surface_points(n_surface, &mut rng);
     let mut pts: Vec<[f32; 3]> = Vec::with_capacity(cfg.samples);
-    let noise = cfg.variances.map(|v| Normal::new(0.0, v.sqrt()).expect("variance is positive"));
+    let noise = cfg
+        .variances
+        .map(|v| Normal::new(0.0, v.sqrt()).expect("variance is positive"));
     'outer: for s in &surf {
         for nd in &noise {
             if pts.len() == n_near {
@@ -73,7 +80,11 @@ pub fn sample(source: &dyn DistanceSource, cfg: &SampleConfig) -> Samples {
         }
         pts.push(q);
     }
-    let sdf: Vec<f32> = pts.par_iter().with_min_len(256).map(|&p| source.signed_distance(p)).collect();
+    let sdf: Vec<f32> = pts
+        .par_iter()
+        .with_min_len(256)
+        .map(|&p| source.signed_distance(p))
+        .collect();
     let (mut pos, mut neg) = (Vec::new(), Vec::new());
     for (p, s) in pts.iter().zip(&sdf) {
         let row = if *s >= 0.0 { &mut pos } else { &mut neg };

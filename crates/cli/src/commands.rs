@@ -1,6 +1,5 @@
 //! The subcommands.
 
-use crate::models::{ProceduralSdf, load_procedural, parse_params};
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use idrag_render::{Camera, FieldStyle, field_image, trace_image};
@@ -32,6 +31,14 @@ pub enum Command {
     Train(TrainArgs),
     /// Fit a latent code to an unseen shape's samples with frozen weights.
     Reconstruct(ReconstructArgs),
+    /// Value, gradient, Hessian, normal and curvatures of a field at points.
+    Probe(crate::edit_cmd::ProbeArgs),
+    /// Edit a shape by drag constraints (edit file), writing report, result and images.
+    Edit(crate::edit_cmd::EditArgs),
+    /// Run an edit with the baseline (level set only) and the full method, side by side.
+    Compare(crate::edit_cmd::CompareArgs),
+    /// The README's main job: the paper's letter edits on the shipped glyph checkpoint and a 3D edit.
+    Demo(crate::edit_cmd::DemoArgs),
 }
 
 #[derive(Args, Debug)]
@@ -154,7 +161,7 @@ pub struct GenMesh {
 #[derive(Args, Debug)]
 pub struct MeshArgs {
     #[command(flatten)]
-    pub model: ModelArgs,
+    pub model: crate::fields::FieldArgs,
     /// Output OBJ file (2D: an OBJ polyline of `l` lines).
     #[arg(long)]
     pub out: PathBuf,
@@ -182,17 +189,6 @@ pub struct MetricsArgs {
     pub json: bool,
 }
 
-/// Which procedural model, and its parameters.
-#[derive(Args, Debug, Clone)]
-pub struct ModelArgs {
-    /// A built-in model name (see `idrag models`) or a model JSON file.
-    #[arg(long)]
-    pub model: String,
-    /// Parameter overrides, NAME=VALUE (repeatable).
-    #[arg(long = "param", value_name = "NAME=VALUE")]
-    pub params: Vec<String>,
-}
-
 #[derive(Args, Debug)]
 pub struct ModelsArgs {
     /// Show one model's parameters.
@@ -205,7 +201,7 @@ pub struct ModelsArgs {
 #[derive(Args, Debug)]
 pub struct RenderArgs {
     #[command(flatten)]
-    pub model: ModelArgs,
+    pub model: crate::fields::FieldArgs,
     /// Output PNG file.
     #[arg(long)]
     pub out: PathBuf,
@@ -232,6 +228,10 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Metrics(a) => crate::gen_cmd::metrics(a),
         Command::Train(a) => crate::train_cmd::train(a),
         Command::Reconstruct(a) => crate::train_cmd::reconstruct(a),
+        Command::Probe(a) => crate::edit_cmd::probe(a),
+        Command::Edit(a) => crate::edit_cmd::edit(a),
+        Command::Compare(a) => crate::edit_cmd::compare(a),
+        Command::Demo(a) => crate::edit_cmd::demo(a),
     }
 }
 
@@ -304,15 +304,12 @@ fn models(a: ModelsArgs) -> Result<()> {
 }
 
 fn render(a: RenderArgs) -> Result<()> {
-    let model = load_procedural(&a.model.model)?;
-    let theta = model.with_overrides(&parse_params(&a.model.params)?)?;
-    let sdf = ProceduralSdf {
-        model: &model,
-        theta: theta.iter().map(|&t| t as f32).collect(),
-    };
+    let loaded = crate::fields::Loaded::load(&a.model)?;
+    let theta = crate::with_field!(&loaded, f => idrag_field::Field::theta0(f), mesh => Vec::new());
+    let sdf = loaded.sdf_at(&theta);
     let (w, h) = parse_size(&a.size)?;
-    let img = if model.dim == 2 {
-        field_image(&sdf, w, h, &FieldStyle::default())
+    let img = if loaded.dim() == 2 {
+        field_image(sdf.as_ref(), w, h, &FieldStyle::default())
     } else {
         let cam = Camera {
             orbit_deg: a.orbit,
@@ -320,7 +317,7 @@ fn render(a: RenderArgs) -> Result<()> {
             distance: a.distance,
             ..Default::default()
         };
-        trace_image(&sdf, &cam, w, h, [200, 170, 120])
+        trace_image(sdf.as_ref(), &cam, w, h, [200, 170, 120])
     };
     img.save(&a.out)
         .with_context(|| format!("cannot write `{}`", a.out.display()))?;

@@ -1,11 +1,14 @@
 //! `idrag gen`, `idrag mesh`, `idrag metrics`.
 
 use crate::commands::{GenCommand, GenOutput, MeshArgs, MetricsArgs};
-use crate::models::{ProceduralSdf, load_procedural, parse_params};
+use crate::models::load_procedural;
 use crate::progress::bar;
 use anyhow::{Context, Result};
 use idrag_datasets::{GenerateOptions, Manifest};
-use idrag_mesh::{Grid, Mesh, MeshDistance, chamfer, iou_from_inside, marching_cubes, marching_squares, normal_consistency, uniform_points};
+use idrag_mesh::{
+    Grid, Mesh, MeshDistance, chamfer, iou_from_inside, marching_cubes, marching_squares,
+    normal_consistency, uniform_points,
+};
 use idrag_render::Sdf;
 use std::time::Instant;
 
@@ -26,7 +29,11 @@ fn report(m: &Manifest, out: &std::path::Path, t: Instant, generated: usize) {
         m.shapes.len(),
         out.display(),
         generated,
-        if generated > 0 { secs / generated as f64 } else { 0.0 },
+        if generated > 0 {
+            secs / generated as f64
+        } else {
+            0.0
+        },
         out.join("manifest.json").display()
     );
 }
@@ -44,19 +51,41 @@ pub fn gen_command(g: GenCommand) -> Result<()> {
         }
     };
     let (m, out) = match g {
-        GenCommand::Table(a) => (run_family("table", a.count, &a.output, &mut progress)?, a.output.out),
-        GenCommand::Vase(a) => (run_family("vase", a.count, &a.output, &mut progress)?, a.output.out),
-        GenCommand::Glyph(a) => (run_family("glyph", a.count, &a.output, &mut progress)?, a.output.out),
-        GenCommand::Model(a) => (run_family(&a.model, a.count, &a.output, &mut progress)?, a.output.out),
+        GenCommand::Table(a) => (
+            run_family("table", a.count, &a.output, &mut progress)?,
+            a.output.out,
+        ),
+        GenCommand::Vase(a) => (
+            run_family("vase", a.count, &a.output, &mut progress)?,
+            a.output.out,
+        ),
+        GenCommand::Glyph(a) => (
+            run_family("glyph", a.count, &a.output, &mut progress)?,
+            a.output.out,
+        ),
+        GenCommand::Model(a) => (
+            run_family(&a.model, a.count, &a.output, &mut progress)?,
+            a.output.out,
+        ),
         GenCommand::Font(a) => {
-            let m = idrag_datasets::generate_fonts(&a.fonts, a.ch, &options(&a.output), &mut progress)
-                .with_context(|| format!("generating font samples into `{}`", a.output.out.display()))?;
+            let m =
+                idrag_datasets::generate_fonts(&a.fonts, a.ch, &options(&a.output), &mut progress)
+                    .with_context(|| {
+                        format!("generating font samples into `{}`", a.output.out.display())
+                    })?;
             (m, a.output.out)
         }
         GenCommand::Mesh(a) => {
             let mut warn = |w: String| eprintln!("warning: {w}");
-            let m = idrag_datasets::generate_meshes(&a.inputs, &options(&a.output), &mut progress, &mut warn)
-                .with_context(|| format!("generating mesh samples into `{}`", a.output.out.display()))?;
+            let m = idrag_datasets::generate_meshes(
+                &a.inputs,
+                &options(&a.output),
+                &mut progress,
+                &mut warn,
+            )
+            .with_context(|| {
+                format!("generating mesh samples into `{}`", a.output.out.display())
+            })?;
             (m, a.output.out)
         }
     };
@@ -67,7 +96,12 @@ pub fn gen_command(g: GenCommand) -> Result<()> {
     Ok(())
 }
 
-fn run_family(model: &str, count: usize, o: &GenOutput, progress: idrag_datasets::Progress) -> Result<Manifest> {
+fn run_family(
+    model: &str,
+    count: usize,
+    o: &GenOutput,
+    progress: idrag_datasets::Progress,
+) -> Result<Manifest> {
     let m = load_procedural(model)?;
     idrag_datasets::generate_family(&m, count, &options(o), progress)
         .with_context(|| format!("generating `{model}` samples into `{}`", o.out.display()))
@@ -98,23 +132,38 @@ pub fn sample_grid(sdf: &dyn Sdf, res: usize) -> Grid {
 
 /// Meshes any field: marching cubes (3D) or marching squares (2D, as OBJ lines).
 pub fn mesh_field(sdf: &dyn Sdf, res: usize) -> Result<Mesh> {
-    anyhow::ensure!((4..=2048).contains(&res), "--resolution must be between 4 and 2048, got {res}");
+    anyhow::ensure!(
+        (4..=2048).contains(&res),
+        "--resolution must be between 4 and 2048, got {res}"
+    );
     if sdf.dim() == 2 {
         let n = res + 1;
         let h = 2.0 / res as f32;
-        let pts: Vec<[f32; 3]> = (0..n * n).map(|i| [-1.0 + h * (i % n) as f32, -1.0 + h * (i / n) as f32, 0.0]).collect();
+        let pts: Vec<[f32; 3]> = (0..n * n)
+            .map(|i| [-1.0 + h * (i % n) as f32, -1.0 + h * (i / n) as f32, 0.0])
+            .collect();
         let mut v = vec![0.0; pts.len()];
         sdf.eval_batch(&pts, &mut v);
         let ms = marching_squares([n, n], [-1.0, -1.0], h, &v);
-        anyhow::ensure!(!ms.segments.is_empty(), "the field has no zero contour inside [-1, 1]²: the mesh would be empty");
+        anyhow::ensure!(
+            !ms.segments.is_empty(),
+            "the field has no zero contour inside [-1, 1]²: the mesh would be empty"
+        );
         // Polylines as degenerate "faces" are not OBJ lines; keep points and segments.
-        let mut m = Mesh { vertices: ms.points.iter().map(|p| [p[0], p[1], 0.0]).collect(), faces: Vec::new(), normals: None };
+        let mut m = Mesh {
+            vertices: ms.points.iter().map(|p| [p[0], p[1], 0.0]).collect(),
+            faces: Vec::new(),
+            normals: None,
+        };
         m.faces = ms.segments.iter().map(|s| [s[0], s[1], s[1]]).collect();
         return Ok(m);
     }
     let g = sample_grid(sdf, res);
     let m = marching_cubes(&g);
-    anyhow::ensure!(!m.faces.is_empty(), "the field has no zero set inside [-1, 1]³: the mesh would be empty");
+    anyhow::ensure!(
+        !m.faces.is_empty(),
+        "the field has no zero set inside [-1, 1]³: the mesh would be empty"
+    );
     Ok(m)
 }
 
@@ -127,18 +176,24 @@ fn save_polyline(m: &Mesh, path: &std::path::Path) -> Result<()> {
     for f in &m.faces {
         s.push_str(&format!("l {} {}\n", f[0] + 1, f[1] + 1));
     }
-    idrag_mesh::write_atomic(path, s.as_bytes()).with_context(|| format!("cannot write `{}`", path.display()))
+    idrag_mesh::write_atomic(path, s.as_bytes())
+        .with_context(|| format!("cannot write `{}`", path.display()))
 }
 
 pub fn mesh(a: MeshArgs) -> Result<()> {
-    let model = load_procedural(&a.model.model)?;
-    let theta = model.with_overrides(&parse_params(&a.model.params)?)?;
-    let sdf = ProceduralSdf { model: &model, theta: theta.iter().map(|&t| t as f32).collect() };
+    let loaded = crate::fields::Loaded::load(&a.model)?;
+    let theta = crate::with_field!(&loaded, f => idrag_field::Field::theta0(f), mesh => Vec::new());
+    let sdf = loaded.sdf_at(&theta);
     let t = Instant::now();
-    let m = mesh_field(&sdf, a.resolution)?;
-    if model.dim == 2 {
+    let m = mesh_field(sdf.as_ref(), a.resolution)?;
+    if loaded.dim() == 2 {
         save_polyline(&m, &a.out)?;
-        println!("wrote {} ({} segments, {:.2} s)", a.out.display(), m.faces.len(), t.elapsed().as_secs_f64());
+        println!(
+            "wrote {} ({} segments, {:.2} s)",
+            a.out.display(),
+            m.faces.len(),
+            t.elapsed().as_secs_f64()
+        );
     } else {
         m.save_obj(&a.out)?;
         println!(
@@ -157,7 +212,12 @@ pub fn metrics(a: MetricsArgs) -> Result<()> {
     let load = |p: &std::path::Path| -> Result<Mesh> {
         let (m, r) = Mesh::load_obj(p)?;
         if r.degenerate_faces + r.duplicate_faces > 0 {
-            eprintln!("warning: `{}`: skipped {} degenerate and {} duplicate faces", p.display(), r.degenerate_faces, r.duplicate_faces);
+            eprintln!(
+                "warning: `{}`: skipped {} degenerate and {} duplicate faces",
+                p.display(),
+                r.degenerate_faces,
+                r.duplicate_faces
+            );
         }
         Ok(m)
     };
@@ -171,7 +231,10 @@ pub fn metrics(a: MetricsArgs) -> Result<()> {
     let lo = [0, 1, 2].map(|k| la[k].min(lb[k]));
     let hi = [0, 1, 2].map(|k| ha[k].max(hb[k]));
     let unit = uniform_points(a.iou_points, 1.0, a.seed);
-    let pts: Vec<[f32; 3]> = unit.iter().map(|u| [0, 1, 2].map(|k| lo[k] + (u[k] + 1.0) * 0.5 * (hi[k] - lo[k]))).collect();
+    let pts: Vec<[f32; 3]> = unit
+        .iter()
+        .map(|u| [0, 1, 2].map(|k| lo[k] + (u[k] + 1.0) * 0.5 * (hi[k] - lo[k])))
+        .collect();
     let (da, db) = (MeshDistance::new(&ma), MeshDistance::new(&mb));
     let ia: Vec<bool> = da.signed_distances(&pts).iter().map(|d| *d < 0.0).collect();
     let ib: Vec<bool> = db.signed_distances(&pts).iter().map(|d| *d < 0.0).collect();

@@ -6,6 +6,8 @@
 
 mod commands;
 mod device;
+mod edit_cmd;
+mod fields;
 mod gen_cmd;
 mod models;
 mod progress;

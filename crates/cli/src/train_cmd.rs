@@ -10,11 +10,14 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let device = a.device.device(true)?;
     let mut config = match &a.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read config `{}`", p.display()))?;
-            serde_json::from_str::<TrainConfig>(&text).with_context(|| format!("config `{}`", p.display()))?
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read config `{}`", p.display()))?;
+            serde_json::from_str::<TrainConfig>(&text)
+                .with_context(|| format!("config `{}`", p.display()))?
         }
         None => {
-            let m = idrag_datasets::Manifest::load(&a.data).with_context(|| format!("dataset `{}`", a.data.display()))?;
+            let m = idrag_datasets::Manifest::load(&a.data)
+                .with_context(|| format!("dataset `{}`", a.data.display()))?;
             TrainConfig::new(m.dim as usize)
         }
     };
@@ -71,17 +74,23 @@ pub fn picture(field: &dyn Sdf, size: u32) -> image::RgbImage {
 
 pub fn reconstruct(a: ReconstructArgs) -> Result<()> {
     let device = a.device.device(true)?;
-    let ck = idrag_model::Checkpoint::load(&a.checkpoint, &device).context("loading the checkpoint")?;
+    let ck =
+        idrag_model::Checkpoint::load(&a.checkpoint, &device).context("loading the checkpoint")?;
     let dim = ck.config.dim;
     let samples = idrag_train_samples(&a.samples, dim)?;
-    let cfg = ReconstructConfig { iterations: a.iterations, seed: a.seed, ..Default::default() };
+    let cfg = ReconstructConfig {
+        iterations: a.iterations,
+        seed: a.seed,
+        ..Default::default()
+    };
     let pb = bar(cfg.iterations as u64, "fitting");
     let rec = idrag_train::reconstruct(&ck.decoder, &samples, &cfg, &device, &mut |i, l| {
         pb.set_position(i as u64 + 1);
         pb.set_message(format!("loss {l:.5}"));
     })?;
     pb.finish_and_clear();
-    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create `{}`", a.out.display()))?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create `{}`", a.out.display()))?;
     let final_loss = rec.losses.last().copied().unwrap_or(f64::NAN);
     let latent_path = a.out.join("latent.json");
     let text = serde_json::to_string_pretty(&serde_json::json!({
@@ -90,15 +99,26 @@ pub fn reconstruct(a: ReconstructArgs) -> Result<()> {
     idrag_mesh::write_atomic(&latent_path, text.as_bytes())?;
     let plain = Device::flex();
     let decoder = idrag_model::Checkpoint::load(&a.checkpoint, &plain)?.decoder;
-    let field = DecoderField { decoder, code: rec.latent.clone(), device: plain };
+    let field = DecoderField {
+        decoder,
+        code: rec.latent.clone(),
+        device: plain,
+    };
     let png = a.out.join("shape.png");
-    picture(&field, 512).save(&png).with_context(|| format!("cannot write `{}`", png.display()))?;
+    picture(&field, 512)
+        .save(&png)
+        .with_context(|| format!("cannot write `{}`", png.display()))?;
     if dim == 3 {
         let mesh = crate::gen_cmd::mesh_field(&field, 128)?;
         let obj = a.out.join("shape.obj");
-        mesh.save_obj(&obj).with_context(|| format!("cannot write `{}`", obj.display()))?;
+        mesh.save_obj(&obj)
+            .with_context(|| format!("cannot write `{}`", obj.display()))?;
     }
-    println!("fit loss {final_loss:.6}; wrote {} and the shape in {}", latent_path.display(), a.out.display());
+    println!(
+        "fit loss {final_loss:.6}; wrote {} and the shape in {}",
+        latent_path.display(),
+        a.out.display()
+    );
     Ok(())
 }
 

@@ -1,11 +1,11 @@
 //! Constraints resolved against a field: checked, sources put on the surface,
 //! and the reference quantities `f(θ₀, p)`, `n(θ₀, p)`, `κ(θ₀, p)` computed once.
 
-use crate::spec::{ConstraintSpec, EditSpec, TermsSpec};
 use crate::DragError;
+use crate::spec::{ConstraintSpec, EditSpec, TermsSpec};
+use idrag_field::Field;
 use idrag_field::curvature::{curvatures, normal};
 use idrag_field::reference::derivatives;
-use idrag_field::Field;
 use serde::Serialize;
 
 /// Which constraint (SPEC §3).
@@ -54,23 +54,38 @@ pub const NEAR_SURFACE: f64 = 0.05;
 
 fn check_point(p: &[f64], dim: usize, name: &str) -> Result<(), DragError> {
     if p.len() != dim {
-        return Err(DragError::Constraint { at: name.into(), message: format!("has {} numbers; the model is {dim}D", p.len()) });
+        return Err(DragError::Constraint {
+            at: name.into(),
+            message: format!("has {} numbers; the model is {dim}D", p.len()),
+        });
     }
     if p.iter().any(|v| !v.is_finite()) {
-        return Err(DragError::Constraint { at: name.into(), message: "holds a NaN or infinite number".into() });
+        return Err(DragError::Constraint {
+            at: name.into(),
+            message: "holds a NaN or infinite number".into(),
+        });
     }
     Ok(())
 }
 
 fn check_weight(w: f64, name: &str) -> Result<f64, DragError> {
     if !(w.is_finite() && w >= 0.0) {
-        return Err(DragError::Constraint { at: name.into(), message: format!("weight must be a number ≥ 0, not {w}") });
+        return Err(DragError::Constraint {
+            at: name.into(),
+            message: format!("weight must be a number ≥ 0, not {w}"),
+        });
     }
     Ok(w)
 }
 
 /// Newton steps onto `f = 0`, along `dir` if given, else along `∇f`.
-fn project<F: Field>(field: &F, theta: &[f64], p: &[f64], dir: Option<&[f64]>, name: &str) -> Result<Vec<f64>, DragError> {
+fn project<F: Field>(
+    field: &F,
+    theta: &[f64],
+    p: &[f64],
+    dir: Option<&[f64]>,
+    name: &str,
+) -> Result<Vec<f64>, DragError> {
     let mut x = p.to_vec();
     for _ in 0..30 {
         let d = &derivatives(field, theta, std::slice::from_ref(&x))[0];
@@ -79,17 +94,30 @@ fn project<F: Field>(field: &F, theta: &[f64], p: &[f64], dir: Option<&[f64]>, n
         if dist < 1e-9 {
             break;
         }
-        if x.iter().zip(p).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt() > 2.0 * NEAR_SURFACE || g2 < 1e-20 {
+        if x.iter()
+            .zip(p)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt()
+            > 2.0 * NEAR_SURFACE
+            || g2 < 1e-20
+        {
             return Err(DragError::Constraint {
                 at: name.into(),
-                message: format!("{p:?} cannot be projected onto the surface (|∇f| = {:.2e})", g2.sqrt()),
+                message: format!(
+                    "{p:?} cannot be projected onto the surface (|∇f| = {:.2e})",
+                    g2.sqrt()
+                ),
             });
         }
         match dir {
             Some(u) => {
                 let gd: f64 = d.grad.iter().zip(u).map(|(a, b)| a * b).sum();
                 if gd.abs() < 1e-12 {
-                    return Err(DragError::Constraint { at: name.into(), message: "the direction is tangent to the surface".into() });
+                    return Err(DragError::Constraint {
+                        at: name.into(),
+                        message: "the direction is tangent to the surface".into(),
+                    });
                 }
                 let t = d.value / gd;
                 x.iter_mut().zip(u).for_each(|(xi, ui)| *xi -= t * ui);
@@ -103,18 +131,32 @@ fn project<F: Field>(field: &F, theta: &[f64], p: &[f64], dir: Option<&[f64]>, n
     Ok(x)
 }
 
-fn rotation(dim: usize, angle_deg: f64, axis: Option<&[f64]>, name: &str) -> Result<Vec<f64>, DragError> {
+fn rotation(
+    dim: usize,
+    angle_deg: f64,
+    axis: Option<&[f64]>,
+    name: &str,
+) -> Result<Vec<f64>, DragError> {
     let (s, c) = angle_deg.to_radians().sin_cos();
     if dim == 2 {
         if axis.is_some() {
-            return Err(DragError::Constraint { at: name.into(), message: "`axis` is for 3D models; omit it in 2D".into() });
+            return Err(DragError::Constraint {
+                at: name.into(),
+                message: "`axis` is for 3D models; omit it in 2D".into(),
+            });
         }
         return Ok(vec![c, -s, s, c]);
     }
-    let a = axis.ok_or_else(|| DragError::Constraint { at: name.into(), message: "a 3D tilt needs an `axis`".into() })?;
+    let a = axis.ok_or_else(|| DragError::Constraint {
+        at: name.into(),
+        message: "a 3D tilt needs an `axis`".into(),
+    })?;
     let len = a.iter().map(|v| v * v).sum::<f64>().sqrt();
     if a.len() != 3 || !(len > 1e-12 && len.is_finite()) {
-        return Err(DragError::Constraint { at: name.into(), message: "`axis` must be 3 numbers, not all zero".into() });
+        return Err(DragError::Constraint {
+            at: name.into(),
+            message: "`axis` must be 3 numbers, not all zero".into(),
+        });
     }
     let (x, y, z) = (a[0] / len, a[1] / len, a[2] / len);
     let t = 1.0 - c;
@@ -133,24 +175,48 @@ fn rotation(dim: usize, angle_deg: f64, axis: Option<&[f64]>, name: &str) -> Res
 }
 
 /// Checks an edit against a field and resolves every constraint.
-pub fn resolve<F: Field>(field: &F, spec: &EditSpec) -> Result<(Vec<Constraint>, Vec<String>), DragError> {
+pub fn resolve<F: Field>(
+    field: &F,
+    spec: &EditSpec,
+) -> Result<(Vec<Constraint>, Vec<String>), DragError> {
     let dim = field.dim();
     let theta = field.theta0();
     let mut notes = Vec::new();
     if spec.constraints.is_empty() {
-        return Err(DragError::Constraint { at: "constraints".into(), message: "is empty: nothing to edit".into() });
+        return Err(DragError::Constraint {
+            at: "constraints".into(),
+            message: "is empty: nothing to edit".into(),
+        });
     }
     let mut out = Vec::new();
     for (i, c) in spec.constraints.iter().enumerate() {
         let at = |f: &str| format!("constraints[{i}].{f}");
-        let (kind, point, target, dir, terms, pname): (Kind, &Vec<f64>, Option<&Vec<f64>>, Option<&Vec<f64>>, &TermsSpec, &str) =
-            match c {
-                ConstraintSpec::Drag { source, target, direction, terms } => {
-                    (Kind::Drag, source, Some(target), direction.as_ref(), terms, "source")
-                }
-                ConstraintSpec::Pin { point, terms } => (Kind::Pin, point, None, None, terms, "point"),
-                ConstraintSpec::Floating { point, terms } => (Kind::Floating, point, None, None, terms, "point"),
-            };
+        let (kind, point, target, dir, terms, pname): (
+            Kind,
+            &Vec<f64>,
+            Option<&Vec<f64>>,
+            Option<&Vec<f64>>,
+            &TermsSpec,
+            &str,
+        ) = match c {
+            ConstraintSpec::Drag {
+                source,
+                target,
+                direction,
+                terms,
+            } => (
+                Kind::Drag,
+                source,
+                Some(target),
+                direction.as_ref(),
+                terms,
+                "source",
+            ),
+            ConstraintSpec::Pin { point, terms } => (Kind::Pin, point, None, None, terms, "point"),
+            ConstraintSpec::Floating { point, terms } => {
+                (Kind::Floating, point, None, None, terms, "point")
+            }
+        };
         check_point(point, dim, &at(pname))?;
         if let Some(t) = target {
             check_point(t, dim, &at("target"))?;
@@ -180,7 +246,10 @@ pub fn resolve<F: Field>(field: &F, spec: &EditSpec) -> Result<(Vec<Constraint>,
             });
         };
         let level_default = if kind == Kind::Floating { 0.0 } else { 1.0 };
-        let level_set = check_weight(terms.level_set.unwrap_or(level_default), &at("terms.level_set"))?;
+        let level_set = check_weight(
+            terms.level_set.unwrap_or(level_default),
+            &at("terms.level_set"),
+        )?;
         if kind == Kind::Floating && level_set > 0.0 {
             return Err(DragError::Constraint {
                 at: at("terms.level_set"),
@@ -193,24 +262,40 @@ pub fn resolve<F: Field>(field: &F, spec: &EditSpec) -> Result<(Vec<Constraint>,
             None => (0.0, 1.0),
         };
         if !alpha.is_finite() {
-            return Err(DragError::Constraint { at: at("terms.curvature.alpha"), message: "must be a finite number".into() });
+            return Err(DragError::Constraint {
+                at: at("terms.curvature.alpha"),
+                message: "must be a finite number".into(),
+            });
         }
         let (tilt, rot) = match &terms.tilt {
             Some(t) => (
                 check_weight(t.weight, &at("terms.tilt"))?,
                 rotation(dim, t.angle_deg, t.axis.as_deref(), &at("terms.tilt"))?,
             ),
-            None => (0.0, (0..dim * dim).map(|k| if k / dim == k % dim { 1.0 } else { 0.0 }).collect()),
+            None => (
+                0.0,
+                (0..dim * dim)
+                    .map(|k| if k / dim == k % dim { 1.0 } else { 0.0 })
+                    .collect(),
+            ),
         };
         let d0 = &derivatives(field, &theta, std::slice::from_ref(&source))[0];
         let n0 = normal(&d0.grad);
-        let tilted_n0 = (0..dim).map(|r| (0..dim).map(|k| rot[r * dim + k] * n0[k]).sum()).collect();
+        let tilted_n0 = (0..dim)
+            .map(|r| (0..dim).map(|k| rot[r * dim + k] * n0[k]).sum())
+            .collect();
         let target = target.cloned().unwrap_or_else(|| source.clone());
         out.push(Constraint {
             kind,
             source,
             target,
-            terms: Terms { level_set, orientation, tilt, curvature, alpha },
+            terms: Terms {
+                level_set,
+                orientation,
+                tilt,
+                curvature,
+                alpha,
+            },
             given,
             f0: d0.value,
             n0,

@@ -6,10 +6,10 @@ use crate::constraint::{Constraint, Kind};
 use burn_autodiff::Autodiff;
 use burn_backend::{AutodiffBackend, FloatDType, ops::FloatTensorOps, tensor::FloatTensor};
 use burn_flex::Flex;
+use idrag_field::Field;
 use idrag_field::curvature::{curvatures, normal};
 use idrag_field::reference::{jet, split_theta};
 use idrag_field::tensor::T;
-use idrag_field::Field;
 use idrag_shape::Real;
 use serde::Serialize;
 
@@ -48,14 +48,26 @@ pub(crate) fn weights(c: &Constraint, baseline: bool) -> [f64; 4] {
 }
 
 /// Evaluates `E` at θ and the constraint points `xs`, with gradients.
-pub fn evaluate<F: Field>(field: &F, constraints: &[Constraint], theta: &[f64], xs: &[Vec<f64>], baseline: bool) -> Evaluation {
+pub fn evaluate<F: Field>(
+    field: &F,
+    constraints: &[Constraint],
+    theta: &[f64],
+    xs: &[Vec<f64>],
+    baseline: bool,
+) -> Evaluation {
     let dev = Default::default();
     let dim = field.dim();
     let m = constraints.len();
-    let th: Vec<FloatTensor<L1>> =
-        split_theta::<L1>(field, theta, &dev).into_iter().map(|t| L1::float_set_require_grad(t, true)).collect();
-    let col = |f: &dyn Fn(usize) -> f64| T::<L1>::from_f64(&(0..m).map(f).collect::<Vec<_>>(), &dev, FloatDType::F64);
-    let x: Vec<FloatTensor<L1>> = (0..dim).map(|c| L1::float_set_require_grad(col(&|i| xs[i][c]).0, true)).collect();
+    let th: Vec<FloatTensor<L1>> = split_theta::<L1>(field, theta, &dev)
+        .into_iter()
+        .map(|t| L1::float_set_require_grad(t, true))
+        .collect();
+    let col = |f: &dyn Fn(usize) -> f64| {
+        T::<L1>::from_f64(&(0..m).map(f).collect::<Vec<_>>(), &dev, FloatDType::F64)
+    };
+    let x: Vec<FloatTensor<L1>> = (0..dim)
+        .map(|c| L1::float_set_require_grad(col(&|i| xs[i][c]).0, true))
+        .collect();
     let j = jet::<Flex, F>(field, &th, &x);
     let f = T(j.value);
     let g: Vec<T<L1>> = j.grad.into_iter().map(T).collect();
@@ -63,7 +75,10 @@ pub fn evaluate<F: Field>(field: &F, constraints: &[Constraint], theta: &[f64], 
     let n = normal(&g);
     let k = curvatures(&g, &h);
     let dot = |a: &[T<L1>], b: &dyn Fn(usize, usize) -> f64| {
-        (0..dim).map(|c| a[c].clone() * col(&|i| b(i, c))).reduce(|p, q| p + q).expect("dim ≥ 2")
+        (0..dim)
+            .map(|c| a[c].clone() * col(&|i| b(i, c)))
+            .reduce(|p, q| p + q)
+            .expect("dim ≥ 2")
     };
     let e_l = (f.clone() - col(&|i| constraints[i].f0)).sq();
     let e_o = -dot(&n, &|i, c| constraints[i].n0[c]).sq() + f.lit(1.0);
@@ -71,7 +86,9 @@ pub fn evaluate<F: Field>(field: &F, constraints: &[Constraint], theta: &[f64], 
     let e_k = k
         .iter()
         .enumerate()
-        .map(|(r, kr)| (kr.clone() - col(&|i| constraints[i].terms.alpha * constraints[i].k0[r])).sq())
+        .map(|(r, kr)| {
+            (kr.clone() - col(&|i| constraints[i].terms.alpha * constraints[i].k0[r])).sq()
+        })
         .reduce(|p, q| p + q)
         .expect("at least one curvature");
     let w = |t: usize| col(&|i| weights(&constraints[i], baseline)[t]);
@@ -90,13 +107,35 @@ pub fn evaluate<F: Field>(field: &F, constraints: &[Constraint], theta: &[f64], 
             None => grad_theta.extend(std::iter::repeat_n(0.0, len)),
         }
     }
-    let gx: Vec<Vec<f64>> = x.iter().map(|c| L1::grad(c, &grads).map(|g| T::<Flex>(g).to_f64()).unwrap_or(vec![0.0; m])).collect();
+    let gx: Vec<Vec<f64>> = x
+        .iter()
+        .map(|c| {
+            L1::grad(c, &grads)
+                .map(|g| T::<Flex>(g).to_f64())
+                .unwrap_or(vec![0.0; m])
+        })
+        .collect();
     Evaluation {
         energy,
-        terms: (0..m).map(|i| TermValues { level_set: vl[i], orientation: vo[i], tilt: vt[i], curvature: vk[i] }).collect(),
+        terms: (0..m)
+            .map(|i| TermValues {
+                level_set: vl[i],
+                orientation: vo[i],
+                tilt: vt[i],
+                curvature: vk[i],
+            })
+            .collect(),
         values,
         curvatures: (0..m).map(|i| kv.iter().map(|r| r[i]).collect()).collect(),
         grad_theta,
-        grad_x: (0..m).map(|i| if constraints[i].kind == Kind::Floating { gx.iter().map(|c| c[i]).collect() } else { vec![0.0; dim] }).collect(),
+        grad_x: (0..m)
+            .map(|i| {
+                if constraints[i].kind == Kind::Floating {
+                    gx.iter().map(|c| c[i]).collect()
+                } else {
+                    vec![0.0; dim]
+                }
+            })
+            .collect(),
     }
 }

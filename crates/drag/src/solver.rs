@@ -2,10 +2,10 @@
 //! parameters kept in their ranges, frozen parameters, an optional stopping rule,
 //! and multi-step drags.
 
+use crate::DragError;
 use crate::constraint::{Constraint, Kind, resolve};
 use crate::energy::{TermValues, evaluate};
 use crate::spec::EditSpec;
-use crate::DragError;
 use idrag_field::Field;
 use serde::Serialize;
 use std::time::Instant;
@@ -19,7 +19,11 @@ struct Adam {
 
 impl Adam {
     fn new(n: usize) -> Adam {
-        Adam { m: vec![0.0; n], v: vec![0.0; n], t: 0 }
+        Adam {
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+            t: 0,
+        }
     }
     fn step(&mut self, x: &mut [f64], g: &[f64], lr: f64) {
         self.t += 1;
@@ -104,7 +108,8 @@ pub fn solve<F: Field>(
 ) -> Result<EditResult, DragError> {
     let started = Instant::now();
     let s = &spec.solver;
-    if s.iterations == 0 || s.steps == 0 || !(s.learning_rate > 0.0 && s.learning_rate.is_finite()) {
+    if s.iterations == 0 || s.steps == 0 || !(s.learning_rate > 0.0 && s.learning_rate.is_finite())
+    {
         return Err(DragError::Constraint {
             at: "solver".into(),
             message: "iterations and steps must be ≥ 1 and learning_rate > 0".into(),
@@ -113,10 +118,16 @@ pub fn solve<F: Field>(
     let names = field.theta_names();
     let mut frozen = vec![false; names.len()];
     for f in &spec.freeze {
-        let i = names.iter().position(|n| n == f).ok_or_else(|| DragError::Constraint {
-            at: "freeze".into(),
-            message: format!("`{f}` is not a parameter of this model (it has: {})", names.join(", ")),
-        })?;
+        let i = names
+            .iter()
+            .position(|n| n == f)
+            .ok_or_else(|| DragError::Constraint {
+                at: "freeze".into(),
+                message: format!(
+                    "`{f}` is not a parameter of this model (it has: {})",
+                    names.join(", ")
+                ),
+            })?;
         frozen[i] = true;
     }
     let (constraints, notes) = resolve(field, spec)?;
@@ -124,7 +135,13 @@ pub fn solve<F: Field>(
     let bounds = field.theta_bounds();
     let mut theta = theta0.clone();
     let mut xs: Vec<Vec<f64>> = constraints.iter().map(|c| c.target.clone()).collect();
-    let before = evaluate(field, &constraints, &theta0, &targets(&constraints, 1, 1), baseline);
+    let before = evaluate(
+        field,
+        &constraints,
+        &theta0,
+        &targets(&constraints, 1, 1),
+        baseline,
+    );
     let (mut iterations, mut stop_reason, mut trace) = (0, StopReason::Iterations, Vec::new());
     for step in 1..=s.steps {
         // Multi-step drags: the targets move in `steps` increments (SPEC §3, Fig. 8).
@@ -148,7 +165,11 @@ pub fn solve<F: Field>(
             if it % 10 == 0 {
                 trace.push(ev.energy);
             }
-            progress((step - 1) * s.iterations + it, s.steps * s.iterations, ev.energy);
+            progress(
+                (step - 1) * s.iterations + it,
+                s.steps * s.iterations,
+                ev.energy,
+            );
             iterations += 1;
             if let Some(tol) = s.stop_tolerance {
                 let w = s.stop_window.max(1);
@@ -200,11 +221,21 @@ pub fn solve<F: Field>(
                 source: c.source.clone(),
                 target: c.target.clone(),
                 given: c.given.clone(),
-                weights: TermValues { level_set: w[0], orientation: w[1], tilt: w[2], curvature: w[3] },
+                weights: TermValues {
+                    level_set: w[0],
+                    orientation: w[1],
+                    tilt: w[2],
+                    curvature: w[3],
+                },
                 terms_before: before.terms[i].clone(),
                 terms_after: after.terms[i].clone(),
                 residual: if floating {
-                    xs[i].iter().zip(&c.source).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt()
+                    xs[i]
+                        .iter()
+                        .zip(&c.source)
+                        .map(|(a, b)| (a - b).powi(2))
+                        .sum::<f64>()
+                        .sqrt()
                 } else {
                     after.values[i].abs()
                 },
@@ -233,7 +264,12 @@ pub fn solve<F: Field>(
         constraints: reports,
         energy_trace: trace,
     };
-    Ok(EditResult { theta, constraints, floating: xs, report })
+    Ok(EditResult {
+        theta,
+        constraints,
+        floating: xs,
+        report,
+    })
 }
 
 /// The evaluation points at step `k` of `steps`: `p + (q − p) k / steps`.
@@ -241,6 +277,12 @@ fn targets(constraints: &[Constraint], k: usize, steps: usize) -> Vec<Vec<f64>> 
     let t = k as f64 / steps as f64;
     constraints
         .iter()
-        .map(|c| c.source.iter().zip(&c.target).map(|(p, q)| p + (q - p) * t).collect())
+        .map(|c| {
+            c.source
+                .iter()
+                .zip(&c.target)
+                .map(|(p, q)| p + (q - p) * t)
+                .collect()
+        })
         .collect()
 }

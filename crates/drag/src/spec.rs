@@ -113,7 +113,13 @@ pub struct SolverSpec {
 
 impl Default for SolverSpec {
     fn default() -> Self {
-        SolverSpec { iterations: 2000, learning_rate: 1e-3, steps: 1, stop_tolerance: None, stop_window: 50 }
+        SolverSpec {
+            iterations: 2000,
+            learning_rate: 1e-3,
+            steps: 1,
+            stop_tolerance: None,
+            stop_window: 50,
+        }
     }
 }
 

@@ -12,7 +12,13 @@ fn field(name: &str, overrides: &[(&str, f64)]) -> ProceduralField {
 }
 
 fn edit(f: &impl Field, json: &str, baseline: bool) -> EditResult {
-    solve(f, &EditSpec::from_json(json).unwrap(), baseline, &mut |_, _, _| {}).unwrap()
+    solve(
+        f,
+        &EditSpec::from_json(json).unwrap(),
+        baseline,
+        &mut |_, _, _| {},
+    )
+    .unwrap()
 }
 
 #[test]
@@ -43,15 +49,33 @@ fn a_tangential_drag_on_an_ellipse_tip_moves_the_tip_with_curvature_and_not_with
     // Ours: the tip (and its curvature) arrive at the target.
     let k_ours = ours.report.constraints[0].curvature_after[0];
     let k_base = base.report.constraints[0].curvature_after[0];
-    eprintln!("ours {:?} κ {k_ours}; baseline {:?} κ {k_base}; tip κ {k_tip}", ours.theta, base.theta);
-    assert!(ours.report.constraints[0].residual < 2e-3, "{:?}", ours.report.constraints[0]);
-    assert!((k_ours - k_tip).abs() < 0.05 * k_tip, "ours κ {k_ours} vs tip {k_tip}");
+    eprintln!(
+        "ours {:?} κ {k_ours}; baseline {:?} κ {k_base}; tip κ {k_tip}",
+        ours.theta, base.theta
+    );
+    assert!(
+        ours.report.constraints[0].residual < 2e-3,
+        "{:?}",
+        ours.report.constraints[0]
+    );
+    assert!(
+        (k_ours - k_tip).abs() < 0.05 * k_tip,
+        "ours κ {k_ours} vs tip {k_tip}"
+    );
     // Ours carries the tip along (the centre follows the drag); the baseline barely moves it.
-    assert!(ours.theta[4] > 3.0 * base.theta[4].abs() && ours.theta[4] > 0.02, "cy {} vs {}", ours.theta[4], base.theta[4]);
+    assert!(
+        ours.theta[4] > 3.0 * base.theta[4].abs() && ours.theta[4] > 0.02,
+        "cy {} vs {}",
+        ours.theta[4],
+        base.theta[4]
+    );
     // The baseline meets the level set with whatever part of the boundary is nearest:
     // the curvature at the target is far from the tip's.
     assert!(base.report.constraints[0].residual < 2e-3);
-    assert!((k_base - k_tip).abs() > 0.15 * k_tip, "baseline κ {k_base} vs tip {k_tip}");
+    assert!(
+        (k_base - k_tip).abs() > 0.15 * k_tip,
+        "baseline κ {k_base} vs tip {k_tip}"
+    );
 }
 
 #[test]
@@ -68,7 +92,11 @@ fn a_pin_holds_its_point_while_a_drag_changes_the_shape() {
     let pin = &e.report.constraints[1];
     assert!(pin.residual < 1e-3, "pin residual {}", pin.residual);
     assert!(e.report.constraints[0].residual < 2e-3);
-    let changed = e.theta.iter().zip(&e.report.theta0).any(|(a, b)| (a - b).abs() > 0.01);
+    let changed = e
+        .theta
+        .iter()
+        .zip(&e.report.theta0)
+        .any(|(a, b)| (a - b).abs() > 0.01);
     assert!(changed);
 }
 
@@ -92,7 +120,10 @@ fn a_floating_curvature_constraint_keeps_its_curvature() {
 
 #[test]
 fn an_edit_on_a_decoder_lowers_the_energy_and_moves_the_surface() {
-    let cfg = idrag_model::DecoderConfig::new(2).with_hidden(32).with_layers(2).with_latent(4);
+    let cfg = idrag_model::DecoderConfig::new(2)
+        .with_hidden(32)
+        .with_layers(2)
+        .with_latent(4);
     let dec = cfg.init(&burn::tensor::Device::flex(), 3);
     let f = NeuralField::new(dec.to_plain(), vec![0.2, -0.1, 0.3, 0.05]);
     // A surface point: walk along x from the origin until f changes sign, then project.
@@ -106,20 +137,38 @@ fn an_edit_on_a_decoder_lowers_the_energy_and_moves_the_surface() {
         }
         a += 0.01;
     }
-    assert!(hi > 0.0, "the random decoder has no zero crossing on the test line");
+    assert!(
+        hi > 0.0,
+        "the random decoder has no zero crossing on the test line"
+    );
     for _ in 0..60 {
         let mid = 0.5 * (lo + hi);
-        if f.value(&th, &[lo, 0.1]).signum() == f.value(&th, &[mid, 0.1]).signum() { lo = mid } else { hi = mid }
+        if f.value(&th, &[lo, 0.1]).signum() == f.value(&th, &[mid, 0.1]).signum() {
+            lo = mid
+        } else {
+            hi = mid
+        }
     }
     let p = [0.5 * (lo + hi), 0.1];
     let spec = format!(
         r#"{{"constraints": [{{"kind": "drag", "source": [{}, {}], "target": [{}, {}], "terms": {{"curvature": 0.01}}}}],
             "solver": {{"iterations": 300, "learning_rate": 0.01}}}}"#,
-        p[0], p[1], p[0] + 0.03, p[1]
+        p[0],
+        p[1],
+        p[0] + 0.03,
+        p[1]
     );
     let e = edit(&f, &spec, false);
-    assert!(e.report.energy_after < 0.1 * e.report.energy_before, "{} -> {}", e.report.energy_before, e.report.energy_after);
-    assert!(f.value(&e.theta, &[p[0] + 0.03, p[1]]).abs() < 0.1 * f.value(&th, &[p[0] + 0.03, p[1]]).abs());
+    assert!(
+        e.report.energy_after < 0.1 * e.report.energy_before,
+        "{} -> {}",
+        e.report.energy_before,
+        e.report.energy_after
+    );
+    assert!(
+        f.value(&e.theta, &[p[0] + 0.03, p[1]]).abs()
+            < 0.1 * f.value(&th, &[p[0] + 0.03, p[1]]).abs()
+    );
 }
 
 #[test]
@@ -127,14 +176,22 @@ fn bad_edit_files_name_the_field() {
     let f = field("circle", &[("radius", 0.3)]);
     let err = |json: &str| match EditSpec::from_json(json) {
         Err(e) => e.to_string(),
-        Ok(s) => solve(&f, &s, false, &mut |_, _, _| {}).unwrap_err().to_string(),
+        Ok(s) => solve(&f, &s, false, &mut |_, _, _| {})
+            .unwrap_err()
+            .to_string(),
     };
     let e = err(r#"{"constraints": [{"kind": "shove", "point": [0.3, 0]}]}"#);
     assert!(e.contains("shove"), "{e}");
     let e = err(r#"{"constraints": [{"kind": "pin", "point": [0.3, 0, 0]}]}"#);
-    assert!(e.contains("constraints[0].point") && e.contains("2D"), "{e}");
+    assert!(
+        e.contains("constraints[0].point") && e.contains("2D"),
+        "{e}"
+    );
     let e = err(r#"{"constraints": [{"kind": "drag", "source": [0.0, 0.0], "target": [0.1, 0]}]}"#);
-    assert!(e.contains("constraints[0].source") && e.contains("not on the surface"), "{e}");
+    assert!(
+        e.contains("constraints[0].source") && e.contains("not on the surface"),
+        "{e}"
+    );
     let e = err(r#"{"constraints": [{"kind": "pin", "point": [0.3, 0], "colour": 1}]}"#);
     assert!(e.contains("colour"), "{e}");
     let e = err(r#"{"constraints": [{"kind": "pin", "point": [0.3, NaN]}]}"#);
@@ -142,7 +199,10 @@ fn bad_edit_files_name_the_field() {
     let e = err(r#"{"constraints": [{"kind": "pin", "point": [0.3, 0]}], "freeze": ["radiuz"]}"#);
     assert!(e.contains("radiuz") && e.contains("radius"), "{e}");
     // A point slightly off the surface is projected, and the report says so.
-    let s = EditSpec::from_json(r#"{"constraints": [{"kind": "pin", "point": [0.31, 0]}], "solver": {"iterations": 2}}"#).unwrap();
+    let s = EditSpec::from_json(
+        r#"{"constraints": [{"kind": "pin", "point": [0.31, 0]}], "solver": {"iterations": 2}}"#,
+    )
+    .unwrap();
     let r = solve(&f, &s, false, &mut |_, _, _| {}).unwrap();
     assert!(r.report.notes[0].contains("projected"));
     assert!((r.constraints[0].source[0] - 0.3).abs() < 1e-9);

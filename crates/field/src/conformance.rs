@@ -36,12 +36,16 @@ fn fd<F: Field>(f: &F, theta: &[f64], x: &[f64]) -> (Vec<f64>, Vec<f64>) {
         }
         f.value(theta, &y)
     };
-    let g = (0..d).map(|i| (at(&[(i, h)]) - at(&[(i, -h)])) / (2.0 * h)).collect();
+    let g = (0..d)
+        .map(|i| (at(&[(i, h)]) - at(&[(i, -h)])) / (2.0 * h))
+        .collect();
     let mut hs = vec![0.0; d * d];
     for i in 0..d {
         for j in 0..d {
-            hs[i * d + j] = (at(&[(i, h), (j, h)]) - at(&[(i, h), (j, -h)]) - at(&[(i, -h), (j, h)]) + at(&[(i, -h), (j, -h)]))
-                / (4.0 * h * h);
+            hs[i * d + j] =
+                (at(&[(i, h), (j, h)]) - at(&[(i, h), (j, -h)]) - at(&[(i, -h), (j, h)])
+                    + at(&[(i, -h), (j, -h)]))
+                    / (4.0 * h * h);
         }
     }
     (g, hs)
@@ -50,10 +54,19 @@ fn fd<F: Field>(f: &F, theta: &[f64], x: &[f64]) -> (Vec<f64>, Vec<f64>) {
 /// A curvature energy `Σ f² + Σ κᵢ` at points, and its θ gradient by autodiff.
 fn energy_and_grad<F: Field>(f: &F, theta: &[f64], points: &[Vec<f64>]) -> (f64, Vec<f64>) {
     let dev = Default::default();
-    let th: Vec<FloatTensor<L1>> =
-        split_theta::<L1>(f, theta, &dev).into_iter().map(|t| L1::float_set_require_grad(t, true)).collect();
+    let th: Vec<FloatTensor<L1>> = split_theta::<L1>(f, theta, &dev)
+        .into_iter()
+        .map(|t| L1::float_set_require_grad(t, true))
+        .collect();
     let xs: Vec<FloatTensor<L1>> = (0..f.dim())
-        .map(|c| T::<L1>::from_f64(&points.iter().map(|p| p[c]).collect::<Vec<_>>(), &dev, FloatDType::F64).0)
+        .map(|c| {
+            T::<L1>::from_f64(
+                &points.iter().map(|p| p[c]).collect::<Vec<_>>(),
+                &dev,
+                FloatDType::F64,
+            )
+            .0
+        })
         .collect();
     let j = jet::<Flex, F>(f, &th, &xs);
     let g: Vec<T<L1>> = j.grad.into_iter().map(T).collect();
@@ -67,26 +80,47 @@ fn energy_and_grad<F: Field>(f: &F, theta: &[f64], points: &[Vec<f64>]) -> (f64,
     let grads = L1::backward(total);
     let mut out = Vec::new();
     for t in &th {
-        out.extend(L1::grad(t, &grads).map(|g| T::<Flex>(g).to_f64()).unwrap_or_default());
+        out.extend(
+            L1::grad(t, &grads)
+                .map(|g| T::<Flex>(g).to_f64())
+                .unwrap_or_default(),
+        );
     }
     (value, out)
 }
 
 fn plain_energy<F: Field>(f: &F, theta: &[f64], points: &[Vec<f64>]) -> f64 {
-    derivatives(f, theta, points).iter().map(|d| d.value * d.value + curvatures(&d.grad, &d.hess).iter().sum::<f64>()).sum()
+    derivatives(f, theta, points)
+        .iter()
+        .map(|d| d.value * d.value + curvatures(&d.grad, &d.hess).iter().sum::<f64>())
+        .sum()
 }
 
 /// The suite: derivatives at `points` against finite differences, and `∂E/∂θ`.
 pub fn conformance<F: Field>(f: &F, points: &[Vec<f64>], tol: f64) {
     let theta = f.theta0();
     for (p, d) in points.iter().zip(derivatives(f, &theta, points)) {
-        assert!(close(d.value, f.value(&theta, p), 1e-9), "{}: value at {p:?}", f.describe());
+        assert!(
+            close(d.value, f.value(&theta, p), 1e-9),
+            "{}: value at {p:?}",
+            f.describe()
+        );
         let (g, h) = fd(f, &theta, p);
         for (a, b) in d.grad.iter().zip(&g) {
-            assert!(close(*a, *b, tol), "{}: gradient at {p:?}: {:?} vs {g:?}", f.describe(), d.grad);
+            assert!(
+                close(*a, *b, tol),
+                "{}: gradient at {p:?}: {:?} vs {g:?}",
+                f.describe(),
+                d.grad
+            );
         }
         for (a, b) in d.hess.iter().zip(&h) {
-            assert!(close(*a, *b, 100.0 * tol), "{}: Hessian at {p:?}: {:?} vs {h:?}", f.describe(), d.hess);
+            assert!(
+                close(*a, *b, 100.0 * tol),
+                "{}: Hessian at {p:?}: {:?} vs {h:?}",
+                f.describe(),
+                d.hess
+            );
         }
     }
     let (_, grad) = energy_and_grad(f, &theta, points);
@@ -97,7 +131,12 @@ pub fn conformance<F: Field>(f: &F, points: &[Vec<f64>], tol: f64) {
         a[i] += h;
         b[i] -= h;
         let fdv = (plain_energy(f, &a, points) - plain_energy(f, &b, points)) / (2.0 * h);
-        assert!(close(grad[i], fdv, 100.0 * tol), "{}: ∂E/∂θ{i} {} vs {fdv}", f.describe(), grad[i]);
+        assert!(
+            close(grad[i], fdv, 100.0 * tol),
+            "{}: ∂E/∂θ{i} {} vs {fdv}",
+            f.describe(),
+            grad[i]
+        );
     }
     // Far from the shape everything stays finite.
     for pd in derivatives(f, &theta, &[vec![40.0; f.dim()]]) {
@@ -107,22 +146,50 @@ pub fn conformance<F: Field>(f: &F, points: &[Vec<f64>], tol: f64) {
 
 #[test]
 fn exact_curvatures_of_analytic_shapes() {
-    let k = |f: &ProceduralField, p: &[f64]| probe(f, &f.theta0(), &[p.to_vec()])[0].curvatures.clone();
+    let k =
+        |f: &ProceduralField, p: &[f64]| probe(f, &f.theta0(), &[p.to_vec()])[0].curvatures.clone();
     let cases: Vec<(ProceduralField, Vec<f64>, Vec<f64>)> = vec![
-        (field("sphere", &[("radius", 0.5)]), vec![0.0, 0.3, 0.4], vec![2.0, 2.0]),
-        (field("cylinder", &[("radius", 0.25)]), vec![0.25, 0.7, 0.0], vec![4.0, 0.0]),
-        (field("torus", &[("major", 0.5), ("minor", 0.2)]), vec![0.7, 0.0, 0.0], vec![5.0, 1.0 / 0.7]),
-        (field("torus", &[("major", 0.5), ("minor", 0.2)]), vec![0.0, 0.0, -0.3], vec![5.0, -1.0 / 0.3]),
-        (field("circle", &[("radius", 0.4)]), vec![0.0, -0.4], vec![2.5]),
+        (
+            field("sphere", &[("radius", 0.5)]),
+            vec![0.0, 0.3, 0.4],
+            vec![2.0, 2.0],
+        ),
+        (
+            field("cylinder", &[("radius", 0.25)]),
+            vec![0.25, 0.7, 0.0],
+            vec![4.0, 0.0],
+        ),
+        (
+            field("torus", &[("major", 0.5), ("minor", 0.2)]),
+            vec![0.7, 0.0, 0.0],
+            vec![5.0, 1.0 / 0.7],
+        ),
+        (
+            field("torus", &[("major", 0.5), ("minor", 0.2)]),
+            vec![0.0, 0.0, -0.3],
+            vec![5.0, -1.0 / 0.3],
+        ),
+        (
+            field("circle", &[("radius", 0.4)]),
+            vec![0.0, -0.4],
+            vec![2.5],
+        ),
     ];
     for (f, p, want) in &cases {
         let got = k(f, p);
         for (a, b) in got.iter().zip(want) {
-            assert!(close(*a, *b, 1e-6), "{}: at {p:?} got {got:?}, want {want:?}", f.describe());
+            assert!(
+                close(*a, *b, 1e-6),
+                "{}: at {p:?} got {got:?}, want {want:?}",
+                f.describe()
+            );
         }
     }
     // A box rounded by ρ = 0.1 on its z edge: (1/ρ, 0).
-    let f = field("rounded-box", &[("hx", 0.4), ("hy", 0.3), ("hz", 0.2), ("radius", 0.1)]);
+    let f = field(
+        "rounded-box",
+        &[("hx", 0.4), ("hy", 0.3), ("hz", 0.2), ("radius", 0.1)],
+    );
     let c = 0.1 / 2f64.sqrt();
     let got = k(&f, &[0.3 + c, 0.2 + c, 0.0]);
     assert!(close(got[0], 10.0, 1e-6) && got[1].abs() < 1e-5, "{got:?}");
@@ -130,19 +197,32 @@ fn exact_curvatures_of_analytic_shapes() {
 
 #[test]
 fn procedural_fields_conform() {
-    conformance(&field("sphere", &[("radius", 0.5), ("cx", 0.1)]), &[vec![0.55, 0.2, 0.1], vec![-0.2, 0.1, 0.3]], 1e-5);
+    conformance(
+        &field("sphere", &[("radius", 0.5), ("cx", 0.1)]),
+        &[vec![0.55, 0.2, 0.1], vec![-0.2, 0.1, 0.3]],
+        1e-5,
+    );
     conformance(&field("torus", &[]), &[vec![0.6, 0.1, 0.2]], 1e-5);
-    conformance(&field("ellipse", &[]), &[vec![0.3, 0.2], vec![-0.1, 0.25]], 1e-5);
+    conformance(
+        &field("ellipse", &[]),
+        &[vec![0.3, 0.2], vec![-0.1, 0.25]],
+        1e-5,
+    );
     conformance(&field("vase", &[]), &[vec![0.2, 0.1, 0.15]], 1e-4);
 }
 
 #[test]
 fn neural_fields_conform() {
     for (dim, layers) in [(2, 3), (3, 2)] {
-        let cfg = idrag_model::DecoderConfig::new(dim).with_hidden(24).with_layers(layers).with_latent(4);
+        let cfg = idrag_model::DecoderConfig::new(dim)
+            .with_hidden(24)
+            .with_layers(layers)
+            .with_latent(4);
         let dec = cfg.init(&burn::tensor::Device::flex(), 11);
         let f = NeuralField::new(dec.to_plain(), vec![0.1, -0.2, 0.05, 0.3]);
-        let pts: Vec<Vec<f64>> = (0..3).map(|i| (0..dim).map(|c| 0.1 * (i + c) as f64 - 0.15).collect()).collect();
+        let pts: Vec<Vec<f64>> = (0..3)
+            .map(|i| (0..dim).map(|c| 0.1 * (i + c) as f64 - 0.15).collect())
+            .collect();
         conformance(&f, &pts, 1e-5);
     }
 }

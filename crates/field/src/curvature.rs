@@ -18,7 +18,12 @@ pub const UMBILIC_EPS: f64 = 1e-12;
 pub const GRAD_FLOOR: f64 = 1e-24;
 
 fn norm<R: Real>(g: &[R]) -> R {
-    let s = g.iter().cloned().map(|v| v.sq()).reduce(|a, b| a + b).expect("non-empty gradient");
+    let s = g
+        .iter()
+        .cloned()
+        .map(|v| v.sq())
+        .reduce(|a, b| a + b)
+        .expect("non-empty gradient");
     let floor = s.lit(GRAD_FLOOR);
     s.max(floor).sqrt()
 }
@@ -68,13 +73,24 @@ pub fn curvatures_3d<R: Real>(g: &[R], h: &[R]) -> (R, R) {
         (0..9)
             .map(|k| {
                 let (i, j) = (k / 3, k % 3);
-                (0..3).map(|m| a[i * 3 + m].clone() * b[m * 3 + j].clone()).reduce(|x, y| x + y).expect("3 terms")
+                (0..3)
+                    .map(|m| a[i * 3 + m].clone() * b[m * 3 + j].clone())
+                    .reduce(|x, y| x + y)
+                    .expect("3 terms")
             })
             .collect()
     };
-    let gm: Vec<R> = mul(&mul(&p, h), &p).into_iter().map(|v| v / len.clone()).collect();
+    let gm: Vec<R> = mul(&mul(&p, h), &p)
+        .into_iter()
+        .map(|v| v / len.clone())
+        .collect();
     let t = gm[0].clone() + gm[4].clone() + gm[8].clone();
-    let f2 = gm.iter().cloned().map(|v| v.sq()).reduce(|a, b| a + b).expect("9 terms");
+    let f2 = gm
+        .iter()
+        .cloned()
+        .map(|v| v.sq())
+        .reduce(|a, b| a + b)
+        .expect("9 terms");
     let d = (f2.mul_c(2.0) - t.clone().sq()).relu();
     let root = d.add_c(UMBILIC_EPS).sqrt();
     ((t.clone() + root.clone()).mul_c(0.5), (t - root).mul_c(0.5))
@@ -90,9 +106,14 @@ mod tests {
         let x = [0.3, 0.4, 0.0];
         let r = 0.5f64;
         let n: Vec<f64> = x.iter().map(|v| v / r).collect();
-        let h: Vec<f64> = (0..9).map(|k| ((k / 3 == k % 3) as i32 as f64 - n[k / 3] * n[k % 3]) / r).collect();
+        let h: Vec<f64> = (0..9)
+            .map(|k| ((k / 3 == k % 3) as i32 as f64 - n[k / 3] * n[k % 3]) / r)
+            .collect();
         let (k1, k2) = curvatures_3d(&n, &h);
-        assert!((k1 - 2.0).abs() < 1e-5 && (k2 - 2.0).abs() < 1e-5, "{k1} {k2}");
+        assert!(
+            (k1 - 2.0).abs() < 1e-5 && (k2 - 2.0).abs() < 1e-5,
+            "{k1} {k2}"
+        );
         let h2 = [h[0], h[1], h[3], h[4]];
         assert!((curvature_2d(&n[..2], &h2) - 2.0).abs() < 1e-12);
     }

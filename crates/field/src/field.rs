@@ -78,7 +78,12 @@ impl Field for ProceduralField {
         self.model.eval_f64(theta, &p)
     }
     fn describe(&self) -> String {
-        format!("procedural model `{}` ({}D, {} parameters)", self.model.name, self.model.dim, self.model.params.len())
+        format!(
+            "procedural model `{}` ({}D, {} parameters)",
+            self.model.name,
+            self.model.dim,
+            self.model.params.len()
+        )
     }
 }
 
@@ -107,11 +112,19 @@ impl NeuralField {
                 (t, l.fan_in, l.fan_out)
             })
             .collect();
-        NeuralField { mlp, code, layers_t }
+        NeuralField {
+            mlp,
+            code,
+            layers_t,
+        }
     }
 }
 
-fn constant<B: Backend>(values: &[f64], shape: [usize; 2], like: &FloatTensor<B>) -> FloatTensor<B> {
+fn constant<B: Backend>(
+    values: &[f64],
+    shape: [usize; 2],
+    like: &FloatTensor<B>,
+) -> FloatTensor<B> {
     use burn_backend::TensorMetadata;
     let t = T::<B>::from_f64(values, &like.device(), FloatDType::from(like.dtype())).0;
     B::float_reshape(t, Shape::new(shape))
@@ -137,18 +150,29 @@ impl Field for NeuralField {
         let n = xs[0].shape().dims::<1>()[0];
         let (lat, dim) = (self.mlp.latent, self.mlp.dim);
         let z = B::float_reshape(theta[0].clone(), Shape::new([1, lat]));
-        let cols: Vec<FloatTensor<B>> = xs.iter().map(|c| B::float_reshape(c.clone(), Shape::new([n, 1]))).collect();
+        let cols: Vec<FloatTensor<B>> = xs
+            .iter()
+            .map(|c| B::float_reshape(c.clone(), Shape::new([n, 1])))
+            .collect();
         let x = B::float_cat(cols, 1);
         let ones = constant::<B>(&vec![1.0; n], [n, 1], &xs[0]);
         let u = || B::float_cat(vec![B::float_matmul(ones.clone(), z.clone()), x.clone()], 1);
         let last = self.mlp.layers.len() - 1;
         let mut h = x.clone();
-        for (i, (l, (wt, fan_in, fan_out))) in self.mlp.layers.iter().zip(&self.layers_t).enumerate() {
+        for (i, (l, (wt, fan_in, fan_out))) in
+            self.mlp.layers.iter().zip(&self.layers_t).enumerate()
+        {
             let b = constant::<B>(&l.b, [1, *fan_out], &xs[0]);
             let a = if i == 0 {
                 let wz = constant::<B>(&wt[..lat * fan_out], [lat, *fan_out], &xs[0]);
                 let wx = constant::<B>(&wt[lat * fan_out..], [dim, *fan_out], &xs[0]);
-                B::float_add(B::float_add(B::float_matmul(x.clone(), wx), B::float_matmul(z.clone(), wz)), b)
+                B::float_add(
+                    B::float_add(
+                        B::float_matmul(x.clone(), wx),
+                        B::float_matmul(z.clone(), wz),
+                    ),
+                    b,
+                )
             } else {
                 if self.mlp.latent_in == Some(i) {
                     h = B::float_cat(vec![h, u()], 1);
@@ -168,6 +192,12 @@ impl Field for NeuralField {
     }
     fn describe(&self) -> String {
         let l = &self.mlp.layers;
-        format!("SIREN decoder {}D, {} × {}, latent {}", self.mlp.dim, l.len() - 1, l[0].fan_out, self.mlp.latent)
+        format!(
+            "SIREN decoder {}D, {} × {}, latent {}",
+            self.mlp.dim,
+            l.len() - 1,
+            l[0].fan_out,
+            self.mlp.latent
+        )
     }
 }

@@ -25,4 +25,4 @@ pub mod reference;
 pub mod tensor;
 
 pub use field::{Field, NeuralField, ProceduralField};
-pub use probe::{Probe, probe};
+pub use probe::{Probe, probe, probe_by_differences};

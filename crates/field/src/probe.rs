@@ -1,8 +1,8 @@
 //! Everything about a field at a point, in plain numbers.
 
+use crate::Field;
 use crate::curvature::{curvatures, normal};
 use crate::reference::derivatives;
-use crate::Field;
 use serde::Serialize;
 
 /// Below this `|∇f|` the normal and curvatures are not meaningful.
@@ -41,8 +41,57 @@ pub fn probe<F: Field>(field: &F, theta: &[f64], points: &[Vec<f64>]) -> Vec<Pro
                 hessian: pd.hess.chunks(d).map(|r| r.to_vec()).collect(),
                 normal: normal(&pd.grad),
                 curvatures: curvatures(&pd.grad, &pd.hess),
-                warning: (len < SMALL_GRADIENT)
-                    .then(|| format!("|∇f| = {len:.2e}: the normal and curvatures are not defined here")),
+                warning: (len < SMALL_GRADIENT).then(|| {
+                    format!("|∇f| = {len:.2e}: the normal and curvatures are not defined here")
+                }),
+            }
+        })
+        .collect()
+}
+
+/// Probes a field known only by its values (a mesh's signed distance) by central
+/// differences with step `h`: gradient `O(h²)`, Hessian `O(h²)`, so curvatures are
+/// only as good as the field is smooth at the scale `h`.
+pub fn probe_by_differences(
+    dim: usize,
+    f: &dyn Fn(&[f64]) -> f64,
+    points: &[Vec<f64>],
+    h: f64,
+) -> Vec<Probe> {
+    points
+        .iter()
+        .map(|p| {
+            let at = |dx: &[(usize, f64)]| {
+                let mut y = p.clone();
+                for &(i, v) in dx {
+                    y[i] += v;
+                }
+                f(&y)
+            };
+            let grad: Vec<f64> = (0..dim)
+                .map(|i| (at(&[(i, h)]) - at(&[(i, -h)])) / (2.0 * h))
+                .collect();
+            let mut hess = vec![0.0; dim * dim];
+            for i in 0..dim {
+                for j in 0..dim {
+                    hess[i * dim + j] =
+                        (at(&[(i, h), (j, h)]) - at(&[(i, h), (j, -h)]) - at(&[(i, -h), (j, h)])
+                            + at(&[(i, -h), (j, -h)]))
+                            / (4.0 * h * h);
+                }
+            }
+            let len = grad.iter().map(|v| v * v).sum::<f64>().sqrt();
+            Probe {
+                point: p.clone(),
+                value: f(p),
+                normal: normal(&grad),
+                curvatures: curvatures(&grad, &hess),
+                gradient_norm: len,
+                hessian: hess.chunks(dim).map(|r| r.to_vec()).collect(),
+                gradient: grad,
+                warning: Some(format!(
+                    "finite differences with step {h} (the field is not built from tensor ops)"
+                )),
             }
         })
         .collect()

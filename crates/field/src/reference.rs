@@ -12,7 +12,10 @@
 use crate::Field;
 use crate::tensor::T;
 use burn_autodiff::Autodiff;
-use burn_backend::{AutodiffBackend, Backend, FloatDType, Shape, Slice, TensorMetadata, ops::FloatTensorOps, tensor::FloatTensor};
+use burn_backend::{
+    AutodiffBackend, Backend, FloatDType, Shape, Slice, TensorMetadata, ops::FloatTensorOps,
+    tensor::FloatTensor,
+};
 use burn_flex::Flex;
 
 /// Value, gradient and Hessian at `N` points: each entry a `[N]` tensor; the
@@ -24,11 +27,20 @@ pub struct Jet<B: Backend> {
 }
 
 fn copy<B: Backend>(t: FloatTensor<B>, k: usize, n: usize) -> FloatTensor<B> {
-    B::float_slice(t, &[Slice { start: (k * n) as isize, end: Some(((k + 1) * n) as isize), step: 1 }])
+    B::float_slice(
+        t,
+        &[Slice {
+            start: (k * n) as isize,
+            end: Some(((k + 1) * n) as isize),
+            step: 1,
+        }],
+    )
 }
 
 fn or_zeros<B: Backend>(g: Option<FloatTensor<B>>, like: &FloatTensor<B>) -> FloatTensor<B> {
-    g.unwrap_or_else(|| B::float_zeros(like.shape(), &like.device(), FloatDType::from(like.dtype())))
+    g.unwrap_or_else(|| {
+        B::float_zeros(like.shape(), &like.device(), FloatDType::from(like.dtype()))
+    })
 }
 
 /// `f`, `∇ₓf`, `∇ₓ²f` of `field` at points `xs` (`dim` tensors `[N]`) with `theta`,
@@ -46,18 +58,33 @@ pub fn jet<B: Backend, F: Field>(
     // D copies of the points: copy k carries the k-th Hessian row.
     let x2: Vec<FloatTensor<L2<B>>> = xs
         .iter()
-        .map(|c| L2::<B>::float_set_require_grad(L2::<B>::from_inner(L1::<B>::float_cat(vec![c.clone(); d], 0)), true))
+        .map(|c| {
+            L2::<B>::float_set_require_grad(
+                L2::<B>::from_inner(L1::<B>::float_cat(vec![c.clone(); d], 0)),
+                true,
+            )
+        })
         .collect();
-    let x3: Vec<FloatTensor<L3<B>>> =
-        x2.iter().map(|c| L3::<B>::float_set_require_grad(L3::<B>::from_inner(c.clone()), true)).collect();
-    let theta3: Vec<FloatTensor<L3<B>>> =
-        theta.iter().map(|t| L3::<B>::from_inner(L2::<B>::from_inner(t.clone()))).collect();
+    let x3: Vec<FloatTensor<L3<B>>> = x2
+        .iter()
+        .map(|c| L3::<B>::float_set_require_grad(L3::<B>::from_inner(c.clone()), true))
+        .collect();
+    let theta3: Vec<FloatTensor<L3<B>>> = theta
+        .iter()
+        .map(|t| L3::<B>::from_inner(L2::<B>::from_inner(t.clone())))
+        .collect();
     let f3 = field.eval::<L3<B>>(&theta3, &x3);
     let value = copy::<L1<B>>(L2::<B>::inner(L3::<B>::inner(f3.clone())), 0, n);
     let grads3 = L3::<B>::backward(L3::<B>::float_sum(f3));
-    let g2: Vec<FloatTensor<L2<B>>> =
-        x3.iter().zip(&x2).map(|(c3, c2)| or_zeros::<L2<B>>(L3::<B>::grad(c3, &grads3), c2)).collect();
-    let grad: Vec<FloatTensor<L1<B>>> = g2.iter().map(|g| copy::<L1<B>>(L2::<B>::inner(g.clone()), 0, n)).collect();
+    let g2: Vec<FloatTensor<L2<B>>> = x3
+        .iter()
+        .zip(&x2)
+        .map(|(c3, c2)| or_zeros::<L2<B>>(L3::<B>::grad(c3, &grads3), c2))
+        .collect();
+    let grad: Vec<FloatTensor<L1<B>>> = g2
+        .iter()
+        .map(|g| copy::<L1<B>>(L2::<B>::inner(g.clone()), 0, n))
+        .collect();
     let s = g2
         .iter()
         .enumerate()
@@ -65,8 +92,10 @@ pub fn jet<B: Backend, F: Field>(
         .reduce(|a, b| L2::<B>::float_add(a, b))
         .expect("at least one coordinate");
     let grads2 = L2::<B>::backward(s);
-    let rows: Vec<FloatTensor<L1<B>>> =
-        x2.iter().map(|c2| or_zeros::<L1<B>>(L2::<B>::grad(c2, &grads2), &L2::<B>::inner(c2.clone()))).collect();
+    let rows: Vec<FloatTensor<L1<B>>> = x2
+        .iter()
+        .map(|c2| or_zeros::<L1<B>>(L2::<B>::grad(c2, &grads2), &L2::<B>::inner(c2.clone())))
+        .collect();
     // rows[c] at copy k = ∂g_k/∂x_c = H[k][c].
     let mut hess = Vec::with_capacity(d * d);
     for k in 0..d {
@@ -87,7 +116,11 @@ pub struct PointDerivatives {
 }
 
 /// `f`, `∇f`, `∇²f` at `points` (each `dim` numbers), in f64 on the flex backend.
-pub fn derivatives<F: Field>(field: &F, theta: &[f64], points: &[Vec<f64>]) -> Vec<PointDerivatives> {
+pub fn derivatives<F: Field>(
+    field: &F,
+    theta: &[f64],
+    points: &[Vec<f64>],
+) -> Vec<PointDerivatives> {
     type L1 = Autodiff<Flex>;
     let dev = Default::default();
     let d = field.dim();
@@ -96,7 +129,14 @@ pub fn derivatives<F: Field>(field: &F, theta: &[f64], points: &[Vec<f64>]) -> V
         return Vec::new();
     }
     let xs: Vec<FloatTensor<L1>> = (0..d)
-        .map(|c| T::<L1>::from_f64(&points.iter().map(|p| p[c]).collect::<Vec<_>>(), &dev, FloatDType::F64).0)
+        .map(|c| {
+            T::<L1>::from_f64(
+                &points.iter().map(|p| p[c]).collect::<Vec<_>>(),
+                &dev,
+                FloatDType::F64,
+            )
+            .0
+        })
         .collect();
     let th = split_theta::<L1>(field, theta, &dev);
     let j = jet::<Flex, F>(field, &th, &xs);
@@ -114,7 +154,11 @@ pub fn derivatives<F: Field>(field: &F, theta: &[f64], points: &[Vec<f64>]) -> V
 }
 
 /// θ cut into the field's tensors, on `B` in f64.
-pub fn split_theta<B: Backend>(field: &impl Field, theta: &[f64], device: &B::Device) -> Vec<FloatTensor<B>> {
+pub fn split_theta<B: Backend>(
+    field: &impl Field,
+    theta: &[f64],
+    device: &B::Device,
+) -> Vec<FloatTensor<B>> {
     let mut out = Vec::new();
     let mut at = 0;
     for len in field.theta_split() {

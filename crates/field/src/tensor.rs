@@ -6,7 +6,9 @@
 //! Points are batches: each coordinate a tensor of shape `[N]`; parameters and
 //! constants have shape `[1]` and broadcast.
 
-use burn_backend::{Backend, BoolStore, FloatDType, Scalar, Shape, TensorData, TensorMetadata, tensor::FloatTensor};
+use burn_backend::{
+    Backend, BoolStore, FloatDType, Scalar, Shape, TensorData, TensorMetadata, tensor::FloatTensor,
+};
 use idrag_shape::Real;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -63,7 +65,12 @@ impl<B: Backend> Neg for T<B> {
 
 impl<B: Backend> Real for T<B> {
     fn lit(&self, v: f64) -> Self {
-        T(B::float_full(Shape::new([1]), Scalar::Float(v), &self.0.device(), self.dtype()))
+        T(B::float_full(
+            Shape::new([1]),
+            Scalar::Float(v),
+            &self.0.device(),
+            self.dtype(),
+        ))
     }
     fn add_c(self, c: f64) -> Self {
         T(B::float_add_scalar(self.0, Scalar::Float(c)))

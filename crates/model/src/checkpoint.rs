@@ -57,13 +57,24 @@ pub struct Checkpoint {
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ModelError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io { path: path.into(), source: e })?;
-    serde_json::from_str(&text).map_err(|e| ModelError::file(path, format!("line {}, column {}: {e}", e.line(), e.column())))
+    let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io {
+        path: path.into(),
+        source: e,
+    })?;
+    serde_json::from_str(&text).map_err(|e| {
+        ModelError::file(
+            path,
+            format!("line {}, column {}: {e}", e.line(), e.column()),
+        )
+    })
 }
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ModelError> {
     let text = serde_json::to_string_pretty(value).map_err(|e| ModelError::file(path, e))?;
-    idrag_mesh::write_atomic(path, text.as_bytes()).map_err(|e| ModelError::Io { path: path.into(), source: e })
+    idrag_mesh::write_atomic(path, text.as_bytes()).map_err(|e| ModelError::Io {
+        path: path.into(),
+        source: e,
+    })
 }
 
 impl Checkpoint {
@@ -74,9 +85,11 @@ impl Checkpoint {
             return Err(ModelError::file(run, "no such checkpoint directory"));
         }
         let value: serde_json::Value = read_json(&path)?;
-        let decoder = value.get("decoder").ok_or_else(|| ModelError::file(&path, "no `decoder` section"))?;
-        let config: DecoderConfig =
-            serde_json::from_value(decoder.clone()).map_err(|e| ModelError::file(&path, format!("`decoder`: {e}")))?;
+        let decoder = value
+            .get("decoder")
+            .ok_or_else(|| ModelError::file(&path, "no `decoder` section"))?;
+        let config: DecoderConfig = serde_json::from_value(decoder.clone())
+            .map_err(|e| ModelError::file(&path, format!("`decoder`: {e}")))?;
         config.validate().map_err(|e| ModelError::file(&path, e))?;
         Ok(config)
     }
@@ -90,7 +103,10 @@ impl Checkpoint {
         let latest: Latest = read_json(&path)?;
         let dir = run.join(&latest.dir);
         if !dir.is_dir() {
-            return Err(ModelError::file(&path, format!("names `{}`, which does not exist", latest.dir)));
+            return Err(ModelError::file(
+                &path,
+                format!("names `{}`, which does not exist", latest.dir),
+            ));
         }
         Ok(Some((latest.epoch, dir)))
     }
@@ -110,9 +126,19 @@ impl Checkpoint {
         );
         let latents = load_module(latents_template, &dir.join("latents.bpk"))?;
         if latents.codes.val().dims() != [state.names.len(), config.latent] {
-            return Err(ModelError::file(dir.join("latents.bpk"), "shape does not match state.json and config.json"));
+            return Err(ModelError::file(
+                dir.join("latents.bpk"),
+                "shape does not match state.json and config.json",
+            ));
         }
-        Ok(Checkpoint { run: run.into(), dir, config, decoder, latents, state })
+        Ok(Checkpoint {
+            run: run.into(),
+            dir,
+            config,
+            decoder,
+            latents,
+            state,
+        })
     }
 
     /// Writes a complete checkpoint for `state.epoch`: `extra` may add files to the
@@ -133,14 +159,26 @@ impl Checkpoint {
         std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
         save_module(decoder.clone(), &tmp.join("decoder.bpk"))?;
         save_module(latents.clone(), &tmp.join("latents.bpk"))?;
-        write_json(&tmp.join("latents.json"), &LatentsFile { names: state.names.clone(), codes: latents.rows() })?;
+        write_json(
+            &tmp.join("latents.json"),
+            &LatentsFile {
+                names: state.names.clone(),
+                codes: latents.rows(),
+            },
+        )?;
         write_json(&tmp.join("state.json"), state)?;
         extra(&tmp)?;
         if dir.exists() {
             std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
         }
         std::fs::rename(&tmp, &dir).map_err(io(&dir))?;
-        write_json(&run.join(LATEST), &Latest { epoch: state.epoch, dir: name.clone() })?;
+        write_json(
+            &run.join(LATEST),
+            &Latest {
+                epoch: state.epoch,
+                dir: name.clone(),
+            },
+        )?;
         // Only now is the old checkpoint redundant.
         for entry in std::fs::read_dir(run).map_err(io(run))?.flatten() {
             let n = entry.file_name().to_string_lossy().to_string();
@@ -156,7 +194,11 @@ impl Checkpoint {
         if index >= self.latents.len() {
             return Err(ModelError::file(
                 &self.run,
-                format!("has {} shapes (0..{}); no shape {index}", self.latents.len(), self.latents.len()),
+                format!(
+                    "has {} shapes (0..{}); no shape {index}",
+                    self.latents.len(),
+                    self.latents.len()
+                ),
             ));
         }
         Ok(self.latents.code(index))
@@ -170,20 +212,30 @@ pub fn read_latent(path: &Path, latent: usize) -> Result<Vec<f32>, ModelError> {
     let v: Vec<f32> = serde_json::from_value(arr.clone())
         .map_err(|e| ModelError::file(path, format!("expected {{\"latent\": [numbers]}}: {e}")))?;
     if v.len() != latent {
-        return Err(ModelError::file(path, format!("latent has {} numbers; the decoder takes {latent}", v.len())));
+        return Err(ModelError::file(
+            path,
+            format!("latent has {} numbers; the decoder takes {latent}", v.len()),
+        ));
     }
     if v.iter().any(|x| !x.is_finite()) {
-        return Err(ModelError::file(path, "latent holds NaN or infinite numbers"));
+        return Err(ModelError::file(
+            path,
+            "latent holds NaN or infinite numbers",
+        ));
     }
     Ok(v)
 }
 
 fn io(p: &Path) -> impl FnOnce(std::io::Error) -> ModelError + '_ {
-    move |e| ModelError::Io { path: p.into(), source: e }
+    move |e| ModelError::Io {
+        path: p.into(),
+        source: e,
+    }
 }
 
 fn save_module<M: Module>(m: M, path: &Path) -> Result<(), ModelError> {
-    m.save_file(path).map_err(|e| ModelError::file(path, format!("cannot write: {e}")))
+    m.save_file(path)
+        .map_err(|e| ModelError::file(path, format!("cannot write: {e}")))
 }
 
 fn load_module<M: Module>(template: M, path: &Path) -> Result<M, ModelError> {
@@ -191,7 +243,14 @@ fn load_module<M: Module>(template: M, path: &Path) -> Result<M, ModelError> {
         return Err(ModelError::file(path, "missing"));
     }
     // burnpack validates shapes and names; a truncated or foreign file is an error.
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| template.try_load_file(path)))
-        .map_err(|_| ModelError::file(path, "corrupt checkpoint file"))?
-        .map_err(|e| ModelError::file(path, format!("corrupt or incompatible checkpoint file: {e}")))
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        template.try_load_file(path)
+    }))
+    .map_err(|_| ModelError::file(path, "corrupt checkpoint file"))?
+    .map_err(|e| {
+        ModelError::file(
+            path,
+            format!("corrupt or incompatible checkpoint file: {e}"),
+        )
+    })
 }

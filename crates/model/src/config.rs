@@ -61,7 +61,12 @@ impl DecoderConfig {
 
     /// DeepSDF's size: 8 × 512 with `[z, x]` re-injected at layer 4.
     pub fn deepsdf(dim: usize) -> DecoderConfig {
-        DecoderConfig { hidden: 512, layers: 8, latent_in: Some(4), ..DecoderConfig::new(dim) }
+        DecoderConfig {
+            hidden: 512,
+            layers: 8,
+            latent_in: Some(4),
+            ..DecoderConfig::new(dim)
+        }
     }
 
     pub fn with_hidden(mut self, hidden: usize) -> Self {
@@ -103,11 +108,17 @@ impl DecoderConfig {
             return bad(format!("omega0 must be positive, not {}", self.omega0));
         }
         if !(self.lipschitz_alpha.is_finite() && self.lipschitz_alpha >= 0.0) {
-            return bad(format!("lipschitz_alpha must be ≥ 0, not {}", self.lipschitz_alpha));
+            return bad(format!(
+                "lipschitz_alpha must be ≥ 0, not {}",
+                self.lipschitz_alpha
+            ));
         }
         if let Some(k) = self.latent_in {
             if k == 0 || k >= self.layers {
-                return bad(format!("latent_in must be a hidden layer in 1..{}, not {k}", self.layers));
+                return bad(format!(
+                    "latent_in must be a hidden layer in 1..{}, not {k}",
+                    self.layers
+                ));
             }
             if self.hidden <= self.input_width() {
                 return bad(format!(
@@ -130,7 +141,11 @@ impl DecoderConfig {
                 // DeepSDF: the layer before the skip leaves room for the re-injected input.
                 out = self.hidden - self.input_width();
             }
-            let fan_in = if self.latent_in == Some(i) { width + self.input_width() } else { width };
+            let fan_in = if self.latent_in == Some(i) {
+                width + self.input_width()
+            } else {
+                width
+            };
             sizes.push((fan_in, out));
             width = out;
         }

@@ -40,7 +40,9 @@ pub struct Decoder {
 }
 
 fn uniform(rng: &mut StdRng, n: usize, bound: f64) -> Vec<f32> {
-    (0..n).map(|_| rng.random_range(-bound..=bound) as f32).collect()
+    (0..n)
+        .map(|_| rng.random_range(-bound..=bound) as f32)
+        .collect()
 }
 
 impl Decoder {
@@ -65,7 +67,11 @@ impl Decoder {
                 let w = uniform(&mut rng, fan_in * fan_out, wb);
                 // The output bias starts at 0: a bias beyond the loss clamp δ would
                 // leave every prediction clamped, with zero gradient.
-                let b = if i < last { uniform(&mut rng, fan_out, 1.0 / n.sqrt()) } else { vec![0.0; fan_out] };
+                let b = if i < last {
+                    uniform(&mut rng, fan_out, 1.0 / n.sqrt())
+                } else {
+                    vec![0.0; fan_out]
+                };
                 // c starts at the largest absolute row sum, so no row is clipped at first.
                 let mut max_row = 0.0f32;
                 for j in 0..fan_out {
@@ -73,13 +79,25 @@ impl Decoder {
                     max_row = max_row.max(s);
                 }
                 SineLayer {
-                    weight: Param::from_tensor(Tensor::from_data(TensorData::new(w, [fan_in, fan_out]), device)),
-                    bias: Param::from_tensor(Tensor::from_data(TensorData::new(b, [fan_out]), device)),
-                    bound: Param::from_tensor(Tensor::from_data(TensorData::new(vec![max_row], [1]), device)),
+                    weight: Param::from_tensor(Tensor::from_data(
+                        TensorData::new(w, [fan_in, fan_out]),
+                        device,
+                    )),
+                    bias: Param::from_tensor(Tensor::from_data(
+                        TensorData::new(b, [fan_out]),
+                        device,
+                    )),
+                    bound: Param::from_tensor(Tensor::from_data(
+                        TensorData::new(vec![max_row], [1]),
+                        device,
+                    )),
                 }
             })
             .collect();
-        Decoder { layers, config: config.clone() }
+        Decoder {
+            layers,
+            config: config.clone(),
+        }
     }
 
     /// `f` at `[z, x]` rows: `codes` `[N, latent]`, `points` `[N, dim]` → `[N, 1]`.
@@ -95,7 +113,8 @@ impl Decoder {
             if self.config.latent_in == Some(i) {
                 h = Tensor::cat(vec![h, input.clone()], 1);
             }
-            let a = h.matmul(layer.effective_weight(self.config.lipschitz)) + layer.bias.val().unsqueeze_dim(0);
+            let a = h.matmul(layer.effective_weight(self.config.lipschitz))
+                + layer.bias.val().unsqueeze_dim(0);
             h = if i == 0 {
                 (a * self.config.omega0).sin()
             } else if i < last {
@@ -113,8 +132,16 @@ impl Decoder {
         let bounds = self.layers.iter().map(|l| softplus(l.bound.val(), 1.0));
         match self.config.lipschitz {
             LipschitzPenalty::Off => self.layers[0].bound.val() * 0.0,
-            LipschitzPenalty::Product => bounds.reduce(|a, b| a * b).expect("at least one layer") * alpha,
-            LipschitzPenalty::LogSum => bounds.map(|b| b.log()).reduce(|a, b| a + b).expect("at least one layer") * alpha,
+            LipschitzPenalty::Product => {
+                bounds.reduce(|a, b| a * b).expect("at least one layer") * alpha
+            }
+            LipschitzPenalty::LogSum => {
+                bounds
+                    .map(|b| b.log())
+                    .reduce(|a, b| a + b)
+                    .expect("at least one layer")
+                    * alpha
+            }
         }
     }
 
@@ -146,12 +173,19 @@ impl Latents {
     /// Codes drawn from `N(0, σ²)` (DeepSDF: σ = 0.01), deterministic for a seed.
     pub fn new(shapes: usize, latent: usize, sigma: f64, device: &Device, seed: u64) -> Latents {
         let mut rng = StdRng::seed_from_u64(seed);
-        let values: Vec<f32> = (0..shapes * latent).map(|_| (gaussian(&mut rng) * sigma) as f32).collect();
+        let values: Vec<f32> = (0..shapes * latent)
+            .map(|_| (gaussian(&mut rng) * sigma) as f32)
+            .collect();
         Latents::from_values(values, shapes, latent, device)
     }
 
     pub fn from_values(values: Vec<f32>, shapes: usize, latent: usize, device: &Device) -> Latents {
-        Latents { codes: Param::from_tensor(Tensor::from_data(TensorData::new(values, [shapes, latent]), device)) }
+        Latents {
+            codes: Param::from_tensor(Tensor::from_data(
+                TensorData::new(values, [shapes, latent]),
+                device,
+            )),
+        }
     }
 
     /// Codes of the given shapes, one row each.

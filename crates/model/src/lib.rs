@@ -37,18 +37,27 @@ pub enum ModelError {
     #[error("`{path}`: {message}")]
     File { path: PathBuf, message: String },
     #[error("`{path}`: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 impl ModelError {
     pub(crate) fn file(path: impl Into<PathBuf>, message: impl std::fmt::Display) -> ModelError {
-        ModelError::File { path: path.into(), message: message.to_string() }
+        ModelError::File {
+            path: path.into(),
+            message: message.to_string(),
+        }
     }
 }
 
 /// A tensor's values as `f32`, in row-major order.
 pub fn values<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
-    t.into_data().convert::<f32>().try_to_vec::<f32>().unwrap_or_default()
+    t.into_data()
+        .convert::<f32>()
+        .try_to_vec::<f32>()
+        .unwrap_or_default()
 }
 
 #[cfg(test)]
@@ -58,16 +67,29 @@ mod tests {
     use burn::tensor::{Device, Tensor, TensorData};
 
     fn small() -> DecoderConfig {
-        DecoderConfig::new(3).with_hidden(16).with_layers(3).with_latent(4)
+        DecoderConfig::new(3)
+            .with_hidden(16)
+            .with_layers(3)
+            .with_latent(4)
     }
 
     #[test]
     fn forward_agrees_with_the_plain_numbers() {
         let device = Device::flex();
-        for cfg in [small(), DecoderConfig { latent_in: Some(2), hidden: 24, ..small() }] {
+        for cfg in [
+            small(),
+            DecoderConfig {
+                latent_in: Some(2),
+                hidden: 24,
+                ..small()
+            },
+        ] {
             let dec = cfg.init(&device, 3);
             let u: Vec<f32> = (0..7).map(|i| (i as f32 * 0.37).sin() * 0.5).collect();
-            let f = values(dec.forward_input(Tensor::from_data(TensorData::new(u.clone(), [1, 7]), &device)))[0];
+            let f = values(dec.forward_input(Tensor::from_data(
+                TensorData::new(u.clone(), [1, 7]),
+                &device,
+            )))[0];
             let plain = dec.to_plain();
             let g = plain.eval(&u.iter().map(|&v| v as f64).collect::<Vec<_>>());
             assert!((f as f64 - g).abs() < 1e-5, "{f} vs {g}");
@@ -79,11 +101,17 @@ mod tests {
         let device = Device::flex();
         let dec = small().init(&device, 1);
         // At init no row is clipped: the bound equals ω₀ Π max row sums of W.
-        let plain = small().with_lipschitz(LipschitzPenalty::Off, 0.0).init(&device, 1).lipschitz_bound();
+        let plain = small()
+            .with_lipschitz(LipschitzPenalty::Off, 0.0)
+            .init(&device, 1)
+            .lipschitz_bound();
         assert!((dec.lipschitz_bound() / plain - 1.0).abs() < 1e-5);
         // Lowering c clips the rows to softplus(c).
         let mut dec = dec;
-        dec.layers[1].bound = burn::module::Param::from_tensor(Tensor::from_data(TensorData::new(vec![0.0f32], [1]), &device));
+        dec.layers[1].bound = burn::module::Param::from_tensor(Tensor::from_data(
+            TensorData::new(vec![0.0f32], [1]),
+            &device,
+        ));
         let w = dec.layers[1].effective_weight(LipschitzPenalty::LogSum);
         let max_row: f32 = w.abs().sum_dim(0).max().into_scalar();
         assert!((max_row - std::f32::consts::LN_2).abs() < 1e-5, "{max_row}");
@@ -93,7 +121,14 @@ mod tests {
     fn configs_are_validated() {
         assert!(DecoderConfig::new(3).with_layers(0).validate().is_err());
         assert!(DecoderConfig::new(4).validate().is_err());
-        assert!(DecoderConfig { latent_in: Some(9), ..DecoderConfig::deepsdf(3) }.validate().is_err());
+        assert!(
+            DecoderConfig {
+                latent_in: Some(9),
+                ..DecoderConfig::deepsdf(3)
+            }
+            .validate()
+            .is_err()
+        );
         assert!(DecoderConfig::deepsdf(3).validate().is_ok());
         let sizes = DecoderConfig::deepsdf(3).layer_sizes();
         assert_eq!(sizes[3], (512, 512 - 35));
@@ -108,10 +143,18 @@ mod tests {
         let _ = std::fs::remove_dir_all(&run);
         std::fs::create_dir_all(&run).unwrap();
         let cfg = small();
-        std::fs::write(run.join("config.json"), serde_json::json!({"decoder": cfg}).to_string()).unwrap();
+        std::fs::write(
+            run.join("config.json"),
+            serde_json::json!({"decoder": cfg}).to_string(),
+        )
+        .unwrap();
         let dec = cfg.init(&device, 5);
         let lat = Latents::new(3, 4, 0.01, &device, 2);
-        let state = CheckpointState { epoch: 7, names: vec!["a".into(), "b".into(), "c".into()], extra: serde_json::Value::Null };
+        let state = CheckpointState {
+            epoch: 7,
+            names: vec!["a".into(), "b".into(), "c".into()],
+            extra: serde_json::Value::Null,
+        };
         Checkpoint::save(&run, &dec, &lat, &state, &mut |_| Ok(())).unwrap();
         let ck = Checkpoint::load(&run, &device).unwrap();
         assert_eq!(ck.state, state);
@@ -119,7 +162,10 @@ mod tests {
         assert_eq!(ck.latents.rows(), lat.rows());
         assert!(ck.code(3).is_err());
         // A second save replaces the first only once complete.
-        let state2 = CheckpointState { epoch: 8, ..state.clone() };
+        let state2 = CheckpointState {
+            epoch: 8,
+            ..state.clone()
+        };
         let dir = Checkpoint::save(&run, &dec, &lat, &state2, &mut |_| Ok(())).unwrap();
         assert!(!run.join("epoch-000007").exists());
         // Truncate the weights: a clear error, not a panic.

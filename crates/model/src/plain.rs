@@ -46,10 +46,15 @@ impl PlainMlp {
         let mut width = None;
         for (i, ((shape, w), b)) in weights.iter().zip(biases).enumerate() {
             let [out, inp] = shape[..] else {
-                return Err(ModelError::Config(format!("W{i} must be 2-D, got shape {shape:?}")));
+                return Err(ModelError::Config(format!(
+                    "W{i} must be 2-D, got shape {shape:?}"
+                )));
             };
             if b.len() != out || w.len() != out * inp || width.is_some_and(|wd| wd != inp) {
-                return Err(ModelError::Config(format!("layer {i}: W{i} {shape:?} and b{i} ({}) do not chain", b.len())));
+                return Err(ModelError::Config(format!(
+                    "layer {i}: W{i} {shape:?} and b{i} ({}) do not chain",
+                    b.len()
+                )));
             }
             width = Some(out);
             let s = if i == 0 { omega0 } else { 1.0 };
@@ -62,12 +67,26 @@ impl PlainMlp {
             });
         }
         if layers[last].fan_out != 1 {
-            return Err(ModelError::Config("the last layer must have one output".into()));
+            return Err(ModelError::Config(
+                "the last layer must have one output".into(),
+            ));
         }
-        let dim = layers[0].fan_in.checked_sub(latent).filter(|d| (1..=3).contains(d)).ok_or_else(|| {
-            ModelError::Config(format!("first layer takes {} inputs, not latent {latent} + 2 or 3", layers[0].fan_in))
-        })?;
-        Ok(PlainMlp { layers, latent_in: None, latent, dim })
+        let dim = layers[0]
+            .fan_in
+            .checked_sub(latent)
+            .filter(|d| (1..=3).contains(d))
+            .ok_or_else(|| {
+                ModelError::Config(format!(
+                    "first layer takes {} inputs, not latent {latent} + 2 or 3",
+                    layers[0].fan_in
+                ))
+            })?;
+        Ok(PlainMlp {
+            layers,
+            latent_in: None,
+            latent,
+            dim,
+        })
     }
 
     /// `f(u)` for one input row `u = [z, x]`.
@@ -112,9 +131,20 @@ impl Decoder {
                         rows[j * fan_in + k] = wv[k * fan_out + j] as f64 * s;
                     }
                 }
-                PlainLayer { fan_in, fan_out, w: rows, b: bv.iter().map(|&v| v as f64 * s).collect(), sine: i < last }
+                PlainLayer {
+                    fan_in,
+                    fan_out,
+                    w: rows,
+                    b: bv.iter().map(|&v| v as f64 * s).collect(),
+                    sine: i < last,
+                }
             })
             .collect();
-        PlainMlp { layers, latent_in: self.config.latent_in, latent: self.config.latent, dim: self.config.dim }
+        PlainMlp {
+            layers,
+            latent_in: self.config.latent_in,
+            latent: self.config.latent,
+            dim: self.config.dim,
+        }
     }
 }

@@ -63,7 +63,11 @@ impl TrainConfig {
         if self.shapes_per_batch == 0 || self.samples_per_shape < 2 {
             return bad("shapes_per_batch must be ≥ 1 and samples_per_shape ≥ 2");
         }
-        if !(self.lr_weights > 0.0 && self.lr_latents > 0.0 && self.lr_weights.is_finite() && self.lr_latents.is_finite()) {
+        if !(self.lr_weights > 0.0
+            && self.lr_latents > 0.0
+            && self.lr_weights.is_finite()
+            && self.lr_latents.is_finite())
+        {
             return bad("learning rates must be positive");
         }
         if !(self.clamp > 0.0) {

@@ -25,24 +25,37 @@ impl Dataset {
         if !dir.join("manifest.json").is_file() {
             return Err(TrainError::Input {
                 path: dir.into(),
-                message: "no manifest.json: not a dataset directory (make one with `idrag gen`)".into(),
+                message: "no manifest.json: not a dataset directory (make one with `idrag gen`)"
+                    .into(),
             });
         }
         let manifest = Manifest::load(dir)?;
         let dim = manifest.dim as usize;
         if manifest.shapes.is_empty() {
-            return Err(TrainError::Input { path: dir.join("manifest.json"), message: "lists no shapes".into() });
+            return Err(TrainError::Input {
+                path: dir.join("manifest.json"),
+                message: "lists no shapes".into(),
+            });
         }
         let mut shapes = Vec::new();
         for e in &manifest.shapes {
             let path = dir.join(&e.file);
             shapes.push(read_samples(&path, dim)?);
         }
-        Ok(Dataset { dir: dir.into(), manifest, dim, shapes })
+        Ok(Dataset {
+            dir: dir.into(),
+            manifest,
+            dim,
+            shapes,
+        })
     }
 
     pub fn names(&self) -> Vec<String> {
-        self.manifest.shapes.iter().map(|e| e.name.clone()).collect()
+        self.manifest
+            .shapes
+            .iter()
+            .map(|e| e.name.clone())
+            .collect()
     }
 
     pub fn len(&self) -> usize {
@@ -57,7 +70,10 @@ impl Dataset {
 /// Reads one DeepSDF `.npz` (arrays `pos` and `neg`, rows of `dim + 1`).
 pub fn read_samples(path: &Path, dim: usize) -> Result<ShapeSamples, TrainError> {
     if !path.is_file() {
-        return Err(io(path)(std::io::Error::new(std::io::ErrorKind::NotFound, "sample file missing")));
+        return Err(io(path)(std::io::Error::new(
+            std::io::ErrorKind::NotFound,
+            "sample file missing",
+        )));
     }
     let mut arrays = read_npz(path)?;
     let mut take = |name: &str| -> Result<Vec<f32>, TrainError> {
@@ -68,17 +84,30 @@ pub fn read_samples(path: &Path, dim: usize) -> Result<ShapeSamples, TrainError>
         if a.shape.len() != 2 || a.shape[1] != dim + 1 {
             return Err(TrainError::Input {
                 path: path.into(),
-                message: format!("`{name}` has shape {:?}; a {dim}D dataset needs rows of {}", a.shape, dim + 1),
+                message: format!(
+                    "`{name}` has shape {:?}; a {dim}D dataset needs rows of {}",
+                    a.shape,
+                    dim + 1
+                ),
             });
         }
         if a.data.iter().any(|v| !v.is_finite()) {
-            return Err(TrainError::Input { path: path.into(), message: format!("`{name}` holds NaN or infinite values") });
+            return Err(TrainError::Input {
+                path: path.into(),
+                message: format!("`{name}` holds NaN or infinite values"),
+            });
         }
         Ok(a.data)
     };
-    let s = ShapeSamples { pos: take("pos")?, neg: take("neg")? };
+    let s = ShapeSamples {
+        pos: take("pos")?,
+        neg: take("neg")?,
+    };
     if s.pos.is_empty() && s.neg.is_empty() {
-        return Err(TrainError::Input { path: path.into(), message: "holds no samples".into() });
+        return Err(TrainError::Input {
+            path: path.into(),
+            message: "holds no samples".into(),
+        });
     }
     Ok(s)
 }

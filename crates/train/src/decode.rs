@@ -9,7 +9,12 @@ use idrag_render::Sdf;
 const BATCH: usize = 16_384;
 
 /// `f(z, x)` at every point (`[f32; 3]`, the first `dim` coordinates used).
-pub fn decode_points(decoder: &Decoder, code: &[f32], points: &[[f32; 3]], device: &Device) -> Vec<f32> {
+pub fn decode_points(
+    decoder: &Decoder,
+    code: &[f32],
+    points: &[[f32; 3]],
+    device: &Device,
+) -> Vec<f32> {
     let dim = decoder.config.dim;
     let latent = code.len();
     let mut out = Vec::with_capacity(points.len());
@@ -32,8 +37,14 @@ pub fn decode_grid(decoder: &Decoder, code: &[f32], res: usize, device: &Device)
     let n = res + 1;
     let h = 2.0 / res as f32;
     let c = |i: usize| -1.0 + h * i as f32;
-    let count = if decoder.config.dim == 2 { n * n } else { n * n * n };
-    let points: Vec<[f32; 3]> = (0..count).map(|i| [c(i % n), c((i / n) % n), c(i / (n * n))]).collect();
+    let count = if decoder.config.dim == 2 {
+        n * n
+    } else {
+        n * n * n
+    };
+    let points: Vec<[f32; 3]> = (0..count)
+        .map(|i| [c(i % n), c((i / n) % n), c(i / (n * n))])
+        .collect();
     decode_points(decoder, code, &points, device)
 }
 
@@ -49,6 +60,11 @@ impl Sdf for DecoderField {
         self.decoder.config.dim as u8
     }
     fn eval_batch(&self, points: &[[f32; 3]], out: &mut [f32]) {
-        out.copy_from_slice(&decode_points(&self.decoder, &self.code, points, &self.device));
+        out.copy_from_slice(&decode_points(
+            &self.decoder,
+            &self.code,
+            points,
+            &self.device,
+        ));
     }
 }

@@ -45,11 +45,21 @@ pub enum TrainError {
         "the loss became {value} at epoch {epoch}; stopped. The last good checkpoint (epoch {kept}) is kept; \
          lower the learning rates or check the data"
     )]
-    NonFinite { epoch: usize, value: f64, kept: usize },
+    NonFinite {
+        epoch: usize,
+        value: f64,
+        kept: usize,
+    },
     #[error("`{path}`: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 pub(crate) fn io(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
-    move |e| TrainError::Io { path: path.into(), source: e }
+    move |e| TrainError::Io {
+        path: path.into(),
+        source: e,
+    }
 }

@@ -51,11 +51,19 @@ pub fn read_log(path: &Path) -> Result<Vec<EpochRecord>, TrainError> {
     let text = std::fs::read_to_string(path).map_err(io(path))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
-        let v: Vec<f64> = line.split(',').map(|s| s.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| {
-            TrainError::Input { path: path.into(), message: format!("line {}: {e}", i + 1) }
-        })?;
+        let v: Vec<f64> = line
+            .split(',')
+            .map(|s| s.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| TrainError::Input {
+                path: path.into(),
+                message: format!("line {}: {e}", i + 1),
+            })?;
         if v.len() != 10 {
-            return Err(TrainError::Input { path: path.into(), message: format!("line {}: expected 10 columns", i + 1) });
+            return Err(TrainError::Input {
+                path: path.into(),
+                message: format!("line {}: expected 10 columns", i + 1),
+            });
         }
         out.push(EpochRecord {
             epoch: v[0] as usize,
@@ -87,12 +95,24 @@ pub(crate) fn write_log(path: &Path, rows: &[EpochRecord]) -> Result<(), TrainEr
 /// `loss.png`: total loss and L1 term per epoch, log scale.
 pub(crate) fn plot_log(path: &Path, rows: &[EpochRecord]) -> Result<(), TrainError> {
     let series = vec![
-        Series { label: "loss".into(), points: rows.iter().map(|r| (r.epoch as f64, r.loss)).collect() },
-        Series { label: "clamped L1".into(), points: rows.iter().map(|r| (r.epoch as f64, r.l1)).collect() },
+        Series {
+            label: "loss".into(),
+            points: rows.iter().map(|r| (r.epoch as f64, r.loss)).collect(),
+        },
+        Series {
+            label: "clamped L1".into(),
+            points: rows.iter().map(|r| (r.epoch as f64, r.l1)).collect(),
+        },
     ];
     let img = line_plot(&series, 640, 400, true);
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .map_err(|e| TrainError::Input { path: path.into(), message: e.to_string() })?;
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| TrainError::Input {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
     idrag_mesh::write_atomic(path, &bytes).map_err(io(path))
 }

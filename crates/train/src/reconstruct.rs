@@ -21,7 +21,15 @@ pub struct ReconstructConfig {
 
 impl Default for ReconstructConfig {
     fn default() -> Self {
-        ReconstructConfig { iterations: 800, samples: 8000, learning_rate: 5e-3, code_reg: 1e-4, sigma: 0.01, clamp: 0.1, seed: 0 }
+        ReconstructConfig {
+            iterations: 800,
+            samples: 8000,
+            learning_rate: 5e-3,
+            code_reg: 1e-4,
+            sigma: 0.01,
+            clamp: 0.1,
+            seed: 0,
+        }
     }
 }
 
@@ -49,19 +57,31 @@ pub fn reconstruct(
     let latent = decoder.config.latent;
     let decoder = decoder.clone().no_grad();
     let mut rng = StdRng::seed_from_u64(cfg.seed);
-    let z0: Vec<f32> = (0..latent).map(|_| (crate_gaussian(&mut rng) * cfg.sigma) as f32).collect();
-    let mut code = Code { z: Param::from_tensor(Tensor::from_data(TensorData::new(z0, [1, latent]), device)) };
+    let z0: Vec<f32> = (0..latent)
+        .map(|_| (crate_gaussian(&mut rng) * cfg.sigma) as f32)
+        .collect();
+    let mut code = Code {
+        z: Param::from_tensor(Tensor::from_data(TensorData::new(z0, [1, latent]), device)),
+    };
     let mut opt = AdamConfig::new().with_epsilon(1e-8).init();
     let w = dim + 1;
     let (np, nn) = (samples.pos.len() / w, samples.neg.len() / w);
     let mut losses = Vec::with_capacity(cfg.iterations);
     for it in 0..cfg.iterations {
-        let lr = if it < cfg.iterations / 2 { cfg.learning_rate } else { cfg.learning_rate / 10.0 };
+        let lr = if it < cfg.iterations / 2 {
+            cfg.learning_rate
+        } else {
+            cfg.learning_rate / 10.0
+        };
         let mut pts = Vec::with_capacity(cfg.samples * dim);
         let mut sdf = Vec::with_capacity(cfg.samples);
         for k in 0..cfg.samples {
             let from_pos = nn == 0 || (np > 0 && k < cfg.samples / 2);
-            let (rows, count) = if from_pos { (&samples.pos, np) } else { (&samples.neg, nn) };
+            let (rows, count) = if from_pos {
+                (&samples.pos, np)
+            } else {
+                (&samples.neg, nn)
+            };
             let r = rng.random_range(0..count);
             pts.extend_from_slice(&rows[r * w..r * w + dim]);
             sdf.push(rows[r * w + dim]);
@@ -72,17 +92,25 @@ pub fn reconstruct(
         let z = code.z.val();
         let pred = decoder.forward(z.clone().expand([n, latent]), points);
         let d = cfg.clamp;
-        let loss = (pred.clamp(-d, d) - target.clamp(-d, d)).abs().mean() + z.powi_scalar(2).mean() * cfg.code_reg;
+        let loss = (pred.clamp(-d, d) - target.clamp(-d, d)).abs().mean()
+            + z.powi_scalar(2).mean() * cfg.code_reg;
         let value = idrag_model::values(loss.clone())[0] as f64;
         if !value.is_finite() {
-            return Err(TrainError::NonFinite { epoch: it, value, kept: 0 });
+            return Err(TrainError::NonFinite {
+                epoch: it,
+                value,
+                kept: 0,
+            });
         }
         losses.push(value);
         progress(it, value);
         let grads = GradientsParams::from_grads(loss.backward(), &code);
         code = opt.step(lr, code, grads);
     }
-    Ok(Reconstruction { latent: idrag_model::values(code.z.val()), losses })
+    Ok(Reconstruction {
+        latent: idrag_model::values(code.z.val()),
+        losses,
+    })
 }
 
 fn crate_gaussian(rng: &mut StdRng) -> f64 {

@@ -13,10 +13,24 @@ use std::time::Instant;
 /// What the loop reports as it goes (for progress bars).
 #[derive(Clone, Debug)]
 pub enum TrainEvent {
-    Start { first_epoch: usize, epochs: usize, steps_per_epoch: usize, shapes: usize, params: usize },
-    Step { epoch: usize, step: usize, loss: f64, samples_per_second: f64 },
+    Start {
+        first_epoch: usize,
+        epochs: usize,
+        steps_per_epoch: usize,
+        shapes: usize,
+        params: usize,
+    },
+    Step {
+        epoch: usize,
+        step: usize,
+        loss: f64,
+        samples_per_second: f64,
+    },
     Epoch(EpochRecord),
-    Checkpoint { epoch: usize, dir: PathBuf },
+    Checkpoint {
+        epoch: usize,
+        dir: PathBuf,
+    },
 }
 
 /// The end state of a run.
@@ -54,27 +68,41 @@ pub fn train(
     let config_path = run.join("config.json");
     let mut config = config.clone();
     if resume {
-        let saved: TrainConfig = serde_json::from_str(&std::fs::read_to_string(&config_path).map_err(io(&config_path))?)
-            .map_err(|e| TrainError::Input { path: config_path.clone(), message: e.to_string() })?;
-        config = TrainConfig { epochs: config.epochs, ..saved };
+        let saved: TrainConfig =
+            serde_json::from_str(&std::fs::read_to_string(&config_path).map_err(io(&config_path))?)
+                .map_err(|e| TrainError::Input {
+                    path: config_path.clone(),
+                    message: e.to_string(),
+                })?;
+        config = TrainConfig {
+            epochs: config.epochs,
+            ..saved
+        };
     } else if Checkpoint::latest_dir(run).ok().flatten().is_some() {
         return Err(TrainError::Input {
             path: run.into(),
-            message: "already holds a checkpoint: pass --resume to continue it, or choose another --out".into(),
+            message:
+                "already holds a checkpoint: pass --resume to continue it, or choose another --out"
+                    .into(),
         });
     }
     config.validate()?;
     if config.decoder.dim != dataset.dim {
         return Err(TrainError::Input {
             path: data.join("manifest.json"),
-            message: format!("is a {}D dataset; the decoder config is {}D", dataset.dim, config.decoder.dim),
+            message: format!(
+                "is a {}D dataset; the decoder config is {}D",
+                dataset.dim, config.decoder.dim
+            ),
         });
     }
     std::fs::create_dir_all(run).map_err(io(run))?;
     let text = serde_json::to_string_pretty(&config).expect("config serialises");
     idrag_mesh::write_atomic(&config_path, text.as_bytes()).map_err(io(&config_path))?;
-    let manifest_copy = serde_json::to_string_pretty(&dataset.manifest).expect("manifest serialises");
-    idrag_mesh::write_atomic(&run.join("manifest.json"), manifest_copy.as_bytes()).map_err(io(run))?;
+    let manifest_copy =
+        serde_json::to_string_pretty(&dataset.manifest).expect("manifest serialises");
+    idrag_mesh::write_atomic(&run.join("manifest.json"), manifest_copy.as_bytes())
+        .map_err(io(run))?;
 
     let names = dataset.names();
     let n = dataset.len();
@@ -84,20 +112,38 @@ pub fn train(
         if ck.state.names != names {
             return Err(TrainError::Input {
                 path: data.into(),
-                message: format!("holds other shapes than the run `{}` was trained on", run.display()),
+                message: format!(
+                    "holds other shapes than the run `{}` was trained on",
+                    run.display()
+                ),
             });
         }
         let load_opt = |name: &str| -> Result<ModuleOptimizer, TrainError> {
             let p = ck.dir.join(name);
-            adam().load(&p).map_err(|e| ModelError::File { path: p, message: format!("optimiser state: {e}") }.into())
+            adam().load(&p).map_err(|e| {
+                ModelError::File {
+                    path: p,
+                    message: format!("optimiser state: {e}"),
+                }
+                .into()
+            })
         };
-        let (ow, oz) = (load_opt("optim-weights.bpk")?, load_opt("optim-latents.bpk")?);
+        let (ow, oz) = (
+            load_opt("optim-weights.bpk")?,
+            load_opt("optim-latents.bpk")?,
+        );
         let mut log = read_log(&run.join("train_log.csv"))?;
         log.retain(|r| r.epoch <= ck.state.epoch);
         (ck.decoder, ck.latents, ow, oz, ck.state.epoch, log)
     } else {
         let decoder = config.decoder.init(device, config.seed);
-        let latents = Latents::new(n, config.decoder.latent, config.latent_sigma, device, config.seed ^ 0xC0DE);
+        let latents = Latents::new(
+            n,
+            config.decoder.latent,
+            config.latent_sigma,
+            device,
+            config.seed ^ 0xC0DE,
+        );
         (decoder, latents, adam(), adam(), 0, Vec::new())
     };
     let steps_per_epoch = n.div_ceil(config.shapes_per_batch);
@@ -109,7 +155,9 @@ pub fn train(
         params: decoder.num_params(),
     });
     let started = Instant::now();
-    let mut last_dir = Checkpoint::latest_dir(run)?.map(|(_, d)| d).unwrap_or_default();
+    let mut last_dir = Checkpoint::latest_dir(run)?
+        .map(|(_, d)| d)
+        .unwrap_or_default();
     let mut last_good = first_epoch;
     let delta = config.clamp;
     for epoch in first_epoch..config.epochs {
@@ -118,18 +166,23 @@ pub fn train(
         let mut rng = epoch_rng(config.seed, epoch);
         let mut order: Vec<usize> = (0..n).collect();
         order.shuffle(&mut rng);
-        let (mut sum, mut sum_l1, mut sum_reg, mut sum_lip, mut samples) = (0.0, 0.0, 0.0, 0.0, 0usize);
+        let (mut sum, mut sum_l1, mut sum_reg, mut sum_lip, mut samples) =
+            (0.0, 0.0, 0.0, 0.0, 0usize);
         for (step, batch) in order.chunks(config.shapes_per_batch).enumerate() {
-            let (ids, points, sdf) = draw_batch(&dataset, batch, config.samples_per_shape, dim, &mut rng);
+            let (ids, points, sdf) =
+                draw_batch(&dataset, batch, config.samples_per_shape, dim, &mut rng);
             let rows = ids.len();
             let ids = Tensor::<1, Int>::from_data(TensorData::new(ids, [rows]), device);
             let points = Tensor::<2>::from_data(TensorData::new(points, [rows, dim]), device);
             let sdf = Tensor::<2>::from_data(TensorData::new(sdf, [rows, 1]), device);
             let shape_ids: Vec<i64> = batch.iter().map(|&i| i as i64).collect();
-            let shape_ids = Tensor::<1, Int>::from_data(TensorData::new(shape_ids, [batch.len()]), device);
+            let shape_ids =
+                Tensor::<1, Int>::from_data(TensorData::new(shape_ids, [batch.len()]), device);
 
             let pred = decoder.forward(latents.select(ids), points);
-            let l1 = (pred.clamp(-delta, delta) - sdf.clamp(-delta, delta)).abs().mean();
+            let l1 = (pred.clamp(-delta, delta) - sdf.clamp(-delta, delta))
+                .abs()
+                .mean();
             let reg = latents.select(shape_ids).powi_scalar(2).sum_dim(1).mean() * config.code_reg;
             let lip = decoder.lipschitz_penalty();
             let loss = l1.clone() + reg.clone() + lip.clone();
@@ -139,7 +192,11 @@ pub fn train(
             let gz = GradientsParams::from_module(&mut grads, &latents);
             let value = scalar(loss);
             if !value.is_finite() {
-                return Err(TrainError::NonFinite { epoch, value, kept: last_good });
+                return Err(TrainError::NonFinite {
+                    epoch,
+                    value,
+                    kept: last_good,
+                });
             }
             decoder = opt_w.step(lr_w, decoder, gw);
             latents = opt_z.step(lr_z, latents, gz);
@@ -174,11 +231,18 @@ pub fn train(
         on_event(TrainEvent::Epoch(record));
         let done = epoch + 1;
         if done % config.checkpoint_every == 0 || done == config.epochs {
-            let state = CheckpointState { epoch: done, names: names.clone(), extra: serde_json::json!({}) };
+            let state = CheckpointState {
+                epoch: done,
+                names: names.clone(),
+                extra: serde_json::json!({}),
+            };
             last_dir = Checkpoint::save(run, &decoder, &latents, &state, &mut |dir| {
                 let save = |o: &ModuleOptimizer, name: &str| {
                     let p = dir.join(name);
-                    o.save(&p).map_err(|e| ModelError::File { path: p, message: e.to_string() })
+                    o.save(&p).map_err(|e| ModelError::File {
+                        path: p,
+                        message: e.to_string(),
+                    })
                 };
                 save(&opt_w, "optim-weights.bpk")?;
                 save(&opt_z, "optim-latents.bpk")
@@ -186,17 +250,33 @@ pub fn train(
             write_log(&run.join("train_log.csv"), &log)?;
             plot_log(&run.join("loss.png"), &log)?;
             last_good = done;
-            on_event(TrainEvent::Checkpoint { epoch: done, dir: last_dir.clone() });
+            on_event(TrainEvent::Checkpoint {
+                epoch: done,
+                dir: last_dir.clone(),
+            });
         }
     }
     let last = log.last().cloned().ok_or_else(|| {
-        TrainError::Config(format!("nothing to do: the run is already at epoch {first_epoch} of {}", config.epochs))
+        TrainError::Config(format!(
+            "nothing to do: the run is already at epoch {first_epoch} of {}",
+            config.epochs
+        ))
     })?;
-    Ok(TrainSummary { last, epochs: config.epochs, seconds: started.elapsed().as_secs_f64(), checkpoint: last_dir })
+    Ok(TrainSummary {
+        last,
+        epochs: config.epochs,
+        seconds: started.elapsed().as_secs_f64(),
+        checkpoint: last_dir,
+    })
 }
 
 fn scalar(t: Tensor<1>) -> f64 {
-    t.into_data().convert::<f64>().try_to_vec::<f64>().ok().and_then(|v| v.first().copied()).unwrap_or(f64::NAN)
+    t.into_data()
+        .convert::<f64>()
+        .try_to_vec::<f64>()
+        .ok()
+        .and_then(|v| v.first().copied())
+        .unwrap_or(f64::NAN)
 }
 
 /// `samples` rows per shape of `batch`: half from `pos`, half from `neg`, with
@@ -216,8 +296,18 @@ fn draw_batch(
         let shape = &dataset.shapes[s];
         let (np, nn) = (shape.pos.len() / w, shape.neg.len() / w);
         for k in 0..samples {
-            let from_pos = if nn == 0 { true } else if np == 0 { false } else { k < samples / 2 };
-            let (rows, count) = if from_pos { (&shape.pos, np) } else { (&shape.neg, nn) };
+            let from_pos = if nn == 0 {
+                true
+            } else if np == 0 {
+                false
+            } else {
+                k < samples / 2
+            };
+            let (rows, count) = if from_pos {
+                (&shape.pos, np)
+            } else {
+                (&shape.neg, nn)
+            };
             let r = rng.random_range(0..count);
             let row = &rows[r * w..(r + 1) * w];
             ids.push(s as i64);
@@ -253,14 +343,33 @@ mod tests {
                 let (x, y) = (rad * a.cos(), rad * a.sin());
                 let d = (x * x + y * y).sqrt() - r;
                 let row = [x, y, d];
-                if d >= 0.0 { pos.extend(row) } else { neg.extend(row) }
+                if d >= 0.0 {
+                    pos.extend(row)
+                } else {
+                    neg.extend(row)
+                }
             }
             let name = format!("circle{k}");
             let (np, nn) = (pos.len() / 3, neg.len() / 3);
-            write_npz(&dir.join(format!("{name}.npz")), &[("pos", &Array::new(vec![np, 3], pos)), ("neg", &Array::new(vec![nn, 3], neg))]).unwrap();
+            write_npz(
+                &dir.join(format!("{name}.npz")),
+                &[
+                    ("pos", &Array::new(vec![np, 3], pos)),
+                    ("neg", &Array::new(vec![nn, 3], neg)),
+                ],
+            )
+            .unwrap();
             m.shapes.push(ShapeEntry {
-                name: name.clone(), family: "circle".into(), params: BTreeMap::new(), source: None,
-                file: format!("{name}.npz"), pos: np, neg: nn, surface_points: 0, uniform: 0, normalisation: None,
+                name: name.clone(),
+                family: "circle".into(),
+                params: BTreeMap::new(),
+                source: None,
+                file: format!("{name}.npz"),
+                pos: np,
+                neg: nn,
+                surface_points: 0,
+                uniform: 0,
+                normalisation: None,
             });
         }
         m.save(dir).unwrap();
@@ -268,7 +377,10 @@ mod tests {
 
     fn tiny(epochs: usize) -> TrainConfig {
         TrainConfig {
-            decoder: DecoderConfig::new(2).with_hidden(16).with_layers(2).with_latent(4),
+            decoder: DecoderConfig::new(2)
+                .with_hidden(16)
+                .with_layers(2)
+                .with_latent(4),
             epochs,
             shapes_per_batch: 1,
             samples_per_shape: 64,
@@ -296,7 +408,10 @@ mod tests {
         assert!(train(&data, &part, &tiny(4), false, &device, &mut |_| {}).is_err());
         let b = train(&data, &part, &tiny(4), true, &device, &mut |_| {}).unwrap();
         assert_eq!(a.last.loss, b.last.loss);
-        let (ca, cb) = (Checkpoint::load(&full, &device).unwrap(), Checkpoint::load(&part, &device).unwrap());
+        let (ca, cb) = (
+            Checkpoint::load(&full, &device).unwrap(),
+            Checkpoint::load(&part, &device).unwrap(),
+        );
         assert_eq!(ca.latents.rows(), cb.latents.rows());
         assert_eq!(ca.decoder.to_plain(), cb.decoder.to_plain());
         assert_eq!(read_log(&part.join("train_log.csv")).unwrap().len(), 4);
@@ -311,10 +426,30 @@ mod tests {
         let data = tmp("data2");
         circles(&data);
         let run = tmp("lower");
-        let cfg = TrainConfig { epochs: 60, checkpoint_every: 60, lr_weights: 2e-3, lr_latents: 2e-3, lr_half_every: 1000, ..tiny(60) };
-        train(&data, &run, &cfg, false, &Device::flex().autodiff(), &mut |_| {}).unwrap();
+        let cfg = TrainConfig {
+            epochs: 60,
+            checkpoint_every: 60,
+            lr_weights: 2e-3,
+            lr_latents: 2e-3,
+            lr_half_every: 1000,
+            ..tiny(60)
+        };
+        train(
+            &data,
+            &run,
+            &cfg,
+            false,
+            &Device::flex().autodiff(),
+            &mut |_| {},
+        )
+        .unwrap();
         let log = read_log(&run.join("train_log.csv")).unwrap();
-        assert!(log[59].l1 < 0.5 * log[0].l1, "{} -> {}", log[0].l1, log[59].l1);
+        assert!(
+            log[59].l1 < 0.5 * log[0].l1,
+            "{} -> {}",
+            log[0].l1,
+            log[59].l1
+        );
         let _ = std::fs::remove_dir_all(&data);
         let _ = std::fs::remove_dir_all(&run);
     }
@@ -324,19 +459,37 @@ mod tests {
         let device = Device::flex().autodiff();
         let empty = tmp("empty");
         std::fs::create_dir_all(&empty).unwrap();
-        let e = train(&empty, &tmp("x"), &tiny(1), false, &device, &mut |_| {}).unwrap_err().to_string();
+        let e = train(&empty, &tmp("x"), &tiny(1), false, &device, &mut |_| {})
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("manifest"), "{e}");
         let data = tmp("data3");
         circles(&data);
-        let three = TrainConfig { decoder: DecoderConfig::new(3), ..tiny(1) };
-        let e = train(&data, &tmp("y"), &three, false, &device, &mut |_| {}).unwrap_err().to_string();
+        let three = TrainConfig {
+            decoder: DecoderConfig::new(3),
+            ..tiny(1)
+        };
+        let e = train(&data, &tmp("y"), &three, false, &device, &mut |_| {})
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("2D dataset"), "{e}");
-        let zero = TrainConfig { decoder: DecoderConfig::new(2).with_layers(0), ..tiny(1) };
-        let e = train(&data, &tmp("z"), &zero, false, &device, &mut |_| {}).unwrap_err().to_string();
+        let zero = TrainConfig {
+            decoder: DecoderConfig::new(2).with_layers(0),
+            ..tiny(1)
+        };
+        let e = train(&data, &tmp("z"), &zero, false, &device, &mut |_| {})
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("layers"), "{e}");
         // An npz without `neg`.
-        write_npz(&data.join("circle1.npz"), &[("pos", &Array::new(vec![1, 3], vec![0.0, 0.0, 0.1]))]).unwrap();
-        let e = train(&data, &tmp("w"), &tiny(1), false, &device, &mut |_| {}).unwrap_err().to_string();
+        write_npz(
+            &data.join("circle1.npz"),
+            &[("pos", &Array::new(vec![1, 3], vec![0.0, 0.0, 0.1]))],
+        )
+        .unwrap();
+        let e = train(&data, &tmp("w"), &tiny(1), false, &device, &mut |_| {})
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("neg") && e.contains("circle1.npz"), "{e}");
         let _ = std::fs::remove_dir_all(&data);
         let _ = std::fs::remove_dir_all(&empty);
