@@ -180,9 +180,7 @@ pub fn train(
                 Tensor::<1, Int>::from_data(TensorData::new(shape_ids, [batch.len()]), device);
 
             let pred = decoder.forward(latents.select(ids), points);
-            let l1 = (pred.clamp(-delta, delta) - sdf.clamp(-delta, delta))
-                .abs()
-                .mean();
+            let l1 = clamped_l1(pred, sdf, delta);
             let reg = latents.select(shape_ids).powi_scalar(2).sum_dim(1).mean() * config.code_reg;
             let lip = decoder.lipschitz_penalty();
             let loss = l1.clone() + reg.clone() + lip.clone();
@@ -268,6 +266,20 @@ pub fn train(
         seconds: started.elapsed().as_secs_f64(),
         checkpoint: last_dir,
     })
+}
+
+/// `mean |clamp(f, ±δ) − clamp(s, ±δ)|` (SPEC §5), with a straight-through clamp
+/// of the prediction: the value is exactly the clamped loss, but a prediction beyond
+/// ±δ on the wrong side of its target still gets a gradient. With a plain clamp such
+/// predictions get none, and a 3D decoder that overshoots early (all outside) never
+/// recovers (seen here on the tables: L1 stuck at 0.114).
+pub fn clamped_l1(pred: Tensor<2>, sdf: Tensor<2>, delta: f64) -> Tensor<1> {
+    let p = pred.clone().detach();
+    // Beyond ±δ on the wrong side of the (clamped) target: let the gradient through.
+    let above = p.clone().greater_elem(delta).float() * sdf.clone().lower_elem(delta).float();
+    let below = p.lower_elem(-delta).float() * sdf.clone().greater_elem(-delta).float();
+    let clamped = pred.clone().clamp(-delta, delta) + (pred.clone() - pred.detach()) * (above + below);
+    (clamped - sdf.clamp(-delta, delta)).abs().mean()
 }
 
 fn scalar(t: Tensor<1>) -> f64 {
@@ -493,5 +505,25 @@ mod tests {
         assert!(e.contains("neg") && e.contains("circle1.npz"), "{e}");
         let _ = std::fs::remove_dir_all(&data);
         let _ = std::fs::remove_dir_all(&empty);
+    }
+}
+
+#[cfg(test)]
+mod loss_tests {
+    use super::clamped_l1;
+    use burn::tensor::{Device, Tensor, TensorData};
+
+    #[test]
+    fn the_clamped_loss_has_its_value_and_a_gradient_on_the_wrong_side() {
+        let device = Device::flex().autodiff();
+        // f = 0.5 beyond δ, target −0.05: loss |0.1 − (−0.05)| = 0.15, and f must be pushed down.
+        let f = Tensor::<2>::from_data(TensorData::new(vec![0.5f32, 0.3], [2, 1]), &device).require_grad();
+        let s = Tensor::<2>::from_data(TensorData::new(vec![-0.05f32, 0.4], [2, 1]), &device);
+        let loss = clamped_l1(f.clone(), s, 0.1);
+        let v = idrag_model::values(loss.clone())[0];
+        assert!((v - 0.075).abs() < 1e-6, "{v}");
+        let g = idrag_model::values(f.grad(&loss.backward()).unwrap());
+        assert!(g[0] > 0.0, "{g:?}");
+        assert_eq!(g[1], 0.0);
     }
 }
