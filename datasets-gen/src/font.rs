@@ -129,10 +129,10 @@ impl ttf_parser::OutlineBuilder for Builder {
     }
     fn line_to(&mut self, x: f32, y: f32) {
         let p = [x as f64, y as f64];
-        if p != self.last {
-            if let Some(c) = self.contours.last_mut() {
-                c.push(Segment::Line(self.last, p));
-            }
+        if p != self.last
+            && let Some(c) = self.contours.last_mut()
+        {
+            c.push(Segment::Line(self.last, p));
         }
         self.last = p;
     }

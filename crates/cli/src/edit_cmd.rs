@@ -164,7 +164,7 @@ pub fn run_edit(loaded: &Loaded, spec: &EditSpec, baseline: bool) -> Result<Edit
         if baseline { "baseline" } else { "editing" },
     );
     let mut cb = |i: usize, _n: usize, e: f64| {
-        if i % 10 == 0 {
+        if i.is_multiple_of(10) {
             pb.set_position(i as u64);
             pb.set_message(format!("E {e:.3e}"));
         }

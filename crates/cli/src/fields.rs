@@ -48,7 +48,7 @@ pub struct MeshModel {
 
 /// A loaded field.
 pub enum Loaded {
-    Procedural(ProceduralField),
+    Procedural(Box<ProceduralField>),
     Neural(Box<Neural>),
     Mesh(Box<MeshModel>),
 }
@@ -98,7 +98,9 @@ impl Loaded {
         }
         overrides.extend(parse_params(&a.param)?);
         let theta = model.with_overrides(&overrides)?;
-        Ok(Loaded::Procedural(ProceduralField::new(model, theta)))
+        Ok(Loaded::Procedural(Box::new(ProceduralField::new(
+            model, theta,
+        ))))
     }
 
     pub fn dim(&self) -> usize {
@@ -189,7 +191,10 @@ fn load_checkpoint(a: &FieldArgs, run: &Path) -> Result<Loaded> {
 macro_rules! with_field {
     ($loaded:expr, $f:ident => $body:expr, mesh => $mesh:expr) => {
         match $loaded {
-            $crate::fields::Loaded::Procedural($f) => $body,
+            $crate::fields::Loaded::Procedural(p) => {
+                let $f = p.as_ref();
+                $body
+            }
             $crate::fields::Loaded::Neural(n) => {
                 let $f = &n.field;
                 $body

@@ -174,6 +174,16 @@ fn rotation(
     ])
 }
 
+/// A constraint spec taken apart: kind, point, target, direction, terms, the point's field name.
+type Parts<'a> = (
+    Kind,
+    &'a Vec<f64>,
+    Option<&'a Vec<f64>>,
+    Option<&'a Vec<f64>>,
+    &'a TermsSpec,
+    &'static str,
+);
+
 /// Checks an edit against a field and resolves every constraint.
 pub fn resolve<F: Field>(
     field: &F,
@@ -191,14 +201,7 @@ pub fn resolve<F: Field>(
     let mut out = Vec::new();
     for (i, c) in spec.constraints.iter().enumerate() {
         let at = |f: &str| format!("constraints[{i}].{f}");
-        let (kind, point, target, dir, terms, pname): (
-            Kind,
-            &Vec<f64>,
-            Option<&Vec<f64>>,
-            Option<&Vec<f64>>,
-            &TermsSpec,
-            &str,
-        ) = match c {
+        let (kind, point, target, dir, terms, pname): Parts = match c {
             ConstraintSpec::Drag {
                 source,
                 target,

@@ -162,7 +162,7 @@ pub fn solve<F: Field>(
                 return Err(DragError::NonFinite { iteration: it });
             }
             history.push(ev.energy);
-            if it % 10 == 0 {
+            if it.is_multiple_of(10) {
                 trace.push(ev.energy);
             }
             progress(

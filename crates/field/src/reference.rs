@@ -89,7 +89,7 @@ pub fn jet<B: Backend, F: Field>(
         .iter()
         .enumerate()
         .map(|(k, g)| L2::<B>::float_sum(copy::<L2<B>>(g.clone(), k, n)))
-        .reduce(|a, b| L2::<B>::float_add(a, b))
+        .reduce(L2::<B>::float_add)
         .expect("at least one coordinate");
     let grads2 = L2::<B>::backward(s);
     let rows: Vec<FloatTensor<L1<B>>> = x2

@@ -220,12 +220,12 @@ fn build(
 }
 
 fn box_dist2(n: &Node, q: [f32; 3]) -> f32 {
-    let mut d = 0.0;
-    for k in 0..3 {
-        let v = (n.lo[k] - q[k]).max(0.0).max(q[k] - n.hi[k]);
-        d += v * v;
-    }
-    d
+    (0..3)
+        .map(|k| {
+            let v = (n.lo[k] - q[k]).max(0.0).max(q[k] - n.hi[k]);
+            v * v
+        })
+        .sum()
 }
 
 /// Signed solid angle of triangle `t` seen from `q` (Van Oosterom & Strackee 1983).

@@ -149,7 +149,7 @@ fn cube_table() -> &'static Vec<Vec<[u8; 3]>> {
                     face_segments(f, &neg, *n, -1.0, &mut segs);
                 }
                 let next: HashMap<usize, usize> = segs.iter().copied().collect();
-                let mut used = vec![false; 12];
+                let mut used = [false; 12];
                 let mut tris = Vec::new();
                 for &(start, _) in &segs {
                     if used[start] {

@@ -615,7 +615,7 @@ impl Shape {
         f: &mut dyn FnMut(&mut Scalar) -> Result<(), ShapeError>,
     ) -> Result<(), ShapeError> {
         let all = |v: &mut [Scalar], f: &mut dyn FnMut(&mut Scalar) -> Result<(), ShapeError>| {
-            v.iter_mut().try_for_each(|s| f(s))
+            v.iter_mut().try_for_each(f)
         };
         match self {
             Shape::Circle { radius } | Shape::Sphere { radius } | Shape::Cylinder { radius } => {

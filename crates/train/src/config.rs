@@ -70,7 +70,7 @@ impl TrainConfig {
         {
             return bad("learning rates must be positive");
         }
-        if !(self.clamp > 0.0) {
+        if self.clamp.is_nan() || self.clamp <= 0.0 {
             return bad("clamp must be positive");
         }
         if self.checkpoint_every == 0 {

@@ -228,7 +228,7 @@ pub fn train(
         log.push(record.clone());
         on_event(TrainEvent::Epoch(record));
         let done = epoch + 1;
-        if done % config.checkpoint_every == 0 || done == config.epochs {
+        if done.is_multiple_of(config.checkpoint_every) || done == config.epochs {
             let state = CheckpointState {
                 epoch: done,
                 names: names.clone(),
@@ -278,7 +278,8 @@ pub fn clamped_l1(pred: Tensor<2>, sdf: Tensor<2>, delta: f64) -> Tensor<1> {
     // Beyond ±δ on the wrong side of the (clamped) target: let the gradient through.
     let above = p.clone().greater_elem(delta).float() * sdf.clone().lower_elem(delta).float();
     let below = p.lower_elem(-delta).float() * sdf.clone().greater_elem(-delta).float();
-    let clamped = pred.clone().clamp(-delta, delta) + (pred.clone() - pred.detach()) * (above + below);
+    let clamped =
+        pred.clone().clamp(-delta, delta) + (pred.clone() - pred.detach()) * (above + below);
     (clamped - sdf.clamp(-delta, delta)).abs().mean()
 }
 
@@ -517,7 +518,8 @@ mod loss_tests {
     fn the_clamped_loss_has_its_value_and_a_gradient_on_the_wrong_side() {
         let device = Device::flex().autodiff();
         // f = 0.5 beyond δ, target −0.05: loss |0.1 − (−0.05)| = 0.15, and f must be pushed down.
-        let f = Tensor::<2>::from_data(TensorData::new(vec![0.5f32, 0.3], [2, 1]), &device).require_grad();
+        let f = Tensor::<2>::from_data(TensorData::new(vec![0.5f32, 0.3], [2, 1]), &device)
+            .require_grad();
         let s = Tensor::<2>::from_data(TensorData::new(vec![-0.05f32, 0.4], [2, 1]), &device);
         let loss = clamped_l1(f.clone(), s, 0.1);
         let v = idrag_model::values(loss.clone())[0];

@@ -1,0 +1,707 @@
+//! The whole pipeline through the `idrag` binary: data, meshes, metrics, training,
+//! probing, editing and the demo. One integration-test binary (CI compile time).
+
+use idrag_datasets::{Manifest, read_npz};
+use idrag_mesh::{Mesh, MeshDistance};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_idrag"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("idrag runs")
+}
+
+/// Runs `idrag`, expects success, returns stdout.
+fn ok(args: &[&str]) -> String {
+    let o = run(args);
+    assert!(
+        o.status.success(),
+        "idrag {args:?} failed:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
+/// Runs `idrag`, expects a clean failure (an error, not a panic), returns stderr.
+fn fails(args: &[&str]) -> String {
+    let o = run(args);
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!o.status.success(), "idrag {args:?} should fail");
+    assert!(!err.contains("panicked"), "idrag {args:?} panicked:\n{err}");
+    err
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("idrag-pipeline-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn meshes() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/meshes")
+}
+
+fn json(text: &str) -> serde_json::Value {
+    serde_json::from_str(text).expect("JSON output")
+}
+
+#[test]
+fn models_lists_the_families_with_their_parameters() {
+    let v = json(&ok(&["models", "--json"]));
+    let find = |n: &str| {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .find(|m| m["name"] == n)
+            .cloned()
+            .unwrap()
+    };
+    assert_eq!(find("table")["parameters"].as_array().unwrap().len(), 12);
+    assert_eq!(find("vase")["parameters"].as_array().unwrap().len(), 23);
+    assert!(find("glyph")["parameters"].as_array().unwrap().len() >= 8);
+    assert_eq!(find("glyph")["dimension"], 2);
+    let p = &find("table")["parameters"][0];
+    for key in ["name", "default", "min", "max", "meaning"] {
+        assert!(!p[key].is_null(), "parameter lacks {key}");
+    }
+    let one = json(&ok(&["models", "torus", "--json"]));
+    assert_eq!(one["name"], "torus");
+    assert!(fails(&["models", "teapot"]).contains("teapot"));
+}
+
+fn check_dataset(dir: &Path, count: usize, dim: usize) -> Manifest {
+    let m = Manifest::load(dir).unwrap();
+    assert_eq!(m.shapes.len(), count);
+    assert_eq!(m.dim as usize, dim);
+    for e in &m.shapes {
+        let a = read_npz(&dir.join(&e.file)).unwrap();
+        let (pos, neg) = (&a["pos"], &a["neg"]);
+        assert_eq!(pos.shape[1], dim + 1);
+        assert_eq!(neg.shape[1], dim + 1);
+        assert_eq!(pos.shape[0] + neg.shape[0], m.samples_per_shape);
+        assert!(pos.rows().all(|r| r[dim] >= 0.0) && neg.rows().all(|r| r[dim] < 0.0));
+    }
+    m
+}
+
+#[test]
+fn gen_writes_deepsdf_samples_resumes_and_is_deterministic() {
+    let out = tmp("tables");
+    let args = [
+        "gen",
+        "table",
+        "--count",
+        "2",
+        "--seed",
+        "1",
+        "--samples",
+        "3000",
+        "--resolution",
+        "96",
+        "--out",
+        s(&out),
+    ];
+    ok(&args);
+    let m = check_dataset(&out, 2, 3);
+    assert_eq!(m.shapes[0].params.len(), 12);
+    let first = std::fs::read(out.join(&m.shapes[0].file)).unwrap();
+    // A rerun skips what is complete and leaves the files as they were.
+    let again = ok(&args);
+    assert!(again.contains("0 new"), "{again}");
+    assert_eq!(std::fs::read(out.join(&m.shapes[0].file)).unwrap(), first);
+    // The same seed elsewhere gives the same bytes.
+    let out2 = tmp("tables2");
+    let mut args2 = args;
+    args2[11] = s(&out2);
+    ok(&args2);
+    assert_eq!(std::fs::read(out2.join(&m.shapes[0].file)).unwrap(), first);
+    for (fam, dim) in [("vase", 3), ("glyph", 2)] {
+        let d = tmp(fam);
+        ok(&[
+            "gen",
+            fam,
+            "--count",
+            "2",
+            "--seed",
+            "3",
+            "--samples",
+            "2000",
+            "--resolution",
+            "64",
+            "--out",
+            s(&d),
+        ]);
+        check_dataset(&d, 2, dim);
+        let _ = std::fs::remove_dir_all(&d);
+    }
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&out2);
+}
+
+#[test]
+fn gen_font_reads_real_fonts() {
+    let fonts = Path::new("/usr/share/fonts/truetype/dejavu");
+    assert!(
+        fonts.is_dir(),
+        "the tests need fonts-dejavu-core (installed by .ci/run)"
+    );
+    let out = tmp("fonts");
+    ok(&[
+        "gen",
+        "font",
+        "--fonts",
+        s(fonts),
+        "--char",
+        "a",
+        "--samples",
+        "2000",
+        "--out",
+        s(&out),
+    ]);
+    let m = check_dataset(&out, std::fs::read_dir(fonts).unwrap().count(), 2);
+    assert!(
+        m.shapes
+            .iter()
+            .all(|e| e.normalisation.is_some() && e.source.is_some())
+    );
+    // A character that the font lacks: an error naming the font and the character, no files.
+    let bad = tmp("nofont");
+    let err = fails(&[
+        "gen",
+        "font",
+        "--fonts",
+        s(fonts),
+        "--char",
+        "\u{E123}",
+        "--samples",
+        "100",
+        "--out",
+        s(&bad),
+    ]);
+    assert!(err.contains("DejaVu") && err.contains("no glyph"), "{err}");
+    assert!(!bad.join("manifest.json").exists());
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn bad_generator_input_is_reported_and_leaves_nothing() {
+    let out = tmp("bad");
+    assert!(
+        fails(&[
+            "gen",
+            "model",
+            "--model",
+            "spaceship",
+            "--count",
+            "1",
+            "--out",
+            s(&out)
+        ])
+        .contains("spaceship")
+    );
+    assert!(fails(&["gen", "table", "--count", "0", "--out", s(&out)]).contains("count"));
+    std::fs::create_dir_all(&out).unwrap();
+    let model = out.join("broken.json");
+    std::fs::write(&model, "{\"name\": \"x\",\n \"dim\": 3, \"params\": [,]}").unwrap();
+    let err = fails(&[
+        "gen",
+        "model",
+        "--model",
+        s(&model),
+        "--count",
+        "1",
+        "--out",
+        s(&out.join("d")),
+    ]);
+    assert!(err.contains("line 2"), "{err}");
+    assert!(!out.join("d").join("manifest.json").exists());
+    let err = fails(&[
+        "gen",
+        "table",
+        "--count",
+        "1",
+        "--out",
+        "/proc/idrag-cannot-write",
+    ]);
+    assert!(err.contains("/proc/idrag-cannot-write"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn gen_mesh_signs_are_right_on_open_and_real_meshes() {
+    let out = tmp("meshes");
+    let (spot, bunny) = (
+        meshes().join("spot.obj"),
+        meshes().join("stanford-bunny.obj"),
+    );
+    ok(&[
+        "gen",
+        "mesh",
+        s(&spot),
+        s(&bunny),
+        "--samples",
+        "5000",
+        "--out",
+        s(&out),
+    ]);
+    let m = check_dataset(&out, 2, 3);
+    assert!(m.shapes.iter().all(|e| {
+        e.normalisation
+            .as_ref()
+            .is_some_and(|n| n.centre.len() == 3)
+    }));
+    // The fast winding number against the exact one, away from the surface, on every real mesh.
+    for name in ["spot", "stanford-bunny", "fandisk", "teapot", "cow"] {
+        let (mut mesh, _) = Mesh::load_obj(&meshes().join(format!("{name}.obj"))).unwrap();
+        mesh.normalise_unit_ball().unwrap();
+        let sd = MeshDistance::new(&mesh);
+        let pts = idrag_mesh::uniform_points(3000, 1.0, 7);
+        let (mut agree, mut n) = (0, 0);
+        for p in pts {
+            let d = sd.signed_distance(p);
+            if d.abs() > 0.01 {
+                n += 1;
+                let exact_inside = sd.bvh.winding_number_exact(p) > 0.5;
+                agree += ((d < 0.0) == exact_inside) as usize;
+            }
+        }
+        assert!(
+            agree as f64 >= 0.995 * n as f64,
+            "{name}: {agree}/{n} signs agree"
+        );
+    }
+    // The bunny's open base: in the slab just above its lowest point, where the holes are,
+    // the sign agrees with the exact winding number, and the slab does hold inside points.
+    let (mut b, _) = Mesh::load_obj(&bunny).unwrap();
+    b.normalise_unit_ball().unwrap();
+    let (lo, hi) = b.bounds().unwrap();
+    let sd = MeshDistance::new(&b);
+    let (mut inside, mut agree, mut n) = (0, 0, 0);
+    for i in 0..40 {
+        for k in 0..40 {
+            for j in 0..4 {
+                let p = [
+                    lo[0] + (hi[0] - lo[0]) * (i as f32 + 0.5) / 40.0,
+                    lo[1] + 0.02 + 0.02 * j as f32,
+                    lo[2] + (hi[2] - lo[2]) * (k as f32 + 0.5) / 40.0,
+                ];
+                let d = sd.signed_distance(p);
+                if d.abs() > 0.01 {
+                    n += 1;
+                    let exact = sd.bvh.winding_number_exact(p) > 0.5;
+                    agree += ((d < 0.0) == exact) as usize;
+                    inside += exact as usize;
+                }
+            }
+        }
+    }
+    assert!(
+        inside > 50 && agree as f64 >= 0.995 * n as f64,
+        "bunny base: {agree}/{n} agree, {inside} inside"
+    );
+    // The teapot (not watertight): the body's centre is inside, far corners outside.
+    let (mut t, _) = Mesh::load_obj(&meshes().join("teapot.obj")).unwrap();
+    t.normalise_unit_ball().unwrap();
+    let (tl, th) = t.bounds().unwrap();
+    let tc: Vec<f32> = tl
+        .iter()
+        .zip(th.iter())
+        .map(|(a, b)| 0.5 * (a + b))
+        .collect();
+    let sd = MeshDistance::new(&t);
+    assert!(sd.signed_distance([tc[0], tc[1], tc[2]]) < 0.0);
+    assert!(sd.signed_distance([0.95, 0.95, 0.95]) > 0.0);
+    // Bad meshes are named.
+    let bad = tmp("badobj");
+    std::fs::create_dir_all(&bad).unwrap();
+    std::fs::write(bad.join("point.obj"), "v 0 0 0\n").unwrap();
+    let err = fails(&[
+        "gen",
+        "mesh",
+        s(&bad.join("point.obj")),
+        "--out",
+        s(&bad.join("o")),
+    ]);
+    assert!(err.contains("point.obj"), "{err}");
+    assert!(fails(&["gen", "mesh", "nope.obj", "--out", s(&bad.join("o"))]).contains("nope.obj"));
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&bad);
+}
+
+#[test]
+fn mesh_and_metrics_agree_with_analytic_answers() {
+    let out = tmp("mesh");
+    std::fs::create_dir_all(&out).unwrap();
+    let obj = out.join("sphere.obj");
+    ok(&[
+        "mesh",
+        "--model",
+        "sphere",
+        "--param",
+        "radius=0.45",
+        "--out",
+        s(&obj),
+        "--resolution",
+        "64",
+    ]);
+    let (m, _) = Mesh::load_obj(&obj).unwrap();
+    assert!(m.is_watertight());
+    // Distance of the mesh's vertices and of surface samples to the true sphere, vs the grid spacing.
+    let h = 2.0 / 64.0;
+    let samples = idrag_mesh::sample_surface(&m, 20000, 1);
+    let worst = samples
+        .points
+        .iter()
+        .map(|p| ((p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - 0.45).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < h, "worst distance {worst} vs spacing {h}");
+    // Metrics: a mesh against itself, and against a sphere 0.02 larger (by hand: Chamfer 0.02, IoU (0.45/0.47)³).
+    let big = out.join("big.obj");
+    ok(&[
+        "mesh",
+        "--model",
+        "sphere",
+        "--param",
+        "radius=0.47",
+        "--out",
+        s(&big),
+        "--resolution",
+        "64",
+    ]);
+    let same = json(&ok(&[
+        "metrics",
+        s(&obj),
+        s(&obj),
+        "--json",
+        "--samples",
+        "20000",
+    ]));
+    assert!(same["chamfer_l1"].as_f64().unwrap() < 2e-3, "{same}");
+    assert!((same["iou"].as_f64().unwrap() - 1.0).abs() < 1e-9);
+    let v = json(&ok(&[
+        "metrics",
+        s(&obj),
+        s(&big),
+        "--json",
+        "--samples",
+        "20000",
+        "--iou-points",
+        "400000",
+    ]));
+    assert!(
+        (v["chamfer_l1"].as_f64().unwrap() - 0.02).abs() < 3e-3,
+        "{v}"
+    );
+    let iou = (0.45f64 / 0.47).powi(3);
+    assert!(
+        (v["iou"].as_f64().unwrap() - iou).abs() < 0.02,
+        "{v} vs {iou}"
+    );
+    assert!(v["normal_consistency"].as_f64().unwrap() > 0.99);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn probe_prints_exact_curvatures() {
+    let v = json(&ok(&[
+        "probe",
+        "--model",
+        "sphere",
+        "--param",
+        "radius=0.5",
+        "--point",
+        "0.5,0,0",
+        "--json",
+    ]));
+    let k = &v["points"][0]["curvatures"];
+    assert!(
+        (k[0].as_f64().unwrap() - 2.0).abs() < 1e-5 && (k[1].as_f64().unwrap() - 2.0).abs() < 1e-5,
+        "{k}"
+    );
+    let v = json(&ok(&[
+        "probe", "--model", "torus", "--point", "0.7,0,0", "--point", "0,0,-0.3", "--json",
+    ]));
+    assert!((v["points"][1]["curvatures"][1].as_f64().unwrap() + 1.0 / 0.3).abs() < 1e-5);
+    assert!(fails(&["probe", "--model", "circle", "--point", "1,2,3"]).contains("2D"));
+    assert!(fails(&["probe", "--model", "circle", "--point", "1,x"]).contains("1,x"));
+}
+
+#[test]
+fn edits_write_reports_and_results_that_chain() {
+    let out = tmp("edit");
+    std::fs::create_dir_all(&out).unwrap();
+    let spec = out.join("grow.json");
+    std::fs::write(
+        &spec,
+        r#"{"constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.36, 0.0], "terms": {"curvature": 0.01}}],
+            "solver": {"iterations": 800, "learning_rate": 0.003}, "freeze": ["cx", "cy"]}"#,
+    )
+    .unwrap();
+    ok(&[
+        "edit",
+        "--model",
+        "circle",
+        "--param",
+        "radius=0.3",
+        "--spec",
+        s(&spec),
+        "--out",
+        s(&out.join("a")),
+    ]);
+    for f in ["report.json", "result.json", "before.png", "after.png"] {
+        assert!(out.join("a").join(f).is_file(), "{f}");
+    }
+    let report = json(&std::fs::read_to_string(out.join("a/report.json")).unwrap());
+    for key in [
+        "energy_before",
+        "energy_after",
+        "iterations",
+        "stop_reason",
+        "seconds",
+        "theta0",
+        "theta",
+    ] {
+        assert!(!report[key].is_null(), "report lacks {key}");
+    }
+    let c = &report["constraints"][0];
+    assert!(
+        c["residual"].as_f64().unwrap() < 2e-3
+            && !c["terms_before"].is_null()
+            && !c["terms_after"].is_null()
+    );
+    let result = json(&std::fs::read_to_string(out.join("a/result.json")).unwrap());
+    let r = result["params"]["radius"].as_f64().unwrap();
+    assert!((r - 0.36).abs() < 3e-3, "radius {r}");
+    // The result feeds the next edit: the source of a second drag is on the new circle.
+    std::fs::write(
+        &spec,
+        r#"{"constraints": [{"kind": "drag", "source": [0.36, 0.0], "target": [0.4, 0.0]}],
+            "solver": {"iterations": 600, "learning_rate": 0.003}, "freeze": ["cx", "cy"]}"#,
+    )
+    .unwrap();
+    ok(&[
+        "edit",
+        "--model",
+        "circle",
+        "--params",
+        s(&out.join("a/result.json")),
+        "--spec",
+        s(&spec),
+        "--out",
+        s(&out.join("b")),
+    ]);
+    let r2 = json(&std::fs::read_to_string(out.join("b/result.json")).unwrap())["params"]["radius"]
+        .as_f64()
+        .unwrap();
+    assert!((r2 - 0.4).abs() < 3e-3, "radius {r2}");
+    // compare writes the three panels and both reports.
+    ok(&[
+        "compare",
+        "--model",
+        "circle",
+        "--params",
+        s(&out.join("a/result.json")),
+        "--spec",
+        s(&spec),
+        "--out",
+        s(&out.join("c")),
+    ]);
+    assert!(out.join("c/compare.png").is_file() && out.join("c/baseline/report.json").is_file());
+    let b = json(&std::fs::read_to_string(out.join("c/baseline/report.json")).unwrap());
+    assert_eq!(b["baseline"], true);
+    // Bad edit files name the field.
+    std::fs::write(
+        &spec,
+        r#"{"constraints": [{"kind": "drag", "source": [0.0, 0.0], "target": [0.1, 0.0]}]}"#,
+    )
+    .unwrap();
+    let err = fails(&[
+        "edit",
+        "--model",
+        "circle",
+        "--spec",
+        s(&spec),
+        "--out",
+        s(&out.join("x")),
+    ]);
+    assert!(err.contains("constraints[0].source"), "{err}");
+    let err = fails(&[
+        "edit",
+        "--model",
+        "circle",
+        "--spec",
+        "missing.json",
+        "--out",
+        s(&out.join("x")),
+    ]);
+    assert!(err.contains("missing.json"), "{err}");
+    let err = fails(&[
+        "edit",
+        "--model",
+        "no/such/checkpoint/",
+        "--shape",
+        "0",
+        "--spec",
+        s(&spec),
+        "--out",
+        s(&out.join("x")),
+    ]);
+    assert!(err.contains("no/such/checkpoint"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_small_decoder_trains_on_both_devices_and_is_probed_edited_and_reconstructed() {
+    let out = tmp("train");
+    let data = out.join("data");
+    ok(&[
+        "gen",
+        "model",
+        "--model",
+        "circle",
+        "--count",
+        "3",
+        "--seed",
+        "2",
+        "--samples",
+        "4000",
+        "--out",
+        s(&data),
+    ]);
+    let cfg = out.join("config.json");
+    std::fs::write(
+        &cfg,
+        r#"{"decoder": {"dim": 2, "latent": 8, "hidden": 32, "layers": 2}, "epochs": 30, "shapes_per_batch": 3,
+            "samples_per_shape": 512, "lr_weights": 0.002, "lr_latents": 0.002, "checkpoint_every": 10}"#,
+    )
+    .unwrap();
+    let run = out.join("run");
+    ok(&[
+        "train",
+        "--data",
+        s(&data),
+        "--out",
+        s(&run),
+        "--config",
+        s(&cfg),
+        "--epochs",
+        "20",
+    ]);
+    ok(&[
+        "train",
+        "--data",
+        s(&data),
+        "--out",
+        s(&run),
+        "--config",
+        s(&cfg),
+        "--epochs",
+        "30",
+        "--resume",
+    ]);
+    let log = std::fs::read_to_string(run.join("train_log.csv")).unwrap();
+    assert_eq!(log.lines().count(), 31);
+    assert!(run.join("loss.png").is_file());
+    // The deprecated ndarray backend runs the same loop.
+    ok(&[
+        "train",
+        "--data",
+        s(&data),
+        "--out",
+        s(&out.join("nd")),
+        "--config",
+        s(&cfg),
+        "--epochs",
+        "2",
+        "--device",
+        "ndarray",
+    ]);
+    // Probe and edit the trained decoder.
+    let v = json(&ok(&[
+        "probe",
+        "--model",
+        s(&run),
+        "--shape",
+        "1",
+        "--point",
+        "0.1,0.2",
+        "--json",
+    ]));
+    assert!(v["points"][0]["value"].as_f64().unwrap().is_finite());
+    assert!(fails(&["probe", "--model", s(&run), "--point", "0,0"]).contains("--shape"));
+    assert!(
+        fails(&[
+            "probe",
+            "--model",
+            s(&run),
+            "--shape",
+            "7",
+            "--point",
+            "0,0"
+        ])
+        .contains("3 shapes")
+    );
+    ok(&[
+        "reconstruct",
+        "--checkpoint",
+        s(&run),
+        "--samples",
+        s(&data.join("circle_0000.npz")),
+        "--out",
+        s(&out.join("rec")),
+        "--iterations",
+        "50",
+    ]);
+    let rec = json(&std::fs::read_to_string(out.join("rec/latent.json")).unwrap());
+    assert_eq!(rec["latent"].as_array().unwrap().len(), 8);
+    // A corrupt checkpoint is an error naming the file, and nothing is overwritten.
+    let latest = json(&std::fs::read_to_string(run.join("latest.json")).unwrap());
+    let dir = run.join(latest["dir"].as_str().unwrap());
+    std::fs::write(dir.join("decoder.bpk"), b"garbage").unwrap();
+    let err = fails(&[
+        "probe",
+        "--model",
+        s(&run),
+        "--shape",
+        "0",
+        "--point",
+        "0,0",
+    ]);
+    assert!(err.contains("decoder.bpk"), "{err}");
+    let err = fails(&["train", "--data", s(&out), "--out", s(&out.join("r2"))]);
+    assert!(err.contains("manifest"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn the_demo_runs_on_the_shipped_checkpoint() {
+    let out = tmp("demo");
+    let text = ok(&["demo", "--out", s(&out)]);
+    assert!(text.contains("demo finished"), "{text}");
+    for e in [
+        "glyph-bolder",
+        "glyph-italic",
+        "glyph-taller",
+        "table-raise",
+    ] {
+        for f in [
+            "compare.png",
+            "ours/report.json",
+            "baseline/report.json",
+            "ours/after.png",
+            "edit.json",
+        ] {
+            assert!(out.join(e).join(f).is_file(), "{e}/{f}");
+        }
+        let r = json(&std::fs::read_to_string(out.join(e).join("ours/report.json")).unwrap());
+        assert!(r["energy_after"].as_f64().unwrap() <= r["energy_before"].as_f64().unwrap());
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
