@@ -39,6 +39,9 @@ pub enum Command {
     Compare(crate::edit_cmd::CompareArgs),
     /// The README's main job: the paper's letter edits on the shipped glyph checkpoint and a 3D edit.
     Demo(crate::edit_cmd::DemoArgs),
+    /// Speed figures: mesh distance and marching cubes, the reference edit, training steps.
+    #[command(subcommand)]
+    Bench(crate::bench_cmd::BenchCommand),
 }
 
 #[derive(Args, Debug)]
@@ -232,6 +235,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Edit(a) => crate::edit_cmd::edit(a),
         Command::Compare(a) => crate::edit_cmd::compare(a),
         Command::Demo(a) => crate::edit_cmd::demo(a),
+        Command::Bench(c) => crate::bench_cmd::bench(c),
     }
 }
 

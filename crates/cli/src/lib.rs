@@ -4,6 +4,7 @@
 //! → fields → editing → images); the logic lives in the library crates, this
 //! crate only parses arguments, shows progress and reports errors.
 
+mod bench_cmd;
 mod commands;
 mod device;
 mod edit_cmd;

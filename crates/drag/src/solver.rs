@@ -5,7 +5,7 @@
 use crate::DragError;
 use crate::constraint::{Constraint, Kind, resolve};
 use crate::energy::{TermValues, evaluate};
-use crate::spec::EditSpec;
+use crate::spec::{EditSpec, SolverSpec};
 use idrag_field::Field;
 use serde::Serialize;
 use std::time::Instant;
@@ -106,10 +106,23 @@ pub fn solve<F: Field>(
     baseline: bool,
     progress: &mut dyn FnMut(usize, usize, f64),
 ) -> Result<EditResult, DragError> {
+    let (constraints, notes) = resolve(field, spec)?;
+    solve_constraints(field, constraints, notes, &spec.solver, &spec.freeze, baseline, progress)
+}
+
+/// Runs the solver on constraints that are already resolved (see [`resolve`]), e.g.
+/// a reference problem whose targets are given.
+pub fn solve_constraints<F: Field>(
+    field: &F,
+    constraints: Vec<Constraint>,
+    notes: Vec<String>,
+    s: &SolverSpec,
+    freeze: &[String],
+    baseline: bool,
+    progress: &mut dyn FnMut(usize, usize, f64),
+) -> Result<EditResult, DragError> {
     let started = Instant::now();
-    let s = &spec.solver;
-    if s.iterations == 0 || s.steps == 0 || !(s.learning_rate > 0.0 && s.learning_rate.is_finite())
-    {
+    if s.iterations == 0 || s.steps == 0 || !(s.learning_rate > 0.0 && s.learning_rate.is_finite()) {
         return Err(DragError::Constraint {
             at: "solver".into(),
             message: "iterations and steps must be ≥ 1 and learning_rate > 0".into(),
@@ -117,20 +130,13 @@ pub fn solve<F: Field>(
     }
     let names = field.theta_names();
     let mut frozen = vec![false; names.len()];
-    for f in &spec.freeze {
-        let i = names
-            .iter()
-            .position(|n| n == f)
-            .ok_or_else(|| DragError::Constraint {
-                at: "freeze".into(),
-                message: format!(
-                    "`{f}` is not a parameter of this model (it has: {})",
-                    names.join(", ")
-                ),
-            })?;
+    for f in freeze {
+        let i = names.iter().position(|n| n == f).ok_or_else(|| DragError::Constraint {
+            at: "freeze".into(),
+            message: format!("`{f}` is not a parameter of this model (it has: {})", names.join(", ")),
+        })?;
         frozen[i] = true;
     }
-    let (constraints, notes) = resolve(field, spec)?;
     let theta0 = field.theta0();
     let bounds = field.theta_bounds();
     let mut theta = theta0.clone();
@@ -252,7 +258,7 @@ pub fn solve<F: Field>(
         parameter_names: names,
         theta0,
         theta: theta.clone(),
-        frozen: spec.freeze.clone(),
+        frozen: freeze.to_vec(),
         energy_before: before.energy,
         energy_after: after.energy,
         iterations,

@@ -26,7 +26,7 @@ pub use dataset::{Dataset, ShapeSamples, read_samples};
 pub use decode::{DecoderField, decode_grid, decode_points};
 pub use log::{EpochRecord, read_log};
 pub use reconstruct::{ReconstructConfig, Reconstruction, reconstruct};
-pub use trainer::{TrainEvent, TrainSummary, load_for_inference, train};
+pub use trainer::{TrainEvent, TrainSummary, clamped_l1, load_for_inference, train};
 
 use std::path::PathBuf;
 

@@ -1,0 +1,270 @@
+//! `idrag bench`: speed figures (never timed tests).
+
+use crate::progress::bar;
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand, ValueEnum};
+use idrag_drag::{Constraint, Kind, SolverSpec, Terms, solve_constraints};
+use idrag_field::curvature::{curvatures, normal};
+use idrag_field::reference::derivatives;
+use idrag_field::{Field, NeuralField};
+use idrag_model::PlainMlp;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Signed-distance queries per second on a mesh, and marching cubes at 128³ and 256³.
+    Mesh(BenchMesh),
+    /// The reference edit of SPEC §6 on a network from an npz, checked against its outputs.
+    Edit(BenchEdit),
+    /// Training steps of SPEC §6 (16384 samples, Lipschitz term, two Adams).
+    Train(BenchTrain),
+}
+
+#[derive(Args, Debug)]
+pub struct BenchMesh {
+    /// The mesh for distance queries.
+    #[arg(long, default_value = "tests/data/meshes/stanford-bunny.obj")]
+    pub mesh: PathBuf,
+    #[arg(long, default_value_t = 200_000)]
+    pub queries: usize,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchEdit {
+    /// Reference problem (SPEC §6): tests/data/bench/small2d_init.npz or mid3d_init.npz.
+    #[arg(long)]
+    pub problem: PathBuf,
+    #[arg(long, default_value_t = 2000)]
+    pub iterations: usize,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum TrainSize {
+    /// 4 × 256, 3D.
+    Mid3d,
+    /// DeepSDF's 8 × 512 with the latent re-injected at layer 4.
+    #[value(name = "8x512")]
+    Deep,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchTrain {
+    #[arg(long, value_enum, default_value_t = TrainSize::Mid3d)]
+    pub model: TrainSize,
+    #[arg(long, default_value_t = 10)]
+    pub steps: usize,
+    #[arg(long, value_enum, default_value_t)]
+    pub device: crate::device::DeviceKind,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn bench(c: BenchCommand) -> Result<()> {
+    match c {
+        BenchCommand::Mesh(a) => mesh(a),
+        BenchCommand::Edit(a) => edit(a),
+        BenchCommand::Train(a) => train(a),
+    }
+}
+
+fn report(json: bool, v: serde_json::Value) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else if let Some(o) = v.as_object() {
+        for (k, x) in o {
+            println!("{k:<28} {x}");
+        }
+    }
+    Ok(())
+}
+
+fn mesh(a: BenchMesh) -> Result<()> {
+    let (mut m, _) = idrag_mesh::Mesh::load_obj(&a.mesh).with_context(|| format!("--mesh `{}`", a.mesh.display()))?;
+    m.normalise_unit_ball()?;
+    let t = Instant::now();
+    let sd = idrag_mesh::MeshDistance::new(&m);
+    let build = t.elapsed().as_secs_f64();
+    let pts = idrag_mesh::uniform_points(a.queries, 1.0, 1);
+    let t = Instant::now();
+    let d = sd.signed_distances(&pts);
+    let secs = t.elapsed().as_secs_f64();
+    let inside = d.iter().filter(|v| **v < 0.0).count();
+    // Marching cubes of an already evaluated grid (the procedural table).
+    let model = idrag_shape::families::builtin("table")?;
+    let theta: Vec<f32> = model.defaults().iter().map(|&v| v as f32).collect();
+    let sdf = crate::models::ProceduralSdf { model: &model, theta };
+    let mut mc = serde_json::Map::new();
+    for res in [128usize, 256] {
+        let g = crate::gen_cmd::sample_grid(&sdf, res);
+        let t = Instant::now();
+        let out = idrag_mesh::marching_cubes(&g);
+        mc.insert(format!("marching_cubes_{res}_seconds"), serde_json::json!(t.elapsed().as_secs_f64()));
+        mc.insert(format!("marching_cubes_{res}_faces"), serde_json::json!(out.faces.len()));
+    }
+    let mut v = serde_json::json!({
+        "mesh": a.mesh, "faces": m.faces.len(), "bvh_build_seconds": build,
+        "queries": a.queries, "queries_per_second": a.queries as f64 / secs, "inside_fraction": inside as f64 / a.queries as f64,
+        "threads": rayon::current_num_threads(),
+    });
+    v.as_object_mut().expect("object").extend(mc);
+    report(a.json, v)
+}
+
+/// The network and problem of a reference npz (SPEC §6).
+pub struct ReferenceProblem {
+    pub field: NeuralField,
+    pub constraints: Vec<Constraint>,
+    pub arrays: std::collections::BTreeMap<String, idrag_datasets::Array>,
+}
+
+pub fn load_reference(path: &std::path::Path) -> Result<ReferenceProblem> {
+    let arrays = idrag_datasets::read_npz(path)?;
+    let get = |k: &str| -> Result<&idrag_datasets::Array> { arrays.get(k).with_context(|| format!("`{}` has no `{k}` array", path.display())) };
+    let mut weights = Vec::new();
+    let mut biases = Vec::new();
+    for i in 0.. {
+        let (Some(w), Some(b)) = (arrays.get(&format!("W{i}")), arrays.get(&format!("b{i}"))) else { break };
+        weights.push((w.shape.clone(), w.data.clone()));
+        biases.push(b.data.clone());
+    }
+    let z0: Vec<f64> = get("z0")?.data.iter().map(|&v| v as f64).collect();
+    let mlp = PlainMlp::from_reference(&weights, &biases, 30.0, z0.len()).with_context(|| format!("`{}`", path.display()))?;
+    let field = NeuralField::new(mlp, z0.clone());
+    let dim = field.dim();
+    let pt = |k: &str| -> Result<Vec<f64>> {
+        let a = get(k)?;
+        anyhow::ensure!(a.data.len() == dim, "`{}`: `{k}` has {} numbers, the net is {dim}D", path.display(), a.data.len());
+        Ok(a.data.iter().map(|&v| v as f64).collect())
+    };
+    let (p, q, r, s) = (pt("p")?, pt("q")?, pt("r")?, pt("s")?);
+    let make = |kind: Kind, source: &[f64], target: &[f64], terms: Terms| {
+        let d = &derivatives(&field, &z0, &[source.to_vec()])[0];
+        let n0 = normal(&d.grad);
+        Constraint {
+            kind,
+            source: source.to_vec(),
+            target: target.to_vec(),
+            terms,
+            given: None,
+            f0: d.value,
+            tilted_n0: n0.clone(),
+            n0,
+            k0: curvatures(&d.grad, &d.hess),
+        }
+    };
+    let t = |l: f64, o: f64, k: f64| Terms { level_set: l, orientation: o, tilt: 0.0, curvature: k, alpha: 1.0 };
+    let constraints = vec![
+        make(Kind::Drag, &p, &q, t(1.0, 0.0, 0.01)),
+        make(Kind::Pin, &r, &r, t(1.0, 0.01, 0.0)),
+        make(Kind::Floating, &s, &s, t(0.0, 0.0, 0.01)),
+    ];
+    Ok(ReferenceProblem { field, constraints, arrays })
+}
+
+/// Runs the reference edit; returns (energy per iteration, final z, final floating x, ms per step).
+pub fn run_reference(problem: &ReferenceProblem, iterations: usize) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let solver = SolverSpec { iterations, learning_rate: 1e-3, steps: 1, stop_tolerance: None, stop_window: 50 };
+    let mut trace = Vec::with_capacity(iterations);
+    let mut times = Vec::with_capacity(iterations);
+    let mut last = Instant::now();
+    let pb = bar(iterations as u64, "editing");
+    let r = solve_constraints(&problem.field, problem.constraints.clone(), vec![], &solver, &[], false, &mut |i, _, e| {
+        trace.push(e);
+        let now = Instant::now();
+        times.push((now - last).as_secs_f64() * 1e3);
+        last = now;
+        if i % 50 == 0 {
+            pb.set_position(i as u64);
+        }
+    })?;
+    pb.finish_and_clear();
+    Ok((trace, r.theta, r.floating[2].clone(), times))
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+fn edit(a: BenchEdit) -> Result<()> {
+    let problem = load_reference(&a.problem)?;
+    let t0 = Instant::now();
+    let (trace, z, x, times) = run_reference(&problem, a.iterations)?;
+    let total = t0.elapsed().as_secs_f64();
+    let arr = |k: &str| problem.arrays.get(k).map(|x| x.data.clone()).unwrap_or_default();
+    let z0: Vec<f64> = arr("z0").iter().map(|&v| v as f64).collect();
+    let dz = z.iter().zip(&z0).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+    let ref_z: Vec<f64> = arr("final_z").iter().map(|&v| v as f64).collect();
+    let ref_dz = ref_z.iter().zip(&z0).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+    let init_ref = arr("initial_loss").first().copied().unwrap_or(f32::NAN) as f64;
+    let ref_trace = arr("loss_trace");
+    let k = 100.min(trace.len()).min(ref_trace.len());
+    let mut rel: Vec<f64> = (0..k).map(|i| (trace[i] - ref_trace[i] as f64).abs() / (ref_trace[i] as f64).abs().max(1e-12)).collect();
+    let trace_err = rel.iter().copied().fold(0.0, f64::max);
+    let trace_median = median(&mut rel);
+    let at = |i: usize| trace.get(i).copied().unwrap_or(f64::NAN);
+    let ms = median(&mut times[1..].to_vec());
+    report(
+        a.json,
+        serde_json::json!({
+            "problem": a.problem, "field": problem.field.describe(), "path": "reference (stacked autodiff, f64)",
+            "initial_energy": at(0), "reference_initial_energy": init_ref,
+            "initial_energy_relative_error": (at(0) - init_ref).abs() / init_ref.abs().max(1e-30),
+            "energy_after_10": at(10), "energy_after_100": at(100), "energy_after_2000": at(1999),
+            "trace_first_100_max_relative_error": trace_err, "trace_first_100_median_relative_error": trace_median,
+            "dz": dz, "reference_dz": ref_dz, "dz_relative_error": (dz - ref_dz).abs() / ref_dz.max(1e-30),
+            "final_floating_x": x, "reference_final_floating_x": arr("final_x_float"),
+            "ms_per_step_median": ms, "first_step_ms": times.first().copied().unwrap_or(f64::NAN),
+            "total_seconds": total, "iterations": a.iterations,
+        }),
+    )
+}
+
+fn train(a: BenchTrain) -> Result<()> {
+    use burn::optim::{AdamConfig, GradientsParams};
+    use burn::tensor::{Int, Tensor, TensorData};
+    let device = a.device.device(true)?;
+    if a.steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    let cfg = match a.model {
+        TrainSize::Mid3d => idrag_model::DecoderConfig::new(3),
+        TrainSize::Deep => idrag_model::DecoderConfig::deepsdf(3),
+    };
+    let mut decoder = cfg.init(&device, 0);
+    let mut latents = idrag_model::Latents::new(16, cfg.latent, 0.01, &device, 1);
+    let (mut ow, mut oz) = (AdamConfig::new().with_epsilon(1e-8).init(), AdamConfig::new().with_epsilon(1e-8).init());
+    let n = 16384;
+    let ids: Vec<i64> = (0..n).map(|i| (i % 16) as i64).collect();
+    let pts: Vec<f32> = (0..n * 3).map(|i| ((i as f32 * 0.618).fract() * 2.0 - 1.0) * 0.9).collect();
+    let sdf: Vec<f32> = (0..n).map(|i| pts[3 * i..3 * i + 3].iter().map(|v| v * v).sum::<f32>().sqrt() - 0.5).collect();
+    let mut times = Vec::new();
+    for _ in 0..a.steps + 1 {
+        let t = Instant::now();
+        let ids_t = Tensor::<1, Int>::from_data(TensorData::new(ids.clone(), [n]), &device);
+        let p = Tensor::<2>::from_data(TensorData::new(pts.clone(), [n, 3]), &device);
+        let s = Tensor::<2>::from_data(TensorData::new(sdf.clone(), [n, 1]), &device);
+        let pred = decoder.forward(latents.select(ids_t), p);
+        let loss = idrag_train::clamped_l1(pred, s, 0.1) + decoder.lipschitz_penalty();
+        let mut grads = loss.backward();
+        let gw = GradientsParams::from_module(&mut grads, &decoder);
+        let gz = GradientsParams::from_module(&mut grads, &latents);
+        decoder = ow.step(5e-4, decoder, gw);
+        latents = oz.step(1e-3, latents, gz);
+        let _ = idrag_model::values(decoder.layers[0].bias.val());
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let first = times[0];
+    report(
+        a.json,
+        serde_json::json!({
+            "model": format!("{:?}", a.model), "params": decoder.num_params(), "samples_per_step": n,
+            "ms_per_step_median": median(&mut times[1..].to_vec()), "first_step_ms": first, "steps": a.steps,
+        }),
+    )
+}
