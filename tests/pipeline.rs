@@ -710,7 +710,13 @@ fn the_demo_runs_on_the_shipped_checkpoint() {
 fn the_reference_edit_agrees_with_the_reference_outputs() {
     // SPEC §6: initial loss to 1e-4 relative, the trace of the first 100 steps to a few %,
     // the final |z − z0| to 1 % (the time is a benchmark, not a test).
-    let v = json(&ok(&["bench", "edit", "--problem", "tests/data/bench/small2d_init.npz", "--json"]));
+    let v = json(&ok(&[
+        "bench",
+        "edit",
+        "--problem",
+        "tests/data/bench/small2d_init.npz",
+        "--json",
+    ]));
     let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
     assert!(f("initial_energy_relative_error") < 1e-4, "{v}");
     assert!(f("trace_first_100_median_relative_error") < 0.05, "{v}");
@@ -718,6 +724,9 @@ fn the_reference_edit_agrees_with_the_reference_outputs() {
     let x = v["final_floating_x"].as_array().unwrap();
     let rx = v["reference_final_floating_x"].as_array().unwrap();
     for (a, b) in x.iter().zip(rx) {
-        assert!((a.as_f64().unwrap() - b.as_f64().unwrap()).abs() < 5e-3, "{v}");
+        assert!(
+            (a.as_f64().unwrap() - b.as_f64().unwrap()).abs() < 5e-3,
+            "{v}"
+        );
     }
 }

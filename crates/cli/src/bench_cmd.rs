@@ -84,7 +84,8 @@ fn report(json: bool, v: serde_json::Value) -> Result<()> {
 }
 
 fn mesh(a: BenchMesh) -> Result<()> {
-    let (mut m, _) = idrag_mesh::Mesh::load_obj(&a.mesh).with_context(|| format!("--mesh `{}`", a.mesh.display()))?;
+    let (mut m, _) = idrag_mesh::Mesh::load_obj(&a.mesh)
+        .with_context(|| format!("--mesh `{}`", a.mesh.display()))?;
     m.normalise_unit_ball()?;
     let t = Instant::now();
     let sd = idrag_mesh::MeshDistance::new(&m);
@@ -97,14 +98,23 @@ fn mesh(a: BenchMesh) -> Result<()> {
     // Marching cubes of an already evaluated grid (the procedural table).
     let model = idrag_shape::families::builtin("table")?;
     let theta: Vec<f32> = model.defaults().iter().map(|&v| v as f32).collect();
-    let sdf = crate::models::ProceduralSdf { model: &model, theta };
+    let sdf = crate::models::ProceduralSdf {
+        model: &model,
+        theta,
+    };
     let mut mc = serde_json::Map::new();
     for res in [128usize, 256] {
         let g = crate::gen_cmd::sample_grid(&sdf, res);
         let t = Instant::now();
         let out = idrag_mesh::marching_cubes(&g);
-        mc.insert(format!("marching_cubes_{res}_seconds"), serde_json::json!(t.elapsed().as_secs_f64()));
-        mc.insert(format!("marching_cubes_{res}_faces"), serde_json::json!(out.faces.len()));
+        mc.insert(
+            format!("marching_cubes_{res}_seconds"),
+            serde_json::json!(t.elapsed().as_secs_f64()),
+        );
+        mc.insert(
+            format!("marching_cubes_{res}_faces"),
+            serde_json::json!(out.faces.len()),
+        );
     }
     let mut v = serde_json::json!({
         "mesh": a.mesh, "faces": m.faces.len(), "bvh_build_seconds": build,
@@ -124,21 +134,34 @@ pub struct ReferenceProblem {
 
 pub fn load_reference(path: &std::path::Path) -> Result<ReferenceProblem> {
     let arrays = idrag_datasets::read_npz(path)?;
-    let get = |k: &str| -> Result<&idrag_datasets::Array> { arrays.get(k).with_context(|| format!("`{}` has no `{k}` array", path.display())) };
+    let get = |k: &str| -> Result<&idrag_datasets::Array> {
+        arrays
+            .get(k)
+            .with_context(|| format!("`{}` has no `{k}` array", path.display()))
+    };
     let mut weights = Vec::new();
     let mut biases = Vec::new();
     for i in 0.. {
-        let (Some(w), Some(b)) = (arrays.get(&format!("W{i}")), arrays.get(&format!("b{i}"))) else { break };
+        let (Some(w), Some(b)) = (arrays.get(&format!("W{i}")), arrays.get(&format!("b{i}")))
+        else {
+            break;
+        };
         weights.push((w.shape.clone(), w.data.clone()));
         biases.push(b.data.clone());
     }
     let z0: Vec<f64> = get("z0")?.data.iter().map(|&v| v as f64).collect();
-    let mlp = PlainMlp::from_reference(&weights, &biases, 30.0, z0.len()).with_context(|| format!("`{}`", path.display()))?;
+    let mlp = PlainMlp::from_reference(&weights, &biases, 30.0, z0.len())
+        .with_context(|| format!("`{}`", path.display()))?;
     let field = NeuralField::new(mlp, z0.clone());
     let dim = field.dim();
     let pt = |k: &str| -> Result<Vec<f64>> {
         let a = get(k)?;
-        anyhow::ensure!(a.data.len() == dim, "`{}`: `{k}` has {} numbers, the net is {dim}D", path.display(), a.data.len());
+        anyhow::ensure!(
+            a.data.len() == dim,
+            "`{}`: `{k}` has {} numbers, the net is {dim}D",
+            path.display(),
+            a.data.len()
+        );
         Ok(a.data.iter().map(|&v| v as f64).collect())
     };
     let (p, q, r, s) = (pt("p")?, pt("q")?, pt("r")?, pt("s")?);
@@ -157,31 +180,58 @@ pub fn load_reference(path: &std::path::Path) -> Result<ReferenceProblem> {
             k0: curvatures(&d.grad, &d.hess),
         }
     };
-    let t = |l: f64, o: f64, k: f64| Terms { level_set: l, orientation: o, tilt: 0.0, curvature: k, alpha: 1.0 };
+    let t = |l: f64, o: f64, k: f64| Terms {
+        level_set: l,
+        orientation: o,
+        tilt: 0.0,
+        curvature: k,
+        alpha: 1.0,
+    };
     let constraints = vec![
         make(Kind::Drag, &p, &q, t(1.0, 0.0, 0.01)),
         make(Kind::Pin, &r, &r, t(1.0, 0.01, 0.0)),
         make(Kind::Floating, &s, &s, t(0.0, 0.0, 0.01)),
     ];
-    Ok(ReferenceProblem { field, constraints, arrays })
+    Ok(ReferenceProblem {
+        field,
+        constraints,
+        arrays,
+    })
 }
 
 /// Runs the reference edit; returns (energy per iteration, final z, final floating x, ms per step).
-pub fn run_reference(problem: &ReferenceProblem, iterations: usize) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)> {
-    let solver = SolverSpec { iterations, learning_rate: 1e-3, steps: 1, stop_tolerance: None, stop_window: 50 };
+pub fn run_reference(
+    problem: &ReferenceProblem,
+    iterations: usize,
+) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let solver = SolverSpec {
+        iterations,
+        learning_rate: 1e-3,
+        steps: 1,
+        stop_tolerance: None,
+        stop_window: 50,
+    };
     let mut trace = Vec::with_capacity(iterations);
     let mut times = Vec::with_capacity(iterations);
     let mut last = Instant::now();
     let pb = bar(iterations as u64, "editing");
-    let r = solve_constraints(&problem.field, problem.constraints.clone(), vec![], &solver, &[], false, &mut |i, _, e| {
-        trace.push(e);
-        let now = Instant::now();
-        times.push((now - last).as_secs_f64() * 1e3);
-        last = now;
-        if i % 50 == 0 {
-            pb.set_position(i as u64);
-        }
-    })?;
+    let r = solve_constraints(
+        &problem.field,
+        problem.constraints.clone(),
+        vec![],
+        &solver,
+        &[],
+        false,
+        &mut |i, _, e| {
+            trace.push(e);
+            let now = Instant::now();
+            times.push((now - last).as_secs_f64() * 1e3);
+            last = now;
+            if i % 50 == 0 {
+                pb.set_position(i as u64);
+            }
+        },
+    )?;
     pb.finish_and_clear();
     Ok((trace, r.theta, r.floating[2].clone(), times))
 }
@@ -196,15 +246,33 @@ fn edit(a: BenchEdit) -> Result<()> {
     let t0 = Instant::now();
     let (trace, z, x, times) = run_reference(&problem, a.iterations)?;
     let total = t0.elapsed().as_secs_f64();
-    let arr = |k: &str| problem.arrays.get(k).map(|x| x.data.clone()).unwrap_or_default();
+    let arr = |k: &str| {
+        problem
+            .arrays
+            .get(k)
+            .map(|x| x.data.clone())
+            .unwrap_or_default()
+    };
     let z0: Vec<f64> = arr("z0").iter().map(|&v| v as f64).collect();
-    let dz = z.iter().zip(&z0).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+    let dz = z
+        .iter()
+        .zip(&z0)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
     let ref_z: Vec<f64> = arr("final_z").iter().map(|&v| v as f64).collect();
-    let ref_dz = ref_z.iter().zip(&z0).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+    let ref_dz = ref_z
+        .iter()
+        .zip(&z0)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
     let init_ref = arr("initial_loss").first().copied().unwrap_or(f32::NAN) as f64;
     let ref_trace = arr("loss_trace");
     let k = 100.min(trace.len()).min(ref_trace.len());
-    let mut rel: Vec<f64> = (0..k).map(|i| (trace[i] - ref_trace[i] as f64).abs() / (ref_trace[i] as f64).abs().max(1e-12)).collect();
+    let mut rel: Vec<f64> = (0..k)
+        .map(|i| (trace[i] - ref_trace[i] as f64).abs() / (ref_trace[i] as f64).abs().max(1e-12))
+        .collect();
     let trace_err = rel.iter().copied().fold(0.0, f64::max);
     let trace_median = median(&mut rel);
     let at = |i: usize| trace.get(i).copied().unwrap_or(f64::NAN);
@@ -238,11 +306,25 @@ fn train(a: BenchTrain) -> Result<()> {
     };
     let mut decoder = cfg.init(&device, 0);
     let mut latents = idrag_model::Latents::new(16, cfg.latent, 0.01, &device, 1);
-    let (mut ow, mut oz) = (AdamConfig::new().with_epsilon(1e-8).init(), AdamConfig::new().with_epsilon(1e-8).init());
+    let (mut ow, mut oz) = (
+        AdamConfig::new().with_epsilon(1e-8).init(),
+        AdamConfig::new().with_epsilon(1e-8).init(),
+    );
     let n = 16384;
     let ids: Vec<i64> = (0..n).map(|i| (i % 16) as i64).collect();
-    let pts: Vec<f32> = (0..n * 3).map(|i| ((i as f32 * 0.618).fract() * 2.0 - 1.0) * 0.9).collect();
-    let sdf: Vec<f32> = (0..n).map(|i| pts[3 * i..3 * i + 3].iter().map(|v| v * v).sum::<f32>().sqrt() - 0.5).collect();
+    let pts: Vec<f32> = (0..n * 3)
+        .map(|i| ((i as f32 * 0.618).fract() * 2.0 - 1.0) * 0.9)
+        .collect();
+    let sdf: Vec<f32> = (0..n)
+        .map(|i| {
+            pts[3 * i..3 * i + 3]
+                .iter()
+                .map(|v| v * v)
+                .sum::<f32>()
+                .sqrt()
+                - 0.5
+        })
+        .collect();
     let mut times = Vec::new();
     for _ in 0..a.steps + 1 {
         let t = Instant::now();

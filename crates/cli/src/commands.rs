@@ -31,6 +31,10 @@ pub enum Command {
     Train(TrainArgs),
     /// Fit a latent code to an unseen shape's samples with frozen weights.
     Reconstruct(ReconstructArgs),
+    /// IoU (2D) or Chamfer distance (3D) of decoded shapes, training and held out.
+    Eval(crate::eval_cmd::EvalArgs),
+    /// Shapes along the straight line between two latent codes, and how smooth the path is.
+    Interpolate(crate::eval_cmd::InterpolateArgs),
     /// Value, gradient, Hessian, normal and curvatures of a field at points.
     Probe(crate::edit_cmd::ProbeArgs),
     /// Edit a shape by drag constraints (edit file), writing report, result and images.
@@ -231,6 +235,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Metrics(a) => crate::gen_cmd::metrics(a),
         Command::Train(a) => crate::train_cmd::train(a),
         Command::Reconstruct(a) => crate::train_cmd::reconstruct(a),
+        Command::Eval(a) => crate::eval_cmd::eval(a),
+        Command::Interpolate(a) => crate::eval_cmd::interpolate(a),
         Command::Probe(a) => crate::edit_cmd::probe(a),
         Command::Edit(a) => crate::edit_cmd::edit(a),
         Command::Compare(a) => crate::edit_cmd::compare(a),

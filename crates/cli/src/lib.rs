@@ -8,6 +8,7 @@ mod bench_cmd;
 mod commands;
 mod device;
 mod edit_cmd;
+mod eval_cmd;
 mod fields;
 mod gen_cmd;
 mod models;

@@ -107,7 +107,15 @@ pub fn solve<F: Field>(
     progress: &mut dyn FnMut(usize, usize, f64),
 ) -> Result<EditResult, DragError> {
     let (constraints, notes) = resolve(field, spec)?;
-    solve_constraints(field, constraints, notes, &spec.solver, &spec.freeze, baseline, progress)
+    solve_constraints(
+        field,
+        constraints,
+        notes,
+        &spec.solver,
+        &spec.freeze,
+        baseline,
+        progress,
+    )
 }
 
 /// Runs the solver on constraints that are already resolved (see [`resolve`]), e.g.
@@ -122,7 +130,8 @@ pub fn solve_constraints<F: Field>(
     progress: &mut dyn FnMut(usize, usize, f64),
 ) -> Result<EditResult, DragError> {
     let started = Instant::now();
-    if s.iterations == 0 || s.steps == 0 || !(s.learning_rate > 0.0 && s.learning_rate.is_finite()) {
+    if s.iterations == 0 || s.steps == 0 || !(s.learning_rate > 0.0 && s.learning_rate.is_finite())
+    {
         return Err(DragError::Constraint {
             at: "solver".into(),
             message: "iterations and steps must be ≥ 1 and learning_rate > 0".into(),
@@ -131,10 +140,16 @@ pub fn solve_constraints<F: Field>(
     let names = field.theta_names();
     let mut frozen = vec![false; names.len()];
     for f in freeze {
-        let i = names.iter().position(|n| n == f).ok_or_else(|| DragError::Constraint {
-            at: "freeze".into(),
-            message: format!("`{f}` is not a parameter of this model (it has: {})", names.join(", ")),
-        })?;
+        let i = names
+            .iter()
+            .position(|n| n == f)
+            .ok_or_else(|| DragError::Constraint {
+                at: "freeze".into(),
+                message: format!(
+                    "`{f}` is not a parameter of this model (it has: {})",
+                    names.join(", ")
+                ),
+            })?;
         frozen[i] = true;
     }
     let theta0 = field.theta0();
