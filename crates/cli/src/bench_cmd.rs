@@ -39,6 +39,9 @@ pub struct BenchEdit {
     pub problem: PathBuf,
     #[arg(long, default_value_t = 2000)]
     pub iterations: usize,
+    /// Derivative path: fast (jets) or reference (stacked autodiff).
+    #[arg(long, value_enum, default_value_t = crate::edit_cmd::DerivativePath::Fast)]
+    pub path: crate::edit_cmd::DerivativePath,
     #[arg(long)]
     pub json: bool,
 }
@@ -203,13 +206,16 @@ pub fn load_reference(path: &std::path::Path) -> Result<ReferenceProblem> {
 pub fn run_reference(
     problem: &ReferenceProblem,
     iterations: usize,
+    fast: bool,
 ) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let path = if fast { idrag_drag::DerivativePath::Fast } else { idrag_drag::DerivativePath::Reference };
     let solver = SolverSpec {
         iterations,
         learning_rate: 1e-3,
         steps: 1,
         stop_tolerance: None,
         stop_window: 50,
+        path,
     };
     let mut trace = Vec::with_capacity(iterations);
     let mut times = Vec::with_capacity(iterations);
@@ -244,7 +250,7 @@ fn median(v: &mut [f64]) -> f64 {
 fn edit(a: BenchEdit) -> Result<()> {
     let problem = load_reference(&a.problem)?;
     let t0 = Instant::now();
-    let (trace, z, x, times) = run_reference(&problem, a.iterations)?;
+    let (trace, z, x, times) = run_reference(&problem, a.iterations, a.path == crate::edit_cmd::DerivativePath::Fast)?;
     let total = t0.elapsed().as_secs_f64();
     let arr = |k: &str| {
         problem
@@ -280,7 +286,7 @@ fn edit(a: BenchEdit) -> Result<()> {
     report(
         a.json,
         serde_json::json!({
-            "problem": a.problem, "field": problem.field.describe(), "path": "reference (stacked autodiff, f64)",
+            "problem": a.problem, "field": problem.field.describe(), "path": if a.path == crate::edit_cmd::DerivativePath::Fast { "fast (jets, f64)" } else { "reference (stacked autodiff, f64)" },
             "initial_energy": at(0), "reference_initial_energy": init_ref,
             "initial_energy_relative_error": (at(0) - init_ref).abs() / init_ref.abs().max(1e-30),
             "energy_after_10": at(10), "energy_after_100": at(100), "energy_after_2000": at(1999),

@@ -106,10 +106,11 @@ pub fn probe(a: ProbeArgs) -> Result<()> {
             p.len()
         );
     }
-    if a.path == DerivativePath::Fast {
-        bail!("--path fast (forward-mode jets) is not implemented yet; use --path reference");
+    let fast = a.path == DerivativePath::Fast;
+    if fast && !with_field!(&loaded, f => f.has_fast_path(), mesh => false) {
+        bail!("--path fast (forward-mode jets) is for checkpoints (decoders); use --path reference");
     }
-    let (describe, probes): (String, Vec<Probe>) = with_field!(&loaded, f => (f.describe(), idrag_field::probe(f, &f.theta0(), &points)),
+    let (describe, probes): (String, Vec<Probe>) = with_field!(&loaded, f => (f.describe(), idrag_field::probe_by(f, &f.theta0(), &points, fast)),
     mesh => {
         let Loaded::Mesh(m) = &loaded else { unreachable!() };
         let sd = |p: &[f64]| m.distance.signed_distance([p[0] as f32, p[1] as f32, p[2] as f32]) as f64;
@@ -118,6 +119,8 @@ pub fn probe(a: ProbeArgs) -> Result<()> {
     if a.json {
         let path = if matches!(loaded, Loaded::Mesh(_)) {
             "finite_differences"
+        } else if fast {
+            "fast"
         } else {
             "reference"
         };

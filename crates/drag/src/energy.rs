@@ -54,6 +54,7 @@ pub fn evaluate<F: Field>(
     theta: &[f64],
     xs: &[Vec<f64>],
     baseline: bool,
+    fast: bool,
 ) -> Evaluation {
     let dev = Default::default();
     let dim = field.dim();
@@ -68,7 +69,10 @@ pub fn evaluate<F: Field>(
     let x: Vec<FloatTensor<L1>> = (0..dim)
         .map(|c| L1::float_set_require_grad(col(&|i| xs[i][c]).0, true))
         .collect();
-    let j = jet::<Flex, F>(field, &th, &x);
+    let j = match fast {
+        true => field.fast_jet::<L1>(&th, &x).unwrap_or_else(|| jet::<Flex, F>(field, &th, &x)),
+        false => jet::<Flex, F>(field, &th, &x),
+    };
     let f = T(j.value);
     let g: Vec<T<L1>> = j.grad.into_iter().map(T).collect();
     let h: Vec<T<L1>> = j.hess.into_iter().map(T).collect();

@@ -5,7 +5,7 @@
 use crate::DragError;
 use crate::constraint::{Constraint, Kind, resolve};
 use crate::energy::{TermValues, evaluate};
-use crate::spec::{EditSpec, SolverSpec};
+use crate::spec::{DerivativePath, EditSpec, SolverSpec};
 use idrag_field::Field;
 use serde::Serialize;
 use std::time::Instant;
@@ -83,6 +83,8 @@ pub struct Report {
     pub steps: usize,
     pub stop_reason: StopReason,
     pub stop_tolerance: Option<f64>,
+    /// `reference` (stacked autodiff) or `fast` (jets).
+    pub path: &'static str,
     pub seconds: f64,
     pub notes: Vec<String>,
     pub constraints: Vec<ConstraintReport>,
@@ -137,6 +139,18 @@ pub fn solve_constraints<F: Field>(
             message: "iterations and steps must be ≥ 1 and learning_rate > 0".into(),
         });
     }
+    let has_fast = field.has_fast_path();
+    let fast = match s.path {
+        DerivativePath::Reference => false,
+        DerivativePath::Auto => has_fast,
+        DerivativePath::Fast if has_fast => true,
+        DerivativePath::Fast => {
+            return Err(DragError::Constraint {
+                at: "solver.path".into(),
+                message: format!("`fast` (jets) is only for decoders; {} has the reference path", field.describe()),
+            });
+        }
+    };
     let names = field.theta_names();
     let mut frozen = vec![false; names.len()];
     for f in freeze {
@@ -162,6 +176,7 @@ pub fn solve_constraints<F: Field>(
         &theta0,
         &targets(&constraints, 1, 1),
         baseline,
+        fast,
     );
     let (mut iterations, mut stop_reason, mut trace) = (0, StopReason::Iterations, Vec::new());
     for step in 1..=s.steps {
@@ -178,7 +193,7 @@ pub fn solve_constraints<F: Field>(
         trace.clear();
         stop_reason = StopReason::Iterations;
         for it in 0..s.iterations {
-            let ev = evaluate(field, &constraints, &theta, &xs, baseline);
+            let ev = evaluate(field, &constraints, &theta, &xs, baseline, fast);
             if !ev.energy.is_finite() {
                 return Err(DragError::NonFinite { iteration: it });
             }
@@ -230,7 +245,7 @@ pub fn solve_constraints<F: Field>(
             }
         }
     }
-    let after = evaluate(field, &constraints, &theta, &xs, baseline);
+    let after = evaluate(field, &constraints, &theta, &xs, baseline, fast);
     let reports = constraints
         .iter()
         .enumerate()
@@ -280,6 +295,7 @@ pub fn solve_constraints<F: Field>(
         steps: s.steps,
         stop_reason,
         stop_tolerance: s.stop_tolerance,
+        path: if fast { "fast" } else { "reference" },
         seconds: started.elapsed().as_secs_f64(),
         notes,
         constraints: reports,

@@ -109,6 +109,19 @@ pub struct SolverSpec {
     /// Stop when the energy changes by less than this, relatively, over `stop_window` iterations.
     pub stop_tolerance: Option<f64>,
     pub stop_window: usize,
+    /// How derivatives are computed (SPEC §2).
+    pub path: DerivativePath,
+}
+
+/// `reference`: stacked burn autodiff (every field); `fast`: forward-mode jets
+/// (decoders); `auto`: fast where the field has it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DerivativePath {
+    #[default]
+    Auto,
+    Reference,
+    Fast,
 }
 
 impl Default for SolverSpec {
@@ -119,6 +132,7 @@ impl Default for SolverSpec {
             steps: 1,
             stop_tolerance: None,
             stop_window: 50,
+            path: DerivativePath::Auto,
         }
     }
 }

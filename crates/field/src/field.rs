@@ -32,6 +32,15 @@ pub trait Field: Sync {
     fn value(&self, theta: &[f64], x: &[f64]) -> f64;
     /// What the field is, for reports.
     fn describe(&self) -> String;
+    /// The fast path (SPEC §2), where the field has one: `f`, `∇ₓf`, `∇ₓ²f` by
+    /// forward-mode jets on the backend it is given (no stacking needed).
+    fn fast_jet<B: Backend>(&self, _theta: &[FloatTensor<B>], _xs: &[FloatTensor<B>]) -> Option<crate::reference::Jet<B>> {
+        None
+    }
+    /// Whether [`fast_jet`](Field::fast_jet) returns something.
+    fn has_fast_path(&self) -> bool {
+        false
+    }
 }
 
 /// A procedural model with its named, bounded parameters.
@@ -98,6 +107,10 @@ pub struct NeuralField {
 }
 
 impl NeuralField {
+    pub(crate) fn layers_t(&self) -> &[(Vec<f64>, usize, usize)] {
+        &self.layers_t
+    }
+
     pub fn new(mlp: PlainMlp, code: Vec<f64>) -> NeuralField {
         let layers_t = mlp
             .layers
@@ -189,6 +202,12 @@ impl Field for NeuralField {
         let mut u = theta.to_vec();
         u.extend_from_slice(&x[..self.mlp.dim]);
         self.mlp.eval(&u)
+    }
+    fn fast_jet<B: Backend>(&self, theta: &[FloatTensor<B>], xs: &[FloatTensor<B>]) -> Option<crate::reference::Jet<B>> {
+        Some(self.jet(theta, xs))
+    }
+    fn has_fast_path(&self) -> bool {
+        true
     }
     fn describe(&self) -> String {
         let l = &self.mlp.layers;

@@ -20,9 +20,10 @@
 mod conformance;
 pub mod curvature;
 mod field;
+mod jets;
 mod probe;
 pub mod reference;
 pub mod tensor;
 
 pub use field::{Field, NeuralField, ProceduralField};
-pub use probe::{Probe, probe, probe_by_differences};
+pub use probe::{Probe, probe, probe_by, probe_by_differences};

@@ -2,7 +2,7 @@
 
 use crate::Field;
 use crate::curvature::{curvatures, normal};
-use crate::reference::derivatives;
+use crate::reference::derivatives_by;
 use serde::Serialize;
 
 /// Below this `|∇f|` the normal and curvatures are not meaningful.
@@ -27,8 +27,13 @@ pub struct Probe {
 
 /// Probes `field` with parameters `theta` at `points` (reference path).
 pub fn probe<F: Field>(field: &F, theta: &[f64], points: &[Vec<f64>]) -> Vec<Probe> {
+    probe_by(field, theta, points, false)
+}
+
+/// As [`probe`], through the field's fast path (jets) when `fast`.
+pub fn probe_by<F: Field>(field: &F, theta: &[f64], points: &[Vec<f64>], fast: bool) -> Vec<Probe> {
     let d = field.dim();
-    derivatives(field, theta, points)
+    derivatives_by(field, theta, points, fast)
         .into_iter()
         .zip(points)
         .map(|(pd, p)| {

@@ -121,6 +121,16 @@ pub fn derivatives<F: Field>(
     theta: &[f64],
     points: &[Vec<f64>],
 ) -> Vec<PointDerivatives> {
+    derivatives_by(field, theta, points, false)
+}
+
+/// As [`derivatives`], through the field's fast path when `fast` (and it has one).
+pub fn derivatives_by<F: Field>(
+    field: &F,
+    theta: &[f64],
+    points: &[Vec<f64>],
+    fast: bool,
+) -> Vec<PointDerivatives> {
     type L1 = Autodiff<Flex>;
     let dev = Default::default();
     let d = field.dim();
@@ -139,7 +149,10 @@ pub fn derivatives<F: Field>(
         })
         .collect();
     let th = split_theta::<L1>(field, theta, &dev);
-    let j = jet::<Flex, F>(field, &th, &xs);
+    let j = match fast {
+        true => field.fast_jet::<L1>(&th, &xs).unwrap_or_else(|| jet::<Flex, F>(field, &th, &xs)),
+        false => jet::<Flex, F>(field, &th, &xs),
+    };
     let read = |t: FloatTensor<L1>| T::<Flex>(L1::inner(t)).to_f64();
     let value = read(j.value);
     let grad: Vec<Vec<f64>> = j.grad.into_iter().map(read).collect();
