@@ -734,19 +734,48 @@ fn the_reference_edit_agrees_with_the_reference_outputs() {
 #[test]
 fn probe_paths_agree_on_the_shipped_decoder() {
     let args = |path: &str| {
-        json(&ok(&["probe", "--model", "checkpoints/glyphs", "--shape", "2", "--point", "0.3,0.1", "--point", "-0.2,0.4", "--path", path, "--json"]))
+        json(&ok(&[
+            "probe",
+            "--model",
+            "checkpoints/glyphs",
+            "--shape",
+            "2",
+            "--point",
+            "0.3,0.1",
+            "--point",
+            "-0.2,0.4",
+            "--path",
+            path,
+            "--json",
+        ]))
     };
     let (r, f) = (args("reference"), args("fast"));
     assert_eq!(f["path"], "fast");
     for i in 0..2 {
         for key in ["value", "gradient", "hessian", "curvatures"] {
-            let (a, b) = (r["points"][i][key].to_string(), f["points"][i][key].to_string());
-            let va: Vec<f64> = a.replace(['[', ']'], "").split(',').map(|x| x.parse().unwrap()).collect();
-            let vb: Vec<f64> = b.replace(['[', ']'], "").split(',').map(|x| x.parse().unwrap()).collect();
+            let (a, b) = (
+                r["points"][i][key].to_string(),
+                f["points"][i][key].to_string(),
+            );
+            let va: Vec<f64> = a
+                .replace(['[', ']'], "")
+                .split(',')
+                .map(|x| x.parse().unwrap())
+                .collect();
+            let vb: Vec<f64> = b
+                .replace(['[', ']'], "")
+                .split(',')
+                .map(|x| x.parse().unwrap())
+                .collect();
             for (x, y) in va.iter().zip(&vb) {
                 assert!((x - y).abs() <= 1e-9 * (1.0 + x.abs()), "{key}: {x} vs {y}");
             }
         }
     }
-    assert!(fails(&["probe", "--model", "sphere", "--point", "0.5,0,0", "--path", "fast"]).contains("reference"));
+    assert!(
+        fails(&[
+            "probe", "--model", "sphere", "--point", "0.5,0,0", "--path", "fast"
+        ])
+        .contains("reference")
+    );
 }

@@ -19,6 +19,25 @@ pub enum BenchCommand {
     Edit(BenchEdit),
     /// Training steps of SPEC §6 (16384 samples, Lipschitz term, two Adams).
     Train(BenchTrain),
+    /// Time per point of value, gradient, Hessian and curvatures on both derivative paths.
+    Derivatives(BenchDerivatives),
+}
+
+#[derive(Args, Debug)]
+pub struct BenchDerivatives {
+    #[arg(long, default_value_t = 3)]
+    pub dim: usize,
+    #[arg(long, default_value_t = 256)]
+    pub hidden: usize,
+    #[arg(long, default_value_t = 4)]
+    pub layers: usize,
+    /// Points per call.
+    #[arg(long, default_value_t = 256)]
+    pub points: usize,
+    #[arg(long, default_value_t = 5)]
+    pub repeats: usize,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]
@@ -72,6 +91,7 @@ pub fn bench(c: BenchCommand) -> Result<()> {
         BenchCommand::Mesh(a) => mesh(a),
         BenchCommand::Edit(a) => edit(a),
         BenchCommand::Train(a) => train(a),
+        BenchCommand::Derivatives(a) => derivatives_bench(a),
     }
 }
 
@@ -208,7 +228,11 @@ pub fn run_reference(
     iterations: usize,
     fast: bool,
 ) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)> {
-    let path = if fast { idrag_drag::DerivativePath::Fast } else { idrag_drag::DerivativePath::Reference };
+    let path = if fast {
+        idrag_drag::DerivativePath::Fast
+    } else {
+        idrag_drag::DerivativePath::Reference
+    };
     let solver = SolverSpec {
         iterations,
         learning_rate: 1e-3,
@@ -250,7 +274,11 @@ fn median(v: &mut [f64]) -> f64 {
 fn edit(a: BenchEdit) -> Result<()> {
     let problem = load_reference(&a.problem)?;
     let t0 = Instant::now();
-    let (trace, z, x, times) = run_reference(&problem, a.iterations, a.path == crate::edit_cmd::DerivativePath::Fast)?;
+    let (trace, z, x, times) = run_reference(
+        &problem,
+        a.iterations,
+        a.path == crate::edit_cmd::DerivativePath::Fast,
+    )?;
     let total = t0.elapsed().as_secs_f64();
     let arr = |k: &str| {
         problem
@@ -355,4 +383,37 @@ fn train(a: BenchTrain) -> Result<()> {
             "ms_per_step_median": median(&mut times[1..].to_vec()), "first_step_ms": first, "steps": a.steps,
         }),
     )
+}
+
+fn derivatives_bench(a: BenchDerivatives) -> Result<()> {
+    let cfg = idrag_model::DecoderConfig::new(a.dim)
+        .with_hidden(a.hidden)
+        .with_layers(a.layers);
+    cfg.validate()?;
+    let dec = cfg.init(&burn::tensor::Device::flex(), 0);
+    let field = NeuralField::new(dec.to_plain(), vec![0.01; cfg.latent]);
+    let pts: Vec<Vec<f64>> = (0..a.points)
+        .map(|i| {
+            (0..a.dim)
+                .map(|c| ((i * 7 + c * 3) as f64 * 0.618).fract() - 0.5)
+                .collect()
+        })
+        .collect();
+    let mut out = serde_json::Map::new();
+    for (name, fast) in [("reference", false), ("fast", true)] {
+        let mut times = Vec::new();
+        for _ in 0..a.repeats {
+            let t = Instant::now();
+            let p = idrag_field::probe_by(&field, &field.theta0(), &pts, fast);
+            std::hint::black_box(p);
+            times.push(t.elapsed().as_secs_f64() * 1e6 / a.points as f64);
+        }
+        out.insert(
+            format!("{name}_us_per_point"),
+            serde_json::json!(median(&mut times)),
+        );
+    }
+    out.insert("field".into(), serde_json::json!(field.describe()));
+    out.insert("points_per_call".into(), serde_json::json!(a.points));
+    report(a.json, serde_json::Value::Object(out))
 }

@@ -108,7 +108,9 @@ pub fn probe(a: ProbeArgs) -> Result<()> {
     }
     let fast = a.path == DerivativePath::Fast;
     if fast && !with_field!(&loaded, f => f.has_fast_path(), mesh => false) {
-        bail!("--path fast (forward-mode jets) is for checkpoints (decoders); use --path reference");
+        bail!(
+            "--path fast (forward-mode jets) is for checkpoints (decoders); use --path reference"
+        );
     }
     let (describe, probes): (String, Vec<Probe>) = with_field!(&loaded, f => (f.describe(), idrag_field::probe_by(f, &f.theta0(), &points, fast)),
     mesh => {

@@ -70,7 +70,9 @@ pub fn evaluate<F: Field>(
         .map(|c| L1::float_set_require_grad(col(&|i| xs[i][c]).0, true))
         .collect();
     let j = match fast {
-        true => field.fast_jet::<L1>(&th, &x).unwrap_or_else(|| jet::<Flex, F>(field, &th, &x)),
+        true => field
+            .fast_jet::<L1>(&th, &x)
+            .unwrap_or_else(|| jet::<Flex, F>(field, &th, &x)),
         false => jet::<Flex, F>(field, &th, &x),
     };
     let f = T(j.value);

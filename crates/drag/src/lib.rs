@@ -27,7 +27,9 @@ mod spec;
 pub use constraint::{Constraint, Kind, NEAR_SURFACE, ON_SURFACE, Terms, resolve};
 pub use energy::{Evaluation, TermValues, evaluate};
 pub use solver::{ConstraintReport, EditResult, Report, StopReason, solve, solve_constraints};
-pub use spec::{ConstraintSpec, CurvatureSpec, DerivativePath, EditSpec, SolverSpec, TermsSpec, TiltSpec};
+pub use spec::{
+    ConstraintSpec, CurvatureSpec, DerivativePath, EditSpec, SolverSpec, TermsSpec, TiltSpec,
+};
 
 /// Errors of an edit; each names the place in the edit file.
 #[derive(Debug, thiserror::Error)]

@@ -147,7 +147,10 @@ pub fn solve_constraints<F: Field>(
         DerivativePath::Fast => {
             return Err(DragError::Constraint {
                 at: "solver.path".into(),
-                message: format!("`fast` (jets) is only for decoders; {} has the reference path", field.describe()),
+                message: format!(
+                    "`fast` (jets) is only for decoders; {} has the reference path",
+                    field.describe()
+                ),
             });
         }
     };

@@ -232,15 +232,26 @@ fn both_paths<F: Field>(f: &F, points: &[Vec<f64>]) -> [Vec<f64>; 2] {
     let dev = Default::default();
     let mut out = [Vec::new(), Vec::new()];
     for (k, o) in out.iter_mut().enumerate() {
-        let th: Vec<FloatTensor<L1>> =
-            split_theta::<L1>(f, &f.theta0(), &dev).into_iter().map(|t| L1::float_set_require_grad(t, true)).collect();
+        let th: Vec<FloatTensor<L1>> = split_theta::<L1>(f, &f.theta0(), &dev)
+            .into_iter()
+            .map(|t| L1::float_set_require_grad(t, true))
+            .collect();
         let xs: Vec<FloatTensor<L1>> = (0..f.dim())
             .map(|c| {
-                let t = T::<L1>::from_f64(&points.iter().map(|p| p[c]).collect::<Vec<_>>(), &dev, FloatDType::F64).0;
+                let t = T::<L1>::from_f64(
+                    &points.iter().map(|p| p[c]).collect::<Vec<_>>(),
+                    &dev,
+                    FloatDType::F64,
+                )
+                .0;
                 L1::float_set_require_grad(t, true)
             })
             .collect();
-        let j = if k == 0 { jet::<Flex, F>(f, &th, &xs) } else { f.fast_jet::<L1>(&th, &xs).expect("a fast path") };
+        let j = if k == 0 {
+            jet::<Flex, F>(f, &th, &xs)
+        } else {
+            f.fast_jet::<L1>(&th, &xs).expect("a fast path")
+        };
         let read = |t: &FloatTensor<L1>| T::<Flex>(L1::inner(t.clone())).to_f64();
         o.extend(read(&j.value));
         j.grad.iter().chain(&j.hess).for_each(|t| o.extend(read(t)));
@@ -259,17 +270,39 @@ fn both_paths<F: Field>(f: &F, points: &[Vec<f64>]) -> [Vec<f64>; 2] {
 fn the_fast_path_agrees_with_the_reference_path() {
     let dev = burn::tensor::Device::flex();
     for cfg in [
-        idrag_model::DecoderConfig::new(2).with_hidden(32).with_layers(3).with_latent(4),
-        idrag_model::DecoderConfig::new(3).with_hidden(32).with_layers(3).with_latent(4),
-        idrag_model::DecoderConfig { latent_in: Some(2), ..idrag_model::DecoderConfig::new(3).with_hidden(40).with_layers(4).with_latent(4) },
+        idrag_model::DecoderConfig::new(2)
+            .with_hidden(32)
+            .with_layers(3)
+            .with_latent(4),
+        idrag_model::DecoderConfig::new(3)
+            .with_hidden(32)
+            .with_layers(3)
+            .with_latent(4),
+        idrag_model::DecoderConfig {
+            latent_in: Some(2),
+            ..idrag_model::DecoderConfig::new(3)
+                .with_hidden(40)
+                .with_layers(4)
+                .with_latent(4)
+        },
     ] {
         let f = NeuralField::new(cfg.init(&dev, 5).to_plain(), vec![0.1, -0.2, 0.05, 0.3]);
-        let pts: Vec<Vec<f64>> = (0..4).map(|i| (0..cfg.dim).map(|c| 0.13 * (i + 2 * c) as f64 - 0.3).collect()).collect();
+        let pts: Vec<Vec<f64>> = (0..4)
+            .map(|i| {
+                (0..cfg.dim)
+                    .map(|c| 0.13 * (i + 2 * c) as f64 - 0.3)
+                    .collect()
+            })
+            .collect();
         let [r, fast] = both_paths(&f, &pts);
         assert_eq!(r.len(), fast.len());
         let scale = r.iter().map(|v| v.abs()).fold(0.0, f64::max);
         for (a, b) in r.iter().zip(&fast) {
-            assert!((a - b).abs() <= 1e-9 * scale, "{}: {a} vs {b} (scale {scale})", f.describe());
+            assert!(
+                (a - b).abs() <= 1e-9 * scale,
+                "{}: {a} vs {b} (scale {scale})",
+                f.describe()
+            );
         }
     }
 }

@@ -34,7 +34,11 @@ pub trait Field: Sync {
     fn describe(&self) -> String;
     /// The fast path (SPEC §2), where the field has one: `f`, `∇ₓf`, `∇ₓ²f` by
     /// forward-mode jets on the backend it is given (no stacking needed).
-    fn fast_jet<B: Backend>(&self, _theta: &[FloatTensor<B>], _xs: &[FloatTensor<B>]) -> Option<crate::reference::Jet<B>> {
+    fn fast_jet<B: Backend>(
+        &self,
+        _theta: &[FloatTensor<B>],
+        _xs: &[FloatTensor<B>],
+    ) -> Option<crate::reference::Jet<B>> {
         None
     }
     /// Whether [`fast_jet`](Field::fast_jet) returns something.
@@ -203,7 +207,11 @@ impl Field for NeuralField {
         u.extend_from_slice(&x[..self.mlp.dim]);
         self.mlp.eval(&u)
     }
-    fn fast_jet<B: Backend>(&self, theta: &[FloatTensor<B>], xs: &[FloatTensor<B>]) -> Option<crate::reference::Jet<B>> {
+    fn fast_jet<B: Backend>(
+        &self,
+        theta: &[FloatTensor<B>],
+        xs: &[FloatTensor<B>],
+    ) -> Option<crate::reference::Jet<B>> {
         Some(self.jet(theta, xs))
     }
     fn has_fast_path(&self) -> bool {

@@ -10,7 +10,11 @@ use crate::reference::Jet;
 use crate::tensor::T;
 use burn_backend::{Backend, FloatDType, Shape, Slice, TensorMetadata, tensor::FloatTensor};
 
-fn constant<B: Backend>(values: &[f64], shape: [usize; 2], like: &FloatTensor<B>) -> FloatTensor<B> {
+fn constant<B: Backend>(
+    values: &[f64],
+    shape: [usize; 2],
+    like: &FloatTensor<B>,
+) -> FloatTensor<B> {
     let t = T::<B>::from_f64(values, &like.device(), FloatDType::from(like.dtype())).0;
     B::float_reshape(t, Shape::new(shape))
 }
@@ -18,7 +22,18 @@ fn constant<B: Backend>(values: &[f64], shape: [usize; 2], like: &FloatTensor<B>
 fn rows<B: Backend>(t: FloatTensor<B>, k: usize, n: usize) -> FloatTensor<B> {
     B::float_slice(
         t,
-        &[Slice { start: (k * n) as isize, end: Some(((k + 1) * n) as isize), step: 1 }, Slice { start: 0, end: None, step: 1 }],
+        &[
+            Slice {
+                start: (k * n) as isize,
+                end: Some(((k + 1) * n) as isize),
+                step: 1,
+            },
+            Slice {
+                start: 0,
+                end: None,
+                step: 1,
+            },
+        ],
     )
 }
 
@@ -43,13 +58,19 @@ fn mul<B: Backend>(a: FloatTensor<B>, b: FloatTensor<B>) -> FloatTensor<B> {
 fn sine<B: Backend>(a: Blocks<B>, d: usize) -> Blocks<B> {
     let s = B::float_sin(a.value.clone());
     let c = B::float_cos(a.value);
-    let d1: Vec<Option<FloatTensor<B>>> = a.d1.iter().map(|x| x.clone().map(|x| mul::<B>(c.clone(), x))).collect();
+    let d1: Vec<Option<FloatTensor<B>>> =
+        a.d1.iter()
+            .map(|x| x.clone().map(|x| mul::<B>(c.clone(), x)))
+            .collect();
     let d2 = pairs(d)
         .into_iter()
         .zip(a.d2)
         .map(|((i, j), dd)| {
             let first = match (&a.d1[i], &a.d1[j]) {
-                (Some(x), Some(y)) => Some(B::float_neg(mul::<B>(mul::<B>(s.clone(), x.clone()), y.clone()))),
+                (Some(x), Some(y)) => Some(B::float_neg(mul::<B>(
+                    mul::<B>(s.clone(), x.clone()),
+                    y.clone(),
+                ))),
                 _ => None,
             };
             let second = dd.map(|dd| mul::<B>(c.clone(), dd));
@@ -82,7 +103,11 @@ fn linear<B: Backend>(u: Blocks<B>, w: FloatTensor<B>, b: FloatTensor<B>, n: usi
     let all = B::float_matmul(B::float_cat(stack, 0), w);
     let value = B::float_add(rows::<B>(all.clone(), 0, n), b);
     let take = |s: Option<usize>| s.map(|k| rows::<B>(all.clone(), k, n));
-    Blocks { value, d1: slots_d1.into_iter().map(take).collect(), d2: slots_d2.into_iter().map(take).collect() }
+    Blocks {
+        value,
+        d1: slots_d1.into_iter().map(take).collect(),
+        d2: slots_d2.into_iter().map(take).collect(),
+    }
 }
 
 impl NeuralField {
@@ -92,7 +117,10 @@ impl NeuralField {
         let (lat, d) = (self.mlp.latent, self.mlp.dim);
         let like = &xs[0];
         let z = B::float_reshape(theta[0].clone(), Shape::new([1, lat]));
-        let cols: Vec<FloatTensor<B>> = xs.iter().map(|c| B::float_reshape(c.clone(), Shape::new([n, 1]))).collect();
+        let cols: Vec<FloatTensor<B>> = xs
+            .iter()
+            .map(|c| B::float_reshape(c.clone(), Shape::new([n, 1])))
+            .collect();
         let x = B::float_cat(cols, 1);
         let ones = constant::<B>(&vec![1.0; n], [n, 1], like);
         let npairs = d * (d + 1) / 2;
@@ -103,40 +131,82 @@ impl NeuralField {
                 .map(|c| {
                     let mut e = vec![0.0; lat + d];
                     e[lat + c] = 1.0;
-                    Some(B::float_matmul(ones.clone(), constant::<B>(&e, [1, lat + d], like)))
+                    Some(B::float_matmul(
+                        ones.clone(),
+                        constant::<B>(&e, [1, lat + d], like),
+                    ))
                 })
                 .collect();
-            Blocks { value, d1, d2: (0..npairs).map(|_| None).collect() }
+            Blocks {
+                value,
+                d1,
+                d2: (0..npairs).map(|_| None).collect(),
+            }
         };
         let mut h: Option<Blocks<B>> = None;
-        for (i, (l, (wt, fan_in, fan_out))) in self.mlp.layers.iter().zip(self.layers_t()).enumerate() {
+        for (i, (l, (wt, fan_in, fan_out))) in
+            self.mlp.layers.iter().zip(self.layers_t()).enumerate()
+        {
             let b = constant::<B>(&l.b, [1, *fan_out], like);
             let a = if i == 0 {
                 // a = x W_x + z W_z + b; ∂a/∂x_c is row c of W_x for every point.
                 let wz = constant::<B>(&wt[..lat * fan_out], [lat, *fan_out], like);
                 let wx = constant::<B>(&wt[lat * fan_out..], [d, *fan_out], like);
-                let value = B::float_add(B::float_add(B::float_matmul(x.clone(), wx), B::float_matmul(z.clone(), wz)), b);
+                let value = B::float_add(
+                    B::float_add(
+                        B::float_matmul(x.clone(), wx),
+                        B::float_matmul(z.clone(), wz),
+                    ),
+                    b,
+                );
                 let d1 = (0..d)
                     .map(|c| {
-                        let row = constant::<B>(&wt[(lat + c) * fan_out..(lat + c + 1) * fan_out], [1, *fan_out], like);
+                        let row = constant::<B>(
+                            &wt[(lat + c) * fan_out..(lat + c + 1) * fan_out],
+                            [1, *fan_out],
+                            like,
+                        );
                         Some(B::float_matmul(ones.clone(), row))
                     })
                     .collect();
-                Blocks { value, d1, d2: (0..npairs).map(|_| None).collect() }
+                Blocks {
+                    value,
+                    d1,
+                    d2: (0..npairs).map(|_| None).collect(),
+                }
             } else {
                 let mut u = h.take().expect("a previous layer");
                 if self.mlp.latent_in == Some(i) {
                     let v = input();
                     let zeros = |w: usize| constant::<B>(&vec![0.0; n * w], [n, w], like);
-                    let cat = |a: Option<FloatTensor<B>>, b: Option<FloatTensor<B>>, wa: usize, wb: usize| match (a, b) {
+                    let cat = |a: Option<FloatTensor<B>>,
+                               b: Option<FloatTensor<B>>,
+                               wa: usize,
+                               wb: usize| match (a, b) {
                         (None, None) => None,
-                        (a, b) => Some(B::float_cat(vec![a.unwrap_or_else(|| zeros(wa)), b.unwrap_or_else(|| zeros(wb))], 1)),
+                        (a, b) => Some(B::float_cat(
+                            vec![
+                                a.unwrap_or_else(|| zeros(wa)),
+                                b.unwrap_or_else(|| zeros(wb)),
+                            ],
+                            1,
+                        )),
                     };
                     let wa = fan_in - (lat + d);
                     u = Blocks {
                         value: B::float_cat(vec![u.value, v.value], 1),
-                        d1: u.d1.into_iter().zip(v.d1).map(|(a, b)| cat(a, b, wa, lat + d)).collect(),
-                        d2: u.d2.into_iter().zip(v.d2).map(|(a, b)| cat(a, b, wa, lat + d)).collect(),
+                        d1: u
+                            .d1
+                            .into_iter()
+                            .zip(v.d1)
+                            .map(|(a, b)| cat(a, b, wa, lat + d))
+                            .collect(),
+                        d2: u
+                            .d2
+                            .into_iter()
+                            .zip(v.d2)
+                            .map(|(a, b)| cat(a, b, wa, lat + d))
+                            .collect(),
                     };
                 }
                 let w = constant::<B>(wt, [*fan_in, *fan_out], like);
@@ -155,10 +225,17 @@ impl NeuralField {
         let mut hess = Vec::with_capacity(d * d);
         for r in 0..d {
             for c in 0..d {
-                let k = p.iter().position(|&q| q == (r.min(c), r.max(c))).expect("pair");
+                let k = p
+                    .iter()
+                    .position(|&q| q == (r.min(c), r.max(c)))
+                    .expect("pair");
                 hess.push(d2[k].clone());
             }
         }
-        Jet { value: B::float_reshape(out.value, Shape::new([n])), grad, hess }
+        Jet {
+            value: B::float_reshape(out.value, Shape::new([n])),
+            grad,
+            hess,
+        }
     }
 }

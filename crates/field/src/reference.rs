@@ -150,7 +150,9 @@ pub fn derivatives_by<F: Field>(
         .collect();
     let th = split_theta::<L1>(field, theta, &dev);
     let j = match fast {
-        true => field.fast_jet::<L1>(&th, &xs).unwrap_or_else(|| jet::<Flex, F>(field, &th, &xs)),
+        true => field
+            .fast_jet::<L1>(&th, &xs)
+            .unwrap_or_else(|| jet::<Flex, F>(field, &th, &xs)),
         false => jet::<Flex, F>(field, &th, &xs),
     };
     let read = |t: FloatTensor<L1>| T::<Flex>(L1::inner(t)).to_f64();

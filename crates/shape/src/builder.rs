@@ -2,10 +2,11 @@
 //!
 //! ```
 //! use idrag_shape::builder::*;
-//! use idrag_shape::p;
+//! use idrag_shape::{Scalar, p};
 //! // A capsule-legged stool: a rounded seat smoothly joined to a leg.
-//! let seat = rounded_box([0.5, 0.05, 0.5], 0.02).translate([0.0, p("height"), 0.0]);
-//! let leg = capped_cylinder(0.05, p("height") * 0.5).translate([0.0, p("height") * 0.5, 0.0]);
+//! let zero = || Scalar::from(0.0);
+//! let seat = rounded_box([0.5, 0.05, 0.5], 0.02).translate([zero(), p("height"), zero()]);
+//! let leg = capped_cylinder(0.05, p("height") * 0.5).translate([zero(), p("height") * 0.5, zero()]);
 //! let stool = seat.smooth_union(leg, 0.03);
 //! assert_eq!(stool.dim().unwrap(), 3);
 //! ```
