@@ -222,12 +222,20 @@ pub fn load_reference(path: &std::path::Path) -> Result<ReferenceProblem> {
     })
 }
 
-/// Runs the reference edit; returns (energy per iteration, final z, final floating x, ms per step).
+/// What the reference edit gives: energy per iteration, final z, final floating x, ms per step.
+pub struct ReferenceRun {
+    pub trace: Vec<f64>,
+    pub z: Vec<f64>,
+    pub x: Vec<f64>,
+    pub times: Vec<f64>,
+}
+
+/// Runs the reference edit.
 pub fn run_reference(
     problem: &ReferenceProblem,
     iterations: usize,
     fast: bool,
-) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)> {
+) -> Result<ReferenceRun> {
     let path = if fast {
         idrag_drag::DerivativePath::Fast
     } else {
@@ -263,7 +271,7 @@ pub fn run_reference(
         },
     )?;
     pb.finish_and_clear();
-    Ok((trace, r.theta, r.floating[2].clone(), times))
+    Ok(ReferenceRun { trace, z: r.theta, x: r.floating[2].clone(), times })
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -274,7 +282,7 @@ fn median(v: &mut [f64]) -> f64 {
 fn edit(a: BenchEdit) -> Result<()> {
     let problem = load_reference(&a.problem)?;
     let t0 = Instant::now();
-    let (trace, z, x, times) = run_reference(
+    let ReferenceRun { trace, z, x, times } = run_reference(
         &problem,
         a.iterations,
         a.path == crate::edit_cmd::DerivativePath::Fast,
