@@ -271,7 +271,12 @@ pub fn run_reference(
         },
     )?;
     pb.finish_and_clear();
-    Ok(ReferenceRun { trace, z: r.theta, x: r.floating[2].clone(), times })
+    Ok(ReferenceRun {
+        trace,
+        z: r.theta,
+        x: r.floating[2].clone(),
+        times,
+    })
 }
 
 fn median(v: &mut [f64]) -> f64 {

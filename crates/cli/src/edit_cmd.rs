@@ -53,6 +53,9 @@ pub struct EditArgs {
     /// Image size in pixels (square).
     #[arg(long, default_value_t = 512)]
     pub size: u32,
+    /// Marching-cubes resolution of after.obj (3D).
+    #[arg(long, default_value_t = 128)]
+    pub resolution: usize,
 }
 
 #[derive(Args, Debug)]
@@ -66,6 +69,9 @@ pub struct CompareArgs {
     pub out: PathBuf,
     #[arg(long, default_value_t = 384)]
     pub size: u32,
+    /// Marching-cubes resolution of after.obj (3D).
+    #[arg(long, default_value_t = 128)]
+    pub resolution: usize,
 }
 
 #[derive(Args, Debug)]
@@ -250,25 +256,28 @@ fn save_json(v: &impl serde::Serialize, path: &Path) -> Result<()> {
 }
 
 /// Writes report.json, result.json, before.png, after.png and (3D) after.obj.
-pub fn write_edit(loaded: &Loaded, r: &EditResult, dir: &Path, size: u32) -> Result<()> {
+/// Returns the before and after images.
+pub fn write_edit(
+    loaded: &Loaded,
+    r: &EditResult,
+    dir: &Path,
+    size: u32,
+    mesh_res: usize,
+) -> Result<(image::RgbImage, image::RgbImage)> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
     save_json(&r.report, &dir.join("report.json"))?;
     save_json(&loaded.result_json(&r.theta), &dir.join("result.json"))?;
-    save_png(
-        &picture(loaded, &r.report.theta0, Some(r), false, size),
-        &dir.join("before.png"),
-    )?;
-    save_png(
-        &picture(loaded, &r.theta, Some(r), true, size),
-        &dir.join("after.png"),
-    )?;
+    let before = picture(loaded, &r.report.theta0, Some(r), false, size);
+    save_png(&before, &dir.join("before.png"))?;
+    let after = picture(loaded, &r.theta, Some(r), true, size);
+    save_png(&after, &dir.join("after.png"))?;
     if loaded.dim() == 3 {
         let sdf = loaded.sdf_at(&r.theta);
-        let mesh = crate::gen_cmd::mesh_field(sdf.as_ref(), 128)?;
+        let mesh = crate::gen_cmd::mesh_field(sdf.as_ref(), mesh_res)?;
         mesh.save_obj(&dir.join("after.obj"))
             .with_context(|| format!("cannot write `{}`", dir.display()))?;
     }
-    Ok(())
+    Ok((before, after))
 }
 
 fn summary(name: &str, r: &EditResult) -> String {
@@ -299,7 +308,7 @@ pub fn edit(a: EditArgs) -> Result<()> {
     for n in &r.report.notes {
         eprintln!("note: {n}");
     }
-    write_edit(&loaded, &r, &a.out, a.size)?;
+    write_edit(&loaded, &r, &a.out, a.size, a.resolution)?;
     println!(
         "{}",
         summary(if a.baseline { "baseline" } else { "edit" }, &r)
@@ -317,16 +326,13 @@ pub fn compare_into(
     spec: &EditSpec,
     out: &Path,
     size: u32,
+    mesh_res: usize,
 ) -> Result<(EditResult, EditResult)> {
     let base = run_edit(loaded, spec, true)?;
     let ours = run_edit(loaded, spec, false)?;
-    write_edit(loaded, &base, &out.join("baseline"), size)?;
-    write_edit(loaded, &ours, &out.join("ours"), size)?;
-    let panels = [
-        picture(loaded, &ours.report.theta0, Some(&ours), false, size),
-        picture(loaded, &base.theta, Some(&base), true, size),
-        picture(loaded, &ours.theta, Some(&ours), true, size),
-    ];
+    let (_, base_after) = write_edit(loaded, &base, &out.join("baseline"), size, mesh_res)?;
+    let (before, ours_after) = write_edit(loaded, &ours, &out.join("ours"), size, mesh_res)?;
+    let panels = [before, base_after, ours_after];
     save_png(&side_by_side(&panels), &out.join("compare.png"))?;
     Ok((base, ours))
 }
@@ -334,7 +340,7 @@ pub fn compare_into(
 pub fn compare(a: CompareArgs) -> Result<()> {
     let loaded = Loaded::load(&a.field)?;
     let spec = read_spec(&a.spec)?;
-    let (base, ours) = compare_into(&loaded, &spec, &a.out, a.size)?;
+    let (base, ours) = compare_into(&loaded, &spec, &a.out, a.size, a.resolution)?;
     println!("{}", summary("baseline", &base));
     println!("{}", summary("ours", &ours));
     println!(
@@ -433,43 +439,61 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     for (name, what, json) in &edits {
         let spec = EditSpec::from_json(json).with_context(|| format!("demo edit {name}"))?;
         let dir = a.out.join(name);
-        let (base, ours) = compare_into(&glyphs, &spec, &dir, 320)?;
+        let (base, ours) = compare_into(&glyphs, &spec, &dir, 320, 128)?;
         save_json(&spec, &dir.join("edit.json"))?;
         println!("{name}: {what}");
         println!("  {}", summary("baseline", &base));
         println!("  {}", summary("ours", &ours));
     }
-    // One 3D edit: lengthen a table's legs by dragging the top up, the floor contact pinned.
-    let table = Loaded::load(&FieldArgs {
-        model: "table".into(),
-        param: vec![],
-        params_file: None,
-        shape: None,
-        latent: None,
-    })?;
+    // One 3D edit: raise a table's top. The shipped tables decoder when it is there
+    // (checkpoints/tables), else the procedural table.
+    let tables = Path::new("checkpoints/tables");
+    let neural = tables.join("latest.json").is_file();
+    let table = if neural {
+        Loaded::load(&FieldArgs {
+            model: tables.display().to_string(),
+            param: vec![],
+            params_file: None,
+            shape: Some(0),
+            latent: None,
+        })?
+    } else {
+        Loaded::load(&FieldArgs {
+            model: "table".into(),
+            param: vec![],
+            params_file: None,
+            shape: None,
+            latent: None,
+        })?
+    };
     let top_hit = {
         let sdf = table.sdf_at(&with_field!(&table, f => f.theta0(), mesh => Vec::new()));
-        let mut y = 1.0f32;
-        let mut v = [0.0f32];
-        loop {
-            sdf.eval_batch(&[[0.0, y, 0.0]], &mut v);
-            if v[0] <= 0.0 || y < -1.0 {
-                break;
-            }
-            y -= 0.002;
-        }
-        y as f64
+        let ys: Vec<f32> = (0..1000).map(|i| 1.0 - i as f32 * 0.002).collect();
+        let pts: Vec<[f32; 3]> = ys.iter().map(|&y| [0.0, y, 0.0]).collect();
+        let mut v = vec![0.0f32; pts.len()];
+        sdf.eval_batch(&pts, &mut v);
+        let i = (0..pts.len() - 1)
+            .find(|&i| v[i] > 0.0 && v[i + 1] <= 0.0)
+            .context("the table has no top above its centre")?;
+        (ys[i] - 0.002 * v[i] / (v[i] - v[i + 1])) as f64
     };
     let spec3 = EditSpec::from_json(&format!(
-        r#"{{"constraints": [{{"kind": "drag", "source": [0.0, {top_hit:.4}, 0.0], "target": [0.0, {:.4}, 0.0],
+        r#"{{"constraints": [{{"kind": "drag", "source": [0.0, {top_hit:.5}, 0.0], "target": [0.0, {:.5}, 0.0],
              "terms": {{"orientation": 0.01, "curvature": 0.01}}}}],
            "solver": {{"iterations": 300, "learning_rate": 0.005, "stop_tolerance": 1e-4, "stop_window": 30}}}}"#,
         top_hit + 0.04
     ))?;
     let dir = a.out.join("table-raise");
-    let (base, ours) = compare_into(&table, &spec3, &dir, 320)?;
+    let (base, ours) = compare_into(&table, &spec3, &dir, if neural { 192 } else { 320 }, 64)?;
     save_json(&spec3, &dir.join("edit.json"))?;
-    println!("table-raise: drag the centre of the table top up by 0.04 (procedural table)");
+    println!(
+        "table-raise: drag the centre of the table top up by 0.04 ({})",
+        if neural {
+            "shipped decoder checkpoints/tables, shape 0"
+        } else {
+            "procedural table"
+        }
+    );
     println!("  {}", summary("baseline", &base));
     println!("  {}", summary("ours", &ours));
     println!(

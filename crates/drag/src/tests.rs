@@ -207,3 +207,27 @@ fn bad_edit_files_name_the_field() {
     assert!(r.report.notes[0].contains("projected"));
     assert!((r.constraints[0].source[0] - 0.3).abs() < 1e-9);
 }
+
+#[test]
+fn a_multi_step_drag_walks_the_target_in_increments() {
+    let f = field("circle", &[("radius", 0.3)]);
+    let e = edit(
+        &f,
+        r#"{"constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.45, 0.0]}],
+           "solver": {"iterations": 400, "learning_rate": 0.003, "steps": 3}, "freeze": ["cx", "cy"]}"#,
+        false,
+    );
+    assert_eq!(e.report.steps, 3);
+    assert_eq!(e.report.iterations, 1200);
+    assert!((e.theta[0] - 0.45).abs() < 2e-3, "radius {}", e.theta[0]);
+    // A drag source given off the surface with a direction is projected along it.
+    let s = EditSpec::from_json(
+        r#"{"constraints": [{"kind": "drag", "source": [0.0, 0.32], "direction": [0.0, 1.0], "target": [0.0, 0.35]}],
+           "solver": {"iterations": 2}}"#,
+    )
+    .unwrap();
+    let r = solve(&f, &s, false, &mut |_, _, _| {}).unwrap();
+    assert!(
+        (r.constraints[0].source[1] - 0.3).abs() < 1e-9 && r.constraints[0].source[0].abs() < 1e-12
+    );
+}

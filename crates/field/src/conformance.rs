@@ -228,20 +228,29 @@ fn neural_fields_conform() {
 }
 
 /// Both paths at once: values, gradients, Hessians and `∂(Σ κ)/∂θ`, `∂/∂x`.
-fn both_paths<F: Field>(f: &F, points: &[Vec<f64>]) -> [Vec<f64>; 2] {
+fn both_paths<F: Field>(f: &F, points: &[Vec<f64>], dtype: FloatDType) -> [Vec<f64>; 2] {
     let dev = Default::default();
     let mut out = [Vec::new(), Vec::new()];
     for (k, o) in out.iter_mut().enumerate() {
-        let th: Vec<FloatTensor<L1>> = split_theta::<L1>(f, &f.theta0(), &dev)
+        let theta = f.theta0();
+        let mut at = 0;
+        let th: Vec<FloatTensor<L1>> = f
+            .theta_split()
             .into_iter()
-            .map(|t| L1::float_set_require_grad(t, true))
+            .map(|len| {
+                at += len;
+                L1::float_set_require_grad(
+                    T::<L1>::from_f64(&theta[at - len..at], &dev, dtype).0,
+                    true,
+                )
+            })
             .collect();
         let xs: Vec<FloatTensor<L1>> = (0..f.dim())
             .map(|c| {
                 let t = T::<L1>::from_f64(
                     &points.iter().map(|p| p[c]).collect::<Vec<_>>(),
                     &dev,
-                    FloatDType::F64,
+                    dtype,
                 )
                 .0;
                 L1::float_set_require_grad(t, true)
@@ -294,9 +303,18 @@ fn the_fast_path_agrees_with_the_reference_path() {
                     .collect()
             })
             .collect();
-        let [r, fast] = both_paths(&f, &pts);
+        let [r, fast] = both_paths(&f, &pts, FloatDType::F64);
+        let [r32, fast32] = both_paths(&f, &pts, FloatDType::F32);
         assert_eq!(r.len(), fast.len());
         let scale = r.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        // In f32 both paths round differently; they agree to 1e-4 of the scale.
+        for (a, b) in r32.iter().zip(&fast32) {
+            assert!(
+                (a - b).abs() <= 1e-4 * scale,
+                "f32 {}: {a} vs {b} (scale {scale})",
+                f.describe()
+            );
+        }
         for (a, b) in r.iter().zip(&fast) {
             assert!(
                 (a - b).abs() <= 1e-9 * scale,
