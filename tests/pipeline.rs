@@ -779,3 +779,48 @@ fn probe_paths_agree_on_the_shipped_decoder() {
         .contains("reference")
     );
 }
+
+#[test]
+fn metrics_of_2d_contours_agree_with_hand_values() {
+    let out = tmp("contours");
+    std::fs::create_dir_all(&out).unwrap();
+    let (a, b) = (out.join("a.obj"), out.join("b.obj"));
+    ok(&[
+        "mesh",
+        "--model",
+        "circle",
+        "--param",
+        "radius=0.4",
+        "--out",
+        s(&a),
+        "--resolution",
+        "256",
+    ]);
+    ok(&[
+        "mesh",
+        "--model",
+        "circle",
+        "--param",
+        "radius=0.3",
+        "--out",
+        s(&b),
+        "--resolution",
+        "256",
+    ]);
+    let v = json(&ok(&[
+        "metrics",
+        s(&a),
+        s(&b),
+        "--json",
+        "--iou-points",
+        "250000",
+    ]));
+    // By hand: Chamfer 0.1 both ways; IoU = (0.3/0.4)².
+    assert!(
+        (v["chamfer_l1"].as_f64().unwrap() - 0.1).abs() < 2e-3,
+        "{v}"
+    );
+    assert!((v["iou"].as_f64().unwrap() - 0.5625).abs() < 0.01, "{v}");
+    assert!(fails(&["metrics", s(&a), "tests/data/meshes/spot.obj"]).contains("2D contour"));
+    let _ = std::fs::remove_dir_all(&out);
+}

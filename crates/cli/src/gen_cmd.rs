@@ -208,7 +208,50 @@ pub fn mesh(a: MeshArgs) -> Result<()> {
     Ok(())
 }
 
+/// Whether an OBJ file is a 2D contour (`l` elements and no faces).
+fn is_contour(p: &std::path::Path) -> bool {
+    std::fs::read_to_string(p).is_ok_and(|t| {
+        let has = |k: &str| t.lines().any(|l| l.split_whitespace().next() == Some(k));
+        has("l") && !has("f")
+    })
+}
+
+/// 2D: Chamfer between the contours and the IoU of their inside regions.
+fn contour_metrics(a: &MetricsArgs) -> Result<()> {
+    let (ca, cb) = (
+        idrag_mesh::Contours::load_obj(&a.a)?,
+        idrag_mesh::Contours::load_obj(&a.b)?,
+    );
+    anyhow::ensure!(a.samples > 0, "--samples must be at least 1");
+    let grid = (a.iou_points as f64).sqrt().max(16.0) as usize;
+    let (c, iou) = idrag_mesh::contour_metrics(&ca, &cb, a.samples, grid);
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "a": a.a, "b": a.b, "dim": 2, "chamfer_l2": c.chamfer_l2, "chamfer_l1": c.chamfer_l1,
+                "hausdorff": c.hausdorff, "iou": iou, "samples": a.samples, "iou_points": grid * grid,
+            }))?
+        );
+    } else {
+        println!("chamfer (mean squared distance)  {:.6e}", c.chamfer_l2);
+        println!("chamfer (mean distance)          {:.6e}", c.chamfer_l1);
+        println!("hausdorff (of the samples)       {:.6e}", c.hausdorff);
+        println!("IoU of the inside regions        {:.6}", iou);
+    }
+    Ok(())
+}
+
 pub fn metrics(a: MetricsArgs) -> Result<()> {
+    match (is_contour(&a.a), is_contour(&a.b)) {
+        (true, true) => return contour_metrics(&a),
+        (false, false) => {}
+        _ => anyhow::bail!(
+            "`{}` and `{}`: one is a 2D contour, the other a 3D mesh",
+            a.a.display(),
+            a.b.display()
+        ),
+    }
     let load = |p: &std::path::Path| -> Result<Mesh> {
         let (m, r) = Mesh::load_obj(p)?;
         if r.degenerate_faces + r.duplicate_faces > 0 {

@@ -30,8 +30,8 @@ mod obj;
 pub use bvh::{Bvh, Closest, MeshDistance};
 pub use marching::{Grid, MarchingSquaresOutput, icosphere, marching_cubes, marching_squares};
 pub use metrics::{
-    ChamferReport, SurfaceSamples, chamfer, iou_from_inside, normal_consistency, sample_surface,
-    uniform_points,
+    ChamferReport, Contours, SurfaceSamples, chamfer, contour_metrics, iou_from_inside,
+    normal_consistency, sample_surface, uniform_points,
 };
 pub use obj::write_atomic;
 pub use obj::{LoadReport, Normalisation};

@@ -154,3 +154,173 @@ mod tests {
         assert!((iou_from_inside(&a, &b) - 1.0 / 3.0).abs() < 1e-12);
     }
 }
+
+/// A closed 2D contour set, as `idrag mesh` writes for 2D models (OBJ `v` and `l`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Contours {
+    pub points: Vec<[f32; 2]>,
+    pub segments: Vec<[u32; 2]>,
+}
+
+impl Contours {
+    /// Reads an OBJ polyline (`v x y [z]`, `l i j ...`); errors name the file and line.
+    pub fn load_obj(path: &std::path::Path) -> Result<Contours, crate::MeshError> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::MeshError::Io {
+            path: path.into(),
+            source: e,
+        })?;
+        let bad = |line: usize, m: &str| crate::MeshError::Parse {
+            path: path.into(),
+            message: format!("line {line}: {m}"),
+        };
+        let (mut points, mut segments) = (Vec::new(), Vec::new());
+        for (i, l) in text.lines().enumerate() {
+            let mut w = l.split_whitespace();
+            match w.next() {
+                Some("v") => {
+                    let c: Vec<f32> = w
+                        .map(|x| x.parse::<f32>())
+                        .collect::<Result<_, _>>()
+                        .map_err(|_| bad(i + 1, "bad vertex"))?;
+                    if c.len() < 2 || c.iter().any(|v| !v.is_finite()) {
+                        return Err(bad(i + 1, "a vertex needs 2 finite coordinates"));
+                    }
+                    points.push([c[0], c[1]]);
+                }
+                Some("l") => {
+                    let ids: Vec<u32> = w
+                        .map(|x| x.split('/').next().unwrap_or("").parse::<u32>())
+                        .collect::<Result<_, _>>()
+                        .map_err(|_| bad(i + 1, "bad line element"))?;
+                    for pair in ids.windows(2) {
+                        if pair[0] == 0
+                            || pair[1] == 0
+                            || pair[0] as usize > points.len()
+                            || pair[1] as usize > points.len()
+                        {
+                            return Err(bad(i + 1, "line index out of range"));
+                        }
+                        segments.push([pair[0] - 1, pair[1] - 1]);
+                    }
+                }
+                _ => {}
+            }
+        }
+        if segments.is_empty() {
+            return Err(crate::MeshError::Parse {
+                path: path.into(),
+                message: "has no `l` elements (no 2D contour)".into(),
+            });
+        }
+        Ok(Contours { points, segments })
+    }
+
+    fn seg(&self, s: &[u32; 2]) -> ([f32; 2], [f32; 2]) {
+        (self.points[s[0] as usize], self.points[s[1] as usize])
+    }
+
+    /// Distance from `q` to the nearest segment.
+    pub fn distance(&self, q: [f32; 2]) -> f32 {
+        self.segments
+            .iter()
+            .map(|s| {
+                let (a, b) = self.seg(s);
+                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                let l2 = (dx * dx + dy * dy).max(1e-20);
+                let t = (((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / l2).clamp(0.0, 1.0);
+                ((q[0] - a[0] - t * dx).powi(2) + (q[1] - a[1] - t * dy).powi(2)).sqrt()
+            })
+            .fold(f32::INFINITY, f32::min)
+    }
+
+    /// Inside by the even-odd rule (the contours are closed).
+    pub fn inside(&self, q: [f32; 2]) -> bool {
+        let mut c = false;
+        for s in &self.segments {
+            let (a, b) = self.seg(s);
+            if (a[1] > q[1]) != (b[1] > q[1])
+                && q[0] < a[0] + (q[1] - a[1]) * (b[0] - a[0]) / (b[1] - a[1])
+            {
+                c = !c;
+            }
+        }
+        c
+    }
+
+    /// `n` points spread evenly by length.
+    pub fn sample(&self, n: usize) -> Vec<[f32; 2]> {
+        let lens: Vec<f32> = self
+            .segments
+            .iter()
+            .map(|s| {
+                let (a, b) = self.seg(s);
+                ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt()
+            })
+            .collect();
+        let total: f32 = lens.iter().sum();
+        let mut out = Vec::with_capacity(n);
+        let (mut acc, mut k) = (0.0f32, 0usize);
+        for i in 0..n {
+            let target = (i as f32 + 0.5) / n as f32 * total;
+            while k + 1 < lens.len() && acc + lens[k] < target {
+                acc += lens[k];
+                k += 1;
+            }
+            let (a, b) = self.seg(&self.segments[k]);
+            let t = ((target - acc) / lens[k].max(1e-20)).clamp(0.0, 1.0);
+            out.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
+        }
+        out
+    }
+}
+
+/// Chamfer distances and the IoU of the inside regions (on a grid of `grid²` points
+/// over both bounding boxes) between two 2D contour sets.
+pub fn contour_metrics(
+    a: &Contours,
+    b: &Contours,
+    samples: usize,
+    grid: usize,
+) -> (ChamferReport, f64) {
+    let one = |from: &Contours, to: &Contours| -> (f64, f64, f64) {
+        let d: Vec<f64> = from
+            .sample(samples)
+            .par_iter()
+            .map(|&p| to.distance(p) as f64)
+            .collect();
+        let n = d.len().max(1) as f64;
+        (
+            d.iter().sum::<f64>() / n,
+            d.iter().map(|x| x * x).sum::<f64>() / n,
+            d.iter().copied().fold(0.0, f64::max),
+        )
+    };
+    let (l1a, l2a, ma) = one(a, b);
+    let (l1b, l2b, mb) = one(b, a);
+    let all = a.points.iter().chain(&b.points);
+    let lo = all
+        .clone()
+        .fold([f32::INFINITY; 2], |m, p| [m[0].min(p[0]), m[1].min(p[1])]);
+    let hi = all.fold([f32::NEG_INFINITY; 2], |m, p| {
+        [m[0].max(p[0]), m[1].max(p[1])]
+    });
+    let pts: Vec<[f32; 2]> = (0..grid * grid)
+        .map(|i| {
+            let (x, y) = ((i % grid) as f32 + 0.5, (i / grid) as f32 + 0.5);
+            [
+                lo[0] + x / grid as f32 * (hi[0] - lo[0]),
+                lo[1] + y / grid as f32 * (hi[1] - lo[1]),
+            ]
+        })
+        .collect();
+    let ia: Vec<bool> = pts.par_iter().map(|&p| a.inside(p)).collect();
+    let ib: Vec<bool> = pts.par_iter().map(|&p| b.inside(p)).collect();
+    (
+        ChamferReport {
+            chamfer_l2: 0.5 * (l2a + l2b),
+            chamfer_l1: 0.5 * (l1a + l1b),
+            hausdorff: ma.max(mb),
+        },
+        iou_from_inside(&ia, &ib),
+    )
+}
