@@ -468,6 +468,36 @@ mod tests {
     }
 
     #[test]
+    fn a_diverging_run_stops_with_a_clear_error_and_keeps_its_checkpoint() {
+        let data = tmp("data4");
+        circles(&data);
+        let run = tmp("nan");
+        let device = Device::flex().autodiff();
+        train(&data, &run, &tiny(2), false, &device, &mut |_| {}).unwrap();
+        // An absurd learning rate drives the Lipschitz bounds to softplus(c) = 0: log 0 = −∞.
+        let wild = TrainConfig {
+            epochs: 40,
+            ..tiny(40)
+        };
+        std::fs::write(
+            run.join("config.json"),
+            serde_json::to_string(&TrainConfig {
+                lr_weights: 1e9,
+                ..wild.clone()
+            })
+            .unwrap(),
+        )
+        .unwrap();
+        let e = train(&data, &run, &wild, true, &device, &mut |_| {}).unwrap_err();
+        assert!(matches!(e, TrainError::NonFinite { .. }), "{e}");
+        assert!(e.to_string().contains("last good checkpoint"), "{e}");
+        let ck = Checkpoint::load(&run, &device).unwrap();
+        assert!(ck.state.epoch >= 2);
+        let _ = std::fs::remove_dir_all(&data);
+        let _ = std::fs::remove_dir_all(&run);
+    }
+
+    #[test]
     fn bad_inputs_are_named() {
         let device = Device::flex().autodiff();
         let empty = tmp("empty");
