@@ -824,3 +824,44 @@ fn metrics_of_2d_contours_agree_with_hand_values() {
     assert!(fails(&["metrics", s(&a), "tests/data/meshes/spot.obj"]).contains("2D contour"));
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn derivatives_of_the_shipped_decoder_match_finite_differences() {
+    let (x, y, h) = (0.3, 0.1, 1e-4);
+    let pts = [(x, y), (x + h, y), (x - h, y), (x, y + h), (x, y - h)];
+    let mut args = vec![
+        "probe".to_string(),
+        "--model".into(),
+        "checkpoints/glyphs".into(),
+        "--shape".into(),
+        "5".into(),
+        "--json".into(),
+    ];
+    for (a, b) in pts {
+        args.push("--point".into());
+        args.push(format!("{a},{b}"));
+    }
+    let v = json(&ok(&args.iter().map(|s| s.as_str()).collect::<Vec<_>>()));
+    let p = |i: usize| &v["points"][i];
+    let val = |i: usize| p(i)["value"].as_f64().unwrap();
+    let grad = |i: usize, c: usize| p(i)["gradient"][c].as_f64().unwrap();
+    let (gx, gy) = ((val(1) - val(2)) / (2.0 * h), (val(3) - val(4)) / (2.0 * h));
+    let tol = |a: f64| 1e-5 * (1.0 + a.abs());
+    assert!(
+        (grad(0, 0) - gx).abs() < tol(gx) && (grad(0, 1) - gy).abs() < tol(gy),
+        "{gx} {gy} vs {}",
+        p(0)
+    );
+    // Hessian rows against differences of the gradient.
+    let hxx = (grad(1, 0) - grad(2, 0)) / (2.0 * h);
+    let hxy = (grad(3, 0) - grad(4, 0)) / (2.0 * h);
+    let hyy = (grad(3, 1) - grad(4, 1)) / (2.0 * h);
+    let hs = &p(0)["hessian"];
+    for (a, b) in [
+        (hs[0][0].as_f64().unwrap(), hxx),
+        (hs[0][1].as_f64().unwrap(), hxy),
+        (hs[1][1].as_f64().unwrap(), hyy),
+    ] {
+        assert!((a - b).abs() < 1e-3 * (1.0 + b.abs()), "{a} vs {b}");
+    }
+}
