@@ -58,6 +58,9 @@ pub struct BenchEdit {
     pub problem: PathBuf,
     #[arg(long, default_value_t = 2000)]
     pub iterations: usize,
+    /// Run the energy in f32 (the reference outputs were computed in f32).
+    #[arg(long)]
+    pub f32: bool,
     /// Derivative path: fast (jets) or reference (stacked autodiff).
     #[arg(long, value_enum, default_value_t = crate::edit_cmd::DerivativePath::Fast)]
     pub path: crate::edit_cmd::DerivativePath,
@@ -235,6 +238,7 @@ pub fn run_reference(
     problem: &ReferenceProblem,
     iterations: usize,
     fast: bool,
+    f32: bool,
 ) -> Result<ReferenceRun> {
     let path = if fast {
         idrag_drag::DerivativePath::Fast
@@ -248,6 +252,11 @@ pub fn run_reference(
         stop_tolerance: None,
         stop_window: 50,
         path,
+        precision: if f32 {
+            idrag_drag::Precision::F32
+        } else {
+            idrag_drag::Precision::F64
+        },
     };
     let mut trace = Vec::with_capacity(iterations);
     let mut times = Vec::with_capacity(iterations);
@@ -291,6 +300,7 @@ fn edit(a: BenchEdit) -> Result<()> {
         &problem,
         a.iterations,
         a.path == crate::edit_cmd::DerivativePath::Fast,
+        a.f32,
     )?;
     let total = t0.elapsed().as_secs_f64();
     let arr = |k: &str| {

@@ -8,7 +8,7 @@ use burn_backend::{AutodiffBackend, FloatDType, ops::FloatTensorOps, tensor::Flo
 use burn_flex::Flex;
 use idrag_field::Field;
 use idrag_field::curvature::{curvatures, normal};
-use idrag_field::reference::{jet, split_theta};
+use idrag_field::reference::{jet, split_theta_as};
 use idrag_field::tensor::T;
 use idrag_shape::Real;
 use serde::Serialize;
@@ -55,16 +55,17 @@ pub fn evaluate<F: Field>(
     xs: &[Vec<f64>],
     baseline: bool,
     fast: bool,
+    dtype: FloatDType,
 ) -> Evaluation {
     let dev = Default::default();
     let dim = field.dim();
     let m = constraints.len();
-    let th: Vec<FloatTensor<L1>> = split_theta::<L1>(field, theta, &dev)
+    let th: Vec<FloatTensor<L1>> = split_theta_as::<L1>(field, theta, &dev, dtype)
         .into_iter()
         .map(|t| L1::float_set_require_grad(t, true))
         .collect();
     let col = |f: &dyn Fn(usize) -> f64| {
-        T::<L1>::from_f64(&(0..m).map(f).collect::<Vec<_>>(), &dev, FloatDType::F64)
+        T::<L1>::from_f64(&(0..m).map(f).collect::<Vec<_>>(), &dev, dtype)
     };
     let x: Vec<FloatTensor<L1>> = (0..dim)
         .map(|c| L1::float_set_require_grad(col(&|i| xs[i][c]).0, true))

@@ -28,7 +28,8 @@ pub use constraint::{Constraint, Kind, NEAR_SURFACE, ON_SURFACE, Terms, resolve}
 pub use energy::{Evaluation, TermValues, evaluate};
 pub use solver::{ConstraintReport, EditResult, Report, StopReason, solve, solve_constraints};
 pub use spec::{
-    ConstraintSpec, CurvatureSpec, DerivativePath, EditSpec, SolverSpec, TermsSpec, TiltSpec,
+    ConstraintSpec, CurvatureSpec, DerivativePath, EditSpec, Precision, SolverSpec, TermsSpec,
+    TiltSpec,
 };
 
 /// Errors of an edit; each names the place in the edit file.

@@ -154,6 +154,10 @@ pub fn solve_constraints<F: Field>(
             });
         }
     };
+    let dtype = match s.precision {
+        crate::spec::Precision::F64 => burn_backend::FloatDType::F64,
+        crate::spec::Precision::F32 => burn_backend::FloatDType::F32,
+    };
     let names = field.theta_names();
     let mut frozen = vec![false; names.len()];
     for f in freeze {
@@ -180,6 +184,7 @@ pub fn solve_constraints<F: Field>(
         &targets(&constraints, 1, 1),
         baseline,
         fast,
+        dtype,
     );
     let (mut iterations, mut stop_reason, mut trace) = (0, StopReason::Iterations, Vec::new());
     for step in 1..=s.steps {
@@ -196,7 +201,7 @@ pub fn solve_constraints<F: Field>(
         trace.clear();
         stop_reason = StopReason::Iterations;
         for it in 0..s.iterations {
-            let ev = evaluate(field, &constraints, &theta, &xs, baseline, fast);
+            let ev = evaluate(field, &constraints, &theta, &xs, baseline, fast, dtype);
             if !ev.energy.is_finite() {
                 return Err(DragError::NonFinite { iteration: it });
             }
@@ -248,7 +253,7 @@ pub fn solve_constraints<F: Field>(
             }
         }
     }
-    let after = evaluate(field, &constraints, &theta, &xs, baseline, fast);
+    let after = evaluate(field, &constraints, &theta, &xs, baseline, fast, dtype);
     let reports = constraints
         .iter()
         .enumerate()

@@ -111,6 +111,17 @@ pub struct SolverSpec {
     pub stop_window: usize,
     /// How derivatives are computed (SPEC §2).
     pub path: DerivativePath,
+    /// Float precision of the energy and its gradients.
+    pub precision: Precision,
+}
+
+/// `f64` (default) or `f32` (faster; what the paper's JAX stack uses).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    #[default]
+    F64,
+    F32,
 }
 
 /// `reference`: stacked burn autodiff (every field); `fast`: forward-mode jets
@@ -133,6 +144,7 @@ impl Default for SolverSpec {
             stop_tolerance: None,
             stop_window: 50,
             path: DerivativePath::Auto,
+            precision: Precision::F64,
         }
     }
 }

@@ -174,10 +174,20 @@ pub fn split_theta<B: Backend>(
     theta: &[f64],
     device: &B::Device,
 ) -> Vec<FloatTensor<B>> {
+    split_theta_as::<B>(field, theta, device, FloatDType::F64)
+}
+
+/// θ cut into the field's tensors, on `B` in the given precision.
+pub fn split_theta_as<B: Backend>(
+    field: &impl Field,
+    theta: &[f64],
+    device: &B::Device,
+    dtype: FloatDType,
+) -> Vec<FloatTensor<B>> {
     let mut out = Vec::new();
     let mut at = 0;
     for len in field.theta_split() {
-        let t = T::<B>::from_f64(&theta[at..at + len], device, FloatDType::F64).0;
+        let t = T::<B>::from_f64(&theta[at..at + len], device, dtype).0;
         out.push(B::float_reshape(t, Shape::new([len])));
         at += len;
     }
