@@ -361,6 +361,53 @@ mod tests {
     }
 
     #[test]
+    fn signed_distance_of_a_cube_is_the_exact_box_distance() {
+        // The cube [-0.5, 0.5]³ as 12 triangles, outward.
+        let v: Vec<[f32; 3]> = (0..8)
+            .map(|i| {
+                [
+                    if i & 1 == 0 { -0.5 } else { 0.5 },
+                    if i & 2 == 0 { -0.5 } else { 0.5 },
+                    if i & 4 == 0 { -0.5 } else { 0.5 },
+                ]
+            })
+            .collect();
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let faces: Vec<[u32; 3]> = quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
+        let m = Mesh::new(v, faces).unwrap();
+        let sd = MeshDistance::new(&m);
+        let exact = |p: [f32; 3]| {
+            let q: Vec<f32> = p.iter().map(|c| c.abs() - 0.5).collect();
+            let out = q.iter().map(|c| c.max(0.0).powi(2)).sum::<f32>().sqrt();
+            out + q.iter().copied().fold(f32::NEG_INFINITY, f32::max).min(0.0)
+        };
+        let mut s = 7u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 33) as f32 / (1u64 << 31) as f32) * 2.0 - 1.0
+        };
+        for _ in 0..500 {
+            let p = [rnd(), rnd(), rnd()];
+            let (d, e) = (sd.signed_distance(p), exact(p));
+            if e.abs() > 1e-3 {
+                assert!((d - e).abs() < 1e-5, "at {p:?}: {d} vs {e}");
+            }
+        }
+    }
+
+    #[test]
     fn signed_distance_of_a_sphere_mesh_is_near_the_analytic_one() {
         let m = icosphere(4, 0.5);
         let sdf = MeshDistance::new(&m);
