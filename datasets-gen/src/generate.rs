@@ -131,16 +131,8 @@ pub fn generate_family(
             .zip(theta.iter().copied())
             .collect();
         let entry = ShapeEntry {
-            name: name.clone(),
-            family: model.name.clone(),
             params,
-            source: None,
-            file: String::new(),
-            pos: 0,
-            neg: 0,
-            surface_points: 0,
-            uniform: 0,
-            normalisation: None,
+            ..ShapeEntry::new(&name, &model.name)
         };
         write_shape(
             &mut manifest,
@@ -201,19 +193,12 @@ pub fn generate_fonts(
             continue;
         }
         let entry = ShapeEntry {
-            name: name.clone(),
-            family: "font".into(),
-            params: BTreeMap::new(),
             source: Some(file.display().to_string()),
-            file: String::new(),
-            pos: 0,
-            neg: 0,
-            surface_points: 0,
-            uniform: 0,
             normalisation: Some(Normalisation {
                 centre: outline.centre.to_vec(),
                 scale: outline.scale,
             }),
+            ..ShapeEntry::new(&name, "font")
         };
         write_shape(
             &mut manifest,
@@ -280,19 +265,12 @@ pub fn generate_meshes(
             continue;
         }
         let entry = ShapeEntry {
-            name: name.clone(),
-            family: "mesh".into(),
-            params: BTreeMap::new(),
             source: Some(file.display().to_string()),
-            file: String::new(),
-            pos: 0,
-            neg: 0,
-            surface_points: 0,
-            uniform: 0,
             normalisation: Some(Normalisation {
                 centre: t.centre.iter().map(|&c| c as f64).collect(),
                 scale: t.scale as f64,
             }),
+            ..ShapeEntry::new(&name, "mesh")
         };
         write_shape(
             &mut manifest,

@@ -29,6 +29,24 @@ pub struct ShapeEntry {
     pub normalisation: Option<Normalisation>,
 }
 
+impl ShapeEntry {
+    /// An entry with no samples yet (the generator fills in the file and the counts).
+    pub fn new(name: &str, family: &str) -> ShapeEntry {
+        ShapeEntry {
+            name: name.into(),
+            family: family.into(),
+            params: BTreeMap::new(),
+            source: None,
+            file: String::new(),
+            pos: 0,
+            neg: 0,
+            surface_points: 0,
+            uniform: 0,
+            normalisation: None,
+        }
+    }
+}
+
 /// Centre and scale of a normalisation (meshes: 3 entries; fonts: 2, in font units).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Normalisation {

@@ -2,8 +2,8 @@
 //! backend ops so that the same code runs on plain tensors and on any depth of
 //! stacked `Autodiff` backends (SPEC §2).
 
-use crate::tensor::T;
-use burn_backend::{Backend, FloatDType, Shape, tensor::FloatTensor};
+use crate::tensor::{T, constant};
+use burn_backend::{Backend, Shape, tensor::FloatTensor};
 use idrag_model::PlainMlp;
 use idrag_shape::Model;
 
@@ -135,16 +135,6 @@ impl NeuralField {
             layers_t,
         }
     }
-}
-
-fn constant<B: Backend>(
-    values: &[f64],
-    shape: [usize; 2],
-    like: &FloatTensor<B>,
-) -> FloatTensor<B> {
-    use burn_backend::TensorMetadata;
-    let t = T::<B>::from_f64(values, &like.device(), FloatDType::from(like.dtype())).0;
-    B::float_reshape(t, Shape::new(shape))
 }
 
 impl Field for NeuralField {

@@ -7,17 +7,8 @@
 
 use crate::NeuralField;
 use crate::reference::Jet;
-use crate::tensor::T;
-use burn_backend::{Backend, FloatDType, Shape, Slice, TensorMetadata, tensor::FloatTensor};
-
-fn constant<B: Backend>(
-    values: &[f64],
-    shape: [usize; 2],
-    like: &FloatTensor<B>,
-) -> FloatTensor<B> {
-    let t = T::<B>::from_f64(values, &like.device(), FloatDType::from(like.dtype())).0;
-    B::float_reshape(t, Shape::new(shape))
-}
+use crate::tensor::constant;
+use burn_backend::{Backend, Shape, Slice, TensorMetadata, tensor::FloatTensor};
 
 fn rows<B: Backend>(t: FloatTensor<B>, k: usize, n: usize) -> FloatTensor<B> {
     B::float_slice(

@@ -125,3 +125,13 @@ impl<B: Backend> Real for T<B> {
         T(B::bool_into_float(m, dtype))
     }
 }
+
+/// A constant `[rows, cols]` matrix on the device and in the precision of `like`.
+pub(crate) fn constant<B: Backend>(
+    values: &[f64],
+    shape: [usize; 2],
+    like: &FloatTensor<B>,
+) -> FloatTensor<B> {
+    let t = T::<B>::from_f64(values, &like.device(), FloatDType::from(like.dtype())).0;
+    B::float_reshape(t, Shape::new(shape))
+}

@@ -217,7 +217,7 @@ impl Latents {
 }
 
 /// A standard normal draw (Box–Muller), so codes depend only on the seed.
-pub(crate) fn gaussian(rng: &mut StdRng) -> f64 {
+pub fn gaussian(rng: &mut StdRng) -> f64 {
     let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
     let u2: f64 = rng.random();
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()

@@ -24,7 +24,7 @@ mod plain;
 
 pub use checkpoint::{Checkpoint, CheckpointState, LATEST, read_latent};
 pub use config::{DecoderConfig, LipschitzPenalty};
-pub use decoder::{Decoder, Latents, SineLayer};
+pub use decoder::{Decoder, Latents, SineLayer, gaussian};
 pub use plain::{PlainLayer, PlainMlp};
 
 use std::path::PathBuf;

@@ -11,6 +11,33 @@ pub struct ShapeSamples {
     pub neg: Vec<f32>,
 }
 
+impl ShapeSamples {
+    /// Appends `count` rows drawn with replacement, the first half from `pos` and the
+    /// rest from `neg` (DeepSDF), all from one side if the other is empty.
+    pub fn draw(
+        &self,
+        count: usize,
+        dim: usize,
+        rng: &mut impl rand::Rng,
+        points: &mut Vec<f32>,
+        sdf: &mut Vec<f32>,
+    ) {
+        let w = dim + 1;
+        let (np, nn) = (self.pos.len() / w, self.neg.len() / w);
+        for k in 0..count {
+            let from_pos = nn == 0 || (np > 0 && k < count / 2);
+            let (rows, n) = if from_pos {
+                (&self.pos, np)
+            } else {
+                (&self.neg, nn)
+            };
+            let r = rng.random_range(0..n);
+            points.extend_from_slice(&rows[r * w..r * w + dim]);
+            sdf.push(rows[r * w + dim]);
+        }
+    }
+}
+
 /// The samples of every shape of a dataset, in manifest order.
 #[derive(Clone, Debug)]
 pub struct Dataset {

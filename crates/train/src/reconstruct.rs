@@ -5,7 +5,7 @@ use burn::module::{Module, Param};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 use idrag_model::Decoder;
-use rand::{Rng, SeedableRng, rngs::StdRng};
+use rand::{SeedableRng, rngs::StdRng};
 
 /// DeepSDF's reconstruction: `z ~ N(0, σ²)`, Adam, lr ÷ 10 halfway.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -58,14 +58,12 @@ pub fn reconstruct(
     let decoder = decoder.clone().no_grad();
     let mut rng = StdRng::seed_from_u64(cfg.seed);
     let z0: Vec<f32> = (0..latent)
-        .map(|_| (crate_gaussian(&mut rng) * cfg.sigma) as f32)
+        .map(|_| (idrag_model::gaussian(&mut rng) * cfg.sigma) as f32)
         .collect();
     let mut code = Code {
         z: Param::from_tensor(Tensor::from_data(TensorData::new(z0, [1, latent]), device)),
     };
     let mut opt = AdamConfig::new().with_epsilon(1e-8).init();
-    let w = dim + 1;
-    let (np, nn) = (samples.pos.len() / w, samples.neg.len() / w);
     let mut losses = Vec::with_capacity(cfg.iterations);
     for it in 0..cfg.iterations {
         let lr = if it < cfg.iterations / 2 {
@@ -75,17 +73,7 @@ pub fn reconstruct(
         };
         let mut pts = Vec::with_capacity(cfg.samples * dim);
         let mut sdf = Vec::with_capacity(cfg.samples);
-        for k in 0..cfg.samples {
-            let from_pos = nn == 0 || (np > 0 && k < cfg.samples / 2);
-            let (rows, count) = if from_pos {
-                (&samples.pos, np)
-            } else {
-                (&samples.neg, nn)
-            };
-            let r = rng.random_range(0..count);
-            pts.extend_from_slice(&rows[r * w..r * w + dim]);
-            sdf.push(rows[r * w + dim]);
-        }
+        samples.draw(cfg.samples, dim, &mut rng, &mut pts, &mut sdf);
         let n = cfg.samples;
         let points = Tensor::<2>::from_data(TensorData::new(pts, [n, dim]), device);
         let target = Tensor::<2>::from_data(TensorData::new(sdf, [n, 1]), device);
@@ -111,10 +99,4 @@ pub fn reconstruct(
         latent: idrag_model::values(code.z.val()),
         losses,
     })
-}
-
-fn crate_gaussian(rng: &mut StdRng) -> f64 {
-    let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }

@@ -6,7 +6,7 @@ use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use idrag_model::{Checkpoint, CheckpointState, Decoder, Latents, ModelError};
-use rand::{Rng, SeedableRng, rngs::StdRng, seq::SliceRandom};
+use rand::{SeedableRng, rngs::StdRng, seq::SliceRandom};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -301,32 +301,12 @@ fn draw_batch(
     dim: usize,
     rng: &mut StdRng,
 ) -> (Vec<i64>, Vec<f32>, Vec<f32>) {
-    let w = dim + 1;
     let mut ids = Vec::with_capacity(batch.len() * samples);
     let mut points = Vec::with_capacity(batch.len() * samples * dim);
     let mut sdf = Vec::with_capacity(batch.len() * samples);
     for &s in batch {
-        let shape = &dataset.shapes[s];
-        let (np, nn) = (shape.pos.len() / w, shape.neg.len() / w);
-        for k in 0..samples {
-            let from_pos = if nn == 0 {
-                true
-            } else if np == 0 {
-                false
-            } else {
-                k < samples / 2
-            };
-            let (rows, count) = if from_pos {
-                (&shape.pos, np)
-            } else {
-                (&shape.neg, nn)
-            };
-            let r = rng.random_range(0..count);
-            let row = &rows[r * w..(r + 1) * w];
-            ids.push(s as i64);
-            points.extend_from_slice(&row[..dim]);
-            sdf.push(row[dim]);
-        }
+        dataset.shapes[s].draw(samples, dim, rng, &mut points, &mut sdf);
+        ids.extend(std::iter::repeat_n(s as i64, samples));
     }
     (ids, points, sdf)
 }
