@@ -715,8 +715,11 @@ fn the_reference_edit_agrees_with_the_reference_outputs() {
         "edit",
         "--problem",
         "tests/data/bench/small2d_init.npz",
+        "--precision",
+        "f64",
         "--json",
     ]));
+    assert_eq!(v["path"], "kernel", "{v}");
     let f = |k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
     assert!(f("initial_energy_relative_error") < 1e-4, "{v}");
     assert!(f("trace_first_100_median_relative_error") < 0.05, "{v}");
@@ -729,6 +732,21 @@ fn the_reference_edit_agrees_with_the_reference_outputs() {
             "{v}"
         );
     }
+    // DeepSDF's size builds its own problem; a few steps lower the energy.
+    let d = json(&ok(&[
+        "bench",
+        "edit",
+        "--model",
+        "8x512",
+        "--iterations",
+        "20",
+        "--json",
+    ]));
+    assert!(d["reference_dz"].is_null() && d["field"].as_str().unwrap().contains("8 × 512"));
+    assert!(
+        d["final_energy"].as_f64().unwrap() < d["initial_energy"].as_f64().unwrap(),
+        "{d}"
+    );
 }
 
 #[test]

@@ -54,18 +54,49 @@ pub struct BenchMesh {
 #[derive(Args, Debug)]
 pub struct BenchEdit {
     /// Reference problem (SPEC §6): tests/data/bench/small2d_init.npz or mid3d_init.npz.
-    #[arg(long)]
-    pub problem: PathBuf,
+    #[arg(long, required_unless_present = "model", conflicts_with = "model")]
+    pub problem: Option<PathBuf>,
+    /// Instead of a problem file: build the same kind of problem on a network of
+    /// this size (SIREN initialisation, seed 0; no reference outputs to compare).
+    #[arg(long, value_enum)]
+    pub model: Option<EditSize>,
     #[arg(long, default_value_t = 2000)]
     pub iterations: usize,
-    /// Run the energy in f32 (the reference outputs were computed in f32).
-    #[arg(long)]
-    pub f32: bool,
-    /// Derivative path: fast (jets) or reference (stacked autodiff).
-    #[arg(long, value_enum, default_value_t = crate::edit_cmd::DerivativePath::Fast)]
-    pub path: crate::edit_cmd::DerivativePath,
+    /// Run the whole edit this many times in this process (the figures are the
+    /// first run's; `edit_seconds` lists every run, to show there is no warm-up).
+    #[arg(long, default_value_t = 1)]
+    pub repeat: usize,
+    /// Float precision (the reference outputs and JAX's figures are f32).
+    #[arg(long, value_enum, default_value_t = BenchPrecision::F32)]
+    pub precision: BenchPrecision,
+    /// Derivative path: the hand-written kernel, burn jets (fast) or stacked autodiff (reference).
+    #[arg(long, value_enum, default_value_t = EditPath::Kernel)]
+    pub path: EditPath,
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum EditSize {
+    /// DeepSDF's 8 × 512, 3D, with `[z, x]` re-injected at layer 4.
+    #[value(name = "8x512")]
+    Deep,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BenchPrecision {
+    F32,
+    F64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum EditPath {
+    /// The hand-written jets kernel (the editor's default for decoders).
+    Kernel,
+    /// Forward-mode jets on burn tensors.
+    Fast,
+    /// Stacked burn autodiff.
+    Reference,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -191,6 +222,20 @@ pub fn load_reference(path: &std::path::Path) -> Result<ReferenceProblem> {
         Ok(a.data.iter().map(|&v| v as f64).collect())
     };
     let (p, q, r, s) = (pt("p")?, pt("q")?, pt("r")?, pt("s")?);
+    Ok(reference_problem(field, &p, &q, &r, &s, arrays))
+}
+
+/// SPEC §6's problem on `field`: drag `p → q` with curvature, pin `r` with
+/// orientation, floating curvature at `s`.
+fn reference_problem(
+    field: NeuralField,
+    p: &[f64],
+    q: &[f64],
+    r: &[f64],
+    s: &[f64],
+    arrays: std::collections::BTreeMap<String, idrag_datasets::Array>,
+) -> ReferenceProblem {
+    let z0 = field.theta0();
     let make = |kind: Kind, source: &[f64], target: &[f64], terms: Terms| {
         let d = &derivatives(&field, &z0, &[source.to_vec()])[0];
         let n0 = normal(&d.grad);
@@ -214,15 +259,72 @@ pub fn load_reference(path: &std::path::Path) -> Result<ReferenceProblem> {
         alpha: 1.0,
     };
     let constraints = vec![
-        make(Kind::Drag, &p, &q, t(1.0, 0.0, 0.01)),
-        make(Kind::Pin, &r, &r, t(1.0, 0.01, 0.0)),
-        make(Kind::Floating, &s, &s, t(0.0, 0.0, 0.01)),
+        make(Kind::Drag, p, q, t(1.0, 0.0, 0.01)),
+        make(Kind::Pin, r, r, t(1.0, 0.01, 0.0)),
+        make(Kind::Floating, s, s, t(0.0, 0.0, 0.01)),
     ];
-    Ok(ReferenceProblem {
+    ReferenceProblem {
         field,
         constraints,
         arrays,
-    })
+    }
+}
+
+/// The problem of SPEC §6 on a DeepSDF-sized network: SIREN initialisation (seed
+/// 0; the output bias centred on `[-1, 1]³`), `z0 ~ N(0, 0.01²)`, `p`, `r`, `s`
+/// the first zero crossings along the rays
+/// through mid3d's points, and `q = p + 0.05 (1, 1, 1)/√3` as there.
+pub fn deep_problem() -> Result<ReferenceProblem> {
+    use rand::SeedableRng;
+    let cfg = idrag_model::DecoderConfig::deepsdf(3);
+    let dec = cfg.init(&burn::tensor::Device::flex(), 0);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0);
+    let z0: Vec<f64> = (0..cfg.latent)
+        .map(|_| 0.01 * idrag_model::gaussian(&mut rng))
+        .collect();
+    // A freshly initialised SIREN need not change sign near the origin; centre
+    // its output on [-1, 1]³ (bias −= mean f over fixed points) so that it does.
+    let mut mlp = dec.to_plain();
+    let probe = NeuralField::new(mlp.clone(), z0.clone());
+    let pts = idrag_mesh::uniform_points(512, 1.0, 3);
+    let mean = pts
+        .iter()
+        .map(|p| probe.value(&z0, &p.map(|v| v as f64)))
+        .sum::<f64>()
+        / pts.len() as f64;
+    if let Some(last) = mlp.layers.last_mut() {
+        last.b[0] -= mean;
+    }
+    let field = NeuralField::new(mlp, z0.clone());
+    let crossing = |dir: [f64; 3]| -> Result<Vec<f64>> {
+        let len = dir.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let at = |t: f64| -> Vec<f64> { dir.iter().map(|v| v / len * t).collect() };
+        let f = |t: f64| field.value(&z0, &at(t));
+        let (mut lo, mut hi) = (0.0, 0.0);
+        let mut t = 0.05;
+        while t < 1.5 {
+            if f(t).signum() != f(t + 0.005).signum() {
+                (lo, hi) = (t, t + 0.005);
+                break;
+            }
+            t += 0.005;
+        }
+        anyhow::ensure!(hi > 0.0, "the 8 × 512 network has no surface along {dir:?}");
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if f(lo).signum() == f(mid).signum() {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        Ok(at(0.5 * (lo + hi)))
+    };
+    let p = crossing([0.348, 0.0, 0.9375])?;
+    let r = crossing([0.9375, 0.3424, -0.0625])?;
+    let s = crossing([0.7093, -0.1559, -0.6875])?;
+    let q: Vec<f64> = p.iter().map(|v| v + 0.05 / 3f64.sqrt()).collect();
+    Ok(reference_problem(field, &p, &q, &r, &s, Default::default()))
 }
 
 /// What the reference edit gives: energy per iteration, final z, final floating x, ms per step.
@@ -231,19 +333,21 @@ pub struct ReferenceRun {
     pub z: Vec<f64>,
     pub x: Vec<f64>,
     pub times: Vec<f64>,
+    /// The energy after the last step.
+    pub final_energy: f64,
 }
 
 /// Runs the reference edit.
 pub fn run_reference(
     problem: &ReferenceProblem,
     iterations: usize,
-    fast: bool,
+    path: EditPath,
     f32: bool,
 ) -> Result<ReferenceRun> {
-    let path = if fast {
-        idrag_drag::DerivativePath::Fast
-    } else {
-        idrag_drag::DerivativePath::Reference
+    let path = match path {
+        EditPath::Kernel => idrag_drag::DerivativePath::Kernel,
+        EditPath::Fast => idrag_drag::DerivativePath::Fast,
+        EditPath::Reference => idrag_drag::DerivativePath::Reference,
     };
     let solver = SolverSpec {
         iterations,
@@ -285,6 +389,7 @@ pub fn run_reference(
         z: r.theta,
         x: r.floating[2].clone(),
         times,
+        final_energy: r.report.energy_after,
     })
 }
 
@@ -294,15 +399,34 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 fn edit(a: BenchEdit) -> Result<()> {
-    let problem = load_reference(&a.problem)?;
+    let problem = match &a.problem {
+        Some(p) => load_reference(p)?,
+        None => deep_problem()?,
+    };
+    let f32 = a.precision == BenchPrecision::F32;
     let t0 = Instant::now();
-    let ReferenceRun { trace, z, x, times } = run_reference(
-        &problem,
-        a.iterations,
-        a.path == crate::edit_cmd::DerivativePath::Fast,
-        a.f32,
-    )?;
+    let ReferenceRun {
+        trace,
+        z,
+        x,
+        times,
+        final_energy,
+    } = run_reference(&problem, a.iterations, a.path, f32)?;
     let total = t0.elapsed().as_secs_f64();
+    let mut edit_seconds = vec![total];
+    for _ in 1..a.repeat {
+        let t = Instant::now();
+        run_reference(&problem, a.iterations, a.path, f32)?;
+        edit_seconds.push(t.elapsed().as_secs_f64());
+    }
+    // SPEC §6's JAX figures for the same size (ms per step, seconds for 2000 steps).
+    let l = &problem.field.mlp.layers;
+    let jax = match (problem.field.dim(), l.len() - 1, l[0].fan_out) {
+        (2, 4, 128) => Some((0.38, 0.61)),
+        (3, 4, 256) => Some((0.94, 1.97)),
+        (3, 8, 512) => Some((9.9, 16.6)),
+        _ => None,
+    };
     let arr = |k: &str| {
         problem
             .arrays
@@ -310,13 +434,15 @@ fn edit(a: BenchEdit) -> Result<()> {
             .map(|x| x.data.clone())
             .unwrap_or_default()
     };
-    let z0: Vec<f64> = arr("z0").iter().map(|&v| v as f64).collect();
+    let z0 = problem.field.theta0();
     let dz = z
         .iter()
         .zip(&z0)
         .map(|(a, b)| (a - b).powi(2))
         .sum::<f64>()
         .sqrt();
+    // Agreement with the reference outputs (SPEC §6), where the problem has them.
+    let has_ref = problem.arrays.contains_key("final_z");
     let ref_z: Vec<f64> = arr("final_z").iter().map(|&v| v as f64).collect();
     let ref_dz = ref_z
         .iter()
@@ -324,28 +450,32 @@ fn edit(a: BenchEdit) -> Result<()> {
         .map(|(a, b)| (a - b).powi(2))
         .sum::<f64>()
         .sqrt();
-    let init_ref = arr("initial_loss").first().copied().unwrap_or(f32::NAN) as f64;
+    let init_ref = arr("initial_loss").first().map(|&v| v as f64);
     let ref_trace = arr("loss_trace");
     let k = 100.min(trace.len()).min(ref_trace.len());
     let mut rel: Vec<f64> = (0..k)
         .map(|i| (trace[i] - ref_trace[i] as f64).abs() / (ref_trace[i] as f64).abs().max(1e-12))
         .collect();
-    let trace_err = rel.iter().copied().fold(0.0, f64::max);
-    let trace_median = median(&mut rel);
+    let trace_err = (k > 0).then(|| rel.iter().copied().fold(0.0, f64::max));
+    let trace_median = (k > 0).then(|| median(&mut rel));
+    let first = trace.first().copied().unwrap_or(f64::NAN);
     let at = |i: usize| trace.get(i).copied().unwrap_or(f64::NAN);
     let ms = median(&mut times[1..].to_vec());
     report(
         a.json,
         serde_json::json!({
-            "problem": a.problem, "field": problem.field.describe(), "path": if a.path == crate::edit_cmd::DerivativePath::Fast { "fast (jets, f64)" } else { "reference (stacked autodiff, f64)" },
+            "problem": a.problem.as_ref().map_or("8x512 (built)".to_string(), |p| p.display().to_string()),
+            "field": problem.field.describe(), "path": format!("{:?}", a.path).to_lowercase(), "precision": format!("{:?}", a.precision).to_lowercase(),
             "initial_energy": at(0), "reference_initial_energy": init_ref,
-            "initial_energy_relative_error": (at(0) - init_ref).abs() / init_ref.abs().max(1e-30),
-            "energy_after_10": at(10), "energy_after_100": at(100), "energy_after_2000": at(1999),
+            "initial_energy_relative_error": init_ref.map(|r| (first - r).abs() / r.abs().max(1e-30)),
+            "energy_after_10": at(10), "energy_after_100": at(100), "final_energy": final_energy,
             "trace_first_100_max_relative_error": trace_err, "trace_first_100_median_relative_error": trace_median,
-            "dz": dz, "reference_dz": ref_dz, "dz_relative_error": (dz - ref_dz).abs() / ref_dz.max(1e-30),
+            "dz": dz, "reference_dz": has_ref.then_some(ref_dz),
+            "dz_relative_error": has_ref.then(|| (dz - ref_dz).abs() / ref_dz.max(1e-30)),
             "final_floating_x": x, "reference_final_floating_x": arr("final_x_float"),
             "ms_per_step_median": ms, "first_step_ms": times.first().copied().unwrap_or(f64::NAN),
-            "total_seconds": total, "iterations": a.iterations,
+            "total_seconds": total, "iterations": a.iterations, "edit_seconds": edit_seconds,
+            "jax_ms_per_step": jax.map(|j| j.0), "jax_2000_steps_seconds": jax.map(|j| j.1),
         }),
     )
 }

@@ -37,6 +37,41 @@ pub struct Evaluation {
     pub grad_x: Vec<Vec<f64>>,
 }
 
+/// What a constraint's terms compare with: `f(θ₀, p)`, `n₀`, the tilted `n₀` and
+/// the curvature targets `α κ⁰`.
+pub(crate) struct Targets<R> {
+    pub f0: R,
+    pub n0: Vec<R>,
+    pub tilted_n0: Vec<R>,
+    pub kappa: Vec<R>,
+}
+
+/// The unweighted terms `[level set, orientation, tilt, curvature]` (eqs. 1–7) and
+/// the curvatures, from `f`, `∇f` and `∇²f` (row-major) at the evaluation point.
+/// Written once over [`Real`]: tensor columns (one row per constraint) on the burn
+/// paths, dual numbers on the kernel path.
+pub(crate) fn terms<R: Real>(f: &R, g: &[R], h: &[R], t: &Targets<R>) -> ([R; 4], Vec<R>) {
+    let n = normal(g);
+    let k = curvatures(g, h);
+    let dot = |a: &[R], b: &[R]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| x.clone() * y.clone())
+            .reduce(|p, q| p + q)
+            .expect("dim ≥ 2")
+    };
+    let e_l = (f.clone() - t.f0.clone()).sq();
+    let e_o = -dot(&n, &t.n0).sq() + f.lit(1.0);
+    let e_t = -dot(&n, &t.tilted_n0).sq() + f.lit(1.0);
+    let e_k = k
+        .iter()
+        .zip(&t.kappa)
+        .map(|(a, b)| (a.clone() - b.clone()).sq())
+        .reduce(|p, q| p + q)
+        .expect("at least one curvature");
+    ([e_l, e_o, e_t, e_k], k)
+}
+
 /// Weights with the baseline applied: level-set terms only (libfive's drag).
 pub(crate) fn weights(c: &Constraint, baseline: bool) -> [f64; 4] {
     let t = &c.terms;
@@ -79,25 +114,17 @@ pub fn evaluate<F: Field>(
     let f = T(j.value);
     let g: Vec<T<L1>> = j.grad.into_iter().map(T).collect();
     let h: Vec<T<L1>> = j.hess.into_iter().map(T).collect();
-    let n = normal(&g);
-    let k = curvatures(&g, &h);
-    let dot = |a: &[T<L1>], b: &dyn Fn(usize, usize) -> f64| {
-        (0..dim)
-            .map(|c| a[c].clone() * col(&|i| b(i, c)))
-            .reduce(|p, q| p + q)
-            .expect("dim ≥ 2")
+    let targets = Targets {
+        f0: col(&|i| constraints[i].f0),
+        n0: (0..dim).map(|c| col(&|i| constraints[i].n0[c])).collect(),
+        tilted_n0: (0..dim)
+            .map(|c| col(&|i| constraints[i].tilted_n0[c]))
+            .collect(),
+        kappa: (0..constraints.first().map_or(0, |c| c.k0.len()))
+            .map(|r| col(&|i| constraints[i].terms.alpha * constraints[i].k0[r]))
+            .collect(),
     };
-    let e_l = (f.clone() - col(&|i| constraints[i].f0)).sq();
-    let e_o = -dot(&n, &|i, c| constraints[i].n0[c]).sq() + f.lit(1.0);
-    let e_t = -dot(&n, &|i, c| constraints[i].tilted_n0[c]).sq() + f.lit(1.0);
-    let e_k = k
-        .iter()
-        .enumerate()
-        .map(|(r, kr)| {
-            (kr.clone() - col(&|i| constraints[i].terms.alpha * constraints[i].k0[r])).sq()
-        })
-        .reduce(|p, q| p + q)
-        .expect("at least one curvature");
+    let ([e_l, e_o, e_t, e_k], k) = terms(&f, &g, &h, &targets);
     let w = |t: usize| col(&|i| weights(&constraints[i], baseline)[t]);
     let total = w(0) * e_l.clone() + w(1) * e_o.clone() + w(2) * e_t.clone() + w(3) * e_k.clone();
     let total = L1::float_sum(total.0);

@@ -4,8 +4,9 @@
 
 use crate::DragError;
 use crate::constraint::{Constraint, Kind, resolve};
-use crate::energy::{TermValues, evaluate};
-use crate::spec::{DerivativePath, EditSpec, SolverSpec};
+use crate::energy::{Evaluation, TermValues, evaluate};
+use crate::kernel_path::KernelPath;
+use crate::spec::{DerivativePath, EditSpec, Precision, SolverSpec};
 use idrag_field::Field;
 use serde::Serialize;
 use std::time::Instant;
@@ -33,6 +34,93 @@ impl Adam {
             self.m[i] = b1 * self.m[i] + (1.0 - b1) * g[i];
             self.v[i] = b2 * self.v[i] + (1.0 - b2) * g[i] * g[i];
             x[i] -= lr * (self.m[i] / c1) / ((self.v[i] / c2).sqrt() + 1e-8);
+        }
+    }
+}
+
+/// Where the energy and its gradients come from (SPEC §2): burn graphs (the
+/// reference path, or forward-mode jets on tensors) or the hand-written kernel.
+enum Engine {
+    Burn {
+        fast: bool,
+        dtype: burn_backend::FloatDType,
+    },
+    KernelF32(Box<KernelPath<f32>>),
+    KernelF64(Box<KernelPath<f64>>),
+}
+
+impl Engine {
+    fn new<F: Field>(
+        field: &F,
+        constraints: &[Constraint],
+        s: &SolverSpec,
+        baseline: bool,
+    ) -> Result<Engine, DragError> {
+        let unsupported = |what: &str| DragError::Constraint {
+            at: "solver.path".into(),
+            message: format!(
+                "`{what}` is only for decoders; {} has the reference path",
+                field.describe()
+            ),
+        };
+        let dtype = match s.precision {
+            Precision::F64 | Precision::Auto => burn_backend::FloatDType::F64,
+            Precision::F32 => burn_backend::FloatDType::F32,
+        };
+        let kernel = |mlp| match s.precision {
+            Precision::F32 | Precision::Auto => {
+                Engine::KernelF32(Box::new(KernelPath::new(mlp, constraints, baseline)))
+            }
+            Precision::F64 => {
+                Engine::KernelF64(Box::new(KernelPath::new(mlp, constraints, baseline)))
+            }
+        };
+        Ok(match (s.path, field.decoder()) {
+            (DerivativePath::Auto | DerivativePath::Kernel, Some(mlp)) => kernel(mlp),
+            (DerivativePath::Kernel, None) => return Err(unsupported("kernel")),
+            (DerivativePath::Fast, _) if !field.has_fast_path() => return Err(unsupported("fast")),
+            (DerivativePath::Fast, _) => Engine::Burn { fast: true, dtype },
+            (DerivativePath::Auto | DerivativePath::Reference, _) => {
+                Engine::Burn { fast: false, dtype }
+            }
+        })
+    }
+
+    fn precision(&self) -> &'static str {
+        match self {
+            Engine::Burn {
+                dtype: burn_backend::FloatDType::F32,
+                ..
+            }
+            | Engine::KernelF32(_) => "f32",
+            _ => "f64",
+        }
+    }
+
+    fn name(&self) -> &'static str {
+        match self {
+            Engine::Burn { fast: true, .. } => "fast",
+            Engine::Burn { fast: false, .. } => "reference",
+            Engine::KernelF32(_) | Engine::KernelF64(_) => "kernel",
+        }
+    }
+
+    /// `full`: every term and curvature to report (else energy and gradients only).
+    fn evaluate<F: Field>(
+        &mut self,
+        field: &F,
+        constraints: &[Constraint],
+        theta: &[f64],
+        xs: &[Vec<f64>],
+        baseline: bool,
+        full: bool,
+    ) -> Evaluation {
+        match self {
+            Engine::Burn { fast, dtype } => {
+                evaluate(field, constraints, theta, xs, baseline, *fast, *dtype)
+            }
+            Engine::KernelF32(k) => k.evaluate(constraints, theta, xs, baseline, full),
+            Engine::KernelF64(k) => k.evaluate(constraints, theta, xs, baseline, full),
         }
     }
 }
@@ -83,8 +171,10 @@ pub struct Report {
     pub steps: usize,
     pub stop_reason: StopReason,
     pub stop_tolerance: Option<f64>,
-    /// `reference` (stacked autodiff) or `fast` (jets).
+    /// `reference` (stacked autodiff), `fast` (jets on burn tensors) or `kernel`.
     pub path: &'static str,
+    /// `f32` or `f64`.
+    pub precision: &'static str,
     pub seconds: f64,
     pub notes: Vec<String>,
     pub constraints: Vec<ConstraintReport>,
@@ -139,25 +229,7 @@ pub fn solve_constraints<F: Field>(
             message: "iterations and steps must be ≥ 1 and learning_rate > 0".into(),
         });
     }
-    let has_fast = field.has_fast_path();
-    let fast = match s.path {
-        DerivativePath::Reference => false,
-        DerivativePath::Auto => has_fast,
-        DerivativePath::Fast if has_fast => true,
-        DerivativePath::Fast => {
-            return Err(DragError::Constraint {
-                at: "solver.path".into(),
-                message: format!(
-                    "`fast` (jets) is only for decoders; {} has the reference path",
-                    field.describe()
-                ),
-            });
-        }
-    };
-    let dtype = match s.precision {
-        crate::spec::Precision::F64 => burn_backend::FloatDType::F64,
-        crate::spec::Precision::F32 => burn_backend::FloatDType::F32,
-    };
+    let mut engine = Engine::new(field, &constraints, s, baseline)?;
     let names = field.theta_names();
     let mut frozen = vec![false; names.len()];
     for f in freeze {
@@ -177,14 +249,13 @@ pub fn solve_constraints<F: Field>(
     let bounds = field.theta_bounds();
     let mut theta = theta0.clone();
     let mut xs: Vec<Vec<f64>> = constraints.iter().map(|c| c.target.clone()).collect();
-    let before = evaluate(
+    let before = engine.evaluate(
         field,
         &constraints,
         &theta0,
         &targets(&constraints, 1, 1),
         baseline,
-        fast,
-        dtype,
+        true,
     );
     let (mut iterations, mut stop_reason, mut trace) = (0, StopReason::Iterations, Vec::new());
     for step in 1..=s.steps {
@@ -201,7 +272,7 @@ pub fn solve_constraints<F: Field>(
         trace.clear();
         stop_reason = StopReason::Iterations;
         for it in 0..s.iterations {
-            let ev = evaluate(field, &constraints, &theta, &xs, baseline, fast, dtype);
+            let ev = engine.evaluate(field, &constraints, &theta, &xs, baseline, false);
             if !ev.energy.is_finite() {
                 return Err(DragError::NonFinite { iteration: it });
             }
@@ -253,7 +324,7 @@ pub fn solve_constraints<F: Field>(
             }
         }
     }
-    let after = evaluate(field, &constraints, &theta, &xs, baseline, fast, dtype);
+    let after = engine.evaluate(field, &constraints, &theta, &xs, baseline, true);
     let reports = constraints
         .iter()
         .enumerate()
@@ -303,7 +374,8 @@ pub fn solve_constraints<F: Field>(
         steps: s.steps,
         stop_reason,
         stop_tolerance: s.stop_tolerance,
-        path: if fast { "fast" } else { "reference" },
+        path: engine.name(),
+        precision: engine.precision(),
         seconds: started.elapsed().as_secs_f64(),
         notes,
         constraints: reports,

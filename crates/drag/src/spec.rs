@@ -115,17 +115,21 @@ pub struct SolverSpec {
     pub precision: Precision,
 }
 
-/// `f64` (default) or `f32` (faster; what the paper's JAX stack uses).
+/// `auto` (default): `f32` on the kernel path (decoders: their weights are trained
+/// in f32, and the paper's JAX stack runs f32), `f64` on the burn paths (procedural
+/// models); or either explicitly.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Precision {
     #[default]
+    Auto,
     F64,
     F32,
 }
 
-/// `reference`: stacked burn autodiff (every field); `fast`: forward-mode jets
-/// (decoders); `auto`: fast where the field has it.
+/// `reference`: stacked burn autodiff (every field); `fast`: forward-mode jets on
+/// burn tensors (decoders); `kernel`: the hand-written jets kernel (decoders);
+/// `auto`: the kernel for decoders, the reference path otherwise.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DerivativePath {
@@ -133,6 +137,7 @@ pub enum DerivativePath {
     Auto,
     Reference,
     Fast,
+    Kernel,
 }
 
 impl Default for SolverSpec {
@@ -144,7 +149,7 @@ impl Default for SolverSpec {
             stop_tolerance: None,
             stop_window: 50,
             path: DerivativePath::Auto,
-            precision: Precision::F64,
+            precision: Precision::Auto,
         }
     }
 }

@@ -231,3 +231,102 @@ fn a_multi_step_drag_walks_the_target_in_increments() {
         (r.constraints[0].source[1] - 0.3).abs() < 1e-9 && r.constraints[0].source[0].abs() < 1e-12
     );
 }
+
+/// The kernel path gives the burn reference path's energy, terms, curvatures and
+/// gradients (θ and floating points) for every constraint kind, in 2D, 3D and with
+/// DeepSDF's re-injected input.
+#[test]
+fn the_kernel_path_agrees_with_the_reference_path() {
+    use idrag_field::curvature::{curvatures, normal};
+    for (dim, latent_in) in [(2, None), (3, None), (3, Some(2))] {
+        let mut cfg = idrag_model::DecoderConfig::new(dim)
+            .with_hidden(24)
+            .with_layers(3)
+            .with_latent(5);
+        cfg.latent_in = latent_in;
+        let dec = cfg.init(&burn::tensor::Device::flex(), 9);
+        let z0 = vec![0.05, -0.02, 0.1, 0.03, -0.07];
+        let f = NeuralField::new(dec.to_plain(), z0.clone());
+        let pt = |a: f64| -> Vec<f64> { (0..dim).map(|c| a + 0.13 * c as f64).collect() };
+        let make = |kind, source: Vec<f64>, terms: Terms| {
+            let d = &idrag_field::reference::derivatives(&f, &z0, &[source.clone()])[0];
+            let n0 = normal(&d.grad);
+            let tilted: Vec<f64> = n0.iter().rev().copied().collect();
+            Constraint {
+                kind,
+                target: source.iter().map(|v| v + 0.02).collect(),
+                source,
+                terms,
+                given: None,
+                f0: d.value,
+                tilted_n0: tilted,
+                n0,
+                k0: curvatures(&d.grad, &d.hess),
+            }
+        };
+        let t = |l, o, tl, k, alpha| Terms {
+            level_set: l,
+            orientation: o,
+            tilt: tl,
+            curvature: k,
+            alpha,
+        };
+        let cs = vec![
+            make(Kind::Drag, pt(0.1), t(1.0, 0.3, 0.2, 0.05, 1.5)),
+            make(Kind::Pin, pt(-0.2), t(1.0, 0.1, 0.0, 0.0, 1.0)),
+            make(Kind::Floating, pt(0.3), t(0.0, 0.0, 0.0, 0.1, 1.0)),
+            make(Kind::Pin, pt(0.45), t(2.0, 0.0, 0.0, 0.0, 1.0)),
+        ];
+        let theta: Vec<f64> = z0.iter().map(|v| v + 0.01).collect();
+        let xs: Vec<Vec<f64>> = cs.iter().map(|c| c.target.clone()).collect();
+        for baseline in [false, true] {
+            let want = evaluate(
+                &f,
+                &cs,
+                &theta,
+                &xs,
+                baseline,
+                false,
+                burn_backend::FloatDType::F64,
+            );
+            let mut k = KernelPath::<f64>::new(f.decoder().unwrap(), &cs, baseline);
+            for full in [true, false] {
+                let got = k.evaluate(&cs, &theta, &xs, baseline, full);
+                let close = |a: f64, b: f64, what: &str| {
+                    assert!(
+                        (a - b).abs() <= 1e-9 * b.abs().max(1e-6),
+                        "{dim}D {latent_in:?} baseline {baseline} full {full} {what}: {a} vs {b}"
+                    )
+                };
+                close(got.energy, want.energy, "energy");
+                for (a, b) in got.grad_theta.iter().zip(&want.grad_theta) {
+                    close(*a, *b, "∂E/∂z");
+                }
+                for (a, b) in got
+                    .grad_x
+                    .iter()
+                    .flatten()
+                    .zip(want.grad_x.iter().flatten())
+                {
+                    close(*a, *b, "∂E/∂x");
+                }
+                if full {
+                    for (a, b) in got.terms.iter().zip(&want.terms) {
+                        close(a.level_set, b.level_set, "level set");
+                        close(a.orientation, b.orientation, "orientation");
+                        close(a.tilt, b.tilt, "tilt");
+                        close(a.curvature, b.curvature, "curvature term");
+                    }
+                    for (a, b) in got
+                        .curvatures
+                        .iter()
+                        .flatten()
+                        .zip(want.curvatures.iter().flatten())
+                    {
+                        close(*a, *b, "κ");
+                    }
+                }
+            }
+        }
+    }
+}

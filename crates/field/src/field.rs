@@ -45,6 +45,11 @@ pub trait Field: Sync {
     fn has_fast_path(&self) -> bool {
         false
     }
+    /// The SIREN decoder behind the field, for the hand-written kernel
+    /// ([`crate::kernel`]); θ is then its latent code.
+    fn decoder(&self) -> Option<&PlainMlp> {
+        None
+    }
 }
 
 /// A procedural model with its named, bounded parameters.
@@ -206,6 +211,9 @@ impl Field for NeuralField {
     }
     fn has_fast_path(&self) -> bool {
         true
+    }
+    fn decoder(&self) -> Option<&PlainMlp> {
+        Some(&self.mlp)
     }
     fn describe(&self) -> String {
         let l = &self.mlp.layers;

@@ -19,8 +19,10 @@
 #[cfg(test)]
 mod conformance;
 pub mod curvature;
+pub mod dual;
 mod field;
 mod jets;
+pub mod kernel;
 mod probe;
 pub mod reference;
 pub mod tensor;

@@ -1,0 +1,131 @@
+//! The edit energy on the hand-written kernel ([`idrag_field::kernel`]): the
+//! decoder's jets `(f, ∇f, ∇²f)` at the constraint points come from the kernel's
+//! forward pass, each constraint's energy and its gradient in its jet from the same
+//! [`terms`] formulas on dual numbers, and `∂E/∂z`, `∂E/∂x` from the kernel's
+//! reverse pass. Same numbers as [`crate::evaluate`]; tested against it.
+
+use crate::constraint::{Constraint, Kind};
+use crate::energy::{Evaluation, Targets, TermValues, terms, weights};
+use idrag_field::dual::Dual;
+use idrag_field::kernel::{KernelFloat, Order, PointJet, SirenKernel, Workspace, pairs};
+use idrag_model::PlainMlp;
+
+/// A kernel with buffers for one edit's constraints.
+pub struct KernelPath<F> {
+    kernel: SirenKernel<F>,
+    /// Every point to second order, for the report's curvatures.
+    full: Workspace<F>,
+    /// Only the orders the weights need, for the iterations.
+    lean: Workspace<F>,
+}
+
+/// The order of derivatives a constraint's weighted terms need.
+fn order(c: &Constraint, baseline: bool) -> Order {
+    let w = weights(c, baseline);
+    if w[3] != 0.0 {
+        Order::Hessian
+    } else if w[1] != 0.0 || w[2] != 0.0 {
+        Order::Gradient
+    } else {
+        Order::Value
+    }
+}
+
+impl<F: KernelFloat> KernelPath<F> {
+    pub fn new(mlp: &PlainMlp, constraints: &[Constraint], baseline: bool) -> KernelPath<F> {
+        let kernel = SirenKernel::<F>::new(mlp);
+        let full = kernel.workspace(&vec![Order::Hessian; constraints.len()]);
+        let orders: Vec<Order> = constraints.iter().map(|c| order(c, baseline)).collect();
+        let lean = kernel.workspace(&orders);
+        KernelPath { kernel, full, lean }
+    }
+
+    /// `E` and its gradients at θ = z and the points `xs`. With `full == false`
+    /// only the energy and the gradients are meaningful (terms whose weight is zero
+    /// are not computed to the order they would need).
+    pub fn evaluate(
+        &mut self,
+        constraints: &[Constraint],
+        theta: &[f64],
+        xs: &[Vec<f64>],
+        baseline: bool,
+        full: bool,
+    ) -> Evaluation {
+        let ws = if full { &mut self.full } else { &mut self.lean };
+        let jets = self.kernel.forward(ws, theta, xs);
+        let d = self.kernel.dim();
+        let pr = pairs(d);
+        let mut energy = 0.0;
+        let mut adjoints = Vec::with_capacity(constraints.len());
+        let mut term_values = Vec::with_capacity(constraints.len());
+        let mut curvatures = Vec::with_capacity(constraints.len());
+        for (c, j) in constraints.iter().zip(&jets) {
+            let f = Dual::variable(j.value, 0);
+            let g: Vec<Dual> = (0..d).map(|k| Dual::variable(j.grad[k], 1 + k)).collect();
+            let p: Vec<Dual> = (0..pr.len())
+                .map(|q| Dual::variable(j.pairs[q], 1 + d + q))
+                .collect();
+            let h: Vec<Dual> = (0..d * d)
+                .map(|k| {
+                    let (r, s) = (k / d, k % d);
+                    let q = pr
+                        .iter()
+                        .position(|&x| x == (r.min(s), r.max(s)))
+                        .expect("a pair");
+                    p[q]
+                })
+                .collect();
+            let constant = |v: &[f64]| v.iter().map(|&x| Dual::constant(x)).collect();
+            let targets = Targets {
+                f0: Dual::constant(c.f0),
+                n0: constant(&c.n0),
+                tilted_n0: constant(&c.tilted_n0),
+                kappa: c
+                    .k0
+                    .iter()
+                    .map(|k| Dual::constant(c.terms.alpha * k))
+                    .collect(),
+            };
+            let (t, k) = terms(&f, &g, &h, &targets);
+            let w = weights(c, baseline);
+            let total = t.iter().zip(w).filter(|(_, w)| *w != 0.0).fold(
+                Dual::constant(0.0),
+                |a, (t, w)| {
+                    a + Dual {
+                        v: t.v * w,
+                        d: t.d.map(|x| x * w),
+                    }
+                },
+            );
+            energy += total.v;
+            adjoints.push(PointJet {
+                value: total.d[0],
+                grad: total.d[1..1 + d].to_vec(),
+                pairs: total.d[1 + d..1 + d + pr.len()].to_vec(),
+            });
+            term_values.push(TermValues {
+                level_set: t[0].v,
+                orientation: t[1].v,
+                tilt: t[2].v,
+                curvature: t[3].v,
+            });
+            curvatures.push(k.iter().map(|k| k.v).collect());
+        }
+        let (grad_theta, gx) = self.kernel.backward(ws, &adjoints);
+        Evaluation {
+            energy,
+            terms: term_values,
+            values: jets.iter().map(|j| j.value).collect(),
+            curvatures,
+            grad_theta,
+            grad_x: constraints
+                .iter()
+                .zip(gx)
+                .map(|(c, g)| match c.kind {
+                    Kind::Floating => g,
+                    _ => vec![0.0; d],
+                })
+                .collect(),
+        }
+    }
+}

@@ -1,0 +1,852 @@
+//! A hand-written kernel for the editor's inner loop on SIREN decoders: the
+//! forward-mode jets of the fast path (SPEC §2, [`crate::NeuralField::jet`]) on
+//! plain `f32`/`f64` buffers, and their reverse pass, which turns the adjoints of
+//! `(f, ∇f, ∇²f)` at a few points into `∂E/∂z` and `∂E/∂x`.
+//!
+//! Why: an edit evaluates the same handful of points thousands of times, and at
+//! that size burn's per-operation overhead, not arithmetic, sets the time. Here one
+//! step is one matrix product per layer forward and one backward (the weights are
+//! frozen, so no weight gradients), with buffers allocated once.
+//!
+//! Rows: each point carries its value row, `D` first-derivative rows and, where
+//! asked, `D(D+1)/2` second-derivative rows (pairs `c ≤ e`), stacked into one
+//! `[rows, width]` matrix per layer. Forward, with `s = sin a`, `k = cos a`:
+//! `a = u W + b` (bias on value rows), `h = s`, `∂h = k ∂a`,
+//! `∂²h = −s ∂a ∂a' + k ∂²a`. Backward, for adjoints `h̄`:
+//! `ā = k h̄ − s Σ h̄_c ∂_c a − Σ h̄_ce (k ∂_c a ∂_e a + s ∂²_ce a)`,
+//! `∂_c ā = k h̄_c − s Σ_e h̄_ce ∂_e a` (each pair counted once per index it holds),
+//! `∂²ā = k h̄_ce`, then `ū = ā Wᵀ`. The first layer's jets in `x` are the constant
+//! rows of `W_x`, so only its value rows carry `z̄ = Σ ā W_zᵀ` and `x̄ = ā W_xᵀ`;
+//! DeepSDF's re-injected `[z, x]` contributes the same way at its layer.
+//!
+//! The burn paths (`reference::jet`, `NeuralField::jet`) stay the reference this
+//! kernel is tested against.
+
+use gemm::{Parallelism, gemm};
+use idrag_model::PlainMlp;
+
+/// `f32` or `f64`.
+pub trait KernelFloat:
+    Copy
+    + Send
+    + Sync
+    + 'static
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Neg<Output = Self>
+    + std::ops::AddAssign
+{
+    const ZERO: Self;
+    const ONE: Self;
+    fn of(v: f64) -> Self;
+    fn to_f64(self) -> f64;
+    /// `sin` and `cos` of every entry of `a`.
+    fn sin_cos_slice(a: &[Self], s: &mut [Self], c: &mut [Self]);
+}
+
+impl KernelFloat for f32 {
+    const ZERO: f32 = 0.0;
+    const ONE: f32 = 1.0;
+    fn of(v: f64) -> f32 {
+        v as f32
+    }
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+    fn sin_cos_slice(a: &[f32], s: &mut [f32], c: &mut [f32]) {
+        for ((&a, s), c) in a.iter().zip(s).zip(c) {
+            (*s, *c) = sin_cos_f32(a);
+        }
+    }
+}
+
+impl KernelFloat for f64 {
+    const ZERO: f64 = 0.0;
+    const ONE: f64 = 1.0;
+    fn of(v: f64) -> f64 {
+        v
+    }
+    fn to_f64(self) -> f64 {
+        self
+    }
+    fn sin_cos_slice(a: &[f64], s: &mut [f64], c: &mut [f64]) {
+        for ((&a, s), c) in a.iter().zip(s).zip(c) {
+            (*s, *c) = a.sin_cos();
+        }
+    }
+}
+
+/// `sin a`, `cos a` to f32 accuracy, branch-free so that loops over it vectorise
+/// (libm's `sincosf` was a tenth of an edit step): `a = k π/2 + r` in f64 with
+/// `|r| ≤ π/4`, Taylor polynomials to `r⁹` and `r¹⁰` (truncation below 2e-9), then
+/// the quadrant `k mod 4` picks and signs them. Valid for `|a| < 2²⁰`.
+#[inline]
+fn sin_cos_f32(a: f32) -> (f32, f32) {
+    use std::f64::consts::FRAC_2_PI;
+    let x = a as f64;
+    // Round to nearest by the 1.5·2⁵² trick (no libm call, so the loop vectorises).
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let k = (x * FRAC_2_PI + SHIFT) - SHIFT;
+    // π/2 split so that k · PIO2_HI is exact for |k| < 2²¹.
+    const PIO2_HI: f64 = 1.570_796_326_734_125_6;
+    const PIO2_LO: f64 = 6.077_100_506_506_192e-11;
+    let r = (x - k * PIO2_HI) - k * PIO2_LO;
+    let r2 = r * r;
+    let sin = r
+        * (1.0
+            + r2 * (-1.0 / 6.0
+                + r2 * (1.0 / 120.0 + r2 * (-1.0 / 5040.0 + r2 * (1.0 / 362_880.0)))));
+    let cos = 1.0
+        + r2 * (-0.5
+            + r2 * (1.0 / 24.0
+                + r2 * (-1.0 / 720.0 + r2 * (1.0 / 40_320.0 + r2 * (-1.0 / 3_628_800.0)))));
+    let q = (k as i64) & 3;
+    let (s, c) = if q & 1 == 0 { (sin, cos) } else { (cos, sin) };
+    let s = if q & 2 == 0 { s } else { -s };
+    let c = if (q + 1) & 2 == 0 { c } else { -c };
+    (s as f32, c as f32)
+}
+
+/// How many derivatives in `x` a point needs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Order {
+    /// `f` only.
+    Value,
+    /// `f`, `∇f`.
+    Gradient,
+    /// `f`, `∇f`, `∇²f`.
+    Hessian,
+}
+
+/// `f`, `∇ₓf` and the second derivatives (pairs `c ≤ e`, zero where not asked) at a
+/// point; also used for their adjoints.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PointJet {
+    pub value: f64,
+    pub grad: Vec<f64>,
+    pub pairs: Vec<f64>,
+}
+
+/// The `(c, e)` pairs with `c ≤ e` in the order second derivatives are stored.
+pub fn pairs(dim: usize) -> Vec<(usize, usize)> {
+    (0..dim)
+        .flat_map(|c| (c..dim).map(move |e| (c, e)))
+        .collect()
+}
+
+struct Layer<F> {
+    fan_in: usize,
+    fan_out: usize,
+    /// `[fan_in, fan_out]` row-major, so that `a = u W`.
+    w: Vec<F>,
+    /// `Wᵀ`, `[fan_out, fan_in]` row-major, for the backward product `ū = ā Wᵀ`
+    /// (contiguous rows pack faster than strided ones).
+    wt: Vec<F>,
+    b: Vec<F>,
+    sine: bool,
+}
+
+/// A SIREN decoder's weights in the kernel's layout and precision.
+pub struct SirenKernel<F> {
+    layers: Vec<Layer<F>>,
+    dim: usize,
+    latent: usize,
+    latent_in: Option<usize>,
+}
+
+/// Where each point's rows are.
+#[derive(Clone, Debug)]
+struct Rows {
+    value: usize,
+    d1: Option<usize>,
+    d2: Option<usize>,
+}
+
+/// Buffers for one set of points: allocated once, reused every step.
+pub struct Workspace<F> {
+    rows: Vec<Rows>,
+    total: usize,
+    z: Vec<F>,
+    x: Vec<Vec<F>>,
+    /// Per layer: pre-activation jets `[total, fan_out]`, and `sin`, `cos` of the
+    /// value rows `[points, fan_out]`.
+    pre: Vec<Vec<F>>,
+    sin: Vec<Vec<F>>,
+    cos: Vec<Vec<F>>,
+    /// Post-activation jets of each hidden layer (the next layer's input).
+    post: Vec<Vec<F>>,
+    /// Adjoint buffers, ping-ponged through the layers.
+    adj_a: Vec<F>,
+    adj_b: Vec<F>,
+    /// `ā` of the value row and the first-derivative rows of one point.
+    scratch: Vec<F>,
+    /// Large products run on two threads, small ones on one (thread start-up
+    /// costs more than they save below this many multiply-adds).
+    parallel_above: usize,
+}
+
+impl<F: KernelFloat> SirenKernel<F> {
+    /// The decoder's layers, converted to `F`.
+    pub fn new(mlp: &PlainMlp) -> SirenKernel<F> {
+        let layers = mlp
+            .layers
+            .iter()
+            .map(|l| {
+                let mut w = vec![F::ZERO; l.fan_in * l.fan_out];
+                for j in 0..l.fan_out {
+                    for k in 0..l.fan_in {
+                        w[k * l.fan_out + j] = F::of(l.w[j * l.fan_in + k]);
+                    }
+                }
+                Layer {
+                    fan_in: l.fan_in,
+                    fan_out: l.fan_out,
+                    w,
+                    wt: l.w.iter().map(|&v| F::of(v)).collect(),
+                    b: l.b.iter().map(|&v| F::of(v)).collect(),
+                    sine: l.sine,
+                }
+            })
+            .collect();
+        SirenKernel {
+            layers,
+            dim: mlp.dim,
+            latent: mlp.latent,
+            latent_in: mlp.latent_in,
+        }
+    }
+
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    pub fn latent(&self) -> usize {
+        self.latent
+    }
+
+    /// Buffers for points that need the given orders.
+    pub fn workspace(&self, orders: &[Order]) -> Workspace<F> {
+        let d = self.dim;
+        let p = d * (d + 1) / 2;
+        let m = orders.len();
+        // Value rows first (points 0..m), then each point's derivative blocks.
+        let mut next = m;
+        let rows: Vec<Rows> = orders
+            .iter()
+            .enumerate()
+            .map(|(i, &o)| {
+                let d1 = (o >= Order::Gradient).then(|| {
+                    next += d;
+                    next - d
+                });
+                let d2 = (o >= Order::Hessian).then(|| {
+                    next += p;
+                    next - p
+                });
+                Rows { value: i, d1, d2 }
+            })
+            .collect();
+        let total = next;
+        let widest = self
+            .layers
+            .iter()
+            .map(|l| l.fan_in.max(l.fan_out))
+            .max()
+            .unwrap_or(1);
+        Workspace {
+            rows,
+            total,
+            z: vec![F::ZERO; self.latent],
+            x: vec![vec![F::ZERO; d]; m],
+            pre: self
+                .layers
+                .iter()
+                .map(|l| vec![F::ZERO; total * l.fan_out])
+                .collect(),
+            sin: self
+                .layers
+                .iter()
+                .map(|l| vec![F::ZERO; m * l.fan_out])
+                .collect(),
+            cos: self
+                .layers
+                .iter()
+                .map(|l| vec![F::ZERO; m * l.fan_out])
+                .collect(),
+            post: self
+                .layers
+                .iter()
+                .map(|l| vec![F::ZERO; total * l.fan_out])
+                .collect(),
+            adj_a: vec![F::ZERO; total * widest],
+            adj_b: vec![F::ZERO; total * widest],
+            scratch: vec![F::ZERO; (1 + d) * widest],
+            parallel_above: std::env::var("IDRAG_PAR")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(1 << 21),
+        }
+    }
+
+    /// `f`, `∇ₓf`, `∇ₓ²f` at the workspace's points `xs` for the code `z`.
+    pub fn forward(&self, ws: &mut Workspace<F>, z: &[f64], xs: &[Vec<f64>]) -> Vec<PointJet> {
+        let (d, lat) = (self.dim, self.latent);
+        assert_eq!(z.len(), lat, "latent length");
+        assert_eq!(xs.len(), ws.rows.len(), "points vs workspace");
+        for (t, &v) in ws.z.iter_mut().zip(z) {
+            *t = F::of(v);
+        }
+        for (t, x) in ws.x.iter_mut().zip(xs) {
+            for (a, &b) in t.iter_mut().zip(x) {
+                *a = F::of(b);
+            }
+        }
+        let total = ws.total;
+        for (i, l) in self.layers.iter().enumerate() {
+            let n = l.fan_out;
+            let mut pre = std::mem::take(&mut ws.pre[i]);
+            if i == 0 {
+                pre.iter_mut().for_each(|v| *v = F::ZERO);
+                self.add_input(l, 0, ws, &mut pre);
+            } else {
+                let skip = self.latent_in == Some(i);
+                let wa = if skip { l.fan_in - lat - d } else { l.fan_in };
+                // a = h W_h (the previous layer's jets through the weights).
+                matmul(
+                    total,
+                    n,
+                    wa,
+                    &mut pre,
+                    &ws.post[i - 1],
+                    wa,
+                    1,
+                    &l.w,
+                    n,
+                    1,
+                    ws.parallel_above,
+                );
+                if skip {
+                    self.add_input(l, wa, ws, &mut pre);
+                } else {
+                    for r in &ws.rows {
+                        let row = &mut pre[r.value * n..(r.value + 1) * n];
+                        for (a, &b) in row.iter_mut().zip(&l.b) {
+                            *a += b;
+                        }
+                    }
+                }
+            }
+            if l.sine {
+                let mut post = std::mem::take(&mut ws.post[i]);
+                sine_forward(
+                    &pre,
+                    &mut post,
+                    &mut ws.sin[i],
+                    &mut ws.cos[i],
+                    &ws.rows,
+                    n,
+                    d,
+                );
+                ws.post[i] = post;
+            }
+            ws.pre[i] = pre;
+        }
+        let out = &ws.pre[self.layers.len() - 1];
+        let np = d * (d + 1) / 2;
+        ws.rows
+            .iter()
+            .map(|r| PointJet {
+                value: out[r.value].to_f64(),
+                grad: (0..d)
+                    .map(|c| r.d1.map_or(0.0, |k| out[k + c].to_f64()))
+                    .collect(),
+                pairs: (0..np)
+                    .map(|c| r.d2.map_or(0.0, |k| out[k + c].to_f64()))
+                    .collect(),
+            })
+            .collect()
+    }
+
+    /// Adds the `[z, x]` input's part of layer `l` (its weight rows from `offset`)
+    /// and the bias: `z W_z + x W_x + b` on value rows, `W_x[c]` on `∂_c` rows.
+    fn add_input(&self, l: &Layer<F>, offset: usize, ws: &Workspace<F>, pre: &mut [F]) {
+        let (d, lat, n) = (self.dim, self.latent, l.fan_out);
+        let w = |k: usize| &l.w[(offset + k) * n..(offset + k + 1) * n];
+        let mut zw = l.b.clone();
+        for k in 0..lat {
+            let zk = ws.z[k];
+            for (a, &b) in zw.iter_mut().zip(w(k)) {
+                *a += zk * b;
+            }
+        }
+        for (p, r) in ws.rows.iter().enumerate() {
+            let row = &mut pre[r.value * n..(r.value + 1) * n];
+            for (a, &b) in row.iter_mut().zip(&zw) {
+                *a += b;
+            }
+            for c in 0..d {
+                let xc = ws.x[p][c];
+                for (a, &b) in row.iter_mut().zip(w(lat + c)) {
+                    *a += xc * b;
+                }
+            }
+            if let Some(k) = r.d1 {
+                for c in 0..d {
+                    let row = &mut pre[(k + c) * n..(k + c + 1) * n];
+                    for (a, &b) in row.iter_mut().zip(w(lat + c)) {
+                        *a += b;
+                    }
+                }
+            }
+        }
+    }
+
+    /// `(∂E/∂z, ∂E/∂x per point)` from the adjoints `∂E/∂(f, ∇f, pairs)` of the
+    /// jets the last [`forward`](Self::forward) returned.
+    pub fn backward(
+        &self,
+        ws: &mut Workspace<F>,
+        adjoint: &[PointJet],
+    ) -> (Vec<f64>, Vec<Vec<f64>>) {
+        let (d, lat) = (self.dim, self.latent);
+        let total = ws.total;
+        let mut gz = vec![0.0f64; lat];
+        let mut gx = vec![vec![0.0f64; d]; ws.rows.len()];
+        let last = self.layers.len() - 1;
+        // Adjoint of the output layer's pre-activation rows (its width is 1).
+        let mut abar = std::mem::take(&mut ws.adj_a);
+        let mut ubar = std::mem::take(&mut ws.adj_b);
+        abar[..total].iter_mut().for_each(|v| *v = F::ZERO);
+        for (r, a) in ws.rows.iter().zip(adjoint) {
+            abar[r.value] = F::of(a.value);
+            if let Some(k) = r.d1 {
+                for c in 0..d {
+                    abar[k + c] = F::of(a.grad[c]);
+                }
+            }
+            if let Some(k) = r.d2 {
+                for (c, &v) in a.pairs.iter().enumerate() {
+                    abar[k + c] = F::of(v);
+                }
+            }
+        }
+        for i in (0..=last).rev() {
+            let l = &self.layers[i];
+            let n = l.fan_out;
+            if l.sine {
+                // abar holds h̄ of this layer; turn it into ā.
+                sine_backward(
+                    &ws.pre[i],
+                    &ws.sin[i],
+                    &ws.cos[i],
+                    &mut abar[..total * n],
+                    &mut ws.scratch,
+                    &ws.rows,
+                    n,
+                    d,
+                    i == 0,
+                );
+            }
+            let skip = i == 0 || self.latent_in == Some(i);
+            let offset = if i == 0 {
+                0
+            } else if skip {
+                l.fan_in - lat - d
+            } else {
+                l.fan_in
+            };
+            if skip {
+                // z̄ += Σ ā W_zᵀ, x̄ += ā W_xᵀ over value rows.
+                for (p, r) in ws.rows.iter().enumerate() {
+                    let a = &abar[r.value * n..(r.value + 1) * n];
+                    for k in 0..lat + d {
+                        let w = &l.w[(offset + k) * n..(offset + k + 1) * n];
+                        let mut s = F::ZERO;
+                        for (x, y) in a.iter().zip(w) {
+                            s += *x * *y;
+                        }
+                        if k < lat {
+                            gz[k] += s.to_f64();
+                        } else {
+                            gx[p][k - lat] += s.to_f64();
+                        }
+                    }
+                }
+            }
+            if i == 0 {
+                break;
+            }
+            // ū = ā W_hᵀ (the first `wa` columns of Wᵀ).
+            let wa = offset;
+            matmul(
+                total,
+                wa,
+                n,
+                &mut ubar,
+                &abar,
+                n,
+                1,
+                &l.wt,
+                l.fan_in,
+                1,
+                ws.parallel_above,
+            );
+            std::mem::swap(&mut abar, &mut ubar);
+        }
+        ws.adj_a = abar;
+        ws.adj_b = ubar;
+        (gz, gx)
+    }
+}
+
+/// `dst[m, n] = lhs[m, k] · rhs[k, n]` (row-major `dst`, strides given for the
+/// operands as (row, column)).
+#[allow(clippy::too_many_arguments)]
+fn matmul<F: KernelFloat>(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [F],
+    lhs: &[F],
+    lhs_rs: usize,
+    lhs_cs: usize,
+    rhs: &[F],
+    rhs_rs: usize,
+    rhs_cs: usize,
+    parallel_above: usize,
+) {
+    assert!(dst.len() >= m * n);
+    assert!(m == 0 || k == 0 || lhs.len() > (m - 1) * lhs_rs + (k - 1) * lhs_cs);
+    assert!(k == 0 || n == 0 || rhs.len() > (k - 1) * rhs_rs + (n - 1) * rhs_cs);
+    let par = if m * n * k > parallel_above {
+        Parallelism::Rayon(2)
+    } else {
+        Parallelism::None
+    };
+    // SAFETY: the asserts above keep every index gemm touches inside the slices;
+    // dst does not alias the operands (distinct borrows).
+    unsafe {
+        gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            false,
+            lhs.as_ptr(),
+            lhs_cs as isize,
+            lhs_rs as isize,
+            rhs.as_ptr(),
+            rhs_cs as isize,
+            rhs_rs as isize,
+            F::ZERO,
+            F::ONE,
+            false,
+            false,
+            false,
+            par,
+        );
+    }
+}
+
+/// Row `r` of a `[_, n]` row-major buffer.
+fn row<F>(b: &[F], r: usize, n: usize) -> &[F] {
+    &b[r * n..(r + 1) * n]
+}
+
+fn row_mut<F>(b: &mut [F], r: usize, n: usize) -> &mut [F] {
+    &mut b[r * n..(r + 1) * n]
+}
+
+/// `h = sin a` on the jets, keeping `sin`, `cos` of the value rows. Loops run
+/// along rows so that they vectorise.
+fn sine_forward<F: KernelFloat>(
+    pre: &[F],
+    post: &mut [F],
+    sin: &mut [F],
+    cos: &mut [F],
+    rows: &[Rows],
+    n: usize,
+    d: usize,
+) {
+    let pr = pairs(d);
+    for (p, r) in rows.iter().enumerate() {
+        let (s, k) = (row_mut(sin, p, n), row_mut(cos, p, n));
+        F::sin_cos_slice(row(pre, r.value, n), s, k);
+        row_mut(post, r.value, n).copy_from_slice(s);
+        let (s, k) = (row(sin, p, n), row(cos, p, n));
+        let Some(b1) = r.d1 else { continue };
+        for c in 0..d {
+            let a = row(pre, b1 + c, n);
+            for ((h, &a), &k) in row_mut(post, b1 + c, n).iter_mut().zip(a).zip(k) {
+                *h = k * a;
+            }
+        }
+        let Some(b2) = r.d2 else { continue };
+        for (q, &(c, e)) in pr.iter().enumerate() {
+            let (ac, ae, a2) = (
+                row(pre, b1 + c, n),
+                row(pre, b1 + e, n),
+                row(pre, b2 + q, n),
+            );
+            let h = row_mut(post, b2 + q, n);
+            for j in 0..n {
+                h[j] = k[j] * a2[j] - s[j] * ac[j] * ae[j];
+            }
+        }
+    }
+}
+
+/// `h̄ → ā` through `h = sin a`, in place (formulas in the module doc). With
+/// `values_only`, only the value rows' `ā` is computed (the first layer, whose
+/// derivative rows are constants).
+#[allow(clippy::too_many_arguments)]
+fn sine_backward<F: KernelFloat>(
+    pre: &[F],
+    sin: &[F],
+    cos: &[F],
+    adj: &mut [F],
+    scratch: &mut [F],
+    rows: &[Rows],
+    n: usize,
+    d: usize,
+    values_only: bool,
+) {
+    let pr = pairs(d);
+    let (av, a1) = scratch.split_at_mut(n);
+    for (p, r) in rows.iter().enumerate() {
+        let (s, k) = (row(sin, p, n), row(cos, p, n));
+        for ((a, &h), &k) in av.iter_mut().zip(row(adj, r.value, n)).zip(k) {
+            *a = k * h;
+        }
+        if let Some(b1) = r.d1 {
+            for c in 0..d {
+                let (h1, d1) = (row(adj, b1 + c, n), row(pre, b1 + c, n));
+                let a1c = row_mut(a1, c, n);
+                for j in 0..n {
+                    av[j] = av[j] - s[j] * h1[j] * d1[j];
+                    a1c[j] = k[j] * h1[j];
+                }
+            }
+            if let Some(b2) = r.d2 {
+                for (q, &(c, e)) in pr.iter().enumerate() {
+                    let (dc, de, a2) = (
+                        row(pre, b1 + c, n),
+                        row(pre, b1 + e, n),
+                        row(pre, b2 + q, n),
+                    );
+                    let h2 = row_mut(adj, b2 + q, n);
+                    for j in 0..n {
+                        av[j] = av[j] - h2[j] * (k[j] * dc[j] * de[j] + s[j] * a2[j]);
+                    }
+                    if values_only {
+                        continue;
+                    }
+                    // ∂²a/∂c∂e feeds ∂_c ā (times ∂_e a) and ∂_e ā (times ∂_c a).
+                    let (lo, hi) = a1.split_at_mut(e * n);
+                    let ae = &mut hi[..n];
+                    if c == e {
+                        for j in 0..n {
+                            let sh = s[j] * h2[j];
+                            ae[j] = ae[j] - (sh * dc[j] + sh * dc[j]);
+                            h2[j] = k[j] * h2[j];
+                        }
+                    } else {
+                        let ac = &mut lo[c * n..(c + 1) * n];
+                        for j in 0..n {
+                            let sh = s[j] * h2[j];
+                            ac[j] = ac[j] - sh * de[j];
+                            ae[j] = ae[j] - sh * dc[j];
+                            h2[j] = k[j] * h2[j];
+                        }
+                    }
+                }
+            }
+            if !values_only {
+                for c in 0..d {
+                    row_mut(adj, b1 + c, n).copy_from_slice(row(a1, c, n));
+                }
+            }
+        }
+        row_mut(adj, r.value, n).copy_from_slice(av);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::NeuralField;
+    use crate::reference::Jet;
+    use burn_flex::Flex;
+    use idrag_model::{DecoderConfig, PlainMlp};
+
+    fn mlp(dim: usize, latent_in: Option<usize>, layers: usize, hidden: usize) -> PlainMlp {
+        let mut cfg = DecoderConfig::new(dim);
+        cfg.hidden = hidden;
+        cfg.layers = layers;
+        cfg.latent_in = latent_in;
+        cfg.init(&burn::tensor::Device::flex(), 7).to_plain()
+    }
+
+    fn burn_jet(field: &NeuralField, z: &[f64], xs: &[Vec<f64>]) -> Vec<PointJet> {
+        use crate::tensor::T;
+        let dev = Default::default();
+        let th = vec![T::<Flex>::from_f64(z, &dev, burn_backend::FloatDType::F64).0];
+        let cols: Vec<_> = (0..field.mlp.dim)
+            .map(|c| {
+                let v: Vec<f64> = xs.iter().map(|x| x[c]).collect();
+                T::<Flex>::from_f64(&v, &dev, burn_backend::FloatDType::F64).0
+            })
+            .collect();
+        let j: Jet<Flex> = field.jet::<Flex>(&th, &cols);
+        let read = |t: &burn_backend::tensor::FloatTensor<Flex>| T::<Flex>(t.clone()).to_f64();
+        let d = field.mlp.dim;
+        let v = read(&j.value);
+        let g: Vec<Vec<f64>> = j.grad.iter().map(read).collect();
+        let h: Vec<Vec<f64>> = j.hess.iter().map(read).collect();
+        (0..xs.len())
+            .map(|p| PointJet {
+                value: v[p],
+                grad: (0..d).map(|c| g[c][p]).collect(),
+                pairs: pairs(d).iter().map(|&(c, e)| h[c * d + e][p]).collect(),
+            })
+            .collect()
+    }
+
+    /// `Σ_p w·jet_p` with fixed random weights, for the backward check.
+    fn weighted(j: &[PointJet], w: &[PointJet]) -> f64 {
+        j.iter()
+            .zip(w)
+            .map(|(a, b)| {
+                a.value * b.value
+                    + a.grad.iter().zip(&b.grad).map(|(x, y)| x * y).sum::<f64>()
+                    + a.pairs
+                        .iter()
+                        .zip(&b.pairs)
+                        .map(|(x, y)| x * y)
+                        .sum::<f64>()
+            })
+            .sum()
+    }
+
+    fn check(dim: usize, latent_in: Option<usize>, layers: usize, hidden: usize) {
+        let m = mlp(dim, latent_in, layers, hidden);
+        let z: Vec<f64> = (0..m.latent)
+            .map(|i| 0.01 * ((i as f64) * 0.7).sin())
+            .collect();
+        let xs: Vec<Vec<f64>> = (0..3)
+            .map(|p| {
+                (0..dim)
+                    .map(|c| 0.1 * p as f64 - 0.2 * c as f64 + 0.05)
+                    .collect()
+            })
+            .collect();
+        let field = NeuralField::new(m.clone(), z.clone());
+        let want = burn_jet(&field, &z, &xs);
+        let kernel = SirenKernel::<f64>::new(&m);
+        let orders = [Order::Hessian, Order::Gradient, Order::Hessian];
+        let mut ws = kernel.workspace(&orders);
+        let got = kernel.forward(&mut ws, &z, &xs);
+        let scale = want
+            .iter()
+            .flat_map(|j| j.grad.iter().chain(&j.pairs).chain([&j.value]))
+            .fold(0.0f64, |a, v| a.max(v.abs()));
+        for (p, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert!((g.value - w.value).abs() < 1e-12 * scale, "value {p}");
+            for c in 0..dim {
+                assert!(
+                    (g.grad[c] - w.grad[c]).abs() < 1e-12 * scale,
+                    "grad {p} {c}"
+                );
+            }
+            if orders[p] == Order::Hessian {
+                for (a, b) in g.pairs.iter().zip(&w.pairs) {
+                    assert!((a - b).abs() < 1e-11 * scale, "pairs {p}: {a} vs {b}");
+                }
+            }
+        }
+        // Backward: the gradient of a weighted sum of the jets, against central
+        // differences of the kernel's own forward in z and x.
+        let np = dim * (dim + 1) / 2;
+        let adj: Vec<PointJet> = (0..3)
+            .map(|p| PointJet {
+                value: 0.3 + p as f64,
+                grad: (0..dim).map(|c| 0.2 - 0.1 * c as f64).collect(),
+                pairs: match orders[p] {
+                    Order::Hessian => (0..np).map(|c| 0.05 * (c as f64 + 1.0)).collect(),
+                    _ => vec![0.0; np],
+                },
+            })
+            .collect();
+        let (gz, gx) = kernel.backward(&mut ws, &adj);
+        let mut at = |z: &[f64], xs: &[Vec<f64>]| weighted(&kernel.forward(&mut ws, z, xs), &adj);
+        let h = 1e-6;
+        let base = at(&z, &xs).abs().max(1.0);
+        for k in [0, m.latent / 2, m.latent - 1] {
+            let (mut a, mut b) = (z.clone(), z.clone());
+            a[k] += h;
+            b[k] -= h;
+            let fd = (at(&a, &xs) - at(&b, &xs)) / (2.0 * h);
+            assert!((gz[k] - fd).abs() < 1e-5 * base, "z{k}: {} vs {fd}", gz[k]);
+        }
+        for p in 0..3 {
+            for c in 0..dim {
+                let (mut a, mut b) = (xs.clone(), xs.clone());
+                a[p][c] += h;
+                b[p][c] -= h;
+                let fd = (at(&z, &a) - at(&z, &b)) / (2.0 * h);
+                assert!(
+                    (gx[p][c] - fd).abs() < 1e-5 * base,
+                    "x{p}{c}: {} vs {fd}",
+                    gx[p][c]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn kernel_matches_the_burn_jets_and_finite_differences_2d() {
+        check(2, None, 4, 32);
+    }
+
+    #[test]
+    fn kernel_matches_the_burn_jets_and_finite_differences_3d() {
+        check(3, None, 4, 48);
+    }
+
+    #[test]
+    fn kernel_handles_deepsdf_reinjection() {
+        check(3, Some(2), 4, 40);
+    }
+
+    #[test]
+    fn fast_sin_cos_is_accurate_to_f32() {
+        let mut worst = 0.0f64;
+        for i in -200_000..200_000 {
+            let a = i as f32 * 7.3e-4; // ±146, past the first layer's range (ω₀ = 30)
+            let (s, c) = sin_cos_f32(a);
+            let (es, ec) = (a as f64).sin_cos();
+            worst = worst.max((s as f64 - es).abs()).max((c as f64 - ec).abs());
+        }
+        assert!(worst < 2e-7, "worst error {worst}");
+    }
+
+    #[test]
+    fn f32_kernel_is_close_to_f64() {
+        let m = mlp(3, None, 4, 64);
+        let z = vec![0.01; m.latent];
+        let xs = vec![vec![0.1, -0.2, 0.3]];
+        let k64 = SirenKernel::<f64>::new(&m);
+        let k32 = SirenKernel::<f32>::new(&m);
+        let mut w64 = k64.workspace(&[Order::Hessian]);
+        let mut w32 = k32.workspace(&[Order::Hessian]);
+        let a = k64.forward(&mut w64, &z, &xs);
+        let b = k32.forward(&mut w32, &z, &xs);
+        let scale = a[0].pairs.iter().fold(1.0f64, |s, v| s.max(v.abs()));
+        for (x, y) in a[0].pairs.iter().zip(&b[0].pairs) {
+            assert!((x - y).abs() < 1e-4 * scale, "{x} vs {y}");
+        }
+    }
+}
