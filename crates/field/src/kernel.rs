@@ -282,10 +282,7 @@ impl<F: KernelFloat> SirenKernel<F> {
             adj_a: vec![F::ZERO; total * widest],
             adj_b: vec![F::ZERO; total * widest],
             scratch: vec![F::ZERO; (1 + d) * widest],
-            parallel_above: std::env::var("IDRAG_PAR")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(1 << 21),
+            parallel_above: 1 << 21,
         }
     }
 
