@@ -330,3 +330,37 @@ fn the_kernel_path_agrees_with_the_reference_path() {
         }
     }
 }
+
+/// Fig. 9a (examples/figures/fig9a-flower-tangential.json): a drag tangential to a
+/// petal leaves the flower as it was with the baseline (the target is already on
+/// the surface), and turns it in the drag's direction with the curvature term
+/// (drag toward +z: negative `rotation` in the model's convention).
+#[test]
+fn fig9a_a_tangential_drag_turns_the_flower_only_with_curvature() {
+    let f = field("flower", &[]);
+    let spec = include_str!("../../../examples/figures/fig9a-flower-tangential.json");
+    let ours = edit(&f, spec, false);
+    let base = edit(&f, spec, true);
+    let names = f.theta_names();
+    let rot = names.iter().position(|n| n == "rotation").unwrap();
+    let moved = |e: &EditResult| {
+        e.theta
+            .iter()
+            .zip(f.theta0())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    };
+    eprintln!("ours {:?}\nbase {:?}", ours.theta, base.theta);
+    assert!(ours.theta[rot] < -0.03, "ours rotation {}", ours.theta[rot]);
+    assert!(
+        moved(&base) < 0.02,
+        "the baseline changed the flower: {:?}",
+        base.theta
+    );
+    let c = &ours.report.constraints[0];
+    assert!(c.residual < 1e-3, "{c:?}");
+    assert!(
+        (c.curvature_after[0] - c.curvature_target[0]).abs() < 0.05 * c.curvature_target[0],
+        "{c:?}"
+    );
+}

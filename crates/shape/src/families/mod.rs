@@ -6,6 +6,7 @@
 //! values in range.
 
 mod glyph;
+mod paper;
 mod primitives;
 mod table;
 mod vase;
@@ -37,6 +38,31 @@ pub fn all() -> Vec<Family> {
         summary: "a procedural letter \"a\" (2D, 9 parameters)",
         build: glyph::glyph,
     });
+    v.push(Family {
+        name: "emoji",
+        summary: "the paper's emoji: a face between 7 key expressions (2D, 7 parameters)",
+        build: paper::emoji,
+    });
+    v.push(Family {
+        name: "flower",
+        summary: "the paper's flower: petals turned, opened, bent, thickened (6 parameters)",
+        build: paper::flower,
+    });
+    v.push(Family {
+        name: "cup",
+        summary: "the paper's cup: width, wall, height, rounded rim, handle (11 parameters)",
+        build: paper::cup,
+    });
+    v.push(Family {
+        name: "snowman",
+        summary: "the paper's snowman: body, head, hat with tilt, neck (11 parameters)",
+        build: paper::snowman,
+    });
+    v.push(Family {
+        name: "house",
+        summary: "the paper's house: walls, roof, door, windows, bend and twist (20 parameters)",
+        build: paper::house,
+    });
     v
 }
 
@@ -59,6 +85,71 @@ pub const DATASET_FAMILIES: [&str; 3] = ["table", "vase", "glyph"];
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    /// The paper's models have the paper's parameter counts, and second
+    /// derivatives (central differences of the field) exist and are finite at
+    /// surface points found along rays from the centre.
+    #[test]
+    fn the_paper_models_have_their_parameter_counts_and_smooth_surfaces() {
+        for (name, count) in [
+            ("emoji", 7),
+            ("flower", 6),
+            ("cup", 11),
+            ("snowman", 11),
+            ("house", 20),
+        ] {
+            let m = builtin(name).unwrap();
+            assert_eq!(m.params.len(), count, "{name}");
+            assert!(
+                m.params
+                    .iter()
+                    .all(|p| !p.meaning.is_empty() && p.min < p.max)
+            );
+            let theta = m.defaults();
+            let d = m.dim as usize;
+            let f = |x: &[f64]| m.eval_f64(&theta, &[x[0], x[1], x.get(2).copied().unwrap_or(0.0)]);
+            let mut found = 0;
+            for k in 0..24 {
+                let a = k as f64 * 2.399963;
+                let dir: Vec<f64> = if d == 2 {
+                    vec![a.cos(), a.sin()]
+                } else {
+                    let y = 1.0 - 2.0 * (k as f64 + 0.5) / 24.0;
+                    let r = (1.0 - y * y).sqrt();
+                    vec![r * a.cos(), y, r * a.sin()]
+                };
+                // Last sign change walking inward from radius 1.
+                let at = |t: f64| dir.iter().map(|v| v * t).collect::<Vec<f64>>();
+                let Some(i) = (0..200).find(|&i| {
+                    let t = 1.0 - i as f64 * 0.005;
+                    f(&at(t)) > 0.0 && f(&at(t - 0.005)) <= 0.0
+                }) else {
+                    continue;
+                };
+                let (mut lo, mut hi) = (1.0 - i as f64 * 0.005 - 0.005, 1.0 - i as f64 * 0.005);
+                for _ in 0..50 {
+                    let mid = 0.5 * (lo + hi);
+                    if f(&at(mid)) > 0.0 {
+                        hi = mid
+                    } else {
+                        lo = mid
+                    }
+                }
+                let x = at(0.5 * (lo + hi));
+                let h = 1e-4;
+                for c in 0..d {
+                    let mut xp = x.clone();
+                    let mut xm = x.clone();
+                    xp[c] += h;
+                    xm[c] -= h;
+                    let second = (f(&xp) - 2.0 * f(&x) + f(&xm)) / (h * h);
+                    assert!(second.is_finite(), "{name} at {x:?}");
+                }
+                found += 1;
+            }
+            assert!(found >= 8, "{name}: only {found} surface points found");
+        }
+    }
 
     /// Every built-in builds, and for random parameters its surface lies inside the domain:
     /// the field is positive on the domain's boundary and negative somewhere inside.
