@@ -248,17 +248,13 @@ pub fn resolve<F: Field>(
                 ),
             });
         };
+        // A floating point moves freely by default (SPEC §6's reference problem); a
+        // level-set weight keeps it on the surface as it moves.
         let level_default = if kind == Kind::Floating { 0.0 } else { 1.0 };
         let level_set = check_weight(
             terms.level_set.unwrap_or(level_default),
             &at("terms.level_set"),
         )?;
-        if kind == Kind::Floating && level_set > 0.0 {
-            return Err(DragError::Constraint {
-                at: at("terms.level_set"),
-                message: "a floating point has no level-set term (it moves freely)".into(),
-            });
-        }
         let orientation = check_weight(terms.orientation.unwrap_or(0.0), &at("terms.orientation"))?;
         let (curvature, alpha) = match &terms.curvature {
             Some(k) => (check_weight(k.weight(), &at("terms.curvature"))?, k.alpha()),

@@ -7,6 +7,9 @@
 use crate::constraint::{Constraint, Kind};
 use crate::energy::{Evaluation, Targets, TermValues, terms, weights};
 use idrag_field::dual::Dual;
+
+/// Duals over one point's jet `(f, ∇f, pairs)`: at most 10 variables.
+type D = Dual;
 use idrag_field::kernel::{KernelFloat, Order, PointJet, SirenKernel, Workspace, pairs};
 use idrag_model::PlainMlp;
 
@@ -60,12 +63,12 @@ impl<F: KernelFloat> KernelPath<F> {
         let mut term_values = Vec::with_capacity(constraints.len());
         let mut curvatures = Vec::with_capacity(constraints.len());
         for (c, j) in constraints.iter().zip(&jets) {
-            let f = Dual::variable(j.value, 0);
-            let g: Vec<Dual> = (0..d).map(|k| Dual::variable(j.grad[k], 1 + k)).collect();
-            let p: Vec<Dual> = (0..pr.len())
-                .map(|q| Dual::variable(j.pairs[q], 1 + d + q))
+            let f = D::variable(j.value, 0);
+            let g: Vec<D> = (0..d).map(|k| D::variable(j.grad[k], 1 + k)).collect();
+            let p: Vec<D> = (0..pr.len())
+                .map(|q| D::variable(j.pairs[q], 1 + d + q))
                 .collect();
-            let h: Vec<Dual> = (0..d * d)
+            let h: Vec<D> = (0..d * d)
                 .map(|k| {
                     let (r, s) = (k / d, k % d);
                     let q = pr
@@ -75,28 +78,29 @@ impl<F: KernelFloat> KernelPath<F> {
                     p[q]
                 })
                 .collect();
-            let constant = |v: &[f64]| v.iter().map(|&x| Dual::constant(x)).collect();
+            let constant = |v: &[f64]| v.iter().map(|&x| D::constant(x)).collect();
             let targets = Targets {
-                f0: Dual::constant(c.f0),
+                f0: D::constant(c.f0),
                 n0: constant(&c.n0),
                 tilted_n0: constant(&c.tilted_n0),
                 kappa: c
                     .k0
                     .iter()
-                    .map(|k| Dual::constant(c.terms.alpha * k))
+                    .map(|k| D::constant(c.terms.alpha * k))
                     .collect(),
             };
             let (t, k) = terms(&f, &g, &h, &targets);
             let w = weights(c, baseline);
-            let total = t.iter().zip(w).filter(|(_, w)| *w != 0.0).fold(
-                Dual::constant(0.0),
-                |a, (t, w)| {
-                    a + Dual {
-                        v: t.v * w,
-                        d: t.d.map(|x| x * w),
-                    }
-                },
-            );
+            let total =
+                t.iter()
+                    .zip(w)
+                    .filter(|(_, w)| *w != 0.0)
+                    .fold(D::constant(0.0), |a, (t, w)| {
+                        a + Dual {
+                            v: t.v * w,
+                            d: t.d.map(|x| x * w),
+                        }
+                    });
             energy += total.v;
             adjoints.push(PointJet {
                 value: total.d[0],

@@ -22,12 +22,14 @@
 mod constraint;
 mod energy;
 mod kernel_path;
+mod procedural_path;
 mod solver;
 mod spec;
 
 pub use constraint::{Constraint, Kind, NEAR_SURFACE, ON_SURFACE, Terms, resolve};
 pub use energy::{Evaluation, TermValues, evaluate};
 pub use kernel_path::KernelPath;
+pub use procedural_path::ProceduralPath;
 pub use solver::{ConstraintReport, EditResult, Report, StopReason, solve, solve_constraints};
 pub use spec::{
     ConstraintSpec, CurvatureSpec, DerivativePath, EditSpec, Precision, SolverSpec, TermsSpec,

@@ -6,6 +6,7 @@ use crate::DragError;
 use crate::constraint::{Constraint, Kind, resolve};
 use crate::energy::{Evaluation, TermValues, evaluate};
 use crate::kernel_path::KernelPath;
+use crate::procedural_path::ProceduralPath;
 use crate::spec::{DerivativePath, EditSpec, Precision, SolverSpec};
 use idrag_field::Field;
 use serde::Serialize;
@@ -47,6 +48,7 @@ enum Engine {
     },
     KernelF32(Box<KernelPath<f32>>),
     KernelF64(Box<KernelPath<f64>>),
+    Procedural(Box<ProceduralPath>),
 }
 
 impl Engine {
@@ -75,6 +77,14 @@ impl Engine {
                 Engine::KernelF64(Box::new(KernelPath::new(mlp, constraints, baseline)))
             }
         };
+        if let (DerivativePath::Auto | DerivativePath::Kernel, Some(model)) =
+            (s.path, field.procedural())
+        {
+            return Ok(Engine::Procedural(Box::new(ProceduralPath::new(
+                model,
+                constraints,
+            ))));
+        }
         Ok(match (s.path, field.decoder()) {
             (DerivativePath::Auto | DerivativePath::Kernel, Some(mlp)) => kernel(mlp),
             (DerivativePath::Kernel, None) => return Err(unsupported("kernel")),
@@ -101,7 +111,7 @@ impl Engine {
         match self {
             Engine::Burn { fast: true, .. } => "fast",
             Engine::Burn { fast: false, .. } => "reference",
-            Engine::KernelF32(_) | Engine::KernelF64(_) => "kernel",
+            Engine::KernelF32(_) | Engine::KernelF64(_) | Engine::Procedural(_) => "kernel",
         }
     }
 
@@ -121,6 +131,7 @@ impl Engine {
             }
             Engine::KernelF32(k) => k.evaluate(constraints, theta, xs, baseline, full),
             Engine::KernelF64(k) => k.evaluate(constraints, theta, xs, baseline, full),
+            Engine::Procedural(p) => p.evaluate(constraints, theta, xs, baseline),
         }
     }
 }

@@ -128,8 +128,9 @@ pub enum Precision {
 }
 
 /// `reference`: stacked burn autodiff (every field); `fast`: forward-mode jets on
-/// burn tensors (decoders); `kernel`: the hand-written jets kernel (decoders);
-/// `auto`: the kernel for decoders, the reference path otherwise.
+/// burn tensors (decoders); `kernel`: the hand-written fast path (decoders: the
+/// jets kernel; procedural models: the tree evaluated on forward-mode jets);
+/// `auto` (default): the kernel.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DerivativePath {

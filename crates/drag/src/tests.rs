@@ -364,3 +364,145 @@ fn fig9a_a_tangential_drag_turns_the_flower_only_with_curvature() {
         "{c:?}"
     );
 }
+
+/// Fig. 9d (examples/figures/fig9d-snowman-floating-neck.json): the body's and the
+/// head's heights are separate parameters, so dragging the body down leaves the
+/// head where it was; a floating curvature constraint on the neck (kept on the
+/// surface by its level-set term) carries the head down with the body. The sizes
+/// are frozen: free, the optimiser keeps the neck's curvature by resizing the head.
+#[test]
+fn fig9d_a_floating_neck_constraint_carries_the_head_with_the_body() {
+    let f = field("snowman", &[]);
+    let spec = include_str!("../../../examples/figures/fig9d-snowman-floating-neck.json");
+    let names = f.theta_names();
+    let at = |n: &str| names.iter().position(|m| m == n).unwrap();
+    let (body, head) = (at("body_y"), at("head_y"));
+    let with = edit(&f, spec, false);
+    let mut without = EditSpec::from_json(spec).unwrap();
+    without.constraints.truncate(1);
+    let without = solve(&f, &without, false, &mut |_, _, _| {}).unwrap();
+    let t0 = f.theta0();
+    let (db_with, dh_with) = (with.theta[body] - t0[body], with.theta[head] - t0[head]);
+    let (db_without, dh_without) = (
+        without.theta[body] - t0[body],
+        without.theta[head] - t0[head],
+    );
+    eprintln!("with: body {db_with} head {dh_with}; without: body {db_without} head {dh_without}");
+    assert!(db_with < -0.06 && db_without < -0.06, "the body moved down");
+    assert!(
+        dh_with < 0.8 * db_with,
+        "the head follows: {dh_with} vs {db_with}"
+    );
+    assert!(
+        dh_without.abs() < 0.1 * db_without.abs(),
+        "alone, the head stays: {dh_without}"
+    );
+}
+
+/// The forward-jets path of procedural models gives the reference path's energy,
+/// terms, curvatures and gradients for every constraint kind, in 2D and 3D.
+#[test]
+fn the_procedural_jets_path_agrees_with_the_reference_path() {
+    use idrag_field::curvature::{curvatures, normal};
+    for (name, points) in [
+        (
+            "emoji",
+            vec![vec![0.0, -0.4576], vec![-0.28, 0.478], vec![0.79, 0.1]],
+        ),
+        (
+            "flower",
+            vec![
+                vec![0.264, 0.266, 0.0],
+                vec![-0.1, 0.12, 0.08],
+                vec![0.05, -0.2, 0.02],
+            ],
+        ),
+        (
+            "cup",
+            vec![
+                vec![0.38, 0.375, 0.0],
+                vec![0.0, -0.4, 0.0],
+                vec![-0.35, 0.1, 0.1],
+            ],
+        ),
+    ] {
+        let f = field(name, &[]);
+        let th0 = f.theta0();
+        let make = |kind, source: Vec<f64>, terms: Terms| {
+            let d = &idrag_field::reference::derivatives(&f, &th0, &[source.clone()])[0];
+            let n0 = normal(&d.grad);
+            Constraint {
+                kind,
+                target: source.iter().map(|v| v + 0.01).collect(),
+                source,
+                terms,
+                given: None,
+                f0: d.value,
+                tilted_n0: n0.iter().rev().copied().collect(),
+                n0,
+                k0: curvatures(&d.grad, &d.hess),
+            }
+        };
+        let t = |l, o, tl, k, alpha| Terms {
+            level_set: l,
+            orientation: o,
+            tilt: tl,
+            curvature: k,
+            alpha,
+        };
+        let cs = vec![
+            make(Kind::Drag, points[0].clone(), t(1.0, 0.3, 0.2, 0.05, 1.5)),
+            make(Kind::Pin, points[1].clone(), t(1.0, 0.1, 0.0, 0.0, 1.0)),
+            make(
+                Kind::Floating,
+                points[2].clone(),
+                t(0.5, 0.0, 0.0, 0.1, 1.0),
+            ),
+        ];
+        let theta: Vec<f64> = th0.iter().map(|v| v * 1.01).collect();
+        let xs: Vec<Vec<f64>> = cs.iter().map(|c| c.target.clone()).collect();
+        let jets = ProceduralPath::new(f.procedural().unwrap(), &cs);
+        for baseline in [false, true] {
+            let want = evaluate(
+                &f,
+                &cs,
+                &theta,
+                &xs,
+                baseline,
+                false,
+                burn_backend::FloatDType::F64,
+            );
+            let got = jets.evaluate(&cs, &theta, &xs, baseline);
+            let close = |a: f64, b: f64, what: &str| {
+                assert!(
+                    (a - b).abs() <= 1e-8 * b.abs().max(1e-6),
+                    "{name} baseline {baseline} {what}: {a} vs {b}"
+                )
+            };
+            close(got.energy, want.energy, "energy");
+            for (a, b) in got.grad_theta.iter().zip(&want.grad_theta) {
+                close(*a, *b, "∂E/∂θ");
+            }
+            for (a, b) in got
+                .grad_x
+                .iter()
+                .flatten()
+                .zip(want.grad_x.iter().flatten())
+            {
+                close(*a, *b, "∂E/∂x");
+            }
+            for (a, b) in got
+                .curvatures
+                .iter()
+                .flatten()
+                .zip(want.curvatures.iter().flatten())
+            {
+                close(*a, *b, "κ");
+            }
+            for (a, b) in got.terms.iter().zip(&want.terms) {
+                close(a.orientation, b.orientation, "orientation");
+                close(a.curvature, b.curvature, "curvature term");
+            }
+        }
+    }
+}

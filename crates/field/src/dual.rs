@@ -10,8 +10,8 @@
 //! ```
 //! use idrag_field::dual::Dual;
 //! use idrag_shape::Real;
-//! let x = Dual::variable(3.0, 0);
-//! let y = Dual::variable(2.0, 1);
+//! let x = Dual::<2>::variable(3.0, 0);
+//! let y = Dual::<2>::variable(2.0, 1);
 //! let f = (x.clone() * y.clone()).sin() + x.sq();
 //! assert!((f.d[0] - (2.0 * 6f64.cos() + 6.0)).abs() < 1e-12); // ∂f/∂x = y cos(xy) + 2x
 //! assert!((f.d[1] - 3.0 * 6f64.cos()).abs() < 1e-12); // ∂f/∂y = x cos(xy)
@@ -23,86 +23,83 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 /// Derivative components a [`Dual`] carries: `1 + 3 + 6` for a 3D jet.
 pub const MAX_DUAL: usize = 10;
 
-/// A value and its derivatives in up to [`MAX_DUAL`] variables.
+/// A value and its derivatives in `N` variables (default [`MAX_DUAL`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Dual {
+pub struct Dual<const N: usize = MAX_DUAL> {
     pub v: f64,
-    pub d: [f64; MAX_DUAL],
+    pub d: [f64; N],
 }
 
-impl Dual {
+impl<const N: usize> Dual<N> {
     /// A constant.
-    pub fn constant(v: f64) -> Dual {
-        Dual {
-            v,
-            d: [0.0; MAX_DUAL],
-        }
+    pub fn constant(v: f64) -> Dual<N> {
+        Dual { v, d: [0.0; N] }
     }
     /// Variable number `k` (`∂/∂k = 1`).
-    pub fn variable(v: f64, k: usize) -> Dual {
-        let mut d = [0.0; MAX_DUAL];
+    pub fn variable(v: f64, k: usize) -> Dual<N> {
+        let mut d = [0.0; N];
         d[k] = 1.0;
         Dual { v, d }
     }
     /// `(f(v), f'(v) d)`.
-    fn chain(self, v: f64, dv: f64) -> Dual {
+    fn chain(self, v: f64, dv: f64) -> Dual<N> {
         Dual {
             v,
             d: self.d.map(|x| x * dv),
         }
     }
-    fn zip(a: [f64; MAX_DUAL], b: [f64; MAX_DUAL], f: impl Fn(f64, f64) -> f64) -> [f64; MAX_DUAL] {
+    fn zip(a: [f64; N], b: [f64; N], f: impl Fn(f64, f64) -> f64) -> [f64; N] {
         std::array::from_fn(|k| f(a[k], b[k]))
     }
 }
 
-impl Add for Dual {
-    type Output = Dual;
-    fn add(self, o: Dual) -> Dual {
+impl<const N: usize> Add for Dual<N> {
+    type Output = Dual<N>;
+    fn add(self, o: Dual<N>) -> Dual<N> {
         Dual {
             v: self.v + o.v,
-            d: Dual::zip(self.d, o.d, |a, b| a + b),
+            d: Dual::<N>::zip(self.d, o.d, |a, b| a + b),
         }
     }
 }
 
-impl Sub for Dual {
-    type Output = Dual;
-    fn sub(self, o: Dual) -> Dual {
+impl<const N: usize> Sub for Dual<N> {
+    type Output = Dual<N>;
+    fn sub(self, o: Dual<N>) -> Dual<N> {
         Dual {
             v: self.v - o.v,
-            d: Dual::zip(self.d, o.d, |a, b| a - b),
+            d: Dual::<N>::zip(self.d, o.d, |a, b| a - b),
         }
     }
 }
 
 // The product and quotient rules are what these impls are for.
 #[allow(clippy::suspicious_arithmetic_impl)]
-impl Mul for Dual {
-    type Output = Dual;
-    fn mul(self, o: Dual) -> Dual {
+impl<const N: usize> Mul for Dual<N> {
+    type Output = Dual<N>;
+    fn mul(self, o: Dual<N>) -> Dual<N> {
         Dual {
             v: self.v * o.v,
-            d: Dual::zip(self.d, o.d, |a, b| a * o.v + self.v * b),
+            d: Dual::<N>::zip(self.d, o.d, |a, b| a * o.v + self.v * b),
         }
     }
 }
 
 #[allow(clippy::suspicious_arithmetic_impl)]
-impl Div for Dual {
-    type Output = Dual;
-    fn div(self, o: Dual) -> Dual {
+impl<const N: usize> Div for Dual<N> {
+    type Output = Dual<N>;
+    fn div(self, o: Dual<N>) -> Dual<N> {
         let q = self.v / o.v;
         Dual {
             v: q,
-            d: Dual::zip(self.d, o.d, |a, b| (a - q * b) / o.v),
+            d: Dual::<N>::zip(self.d, o.d, |a, b| (a - q * b) / o.v),
         }
     }
 }
 
-impl Neg for Dual {
-    type Output = Dual;
-    fn neg(self) -> Dual {
+impl<const N: usize> Neg for Dual<N> {
+    type Output = Dual<N>;
+    fn neg(self) -> Dual<N> {
         Dual {
             v: -self.v,
             d: self.d.map(|x| -x),
@@ -110,70 +107,70 @@ impl Neg for Dual {
     }
 }
 
-impl Real for Dual {
-    fn lit(&self, v: f64) -> Dual {
-        Dual::constant(v)
+impl<const N: usize> Real for Dual<N> {
+    fn lit(&self, v: f64) -> Dual<N> {
+        Dual::<N>::constant(v)
     }
-    fn add_c(self, c: f64) -> Dual {
+    fn add_c(self, c: f64) -> Dual<N> {
         Dual {
             v: self.v + c,
             d: self.d,
         }
     }
-    fn mul_c(self, c: f64) -> Dual {
+    fn mul_c(self, c: f64) -> Dual<N> {
         self.chain(self.v * c, c)
     }
-    fn sqrt(self) -> Dual {
+    fn sqrt(self) -> Dual<N> {
         let r = self.v.sqrt();
         self.chain(r, 0.5 / r)
     }
-    fn sin(self) -> Dual {
+    fn sin(self) -> Dual<N> {
         self.chain(self.v.sin(), self.v.cos())
     }
-    fn cos(self) -> Dual {
+    fn cos(self) -> Dual<N> {
         self.chain(self.v.cos(), -self.v.sin())
     }
-    fn exp(self) -> Dual {
+    fn exp(self) -> Dual<N> {
         let e = self.v.exp();
         self.chain(e, e)
     }
-    fn ln(self) -> Dual {
+    fn ln(self) -> Dual<N> {
         self.chain(self.v.ln(), 1.0 / self.v)
     }
-    fn abs(self) -> Dual {
+    fn abs(self) -> Dual<N> {
         self.chain(self.v.abs(), if self.v < 0.0 { -1.0 } else { 1.0 })
     }
-    fn floor(self) -> Dual {
-        Dual::constant(self.v.floor())
+    fn floor(self) -> Dual<N> {
+        Dual::<N>::constant(self.v.floor())
     }
-    fn atan2(self, x: Dual) -> Dual {
+    fn atan2(self, x: Dual<N>) -> Dual<N> {
         // d atan2(y, x) = (x dy − y dx) / (x² + y²)
         let r2 = self.v * self.v + x.v * x.v;
         Dual {
             v: self.v.atan2(x.v),
-            d: Dual::zip(self.d, x.d, |dy, dx| (x.v * dy - self.v * dx) / r2),
+            d: Dual::<N>::zip(self.d, x.d, |dy, dx| (x.v * dy - self.v * dx) / r2),
         }
     }
-    fn max(self, o: Dual) -> Dual {
+    fn max(self, o: Dual<N>) -> Dual<N> {
         if self.v >= o.v { self } else { o }
     }
-    fn min(self, o: Dual) -> Dual {
+    fn min(self, o: Dual<N>) -> Dual<N> {
         if self.v <= o.v { self } else { o }
     }
-    fn clamp(self, lo: f64, hi: f64) -> Dual {
+    fn clamp(self, lo: f64, hi: f64) -> Dual<N> {
         if self.v < lo {
-            Dual::constant(lo)
+            Dual::<N>::constant(lo)
         } else if self.v > hi {
-            Dual::constant(hi)
+            Dual::<N>::constant(hi)
         } else {
             self
         }
     }
-    fn step(self) -> Dual {
-        Dual::constant(if self.v >= 0.0 { 1.0 } else { 0.0 })
+    fn step(self) -> Dual<N> {
+        Dual::<N>::constant(if self.v >= 0.0 { 1.0 } else { 0.0 })
     }
-    fn step_strict(self) -> Dual {
-        Dual::constant(if self.v > 0.0 { 1.0 } else { 0.0 })
+    fn step_strict(self) -> Dual<N> {
+        Dual::<N>::constant(if self.v > 0.0 { 1.0 } else { 0.0 })
     }
 }
 

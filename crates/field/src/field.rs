@@ -50,6 +50,11 @@ pub trait Field: Sync {
     fn decoder(&self) -> Option<&PlainMlp> {
         None
     }
+    /// The procedural model behind the field, for forward-mode jets
+    /// ([`crate::hyperjet`]); θ is then its parameter vector.
+    fn procedural(&self) -> Option<&Model> {
+        None
+    }
 }
 
 /// A procedural model with its named, bounded parameters.
@@ -94,6 +99,9 @@ impl Field for ProceduralField {
     fn value(&self, theta: &[f64], x: &[f64]) -> f64 {
         let p = [x[0], x[1], x.get(2).copied().unwrap_or(0.0)];
         self.model.eval_f64(theta, &p)
+    }
+    fn procedural(&self) -> Option<&Model> {
+        Some(&self.model)
     }
     fn describe(&self) -> String {
         format!(

@@ -21,6 +21,7 @@ mod conformance;
 pub mod curvature;
 pub mod dual;
 mod field;
+pub mod hyperjet;
 mod jets;
 pub mod kernel;
 mod probe;

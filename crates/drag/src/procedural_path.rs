@@ -1,0 +1,134 @@
+//! The edit energy of a procedural model by forward-mode jets
+//! ([`idrag_field::hyperjet`]): the model's tree evaluated once per constraint
+//! point on second-order jets in `x` whose entries are duals in θ (and in the point,
+//! for floating constraints) gives `f`, `∇f`, `∇²f` with their derivatives; the
+//! same [`terms`] formulas on those duals give `E` and `∂E/∂(θ, x)` directly.
+//! Same numbers as [`crate::evaluate`]; tested against it.
+
+use crate::constraint::{Constraint, Kind};
+use crate::energy::{Evaluation, Targets, TermValues, terms, weights};
+use idrag_field::dual::Dual;
+use idrag_field::hyperjet::{Jet2, pair};
+use idrag_shape::Model;
+
+/// A procedural model ready for jets: which dual variable each θ entry and each
+/// floating point's coordinates are.
+pub struct ProceduralPath {
+    model: Model,
+    dim: usize,
+    /// First variable of each floating constraint's point (θ takes `0..len θ`).
+    slots: Vec<Option<usize>>,
+    vars: usize,
+}
+
+impl ProceduralPath {
+    pub fn new(model: &Model, constraints: &[Constraint]) -> ProceduralPath {
+        let dim = model.dim as usize;
+        let mut vars = model.params.len();
+        let slots = constraints
+            .iter()
+            .map(|c| {
+                (c.kind == Kind::Floating).then(|| {
+                    vars += dim;
+                    vars - dim
+                })
+            })
+            .collect();
+        ProceduralPath {
+            model: model.clone(),
+            dim,
+            slots,
+            vars,
+        }
+    }
+
+    /// `E` and its gradients at θ and the points `xs` (all terms and curvatures).
+    pub fn evaluate(
+        &self,
+        constraints: &[Constraint],
+        theta: &[f64],
+        xs: &[Vec<f64>],
+        baseline: bool,
+    ) -> Evaluation {
+        // Duals as wide as needed, from a few fixed sizes.
+        match self.vars {
+            0..=8 => self.eval::<8>(constraints, theta, xs, baseline),
+            9..=16 => self.eval::<16>(constraints, theta, xs, baseline),
+            17..=32 => self.eval::<32>(constraints, theta, xs, baseline),
+            _ => self.eval::<64>(constraints, theta, xs, baseline),
+        }
+    }
+
+    fn eval<const N: usize>(
+        &self,
+        constraints: &[Constraint],
+        theta: &[f64],
+        xs: &[Vec<f64>],
+        baseline: bool,
+    ) -> Evaluation {
+        assert!(self.vars <= N, "{} variables in duals of {N}", self.vars);
+        let d = self.dim;
+        let th: Vec<Jet2<N>> = theta
+            .iter()
+            .enumerate()
+            .map(|(k, &t)| Jet2::constant(Dual::variable(t, k)))
+            .collect();
+        let mut ev = Evaluation {
+            energy: 0.0,
+            terms: Vec::new(),
+            values: Vec::new(),
+            curvatures: Vec::new(),
+            grad_theta: vec![0.0; theta.len()],
+            grad_x: Vec::new(),
+        };
+        for ((c, x), slot) in constraints.iter().zip(xs).zip(&self.slots) {
+            let p: [Jet2<N>; 3] = std::array::from_fn(|k| match (k < d, slot) {
+                (false, _) => Jet2::constant(Dual::constant(0.0)),
+                (true, Some(s)) => Jet2::coordinate_dual(Dual::variable(x[k], s + k), k),
+                (true, None) => Jet2::coordinate(x[k], k),
+            });
+            let j = self.model.eval(&th, &p);
+            let g: Vec<Dual<N>> = j.g[..d].to_vec();
+            let h: Vec<Dual<N>> = (0..d * d).map(|k| j.h[pair(k / d, k % d)]).collect();
+            let constant = |v: &[f64]| v.iter().map(|&x| Dual::constant(x)).collect();
+            let targets = Targets {
+                f0: Dual::constant(c.f0),
+                n0: constant(&c.n0),
+                tilted_n0: constant(&c.tilted_n0),
+                kappa: c
+                    .k0
+                    .iter()
+                    .map(|k| Dual::constant(c.terms.alpha * k))
+                    .collect(),
+            };
+            let (t, k) = terms(&j.v, &g, &h, &targets);
+            let w = weights(c, baseline);
+            let total = t.iter().zip(w).filter(|(_, w)| *w != 0.0).fold(
+                Dual::<N>::constant(0.0),
+                |a, (t, w)| {
+                    a + Dual {
+                        v: t.v * w,
+                        d: t.d.map(|x| x * w),
+                    }
+                },
+            );
+            ev.energy += total.v;
+            for (gt, dt) in ev.grad_theta.iter_mut().zip(&total.d) {
+                *gt += dt;
+            }
+            ev.grad_x.push(match slot {
+                Some(s) => total.d[*s..s + d].to_vec(),
+                None => vec![0.0; d],
+            });
+            ev.terms.push(TermValues {
+                level_set: t[0].v,
+                orientation: t[1].v,
+                tilt: t[2].v,
+                curvature: t[3].v,
+            });
+            ev.values.push(j.v.v);
+            ev.curvatures.push(k.iter().map(|k| k.v).collect());
+        }
+        ev
+    }
+}
