@@ -883,3 +883,38 @@ fn derivatives_of_the_shipped_decoder_match_finite_differences() {
         assert!((a - b).abs() < 1e-3 * (1.0 + b.abs()), "{a} vs {b}");
     }
 }
+
+#[test]
+fn the_figure_examples_are_listed_and_run() {
+    let list = json(&ok(&["examples", "--json"]));
+    let list = list.as_array().unwrap();
+    assert!(list.len() >= 5, "{list:?}");
+    for e in list {
+        let file = e["file"].as_str().unwrap();
+        assert!(std::path::Path::new(file).is_file(), "{file}");
+        let model = e["model"].as_str().unwrap();
+        assert!(ok(&["models", model]).contains("parameters"), "{model}");
+    }
+    let out = tmp("examples");
+    let text = ok(&[
+        "examples",
+        "--only",
+        "fig8-rounded-corner-steps",
+        "--run",
+        out.to_str().unwrap(),
+    ]);
+    assert!(text.contains("ours:"), "{text}");
+    let dir = out.join("fig8-rounded-corner-steps");
+    for f in [
+        "compare.png",
+        "edit.json",
+        "ours/report.json",
+        "baseline/report.json",
+    ] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    let r = json(&std::fs::read_to_string(dir.join("ours/report.json")).unwrap());
+    assert_eq!(r["path"], "kernel");
+    assert!(fails(&["examples", "--only", "no-such-figure"]).contains("no example"));
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -41,6 +41,8 @@ pub enum Command {
     Edit(crate::edit_cmd::EditArgs),
     /// Run an edit with the baseline (level set only) and the full method, side by side.
     Compare(crate::edit_cmd::CompareArgs),
+    /// The paper's figures as edit files; `--run DIR` writes their comparisons.
+    Examples(crate::examples_cmd::ExamplesArgs),
     /// The README's main job: the paper's letter edits on the shipped glyph checkpoint and a 3D edit.
     Demo(crate::edit_cmd::DemoArgs),
     /// Speed figures: mesh distance and marching cubes, the reference edit, training steps.
@@ -241,6 +243,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Edit(a) => crate::edit_cmd::edit(a),
         Command::Compare(a) => crate::edit_cmd::compare(a),
         Command::Demo(a) => crate::edit_cmd::demo(a),
+        Command::Examples(a) => crate::examples_cmd::examples(a),
         Command::Bench(c) => crate::bench_cmd::bench(c),
     }
 }

@@ -280,7 +280,7 @@ pub fn write_edit(
     Ok((before, after))
 }
 
-fn summary(name: &str, r: &EditResult) -> String {
+pub fn summary(name: &str, r: &EditResult) -> String {
     let res: Vec<String> = r
         .report
         .constraints

@@ -9,6 +9,7 @@ mod commands;
 mod device;
 mod edit_cmd;
 mod eval_cmd;
+mod examples_cmd;
 mod fields;
 mod gen_cmd;
 mod models;

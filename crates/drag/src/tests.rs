@@ -506,3 +506,65 @@ fn the_procedural_jets_path_agrees_with_the_reference_path() {
         }
     }
 }
+
+/// Fig. 3 (examples/figures/fig3-emoji-smile-{more,less}.json): a pin on the lower
+/// lip with the curvature scale α makes the mouth's curve tighter (α = 1.6) or
+/// flatter (α = 0.5), and the lip stays where it was.
+#[test]
+fn fig3_the_curvature_scale_makes_the_emoji_smile_more_or_less() {
+    let f = field("emoji", &[]);
+    let mut seen = Vec::new();
+    for (spec, alpha) in [
+        (
+            include_str!("../../../examples/figures/fig3-emoji-smile-more.json"),
+            1.6,
+        ),
+        (
+            include_str!("../../../examples/figures/fig3-emoji-smile-less.json"),
+            0.5,
+        ),
+    ] {
+        let e = edit(&f, spec, false);
+        let c = &e.report.constraints[0];
+        let (k0, k) = (c.curvature_before[0], c.curvature_after[0]);
+        assert!(
+            (k - alpha * k0).abs() < 0.05 * (alpha * k0).abs(),
+            "α {alpha}: κ {k0} -> {k}"
+        );
+        assert!(c.residual < 5e-3, "the lip moved: {c:?}");
+        seen.push(k.abs());
+        seen.push(k0.abs());
+    }
+    assert!(
+        seen[0] > 1.4 * seen[1] && seen[2] < 0.6 * seen[3],
+        "{seen:?}"
+    );
+}
+
+/// Fig. 8 (examples/figures/fig8-rounded-corner-steps.json, on `rounded-rect` with
+/// hx = 0.25, hy = 0.2): dragging a point of the rounded corner far to the right
+/// fails in one step (the target sits by the flat side, which the corner's
+/// parameters do not reach: the corner collapses, the energy does not fall) and
+/// succeeds in 6 steps (the corner arrives with its curvature).
+#[test]
+fn fig8_a_long_drag_fails_in_one_step_and_succeeds_in_several() {
+    let f = field("rounded-rect", &[("hx", 0.25), ("hy", 0.2)]);
+    let text = include_str!("../../../examples/figures/fig8-rounded-corner-steps.json");
+    let stepped = edit(&f, text, false);
+    let mut one = EditSpec::from_json(text).unwrap();
+    one.solver.steps = 1;
+    let one = solve(&f, &one, false, &mut |_, _, _| {}).unwrap();
+    let (c1, c6) = (&one.report.constraints[0], &stepped.report.constraints[0]);
+    let k0 = c6.curvature_target[0];
+    assert!(
+        c1.curvature_after[0] < 0.5 * k0,
+        "one step kept the corner: {c1:?}"
+    );
+    assert!(
+        one.report.energy_after > 0.1 * one.report.energy_before,
+        "{:?}",
+        one.report.energy_after
+    );
+    assert!(c6.residual < 2e-3, "{c6:?}");
+    assert!((c6.curvature_after[0] - k0).abs() < 0.05 * k0, "{c6:?}");
+}

@@ -1,0 +1,126 @@
+//! `idrag examples`: the paper's figures as edit files (`examples/figures/`), with
+//! the model each runs on; `--run DIR` writes `idrag compare`'s images for each.
+
+use crate::edit_cmd::{compare_into, summary};
+use crate::fields::{FieldArgs, Loaded};
+use anyhow::{Context, Result};
+use clap::Args;
+use idrag_drag::EditSpec;
+use std::path::PathBuf;
+
+/// One figure: its edit file (embedded, so the command works from anywhere), the
+/// model and parameters it runs on, and what the paper says it shows.
+pub struct Example {
+    pub name: &'static str,
+    pub figure: &'static str,
+    pub model: &'static str,
+    pub params: &'static [&'static str],
+    pub spec: &'static str,
+    pub shows: &'static str,
+}
+
+pub const EXAMPLES: &[Example] = &[
+    Example {
+        name: "fig3-emoji-smile-more",
+        figure: "Fig. 3",
+        model: "emoji",
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig3-emoji-smile-more.json"),
+        shows: "a pin on the lower lip with curvature scale α = 1.6 tightens the smile's curve",
+    },
+    Example {
+        name: "fig3-emoji-smile-less",
+        figure: "Fig. 3",
+        model: "emoji",
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig3-emoji-smile-less.json"),
+        shows: "the same pin with α = 0.5 flattens it",
+    },
+    Example {
+        name: "fig8-rounded-corner-steps",
+        figure: "Fig. 8",
+        model: "rounded-rect",
+        params: &["hx=0.25", "hy=0.2"],
+        spec: include_str!("../../../examples/figures/fig8-rounded-corner-steps.json"),
+        shows: "a long drag of a rounded corner: fails in one step (set steps to 1), succeeds in 6",
+    },
+    Example {
+        name: "fig9a-flower-tangential",
+        figure: "Fig. 9a",
+        model: "flower",
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig9a-flower-tangential.json"),
+        shows: "a drag tangential to a petal: the baseline leaves the flower as it is, the curvature term turns it",
+    },
+    Example {
+        name: "fig9d-snowman-floating-neck",
+        figure: "Fig. 9d",
+        model: "snowman",
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig9d-snowman-floating-neck.json"),
+        shows: "dragging the body down with a floating curvature constraint on the neck carries the head along",
+    },
+];
+
+#[derive(Args, Debug)]
+pub struct ExamplesArgs {
+    /// Run each example (baseline and ours) and write DIR/NAME/compare.png and the reports.
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    /// Only the example of this name.
+    #[arg(long)]
+    pub only: Option<String>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn examples(a: ExamplesArgs) -> Result<()> {
+    let chosen: Vec<&Example> = EXAMPLES
+        .iter()
+        .filter(|e| a.only.as_deref().is_none_or(|n| n == e.name))
+        .collect();
+    if chosen.is_empty() {
+        anyhow::bail!(
+            "--only: no example `{}` (see `idrag examples`)",
+            a.only.unwrap_or_default()
+        );
+    }
+    if a.json && a.run.is_none() {
+        let v: Vec<serde_json::Value> = chosen
+            .iter()
+            .map(|e| serde_json::json!({"name": e.name, "figure": e.figure, "model": e.model,
+                "params": e.params, "file": format!("examples/figures/{}.json", e.name), "shows": e.shows}))
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    for e in chosen {
+        let params = e
+            .params
+            .iter()
+            .map(|p| format!(" --param {p}"))
+            .collect::<String>();
+        println!(
+            "{} ({}): {}\n  idrag compare --model {}{params} --spec examples/figures/{}.json --out {}",
+            e.name, e.figure, e.shows, e.model, e.name, e.name
+        );
+        if let Some(dir) = &a.run {
+            let loaded = Loaded::load(&FieldArgs {
+                model: e.model.into(),
+                param: e.params.iter().map(|s| s.to_string()).collect(),
+                params_file: None,
+                shape: None,
+                latent: None,
+            })?;
+            let spec =
+                EditSpec::from_json(e.spec).with_context(|| format!("example {}", e.name))?;
+            let out = dir.join(e.name);
+            let (base, ours) = compare_into(&loaded, &spec, &out, 384, 96)?;
+            std::fs::write(out.join("edit.json"), e.spec)
+                .with_context(|| format!("cannot write into `{}`", out.display()))?;
+            println!("  {}", summary("baseline", &base));
+            println!("  {}", summary("ours", &ours));
+        }
+    }
+    Ok(())
+}
