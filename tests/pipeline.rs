@@ -918,3 +918,34 @@ fn the_figure_examples_are_listed_and_run() {
     assert!(fails(&["examples", "--only", "no-such-figure"]).contains("no example"));
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn the_drag_benchmark_reports_ground_truth_errors() {
+    let v = json(&ok(&[
+        "bench", "drag", "--cases", "2", "--model", "circle", "--model", "snowman", "--json",
+    ]));
+    for m in ["circle", "snowman"] {
+        let s = &v["models"][m];
+        assert_eq!(s["cases"], 2, "{v}");
+        for k in [
+            "median_feature_error_ours",
+            "median_feature_error_baseline",
+            "median_chamfer_ours",
+            "median_chamfer_baseline",
+            "median_ms_per_edit_ours",
+        ] {
+            let x = s[k].as_f64().unwrap_or_else(|| panic!("{m} {k} in {v}"));
+            assert!(x.is_finite() && x >= 0.0, "{m} {k} {x}");
+        }
+    }
+    assert_eq!(v["overall"]["cases"], 4);
+    // The circle's features are exact rays from its centre: a drag to them is met.
+    assert!(
+        v["models"]["circle"]["median_feature_error_ours"]
+            .as_f64()
+            .unwrap()
+            < 0.01,
+        "{v}"
+    );
+    assert!(fails(&["bench", "drag", "--model", "nope"]).contains("nope"));
+}

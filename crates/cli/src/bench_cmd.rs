@@ -21,6 +21,8 @@ pub enum BenchCommand {
     Train(BenchTrain),
     /// Time per point of value, gradient, Hessian and curvatures on both derivative paths.
     Derivatives(BenchDerivatives),
+    /// Drags with ground truth on procedural models: feature errors, Chamfer, time.
+    Drag(crate::bench_drag::BenchDrag),
 }
 
 #[derive(Args, Debug)]
@@ -126,6 +128,7 @@ pub fn bench(c: BenchCommand) -> Result<()> {
         BenchCommand::Edit(a) => edit(a),
         BenchCommand::Train(a) => train(a),
         BenchCommand::Derivatives(a) => derivatives_bench(a),
+        BenchCommand::Drag(a) => crate::bench_drag::drag(a),
     }
 }
 

@@ -5,6 +5,7 @@
 //! crate only parses arguments, shows progress and reports errors.
 
 mod bench_cmd;
+mod bench_drag;
 mod commands;
 mod device;
 mod edit_cmd;
