@@ -21,6 +21,22 @@ pub struct Example {
 
 pub const EXAMPLES: &[Example] = &[
     Example {
+        name: "fig1-flower-close",
+        figure: "Fig. 1",
+        model: "flower",
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig1-flower-close.json"),
+        shows: "dragging a petal up and inward closes the flower; the curvature term inflates the petals less",
+    },
+    Example {
+        name: "fig2-emoji-tilt-eyebrow",
+        figure: "Fig. 2",
+        model: "emoji",
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig2-emoji-tilt-eyebrow.json"),
+        shows: "a pin with a 15° tilt turns the eyebrow where it is",
+    },
+    Example {
         name: "fig3-emoji-smile-more",
         figure: "Fig. 3",
         model: "emoji",
@@ -35,6 +51,14 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: include_str!("../../../examples/figures/fig3-emoji-smile-less.json"),
         shows: "the same pin with α = 0.5 flattens it",
+    },
+    Example {
+        name: "fig4-emoji-upper-lip",
+        figure: "Fig. 4",
+        model: "emoji",
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig4-emoji-upper-lip.json"),
+        shows: "the level-set term reaches the target but turns the lip's curve over; the curvature term keeps it (a trade-off)",
     },
     Example {
         name: "fig8-rounded-corner-steps",

@@ -568,3 +568,60 @@ fn fig8_a_long_drag_fails_in_one_step_and_succeeds_in_several() {
     assert!(c6.residual < 2e-3, "{c6:?}");
     assert!((c6.curvature_after[0] - k0).abs() < 0.05 * k0, "{c6:?}");
 }
+
+/// Fig. 1 (examples/figures/fig1-flower-close.json): dragging a point of a petal
+/// up and inward closes the flower; the level-set term alone does it largely by
+/// inflating the petals, the curvature term closes it more with less inflation.
+#[test]
+fn fig1_closing_the_flower_inflates_the_petals_less_with_curvature() {
+    let f = field("flower", &[]);
+    let spec = include_str!("../../../examples/figures/fig1-flower-close.json");
+    let (ours, base) = (edit(&f, spec, false), edit(&f, spec, true));
+    let names = f.theta_names();
+    let at = |n: &str| names.iter().position(|m| m == n).unwrap();
+    let t0 = f.theta0();
+    let d = |e: &EditResult, n: &str| e.theta[at(n)] - t0[at(n)];
+    eprintln!("ours {:?}\nbase {:?}", ours.theta, base.theta);
+    assert!(ours.report.constraints[0].residual < 1e-3 && base.report.constraints[0].residual < 1e-3);
+    assert!(d(&ours, "opening") > d(&base, "opening") && d(&ours, "opening") > 0.1);
+    assert!(
+        d(&ours, "thickness") < 0.8 * d(&base, "thickness"),
+        "inflation: ours {} baseline {}",
+        d(&ours, "thickness"),
+        d(&base, "thickness")
+    );
+}
+
+/// Fig. 4 (examples/figures/fig4-emoji-upper-lip.json): the level-set term brings
+/// the upper lip to the target but turns the lip's curve over; with the curvature
+/// term the lip keeps its curve and the edit stops at a trade-off part of the way.
+#[test]
+fn fig4_the_upper_lip_keeps_its_curve_only_with_curvature() {
+    let f = field("emoji", &[]);
+    let spec = include_str!("../../../examples/figures/fig4-emoji-upper-lip.json");
+    let (ours, base) = (edit(&f, spec, false), edit(&f, spec, true));
+    let (o, b) = (&ours.report.constraints[0], &base.report.constraints[0]);
+    let k0 = o.curvature_target[0];
+    let start = base.report.energy_before.sqrt();
+    assert!(b.residual < 1e-3, "{b:?}");
+    assert!((b.curvature_after[0] - k0).abs() > 0.5 * k0.abs(), "{b:?}");
+    assert!((o.curvature_after[0] - k0).abs() < 0.1 * k0.abs(), "{o:?}");
+    assert!(o.residual < 0.6 * start, "no progress: {} of {start}", o.residual);
+}
+
+/// Fig. 2 (examples/figures/fig2-emoji-tilt-eyebrow.json): a pin with a tilt of 15°
+/// on the eyebrow keeps the point on the outline and turns the outline's normal
+/// there by 15°.
+#[test]
+fn fig2_a_tilt_pin_turns_the_eyebrow() {
+    let f = field("emoji", &[]);
+    let spec = include_str!("../../../examples/figures/fig2-emoji-tilt-eyebrow.json");
+    let e = edit(&f, spec, false);
+    let p = e.constraints[0].source.clone();
+    let before = &probe(&f, &f.theta0(), std::slice::from_ref(&p))[0];
+    let after = &probe(&f, &e.theta, std::slice::from_ref(&p))[0];
+    let angle = |n: &[f64]| n[1].atan2(n[0]);
+    let turned = (angle(&after.normal) - angle(&before.normal)).to_degrees();
+    assert!((turned - 15.0).abs() < 1.0, "turned {turned}°");
+    assert!(after.value.abs() < 1e-3, "left the outline: f = {}", after.value);
+}
