@@ -61,6 +61,14 @@ pub const EXAMPLES: &[Example] = &[
         shows: "the level-set term reaches the target but turns the lip's curve over; the curvature term keeps it (a trade-off)",
     },
     Example {
+        name: "fig7-house-tilt-bend",
+        figure: "Fig. 7",
+        model: "house",
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig7-house-tilt-bend.json"),
+        shows: "dragging the side wall down does not bend the house (baseline); a tilt at the target does",
+    },
+    Example {
         name: "fig8-rounded-corner-steps",
         figure: "Fig. 8",
         model: "rounded-rect",

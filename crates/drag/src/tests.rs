@@ -582,7 +582,9 @@ fn fig1_closing_the_flower_inflates_the_petals_less_with_curvature() {
     let t0 = f.theta0();
     let d = |e: &EditResult, n: &str| e.theta[at(n)] - t0[at(n)];
     eprintln!("ours {:?}\nbase {:?}", ours.theta, base.theta);
-    assert!(ours.report.constraints[0].residual < 1e-3 && base.report.constraints[0].residual < 1e-3);
+    assert!(
+        ours.report.constraints[0].residual < 1e-3 && base.report.constraints[0].residual < 1e-3
+    );
     assert!(d(&ours, "opening") > d(&base, "opening") && d(&ours, "opening") > 0.1);
     assert!(
         d(&ours, "thickness") < 0.8 * d(&base, "thickness"),
@@ -606,7 +608,11 @@ fn fig4_the_upper_lip_keeps_its_curve_only_with_curvature() {
     assert!(b.residual < 1e-3, "{b:?}");
     assert!((b.curvature_after[0] - k0).abs() > 0.5 * k0.abs(), "{b:?}");
     assert!((o.curvature_after[0] - k0).abs() < 0.1 * k0.abs(), "{o:?}");
-    assert!(o.residual < 0.6 * start, "no progress: {} of {start}", o.residual);
+    assert!(
+        o.residual < 0.6 * start,
+        "no progress: {} of {start}",
+        o.residual
+    );
 }
 
 /// Fig. 2 (examples/figures/fig2-emoji-tilt-eyebrow.json): a pin with a tilt of 15°
@@ -623,5 +629,42 @@ fn fig2_a_tilt_pin_turns_the_eyebrow() {
     let angle = |n: &[f64]| n[1].atan2(n[0]);
     let turned = (angle(&after.normal) - angle(&before.normal)).to_degrees();
     assert!((turned - 15.0).abs() < 1.0, "turned {turned}°");
-    assert!(after.value.abs() < 1e-3, "left the outline: f = {}", after.value);
+    assert!(
+        after.value.abs() < 1e-3,
+        "left the outline: f = {}",
+        after.value
+    );
+}
+
+/// Fig. 7 (examples/figures/fig7-house-tilt-bend.json): dragging a point of the
+/// side wall down does not bend the house (the target is already on the wall; the
+/// level-set term has nothing to ask of `bend`); adding a tilt of the wall's
+/// normal at the target bends it.
+#[test]
+fn fig7_a_tilt_bends_the_house_where_a_drag_does_not() {
+    let f = field("house", &[]);
+    let spec = include_str!("../../../examples/figures/fig7-house-tilt-bend.json");
+    let bend = f.theta_names().iter().position(|n| n == "bend").unwrap();
+    let tilted = edit(&f, spec, false);
+    let plain = edit(&f, spec, true);
+    let t0 = f.theta0()[bend];
+    eprintln!(
+        "bend: tilt {} drag {}",
+        tilted.theta[bend], plain.theta[bend]
+    );
+    assert!(
+        tilted.theta[bend] - t0 > 0.05,
+        "tilt: bend {}",
+        tilted.theta[bend]
+    );
+    assert!(
+        (plain.theta[bend] - t0).abs() < 0.02,
+        "drag: bend {}",
+        plain.theta[bend]
+    );
+    let c = &tilted.report.constraints[0];
+    assert!(
+        c.residual < 1e-3 && c.terms_after.tilt < 0.01 * c.terms_before.tilt,
+        "{c:?}"
+    );
 }
