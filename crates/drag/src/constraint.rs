@@ -228,6 +228,14 @@ pub fn resolve<F: Field>(
             check_point(d, dim, &at("direction"))?;
         }
         let d = &derivatives(field, &theta, std::slice::from_ref(point))[0];
+        if !d.value.is_finite() || !d.grad.iter().chain(&d.hess).all(|v| v.is_finite()) {
+            return Err(DragError::Constraint {
+                at: at(pname),
+                message: format!(
+                    "the field's derivatives are not finite at {point:?} (the surface is not twice differentiable there: a sharp edge or a symmetry axis); move the point"
+                ),
+            });
+        }
         let glen = d.grad.iter().map(|v| v * v).sum::<f64>().sqrt();
         let dist = d.value.abs() / glen.max(1e-30);
         let (source, given) = if dist <= ON_SURFACE {

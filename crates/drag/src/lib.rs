@@ -43,7 +43,9 @@ pub enum DragError {
     Spec { at: String, message: String },
     #[error("edit file, `{at}` {message}")]
     Constraint { at: String, message: String },
-    #[error("the energy became NaN or infinite at iteration {iteration}; lower the learning rate")]
+    #[error(
+        "the energy became NaN or infinite at iteration {iteration}: lower the learning rate, or keep the points away from sharp edges and symmetry axes"
+    )]
     NonFinite { iteration: usize },
 }
 

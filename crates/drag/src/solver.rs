@@ -268,6 +268,19 @@ pub fn solve_constraints<F: Field>(
         baseline,
         true,
     );
+    // A point where the field is not twice differentiable (a symmetry axis, a sharp
+    // edge) gives non-finite derivatives: name the constraint instead of failing later.
+    for (i, c) in before.curvatures.iter().enumerate() {
+        if !c.iter().all(|k| k.is_finite()) || !before.values[i].is_finite() {
+            return Err(DragError::Constraint {
+                at: format!("constraints[{i}]"),
+                message: format!(
+                    "the field's derivatives are not finite at {:?} (the surface is not twice differentiable there: a sharp edge or a symmetry axis); move the point",
+                    constraints[i].target
+                ),
+            });
+        }
+    }
     let (mut iterations, mut stop_reason, mut trace) = (0, StopReason::Iterations, Vec::new());
     for step in 1..=s.steps {
         // Multi-step drags: the targets move in `steps` increments (SPEC §3, Fig. 8).

@@ -668,3 +668,18 @@ fn fig7_a_tilt_bends_the_house_where_a_drag_does_not() {
         "{c:?}"
     );
 }
+
+/// A drag on the flower's axis (where the petals' polar repetition is not
+/// differentiable) is refused with the constraint named, not run into NaN.
+#[test]
+fn a_point_without_second_derivatives_is_named() {
+    let f = field("flower", &[]);
+    let spec = EditSpec::from_json(
+        r#"{"constraints": [{"kind": "pin", "point": [0.0, 0.2478, 0.0], "terms": {"curvature": 0.01}}]}"#,
+    )
+    .unwrap();
+    let e = solve(&f, &spec, false, &mut |_, _, _| {})
+        .err()
+        .expect("an error");
+    assert!(e.to_string().contains("constraints[0]"), "{e}");
+}
