@@ -8,6 +8,7 @@ use burn_backend::{AutodiffBackend, FloatDType, ops::FloatTensorOps, tensor::Flo
 use burn_flex::Flex;
 use idrag_field::Field;
 use idrag_field::curvature::{curvatures, normal};
+use idrag_field::dual::Dual;
 use idrag_field::reference::{jet, split_theta_as};
 use idrag_field::tensor::T;
 use idrag_shape::Real;
@@ -70,6 +71,43 @@ pub(crate) fn terms<R: Real>(f: &R, g: &[R], h: &[R], t: &Targets<R>) -> ([R; 4]
         .reduce(|p, q| p + q)
         .expect("at least one curvature");
     ([e_l, e_o, e_t, e_k], k)
+}
+
+/// One constraint's weighted energy as a dual number, with its unweighted terms and
+/// its curvatures, from `f`, `∇f` and `∇²f` (row-major) at its point as duals: what
+/// the kernel and the procedural jets paths each need per constraint. Terms whose
+/// weight is zero are left out of the total (their inputs may not have been computed).
+pub(crate) fn dual_energy<const N: usize>(
+    c: &Constraint,
+    baseline: bool,
+    f: &Dual<N>,
+    g: &[Dual<N>],
+    h: &[Dual<N>],
+) -> (Dual<N>, TermValues, Vec<f64>) {
+    let constant = |v: &[f64]| v.iter().map(|&x| Dual::constant(x)).collect();
+    let targets = Targets {
+        f0: Dual::constant(c.f0),
+        n0: constant(&c.n0),
+        tilted_n0: constant(&c.tilted_n0),
+        kappa: c
+            .k0
+            .iter()
+            .map(|k| Dual::constant(c.terms.alpha * k))
+            .collect(),
+    };
+    let (t, k) = terms(f, g, h, &targets);
+    let total = t
+        .iter()
+        .zip(weights(c, baseline))
+        .filter(|(_, w)| *w != 0.0)
+        .fold(Dual::constant(0.0), |a, (t, w)| a + t.mul_c(w));
+    let values = TermValues {
+        level_set: t[0].v,
+        orientation: t[1].v,
+        tilt: t[2].v,
+        curvature: t[3].v,
+    };
+    (total, values, k.iter().map(|k| k.v).collect())
 }
 
 /// Weights with the baseline applied: level-set terms only (libfive's drag).

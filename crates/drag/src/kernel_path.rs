@@ -1,11 +1,11 @@
 //! The edit energy on the hand-written kernel ([`idrag_field::kernel`]): the
 //! decoder's jets `(f, ∇f, ∇²f)` at the constraint points come from the kernel's
 //! forward pass, each constraint's energy and its gradient in its jet from the same
-//! [`terms`] formulas on dual numbers, and `∂E/∂z`, `∂E/∂x` from the kernel's
-//! reverse pass. Same numbers as [`crate::evaluate`]; tested against it.
+//! `terms` formulas on dual numbers (`energy::dual_energy`), and `∂E/∂z`, `∂E/∂x`
+//! from the kernel's reverse pass. Same numbers as [`crate::evaluate`]; tested against it.
 
 use crate::constraint::{Constraint, Kind};
-use crate::energy::{Evaluation, Targets, TermValues, terms, weights};
+use crate::energy::{Evaluation, dual_energy, weights};
 use idrag_field::dual::Dual;
 
 /// Duals over one point's jet `(f, ∇f, pairs)`: at most 10 variables.
@@ -78,42 +78,15 @@ impl<F: KernelFloat> KernelPath<F> {
                     p[q]
                 })
                 .collect();
-            let constant = |v: &[f64]| v.iter().map(|&x| D::constant(x)).collect();
-            let targets = Targets {
-                f0: D::constant(c.f0),
-                n0: constant(&c.n0),
-                tilted_n0: constant(&c.tilted_n0),
-                kappa: c
-                    .k0
-                    .iter()
-                    .map(|k| D::constant(c.terms.alpha * k))
-                    .collect(),
-            };
-            let (t, k) = terms(&f, &g, &h, &targets);
-            let w = weights(c, baseline);
-            let total =
-                t.iter()
-                    .zip(w)
-                    .filter(|(_, w)| *w != 0.0)
-                    .fold(D::constant(0.0), |a, (t, w)| {
-                        a + Dual {
-                            v: t.v * w,
-                            d: t.d.map(|x| x * w),
-                        }
-                    });
+            let (total, terms, k) = dual_energy(c, baseline, &f, &g, &h);
             energy += total.v;
             adjoints.push(PointJet {
                 value: total.d[0],
                 grad: total.d[1..1 + d].to_vec(),
                 pairs: total.d[1 + d..1 + d + pr.len()].to_vec(),
             });
-            term_values.push(TermValues {
-                level_set: t[0].v,
-                orientation: t[1].v,
-                tilt: t[2].v,
-                curvature: t[3].v,
-            });
-            curvatures.push(k.iter().map(|k| k.v).collect());
+            term_values.push(terms);
+            curvatures.push(k);
         }
         let (grad_theta, gx) = self.kernel.backward(ws, &adjoints);
         Evaluation {

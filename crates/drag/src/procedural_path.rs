@@ -2,11 +2,11 @@
 //! ([`idrag_field::hyperjet`]): the model's tree evaluated once per constraint
 //! point on second-order jets in `x` whose entries are duals in θ (and in the point,
 //! for floating constraints) gives `f`, `∇f`, `∇²f` with their derivatives; the
-//! same [`terms`] formulas on those duals give `E` and `∂E/∂(θ, x)` directly.
-//! Same numbers as [`crate::evaluate`]; tested against it.
+//! same `terms` formulas on those duals (`energy::dual_energy`) give `E` and
+//! `∂E/∂(θ, x)` directly. Same numbers as [`crate::evaluate`]; tested against it.
 
 use crate::constraint::{Constraint, Kind};
-use crate::energy::{Evaluation, Targets, TermValues, terms, weights};
+use crate::energy::{Evaluation, dual_energy};
 use idrag_field::dual::Dual;
 use idrag_field::hyperjet::{Jet2, pair};
 use idrag_shape::Model;
@@ -90,28 +90,7 @@ impl ProceduralPath {
             let j = self.model.eval(&th, &p);
             let g: Vec<Dual<N>> = j.g[..d].to_vec();
             let h: Vec<Dual<N>> = (0..d * d).map(|k| j.h[pair(k / d, k % d)]).collect();
-            let constant = |v: &[f64]| v.iter().map(|&x| Dual::constant(x)).collect();
-            let targets = Targets {
-                f0: Dual::constant(c.f0),
-                n0: constant(&c.n0),
-                tilted_n0: constant(&c.tilted_n0),
-                kappa: c
-                    .k0
-                    .iter()
-                    .map(|k| Dual::constant(c.terms.alpha * k))
-                    .collect(),
-            };
-            let (t, k) = terms(&j.v, &g, &h, &targets);
-            let w = weights(c, baseline);
-            let total = t.iter().zip(w).filter(|(_, w)| *w != 0.0).fold(
-                Dual::<N>::constant(0.0),
-                |a, (t, w)| {
-                    a + Dual {
-                        v: t.v * w,
-                        d: t.d.map(|x| x * w),
-                    }
-                },
-            );
+            let (total, terms, k) = dual_energy(c, baseline, &j.v, &g, &h);
             ev.energy += total.v;
             for (gt, dt) in ev.grad_theta.iter_mut().zip(&total.d) {
                 *gt += dt;
@@ -120,14 +99,9 @@ impl ProceduralPath {
                 Some(s) => total.d[*s..s + d].to_vec(),
                 None => vec![0.0; d],
             });
-            ev.terms.push(TermValues {
-                level_set: t[0].v,
-                orientation: t[1].v,
-                tilt: t[2].v,
-                curvature: t[3].v,
-            });
+            ev.terms.push(terms);
             ev.values.push(j.v.v);
-            ev.curvatures.push(k.iter().map(|k| k.v).collect());
+            ev.curvatures.push(k);
         }
         ev
     }
