@@ -232,12 +232,86 @@ fn a_multi_step_drag_walks_the_target_in_increments() {
     );
 }
 
+/// A constraint with its θ₀ quantities at `source` (tilt target: `n₀` reversed), its
+/// target `offset` away along every axis.
+fn constraint_at(
+    f: &impl Field,
+    kind: Kind,
+    source: Vec<f64>,
+    offset: f64,
+    terms: Terms,
+) -> Constraint {
+    use idrag_field::curvature::{curvatures, normal};
+    let d = &idrag_field::reference::derivatives(f, &f.theta0(), std::slice::from_ref(&source))[0];
+    let n0 = normal(&d.grad);
+    Constraint {
+        kind,
+        target: source.iter().map(|v| v + offset).collect(),
+        source,
+        terms,
+        given: None,
+        f0: d.value,
+        tilted_n0: n0.iter().rev().copied().collect(),
+        n0,
+        k0: curvatures(&d.grad, &d.hess),
+    }
+}
+
+/// Weights `(level set, orientation, tilt, curvature)` and the curvature scale.
+fn weights(level_set: f64, orientation: f64, tilt: f64, curvature: f64, alpha: f64) -> Terms {
+    Terms {
+        level_set,
+        orientation,
+        tilt,
+        curvature,
+        alpha,
+    }
+}
+
+/// Asserts that `got` gives `want`'s energy and gradients to `tol` (relative), and
+/// with `full` also its curvatures and every term.
+fn assert_agree(got: &Evaluation, want: &Evaluation, tol: f64, full: bool, label: &str) {
+    let close = |a: f64, b: f64, what: &str| {
+        assert!(
+            (a - b).abs() <= tol * b.abs().max(1e-6),
+            "{label} {what}: {a} vs {b}"
+        )
+    };
+    close(got.energy, want.energy, "energy");
+    for (a, b) in got.grad_theta.iter().zip(&want.grad_theta) {
+        close(*a, *b, "∂E/∂θ");
+    }
+    for (a, b) in got
+        .grad_x
+        .iter()
+        .flatten()
+        .zip(want.grad_x.iter().flatten())
+    {
+        close(*a, *b, "∂E/∂x");
+    }
+    if full {
+        for (a, b) in got.terms.iter().zip(&want.terms) {
+            close(a.level_set, b.level_set, "level set");
+            close(a.orientation, b.orientation, "orientation");
+            close(a.tilt, b.tilt, "tilt");
+            close(a.curvature, b.curvature, "curvature term");
+        }
+        for (a, b) in got
+            .curvatures
+            .iter()
+            .flatten()
+            .zip(want.curvatures.iter().flatten())
+        {
+            close(*a, *b, "κ");
+        }
+    }
+}
+
 /// The kernel path gives the burn reference path's energy, terms, curvatures and
 /// gradients (θ and floating points) for every constraint kind, in 2D, 3D and with
 /// DeepSDF's re-injected input.
 #[test]
 fn the_kernel_path_agrees_with_the_reference_path() {
-    use idrag_field::curvature::{curvatures, normal};
     for (dim, latent_in) in [(2, None), (3, None), (3, Some(2))] {
         let mut cfg = idrag_model::DecoderConfig::new(dim)
             .with_hidden(24)
@@ -248,34 +322,12 @@ fn the_kernel_path_agrees_with_the_reference_path() {
         let z0 = vec![0.05, -0.02, 0.1, 0.03, -0.07];
         let f = NeuralField::new(dec.to_plain(), z0.clone());
         let pt = |a: f64| -> Vec<f64> { (0..dim).map(|c| a + 0.13 * c as f64).collect() };
-        let make = |kind, source: Vec<f64>, terms: Terms| {
-            let d = &idrag_field::reference::derivatives(&f, &z0, &[source.clone()])[0];
-            let n0 = normal(&d.grad);
-            let tilted: Vec<f64> = n0.iter().rev().copied().collect();
-            Constraint {
-                kind,
-                target: source.iter().map(|v| v + 0.02).collect(),
-                source,
-                terms,
-                given: None,
-                f0: d.value,
-                tilted_n0: tilted,
-                n0,
-                k0: curvatures(&d.grad, &d.hess),
-            }
-        };
-        let t = |l, o, tl, k, alpha| Terms {
-            level_set: l,
-            orientation: o,
-            tilt: tl,
-            curvature: k,
-            alpha,
-        };
+        let make = |kind, source, terms| constraint_at(&f, kind, source, 0.02, terms);
         let cs = vec![
-            make(Kind::Drag, pt(0.1), t(1.0, 0.3, 0.2, 0.05, 1.5)),
-            make(Kind::Pin, pt(-0.2), t(1.0, 0.1, 0.0, 0.0, 1.0)),
-            make(Kind::Floating, pt(0.3), t(0.0, 0.0, 0.0, 0.1, 1.0)),
-            make(Kind::Pin, pt(0.45), t(2.0, 0.0, 0.0, 0.0, 1.0)),
+            make(Kind::Drag, pt(0.1), weights(1.0, 0.3, 0.2, 0.05, 1.5)),
+            make(Kind::Pin, pt(-0.2), weights(1.0, 0.1, 0.0, 0.0, 1.0)),
+            make(Kind::Floating, pt(0.3), weights(0.0, 0.0, 0.0, 0.1, 1.0)),
+            make(Kind::Pin, pt(0.45), weights(2.0, 0.0, 0.0, 0.0, 1.0)),
         ];
         let theta: Vec<f64> = z0.iter().map(|v| v + 0.01).collect();
         let xs: Vec<Vec<f64>> = cs.iter().map(|c| c.target.clone()).collect();
@@ -292,40 +344,8 @@ fn the_kernel_path_agrees_with_the_reference_path() {
             let mut k = KernelPath::<f64>::new(f.decoder().unwrap(), &cs, baseline);
             for full in [true, false] {
                 let got = k.evaluate(&cs, &theta, &xs, baseline, full);
-                let close = |a: f64, b: f64, what: &str| {
-                    assert!(
-                        (a - b).abs() <= 1e-9 * b.abs().max(1e-6),
-                        "{dim}D {latent_in:?} baseline {baseline} full {full} {what}: {a} vs {b}"
-                    )
-                };
-                close(got.energy, want.energy, "energy");
-                for (a, b) in got.grad_theta.iter().zip(&want.grad_theta) {
-                    close(*a, *b, "∂E/∂z");
-                }
-                for (a, b) in got
-                    .grad_x
-                    .iter()
-                    .flatten()
-                    .zip(want.grad_x.iter().flatten())
-                {
-                    close(*a, *b, "∂E/∂x");
-                }
-                if full {
-                    for (a, b) in got.terms.iter().zip(&want.terms) {
-                        close(a.level_set, b.level_set, "level set");
-                        close(a.orientation, b.orientation, "orientation");
-                        close(a.tilt, b.tilt, "tilt");
-                        close(a.curvature, b.curvature, "curvature term");
-                    }
-                    for (a, b) in got
-                        .curvatures
-                        .iter()
-                        .flatten()
-                        .zip(want.curvatures.iter().flatten())
-                    {
-                        close(*a, *b, "κ");
-                    }
-                }
+                let label = format!("{dim}D {latent_in:?} baseline {baseline} full {full}");
+                assert_agree(&got, &want, 1e-9, full, &label);
             }
         }
     }
@@ -403,7 +423,6 @@ fn fig9d_a_floating_neck_constraint_carries_the_head_with_the_body() {
 /// terms, curvatures and gradients for every constraint kind, in 2D and 3D.
 #[test]
 fn the_procedural_jets_path_agrees_with_the_reference_path() {
-    use idrag_field::curvature::{curvatures, normal};
     for (name, points) in [
         (
             "emoji",
@@ -427,39 +446,14 @@ fn the_procedural_jets_path_agrees_with_the_reference_path() {
         ),
     ] {
         let f = field(name, &[]);
-        let th0 = f.theta0();
-        let make = |kind, source: Vec<f64>, terms: Terms| {
-            let d = &idrag_field::reference::derivatives(&f, &th0, &[source.clone()])[0];
-            let n0 = normal(&d.grad);
-            Constraint {
-                kind,
-                target: source.iter().map(|v| v + 0.01).collect(),
-                source,
-                terms,
-                given: None,
-                f0: d.value,
-                tilted_n0: n0.iter().rev().copied().collect(),
-                n0,
-                k0: curvatures(&d.grad, &d.hess),
-            }
-        };
-        let t = |l, o, tl, k, alpha| Terms {
-            level_set: l,
-            orientation: o,
-            tilt: tl,
-            curvature: k,
-            alpha,
-        };
+        let make =
+            |kind, source: &Vec<f64>, terms| constraint_at(&f, kind, source.clone(), 0.01, terms);
         let cs = vec![
-            make(Kind::Drag, points[0].clone(), t(1.0, 0.3, 0.2, 0.05, 1.5)),
-            make(Kind::Pin, points[1].clone(), t(1.0, 0.1, 0.0, 0.0, 1.0)),
-            make(
-                Kind::Floating,
-                points[2].clone(),
-                t(0.5, 0.0, 0.0, 0.1, 1.0),
-            ),
+            make(Kind::Drag, &points[0], weights(1.0, 0.3, 0.2, 0.05, 1.5)),
+            make(Kind::Pin, &points[1], weights(1.0, 0.1, 0.0, 0.0, 1.0)),
+            make(Kind::Floating, &points[2], weights(0.5, 0.0, 0.0, 0.1, 1.0)),
         ];
-        let theta: Vec<f64> = th0.iter().map(|v| v * 1.01).collect();
+        let theta: Vec<f64> = f.theta0().iter().map(|v| v * 1.01).collect();
         let xs: Vec<Vec<f64>> = cs.iter().map(|c| c.target.clone()).collect();
         let jets = ProceduralPath::new(f.procedural().unwrap(), &cs);
         for baseline in [false, true] {
@@ -473,36 +467,13 @@ fn the_procedural_jets_path_agrees_with_the_reference_path() {
                 burn_backend::FloatDType::F64,
             );
             let got = jets.evaluate(&cs, &theta, &xs, baseline);
-            let close = |a: f64, b: f64, what: &str| {
-                assert!(
-                    (a - b).abs() <= 1e-8 * b.abs().max(1e-6),
-                    "{name} baseline {baseline} {what}: {a} vs {b}"
-                )
-            };
-            close(got.energy, want.energy, "energy");
-            for (a, b) in got.grad_theta.iter().zip(&want.grad_theta) {
-                close(*a, *b, "∂E/∂θ");
-            }
-            for (a, b) in got
-                .grad_x
-                .iter()
-                .flatten()
-                .zip(want.grad_x.iter().flatten())
-            {
-                close(*a, *b, "∂E/∂x");
-            }
-            for (a, b) in got
-                .curvatures
-                .iter()
-                .flatten()
-                .zip(want.curvatures.iter().flatten())
-            {
-                close(*a, *b, "κ");
-            }
-            for (a, b) in got.terms.iter().zip(&want.terms) {
-                close(a.orientation, b.orientation, "orientation");
-                close(a.curvature, b.curvature, "curvature term");
-            }
+            assert_agree(
+                &got,
+                &want,
+                1e-8,
+                true,
+                &format!("{name} baseline {baseline}"),
+            );
         }
     }
 }
