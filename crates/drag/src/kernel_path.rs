@@ -10,7 +10,9 @@ use idrag_field::dual::Dual;
 
 /// Duals over one point's jet `(f, ∇f, pairs)`: at most 10 variables.
 type D = Dual;
-use idrag_field::kernel::{KernelFloat, Order, PointJet, SirenKernel, Workspace, pairs};
+use idrag_field::kernel::{
+    KernelFloat, Order, PointJet, SirenKernel, Workspace, pair_index, pairs,
+};
 use idrag_model::PlainMlp;
 
 /// A kernel with buffers for one edit's constraints.
@@ -68,16 +70,7 @@ impl<F: KernelFloat> KernelPath<F> {
             let p: Vec<D> = (0..pr.len())
                 .map(|q| D::variable(j.pairs[q], 1 + d + q))
                 .collect();
-            let h: Vec<D> = (0..d * d)
-                .map(|k| {
-                    let (r, s) = (k / d, k % d);
-                    let q = pr
-                        .iter()
-                        .position(|&x| x == (r.min(s), r.max(s)))
-                        .expect("a pair");
-                    p[q]
-                })
-                .collect();
+            let h: Vec<D> = (0..d * d).map(|k| p[pair_index(d, k / d, k % d)]).collect();
             let (total, terms, k) = dual_energy(c, baseline, &f, &g, &h);
             energy += total.v;
             adjoints.push(PointJet {

@@ -28,8 +28,7 @@ pub const PAIRS: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), 
 
 /// Index of the pair `(i, j)` in [`PAIRS`] (either order).
 pub fn pair(i: usize, j: usize) -> usize {
-    let (a, b) = (i.min(j), i.max(j));
-    PAIRS.iter().position(|&p| p == (a, b)).expect("i, j < 3")
+    crate::kernel::pair_index(3, i, j)
 }
 
 /// A value with its first and second derivatives in `x`, each a [`Dual`] in `N`

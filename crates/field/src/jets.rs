@@ -6,6 +6,7 @@
 //! ops, so one autodiff level gives `∂/∂θ` and `∂/∂x` of anything computed from it.
 
 use crate::NeuralField;
+use crate::kernel::{pair_index, pairs};
 use crate::reference::Jet;
 use crate::tensor::constant;
 use burn_backend::{Backend, Shape, Slice, TensorMetadata, tensor::FloatTensor};
@@ -26,11 +27,6 @@ fn rows<B: Backend>(t: FloatTensor<B>, k: usize, n: usize) -> FloatTensor<B> {
             },
         ],
     )
-}
-
-/// The `(c, d)` pairs with `c ≤ d`, in the order the second-derivative blocks are stacked.
-fn pairs(d: usize) -> Vec<(usize, usize)> {
-    (0..d).flat_map(|c| (c..d).map(move |e| (c, e))).collect()
 }
 
 /// A layer's jet: value `[N, H]`, first derivatives, second derivatives (`c ≤ d`).
@@ -212,17 +208,9 @@ impl NeuralField {
         };
         let grad: Vec<FloatTensor<B>> = out.d1.into_iter().map(flat).collect();
         let d2: Vec<FloatTensor<B>> = out.d2.into_iter().map(flat).collect();
-        let p = pairs(d);
-        let mut hess = Vec::with_capacity(d * d);
-        for r in 0..d {
-            for c in 0..d {
-                let k = p
-                    .iter()
-                    .position(|&q| q == (r.min(c), r.max(c)))
-                    .expect("pair");
-                hess.push(d2[k].clone());
-            }
-        }
+        let hess = (0..d * d)
+            .map(|k| d2[pair_index(d, k / d, k % d)].clone())
+            .collect();
         Jet {
             value: B::float_reshape(out.value, Shape::new([n])),
             grad,

@@ -135,6 +135,13 @@ pub fn pairs(dim: usize) -> Vec<(usize, usize)> {
         .collect()
 }
 
+/// Index of the pair `(i, j)` (either order) in [`pairs`]`(dim)`: the rows before
+/// `a = min(i, j)` hold `dim + (dim − 1) + … + (dim − a + 1)` pairs.
+pub fn pair_index(dim: usize, i: usize, j: usize) -> usize {
+    let (a, b) = (i.min(j), i.max(j));
+    a * dim - a * a.saturating_sub(1) / 2 + (b - a)
+}
+
 struct Layer<F> {
     fan_in: usize,
     fan_out: usize,
@@ -816,6 +823,15 @@ mod tests {
     #[test]
     fn kernel_handles_deepsdf_reinjection() {
         check(3, Some(2), 4, 40);
+    }
+
+    #[test]
+    fn pair_index_finds_every_pair() {
+        for dim in 1..=4 {
+            for (k, &(i, j)) in pairs(dim).iter().enumerate() {
+                assert_eq!((pair_index(dim, i, j), pair_index(dim, j, i)), (k, k));
+            }
+        }
     }
 
     #[test]
