@@ -300,28 +300,9 @@ pub fn deep_problem() -> Result<ReferenceProblem> {
     }
     let field = NeuralField::new(mlp, z0.clone());
     let crossing = |dir: [f64; 3]| -> Result<Vec<f64>> {
-        let len = dir.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let at = |t: f64| -> Vec<f64> { dir.iter().map(|v| v / len * t).collect() };
-        let f = |t: f64| field.value(&z0, &at(t));
-        let (mut lo, mut hi) = (0.0, 0.0);
-        let mut t = 0.05;
-        while t < 1.5 {
-            if f(t).signum() != f(t + 0.005).signum() {
-                (lo, hi) = (t, t + 0.005);
-                break;
-            }
-            t += 0.005;
-        }
-        anyhow::ensure!(hi > 0.0, "the 8 × 512 network has no surface along {dir:?}");
-        for _ in 0..60 {
-            let mid = 0.5 * (lo + hi);
-            if f(lo).signum() == f(mid).signum() {
-                lo = mid
-            } else {
-                hi = mid
-            }
-        }
-        Ok(at(0.5 * (lo + hi)))
+        let value = |x: &[f64]| field.value(&z0, x);
+        first_crossing(&value, &[0.0; 3], &dir, 0.05, 1.5, 0.005)
+            .with_context(|| format!("the 8 × 512 network has no surface along {dir:?}"))
     };
     let p = crossing([0.348, 0.0, 0.9375])?;
     let r = crossing([0.9375, 0.3424, -0.0625])?;
@@ -396,7 +377,45 @@ pub fn run_reference(
     })
 }
 
-fn median(v: &mut [f64]) -> f64 {
+/// The first point where `value` changes sign along `origin + t dir/|dir|`,
+/// `t` from `from` to `to` in steps of `step`, refined by bisection.
+pub(crate) fn first_crossing(
+    value: &dyn Fn(&[f64]) -> f64,
+    origin: &[f64],
+    dir: &[f64],
+    from: f64,
+    to: f64,
+    step: f64,
+) -> Option<Vec<f64>> {
+    let len = dir.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let at = |t: f64| -> Vec<f64> {
+        origin
+            .iter()
+            .zip(dir)
+            .map(|(o, d)| o + d / len * t)
+            .collect()
+    };
+    let sign = |t: f64| value(&at(t)).signum();
+    let (mut t, before) = (from, sign(from));
+    while t < to {
+        if sign(t + step) != before {
+            let (mut lo, mut hi) = (t, t + step);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if sign(mid) == before {
+                    lo = mid
+                } else {
+                    hi = mid
+                }
+            }
+            return Some(at(0.5 * (lo + hi)));
+        }
+        t += step;
+    }
+    None
+}
+
+pub(crate) fn median(v: &mut [f64]) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }

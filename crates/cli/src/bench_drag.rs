@@ -7,6 +7,7 @@
 //! where the same features are at the edited θ, and by the edited shape's Chamfer
 //! distance to θ*'s shape.
 
+use crate::bench_cmd::{first_crossing, median};
 use crate::models::ProceduralSdf;
 use anyhow::Result;
 use clap::Args;
@@ -234,32 +235,13 @@ fn petal_axis(v: &dyn Fn(&str) -> f64) -> [f64; 3] {
     [r.cos() * o.cos(), o.sin(), -r.sin() * o.cos()]
 }
 
-/// The first crossing of the surface along the ray, within length 2.5.
+/// The first crossing of the surface along the feature's ray at θ, within length 2.5.
 fn crossing(model: &Model, theta: &[f64], f: &Feature) -> Option<Vec<f64>> {
     let v = |n: &str| model.param_index(n).map(|i| theta[i]).unwrap_or(f64::NAN);
     let (o, d) = (f.ray)(&v);
-    let len = d.iter().map(|x| x * x).sum::<f64>().sqrt();
     let dim = model.dim as usize;
-    let at = |t: f64| -> Vec<f64> { (0..dim).map(|c| o[c] + d[c] / len * t).collect() };
-    let val = |t: f64| model.eval_f64(theta, &at(t));
-    let (step, mut t) = (0.004, 0.0);
-    let start = val(0.0).signum();
-    while t < 2.5 {
-        if val(t + step).signum() != start {
-            let (mut lo, mut hi) = (t, t + step);
-            for _ in 0..50 {
-                let mid = 0.5 * (lo + hi);
-                if val(mid).signum() == start {
-                    lo = mid
-                } else {
-                    hi = mid
-                }
-            }
-            return Some(at(0.5 * (lo + hi)));
-        }
-        t += step;
-    }
-    None
+    let value = |x: &[f64]| model.eval_f64(theta, x);
+    first_crossing(&value, &o[..dim], &d[..dim], 0.0, 2.5, 0.004)
 }
 
 fn dist(a: &[f64], b: &[f64]) -> f64 {
@@ -291,11 +273,6 @@ fn chamfer(model: &Model, a: &[f64], b: &[f64]) -> Result<f64> {
     let ma = crate::gen_cmd::mesh_field(&sdf(a), 48)?;
     let mb = crate::gen_cmd::mesh_field(&sdf(b), 48)?;
     Ok(idrag_mesh::chamfer(&ma, &mb, 4000, 7).chamfer_l1)
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 /// One method's outcome on a case.
