@@ -161,7 +161,7 @@ impl<const N: usize> Real for Jet2<N> {
     }
     fn sqrt(self) -> Jet2<N> {
         let r = self.v.sqrt();
-        let d1 = (r.mul_c(2.0)).powi_recip();
+        let d1 = recip(r.mul_c(2.0));
         // φ'' = −1/(4 v^{3/2}) = −φ' / (2 v)
         let d2 = -(d1 / self.v.mul_c(2.0));
         self.unary(r, d1, d2)
@@ -179,7 +179,7 @@ impl<const N: usize> Real for Jet2<N> {
         self.unary(e, e, e)
     }
     fn ln(self) -> Jet2<N> {
-        let r = self.v.powi_recip();
+        let r = recip(self.v);
         self.unary(self.v.ln(), r, -(r * r))
     }
     fn abs(self) -> Jet2<N> {
@@ -230,14 +230,9 @@ impl<const N: usize> Real for Jet2<N> {
     }
 }
 
-trait Recip {
-    fn powi_recip(self) -> Self;
-}
-
-impl<const N: usize> Recip for Dual<N> {
-    fn powi_recip(self) -> Dual<N> {
-        Dual::constant(1.0) / self
-    }
+/// `1 / d`.
+fn recip<const N: usize>(d: Dual<N>) -> Dual<N> {
+    Dual::constant(1.0) / d
 }
 
 #[cfg(test)]

@@ -188,10 +188,11 @@ pub struct Workspace<F> {
     adj_b: Vec<F>,
     /// `ā` of the value row and the first-derivative rows of one point.
     scratch: Vec<F>,
-    /// Large products run on two threads, small ones on one (thread start-up
-    /// costs more than they save below this many multiply-adds).
-    parallel_above: usize,
 }
+
+/// Products with more multiply-adds than this run on two threads, smaller ones on
+/// one (thread start-up costs more than it saves below it; measured on 4 × 256).
+const PARALLEL_ABOVE: usize = 1 << 21;
 
 impl<F: KernelFloat> SirenKernel<F> {
     /// The decoder's layers, converted to `F`.
@@ -289,7 +290,6 @@ impl<F: KernelFloat> SirenKernel<F> {
             adj_a: vec![F::ZERO; total * widest],
             adj_b: vec![F::ZERO; total * widest],
             scratch: vec![F::ZERO; (1 + d) * widest],
-            parallel_above: 1 << 21,
         }
     }
 
@@ -317,19 +317,7 @@ impl<F: KernelFloat> SirenKernel<F> {
                 let skip = self.latent_in == Some(i);
                 let wa = if skip { l.fan_in - lat - d } else { l.fan_in };
                 // a = h W_h (the previous layer's jets through the weights).
-                matmul(
-                    total,
-                    n,
-                    wa,
-                    &mut pre,
-                    &ws.post[i - 1],
-                    wa,
-                    1,
-                    &l.w,
-                    n,
-                    1,
-                    ws.parallel_above,
-                );
+                matmul(total, n, wa, &mut pre, &ws.post[i - 1], wa, 1, &l.w, n, 1);
                 if skip {
                     self.add_input(l, wa, ws, &mut pre);
                 } else {
@@ -483,19 +471,7 @@ impl<F: KernelFloat> SirenKernel<F> {
             }
             // ū = ā W_hᵀ (the first `wa` columns of Wᵀ).
             let wa = offset;
-            matmul(
-                total,
-                wa,
-                n,
-                &mut ubar,
-                &abar,
-                n,
-                1,
-                &l.wt,
-                l.fan_in,
-                1,
-                ws.parallel_above,
-            );
+            matmul(total, wa, n, &mut ubar, &abar, n, 1, &l.wt, l.fan_in, 1);
             std::mem::swap(&mut abar, &mut ubar);
         }
         ws.adj_a = abar;
@@ -518,12 +494,11 @@ fn matmul<F: KernelFloat>(
     rhs: &[F],
     rhs_rs: usize,
     rhs_cs: usize,
-    parallel_above: usize,
 ) {
     assert!(dst.len() >= m * n);
     assert!(m == 0 || k == 0 || lhs.len() > (m - 1) * lhs_rs + (k - 1) * lhs_cs);
     assert!(k == 0 || n == 0 || rhs.len() > (k - 1) * rhs_rs + (n - 1) * rhs_cs);
-    let par = if m * n * k > parallel_above {
+    let par = if m * n * k > PARALLEL_ABOVE {
         Parallelism::Rayon(2)
     } else {
         Parallelism::None
