@@ -40,7 +40,8 @@ impl Adam {
 }
 
 /// Where the energy and its gradients come from (SPEC §2): burn graphs (the
-/// reference path, or forward-mode jets on tensors) or the hand-written kernel.
+/// reference path, or forward-mode jets on tensors), the hand-written kernel
+/// (decoders) or forward jets of the model tree (procedural models).
 enum Engine {
     Burn {
         fast: bool,
@@ -58,10 +59,10 @@ impl Engine {
         s: &SolverSpec,
         baseline: bool,
     ) -> Result<Engine, DragError> {
-        let unsupported = |what: &str| DragError::Constraint {
+        let unsupported = |what: &str, for_whom: &str| DragError::Constraint {
             at: "solver.path".into(),
             message: format!(
-                "`{what}` is only for decoders; {} has the reference path",
+                "`{what}` is only for {for_whom}; {} has the reference path",
                 field.describe()
             ),
         };
@@ -87,8 +88,12 @@ impl Engine {
         }
         Ok(match (s.path, field.decoder()) {
             (DerivativePath::Auto | DerivativePath::Kernel, Some(mlp)) => kernel(mlp),
-            (DerivativePath::Kernel, None) => return Err(unsupported("kernel")),
-            (DerivativePath::Fast, _) if !field.has_fast_path() => return Err(unsupported("fast")),
+            (DerivativePath::Kernel, None) => {
+                return Err(unsupported("kernel", "decoders and procedural models"));
+            }
+            (DerivativePath::Fast, _) if !field.has_fast_path() => {
+                return Err(unsupported("fast", "decoders"));
+            }
             (DerivativePath::Fast, _) => Engine::Burn { fast: true, dtype },
             (DerivativePath::Auto | DerivativePath::Reference, _) => {
                 Engine::Burn { fast: false, dtype }
