@@ -949,3 +949,247 @@ fn the_drag_benchmark_reports_ground_truth_errors() {
     );
     assert!(fails(&["bench", "drag", "--model", "nope"]).contains("nope"));
 }
+
+/// `idrag studio` on a free port, killed when dropped.
+struct Studio {
+    child: std::process::Child,
+    addr: String,
+}
+
+impl Studio {
+    fn start(args: &[&str]) -> Studio {
+        use std::io::BufRead;
+        let mut child = Command::new(env!("CARGO_BIN_EXE_idrag"))
+            .arg("studio")
+            .args(args)
+            .args(["--port", "0"])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .expect("idrag studio starts");
+        let out = child.stdout.take().unwrap();
+        let mut addr = None;
+        for line in std::io::BufReader::new(out).lines() {
+            let line = line.unwrap();
+            if let Some(rest) = line.strip_prefix("open http://") {
+                addr = rest.split('/').next().map(str::to_string);
+                break;
+            }
+        }
+        Studio {
+            addr: addr.expect("the studio prints its URL"),
+            child,
+        }
+    }
+
+    /// One HTTP/1.1 request; (status, body).
+    fn call(&self, method: &str, path: &str, body: Option<&str>) -> (u16, String) {
+        use std::io::{Read, Write};
+        let mut s = std::net::TcpStream::connect(&self.addr).unwrap();
+        let b = body.unwrap_or("");
+        write!(
+            s,
+            "{method} {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{b}",
+            self.addr,
+            b.len()
+        )
+        .unwrap();
+        let mut raw = Vec::new();
+        s.read_to_end(&mut raw).unwrap();
+        let text = String::from_utf8_lossy(&raw).to_string();
+        let (head, rest) = text.split_once("\r\n\r\n").expect("an HTTP response");
+        let status = head.split(' ').nth(1).unwrap().parse().unwrap();
+        let body = if head
+            .to_ascii_lowercase()
+            .contains("transfer-encoding: chunked")
+        {
+            let (mut out, mut r) = (String::new(), rest);
+            while let Some((len, tail)) = r.split_once("\r\n") {
+                let n = usize::from_str_radix(len.trim(), 16).unwrap();
+                if n == 0 {
+                    break;
+                }
+                out += &tail[..n];
+                r = &tail[n + 2..];
+            }
+            out
+        } else {
+            rest.to_string()
+        };
+        (status, body)
+    }
+
+    fn json(&self, method: &str, path: &str, body: Option<&str>) -> serde_json::Value {
+        let (status, text) = self.call(method, path, body);
+        assert!(status < 300, "{method} {path}: {status} {text}");
+        json(&text)
+    }
+}
+
+impl Drop for Studio {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[test]
+fn the_studio_edits_a_shipped_checkpoint_and_its_export_replays_with_idrag_edit() {
+    let st = Studio::start(&["--model", "checkpoints/glyphs", "--shape", "0"]);
+    let model = st.json("GET", "/api/model", None);
+    assert_eq!(model["kind"], "neural");
+    assert_eq!(model["dim"], 2);
+    let id = st.json("POST", "/api/sessions", None)["session"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    // A click to the right of the letter's middle, snapped onto its outline.
+    let mut source = None;
+    for x in [0.6, 0.5, 0.4, 0.3] {
+        let (status, body) = st.call(
+            "POST",
+            &format!("/api/sessions/{id}/pick"),
+            Some(&format!(r#"{{"point": [{x}, 0.0], "radius": 0.3}}"#)),
+        );
+        if status == 200 {
+            source = Some(json(&body)["point"].clone());
+            break;
+        }
+        assert_eq!(status, 422, "{body}");
+    }
+    let source = source.expect("the letter has an outline right of its centre");
+    let (sx, sy) = (source[0].as_f64().unwrap(), source[1].as_f64().unwrap());
+    let edit = format!(
+        r#"{{"spec": {{"constraints": [{{"kind": "drag", "source": [{sx}, {sy}], "target": [{}, {sy}],
+            "terms": {{"curvature": 0.01}}}}],
+          "solver": {{"iterations": 300, "learning_rate": 0.003}}}}}}"#,
+        sx + 0.05
+    );
+    let job = st.json("POST", &format!("/api/sessions/{id}/edit"), Some(&edit));
+    assert_eq!(job["state"], "running");
+    let mut done = serde_json::Value::Null;
+    for _ in 0..600 {
+        done = st.json("GET", &format!("/api/sessions/{id}/job"), None);
+        if done["state"] != "running" {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert_eq!(done["state"], "done", "{done}");
+    let state = st.json("GET", &format!("/api/sessions/{id}"), None);
+    assert_eq!(state["edit"]["report"]["path"], "kernel");
+    assert!(state["latent_change"].as_f64().unwrap() > 0.0, "{state}");
+    let (status, view) = st.call("GET", &format!("/api/sessions/{id}/view?size=32"), None);
+    assert_eq!(status, 200);
+    assert!(view.starts_with("\u{FFFD}PNG"), "a PNG");
+
+    // The exported edit replays with `idrag edit` to the same latent code.
+    let (status, exported) = st.call("GET", &format!("/api/sessions/{id}/export/edit.json"), None);
+    assert_eq!(status, 200);
+    let dir = tmp("studio-replay");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("edit.json");
+    std::fs::write(&file, &exported).unwrap();
+    assert_eq!(
+        state["replay_command"],
+        "idrag edit --model checkpoints/glyphs --shape 0 --spec edit.json --out edit-out"
+    );
+    let out = dir.join("out");
+    ok(&[
+        "edit",
+        "--model",
+        "checkpoints/glyphs",
+        "--shape",
+        "0",
+        "--spec",
+        s(&file),
+        "--out",
+        s(&out),
+    ]);
+    let result = json(&std::fs::read_to_string(out.join("result.json")).unwrap());
+    assert_eq!(
+        result["latent"], state["theta"],
+        "replay differs from the studio's edit"
+    );
+    // A start of the wrong kind is refused, naming the file.
+    let bad = dir.join("bad.json");
+    std::fs::write(
+        &bad,
+        r#"{"constraints": [{"kind": "pin", "point": [0.5, 0]}], "start": {"params": {"radius": 1}}}"#,
+    )
+    .unwrap();
+    let err = fails(&[
+        "edit",
+        "--model",
+        "checkpoints/glyphs",
+        "--shape",
+        "0",
+        "--spec",
+        s(&bad),
+        "--out",
+        s(&out),
+    ]);
+    assert!(
+        err.contains("start.latent") && err.contains("bad.json"),
+        "{err}"
+    );
+    // A mesh cannot be opened, and a taken port is reported.
+    let err = fails(&["studio", "--model", s(&meshes().join("spot.obj"))]);
+    assert!(err.contains("no parameters to edit"), "{err}");
+    let port = st.addr.rsplit(':').next().unwrap();
+    let err = fails(&["studio", "--model", "circle", "--port", port]);
+    assert!(err.contains("cannot listen"), "{err}");
+}
+
+#[test]
+fn the_studio_page_drags_a_circle_in_headless_chromium() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let chromium = std::env::var("IDRAG_CHROMIUM").unwrap_or("/usr/bin/chromium".into());
+    let ready = Path::new(&chromium).is_file()
+        && root.join("tests/e2e/node_modules/playwright-core").is_dir();
+    if !ready {
+        // CI (.ci/run) installs both and sets IDRAG_REQUIRE_BROWSER, so there this fails.
+        assert!(
+            std::env::var_os("IDRAG_REQUIRE_BROWSER").is_none(),
+            "the browser test needs {chromium} (apt-get install chromium) and `npm ci --prefix tests/e2e`"
+        );
+        eprintln!("skipped: no {chromium} or tests/e2e/node_modules (see .ci/run)");
+        return;
+    }
+    let st = Studio::start(&["--model", "circle", "--param", "radius=0.3"]);
+    let out = tmp("studio-e2e");
+    let o = Command::new("node")
+        .arg(root.join("tests/e2e/studio.mjs"))
+        .arg(format!("http://{}/", st.addr))
+        .arg(&out)
+        .output()
+        .expect("node runs");
+    assert!(
+        o.status.success(),
+        "the browser test failed:\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let summary = json(String::from_utf8_lossy(&o.stdout).lines().last().unwrap());
+    for shot in ["before.png", "after.png", "page.png"] {
+        assert!(out.join(shot).is_file(), "{shot}");
+    }
+    // The edit the page made replays with `idrag edit` to the shape it showed.
+    let replay = out.join("replay");
+    ok(&[
+        "edit",
+        "--model",
+        "circle",
+        "--spec",
+        s(&out.join("edit.json")),
+        "--out",
+        s(&replay),
+    ]);
+    let result = json(&std::fs::read_to_string(replay.join("result.json")).unwrap());
+    let p = &result["params"];
+    assert_eq!(
+        serde_json::json!([p["radius"], p["cx"], p["cy"]]),
+        summary["after"],
+        "{summary}"
+    );
+}

@@ -3,7 +3,7 @@
 use crate::progress::bar;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
-use idrag_drag::{Constraint, Kind, SolverSpec, Terms, solve_constraints};
+use idrag_drag::{Constraint, Kind, Monitor, SolverSpec, Terms, solve_constraints};
 use idrag_field::curvature::{curvatures, normal};
 use idrag_field::reference::derivatives;
 use idrag_field::{Field, NeuralField};
@@ -357,14 +357,17 @@ pub fn run_reference(
         &solver,
         &[],
         false,
-        &mut |i, _, e| {
-            trace.push(e);
-            let now = Instant::now();
-            times.push((now - last).as_secs_f64() * 1e3);
-            last = now;
-            if i % 50 == 0 {
-                pb.set_position(i as u64);
-            }
+        Monitor {
+            progress: &mut |i, _, e| {
+                trace.push(e);
+                let now = Instant::now();
+                times.push((now - last).as_secs_f64() * 1e3);
+                last = now;
+                if i % 50 == 0 {
+                    pb.set_position(i as u64);
+                }
+            },
+            cancel: &std::sync::atomic::AtomicBool::new(false),
         },
     )?;
     pb.finish_and_clear();

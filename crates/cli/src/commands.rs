@@ -43,6 +43,8 @@ pub enum Command {
     Compare(crate::edit_cmd::CompareArgs),
     /// The paper's figures as edit files; `--run DIR` writes their comparisons.
     Examples(crate::examples_cmd::ExamplesArgs),
+    /// The interactive editor in the browser: click a point of the shape, drag it.
+    Studio(crate::studio_cmd::StudioArgs),
     /// The README's main job: the paper's letter edits on the shipped glyph checkpoint and a 3D edit.
     Demo(crate::edit_cmd::DemoArgs),
     /// Speed figures: mesh distance and marching cubes, the reference edit, training steps.
@@ -243,6 +245,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Edit(a) => crate::edit_cmd::edit(a),
         Command::Compare(a) => crate::edit_cmd::compare(a),
         Command::Demo(a) => crate::edit_cmd::demo(a),
+        Command::Studio(a) => crate::studio_cmd::studio(a),
         Command::Examples(a) => crate::examples_cmd::examples(a),
         Command::Bench(c) => crate::bench_cmd::bench(c),
     }

@@ -162,10 +162,16 @@ fn round(v: &[f64]) -> Vec<f64> {
     v.iter().map(|x| (x * 1e6).round() / 1e6).collect()
 }
 
-fn read_spec(path: &Path) -> Result<EditSpec> {
+/// Reads an edit file and moves `loaded` to the state its `start` names.
+fn read_spec(path: &Path, loaded: &mut Loaded) -> Result<EditSpec> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read edit file `{}`", path.display()))?;
-    EditSpec::from_json(&text).with_context(|| format!("edit file `{}`", path.display()))
+    let spec =
+        EditSpec::from_json(&text).with_context(|| format!("edit file `{}`", path.display()))?;
+    if let Some(start) = &spec.start {
+        loaded.apply_start(start, &format!("edit file `{}`", path.display()))?;
+    }
+    Ok(spec)
 }
 
 /// Runs an edit with a progress bar.
@@ -302,8 +308,8 @@ pub fn summary(name: &str, r: &EditResult) -> String {
 }
 
 pub fn edit(a: EditArgs) -> Result<()> {
-    let loaded = Loaded::load(&a.field)?;
-    let spec = read_spec(&a.spec)?;
+    let mut loaded = Loaded::load(&a.field)?;
+    let spec = read_spec(&a.spec, &mut loaded)?;
     let r = run_edit(&loaded, &spec, a.baseline)?;
     for n in &r.report.notes {
         eprintln!("note: {n}");
@@ -338,8 +344,8 @@ pub fn compare_into(
 }
 
 pub fn compare(a: CompareArgs) -> Result<()> {
-    let loaded = Loaded::load(&a.field)?;
-    let spec = read_spec(&a.spec)?;
+    let mut loaded = Loaded::load(&a.field)?;
+    let spec = read_spec(&a.spec, &mut loaded)?;
     let (base, ours) = compare_into(&loaded, &spec, &a.out, a.size, a.resolution)?;
     println!("{}", summary("baseline", &base));
     println!("{}", summary("ours", &ours));

@@ -61,6 +61,14 @@ pub const EXAMPLES: &[Example] = &[
         shows: "the level-set term reaches the target but turns the lip's curve over; the curvature term keeps it (a trade-off)",
     },
     Example {
+        name: "fig6-emoji-pinned-eyebrow",
+        figure: "Fig. 6",
+        model: "emoji",
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig6-emoji-pinned-eyebrow.json"),
+        shows: "a pin holds the eyebrow while the lower lip is dragged down (the mouth changes)",
+    },
+    Example {
         name: "fig7-house-tilt-bend",
         figure: "Fig. 7",
         model: "house",

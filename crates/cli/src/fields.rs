@@ -103,6 +103,58 @@ impl Loaded {
         ))))
     }
 
+    /// Moves the field to the state an edit file's `start` names (see
+    /// [`idrag_drag::Start`]); `what` names the file in errors.
+    pub fn apply_start(&mut self, start: &idrag_drag::Start, what: &str) -> Result<()> {
+        match (self, start) {
+            (Loaded::Procedural(f), idrag_drag::Start::Params { params }) => {
+                let names = f.theta_names();
+                for (k, v) in params {
+                    let i = names.iter().position(|n| n == k).with_context(|| {
+                        format!(
+                            "{what}: start.params names `{k}`, which is not a parameter of `{}` (it has: {})",
+                            f.model.name,
+                            names.join(", ")
+                        )
+                    })?;
+                    anyhow::ensure!(v.is_finite(), "{what}: start.params.{k} is not finite");
+                    f.theta[i] = *v;
+                }
+                Ok(())
+            }
+            (Loaded::Neural(n), idrag_drag::Start::Latent { latent }) => {
+                anyhow::ensure!(
+                    latent.len() == n.field.code.len(),
+                    "{what}: start.latent has {} numbers; the checkpoint's codes have {}",
+                    latent.len(),
+                    n.field.code.len()
+                );
+                anyhow::ensure!(
+                    latent.iter().all(|v| v.is_finite()),
+                    "{what}: start.latent holds a NaN or infinite number"
+                );
+                n.field.code = latent.clone();
+                Ok(())
+            }
+            (Loaded::Procedural(_), _) => {
+                bail!(
+                    "{what}: start is a latent code, but the model is procedural (it takes start.params)"
+                )
+            }
+            (Loaded::Neural(_), _) => {
+                bail!(
+                    "{what}: start names parameters, but the model is a checkpoint (it takes start.latent)"
+                )
+            }
+            (Loaded::Mesh(_), _) => bail!("{what}: a mesh has no parameters to start from"),
+        }
+    }
+
+    /// The parameters the field is at (θ₀ of an edit).
+    pub fn theta(&self) -> Vec<f64> {
+        crate::with_field!(self, f => f.theta0(), mesh => Vec::new())
+    }
+
     pub fn dim(&self) -> usize {
         match self {
             Loaded::Procedural(f) => f.dim(),

@@ -15,6 +15,7 @@ mod fields;
 mod gen_cmd;
 mod models;
 mod progress;
+mod studio_cmd;
 mod train_cmd;
 
 use clap::Parser;

@@ -30,10 +30,13 @@ pub use constraint::{Constraint, Kind, NEAR_SURFACE, ON_SURFACE, Terms, resolve}
 pub use energy::{Evaluation, TermValues, evaluate};
 pub use kernel_path::KernelPath;
 pub use procedural_path::ProceduralPath;
-pub use solver::{ConstraintReport, EditResult, Report, StopReason, solve, solve_constraints};
+pub use solver::{
+    ConstraintReport, EditResult, Monitor, Report, StopReason, check, solve, solve_cancellable,
+    solve_constraints,
+};
 pub use spec::{
-    ConstraintSpec, CurvatureSpec, DerivativePath, EditSpec, Precision, SolverSpec, TermsSpec,
-    TiltSpec,
+    ConstraintSpec, CurvatureSpec, DerivativePath, EditSpec, Precision, SolverSpec, Start,
+    TermsSpec, TiltSpec,
 };
 
 /// Errors of an edit; each names the place in the edit file.

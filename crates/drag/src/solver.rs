@@ -10,6 +10,7 @@ use crate::procedural_path::ProceduralPath;
 use crate::spec::{DerivativePath, EditSpec, Precision, SolverSpec};
 use idrag_field::Field;
 use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Adam's moments for a vector (β₁ 0.9, β₂ 0.999, ε 1e-8, as Optax).
@@ -149,6 +150,8 @@ pub enum StopReason {
     Iterations,
     /// The stopping rule fired.
     Converged,
+    /// The caller asked the solver to stop ([`solve_cancellable`]); θ is where it was then.
+    Cancelled,
 }
 
 /// One constraint in the report.
@@ -208,11 +211,24 @@ pub struct EditResult {
 }
 
 /// Runs an edit on `field` (from its θ₀). `baseline` keeps only level-set terms.
+/// `progress` is told (iteration, of, energy) at every iteration.
 pub fn solve<F: Field>(
     field: &F,
     spec: &EditSpec,
     baseline: bool,
     progress: &mut dyn FnMut(usize, usize, f64),
+) -> Result<EditResult, DragError> {
+    solve_cancellable(field, spec, baseline, progress, &AtomicBool::new(false))
+}
+
+/// [`solve`] that stops with [`StopReason::Cancelled`] at the first iteration after
+/// `cancel` is set (an interactive editor's cancel button).
+pub fn solve_cancellable<F: Field>(
+    field: &F,
+    spec: &EditSpec,
+    baseline: bool,
+    progress: &mut dyn FnMut(usize, usize, f64),
+    cancel: &AtomicBool,
 ) -> Result<EditResult, DragError> {
     let (constraints, notes) = resolve(field, spec)?;
     solve_constraints(
@@ -222,22 +238,27 @@ pub fn solve<F: Field>(
         &spec.solver,
         &spec.freeze,
         baseline,
-        progress,
+        Monitor { progress, cancel },
     )
 }
 
-/// Runs the solver on constraints that are already resolved (see [`resolve`]), e.g.
-/// a reference problem whose targets are given.
-pub fn solve_constraints<F: Field>(
-    field: &F,
-    constraints: Vec<Constraint>,
-    notes: Vec<String>,
-    s: &SolverSpec,
-    freeze: &[String],
-    baseline: bool,
-    progress: &mut dyn FnMut(usize, usize, f64),
-) -> Result<EditResult, DragError> {
-    let started = Instant::now();
+/// Who the solver tells (iteration, of, energy) at every iteration, and the flag
+/// that stops it at the next one.
+pub struct Monitor<'a> {
+    pub progress: &'a mut dyn FnMut(usize, usize, f64),
+    pub cancel: &'a AtomicBool,
+}
+
+/// Checks an edit without running it: its constraints (points on the surface, of
+/// the model's dimension, weights), the frozen names and the solver settings. An
+/// interactive editor refuses a bad edit with this before starting a solve.
+pub fn check<F: Field>(field: &F, spec: &EditSpec) -> Result<(), DragError> {
+    resolve(field, spec)?;
+    frozen_mask(&field.theta_names(), &spec.freeze)?;
+    check_solver(&spec.solver)
+}
+
+fn check_solver(s: &SolverSpec) -> Result<(), DragError> {
     if s.iterations == 0 || s.steps == 0 || !(s.learning_rate > 0.0 && s.learning_rate.is_finite())
     {
         return Err(DragError::Constraint {
@@ -245,8 +266,11 @@ pub fn solve_constraints<F: Field>(
             message: "iterations and steps must be ≥ 1 and learning_rate > 0".into(),
         });
     }
-    let mut engine = Engine::new(field, &constraints, s, baseline)?;
-    let names = field.theta_names();
+    Ok(())
+}
+
+/// Which parameters `freeze` names; an unknown name is an error that lists the real ones.
+fn frozen_mask(names: &[String], freeze: &[String]) -> Result<Vec<bool>, DragError> {
     let mut frozen = vec![false; names.len()];
     for f in freeze {
         let i = names
@@ -261,6 +285,26 @@ pub fn solve_constraints<F: Field>(
             })?;
         frozen[i] = true;
     }
+    Ok(frozen)
+}
+
+/// Runs the solver on constraints that are already resolved (see [`resolve`]), e.g.
+/// a reference problem whose targets are given.
+pub fn solve_constraints<F: Field>(
+    field: &F,
+    constraints: Vec<Constraint>,
+    notes: Vec<String>,
+    s: &SolverSpec,
+    freeze: &[String],
+    baseline: bool,
+    monitor: Monitor<'_>,
+) -> Result<EditResult, DragError> {
+    let Monitor { progress, cancel } = monitor;
+    let started = Instant::now();
+    check_solver(s)?;
+    let mut engine = Engine::new(field, &constraints, s, baseline)?;
+    let names = field.theta_names();
+    let frozen = frozen_mask(&names, freeze)?;
     let theta0 = field.theta0();
     let bounds = field.theta_bounds();
     let mut theta = theta0.clone();
@@ -287,7 +331,7 @@ pub fn solve_constraints<F: Field>(
         }
     }
     let (mut iterations, mut stop_reason, mut trace) = (0, StopReason::Iterations, Vec::new());
-    for step in 1..=s.steps {
+    'steps: for step in 1..=s.steps {
         // Multi-step drags: the targets move in `steps` increments (SPEC §3, Fig. 8).
         let goal = targets(&constraints, step, s.steps);
         for (i, c) in constraints.iter().enumerate() {
@@ -301,6 +345,10 @@ pub fn solve_constraints<F: Field>(
         trace.clear();
         stop_reason = StopReason::Iterations;
         for it in 0..s.iterations {
+            if cancel.load(Ordering::Relaxed) {
+                stop_reason = StopReason::Cancelled;
+                break 'steps;
+            }
             let ev = engine.evaluate(field, &constraints, &theta, &xs, baseline, false);
             if !ev.energy.is_finite() {
                 return Err(DragError::NonFinite { iteration: it });

@@ -2,6 +2,7 @@
 //! parameters. Unknown fields are errors that name them.
 
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 /// A whole edit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -13,6 +14,19 @@ pub struct EditSpec {
     /// Parameter names (procedural) that the edit must not change.
     #[serde(default)]
     pub freeze: Vec<String>,
+    /// Where the edit starts, when not at the model as loaded: an edit exported by
+    /// `idrag studio` after earlier edits carries the state it started from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<Start>,
+}
+
+/// The state an edit starts from: parameters by name (procedural models; the ones
+/// not named keep their loaded values) or a whole latent code (checkpoints).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged, deny_unknown_fields)]
+pub enum Start {
+    Params { params: BTreeMap<String, f64> },
+    Latent { latent: Vec<f64> },
 }
 
 /// One constraint, tagged by `kind`.

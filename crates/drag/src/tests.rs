@@ -607,6 +607,39 @@ fn fig2_a_tilt_pin_turns_the_eyebrow() {
     );
 }
 
+/// Fig. 6 top (examples/figures/fig6-emoji-pinned-eyebrow.json): dragging the
+/// lower lip down changes the mixture of expressions, and in this model every
+/// expression that opens the mouth also moves the brows; a pin on the eyebrow keeps
+/// it in place (a tenth of the motion without the pin) while the mouth still
+/// changes.
+#[test]
+fn fig6_a_pin_holds_the_eyebrow_while_the_mouth_changes() {
+    let f = field("emoji", &[]);
+    let text = include_str!("../../../examples/figures/fig6-emoji-pinned-eyebrow.json");
+    let pinned = edit(&f, text, false);
+    let mut spec = EditSpec::from_json(text).unwrap();
+    spec.constraints.truncate(1);
+    let free = solve(&f, &spec, false, &mut |_, _, _| {}).unwrap();
+    let (lip, brow) = (
+        pinned.constraints[0].source.clone(),
+        pinned.constraints[1].source.clone(),
+    );
+    // How far the outline moved at a point: |f(θ, p)| / |∇f(θ, p)|.
+    let moved = |theta: &[f64], p: &[f64]| {
+        let d = &probe(&f, theta, &[p.to_vec()])[0];
+        d.value.abs() / d.gradient_norm
+    };
+    let (brow_pinned, brow_free) = (moved(&pinned.theta, &brow), moved(&free.theta, &brow));
+    assert!(
+        brow_pinned < 0.15 * brow_free && brow_free > 0.01,
+        "eyebrow moved {brow_pinned} pinned, {brow_free} free"
+    );
+    for (what, e) in [("pinned", &pinned), ("free", &free)] {
+        let m = moved(&e.theta, &lip);
+        assert!(m > 0.04, "{what}: the lower lip moved only {m}");
+    }
+}
+
 /// Fig. 7 (examples/figures/fig7-house-tilt-bend.json): dragging a point of the
 /// side wall down does not bend the house (the target is already on the wall; the
 /// level-set term has nothing to ask of `bend`); adding a tilt of the wall's

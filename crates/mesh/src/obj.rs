@@ -166,43 +166,47 @@ impl Mesh {
         Ok(t)
     }
 
-    /// Writes OBJ text (with `vn` lines when normals are known), atomically.
-    pub fn save_obj(&self, path: &Path) -> Result<(), MeshError> {
-        let io = |source| MeshError::Io {
-            path: path.into(),
-            source,
-        };
-        let mut s = Vec::with_capacity(self.vertices.len() * 40 + self.faces.len() * 30);
-        writeln!(
+    /// OBJ text, with `vn` lines when normals are known.
+    pub fn to_obj(&self) -> String {
+        use std::fmt::Write as _;
+        let mut s = String::with_capacity(self.vertices.len() * 40 + self.faces.len() * 30);
+        // Writing to a String cannot fail.
+        let _ = writeln!(
             s,
             "# written by implicit-drag: {} vertices, {} faces",
             self.vertices.len(),
             self.faces.len()
-        )
-        .map_err(io)?;
+        );
         for v in &self.vertices {
-            writeln!(s, "v {} {} {}", v[0], v[1], v[2]).map_err(io)?;
+            let _ = writeln!(s, "v {} {} {}", v[0], v[1], v[2]);
         }
         if let Some(n) = &self.normals {
             for v in n {
-                writeln!(s, "vn {} {} {}", v[0], v[1], v[2]).map_err(io)?;
+                let _ = writeln!(s, "vn {} {} {}", v[0], v[1], v[2]);
             }
             for f in &self.faces {
-                writeln!(
+                let _ = writeln!(
                     s,
                     "f {0}//{0} {1}//{1} {2}//{2}",
                     f[0] + 1,
                     f[1] + 1,
                     f[2] + 1
-                )
-                .map_err(io)?;
+                );
             }
         } else {
             for f in &self.faces {
-                writeln!(s, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1).map_err(io)?;
+                let _ = writeln!(s, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1);
             }
         }
-        write_atomic(path, &s).map_err(io)
+        s
+    }
+
+    /// Writes [`to_obj`](Mesh::to_obj)'s text atomically.
+    pub fn save_obj(&self, path: &Path) -> Result<(), MeshError> {
+        write_atomic(path, self.to_obj().as_bytes()).map_err(|source| MeshError::Io {
+            path: path.into(),
+            source,
+        })
     }
 }
 

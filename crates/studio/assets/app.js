@@ -1,0 +1,427 @@
+// The studio page: draws the shape, turns clicks into picks and drags into edits,
+// and shows what the server reports. All geometry (picking, solving, rendering) is
+// the server's; the page only maps pixels to the field's coordinates (2D) or to
+// the camera's rays and screen-parallel planes (3D, as the paper's tool does).
+
+const $ = (id) => document.getElementById(id);
+const canvas = $("view");
+const ctx = canvas.getContext("2d");
+const W = canvas.width;
+// Render sizes at rest and while the camera moves (paper §4: lower while moving).
+// A neural 3D view costs a decoder evaluation per ray and step, so it gets fewer.
+let FULL = { 2: 512, 3: 320 };
+let MOVING = 96;
+
+let model = null;
+let session = null;
+let state = null;
+let cam = null;
+let image = null;
+let extras = []; // pins and floating points: {kind, point}
+let drag = null; // {source, from: [px, py], to: [px, py], up: bool}
+let orbit = null; // {from, orbit, elevation}
+let rendering = false;
+let pendingRender = null;
+let lastDrag = null; // the drag of the current edit, for drawing
+
+window.studio = { get model() { return model; }, get session() { return session; }, get state() { return state; } };
+
+function setState(s) { document.body.dataset.state = s; }
+
+function status(text, error = false) {
+  const el = $("status");
+  el.textContent = text;
+  el.classList.toggle("error", error);
+}
+
+async function api(method, path, body) {
+  const opts = { method, headers: {} };
+  if (body !== undefined) {
+    opts.headers["content-type"] = "application/json";
+    opts.body = JSON.stringify(body);
+  }
+  const r = await fetch(path, opts);
+  const type = r.headers.get("content-type") || "";
+  const data = type.includes("json") ? await r.json() : await r.blob();
+  if (!r.ok) throw new Error(data.error || `${r.status} ${r.statusText}`);
+  return data;
+}
+
+const sess = (p) => `/api/sessions/${session}${p}`;
+
+// ---- geometry of the view ----
+
+function pixelToWorld([px, py]) {
+  const s = (2 * model.extent) / W;
+  return [(px - W / 2) * s, (W / 2 - py) * s];
+}
+
+function worldToPixel(p) {
+  const s = W / (2 * model.extent);
+  return [p[0] * s + W / 2, W / 2 - p[1] * s];
+}
+
+const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+const norm = (a) => { const l = Math.hypot(...a) || 1e-12; return a.map((v) => v / l); };
+const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+const rad = (d) => (d * Math.PI) / 180;
+
+// The same orbit camera as the renderer (idrag_render::Camera).
+function eye() {
+  const a = rad(cam.orbit), e = rad(cam.elevation);
+  return [cam.distance * Math.cos(e) * Math.sin(a), cam.distance * Math.sin(e), cam.distance * Math.cos(e) * Math.cos(a)];
+}
+
+function basis() {
+  const f = norm(sub([0, 0, 0], eye()));
+  const r = norm(cross(f, [0, 1, 0]));
+  return [r, cross(r, f), f];
+}
+
+function project(p) {
+  const [r, u, f] = basis();
+  const d = sub(p, eye());
+  const z = dot(d, f);
+  if (z <= 1e-6) return null;
+  const t = Math.tan(rad(cam.fov) / 2);
+  return [((dot(d, r) / z / t) + 1) * 0.5 * W, (1 - dot(d, u) / z / t) * 0.5 * W];
+}
+
+function toPixel(p) { return p.length === 2 ? worldToPixel(p) : project(p); }
+
+// Where the drag's target is: 2D the field point under the mouse; 3D the point on
+// the plane through the source parallel to the screen (paper §4).
+function targetOf(d) {
+  if (model.dim === 2) return pixelToWorld(d.to);
+  const [r, u, f] = basis();
+  const z = dot(sub(d.source, eye()), f);
+  const scale = (2 * z * Math.tan(rad(cam.fov) / 2)) / W;
+  const dx = d.to[0] - d.from[0], dy = d.to[1] - d.from[1];
+  return [0, 1, 2].map((k) => d.source[k] + (dx * r[k] - dy * u[k]) * scale);
+}
+
+// ---- drawing ----
+
+function marker(p, kind, colour) {
+  const q = toPixel(p);
+  if (!q) return;
+  ctx.fillStyle = colour;
+  ctx.strokeStyle = "#000";
+  ctx.lineWidth = 1;
+  ctx.beginPath();
+  if (kind === "pin") ctx.rect(q[0] - 5, q[1] - 5, 10, 10);
+  else if (kind === "floating") { ctx.moveTo(q[0], q[1] - 7); ctx.lineTo(q[0] + 7, q[1]); ctx.lineTo(q[0], q[1] + 7); ctx.lineTo(q[0] - 7, q[1]); ctx.closePath(); }
+  else ctx.arc(q[0], q[1], 5, 0, 2 * Math.PI);
+  ctx.fill();
+  ctx.stroke();
+}
+
+function arrow(a, b, colour) {
+  const p = toPixel(a), q = toPixel(b);
+  if (!p || !q) return;
+  ctx.strokeStyle = colour;
+  ctx.lineWidth = 2;
+  ctx.beginPath();
+  ctx.moveTo(p[0], p[1]);
+  ctx.lineTo(q[0], q[1]);
+  ctx.stroke();
+}
+
+function draw() {
+  ctx.clearRect(0, 0, W, W);
+  if (image) ctx.drawImage(image, 0, 0, W, W);
+  if (lastDrag && !drag) {
+    arrow(lastDrag.source, lastDrag.target, "rgba(200,40,40,0.5)");
+    marker(lastDrag.target, "target", "rgba(230,60,60,0.6)");
+  }
+  for (const e of extras) marker(e.point, e.kind, e.kind === "pin" ? "#2a7" : "#e90");
+  if (drag && drag.source) {
+    const t = targetOf(drag);
+    arrow(drag.source, t, "#d22");
+    marker(drag.source, "source", "#fff");
+    marker(t, "target", "#d22");
+  }
+}
+
+// ---- rendering ----
+
+function variant() {
+  return $("baseline").checked && state && state.edit && state.edit.baseline ? "baseline" : "current";
+}
+
+async function render(size) {
+  if (rendering) { pendingRender = size; return; }
+  rendering = true;
+  canvas.classList.add("stale");
+  try {
+    let q = `size=${size}&variant=${variant()}`;
+    if (model.dim === 3) q += `&orbit=${cam.orbit}&elevation=${cam.elevation}&distance=${cam.distance}`;
+    const blob = await api("GET", sess(`/view?${q}`));
+    image = await createImageBitmap(blob);
+    draw();
+  } catch (e) {
+    status(`render: ${e.message}`, true);
+  } finally {
+    rendering = false;
+    canvas.classList.remove("stale");
+    if (pendingRender !== null) { const s = pendingRender; pendingRender = null; render(s); }
+  }
+}
+
+// ---- state ----
+
+function fmt(v, d = 4) { return Number.isFinite(v) ? v.toFixed(d) : String(v); }
+
+function showState() {
+  $("undo").disabled = !state.can_undo;
+  $("redo").disabled = !state.can_redo;
+  const e = state.edit;
+  const rep = e ? ($("baseline").checked && e.baseline ? e.baseline : e.report) : null;
+  if (rep) {
+    const rows = rep.constraints.map((c, i) => `<tr><td>${i}: ${c.kind}</td><td>${c.kind === "floating" ? "moved " + fmt(c.residual) : "|f(q)| " + c.residual.toExponential(2)}</td><td>κ ${c.curvature_before.map((k) => fmt(k, 2)).join(", ")} → ${c.curvature_after.map((k) => fmt(k, 2)).join(", ")}</td></tr>`).join("");
+    $("report").innerHTML = `<h2>${rep.baseline ? "Baseline" : "Edit"} ${state.position} of ${state.length}</h2>
+      <p id="energies">E ${rep.energy_before.toExponential(3)} → ${rep.energy_after.toExponential(3)} in ${rep.iterations} iterations (${rep.stop_reason}, ${fmt(rep.seconds, 2)} s, ${rep.path} ${rep.precision})</p>
+      <table>${rows}</table>`;
+    lastDrag = null;
+    const d = rep.constraints.find((c) => c.kind === "drag");
+    if (d) lastDrag = { source: d.source, target: d.target };
+  } else {
+    $("report").innerHTML = `<h2>No edit yet</h2>`;
+    lastDrag = null;
+  }
+  if (state.parameters.length) {
+    const rows = state.parameters.map((p) => `<tr class="${Math.abs(p.value - p.opened) > 1e-9 ? "changed" : ""}"><td>${p.name}</td><td>${fmt(p.value)}</td><td>${fmt(p.opened)}</td><td>${p.min === null ? "" : fmt(p.min, 2) + " … " + fmt(p.max, 2)}</td></tr>`).join("");
+    $("parameters").innerHTML = `<h2>Parameters</h2><table><tr><th>name</th><th>value</th><th>opened</th><th>range</th></tr>${rows}</table>`;
+  } else {
+    $("parameters").innerHTML = `<h2>Latent code</h2><p>|z| = ${fmt(state.latent_norm)}, |z − z<sub>opened</sub>| = ${fmt(state.latent_change)}</p>`;
+  }
+  const shape = model.dim === 3 ? "shape.obj?resolution=128" : "shape.png?size=1024";
+  $("export-shape").href = sess(`/export/${shape}&variant=${variant()}`);
+  $("export-shape").textContent = model.dim === 3 ? "shape.obj" : "shape.png";
+  $("export-shape").download = model.dim === 3 ? "shape.obj" : "shape.png";
+  $("export-edit").href = e ? sess("/export/edit.json") : "#";
+  $("replay").textContent = e ? `replay: ${state.replay_command}` : "";
+  $("extras").textContent = extras.length ? extras.map((x) => `${x.kind} at (${x.point.map((v) => fmt(v, 3)).join(", ")})`).join("; ") : "none";
+}
+
+async function refresh() {
+  state = await api("GET", sess(""));
+  showState();
+  await render(FULL[model.dim]);
+}
+
+// ---- edits ----
+
+function terms(withTilt) {
+  const w = Number($("weight").value);
+  const t = {};
+  if ($("orientation").checked) t.orientation = w;
+  if ($("curvature").checked) t.curvature = { weight: w, alpha: Number($("alpha").value) };
+  if (withTilt && $("tilt").checked) {
+    t.tilt = { weight: w, angle_deg: Number($("angle").value) };
+    if (model.dim === 3) t.tilt.axis = basis()[2]; // rotate in the screen's plane
+  }
+  return t;
+}
+
+function spec(source, target) {
+  const constraints = [{ kind: "drag", source, target, terms: terms(true) }];
+  for (const x of extras) {
+    if (x.kind === "pin") constraints.push({ kind: "pin", point: x.point, terms: terms(false) });
+    else {
+      const t = terms(false);
+      if (!t.orientation && !t.curvature) t.curvature = Number($("weight").value);
+      constraints.push({ kind: "floating", point: x.point, terms: t });
+    }
+  }
+  return {
+    constraints,
+    solver: {
+      iterations: Number($("iterations").value),
+      learning_rate: Number($("lr").value),
+      steps: Number($("steps").value),
+      stop_tolerance: 1e-6,
+      stop_window: 50,
+    },
+  };
+}
+
+async function follow(what) {
+  setState("running");
+  $("cancel").disabled = false;
+  try {
+    for (;;) {
+      const j = await api("GET", sess("/job"));
+      $("progress").max = Math.max(j.total, 1);
+      $("progress").value = j.iteration;
+      if (j.state === "running") {
+        status(`${what} (${j.phase}): iteration ${j.iteration} of ${j.total}${j.energy === null ? "" : ", E " + j.energy.toExponential(3)}`);
+        await new Promise((r) => setTimeout(r, 100));
+        continue;
+      }
+      $("cancel").disabled = true;
+      if (j.state === "failed") { status(`${what} failed: ${j.error}`, true); setState("error"); return; }
+      await refresh();
+      if (j.state === "cancelled") { status(`${what} cancelled; the shape is unchanged`); setState("idle"); return; }
+      $("progress").value = $("progress").max;
+      const r = state.edit && state.edit.report;
+      status(r ? `done: ${r.stop_reason} after ${r.iterations} iterations, E ${r.energy_after.toExponential(3)}` : "done");
+      setState("done");
+      return;
+    }
+  } catch (e) {
+    $("cancel").disabled = true;
+    status(`${what}: ${e.message}`, true);
+    setState("error");
+  }
+}
+
+async function runEdit(source, target) {
+  try {
+    await api("POST", sess("/edit"), { spec: spec(source, target), with_baseline: $("baseline").checked });
+  } catch (e) {
+    status(`edit refused: ${e.message}`, true);
+    setState("error");
+    draw();
+    return;
+  }
+  await follow("editing");
+}
+
+// ---- mouse ----
+
+function pixel(ev) {
+  const r = canvas.getBoundingClientRect();
+  return [((ev.clientX - r.left) * W) / r.width, ((ev.clientY - r.top) * W) / r.height];
+}
+
+async function pickAt(px) {
+  const body = model.dim === 2
+    ? { point: pixelToWorld(px), radius: (12 * 2 * model.extent) / W }
+    : { pixel: px, size: W, camera: cam };
+  return api("POST", sess("/pick"), body);
+}
+
+function finishDrag() {
+  const d = drag;
+  drag = null;
+  const moved = Math.hypot(d.to[0] - d.from[0], d.to[1] - d.from[1]);
+  if (moved < 2) { draw(); status("drag the point to move it (a click alone does nothing)"); return; }
+  const target = targetOf(d);
+  lastDrag = { source: d.source, target };
+  draw();
+  runEdit(d.source, target);
+}
+
+canvas.addEventListener("mousedown", async (ev) => {
+  ev.preventDefault();
+  if (!state || document.body.dataset.state === "running") return;
+  const px = pixel(ev);
+  const mode = ev.shiftKey ? "pin" : ev.altKey ? "floating" : "drag";
+  if (mode === "drag") drag = { source: null, from: px, to: px, up: false };
+  let hit;
+  try {
+    hit = await pickAt(px);
+  } catch (e) {
+    if (model.dim === 3 && mode === "drag" && drag && !drag.up) {
+      drag = null;
+      orbit = { from: px, orbit: cam.orbit, elevation: cam.elevation };
+      status("orbiting");
+    } else {
+      drag = null;
+      status(e.message, true);
+    }
+    return;
+  }
+  if (mode !== "drag") {
+    extras.push({ kind: mode, point: hit.point });
+    showState();
+    draw();
+    return;
+  }
+  if (!drag) return;
+  drag.source = hit.point;
+  status(`source at (${hit.point.map((v) => v.toFixed(3)).join(", ")}): drag it`);
+  if (drag.up) finishDrag(); else draw();
+});
+
+window.addEventListener("mousemove", (ev) => {
+  if (drag) { drag.to = pixel(ev); if (drag.source) draw(); }
+  if (orbit) {
+    const px = pixel(ev);
+    cam.orbit = orbit.orbit - (px[0] - orbit.from[0]) * 0.4;
+    cam.elevation = Math.max(-85, Math.min(85, orbit.elevation + (px[1] - orbit.from[1]) * 0.4));
+    render(MOVING);
+  }
+});
+
+window.addEventListener("mouseup", (ev) => {
+  if (drag) {
+    drag.to = pixel(ev);
+    drag.up = true;
+    if (drag.source) finishDrag();
+  }
+  if (orbit) { orbit = null; status(""); render(FULL[3]); }
+});
+
+let zoomTimer = null;
+canvas.addEventListener("wheel", (ev) => {
+  if (!model || model.dim !== 3) return;
+  ev.preventDefault();
+  cam.distance = Math.max(1.2, Math.min(20, cam.distance * Math.exp(ev.deltaY * 0.001)));
+  render(MOVING);
+  clearTimeout(zoomTimer);
+  zoomTimer = setTimeout(() => render(FULL[3]), 250);
+}, { passive: false });
+
+// ---- buttons ----
+
+async function history(what) {
+  try {
+    state = await api("POST", sess(`/${what}`));
+    showState();
+    await render(FULL[model.dim]);
+    status(`${what}: edit ${state.position} of ${state.length}`);
+  } catch (e) { status(e.message, true); }
+}
+
+$("undo").onclick = () => history("undo");
+$("redo").onclick = () => history("redo");
+$("reset").onclick = () => history("reset");
+$("cancel").onclick = () => api("DELETE", sess("/job")).catch((e) => status(e.message, true));
+$("clear-extras").onclick = () => { extras = []; showState(); draw(); };
+$("baseline").onchange = async () => {
+  if ($("baseline").checked && state.edit && !state.edit.baseline) {
+    try {
+      await api("POST", sess("/baseline"));
+    } catch (e) { status(e.message, true); return; }
+    await follow("baseline");
+  } else {
+    showState();
+    await render(FULL[model.dim]);
+  }
+};
+
+async function start() {
+  try {
+    model = await api("GET", "/api/model");
+    cam = { ...model.camera };
+    if (model.dim === 3 && model.kind === "neural") { FULL = { 2: 512, 3: 160 }; MOVING = 48; }
+    $("model-name").textContent = model.describe;
+    $("help").textContent = model.dim === 2
+      ? "Click on the outline and drag: the point follows the mouse. Shift+click pins, Alt+click floats."
+      : "Click on the shape and drag: the target moves on the plane parallel to the screen. Drag the background to orbit, wheel to zoom. Shift+click pins, Alt+click floats.";
+    state = await api("POST", "/api/sessions");
+    session = state.session;
+    showState();
+    await render(FULL[model.dim]);
+    setState("idle");
+    status("ready");
+  } catch (e) {
+    status(`cannot start: ${e.message}`, true);
+    setState("error");
+  }
+}
+
+start();

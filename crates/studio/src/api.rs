@@ -1,0 +1,846 @@
+//! The HTTP API (README "Studio"): JSON in and out, PNG and OBJ for pictures and
+//! meshes. Every refusal is a 4xx with `{"error": "..."}` naming what was wrong.
+
+use crate::document::{Document, ModelKind};
+use crate::pick::{Picked, pick_3d, snap_2d};
+use crate::session::{Entry, Job, JobKind, JobState, JobStatus, Outcome, Session, export_spec};
+use axum::extract::rejection::{JsonRejection, QueryRejection};
+use axum::extract::{Path, Query, State};
+use axum::http::{StatusCode, header};
+use axum::response::{Html, IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use idrag_drag::{EditSpec, StopReason};
+use idrag_render::{Camera, FieldStyle, field_image, trace_image};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+
+const INDEX: &str = include_str!("../assets/index.html");
+const APP_JS: &str = include_str!("../assets/app.js");
+const STYLE: &str = include_str!("../assets/style.css");
+
+/// Sessions kept at once; the least recently used idle one goes first.
+const MAX_SESSIONS: usize = 32;
+/// The most solver iterations (× steps) one edit may ask for.
+pub const MAX_ITERATIONS: usize = 200_000;
+const MAX_CONSTRAINTS: usize = 64;
+
+/// The studio's shared state: the opened model and the sessions.
+#[derive(Clone)]
+pub struct Studio {
+    inner: Arc<Inner>,
+}
+
+struct Inner {
+    doc: Arc<dyn Document>,
+    sessions: Mutex<HashMap<String, Arc<Mutex<Session>>>>,
+    next_job: AtomicU64,
+}
+
+/// A refusal: the status and a message for the page.
+#[derive(Debug)]
+pub struct ApiError {
+    status: StatusCode,
+    message: String,
+}
+
+impl ApiError {
+    fn new(status: StatusCode, message: impl Into<String>) -> ApiError {
+        ApiError {
+            status,
+            message: message.into(),
+        }
+    }
+    fn bad(message: impl Into<String>) -> ApiError {
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, message)
+    }
+    fn conflict(message: impl Into<String>) -> ApiError {
+        ApiError::new(StatusCode::CONFLICT, message)
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        (
+            self.status,
+            Json(serde_json::json!({"error": self.message})),
+        )
+            .into_response()
+    }
+}
+
+impl From<JsonRejection> for ApiError {
+    fn from(r: JsonRejection) -> ApiError {
+        ApiError::new(r.status(), format!("request body: {}", r.body_text()))
+    }
+}
+
+impl From<QueryRejection> for ApiError {
+    fn from(r: QueryRejection) -> ApiError {
+        ApiError::new(r.status(), format!("query: {}", r.body_text()))
+    }
+}
+
+type ApiResult<T> = Result<T, ApiError>;
+
+/// A poisoned lock only means a panic elsewhere; the data is still consistent
+/// (every update is a single assignment), so go on rather than fail every request.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> ApiResult<T> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))
+}
+
+/// The model, as the page needs it.
+#[derive(Serialize)]
+struct ModelInfo {
+    describe: String,
+    dim: usize,
+    kind: ModelKind,
+    parameter_names: Vec<String>,
+    bounds: Option<Vec<(f64, f64)>>,
+    /// 2D views show `[-extent, extent]²`.
+    extent: f32,
+    /// The 3D view's camera when opened (orbit and elevation in degrees).
+    camera: CameraSpec,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct CameraSpec {
+    orbit: f32,
+    elevation: f32,
+    distance: f32,
+    fov: f32,
+}
+
+impl Default for CameraSpec {
+    fn default() -> Self {
+        let c = Camera::default();
+        CameraSpec {
+            orbit: c.orbit_deg,
+            elevation: c.elevation_deg,
+            distance: c.distance,
+            fov: c.fov_deg,
+        }
+    }
+}
+
+impl CameraSpec {
+    fn camera(self) -> ApiResult<Camera> {
+        if ![self.orbit, self.elevation, self.distance, self.fov]
+            .iter()
+            .all(|v| v.is_finite())
+            || !(1.2..=20.0).contains(&self.distance)
+            || !(5.0..=120.0).contains(&self.fov)
+            || self.elevation.abs() > 89.0
+        {
+            return Err(ApiError::bad(
+                "camera: distance must be in [1.2, 20], fov in [5, 120] degrees, |elevation| ≤ 89",
+            ));
+        }
+        Ok(Camera {
+            orbit_deg: self.orbit,
+            elevation_deg: self.elevation,
+            distance: self.distance,
+            target: [0.0; 3],
+            fov_deg: self.fov,
+        })
+    }
+}
+
+#[derive(Serialize)]
+struct ParameterRow {
+    name: String,
+    value: f64,
+    opened: f64,
+    min: Option<f64>,
+    max: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct EditView {
+    spec: EditSpec,
+    report: idrag_drag::Report,
+    baseline: Option<idrag_drag::Report>,
+}
+
+/// A session's state, as the page shows it.
+#[derive(Serialize)]
+struct StateView {
+    session: String,
+    theta: Vec<f64>,
+    /// Procedural models: one row per parameter.
+    parameters: Vec<ParameterRow>,
+    /// Checkpoints: |z| and |z − z_opened|.
+    latent_norm: Option<f64>,
+    latent_change: Option<f64>,
+    position: usize,
+    length: usize,
+    can_undo: bool,
+    can_redo: bool,
+    /// The current edit (the last applied), with its report.
+    edit: Option<EditView>,
+    job: Option<JobStatus>,
+    replay_command: String,
+}
+
+impl Studio {
+    pub fn new(doc: Arc<dyn Document>) -> Studio {
+        Studio {
+            inner: Arc::new(Inner {
+                doc,
+                sessions: Mutex::new(HashMap::new()),
+                next_job: AtomicU64::new(1),
+            }),
+        }
+    }
+
+    /// The page and the API.
+    pub fn router(&self) -> Router {
+        Router::new()
+            .route("/", get(|| async { Html(INDEX) }))
+            .route(
+                "/app.js",
+                get(|| async { ([(header::CONTENT_TYPE, "text/javascript")], APP_JS) }),
+            )
+            .route(
+                "/style.css",
+                get(|| async { ([(header::CONTENT_TYPE, "text/css")], STYLE) }),
+            )
+            .route("/api/model", get(model_info))
+            .route("/api/sessions", post(new_session))
+            .route("/api/sessions/{id}", get(state))
+            .route("/api/sessions/{id}/view", get(view))
+            .route("/api/sessions/{id}/pick", post(pick))
+            .route("/api/sessions/{id}/edit", post(edit))
+            .route("/api/sessions/{id}/baseline", post(baseline))
+            .route("/api/sessions/{id}/job", get(job).delete(cancel))
+            .route("/api/sessions/{id}/undo", post(undo))
+            .route("/api/sessions/{id}/redo", post(redo))
+            .route("/api/sessions/{id}/reset", post(reset))
+            .route("/api/sessions/{id}/export/shape.obj", get(export_obj))
+            .route("/api/sessions/{id}/export/shape.png", get(export_png))
+            .route("/api/sessions/{id}/export/edit.json", get(export_edit))
+            .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such page or API call") })
+            .with_state(self.clone())
+    }
+
+    fn doc(&self) -> &Arc<dyn Document> {
+        &self.inner.doc
+    }
+
+    fn session(&self, id: &str) -> ApiResult<Arc<Mutex<Session>>> {
+        let s = lock(&self.inner.sessions).get(id).cloned().ok_or_else(|| {
+            ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!("no session `{id}` (it may have expired: reload the page)"),
+            )
+        })?;
+        lock(&s).last_used = std::time::Instant::now();
+        Ok(s)
+    }
+
+    fn state_of(&self, id: &str, s: &Session) -> StateView {
+        let doc = self.doc();
+        let theta = s.theta().to_vec();
+        let procedural = doc.kind() == ModelKind::Procedural;
+        let bounds = doc.bounds();
+        let parameters = if procedural {
+            doc.parameter_names()
+                .into_iter()
+                .enumerate()
+                .map(|(i, name)| ParameterRow {
+                    name,
+                    value: theta[i],
+                    opened: s.theta0[i],
+                    min: bounds.as_ref().map(|b| b[i].0),
+                    max: bounds.as_ref().map(|b| b[i].1),
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let change: Vec<f64> = theta.iter().zip(&s.theta0).map(|(a, b)| a - b).collect();
+        StateView {
+            session: id.to_string(),
+            parameters,
+            latent_norm: (!procedural).then(|| norm(&theta)),
+            latent_change: (!procedural).then(|| norm(&change)),
+            theta,
+            position: s.cursor,
+            length: s.entries.len(),
+            can_undo: s.cursor > 0,
+            can_redo: s.cursor < s.entries.len(),
+            edit: s.current().map(|e| EditView {
+                spec: e.spec.clone(),
+                report: e.ours.report.clone(),
+                baseline: e.baseline.as_ref().map(|b| b.report.clone()),
+            }),
+            job: s.job.as_ref().map(|j| lock(&j.status).clone()),
+            replay_command: doc.replay_command(),
+        }
+    }
+
+    /// Starts a job on its own thread; the session must have none running.
+    fn start_job(
+        &self,
+        session: &Arc<Mutex<Session>>,
+        s: &mut Session,
+        kind: JobKind,
+        task: Task,
+        with_baseline: bool,
+    ) -> JobStatus {
+        let id = self.inner.next_job.fetch_add(1, Ordering::Relaxed);
+        let iterations = task.spec.solver.iterations * task.spec.solver.steps;
+        let status = Arc::new(Mutex::new(JobStatus {
+            id,
+            kind,
+            state: JobState::Running,
+            phase: if kind == JobKind::Edit {
+                "ours"
+            } else {
+                "baseline"
+            },
+            iteration: 0,
+            total: iterations,
+            energy: None,
+            error: None,
+        }));
+        let cancel = Arc::new(AtomicBool::new(false));
+        s.job = Some(Job {
+            status: status.clone(),
+            cancel: cancel.clone(),
+        });
+        let first = lock(&status).clone();
+        let (doc, session) = (self.doc().clone(), session.clone());
+        std::thread::spawn(move || {
+            run_job(
+                doc.as_ref(),
+                &session,
+                &status,
+                &cancel,
+                kind,
+                task,
+                with_baseline,
+            )
+        });
+        first
+    }
+}
+
+/// What a job solves: an edit file from a state.
+struct Task {
+    start: Vec<f64>,
+    spec: EditSpec,
+}
+
+/// The job's body: solve, then apply the result to the session (or report why not).
+fn run_job(
+    doc: &dyn Document,
+    session: &Mutex<Session>,
+    status: &Mutex<JobStatus>,
+    cancel: &AtomicBool,
+    kind: JobKind,
+    task: Task,
+    with_baseline: bool,
+) {
+    let solve = |baseline: bool| -> Result<Option<Outcome>, String> {
+        lock(status).phase = if baseline { "baseline" } else { "ours" };
+        let mut progress = |i: usize, n: usize, e: f64| {
+            if i.is_multiple_of(5) {
+                let mut st = lock(status);
+                st.iteration = i;
+                st.total = n;
+                st.energy = Some(e);
+            }
+        };
+        // A bug in a model must fail this job, not leave the session waiting forever.
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            doc.solve(&task.start, &task.spec, baseline, &mut progress, cancel)
+        }))
+        .map_err(|_| {
+            "the solver stopped on an internal error (a bug: please report it)".to_string()
+        })?
+        .map_err(|e| e.to_string())?;
+        Ok((r.report.stop_reason != StopReason::Cancelled).then(|| r.into()))
+    };
+    let result = match kind {
+        JobKind::Edit => solve(false).and_then(|ours| match ours {
+            Some(o) => {
+                let base = if with_baseline { solve(true)? } else { None };
+                // A cancelled baseline still leaves the edit itself applied.
+                Ok(Some((Some(o), base)))
+            }
+            None => Ok(None),
+        }),
+        JobKind::Baseline => solve(true).map(|b| b.map(|b| (None, Some(b)))),
+    };
+    let mut s = lock(session);
+    let mut st = lock(status);
+    match result {
+        Err(e) => {
+            st.state = JobState::Failed;
+            st.error = Some(e);
+        }
+        Ok(None) => st.state = JobState::Cancelled,
+        Ok(Some((ours, base))) => {
+            match ours {
+                Some(ours) => s.push(Entry {
+                    start: task.start,
+                    spec: task.spec,
+                    ours,
+                    baseline: base,
+                }),
+                None => {
+                    if let Some(i) = s.cursor.checked_sub(1) {
+                        s.entries[i].baseline = base;
+                    }
+                }
+            }
+            st.state = if cancel.load(Ordering::Relaxed) {
+                JobState::Cancelled
+            } else {
+                JobState::Done
+            };
+        }
+    }
+}
+
+async fn model_info(State(st): State<Studio>) -> Json<ModelInfo> {
+    let d = st.doc();
+    Json(ModelInfo {
+        describe: d.describe(),
+        dim: d.dim(),
+        kind: d.kind(),
+        parameter_names: d.parameter_names(),
+        bounds: d.bounds(),
+        extent: FieldStyle::default().extent,
+        camera: CameraSpec::default(),
+    })
+}
+
+async fn new_session(State(st): State<Studio>) -> Json<StateView> {
+    let id = format!("{:016x}", rand::random::<u64>());
+    let session = Arc::new(Mutex::new(Session::new(st.doc().theta0())));
+    {
+        let mut all = lock(&st.inner.sessions);
+        while all.len() >= MAX_SESSIONS {
+            let oldest = all
+                .iter()
+                .filter(|(_, s)| !lock(s).running())
+                .min_by_key(|(_, s)| lock(s).last_used)
+                .map(|(k, _)| k.clone());
+            match oldest {
+                Some(k) => all.remove(&k),
+                None => break,
+            };
+        }
+        all.insert(id.clone(), session.clone());
+    }
+    let s = lock(&session);
+    Json(st.state_of(&id, &s))
+}
+
+async fn state(State(st): State<Studio>, Path(id): Path<String>) -> ApiResult<Json<StateView>> {
+    let session = st.session(&id)?;
+    let s = lock(&session);
+    Ok(Json(st.state_of(&id, &s)))
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ViewQuery {
+    #[serde(default = "default_size")]
+    size: u32,
+    /// `current` (default), `before` (where the current edit started) or `baseline`.
+    #[serde(default)]
+    variant: Variant,
+    orbit: Option<f32>,
+    elevation: Option<f32>,
+    distance: Option<f32>,
+    resolution: Option<usize>,
+}
+
+fn default_size() -> u32 {
+    384
+}
+
+#[derive(Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+enum Variant {
+    #[default]
+    Current,
+    Before,
+    Baseline,
+}
+
+impl ViewQuery {
+    fn camera(&self) -> ApiResult<Camera> {
+        let d = CameraSpec::default();
+        CameraSpec {
+            orbit: self.orbit.unwrap_or(d.orbit),
+            elevation: self.elevation.unwrap_or(d.elevation),
+            distance: self.distance.unwrap_or(d.distance),
+            fov: d.fov,
+        }
+        .camera()
+    }
+}
+
+/// θ of the asked-for variant.
+fn variant_theta(s: &Session, v: Variant) -> ApiResult<Vec<f64>> {
+    Ok(match v {
+        Variant::Current => s.theta().to_vec(),
+        Variant::Before => s.current().map_or(s.theta0.clone(), |e| e.start.clone()),
+        Variant::Baseline => s
+            .current()
+            .and_then(|e| e.baseline.as_ref())
+            .map(|b| b.theta.clone())
+            .ok_or_else(|| {
+                ApiError::conflict("the current edit has no baseline result yet (POST baseline)")
+            })?,
+    })
+}
+
+fn png(img: &image::RgbImage) -> ApiResult<Vec<u8>> {
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+    Ok(bytes)
+}
+
+async fn render(st: &Studio, id: &str, q: &ViewQuery) -> ApiResult<Vec<u8>> {
+    if !(16..=1024).contains(&q.size) {
+        return Err(ApiError::bad(format!(
+            "size must be 16..=1024 pixels, not {}",
+            q.size
+        )));
+    }
+    let cam = q.camera()?;
+    let theta = variant_theta(&lock(st.session(id)?.as_ref()), q.variant)?;
+    let (doc, size) = (st.doc().clone(), q.size);
+    let img = blocking(move || {
+        let sdf = doc.sdf_at(&theta);
+        if doc.dim() == 2 {
+            field_image(sdf.as_ref(), size, size, &FieldStyle::default())
+        } else {
+            trace_image(sdf.as_ref(), &cam, size, size, [200, 170, 120])
+        }
+    })
+    .await?;
+    png(&img)
+}
+
+async fn view(
+    State(st): State<Studio>,
+    Path(id): Path<String>,
+    q: Result<Query<ViewQuery>, QueryRejection>,
+) -> ApiResult<Response> {
+    let bytes = render(&st, &id, &q?.0).await?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "image/png"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        bytes,
+    )
+        .into_response())
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PickRequest {
+    /// 2D: the clicked point in field coordinates.
+    point: Option<Vec<f64>>,
+    /// 2D: how far from the click the surface may be (default 0.1).
+    radius: Option<f64>,
+    /// 3D: the clicked pixel of a `size` view seen through `camera`.
+    pixel: Option<[f32; 2]>,
+    size: Option<u32>,
+    camera: Option<CameraSpec>,
+}
+
+async fn pick(
+    State(st): State<Studio>,
+    Path(id): Path<String>,
+    body: Result<Json<PickRequest>, JsonRejection>,
+) -> ApiResult<Json<Picked>> {
+    let Json(r) = body?;
+    let theta = lock(st.session(&id)?.as_ref()).theta().to_vec();
+    let doc = st.doc().clone();
+    let found = if doc.dim() == 2 {
+        let p = r
+            .point
+            .ok_or_else(|| ApiError::bad("a 2D pick needs `point`: [x, y]"))?;
+        if p.len() != 2 || !p.iter().all(|v| v.is_finite()) {
+            return Err(ApiError::bad(format!(
+                "`point` must be two finite numbers, not {p:?}"
+            )));
+        }
+        let radius = r.radius.unwrap_or(0.1);
+        if !(radius > 0.0 && radius <= 2.0) {
+            return Err(ApiError::bad("`radius` must be in (0, 2]"));
+        }
+        blocking(move || snap_2d(doc.sdf_at(&theta).as_ref(), [p[0], p[1]], radius)).await?
+    } else {
+        let (px, size) = match (r.pixel, r.size) {
+            (Some(px), Some(size)) => (px, size),
+            _ => {
+                return Err(ApiError::bad(
+                    "a 3D pick needs `pixel`: [x, y], `size` and `camera`",
+                ));
+            }
+        };
+        if !(16..=4096).contains(&size) || !px.iter().all(|v| v.is_finite()) {
+            return Err(ApiError::bad("`size` must be 16..=4096 and `pixel` finite"));
+        }
+        let cam = r.camera.unwrap_or_default().camera()?;
+        blocking(move || pick_3d(doc.sdf_at(&theta).as_ref(), &cam, px[0], px[1], size, size))
+            .await?
+    };
+    found
+        .map(Json)
+        .ok_or_else(|| ApiError::bad("no surface there: click on the shape's outline"))
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EditRequest {
+    spec: EditSpec,
+    /// Also run the level-set-only baseline of the same drag.
+    #[serde(default)]
+    with_baseline: bool,
+}
+
+async fn edit(
+    State(st): State<Studio>,
+    Path(id): Path<String>,
+    body: Result<Json<EditRequest>, JsonRejection>,
+) -> ApiResult<(StatusCode, Json<JobStatus>)> {
+    let Json(r) = body?;
+    let spec = r.spec;
+    if spec.start.is_some() {
+        return Err(ApiError::bad(
+            "`spec.start` is set by the studio (the edit starts at the shape shown)",
+        ));
+    }
+    if spec.constraints.is_empty() || spec.constraints.len() > MAX_CONSTRAINTS {
+        return Err(ApiError::bad(format!(
+            "an edit needs 1..={MAX_CONSTRAINTS} constraints, not {}",
+            spec.constraints.len()
+        )));
+    }
+    if spec.solver.iterations.saturating_mul(spec.solver.steps) > MAX_ITERATIONS {
+        return Err(ApiError::bad(format!(
+            "iterations × steps must be at most {MAX_ITERATIONS}"
+        )));
+    }
+    let session = st.session(&id)?;
+    let start = {
+        let s = lock(&session);
+        if s.running() {
+            return Err(ApiError::conflict(
+                "an edit is running in this session: wait for it or cancel it",
+            ));
+        }
+        s.theta().to_vec()
+    };
+    // Check the constraints now, so that a point off the surface is a 422 here
+    // rather than a failed job.
+    let (doc, th, sp) = (st.doc().clone(), start.clone(), spec.clone());
+    blocking(move || doc.check(&th, &sp))
+        .await?
+        .map_err(|e| ApiError::bad(e.to_string()))?;
+    let mut s = lock(&session);
+    if s.running() || s.theta() != start.as_slice() {
+        return Err(ApiError::conflict(
+            "the session changed while the edit was checked: try again",
+        ));
+    }
+    let status = st.start_job(
+        &session,
+        &mut s,
+        JobKind::Edit,
+        Task { start, spec },
+        r.with_baseline,
+    );
+    Ok((StatusCode::ACCEPTED, Json(status)))
+}
+
+async fn baseline(
+    State(st): State<Studio>,
+    Path(id): Path<String>,
+) -> ApiResult<(StatusCode, Json<JobStatus>)> {
+    let session = st.session(&id)?;
+    let mut s = lock(&session);
+    if s.running() {
+        return Err(ApiError::conflict("an edit is running in this session"));
+    }
+    let entry = s
+        .current()
+        .cloned()
+        .ok_or_else(|| ApiError::conflict("no edit yet: the baseline is of the current edit"))?;
+    if entry.baseline.is_some() {
+        let id = st.inner.next_job.fetch_add(1, Ordering::Relaxed);
+        return Ok((
+            StatusCode::OK,
+            Json(JobStatus {
+                id,
+                kind: JobKind::Baseline,
+                state: JobState::Done,
+                phase: "baseline",
+                iteration: 0,
+                total: 0,
+                energy: None,
+                error: None,
+            }),
+        ));
+    }
+    let task = Task {
+        start: entry.start,
+        spec: entry.spec,
+    };
+    let status = st.start_job(&session, &mut s, JobKind::Baseline, task, false);
+    Ok((StatusCode::ACCEPTED, Json(status)))
+}
+
+async fn job(State(st): State<Studio>, Path(id): Path<String>) -> ApiResult<Json<JobStatus>> {
+    let session = st.session(&id)?;
+    let s = lock(&session);
+    s.job
+        .as_ref()
+        .map(|j| Json(lock(&j.status).clone()))
+        .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, "no edit has run in this session"))
+}
+
+async fn cancel(State(st): State<Studio>, Path(id): Path<String>) -> ApiResult<Json<JobStatus>> {
+    let session = st.session(&id)?;
+    let s = lock(&session);
+    let j = s
+        .job
+        .as_ref()
+        .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, "no edit has run in this session"))?;
+    j.cancel.store(true, Ordering::Relaxed);
+    Ok(Json(lock(&j.status).clone()))
+}
+
+fn history_step(
+    st: &Studio,
+    id: &str,
+    what: &str,
+    f: impl FnOnce(&mut Session) -> bool,
+) -> ApiResult<Json<StateView>> {
+    let session = st.session(id)?;
+    let mut s = lock(&session);
+    if s.running() {
+        return Err(ApiError::conflict(format!(
+            "an edit is running: cancel it before {what}"
+        )));
+    }
+    if !f(&mut s) {
+        return Err(ApiError::conflict(format!("nothing to {what}")));
+    }
+    Ok(Json(st.state_of(id, &s)))
+}
+
+async fn undo(State(st): State<Studio>, Path(id): Path<String>) -> ApiResult<Json<StateView>> {
+    history_step(&st, &id, "undo", Session::undo)
+}
+
+async fn redo(State(st): State<Studio>, Path(id): Path<String>) -> ApiResult<Json<StateView>> {
+    history_step(&st, &id, "redo", Session::redo)
+}
+
+async fn reset(State(st): State<Studio>, Path(id): Path<String>) -> ApiResult<Json<StateView>> {
+    history_step(&st, &id, "reset", |s| {
+        s.reset();
+        true
+    })
+}
+
+fn attachment(name: &str) -> String {
+    format!("attachment; filename=\"{name}\"")
+}
+
+async fn export_obj(
+    State(st): State<Studio>,
+    Path(id): Path<String>,
+    q: Result<Query<ViewQuery>, QueryRejection>,
+) -> ApiResult<Response> {
+    let Query(q) = q?;
+    if st.doc().dim() != 3 {
+        return Err(ApiError::bad(
+            "a 2D model exports its picture: export/shape.png",
+        ));
+    }
+    let res = q.resolution.unwrap_or(96);
+    if !(8..=256).contains(&res) {
+        return Err(ApiError::bad(format!(
+            "resolution must be 8..=256, not {res}"
+        )));
+    }
+    let theta = variant_theta(&lock(st.session(&id)?.as_ref()), q.variant)?;
+    let doc = st.doc().clone();
+    let obj = blocking(move || doc.obj(&theta, res))
+        .await?
+        .map_err(ApiError::bad)?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "model/obj".to_string()),
+            (header::CONTENT_DISPOSITION, attachment("shape.obj")),
+        ],
+        obj,
+    )
+        .into_response())
+}
+
+async fn export_png(
+    State(st): State<Studio>,
+    Path(id): Path<String>,
+    q: Result<Query<ViewQuery>, QueryRejection>,
+) -> ApiResult<Response> {
+    let bytes = render(&st, &id, &q?.0).await?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "image/png".to_string()),
+            (header::CONTENT_DISPOSITION, attachment("shape.png")),
+        ],
+        bytes,
+    )
+        .into_response())
+}
+
+async fn export_edit(State(st): State<Studio>, Path(id): Path<String>) -> ApiResult<Response> {
+    let session = st.session(&id)?;
+    let s = lock(&session);
+    let e = s
+        .current()
+        .ok_or_else(|| ApiError::conflict("no edit yet: drag a point first"))?;
+    let doc = st.doc();
+    let spec = export_spec(
+        e,
+        &doc.parameter_names(),
+        doc.kind() == ModelKind::Procedural,
+    );
+    let text = serde_json::to_string_pretty(&spec)
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/json".to_string()),
+            (header::CONTENT_DISPOSITION, attachment("edit.json")),
+        ],
+        text,
+    )
+        .into_response())
+}

@@ -1,0 +1,50 @@
+//! What the studio edits: a field with parameters θ, which it can render at any θ
+//! and edit from any θ. The command-line crate implements it for the models
+//! `idrag edit` loads (procedural models, model files, checkpoints with a shape).
+
+use idrag_drag::{DragError, EditResult, EditSpec};
+use idrag_render::Sdf;
+use serde::Serialize;
+use std::sync::atomic::AtomicBool;
+
+/// Procedural parameters (shown as a table) or a latent code (shown by its norm).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelKind {
+    Procedural,
+    Neural,
+}
+
+/// A model opened in the studio.
+pub trait Document: Send + Sync + 'static {
+    /// 2 or 3.
+    fn dim(&self) -> usize;
+    /// One line naming the model (`circle`, `checkpoint checkpoints/glyphs, shape 3`).
+    fn describe(&self) -> String;
+    fn kind(&self) -> ModelKind;
+    /// θ's names (procedural parameters, or `z0..` for a latent code).
+    fn parameter_names(&self) -> Vec<String>;
+    /// θ's ranges, when the model has them.
+    fn bounds(&self) -> Option<Vec<(f64, f64)>>;
+    /// θ as opened.
+    fn theta0(&self) -> Vec<f64>;
+    /// The field at θ: rendering, picking and meshing only ask for values.
+    fn sdf_at<'a>(&'a self, theta: &[f64]) -> Box<dyn Sdf + 'a>;
+    /// Checks an edit from θ before it is run (points, weights, frozen names):
+    /// the error names the constraint.
+    fn check(&self, theta: &[f64], spec: &EditSpec) -> Result<(), DragError>;
+    /// Runs an edit from θ; `progress` gets (iteration, of, energy), `cancel` stops it.
+    fn solve(
+        &self,
+        theta: &[f64],
+        spec: &EditSpec,
+        baseline: bool,
+        progress: &mut dyn FnMut(usize, usize, f64),
+        cancel: &AtomicBool,
+    ) -> Result<EditResult, DragError>;
+    /// The `idrag edit` command that replays an exported edit file `EDIT.json`
+    /// (the file carries the state the edit started from).
+    fn replay_command(&self) -> String;
+    /// The shape at θ as OBJ text (3D models).
+    fn obj(&self, theta: &[f64], resolution: usize) -> Result<String, String>;
+}

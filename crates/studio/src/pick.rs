@@ -1,0 +1,176 @@
+//! Picking: a click becomes a point on the surface `f(θ, x) = 0`.
+//!
+//! 2D: Newton steps from the click, `x ← x − f ∇f / |∇f|²` (∇f by central
+//! differences of the field's values), accepted if the surface point is within the
+//! snap radius of the click. 3D: the camera ray through the pixel, sampled in one
+//! batch for its first outside-to-inside crossing, refined by bisection, then the
+//! same Newton steps. Only values are asked of the field ([`Sdf`]), so picking
+//! works the same on procedural and neural fields.
+
+use idrag_render::{Camera, Sdf};
+
+/// A picked surface point and its unit normal `∇f / |∇f|`.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Picked {
+    pub point: Vec<f64>,
+    pub normal: Vec<f64>,
+    /// `|f|` at the point (≈ 0).
+    pub value: f64,
+}
+
+const H: f32 = 1e-4;
+
+fn eval(sdf: &dyn Sdf, pts: &[[f32; 3]]) -> Vec<f32> {
+    let mut v = vec![0.0; pts.len()];
+    sdf.eval_batch(pts, &mut v);
+    v
+}
+
+/// Value and central-difference gradient at `x` (2D fields ignore z).
+fn value_gradient(sdf: &dyn Sdf, x: [f32; 3], dim: usize) -> (f32, [f32; 3]) {
+    let mut pts = vec![x];
+    for k in 0..dim {
+        for s in [H, -H] {
+            let mut q = x;
+            q[k] += s;
+            pts.push(q);
+        }
+    }
+    let v = eval(sdf, &pts);
+    let mut g = [0.0; 3];
+    for k in 0..dim {
+        g[k] = (v[1 + 2 * k] - v[2 + 2 * k]) / (2.0 * H);
+    }
+    (v[0], g)
+}
+
+/// Newton steps onto the zero set from `x`; `None` if the gradient vanishes or
+/// the steps do not settle.
+fn newton(sdf: &dyn Sdf, mut x: [f32; 3], dim: usize) -> Option<([f32; 3], f32, [f32; 3])> {
+    for _ in 0..40 {
+        let (f, g) = value_gradient(sdf, x, dim);
+        let g2 = g.iter().map(|v| v * v).sum::<f32>();
+        if !(f.is_finite() && g2.is_finite()) || g2 < 1e-12 {
+            return None;
+        }
+        if f.abs() / g2.sqrt() < 1e-6 {
+            return Some((x, f, g));
+        }
+        for k in 0..dim {
+            x[k] -= f * g[k] / g2;
+        }
+    }
+    let (f, g) = value_gradient(sdf, x, dim);
+    let g2 = g.iter().map(|v| v * v).sum::<f32>();
+    (g2 > 1e-12 && f.abs() / g2.sqrt() < 1e-4).then_some((x, f, g))
+}
+
+fn picked(x: [f32; 3], f: f32, g: [f32; 3], dim: usize) -> Picked {
+    let n = g[..dim].iter().map(|v| v * v).sum::<f32>().sqrt();
+    Picked {
+        point: x[..dim].iter().map(|&v| v as f64).collect(),
+        normal: g[..dim].iter().map(|&v| (v / n) as f64).collect(),
+        value: f.abs() as f64,
+    }
+}
+
+/// The surface point of a 2D field nearest to `click`, if within `radius` of it.
+pub fn snap_2d(sdf: &dyn Sdf, click: [f64; 2], radius: f64) -> Option<Picked> {
+    let start = [click[0] as f32, click[1] as f32, 0.0];
+    let (x, f, g) = newton(sdf, start, 2)?;
+    let moved = ((x[0] - start[0]).powi(2) + (x[1] - start[1]).powi(2)).sqrt() as f64;
+    (moved <= radius).then(|| picked(x, f, g, 2))
+}
+
+/// The first surface point along the camera ray through pixel (px, py) of a
+/// w × h view, inside the ball of radius 1.1 around the camera's target.
+pub fn pick_3d(sdf: &dyn Sdf, cam: &Camera, px: f32, py: f32, w: u32, h: u32) -> Option<Picked> {
+    let (o, d) = cam.ray(px, py, w, h);
+    let oc = [0, 1, 2].map(|k| o[k] - cam.target[k]);
+    let b: f32 = (0..3).map(|k| oc[k] * d[k]).sum();
+    let c: f32 = (0..3).map(|k| oc[k] * oc[k]).sum::<f32>() - 1.1 * 1.1;
+    let disc = b * b - c;
+    if disc <= 0.0 {
+        return None;
+    }
+    let (t0, t1) = ((-b - disc.sqrt()).max(0.0), -b + disc.sqrt());
+    let at = |t: f32| [0, 1, 2].map(|k| o[k] + t * d[k]);
+    // Sample densely enough (≈ 0.004 apart) not to step over a thin part.
+    let n = 640;
+    let ts: Vec<f32> = (0..=n)
+        .map(|i| t0 + (t1 - t0) * i as f32 / n as f32)
+        .collect();
+    let v = eval(sdf, &ts.iter().map(|&t| at(t)).collect::<Vec<_>>());
+    let i = (0..n).find(|&i| v[i] > 0.0 && v[i + 1] <= 0.0)?;
+    let (mut lo, mut hi) = (ts[i], ts[i + 1]);
+    for _ in 0..2 {
+        let m = 16;
+        let sub: Vec<f32> = (0..=m)
+            .map(|j| lo + (hi - lo) * j as f32 / m as f32)
+            .collect();
+        let sv = eval(sdf, &sub.iter().map(|&t| at(t)).collect::<Vec<_>>());
+        let j = (0..m)
+            .find(|&j| sv[j] > 0.0 && sv[j + 1] <= 0.0)
+            .unwrap_or(0);
+        (lo, hi) = (sub[j], sub[j + 1]);
+    }
+    let start = at(0.5 * (lo + hi));
+    let (x, f, g) = newton(sdf, start, 3)?;
+    let moved = (0..3)
+        .map(|k| (x[k] - start[k]).powi(2))
+        .sum::<f32>()
+        .sqrt();
+    (moved < 0.02).then(|| picked(x, f, g, 3))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use idrag_render::FnSdf;
+
+    fn sphere(r: f32) -> FnSdf<impl Fn([f32; 3]) -> f32 + Sync> {
+        FnSdf::new(3, move |p: [f32; 3]| {
+            (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - r
+        })
+    }
+
+    #[test]
+    fn a_click_near_a_circle_snaps_to_its_nearest_point() {
+        // Not an exact distance (|∇f| = 2r on the circle), so Newton needs several steps.
+        let circle = FnSdf::new(2, |p: [f32; 3]| p[0] * p[0] + p[1] * p[1] - 0.25);
+        let p = snap_2d(&circle, [0.3, 0.4], 0.1).expect("within 0.1");
+        let r = (p.point[0].hypot(p.point[1]) - 0.5).abs();
+        assert!(r < 1e-5, "off the circle by {r}");
+        assert!(
+            (p.point[0] / p.point[1] - 0.75).abs() < 1e-4,
+            "{:?}",
+            p.point
+        );
+        assert!((p.normal[0] - 0.6).abs() < 1e-3 && (p.normal[1] - 0.8).abs() < 1e-3);
+        assert!(
+            snap_2d(&circle, [0.0, 0.0], 0.1).is_none(),
+            "the centre is 0.5 away"
+        );
+    }
+
+    #[test]
+    fn the_ray_through_the_centre_pixel_hits_the_sphere_facing_the_camera() {
+        let cam = Camera::default();
+        let p = pick_3d(&sphere(0.5), &cam, 64.0, 64.0, 128, 128).expect("a hit");
+        let eye = cam.eye();
+        let e = eye.iter().map(|v| v * v).sum::<f32>().sqrt();
+        for k in 0..3 {
+            // The nearest point of the sphere to the eye is 0.5 · eye / |eye|.
+            assert!(
+                (p.point[k] - (0.5 * eye[k] / e) as f64).abs() < 1e-4,
+                "{:?}",
+                p.point
+            );
+            assert!((p.normal[k] - (eye[k] / e) as f64).abs() < 1e-3);
+        }
+        assert!(
+            pick_3d(&sphere(0.5), &cam, 2.0, 2.0, 128, 128).is_none(),
+            "a corner misses"
+        );
+    }
+}

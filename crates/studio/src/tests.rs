@@ -1,0 +1,563 @@
+//! The API, driven in-process through the router (no sockets), on a procedural
+//! circle and sphere whose edits have known answers.
+
+use crate::{Document, ModelKind, Studio};
+use axum::body::{Body, to_bytes};
+use axum::http::{Method, Request, StatusCode};
+use idrag_drag::{DragError, EditResult, EditSpec};
+use idrag_field::{Field, ProceduralField};
+use idrag_render::{FnSdf, Sdf};
+use serde_json::{Value, json};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use tower::ServiceExt;
+
+/// A built-in procedural model as a document.
+struct Procedural(ProceduralField);
+
+impl Procedural {
+    fn at(&self, theta: &[f64]) -> ProceduralField {
+        let mut f = self.0.clone();
+        f.theta = theta.to_vec();
+        f
+    }
+}
+
+impl Document for Procedural {
+    fn dim(&self) -> usize {
+        self.0.dim()
+    }
+    fn describe(&self) -> String {
+        self.0.describe()
+    }
+    fn kind(&self) -> ModelKind {
+        ModelKind::Procedural
+    }
+    fn parameter_names(&self) -> Vec<String> {
+        self.0.theta_names()
+    }
+    fn bounds(&self) -> Option<Vec<(f64, f64)>> {
+        self.0.theta_bounds()
+    }
+    fn theta0(&self) -> Vec<f64> {
+        self.0.theta0()
+    }
+    fn sdf_at<'a>(&'a self, theta: &[f64]) -> Box<dyn Sdf + 'a> {
+        let (theta, dim) = (theta.to_vec(), self.0.dim());
+        Box::new(FnSdf::new(dim as u8, move |p: [f32; 3]| {
+            let x: Vec<f64> = p[..dim].iter().map(|&v| v as f64).collect();
+            self.0.value(&theta, &x) as f32
+        }))
+    }
+    fn check(&self, theta: &[f64], spec: &EditSpec) -> Result<(), DragError> {
+        idrag_drag::check(&self.at(theta), spec)
+    }
+    fn solve(
+        &self,
+        theta: &[f64],
+        spec: &EditSpec,
+        baseline: bool,
+        progress: &mut dyn FnMut(usize, usize, f64),
+        cancel: &AtomicBool,
+    ) -> Result<EditResult, DragError> {
+        idrag_drag::solve_cancellable(&self.at(theta), spec, baseline, progress, cancel)
+    }
+    fn replay_command(&self) -> String {
+        "idrag edit --model test --spec EDIT.json --out OUT".into()
+    }
+    fn obj(&self, _theta: &[f64], resolution: usize) -> Result<String, String> {
+        Ok(format!("# {resolution}\nv 0 0 0\n"))
+    }
+}
+
+fn studio(name: &str, overrides: &[(&str, f64)]) -> Studio {
+    let model = idrag_shape::families::builtin(name).unwrap();
+    let o: Vec<(String, f64)> = overrides.iter().map(|(k, v)| (k.to_string(), *v)).collect();
+    let theta = model.with_overrides(&o).unwrap();
+    Studio::new(Arc::new(Procedural(ProceduralField::new(model, theta))))
+}
+
+struct Reply {
+    status: StatusCode,
+    content_type: String,
+    body: Vec<u8>,
+}
+
+impl Reply {
+    fn json(&self) -> Value {
+        serde_json::from_slice(&self.body)
+            .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&self.body)))
+    }
+    fn error(&self) -> String {
+        self.json()["error"].as_str().unwrap_or("").to_string()
+    }
+}
+
+async fn call(st: &Studio, method: Method, uri: &str, body: Option<&str>) -> Reply {
+    let mut req = Request::builder().method(method).uri(uri);
+    if body.is_some() {
+        req = req.header("content-type", "application/json");
+    }
+    let req = req
+        .body(body.map_or(Body::empty(), |b| Body::from(b.to_string())))
+        .unwrap();
+    let resp = st.router().oneshot(req).await.unwrap();
+    let status = resp.status();
+    let content_type = resp
+        .headers()
+        .get("content-type")
+        .map(|v| v.to_str().unwrap().to_string())
+        .unwrap_or_default();
+    let body = to_bytes(resp.into_body(), 1 << 26).await.unwrap().to_vec();
+    Reply {
+        status,
+        content_type,
+        body,
+    }
+}
+
+async fn session(st: &Studio) -> String {
+    let r = call(st, Method::POST, "/api/sessions", None).await;
+    assert_eq!(r.status, StatusCode::OK);
+    r.json()["session"].as_str().unwrap().to_string()
+}
+
+/// Polls the session's job until it leaves `running`.
+async fn wait(st: &Studio, id: &str) -> Value {
+    for _ in 0..2000 {
+        let j = call(st, Method::GET, &format!("/api/sessions/{id}/job"), None)
+            .await
+            .json();
+        if j["state"] != "running" {
+            return j;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    }
+    panic!("the job did not finish in 10 s");
+}
+
+fn drag(source: [f64; 2], target: [f64; 2], iterations: usize) -> String {
+    json!({"spec": {
+        "constraints": [{"kind": "drag", "source": source, "target": target,
+                         "terms": {"curvature": 0.01}}],
+        "solver": {"iterations": iterations, "learning_rate": 0.005}
+    }})
+    .to_string()
+}
+
+#[tokio::test]
+async fn the_page_and_its_assets_are_served() {
+    let st = studio("circle", &[]);
+    let page = call(&st, Method::GET, "/", None).await;
+    assert_eq!(page.status, StatusCode::OK);
+    assert!(page.content_type.starts_with("text/html"));
+    assert!(String::from_utf8_lossy(&page.body).contains("app.js"));
+    let js = call(&st, Method::GET, "/app.js", None).await;
+    assert_eq!(js.content_type, "text/javascript");
+    let m = call(&st, Method::GET, "/api/model", None).await.json();
+    assert_eq!(m["dim"], 2);
+    assert_eq!(m["kind"], "procedural");
+    assert_eq!(m["parameter_names"], json!(["radius", "cx", "cy"]));
+    let missing = call(&st, Method::GET, "/nothing", None).await;
+    assert_eq!(missing.status, StatusCode::NOT_FOUND);
+    assert!(missing.error().contains("no such page"));
+}
+
+#[tokio::test]
+async fn a_click_snaps_a_drag_edits_and_the_history_undoes_and_exports() {
+    let st = studio("circle", &[("radius", 0.3)]);
+    let id = session(&st).await;
+    // A click 0.05 outside the circle snaps onto it.
+    let p = call(
+        &st,
+        Method::POST,
+        &format!("/api/sessions/{id}/pick"),
+        Some(r#"{"point": [0.35, 0.0]}"#),
+    )
+    .await;
+    assert_eq!(p.status, StatusCode::OK, "{}", p.error());
+    let p = p.json();
+    assert!((p["point"][0].as_f64().unwrap() - 0.3).abs() < 1e-5, "{p}");
+    assert!((p["normal"][0].as_f64().unwrap() - 1.0).abs() < 1e-3);
+    let far = call(
+        &st,
+        Method::POST,
+        &format!("/api/sessions/{id}/pick"),
+        Some(r#"{"point": [0.9, 0.9]}"#),
+    )
+    .await;
+    assert_eq!(far.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(far.error().contains("no surface there"));
+
+    // Drag the rightmost point out by 0.1, with its baseline.
+    let mut body: Value = serde_json::from_str(&drag([0.3, 0.0], [0.4, 0.0], 400)).unwrap();
+    body["with_baseline"] = json!(true);
+    let r = call(
+        &st,
+        Method::POST,
+        &format!("/api/sessions/{id}/edit"),
+        Some(&body.to_string()),
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
+    let j = wait(&st, &id).await;
+    assert_eq!(j["state"], "done", "{j}");
+    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
+        .await
+        .json();
+    let theta: Vec<f64> = serde_json::from_value(s["theta"].clone()).unwrap();
+    // The target is on the new circle: |q − c| = r.
+    let on = ((0.4 - theta[1]).hypot(theta[2]) - theta[0]).abs();
+    assert!(on < 2e-3, "target off the edited circle by {on}: {theta:?}");
+    assert_eq!(
+        s["edit"]["report"]["theta"], s["theta"],
+        "the report is the shape shown"
+    );
+    assert_eq!(s["parameters"][0]["name"], "radius");
+    assert_eq!(s["parameters"][0]["opened"], 0.3);
+    assert!(s["edit"]["baseline"]["baseline"].as_bool().unwrap());
+    assert_eq!(s["can_undo"], true);
+
+    // The three views: current, before, baseline; PNG of the asked size.
+    for v in ["current", "before", "baseline"] {
+        let img = call(
+            &st,
+            Method::GET,
+            &format!("/api/sessions/{id}/view?size=64&variant={v}"),
+            None,
+        )
+        .await;
+        assert_eq!(img.status, StatusCode::OK);
+        assert_eq!(img.content_type, "image/png");
+        let decoded = image::load_from_memory(&img.body).unwrap();
+        assert_eq!((decoded.width(), decoded.height()), (64, 64));
+    }
+    // The current view differs from the one before the edit.
+    let a = call(
+        &st,
+        Method::GET,
+        &format!("/api/sessions/{id}/view?size=64"),
+        None,
+    )
+    .await;
+    let b = call(
+        &st,
+        Method::GET,
+        &format!("/api/sessions/{id}/view?size=64&variant=before"),
+        None,
+    )
+    .await;
+    assert_ne!(a.body, b.body);
+
+    // Export: the edit file carries where it started and parses as an edit file.
+    let e = call(
+        &st,
+        Method::GET,
+        &format!("/api/sessions/{id}/export/edit.json"),
+        None,
+    )
+    .await;
+    assert_eq!(e.status, StatusCode::OK);
+    let spec = EditSpec::from_json(std::str::from_utf8(&e.body).unwrap()).unwrap();
+    assert_eq!(
+        spec.start,
+        Some(idrag_drag::Start::Params {
+            params: [("cx", 0.0), ("cy", 0.0), ("radius", 0.3)]
+                .map(|(k, v)| (k.to_string(), v))
+                .into()
+        })
+    );
+    // Replaying it gives the same shape, to the last bit.
+    let model = idrag_shape::families::builtin("circle").unwrap();
+    let field = ProceduralField::new(model, vec![0.3, 0.0, 0.0]);
+    let replay = idrag_drag::solve(&field, &spec, false, &mut |_, _, _| {}).unwrap();
+    assert_eq!(replay.theta, theta);
+
+    // Undo, redo, reset.
+    let u = call(&st, Method::POST, &format!("/api/sessions/{id}/undo"), None)
+        .await
+        .json();
+    assert_eq!(u["theta"], json!([0.3, 0.0, 0.0]));
+    assert!(u["edit"].is_null());
+    let nothing = call(&st, Method::POST, &format!("/api/sessions/{id}/undo"), None).await;
+    assert_eq!(nothing.status, StatusCode::CONFLICT);
+    assert!(nothing.error().contains("nothing to undo"));
+    let r = call(&st, Method::POST, &format!("/api/sessions/{id}/redo"), None)
+        .await
+        .json();
+    assert_eq!(r["theta"], s["theta"]);
+    let z = call(
+        &st,
+        Method::POST,
+        &format!("/api/sessions/{id}/reset"),
+        None,
+    )
+    .await
+    .json();
+    assert_eq!(z["theta"], json!([0.3, 0.0, 0.0]));
+    assert_eq!(z["can_redo"], true);
+    // A 2D model has no OBJ.
+    let obj = call(
+        &st,
+        Method::GET,
+        &format!("/api/sessions/{id}/export/shape.obj"),
+        None,
+    )
+    .await;
+    assert_eq!(obj.status, StatusCode::UNPROCESSABLE_ENTITY);
+}
+
+#[tokio::test]
+async fn the_baseline_of_an_edit_is_computed_on_request() {
+    let st = studio("circle", &[("radius", 0.3)]);
+    let id = session(&st).await;
+    let none = call(
+        &st,
+        Method::POST,
+        &format!("/api/sessions/{id}/baseline"),
+        None,
+    )
+    .await;
+    assert_eq!(none.status, StatusCode::CONFLICT);
+    let r = call(
+        &st,
+        Method::POST,
+        &format!("/api/sessions/{id}/edit"),
+        Some(&drag([0.0, 0.3], [0.0, 0.36], 300)),
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED);
+    wait(&st, &id).await;
+    let v = call(
+        &st,
+        Method::GET,
+        &format!("/api/sessions/{id}/view?variant=baseline"),
+        None,
+    )
+    .await;
+    assert_eq!(v.status, StatusCode::CONFLICT, "not computed yet");
+    let b = call(
+        &st,
+        Method::POST,
+        &format!("/api/sessions/{id}/baseline"),
+        None,
+    )
+    .await;
+    assert_eq!(b.status, StatusCode::ACCEPTED);
+    assert_eq!(wait(&st, &id).await["state"], "done");
+    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
+        .await
+        .json();
+    let base = &s["edit"]["baseline"];
+    assert_eq!(base["baseline"], true);
+    // Baseline and ours are different solves of the same drag from the same start.
+    assert_eq!(base["theta0"], s["edit"]["report"]["theta0"]);
+    assert_ne!(base["theta"], s["edit"]["report"]["theta"]);
+    assert_eq!(
+        s["theta"], s["edit"]["report"]["theta"],
+        "the shape is still ours"
+    );
+}
+
+#[tokio::test]
+async fn a_long_edit_shows_progress_refuses_a_second_and_can_be_cancelled() {
+    let st = studio("circle", &[("radius", 0.3)]);
+    let id = session(&st).await;
+    let r = call(
+        &st,
+        Method::POST,
+        &format!("/api/sessions/{id}/edit"),
+        Some(&drag([0.3, 0.0], [0.42, 0.0], crate::MAX_ITERATIONS)),
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED);
+    let mut seen = 0;
+    for _ in 0..400 {
+        let j = call(&st, Method::GET, &format!("/api/sessions/{id}/job"), None)
+            .await
+            .json();
+        seen = j["iteration"].as_u64().unwrap();
+        if seen > 0 {
+            assert_eq!(j["total"], crate::MAX_ITERATIONS);
+            assert!(j["energy"].as_f64().is_some());
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    }
+    assert!(seen > 0, "no progress reported");
+    let second = call(
+        &st,
+        Method::POST,
+        &format!("/api/sessions/{id}/edit"),
+        Some(&drag([0.3, 0.0], [0.4, 0.0], 10)),
+    )
+    .await;
+    assert_eq!(second.status, StatusCode::CONFLICT);
+    assert!(second.error().contains("running"));
+    let undo = call(&st, Method::POST, &format!("/api/sessions/{id}/undo"), None).await;
+    assert_eq!(undo.status, StatusCode::CONFLICT);
+    // Another session is not blocked.
+    let other = session(&st).await;
+    let o = call(&st, Method::GET, &format!("/api/sessions/{other}"), None).await;
+    assert_eq!(o.status, StatusCode::OK);
+    let c = call(
+        &st,
+        Method::DELETE,
+        &format!("/api/sessions/{id}/job"),
+        None,
+    )
+    .await;
+    assert_eq!(c.status, StatusCode::OK);
+    let j = wait(&st, &id).await;
+    assert_eq!(j["state"], "cancelled");
+    assert!(j["iteration"].as_u64().unwrap() < crate::MAX_ITERATIONS as u64);
+    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
+        .await
+        .json();
+    assert_eq!(s["length"], 0, "a cancelled edit is not applied");
+    assert_eq!(s["theta"], json!([0.3, 0.0, 0.0]));
+}
+
+#[tokio::test]
+async fn malformed_requests_get_a_4xx_with_a_message() {
+    let st = studio("circle", &[("radius", 0.3)]);
+    let id = session(&st).await;
+    let edit = format!("/api/sessions/{id}/edit");
+    let cases: Vec<(&str, String, &str)> = vec![
+        ("not JSON", "{".into(), "request body"),
+        ("unknown field", r#"{"spec": {"constraints": []}, "oops": 1}"#.into(), "oops"),
+        ("no constraints", r#"{"spec": {"constraints": []}}"#.into(), "1..=64"),
+        (
+            "3 coordinates on a 2D model",
+            r#"{"spec": {"constraints": [{"kind": "pin", "point": [0.3, 0, 0]}]}}"#.into(),
+            "constraints[0]",
+        ),
+        (
+            "a point off the surface",
+            r#"{"spec": {"constraints": [{"kind": "drag", "source": [0, 0], "target": [0.1, 0]}]}}"#
+                .into(),
+            "constraints[0]",
+        ),
+        (
+            "too many iterations",
+            drag([0.3, 0.0], [0.4, 0.0], crate::MAX_ITERATIONS + 1),
+            "at most",
+        ),
+        (
+            "start given",
+            r#"{"spec": {"constraints": [{"kind": "pin", "point": [0.3, 0]}], "start": {"params": {}}}}"#
+                .into(),
+            "start",
+        ),
+        (
+            "an unknown parameter frozen",
+            r#"{"spec": {"constraints": [{"kind": "pin", "point": [0.3, 0]}], "freeze": ["nope"]}}"#
+                .into(),
+            "nope",
+        ),
+    ];
+    for (what, body, says) in cases {
+        let r = call(&st, Method::POST, &edit, Some(&body)).await;
+        assert!(r.status.is_client_error(), "{what}: {}", r.status);
+        assert!(r.error().contains(says), "{what}: `{}`", r.error());
+    }
+    let pick = format!("/api/sessions/{id}/pick");
+    for (body, says) in [
+        (r#"{"point": [0.3]}"#, "two finite numbers"),
+        (r#"{"pixel": [1, 2]}"#, "needs `point`"),
+        (r#"{"point": [0.3, 0], "radius": -1}"#, "radius"),
+    ] {
+        let r = call(&st, Method::POST, &pick, Some(body)).await;
+        assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+        assert!(r.error().contains(says), "{body}: {}", r.error());
+    }
+    for q in ["size=0", "size=abc", "variant=sideways", "distance=0.1"] {
+        let r = call(
+            &st,
+            Method::GET,
+            &format!("/api/sessions/{id}/view?{q}"),
+            None,
+        )
+        .await;
+        assert!(r.status.is_client_error(), "{q}: {}", r.status);
+        assert!(!r.error().is_empty(), "{q}");
+    }
+    let gone = call(&st, Method::GET, "/api/sessions/0123/view", None).await;
+    assert_eq!(gone.status, StatusCode::NOT_FOUND);
+    assert!(gone.error().contains("no session `0123`"));
+    let no_job = call(&st, Method::GET, &format!("/api/sessions/{id}/job"), None).await;
+    assert_eq!(no_job.status, StatusCode::NOT_FOUND);
+    let no_edit = call(
+        &st,
+        Method::GET,
+        &format!("/api/sessions/{id}/export/edit.json"),
+        None,
+    )
+    .await;
+    assert_eq!(no_edit.status, StatusCode::CONFLICT);
+}
+
+#[tokio::test]
+async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
+    let st = studio("sphere", &[("radius", 0.4)]);
+    let id = session(&st).await;
+    let m = call(&st, Method::GET, "/api/model", None).await.json();
+    let cam = m["camera"].clone();
+    let p = call(
+        &st,
+        Method::POST,
+        &format!("/api/sessions/{id}/pick"),
+        Some(&json!({"pixel": [64, 64], "size": 128, "camera": cam}).to_string()),
+    )
+    .await;
+    assert_eq!(p.status, StatusCode::OK, "{}", p.error());
+    let p = p.json();
+    let point: Vec<f64> = serde_json::from_value(p["point"].clone()).unwrap();
+    let r = point.iter().map(|v| v * v).sum::<f64>().sqrt();
+    assert!((r - 0.4).abs() < 1e-4, "{point:?}");
+    let miss = call(
+        &st,
+        Method::POST,
+        &format!("/api/sessions/{id}/pick"),
+        Some(&json!({"pixel": [1, 1], "size": 128, "camera": cam}).to_string()),
+    )
+    .await;
+    assert_eq!(miss.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let target: Vec<f64> = point.iter().map(|v| v * 1.2).collect();
+    let body = json!({"spec": {
+        "constraints": [{"kind": "drag", "source": point, "target": target}],
+        "solver": {"iterations": 300, "learning_rate": 0.005},
+        "freeze": ["cx", "cy", "cz"]
+    }});
+    let e = call(
+        &st,
+        Method::POST,
+        &format!("/api/sessions/{id}/edit"),
+        Some(&body.to_string()),
+    )
+    .await;
+    assert_eq!(e.status, StatusCode::ACCEPTED, "{}", e.error());
+    assert_eq!(wait(&st, &id).await["state"], "done");
+    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
+        .await
+        .json();
+    let radius = s["parameters"][0]["value"].as_f64().unwrap();
+    assert!((radius - 0.48).abs() < 2e-3, "radius {radius}");
+    let v = call(
+        &st,
+        Method::GET,
+        &format!("/api/sessions/{id}/view?size=48&orbit=80&elevation=-30&distance=4"),
+        None,
+    )
+    .await;
+    assert_eq!(v.status, StatusCode::OK);
+    let obj = call(
+        &st,
+        Method::GET,
+        &format!("/api/sessions/{id}/export/shape.obj?resolution=16"),
+        None,
+    )
+    .await;
+    assert_eq!(obj.status, StatusCode::OK);
+    assert!(String::from_utf8_lossy(&obj.body).starts_with("# 16"));
+}
