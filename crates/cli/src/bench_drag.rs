@@ -145,8 +145,8 @@ fn benches() -> Vec<Bench> {
                 Feature {
                     name: "rim top",
                     ray: |v| {
-                        let x = -(v("radius") - 0.5 * v("wall"));
-                        ([x, 1.0, 0.0], [0.0, -1.0, 0.0])
+                        // The top of the rim's half-round, over the wall's middle.
+                        ([-v("radius"), 1.0, 0.0], [0.0, -1.0, 0.0])
                     },
                 },
                 Feature {

@@ -93,6 +93,14 @@ pub const EXAMPLES: &[Example] = &[
         shows: "a drag tangential to a petal: the baseline leaves the flower as it is, the curvature term turns it",
     },
     Example {
+        name: "fig9b-cup-floating-rim",
+        figure: "Fig. 9b",
+        model: "cup",
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig9b-cup-floating-rim.json"),
+        shows: "widening the cup: the baseline thickens the wall, a floating curvature constraint on the rim keeps its thickness",
+    },
+    Example {
         name: "fig9d-snowman-floating-neck",
         figure: "Fig. 9d",
         model: "snowman",

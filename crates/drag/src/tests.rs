@@ -640,6 +640,46 @@ fn fig6_a_pin_holds_the_eyebrow_while_the_mouth_changes() {
     }
 }
 
+/// Fig. 9b (examples/figures/fig9b-cup-floating-rim.json): dragging the cup's wall
+/// outward can be met by a wider or a thicker wall (the wall is centred on
+/// `radius`); the level-set term does some of both, while a floating curvature
+/// constraint on the rim's half-round (curvature 1 / (wall/2 + rim)) keeps the
+/// thickness and follows the rim outward.
+#[test]
+fn fig9b_a_floating_rim_constraint_keeps_the_cup_s_thickness() {
+    let f = field("cup", &[]);
+    let spec = include_str!("../../../examples/figures/fig9b-cup-floating-rim.json");
+    let (ours, base) = (edit(&f, spec, false), edit(&f, spec, true));
+    let (radius, wall) = (0, 1);
+    let change = |e: &EditResult, i: usize| e.theta[i] - e.report.theta0[i];
+    assert!(
+        change(&base, wall) > 0.01,
+        "baseline wall {}",
+        change(&base, wall)
+    );
+    assert!(
+        change(&ours, wall).abs() < 0.1 * change(&base, wall),
+        "ours wall {} vs baseline {}",
+        change(&ours, wall),
+        change(&base, wall)
+    );
+    assert!(
+        change(&ours, radius) > change(&base, radius),
+        "ours widens more"
+    );
+    for e in [&ours, &base] {
+        assert!(
+            e.report.constraints[0].residual < 2e-3,
+            "{:?}",
+            e.report.constraints[0]
+        );
+    }
+    let rim = &ours.report.constraints[1];
+    assert!(rim.residual > 0.03, "the floating point stayed: {rim:?}");
+    let k0 = rim.curvature_target[0];
+    assert!((rim.curvature_after[0] - k0).abs() < 0.01 * k0, "{rim:?}");
+}
+
 /// Fig. 7 (examples/figures/fig7-house-tilt-bend.json): dragging a point of the
 /// side wall down does not bend the house (the target is already on the wall; the
 /// level-set term has nothing to ask of `bend`); adding a tilt of the wall's

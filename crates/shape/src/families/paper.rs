@@ -250,15 +250,27 @@ pub(super) fn flower() -> Model {
 /// `cup` (3D, Fig. 9b): a tapered, rounded-rim cup with a handle.
 pub(super) fn cup() -> Model {
     let params = vec![
-        Param::new("radius", 0.38, 0.25, 0.5, "outer radius at the rim"),
-        Param::new("wall", 0.035, 0.015, 0.07, "thickness of the wall"),
+        Param::new(
+            "radius",
+            0.38,
+            0.25,
+            0.5,
+            "radius of the wall's middle at the rim",
+        ),
+        Param::new(
+            "wall",
+            0.035,
+            0.015,
+            0.07,
+            "thickness of the wall (the rim's diameter)",
+        ),
         Param::new("height", 0.75, 0.5, 0.95, "height"),
         Param::new(
             "rim",
             0.015,
             0.006,
             0.03,
-            "rounding radius of the edges (the rim)",
+            "rounding radius of the edges (added to the rim's half-round)",
         ),
         Param::new("base", 0.06, 0.03, 0.12, "thickness of the bottom"),
         Param::new(
@@ -304,18 +316,28 @@ pub(super) fn cup() -> Model {
             "vertical stretch of the handle ring",
         ),
     ];
+    // The wall is centred on the cone of radius `radius` (rim) … `taper · radius`
+    // (bottom): its outer surface moves with both the width and the thickness, and
+    // its top is a half-round of diameter `wall` (a torus), whose curvature 2/wall
+    // is what a floating constraint on the rim keeps (Fig. 9b).
     let (r, h) = (p("radius"), p("height"));
+    let half = p("wall") * 0.5;
     let rb = r.clone() * p("taper");
-    let outer = cone(rb.clone(), r.clone(), h.clone() * 0.5);
+    let outer = cone(
+        rb.clone() + half.clone(),
+        r.clone() + half.clone(),
+        h.clone() * 0.5,
+    );
     let inner = cone(
-        rb.clone() - p("wall"),
-        r.clone() - p("wall"),
+        rb.clone() - half.clone(),
+        r.clone() - half.clone(),
         h.clone() * 0.5,
     )
     .translate([zero(), p("base"), zero()]);
+    let lip = torus(r.clone(), half.clone()).translate([zero(), h.clone() * 0.5, zero()]);
     let y = h.clone() * (p("handle_height") - 0.5);
     // The wall's radius at the handle's height.
-    let at = rb.clone() + (r.clone() - rb) * p("handle_height");
+    let at = rb.clone() + (r.clone() - rb) * p("handle_height") + half;
     let handle = torus(p("handle_radius"), p("handle_thickness"))
         .rotate(Axis::X, FRAC_PI_2)
         .stretch([1.0.into(), p("handle_squash"), 1.0.into()])
@@ -324,7 +346,9 @@ pub(super) fn cup() -> Model {
             y,
             zero(),
         ]);
-    let shape = (outer.smooth_union(handle, 0.02) - inner).round(p("rim"));
+    let shape = union(vec![outer - inner, lip])
+        .smooth_union(handle, 0.02)
+        .round(p("rim"));
     Model::new(
         "cup",
         "a cup: tapered wall, rounded rim, handle",
