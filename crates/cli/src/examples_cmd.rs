@@ -101,6 +101,14 @@ pub const EXAMPLES: &[Example] = &[
         shows: "widening the cup: the baseline thickens the wall, a floating curvature constraint on the rim keeps its thickness",
     },
     Example {
+        name: "fig9c-snowman-hat",
+        figure: "Fig. 9c",
+        model: "snowman",
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig9c-snowman-hat.json"),
+        shows: "dragging the hat's side outward: the baseline widens the hat; the curvature term keeps its radius and tilts it, lowering the head",
+    },
+    Example {
         name: "fig9d-snowman-floating-neck",
         figure: "Fig. 9d",
         model: "snowman",

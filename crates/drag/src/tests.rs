@@ -680,6 +680,55 @@ fn fig9b_a_floating_rim_constraint_keeps_the_cup_s_thickness() {
     assert!((rim.curvature_after[0] - k0).abs() < 0.01 * k0, "{rim:?}");
 }
 
+/// Fig. 9c (examples/figures/fig9c-snowman-hat.json): dragging the side of the
+/// hat's crown outward; the level-set term widens the hat, the curvature term keeps
+/// the crown's radius (its curvature) and tilts the hat towards the drag instead,
+/// and lowers the head, as the paper reports. (The paper's last step, a pin on the
+/// neck keeping the head's height, does not carry over: the pin is met by the
+/// body's parameters and the head still goes down.)
+#[test]
+fn fig9c_the_curvature_term_tilts_the_hat_instead_of_widening_it() {
+    let f = field("snowman", &[]);
+    let spec = include_str!("../../../examples/figures/fig9c-snowman-hat.json");
+    let (ours, base) = (edit(&f, spec, false), edit(&f, spec, true));
+    let names = f.theta_names();
+    let change = |e: &EditResult, name: &str| {
+        let i = names.iter().position(|n| n == name).unwrap();
+        e.theta[i] - e.report.theta0[i]
+    };
+    for e in [&ours, &base] {
+        assert!(
+            e.report.constraints[0].residual < 1e-3,
+            "{:?}",
+            e.report.constraints[0]
+        );
+    }
+    assert!(
+        change(&base, "hat_radius") > 0.02,
+        "baseline {}",
+        change(&base, "hat_radius")
+    );
+    assert!(
+        change(&ours, "hat_radius").abs() < 0.005,
+        "ours {}",
+        change(&ours, "hat_radius")
+    );
+    // A negative tilt about z turns the crown's top towards +x, the drag's direction.
+    assert!(
+        change(&ours, "hat_tilt") < 3.0 * change(&base, "hat_tilt").min(-0.02),
+        "tilt ours {} baseline {}",
+        change(&ours, "hat_tilt"),
+        change(&base, "hat_tilt")
+    );
+    assert!(
+        change(&ours, "head_y") < -0.02,
+        "head {}",
+        change(&ours, "head_y")
+    );
+    let c = &ours.report.constraints[0];
+    assert!((c.curvature_after[0] - c.curvature_target[0]).abs() < 0.01 * c.curvature_target[0]);
+}
+
 /// Fig. 7 (examples/figures/fig7-house-tilt-bend.json): dragging a point of the
 /// side wall down does not bend the house (the target is already on the wall; the
 /// level-set term has nothing to ask of `bend`); adding a tilt of the wall's

@@ -400,11 +400,13 @@ pub(super) fn snowman() -> Model {
         .round(0.012)
         .translate([zero(), p("hat_height") * 0.5, zero()]);
     let brim = capped_cylinder(p("hat_radius") + p("brim"), 0.012).round(0.008);
-    let hat = (crown | brim).rotate(Axis::Z, p("hat_tilt")).translate([
-        zero(),
-        hy.clone() + hr.clone() * 0.85,
-        zero(),
-    ]);
+    // The hat sits on the head and tilts about the head's centre (it slides over
+    // the head), crown and brim blended so that curvature is continuous across them.
+    let hat = crown
+        .smooth_union(brim, 0.01)
+        .translate([zero(), hr.clone() * 0.85, zero()])
+        .rotate(Axis::Z, p("hat_tilt"))
+        .translate([zero(), hy.clone(), zero()]);
     let nose = cone(0.035, 0.004, p("nose") * 0.5)
         .rotate(Axis::X, FRAC_PI_2)
         .translate([zero(), hy.clone(), hr.clone() + p("nose") * 0.4]);
