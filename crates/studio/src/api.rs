@@ -769,8 +769,17 @@ async fn reset(State(st): State<Studio>, Path(id): Path<String>) -> ApiResult<Js
     })
 }
 
-fn attachment(name: &str) -> String {
-    format!("attachment; filename=\"{name}\"")
+/// A response the browser saves as the file `name`.
+fn download(content_type: &'static str, name: &str, body: impl IntoResponse) -> Response {
+    let disposition = format!("attachment; filename=\"{name}\"");
+    (
+        [
+            (header::CONTENT_TYPE, content_type.to_string()),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        body,
+    )
+        .into_response()
 }
 
 async fn export_obj(
@@ -795,14 +804,7 @@ async fn export_obj(
     let obj = blocking(move || doc.obj(&theta, res))
         .await?
         .map_err(ApiError::bad)?;
-    Ok((
-        [
-            (header::CONTENT_TYPE, "model/obj".to_string()),
-            (header::CONTENT_DISPOSITION, attachment("shape.obj")),
-        ],
-        obj,
-    )
-        .into_response())
+    Ok(download("model/obj", "shape.obj", obj))
 }
 
 async fn export_png(
@@ -811,14 +813,7 @@ async fn export_png(
     q: Result<Query<ViewQuery>, QueryRejection>,
 ) -> ApiResult<Response> {
     let bytes = render(&st, &id, &q?.0).await?;
-    Ok((
-        [
-            (header::CONTENT_TYPE, "image/png".to_string()),
-            (header::CONTENT_DISPOSITION, attachment("shape.png")),
-        ],
-        bytes,
-    )
-        .into_response())
+    Ok(download("image/png", "shape.png", bytes))
 }
 
 async fn export_edit(State(st): State<Studio>, Path(id): Path<String>) -> ApiResult<Response> {
@@ -835,12 +830,5 @@ async fn export_edit(State(st): State<Studio>, Path(id): Path<String>) -> ApiRes
     );
     let text = serde_json::to_string_pretty(&spec)
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
-    Ok((
-        [
-            (header::CONTENT_TYPE, "application/json".to_string()),
-            (header::CONTENT_DISPOSITION, attachment("edit.json")),
-        ],
-        text,
-    )
-        .into_response())
+    Ok(download("application/json", "edit.json", text))
 }
