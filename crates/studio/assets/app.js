@@ -184,7 +184,7 @@ function showState() {
       <p id="energies">E ${rep.energy_before.toExponential(3)} → ${rep.energy_after.toExponential(3)} in ${rep.iterations} iterations (${rep.stop_reason}, ${fmt(rep.seconds, 2)} s, ${rep.path} ${rep.precision})</p>
       <table>${rows}</table>`;
     lastDrag = null;
-    const d = rep.constraints.find((c) => c.kind === "drag");
+    const d = rep.constraints.find((c) => c.kind === "drag" || (c.kind === "pin" && c.weights.tilt > 0));
     if (d) lastDrag = { source: d.source, target: d.target };
   } else {
     $("report").innerHTML = `<h2>No edit yet</h2>`;
@@ -225,8 +225,10 @@ function terms(withTilt) {
   return t;
 }
 
-function spec(source, target) {
-  const constraints = [{ kind: "drag", source, target, terms: terms(true) }];
+function spec(source, target, kind = "drag") {
+  const constraints = [kind === "pin"
+    ? { kind: "pin", point: source, terms: terms(true) }
+    : { kind: "drag", source, target, terms: terms(true) }];
   for (const x of extras) {
     if (x.kind === "pin") constraints.push({ kind: "pin", point: x.point, terms: terms(false) });
     else {
@@ -277,9 +279,9 @@ async function follow(what) {
   }
 }
 
-async function runEdit(source, target) {
+async function runEdit(source, target, kind = "drag") {
   try {
-    await api("POST", sess("/edit"), { spec: spec(source, target), with_baseline: $("baseline").checked });
+    await api("POST", sess("/edit"), { spec: spec(source, target, kind), with_baseline: $("baseline").checked });
   } catch (e) {
     status(`edit refused: ${e.message}`, true);
     setState("error");
@@ -307,7 +309,13 @@ function finishDrag() {
   const d = drag;
   drag = null;
   const moved = Math.hypot(d.to[0] - d.from[0], d.to[1] - d.from[1]);
-  if (moved < 2) { draw(); status("drag the point to move it (a click alone does nothing)"); return; }
+  if (moved < 2) {
+    // A click with the tilt on turns the surface where it is (a pin with a tilt, Fig. 2).
+    if ($("tilt").checked) { runEdit(d.source, d.source, "pin"); return; }
+    draw();
+    status("drag the point to move it (or turn on tilt and click to tilt it in place)");
+    return;
+  }
   const target = targetOf(d);
   lastDrag = { source: d.source, target };
   draw();
