@@ -196,7 +196,10 @@ function showState() {
   } else {
     $("parameters").innerHTML = `<h2>Latent code</h2><p>|z| = ${fmt(state.latent_norm)}, |z − z<sub>opened</sub>| = ${fmt(state.latent_change)}</p>`;
   }
-  const shape = model.dim === 3 ? "shape.obj?resolution=128" : "shape.png?size=1024";
+  // Marching cubes of a neural field costs a decoder evaluation per grid point
+  // (96³ ≈ 14 s for the 4 × 256 tables decoder here).
+  const res = model.kind === "neural" ? 96 : 128;
+  const shape = model.dim === 3 ? `shape.obj?resolution=${res}` : "shape.png?size=1024";
   $("export-shape").href = sess(`/export/${shape}&variant=${variant()}`);
   $("export-shape").textContent = model.dim === 3 ? "shape.obj" : "shape.png";
   $("export-shape").download = model.dim === 3 ? "shape.obj" : "shape.png";
