@@ -79,6 +79,26 @@ try {
 
   const edit = await page.evaluate(async () => (await fetch(document.getElementById("export-edit").href)).text());
   writeFileSync(`${out}/edit.json`, edit);
+
+  // The baseline toggle runs the level-set-only solve of the same drag and shows it.
+  await page.check("#baseline");
+  await page.waitForFunction(() => window.studio.state.edit.baseline !== null && document.body.dataset.state === "done", null, { timeout: 60000 });
+  const base = await page.evaluate(() => window.studio.state.edit.baseline);
+  check(base.baseline === true && JSON.stringify(base.theta0) === JSON.stringify(report.theta0), "baseline of another drag");
+  check(JSON.stringify(base.theta) !== JSON.stringify(report.theta), "the baseline equals ours");
+  check((await page.locator("#report h2").textContent()).startsWith("Baseline"), "the report shown is not the baseline's");
+  await page.waitForTimeout(300); // the view is fetched after the state
+  const baseShot = await page.locator("#view").screenshot({ path: `${out}/baseline.png` });
+  check(Buffer.compare(baseShot, shot) !== 0, "the baseline view looks like ours");
+
+  // Undo goes back to the circle as opened; redo returns to the edit.
+  await page.uncheck("#baseline");
+  await page.click("#undo");
+  await page.waitForFunction(() => window.studio.state.position === 0);
+  check(JSON.stringify(await page.evaluate(() => window.studio.state.theta)) === JSON.stringify(state.theta), "undo did not restore the circle");
+  await page.click("#redo");
+  await page.waitForFunction(() => window.studio.state.position === 1);
+  check(JSON.stringify(await page.evaluate(() => window.studio.state.theta)) === JSON.stringify(after.theta), "redo did not restore the edit");
   check(errors.length === 0, `page errors: ${errors.join("; ")}`);
   console.log(JSON.stringify({ before: state.theta, after: after.theta, target: drag.target, status }));
 } finally {
