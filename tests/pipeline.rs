@@ -1133,6 +1133,25 @@ fn the_studio_edits_a_shipped_checkpoint_and_its_export_replays_with_idrag_edit(
         err.contains("start.latent") && err.contains("bad.json"),
         "{err}"
     );
+    // A start outside a parameter's range is refused like `--param` (not clamped).
+    std::fs::write(
+        &bad,
+        r#"{"constraints": [{"kind": "pin", "point": [0.5, 0]}], "start": {"params": {"radius": 2}}}"#,
+    )
+    .unwrap();
+    let err = fails(&[
+        "edit",
+        "--model",
+        "circle",
+        "--spec",
+        s(&bad),
+        "--out",
+        s(&out),
+    ]);
+    assert!(
+        err.contains("start.params") && err.contains("radius"),
+        "{err}"
+    );
     // A mesh cannot be opened, and a taken port is reported.
     let err = fails(&["studio", "--model", s(&meshes().join("spot.obj"))]);
     assert!(err.contains("no parameters to edit"), "{err}");

@@ -358,7 +358,7 @@ pub fn compare(a: CompareArgs) -> Result<()> {
 
 /// The first zero crossing of `f` from `from` along `dir` (bisection), within `[0, 2]`.
 fn surface_hit(loaded: &Loaded, from: [f64; 2], dir: [f64; 2]) -> Option<Vec<f64>> {
-    let sdf = loaded.sdf_at(&with_field!(loaded, f => f.theta0(), mesh => Vec::new()));
+    let sdf = loaded.sdf_at(&loaded.theta());
     let n = 400;
     let pts: Vec<[f32; 3]> = (0..=n)
         .map(|i| i as f64 * 2.0 / n as f64)
@@ -473,7 +473,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         })?
     };
     let top_hit = {
-        let sdf = table.sdf_at(&with_field!(&table, f => f.theta0(), mesh => Vec::new()));
+        let sdf = table.sdf_at(&table.theta());
         let ys: Vec<f32> = (0..1000).map(|i| 1.0 - i as f32 * 0.002).collect();
         let pts: Vec<[f32; 3]> = ys.iter().map(|&y| [0.0, y, 0.0]).collect();
         let mut v = vec![0.0f32; pts.len()];

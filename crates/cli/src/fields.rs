@@ -108,19 +108,12 @@ impl Loaded {
     pub fn apply_start(&mut self, start: &idrag_drag::Start, what: &str) -> Result<()> {
         match (self, start) {
             (Loaded::Procedural(f), idrag_drag::Start::Params { params }) => {
-                let names = f.theta_names();
-                for (k, v) in params {
-                    let i = names.iter().position(|n| n == k).with_context(|| {
-                        format!(
-                            "{what}: start.params names `{k}`, which is not a parameter of `{}` (it has: {})",
-                            f.model.name,
-                            names.join(", ")
-                        )
-                    })?;
-                    anyhow::ensure!(v.is_finite(), "{what}: start.params.{k} is not finite");
-                    f.theta[i] = *v;
-                }
-                Ok(())
+                let overrides: Vec<(String, f64)> =
+                    params.iter().map(|(k, v)| (k.clone(), *v)).collect();
+                let ProceduralField { model, theta } = f.as_mut();
+                model
+                    .apply_overrides(theta, &overrides)
+                    .with_context(|| format!("{what}: start.params"))
             }
             (Loaded::Neural(n), idrag_drag::Start::Latent { latent }) => {
                 anyhow::ensure!(

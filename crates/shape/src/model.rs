@@ -190,6 +190,17 @@ impl Model {
     /// The defaults with `NAME=VALUE` overrides; names and ranges are checked.
     pub fn with_overrides(&self, overrides: &[(String, f64)]) -> Result<Vec<f64>, ShapeError> {
         let mut theta = self.defaults();
+        self.apply_overrides(&mut theta, overrides)?;
+        Ok(theta)
+    }
+
+    /// Sets the named parameters of `theta` (each checked against its range); the
+    /// others keep their values.
+    pub fn apply_overrides(
+        &self,
+        theta: &mut [f64],
+        overrides: &[(String, f64)],
+    ) -> Result<(), ShapeError> {
         for (name, v) in overrides {
             let i = self.param_index(name)?;
             let p = &self.params[i];
@@ -203,7 +214,7 @@ impl Model {
             }
             theta[i] = *v;
         }
-        Ok(theta)
+        Ok(())
     }
 }
 
