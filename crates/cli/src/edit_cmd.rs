@@ -8,8 +8,8 @@ use clap::{Args, ValueEnum};
 use idrag_drag::{EditResult, EditSpec, Kind};
 use idrag_field::{Field, Probe};
 use idrag_render::{
-    Camera, FieldStyle, Marker, MarkerKind, draw_markers, field_image, side_by_side, trace_image,
-    world_to_pixel,
+    Camera, FieldStyle, Marker, MarkerKind, draw_markers, field_image, first_entry, side_by_side,
+    trace_image, world_to_pixel,
 };
 use std::path::{Path, PathBuf};
 
@@ -356,24 +356,12 @@ pub fn compare(a: CompareArgs) -> Result<()> {
     Ok(())
 }
 
-/// The first zero crossing of `f` from `from` along `dir` (bisection), within `[0, 2]`.
+/// The first point where the field enters its inside from `from` along `dir`,
+/// within `t ∈ [0, 2]`.
 fn surface_hit(loaded: &Loaded, from: [f64; 2], dir: [f64; 2]) -> Option<Vec<f64>> {
     let sdf = loaded.sdf_at(&loaded.theta());
-    let n = 400;
-    let pts: Vec<[f32; 3]> = (0..=n)
-        .map(|i| i as f64 * 2.0 / n as f64)
-        .map(|t| {
-            [
-                (from[0] + t * dir[0]) as f32,
-                (from[1] + t * dir[1]) as f32,
-                0.0,
-            ]
-        })
-        .collect();
-    let mut v = vec![0.0; pts.len()];
-    sdf.eval_batch(&pts, &mut v);
-    let i = (0..n).find(|&i| v[i] > 0.0 && v[i + 1] <= 0.0)?;
-    let t = i as f64 * 2.0 / n as f64 + (v[i] / (v[i] - v[i + 1])) as f64 * 2.0 / n as f64;
+    let o = [from[0], from[1], 0.0];
+    let t = first_entry(sdf.as_ref(), o, [dir[0], dir[1], 0.0], 0.0, 2.0, 400)?.interpolated();
     Some(vec![from[0] + t * dir[0], from[1] + t * dir[1]])
 }
 
@@ -474,14 +462,17 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     };
     let top_hit = {
         let sdf = table.sdf_at(&table.theta());
-        let ys: Vec<f32> = (0..1000).map(|i| 1.0 - i as f32 * 0.002).collect();
-        let pts: Vec<[f32; 3]> = ys.iter().map(|&y| [0.0, y, 0.0]).collect();
-        let mut v = vec![0.0f32; pts.len()];
-        sdf.eval_batch(&pts, &mut v);
-        let i = (0..pts.len() - 1)
-            .find(|&i| v[i] > 0.0 && v[i + 1] <= 0.0)
-            .context("the table has no top above its centre")?;
-        (ys[i] - 0.002 * v[i] / (v[i] - v[i + 1])) as f64
+        // Down from y = 1 in steps of 0.002.
+        let b = first_entry(
+            sdf.as_ref(),
+            [0.0, 1.0, 0.0],
+            [0.0, -1.0, 0.0],
+            0.0,
+            1.998,
+            999,
+        )
+        .context("the table has no top above its centre")?;
+        1.0 - b.interpolated()
     };
     let spec3 = EditSpec::from_json(&format!(
         r#"{{"constraints": [{{"kind": "drag", "source": [0.0, {top_hit:.5}, 0.0], "target": [0.0, {:.5}, 0.0],

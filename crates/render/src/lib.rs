@@ -13,10 +13,12 @@
 
 mod overlay;
 mod plot;
+mod ray;
 mod trace;
 
 pub use overlay::{Marker, MarkerKind, draw_markers, side_by_side};
 pub use plot::{Series, line_plot};
+pub use ray::{Bracket, first_entry};
 pub use trace::{Camera, trace_image};
 
 use image::{Rgb, RgbImage};

@@ -7,7 +7,7 @@
 //! same Newton steps. Only values are asked of the field ([`Sdf`]), so picking
 //! works the same on procedural and neural fields.
 
-use idrag_render::{Camera, Sdf};
+use idrag_render::{Camera, Sdf, first_entry};
 
 /// A picked surface point and its unit normal `∇f / |∇f|`.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -94,27 +94,16 @@ pub fn pick_3d(sdf: &dyn Sdf, cam: &Camera, px: f32, py: f32, w: u32, h: u32) ->
         return None;
     }
     let (t0, t1) = ((-b - disc.sqrt()).max(0.0), -b + disc.sqrt());
-    let at = |t: f32| [0, 1, 2].map(|k| o[k] + t * d[k]);
-    // Sample densely enough (≈ 0.004 apart) not to step over a thin part.
-    let n = 640;
-    let ts: Vec<f32> = (0..=n)
-        .map(|i| t0 + (t1 - t0) * i as f32 / n as f32)
-        .collect();
-    let v = eval(sdf, &ts.iter().map(|&t| at(t)).collect::<Vec<_>>());
-    let i = (0..n).find(|&i| v[i] > 0.0 && v[i + 1] <= 0.0)?;
-    let (mut lo, mut hi) = (ts[i], ts[i + 1]);
+    let (o64, d64) = (o.map(f64::from), d.map(f64::from));
+    // Sample densely enough (≈ 0.004 apart) not to step over a thin part, then
+    // narrow the interval twice by 16.
+    let mut bracket = first_entry(sdf, o64, d64, t0 as f64, t1 as f64, 640)?;
     for _ in 0..2 {
-        let m = 16;
-        let sub: Vec<f32> = (0..=m)
-            .map(|j| lo + (hi - lo) * j as f32 / m as f32)
-            .collect();
-        let sv = eval(sdf, &sub.iter().map(|&t| at(t)).collect::<Vec<_>>());
-        let j = (0..m)
-            .find(|&j| sv[j] > 0.0 && sv[j + 1] <= 0.0)
-            .unwrap_or(0);
-        (lo, hi) = (sub[j], sub[j + 1]);
+        let [lo, hi] = bracket.t;
+        bracket = first_entry(sdf, o64, d64, lo, hi, 16).unwrap_or(bracket);
     }
-    let start = at(0.5 * (lo + hi));
+    let t = 0.5 * (bracket.t[0] + bracket.t[1]);
+    let start = [0, 1, 2].map(|k| (o64[k] + t * d64[k]) as f32);
     let (x, f, g) = newton(sdf, start, 3)?;
     let moved = (0..3)
         .map(|k| (x[k] - start[k]).powi(2))
