@@ -289,6 +289,23 @@ impl Studio {
         }
     }
 
+    /// A running job's status before its first iteration, with a fresh id.
+    fn new_job(&self, kind: JobKind, total: usize) -> JobStatus {
+        JobStatus {
+            id: self.inner.next_job.fetch_add(1, Ordering::Relaxed),
+            kind,
+            state: JobState::Running,
+            phase: match kind {
+                JobKind::Edit => "ours",
+                JobKind::Baseline => "baseline",
+            },
+            iteration: 0,
+            total,
+            energy: None,
+            error: None,
+        }
+    }
+
     /// Starts a job on its own thread; the session must have none running.
     fn start_job(
         &self,
@@ -298,22 +315,9 @@ impl Studio {
         task: Task,
         with_baseline: bool,
     ) -> JobStatus {
-        let id = self.inner.next_job.fetch_add(1, Ordering::Relaxed);
-        let iterations = task.spec.solver.iterations * task.spec.solver.steps;
-        let status = Arc::new(Mutex::new(JobStatus {
-            id,
-            kind,
-            state: JobState::Running,
-            phase: if kind == JobKind::Edit {
-                "ours"
-            } else {
-                "baseline"
-            },
-            iteration: 0,
-            total: iterations,
-            energy: None,
-            error: None,
-        }));
+        let status = Arc::new(Mutex::new(
+            self.new_job(kind, task.spec.solver.iterations * task.spec.solver.steps),
+        ));
         let cancel = Arc::new(AtomicBool::new(false));
         s.job = Some(Job {
             status: status.clone(),
@@ -372,36 +376,40 @@ fn run_job(
         .map_err(|e| e.to_string())?;
         Ok((r.report.stop_reason != StopReason::Cancelled).then(|| r.into()))
     };
-    let result = match kind {
+    let finished = match kind {
         JobKind::Edit => solve(false).and_then(|ours| match ours {
-            Some(o) => {
-                let base = if with_baseline { solve(true)? } else { None };
-                // A cancelled baseline still leaves the edit itself applied.
-                Ok(Some((Some(o), base)))
-            }
+            // A cancelled baseline still leaves the edit itself applied.
+            Some(ours) => Ok(Some(Finished::Edit {
+                ours,
+                baseline: if with_baseline {
+                    solve(true)?.map(Box::new)
+                } else {
+                    None
+                },
+            })),
             None => Ok(None),
         }),
-        JobKind::Baseline => solve(true).map(|b| b.map(|b| (None, Some(b)))),
+        JobKind::Baseline => solve(true).map(|b| b.map(Finished::Baseline)),
     };
     let mut s = lock(session);
     let mut st = lock(status);
-    match result {
+    match finished {
         Err(e) => {
             st.state = JobState::Failed;
             st.error = Some(e);
         }
         Ok(None) => st.state = JobState::Cancelled,
-        Ok(Some((ours, base))) => {
-            match ours {
-                Some(ours) => s.push(Entry {
+        Ok(Some(f)) => {
+            match f {
+                Finished::Edit { ours, baseline } => s.push(Entry {
                     start: task.start,
                     spec: task.spec,
                     ours,
-                    baseline: base,
+                    baseline: baseline.map(|b| *b),
                 }),
-                None => {
+                Finished::Baseline(b) => {
                     if let Some(i) = s.cursor.checked_sub(1) {
-                        s.entries[i].baseline = base;
+                        s.entries[i].baseline = Some(b);
                     }
                 }
             }
@@ -412,6 +420,17 @@ fn run_job(
             };
         }
     }
+}
+
+/// What a job that ran to the end adds to the session.
+enum Finished {
+    /// A new entry, with its baseline if one was asked for and not cancelled.
+    Edit {
+        ours: Outcome,
+        baseline: Option<Box<Outcome>>,
+    },
+    /// The baseline of the current entry.
+    Baseline(Outcome),
 }
 
 async fn model_info(State(st): State<Studio>) -> Json<ModelInfo> {
@@ -692,20 +711,11 @@ async fn baseline(
         .cloned()
         .ok_or_else(|| ApiError::conflict("no edit yet: the baseline is of the current edit"))?;
     if entry.baseline.is_some() {
-        let id = st.inner.next_job.fetch_add(1, Ordering::Relaxed);
-        return Ok((
-            StatusCode::OK,
-            Json(JobStatus {
-                id,
-                kind: JobKind::Baseline,
-                state: JobState::Done,
-                phase: "baseline",
-                iteration: 0,
-                total: 0,
-                energy: None,
-                error: None,
-            }),
-        ));
+        let done = JobStatus {
+            state: JobState::Done,
+            ..st.new_job(JobKind::Baseline, 0)
+        };
+        return Ok((StatusCode::OK, Json(done)));
     }
     let task = Task {
         start: entry.start,
