@@ -1158,6 +1158,10 @@ fn the_studio_edits_a_shipped_checkpoint_and_its_export_replays_with_idrag_edit(
     let port = st.addr.rsplit(':').next().unwrap();
     let err = fails(&["studio", "--model", "circle", "--port", port]);
     assert!(err.contains("cannot listen"), "{err}");
+    // Without --model the studio opens the paper's emoji.
+    let default = Studio::start(&[]);
+    let m = default.json("GET", "/api/model", None);
+    assert!(m["describe"].as_str().unwrap().contains("emoji"), "{m}");
 }
 
 #[test]

@@ -15,6 +15,8 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 #[derive(Args, Debug)]
+// `idrag studio` alone opens the paper's emoji.
+#[command(mut_arg("model", |a| a.required(false).default_value("emoji")))]
 pub struct StudioArgs {
     #[command(flatten)]
     pub field: FieldArgs,
