@@ -66,7 +66,7 @@ pub const EXAMPLES: &[Example] = &[
         model: "emoji",
         params: &[],
         spec: include_str!("../../../examples/figures/fig6-emoji-pinned-eyebrow.json"),
-        shows: "a pin holds the eyebrow while the lower lip is dragged down (the mouth changes)",
+        shows: "a pin holds the eyebrow's outline at the pinned point while the lower lip is dragged down (the brow still thins around it)",
     },
     Example {
         name: "fig7-house-tilt-bend",

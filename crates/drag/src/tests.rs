@@ -610,8 +610,9 @@ fn fig2_a_tilt_pin_turns_the_eyebrow() {
 /// Fig. 6 top (examples/figures/fig6-emoji-pinned-eyebrow.json): dragging the
 /// lower lip down changes the mixture of expressions, and in this model every
 /// expression that opens the mouth also moves the brows; a pin on the eyebrow keeps
-/// it in place (a tenth of the motion without the pin) while the mouth still
-/// changes.
+/// the outline at the pinned point in place (a tenth of the motion without the pin)
+/// while the mouth still changes. (Only that point: the brow's shape around it still
+/// thins, as `idrag examples --only fig6-emoji-pinned-eyebrow --run DIR` shows.)
 #[test]
 fn fig6_a_pin_holds_the_eyebrow_while_the_mouth_changes() {
     let f = field("emoji", &[]);
