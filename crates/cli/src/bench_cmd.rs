@@ -116,6 +116,9 @@ pub struct BenchTrain {
     pub model: TrainSize,
     #[arg(long, default_value_t = 10)]
     pub steps: usize,
+    /// What computes the gradients (the optimiser is burn's Adam either way).
+    #[arg(long, value_enum, default_value_t = crate::commands::TrainEngine::Fused)]
+    pub engine: crate::commands::TrainEngine,
     #[arg(long, value_enum, default_value_t)]
     pub device: crate::device::DeviceKind,
     #[arg(long)]
@@ -506,8 +509,7 @@ fn edit(a: BenchEdit) -> Result<()> {
 }
 
 fn train(a: BenchTrain) -> Result<()> {
-    use burn::optim::{AdamConfig, GradientsParams};
-    use burn::tensor::{Int, Tensor, TensorData};
+    use idrag_train::{Batch, Engine, FusedStep, Parameters};
     let device = a.device.device(true)?;
     if a.steps == 0 {
         bail!("--steps must be at least 1");
@@ -519,46 +521,56 @@ fn train(a: BenchTrain) -> Result<()> {
     let mut decoder = cfg.init(&device, 0);
     let mut latents = idrag_model::Latents::new(16, cfg.latent, 0.01, &device, 1);
     let (mut ow, mut oz) = (
-        AdamConfig::new().with_epsilon(1e-8).init(),
-        AdamConfig::new().with_epsilon(1e-8).init(),
+        burn::optim::AdamConfig::new().with_epsilon(1e-8).init(),
+        burn::optim::AdamConfig::new().with_epsilon(1e-8).init(),
     );
-    let n = 16384;
-    let ids: Vec<i64> = (0..n).map(|i| (i % 16) as i64).collect();
+    // 16 shapes × 1024 samples: SPEC §6's 16384 rows per step.
+    let shapes: Vec<usize> = (0..16).collect();
+    let samples = 1024;
+    let n = shapes.len() * samples;
     let pts: Vec<f32> = (0..n * 3)
         .map(|i| ((i as f32 * 0.618).fract() * 2.0 - 1.0) * 0.9)
         .collect();
-    let sdf: Vec<f32> = (0..n)
-        .map(|i| {
-            pts[3 * i..3 * i + 3]
-                .iter()
-                .map(|v| v * v)
-                .sum::<f32>()
-                .sqrt()
-                - 0.5
-        })
+    let sdf: Vec<f32> = pts
+        .chunks(3)
+        .map(|p| p.iter().map(|v| v * v).sum::<f32>().sqrt() - 0.5)
         .collect();
+    let batch = Batch {
+        shapes: &shapes,
+        samples,
+        points: &pts,
+        sdf: &sdf,
+    };
+    let mut fused = FusedStep::new(&cfg);
     let mut times = Vec::new();
+    let mut loss = f64::NAN;
     for _ in 0..a.steps + 1 {
         let t = Instant::now();
-        let ids_t = Tensor::<1, Int>::from_data(TensorData::new(ids.clone(), [n]), &device);
-        let p = Tensor::<2>::from_data(TensorData::new(pts.clone(), [n, 3]), &device);
-        let s = Tensor::<2>::from_data(TensorData::new(sdf.clone(), [n, 1]), &device);
-        let pred = decoder.forward(latents.select(ids_t), p);
-        let loss = idrag_train::clamped_l1(pred, s, 0.1) + decoder.lipschitz_penalty();
-        let mut grads = loss.backward();
-        let gw = GradientsParams::from_module(&mut grads, &decoder);
-        let gz = GradientsParams::from_module(&mut grads, &latents);
+        let (terms, gw, gz) = match a.engine.into() {
+            Engine::Fused => {
+                let (terms, grads) =
+                    fused.run(&Parameters::of(&decoder, &latents), batch, 0.1, 1e-4);
+                let (gw, gz) = grads.into_gradients(&decoder, &latents, &device);
+                (terms, gw, gz)
+            }
+            Engine::Burn => {
+                idrag_train::burn_gradients(&decoder, &latents, batch, 0.1, 1e-4, &device)
+            }
+        };
         decoder = ow.step(5e-4, decoder, gw);
         latents = oz.step(1e-3, latents, gz);
         let _ = idrag_model::values(decoder.layers[0].bias.val());
         times.push(t.elapsed().as_secs_f64() * 1e3);
+        loss = terms.total();
     }
     let first = times[0];
     report(
         a.json,
         serde_json::json!({
-            "model": format!("{:?}", a.model), "params": decoder.num_params(), "samples_per_step": n,
-            "ms_per_step_median": median(&mut times[1..].to_vec()), "first_step_ms": first, "steps": a.steps,
+            "model": format!("{:?}", a.model), "engine": format!("{:?}", a.engine),
+            "params": decoder.num_params(), "samples_per_step": n,
+            "ms_per_step_median": median(&mut times[1..].to_vec()), "first_step_ms": first,
+            "steps": a.steps, "last_loss": loss, "threads": rayon::current_num_threads(),
         }),
     )
 }

@@ -72,8 +72,30 @@ pub struct TrainArgs {
     /// Continue the run in --out from its newest checkpoint.
     #[arg(long)]
     pub resume: bool,
+    /// What computes the gradients of a new run (default: the config's, fused for
+    /// new configs); a resumed run keeps the engine of its config.json.
+    #[arg(long, value_enum, conflicts_with = "resume")]
+    pub engine: Option<TrainEngine>,
     #[arg(long, value_enum, default_value_t)]
     pub device: crate::device::DeviceKind,
+}
+
+/// `idrag_train::Engine` on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum TrainEngine {
+    /// The hand-written fused step (SIREN layers, Lipschitz normalisation, latents).
+    Fused,
+    /// burn's autodiff (the reference).
+    Burn,
+}
+
+impl From<TrainEngine> for idrag_train::Engine {
+    fn from(e: TrainEngine) -> Self {
+        match e {
+            TrainEngine::Fused => idrag_train::Engine::Fused,
+            TrainEngine::Burn => idrag_train::Engine::Burn,
+        }
+    }
 }
 
 #[derive(Args, Debug)]

@@ -27,6 +27,9 @@ pub fn train(a: TrainArgs) -> Result<()> {
     if let Some(s) = a.seed {
         config.seed = s;
     }
+    if let Some(e) = a.engine {
+        config.engine = e.into();
+    }
     let pb = bar(config.epochs as u64, "training");
     let mut steps = 1;
     let summary = idrag_train::train(&a.data, &a.out, &config, a.resume, &device, &mut |ev| match ev {

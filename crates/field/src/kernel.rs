@@ -55,9 +55,8 @@ impl KernelFloat for f32 {
         self as f64
     }
     fn sin_cos_slice(a: &[f32], s: &mut [f32], c: &mut [f32]) {
-        for ((&a, s), c) in a.iter().zip(s).zip(c) {
-            (*s, *c) = sin_cos_f32(a);
-        }
+        // Branch-free and vectorised (libm's `sincosf` was a tenth of an edit step).
+        idrag_model::sine::sin_cos_slice(a, s, c)
     }
 }
 
@@ -75,37 +74,6 @@ impl KernelFloat for f64 {
             (*s, *c) = a.sin_cos();
         }
     }
-}
-
-/// `sin a`, `cos a` to f32 accuracy, branch-free so that loops over it vectorise
-/// (libm's `sincosf` was a tenth of an edit step): `a = k π/2 + r` in f64 with
-/// `|r| ≤ π/4`, Taylor polynomials to `r⁹` and `r¹⁰` (truncation below 2e-9), then
-/// the quadrant `k mod 4` picks and signs them. Valid for `|a| < 2²⁰`.
-#[inline]
-fn sin_cos_f32(a: f32) -> (f32, f32) {
-    use std::f64::consts::FRAC_2_PI;
-    let x = a as f64;
-    // Round to nearest by the 1.5·2⁵² trick (no libm call, so the loop vectorises).
-    const SHIFT: f64 = 6_755_399_441_055_744.0;
-    let k = (x * FRAC_2_PI + SHIFT) - SHIFT;
-    // π/2 split so that k · PIO2_HI is exact for |k| < 2²¹.
-    const PIO2_HI: f64 = 1.570_796_326_734_125_6;
-    const PIO2_LO: f64 = 6.077_100_506_506_192e-11;
-    let r = (x - k * PIO2_HI) - k * PIO2_LO;
-    let r2 = r * r;
-    let sin = r
-        * (1.0
-            + r2 * (-1.0 / 6.0
-                + r2 * (1.0 / 120.0 + r2 * (-1.0 / 5040.0 + r2 * (1.0 / 362_880.0)))));
-    let cos = 1.0
-        + r2 * (-0.5
-            + r2 * (1.0 / 24.0
-                + r2 * (-1.0 / 720.0 + r2 * (1.0 / 40_320.0 + r2 * (-1.0 / 3_628_800.0)))));
-    let q = (k as i64) & 3;
-    let (s, c) = if q & 1 == 0 { (sin, cos) } else { (cos, sin) };
-    let s = if q & 2 == 0 { s } else { -s };
-    let c = if (q + 1) & 2 == 0 { c } else { -c };
-    (s as f32, c as f32)
 }
 
 /// How many derivatives in `x` a point needs.
@@ -807,18 +775,6 @@ mod tests {
                 assert_eq!((pair_index(dim, i, j), pair_index(dim, j, i)), (k, k));
             }
         }
-    }
-
-    #[test]
-    fn fast_sin_cos_is_accurate_to_f32() {
-        let mut worst = 0.0f64;
-        for i in -200_000..200_000 {
-            let a = i as f32 * 7.3e-4; // ±146, past the first layer's range (ω₀ = 30)
-            let (s, c) = sin_cos_f32(a);
-            let (es, ec) = (a as f64).sin_cos();
-            worst = worst.max((s as f64 - es).abs()).max((c as f64 - ec).abs());
-        }
-        assert!(worst < 2e-7, "worst error {worst}");
     }
 
     #[test]

@@ -21,6 +21,7 @@ mod checkpoint;
 mod config;
 mod decoder;
 mod plain;
+pub mod sine;
 
 pub use checkpoint::{Checkpoint, CheckpointState, LATEST, read_latent};
 pub use config::{DecoderConfig, LipschitzPenalty};

@@ -3,6 +3,25 @@
 use idrag_model::DecoderConfig;
 use serde::{Deserialize, Serialize};
 
+/// What computes the loss and its gradients each step; both feed the same burn
+/// optimisers, so checkpoints and `--resume` are the same for both.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Engine {
+    /// The hand-written fused step ([`crate::FusedStep`]): the same loss, about
+    /// twice as fast on the CPU.
+    Fused,
+    /// burn's autodiff through the decoder module (the reference).
+    Burn,
+}
+
+impl Engine {
+    /// Runs whose `config.json` predates the field were trained by burn's autodiff.
+    fn saved_default() -> Engine {
+        Engine::Burn
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
@@ -25,6 +44,9 @@ pub struct TrainConfig {
     pub latent_sigma: f64,
     /// A checkpoint every this many epochs (and at the end).
     pub checkpoint_every: usize,
+    /// Fused by default for new runs (see [`Engine`]).
+    #[serde(default = "Engine::saved_default")]
+    pub engine: Engine,
 }
 
 impl Default for TrainConfig {
@@ -48,6 +70,7 @@ impl TrainConfig {
             code_reg: 1e-4,
             latent_sigma: 0.01,
             checkpoint_every: 25,
+            engine: Engine::Fused,
         }
     }
 

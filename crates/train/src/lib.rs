@@ -17,16 +17,20 @@
 mod config;
 mod dataset;
 mod decode;
+mod fused;
 mod log;
 mod reconstruct;
 mod trainer;
 
-pub use config::TrainConfig;
+pub use config::{Engine, TrainConfig};
 pub use dataset::{Dataset, ShapeSamples, read_samples};
 pub use decode::{DecoderField, decode_grid, decode_points};
+pub use fused::{Batch, FusedStep, LossTerms, Parameters};
 pub use log::{EpochRecord, read_log};
 pub use reconstruct::{ReconstructConfig, Reconstruction, reconstruct};
-pub use trainer::{TrainEvent, TrainSummary, clamped_l1, load_for_inference, train};
+pub use trainer::{
+    TrainEvent, TrainSummary, burn_gradients, clamped_l1, load_for_inference, train,
+};
 
 use std::path::PathBuf;
 

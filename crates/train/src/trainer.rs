@@ -1,7 +1,10 @@
 //! The training loop.
 
 use crate::log::{plot_log, write_log};
-use crate::{Dataset, EpochRecord, TrainConfig, TrainError, io, read_log};
+use crate::{
+    Batch, Dataset, Engine, EpochRecord, FusedStep, LossTerms, Parameters, TrainConfig, TrainError,
+    io, read_log,
+};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Int, Tensor, TensorData};
@@ -146,6 +149,7 @@ pub fn train(
         );
         (decoder, latents, adam(), adam(), 0, Vec::new())
     };
+    let mut fused = (config.engine == Engine::Fused).then(|| FusedStep::new(&config.decoder));
     let steps_per_epoch = n.div_ceil(config.shapes_per_batch);
     on_event(TrainEvent::Start {
         first_epoch,
@@ -168,27 +172,25 @@ pub fn train(
         order.shuffle(&mut rng);
         let (mut sum, mut sum_l1, mut sum_reg, mut sum_lip, mut samples) =
             (0.0, 0.0, 0.0, 0.0, 0usize);
-        for (step, batch) in order.chunks(config.shapes_per_batch).enumerate() {
-            let (ids, points, sdf) =
-                draw_batch(&dataset, batch, config.samples_per_shape, dim, &mut rng);
-            let rows = ids.len();
-            let ids = Tensor::<1, Int>::from_data(TensorData::new(ids, [rows]), device);
-            let points = Tensor::<2>::from_data(TensorData::new(points, [rows, dim]), device);
-            let sdf = Tensor::<2>::from_data(TensorData::new(sdf, [rows, 1]), device);
-            let shape_ids: Vec<i64> = batch.iter().map(|&i| i as i64).collect();
-            let shape_ids =
-                Tensor::<1, Int>::from_data(TensorData::new(shape_ids, [batch.len()]), device);
-
-            let pred = decoder.forward(latents.select(ids), points);
-            let l1 = clamped_l1(pred, sdf, delta);
-            let reg = latents.select(shape_ids).powi_scalar(2).sum_dim(1).mean() * config.code_reg;
-            let lip = decoder.lipschitz_penalty();
-            let loss = l1.clone() + reg.clone() + lip.clone();
-
-            let mut grads = loss.backward();
-            let gw = GradientsParams::from_module(&mut grads, &decoder);
-            let gz = GradientsParams::from_module(&mut grads, &latents);
-            let value = scalar(loss);
+        for (step, shapes) in order.chunks(config.shapes_per_batch).enumerate() {
+            let (points, sdf) =
+                draw_batch(&dataset, shapes, config.samples_per_shape, dim, &mut rng);
+            let batch = Batch {
+                shapes,
+                samples: config.samples_per_shape,
+                points: &points,
+                sdf: &sdf,
+            };
+            let (terms, gw, gz) = match &mut fused {
+                Some(fused) => {
+                    let params = Parameters::of(&decoder, &latents);
+                    let (terms, grads) = fused.run(&params, batch, delta, config.code_reg);
+                    let (gw, gz) = grads.into_gradients(&decoder, &latents, device);
+                    (terms, gw, gz)
+                }
+                None => burn_gradients(&decoder, &latents, batch, delta, config.code_reg, device),
+            };
+            let value = terms.total();
             if !value.is_finite() {
                 return Err(TrainError::NonFinite {
                     epoch,
@@ -198,11 +200,12 @@ pub fn train(
             }
             decoder = opt_w.step(lr_w, decoder, gw);
             latents = opt_z.step(lr_z, latents, gz);
+            let rows = sdf.len();
 
             sum += value;
-            sum_l1 += scalar(l1);
-            sum_reg += scalar(reg);
-            sum_lip += scalar(lip);
+            sum_l1 += terms.l1;
+            sum_reg += terms.code_reg;
+            sum_lip += terms.lipschitz;
             samples += rows;
             on_event(TrainEvent::Step {
                 epoch,
@@ -292,23 +295,62 @@ fn scalar(t: Tensor<1>) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-/// `samples` rows per shape of `batch`: half from `pos`, half from `neg`, with
+/// The loss terms of a batch and their gradients by burn's autodiff (the reference
+/// engine; [`FusedStep`] computes the same by hand).
+pub fn burn_gradients(
+    decoder: &Decoder,
+    latents: &Latents,
+    batch: Batch,
+    delta: f64,
+    code_reg: f64,
+    device: &Device,
+) -> (LossTerms, GradientsParams, GradientsParams) {
+    let rows = batch.sdf.len();
+    let dim = batch.points.len() / rows.max(1);
+    let ids: Vec<i64> = batch
+        .shapes
+        .iter()
+        .flat_map(|&s| std::iter::repeat_n(s as i64, batch.samples))
+        .collect();
+    let ids = Tensor::<1, Int>::from_data(TensorData::new(ids, [rows]), device);
+    let points =
+        Tensor::<2>::from_data(TensorData::new(batch.points.to_vec(), [rows, dim]), device);
+    let sdf = Tensor::<2>::from_data(TensorData::new(batch.sdf.to_vec(), [rows, 1]), device);
+    let shape_ids: Vec<i64> = batch.shapes.iter().map(|&i| i as i64).collect();
+    let shape_ids =
+        Tensor::<1, Int>::from_data(TensorData::new(shape_ids, [batch.shapes.len()]), device);
+
+    let pred = decoder.forward(latents.select(ids), points);
+    let l1 = clamped_l1(pred, sdf, delta);
+    let reg = latents.select(shape_ids).powi_scalar(2).sum_dim(1).mean() * code_reg;
+    let lip = decoder.lipschitz_penalty();
+    let loss = l1.clone() + reg.clone() + lip.clone();
+    let mut grads = loss.backward();
+    let gw = GradientsParams::from_module(&mut grads, decoder);
+    let gz = GradientsParams::from_module(&mut grads, latents);
+    let terms = LossTerms {
+        l1: scalar(l1),
+        code_reg: scalar(reg),
+        lipschitz: scalar(lip),
+    };
+    (terms, gw, gz)
+}
+
+/// `samples` rows per shape of `shapes`: half from `pos`, half from `neg`, with
 /// replacement (all from one side if the other is empty).
 fn draw_batch(
     dataset: &Dataset,
-    batch: &[usize],
+    shapes: &[usize],
     samples: usize,
     dim: usize,
     rng: &mut StdRng,
-) -> (Vec<i64>, Vec<f32>, Vec<f32>) {
-    let mut ids = Vec::with_capacity(batch.len() * samples);
-    let mut points = Vec::with_capacity(batch.len() * samples * dim);
-    let mut sdf = Vec::with_capacity(batch.len() * samples);
-    for &s in batch {
+) -> (Vec<f32>, Vec<f32>) {
+    let mut points = Vec::with_capacity(shapes.len() * samples * dim);
+    let mut sdf = Vec::with_capacity(shapes.len() * samples);
+    for &s in shapes {
         dataset.shapes[s].draw(samples, dim, rng, &mut points, &mut sdf);
-        ids.extend(std::iter::repeat_n(s as i64, samples));
     }
-    (ids, points, sdf)
+    (points, sdf)
 }
 
 /// The decoder of a run on a plain (inference) device.
@@ -394,24 +436,65 @@ mod tests {
         let data = tmp("data");
         circles(&data);
         let device = Device::flex().autodiff();
-        let (full, part) = (tmp("full"), tmp("part"));
-        let a = train(&data, &full, &tiny(4), false, &device, &mut |_| {}).unwrap();
-        train(&data, &part, &tiny(2), false, &device, &mut |_| {}).unwrap();
-        // A fresh start on a run that has a checkpoint is refused.
-        assert!(train(&data, &part, &tiny(4), false, &device, &mut |_| {}).is_err());
-        let b = train(&data, &part, &tiny(4), true, &device, &mut |_| {}).unwrap();
-        assert_eq!(a.last.loss, b.last.loss);
-        let (ca, cb) = (
-            Checkpoint::load(&full, &device).unwrap(),
-            Checkpoint::load(&part, &device).unwrap(),
-        );
-        assert_eq!(ca.latents.rows(), cb.latents.rows());
-        assert_eq!(ca.decoder.to_plain(), cb.decoder.to_plain());
-        assert_eq!(read_log(&part.join("train_log.csv")).unwrap().len(), 4);
-        assert!(part.join("loss.png").is_file());
-        for d in [data, full, part] {
-            let _ = std::fs::remove_dir_all(d);
+        for engine in [Engine::Fused, Engine::Burn] {
+            let cfg = |epochs| TrainConfig {
+                engine,
+                ..tiny(epochs)
+            };
+            let (full, part) = (tmp("full"), tmp("part"));
+            let a = train(&data, &full, &cfg(4), false, &device, &mut |_| {}).unwrap();
+            train(&data, &part, &cfg(2), false, &device, &mut |_| {}).unwrap();
+            // A fresh start on a run that has a checkpoint is refused.
+            assert!(train(&data, &part, &cfg(4), false, &device, &mut |_| {}).is_err());
+            let b = train(&data, &part, &cfg(4), true, &device, &mut |_| {}).unwrap();
+            assert_eq!(a.last.loss, b.last.loss, "{engine:?}");
+            let (ca, cb) = (
+                Checkpoint::load(&full, &device).unwrap(),
+                Checkpoint::load(&part, &device).unwrap(),
+            );
+            assert_eq!(ca.latents.rows(), cb.latents.rows());
+            assert_eq!(ca.decoder.to_plain(), cb.decoder.to_plain());
+            assert_eq!(read_log(&part.join("train_log.csv")).unwrap().len(), 4);
+            assert!(part.join("loss.png").is_file());
+            for d in [full, part] {
+                let _ = std::fs::remove_dir_all(d);
+            }
         }
+        let _ = std::fs::remove_dir_all(data);
+    }
+
+    /// Both engines train the same: the fused step is only a faster way to the same
+    /// gradients, so over a few epochs the logged losses stay within f32 rounding's drift.
+    #[test]
+    fn the_fused_and_burn_engines_train_alike() {
+        let data = tmp("data5");
+        circles(&data);
+        let device = Device::flex().autodiff();
+        let mut logs = Vec::new();
+        for engine in [Engine::Fused, Engine::Burn] {
+            let run = tmp(&format!("engine-{engine:?}"));
+            let cfg = TrainConfig {
+                engine,
+                checkpoint_every: 10,
+                ..tiny(10)
+            };
+            train(&data, &run, &cfg, false, &device, &mut |_| {}).unwrap();
+            logs.push(read_log(&run.join("train_log.csv")).unwrap());
+            let _ = std::fs::remove_dir_all(&run);
+        }
+        for (f, b) in logs[0].iter().zip(&logs[1]) {
+            let rel = (f.loss - b.loss).abs() / b.loss;
+            assert!(
+                rel < 1e-3,
+                "epoch {}: fused {} vs burn {}",
+                f.epoch,
+                f.loss,
+                b.loss
+            );
+            assert!((f.lipschitz_bound / b.lipschitz_bound - 1.0).abs() < 1e-3);
+        }
+        assert!(logs[0][9].l1 < logs[0][0].l1);
+        let _ = std::fs::remove_dir_all(&data);
     }
 
     #[test]
