@@ -6,6 +6,11 @@
 //! each batch of shapes draw samples, compute the clamped L1 loss plus the latent and
 //! Lipschitz terms, and step two Adam optimisers (weights, latents).
 //!
+//! The gradients come from one of two [`Engine`]s: [`FusedStep`], a hand-written
+//! step on plain buffers (the default; module `fused` explains its math), or burn's
+//! autodiff through the [`Decoder`](idrag_model::Decoder) module ([`burn_gradients`]),
+//! the reference the fused step is tested against. Both feed the same optimisers.
+//!
 //! ```no_run
 //! use idrag_train::{TrainConfig, train};
 //! let config = TrainConfig { epochs: 10, ..TrainConfig::new(2) };
