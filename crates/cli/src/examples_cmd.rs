@@ -66,7 +66,7 @@ pub const EXAMPLES: &[Example] = &[
         model: "emoji",
         params: &[],
         spec: include_str!("../../../examples/figures/fig6-emoji-pinned-eyebrow.json"),
-        shows: "a pin holds the eyebrow's outline at the pinned point while the lower lip is dragged down (the brow still thins around it)",
+        shows: "without a pin the level-set drag opens the mouth with some of the surprised face, which lifts and thins the eyebrow (test); a pin on the brow's rounded end keeps the brow (the baseline's pin, level set only, nearly as well)",
     },
     Example {
         name: "fig7-house-tilt-bend",

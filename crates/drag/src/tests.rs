@@ -608,11 +608,11 @@ fn fig2_a_tilt_pin_turns_the_eyebrow() {
 }
 
 /// Fig. 6 top (examples/figures/fig6-emoji-pinned-eyebrow.json): dragging the
-/// lower lip down changes the mixture of expressions, and in this model every
-/// expression that opens the mouth also moves the brows; a pin on the eyebrow keeps
-/// the outline at the pinned point in place (a tenth of the motion without the pin)
-/// while the mouth still changes. (Only that point: the brow's shape around it still
-/// thins, as `idrag examples --only fig6-emoji-pinned-eyebrow --run DIR` shows.)
+/// lower lip down can be met by the surprised face (wide mouth, raised brows) or the
+/// laughing one (the happy face's brows); the level-set drag alone mixes in the
+/// surprised face, which lifts and thins the eyebrow. A pin (level set + curvature)
+/// on the eyebrow's rounded inner end keeps the brow where and as it was, and the
+/// mouth still opens.
 #[test]
 fn fig6_a_pin_holds_the_eyebrow_while_the_mouth_changes() {
     let f = field("emoji", &[]);
@@ -621,24 +621,63 @@ fn fig6_a_pin_holds_the_eyebrow_while_the_mouth_changes() {
     let mut spec = EditSpec::from_json(text).unwrap();
     spec.constraints.truncate(1);
     let free = solve(&f, &spec, false, &mut |_, _, _| {}).unwrap();
-    let (lip, brow) = (
-        pinned.constraints[0].source.clone(),
-        pinned.constraints[1].source.clone(),
-    );
+    let lip = pinned.constraints[0].source.clone();
+    // The brow's end (pinned) and a point of its lower edge (not constrained).
+    let (end, lower) = (pinned.constraints[1].source.clone(), vec![-0.28, 0.4217]);
     // How far the outline moved at a point: |f(θ, p)| / |∇f(θ, p)|.
     let moved = |theta: &[f64], p: &[f64]| {
         let d = &probe(&f, theta, &[p.to_vec()])[0];
         d.value.abs() / d.gradient_norm
     };
-    let (brow_pinned, brow_free) = (moved(&pinned.theta, &brow), moved(&free.theta, &brow));
+    let theta0 = f.theta0();
     assert!(
-        brow_pinned < 0.15 * brow_free && brow_free > 0.01,
-        "eyebrow moved {brow_pinned} pinned, {brow_free} free"
+        moved(&theta0, &lower) < 1e-3,
+        "the lower edge is not at {lower:?}"
     );
     for (what, e) in [("pinned", &pinned), ("free", &free)] {
         let m = moved(&e.theta, &lip);
-        assert!(m > 0.04, "{what}: the lower lip moved only {m}");
+        assert!(m > 0.06, "{what}: the lower lip moved only {m}");
+        assert!(
+            e.report.constraints[0].residual < 1e-3,
+            "{what}: {:?}",
+            e.report.constraints[0]
+        );
     }
+    for p in [&end, &lower] {
+        let (pin, no_pin) = (moved(&pinned.theta, p), moved(&free.theta, p));
+        assert!(
+            pin < 1e-3 && no_pin > 0.01,
+            "at {p:?}: {pin} pinned, {no_pin} free"
+        );
+    }
+    // The brow's end keeps its roundness (κ = −1/half-thickness) only with the pin;
+    // free, the point nearest to it on the thinned brow is twice as sharp.
+    let on_surface = |theta: &[f64]| {
+        let mut x = end.clone();
+        for _ in 0..8 {
+            let d = &probe(&f, theta, &[x.clone()])[0];
+            let step = d.value / (d.gradient_norm * d.gradient_norm);
+            x = x
+                .iter()
+                .zip(&d.gradient)
+                .map(|(x, g)| x - step * g)
+                .collect();
+        }
+        probe(&f, theta, &[x])[0].curvatures[0]
+    };
+    let (k0, k_pinned, k_free) = (
+        on_surface(&theta0),
+        on_surface(&pinned.theta),
+        on_surface(&free.theta),
+    );
+    assert!(
+        (k_pinned - k0).abs() < 0.01 * k0.abs(),
+        "pinned: κ {k_pinned} vs {k0}"
+    );
+    assert!(
+        (k_free - k0).abs() > 0.3 * k0.abs(),
+        "free: κ {k_free} vs {k0}"
+    );
 }
 
 /// Fig. 9b (examples/figures/fig9b-cup-floating-rim.json): dragging the cup's wall

@@ -74,13 +74,13 @@ fn expressions() -> Vec<Expression> {
         },
         Expression {
             name: "surprised",
-            meaning: "weight of the surprised face (round open mouth, raised brows)",
+            meaning: "weight of the surprised face (wide open mouth, raised brows)",
             brows: (0.0, 0.0, 0.08),
             eyes: Eyes::Open(1.7),
             mouth: Mouth::Open {
                 y: -0.4,
-                rx: 0.11,
-                ry: 0.15,
+                rx: 0.16,
+                ry: 0.25,
             },
         },
         Expression {
@@ -96,10 +96,10 @@ fn expressions() -> Vec<Expression> {
         },
         Expression {
             name: "laughing",
-            meaning: "weight of the laughing face (squinting eyes, open mouth)",
-            brows: (0.15, 0.15, 0.05),
+            meaning: "weight of the laughing face (squinting eyes, open mouth, the happy brows)",
+            brows: (0.1, 0.1, 0.02),
             eyes: Eyes::Squint,
-            mouth: Mouth::Laugh { y: -0.22, r: 0.3 },
+            mouth: Mouth::Laugh { y: -0.22, r: 0.33 },
         },
         Expression {
             name: "skeptical",
