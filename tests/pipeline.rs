@@ -947,6 +947,16 @@ fn the_drag_benchmark_reports_ground_truth_errors() {
             < 0.01,
         "{v}"
     );
+    // A model's cases depend on the seed and the model only, not on the others run.
+    let alone = json(&ok(&[
+        "bench", "drag", "--cases", "2", "--model", "snowman", "--json",
+    ]));
+    for k in ["median_feature_error_ours", "median_chamfer_baseline"] {
+        assert_eq!(
+            alone["models"]["snowman"][k], v["models"]["snowman"][k],
+            "{k}"
+        );
+    }
     assert!(fails(&["bench", "drag", "--model", "nope"]).contains("nope"));
 }
 

@@ -283,6 +283,13 @@ struct Outcome {
     ms: f64,
 }
 
+/// FNV-1a of a name: a seed offset that does not change between builds.
+fn name_hash(name: &str) -> u64 {
+    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
 pub fn drag(a: BenchDrag) -> Result<()> {
     let known: Vec<&str> = benches().iter().map(|b| b.model).collect();
     for m in &a.models {
@@ -293,13 +300,15 @@ pub fn drag(a: BenchDrag) -> Result<()> {
         );
     }
     anyhow::ensure!(a.cases > 0, "--cases must be at least 1");
-    let mut rng = rand::rngs::StdRng::seed_from_u64(a.seed);
     let mut per_model = serde_json::Map::new();
     let mut all: Vec<(Outcome, Outcome, bool)> = Vec::new();
     for b in benches() {
         if !a.models.is_empty() && !a.models.iter().any(|m| m == b.model) {
             continue;
         }
+        // One stream per model, so that a model's cases depend only on the seed and
+        // the model (not on which models ran before it, or on `--model`).
+        let mut rng = rand::rngs::StdRng::seed_from_u64(a.seed ^ name_hash(b.model));
         let model = idrag_shape::families::builtin(b.model)?;
         let theta0 = model.defaults();
         let vary: Vec<usize> = if b.vary.is_empty() {
