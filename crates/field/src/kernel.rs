@@ -22,23 +22,18 @@
 //! The burn paths (`reference::jet`, `NeuralField::jet`) stay the reference this
 //! kernel is tested against.
 
-use gemm::{Parallelism, gemm};
 use idrag_model::PlainMlp;
+use idrag_model::dense::{Element, product};
 
 /// `f32` or `f64`.
 pub trait KernelFloat:
-    Copy
-    + Send
-    + Sync
-    + 'static
+    Element
     + std::ops::Add<Output = Self>
     + std::ops::Sub<Output = Self>
     + std::ops::Mul<Output = Self>
     + std::ops::Neg<Output = Self>
     + std::ops::AddAssign
 {
-    const ZERO: Self;
-    const ONE: Self;
     fn of(v: f64) -> Self;
     fn to_f64(self) -> f64;
     /// `sin` and `cos` of every entry of `a`.
@@ -46,8 +41,6 @@ pub trait KernelFloat:
 }
 
 impl KernelFloat for f32 {
-    const ZERO: f32 = 0.0;
-    const ONE: f32 = 1.0;
     fn of(v: f64) -> f32 {
         v as f32
     }
@@ -61,8 +54,6 @@ impl KernelFloat for f32 {
 }
 
 impl KernelFloat for f64 {
-    const ZERO: f64 = 0.0;
-    const ONE: f64 = 1.0;
     fn of(v: f64) -> f64 {
         v
     }
@@ -463,39 +454,15 @@ fn matmul<F: KernelFloat>(
     rhs_rs: usize,
     rhs_cs: usize,
 ) {
-    assert!(dst.len() >= m * n);
-    assert!(m == 0 || k == 0 || lhs.len() > (m - 1) * lhs_rs + (k - 1) * lhs_cs);
-    assert!(k == 0 || n == 0 || rhs.len() > (k - 1) * rhs_rs + (n - 1) * rhs_cs);
-    let par = if m * n * k > PARALLEL_ABOVE {
-        Parallelism::Rayon(2)
-    } else {
-        Parallelism::None
-    };
-    // SAFETY: the asserts above keep every index gemm touches inside the slices;
-    // dst does not alias the operands (distinct borrows).
-    unsafe {
-        gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            n as isize,
-            false,
-            lhs.as_ptr(),
-            lhs_cs as isize,
-            lhs_rs as isize,
-            rhs.as_ptr(),
-            rhs_cs as isize,
-            rhs_rs as isize,
-            F::ZERO,
-            F::ONE,
-            false,
-            false,
-            false,
-            par,
-        );
-    }
+    let parallel = m * n * k > PARALLEL_ABOVE;
+    product(
+        (m, n, k),
+        dst,
+        false,
+        (lhs, lhs_rs, lhs_cs),
+        (rhs, rhs_rs, rhs_cs),
+        parallel,
+    );
 }
 
 /// Row `r` of a `[_, n]` row-major buffer.

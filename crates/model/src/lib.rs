@@ -20,6 +20,7 @@
 mod checkpoint;
 mod config;
 mod decoder;
+pub mod dense;
 mod plain;
 pub mod sine;
 

@@ -31,7 +31,6 @@
 
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
-use gemm::{Parallelism, gemm};
 use idrag_model::{Decoder, DecoderConfig, Latents, LipschitzPenalty, values};
 use rayon::prelude::*;
 
@@ -603,67 +602,16 @@ fn column_sums(a: &[f32], n: usize, samples: usize) -> Vec<Vec<f32>> {
         .collect()
 }
 
-/// `dst[m, n] (row-major) = [dst +] lhs · rhs`, each operand given as
-/// `(values, row stride, column stride)`.
+/// [`idrag_model::dense::product`] on all threads.
 fn product(
-    (m, n, k): (usize, usize, usize),
+    dims: (usize, usize, usize),
     dst: &mut [f32],
     accumulate: bool,
-    (lhs, lhs_rs, lhs_cs): (&[f32], usize, usize),
-    (rhs, rhs_rs, rhs_cs): (&[f32], usize, usize),
+    lhs: (&[f32], usize, usize),
+    rhs: (&[f32], usize, usize),
 ) {
-    if m == 0 || n == 0 {
-        return;
-    }
-    let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
-    assert!(dst.len() > last(m, n, n, 1), "product: dst too short");
-    if k == 0 {
-        if !accumulate {
-            dst[..m * n].fill(0.0);
-        }
-        return;
-    }
-    assert!(
-        lhs.len() > last(m, k, lhs_rs, lhs_cs),
-        "product: lhs too short"
-    );
-    assert!(
-        rhs.len() > last(k, n, rhs_rs, rhs_cs),
-        "product: rhs too short"
-    );
-    let threads = rayon::current_num_threads();
-    let parallelism = if threads > 1 {
-        Parallelism::Rayon(threads)
-    } else {
-        Parallelism::None
-    };
-    // SAFETY: the asserts above keep every index the strides reach inside the slices,
-    // and `dst` does not alias `lhs` or `rhs` (it is borrowed mutably).
-    unsafe {
-        gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            n as isize,
-            accumulate,
-            lhs.as_ptr(),
-            lhs_cs as isize,
-            lhs_rs as isize,
-            rhs.as_ptr(),
-            rhs_cs as isize,
-            rhs_rs as isize,
-            if accumulate { 1.0 } else { 0.0 },
-            1.0,
-            false,
-            false,
-            false,
-            parallelism,
-        );
-    }
+    idrag_model::dense::product(dims, dst, accumulate, lhs, rhs, true)
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,105 @@
+//! Dense matrix products for the hand-written kernels (the editor's jets in
+//! `idrag-field`, the fused training step in `idrag-train`), through `gemm`
+//! (AVX-512 or FMA micro-kernels, chosen at run time).
+
+use gemm::{Parallelism, gemm};
+
+/// `f32` or `f64`.
+pub trait Element: Copy + Send + Sync + 'static {
+    const ZERO: Self;
+    const ONE: Self;
+}
+
+impl Element for f32 {
+    const ZERO: f32 = 0.0;
+    const ONE: f32 = 1.0;
+}
+
+impl Element for f64 {
+    const ZERO: f64 = 0.0;
+    const ONE: f64 = 1.0;
+}
+
+/// `dst[m, n] (row-major) = [dst +] lhs · rhs` (`+` with `accumulate`), each operand
+/// given as `(values, row stride, column stride)`, so transposes are strides; on
+/// all of rayon's threads when `parallel`.
+///
+/// Panics if a slice is too short for its dimensions and strides (a caller's bug).
+pub fn product<T: Element>(
+    (m, n, k): (usize, usize, usize),
+    dst: &mut [T],
+    accumulate: bool,
+    (lhs, lhs_rs, lhs_cs): (&[T], usize, usize),
+    (rhs, rhs_rs, rhs_cs): (&[T], usize, usize),
+    parallel: bool,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
+    assert!(dst.len() > last(m, n, n, 1), "product: dst too short");
+    if k == 0 {
+        if !accumulate {
+            dst[..m * n].fill(T::ZERO);
+        }
+        return;
+    }
+    assert!(
+        lhs.len() > last(m, k, lhs_rs, lhs_cs),
+        "product: lhs too short"
+    );
+    assert!(
+        rhs.len() > last(k, n, rhs_rs, rhs_cs),
+        "product: rhs too short"
+    );
+    let parallelism = if parallel {
+        Parallelism::Rayon(0)
+    } else {
+        Parallelism::None
+    };
+    // SAFETY: the asserts above keep every index the strides reach inside the
+    // slices, and `dst` does not alias `lhs` or `rhs` (it is borrowed mutably).
+    unsafe {
+        gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            lhs.as_ptr(),
+            lhs_cs as isize,
+            lhs_rs as isize,
+            rhs.as_ptr(),
+            rhs_cs as isize,
+            rhs_rs as isize,
+            if accumulate { T::ONE } else { T::ZERO },
+            T::ONE,
+            false,
+            false,
+            false,
+            parallelism,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn products_with_strides_match_the_definition() {
+        // a [2, 3], b [3, 2]; bᵀ stored as [2, 3].
+        let a = [1.0f64, 2.0, 3.0, 4.0, 5.0, 6.0];
+        let bt = [7.0f64, 9.0, 11.0, 8.0, 10.0, 12.0];
+        let mut c = [1.0f64; 4];
+        product((2, 2, 3), &mut c, false, (&a, 3, 1), (&bt, 1, 3), false);
+        assert_eq!(c, [58.0, 64.0, 139.0, 154.0]);
+        // aᵀ · aᵀᵀ = aᵀ a, accumulated onto what is there.
+        let mut d = [1.0f64; 9];
+        product((3, 3, 2), &mut d, true, (&a, 1, 3), (&a, 3, 1), true);
+        assert_eq!(d[0], 1.0 + 1.0 + 16.0);
+        assert_eq!(d[5], 1.0 + 2.0 * 3.0 + 5.0 * 6.0);
+    }
+}
