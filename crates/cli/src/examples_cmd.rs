@@ -109,6 +109,14 @@ pub const EXAMPLES: &[Example] = &[
         shows: "dragging the hat's side outward: the baseline widens the hat; the curvature term keeps its radius and tilts it, lowering the head",
     },
     Example {
+        name: "fig9c-snowman-hat-pinned-neck",
+        figure: "Fig. 9c",
+        model: "snowman",
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig9c-snowman-hat-pinned-neck.json"),
+        shows: "the same drag with a pin on the neck (the body frozen, as it is not tied to the head): the hat tilts and the head keeps its height",
+    },
+    Example {
         name: "fig9d-snowman-floating-neck",
         figure: "Fig. 9d",
         model: "snowman",

@@ -723,9 +723,8 @@ fn fig9b_a_floating_rim_constraint_keeps_the_cup_s_thickness() {
 /// Fig. 9c (examples/figures/fig9c-snowman-hat.json): dragging the side of the
 /// hat's crown outward; the level-set term widens the hat, the curvature term keeps
 /// the crown's radius (its curvature) and tilts the hat towards the drag instead,
-/// and lowers the head, as the paper reports. (The paper's last step, a pin on the
-/// neck keeping the head's height, does not carry over: the pin is met by the
-/// body's parameters and the head still goes down.)
+/// and lowers the head, as the paper reports. (The paper's last step, the pin on the
+/// neck, is the next test.)
 #[test]
 fn fig9c_the_curvature_term_tilts_the_hat_instead_of_widening_it() {
     let f = field("snowman", &[]);
@@ -767,6 +766,46 @@ fn fig9c_the_curvature_term_tilts_the_hat_instead_of_widening_it() {
     );
     let c = &ours.report.constraints[0];
     assert!((c.curvature_after[0] - c.curvature_target[0]).abs() < 0.01 * c.curvature_target[0]);
+}
+
+/// Fig. 9c, last step (examples/figures/fig9c-snowman-hat-pinned-neck.json): the
+/// same drag with a pin on the neck keeps the head at its height (and size) while
+/// the hat still tilts instead of widening. The body is frozen: this snowman's body
+/// is not tied to its head (Fig. 9d), and with it free the pin is met by moving the
+/// body down with the head. Without the pin, the same frozen edit lowers the head.
+#[test]
+fn fig9c_a_pin_on_the_neck_keeps_the_head_s_height() {
+    let f = field("snowman", &[]);
+    let text = include_str!("../../../examples/figures/fig9c-snowman-hat-pinned-neck.json");
+    let pinned = edit(&f, text, false);
+    let mut spec = EditSpec::from_json(text).unwrap();
+    spec.constraints.truncate(1);
+    let free = solve(&f, &spec, false, &mut |_, _, _| {}).unwrap();
+    let names = f.theta_names();
+    let change = |e: &EditResult, name: &str| {
+        let i = names.iter().position(|n| n == name).unwrap();
+        e.theta[i] - e.report.theta0[i]
+    };
+    for c in &pinned.report.constraints {
+        assert!(c.residual < 1e-3, "{c:?}");
+    }
+    for name in ["head_y", "head_radius", "hat_radius"] {
+        assert!(
+            change(&pinned, name).abs() < 0.002,
+            "{name} {}",
+            change(&pinned, name)
+        );
+    }
+    assert!(
+        change(&pinned, "hat_tilt") < -0.1,
+        "tilt {}",
+        change(&pinned, "hat_tilt")
+    );
+    assert!(
+        change(&free, "head_y") < -0.02,
+        "without the pin: head {}",
+        change(&free, "head_y")
+    );
 }
 
 /// Fig. 7 (examples/figures/fig7-house-tilt-bend.json): dragging a point of the
