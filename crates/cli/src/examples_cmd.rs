@@ -61,6 +61,14 @@ pub const EXAMPLES: &[Example] = &[
         shows: "the level-set term reaches the target but turns the lip's curve over; the curvature term keeps it (a trade-off)",
     },
     Example {
+        name: "fig5-emoji-floating-eye",
+        figure: "Fig. 5",
+        model: "emoji",
+        params: &["happy=0.5", "laughing=0.5"],
+        spec: include_str!("../../../examples/figures/fig5-emoji-floating-eye.json"),
+        shows: "opening the mouth of a half-laughing face: without the floating constraint the surprised face mixes in and the squinting eye's dome sinks and sharpens; a floating curvature constraint at its top keeps the eye's shape while the eyes move apart",
+    },
+    Example {
         name: "fig6-emoji-pinned-eyebrow",
         figure: "Fig. 6",
         model: "emoji",

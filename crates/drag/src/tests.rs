@@ -607,6 +607,76 @@ fn fig2_a_tilt_pin_turns_the_eyebrow() {
     );
 }
 
+/// Fig. 5 (examples/figures/fig5-emoji-floating-eye.json, from a face half happy,
+/// half laughing): opening the mouth can be done by the laughing face (the same
+/// squinting eyes, a little farther apart) or the surprised one (wide mouth, open
+/// eyes). Without the floating constraint the drag mixes in the surprised face and
+/// the dome of material under the squinting eye's arch sinks and sharpens; with a
+/// floating curvature constraint at the dome's top the eye keeps its shape and the
+/// floating point follows the eye outward.
+#[test]
+fn fig5_a_floating_constraint_keeps_the_squinting_eye_as_the_mouth_opens() {
+    let f = field("emoji", &[("happy", 0.5), ("laughing", 0.5)]);
+    let text = include_str!("../../../examples/figures/fig5-emoji-floating-eye.json");
+    let floating = edit(&f, text, false);
+    let mut spec = EditSpec::from_json(text).unwrap();
+    spec.constraints.truncate(1);
+    let free = solve(&f, &spec, false, &mut |_, _, _| {}).unwrap();
+    // The dome's top: the highest point of the eye's lower outline (material below,
+    // hole above) over the left eye, and the outline's curvature there.
+    let dome = |theta: &[f64]| {
+        let lower = |x: f64| {
+            let (mut y0, mut y1) = (0.12, 0.12);
+            while f.value(theta, &[x, y1]) < 0.0 {
+                (y0, y1) = (y1, y1 + 0.002);
+                assert!(y1 < 0.3, "no eye above ({x}, 0.12)");
+            }
+            for _ in 0..40 {
+                let m = 0.5 * (y0 + y1);
+                if f.value(theta, &[x, m]) < 0.0 {
+                    y0 = m
+                } else {
+                    y1 = m
+                }
+            }
+            y0
+        };
+        let (x, y) = (0..60)
+            .map(|i| -0.35 + 0.002 * i as f64)
+            .map(|x| (x, lower(x)))
+            .fold((0.0, f64::MIN), |a, b| if b.1 > a.1 { b } else { a });
+        (x, y, probe(&f, theta, &[vec![x, y]])[0].curvatures[0])
+    };
+    let (_, y0, k0) = dome(&f.theta0());
+    let (_, y_float, k_float) = dome(&floating.theta);
+    let (_, y_free, k_free) = dome(&free.theta);
+    for (what, e) in [("floating", &floating), ("free", &free)] {
+        assert!(
+            e.report.constraints[0].residual < 1e-3,
+            "{what}: {:?}",
+            e.report.constraints[0]
+        );
+    }
+    assert!(
+        (y_float - y0).abs() < 0.004 && y0 - y_free > 0.01,
+        "dome top {y0}: {y_float} floating, {y_free} free"
+    );
+    assert!(
+        (k_float - k0).abs() < 0.1 * k0 && k_free - k0 > 0.15 * k0,
+        "κ {k0}: {k_float} floating, {k_free} free"
+    );
+    let c = &floating.report.constraints[1];
+    let moved_out = c.source[0] - c.final_position.as_ref().expect("floating position")[0];
+    assert!(
+        moved_out > 0.005,
+        "the floating point moved {moved_out} outward"
+    );
+    assert!(
+        (c.curvature_after[0] - c.curvature_target[0]).abs() < 1e-3 * k0,
+        "{c:?}"
+    );
+}
+
 /// Fig. 6 top (examples/figures/fig6-emoji-pinned-eyebrow.json): dragging the
 /// lower lip down can be met by the surprised face (wide mouth, raised brows) or the
 /// laughing one (the happy face's brows); the level-set drag alone mixes in the

@@ -18,6 +18,8 @@ struct Expression {
     /// Eyebrow tilts (left, right; radians, positive raises the outer end) and lift.
     brows: (f64, f64, f64),
     eyes: Eyes,
+    /// Distance of each eye from the face's vertical axis.
+    eye_x: f64,
     mouth: Mouth,
 }
 
@@ -44,6 +46,7 @@ fn expressions() -> Vec<Expression> {
             meaning: "weight of the neutral face (straight mouth)",
             brows: (0.0, 0.0, 0.0),
             eyes: Eyes::Open(1.4),
+            eye_x: 0.28,
             mouth: Mouth::Arc {
                 y: -0.38,
                 k: 0.2,
@@ -52,9 +55,10 @@ fn expressions() -> Vec<Expression> {
         },
         Expression {
             name: "happy",
-            meaning: "weight of the smiling face",
+            meaning: "weight of the smiling face (squinting, smiling eyes)",
             brows: (0.1, 0.1, 0.02),
-            eyes: Eyes::Open(1.4),
+            eyes: Eyes::Squint,
+            eye_x: 0.28,
             mouth: Mouth::Arc {
                 y: -0.42,
                 k: 2.6,
@@ -66,6 +70,7 @@ fn expressions() -> Vec<Expression> {
             meaning: "weight of the sad face (mouth curved down, brows up in the middle)",
             brows: (-0.35, -0.35, 0.0),
             eyes: Eyes::Open(1.2),
+            eye_x: 0.28,
             mouth: Mouth::Arc {
                 y: -0.36,
                 k: -2.4,
@@ -77,6 +82,7 @@ fn expressions() -> Vec<Expression> {
             meaning: "weight of the surprised face (wide open mouth, raised brows)",
             brows: (0.0, 0.0, 0.08),
             eyes: Eyes::Open(1.7),
+            eye_x: 0.28,
             mouth: Mouth::Open {
                 y: -0.4,
                 rx: 0.16,
@@ -88,6 +94,7 @@ fn expressions() -> Vec<Expression> {
             meaning: "weight of the angry face (brows down in the middle)",
             brows: (0.45, 0.45, -0.03),
             eyes: Eyes::Open(1.1),
+            eye_x: 0.28,
             mouth: Mouth::Arc {
                 y: -0.4,
                 k: -1.2,
@@ -96,9 +103,10 @@ fn expressions() -> Vec<Expression> {
         },
         Expression {
             name: "laughing",
-            meaning: "weight of the laughing face (squinting eyes, open mouth, the happy brows)",
+            meaning: "weight of the laughing face (the smiling eyes a little apart, open mouth)",
             brows: (0.1, 0.1, 0.02),
             eyes: Eyes::Squint,
+            eye_x: 0.3,
             mouth: Mouth::Laugh { y: -0.22, r: 0.33 },
         },
         Expression {
@@ -106,6 +114,7 @@ fn expressions() -> Vec<Expression> {
             meaning: "weight of the skeptical face (one brow raised, flat mouth)",
             brows: (-0.1, 0.3, 0.06),
             eyes: Eyes::Open(1.3),
+            eye_x: 0.28,
             mouth: Mouth::Arc {
                 y: -0.4,
                 k: 0.0,
@@ -132,13 +141,13 @@ fn face(e: &Expression) -> Shape {
         match e.eyes {
             Eyes::Open(stretch) => circle(0.07)
                 .stretch([1.0, stretch])
-                .translate([0.28 * side, 0.18]),
+                .translate([e.eye_x * side, 0.18]),
             Eyes::Squint => {
                 // An arch: the upper half of a ring, its ends rounded.
                 let ring = circle(0.09).shell(0.022);
                 (ring & rect([0.2, 0.1]).translate([0.0, 0.1]))
                     .round(0.006)
-                    .translate([0.28 * side, 0.14])
+                    .translate([e.eye_x * side, 0.14])
             }
         }
     };
