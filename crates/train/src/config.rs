@@ -8,8 +8,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Engine {
-    /// The hand-written fused step ([`crate::FusedStep`]): the same loss, about
-    /// twice as fast on the CPU.
+    /// The hand-written fused step ([`crate::FusedStep`]): the same loss and
+    /// gradients, 2-4× faster than burn's autodiff here (see `idrag bench train`).
     Fused,
     /// burn's autodiff through the decoder module (the reference).
     Burn,
