@@ -509,7 +509,7 @@ fn edit(a: BenchEdit) -> Result<()> {
 }
 
 fn train(a: BenchTrain) -> Result<()> {
-    use idrag_train::{Batch, Engine, FusedStep, Parameters};
+    use idrag_train::{Batch, Engine, FusedStep};
     let device = a.device.device(true)?;
     if a.steps == 0 {
         bail!("--steps must be at least 1");
@@ -520,10 +520,7 @@ fn train(a: BenchTrain) -> Result<()> {
     };
     let mut decoder = cfg.init(&device, 0);
     let mut latents = idrag_model::Latents::new(16, cfg.latent, 0.01, &device, 1);
-    let (mut ow, mut oz) = (
-        burn::optim::AdamConfig::new().with_epsilon(1e-8).init(),
-        burn::optim::AdamConfig::new().with_epsilon(1e-8).init(),
-    );
+    let (mut ow, mut oz) = (idrag_train::adam(), idrag_train::adam());
     // 16 shapes × 1024 samples: SPEC §6's 16384 rows per step.
     let shapes: Vec<usize> = (0..16).collect();
     let samples = 1024;
@@ -547,12 +544,7 @@ fn train(a: BenchTrain) -> Result<()> {
     for _ in 0..a.steps + 1 {
         let t = Instant::now();
         let (terms, gw, gz) = match a.engine.into() {
-            Engine::Fused => {
-                let (terms, grads) =
-                    fused.run(&Parameters::of(&decoder, &latents), batch, 0.1, 1e-4);
-                let (gw, gz) = grads.into_gradients(&decoder, &latents, &device);
-                (terms, gw, gz)
-            }
+            Engine::Fused => fused.gradients(&decoder, &latents, batch, 0.1, 1e-4, &device),
             Engine::Burn => {
                 idrag_train::burn_gradients(&decoder, &latents, batch, 0.1, 1e-4, &device)
             }

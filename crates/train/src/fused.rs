@@ -200,6 +200,22 @@ impl FusedStep {
         Effective { w: we, q, r }
     }
 
+    /// [`run`](Self::run) on a burn decoder and latent table, the gradients as
+    /// burn's optimisers take them: the fused twin of [`crate::burn_gradients`].
+    pub fn gradients(
+        &mut self,
+        decoder: &Decoder,
+        latents: &Latents,
+        batch: Batch,
+        clamp: f64,
+        code_reg: f64,
+        device: &Device,
+    ) -> (LossTerms, GradientsParams, GradientsParams) {
+        let (terms, grads) = self.run(&Parameters::of(decoder, latents), batch, clamp, code_reg);
+        let (gw, gz) = grads.into_gradients(decoder, latents, device);
+        (terms, gw, gz)
+    }
+
     /// Loss and gradients of one batch (the gradients' layout is `params`').
     pub fn run(
         &mut self,

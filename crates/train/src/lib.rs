@@ -34,7 +34,7 @@ pub use fused::{Batch, FusedStep, LossTerms, Parameters};
 pub use log::{EpochRecord, read_log};
 pub use reconstruct::{ReconstructConfig, Reconstruction, reconstruct};
 pub use trainer::{
-    TrainEvent, TrainSummary, burn_gradients, clamped_l1, load_for_inference, train,
+    TrainEvent, TrainSummary, adam, burn_gradients, clamped_l1, load_for_inference, train,
 };
 
 use std::path::PathBuf;

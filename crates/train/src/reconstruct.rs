@@ -2,7 +2,7 @@
 
 use crate::{ShapeSamples, TrainError};
 use burn::module::{Module, Param};
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
 use idrag_model::Decoder;
 use rand::{SeedableRng, rngs::StdRng};
@@ -63,7 +63,7 @@ pub fn reconstruct(
     let mut code = Code {
         z: Param::from_tensor(Tensor::from_data(TensorData::new(z0, [1, latent]), device)),
     };
-    let mut opt = AdamConfig::new().with_epsilon(1e-8).init();
+    let mut opt = crate::adam();
     let mut losses = Vec::with_capacity(cfg.iterations);
     for it in 0..cfg.iterations {
         let lr = if it < cfg.iterations / 2 {

@@ -2,8 +2,8 @@
 
 use crate::log::{plot_log, write_log};
 use crate::{
-    Batch, Dataset, Engine, EpochRecord, FusedStep, LossTerms, Parameters, TrainConfig, TrainError,
-    io, read_log,
+    Batch, Dataset, Engine, EpochRecord, FusedStep, LossTerms, TrainConfig, TrainError, io,
+    read_log,
 };
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -50,7 +50,8 @@ fn epoch_rng(seed: u64, epoch: usize) -> StdRng {
     StdRng::seed_from_u64(seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15))
 }
 
-fn adam() -> ModuleOptimizer {
+/// The Adam of training and reconstruction (SPEC §5).
+pub fn adam() -> ModuleOptimizer {
     // Optax/PyTorch ε (burn's default is 1e-5).
     AdamConfig::new().with_epsilon(1e-8).init()
 }
@@ -183,10 +184,7 @@ pub fn train(
             };
             let (terms, gw, gz) = match &mut fused {
                 Some(fused) => {
-                    let params = Parameters::of(&decoder, &latents);
-                    let (terms, grads) = fused.run(&params, batch, delta, config.code_reg);
-                    let (gw, gz) = grads.into_gradients(&decoder, &latents, device);
-                    (terms, gw, gz)
+                    fused.gradients(&decoder, &latents, batch, delta, config.code_reg, device)
                 }
                 None => burn_gradients(&decoder, &latents, batch, delta, config.code_reg, device),
             };
