@@ -79,7 +79,7 @@ fn check_weight(w: f64, name: &str) -> Result<f64, DragError> {
 }
 
 /// Newton steps onto `f = 0`, along `dir` if given, else along `∇f`.
-fn project<F: Field>(
+pub(crate) fn project<F: Field>(
     field: &F,
     theta: &[f64],
     p: &[f64],

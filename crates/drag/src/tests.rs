@@ -723,16 +723,7 @@ fn fig6_a_pin_holds_the_eyebrow_while_the_mouth_changes() {
     // The brow's end keeps its roundness (κ = −1/half-thickness) only with the pin;
     // free, the point nearest to it on the thinned brow is twice as sharp.
     let on_surface = |theta: &[f64]| {
-        let mut x = end.clone();
-        for _ in 0..8 {
-            let d = &probe(&f, theta, &[x.clone()])[0];
-            let step = d.value / (d.gradient_norm * d.gradient_norm);
-            x = x
-                .iter()
-                .zip(&d.gradient)
-                .map(|(x, g)| x - step * g)
-                .collect();
-        }
+        let x = crate::constraint::project(&f, theta, &end, None, "the brow's end").unwrap();
         probe(&f, theta, &[x])[0].curvatures[0]
     };
     let (k0, k_pinned, k_free) = (
