@@ -156,8 +156,10 @@ fn softplus(c: f64) -> (f64, f64) {
     (sp, 1.0 / (1.0 + (-c).exp()))
 }
 
-/// A layer's clipped weight `Ŵ` and, per column, `q_j` and `r_j`.
+/// A layer's clipped weight and, per column, `q_j` and `r_j`.
 struct Effective {
+    /// `ωŴ`: the clipped weight with the layer's frequency folded in, as the
+    /// forward pass and `ū` use it.
     w: Vec<f32>,
     q: Vec<f32>,
     r: Vec<f32>,
@@ -172,12 +174,12 @@ impl FusedStep {
         }
     }
 
-    fn effective(&self, params: &Parameters, i: usize) -> Effective {
+    fn effective(&self, params: &Parameters, i: usize, omega: f32) -> Effective {
         let (fan_in, fan_out) = self.sizes[i];
         let w = &params.weights[i];
         if self.config.lipschitz == LipschitzPenalty::Off {
             return Effective {
-                w: w.clone(),
+                w: w.iter().map(|v| v * omega).collect(),
                 q: vec![1.0; fan_out],
                 r: vec![1.0; fan_out],
             };
@@ -194,7 +196,7 @@ impl FusedStep {
         let mut we = w.clone();
         for row in we.chunks_exact_mut(fan_out) {
             for (v, &q) in row.iter_mut().zip(&q) {
-                *v *= q.min(1.0);
+                *v = *v * q.min(1.0) * omega;
             }
         }
         Effective { w: we, q, r }
@@ -231,10 +233,9 @@ impl FusedStep {
         assert_eq!(batch.sdf.len(), rows, "distances of the batch");
         let hidden = cfg.layers;
         let omega = |i: usize| if i == 0 { cfg.omega0 as f32 } else { 1.0 };
-        // Ŵ with ω folded in (ωŴ, ωb): what the forward pass and `ū` use.
-        let eff: Vec<Effective> = (0..=hidden).map(|i| self.effective(params, i)).collect();
-        let scaled: Vec<Vec<f32>> = (0..=hidden)
-            .map(|i| eff[i].w.iter().map(|v| v * omega(i)).collect())
+        // Ŵ and b with ω folded in (ωŴ, ωb): what the forward pass and `ū` use.
+        let eff: Vec<Effective> = (0..=hidden)
+            .map(|i| self.effective(params, i, omega(i)))
             .collect();
         let biases: Vec<Vec<f32>> = (0..=hidden)
             .map(|i| params.biases[i].iter().map(|v| v * omega(i)).collect())
@@ -260,7 +261,7 @@ impl FusedStep {
                 None
             };
             match offset {
-                Some(off) => input.project(&scaled[i], fan_out, off, &biases[i], pre),
+                Some(off) => input.project(&eff[i].w, fan_out, off, &biases[i], pre),
                 None => broadcast_rows(pre, &biases[i]),
             }
             if i > 0 {
@@ -271,7 +272,7 @@ impl FusedStep {
                     pre,
                     true,
                     (&ws.sines[i - 1], prev, 1),
-                    (&scaled[i], fan_out, 1),
+                    (&eff[i].w, fan_out, 1),
                 );
             }
             let (s, c) = (&mut ws.sines[i], &mut ws.cosines[i]);
@@ -283,7 +284,7 @@ impl FusedStep {
 
         // Output and loss: f = h ŵ + b, ∂L/∂f per row.
         let prev = self.sizes[hidden].0;
-        let (w_out, b_out) = (&scaled[hidden], biases[hidden][0]);
+        let (w_out, b_out) = (&eff[hidden].w, biases[hidden][0]);
         let delta = clamp as f32;
         let inv_rows = 1.0 / rows as f32;
         let l1: f64 = ws.sines[hidden - 1]
@@ -376,7 +377,7 @@ impl FusedStep {
             }
             if i == 0 || cfg.latent_in == Some(i) {
                 let off = fan_in - latent - dim;
-                input.backward(&scaled[i], fan_out, off, abar, &sums, g, &mut grads.codes);
+                input.backward(&eff[i].w, fan_out, off, abar, &sums, g, &mut grads.codes);
             }
             for v in g.iter_mut() {
                 *v *= om;
@@ -392,7 +393,7 @@ impl FusedStep {
                     ubar,
                     false,
                     (abar, fan_out, 1),
-                    (&scaled[i], 1, fan_out),
+                    (&eff[i].w, 1, fan_out),
                 );
                 ubar.par_chunks_mut(CHUNK * prev)
                     .zip(ws.cosines[i - 1].par_chunks(CHUNK * prev))
