@@ -113,7 +113,7 @@ impl Manifest {
     pub fn save(&self, dir: &Path) -> Result<(), DatasetError> {
         let path = dir.join("manifest.json");
         let text = serde_json::to_string_pretty(self).expect("a manifest always serialises");
-        idrag_mesh::write_atomic(&path, text.as_bytes()).map_err(|e| DatasetError::io(&path, e))
+        idrag_sdf::write_atomic(&path, text.as_bytes()).map_err(|e| DatasetError::io(&path, e))
     }
 
     pub fn find(&self, name: &str) -> Option<&ShapeEntry> {

@@ -78,7 +78,7 @@ pub fn write_npz(path: &Path, arrays: &[(&str, &Array)]) -> Result<(), DatasetEr
             message: e.to_string(),
         })?;
     }
-    idrag_mesh::write_atomic(path, buf.get_ref()).map_err(io)
+    idrag_sdf::write_atomic(path, buf.get_ref()).map_err(io)
 }
 
 fn parse_npy(bytes: &[u8], what: &str) -> Result<Array, String> {

@@ -7,13 +7,16 @@ use idrag_drag::{Constraint, Kind, Monitor, SolverSpec, Terms, solve_constraints
 use idrag_field::curvature::{curvatures, normal};
 use idrag_field::reference::derivatives;
 use idrag_field::{Field, NeuralField};
+use idrag_mesh::{MeshOptions, chamfer};
 use idrag_model::PlainMlp;
+use idrag_render::Sdf;
 use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
-    /// Signed-distance queries per second on a mesh, and marching cubes at 128³ and 256³.
+    /// Dense and adaptive meshing (seconds, points evaluated) of a procedural model and a
+    /// decoder, the 512² render, and signed-distance queries per second on a mesh.
     Mesh(BenchMesh),
     /// The reference edit of SPEC §6 on a network from an npz, checked against its outputs.
     Edit(BenchEdit),
@@ -49,6 +52,20 @@ pub struct BenchMesh {
     pub mesh: PathBuf,
     #[arg(long, default_value_t = 200_000)]
     pub queries: usize,
+    /// The procedural model to mesh.
+    #[arg(long, default_value = "table")]
+    pub model: String,
+    /// The decoder to mesh, and its shape.
+    #[arg(long, default_value = "checkpoints/tables")]
+    pub checkpoint: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    pub shape: usize,
+    /// Mesh resolutions.
+    #[arg(long, value_delimiter = ',', default_values_t = [128usize, 256])]
+    pub resolutions: Vec<usize>,
+    /// Skip the dense runs (the decoder's at 256³ takes about a minute here).
+    #[arg(long)]
+    pub no_dense: bool,
     #[arg(long)]
     pub json: bool,
 }
@@ -135,6 +152,29 @@ pub fn bench(c: BenchCommand) -> Result<()> {
     }
 }
 
+/// The steepest slope `|Δf|/h` along the edges of a sampled grid: what a measured
+/// bound of the adaptive mesher has to cover at that resolution.
+fn lattice_slope(g: &idrag_mesh::Grid) -> f32 {
+    let [n0, n1, n2] = g.n;
+    let mut slope = 0.0f32;
+    for k in 0..n2 {
+        for j in 0..n1 {
+            for i in 0..n0 {
+                let v = g.values[g.index(i, j, k)];
+                for (di, dj, dk) in [(1, 0, 0), (0, 1, 0), (0, 0, 1)] {
+                    if i + di < n0 && j + dj < n1 && k + dk < n2 {
+                        let d = (g.values[g.index(i + di, j + dj, k + dk)] - v).abs();
+                        if d.is_finite() {
+                            slope = slope.max(d / g.spacing);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    slope
+}
+
 fn report(json: bool, v: serde_json::Value) -> Result<()> {
     if json {
         println!("{}", serde_json::to_string_pretty(&v)?);
@@ -158,26 +198,67 @@ fn mesh(a: BenchMesh) -> Result<()> {
     let d = sd.signed_distances(&pts);
     let secs = t.elapsed().as_secs_f64();
     let inside = d.iter().filter(|v| **v < 0.0).count();
-    // Marching cubes of an already evaluated grid (the procedural table).
-    let model = idrag_shape::families::builtin("table")?;
-    let theta: Vec<f32> = model.defaults().iter().map(|&v| v as f32).collect();
-    let sdf = crate::models::ProceduralSdf {
-        model: &model,
-        theta,
-    };
     let mut mc = serde_json::Map::new();
-    for res in [128usize, 256] {
-        let g = crate::gen_cmd::sample_grid(&sdf, res);
-        let t = Instant::now();
-        let out = idrag_mesh::marching_cubes(&g);
-        mc.insert(
-            format!("marching_cubes_{res}_seconds"),
-            serde_json::json!(t.elapsed().as_secs_f64()),
-        );
-        mc.insert(
-            format!("marching_cubes_{res}_faces"),
-            serde_json::json!(out.faces.len()),
-        );
+    let model = crate::models::load_procedural(&a.model)?;
+    let procedural = idrag_shape::ProceduralSdf::new(&model, &model.defaults());
+    let fields = crate::fields::FieldArgs {
+        model: a.checkpoint.display().to_string(),
+        param: Vec::new(),
+        params_file: None,
+        shape: Some(a.shape),
+        latent: None,
+    };
+    let loaded = crate::fields::Loaded::load(&fields)?;
+    let decoder = loaded.sdf_at(&loaded.theta());
+    for (name, sdf) in [
+        ("procedural", &procedural as &dyn Sdf),
+        ("decoder", decoder.as_ref()),
+    ] {
+        for &res in &a.resolutions {
+            let t = Instant::now();
+            let (adaptive, stats) = crate::gen_cmd::mesh_with(sdf, &MeshOptions::at(res))?;
+            let secs = t.elapsed().as_secs_f64();
+            let key = |k: &str| format!("{name}_{res}_{k}");
+            mc.insert(key("adaptive_seconds"), serde_json::json!(secs));
+            mc.insert(key("adaptive_points"), serde_json::json!(stats.evaluated));
+            mc.insert(
+                key("slope_bound"),
+                serde_json::json!(stats.bound.map(|b| b.0)),
+            );
+            mc.insert(key("components"), serde_json::json!(adaptive.components()));
+            if a.no_dense || sdf.dim() != 3 {
+                continue;
+            }
+            let t = Instant::now();
+            let grid = idrag_mesh::sample_grid(sdf, res, 1.0, &mut |_, _| {});
+            let dense = idrag_mesh::marching_cubes(&grid);
+            mc.insert(
+                key("dense_seconds"),
+                serde_json::json!(t.elapsed().as_secs_f64()),
+            );
+            mc.insert(key("dense_points"), serde_json::json!(grid.values.len()));
+            mc.insert(
+                key("dense_components"),
+                serde_json::json!(dense.components()),
+            );
+            mc.insert(
+                key("dense_lattice_slope"),
+                serde_json::json!(lattice_slope(&grid)),
+            );
+            mc.insert(
+                key("chamfer_adaptive_dense"),
+                serde_json::json!(chamfer(&adaptive, &dense, 30_000, 0).chamfer_l1),
+            );
+        }
+        if sdf.dim() == 3 {
+            let t = Instant::now();
+            let img = idrag_render::picture(sdf, &idrag_render::Camera::default(), 512, 512);
+            mc.insert(
+                format!("{name}_render_512_seconds"),
+                serde_json::json!(t.elapsed().as_secs_f64()),
+            );
+            drop(img);
+        }
     }
     let mut v = serde_json::json!({
         "mesh": a.mesh, "faces": m.faces.len(), "bvh_build_seconds": build,

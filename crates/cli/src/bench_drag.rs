@@ -8,12 +8,12 @@
 //! distance to θ*'s shape.
 
 use crate::bench_cmd::{first_crossing, median};
-use crate::models::ProceduralSdf;
 use anyhow::Result;
 use clap::Args;
 use idrag_drag::{EditSpec, solve};
 use idrag_field::ProceduralField;
 use idrag_shape::Model;
+use idrag_shape::ProceduralSdf;
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
 

@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
-use idrag_render::{Camera, FieldStyle, field_image, trace_image};
+use idrag_render::{Camera, FieldStyle, field_image};
 use std::path::PathBuf;
 
 /// implicit-drag: train neural implicit shape models and edit them, and procedural
@@ -201,6 +201,25 @@ pub struct MeshArgs {
     /// Grid cells per side over the domain.
     #[arg(long, default_value_t = 128)]
     pub resolution: usize,
+    /// `adaptive` evaluates the field only near its zero set; `dense` every grid point.
+    #[arg(long, value_enum, default_value_t = MeshMethod::Adaptive)]
+    pub method: MeshMethod,
+}
+
+/// How `idrag mesh` samples the field.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MeshMethod {
+    Adaptive,
+    Dense,
+}
+
+impl From<MeshMethod> for idrag_mesh::Meshing {
+    fn from(m: MeshMethod) -> Self {
+        match m {
+            MeshMethod::Adaptive => idrag_mesh::Meshing::Adaptive,
+            MeshMethod::Dense => idrag_mesh::Meshing::Dense,
+        }
+    }
 }
 
 #[derive(Args, Debug)]
@@ -355,7 +374,7 @@ fn render(a: RenderArgs) -> Result<()> {
             distance: a.distance,
             ..Default::default()
         };
-        trace_image(sdf.as_ref(), &cam, w, h, [200, 170, 120])
+        idrag_render::picture(sdf.as_ref(), &cam, w, h)
     };
     img.save(&a.out)
         .with_context(|| format!("cannot write `{}`", a.out.display()))?;

@@ -8,8 +8,7 @@ use clap::{Args, ValueEnum};
 use idrag_drag::{EditResult, EditSpec, Kind};
 use idrag_field::{Field, Probe};
 use idrag_render::{
-    Camera, FieldStyle, Marker, MarkerKind, draw_markers, field_image, first_entry, side_by_side,
-    trace_image, world_to_pixel,
+    Camera, Marker, MarkerKind, draw_markers, first_entry, side_by_side, world_to_pixel,
 };
 use std::path::{Path, PathBuf};
 
@@ -202,11 +201,7 @@ pub fn picture(
 ) -> image::RgbImage {
     let sdf = loaded.sdf_at(theta);
     let cam = Camera::default();
-    let mut img = if loaded.dim() == 2 {
-        field_image(sdf.as_ref(), size, size, &FieldStyle::default())
-    } else {
-        trace_image(sdf.as_ref(), &cam, size, size, [200, 170, 120])
-    };
+    let mut img = idrag_render::picture(sdf.as_ref(), &cam, size, size);
     if let Some(e) = edit {
         let px = |p: &[f64]| -> Option<[f32; 2]> {
             if p.len() == 2 {
@@ -251,13 +246,13 @@ fn save_png(img: &image::RgbImage, path: &Path) -> Result<()> {
         &mut std::io::Cursor::new(&mut bytes),
         image::ImageFormat::Png,
     )?;
-    idrag_mesh::write_atomic(path, &bytes)
+    idrag_sdf::write_atomic(path, &bytes)
         .with_context(|| format!("cannot write `{}`", path.display()))
 }
 
 fn save_json(v: &impl serde::Serialize, path: &Path) -> Result<()> {
     let text = serde_json::to_string_pretty(v)?;
-    idrag_mesh::write_atomic(path, text.as_bytes())
+    idrag_sdf::write_atomic(path, text.as_bytes())
         .with_context(|| format!("cannot write `{}`", path.display()))
 }
 

@@ -7,9 +7,11 @@ use burn::tensor::Device;
 use clap::Args;
 use idrag_datasets::{Manifest, ShapeEntry};
 use idrag_mesh::{Mesh, MeshDistance, chamfer, iou_from_inside};
+use idrag_model::{DecoderNet, ShapeDecoder};
 use idrag_render::{FnSdf, Sdf, side_by_side};
-use idrag_train::{DecoderField, ReconstructConfig, decode_grid};
+use idrag_train::{ReconstructConfig, decode_grid};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
@@ -97,15 +99,10 @@ fn truth(entry: &ShapeEntry, dim: usize) -> Result<Box<dyn Sdf>> {
 }
 
 /// IoU (2D) or Chamfer (3D, mean distance) between a decoded code and the truth.
-fn score(
-    decoder: &idrag_model::Decoder,
-    code: &[f32],
-    truth: &dyn Sdf,
-    res: usize,
-    device: &Device,
-) -> Result<f64> {
-    if decoder.config.dim == 2 {
-        let v = decode_grid(decoder, code, res, device);
+fn score(net: &Arc<DecoderNet>, code: &[f32], truth: &dyn Sdf, res: usize) -> Result<f64> {
+    let field = ShapeDecoder::new(net.clone(), code);
+    if net.dim() == 2 {
+        let v = decode_grid(&field, res);
         let n = res + 1;
         let h = 2.0 / res as f32;
         let pts: Vec<[f32; 3]> = (0..n * n)
@@ -117,11 +114,6 @@ fn score(
         let b: Vec<bool> = t.iter().map(|x| *x < 0.0).collect();
         return Ok(iou_from_inside(&a, &b));
     }
-    let field = DecoderField {
-        decoder: decoder.clone(),
-        code: code.to_vec(),
-        device: device.clone(),
-    };
     let m = crate::gen_cmd::mesh_field(&field, res)?;
     let t = crate::gen_cmd::mesh_field(truth, res)?;
     Ok(chamfer(&m, &t, 30_000, 0).chamfer_l1)
@@ -134,6 +126,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     let manifest =
         Manifest::load(&a.checkpoint).context("the checkpoint's copy of its dataset manifest")?;
     let dim = ck.config.dim;
+    let net = Arc::new(DecoderNet::of(&ck.decoder));
     let metric = if dim == 2 { "iou" } else { "chamfer_l1" };
     let n = manifest.shapes.len();
     let picks: Vec<usize> = if a.shapes >= n {
@@ -146,7 +139,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     for &i in &picks {
         let e = &manifest.shapes[i];
         let t = truth(e, dim)?;
-        rows.push(serde_json::json!({"set": "train", "index": i, "name": e.name, metric: score(&ck.decoder, &ck.code(i)?, t.as_ref(), a.resolution, &device)?}));
+        rows.push(serde_json::json!({"set": "train", "index": i, "name": e.name, metric: score(&net, &ck.code(i)?, t.as_ref(), a.resolution)?}));
         pb.inc(1);
     }
     pb.finish_and_clear();
@@ -171,7 +164,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
             let rec =
                 idrag_train::reconstruct(&ck_ad.decoder, &samples, &cfg, &ad, &mut |_, _| {})?;
             let t = truth(e, dim)?;
-            rows.push(serde_json::json!({"set": "held_out", "name": e.name, metric: score(&ck.decoder, &rec.latent, t.as_ref(), a.resolution, &device)?,
+            rows.push(serde_json::json!({"set": "held_out", "name": e.name, metric: score(&net, &rec.latent, t.as_ref(), a.resolution)?,
                 "fit_loss": rec.losses.last()}));
             pb.inc(1);
         }
@@ -217,6 +210,7 @@ pub fn interpolate(a: InterpolateArgs) -> Result<()> {
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create `{}`", a.out.display()))?;
     let dim = ck.config.dim;
+    let net = Arc::new(DecoderNet::of(&ck.decoder));
     let codes: Vec<Vec<f32>> = (0..a.steps)
         .map(|k| {
             let t = k as f32 / (a.steps - 1) as f32;
@@ -229,7 +223,12 @@ pub fn interpolate(a: InterpolateArgs) -> Result<()> {
     // Smoothness: how much the field changes between consecutive steps, on a grid.
     let grids: Vec<Vec<f32>> = codes
         .iter()
-        .map(|z| decode_grid(&ck.decoder, z, if dim == 2 { 128 } else { 48 }, &device))
+        .map(|z| {
+            decode_grid(
+                &ShapeDecoder::new(net.clone(), z),
+                if dim == 2 { 128 } else { 48 },
+            )
+        })
         .collect();
     let change: Vec<f64> = grids
         .windows(2)
@@ -245,11 +244,7 @@ pub fn interpolate(a: InterpolateArgs) -> Result<()> {
     let max = change.iter().copied().fold(0.0, f64::max);
     let mut panels = Vec::new();
     for (k, z) in codes.iter().enumerate() {
-        let field = DecoderField {
-            decoder: ck.decoder.clone(),
-            code: z.clone(),
-            device: device.clone(),
-        };
+        let field = ShapeDecoder::new(net.clone(), z);
         let img = crate::train_cmd::picture(&field, 256);
         img.save(a.out.join(format!("step-{k:02}.png")))?;
         if dim == 3 {

@@ -2,14 +2,14 @@
 //! model JSON (with `--param`/`--params` overrides), a mesh (`.obj`), or a
 //! checkpoint directory (with `--shape INDEX` or `--latent FILE.json`).
 
-use crate::models::{ProceduralSdf, load_procedural, parse_params};
+use crate::models::{load_procedural, parse_params};
 use anyhow::{Context, Result, bail};
 use burn::tensor::Device;
 use clap::Args;
 use idrag_field::{Field, NeuralField, ProceduralField};
 use idrag_mesh::{Mesh, MeshDistance};
 use idrag_render::Sdf;
-use idrag_train::DecoderField;
+use idrag_shape::ProceduralSdf;
 use std::path::{Path, PathBuf};
 
 /// Which field, at which parameters.
@@ -36,7 +36,8 @@ pub struct FieldArgs {
 /// A trained decoder with one code.
 pub struct Neural {
     pub field: NeuralField,
-    pub decoder: idrag_model::Decoder,
+    /// The fast value path's weights (meshing, rendering, picking).
+    pub net: std::sync::Arc<idrag_model::DecoderNet>,
     pub run: PathBuf,
 }
 
@@ -163,12 +164,11 @@ impl Loaded {
                 model: &f.model,
                 theta: theta.iter().map(|&t| t as f32).collect(),
             }),
-            Loaded::Neural(n) => Box::new(DecoderField {
-                decoder: n.decoder.clone(),
-                code: theta.iter().map(|&t| t as f32).collect(),
-                device: Device::flex(),
-            }),
-            Loaded::Mesh(m) => Box::new(MeshSdf(&m.distance)),
+            Loaded::Neural(n) => Box::new(idrag_model::ShapeDecoder::new(
+                n.net.clone(),
+                &theta.iter().map(|&t| t as f32).collect::<Vec<_>>(),
+            )),
+            Loaded::Mesh(m) => Box::new(&m.distance),
         }
     }
 
@@ -187,17 +187,6 @@ impl Loaded {
             Loaded::Neural(n) => serde_json::json!({"checkpoint": n.run, "latent": theta}),
             Loaded::Mesh(m) => serde_json::json!({"mesh": m.path}),
         }
-    }
-}
-
-struct MeshSdf<'a>(&'a MeshDistance);
-
-impl Sdf for MeshSdf<'_> {
-    fn dim(&self) -> u8 {
-        3
-    }
-    fn eval_batch(&self, points: &[[f32; 3]], out: &mut [f32]) {
-        out.copy_from_slice(&self.0.signed_distances(points));
     }
 }
 
@@ -220,13 +209,12 @@ fn load_checkpoint(a: &FieldArgs, run: &Path) -> Result<Loaded> {
             )
         }
     };
-    let field = NeuralField::new(
-        ck.decoder.to_plain(),
-        code.iter().map(|&v| v as f64).collect(),
-    );
+    let plain = ck.decoder.to_plain();
+    let net = std::sync::Arc::new(idrag_model::DecoderNet::from_plain(&plain));
+    let field = NeuralField::new(plain, code.iter().map(|&v| v as f64).collect());
     Ok(Loaded::Neural(Box::new(Neural {
         field,
-        decoder: ck.decoder,
+        net,
         run: run.into(),
     })))
 }

@@ -2,12 +2,12 @@
 
 use crate::commands::{GenCommand, GenOutput, MeshArgs, MetricsArgs};
 use crate::models::load_procedural;
-use crate::progress::bar;
+use crate::progress::{bar, spinner};
 use anyhow::{Context, Result};
 use idrag_datasets::{GenerateOptions, Manifest};
 use idrag_mesh::{
-    Grid, Mesh, MeshDistance, chamfer, iou_from_inside, marching_cubes, marching_squares,
-    normal_consistency, uniform_points,
+    AdaptiveStats, Mesh, MeshDistance, MeshOptions, MeshProgress, ZeroSet, chamfer,
+    iou_from_inside, mesh_zero_set, normal_consistency, uniform_points,
 };
 use idrag_render::Sdf;
 use std::time::Instant;
@@ -107,64 +107,33 @@ fn run_family(
         .with_context(|| format!("generating `{model}` samples into `{}`", o.out.display()))
 }
 
-/// Samples a field on the grid of `[-1, 1]^3`, in slabs so memory stays bounded.
-pub fn sample_grid(sdf: &dyn Sdf, res: usize) -> Grid {
-    let mut g = Grid::cube(res, 1.0);
-    let n = g.n[0];
-    let pb = bar(n as u64, "evaluating");
-    let mut pts = Vec::with_capacity(n * n);
-    let mut vals = vec![0.0f32; n * n];
-    for k in 0..n {
-        pts.clear();
-        for j in 0..n {
-            for i in 0..n {
-                pts.push(g.point(i, j, k));
-            }
-        }
-        sdf.eval_batch(&pts, &mut vals);
-        let start = g.index(0, 0, k);
-        g.values[start..start + n * n].copy_from_slice(&vals);
-        pb.inc(1);
-    }
-    pb.finish_and_clear();
-    g
+/// Meshes any field (adaptively): marching cubes (3D) or marching squares (2D, as OBJ
+/// lines: segments stored as degenerate faces `[a, b, b]`).
+pub fn mesh_field(sdf: &dyn Sdf, res: usize) -> Result<Mesh> {
+    Ok(mesh_with(sdf, &MeshOptions::at(res))?.0)
 }
 
-/// Meshes any field: marching cubes (3D) or marching squares (2D, as OBJ lines).
-pub fn mesh_field(sdf: &dyn Sdf, res: usize) -> Result<Mesh> {
-    anyhow::ensure!(
-        (4..=2048).contains(&res),
-        "--resolution must be between 4 and 2048, got {res}"
-    );
-    if sdf.dim() == 2 {
-        let n = res + 1;
-        let h = 2.0 / res as f32;
-        let pts: Vec<[f32; 3]> = (0..n * n)
-            .map(|i| [-1.0 + h * (i % n) as f32, -1.0 + h * (i / n) as f32, 0.0])
-            .collect();
-        let mut v = vec![0.0; pts.len()];
-        sdf.eval_batch(&pts, &mut v);
-        let ms = marching_squares([n, n], [-1.0, -1.0], h, &v);
-        anyhow::ensure!(
-            !ms.segments.is_empty(),
-            "the field has no zero contour inside [-1, 1]²: the mesh would be empty"
-        );
-        // Polylines as degenerate "faces" are not OBJ lines; keep points and segments.
-        let mut m = Mesh {
-            vertices: ms.points.iter().map(|p| [p[0], p[1], 0.0]).collect(),
-            faces: Vec::new(),
+/// [`mesh_field`] with explicit options, a spinner while it evaluates, and its stats.
+pub fn mesh_with(sdf: &dyn Sdf, opts: &MeshOptions) -> Result<(Mesh, AdaptiveStats)> {
+    let pb = spinner("meshing");
+    let meshed = mesh_zero_set(sdf, opts, &mut |p: MeshProgress| {
+        pb.set_message(format!(
+            "meshing (level {}, {} points)",
+            p.level, p.evaluated
+        ));
+        pb.tick();
+    });
+    pb.finish_and_clear();
+    let meshed = meshed?;
+    let mesh = match meshed.zero_set {
+        ZeroSet::Surface(m) => m,
+        ZeroSet::Contour(c) => Mesh {
+            vertices: c.points.iter().map(|p| [p[0], p[1], 0.0]).collect(),
+            faces: c.segments.iter().map(|s| [s[0], s[1], s[1]]).collect(),
             normals: None,
-        };
-        m.faces = ms.segments.iter().map(|s| [s[0], s[1], s[1]]).collect();
-        return Ok(m);
-    }
-    let g = sample_grid(sdf, res);
-    let m = marching_cubes(&g);
-    anyhow::ensure!(
-        !m.faces.is_empty(),
-        "the field has no zero set inside [-1, 1]³: the mesh would be empty"
-    );
-    Ok(m)
+        },
+    };
+    Ok((mesh, meshed.stats))
 }
 
 /// Writes a 2D contour as OBJ `l` lines.
@@ -176,7 +145,7 @@ fn save_polyline(m: &Mesh, path: &std::path::Path) -> Result<()> {
     for f in &m.faces {
         s.push_str(&format!("l {} {}\n", f[0] + 1, f[1] + 1));
     }
-    idrag_mesh::write_atomic(path, s.as_bytes())
+    idrag_sdf::write_atomic(path, s.as_bytes())
         .with_context(|| format!("cannot write `{}`", path.display()))
 }
 
@@ -185,11 +154,23 @@ pub fn mesh(a: MeshArgs) -> Result<()> {
     let theta = crate::with_field!(&loaded, f => idrag_field::Field::theta0(f), mesh => Vec::new());
     let sdf = loaded.sdf_at(&theta);
     let t = Instant::now();
-    let m = mesh_field(sdf.as_ref(), a.resolution)?;
+    let opts = MeshOptions {
+        method: a.method.into(),
+        ..MeshOptions::at(a.resolution)
+    };
+    let (m, stats) = mesh_with(sdf.as_ref(), &opts)?;
+    let bound = match stats.bound {
+        Some((l, source)) => format!(", slope bound {l:.3} ({source:?})"),
+        None => String::new(),
+    };
+    let evaluated = format!(
+        "{} of {} grid points evaluated{bound}",
+        stats.evaluated, stats.dense_points
+    );
     if loaded.dim() == 2 {
         save_polyline(&m, &a.out)?;
         println!(
-            "wrote {} ({} segments, {:.2} s)",
+            "wrote {} ({} segments, {:.2} s, {evaluated})",
             a.out.display(),
             m.faces.len(),
             t.elapsed().as_secs_f64()
@@ -197,7 +178,7 @@ pub fn mesh(a: MeshArgs) -> Result<()> {
     } else {
         m.save_obj(&a.out)?;
         println!(
-            "wrote {} ({} vertices, {} faces, watertight: {}, {:.2} s)",
+            "wrote {} ({} vertices, {} faces, watertight: {}, {:.2} s, {evaluated})",
             a.out.display(),
             m.vertices.len(),
             m.faces.len(),

@@ -2,7 +2,6 @@
 
 use anyhow::{Context, Result, bail};
 use idrag_shape::Model;
-use rayon::prelude::*;
 use std::path::Path;
 
 /// Parses `NAME=VALUE` pairs of `--param`.
@@ -32,22 +31,4 @@ pub fn load_procedural(spec: &str) -> Result<Model> {
         bail!("`{spec}` is a mesh; this command takes a procedural model");
     }
     Ok(idrag_shape::families::builtin(spec)?)
-}
-
-/// A procedural model at fixed parameters, as the renderer and mesher see it.
-pub struct ProceduralSdf<'a> {
-    pub model: &'a Model,
-    pub theta: Vec<f32>,
-}
-
-impl idrag_render::Sdf for ProceduralSdf<'_> {
-    fn dim(&self) -> u8 {
-        self.model.dim
-    }
-    fn eval_batch(&self, points: &[[f32; 3]], out: &mut [f32]) {
-        out.par_iter_mut()
-            .zip(points.par_iter())
-            .with_min_len(256)
-            .for_each(|(o, p)| *o = self.model.eval_f32(&self.theta, *p));
-    }
 }

@@ -15,3 +15,14 @@ pub fn bar(len: u64, msg: &str) -> ProgressBar {
     pb.set_message(msg.to_string());
     pb
 }
+
+/// A spinner with a message, for work of unknown length; hidden when stderr is not a
+/// terminal.
+pub fn spinner(msg: &str) -> ProgressBar {
+    let pb = ProgressBar::new_spinner();
+    pb.set_style(
+        ProgressStyle::with_template("{spinner} {msg} {elapsed_precise}").expect("static template"),
+    );
+    pb.set_message(msg.to_string());
+    pb
+}

@@ -3,8 +3,9 @@
 use crate::commands::{ReconstructArgs, TrainArgs};
 use crate::progress::bar;
 use anyhow::{Context, Result};
-use idrag_render::{Camera, FieldStyle, Sdf, field_image, trace_image};
-use idrag_train::{DecoderField, ReconstructConfig, TrainConfig, TrainEvent};
+use idrag_model::ShapeDecoder;
+use idrag_render::{Camera, Sdf};
+use idrag_train::{ReconstructConfig, TrainConfig, TrainEvent};
 
 pub fn train(a: TrainArgs) -> Result<()> {
     let device = a.device.device(true)?;
@@ -66,13 +67,9 @@ pub fn train(a: TrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// Renders a decoded shape: 2D the field image, 3D sphere tracing.
+/// Renders a decoded shape from the default camera.
 pub fn picture(field: &dyn Sdf, size: u32) -> image::RgbImage {
-    if field.dim() == 2 {
-        field_image(field, size, size, &FieldStyle::default())
-    } else {
-        trace_image(field, &Camera::default(), size, size, [200, 170, 120])
-    }
+    idrag_render::picture(field, &Camera::default(), size, size)
 }
 
 pub fn reconstruct(a: ReconstructArgs) -> Result<()> {
@@ -99,14 +96,10 @@ pub fn reconstruct(a: ReconstructArgs) -> Result<()> {
     let text = serde_json::to_string_pretty(&serde_json::json!({
         "latent": rec.latent, "loss": final_loss, "samples": a.samples, "config": cfg,
     }))?;
-    idrag_mesh::write_atomic(&latent_path, text.as_bytes())?;
+    idrag_sdf::write_atomic(&latent_path, text.as_bytes())?;
     let plain = Device::flex();
     let decoder = idrag_model::Checkpoint::load(&a.checkpoint, &plain)?.decoder;
-    let field = DecoderField {
-        decoder,
-        code: rec.latent.clone(),
-        device: plain,
-    };
+    let field = ShapeDecoder::of(&decoder, &rec.latent);
     let png = a.out.join("shape.png");
     picture(&field, 512)
         .save(&png)

@@ -326,6 +326,24 @@ impl MeshDistance {
     }
 }
 
+/// The distance is exact, so 1-Lipschitz; the zero set is the mesh. (On an open mesh
+/// the winding number's sign can also flip away from it; those jumps are no surface and
+/// the adaptive mesher skips them.)
+impl idrag_sdf::Sdf for MeshDistance {
+    fn dim(&self) -> u8 {
+        3
+    }
+    fn eval_batch(&self, points: &[[f32; 3]], out: &mut [f32]) {
+        out.par_iter_mut()
+            .zip(points.par_iter())
+            .with_min_len(64)
+            .for_each(|(o, &q)| *o = self.signed_distance(q));
+    }
+    fn lipschitz(&self) -> idrag_sdf::Lipschitz {
+        idrag_sdf::Lipschitz::Proven(1.0)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

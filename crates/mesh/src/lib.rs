@@ -22,19 +22,28 @@
 //! assert!(sdf.signed_distance([1.0, 1.0, 1.0]) > 0.0);
 //! ```
 
+mod adaptive;
 mod bvh;
 mod marching;
 mod metrics;
 mod obj;
+mod zero_set;
 
+pub use adaptive::{
+    AdaptiveOptions, AdaptiveStats, BoundSource, MeshProgress, marching_cubes_adaptive,
+    marching_squares_adaptive,
+};
 pub use bvh::{Bvh, Closest, MeshDistance};
 pub use marching::{Grid, MarchingSquaresOutput, icosphere, marching_cubes, marching_squares};
 pub use metrics::{
     ChamferReport, Contours, SurfaceSamples, chamfer, contour_metrics, iou_from_inside,
     normal_consistency, sample_surface, uniform_points,
 };
-pub use obj::write_atomic;
 pub use obj::{LoadReport, Normalisation};
+pub use zero_set::{
+    DENSE_MAX, MeshOptions, Meshed, Meshing, RESOLUTIONS, ZeroSet, mesh_zero_set, sample_grid,
+    sample_square,
+};
 
 use std::path::PathBuf;
 
@@ -146,6 +155,29 @@ impl Mesh {
         let boundary = count.values().filter(|&&c| c == 1).count();
         let non_manifold = count.values().filter(|&&c| c > 2).count();
         (boundary, non_manifold)
+    }
+
+    /// Connected components: faces joined through shared vertices.
+    pub fn components(&self) -> usize {
+        let mut parent: Vec<u32> = (0..self.vertices.len() as u32).collect();
+        fn root(parent: &mut [u32], mut i: u32) -> u32 {
+            while parent[i as usize] != i {
+                parent[i as usize] = parent[parent[i as usize] as usize];
+                i = parent[i as usize];
+            }
+            i
+        }
+        for f in &self.faces {
+            let a = root(&mut parent, f[0]);
+            for &v in &f[1..] {
+                let b = root(&mut parent, v);
+                parent[b as usize] = a;
+            }
+        }
+        let mut roots: Vec<u32> = self.faces.iter().map(|f| root(&mut parent, f[0])).collect();
+        roots.sort_unstable();
+        roots.dedup();
+        roots.len()
     }
 
     /// Whether every edge is shared by exactly two faces (closed, manifold).

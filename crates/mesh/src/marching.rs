@@ -47,7 +47,7 @@ impl Grid {
     }
 }
 
-const CORNER: [[usize; 3]; 8] = [
+pub(crate) const CORNER: [[usize; 3]; 8] = [
     [0, 0, 0],
     [1, 0, 0],
     [0, 1, 0],
@@ -59,7 +59,7 @@ const CORNER: [[usize; 3]; 8] = [
 ];
 
 /// The 12 cube edges as (corner, corner, axis).
-const EDGES: [(usize, usize, usize); 12] = [
+pub(crate) const EDGES: [(usize, usize, usize); 12] = [
     (0, 1, 0),
     (2, 3, 0),
     (4, 5, 0),
@@ -93,7 +93,7 @@ fn corner_f(c: usize) -> [f32; 3] {
 /// Joins the crossings of one face (corners in cyclic order) into oriented segments.
 /// `negative[i]` says whether corner `face[i]` is inside. The orientation puts the
 /// inside corner `P` on the side where `((B − A) × (P − A)) · normal` has sign `side`.
-fn face_segments(
+pub(crate) fn face_segments(
     face: &[usize; 4],
     negative: &[bool; 4],
     normal: [f32; 3],
@@ -127,7 +127,7 @@ fn face_segments(
 }
 
 /// Triangles (as cube-edge triples) of every marching-cubes case.
-fn cube_table() -> &'static Vec<Vec<[u8; 3]>> {
+pub(crate) fn cube_table() -> &'static Vec<Vec<[u8; 3]>> {
     static TABLE: OnceLock<Vec<Vec<[u8; 3]>>> = OnceLock::new();
     TABLE.get_or_init(|| {
         let mut faces = Vec::new();
@@ -301,7 +301,12 @@ pub fn marching_squares(
             }
         }
     }
-    // Chain segments into loops.
+    chain_loops(&mut out);
+    out
+}
+
+/// Chains the segments of a contour into loops (open chains at the border first).
+pub(crate) fn chain_loops(out: &mut MarchingSquaresOutput) {
     let next: HashMap<u32, u32> = out.segments.iter().map(|s| (s[0], s[1])).collect();
     let has_prev: std::collections::HashSet<u32> = out.segments.iter().map(|s| s[1]).collect();
     let mut used = std::collections::HashSet::new();
@@ -329,7 +334,6 @@ pub fn marching_squares(
         }
         out.loops.push(lp);
     }
-    out
 }
 
 /// An icosphere: `level` subdivisions of the icosahedron, on a sphere of `radius`.

@@ -71,7 +71,7 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ModelErro
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ModelError> {
     let text = serde_json::to_string_pretty(value).map_err(|e| ModelError::file(path, e))?;
-    idrag_mesh::write_atomic(path, text.as_bytes()).map_err(|e| ModelError::Io {
+    idrag_sdf::write_atomic(path, text.as_bytes()).map_err(|e| ModelError::Io {
         path: path.into(),
         source: e,
     })

@@ -17,6 +17,7 @@
 //! assert_eq!(sdf.dims(), [5, 1]);
 //! ```
 
+mod batch;
 mod checkpoint;
 mod config;
 mod decoder;
@@ -24,6 +25,7 @@ pub mod dense;
 mod plain;
 pub mod sine;
 
+pub use batch::{DecoderNet, ShapeDecoder};
 pub use checkpoint::{Checkpoint, CheckpointState, LATEST, read_latent};
 pub use config::{DecoderConfig, LipschitzPenalty};
 pub use decoder::{Decoder, Latents, SineLayer, gaussian};

@@ -81,6 +81,79 @@ pub fn sin_cos_slice(a: &[f32], s: &mut [f32], c: &mut [f32]) {
     sin_cos_loop(a, s, c)
 }
 
+/// `sin a` of one value for value-only passes, all in `f32` (16 lanes with AVX-512):
+/// `a = k π + r` with `|r| ≤ π/2` by Cody and Waite's three-part π (Cephes' split,
+/// exact products for `|k| < 2¹²`), the odd Taylor polynomial to `r¹³` (truncation below
+/// 7e-10 at π/2) and the sign of `k`'s parity. Valid for `|a| <` [`SIN_F32_RANGE`]
+/// ([`sin_slice`] takes the `f64` reduction beyond); accurate to 3e-7 (tested over ±146).
+#[inline(always)]
+pub fn sin_f32(a: f32) -> f32 {
+    const SHIFT: f32 = 12_582_912.0; // 1.5 · 2²³: adds round to an integer.
+    let shifted = a * std::f32::consts::FRAC_1_PI + SHIFT;
+    let k = shifted - SHIFT;
+    const P1: f32 = 3.140_625;
+    const P2: f32 = 9.675_025_939_941_406e-4;
+    const P3: f32 = 1.509_958e-7;
+    let r = ((a - k * P1) - k * P2) - k * P3;
+    let r2 = r * r;
+    let p = r
+        * (1.0
+            + r2 * (-1.0 / 6.0
+                + r2 * (1.0 / 120.0
+                    + r2 * (-1.0 / 5040.0
+                        + r2 * (1.0 / 362_880.0
+                            + r2 * (-1.0 / 39_916_800.0 + r2 * (1.0 / 6_227_020_800.0)))))));
+    if shifted.to_bits() & 1 == 0 { p } else { -p }
+}
+
+/// Where [`sin_f32`]'s reduction is exact enough.
+pub const SIN_F32_RANGE: f32 = 8192.0;
+
+#[inline(always)]
+fn sin_loop(a: &[f32], s: &mut [f32]) {
+    for (&a, s) in a.iter().zip(s) {
+        *s = sin_f32(a);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl")]
+fn sin_avx512(a: &[f32], s: &mut [f32]) {
+    sin_loop(a, s)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn sin_avx2(a: &[f32], s: &mut [f32]) {
+    sin_loop(a, s)
+}
+
+/// `s[i] = sin a[i]` over the common length ([`sin_f32`], vectorised as
+/// [`sin_cos_slice`] is; a slice with an entry beyond [`SIN_F32_RANGE`] takes
+/// [`sin_cos_slice`]'s `f64` reduction).
+pub fn sin_slice(a: &[f32], s: &mut [f32]) {
+    if !a.iter().fold(true, |ok, v| ok & (v.abs() < SIN_F32_RANGE)) {
+        let mut c = vec![0.0; a.len()];
+        return sin_cos_slice(a, s, &mut c);
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+        {
+            // SAFETY: the CPU has the features the function is compiled for.
+            return unsafe { sin_avx512(a, s) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: as above.
+            return unsafe { sin_avx2(a, s) };
+        }
+    }
+    sin_loop(a, s)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -106,5 +179,27 @@ mod tests {
             );
         }
         assert!(worst < 2e-7, "{worst}");
+    }
+
+    #[test]
+    fn the_value_only_sine_matches_f64_sin() {
+        let a: Vec<f32> = (0..200_001)
+            .map(|i| (i as f32 - 100_000.0) * 0.00146)
+            .collect();
+        let mut s = vec![0.0; a.len()];
+        sin_slice(&a, &mut s);
+        let mut worst = 0.0f64;
+        for i in 0..a.len() {
+            worst = worst.max((s[i] as f64 - (a[i] as f64).sin()).abs());
+            assert_eq!(sin_f32(a[i]).to_bits(), s[i].to_bits());
+        }
+        assert!(worst < 3e-7, "{worst}");
+        // Beyond the f32 reduction's range, the f64 one.
+        let far = [1e5f32, -3.3e6];
+        let mut sf = [0.0; 2];
+        sin_slice(&far, &mut sf);
+        for (x, v) in far.iter().zip(sf) {
+            assert!((v as f64 - (*x as f64).sin()).abs() < 2e-7);
+        }
     }
 }

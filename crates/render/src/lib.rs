@@ -13,46 +13,18 @@
 
 mod overlay;
 mod plot;
-mod ray;
+mod raster;
 mod trace;
 
+pub use idrag_sdf::{Bracket, FnSdf, Lipschitz, Sdf, first_entry};
 pub use overlay::{Marker, MarkerKind, draw_markers, side_by_side};
 pub use plot::{Series, line_plot};
-pub use ray::{Bracket, first_entry};
+pub use raster::{
+    BACKGROUND, SurfaceOptions, picture, rasterise, resolution_for, shade_mesh, surface_image,
+};
 pub use trace::{Camera, trace_image};
 
 use image::{Rgb, RgbImage};
-
-/// A field the renderer can evaluate: values at batches of points (2D fields read x, y).
-pub trait Sdf: Sync {
-    /// 2 or 3.
-    fn dim(&self) -> u8;
-    /// Writes `f(p)` for every point into `out` (same length).
-    fn eval_batch(&self, points: &[[f32; 3]], out: &mut [f32]);
-}
-
-/// An [`Sdf`] from a closure, evaluated point by point.
-pub struct FnSdf<F> {
-    dim: u8,
-    f: F,
-}
-
-impl<F: Fn([f32; 3]) -> f32 + Sync> FnSdf<F> {
-    pub fn new(dim: u8, f: F) -> Self {
-        FnSdf { dim, f }
-    }
-}
-
-impl<F: Fn([f32; 3]) -> f32 + Sync> Sdf for FnSdf<F> {
-    fn dim(&self) -> u8 {
-        self.dim
-    }
-    fn eval_batch(&self, points: &[[f32; 3]], out: &mut [f32]) {
-        for (o, p) in out.iter_mut().zip(points) {
-            *o = (self.f)(*p);
-        }
-    }
-}
 
 /// How a 2D field is drawn.
 #[derive(Clone, Debug)]

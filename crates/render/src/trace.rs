@@ -165,18 +165,23 @@ pub fn trace_image(sdf: &dyn Sdf, cam: &Camera, w: u32, h: u32, colour: [u8; 3])
     }
     let mut pv = vec![0.0; probe.len()];
     sdf.eval_batch(&probe, &mut pv);
-    let mut img = RgbImage::from_pixel(w, h, Rgb([250, 250, 250]));
-    let light = norm([0.4, 0.8, 0.5]);
+    let mut img = RgbImage::from_pixel(w, h, Rgb(crate::BACKGROUND));
     for (j, &i) in hits.iter().enumerate() {
         let g = [0, 1, 2].map(|k| pv[j * 6 + 2 * k] - pv[j * 6 + 2 * k + 1]);
-        let nrm = norm(g);
-        let diffuse = dot(nrm, light).max(0.0);
-        let rim = (1.0 - dot(nrm, [-dir[i][0], -dir[i][1], -dir[i][2]]).abs()).powi(2) * 0.2;
-        let half = norm(sub(light, dir[i]));
-        let spec = dot(nrm, half).max(0.0).powi(40) * 0.35;
-        let shade = 0.22 + 0.7 * diffuse + rim;
-        let c = colour.map(|c| ((c as f32 * shade + 255.0 * spec).min(255.0)) as u8);
-        img.put_pixel(i as u32 % w, i as u32 / w, Rgb(c));
+        img.put_pixel(i as u32 % w, i as u32 / w, Rgb(shade(g, dir[i], colour)));
     }
     img
+}
+
+/// The colour of a surface point with gradient `g` seen along `dir`: ambient, diffuse
+/// from a fixed light, a rim and a specular highlight.
+pub(crate) fn shade(g: [f32; 3], dir: [f32; 3], colour: [u8; 3]) -> [u8; 3] {
+    let light = norm([0.4, 0.8, 0.5]);
+    let nrm = norm(g);
+    let diffuse = dot(nrm, light).max(0.0);
+    let rim = (1.0 - dot(nrm, [-dir[0], -dir[1], -dir[2]]).abs()).powi(2) * 0.2;
+    let half = norm(sub(light, dir));
+    let spec = dot(nrm, half).max(0.0).powi(40) * 0.35;
+    let shade = 0.22 + 0.7 * diffuse + rim;
+    colour.map(|c| ((c as f32 * shade + 255.0 * spec).min(255.0)) as u8)
 }

@@ -30,11 +30,13 @@ pub mod families;
 pub mod model;
 pub mod node;
 pub mod real;
+mod values;
 
 pub use expr::{Scalar, p};
 pub use model::{Model, Param};
 pub use node::{Axis, P3, Shape};
 pub use real::Real;
+pub use values::ProceduralSdf;
 
 /// What can go wrong when building, reading or evaluating a model.
 #[derive(Debug, thiserror::Error)]

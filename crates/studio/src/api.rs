@@ -11,7 +11,7 @@ use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use idrag_drag::{EditSpec, StopReason};
-use idrag_render::{Camera, FieldStyle, field_image, trace_image};
+use idrag_render::{Camera, FieldStyle};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -551,11 +551,7 @@ async fn render(st: &Studio, id: &str, q: &ViewQuery) -> ApiResult<Vec<u8>> {
     let (doc, size) = (st.doc().clone(), q.size);
     let img = blocking(move || {
         let sdf = doc.sdf_at(&theta);
-        if doc.dim() == 2 {
-            field_image(sdf.as_ref(), size, size, &FieldStyle::default())
-        } else {
-            trace_image(sdf.as_ref(), &cam, size, size, [200, 170, 120])
-        }
+        idrag_render::picture(sdf.as_ref(), &cam, size, size)
     })
     .await?;
     png(&img)

@@ -29,7 +29,7 @@ mod trainer;
 
 pub use config::{Engine, TrainConfig};
 pub use dataset::{Dataset, ShapeSamples, read_samples};
-pub use decode::{DecoderField, decode_grid, decode_points};
+pub use decode::decode_grid;
 pub use fused::{Batch, FusedStep, LossTerms, Parameters};
 pub use log::{EpochRecord, read_log};
 pub use reconstruct::{ReconstructConfig, Reconstruction, reconstruct};

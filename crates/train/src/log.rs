@@ -89,7 +89,7 @@ pub(crate) fn write_log(path: &Path, rows: &[EpochRecord]) -> Result<(), TrainEr
         text.push_str(&r.row());
         text.push('\n');
     }
-    idrag_mesh::write_atomic(path, text.as_bytes()).map_err(io(path))
+    idrag_sdf::write_atomic(path, text.as_bytes()).map_err(io(path))
 }
 
 /// `loss.png`: total loss and L1 term per epoch, log scale.
@@ -114,5 +114,5 @@ pub(crate) fn plot_log(path: &Path, rows: &[EpochRecord]) -> Result<(), TrainErr
         path: path.into(),
         message: e.to_string(),
     })?;
-    idrag_mesh::write_atomic(path, &bytes).map_err(io(path))
+    idrag_sdf::write_atomic(path, &bytes).map_err(io(path))
 }

@@ -102,10 +102,10 @@ pub fn train(
     }
     std::fs::create_dir_all(run).map_err(io(run))?;
     let text = serde_json::to_string_pretty(&config).expect("config serialises");
-    idrag_mesh::write_atomic(&config_path, text.as_bytes()).map_err(io(&config_path))?;
+    idrag_sdf::write_atomic(&config_path, text.as_bytes()).map_err(io(&config_path))?;
     let manifest_copy =
         serde_json::to_string_pretty(&dataset.manifest).expect("manifest serialises");
-    idrag_mesh::write_atomic(&run.join("manifest.json"), manifest_copy.as_bytes())
+    idrag_sdf::write_atomic(&run.join("manifest.json"), manifest_copy.as_bytes())
         .map_err(io(run))?;
 
     let names = dataset.names();

@@ -1,0 +1,533 @@
+//! Surface-adaptive marching cubes (3D) and squares (2D) over any value field.
+//!
+//! The fine lattice is the dense mesher's: `N` cells per side over `[-e, e]^d`, points
+//! `-e + h·i` with `h = 2e/N`. Cells are refined from a coarse lattice (cells of `2^L`
+//! fine cells) down to single fine cells, and a cell is dropped only when its corner
+//! values prove that no zero is inside:
+//!
+//! every point of a cube of side `s` lies within `r = √d·s/2` of its nearest corner, so
+//! if the corners share one sign and `min |f(corner)| > L·r` for a bound `L ≥ |∇f|`,
+//! `f` has no zero in the cell (SPEC-free: this is the mean value theorem).
+//!
+//! Values are evaluated once per lattice point, in one batch per level (neural fields
+//! are cheap per batch), and kept in a sparse map, so memory grows with the surface,
+//! not with `N^d`. The kept fine cells are triangulated with the dense mesher's tables
+//! and vertex rule, in the dense mesher's cell order: where the bound holds, the mesh is
+//! the dense mesh, vertex for vertex.
+//!
+//! The bound: a field's own proof ([`Lipschitz::Proven`]: exact distances, 1) or, for
+//! fields without one (neural decoders, whose trained bound is far too loose), a
+//! measured one: the steepest slope `|Δf|/Δx` along the edges of a probe lattice
+//! ([`AdaptiveOptions::probe`] cells per side) times [`AdaptiveOptions::safety`]. A
+//! measured bound can miss a zero set whose slope exceeds it between probe points: a
+//! feature thinner than a probe cell with slopes far above the rest of the field.
+
+use crate::marching::{CORNER, EDGES, cube_table, face_segments};
+use crate::{MarchingSquaresOutput, Mesh};
+use idrag_sdf::{Lipschitz, Sdf};
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// How the adaptive mesher bounds and refines.
+#[derive(Clone, Debug)]
+pub struct AdaptiveOptions {
+    /// Fine cells per side (the dense mesher's resolution).
+    pub resolution: usize,
+    /// The domain `[-extent, extent]^d`.
+    pub extent: f32,
+    /// Multiplies a measured slope bound (fields without a proven one).
+    pub safety: f32,
+    /// Cells per side of the lattice on which a bound is measured.
+    pub probe: usize,
+}
+
+impl Default for AdaptiveOptions {
+    fn default() -> Self {
+        AdaptiveOptions {
+            resolution: 128,
+            extent: 1.0,
+            safety: 1.5,
+            probe: 32,
+        }
+    }
+}
+
+impl AdaptiveOptions {
+    pub fn at(resolution: usize) -> Self {
+        AdaptiveOptions {
+            resolution,
+            ..Default::default()
+        }
+    }
+}
+
+/// Where the slope bound came from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BoundSource {
+    Proven,
+    Measured,
+}
+
+/// What the mesher did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AdaptiveStats {
+    /// Field values computed (each lattice point once).
+    pub evaluated: usize,
+    /// Points of the dense lattice, `(N + 1)^d`, for comparison.
+    pub dense_points: usize,
+    /// The slope bound `L` used, and whence (none for a dense grid).
+    pub bound: Option<(f32, BoundSource)>,
+}
+
+/// Progress of a meshing run: lattice points evaluated so far, and the level being
+/// refined (counting down to 0, the fine cells).
+#[derive(Clone, Copy, Debug)]
+pub struct MeshProgress {
+    pub evaluated: usize,
+    pub level: usize,
+}
+
+/// Lattice coordinates packed into one key (20 bits per axis).
+fn key(c: [usize; 3]) -> u64 {
+    c[0] as u64 | (c[1] as u64) << 20 | (c[2] as u64) << 40
+}
+
+/// A cheap mixing hasher for lattice keys (std's SipHash costs more than a decoder's
+/// value here).
+#[derive(Default)]
+struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u64(&mut self, k: u64) {
+        let mut x = (self.0 ^ k).wrapping_add(0x9E37_79B9_7F4A_7C15);
+        x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        self.0 = x ^ (x >> 31);
+    }
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+type Values = HashMap<u64, f32, BuildHasherDefault<KeyHasher>>;
+
+/// The sparse lattice: values known so far, and how to evaluate more.
+struct Lattice<'a> {
+    sdf: &'a dyn Sdf,
+    dim: usize,
+    origin: f32,
+    spacing: f32,
+    values: Values,
+    progress: &'a mut dyn FnMut(MeshProgress),
+}
+
+/// Points per evaluation batch: bounds the memory of one call and paces progress.
+const BATCH: usize = 1 << 16;
+
+impl Lattice<'_> {
+    fn point(&self, c: [usize; 3]) -> [f32; 3] {
+        let mut p = [0.0; 3];
+        for k in 0..self.dim {
+            p[k] = self.origin + self.spacing * c[k] as f32;
+        }
+        p
+    }
+
+    /// Evaluates every point of `coords` not yet known.
+    fn ensure(&mut self, mut coords: Vec<[usize; 3]>, level: usize) {
+        coords.retain(|c| !self.values.contains_key(&key(*c)));
+        coords.sort_unstable_by_key(|c| key(*c));
+        coords.dedup();
+        let mut vals = vec![0.0f32; BATCH.min(coords.len())];
+        for chunk in coords.chunks(BATCH) {
+            let pts: Vec<[f32; 3]> = chunk.iter().map(|&c| self.point(c)).collect();
+            let v = &mut vals[..chunk.len()];
+            let t = std::time::Instant::now();
+            self.sdf.eval_batch(&pts, v);
+            if std::env::var("IDRAG_DEBUG_MESH").is_ok() {
+                eprintln!("eval {} in {:.3}", chunk.len(), t.elapsed().as_secs_f64());
+            }
+            for (c, &x) in chunk.iter().zip(v.iter()) {
+                self.values.insert(key(*c), x);
+            }
+            (self.progress)(MeshProgress {
+                evaluated: self.values.len(),
+                level,
+            });
+        }
+    }
+
+    fn value(&self, c: [usize; 3]) -> f32 {
+        self.values[&key(c)]
+    }
+}
+
+/// The fine cells (lower corners, fine lattice coordinates) that can hold the zero
+/// set, in the dense mesher's order (last axis slowest), with the lattice holding every
+/// corner value.
+fn refine<'a>(
+    sdf: &'a dyn Sdf,
+    opts: &AdaptiveOptions,
+    progress: &'a mut dyn FnMut(MeshProgress),
+) -> (Lattice<'a>, Vec<[usize; 3]>, f32, BoundSource) {
+    let dim = sdf.dim() as usize;
+    let n = opts.resolution;
+    let spacing = 2.0 * opts.extent / n as f32;
+    let mut lat = Lattice {
+        sdf,
+        dim,
+        origin: -opts.extent,
+        spacing,
+        values: Values::default(),
+        progress,
+    };
+    let corners: Vec<[usize; 3]> = CORNER
+        .iter()
+        .take(1 << dim)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
+    let span = |m: usize| {
+        let mut v = vec![[0usize; 3]];
+        for k in 0..dim {
+            v = v
+                .into_iter()
+                .flat_map(|c| {
+                    (0..m).map(move |i| {
+                        let mut c = c;
+                        c[k] = i;
+                        c
+                    })
+                })
+                .collect();
+        }
+        v
+    };
+    // The coarsest level: cells of 2^L fine cells, at least 4 of them per side. A
+    // measured bound starts at the probe lattice, whose values it needs anyway.
+    let mut level = 0;
+    while (n >> (level + 1)) >= 4 {
+        level += 1;
+    }
+    let (bound, source) = match sdf.lipschitz() {
+        Lipschitz::Proven(l) => (l, BoundSource::Proven),
+        Lipschitz::Unknown => {
+            while level > 0 && n.div_ceil(1 << level) < opts.probe {
+                level -= 1;
+            }
+            let s = 1usize << level;
+            let m = n.div_ceil(s);
+            let pts: Vec<[usize; 3]> = span(m + 1).into_iter().map(|c| c.map(|v| v * s)).collect();
+            lat.ensure(pts.clone(), level);
+            let mut slope = 0.0f32;
+            for c in &pts {
+                for k in 0..dim {
+                    if c[k] + s <= m * s {
+                        let mut d = *c;
+                        d[k] += s;
+                        let g = (lat.value(*c) - lat.value(d)).abs() / (s as f32 * spacing);
+                        if g.is_finite() {
+                            slope = slope.max(g);
+                        }
+                    }
+                }
+            }
+            (slope * opts.safety, BoundSource::Measured)
+        }
+    };
+    let s0 = 1usize << level;
+    let mut cells: Vec<[usize; 3]> = span(n.div_ceil(s0))
+        .into_iter()
+        .map(|c| c.map(|v| v * s0))
+        .collect();
+    loop {
+        let s = 1usize << level;
+        let need: Vec<[usize; 3]> = cells
+            .iter()
+            .flat_map(|c| {
+                corners
+                    .iter()
+                    .map(move |o| [0, 1, 2].map(|k| c[k] + o[k] * s))
+            })
+            .collect();
+        lat.ensure(need, level);
+        let radius = (dim as f32).sqrt() * 0.5 * s as f32 * spacing;
+        if std::env::var("IDRAG_DEBUG_MESH").is_ok() {
+            eprintln!(
+                "level {level}: {} cells, {} points",
+                cells.len(),
+                lat.values.len()
+            );
+        }
+        cells.retain(|c| {
+            let mut lo = f32::INFINITY;
+            let (mut neg, mut pos) = (false, false);
+            for o in &corners {
+                let v = lat.value([0, 1, 2].map(|k| c[k] + o[k] * s));
+                if !v.is_finite() {
+                    // Unknown territory: look closer (the fine level skips it as
+                    // the dense mesher does).
+                    return level > 0;
+                }
+                neg |= v < 0.0;
+                pos |= v >= 0.0;
+                lo = lo.min(v.abs());
+            }
+            (neg && pos) || (level > 0 && lo <= bound * radius)
+        });
+        if level == 0 {
+            break;
+        }
+        level -= 1;
+        let h = s / 2;
+        let mut children = Vec::with_capacity(cells.len() * corners.len());
+        for c in &cells {
+            // The parent's corner values, known already, prove some children empty
+            // before any of their own corners is evaluated: `|f(q)| > L · (the
+            // farthest a point of the child is from q)`.
+            let known: Vec<([usize; 3], f32)> = corners
+                .iter()
+                .map(|o| {
+                    let q = [0, 1, 2].map(|k| c[k] + o[k] * s);
+                    (q, lat.value(q))
+                })
+                .collect();
+            for o in &corners {
+                let child = [0, 1, 2].map(|k| c[k] + o[k] * h);
+                if child[..dim].iter().any(|&v| v >= n) {
+                    continue;
+                }
+                let empty = known.iter().any(|(q, v)| {
+                    let far: f32 = (0..dim)
+                        .map(|k| {
+                            let (lo, hi) = (child[k] as f32, (child[k] + h) as f32);
+                            let d = (q[k] as f32 - lo).abs().max((q[k] as f32 - hi).abs());
+                            d * d
+                        })
+                        .sum::<f32>()
+                        .sqrt();
+                    v.abs() > bound * far * spacing
+                });
+                if !empty {
+                    children.push(child);
+                }
+            }
+        }
+        cells = children;
+    }
+    cells.sort_unstable_by_key(|c| (c[2], c[1], c[0]));
+    (lat, cells, bound, source)
+}
+
+/// The zero set of a 3D field as a watertight triangle mesh with vertex normals,
+/// evaluating the field only near it.
+pub fn marching_cubes_adaptive(
+    sdf: &dyn Sdf,
+    opts: &AdaptiveOptions,
+    progress: &mut dyn FnMut(MeshProgress),
+) -> (Mesh, AdaptiveStats) {
+    assert_eq!(sdf.dim(), 3, "marching cubes needs a 3D field");
+    let (lat, cells, bound, source) = refine(sdf, opts, progress);
+    let table = cube_table();
+    let mut ids: HashMap<u64, u32, BuildHasherDefault<KeyHasher>> = HashMap::default();
+    let mut vertices = Vec::new();
+    let mut faces = Vec::new();
+    for c in &cells {
+        let mut vals = [0.0f32; 8];
+        let mut case = 0usize;
+        for (i, off) in CORNER.iter().enumerate() {
+            vals[i] = lat.value([c[0] + off[0], c[1] + off[1], c[2] + off[2]]);
+            if vals[i] < 0.0 {
+                case |= 1 << i;
+            }
+        }
+        for tri in &table[case] {
+            let mut f = [0u32; 3];
+            for (slot, &e) in f.iter_mut().zip(tri) {
+                let (a, b, axis) = EDGES[e as usize];
+                let pa = [0, 1, 2].map(|k| c[k] + CORNER[a][k]);
+                *slot = *ids.entry(key(pa) << 2 | axis as u64).or_insert_with(|| {
+                    let t = vals[a] / (vals[a] - vals[b]);
+                    let mut p = lat.point(pa);
+                    p[axis] += t * lat.spacing;
+                    vertices.push(p);
+                    (vertices.len() - 1) as u32
+                });
+            }
+            faces.push(f);
+        }
+    }
+    let mut mesh = Mesh {
+        vertices,
+        faces,
+        normals: None,
+    };
+    mesh.compute_normals();
+    let stats = AdaptiveStats {
+        evaluated: lat.values.len(),
+        dense_points: (opts.resolution + 1).pow(3),
+        bound: Some((bound, source)),
+    };
+    (mesh, stats)
+}
+
+/// The zero contour of a 2D field (as [`crate::marching_squares`] gives it), evaluating
+/// the field only near it.
+pub fn marching_squares_adaptive(
+    sdf: &dyn Sdf,
+    opts: &AdaptiveOptions,
+    progress: &mut dyn FnMut(MeshProgress),
+) -> (MarchingSquaresOutput, AdaptiveStats) {
+    assert_eq!(sdf.dim(), 2, "marching squares needs a 2D field");
+    let (lat, cells, bound, source) = refine(sdf, opts, progress);
+    let face = [0usize, 1, 3, 2];
+    let mut out = MarchingSquaresOutput::default();
+    let mut ids: HashMap<u64, u32, BuildHasherDefault<KeyHasher>> = HashMap::default();
+    let mut segs = Vec::new();
+    for c in &cells {
+        let val = |k: usize| lat.value([c[0] + CORNER[k][0], c[1] + CORNER[k][1], 0]);
+        let neg = face.map(|k| val(k) < 0.0);
+        segs.clear();
+        face_segments(&face, &neg, [0.0, 0.0, 1.0], 1.0, &mut segs);
+        for &(ea, eb) in &segs {
+            let mut id = |e: usize| {
+                let (a, b, axis) = EDGES[e];
+                let pa = [c[0] + CORNER[a][0], c[1] + CORNER[a][1], 0];
+                *ids.entry(key(pa) << 2 | axis as u64).or_insert_with(|| {
+                    let (va, vb) = (val(a), val(b));
+                    let t = va / (va - vb);
+                    let p = lat.point(pa);
+                    let mut q = [p[0], p[1]];
+                    q[axis] += t * lat.spacing;
+                    out.points.push(q);
+                    (out.points.len() - 1) as u32
+                })
+            };
+            let s = [id(ea), id(eb)];
+            out.segments.push(s);
+        }
+    }
+    crate::marching::chain_loops(&mut out);
+    let stats = AdaptiveStats {
+        evaluated: lat.values.len(),
+        dense_points: (opts.resolution + 1).pow(2),
+        bound: Some((bound, source)),
+    };
+    (out, stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Grid, chamfer, marching_cubes, marching_squares};
+    use idrag_sdf::FnSdf;
+
+    fn dense(sdf: &dyn Sdf, res: usize) -> Mesh {
+        let mut g = Grid::cube(res, 1.0);
+        let pts: Vec<[f32; 3]> = (0..g.values.len())
+            .map(|i| {
+                g.point(
+                    i % (res + 1),
+                    (i / (res + 1)) % (res + 1),
+                    i / (res + 1).pow(2),
+                )
+            })
+            .collect();
+        sdf.eval_batch(&pts, &mut g.values);
+        marching_cubes(&g)
+    }
+
+    fn torus_and_ball(p: [f32; 3]) -> f32 {
+        let q = [(p[0] * p[0] + p[2] * p[2]).sqrt() - 0.5, p[1]];
+        let torus = q[0].hypot(q[1]) - 0.15;
+        let ball = ((p[0] - 0.1).powi(2) + (p[1] - 0.55).powi(2) + p[2] * p[2]).sqrt() - 0.2;
+        torus.min(ball)
+    }
+
+    #[test]
+    fn with_a_proven_bound_the_mesh_is_the_dense_mesh() {
+        let sdf = FnSdf::new(3, torus_and_ball).with_lipschitz(1.0);
+        for res in [37, 64, 96] {
+            let want = dense(&sdf, res);
+            let (got, stats) =
+                marching_cubes_adaptive(&sdf, &AdaptiveOptions::at(res), &mut |_| {});
+            assert_eq!(got.vertices, want.vertices, "resolution {res}");
+            assert_eq!(got.faces, want.faces, "resolution {res}");
+            assert!(got.is_watertight());
+            assert_eq!(got.components(), 2);
+            assert_eq!(stats.bound, Some((1.0, BoundSource::Proven)));
+            assert!(
+                stats.evaluated * 3 < stats.dense_points,
+                "resolution {res}: {} of {} points",
+                stats.evaluated,
+                stats.dense_points
+            );
+        }
+    }
+
+    #[test]
+    fn a_measured_bound_covers_a_field_steeper_than_a_distance() {
+        // Three times a distance: slope 3, no proof given.
+        let sdf = FnSdf::new(3, |p| 3.0 * torus_and_ball(p));
+        let want = dense(&sdf, 80);
+        let (got, stats) = marching_cubes_adaptive(&sdf, &AdaptiveOptions::at(80), &mut |_| {});
+        assert_eq!(got.faces, want.faces);
+        let (l, source) = stats.bound.unwrap();
+        assert_eq!(source, BoundSource::Measured);
+        let want = 3.0 * AdaptiveOptions::default().safety;
+        assert!(
+            (0.95 * want..=1.01 * want).contains(&l),
+            "safety × slope 3 = {want}, got {l}"
+        );
+        assert!(stats.evaluated * 2 < stats.dense_points);
+    }
+
+    #[test]
+    fn a_measured_bound_misses_a_spike_narrower_than_a_probe_cell() {
+        // A ball, and far from it a Gaussian dip of width 0.02 deep enough to cross zero
+        // in a blob of radius 0.025, centred in a probe cell (spacing 1/16): its slope
+        // (about 36) is invisible at the probe points.
+        let spike = |p: [f32; 3]| {
+            let ball = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - 0.4;
+            let d2 = (p[0] - 0.71875).powi(2) + (p[1] - 0.34375).powi(2) + (p[2] - 0.53125).powi(2);
+            ball - 1.2 * (-d2 / (2.0 * 0.02f32.powi(2))).exp()
+        };
+        let measured = FnSdf::new(3, spike);
+        let dense_mesh = dense(&measured, 128);
+        assert_eq!(
+            dense_mesh.components(),
+            2,
+            "dense sees the ball and the spike"
+        );
+        let (got, _) = marching_cubes_adaptive(&measured, &AdaptiveOptions::at(128), &mut |_| {});
+        assert_eq!(got.components(), 1, "the measured bound misses the spike");
+        // The spike's true slope, given as a proof, finds it.
+        let proven = FnSdf::new(3, spike).with_lipschitz(40.0);
+        let (got, _) = marching_cubes_adaptive(&proven, &AdaptiveOptions::at(128), &mut |_| {});
+        assert_eq!(got.components(), 2);
+        assert!(chamfer(&got, &dense_mesh, 4000, 1).chamfer_l1 < 1e-6);
+    }
+
+    #[test]
+    fn contours_match_the_dense_marching_squares() {
+        // An annulus and a disc: three loops.
+        let f = |p: [f32; 3]| {
+            let r = p[0].hypot(p[1]);
+            let ring = (r - 0.5).abs() - 0.1;
+            ring.min((p[0] - 0.05).hypot(p[1] + 0.02) - 0.15)
+        };
+        for sdf in [FnSdf::new(2, f).with_lipschitz(1.0), FnSdf::new(2, f)] {
+            let res = 150;
+            let (got, _) = marching_squares_adaptive(&sdf, &AdaptiveOptions::at(res), &mut |_| {});
+            let v = crate::sample_square(&sdf, res, 1.0);
+            let want = marching_squares([res + 1, res + 1], [-1.0; 2], 2.0 / res as f32, &v);
+            assert_eq!(got.points, want.points);
+            assert_eq!(got.segments, want.segments);
+            assert_eq!(got.loops.len(), 3);
+        }
+    }
+}

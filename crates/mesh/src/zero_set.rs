@@ -1,0 +1,190 @@
+//! The zero set of any value field, dense or surface-adaptive: what `idrag mesh`, the
+//! evaluation and the studio's exports call.
+
+use crate::adaptive::{
+    AdaptiveOptions, AdaptiveStats, MeshProgress, marching_cubes_adaptive,
+    marching_squares_adaptive,
+};
+use crate::{Grid, MarchingSquaresOutput, Mesh, MeshError, marching_cubes, marching_squares};
+use idrag_sdf::Sdf;
+
+/// Dense grids evaluate every lattice point; adaptive ones only near the surface.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Meshing {
+    Dense,
+    #[default]
+    Adaptive,
+}
+
+/// Resolutions the adaptive mesher takes: a coarser grid has nothing to refine; at the
+/// top, a surface's lattice points take about a gigabyte.
+pub const RESOLUTIONS: std::ops::RangeInclusive<usize> = 4..=2048;
+
+/// The dense mesher's largest resolution: `513³` values are half a gigabyte.
+pub const DENSE_MAX: usize = 512;
+
+/// How to mesh.
+#[derive(Clone, Debug, Default)]
+pub struct MeshOptions {
+    pub method: Meshing,
+    /// Resolution, domain and the adaptive mesher's bound settings.
+    pub grid: AdaptiveOptions,
+}
+
+impl MeshOptions {
+    pub fn at(resolution: usize) -> Self {
+        MeshOptions {
+            method: Meshing::Adaptive,
+            grid: AdaptiveOptions::at(resolution),
+        }
+    }
+
+    pub fn dense(resolution: usize) -> Self {
+        MeshOptions {
+            method: Meshing::Dense,
+            grid: AdaptiveOptions::at(resolution),
+        }
+    }
+}
+
+/// A field's zero set: a surface (3D) or a contour (2D).
+#[derive(Clone, Debug)]
+pub enum ZeroSet {
+    Surface(Mesh),
+    Contour(MarchingSquaresOutput),
+}
+
+/// The zero set and what it cost.
+#[derive(Clone, Debug)]
+pub struct Meshed {
+    pub zero_set: ZeroSet,
+    pub stats: AdaptiveStats,
+}
+
+/// Samples a 3D field on the grid of `[-extent, extent]³` with `res` cells per side, in
+/// slabs so that a batch stays bounded; `progress(slabs done, slabs)` after each.
+pub fn sample_grid(
+    sdf: &dyn Sdf,
+    res: usize,
+    extent: f32,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Grid {
+    let mut g = Grid::cube(res, extent);
+    let n = g.n[0];
+    let mut pts = Vec::with_capacity(n * n);
+    let mut vals = vec![0.0f32; n * n];
+    for k in 0..n {
+        pts.clear();
+        for j in 0..n {
+            for i in 0..n {
+                pts.push(g.point(i, j, k));
+            }
+        }
+        sdf.eval_batch(&pts, &mut vals);
+        let start = g.index(0, 0, k);
+        g.values[start..start + n * n].copy_from_slice(&vals);
+        progress(k + 1, n);
+    }
+    g
+}
+
+/// A 2D field's values on the `(res + 1)²` lattice of `[-extent, extent]²`, x fastest.
+pub fn sample_square(sdf: &dyn Sdf, res: usize, extent: f32) -> Vec<f32> {
+    let n = res + 1;
+    let h = 2.0 * extent / res as f32;
+    let pts: Vec<[f32; 3]> = (0..n * n)
+        .map(|i| {
+            [
+                -extent + h * (i % n) as f32,
+                -extent + h * (i / n) as f32,
+                0.0,
+            ]
+        })
+        .collect();
+    let mut v = vec![0.0; pts.len()];
+    sdf.eval_batch(&pts, &mut v);
+    v
+}
+
+/// The zero set of `sdf` (2D or 3D); an error if the resolution is out of range or
+/// the zero set is empty in the domain.
+pub fn mesh_zero_set(
+    sdf: &dyn Sdf,
+    opts: &MeshOptions,
+    progress: &mut dyn FnMut(MeshProgress),
+) -> Result<Meshed, MeshError> {
+    let g = &opts.grid;
+    let res = g.resolution;
+    if !RESOLUTIONS.contains(&res) {
+        return Err(MeshError::Geometry(format!(
+            "resolution must be between {} and {}, got {res}",
+            RESOLUTIONS.start(),
+            RESOLUTIONS.end()
+        )));
+    }
+    if opts.method == Meshing::Dense && res > DENSE_MAX {
+        return Err(MeshError::Geometry(format!(
+            "a dense grid takes resolutions up to {DENSE_MAX}, got {res} (the adaptive mesher takes up to {})",
+            RESOLUTIONS.end()
+        )));
+    }
+    let dim = sdf.dim();
+    let meshed = match (opts.method, dim) {
+        (Meshing::Adaptive, 3) => {
+            let (m, stats) = marching_cubes_adaptive(sdf, g, progress);
+            Meshed {
+                zero_set: ZeroSet::Surface(m),
+                stats,
+            }
+        }
+        (Meshing::Adaptive, _) => {
+            let (c, stats) = marching_squares_adaptive(sdf, g, progress);
+            Meshed {
+                zero_set: ZeroSet::Contour(c),
+                stats,
+            }
+        }
+        (Meshing::Dense, 3) => {
+            let grid = sample_grid(sdf, res, g.extent, &mut |k, _| {
+                progress(MeshProgress {
+                    evaluated: k * (res + 1) * (res + 1),
+                    level: 0,
+                })
+            });
+            let m = marching_cubes(&grid);
+            Meshed {
+                stats: dense_stats(res, 3, grid.values.len()),
+                zero_set: ZeroSet::Surface(m),
+            }
+        }
+        (Meshing::Dense, _) => {
+            let v = sample_square(sdf, res, g.extent);
+            let h = 2.0 * g.extent / res as f32;
+            let c = marching_squares([res + 1, res + 1], [-g.extent; 2], h, &v);
+            Meshed {
+                stats: dense_stats(res, 2, v.len()),
+                zero_set: ZeroSet::Contour(c),
+            }
+        }
+    };
+    let empty = match &meshed.zero_set {
+        ZeroSet::Surface(m) => m.faces.is_empty(),
+        ZeroSet::Contour(c) => c.segments.is_empty(),
+    };
+    if empty {
+        let square = if dim == 2 { "²" } else { "³" };
+        return Err(MeshError::Geometry(format!(
+            "the field has no zero set inside [-{e}, {e}]{square} at resolution {res}: the mesh would be empty",
+            e = g.extent
+        )));
+    }
+    Ok(meshed)
+}
+
+fn dense_stats(res: usize, dim: u32, evaluated: usize) -> AdaptiveStats {
+    AdaptiveStats {
+        evaluated,
+        dense_points: (res + 1).pow(dim),
+        bound: None,
+    }
+}

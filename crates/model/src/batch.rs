@@ -1,0 +1,432 @@
+//! A decoder with one latent code, evaluated fast at many points: the value path of
+//! meshing, rendering, picking and evaluation.
+//!
+//! What the fused training step taught: the input `u = [z, x]` is never built. With
+//! one code per call, the code's share of the first layer (and of DeepSDF's
+//! re-injection) is a constant, `b' = b + W_z z`, computed once per shape; each point
+//! then costs `x`'s `dim` columns there and one matrix product per hidden layer
+//! ([`crate::dense::product`]), with `sin` taken by the vectorised
+//! [`crate::sine::sin_slice`]. Rows are split into fixed chunks run on all of
+//! rayon's threads, each chunk with its own buffers.
+//!
+//! Gradients ([`ShapeDecoder::values_and_gradients`]) run the chunk backward from
+//! `∂f/∂f = 1`: `h̄ = w_out`, `ā = h̄ ⊙ cos a`, `h̄ᵢ₋₁ = ā Ŵᵢᵀ` (one product per layer),
+//! and `x̄ += ā W_xᵀ` where `x` enters (the first layer, the re-injection), about twice
+//! the cost of values alone.
+
+use crate::dense::product;
+use crate::{Decoder, PlainMlp};
+use idrag_sdf::{Lipschitz, Sdf};
+use rayon::prelude::*;
+use std::sync::Arc;
+
+/// Rows per chunk: large enough for efficient products, small enough that a chunk's
+/// activations stay in cache.
+const CHUNK: usize = 256;
+
+/// One layer's effective numbers, `[fan_in, fan_out]` row-major (rows of the input).
+#[derive(Clone, Debug)]
+struct Layer {
+    fan_in: usize,
+    fan_out: usize,
+    w: Vec<f32>,
+    b: Vec<f32>,
+}
+
+/// A decoder's effective weights (Lipschitz clipping applied, ω₀ folded into the first
+/// layer) as `f32` buffers, shared by every code evaluated with it.
+#[derive(Clone, Debug)]
+pub struct DecoderNet {
+    layers: Vec<Layer>,
+    latent: usize,
+    dim: usize,
+    latent_in: Option<usize>,
+}
+
+impl DecoderNet {
+    /// From the plain (`f64`) effective weights.
+    pub fn from_plain(mlp: &PlainMlp) -> DecoderNet {
+        let layers = mlp
+            .layers
+            .iter()
+            .map(|l| {
+                // PlainMlp holds rows of W ([fan_out, fan_in]); products here take
+                // points as rows, so store Wᵀ.
+                let mut w = vec![0.0f32; l.fan_in * l.fan_out];
+                for j in 0..l.fan_out {
+                    for k in 0..l.fan_in {
+                        w[k * l.fan_out + j] = l.w[j * l.fan_in + k] as f32;
+                    }
+                }
+                Layer {
+                    fan_in: l.fan_in,
+                    fan_out: l.fan_out,
+                    w,
+                    b: l.b.iter().map(|&v| v as f32).collect(),
+                }
+            })
+            .collect();
+        DecoderNet {
+            layers,
+            latent: mlp.latent,
+            dim: mlp.dim,
+            latent_in: mlp.latent_in,
+        }
+    }
+
+    /// From a burn decoder's effective weights.
+    pub fn of(decoder: &Decoder) -> DecoderNet {
+        DecoderNet::from_plain(&decoder.to_plain())
+    }
+
+    pub fn latent(&self) -> usize {
+        self.latent
+    }
+
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    fn hidden(&self) -> usize {
+        self.layers.len() - 1
+    }
+
+    /// Rows of layer `i`'s weight where the code and the point enter: `Some(offset of z)`
+    /// for the first layer and the re-injection layer.
+    fn input_offset(&self, i: usize) -> Option<usize> {
+        if i == 0 {
+            Some(0)
+        } else if self.latent_in == Some(i) {
+            Some(self.layers[i - 1].fan_out)
+        } else {
+            None
+        }
+    }
+}
+
+/// A decoder with one code: `f(z, ·)` as a value field.
+#[derive(Clone, Debug)]
+pub struct ShapeDecoder {
+    net: Arc<DecoderNet>,
+    /// Per layer, the bias with the code's share folded in (`b + W_z z` where `z`
+    /// enters, `b` elsewhere).
+    biases: Vec<Vec<f32>>,
+}
+
+/// One chunk's buffers, reused across the chunks a thread runs.
+#[derive(Default)]
+struct Work {
+    /// Per hidden layer: `sin a`, and `cos a` when gradients follow.
+    sines: Vec<Vec<f32>>,
+    cosines: Vec<Vec<f32>>,
+    pre: Vec<f32>,
+    adj: [Vec<f32>; 2],
+}
+
+impl ShapeDecoder {
+    /// `net` at `code` (`code.len()` must be the net's latent size).
+    ///
+    /// Panics on a code of the wrong length (a caller's bug: callers check the code
+    /// against the checkpoint where a user gives it).
+    pub fn new(net: Arc<DecoderNet>, code: &[f32]) -> ShapeDecoder {
+        assert_eq!(code.len(), net.latent, "latent code length");
+        let biases = (0..net.layers.len())
+            .map(|i| {
+                let l = &net.layers[i];
+                let mut b = l.b.clone();
+                if let Some(off) = net.input_offset(i) {
+                    for (k, &zk) in code.iter().enumerate() {
+                        let row = &l.w[(off + k) * l.fan_out..(off + k + 1) * l.fan_out];
+                        for (b, &w) in b.iter_mut().zip(row) {
+                            *b += zk * w;
+                        }
+                    }
+                }
+                b
+            })
+            .collect();
+        ShapeDecoder { net, biases }
+    }
+
+    /// A burn decoder at `code`.
+    pub fn of(decoder: &Decoder, code: &[f32]) -> ShapeDecoder {
+        ShapeDecoder::new(Arc::new(DecoderNet::of(decoder)), code)
+    }
+
+    pub fn net(&self) -> &Arc<DecoderNet> {
+        &self.net
+    }
+
+    /// `f(z, p)` for every point (the first `dim` coordinates are read).
+    pub fn values(&self, points: &[[f32; 3]], out: &mut [f32]) {
+        assert_eq!(points.len(), out.len(), "one value per point");
+        points
+            .par_chunks(CHUNK)
+            .zip(out.par_chunks_mut(CHUNK))
+            .for_each_init(Work::default, |w, (p, o)| self.forward(w, p, o, false));
+    }
+
+    /// `f(z, p)` and `∇ₓf(z, p)` for every point (z of a 2D gradient is 0).
+    pub fn values_and_gradients(
+        &self,
+        points: &[[f32; 3]],
+        values: &mut [f32],
+        gradients: &mut [[f32; 3]],
+    ) {
+        assert_eq!(points.len(), values.len(), "one value per point");
+        assert_eq!(points.len(), gradients.len(), "one gradient per point");
+        points
+            .par_chunks(CHUNK)
+            .zip(values.par_chunks_mut(CHUNK))
+            .zip(gradients.par_chunks_mut(CHUNK))
+            .for_each_init(Work::default, |w, ((p, v), g)| {
+                self.forward(w, p, v, true);
+                self.backward(w, p, g);
+            });
+    }
+
+    fn forward(&self, w: &mut Work, points: &[[f32; 3]], out: &mut [f32], with_cos: bool) {
+        let net = &*self.net;
+        let (rows, dim, latent) = (points.len(), net.dim, net.latent);
+        let hidden = net.hidden();
+        w.sines.resize_with(hidden, Vec::new);
+        w.cosines.resize_with(hidden, Vec::new);
+        for i in 0..hidden {
+            let l = &net.layers[i];
+            let n = rows * l.fan_out;
+            w.pre.resize(n, 0.0);
+            for row in w.pre.chunks_exact_mut(l.fan_out) {
+                row.copy_from_slice(&self.biases[i]);
+            }
+            if let Some(off) = net.input_offset(i) {
+                // The point's columns: pre += Σ_k x_k W[off + latent + k, :].
+                for k in 0..dim {
+                    let wrow =
+                        &l.w[(off + latent + k) * l.fan_out..(off + latent + k + 1) * l.fan_out];
+                    for (row, p) in w.pre.chunks_exact_mut(l.fan_out).zip(points) {
+                        let x = p[k];
+                        for (a, &wv) in row.iter_mut().zip(wrow) {
+                            *a += x * wv;
+                        }
+                    }
+                }
+            }
+            if i > 0 {
+                let prev = net.layers[i - 1].fan_out;
+                product(
+                    (rows, l.fan_out, prev),
+                    &mut w.pre,
+                    true,
+                    (&w.sines[i - 1], prev, 1),
+                    (&l.w, l.fan_out, 1),
+                    false,
+                );
+            }
+            w.sines[i].resize(n, 0.0);
+            if with_cos {
+                // The backward pass reads cos a.
+                w.cosines[i].resize(n, 0.0);
+                crate::sine::sin_cos_slice(&w.pre, &mut w.sines[i], &mut w.cosines[i]);
+            } else {
+                crate::sine::sin_slice(&w.pre, &mut w.sines[i]);
+            }
+        }
+        let last = &net.layers[hidden];
+        let prev = last.fan_in;
+        let b = self.biases[hidden][0];
+        for (o, h) in out.iter_mut().zip(w.sines[hidden - 1].chunks_exact(prev)) {
+            *o = h.iter().zip(&last.w).map(|(h, w)| h * w).sum::<f32>() + b;
+        }
+    }
+
+    fn backward(&self, w: &mut Work, points: &[[f32; 3]], grads: &mut [[f32; 3]]) {
+        let net = &*self.net;
+        let (rows, dim, latent) = (points.len(), net.dim, net.latent);
+        let hidden = net.hidden();
+        for g in grads.iter_mut() {
+            *g = [0.0; 3];
+        }
+        // ā of the last hidden layer: w_out ⊙ cos a.
+        let top = net.layers[hidden - 1].fan_out;
+        let [abar, next] = &mut w.adj;
+        abar.resize(rows * top, 0.0);
+        let w_out = &net.layers[hidden].w;
+        for (a, c) in abar
+            .chunks_exact_mut(top)
+            .zip(w.cosines[hidden - 1].chunks_exact(top))
+        {
+            for ((a, c), wv) in a.iter_mut().zip(c).zip(w_out) {
+                *a = wv * c;
+            }
+        }
+        for i in (0..hidden).rev() {
+            let l = &net.layers[i];
+            if let Some(off) = net.input_offset(i) {
+                // x̄_k += ā · W[off + latent + k, :]
+                for k in 0..dim {
+                    let wrow =
+                        &l.w[(off + latent + k) * l.fan_out..(off + latent + k + 1) * l.fan_out];
+                    for (g, a) in grads.iter_mut().zip(abar.chunks_exact(l.fan_out)) {
+                        g[k] += a.iter().zip(wrow).map(|(a, w)| a * w).sum::<f32>();
+                    }
+                }
+            }
+            if i == 0 {
+                break;
+            }
+            let prev = net.layers[i - 1].fan_out;
+            // h̄ of the layer below = ā W[..prev, :]ᵀ, then ā there = h̄ ⊙ cos a.
+            next.resize(rows * prev, 0.0);
+            product(
+                (rows, prev, l.fan_out),
+                next,
+                false,
+                (abar, l.fan_out, 1),
+                (&l.w, 1, l.fan_out),
+                false,
+            );
+            for (u, c) in next.iter_mut().zip(&w.cosines[i - 1]) {
+                *u *= c;
+            }
+            std::mem::swap(abar, next);
+        }
+    }
+}
+
+impl Sdf for ShapeDecoder {
+    fn dim(&self) -> u8 {
+        self.net.dim as u8
+    }
+    fn eval_batch(&self, points: &[[f32; 3]], out: &mut [f32]) {
+        self.values(points, out)
+    }
+    fn gradient_batch(&self, points: &[[f32; 3]], values: &mut [f32], gradients: &mut [[f32; 3]]) {
+        self.values_and_gradients(points, values, gradients)
+    }
+    /// The trained bound `Π softplus(cᵢ)` is far too loose to mesh with (1e5 on the
+    /// shipped tables decoder): measure instead.
+    fn lipschitz(&self) -> Lipschitz {
+        Lipschitz::Unknown
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{DecoderConfig, LipschitzPenalty};
+    use burn::tensor::{Device, Tensor, TensorData};
+
+    fn points(n: usize, seed: u64) -> Vec<[f32; 3]> {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| [0; 3].map(|_| rng.random_range(-1.0f32..1.0)))
+            .collect()
+    }
+
+    fn burn_values(dec: &Decoder, code: &[f32], pts: &[[f32; 3]]) -> Vec<f32> {
+        let dim = dec.config.dim;
+        let mut u = Vec::new();
+        for p in pts {
+            u.extend_from_slice(code);
+            u.extend_from_slice(&p[..dim]);
+        }
+        let input = Tensor::<2>::from_data(
+            TensorData::new(u, [pts.len(), code.len() + dim]),
+            &Device::flex(),
+        );
+        crate::values(dec.forward_input(input))
+    }
+
+    fn configs() -> Vec<DecoderConfig> {
+        vec![
+            // 2D, clipped layers.
+            DecoderConfig::new(2)
+                .with_hidden(64)
+                .with_layers(3)
+                .with_latent(8)
+                .with_lipschitz(LipschitzPenalty::LogSum, 1e-4),
+            // 3D DeepSDF with the latent re-injected, no clipping.
+            DecoderConfig::deepsdf(3)
+                .with_hidden(96)
+                .with_layers(6)
+                .with_latent(16)
+                .with_lipschitz(LipschitzPenalty::Off, 0.0),
+        ]
+    }
+
+    #[test]
+    fn values_match_the_burn_forward() {
+        for (c, cfg) in configs().into_iter().enumerate() {
+            let mut dec = cfg.init(&Device::flex(), 3 + c as u64);
+            if cfg.lipschitz != LipschitzPenalty::Off {
+                // Bounds between the layers' row sums, so that some columns clip.
+                for l in dec.layers.iter_mut() {
+                    let r = crate::values(l.weight.val().abs().sum_dim(0));
+                    let mid = r.iter().copied().sum::<f32>() / r.len() as f32;
+                    let c = (mid.exp() - 1.0).ln();
+                    l.bound = burn::module::Param::from_tensor(Tensor::from_data(
+                        TensorData::new(vec![c], [1]),
+                        &Device::flex(),
+                    ));
+                }
+            }
+            let code: Vec<f32> = (0..cfg.latent).map(|i| 0.05 * (i as f32 - 3.0)).collect();
+            // More points than one chunk, and a ragged last chunk.
+            let pts = points(3 * CHUNK + 17, 7);
+            let want = burn_values(&dec, &code, &pts);
+            let fast = ShapeDecoder::of(&dec, &code);
+            let mut got = vec![0.0; pts.len()];
+            fast.values(&pts, &mut got);
+            let worst = want
+                .iter()
+                .zip(&got)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst <= 1e-5, "config {c}: largest difference {worst}");
+        }
+    }
+
+    #[test]
+    fn gradients_match_finite_differences_of_the_f64_network() {
+        for (c, cfg) in configs().into_iter().enumerate() {
+            let dec = cfg.init(&Device::flex(), 11 + c as u64);
+            let code: Vec<f32> = (0..cfg.latent).map(|i| 0.03 * i as f32).collect();
+            let plain = dec.to_plain();
+            let fast = ShapeDecoder::new(Arc::new(DecoderNet::from_plain(&plain)), &code);
+            let pts = points(CHUNK + 5, 9);
+            let (mut v, mut g) = (vec![0.0; pts.len()], vec![[0.0; 3]; pts.len()]);
+            fast.values_and_gradients(&pts, &mut v, &mut g);
+            let mut only = vec![0.0; pts.len()];
+            fast.values(&pts, &mut only);
+            for (a, b) in v.iter().zip(&only) {
+                assert!((a - b).abs() <= 1e-5, "values with and without gradients");
+            }
+            let f = |p: [f64; 3]| {
+                let mut u: Vec<f64> = code.iter().map(|&z| z as f64).collect();
+                u.extend_from_slice(&p[..cfg.dim]);
+                plain.eval(&u)
+            };
+            let h = 1e-5;
+            for (p, g) in pts.iter().zip(&g).step_by(37) {
+                let p = p.map(|v| v as f64);
+                for k in 0..3 {
+                    let want = if k < cfg.dim {
+                        let (mut a, mut b) = (p, p);
+                        a[k] += h;
+                        b[k] -= h;
+                        (f(a) - f(b)) / (2.0 * h)
+                    } else {
+                        0.0
+                    };
+                    let scale = want.abs().max(1.0);
+                    assert!(
+                        (g[k] as f64 - want).abs() <= 2e-4 * scale,
+                        "config {c}: ∂f/∂x{k} {} vs {want}",
+                        g[k]
+                    );
+                }
+            }
+        }
+    }
+}

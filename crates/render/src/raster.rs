@@ -1,0 +1,172 @@
+//! 3D views by rasterising the field's adaptive mesh and shading each pixel with the
+//! field's own gradient.
+//!
+//! Sphere tracing ([`crate::trace_image`]) evaluates the field ~30-160 times per pixel;
+//! here the field is evaluated where the surface is (the adaptive mesher of
+//! `idrag-mesh`), the mesh is z-buffered, and each covered pixel's surface point (the
+//! perspective-correct interpolation of its triangle, within a mesh cell of the zero
+//! set) gets one gradient evaluation for its normal. So the picture has the field's
+//! normals, not the facets', at the cost of one mesh and one gradient per pixel.
+
+use crate::trace::{Camera, shade};
+use idrag_mesh::{Mesh, MeshOptions, ZeroSet, mesh_zero_set};
+use idrag_sdf::Sdf;
+use image::{Rgb, RgbImage};
+
+/// How [`surface_image`] meshes the field.
+#[derive(Clone, Debug)]
+pub struct SurfaceOptions {
+    /// Mesh resolution; `None` picks one from the image height (a mesh cell about
+    /// three pixels of a field at the default camera).
+    pub resolution: Option<usize>,
+    pub colour: [u8; 3],
+}
+
+impl Default for SurfaceOptions {
+    fn default() -> Self {
+        SurfaceOptions {
+            resolution: None,
+            colour: [200, 170, 120],
+        }
+    }
+}
+
+/// The background of 3D views.
+pub const BACKGROUND: [u8; 3] = [250, 250, 250];
+
+/// The mesh resolution [`surface_image`] uses for an image `h` pixels high.
+pub fn resolution_for(h: u32) -> usize {
+    (h as usize / 3).clamp(64, 256)
+}
+
+/// A 3D field seen by `cam`: its adaptive mesh, rasterised, shaded with `∇f`.
+/// A field with no zero set in `[-1, 1]³` gives the empty background.
+pub fn surface_image(
+    sdf: &dyn Sdf,
+    cam: &Camera,
+    w: u32,
+    h: u32,
+    opts: &SurfaceOptions,
+) -> RgbImage {
+    let res = opts.resolution.unwrap_or_else(|| resolution_for(h));
+    let mesh = match mesh_zero_set(sdf, &MeshOptions::at(res), &mut |_| {}) {
+        Ok(m) => match m.zero_set {
+            ZeroSet::Surface(m) => m,
+            ZeroSet::Contour(_) => return RgbImage::from_pixel(w, h, Rgb(BACKGROUND)),
+        },
+        Err(_) => return RgbImage::from_pixel(w, h, Rgb(BACKGROUND)),
+    };
+    shade_mesh(sdf, &mesh, cam, w, h, opts.colour)
+}
+
+/// Rasterises `mesh` and shades each covered pixel with `sdf`'s gradient there.
+pub fn shade_mesh(
+    sdf: &dyn Sdf,
+    mesh: &Mesh,
+    cam: &Camera,
+    w: u32,
+    h: u32,
+    colour: [u8; 3],
+) -> RgbImage {
+    let hits = rasterise(mesh, cam, w, h);
+    let pixels: Vec<usize> = (0..hits.len()).filter(|&i| hits[i].is_some()).collect();
+    let points: Vec<[f32; 3]> = pixels.iter().map(|&i| hits[i].expect("hit")).collect();
+    let (mut v, mut g) = (vec![0.0; points.len()], vec![[0.0; 3]; points.len()]);
+    sdf.gradient_batch(&points, &mut v, &mut g);
+    let mut img = RgbImage::from_pixel(w, h, Rgb(BACKGROUND));
+    for (&i, g) in pixels.iter().zip(&g) {
+        let (x, y) = (i as u32 % w, i as u32 / w);
+        let (_, dir) = cam.ray(x as f32 + 0.5, y as f32 + 0.5, w, h);
+        img.put_pixel(x, y, Rgb(shade(*g, dir, colour)));
+    }
+    img
+}
+
+/// The nearest surface point under each pixel centre (row-major), by z-buffering the
+/// triangles with perspective-correct interpolation.
+pub fn rasterise(mesh: &Mesh, cam: &Camera, w: u32, h: u32) -> Vec<Option<[f32; 3]>> {
+    let (r, u, f) = cam.basis();
+    let eye = cam.eye();
+    let t = (cam.fov_deg.to_radians() * 0.5).tan();
+    let aspect = w as f32 / h as f32;
+    // Screen position (pixels) and view depth of every vertex.
+    let proj: Vec<Option<([f32; 2], f32)>> = mesh
+        .vertices
+        .iter()
+        .map(|p| {
+            let d = [p[0] - eye[0], p[1] - eye[1], p[2] - eye[2]];
+            let z = d[0] * f[0] + d[1] * f[1] + d[2] * f[2];
+            if z <= 1e-4 {
+                return None;
+            }
+            let sx = (d[0] * r[0] + d[1] * r[1] + d[2] * r[2]) / z / (t * aspect);
+            let sy = (d[0] * u[0] + d[1] * u[1] + d[2] * u[2]) / z / t;
+            Some((
+                [(sx + 1.0) * 0.5 * w as f32, (1.0 - sy) * 0.5 * h as f32],
+                z,
+            ))
+        })
+        .collect();
+    let n = (w * h) as usize;
+    let mut depth = vec![f32::INFINITY; n];
+    let mut hit: Vec<Option<[f32; 3]>> = vec![None; n];
+    for face in &mesh.faces {
+        let Some(pv) = face
+            .iter()
+            .map(|&i| proj[i as usize])
+            .collect::<Option<Vec<_>>>()
+        else {
+            continue;
+        };
+        let [a, b, c] = [pv[0].0, pv[1].0, pv[2].0];
+        let area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let x0 = a[0].min(b[0]).min(c[0]).floor().max(0.0) as u32;
+        let x1 = (a[0].max(b[0]).max(c[0]).ceil() as i64).clamp(0, w as i64) as u32;
+        let y0 = a[1].min(b[1]).min(c[1]).floor().max(0.0) as u32;
+        let y1 = (a[1].max(b[1]).max(c[1]).ceil() as i64).clamp(0, h as i64) as u32;
+        let inv_z = [1.0 / pv[0].1, 1.0 / pv[1].1, 1.0 / pv[2].1];
+        let verts = face.map(|i| mesh.vertices[i as usize]);
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let p = [x as f32 + 0.5, y as f32 + 0.5];
+                let edge = |a: [f32; 2], b: [f32; 2]| {
+                    (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+                };
+                // Barycentric weights in screen space (either winding).
+                let l0 = edge(b, c) / area;
+                let l1 = edge(c, a) / area;
+                let l2 = edge(a, b) / area;
+                if l0 < 0.0 || l1 < 0.0 || l2 < 0.0 {
+                    continue;
+                }
+                // Perspective-correct: interpolate 1/z, and attributes over z.
+                let iz = l0 * inv_z[0] + l1 * inv_z[1] + l2 * inv_z[2];
+                let z = 1.0 / iz;
+                let i = (y * w + x) as usize;
+                if z >= depth[i] {
+                    continue;
+                }
+                depth[i] = z;
+                let wgt = [l0 * inv_z[0] * z, l1 * inv_z[1] * z, l2 * inv_z[2] * z];
+                hit[i] =
+                    Some([0, 1, 2].map(|k| {
+                        wgt[0] * verts[0][k] + wgt[1] * verts[1][k] + wgt[2] * verts[2][k]
+                    }));
+            }
+        }
+    }
+    hit
+}
+
+/// The standard picture of a field: 2D, the field image ([`crate::field_image`] with
+/// the default style); 3D, [`surface_image`] from `cam`.
+pub fn picture(sdf: &dyn Sdf, cam: &Camera, w: u32, h: u32) -> RgbImage {
+    if sdf.dim() == 2 {
+        crate::field_image(sdf, w, h, &crate::FieldStyle::default())
+    } else {
+        surface_image(sdf, cam, w, h, &SurfaceOptions::default())
+    }
+}
