@@ -25,6 +25,7 @@
 use crate::marching::{CORNER, EDGES, cube_table, face_segments};
 use crate::{MarchingSquaresOutput, Mesh};
 use idrag_sdf::{Lipschitz, Sdf};
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
@@ -92,6 +93,11 @@ fn key(c: [usize; 3]) -> u64 {
     c[0] as u64 | (c[1] as u64) << 20 | (c[2] as u64) << 40
 }
 
+fn unkey(k: u64) -> [usize; 3] {
+    let m = (1 << 20) - 1;
+    [k & m, (k >> 20) & m, k >> 40].map(|v| v as usize)
+}
+
 /// A cheap mixing hasher for lattice keys (std's SipHash costs more than a decoder's
 /// value here).
 #[derive(Default)]
@@ -139,22 +145,21 @@ impl Lattice<'_> {
     }
 
     /// Evaluates every point of `coords` not yet known.
-    fn ensure(&mut self, mut coords: Vec<[usize; 3]>, level: usize) {
-        coords.retain(|c| !self.values.contains_key(&key(*c)));
-        coords.sort_unstable_by_key(|c| key(*c));
-        coords.dedup();
-        let mut vals = vec![0.0f32; BATCH.min(coords.len())];
-        for chunk in coords.chunks(BATCH) {
-            let pts: Vec<[f32; 3]> = chunk.iter().map(|&c| self.point(c)).collect();
+    fn ensure(&mut self, coords: Vec<[usize; 3]>, level: usize) {
+        let mut keys: Vec<u64> = coords.into_par_iter().map(key).collect();
+        keys.par_sort_unstable();
+        keys.dedup();
+        let values = &self.values;
+        let keys: Vec<u64> = keys
+            .into_par_iter()
+            .filter(|k| !values.contains_key(k))
+            .collect();
+        let mut vals = vec![0.0f32; BATCH.min(keys.len())];
+        for chunk in keys.chunks(BATCH) {
+            let pts: Vec<[f32; 3]> = chunk.iter().map(|&k| self.point(unkey(k))).collect();
             let v = &mut vals[..chunk.len()];
-            let t = std::time::Instant::now();
             self.sdf.eval_batch(&pts, v);
-            if std::env::var("IDRAG_DEBUG_MESH").is_ok() {
-                eprintln!("eval {} in {:.3}", chunk.len(), t.elapsed().as_secs_f64());
-            }
-            for (c, &x) in chunk.iter().zip(v.iter()) {
-                self.values.insert(key(*c), x);
-            }
+            self.values.extend(chunk.iter().copied().zip(v.iter().copied()));
             (self.progress)(MeshProgress {
                 evaluated: self.values.len(),
                 level,
@@ -256,68 +261,64 @@ fn refine<'a>(
             .collect();
         lat.ensure(need, level);
         let radius = (dim as f32).sqrt() * 0.5 * s as f32 * spacing;
-        if std::env::var("IDRAG_DEBUG_MESH").is_ok() {
-            eprintln!(
-                "level {level}: {} cells, {} points",
-                cells.len(),
-                lat.values.len()
-            );
-        }
-        cells.retain(|c| {
-            let mut lo = f32::INFINITY;
-            let (mut neg, mut pos) = (false, false);
-            for o in &corners {
-                let v = lat.value([0, 1, 2].map(|k| c[k] + o[k] * s));
-                if !v.is_finite() {
-                    // Unknown territory: look closer (the fine level skips it as
-                    // the dense mesher does).
-                    return level > 0;
+        let values = &lat.values;
+        let value = |c: [usize; 3]| values[&key(c)];
+        cells = cells
+            .into_par_iter()
+            .filter(|c| {
+                let mut lo = f32::INFINITY;
+                let (mut neg, mut pos) = (false, false);
+                for o in &corners {
+                    let v = value([0, 1, 2].map(|k| c[k] + o[k] * s));
+                    if !v.is_finite() {
+                        // Unknown territory: look closer (the fine level skips it as
+                        // the dense mesher does).
+                        return level > 0;
+                    }
+                    neg |= v < 0.0;
+                    pos |= v >= 0.0;
+                    lo = lo.min(v.abs());
                 }
-                neg |= v < 0.0;
-                pos |= v >= 0.0;
-                lo = lo.min(v.abs());
-            }
-            (neg && pos) || (level > 0 && lo <= bound * radius)
-        });
+                (neg && pos) || (level > 0 && lo <= bound * radius)
+            })
+            .collect();
         if level == 0 {
             break;
         }
         level -= 1;
         let h = s / 2;
-        let mut children = Vec::with_capacity(cells.len() * corners.len());
-        for c in &cells {
-            // The parent's corner values, known already, prove some children empty
-            // before any of their own corners is evaluated: `|f(q)| > L · (the
-            // farthest a point of the child is from q)`.
-            let known: Vec<([usize; 3], f32)> = corners
-                .iter()
-                .map(|o| {
+        let corners = &corners;
+        cells = cells
+            .par_iter()
+            .flat_map_iter(|c| {
+                // The parent's corner values, known already, prove some children empty
+                // before any of their own corners is evaluated: `|f(q)| > L · (the
+                // farthest a point of the child is from q)`.
+                let known = corners.iter().map(|o| {
                     let q = [0, 1, 2].map(|k| c[k] + o[k] * s);
-                    (q, lat.value(q))
-                })
-                .collect();
-            for o in &corners {
-                let child = [0, 1, 2].map(|k| c[k] + o[k] * h);
-                if child[..dim].iter().any(|&v| v >= n) {
-                    continue;
-                }
-                let empty = known.iter().any(|(q, v)| {
-                    let far: f32 = (0..dim)
-                        .map(|k| {
-                            let (lo, hi) = (child[k] as f32, (child[k] + h) as f32);
-                            let d = (q[k] as f32 - lo).abs().max((q[k] as f32 - hi).abs());
-                            d * d
-                        })
-                        .sum::<f32>()
-                        .sqrt();
-                    v.abs() > bound * far * spacing
+                    (q, value(q))
                 });
-                if !empty {
-                    children.push(child);
-                }
-            }
-        }
-        cells = children;
+                let known: Vec<([usize; 3], f32)> = known.collect();
+                corners.iter().filter_map(move |o| {
+                    let child = [0, 1, 2].map(|k| c[k] + o[k] * h);
+                    if child[..dim].iter().any(|&v| v >= n) {
+                        return None;
+                    }
+                    let empty = known.iter().any(|(q, v)| {
+                        let far: f32 = (0..dim)
+                            .map(|k| {
+                                let (lo, hi) = (child[k] as f32, (child[k] + h) as f32);
+                                let d = (q[k] as f32 - lo).abs().max((q[k] as f32 - hi).abs());
+                                d * d
+                            })
+                            .sum::<f32>()
+                            .sqrt();
+                        v.abs() > bound * far * spacing
+                    });
+                    (!empty).then_some(child)
+                })
+            })
+            .collect();
     }
     cells.sort_unstable_by_key(|c| (c[2], c[1], c[0]));
     (lat, cells, bound, source)

@@ -17,7 +17,7 @@ use image::{Rgb, RgbImage};
 #[derive(Clone, Debug)]
 pub struct SurfaceOptions {
     /// Mesh resolution; `None` picks one from the image height (a mesh cell about
-    /// three pixels of a field at the default camera).
+    /// four pixels of a field at the default camera).
     pub resolution: Option<usize>,
     pub colour: [u8; 3],
 }
@@ -36,7 +36,7 @@ pub const BACKGROUND: [u8; 3] = [250, 250, 250];
 
 /// The mesh resolution [`surface_image`] uses for an image `h` pixels high.
 pub fn resolution_for(h: u32) -> usize {
-    (h as usize / 3).clamp(64, 256)
+    (h as usize / 4).clamp(64, 256)
 }
 
 /// A 3D field seen by `cam`: its adaptive mesh, rasterised, shaded with `∇f`.
@@ -168,5 +168,56 @@ pub fn picture(sdf: &dyn Sdf, cam: &Camera, w: u32, h: u32) -> RgbImage {
         crate::field_image(sdf, w, h, &crate::FieldStyle::default())
     } else {
         surface_image(sdf, cam, w, h, &SurfaceOptions::default())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trace_image;
+    use idrag_sdf::FnSdf;
+
+    /// A torus with a ball on it: curved everywhere, with a crease where they meet.
+    fn shape(p: [f32; 3]) -> f32 {
+        let q = [(p[0] * p[0] + p[2] * p[2]).sqrt() - 0.55, p[1]];
+        let torus = q[0].hypot(q[1]) - 0.18;
+        let ball = ((p[0] - 0.2).powi(2) + (p[1] - 0.3).powi(2) + p[2] * p[2]).sqrt() - 0.3;
+        torus.min(ball)
+    }
+
+    #[test]
+    fn the_rasterised_picture_is_the_traced_picture() {
+        let sdf = FnSdf::new(3, shape).with_lipschitz(1.0);
+        let cam = Camera::default();
+        let (w, h) = (256, 256);
+        let traced = trace_image(&sdf, &cam, w, h, [200, 170, 120]);
+        let raster = surface_image(&sdf, &cam, w, h, &SurfaceOptions::default());
+        if let Ok(dir) = std::env::var("IDRAG_SAVE_RENDERS") {
+            traced.save(format!("{dir}/traced.png")).unwrap();
+            raster.save(format!("{dir}/raster.png")).unwrap();
+        }
+        let fg = |p: &Rgb<u8>| p.0 != BACKGROUND;
+        let (mut both, mut either, mut diff, mut n) = (0, 0, 0.0f64, 0);
+        for (a, b) in traced.pixels().zip(raster.pixels()) {
+            if fg(a) || fg(b) {
+                either += 1;
+            }
+            if fg(a) && fg(b) {
+                both += 1;
+                diff += (0..3).map(|k| (a.0[k] as f64 - b.0[k] as f64).abs()).sum::<f64>() / 3.0;
+                n += 1;
+            }
+        }
+        let iou = both as f64 / either as f64;
+        let mean = diff / n as f64;
+        assert!(iou > 0.99, "silhouette IoU {iou}");
+        assert!(mean < 2.0, "mean colour difference {mean} of 255");
+    }
+
+    #[test]
+    fn a_field_without_a_surface_gives_the_background() {
+        let empty = FnSdf::new(3, |_| 1.0).with_lipschitz(1.0);
+        let img = surface_image(&empty, &Camera::default(), 32, 32, &SurfaceOptions::default());
+        assert!(img.pixels().all(|p| p.0 == BACKGROUND));
     }
 }
