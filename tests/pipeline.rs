@@ -1226,3 +1226,72 @@ fn the_studio_page_drags_a_circle_in_headless_chromium() {
         "{summary}"
     );
 }
+
+/// Symmetric mean distance between two 2D point sets (brute force).
+fn point_set_chamfer(a: &[[f32; 2]], b: &[[f32; 2]]) -> f64 {
+    let one_way = |a: &[[f32; 2]], b: &[[f32; 2]]| {
+        a.iter()
+            .map(|p| {
+                b.iter()
+                    .map(|q| ((p[0] - q[0]) as f64).hypot((p[1] - q[1]) as f64))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .sum::<f64>()
+            / a.len() as f64
+    };
+    0.5 * (one_way(a, b) + one_way(b, a))
+}
+
+/// The adaptive mesher against the dense one at the same resolution: the same
+/// components (loops in 2D), watertight where dense is, Chamfer ≤ 1e-4.
+fn adaptive_matches_dense(name: &str, sdf: &dyn idrag_sdf::Sdf, res: usize) {
+    use idrag_mesh::{MeshOptions, ZeroSet, mesh_zero_set};
+    let mesh = |opts: MeshOptions| {
+        mesh_zero_set(sdf, &opts, &mut |_| {}).unwrap_or_else(|e| panic!("{name}: {e}"))
+    };
+    let adaptive = mesh(MeshOptions::at(res));
+    let dense = mesh(MeshOptions::dense(res));
+    assert!(
+        adaptive.stats.evaluated < dense.stats.evaluated,
+        "{name}: the adaptive mesher evaluated {} of {} points",
+        adaptive.stats.evaluated,
+        dense.stats.evaluated
+    );
+    match (adaptive.zero_set, dense.zero_set) {
+        (ZeroSet::Surface(a), ZeroSet::Surface(d)) => {
+            assert_eq!(a.components(), d.components(), "{name}: components");
+            assert_eq!(a.is_watertight(), d.is_watertight(), "{name}: watertight");
+            let c = idrag_mesh::chamfer(&a, &d, 20_000, 3).chamfer_l1;
+            assert!(c <= 1e-4, "{name}: Chamfer {c}");
+        }
+        (ZeroSet::Contour(a), ZeroSet::Contour(d)) => {
+            assert_eq!(a.loops.len(), d.loops.len(), "{name}: loops");
+            let c = point_set_chamfer(&a.points, &d.points);
+            assert!(c <= 1e-4, "{name}: Chamfer {c}");
+        }
+        _ => panic!("{name}: a surface and a contour"),
+    }
+}
+
+#[test]
+fn adaptive_meshes_are_the_dense_meshes_of_models_and_shipped_decoders() {
+    for family in idrag_shape::families::all() {
+        let model = (family.build)();
+        let sdf = idrag_shape::ProceduralSdf::new(&model, &model.defaults());
+        let res = if model.dim == 2 { 200 } else { 64 };
+        adaptive_matches_dense(family.name, &sdf, res);
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let device = burn::tensor::Device::flex();
+    for (run, shapes, res) in [
+        ("checkpoints/glyphs", 0..4, 256),
+        ("checkpoints/tables", 0..1, 96),
+    ] {
+        let ck = idrag_model::Checkpoint::load(&root.join(run), &device).unwrap();
+        let net = std::sync::Arc::new(idrag_model::DecoderNet::of(&ck.decoder));
+        for i in shapes {
+            let field = idrag_model::ShapeDecoder::new(net.clone(), &ck.code(i).unwrap());
+            adaptive_matches_dense(&format!("{run} shape {i}"), &field, res);
+        }
+    }
+}

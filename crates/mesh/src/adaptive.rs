@@ -159,7 +159,8 @@ impl Lattice<'_> {
             let pts: Vec<[f32; 3]> = chunk.iter().map(|&k| self.point(unkey(k))).collect();
             let v = &mut vals[..chunk.len()];
             self.sdf.eval_batch(&pts, v);
-            self.values.extend(chunk.iter().copied().zip(v.iter().copied()));
+            self.values
+                .extend(chunk.iter().copied().zip(v.iter().copied()));
             (self.progress)(MeshProgress {
                 evaluated: self.values.len(),
                 level,

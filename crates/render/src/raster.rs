@@ -204,7 +204,10 @@ mod tests {
             }
             if fg(a) && fg(b) {
                 both += 1;
-                diff += (0..3).map(|k| (a.0[k] as f64 - b.0[k] as f64).abs()).sum::<f64>() / 3.0;
+                diff += (0..3)
+                    .map(|k| (a.0[k] as f64 - b.0[k] as f64).abs())
+                    .sum::<f64>()
+                    / 3.0;
                 n += 1;
             }
         }
@@ -217,7 +220,13 @@ mod tests {
     #[test]
     fn a_field_without_a_surface_gives_the_background() {
         let empty = FnSdf::new(3, |_| 1.0).with_lipschitz(1.0);
-        let img = surface_image(&empty, &Camera::default(), 32, 32, &SurfaceOptions::default());
+        let img = surface_image(
+            &empty,
+            &Camera::default(),
+            32,
+            32,
+            &SurfaceOptions::default(),
+        );
         assert!(img.pixels().all(|p| p.0 == BACKGROUND));
     }
 }
