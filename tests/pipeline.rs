@@ -1174,8 +1174,9 @@ fn the_studio_edits_a_shipped_checkpoint_and_its_export_replays_with_idrag_edit(
     assert!(m["describe"].as_str().unwrap().contains("emoji"), "{m}");
 }
 
-#[test]
-fn the_studio_page_drags_a_circle_in_headless_chromium() {
+/// Whether the browser tests can run here; under `.ci/run` (IDRAG_REQUIRE_BROWSER) they
+/// must.
+fn browser_ready() -> bool {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let chromium = std::env::var("IDRAG_CHROMIUM").unwrap_or("/usr/bin/chromium".into());
     let ready = Path::new(&chromium).is_file()
@@ -1187,23 +1188,99 @@ fn the_studio_page_drags_a_circle_in_headless_chromium() {
             "the browser test needs {chromium} (apt-get install chromium) and `npm ci --prefix tests/e2e`"
         );
         eprintln!("skipped: no {chromium} or tests/e2e/node_modules (see .ci/run)");
-        return;
     }
-    let st = Studio::start(&["--model", "circle", "--param", "radius=0.3"]);
-    let out = tmp("studio-e2e");
+    ready
+}
+
+/// Runs a browser script against a studio; the JSON summary it prints last.
+fn browser_script(script: &str, st: &Studio, out: &Path) -> serde_json::Value {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let o = Command::new("node")
-        .arg(root.join("tests/e2e/studio.mjs"))
+        .arg(root.join("tests/e2e").join(script))
         .arg(format!("http://{}/", st.addr))
-        .arg(&out)
+        .arg(out)
         .output()
         .expect("node runs");
     assert!(
         o.status.success(),
-        "the browser test failed:\n{}\n{}",
+        "the browser test {script} failed:\n{}\n{}",
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
-    let summary = json(String::from_utf8_lossy(&o.stdout).lines().last().unwrap());
+    json(String::from_utf8_lossy(&o.stdout).lines().last().unwrap())
+}
+
+#[test]
+fn the_studio_draws_a_table_decoder_with_webgl_and_a_drag_up_edits_it() {
+    if !browser_ready() {
+        return;
+    }
+    let st = Studio::start(&["--model", "checkpoints/tables", "--shape", "0"]);
+    let out = tmp("studio-e2e-3d");
+    let summary = browser_script("studio3d.mjs", &st, &out);
+    for shot in ["before.png", "orbited.png", "after.png", "page.png"] {
+        assert!(out.join(shot).is_file(), "{shot}");
+    }
+    eprintln!(
+        "studio 3D: release to surface {} ms (edit {} s)",
+        summary["release_to_surface_ms"], summary["edit_seconds"]
+    );
+    // The exported edit replays with `idrag edit` to the latent the page showed.
+    let replay = out.join("replay");
+    ok(&[
+        "edit",
+        "--model",
+        "checkpoints/tables",
+        "--shape",
+        "0",
+        "--spec",
+        s(&out.join("edit.json")),
+        "--out",
+        s(&replay),
+    ]);
+    let result = json(&std::fs::read_to_string(replay.join("result.json")).unwrap());
+    let page = summary["latent"].as_array().unwrap();
+    let replayed = result["latent"].as_array().unwrap();
+    assert_eq!(page.len(), replayed.len());
+    for (a, b) in page.iter().zip(replayed) {
+        let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+        assert!(
+            (a - b).abs() <= 1e-6 * a.abs().max(1.0),
+            "latent {a} vs replayed {b}"
+        );
+    }
+    // The drag's target lies on the edited surface (probed on the replayed latent).
+    let t: Vec<String> = summary["target"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.to_string())
+        .collect();
+    let probe = json(&ok(&[
+        "probe",
+        "--model",
+        "checkpoints/tables",
+        "--latent",
+        s(&replay.join("result.json")),
+        "--point",
+        &t.join(","),
+        "--json",
+    ]));
+    let f = probe["points"][0]["value"].as_f64().unwrap_or(f64::NAN);
+    assert!(
+        f.abs() <= 2e-3,
+        "the target is {f} off the edited surface: {probe}"
+    );
+}
+
+#[test]
+fn the_studio_page_drags_a_circle_in_headless_chromium() {
+    if !browser_ready() {
+        return;
+    }
+    let st = Studio::start(&["--model", "circle", "--param", "radius=0.3"]);
+    let out = tmp("studio-e2e");
+    let summary = browser_script("studio.mjs", &st, &out);
     for shot in ["before.png", "after.png", "page.png"] {
         assert!(out.join(shot).is_file(), "{shot}");
     }

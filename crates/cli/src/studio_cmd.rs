@@ -91,12 +91,6 @@ impl Document for Opened {
     fn replay_command(&self) -> String {
         self.replay.clone()
     }
-    fn obj(&self, theta: &[f64], resolution: usize) -> Result<String, String> {
-        let sdf = self.loaded.sdf_at(theta);
-        crate::gen_cmd::mesh_field(sdf.as_ref(), resolution)
-            .map(|m| m.to_obj())
-            .map_err(|e| format!("{e:#}"))
-    }
 }
 
 /// The `idrag edit` line that replays an exported edit file on this model.

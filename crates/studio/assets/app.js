@@ -1,16 +1,20 @@
 // The studio page: draws the shape, turns clicks into picks and drags into edits,
-// and shows what the server reports. All geometry (picking, solving, rendering) is
-// the server's; the page only maps pixels to the field's coordinates (2D) or to
-// the camera's rays and screen-parallel planes (3D, as the paper's tool does).
+// and shows what the server reports. 2D: the server's field image. 3D: the server's
+// mesh of the field, drawn here with WebGL (viewer.js), so orbit and zoom need no
+// request; a click casts the camera ray at that mesh and the server moves the hit
+// onto the exact surface. Drag targets move on the plane through the picked point
+// parallel to the screen, as the paper's tool does.
+
+import { MeshView } from "/viewer.js";
 
 const $ = (id) => document.getElementById(id);
 const canvas = $("view");
 const ctx = canvas.getContext("2d");
 const W = canvas.width;
-// Render sizes at rest and while the camera moves (paper §4: lower while moving).
-// A neural 3D view costs a decoder evaluation per ray and step, so it gets fewer.
-let FULL = { 2: 512, 3: 320 };
-let MOVING = 96;
+// 2D: the field image's size. 3D: the mesh's resolution (the server's default).
+const FULL = 512;
+let meshView = null;
+let meshLoaded = null; // {vertices, triangles, ms} of the last mesh
 
 let model = null;
 let session = null;
@@ -21,10 +25,18 @@ let extras = []; // pins and floating points: {kind, point}
 let drag = null; // {source, from: [px, py], to: [px, py], up: bool}
 let orbit = null; // {from, orbit, elevation}
 let rendering = false;
-let pendingRender = null;
+let pendingRender = false;
 let lastDrag = null; // the drag of the current edit, for drawing
 
-window.studio = { get model() { return model; }, get session() { return session; }, get state() { return state; } };
+window.studio = {
+  get model() { return model; },
+  get session() { return session; },
+  get state() { return state; },
+  get mesh() { return meshLoaded && { ...meshLoaded, version: meshView.version }; },
+  get camera() { return cam; },
+  // The mesh under a pixel of the view (3D), as a click would find it.
+  surfaceAt: (px, py) => (meshView ? meshView.intersect(cam, px, py, W) : null),
+};
 
 function setState(s) { document.body.dataset.state = s; }
 
@@ -130,7 +142,8 @@ function arrow(a, b, colour) {
 
 function draw() {
   ctx.clearRect(0, 0, W, W);
-  if (image) ctx.drawImage(image, 0, 0, W, W);
+  if (meshView) meshView.draw(cam);
+  else if (image) ctx.drawImage(image, 0, 0, W, W);
   if (lastDrag && !drag) {
     arrow(lastDrag.source, lastDrag.target, "rgba(200,40,40,0.5)");
     marker(lastDrag.target, "target", "rgba(230,60,60,0.6)");
@@ -150,22 +163,29 @@ function variant() {
   return $("baseline").checked && state && state.edit && state.edit.baseline ? "baseline" : "current";
 }
 
-async function render(size) {
-  if (rendering) { pendingRender = size; return; }
+// Fetches the shape of the shown variant: 2D its field image, 3D its mesh.
+async function render() {
+  if (rendering) { pendingRender = true; return; }
   rendering = true;
   canvas.classList.add("stale");
   try {
-    let q = `size=${size}&variant=${variant()}`;
-    if (model.dim === 3) q += `&orbit=${cam.orbit}&elevation=${cam.elevation}&distance=${cam.distance}`;
-    const blob = await api("GET", sess(`/view?${q}`));
-    image = await createImageBitmap(blob);
+    if (model.dim === 3) {
+      const t0 = performance.now();
+      const r = await fetch(sess(`/mesh?variant=${variant()}`));
+      if (!r.ok) throw new Error((await r.json()).error || r.statusText);
+      const info = meshView.setMesh(await r.arrayBuffer());
+      meshLoaded = { ...info, ms: performance.now() - t0, at: performance.now() };
+    } else {
+      const blob = await api("GET", sess(`/view?size=${FULL}&variant=${variant()}`));
+      image = await createImageBitmap(blob);
+    }
     draw();
   } catch (e) {
     status(`render: ${e.message}`, true);
   } finally {
     rendering = false;
     canvas.classList.remove("stale");
-    if (pendingRender !== null) { const s = pendingRender; pendingRender = null; render(s); }
+    if (pendingRender) { pendingRender = false; await render(); }
   }
 }
 
@@ -196,10 +216,7 @@ function showState() {
   } else {
     $("parameters").innerHTML = `<h2>Latent code</h2><p>|z| = ${fmt(state.latent_norm)}, |z − z<sub>opened</sub>| = ${fmt(state.latent_change)}</p>`;
   }
-  // Marching cubes of a neural field costs a decoder evaluation per grid point
-  // (96³ ≈ 14 s for the 4 × 256 tables decoder here).
-  const res = model.kind === "neural" ? 96 : 128;
-  const shape = model.dim === 3 ? `shape.obj?resolution=${res}` : "shape.png?size=1024";
+  const shape = model.dim === 3 ? "shape.obj?resolution=128" : "shape.png?size=1024";
   $("export-shape").href = sess(`/export/${shape}&variant=${variant()}`);
   $("export-shape").textContent = model.dim === 3 ? "shape.obj" : "shape.png";
   $("export-shape").download = model.dim === 3 ? "shape.obj" : "shape.png";
@@ -211,7 +228,7 @@ function showState() {
 async function refresh() {
   state = await api("GET", sess(""));
   showState();
-  await render(FULL[model.dim]);
+  await render();
 }
 
 // ---- edits ----
@@ -302,9 +319,13 @@ function pixel(ev) {
 }
 
 async function pickAt(px) {
-  const body = model.dim === 2
-    ? { point: pixelToWorld(px), radius: (12 * 2 * model.extent) / W }
-    : { pixel: px, size: W, camera: cam };
+  let body;
+  if (model.dim === 2) body = { point: pixelToWorld(px), radius: (12 * 2 * model.extent) / W };
+  else {
+    const hit = meshView.intersect(cam, px[0], px[1], W);
+    if (!hit) throw new Error("no surface there");
+    body = { hit: hit.point };
+  }
   return api("POST", sess("/pick"), body);
 }
 
@@ -363,7 +384,7 @@ window.addEventListener("mousemove", (ev) => {
     const px = pixel(ev);
     cam.orbit = orbit.orbit - (px[0] - orbit.from[0]) * 0.4;
     cam.elevation = Math.max(-85, Math.min(85, orbit.elevation + (px[1] - orbit.from[1]) * 0.4));
-    render(MOVING);
+    draw();
   }
 });
 
@@ -373,17 +394,14 @@ window.addEventListener("mouseup", (ev) => {
     drag.up = true;
     if (drag.source) finishDrag();
   }
-  if (orbit) { orbit = null; status(""); render(FULL[3]); }
+  if (orbit) { orbit = null; status(""); }
 });
 
-let zoomTimer = null;
 canvas.addEventListener("wheel", (ev) => {
   if (!model || model.dim !== 3) return;
   ev.preventDefault();
   cam.distance = Math.max(1.2, Math.min(20, cam.distance * Math.exp(ev.deltaY * 0.001)));
-  render(MOVING);
-  clearTimeout(zoomTimer);
-  zoomTimer = setTimeout(() => render(FULL[3]), 250);
+  draw();
 }, { passive: false });
 
 // ---- buttons ----
@@ -392,7 +410,7 @@ async function history(what) {
   try {
     state = await api("POST", sess(`/${what}`));
     showState();
-    await render(FULL[model.dim]);
+    await render();
     status(`${what}: edit ${state.position} of ${state.length}`);
   } catch (e) { status(e.message, true); }
 }
@@ -410,7 +428,7 @@ $("baseline").onchange = async () => {
     await follow("baseline");
   } else {
     showState();
-    await render(FULL[model.dim]);
+    await render();
   }
 };
 
@@ -418,7 +436,8 @@ async function start() {
   try {
     model = await api("GET", "/api/model");
     cam = { ...model.camera };
-    if (model.dim === 3 && model.kind === "neural") { FULL = { 2: 512, 3: 160 }; MOVING = 48; }
+    document.body.dataset.dim = model.dim;
+    if (model.dim === 3) meshView = new MeshView($("gl"));
     $("model-name").textContent = model.describe;
     $("help").textContent = model.dim === 2
       ? "Click on the outline and drag: the point follows the mouse. Shift+click pins, Alt+click floats."
@@ -426,7 +445,7 @@ async function start() {
     state = await api("POST", "/api/sessions");
     session = state.session;
     showState();
-    await render(FULL[model.dim]);
+    await render();
     setState("idle");
     status("ready");
   } catch (e) {

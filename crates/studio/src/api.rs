@@ -2,8 +2,9 @@
 //! meshes. Every refusal is a 4xx with `{"error": "..."}` naming what was wrong.
 
 use crate::document::{Document, ModelKind};
-use crate::pick::{Picked, pick_3d, snap_2d};
+use crate::pick::{Picked, pick_3d, snap_2d, snap_3d};
 use crate::session::{Entry, Job, JobKind, JobState, JobStatus, Outcome, Session, export_spec};
+use crate::surface;
 use axum::extract::rejection::{JsonRejection, QueryRejection};
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
@@ -19,6 +20,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 const INDEX: &str = include_str!("../assets/index.html");
 const APP_JS: &str = include_str!("../assets/app.js");
+const VIEWER_JS: &str = include_str!("../assets/viewer.js");
 const STYLE: &str = include_str!("../assets/style.css");
 
 /// Sessions kept at once; the least recently used idle one goes first.
@@ -211,6 +213,10 @@ impl Studio {
                 get(|| async { ([(header::CONTENT_TYPE, "text/javascript")], APP_JS) }),
             )
             .route(
+                "/viewer.js",
+                get(|| async { ([(header::CONTENT_TYPE, "text/javascript")], VIEWER_JS) }),
+            )
+            .route(
                 "/style.css",
                 get(|| async { ([(header::CONTENT_TYPE, "text/css")], STYLE) }),
             )
@@ -218,6 +224,7 @@ impl Studio {
             .route("/api/sessions", post(new_session))
             .route("/api/sessions/{id}", get(state))
             .route("/api/sessions/{id}/view", get(view))
+            .route("/api/sessions/{id}/mesh", get(surface_mesh))
             .route("/api/sessions/{id}/pick", post(pick))
             .route("/api/sessions/{id}/edit", post(edit))
             .route("/api/sessions/{id}/baseline", post(baseline))
@@ -580,7 +587,9 @@ struct PickRequest {
     point: Option<Vec<f64>>,
     /// 2D: how far from the click the surface may be (default 0.1).
     radius: Option<f64>,
-    /// 3D: the clicked pixel of a `size` view seen through `camera`.
+    /// 3D: where the page's ray met its mesh; the server moves it onto the surface.
+    hit: Option<[f32; 3]>,
+    /// 3D, without a mesh: the clicked pixel of a `size` view seen through `camera`.
     pixel: Option<[f32; 2]>,
     size: Option<u32>,
     camera: Option<CameraSpec>,
@@ -608,12 +617,19 @@ async fn pick(
             return Err(ApiError::bad("`radius` must be in (0, 2]"));
         }
         blocking(move || snap_2d(doc.sdf_at(&theta).as_ref(), [p[0], p[1]], radius)).await?
+    } else if let Some(hit) = r.hit {
+        if !hit.iter().all(|v| v.is_finite()) {
+            return Err(ApiError::bad(format!(
+                "`hit` must be three finite numbers, not {hit:?}"
+            )));
+        }
+        blocking(move || snap_3d(doc.sdf_at(&theta).as_ref(), hit)).await?
     } else {
         let (px, size) = match (r.pixel, r.size) {
             (Some(px), Some(size)) => (px, size),
             _ => {
                 return Err(ApiError::bad(
-                    "a 3D pick needs `pixel`: [x, y], `size` and `camera`",
+                    "a 3D pick needs `hit`: [x, y, z] (a point on the view's mesh), or `pixel`: [x, y], `size` and `camera`",
                 ));
             }
         };
@@ -799,18 +815,54 @@ async fn export_obj(
             "a 2D model exports its picture: export/shape.png",
         ));
     }
-    let res = q.resolution.unwrap_or(96);
-    if !(8..=256).contains(&res) {
-        return Err(ApiError::bad(format!(
-            "resolution must be 8..=256, not {res}"
-        )));
-    }
+    let res = mesh_resolution(&q)?;
     let theta = variant_theta(&lock(st.session(&id)?.as_ref()), q.variant)?;
     let doc = st.doc().clone();
-    let obj = blocking(move || doc.obj(&theta, res))
+    let obj = blocking(move || surface::mesh(doc.sdf_at(&theta).as_ref(), res).map(|m| m.to_obj()))
         .await?
         .map_err(ApiError::bad)?;
     Ok(download("model/obj", "shape.obj", obj))
+}
+
+fn mesh_resolution(q: &ViewQuery) -> ApiResult<usize> {
+    let res = q.resolution.unwrap_or(surface::DEFAULT_RESOLUTION);
+    if !surface::RESOLUTIONS.contains(&res) {
+        return Err(ApiError::bad(format!(
+            "resolution must be {}..={}, not {res}",
+            surface::RESOLUTIONS.start(),
+            surface::RESOLUTIONS.end()
+        )));
+    }
+    Ok(res)
+}
+
+/// The 3D shape for the page's WebGL view ([`surface::encode`]'s binary).
+async fn surface_mesh(
+    State(st): State<Studio>,
+    Path(id): Path<String>,
+    q: Result<Query<ViewQuery>, QueryRejection>,
+) -> ApiResult<Response> {
+    let Query(q) = q?;
+    if st.doc().dim() != 3 {
+        return Err(ApiError::bad("a 2D model has no surface mesh: GET view"));
+    }
+    let res = mesh_resolution(&q)?;
+    let theta = variant_theta(&lock(st.session(&id)?.as_ref()), q.variant)?;
+    let doc = st.doc().clone();
+    let bytes = blocking(move || {
+        let sdf = doc.sdf_at(&theta);
+        surface::mesh(sdf.as_ref(), res).map(|m| surface::encode(sdf.as_ref(), &m))
+    })
+    .await?
+    .map_err(ApiError::bad)?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        bytes,
+    )
+        .into_response())
 }
 
 async fn export_png(

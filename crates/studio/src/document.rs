@@ -45,6 +45,4 @@ pub trait Document: Send + Sync + 'static {
     /// The `idrag edit` command that replays an exported edit file `EDIT.json`
     /// (the file carries the state the edit started from).
     fn replay_command(&self) -> String;
-    /// The shape at θ as OBJ text (3D models).
-    fn obj(&self, theta: &[f64], resolution: usize) -> Result<String, String>;
 }

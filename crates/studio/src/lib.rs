@@ -23,11 +23,13 @@ mod api;
 mod document;
 mod pick;
 mod session;
+mod surface;
 
 pub use api::{MAX_ITERATIONS, Studio};
 pub use document::{Document, ModelKind};
-pub use pick::{Picked, pick_3d, snap_2d};
+pub use pick::{Picked, SNAP_3D, pick_3d, snap_2d, snap_3d};
 pub use session::{Entry, JobKind, JobState, JobStatus, Outcome, Session, export_spec};
+pub use surface::{DEFAULT_RESOLUTION, encode as encode_surface, mesh as surface_mesh};
 
 use std::net::SocketAddr;
 

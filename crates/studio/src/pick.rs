@@ -1,11 +1,11 @@
 //! Picking: a click becomes a point on the surface `f(θ, x) = 0`.
 //!
-//! 2D: Newton steps from the click, `x ← x − f ∇f / |∇f|²` (∇f by central
-//! differences of the field's values), accepted if the surface point is within the
-//! snap radius of the click. 3D: the camera ray through the pixel, sampled in one
-//! batch for its first outside-to-inside crossing, refined by bisection, then the
-//! same Newton steps. Only values are asked of the field ([`Sdf`]), so picking
-//! works the same on procedural and neural fields.
+//! 2D: Newton steps from the click, `x ← x − f ∇f / |∇f|²` (∇f from
+//! [`Sdf::gradient_batch`]), accepted if the surface point is within the snap radius
+//! of the click. 3D: where the page's ray met its mesh (within a mesh cell of the
+//! surface), the same Newton steps ([`snap_3d`]); without a mesh, the camera ray
+//! through the pixel, sampled in one batch for its first outside-to-inside crossing,
+//! refined by bisection, then Newton ([`pick_3d`]).
 
 use idrag_render::{Camera, Sdf, first_entry};
 
@@ -18,37 +18,19 @@ pub struct Picked {
     pub value: f64,
 }
 
-const H: f32 = 1e-4;
-
-fn eval(sdf: &dyn Sdf, pts: &[[f32; 3]]) -> Vec<f32> {
-    let mut v = vec![0.0; pts.len()];
-    sdf.eval_batch(pts, &mut v);
-    v
-}
-
-/// Value and central-difference gradient at `x` (2D fields ignore z).
-fn value_gradient(sdf: &dyn Sdf, x: [f32; 3], dim: usize) -> (f32, [f32; 3]) {
-    let mut pts = vec![x];
-    for k in 0..dim {
-        for s in [H, -H] {
-            let mut q = x;
-            q[k] += s;
-            pts.push(q);
-        }
-    }
-    let v = eval(sdf, &pts);
-    let mut g = [0.0; 3];
-    for k in 0..dim {
-        g[k] = (v[1 + 2 * k] - v[2 + 2 * k]) / (2.0 * H);
-    }
-    (v[0], g)
+/// Value and gradient at `x` (the field's own gradient: analytic for decoders, central
+/// differences for fields without one).
+fn value_gradient(sdf: &dyn Sdf, x: [f32; 3]) -> (f32, [f32; 3]) {
+    let (mut v, mut g) = ([0.0], [[0.0; 3]]);
+    sdf.gradient_batch(&[x], &mut v, &mut g);
+    (v[0], g[0])
 }
 
 /// Newton steps onto the zero set from `x`; `None` if the gradient vanishes or
 /// the steps do not settle.
 fn newton(sdf: &dyn Sdf, mut x: [f32; 3], dim: usize) -> Option<([f32; 3], f32, [f32; 3])> {
     for _ in 0..40 {
-        let (f, g) = value_gradient(sdf, x, dim);
+        let (f, g) = value_gradient(sdf, x);
         let g2 = g.iter().map(|v| v * v).sum::<f32>();
         if !(f.is_finite() && g2.is_finite()) || g2 < 1e-12 {
             return None;
@@ -60,7 +42,7 @@ fn newton(sdf: &dyn Sdf, mut x: [f32; 3], dim: usize) -> Option<([f32; 3], f32, 
             x[k] -= f * g[k] / g2;
         }
     }
-    let (f, g) = value_gradient(sdf, x, dim);
+    let (f, g) = value_gradient(sdf, x);
     let g2 = g.iter().map(|v| v * v).sum::<f32>();
     (g2 > 1e-12 && f.abs() / g2.sqrt() < 1e-4).then_some((x, f, g))
 }
@@ -80,6 +62,17 @@ pub fn snap_2d(sdf: &dyn Sdf, click: [f64; 2], radius: f64) -> Option<Picked> {
     let (x, f, g) = newton(sdf, start, 2)?;
     let moved = ((x[0] - start[0]).powi(2) + (x[1] - start[1]).powi(2)).sqrt() as f64;
     (moved <= radius).then(|| picked(x, f, g, 2))
+}
+
+/// How far a 3D hit on the page's mesh may be from the surface: a few mesh cells.
+pub const SNAP_3D: f32 = 0.05;
+
+/// The surface point Newton reaches from `hit` (a point on the page's mesh), if it
+/// is within [`SNAP_3D`] of it.
+pub fn snap_3d(sdf: &dyn Sdf, hit: [f32; 3]) -> Option<Picked> {
+    let (x, f, g) = newton(sdf, hit, 3)?;
+    let moved = (0..3).map(|k| (x[k] - hit[k]).powi(2)).sum::<f32>().sqrt();
+    (moved <= SNAP_3D).then(|| picked(x, f, g, 3))
 }
 
 /// The first surface point along the camera ray through pixel (px, py) of a
@@ -160,6 +153,22 @@ mod tests {
         assert!(
             pick_3d(&sphere(0.5), &cam, 2.0, 2.0, 128, 128).is_none(),
             "a corner misses"
+        );
+    }
+
+    #[test]
+    fn a_hit_near_the_sphere_snaps_onto_it_along_its_normal() {
+        let p = snap_3d(&sphere(0.5), [0.3, 0.4 * 1.02, 0.0]).expect("a snap");
+        let r = p.point.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!((r - 0.5).abs() < 1e-5, "{:?}", p.point);
+        assert!(
+            (p.normal[0] - p.point[0] / r).abs() < 1e-3,
+            "{:?}",
+            p.normal
+        );
+        assert!(
+            snap_3d(&sphere(0.5), [0.0, 0.0, 0.2]).is_none(),
+            "0.3 inside"
         );
     }
 }

@@ -65,9 +65,6 @@ impl Document for Procedural {
     fn replay_command(&self) -> String {
         "idrag edit --model test --spec EDIT.json --out OUT".into()
     }
-    fn obj(&self, _theta: &[f64], resolution: usize) -> Result<String, String> {
-        Ok(format!("# {resolution}\nv 0 0 0\n"))
-    }
 }
 
 fn studio(name: &str, overrides: &[(&str, f64)]) -> Studio {
@@ -559,5 +556,47 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
     )
     .await;
     assert_eq!(obj.status, StatusCode::OK);
-    assert!(String::from_utf8_lossy(&obj.body).starts_with("# 16"));
+    // The real export: a sphere of the edited radius about the (frozen) centre.
+    let text = String::from_utf8_lossy(&obj.body).to_string();
+    let centre: Vec<f64> = (1..4)
+        .map(|k| s["parameters"][k]["value"].as_f64().unwrap())
+        .collect();
+    let vertices: Vec<Vec<f64>> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("v "))
+        .map(|l| l.split_whitespace().map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert!(vertices.len() > 100 && text.lines().any(|l| l.starts_with("f ")));
+    for v in &vertices {
+        let r = (0..3)
+            .map(|k| (v[k] - centre[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!((r - radius).abs() < 0.01, "vertex at radius {r}");
+    }
+    // The WebGL view's mesh: the same surface, with the field's unit normals.
+    let m = call(
+        &st,
+        Method::GET,
+        &format!("/api/sessions/{id}/mesh?resolution=32"),
+        None,
+    )
+    .await;
+    assert_eq!(m.status, StatusCode::OK, "{}", m.error());
+    let b = &m.body;
+    assert_eq!(&b[..4], b"IDRM");
+    let word = |i: usize| u32::from_le_bytes(b[4 * i..4 * i + 4].try_into().unwrap());
+    let (n, faces) = (word(1) as usize, word(2) as usize);
+    assert_eq!(b.len(), 12 + 24 * n + 12 * faces);
+    let float = |i: usize| f32::from_le_bytes(b[12 + 4 * i..16 + 4 * i].try_into().unwrap()) as f64;
+    for i in 0..n {
+        let p: Vec<f64> = (0..3).map(|k| float(3 * i + k) - centre[k]).collect();
+        let nrm: Vec<f64> = (0..3).map(|k| float(3 * n + 3 * i + k)).collect();
+        let r = p.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!((r - radius).abs() < 0.01, "vertex at radius {r}");
+        let along: f64 = (0..3).map(|k| nrm[k] * p[k] / r).sum();
+        assert!(along > 0.999, "normal · radial direction {along}");
+    }
+    let last = word(3 + 6 * n + 3 * faces - 1) as usize;
+    assert!(last < n);
 }

@@ -1,0 +1,162 @@
+// The 3D view: a WebGL2 drawing of the mesh the server sends (GET mesh), with the
+// field's normals at its vertices and the server renderer's shading, seen through
+// the same orbit camera as idrag_render::Camera. Orbit and zoom only redraw; picking
+// casts the camera ray at the mesh here, and the server moves the hit onto the exact
+// surface.
+
+const VERTEX = `#version 300 es
+uniform vec3 eye, right, up, forward;
+uniform float tanHalf;
+in vec3 position;
+in vec3 normal;
+out vec3 vNormal;
+out vec3 vPosition;
+void main() {
+  vec3 d = position - eye;
+  float z = dot(d, forward);
+  const float near = 0.05, far = 50.0;
+  gl_Position = vec4(dot(d, right) / tanHalf, dot(d, up) / tanHalf,
+                     (z * (far + near) - 2.0 * far * near) / (far - near), z);
+  vNormal = normal;
+  vPosition = position;
+}`;
+
+// idrag_render's shade(): ambient, diffuse from a fixed light, a rim, a highlight.
+const FRAGMENT = `#version 300 es
+precision highp float;
+uniform vec3 eye;
+uniform vec3 colour;
+in vec3 vNormal;
+in vec3 vPosition;
+out vec4 outColour;
+void main() {
+  vec3 n = normalize(vNormal);
+  vec3 dir = normalize(vPosition - eye);
+  vec3 light = normalize(vec3(0.4, 0.8, 0.5));
+  float diffuse = max(dot(n, light), 0.0);
+  float rim = pow(1.0 - abs(dot(n, -dir)), 2.0) * 0.2;
+  float spec = pow(max(dot(n, normalize(light - dir)), 0.0), 40.0) * 0.35;
+  float shade = 0.22 + 0.7 * diffuse + rim;
+  outColour = vec4(min(colour * shade + vec3(spec), vec3(1.0)), 1.0);
+}`;
+
+const BACKGROUND = [250 / 255, 250 / 255, 250 / 255];
+const COLOUR = [200 / 255, 170 / 255, 120 / 255];
+
+const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+const norm = (a) => { const l = Math.hypot(...a) || 1e-12; return a.map((v) => v / l); };
+const rad = (d) => (d * Math.PI) / 180;
+
+/// The orbit camera of idrag_render::Camera (target at the origin).
+export function cameraFrame(cam) {
+  const a = rad(cam.orbit), e = rad(cam.elevation);
+  const eye = [cam.distance * Math.cos(e) * Math.sin(a), cam.distance * Math.sin(e), cam.distance * Math.cos(e) * Math.cos(a)];
+  const forward = norm(sub([0, 0, 0], eye));
+  const right = norm(cross(forward, [0, 1, 0]));
+  return { eye, right, up: cross(right, forward), forward, tanHalf: Math.tan(rad(cam.fov) / 2) };
+}
+
+function compile(gl, type, source) {
+  const s = gl.createShader(type);
+  gl.shaderSource(s, source);
+  gl.compileShader(s);
+  if (!gl.getShaderParameter(s, gl.COMPILE_STATUS)) throw new Error(`shader: ${gl.getShaderInfoLog(s)}`);
+  return s;
+}
+
+export class MeshView {
+  constructor(canvas) {
+    const gl = canvas.getContext("webgl2", { antialias: true, preserveDrawingBuffer: true });
+    if (!gl) throw new Error("this browser has no WebGL2");
+    this.gl = gl;
+    this.canvas = canvas;
+    const prog = gl.createProgram();
+    gl.attachShader(prog, compile(gl, gl.VERTEX_SHADER, VERTEX));
+    gl.attachShader(prog, compile(gl, gl.FRAGMENT_SHADER, FRAGMENT));
+    gl.linkProgram(prog);
+    if (!gl.getProgramParameter(prog, gl.LINK_STATUS)) throw new Error(`program: ${gl.getProgramInfoLog(prog)}`);
+    this.prog = prog;
+    this.vao = gl.createVertexArray();
+    this.buffers = { position: gl.createBuffer(), normal: gl.createBuffer(), index: gl.createBuffer() };
+    this.count = 0;
+    this.positions = null;
+    this.indices = null;
+    this.version = 0;
+  }
+
+  /// Takes the server's binary mesh (crates/studio/src/surface.rs).
+  setMesh(buffer) {
+    const head = new DataView(buffer, 0, 12);
+    const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
+    if (magic !== "IDRM") throw new Error("not a mesh from the studio");
+    const n = head.getUint32(4, true), m = head.getUint32(8, true);
+    if (buffer.byteLength !== 12 + 24 * n + 12 * m) throw new Error("a truncated mesh");
+    this.positions = new Float32Array(buffer, 12, 3 * n);
+    const normals = new Float32Array(buffer, 12 + 12 * n, 3 * n);
+    this.indices = new Uint32Array(buffer, 12 + 24 * n, 3 * m);
+    const gl = this.gl;
+    gl.bindVertexArray(this.vao);
+    for (const [name, data] of [["position", this.positions], ["normal", normals]]) {
+      const loc = gl.getAttribLocation(this.prog, name);
+      gl.bindBuffer(gl.ARRAY_BUFFER, this.buffers[name]);
+      gl.bufferData(gl.ARRAY_BUFFER, data, gl.STATIC_DRAW);
+      gl.enableVertexAttribArray(loc);
+      gl.vertexAttribPointer(loc, 3, gl.FLOAT, false, 0, 0);
+    }
+    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, this.buffers.index);
+    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, this.indices, gl.STATIC_DRAW);
+    gl.bindVertexArray(null);
+    this.count = 3 * m;
+    this.version += 1;
+    return { vertices: n, triangles: m };
+  }
+
+  draw(cam) {
+    const gl = this.gl;
+    gl.viewport(0, 0, this.canvas.width, this.canvas.height);
+    gl.clearColor(...BACKGROUND, 1);
+    gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
+    if (!this.count) return;
+    const f = cameraFrame(cam);
+    gl.useProgram(this.prog);
+    for (const k of ["eye", "right", "up", "forward"]) gl.uniform3fv(gl.getUniformLocation(this.prog, k), f[k]);
+    gl.uniform1f(gl.getUniformLocation(this.prog, "tanHalf"), f.tanHalf);
+    gl.uniform3fv(gl.getUniformLocation(this.prog, "colour"), COLOUR);
+    gl.enable(gl.DEPTH_TEST);
+    gl.bindVertexArray(this.vao);
+    gl.drawElements(gl.TRIANGLES, this.count, gl.UNSIGNED_INT, 0);
+    gl.bindVertexArray(null);
+  }
+
+  /// The nearest point where the camera ray through pixel (px, py) of a size × size
+  /// view meets the mesh, and that triangle's normal; null if it misses.
+  intersect(cam, px, py, size) {
+    if (!this.indices) return null;
+    const f = cameraFrame(cam);
+    const sx = (2 * px / size - 1) * f.tanHalf, sy = (1 - 2 * py / size) * f.tanHalf;
+    const d = norm([0, 1, 2].map((k) => f.forward[k] + sx * f.right[k] + sy * f.up[k]));
+    const P = this.positions, I = this.indices;
+    let best = Infinity, normal = null;
+    // Möller–Trumbore over every triangle.
+    for (let t = 0; t < I.length; t += 3) {
+      const a = 3 * I[t], b = 3 * I[t + 1], c = 3 * I[t + 2];
+      const e1 = [P[b] - P[a], P[b + 1] - P[a + 1], P[b + 2] - P[a + 2]];
+      const e2 = [P[c] - P[a], P[c + 1] - P[a + 1], P[c + 2] - P[a + 2]];
+      const p = cross(d, e2);
+      const det = dot(e1, p);
+      if (Math.abs(det) < 1e-12) continue;
+      const s = [f.eye[0] - P[a], f.eye[1] - P[a + 1], f.eye[2] - P[a + 2]];
+      const u = dot(s, p) / det;
+      if (u < 0 || u > 1) continue;
+      const q = cross(s, e1);
+      const v = dot(d, q) / det;
+      if (v < 0 || u + v > 1) continue;
+      const dist = dot(e2, q) / det;
+      if (dist > 1e-6 && dist < best) { best = dist; normal = norm(cross(e1, e2)); }
+    }
+    if (!normal) return null;
+    return { point: [0, 1, 2].map((k) => f.eye[k] + best * d[k]), normal };
+  }
+}

@@ -1,0 +1,57 @@
+//! The shape as the page's WebGL view draws it: the adaptive mesh of the field, with
+//! normals from the field's gradient at the vertices, in a compact binary.
+//!
+//! Layout (little-endian): `b"IDRM"`, `u32` vertex count `n`, `u32` triangle count
+//! `m`, then `3n` `f32` positions, `3n` `f32` unit normals and `3m` `u32` indices.
+
+use idrag_mesh::{Mesh, MeshOptions, ZeroSet, mesh_zero_set};
+use idrag_render::Sdf;
+
+/// The page's mesh resolution, and the range a request may ask for.
+pub const DEFAULT_RESOLUTION: usize = 128;
+pub const RESOLUTIONS: std::ops::RangeInclusive<usize> = 16..=256;
+
+/// The zero set of a 3D field at `resolution` (adaptive).
+pub fn mesh(sdf: &dyn Sdf, resolution: usize) -> Result<Mesh, String> {
+    match mesh_zero_set(sdf, &MeshOptions::at(resolution), &mut |_| {}) {
+        Ok(m) => match m.zero_set {
+            ZeroSet::Surface(m) => Ok(m),
+            ZeroSet::Contour(_) => Err("a 2D model has no surface mesh".into()),
+        },
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// `mesh` in the binary layout above, normals from `sdf`'s gradient.
+pub fn encode(sdf: &dyn Sdf, mesh: &Mesh) -> Vec<u8> {
+    let n = mesh.vertices.len();
+    let (mut v, mut g) = (vec![0.0; n], vec![[0.0f32; 3]; n]);
+    sdf.gradient_batch(&mesh.vertices, &mut v, &mut g);
+    let mut out = Vec::with_capacity(12 + 24 * n + 12 * mesh.faces.len());
+    out.extend_from_slice(b"IDRM");
+    out.extend_from_slice(&(n as u32).to_le_bytes());
+    out.extend_from_slice(&(mesh.faces.len() as u32).to_le_bytes());
+    for p in &mesh.vertices {
+        for c in p {
+            out.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    for (i, grad) in g.iter().enumerate() {
+        let len = grad.iter().map(|x| x * x).sum::<f32>().sqrt();
+        // Where the gradient vanishes or is not finite, the facets' normal stands in.
+        let nrm = if len.is_finite() && len > 1e-12 {
+            grad.map(|x| x / len)
+        } else {
+            mesh.normals.as_ref().map_or([0.0, 0.0, 1.0], |ns| ns[i])
+        };
+        for c in nrm {
+            out.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    for f in &mesh.faces {
+        for i in f {
+            out.extend_from_slice(&i.to_le_bytes());
+        }
+    }
+    out
+}

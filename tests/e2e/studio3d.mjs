@@ -1,0 +1,118 @@
+// End-to-end test of the studio's 3D view in headless Chromium (WebGL on
+// SwiftShader), run by tests/pipeline.rs:
+//
+//   node tests/e2e/studio3d.mjs URL OUTDIR
+//
+// The server must have a 3D checkpoint open (`idrag studio --model checkpoints/tables
+// --shape 0`). The script waits for the mesh, orbits (and checks that no request
+// went to the server for it), clicks on the table top, drags upward, waits for the
+// edit and the new mesh, saves screenshots and the edit file, and prints a JSON
+// summary for the Rust test.
+
+import { chromium } from "playwright-core";
+import { writeFileSync, mkdirSync } from "node:fs";
+
+const [url, out] = process.argv.slice(2);
+if (!url || !out) {
+  console.error("usage: node studio3d.mjs URL OUTDIR");
+  process.exit(2);
+}
+mkdirSync(out, { recursive: true });
+
+function check(ok, message) {
+  if (!ok) throw new Error(message);
+}
+
+const browser = await chromium.launch({
+  executablePath: process.env.IDRAG_CHROMIUM || "/usr/bin/chromium",
+  args: [
+    "--headless", "--no-sandbox", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    // WebGL without a GPU: ANGLE on SwiftShader.
+    "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist",
+  ],
+});
+try {
+  const page = await browser.newPage({ viewport: { width: 1100, height: 900 } });
+  const errors = [];
+  page.on("pageerror", (e) => errors.push(String(e)));
+  const requests = [];
+  page.on("request", (r) => requests.push(new URL(r.url()).pathname));
+  await page.goto(url);
+  await page.waitForSelector("body[data-state=idle]", { timeout: 60000 });
+  const model = await page.evaluate(() => window.studio.model);
+  check(model.dim === 3 && model.kind === "neural", `expected a 3D checkpoint, got ${JSON.stringify(model)}`);
+  const mesh0 = await page.evaluate(() => window.studio.mesh);
+  check(mesh0 && mesh0.triangles > 1000, `no mesh loaded: ${JSON.stringify(mesh0)}`);
+  const box = await page.locator("#view").boundingBox();
+  const toPage = ([px, py]) => [box.x + (px * box.width) / 512, box.y + (py * box.height) / 512];
+  const before = await page.locator("#canvases").screenshot({ path: `${out}/before.png` });
+
+  // Orbit by dragging the background: the picture turns, the server hears nothing.
+  const n0 = requests.length;
+  const [ox, oy] = toPage([30, 480]);
+  await page.mouse.move(ox, oy);
+  await page.mouse.down();
+  await page.mouse.move(ox + 60, oy - 10, { steps: 6 });
+  await page.mouse.up();
+  await page.waitForTimeout(200);
+  const orbited = await page.locator("#canvases").screenshot({ path: `${out}/orbited.png` });
+  check(Buffer.compare(before, orbited) !== 0, "orbiting did not change the picture");
+  // The click on the background missed the mesh here, so nothing went out.
+  const sent = requests.slice(n0).filter((p) => p.startsWith("/api/"));
+  check(sent.length === 0, `orbiting sent requests: ${sent.join(", ")}`);
+
+  // A point on the table top: scan the middle column for a hit whose normal is up.
+  const top = await page.evaluate(() => {
+    for (let py = 100; py < 400; py += 2) {
+      for (const px of [256, 236, 276]) {
+        const h = window.studio.surfaceAt(px, py);
+        if (h && h.normal[1] > 0.97) return { px, py: py + 6, hit: h };
+      }
+    }
+    return null;
+  });
+  check(top, "no upward-facing point under the middle of the view");
+  const [sx, sy] = toPage([top.px, top.py]);
+  const state0 = await page.evaluate(() => window.studio.state);
+  await page.mouse.move(sx, sy);
+  await page.mouse.down();
+  await page.waitForFunction(() => document.getElementById("status").textContent.startsWith("source at"), null, { timeout: 20000 });
+  await page.mouse.move(sx, sy - 15, { steps: 3 });
+  await page.mouse.move(sx, sy - 30, { steps: 3 });
+  const version0 = await page.evaluate(() => window.studio.mesh.version);
+  const released = await page.evaluate(() => performance.now());
+  await page.mouse.up();
+  await page.waitForSelector("body[data-state=done], body[data-state=error]", { timeout: 120000 });
+  const status = await page.locator("#status").textContent();
+  check(await page.evaluate(() => document.body.dataset.state) === "done", `the edit did not finish: ${status}`);
+  await page.waitForFunction((v) => window.studio.mesh.version > v, version0, { timeout: 30000 });
+  const mesh1 = await page.evaluate(() => window.studio.mesh);
+  const releaseToSurface = mesh1.at - released;
+  const after = await page.evaluate(() => window.studio.state);
+  const report = after.edit.report;
+  check(JSON.stringify(report.theta) === JSON.stringify(after.theta), "the page's shape is not the report's");
+  check(after.theta.some((v, i) => v !== state0.theta[i]), "the latent did not change");
+  const drag = report.constraints[0];
+  check(drag.kind === "drag" && drag.target[1] > drag.source[1] + 0.01, `the drag did not go up: ${JSON.stringify(drag)}`);
+  const shot = await page.locator("#canvases").screenshot({ path: `${out}/after.png` });
+  check(Buffer.compare(orbited, shot) !== 0, "the picture did not change after the edit");
+  await page.screenshot({ path: `${out}/page.png` });
+  const edit = await page.evaluate(async () => (await fetch(document.getElementById("export-edit").href)).text());
+  writeFileSync(`${out}/edit.json`, edit);
+
+  // The baseline toggle runs the level-set-only drag and shows its mesh.
+  const version1 = mesh1.version;
+  await page.check("#baseline");
+  await page.waitForFunction((v) => window.studio.state.edit.baseline !== null && document.body.dataset.state === "done" && window.studio.mesh.version > v + 0, version1, { timeout: 120000 });
+  await page.waitForFunction((v) => window.studio.mesh.version >= v + 1, version1, { timeout: 30000 });
+  const baseShot = await page.locator("#canvases").screenshot({ path: `${out}/baseline.png` });
+  check(Buffer.compare(baseShot, shot) !== 0, "the baseline's mesh looks like ours");
+  check(errors.length === 0, `page errors: ${errors.join("; ")}`);
+  console.log(JSON.stringify({
+    latent: after.theta, source: drag.source, target: drag.target,
+    mesh: mesh1, release_to_surface_ms: releaseToSurface, edit_seconds: report.seconds, status,
+  }));
+} finally {
+  await browser.close();
+}
