@@ -92,7 +92,7 @@ pub fn sin_f32(a: f32) -> f32 {
     let shifted = a * std::f32::consts::FRAC_1_PI + SHIFT;
     let k = shifted - SHIFT;
     const P1: f32 = 3.140_625;
-    const P2: f32 = 9.675_025_939_941_406e-4;
+    const P2: f32 = 9.675_026e-4;
     const P3: f32 = 1.509_958e-7;
     let r = ((a - k * P1) - k * P2) - k * P3;
     let r2 = r * r;
