@@ -8,7 +8,7 @@
 // checks that the page shows the shape the report describes, downloads the edit
 // file, saves screenshots, and prints a JSON summary for the Rust test.
 
-import { chromium } from "playwright-core";
+import { check, launch } from "./browser.mjs";
 import { writeFileSync, mkdirSync } from "node:fs";
 
 const [url, out] = process.argv.slice(2);
@@ -18,17 +18,7 @@ if (!url || !out) {
 }
 mkdirSync(out, { recursive: true });
 
-function check(ok, message) {
-  if (!ok) throw new Error(message);
-}
-
-const browser = await chromium.launch({
-  executablePath: process.env.IDRAG_CHROMIUM || "/usr/bin/chromium",
-  args: [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-  ],
-});
+const browser = await launch();
 try {
   const page = await browser.newPage({ viewport: { width: 1100, height: 900 } });
   const errors = [];

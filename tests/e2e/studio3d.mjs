@@ -9,7 +9,7 @@
 // edit and the new mesh, saves screenshots and the edit file, and prints a JSON
 // summary for the Rust test.
 
-import { chromium } from "playwright-core";
+import { check, launch } from "./browser.mjs";
 import { writeFileSync, mkdirSync } from "node:fs";
 
 const [url, out] = process.argv.slice(2);
@@ -19,19 +19,7 @@ if (!url || !out) {
 }
 mkdirSync(out, { recursive: true });
 
-function check(ok, message) {
-  if (!ok) throw new Error(message);
-}
-
-const browser = await chromium.launch({
-  executablePath: process.env.IDRAG_CHROMIUM || "/usr/bin/chromium",
-  args: [
-    "--headless", "--no-sandbox", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    // WebGL without a GPU: ANGLE on SwiftShader.
-    "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist",
-  ],
-});
+const browser = await launch();
 try {
   const page = await browser.newPage({ viewport: { width: 1100, height: 900 } });
   const errors = [];

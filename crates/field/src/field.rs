@@ -132,15 +132,7 @@ impl NeuralField {
         let layers_t = mlp
             .layers
             .iter()
-            .map(|l| {
-                let mut t = vec![0.0; l.fan_in * l.fan_out];
-                for j in 0..l.fan_out {
-                    for k in 0..l.fan_in {
-                        t[k * l.fan_out + j] = l.w[j * l.fan_in + k];
-                    }
-                }
-                (t, l.fan_in, l.fan_out)
-            })
+            .map(|l| (l.transposed(), l.fan_in, l.fan_out))
             .collect();
         NeuralField {
             mlp,

@@ -50,14 +50,8 @@ impl DecoderNet {
             .layers
             .iter()
             .map(|l| {
-                // PlainMlp holds rows of W ([fan_out, fan_in]); products here take
-                // points as rows, so store Wᵀ.
-                let mut w = vec![0.0f32; l.fan_in * l.fan_out];
-                for j in 0..l.fan_out {
-                    for k in 0..l.fan_in {
-                        w[k * l.fan_out + j] = l.w[j * l.fan_in + k] as f32;
-                    }
-                }
+                // Products here take points as rows: store Wᵀ.
+                let w = l.transposed().into_iter().map(|v| v as f32).collect();
                 Layer {
                     fan_in: l.fan_in,
                     fan_out: l.fan_out,

@@ -15,6 +15,20 @@ pub struct PlainLayer {
     pub sine: bool,
 }
 
+impl PlainLayer {
+    /// `Wᵀ`, `[fan_in, fan_out]` row-major: the layout of products that take points
+    /// as rows.
+    pub fn transposed(&self) -> Vec<f64> {
+        let mut t = vec![0.0; self.fan_in * self.fan_out];
+        for j in 0..self.fan_out {
+            for k in 0..self.fan_in {
+                t[k * self.fan_out + j] = self.w[j * self.fan_in + k];
+            }
+        }
+        t
+    }
+}
+
 /// A SIREN as plain numbers: `h₀ = u = [z, x]`, `hᵢ = sin(Wᵢ hᵢ₋₁ + bᵢ)`, `f = W_L h + b_L`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlainMlp {

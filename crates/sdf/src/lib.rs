@@ -109,21 +109,6 @@ impl<T: Sdf + ?Sized> Sdf for &T {
     }
 }
 
-impl<T: Sdf + ?Sized> Sdf for Box<T> {
-    fn dim(&self) -> u8 {
-        (**self).dim()
-    }
-    fn eval_batch(&self, points: &[[f32; 3]], out: &mut [f32]) {
-        (**self).eval_batch(points, out)
-    }
-    fn gradient_batch(&self, points: &[[f32; 3]], values: &mut [f32], gradients: &mut [[f32; 3]]) {
-        (**self).gradient_batch(points, values, gradients)
-    }
-    fn lipschitz(&self) -> Lipschitz {
-        (**self).lipschitz()
-    }
-}
-
 /// An [`Sdf`] from a closure, evaluated point by point on all cores.
 pub struct FnSdf<F> {
     dim: u8,

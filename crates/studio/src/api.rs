@@ -809,22 +809,23 @@ async fn export_obj(
     Path(id): Path<String>,
     q: Result<Query<ViewQuery>, QueryRejection>,
 ) -> ApiResult<Response> {
-    let Query(q) = q?;
-    if st.doc().dim() != 3 {
-        return Err(ApiError::bad(
-            "a 2D model exports its picture: export/shape.png",
-        ));
-    }
-    let res = mesh_resolution(&q)?;
-    let theta = variant_theta(&lock(st.session(&id)?.as_ref()), q.variant)?;
-    let doc = st.doc().clone();
-    let obj = blocking(move || surface::mesh(doc.sdf_at(&theta).as_ref(), res).map(|m| m.to_obj()))
-        .await?
-        .map_err(ApiError::bad)?;
+    let obj = meshed(&st, &id, q?.0, |_, m| m.to_obj()).await?;
     Ok(download("model/obj", "shape.obj", obj))
 }
 
-fn mesh_resolution(q: &ViewQuery) -> ApiResult<usize> {
+/// The 3D shape of the asked-for variant at the asked-for resolution, handed to `f`
+/// with its field (on a blocking thread).
+async fn meshed<T: Send + 'static>(
+    st: &Studio,
+    id: &str,
+    q: ViewQuery,
+    f: impl FnOnce(&dyn idrag_render::Sdf, &idrag_mesh::Mesh) -> T + Send + 'static,
+) -> ApiResult<T> {
+    if st.doc().dim() != 3 {
+        return Err(ApiError::bad(
+            "a 2D model has no surface mesh: its picture is GET view or export/shape.png",
+        ));
+    }
     let res = q.resolution.unwrap_or(surface::DEFAULT_RESOLUTION);
     if !surface::RESOLUTIONS.contains(&res) {
         return Err(ApiError::bad(format!(
@@ -833,7 +834,14 @@ fn mesh_resolution(q: &ViewQuery) -> ApiResult<usize> {
             surface::RESOLUTIONS.end()
         )));
     }
-    Ok(res)
+    let theta = variant_theta(&lock(st.session(id)?.as_ref()), q.variant)?;
+    let doc = st.doc().clone();
+    blocking(move || {
+        let sdf = doc.sdf_at(&theta);
+        surface::mesh(sdf.as_ref(), res).map(|m| f(sdf.as_ref(), &m))
+    })
+    .await?
+    .map_err(ApiError::bad)
 }
 
 /// The 3D shape for the page's WebGL view ([`surface::encode`]'s binary).
@@ -842,19 +850,7 @@ async fn surface_mesh(
     Path(id): Path<String>,
     q: Result<Query<ViewQuery>, QueryRejection>,
 ) -> ApiResult<Response> {
-    let Query(q) = q?;
-    if st.doc().dim() != 3 {
-        return Err(ApiError::bad("a 2D model has no surface mesh: GET view"));
-    }
-    let res = mesh_resolution(&q)?;
-    let theta = variant_theta(&lock(st.session(&id)?.as_ref()), q.variant)?;
-    let doc = st.doc().clone();
-    let bytes = blocking(move || {
-        let sdf = doc.sdf_at(&theta);
-        surface::mesh(sdf.as_ref(), res).map(|m| surface::encode(sdf.as_ref(), &m))
-    })
-    .await?
-    .map_err(ApiError::bad)?;
+    let bytes = meshed(&st, &id, q?.0, surface::encode).await?;
     Ok((
         [
             (header::CONTENT_TYPE, "application/octet-stream"),
