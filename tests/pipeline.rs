@@ -1372,3 +1372,79 @@ fn adaptive_meshes_are_the_dense_meshes_of_models_and_shipped_decoders() {
         }
     }
 }
+
+#[test]
+fn an_exported_decoder_evaluates_in_numpy_to_idrags_values() {
+    let out = tmp("export");
+    std::fs::create_dir_all(&out).unwrap();
+    // 100 points in [-1, 1]³ (a fixed low-discrepancy sequence).
+    let points: Vec<String> = (0..100)
+        .map(|i| {
+            let f = |a: f64| 2.0 * ((0.5 + i as f64 * a) % 1.0) - 1.0;
+            format!(
+                "{:.6},{:.6},{:.6}",
+                f(0.618_034),
+                f(0.754_878),
+                f(0.569_840)
+            )
+        })
+        .collect();
+    let mut probe = vec![
+        "probe",
+        "--model",
+        "checkpoints/tables",
+        "--shape",
+        "2",
+        "--json",
+    ];
+    for p in &points {
+        probe.extend(["--point", p.as_str()]);
+    }
+    let want: Vec<f64> = json(&ok(&probe))["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["value"].as_f64().unwrap())
+        .collect();
+    assert_eq!(want.len(), 100);
+    for ext in ["safetensors", "npz"] {
+        let file = out.join(format!("tables.{ext}"));
+        ok(&[
+            "export",
+            "--checkpoint",
+            "checkpoints/tables",
+            "--out",
+            s(&file),
+        ]);
+        let again = fails(&[
+            "export",
+            "--checkpoint",
+            "checkpoints/tables",
+            "--out",
+            s(&file),
+        ]);
+        assert!(again.contains("exists"), "{again}");
+        let o = Command::new("python3")
+            .arg("examples/numpy/decoder.py")
+            .arg(&file)
+            .arg("2")
+            .args(&points)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .expect("python3 runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let got: Vec<f64> = serde_json::from_slice(&o.stdout).unwrap();
+        for (g, w) in got.iter().zip(&want) {
+            assert!((g - w).abs() <= 1e-5, "{ext}: numpy {g} vs idrag {w}");
+        }
+    }
+    let inside = fails(&[
+        "export",
+        "--checkpoint",
+        "checkpoints/tables",
+        "--out",
+        "checkpoints/tables/w.npz",
+    ]);
+    assert!(inside.contains("inside the checkpoint"), "{inside}");
+    assert!(!Path::new("checkpoints/tables/w.npz").exists());
+}

@@ -37,6 +37,9 @@ pub enum Command {
     Interpolate(crate::eval_cmd::InterpolateArgs),
     /// Value, gradient, Hessian, normal and curvatures of a field at points.
     Probe(crate::edit_cmd::ProbeArgs),
+    /// Write a checkpoint's effective decoder weights and latent table for other tools
+    /// (.safetensors with the architecture in its metadata, or .npz).
+    Export(ExportArgs),
     /// Edit a shape by drag constraints (edit file), writing report, result and images.
     Edit(crate::edit_cmd::EditArgs),
     /// Run an edit with the baseline (level set only) and the full method, side by side.
@@ -223,6 +226,57 @@ impl From<MeshMethod> for idrag_mesh::Meshing {
 }
 
 #[derive(Args, Debug)]
+pub struct ExportArgs {
+    /// Checkpoint directory (e.g. checkpoints/tables).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Output file: `.safetensors` or `.npz`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace `--out` if it exists.
+    #[arg(long)]
+    pub force: bool,
+}
+
+fn export(a: ExportArgs) -> Result<()> {
+    anyhow::ensure!(
+        idrag_train::ExportFormat::of(&a.out).is_some(),
+        "--out `{}` must end in .safetensors or .npz",
+        a.out.display()
+    );
+    anyhow::ensure!(
+        a.force || !a.out.exists(),
+        "--out `{}` exists; pass --force to replace it",
+        a.out.display()
+    );
+    let parent = a.out.parent().filter(|p| !p.as_os_str().is_empty());
+    if let (Some(dir), Ok(ck)) = (
+        parent.and_then(|p| std::fs::canonicalize(p).ok()),
+        std::fs::canonicalize(&a.checkpoint),
+    ) {
+        anyhow::ensure!(
+            !dir.starts_with(&ck),
+            "--out `{}` is inside the checkpoint `{}`: write the export elsewhere",
+            a.out.display(),
+            a.checkpoint.display()
+        );
+    }
+    let ck = idrag_model::Checkpoint::load(&a.checkpoint, &burn::tensor::Device::flex())
+        .with_context(|| format!("--checkpoint `{}`", a.checkpoint.display()))?;
+    let exported = idrag_train::ExportedDecoder::of(&ck);
+    exported.write(&a.out)?;
+    println!(
+        "wrote {} ({} tensors: {} layers and {} latent codes of {})",
+        a.out.display(),
+        exported.tensors.len(),
+        exported.metadata["layers"],
+        exported.metadata["shapes"],
+        exported.metadata["latent"]
+    );
+    Ok(())
+}
+
+#[derive(Args, Debug)]
 pub struct MetricsArgs {
     /// First mesh (OBJ).
     pub a: PathBuf,
@@ -283,6 +337,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Eval(a) => crate::eval_cmd::eval(a),
         Command::Interpolate(a) => crate::eval_cmd::interpolate(a),
         Command::Probe(a) => crate::edit_cmd::probe(a),
+        Command::Export(a) => export(a),
         Command::Edit(a) => crate::edit_cmd::edit(a),
         Command::Compare(a) => crate::edit_cmd::compare(a),
         Command::Demo(a) => crate::edit_cmd::demo(a),

@@ -22,6 +22,7 @@
 mod config;
 mod dataset;
 mod decode;
+mod export;
 mod fused;
 mod log;
 mod reconstruct;
@@ -30,6 +31,7 @@ mod trainer;
 pub use config::{Engine, TrainConfig};
 pub use dataset::{Dataset, ShapeSamples, read_samples};
 pub use decode::decode_grid;
+pub use export::{ExportFormat, ExportedDecoder};
 pub use fused::{Batch, FusedStep, LossTerms, Parameters};
 pub use log::{EpochRecord, read_log};
 pub use reconstruct::{ReconstructConfig, Reconstruction, reconstruct};
