@@ -7,9 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use idrag_drag::{EditResult, EditSpec, Kind};
 use idrag_field::{Field, Probe};
-use idrag_render::{
-    Camera, Marker, MarkerKind, draw_markers, first_entry, side_by_side, world_to_pixel,
-};
+use idrag_render::{Camera, Marker, MarkerKind, draw_markers, first_entry, world_to_pixel};
 use std::path::{Path, PathBuf};
 
 /// Which derivative path `idrag probe` uses.
@@ -333,9 +331,66 @@ pub fn compare_into(
     let ours = run_edit(loaded, spec, false)?;
     let (_, base_after) = write_edit(loaded, &base, &out.join("baseline"), size, mesh_res)?;
     let (before, ours_after) = write_edit(loaded, &ours, &out.join("ours"), size, mesh_res)?;
-    let panels = [before, base_after, ours_after];
-    save_png(&side_by_side(&panels), &out.join("compare.png"))?;
+    let panels = [
+        (before, "before".to_string()),
+        (
+            base_after,
+            format!("baseline: {}", terms_caption(spec, true)),
+        ),
+        (ours_after, format!("ours: {}", terms_caption(spec, false))),
+    ];
+    save_png(&idrag_render::captioned(&panels), &out.join("compare.png"))?;
     Ok((base, ours))
+}
+
+/// The terms of an edit file, for a caption: `level set + curvature (α -1) + tilt;
+/// 1 pin, 1 floating` (the baseline: level set only).
+pub fn terms_caption(spec: &EditSpec, baseline: bool) -> String {
+    use idrag_drag::ConstraintSpec;
+    let mut terms = vec!["level set".to_string()];
+    if baseline {
+        terms[0] += " only";
+    } else {
+        let all = || spec.constraints.iter().map(|c| c.terms());
+        if all().any(|t| t.orientation.is_some_and(|w| w > 0.0)) {
+            terms.push("orientation".into());
+        }
+        if all().any(|t| t.tilt.as_ref().is_some_and(|t| t.weight > 0.0)) {
+            terms.push("tilt".into());
+        }
+        let curvature: Vec<f64> = all()
+            .filter_map(|t| t.curvature.as_ref().filter(|c| c.weight() > 0.0))
+            .map(|c| c.alpha())
+            .collect();
+        match curvature.first() {
+            Some(a) if (a - 1.0).abs() > 1e-9 => terms.push(format!("curvature (α {a})")),
+            Some(_) => terms.push("curvature".into()),
+            None => {}
+        }
+    }
+    let count = |pins: bool| {
+        spec.constraints
+            .iter()
+            .filter(|c| match c {
+                ConstraintSpec::Pin { .. } => pins,
+                ConstraintSpec::Floating { .. } => !pins,
+                ConstraintSpec::Drag { .. } => false,
+            })
+            .count()
+    };
+    let mut extras = Vec::new();
+    for (n, name) in [(count(true), "pin"), (count(false), "floating")] {
+        match n {
+            0 => {}
+            1 => extras.push(format!("1 {name}")),
+            n => extras.push(format!("{n} {name}s")),
+        }
+    }
+    let mut s = terms.join(" + ");
+    if !extras.is_empty() {
+        s += &format!("; {}", extras.join(", "));
+    }
+    s
 }
 
 pub fn compare(a: CompareArgs) -> Result<()> {
@@ -428,7 +483,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     for (name, what, json) in &edits {
         let spec = EditSpec::from_json(json).with_context(|| format!("demo edit {name}"))?;
         let dir = a.out.join(name);
-        let (base, ours) = compare_into(&glyphs, &spec, &dir, 320, 128)?;
+        let (base, ours) = compare_into(&glyphs, &spec, &dir, 384, 128)?;
         save_json(&spec, &dir.join("edit.json"))?;
         println!("{name}: {what}");
         println!("  {}", summary("baseline", &base));
@@ -476,7 +531,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         top_hit + 0.04
     ))?;
     let dir = a.out.join("table-raise");
-    let (base, ours) = compare_into(&table, &spec3, &dir, if neural { 192 } else { 320 }, 64)?;
+    let (base, ours) = compare_into(&table, &spec3, &dir, 384, 96)?;
     save_json(&spec3, &dir.join("edit.json"))?;
     println!(
         "table-raise: drag the centre of the table top up by 0.04 ({})",

@@ -57,6 +57,17 @@ pub enum ConstraintSpec {
     },
 }
 
+impl ConstraintSpec {
+    /// The constraint's terms, whatever its kind.
+    pub fn terms(&self) -> &TermsSpec {
+        match self {
+            ConstraintSpec::Drag { terms, .. }
+            | ConstraintSpec::Pin { terms, .. }
+            | ConstraintSpec::Floating { terms, .. } => terms,
+        }
+    }
+}
+
 /// The energy terms of a constraint; a term given as a number is its weight.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

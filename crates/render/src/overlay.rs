@@ -96,6 +96,79 @@ pub fn draw_markers(img: &mut RgbImage, markers: &[Marker]) {
 }
 
 /// Panels next to each other, separated by a thin gap.
+/// Text height of captions, pixels (the 8 × 8 font at twice its size).
+const TEXT_SCALE: u32 = 2;
+const LINE: u32 = 8 * TEXT_SCALE + 6;
+
+/// Draws `text` with its top-left corner at (x, y), in the public-domain 8 × 8 bitmap
+/// font (font8x8) at [`TEXT_SCALE`]; characters it lacks are drawn as `?`.
+pub fn draw_text(img: &mut RgbImage, x: u32, y: u32, text: &str, colour: [u8; 3]) {
+    use font8x8::UnicodeFonts;
+    for (i, ch) in text.chars().enumerate() {
+        let glyph = font8x8::BASIC_FONTS
+            .get(ch)
+            .or_else(|| font8x8::GREEK_FONTS.get(ch))
+            .or_else(|| font8x8::LATIN_FONTS.get(ch))
+            .or_else(|| font8x8::BASIC_FONTS.get('?'))
+            .unwrap_or([0; 8]);
+        let x0 = x + i as u32 * 8 * TEXT_SCALE;
+        for (row, bits) in glyph.iter().enumerate() {
+            for col in 0..8 {
+                if bits >> col & 1 == 0 {
+                    continue;
+                }
+                for dy in 0..TEXT_SCALE {
+                    for dx in 0..TEXT_SCALE {
+                        let (px, py) =
+                            (x0 + col * TEXT_SCALE + dx, y + row as u32 * TEXT_SCALE + dy);
+                        if px < img.width() && py < img.height() {
+                            img.put_pixel(px, py, Rgb(colour));
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Words of `text` in lines of at most `chars` characters.
+fn wrap(text: &str, chars: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for word in text.split_whitespace() {
+        match lines.last_mut() {
+            Some(l) if l.chars().count() + 1 + word.chars().count() <= chars => {
+                l.push(' ');
+                l.push_str(word);
+            }
+            _ => lines.push(word.to_string()),
+        }
+    }
+    lines
+}
+
+/// Panels side by side, each with its caption above it (wrapped to its width).
+pub fn captioned(panels: &[(RgbImage, String)]) -> RgbImage {
+    let lines: Vec<Vec<String>> = panels
+        .iter()
+        .map(|(p, c)| wrap(c, ((p.width() - 8) / (8 * TEXT_SCALE)).max(1) as usize))
+        .collect();
+    let rows = lines.iter().map(Vec::len).max().unwrap_or(0) as u32;
+    let head = rows * LINE + 6;
+    let with: Vec<RgbImage> = panels
+        .iter()
+        .zip(&lines)
+        .map(|((p, _), ls)| {
+            let mut out = RgbImage::from_pixel(p.width(), p.height() + head, Rgb([255, 255, 255]));
+            for (k, l) in ls.iter().enumerate() {
+                draw_text(&mut out, 4, 6 + k as u32 * LINE, l, [30, 30, 30]);
+            }
+            image::imageops::overlay(&mut out, p, 0, head as i64);
+            out
+        })
+        .collect();
+    side_by_side(&with)
+}
+
 pub fn side_by_side(panels: &[RgbImage]) -> RgbImage {
     let gap = 6;
     let h = panels.iter().map(|p| p.height()).max().unwrap_or(1);
@@ -108,4 +181,46 @@ pub fn side_by_side(panels: &[RgbImage]) -> RgbImage {
         x0 += p.width() + gap;
     }
     out
+}
+
+#[cfg(test)]
+mod caption_tests {
+    use super::*;
+
+    #[test]
+    fn captions_sit_above_their_panels_and_wrap_to_their_width() {
+        let panel = RgbImage::from_pixel(200, 100, Rgb([0, 0, 255]));
+        let out = captioned(&[
+            (panel.clone(), "before".into()),
+            (
+                panel,
+                "ours: level set + orientation + curvature (α 0.5)".into(),
+            ),
+        ]);
+        // 200 px hold 12 characters of 16 px: the second caption takes 5 lines.
+        assert_eq!(
+            wrap("ours: level set + orientation + curvature (α 0.5)", 12).len(),
+            5
+        );
+        let head = 5 * LINE + 6;
+        assert_eq!(out.height(), 100 + head);
+        assert_eq!(out.width(), 200 + 6 + 200);
+        let dark = |x0: u32, x1: u32, y0: u32, y1: u32| {
+            (x0..x1)
+                .flat_map(|x| (y0..y1).map(move |y| (x, y)))
+                .filter(|&(x, y)| out.get_pixel(x, y).0 == [30, 30, 30])
+                .count()
+        };
+        assert!(dark(0, 200, 0, LINE) > 50, "the first caption is drawn");
+        assert_eq!(dark(0, 200, LINE + 6, head), 0, "one line only");
+        assert!(
+            dark(206, 406, 4 * LINE, head) > 20,
+            "the fifth line is drawn"
+        );
+        assert_eq!(
+            out.get_pixel(10, head + 10).0,
+            [0, 0, 255],
+            "the panel below"
+        );
+    }
 }
