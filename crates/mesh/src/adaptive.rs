@@ -173,6 +173,51 @@ impl Lattice<'_> {
     }
 }
 
+/// How many times [`covered`] may halve a box.
+const COVER_DEPTH: u32 = 2;
+
+/// Whether the balls `|p − q| < |f(q)| / L` around known points cover the box
+/// `[lo, lo + size]^dim` (lattice units; `slope` is `L` per lattice unit): then `f`
+/// has no zero in it. One ball covers the box if `|f(q)|` exceeds `L ·` the farthest
+/// the box reaches from `q`; otherwise the box is halved, up to `depth` times, and
+/// every part must be covered.
+fn covered(
+    known: &[([usize; 3], f32)],
+    lo: [f32; 3],
+    size: f32,
+    dim: usize,
+    slope: f32,
+    depth: u32,
+) -> bool {
+    let one = known.iter().any(|(q, v)| {
+        let far: f32 = (0..dim)
+            .map(|k| {
+                let d = (q[k] as f32 - lo[k])
+                    .abs()
+                    .max((q[k] as f32 - lo[k] - size).abs());
+                d * d
+            })
+            .sum::<f32>()
+            .sqrt();
+        v.abs() > slope * far
+    });
+    if one || depth == 0 {
+        return one;
+    }
+    let half = size / 2.0;
+    (0..1usize << dim).all(|o| {
+        let part = [0, 1, 2].map(|k| {
+            lo[k]
+                + if k < dim && o >> k & 1 == 1 {
+                    half
+                } else {
+                    0.0
+                }
+        });
+        covered(known, part, half, dim, slope, depth - 1)
+    })
+}
+
 /// The fine cells (lower corners, fine lattice coordinates) that can hold the zero
 /// set, in the dense mesher's order (last axis slowest), with the lattice holding every
 /// corner value.
@@ -261,16 +306,16 @@ fn refine<'a>(
             })
             .collect();
         lat.ensure(need, level);
-        let radius = (dim as f32).sqrt() * 0.5 * s as f32 * spacing;
         let values = &lat.values;
         let value = |c: [usize; 3]| values[&key(c)];
         cells = cells
             .into_par_iter()
             .filter(|c| {
-                let mut lo = f32::INFINITY;
+                let mut own = [([0usize; 3], 0.0f32); 8];
                 let (mut neg, mut pos) = (false, false);
-                for o in &corners {
-                    let v = value([0, 1, 2].map(|k| c[k] + o[k] * s));
+                for (slot, o) in own.iter_mut().zip(&corners) {
+                    let q = [0, 1, 2].map(|k| c[k] + o[k] * s);
+                    let v = value(q);
                     if !v.is_finite() {
                         // Unknown territory: look closer (the fine level skips it as
                         // the dense mesher does).
@@ -278,9 +323,12 @@ fn refine<'a>(
                     }
                     neg |= v < 0.0;
                     pos |= v >= 0.0;
-                    lo = lo.min(v.abs());
+                    *slot = (q, v);
                 }
-                (neg && pos) || (level > 0 && lo <= bound * radius)
+                let lo = c.map(|v| v as f32);
+                let own = &own[..corners.len()];
+                (neg && pos)
+                    || (level > 0 && !covered(own, lo, s as f32, dim, bound * spacing, COVER_DEPTH))
             })
             .collect();
         if level == 0 {
@@ -305,17 +353,8 @@ fn refine<'a>(
                     if child[..dim].iter().any(|&v| v >= n) {
                         return None;
                     }
-                    let empty = known.iter().any(|(q, v)| {
-                        let far: f32 = (0..dim)
-                            .map(|k| {
-                                let (lo, hi) = (child[k] as f32, (child[k] + h) as f32);
-                                let d = (q[k] as f32 - lo).abs().max((q[k] as f32 - hi).abs());
-                                d * d
-                            })
-                            .sum::<f32>()
-                            .sqrt();
-                        v.abs() > bound * far * spacing
-                    });
+                    let lo = child.map(|v| v as f32);
+                    let empty = covered(&known, lo, h as f32, dim, bound * spacing, COVER_DEPTH);
                     (!empty).then_some(child)
                 })
             })
