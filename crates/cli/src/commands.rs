@@ -323,6 +323,20 @@ pub struct RenderArgs {
     /// Camera distance from the centre, 3D only.
     #[arg(long, default_value_t = 3.2)]
     pub distance: f32,
+    /// 3D: `mesh` rasterises the adaptive mesh and shades it with ∇f; `trace` sphere-traces
+    /// the field (the slow reference).
+    #[arg(long, value_enum, default_value_t = Renderer::Mesh)]
+    pub renderer: Renderer,
+    /// 3D, `mesh`: the mesh's resolution (default: a cell is about four pixels).
+    #[arg(long)]
+    pub resolution: Option<usize>,
+}
+
+/// How `idrag render` draws a 3D field.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Renderer {
+    Mesh,
+    Trace,
 }
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -429,7 +443,16 @@ fn render(a: RenderArgs) -> Result<()> {
             distance: a.distance,
             ..Default::default()
         };
-        idrag_render::picture(sdf.as_ref(), &cam, w, h)
+        match a.renderer {
+            Renderer::Mesh => {
+                let opts = idrag_render::SurfaceOptions {
+                    resolution: a.resolution,
+                    ..Default::default()
+                };
+                idrag_render::surface_image(sdf.as_ref(), &cam, w, h, &opts)
+            }
+            Renderer::Trace => idrag_render::trace_image(sdf.as_ref(), &cam, w, h, [200, 170, 120]),
+        }
     };
     img.save(&a.out)
         .with_context(|| format!("cannot write `{}`", a.out.display()))?;

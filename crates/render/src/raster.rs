@@ -17,7 +17,7 @@ use image::{Rgb, RgbImage};
 #[derive(Clone, Debug)]
 pub struct SurfaceOptions {
     /// Mesh resolution; `None` picks one from the image height (a mesh cell about
-    /// four pixels of a field at the default camera).
+    /// three pixels of a field at the default camera).
     pub resolution: Option<usize>,
     pub colour: [u8; 3],
 }
@@ -36,7 +36,7 @@ pub const BACKGROUND: [u8; 3] = [250, 250, 250];
 
 /// The mesh resolution [`surface_image`] uses for an image `h` pixels high.
 pub fn resolution_for(h: u32) -> usize {
-    (h as usize / 4).clamp(64, 256)
+    (h as usize / 3).clamp(64, 256)
 }
 
 /// A 3D field seen by `cam`: its adaptive mesh, rasterised, shaded with `∇f`.
@@ -68,7 +68,8 @@ pub fn shade_mesh(
     h: u32,
     colour: [u8; 3],
 ) -> RgbImage {
-    let hits = rasterise(mesh, cam, w, h);
+    let mut hits = rasterise(mesh, cam, w, h);
+    fill_holes(sdf, mesh, cam, w, h, &mut hits);
     let pixels: Vec<usize> = (0..hits.len()).filter(|&i| hits[i].is_some()).collect();
     let points: Vec<[f32; 3]> = pixels.iter().map(|&i| hits[i].expect("hit")).collect();
     let (mut v, mut g) = (vec![0.0; points.len()], vec![[0.0; 3]; points.len()]);
@@ -80,6 +81,89 @@ pub fn shade_mesh(
         img.put_pixel(x, y, Rgb(shade(*g, dir, colour)));
     }
     img
+}
+
+/// How far (pixels) on both sides of an uncovered pixel [`fill_holes`] looks for
+/// covered ones, and how many samples it takes along each such pixel's ray.
+const HOLE_REACH: u32 = 4;
+const HOLE_SAMPLES: usize = 32;
+
+/// A wall thinner than a mesh cell can fall between the mesh's lattice points and
+/// leave a hole in the mesh. An uncovered pixel with covered pixels on both sides (in
+/// a row or a column, within [`HOLE_REACH`]) is such a hole, not the background: its
+/// ray is sampled between its neighbours' depths (± two cells) for the first
+/// outside-to-inside crossing of the field itself.
+fn fill_holes(
+    sdf: &dyn Sdf,
+    mesh: &Mesh,
+    cam: &Camera,
+    w: u32,
+    h: u32,
+    hits: &mut [Option<[f32; 3]>],
+) {
+    let eye = cam.eye();
+    let depth = |p: [f32; 3]| {
+        ((p[0] - eye[0]).powi(2) + (p[1] - eye[1]).powi(2) + (p[2] - eye[2]).powi(2)).sqrt()
+    };
+    let at = |x: i64, y: i64| -> Option<f32> {
+        if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
+            return None;
+        }
+        hits[(y * w as i64 + x) as usize].map(depth)
+    };
+    let cell = mesh.bounds().map_or(0.02, |(lo, hi)| {
+        (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f32::max) / 64.0
+    });
+    let mut holes: Vec<(usize, f32, f32)> = Vec::new();
+    for y in 0..h as i64 {
+        for x in 0..w as i64 {
+            if hits[(y * w as i64 + x) as usize].is_some() {
+                continue;
+            }
+            let side =
+                |dx: i64, dy: i64| (1..=HOLE_REACH as i64).find_map(|k| at(x + k * dx, y + k * dy));
+            let pairs = [(side(-1, 0), side(1, 0)), (side(0, -1), side(0, 1))];
+            if let Some((a, b)) = pairs.iter().find_map(|&(a, b)| a.zip(b)) {
+                holes.push((
+                    (y * w as i64 + x) as usize,
+                    a.min(b) - 2.0 * cell,
+                    a.max(b) + 2.0 * cell,
+                ));
+            }
+        }
+    }
+    if holes.is_empty() {
+        return;
+    }
+    let rays: Vec<([f32; 3], [f32; 3])> = holes
+        .iter()
+        .map(|&(i, _, _)| {
+            cam.ray(
+                (i as u32 % w) as f32 + 0.5,
+                (i as u32 / w) as f32 + 0.5,
+                w,
+                h,
+            )
+        })
+        .collect();
+    let mut pts = Vec::with_capacity(holes.len() * HOLE_SAMPLES);
+    for (&(_, t0, t1), (o, d)) in holes.iter().zip(&rays) {
+        for s in 0..HOLE_SAMPLES {
+            let t = t0 + (t1 - t0) * s as f32 / (HOLE_SAMPLES - 1) as f32;
+            pts.push([0, 1, 2].map(|k| o[k] + t * d[k]));
+        }
+    }
+    let mut v = vec![0.0; pts.len()];
+    sdf.eval_batch(&pts, &mut v);
+    for (j, &(i, t0, t1)) in holes.iter().enumerate() {
+        let v = &v[j * HOLE_SAMPLES..(j + 1) * HOLE_SAMPLES];
+        if let Some(s) = (0..HOLE_SAMPLES - 1).find(|&s| v[s] > 0.0 && v[s + 1] <= 0.0) {
+            let dt = (t1 - t0) / (HOLE_SAMPLES - 1) as f32;
+            let t = t0 + dt * (s as f32 + v[s] / (v[s] - v[s + 1]));
+            let (o, d) = rays[j];
+            hits[i] = Some([0, 1, 2].map(|k| o[k] + t * d[k]));
+        }
+    }
 }
 
 /// The nearest surface point under each pixel centre (row-major), by z-buffering the
@@ -215,6 +299,42 @@ mod tests {
         let mean = diff / n as f64;
         assert!(iou > 0.99, "silhouette IoU {iou}");
         assert!(mean < 2.0, "mean colour difference {mean} of 255");
+    }
+
+    #[test]
+    fn holes_of_a_wall_thinner_than_a_mesh_cell_are_traced() {
+        // A spherical shell 0.022 thick, meshed with cells of 0.031: the mesh has holes.
+        let shell = FnSdf::new(3, |p: [f32; 3]| {
+            ((p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - 0.5).abs() - 0.011
+        })
+        .with_lipschitz(1.0);
+        let cam = Camera::default();
+        let (w, h) = (200, 200);
+        let traced = trace_image(&shell, &cam, w, h, [200, 170, 120]);
+        let opts = SurfaceOptions {
+            resolution: Some(64),
+            ..Default::default()
+        };
+        let raster = surface_image(&shell, &cam, w, h, &opts);
+        let mesh = match mesh_zero_set(&shell, &MeshOptions::at(64), &mut |_| {})
+            .unwrap()
+            .zero_set
+        {
+            ZeroSet::Surface(m) => m,
+            ZeroSet::Contour(_) => unreachable!(),
+        };
+        let bare = rasterise(&mesh, &cam, w, h);
+        let fg = |p: &Rgb<u8>| p.0 != BACKGROUND;
+        let want = traced.pixels().filter(|p| fg(p)).count();
+        let filled = raster.pixels().filter(|p| fg(p)).count();
+        let holes = want - bare.iter().filter(|h| h.is_some()).count();
+        assert!(holes > 300, "the mesh alone misses {holes} pixels");
+        // Holes wider than twice the reach, and those at the silhouette (background on
+        // one side), stay.
+        assert!(
+            filled as f64 >= 0.98 * want as f64 && want - filled < holes / 5,
+            "{filled} pixels of {want} after filling ({holes} holes before)"
+        );
     }
 
     #[test]
