@@ -893,7 +893,11 @@ fn the_figure_examples_are_listed_and_run() {
         let file = e["file"].as_str().unwrap();
         assert!(std::path::Path::new(file).is_file(), "{file}");
         let model = e["model"].as_str().unwrap();
-        assert!(ok(&["models", model]).contains("parameters"), "{model}");
+        if model.starts_with("checkpoints/") {
+            assert!(Path::new(model).join("latest.json").is_file(), "{model}");
+        } else {
+            assert!(ok(&["models", model]).contains("parameters"), "{model}");
+        }
     }
     let out = tmp("examples");
     let text = ok(&[
@@ -1447,4 +1451,72 @@ fn an_exported_decoder_evaluates_in_numpy_to_idrags_values() {
     ]);
     assert!(inside.contains("inside the checkpoint"), "{inside}");
     assert!(!Path::new("checkpoints/tables/w.npz").exists());
+}
+
+/// The unit normal of a checkpoint's field at a point (`--shape I` or `--latent FILE`).
+fn decoder_normal(run: &str, which: &[&str], p: &[f64]) -> [f64; 3] {
+    let point = p
+        .iter()
+        .map(|v| v.to_string())
+        .collect::<Vec<_>>()
+        .join(",");
+    let mut args = vec!["probe", "--model", run, "--point", &point, "--json"];
+    args.extend_from_slice(which);
+    let v = json(&ok(&args));
+    let g: Vec<f64> = v["points"][0]["gradient"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let n = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+    [g[0] / n, g[1] / n, g[2] / n]
+}
+
+/// Fig. 10b (examples/figures/fig10b-vase-tilt-rim.json): on the shipped vase decoder
+/// a pin with a 15° tilt below the rim turns the surface's normal there by 15° while
+/// the point stays on the surface. The level-set pin alone starts at zero energy, and
+/// Adam's drift in the latent still turns the normal a little (4.4° here), far from
+/// the tilt asked for.
+#[test]
+fn fig10b_a_tilt_pin_turns_the_vase_s_normal_by_the_requested_angle() {
+    let out = tmp("fig10b");
+    let spec = "examples/figures/fig10b-vase-tilt-rim.json";
+    let run = "checkpoints/vases";
+    let mut angles = Vec::new();
+    for (name, extra) in [("ours", None), ("baseline", Some("--baseline"))] {
+        let dir = out.join(name);
+        let mut args = vec![
+            "edit",
+            "--model",
+            run,
+            "--shape",
+            "0",
+            "--spec",
+            spec,
+            "--out",
+            s(&dir),
+        ];
+        args.extend(extra);
+        ok(&args);
+        let r = json(&std::fs::read_to_string(dir.join("report.json")).unwrap());
+        let c = &r["constraints"][0];
+        assert!(c["residual"].as_f64().unwrap() < 1e-4, "{name}: {c}");
+        let p: Vec<f64> = c["source"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let n0 = decoder_normal(run, &["--shape", "0"], &p);
+        let n1 = decoder_normal(run, &["--latent", s(&dir.join("result.json"))], &p);
+        let cos: f64 = (0..3).map(|k| n0[k] * n1[k]).sum();
+        angles.push(cos.clamp(-1.0, 1.0).acos().to_degrees());
+    }
+    assert!(
+        (angles[0] - 15.0).abs() <= 2.0,
+        "ours turned the normal by {}°",
+        angles[0]
+    );
+    assert!(angles[1] < 7.5, "the baseline turned it by {}°", angles[1]);
 }

@@ -14,6 +14,8 @@ pub struct Example {
     pub name: &'static str,
     pub figure: &'static str,
     pub model: &'static str,
+    /// A checkpoint's training shape.
+    pub shape: Option<usize>,
     pub params: &'static [&'static str],
     pub spec: &'static str,
     pub shows: &'static str,
@@ -24,6 +26,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig1-flower-close",
         figure: "Fig. 1",
         model: "flower",
+        shape: None,
         params: &[],
         spec: include_str!("../../../examples/figures/fig1-flower-close.json"),
         shows: "dragging a petal up and inward closes the flower; the curvature term inflates the petals less",
@@ -32,6 +35,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig2-emoji-tilt-eyebrow",
         figure: "Fig. 2",
         model: "emoji",
+        shape: None,
         params: &[],
         spec: include_str!("../../../examples/figures/fig2-emoji-tilt-eyebrow.json"),
         shows: "a pin with a 15° tilt turns the eyebrow where it is",
@@ -40,6 +44,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig3-emoji-smile-more",
         figure: "Fig. 3",
         model: "emoji",
+        shape: None,
         params: &[],
         spec: include_str!("../../../examples/figures/fig3-emoji-smile-more.json"),
         shows: "a pin on the lower lip with curvature scale α = 1.6 tightens the smile's curve",
@@ -48,6 +53,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig3-emoji-smile-less",
         figure: "Fig. 3",
         model: "emoji",
+        shape: None,
         params: &[],
         spec: include_str!("../../../examples/figures/fig3-emoji-smile-less.json"),
         shows: "the same pin with α = 0.5 flattens it",
@@ -56,6 +62,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig4-emoji-upper-lip",
         figure: "Fig. 4",
         model: "emoji",
+        shape: None,
         params: &[],
         spec: include_str!("../../../examples/figures/fig4-emoji-upper-lip.json"),
         shows: "the level-set term reaches the target but turns the lip's curve over; the curvature term keeps it (a trade-off)",
@@ -64,6 +71,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig5-emoji-floating-eye",
         figure: "Fig. 5",
         model: "emoji",
+        shape: None,
         params: &["happy=0.5", "laughing=0.5"],
         spec: include_str!("../../../examples/figures/fig5-emoji-floating-eye.json"),
         shows: "opening the mouth of a half-laughing face: without the floating constraint the surprised face mixes in and the squinting eye's dome sinks and sharpens; a floating curvature constraint at its top keeps the eye's shape while the eyes move apart",
@@ -72,6 +80,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig6-emoji-pinned-eyebrow",
         figure: "Fig. 6",
         model: "emoji",
+        shape: None,
         params: &[],
         spec: include_str!("../../../examples/figures/fig6-emoji-pinned-eyebrow.json"),
         shows: "without a pin the level-set drag opens the mouth with some of the surprised face, which lifts and thins the eyebrow (test); a pin on the brow's rounded end keeps the brow (the baseline's pin, level set only, nearly as well)",
@@ -80,6 +89,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig7-house-tilt-bend",
         figure: "Fig. 7",
         model: "house",
+        shape: None,
         params: &[],
         spec: include_str!("../../../examples/figures/fig7-house-tilt-bend.json"),
         shows: "dragging the side wall down does not bend the house (baseline); a tilt at the target does",
@@ -88,6 +98,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig8-rounded-corner-steps",
         figure: "Fig. 8",
         model: "rounded-rect",
+        shape: None,
         params: &["hx=0.25", "hy=0.2"],
         spec: include_str!("../../../examples/figures/fig8-rounded-corner-steps.json"),
         shows: "a long drag of a rounded corner: fails in one step (set steps to 1), succeeds in 6",
@@ -96,6 +107,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig9a-flower-tangential",
         figure: "Fig. 9a",
         model: "flower",
+        shape: None,
         params: &[],
         spec: include_str!("../../../examples/figures/fig9a-flower-tangential.json"),
         shows: "a drag tangential to a petal: the baseline leaves the flower as it is, the curvature term turns it",
@@ -104,6 +116,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig9b-cup-floating-rim",
         figure: "Fig. 9b",
         model: "cup",
+        shape: None,
         params: &[],
         spec: include_str!("../../../examples/figures/fig9b-cup-floating-rim.json"),
         shows: "widening the cup: the baseline thickens the wall, a floating curvature constraint on the rim keeps its thickness",
@@ -112,6 +125,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig9c-snowman-hat",
         figure: "Fig. 9c",
         model: "snowman",
+        shape: None,
         params: &[],
         spec: include_str!("../../../examples/figures/fig9c-snowman-hat.json"),
         shows: "dragging the hat's side outward: the baseline widens the hat; the curvature term keeps its radius and tilts it, lowering the head",
@@ -120,6 +134,7 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig9c-snowman-hat-pinned-neck",
         figure: "Fig. 9c",
         model: "snowman",
+        shape: None,
         params: &[],
         spec: include_str!("../../../examples/figures/fig9c-snowman-hat-pinned-neck.json"),
         shows: "the same drag with a pin on the neck (the body frozen, as it is not tied to the head): the hat tilts and the head keeps its height",
@@ -128,9 +143,19 @@ pub const EXAMPLES: &[Example] = &[
         name: "fig9d-snowman-floating-neck",
         figure: "Fig. 9d",
         model: "snowman",
+        shape: None,
         params: &[],
         spec: include_str!("../../../examples/figures/fig9d-snowman-floating-neck.json"),
         shows: "dragging the body down with a floating curvature constraint on the neck carries the head along",
+    },
+    Example {
+        name: "fig10b-vase-tilt-rim",
+        figure: "Fig. 10b",
+        model: "checkpoints/vases",
+        shape: Some(0),
+        params: &[],
+        spec: include_str!("../../../examples/figures/fig10b-vase-tilt-rim.json"),
+        shows: "on the shipped vase decoder, a pin with a 15° tilt below the rim turns the normal there by 15° (the wall flares out); the level-set pin alone turns it by about 4° (drift of the latent)",
     },
 ];
 
@@ -161,17 +186,20 @@ pub fn examples(a: ExamplesArgs) -> Result<()> {
         let v: Vec<serde_json::Value> = chosen
             .iter()
             .map(|e| serde_json::json!({"name": e.name, "figure": e.figure, "model": e.model,
-                "params": e.params, "file": format!("examples/figures/{}.json", e.name), "shows": e.shows}))
+                "shape": e.shape, "params": e.params, "file": format!("examples/figures/{}.json", e.name), "shows": e.shows}))
             .collect();
         println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
     }
     for e in chosen {
-        let params = e
+        let mut params = e
             .params
             .iter()
             .map(|p| format!(" --param {p}"))
             .collect::<String>();
+        if let Some(i) = e.shape {
+            params += &format!(" --shape {i}");
+        }
         println!(
             "{} ({}): {}\n  idrag compare --model {}{params} --spec examples/figures/{}.json --out {}",
             e.name, e.figure, e.shows, e.model, e.name, e.name
@@ -181,7 +209,7 @@ pub fn examples(a: ExamplesArgs) -> Result<()> {
                 model: e.model.into(),
                 param: e.params.iter().map(|s| s.to_string()).collect(),
                 params_file: None,
-                shape: None,
+                shape: e.shape,
                 latent: None,
             })?;
             let spec =
