@@ -17,7 +17,7 @@ use image::{Rgb, RgbImage};
 #[derive(Clone, Debug)]
 pub struct SurfaceOptions {
     /// Mesh resolution; `None` picks one from the image height (a mesh cell about
-    /// three pixels of a field at the default camera).
+    /// four pixels of a field at the default camera).
     pub resolution: Option<usize>,
     pub colour: [u8; 3],
 }
@@ -36,7 +36,7 @@ pub const BACKGROUND: [u8; 3] = [250, 250, 250];
 
 /// The mesh resolution [`surface_image`] uses for an image `h` pixels high.
 pub fn resolution_for(h: u32) -> usize {
-    (h as usize / 3).clamp(64, 256)
+    (h as usize / 4).clamp(64, 256)
 }
 
 /// A 3D field seen by `cam`: its adaptive mesh, rasterised, shaded with `∇f`.
@@ -56,29 +56,63 @@ pub fn surface_image(
         },
         Err(_) => return RgbImage::from_pixel(w, h, Rgb(BACKGROUND)),
     };
-    shade_mesh(sdf, &mesh, cam, w, h, opts.colour)
+    shade_mesh(sdf, &mesh, 2.0 / res as f32, cam, w, h, opts.colour)
 }
 
 /// Rasterises `mesh` and shades each covered pixel with `sdf`'s gradient there.
 pub fn shade_mesh(
     sdf: &dyn Sdf,
     mesh: &Mesh,
+    cell: f32,
     cam: &Camera,
     w: u32,
     h: u32,
     colour: [u8; 3],
 ) -> RgbImage {
     let mut hits = rasterise(mesh, cam, w, h);
-    fill_holes(sdf, mesh, cam, w, h, &mut hits);
+    fill_holes(sdf, cell, cam, w, h, &mut hits);
     let pixels: Vec<usize> = (0..hits.len()).filter(|&i| hits[i].is_some()).collect();
-    let points: Vec<[f32; 3]> = pixels.iter().map(|&i| hits[i].expect("hit")).collect();
-    let (mut v, mut g) = (vec![0.0; points.len()], vec![[0.0; 3]; points.len()]);
-    sdf.gradient_batch(&points, &mut v, &mut g);
+    let dirs: Vec<[f32; 3]> = pixels
+        .iter()
+        .map(|&i| {
+            cam.ray(
+                (i as u32 % w) as f32 + 0.5,
+                (i as u32 / w) as f32 + 0.5,
+                w,
+                h,
+            )
+            .1
+        })
+        .collect();
+    let gradients = |hits: &[Option<[f32; 3]>], which: &[usize]| {
+        let points: Vec<[f32; 3]> = which.iter().map(|&i| hits[i].expect("hit")).collect();
+        let (mut v, mut g) = (vec![0.0; points.len()], vec![[0.0; 3]; points.len()]);
+        sdf.gradient_batch(&points, &mut v, &mut g);
+        g
+    };
+    let mut g = gradients(&hits, &pixels);
+    // A mesh point off a wall thinner than a cell can lie behind the wall's far side,
+    // where ∇f faces away from the eye: find the wall on the ray and shade it there.
+    let eye = cam.eye();
+    let back: Vec<usize> = (0..pixels.len())
+        .filter(|&j| g[j].iter().zip(&dirs[j]).map(|(a, b)| a * b).sum::<f32>() > 0.0)
+        .collect();
+    let spans: Vec<(usize, f32, f32)> = back
+        .iter()
+        .map(|&j| {
+            let p = hits[pixels[j]].expect("hit");
+            let t = (0..3).map(|k| (p[k] - eye[k]).powi(2)).sum::<f32>().sqrt();
+            (pixels[j], t - 2.0 * cell, t + 2.0 * cell)
+        })
+        .collect();
+    retrace(sdf, cam, w, h, &mut hits, &spans);
+    let which: Vec<usize> = back.iter().map(|&j| pixels[j]).collect();
+    for (&j, gj) in back.iter().zip(gradients(&hits, &which)) {
+        g[j] = gj;
+    }
     let mut img = RgbImage::from_pixel(w, h, Rgb(BACKGROUND));
-    for (&i, g) in pixels.iter().zip(&g) {
-        let (x, y) = (i as u32 % w, i as u32 / w);
-        let (_, dir) = cam.ray(x as f32 + 0.5, y as f32 + 0.5, w, h);
-        img.put_pixel(x, y, Rgb(shade(*g, dir, colour)));
+    for ((&i, g), dir) in pixels.iter().zip(&g).zip(&dirs) {
+        img.put_pixel(i as u32 % w, i as u32 / w, Rgb(shade(*g, *dir, colour)));
     }
     img
 }
@@ -89,13 +123,13 @@ const HOLE_REACH: u32 = 4;
 const HOLE_SAMPLES: usize = 32;
 
 /// A wall thinner than a mesh cell can fall between the mesh's lattice points and
-/// leave a hole in the mesh. An uncovered pixel with covered pixels on both sides (in
-/// a row or a column, within [`HOLE_REACH`]) is such a hole, not the background: its
-/// ray is sampled between its neighbours' depths (± two cells) for the first
-/// outside-to-inside crossing of the field itself.
+/// leave a hole in the mesh. A pixel with covered pixels on both sides (in a row or a
+/// column, within [`HOLE_REACH`]) that is uncovered, or covered more than two cells
+/// behind both, looks through such a hole: its ray is sampled between its neighbours'
+/// depths (± two cells) for the first outside-to-inside crossing of the field itself.
 fn fill_holes(
     sdf: &dyn Sdf,
-    mesh: &Mesh,
+    cell: f32,
     cam: &Camera,
     w: u32,
     h: u32,
@@ -111,17 +145,17 @@ fn fill_holes(
         }
         hits[(y * w as i64 + x) as usize].map(depth)
     };
-    let cell = mesh.bounds().map_or(0.02, |(lo, hi)| {
-        (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f32::max) / 64.0
-    });
     let mut holes: Vec<(usize, f32, f32)> = Vec::new();
     for y in 0..h as i64 {
         for x in 0..w as i64 {
-            if hits[(y * w as i64 + x) as usize].is_some() {
-                continue;
-            }
-            let side =
-                |dx: i64, dy: i64| (1..=HOLE_REACH as i64).find_map(|k| at(x + k * dx, y + k * dy));
+            // A covered pixel far behind both neighbours sees through a hole too (the
+            // wall behind it).
+            let own = at(x, y);
+            let side = |dx: i64, dy: i64| {
+                (1..=HOLE_REACH as i64).find_map(|k| {
+                    at(x + k * dx, y + k * dy).filter(|d| own.is_none_or(|o| *d + 2.0 * cell < o))
+                })
+            };
             let pairs = [(side(-1, 0), side(1, 0)), (side(0, -1), side(0, 1))];
             if let Some((a, b)) = pairs.iter().find_map(|&(a, b)| a.zip(b)) {
                 holes.push((
@@ -132,10 +166,24 @@ fn fill_holes(
             }
         }
     }
-    if holes.is_empty() {
+    retrace(sdf, cam, w, h, hits, &holes);
+}
+
+/// For each `(pixel, t0, t1)`, the first outside-to-inside crossing of the field on
+/// the pixel's ray between `t0` and `t1` ([`HOLE_SAMPLES`] samples, all in one batch),
+/// written into `hits` where there is one.
+fn retrace(
+    sdf: &dyn Sdf,
+    cam: &Camera,
+    w: u32,
+    h: u32,
+    hits: &mut [Option<[f32; 3]>],
+    spans: &[(usize, f32, f32)],
+) {
+    if spans.is_empty() {
         return;
     }
-    let rays: Vec<([f32; 3], [f32; 3])> = holes
+    let rays: Vec<([f32; 3], [f32; 3])> = spans
         .iter()
         .map(|&(i, _, _)| {
             cam.ray(
@@ -146,8 +194,8 @@ fn fill_holes(
             )
         })
         .collect();
-    let mut pts = Vec::with_capacity(holes.len() * HOLE_SAMPLES);
-    for (&(_, t0, t1), (o, d)) in holes.iter().zip(&rays) {
+    let mut pts = Vec::with_capacity(spans.len() * HOLE_SAMPLES);
+    for (&(_, t0, t1), (o, d)) in spans.iter().zip(&rays) {
         for s in 0..HOLE_SAMPLES {
             let t = t0 + (t1 - t0) * s as f32 / (HOLE_SAMPLES - 1) as f32;
             pts.push([0, 1, 2].map(|k| o[k] + t * d[k]));
@@ -155,7 +203,7 @@ fn fill_holes(
     }
     let mut v = vec![0.0; pts.len()];
     sdf.eval_batch(&pts, &mut v);
-    for (j, &(i, t0, t1)) in holes.iter().enumerate() {
+    for (j, &(i, t0, t1)) in spans.iter().enumerate() {
         let v = &v[j * HOLE_SAMPLES..(j + 1) * HOLE_SAMPLES];
         if let Some(s) = (0..HOLE_SAMPLES - 1).find(|&s| v[s] > 0.0 && v[s + 1] <= 0.0) {
             let dt = (t1 - t0) / (HOLE_SAMPLES - 1) as f32;
