@@ -144,9 +144,8 @@ impl Lattice<'_> {
         p
     }
 
-    /// Evaluates every point of `coords` not yet known.
-    fn ensure(&mut self, coords: Vec<[usize; 3]>, level: usize) {
-        let mut keys: Vec<u64> = coords.into_par_iter().map(key).collect();
+    /// Evaluates every point (by [`key`]) not yet known.
+    fn ensure(&mut self, mut keys: Vec<u64>, level: usize) {
         keys.par_sort_unstable();
         keys.dedup();
         let values = &self.values;
@@ -273,7 +272,7 @@ fn refine<'a>(
             let s = 1usize << level;
             let m = n.div_ceil(s);
             let pts: Vec<[usize; 3]> = span(m + 1).into_iter().map(|c| c.map(|v| v * s)).collect();
-            lat.ensure(pts.clone(), level);
+            lat.ensure(pts.iter().copied().map(key).collect(), level);
             let mut slope = 0.0f32;
             for c in &pts {
                 for k in 0..dim {
@@ -297,12 +296,13 @@ fn refine<'a>(
         .collect();
     loop {
         let s = 1usize << level;
-        let need: Vec<[usize; 3]> = cells
-            .iter()
-            .flat_map(|c| {
+        // Corner keys (8 bytes each: the cells' corners are 8 per cell).
+        let need: Vec<u64> = cells
+            .par_iter()
+            .flat_map_iter(|c| {
                 corners
                     .iter()
-                    .map(move |o| [0, 1, 2].map(|k| c[k] + o[k] * s))
+                    .map(move |o| key([0, 1, 2].map(|k| c[k] + o[k] * s)))
             })
             .collect();
         lat.ensure(need, level);
