@@ -2,12 +2,14 @@
 //!
 //! The fine lattice is the dense mesher's: `N` cells per side over `[-e, e]^d`, points
 //! `-e + h·i` with `h = 2e/N`. Cells are refined from a coarse lattice (cells of `2^L`
-//! fine cells) down to single fine cells, and a cell is dropped only when its corner
-//! values prove that no zero is inside:
-//!
-//! every point of a cube of side `s` lies within `r = √d·s/2` of its nearest corner, so
-//! if the corners share one sign and `min |f(corner)| > L·r` for a bound `L ≥ |∇f|`,
-//! `f` has no zero in the cell (SPEC-free: this is the mean value theorem).
+//! fine cells) down to single fine cells, and a box is dropped only when known values
+//! prove that no zero is inside. With a bound `L ≥ |∇f|`, `f` keeps its sign in the
+//! ball `|p − q| < |f(q)| / L` around every known point `q` (the mean value theorem), so
+//! a box that such balls cover holds no zero. The test ([`covered`]): one ball covers
+//! the box if `|f(q)| > L ·` (the farthest the box reaches from `q`); else the box is
+//! halved (twice at most) and every part must be covered. A cell is tested with its own
+//! corners, and each child with its parent's corners before any of its own is
+//! evaluated; a cell whose corners change sign is always kept.
 //!
 //! Values are evaluated once per lattice point, in one batch per level (neural fields
 //! are cheap per batch), and kept in a sparse map, so memory grows with the surface,
@@ -296,7 +298,7 @@ fn refine<'a>(
         .collect();
     loop {
         let s = 1usize << level;
-        // Corner keys (8 bytes each: the cells' corners are 8 per cell).
+        // Every cell's corners, as keys (8 bytes each, a third of coordinates).
         let need: Vec<u64> = cells
             .par_iter()
             .flat_map_iter(|c| {
