@@ -159,17 +159,18 @@ fn gen_font_reads_real_fonts() {
         "--fonts",
         s(fonts),
         "--char",
-        "a",
+        "b",
         "--samples",
         "2000",
         "--out",
         s(&out),
     ]);
     let m = check_dataset(&out, std::fs::read_dir(fonts).unwrap().count(), 2);
+    // The manifest keeps the character, so that `idrag eval` scores against it.
     assert!(
         m.shapes
             .iter()
-            .all(|e| e.normalisation.is_some() && e.source.is_some())
+            .all(|e| e.normalisation.is_some() && e.source.is_some() && e.character == Some('b'))
     );
     // A character that the font lacks: an error naming the font and the character, no files.
     let bad = tmp("nofont");

@@ -194,6 +194,7 @@ pub fn generate_fonts(
         }
         let entry = ShapeEntry {
             source: Some(file.display().to_string()),
+            character: Some(ch),
             normalisation: Some(Normalisation {
                 centre: outline.centre.to_vec(),
                 scale: outline.scale,

@@ -18,6 +18,9 @@ pub struct ShapeEntry {
     /// The source file (fonts and meshes).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub source: Option<String>,
+    /// The glyph's character (fonts; manifests written before the field meant `a`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub character: Option<char>,
     /// Sample file, relative to the manifest.
     pub file: String,
     pub pos: usize,
@@ -37,6 +40,7 @@ impl ShapeEntry {
             family: family.into(),
             params: BTreeMap::new(),
             source: None,
+            character: None,
             file: String::new(),
             pos: 0,
             neg: 0,

@@ -61,7 +61,7 @@ fn truth(entry: &ShapeEntry, dim: usize) -> Result<Box<dyn Sdf>> {
                 .source
                 .as_ref()
                 .context("a font entry without its source file")?;
-            let ch = 'a';
+            let ch = entry.character.unwrap_or('a');
             let outline = idrag_datasets::load_glyph(Path::new(src), ch)?;
             Ok(Box::new(FnSdf::new(2, move |p: [f32; 3]| {
                 outline.signed_distance([p[0] as f64, p[1] as f64]) as f32
