@@ -397,6 +397,7 @@ mod tests {
                 family: "circle".into(),
                 params: BTreeMap::new(),
                 source: None,
+                character: None,
                 file: format!("{name}.npz"),
                 pos: np,
                 neg: nn,
