@@ -174,6 +174,22 @@ impl Lattice<'_> {
     }
 }
 
+/// The corners of the cell with lower corner `c` and side `s`, with their values
+/// (the first `corners.len()` entries: 4 in 2D, 8 in 3D).
+fn corner_values(
+    values: &Values,
+    corners: &[[usize; 3]],
+    c: [usize; 3],
+    s: usize,
+) -> [([usize; 3], f32); 8] {
+    let mut out = [([0usize; 3], 0.0f32); 8];
+    for (slot, o) in out.iter_mut().zip(corners) {
+        let q = [0, 1, 2].map(|k| c[k] + o[k] * s);
+        *slot = (q, values[&key(q)]);
+    }
+    out
+}
+
 /// How many times [`covered`] may halve a box.
 const COVER_DEPTH: u32 = 2;
 
@@ -309,26 +325,20 @@ fn refine<'a>(
             .collect();
         lat.ensure(need, level);
         let values = &lat.values;
-        let value = |c: [usize; 3]| values[&key(c)];
+        let at = |c: [usize; 3]| corner_values(values, &corners, c, s);
         cells = cells
             .into_par_iter()
-            .filter(|c| {
-                let mut own = [([0usize; 3], 0.0f32); 8];
-                let (mut neg, mut pos) = (false, false);
-                for (slot, o) in own.iter_mut().zip(&corners) {
-                    let q = [0, 1, 2].map(|k| c[k] + o[k] * s);
-                    let v = value(q);
-                    if !v.is_finite() {
-                        // Unknown territory: look closer (the fine level skips it as
-                        // the dense mesher does).
-                        return level > 0;
-                    }
-                    neg |= v < 0.0;
-                    pos |= v >= 0.0;
-                    *slot = (q, v);
-                }
-                let lo = c.map(|v| v as f32);
+            .filter(|&c| {
+                let own = at(c);
                 let own = &own[..corners.len()];
+                if own.iter().any(|(_, v)| !v.is_finite()) {
+                    // Unknown territory: look closer (the fine level skips it as the
+                    // dense mesher does).
+                    return level > 0;
+                }
+                let neg = own.iter().any(|(_, v)| *v < 0.0);
+                let pos = own.iter().any(|(_, v)| *v >= 0.0);
+                let lo = c.map(|v| v as f32);
                 (neg && pos)
                     || (level > 0 && !covered(own, lo, s as f32, dim, bound * spacing, COVER_DEPTH))
             })
@@ -345,18 +355,15 @@ fn refine<'a>(
                 // The parent's corner values, known already, prove some children empty
                 // before any of their own corners is evaluated: `|f(q)| > L · (the
                 // farthest a point of the child is from q)`.
-                let known = corners.iter().map(|o| {
-                    let q = [0, 1, 2].map(|k| c[k] + o[k] * s);
-                    (q, value(q))
-                });
-                let known: Vec<([usize; 3], f32)> = known.collect();
+                let known = at(*c);
                 corners.iter().filter_map(move |o| {
                     let child = [0, 1, 2].map(|k| c[k] + o[k] * h);
                     if child[..dim].iter().any(|&v| v >= n) {
                         return None;
                     }
                     let lo = child.map(|v| v as f32);
-                    let empty = covered(&known, lo, h as f32, dim, bound * spacing, COVER_DEPTH);
+                    let known = &known[..corners.len()];
+                    let empty = covered(known, lo, h as f32, dim, bound * spacing, COVER_DEPTH);
                     (!empty).then_some(child)
                 })
             })
