@@ -41,8 +41,8 @@ pub use metrics::{
 };
 pub use obj::{LoadReport, Normalisation};
 pub use zero_set::{
-    DENSE_MAX, MeshOptions, Meshed, Meshing, RESOLUTIONS, ZeroSet, mesh_zero_set, sample_grid,
-    sample_square,
+    DENSE_MAX, MeshOptions, Meshed, Meshing, RESOLUTIONS, ZeroSet, mesh_surface, mesh_zero_set,
+    sample_grid, sample_square,
 };
 
 use std::path::PathBuf;

@@ -181,6 +181,17 @@ pub fn mesh_zero_set(
     Ok(meshed)
 }
 
+/// The adaptive mesh of a 3D field at `resolution`: [`mesh_zero_set`]'s surface, and an
+/// error for a 2D field.
+pub fn mesh_surface(sdf: &dyn Sdf, resolution: usize) -> Result<Mesh, MeshError> {
+    match mesh_zero_set(sdf, &MeshOptions::at(resolution), &mut |_| {})?.zero_set {
+        ZeroSet::Surface(m) => Ok(m),
+        ZeroSet::Contour(_) => Err(MeshError::Geometry(
+            "a 2D field has a contour, not a surface mesh".into(),
+        )),
+    }
+}
+
 fn dense_stats(res: usize, dim: u32, evaluated: usize) -> AdaptiveStats {
     AdaptiveStats {
         evaluated,

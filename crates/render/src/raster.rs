@@ -9,7 +9,7 @@
 //! normals, not the facets', at the cost of one mesh and one gradient per pixel.
 
 use crate::trace::{Camera, shade};
-use idrag_mesh::{Mesh, MeshOptions, ZeroSet, mesh_zero_set};
+use idrag_mesh::{Mesh, mesh_surface};
 use idrag_sdf::Sdf;
 use image::{Rgb, RgbImage};
 
@@ -49,12 +49,8 @@ pub fn surface_image(
     opts: &SurfaceOptions,
 ) -> RgbImage {
     let res = opts.resolution.unwrap_or_else(|| resolution_for(h));
-    let mesh = match mesh_zero_set(sdf, &MeshOptions::at(res), &mut |_| {}) {
-        Ok(m) => match m.zero_set {
-            ZeroSet::Surface(m) => m,
-            ZeroSet::Contour(_) => return RgbImage::from_pixel(w, h, Rgb(BACKGROUND)),
-        },
-        Err(_) => return RgbImage::from_pixel(w, h, Rgb(BACKGROUND)),
+    let Ok(mesh) = mesh_surface(sdf, res) else {
+        return RgbImage::from_pixel(w, h, Rgb(BACKGROUND));
     };
     shade_mesh(sdf, &mesh, 2.0 / res as f32, cam, w, h, opts.colour)
 }
@@ -364,13 +360,7 @@ mod tests {
             ..Default::default()
         };
         let raster = surface_image(&shell, &cam, w, h, &opts);
-        let mesh = match mesh_zero_set(&shell, &MeshOptions::at(64), &mut |_| {})
-            .unwrap()
-            .zero_set
-        {
-            ZeroSet::Surface(m) => m,
-            ZeroSet::Contour(_) => unreachable!(),
-        };
+        let mesh = mesh_surface(&shell, 64).unwrap();
         let bare = rasterise(&mesh, &cam, w, h);
         let fg = |p: &Rgb<u8>| p.0 != BACKGROUND;
         let want = traced.pixels().filter(|p| fg(p)).count();

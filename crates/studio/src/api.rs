@@ -838,7 +838,9 @@ async fn meshed<T: Send + 'static>(
     let doc = st.doc().clone();
     blocking(move || {
         let sdf = doc.sdf_at(&theta);
-        surface::mesh(sdf.as_ref(), res).map(|m| f(sdf.as_ref(), &m))
+        idrag_mesh::mesh_surface(sdf.as_ref(), res)
+            .map(|m| f(sdf.as_ref(), &m))
+            .map_err(|e| e.to_string())
     })
     .await?
     .map_err(ApiError::bad)

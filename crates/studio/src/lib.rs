@@ -29,7 +29,7 @@ pub use api::{MAX_ITERATIONS, Studio};
 pub use document::{Document, ModelKind};
 pub use pick::{Picked, SNAP_3D, pick_3d, snap_2d, snap_3d};
 pub use session::{Entry, JobKind, JobState, JobStatus, Outcome, Session, export_spec};
-pub use surface::{DEFAULT_RESOLUTION, encode as encode_surface, mesh as surface_mesh};
+pub use surface::{DEFAULT_RESOLUTION, encode as encode_surface};
 
 use std::net::SocketAddr;
 

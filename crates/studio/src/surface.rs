@@ -4,23 +4,12 @@
 //! Layout (little-endian): `b"IDRM"`, `u32` vertex count `n`, `u32` triangle count
 //! `m`, then `3n` `f32` positions, `3n` `f32` unit normals and `3m` `u32` indices.
 
-use idrag_mesh::{Mesh, MeshOptions, ZeroSet, mesh_zero_set};
+use idrag_mesh::Mesh;
 use idrag_render::Sdf;
 
 /// The page's mesh resolution, and the range a request may ask for.
 pub const DEFAULT_RESOLUTION: usize = 128;
 pub const RESOLUTIONS: std::ops::RangeInclusive<usize> = 16..=256;
-
-/// The zero set of a 3D field at `resolution` (adaptive).
-pub fn mesh(sdf: &dyn Sdf, resolution: usize) -> Result<Mesh, String> {
-    match mesh_zero_set(sdf, &MeshOptions::at(resolution), &mut |_| {}) {
-        Ok(m) => match m.zero_set {
-            ZeroSet::Surface(m) => Ok(m),
-            ZeroSet::Contour(_) => Err("a 2D model has no surface mesh".into()),
-        },
-        Err(e) => Err(e.to_string()),
-    }
-}
 
 /// `mesh` in the binary layout above, normals from `sdf`'s gradient.
 pub fn encode(sdf: &dyn Sdf, mesh: &Mesh) -> Vec<u8> {
