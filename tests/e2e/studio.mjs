@@ -8,15 +8,10 @@
 // checks that the page shows the shape the report describes, downloads the edit
 // file, saves screenshots, and prints a JSON summary for the Rust test.
 
-import { check, launch } from "./browser.mjs";
-import { writeFileSync, mkdirSync } from "node:fs";
+import { args, check, launch } from "./browser.mjs";
+import { writeFileSync } from "node:fs";
 
-const [url, out] = process.argv.slice(2);
-if (!url || !out) {
-  console.error("usage: node studio.mjs URL OUTDIR");
-  process.exit(2);
-}
-mkdirSync(out, { recursive: true });
+const [url, out] = args("studio.mjs");
 
 const browser = await launch();
 try {

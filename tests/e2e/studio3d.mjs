@@ -9,15 +9,10 @@
 // edit and the new mesh, saves screenshots and the edit file, and prints a JSON
 // summary for the Rust test.
 
-import { check, launch } from "./browser.mjs";
-import { writeFileSync, mkdirSync } from "node:fs";
+import { args, check, launch } from "./browser.mjs";
+import { writeFileSync } from "node:fs";
 
-const [url, out] = process.argv.slice(2);
-if (!url || !out) {
-  console.error("usage: node studio3d.mjs URL OUTDIR");
-  process.exit(2);
-}
-mkdirSync(out, { recursive: true });
+const [url, out] = args("studio3d.mjs");
 
 const browser = await launch();
 try {
