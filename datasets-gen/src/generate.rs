@@ -41,9 +41,16 @@ impl Default for GenerateOptions {
 pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, &str, bool);
 
 fn prepare(opts: &GenerateOptions, dim: u8) -> Result<Manifest, DatasetError> {
-    if opts.samples == 0 {
-        return Err(DatasetError::Invalid("--samples must be at least 1".into()));
-    }
+    let limit = |l: idrag_limits::Limit, what: &str, v: usize| {
+        l.check(what, v)
+            .map_err(|e| DatasetError::Invalid(e.to_string()))
+    };
+    limit(idrag_limits::GEN_SAMPLES, "--samples", opts.samples)?;
+    limit(
+        idrag_limits::GRID_RESOLUTION,
+        "--resolution",
+        opts.resolution,
+    )?;
     std::fs::create_dir_all(&opts.out).map_err(|e| DatasetError::io(&opts.out, e))?;
     // Probe that the directory is writable before any work.
     let probe = opts.out.join(".idrag-write-test");
@@ -66,9 +73,20 @@ fn prepare(opts: &GenerateOptions, dim: u8) -> Result<Manifest, DatasetError> {
     Ok(Manifest::new(dim, opts.samples, opts.seed, &opts.command))
 }
 
-/// Whether a shape is already complete: listed, with its sample file present.
+/// Whether a shape is already complete: listed, with its sample file present and
+/// whole (its checksum, or for older manifests its arrays and their row counts).
 fn complete(m: &Manifest, dir: &Path, name: &str) -> bool {
-    m.find(name).is_some_and(|e| dir.join(&e.file).is_file())
+    m.find(name)
+        .is_some_and(|e| match Manifest::checked_file(dir, e) {
+            Ok(_) if e.crc32.is_some() => true,
+            Ok(path) => crate::npz::read_npz(&path).is_ok_and(|a| {
+                a.get("pos")
+                    .is_some_and(|p| p.shape.first() == Some(&e.pos))
+                    && a.get("neg")
+                        .is_some_and(|n| n.shape.first() == Some(&e.neg))
+            }),
+            Err(_) => false,
+        })
 }
 
 fn write_shape(
@@ -84,15 +102,28 @@ fn write_shape(
         ..Default::default()
     };
     let s = sample(source, &cfg);
+    if s.neg.shape[0] == 0 || s.pos.shape[0] == 0 {
+        return Err(DatasetError::Invalid(format!(
+            "`{}`: no sample is {} the shape ({} outside, {} inside): is it a closed surface?",
+            entry.source.as_deref().unwrap_or(&entry.name),
+            if s.neg.shape[0] == 0 {
+                "inside"
+            } else {
+                "outside"
+            },
+            s.pos.shape[0],
+            s.neg.shape[0]
+        )));
+    }
     entry.file = format!("{}.npz", entry.name);
     entry.pos = s.pos.shape[0];
     entry.neg = s.neg.shape[0];
     entry.surface_points = s.surface;
     entry.uniform = s.uniform;
-    write_npz(
+    entry.crc32 = Some(write_npz(
         &opts.out.join(&entry.file),
         &[("pos", &s.pos), ("neg", &s.neg)],
-    )?;
+    )?);
     manifest.shapes.retain(|e| e.name != entry.name);
     manifest.shapes.push(entry);
     manifest.save(&opts.out)
@@ -111,9 +142,9 @@ pub fn generate_family(
     opts: &GenerateOptions,
     progress: Progress,
 ) -> Result<Manifest, DatasetError> {
-    if count == 0 {
-        return Err(DatasetError::Invalid("--count must be at least 1".into()));
-    }
+    idrag_limits::GEN_COUNT
+        .check("--count", count)
+        .map_err(|e| DatasetError::Invalid(e.to_string()))?;
     let mut manifest = prepare(opts, model.dim)?;
     for i in 0..count {
         let name = format!("{}_{i:04}", model.name);

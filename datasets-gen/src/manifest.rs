@@ -21,8 +21,12 @@ pub struct ShapeEntry {
     /// The glyph's character (fonts; manifests written before the field meant `a`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub character: Option<char>,
-    /// Sample file, relative to the manifest.
+    /// Sample file: a plain name, in the manifest's directory.
     pub file: String,
+    /// CRC-32 of the sample file, checked when it is read (manifests written before
+    /// the field have none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crc32: Option<u32>,
     pub pos: usize,
     pub neg: usize,
     pub surface_points: usize,
@@ -42,6 +46,7 @@ impl ShapeEntry {
             source: None,
             character: None,
             file: String::new(),
+            crc32: None,
             pos: 0,
             neg: 0,
             surface_points: 0,
@@ -104,13 +109,62 @@ impl Manifest {
             path: path.clone(),
             message: format!("malformed at line {}, column {}: {e}", e.line(), e.column()),
         })?;
+        let bad = |message: String| DatasetError::Manifest {
+            path: path.clone(),
+            message,
+        };
         if m.dim != 2 && m.dim != 3 {
-            return Err(DatasetError::Manifest {
-                path,
-                message: format!("dim is {}, expected 2 or 3", m.dim),
-            });
+            return Err(bad(format!("dim is {}, expected 2 or 3", m.dim)));
+        }
+        let mut names = std::collections::HashSet::new();
+        let mut files = std::collections::HashSet::new();
+        for (i, e) in m.shapes.iter().enumerate() {
+            if !idrag_sdf::is_plain_name(&e.file) {
+                return Err(bad(format!(
+                    "shapes[{i}].file `{}` is not a file name in the dataset's directory",
+                    e.file
+                )));
+            }
+            if !names.insert(&e.name) {
+                return Err(bad(format!(
+                    "shapes[{i}]: the name `{}` is listed twice",
+                    e.name
+                )));
+            }
+            if !files.insert(&e.file) {
+                return Err(bad(format!(
+                    "shapes[{i}]: the file `{}` is listed twice",
+                    e.file
+                )));
+            }
+            if e.pos + e.neg > m.samples_per_shape {
+                return Err(bad(format!(
+                    "shapes[{i}] (`{}`) lists {} + {} samples, more than samples_per_shape = {}",
+                    e.name, e.pos, e.neg, m.samples_per_shape
+                )));
+            }
         }
         Ok(m)
+    }
+
+    /// The sample file of `entry`, checked: present, and matching its checksum.
+    pub fn checked_file(
+        dir: &Path,
+        entry: &ShapeEntry,
+    ) -> Result<std::path::PathBuf, DatasetError> {
+        let path = dir.join(&entry.file);
+        let sum = idrag_sdf::file_checksum(&path).map_err(|e| DatasetError::io(&path, e))?;
+        if let Some(want) = entry.crc32
+            && sum != want
+        {
+            return Err(DatasetError::Npz {
+                path,
+                message: format!(
+                    "corrupt: its checksum {sum:08x} is not the manifest's {want:08x} (regenerate it: rerun the `gen` command, which replaces corrupt files)"
+                ),
+            });
+        }
+        Ok(path)
     }
 
     /// Writes `DIR/manifest.json` atomically.

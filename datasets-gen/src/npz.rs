@@ -56,8 +56,9 @@ fn npy_bytes(a: &Array) -> Vec<u8> {
     out
 }
 
-/// Writes arrays as `NAME.npy` entries of an `.npz` file, atomically.
-pub fn write_npz(path: &Path, arrays: &[(&str, &Array)]) -> Result<(), DatasetError> {
+/// Writes arrays as `NAME.npy` entries of an `.npz` file, atomically; returns the
+/// file's checksum (for the manifest).
+pub fn write_npz(path: &Path, arrays: &[(&str, &Array)]) -> Result<u32, DatasetError> {
     let io = |e: std::io::Error| DatasetError::io(path, e);
     let mut buf = std::io::Cursor::new(Vec::new());
     {
@@ -78,7 +79,8 @@ pub fn write_npz(path: &Path, arrays: &[(&str, &Array)]) -> Result<(), DatasetEr
             message: e.to_string(),
         })?;
     }
-    idrag_sdf::write_atomic(path, buf.get_ref()).map_err(io)
+    idrag_sdf::write_atomic(path, buf.get_ref()).map_err(io)?;
+    Ok(idrag_sdf::checksum(buf.get_ref()))
 }
 
 fn parse_npy(bytes: &[u8], what: &str) -> Result<Array, String> {

@@ -2,6 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
+use idrag_limits::{GEN_SAMPLES, GRID_RESOLUTION, IMAGE_SIZE, ITERATIONS, Limit};
 use idrag_render::{Camera, FieldStyle, field_image};
 use std::path::PathBuf;
 
@@ -112,7 +113,7 @@ pub struct ReconstructArgs {
     /// Output directory: latent.json, shape.png, shape.obj (3D).
     #[arg(long)]
     pub out: PathBuf,
-    #[arg(long, default_value_t = 800)]
+    #[arg(long, default_value_t = 800, value_parser = within(ITERATIONS))]
     pub iterations: usize,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -283,10 +284,10 @@ pub struct MetricsArgs {
     /// Second mesh (OBJ).
     pub b: PathBuf,
     /// Surface samples per mesh.
-    #[arg(long, default_value_t = 100_000)]
+    #[arg(long, default_value_t = 100_000, value_parser = within(GEN_SAMPLES))]
     pub samples: usize,
     /// Random points for the volumetric IoU.
-    #[arg(long, default_value_t = 200_000)]
+    #[arg(long, default_value_t = 200_000, value_parser = within(GEN_SAMPLES))]
     pub iou_points: usize,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -328,7 +329,7 @@ pub struct RenderArgs {
     #[arg(long, value_enum, default_value_t = Renderer::Mesh)]
     pub renderer: Renderer,
     /// 3D, `mesh`: the mesh's resolution (default: a cell is about four pixels).
-    #[arg(long)]
+    #[arg(long, value_parser = within(GRID_RESOLUTION))]
     pub resolution: Option<usize>,
 }
 
@@ -371,11 +372,24 @@ pub(crate) fn parse_size(s: &str) -> Result<(u32, u32)> {
     let h: u32 = h
         .parse()
         .with_context(|| format!("--size `{s}`: bad height"))?;
-    anyhow::ensure!(
-        (8..=8192).contains(&w) && (8..=8192).contains(&h),
-        "--size `{s}`: each side must be 8 to 8192 pixels"
-    );
+    IMAGE_SIZE.check("--size width", w as usize)?;
+    IMAGE_SIZE.check("--size height", h as usize)?;
     Ok((w, h))
+}
+
+/// A clap value parser: a whole number inside one of the toolkit's limits.
+pub(crate) fn within(limit: Limit) -> impl Fn(&str) -> Result<usize, String> + Clone {
+    move |s: &str| {
+        let v: usize = s
+            .parse()
+            .map_err(|_| format!("`{s}` is not a whole number ≥ 0"))?;
+        limit.check("", v).map_err(|e| e.to_string())
+    }
+}
+
+/// [`within`] for pixel sizes.
+pub(crate) fn within_u32(limit: Limit) -> impl Fn(&str) -> Result<u32, String> + Clone {
+    move |s: &str| within(limit)(s).map(|v| v as u32)
 }
 
 fn models(a: ModelsArgs) -> Result<()> {
@@ -430,6 +444,7 @@ fn models(a: ModelsArgs) -> Result<()> {
 }
 
 fn render(a: RenderArgs) -> Result<()> {
+    crate::fields::refuse_overwriting(std::slice::from_ref(&a.out), &a.model.input_files())?;
     let loaded = crate::fields::Loaded::load(&a.model)?;
     let theta = crate::with_field!(&loaded, f => idrag_field::Field::theta0(f), mesh => Vec::new());
     let sdf = loaded.sdf_at(&theta);
@@ -454,8 +469,7 @@ fn render(a: RenderArgs) -> Result<()> {
             Renderer::Trace => idrag_render::trace_image(sdf.as_ref(), &cam, w, h, [200, 170, 120]),
         }
     };
-    img.save(&a.out)
-        .with_context(|| format!("cannot write `{}`", a.out.display()))?;
+    crate::edit_cmd::save_png(&img, &a.out)?;
     println!("wrote {}", a.out.display());
     Ok(())
 }

@@ -1,5 +1,6 @@
 //! `idrag probe`, `idrag edit`, `idrag compare` and `idrag demo`.
 
+use crate::commands::{within, within_u32};
 use crate::fields::{FieldArgs, Loaded};
 use crate::progress::bar;
 use crate::with_field;
@@ -7,6 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use idrag_drag::{EditResult, EditSpec, Kind};
 use idrag_field::{Field, Probe};
+use idrag_limits::{GRID_RESOLUTION, IMAGE_SIZE};
 use idrag_render::{Camera, Marker, MarkerKind, draw_markers, first_entry, world_to_pixel};
 use std::path::{Path, PathBuf};
 
@@ -48,10 +50,10 @@ pub struct EditArgs {
     #[arg(long)]
     pub baseline: bool,
     /// Image size in pixels (square).
-    #[arg(long, default_value_t = 512)]
+    #[arg(long, default_value_t = 512, value_parser = within_u32(IMAGE_SIZE))]
     pub size: u32,
     /// Marching-cubes resolution of after.obj (3D).
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, default_value_t = 128, value_parser = within(GRID_RESOLUTION))]
     pub resolution: usize,
 }
 
@@ -64,10 +66,10 @@ pub struct CompareArgs {
     /// Output directory: compare.png (before | baseline | ours) and both reports.
     #[arg(long)]
     pub out: PathBuf,
-    #[arg(long, default_value_t = 384)]
+    #[arg(long, default_value_t = 384, value_parser = within_u32(IMAGE_SIZE))]
     pub size: u32,
     /// Marching-cubes resolution of after.obj (3D).
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, default_value_t = 128, value_parser = within(GRID_RESOLUTION))]
     pub resolution: usize,
 }
 
@@ -121,6 +123,24 @@ pub fn probe(a: ProbeArgs) -> Result<()> {
         let sd = |p: &[f64]| m.distance.signed_distance([p[0] as f32, p[1] as f32, p[2] as f32]) as f64;
         (format!("mesh `{}` (signed distance)", m.path.display()), idrag_field::probe_by_differences(3, &sd, &points, 1e-3))
     });
+    // A NaN beside plausible numbers would look like a result.
+    for p in &probes {
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let hessian_finite = p.hessian.iter().all(|r| finite(r));
+        if !(p.value.is_finite() && finite(&p.gradient) && hessian_finite) {
+            bail!(
+                "the field is not finite at {:?}: value {}, gradient {:?}{}",
+                p.point,
+                p.value,
+                p.gradient,
+                if hessian_finite {
+                    ""
+                } else {
+                    ", Hessian not finite"
+                }
+            );
+        }
+    }
     if a.json {
         let path = if matches!(loaded, Loaded::Mesh(_)) {
             "finite_differences"
@@ -238,7 +258,7 @@ pub fn picture(
     img
 }
 
-fn save_png(img: &image::RgbImage, path: &Path) -> Result<()> {
+pub(crate) fn save_png(img: &image::RgbImage, path: &Path) -> Result<()> {
     let mut bytes = Vec::new();
     img.write_to(
         &mut std::io::Cursor::new(&mut bytes),
@@ -248,7 +268,7 @@ fn save_png(img: &image::RgbImage, path: &Path) -> Result<()> {
         .with_context(|| format!("cannot write `{}`", path.display()))
 }
 
-fn save_json(v: &impl serde::Serialize, path: &Path) -> Result<()> {
+pub(crate) fn save_json(v: &impl serde::Serialize, path: &Path) -> Result<()> {
     let text = serde_json::to_string_pretty(v)?;
     idrag_sdf::write_atomic(path, text.as_bytes())
         .with_context(|| format!("cannot write `{}`", path.display()))
@@ -300,7 +320,22 @@ pub fn summary(name: &str, r: &EditResult) -> String {
     )
 }
 
+/// The edit's inputs (the field's files and the edit file), which `dir` must not replace.
+fn refuse_overwriting_inputs(field: &FieldArgs, spec: &Path, outputs: &[PathBuf]) -> Result<()> {
+    let mut inputs = field.input_files();
+    inputs.push(spec.to_path_buf());
+    crate::fields::refuse_overwriting(outputs, &inputs)
+}
+
+fn edit_outputs(dir: &Path) -> Vec<PathBuf> {
+    crate::fields::EDIT_OUTPUTS
+        .iter()
+        .map(|n| dir.join(n))
+        .collect()
+}
+
 pub fn edit(a: EditArgs) -> Result<()> {
+    refuse_overwriting_inputs(&a.field, &a.spec, &edit_outputs(&a.out))?;
     let mut loaded = Loaded::load(&a.field)?;
     let spec = read_spec(&a.spec, &mut loaded)?;
     let r = run_edit(&loaded, &spec, a.baseline)?;
@@ -394,6 +429,10 @@ pub fn terms_caption(spec: &EditSpec, baseline: bool) -> String {
 }
 
 pub fn compare(a: CompareArgs) -> Result<()> {
+    let mut outputs = edit_outputs(&a.out.join("baseline"));
+    outputs.extend(edit_outputs(&a.out.join("ours")));
+    outputs.push(a.out.join("compare.png"));
+    refuse_overwriting_inputs(&a.field, &a.spec, &outputs)?;
     let mut loaded = Loaded::load(&a.field)?;
     let spec = read_spec(&a.spec, &mut loaded)?;
     let (base, ours) = compare_into(&loaded, &spec, &a.out, a.size, a.resolution)?;

@@ -1,11 +1,13 @@
 //! `idrag eval` and `idrag interpolate`: how well a decoder represents its shapes,
 //! and what lies between two of them.
 
+use crate::commands::within;
 use crate::progress::bar;
 use anyhow::{Context, Result, bail};
 use burn::tensor::Device;
 use clap::Args;
 use idrag_datasets::{Manifest, ShapeEntry};
+use idrag_limits::{EVAL_RESOLUTION, ITERATIONS, STEPS};
 use idrag_mesh::{Mesh, MeshDistance, chamfer, iou_from_inside};
 use idrag_model::{DecoderNet, ShapeDecoder};
 use idrag_render::{FnSdf, Sdf, side_by_side};
@@ -25,10 +27,10 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 16)]
     pub shapes: usize,
     /// Grid cells per side (2D IoU grid, 3D marching cubes).
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, default_value_t = 128, value_parser = within(EVAL_RESOLUTION))]
     pub resolution: usize,
     /// Reconstruction iterations for held-out shapes.
-    #[arg(long, default_value_t = 800)]
+    #[arg(long, default_value_t = 800, value_parser = within(ITERATIONS))]
     pub iterations: usize,
     #[arg(long)]
     pub json: bool,
@@ -44,12 +46,12 @@ pub struct InterpolateArgs {
     /// Last shape index.
     #[arg(long)]
     pub to: usize,
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = within(STEPS))]
     pub steps: usize,
     /// Output directory: step images, strip.png, interpolate.json.
     #[arg(long)]
     pub out: PathBuf,
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, default_value_t = 128, value_parser = within(EVAL_RESOLUTION))]
     pub resolution: usize,
 }
 
@@ -119,6 +121,16 @@ fn score(net: &Arc<DecoderNet>, code: &[f32], truth: &dyn Sdf, res: usize) -> Re
     Ok(chamfer(&m, &t, 30_000, 0).chamfer_l1)
 }
 
+/// A score, or an error naming the shape when it is not a number (an empty mesh).
+fn finite_score(v: f64, metric: &str, e: &ShapeEntry) -> Result<f64> {
+    anyhow::ensure!(
+        v.is_finite(),
+        "shape `{}`: the {metric} is {v} (is the decoded or the true shape empty in the domain?)",
+        e.name
+    );
+    Ok(v)
+}
+
 pub fn eval(a: EvalArgs) -> Result<()> {
     let device = Device::flex();
     let ck =
@@ -139,7 +151,12 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     for &i in &picks {
         let e = &manifest.shapes[i];
         let t = truth(e, dim)?;
-        rows.push(serde_json::json!({"set": "train", "index": i, "name": e.name, metric: score(&net, &ck.code(i)?, t.as_ref(), a.resolution)?}));
+        let v = finite_score(
+            score(&net, &ck.code(i)?, t.as_ref(), a.resolution)?,
+            metric,
+            e,
+        )?;
+        rows.push(serde_json::json!({"set": "train", "index": i, "name": e.name, metric: v}));
         pb.inc(1);
     }
     pb.finish_and_clear();
@@ -156,7 +173,8 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         let ck_ad = idrag_model::Checkpoint::load(&a.checkpoint, &ad)?;
         let pb = bar(held.shapes.len() as u64, "held out");
         for e in &held.shapes {
-            let samples = idrag_train::read_samples(&dir.join(&e.file), dim)?;
+            let samples =
+                idrag_train::read_samples(&idrag_datasets::Manifest::checked_file(dir, e)?, dim)?;
             let cfg = ReconstructConfig {
                 iterations: a.iterations,
                 ..Default::default()
@@ -164,8 +182,15 @@ pub fn eval(a: EvalArgs) -> Result<()> {
             let rec =
                 idrag_train::reconstruct(&ck_ad.decoder, &samples, &cfg, &ad, &mut |_, _| {})?;
             let t = truth(e, dim)?;
-            rows.push(serde_json::json!({"set": "held_out", "name": e.name, metric: score(&net, &rec.latent, t.as_ref(), a.resolution)?,
-                "fit_loss": rec.losses.last()}));
+            let v = finite_score(
+                score(&net, &rec.latent, t.as_ref(), a.resolution)?,
+                metric,
+                e,
+            )?;
+            rows.push(
+                serde_json::json!({"set": "held_out", "name": e.name, metric: v,
+                "fit_loss": rec.losses.last()}),
+            );
             pb.inc(1);
         }
         pb.finish_and_clear();
@@ -246,21 +271,18 @@ pub fn interpolate(a: InterpolateArgs) -> Result<()> {
     for (k, z) in codes.iter().enumerate() {
         let field = ShapeDecoder::new(net.clone(), z);
         let img = crate::train_cmd::picture(&field, 256);
-        img.save(a.out.join(format!("step-{k:02}.png")))?;
+        crate::edit_cmd::save_png(&img, &a.out.join(format!("step-{k:02}.png")))?;
         if dim == 3 {
             crate::gen_cmd::mesh_field(&field, a.resolution)?
                 .save_obj(&a.out.join(format!("step-{k:02}.obj")))?;
         }
         panels.push(img);
     }
-    side_by_side(&panels).save(a.out.join("strip.png"))?;
+    crate::edit_cmd::save_png(&side_by_side(&panels), &a.out.join("strip.png"))?;
     let v = serde_json::json!({"from": a.from, "to": a.to, "steps": a.steps,
         "mean_abs_field_change_per_step": change, "mean_change": mean, "max_over_mean_change": max / mean.max(1e-30),
         "lipschitz_bound": ck.decoder.lipschitz_bound()});
-    std::fs::write(
-        a.out.join("interpolate.json"),
-        serde_json::to_string_pretty(&v)?,
-    )?;
+    crate::edit_cmd::save_json(&v, &a.out.join("interpolate.json"))?;
     println!(
         "{} steps from shape {} to {}: mean |Δf| per step {mean:.5}, max/mean {:.3}; Lipschitz bound {:.3e}; wrote {}",
         a.steps,

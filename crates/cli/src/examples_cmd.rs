@@ -216,7 +216,7 @@ pub fn examples(a: ExamplesArgs) -> Result<()> {
                 EditSpec::from_json(e.spec).with_context(|| format!("example {}", e.name))?;
             let out = dir.join(e.name);
             let (base, ours) = compare_into(&loaded, &spec, &out, 384, 96)?;
-            std::fs::write(out.join("edit.json"), e.spec)
+            idrag_sdf::write_atomic(&out.join("edit.json"), e.spec.as_bytes())
                 .with_context(|| format!("cannot write into `{}`", out.display()))?;
             println!("  {}", summary("baseline", &base));
             println!("  {}", summary("ours", &ours));

@@ -33,6 +33,45 @@ pub struct FieldArgs {
     pub latent: Option<PathBuf>,
 }
 
+impl FieldArgs {
+    /// The files the field is read from: a model file or mesh, `--params`, `--latent`.
+    pub fn input_files(&self) -> Vec<PathBuf> {
+        let model = Path::new(&self.model);
+        let mut files: Vec<PathBuf> = model
+            .is_file()
+            .then(|| model.to_path_buf())
+            .into_iter()
+            .collect();
+        files.extend(self.params_file.iter().cloned());
+        files.extend(self.latent.iter().cloned());
+        files
+    }
+}
+
+/// The files an edit writes into its output directory.
+pub const EDIT_OUTPUTS: [&str; 5] = [
+    "report.json",
+    "result.json",
+    "before.png",
+    "after.png",
+    "after.obj",
+];
+
+/// Refuses to run when one of `outputs` is one of `inputs` (through any path or link):
+/// writing it would destroy what the command reads.
+pub fn refuse_overwriting(outputs: &[PathBuf], inputs: &[PathBuf]) -> Result<()> {
+    for o in outputs {
+        if let Some(i) = inputs.iter().find(|i| idrag_sdf::same_file(o, i)) {
+            anyhow::bail!(
+                "the output `{}` is the input `{}`: writing it would destroy it; choose another output",
+                o.display(),
+                i.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 /// A trained decoder with one code.
 pub struct Neural {
     pub field: NeuralField,

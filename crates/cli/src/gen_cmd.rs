@@ -150,6 +150,7 @@ fn save_polyline(m: &Mesh, path: &std::path::Path) -> Result<()> {
 }
 
 pub fn mesh(a: MeshArgs) -> Result<()> {
+    crate::fields::refuse_overwriting(std::slice::from_ref(&a.out), &a.model.input_files())?;
     let loaded = crate::fields::Loaded::load(&a.model)?;
     let theta = crate::with_field!(&loaded, f => idrag_field::Field::theta0(f), mesh => Vec::new());
     let sdf = loaded.sdf_at(&theta);

@@ -6,18 +6,22 @@ use std::path::Path;
 
 /// Parses `NAME=VALUE` pairs of `--param`.
 pub fn parse_params(raw: &[String]) -> Result<Vec<(String, f64)>> {
-    raw.iter()
-        .map(|s| {
-            let (n, v) = s
-                .split_once('=')
-                .with_context(|| format!("--param `{s}` is not of the form NAME=VALUE"))?;
-            let v: f64 = v
-                .trim()
-                .parse()
-                .with_context(|| format!("--param `{s}`: `{v}` is not a number"))?;
-            Ok((n.trim().to_string(), v))
-        })
-        .collect()
+    let mut out: Vec<(String, f64)> = Vec::new();
+    for s in raw {
+        let (n, v) = s
+            .split_once('=')
+            .with_context(|| format!("--param `{s}` is not of the form NAME=VALUE"))?;
+        let v: f64 = v
+            .trim()
+            .parse()
+            .with_context(|| format!("--param `{s}`: `{v}` is not a number"))?;
+        let n = n.trim().to_string();
+        if let Some((_, old)) = out.iter().find(|(m, _)| *m == n) {
+            bail!("--param `{n}` is given twice ({old} and {v}); give it once");
+        }
+        out.push((n, v));
+    }
+    Ok(out)
 }
 
 /// A built-in model by name, or a model file (`.json`).

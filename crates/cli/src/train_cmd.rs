@@ -9,18 +9,17 @@ use idrag_train::{ReconstructConfig, TrainConfig, TrainEvent};
 
 pub fn train(a: TrainArgs) -> Result<()> {
     let device = a.device.device(true)?;
+    let dim = idrag_datasets::Manifest::load(&a.data)
+        .with_context(|| format!("dataset `{}`", a.data.display()))?
+        .dim as usize;
     let mut config = match &a.config {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .with_context(|| format!("cannot read config `{}`", p.display()))?;
-            serde_json::from_str::<TrainConfig>(&text)
+            TrainConfig::from_json(&text, dim)
                 .with_context(|| format!("config `{}`", p.display()))?
         }
-        None => {
-            let m = idrag_datasets::Manifest::load(&a.data)
-                .with_context(|| format!("dataset `{}`", a.data.display()))?;
-            TrainConfig::new(m.dim as usize)
-        }
+        None => TrainConfig::new(dim),
     };
     if let Some(e) = a.epochs {
         config.epochs = e;
@@ -73,6 +72,8 @@ pub fn picture(field: &dyn Sdf, size: u32) -> image::RgbImage {
 }
 
 pub fn reconstruct(a: ReconstructArgs) -> Result<()> {
+    let outputs = ["latent.json", "shape.png", "shape.obj"].map(|n| a.out.join(n));
+    crate::fields::refuse_overwriting(&outputs, std::slice::from_ref(&a.samples))?;
     let device = a.device.device(true)?;
     let ck =
         idrag_model::Checkpoint::load(&a.checkpoint, &device).context("loading the checkpoint")?;
@@ -101,9 +102,7 @@ pub fn reconstruct(a: ReconstructArgs) -> Result<()> {
     let decoder = idrag_model::Checkpoint::load(&a.checkpoint, &plain)?.decoder;
     let field = ShapeDecoder::of(&decoder, &rec.latent);
     let png = a.out.join("shape.png");
-    picture(&field, 512)
-        .save(&png)
-        .with_context(|| format!("cannot write `{}`", png.display()))?;
+    crate::edit_cmd::save_png(&picture(&field, 512), &png)?;
     if dim == 3 {
         let mesh = crate::gen_cmd::mesh_field(&field, 128)?;
         let obj = a.out.join("shape.obj");

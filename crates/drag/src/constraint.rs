@@ -68,17 +68,32 @@ fn check_point(p: &[f64], dim: usize, name: &str) -> Result<(), DragError> {
     Ok(())
 }
 
+/// The largest term weight: the energy's gradients hold the weight times squared
+/// residuals, and beyond this they overflow to infinity before Adam normalises them.
+pub const MAX_WEIGHT: f64 = 1e6;
+
 fn check_weight(w: f64, name: &str) -> Result<f64, DragError> {
-    if !(w.is_finite() && w >= 0.0) {
+    if !(w.is_finite() && (0.0..=MAX_WEIGHT).contains(&w)) {
         return Err(DragError::Constraint {
             at: name.into(),
-            message: format!("weight must be a number ≥ 0, not {w}"),
+            message: format!("weight must be a number in 0..={MAX_WEIGHT:e}, not {w:e}"),
         });
     }
     Ok(w)
 }
 
-/// Newton steps onto `f = 0`, along `dir` if given, else along `∇f`.
+/// How close to `f = 0` the projection aims, on the side the point starts: at a crease
+/// of the field (a polygon's edge, where `|∇f|` vanishes on the surface itself) the
+/// point then stops beside it, where the normal is defined.
+const AIM: f64 = 1e-8;
+/// The projection has arrived when `|f| / |∇f|` is below this.
+const ARRIVED: f64 = 1e-7;
+/// Below this `|∇f|` there is no direction to the surface (a centre, a crease).
+const FLAT: f64 = 1e-6;
+
+/// Newton steps onto the surface, along `dir` if given, else along `∇f`, each aimed
+/// at `f = ±AIM` and halved while it would cross the surface. An error when a step
+/// has no direction, leaves the neighbourhood, or 50 steps do not arrive.
 pub(crate) fn project<F: Field>(
     field: &F,
     theta: &[f64],
@@ -86,49 +101,83 @@ pub(crate) fn project<F: Field>(
     dir: Option<&[f64]>,
     name: &str,
 ) -> Result<Vec<f64>, DragError> {
+    let at = |x: &Vec<f64>| derivatives(field, theta, std::slice::from_ref(x)).remove(0);
+    let fail = |message: String| DragError::Constraint {
+        at: name.into(),
+        message,
+    };
     let mut x = p.to_vec();
-    for _ in 0..30 {
-        let d = &derivatives(field, theta, std::slice::from_ref(&x))[0];
-        let g2: f64 = d.grad.iter().map(|v| v * v).sum();
-        let dist = d.value.abs() / g2.sqrt().max(1e-30);
-        if dist < 1e-9 {
-            break;
+    let mut d = at(&x);
+    let side = d.value.signum();
+    for _ in 0..50 {
+        let g = d.grad.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if d.value.abs() / g.max(1e-300) <= ARRIVED {
+            return Ok(x);
         }
+        if g < FLAT {
+            return Err(fail(format!(
+                "{p:?} cannot be projected onto the surface: at {x:?} |∇f| = {g:.1e} (a centre or a crease of the field) and |f| = {:.4}",
+                d.value.abs()
+            )));
+        }
+        let (u, slope): (Vec<f64>, f64) = match dir {
+            Some(u) => (u.to_vec(), d.grad.iter().zip(u).map(|(a, b)| a * b).sum()),
+            None => (d.grad.iter().map(|v| v / g).collect(), g),
+        };
+        if slope.abs() < 1e-12 {
+            return Err(fail("the direction is tangent to the surface".into()));
+        }
+        let mut t = (d.value - side * AIM) / slope;
+        let mut next = x.clone();
+        for _ in 0..40 {
+            next = x.iter().zip(&u).map(|(xi, ui)| xi - t * ui).collect();
+            let dn = at(&next);
+            if dn.value * side >= 0.0 {
+                d = dn;
+                break;
+            }
+            t *= 0.5;
+        }
+        x = next;
         if x.iter()
             .zip(p)
             .map(|(a, b)| (a - b).powi(2))
             .sum::<f64>()
             .sqrt()
             > 2.0 * NEAR_SURFACE
-            || g2 < 1e-20
         {
-            return Err(DragError::Constraint {
-                at: name.into(),
-                message: format!(
-                    "{p:?} cannot be projected onto the surface (|∇f| = {:.2e})",
-                    g2.sqrt()
-                ),
-            });
-        }
-        match dir {
-            Some(u) => {
-                let gd: f64 = d.grad.iter().zip(u).map(|(a, b)| a * b).sum();
-                if gd.abs() < 1e-12 {
-                    return Err(DragError::Constraint {
-                        at: name.into(),
-                        message: "the direction is tangent to the surface".into(),
-                    });
-                }
-                let t = d.value / gd;
-                x.iter_mut().zip(u).for_each(|(xi, ui)| *xi -= t * ui);
-            }
-            None => {
-                let t = d.value / g2;
-                x.iter_mut().zip(&d.grad).for_each(|(xi, gi)| *xi -= t * gi);
-            }
+            return Err(fail(format!(
+                "{p:?} cannot be projected onto the surface: the Newton steps left its neighbourhood (at {x:?}, f = {:.4})",
+                d.value
+            )));
         }
     }
-    Ok(x)
+    Err(fail(format!(
+        "{p:?} did not reach the surface in 50 Newton steps (at {x:?}, f = {:.2e})",
+        d.value
+    )))
+}
+
+/// A point within `CREASE_STEP` of `p` along an axis, still on the surface, whose
+/// gradient is the largest and not flat; `None` when every such point is flat.
+fn off_crease<F: Field>(field: &F, theta: &[f64], p: &[f64]) -> Option<Vec<f64>> {
+    const CREASE_STEP: f64 = 1e-7;
+    let candidates: Vec<Vec<f64>> = (0..p.len())
+        .flat_map(|k| {
+            [-1.0, 1.0].map(|s| {
+                let mut q = p.to_vec();
+                q[k] += s * CREASE_STEP;
+                q
+            })
+        })
+        .collect();
+    derivatives(field, theta, &candidates)
+        .into_iter()
+        .zip(candidates)
+        .map(|(d, q)| (d.grad.iter().map(|v| v * v).sum::<f64>().sqrt(), d.value, q))
+        .filter(|(g, v, _)| *g >= 0.5 && v.abs() / g <= ON_SURFACE)
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, _, q)| q)
 }
 
 fn rotation(
@@ -192,6 +241,12 @@ pub fn resolve<F: Field>(
     let dim = field.dim();
     let theta = field.theta0();
     let mut notes = Vec::new();
+    idrag_limits::CONSTRAINTS
+        .check("the number of constraints", spec.constraints.len())
+        .map_err(|e| DragError::Constraint {
+            at: "constraints".into(),
+            message: e.to_string(),
+        })?;
     if spec.constraints.is_empty() {
         return Err(DragError::Constraint {
             at: "constraints".into(),
@@ -237,8 +292,29 @@ pub fn resolve<F: Field>(
             });
         }
         let glen = d.grad.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let dist = d.value.abs() / glen.max(1e-30);
-        let (source, given) = if dist <= ON_SURFACE {
+        // Where the gradient vanishes (a centre, a polygon's edge) `|f| / |∇f|` means
+        // nothing; `|f|` is the distance for the distance fields this is used on.
+        let flat = glen < FLAT;
+        let dist = if flat {
+            d.value.abs()
+        } else {
+            d.value.abs() / glen
+        };
+        let (source, given) = if flat && dist <= NEAR_SURFACE {
+            // On a crease of the field (a polygon's edge, whose exact distance has
+            // |∇f| = 0 on the edge itself): step off it by a hair, where it has a normal.
+            let p = off_crease(field, &theta, point).ok_or_else(|| DragError::Constraint {
+                at: at(pname),
+                message: format!(
+                    "{point:?} is {dist:.1e} from the surface, but |∇f| = {glen:.1e} there and around it (a corner or a crease of the field), so its normal is not defined; move the point a little along the surface"
+                ),
+            })?;
+            notes.push(format!(
+                "{}: {point:?} is on a crease of the field (|∇f| = {glen:.1e}); moved to {p:?}, where its normal is defined",
+                at(pname)
+            ));
+            (p, Some(point.clone()))
+        } else if dist <= ON_SURFACE {
             (point.clone(), None)
         } else if dist <= NEAR_SURFACE {
             let p = project(field, &theta, point, dir.map(|v| v.as_slice()), &at(pname))?;
@@ -250,10 +326,17 @@ pub fn resolve<F: Field>(
         } else {
             return Err(DragError::Constraint {
                 at: at(pname),
-                message: format!(
-                    "{point:?} is not on the surface: f = {:.4}, about {dist:.3} away (at most {NEAR_SURFACE} is projected)",
-                    d.value
-                ),
+                message: if flat {
+                    format!(
+                        "{point:?} is not on the surface: f = {:.4} and |∇f| = {glen:.1e} there (a centre of the field), so it is about |f| = {dist:.4} away (at most {NEAR_SURFACE} is projected)",
+                        d.value
+                    )
+                } else {
+                    format!(
+                        "{point:?} is not on the surface: f = {:.4}, about {dist:.4} away (at most {NEAR_SURFACE} is projected)",
+                        d.value
+                    )
+                },
             });
         };
         // A floating point moves freely by default (SPEC §6's reference problem); a

@@ -197,8 +197,10 @@ pub struct Report {
     pub seconds: f64,
     pub notes: Vec<String>,
     pub constraints: Vec<ConstraintReport>,
-    /// The energy every 10 iterations (of the last step).
+    /// The energy every `energy_trace_every` iterations (of the last step), at most
+    /// [`idrag_limits::ENERGY_TRACE`] entries.
     pub energy_trace: Vec<f64>,
+    pub energy_trace_every: usize,
 }
 
 /// The edited parameters and the report.
@@ -259,14 +261,65 @@ pub fn check<F: Field>(field: &F, spec: &EditSpec) -> Result<(), DragError> {
 }
 
 fn check_solver(s: &SolverSpec) -> Result<(), DragError> {
-    if s.iterations == 0 || s.steps == 0 || !(s.learning_rate > 0.0 && s.learning_rate.is_finite())
-    {
-        return Err(DragError::Constraint {
-            at: "solver".into(),
-            message: "iterations and steps must be ≥ 1 and learning_rate > 0".into(),
-        });
+    let bad = |at: &str, message: String| DragError::Constraint {
+        at: format!("solver.{at}"),
+        message,
+    };
+    idrag_limits::ITERATIONS
+        .check("iterations", s.iterations)
+        .map_err(|e| bad("iterations", e.to_string()))?;
+    idrag_limits::STEPS
+        .check("steps", s.steps)
+        .map_err(|e| bad("steps", e.to_string()))?;
+    if s.iterations * s.steps > idrag_limits::ITERATIONS.max as usize {
+        return Err(bad(
+            "steps",
+            format!(
+                "iterations × steps = {} is more than {}, the limit on the {}",
+                s.iterations * s.steps,
+                idrag_limits::ITERATIONS.max,
+                idrag_limits::ITERATIONS.what
+            ),
+        ));
+    }
+    if !(s.learning_rate > 0.0 && s.learning_rate.is_finite()) {
+        return Err(bad(
+            "learning_rate",
+            format!("must be a positive number, not {}", s.learning_rate),
+        ));
     }
     Ok(())
+}
+
+/// The energy every `every` iterations, decimated to at most
+/// [`idrag_limits::ENERGY_TRACE`] entries: when it is full, every other entry goes and
+/// the stride doubles.
+#[derive(Clone, Debug)]
+struct Trace {
+    every: usize,
+    values: Vec<f64>,
+}
+
+impl Trace {
+    fn new() -> Trace {
+        Trace {
+            every: 10,
+            values: Vec::new(),
+        }
+    }
+    fn record(&mut self, iteration: usize, energy: f64) {
+        if !iteration.is_multiple_of(self.every) {
+            return;
+        }
+        if self.values.len() == idrag_limits::ENERGY_TRACE.max as usize {
+            self.values = self.values.iter().step_by(2).copied().collect();
+            self.every *= 2;
+            if !iteration.is_multiple_of(self.every) {
+                return;
+            }
+        }
+        self.values.push(energy);
+    }
 }
 
 /// Which parameters `freeze` names; an unknown name is an error that lists the real ones.
@@ -305,6 +358,19 @@ pub fn solve_constraints<F: Field>(
     let mut engine = Engine::new(field, &constraints, s, baseline)?;
     let names = field.theta_names();
     let frozen = frozen_mask(&names, freeze)?;
+    if frozen.iter().all(|f| *f) && !constraints.iter().any(|c| c.kind == Kind::Floating) {
+        return Err(DragError::Constraint {
+            at: "freeze".into(),
+            message: if names.is_empty() {
+                "the model has no parameters, so no edit can change it".into()
+            } else {
+                format!(
+                    "freezes every parameter ({}), so nothing can move",
+                    names.join(", ")
+                )
+            },
+        });
+    }
     let theta0 = field.theta0();
     let bounds = field.theta_bounds();
     let mut theta = theta0.clone();
@@ -330,7 +396,12 @@ pub fn solve_constraints<F: Field>(
             });
         }
     }
-    let (mut iterations, mut stop_reason, mut trace) = (0, StopReason::Iterations, Vec::new());
+    let (mut iterations, mut stop_reason, mut trace) = (0, StopReason::Iterations, Trace::new());
+    let mut notes = notes;
+    // The lowest energy of the last step and where it was, kept in case the iterates
+    // end higher than the step began (a learning rate too large for the problem).
+    let mut best = (f64::INFINITY, 0, theta.clone(), xs.clone());
+    let mut step_start = f64::INFINITY;
     'steps: for step in 1..=s.steps {
         // Multi-step drags: the targets move in `steps` increments (SPEC §3, Fig. 8).
         let goal = targets(&constraints, step, s.steps);
@@ -342,7 +413,8 @@ pub fn solve_constraints<F: Field>(
         let mut adam_theta = Adam::new(theta.len());
         let mut adam_x = Adam::new(xs.len() * field.dim());
         let mut history: Vec<f64> = Vec::new();
-        trace.clear();
+        trace = Trace::new();
+        best.0 = f64::INFINITY;
         stop_reason = StopReason::Iterations;
         for it in 0..s.iterations {
             if cancel.load(Ordering::Relaxed) {
@@ -354,8 +426,12 @@ pub fn solve_constraints<F: Field>(
                 return Err(DragError::NonFinite { iteration: it });
             }
             history.push(ev.energy);
-            if it.is_multiple_of(10) {
-                trace.push(ev.energy);
+            trace.record(it, ev.energy);
+            if it == 0 {
+                step_start = ev.energy;
+            }
+            if ev.energy < best.0 {
+                best = (ev.energy, it, theta.clone(), xs.clone());
             }
             progress(
                 (step - 1) * s.iterations + it,
@@ -401,7 +477,15 @@ pub fn solve_constraints<F: Field>(
             }
         }
     }
-    let after = engine.evaluate(field, &constraints, &theta, &xs, baseline, true);
+    let mut after = engine.evaluate(field, &constraints, &theta, &xs, baseline, true);
+    if after.energy > step_start && best.0 < after.energy {
+        notes.push(format!(
+            "the iterations ended at E = {:.3e}, above the step's start ({step_start:.3e}); kept the best iterate (iteration {}, E = {:.3e}); a smaller learning_rate may do better",
+            after.energy, best.1, best.0
+        ));
+        (theta, xs) = (best.2, best.3);
+        after = engine.evaluate(field, &constraints, &theta, &xs, baseline, true);
+    }
     let reports = constraints
         .iter()
         .enumerate()
@@ -456,7 +540,8 @@ pub fn solve_constraints<F: Field>(
         seconds: started.elapsed().as_secs_f64(),
         notes,
         constraints: reports,
-        energy_trace: trace,
+        energy_trace: trace.values,
+        energy_trace_every: trace.every,
     };
     Ok(EditResult {
         theta,

@@ -41,8 +41,7 @@ pub use metrics::{
 };
 pub use obj::{LoadReport, Normalisation};
 pub use zero_set::{
-    DENSE_MAX, MeshOptions, Meshed, Meshing, RESOLUTIONS, ZeroSet, mesh_surface, mesh_zero_set,
-    sample_grid, sample_square,
+    MeshOptions, Meshed, Meshing, ZeroSet, mesh_surface, mesh_zero_set, sample_grid, sample_square,
 };
 
 use std::path::PathBuf;
@@ -52,6 +51,12 @@ use std::path::PathBuf;
 pub enum MeshError {
     #[error("cannot read `{path}`: {source}")]
     Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("cannot write `{path}`: {source}")]
+    Write {
         path: PathBuf,
         #[source]
         source: std::io::Error,

@@ -1,7 +1,7 @@
 //! OBJ in (tobj: triangulated, all objects merged) and out (with vertex normals),
 //! and DeepSDF's normalisation into the unit ball.
 
-use crate::{Mesh, MeshError, cross, len, sub};
+use crate::{Mesh, MeshError, len, sub};
 use idrag_sdf::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
@@ -71,9 +71,18 @@ impl Mesh {
             }
         }
         if vertices.is_empty() && faces.is_empty() {
+            // tobj drops a group without faces, vertices and all: count them ourselves.
+            let listed = bytes
+                .split(|b| *b == b'\n')
+                .filter(|l| l.trim_ascii_start().starts_with(b"v "))
+                .count();
             return Err(MeshError::Invalid {
                 path: path.into(),
-                message: "no vertices and no faces (is it an OBJ file?)".into(),
+                message: if listed > 0 {
+                    format!("{listed} vertices but no faces: a mesh needs triangles (`f` lines)")
+                } else {
+                    "no vertices and no faces (is it an OBJ file?)".into()
+                },
             });
         }
         if faces.is_empty() {
@@ -89,6 +98,21 @@ impl Mesh {
             return Err(MeshError::Invalid {
                 path: path.into(),
                 message: format!("vertex {} has a NaN or infinite coordinate", i + 1),
+            });
+        }
+        // Squared lengths of such coordinates overflow f32 (normalising, distances).
+        const HUGE: f32 = 1e18;
+        if let Some(i) = vertices
+            .iter()
+            .position(|v| v.iter().any(|c| c.abs() > HUGE))
+        {
+            return Err(MeshError::Invalid {
+                path: path.into(),
+                message: format!(
+                    "vertex {} is at {:?}; coordinates beyond ±{HUGE:e} are not supported (scale the mesh down)",
+                    i + 1,
+                    vertices[i]
+                ),
             });
         }
         if faces.is_empty() {
@@ -118,13 +142,26 @@ impl Mesh {
     pub fn cleaned(mut self) -> (Mesh, LoadReport) {
         let mut report = LoadReport::default();
         let (lo, hi) = self.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
-        let diag = len(sub(hi, lo)).max(1e-30);
+        // In f64: a mesh with coordinates near 1e30 has areas beyond f32's range.
+        let wide = |v: [f32; 3]| v.map(f64::from);
+        let sub64 = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+        let diag2 = sub64(wide(hi), wide(lo))
+            .iter()
+            .map(|d| d * d)
+            .sum::<f64>()
+            .max(1e-60);
         let mut seen = HashSet::new();
         let verts = &self.vertices;
         self.faces.retain(|f| {
-            let [a, b, c] = f.map(|i| verts[i as usize]);
-            let area2 = len(cross(sub(b, a), sub(c, a)));
-            if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] || area2 <= 1e-12 * diag * diag {
+            let [a, b, c] = f.map(|i| wide(verts[i as usize]));
+            let (u, v) = (sub64(b, a), sub64(c, a));
+            let n = [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ];
+            let area2 = n.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] || area2 <= 1e-12 * diag2 {
                 report.degenerate_faces += 1;
                 return false;
             }
@@ -203,7 +240,7 @@ impl Mesh {
 
     /// Writes [`to_obj`](Mesh::to_obj)'s text atomically.
     pub fn save_obj(&self, path: &Path) -> Result<(), MeshError> {
-        write_atomic(path, self.to_obj().as_bytes()).map_err(|source| MeshError::Io {
+        write_atomic(path, self.to_obj().as_bytes()).map_err(|source| MeshError::Write {
             path: path.into(),
             source,
         })

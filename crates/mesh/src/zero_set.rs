@@ -16,12 +16,11 @@ pub enum Meshing {
     Adaptive,
 }
 
-/// Resolutions the adaptive mesher takes: a coarser grid has nothing to refine; at the
-/// top, a surface's lattice points take about a gigabyte.
-pub const RESOLUTIONS: std::ops::RangeInclusive<usize> = 4..=2048;
-
-/// The dense mesher's largest resolution: `513³` values are half a gigabyte.
-pub const DENSE_MAX: usize = 512;
+/// Resolutions the adaptive mesher takes ([`idrag_limits::GRID_RESOLUTION`]): a
+/// coarser grid has nothing to refine; at the top, a surface's lattice points take
+/// about a gigabyte. The dense mesher stops at [`idrag_limits::DENSE_RESOLUTION`]:
+/// `513³` values are half a gigabyte.
+use idrag_limits::{DENSE_RESOLUTION, GRID_RESOLUTION};
 
 /// How to mesh.
 #[derive(Clone, Debug, Default)]
@@ -115,19 +114,13 @@ pub fn mesh_zero_set(
 ) -> Result<Meshed, MeshError> {
     let g = &opts.grid;
     let res = g.resolution;
-    if !RESOLUTIONS.contains(&res) {
-        return Err(MeshError::Geometry(format!(
-            "resolution must be between {} and {}, got {res}",
-            RESOLUTIONS.start(),
-            RESOLUTIONS.end()
-        )));
-    }
-    if opts.method == Meshing::Dense && res > DENSE_MAX {
-        return Err(MeshError::Geometry(format!(
-            "a dense grid takes resolutions up to {DENSE_MAX}, got {res} (the adaptive mesher takes up to {})",
-            RESOLUTIONS.end()
-        )));
-    }
+    let limit = match opts.method {
+        Meshing::Adaptive => GRID_RESOLUTION,
+        Meshing::Dense => DENSE_RESOLUTION,
+    };
+    limit
+        .check("the resolution", res)
+        .map_err(|e| MeshError::Geometry(e.to_string()))?;
     let dim = sdf.dim();
     let meshed = match (opts.method, dim) {
         (Meshing::Adaptive, 3) => {

@@ -36,6 +36,10 @@ pub struct CheckpointState {
     /// The trainer's own state (losses, schedule), kept as JSON.
     #[serde(default)]
     pub extra: serde_json::Value,
+    /// CRC-32 of every other file of the checkpoint, checked when it is loaded
+    /// (checkpoints written before the field have none).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub files: std::collections::BTreeMap<String, u32>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -101,6 +105,15 @@ impl Checkpoint {
             return Ok(None);
         }
         let latest: Latest = read_json(&path)?;
+        if !idrag_sdf::is_plain_name(&latest.dir) {
+            return Err(ModelError::file(
+                &path,
+                format!(
+                    "names `{}`; a checkpoint is a directory inside the run",
+                    latest.dir
+                ),
+            ));
+        }
         let dir = run.join(&latest.dir);
         if !dir.is_dir() {
             return Err(ModelError::file(
@@ -117,6 +130,7 @@ impl Checkpoint {
         let (_, dir) = Checkpoint::latest_dir(run)?
             .ok_or_else(|| ModelError::file(run, "holds no checkpoint yet (no latest.json)"))?;
         let state: CheckpointState = read_json(&dir.join("state.json"))?;
+        state.verify(&dir)?;
         let decoder = load_module(config.init(device, 0), &dir.join("decoder.bpk"))?;
         let latents_template = Latents::from_values(
             vec![0.0; state.names.len() * config.latent],
@@ -166,8 +180,17 @@ impl Checkpoint {
                 codes: latents.rows(),
             },
         )?;
-        write_json(&tmp.join("state.json"), state)?;
         extra(&tmp)?;
+        let mut state = state.clone();
+        state.files = std::collections::BTreeMap::new();
+        for entry in std::fs::read_dir(&tmp).map_err(io(&tmp))?.flatten() {
+            let name = entry.file_name().to_string_lossy().to_string();
+            if entry.path().is_file() && name != "state.json" {
+                let sum = idrag_sdf::file_checksum(&entry.path()).map_err(io(&entry.path()))?;
+                state.files.insert(name, sum);
+            }
+        }
+        write_json(&tmp.join("state.json"), &state)?;
         if dir.exists() {
             std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
         }
@@ -202,6 +225,32 @@ impl Checkpoint {
             ));
         }
         Ok(self.latents.code(index))
+    }
+}
+
+impl CheckpointState {
+    /// Checks every file `files` lists against its checksum, naming the first that
+    /// differs or is missing.
+    pub fn verify(&self, dir: &Path) -> Result<(), ModelError> {
+        for (name, want) in &self.files {
+            let path = dir.join(name);
+            if !idrag_sdf::is_plain_name(name) {
+                return Err(ModelError::file(
+                    dir.join("state.json"),
+                    format!("lists `{name}`, which is not a file of the checkpoint"),
+                ));
+            }
+            let sum = idrag_sdf::file_checksum(&path).map_err(io(&path))?;
+            if sum != *want {
+                return Err(ModelError::file(
+                    &path,
+                    format!(
+                        "corrupt: its checksum {sum:08x} is not the {want:08x} recorded in state.json"
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 }
 

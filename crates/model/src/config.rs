@@ -98,11 +98,15 @@ impl DecoderConfig {
         if self.dim != 2 && self.dim != 3 {
             return bad(format!("dim must be 2 or 3, not {}", self.dim));
         }
-        if self.layers == 0 {
-            return bad("layers must be at least 1 (hidden sine layers)".into());
-        }
-        if self.hidden == 0 {
-            return bad("hidden must be at least 1".into());
+        // Before anything is allocated: `hidden: 100000` would ask for 40 GB at once.
+        for (limit, name, v) in [
+            (idrag_limits::DECODER_LAYERS, "layers", self.layers),
+            (idrag_limits::DECODER_HIDDEN, "hidden", self.hidden),
+            (idrag_limits::DECODER_LATENT, "latent", self.latent),
+        ] {
+            limit
+                .check(name, v)
+                .map_err(|e| ModelError::Config(e.to_string()))?;
         }
         if !(self.omega0.is_finite() && self.omega0 > 0.0) {
             return bad(format!("omega0 must be positive, not {}", self.omega0));

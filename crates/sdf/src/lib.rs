@@ -25,7 +25,7 @@ mod ray;
 mod write;
 
 pub use ray::{Bracket, first_entry};
-pub use write::write_atomic;
+pub use write::{checksum, file_checksum, is_plain_name, same_file, writable_target, write_atomic};
 
 /// What a field can promise about its slope.
 #[derive(Clone, Copy, Debug, PartialEq)]

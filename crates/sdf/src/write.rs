@@ -1,16 +1,27 @@
-//! Files written whole or not at all.
+//! Files written whole or not at all, only where a regular file may go, and checked
+//! when read back.
+//!
+//! Every file the toolkit writes goes through [`write_atomic`]: the bytes go to a
+//! temporary file beside the target, which is then renamed over it, so a reader never
+//! sees half a file. Before that, the target is resolved: a symbolic link is followed
+//! to the file it names (the link stays a link), and anything that is not a regular
+//! file (a directory, a device such as `/dev/null`, a pipe) is refused, since a rename
+//! would replace it by a regular file. [`same_file`] lets a command refuse an output
+//! that is one of its inputs, and [`checksum`] / [`file_checksum`] (CRC-32) let
+//! checkpoints and datasets notice a corrupted file.
 
-use std::io::Write;
-use std::path::Path;
+use std::io::{Error, ErrorKind, Write};
+use std::path::{Path, PathBuf};
 
-/// Writes `bytes` to a temporary file beside `path`, then renames it into place,
-/// so that a reader never sees a half-written file.
+/// Writes `bytes` to a temporary file beside `path` (or the file a link at `path`
+/// names), then renames it into place. Refuses targets that are not regular files.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = path
+    let target = writable_target(path)?;
+    let dir = target
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let name = path
+    let name = target
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default();
@@ -20,7 +31,156 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         f.write_all(bytes)?;
         f.sync_all()?;
     }
-    std::fs::rename(&tmp, path).inspect_err(|_| {
+    std::fs::rename(&tmp, &target).inspect_err(|_| {
         let _ = std::fs::remove_file(&tmp);
     })
+}
+
+/// Where a write to `path` lands: `path` itself, or the end of its chain of links;
+/// an error when that exists and is not a regular file.
+pub fn writable_target(path: &Path) -> std::io::Result<PathBuf> {
+    let mut target = path.to_path_buf();
+    for _ in 0..40 {
+        match std::fs::symlink_metadata(&target) {
+            Err(e) if e.kind() == ErrorKind::NotFound => return Ok(target),
+            Err(e) => return Err(e),
+            Ok(m) if m.file_type().is_symlink() => {
+                let link = std::fs::read_link(&target)?;
+                target = match target.parent() {
+                    Some(dir) if link.is_relative() => dir.join(link),
+                    _ => link,
+                };
+            }
+            Ok(m) if m.is_file() => return Ok(target),
+            Ok(m) => {
+                let kind = if m.is_dir() {
+                    "a directory"
+                } else {
+                    "a device, pipe or socket"
+                };
+                return Err(Error::new(
+                    ErrorKind::InvalidInput,
+                    format!(
+                        "`{}` is {kind}, not a regular file; refusing to replace it",
+                        target.display()
+                    ),
+                ));
+            }
+        }
+    }
+    Err(Error::new(
+        ErrorKind::InvalidInput,
+        format!("`{}`: too many levels of symbolic links", path.display()),
+    ))
+}
+
+/// Whether `a` and `b` name the same existing file (through links, `..`, hard links).
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (std::fs::metadata(a), std::fs::metadata(b)) {
+            (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => false,
+        }
+    }
+}
+
+/// CRC-32 (IEEE, as zlib and Python's `zlib.crc32`) of some bytes.
+pub fn checksum(bytes: &[u8]) -> u32 {
+    crc32fast::hash(bytes)
+}
+
+/// [`checksum`] of a file's contents.
+pub fn file_checksum(path: &Path) -> std::io::Result<u32> {
+    Ok(checksum(&std::fs::read(path)?))
+}
+
+/// Whether `name` is a plain file name (no directory part, not `.` or `..`), so that
+/// a pointer read from a file can only name a file beside it.
+pub fn is_plain_name(name: &str) -> bool {
+    let mut parts = Path::new(name).components();
+    matches!(
+        (parts.next(), parts.next()),
+        (Some(std::path::Component::Normal(_)), None)
+    ) && !name.contains('/')
+        && !name.contains('\\')
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("idrag-write-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn writes_replace_regular_files_and_follow_links() {
+        let d = scratch("links");
+        let real = d.join("real.txt");
+        write_atomic(&real, b"one").unwrap();
+        write_atomic(&real, b"two").unwrap();
+        assert_eq!(std::fs::read(&real).unwrap(), b"two");
+        #[cfg(unix)]
+        {
+            let link = d.join("link.txt");
+            std::os::unix::fs::symlink("real.txt", &link).unwrap();
+            write_atomic(&link, b"three").unwrap();
+            assert!(
+                std::fs::symlink_metadata(&link)
+                    .unwrap()
+                    .file_type()
+                    .is_symlink()
+            );
+            assert_eq!(std::fs::read(&real).unwrap(), b"three");
+            assert!(same_file(&link, &real));
+            // A dangling link gets its target created.
+            let dangling = d.join("dangling.txt");
+            std::os::unix::fs::symlink("new.txt", &dangling).unwrap();
+            write_atomic(&dangling, b"four").unwrap();
+            assert_eq!(std::fs::read(d.join("new.txt")).unwrap(), b"four");
+        }
+        assert!(!same_file(&real, &d.join("missing")));
+    }
+
+    #[test]
+    fn directories_and_special_files_are_refused() {
+        let d = scratch("special");
+        let e = write_atomic(&d, b"x").unwrap_err();
+        assert!(e.to_string().contains("is a directory"), "{e}");
+        #[cfg(unix)]
+        {
+            // A pipe stands for any special file (creating a device needs root).
+            let fifo = d.join("fifo");
+            let ok = std::process::Command::new("mkfifo").arg(&fifo).status();
+            if ok.is_ok_and(|s| s.success()) {
+                let e = write_atomic(&fifo, b"x").unwrap_err();
+                assert!(e.to_string().contains("device, pipe or socket"), "{e}");
+                assert!(!std::fs::symlink_metadata(&fifo).unwrap().is_file());
+            }
+        }
+    }
+
+    #[test]
+    fn checksums_and_plain_names() {
+        // The CRC-32 check value of "123456789".
+        assert_eq!(checksum(b"123456789"), 0xCBF4_3926);
+        for good in ["epoch-000010", "table_0001.npz"] {
+            assert!(is_plain_name(good), "{good}");
+        }
+        for bad in ["", ".", "..", "/etc", "../x.npz", "a/b", "a\\b"] {
+            assert!(!is_plain_name(bad), "{bad}");
+        }
+    }
 }

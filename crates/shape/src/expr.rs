@@ -10,10 +10,15 @@
 //! unary  := '-' unary | atom
 //! atom   := number | name | name '(' expr (',' expr)* ')' | '(' expr ')'
 //! ```
-//! with the functions `sin`, `cos`, `sqrt`, `abs`, `min`, `max` and the constant `pi`.
+//! with the functions `sin`, `cos`, `sqrt`, `abs`, `exp`, `ln`, `min`, `max` and the
+//! constant `pi`. An expression is at most [`EXPRESSION_CHARS`] characters and
+//! [`EXPRESSION_DEPTH`] levels deep (parentheses, calls, and each operator of a chain
+//! such as `a + b + c`, which evaluates as `(a + b) + c`): evaluation recurses through
+//! the tree, and a 10,000-term sum would overflow the stack.
 
 use crate::ShapeError;
 use crate::real::Real;
+use idrag_limits::{EXPRESSION_CHARS, EXPRESSION_DEPTH};
 use std::fmt;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -36,6 +41,8 @@ pub enum UnaryOp {
     Cos,
     Sqrt,
     Abs,
+    Exp,
+    Ln,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -98,6 +105,8 @@ impl Scalar {
                     UnaryOp::Cos => a.cos(),
                     UnaryOp::Sqrt => a.sqrt(),
                     UnaryOp::Abs => a.abs(),
+                    UnaryOp::Exp => a.exp(),
+                    UnaryOp::Ln => a.ln(),
                 }
             }
             Scalar::Binary(op, a, b) => {
@@ -128,13 +137,33 @@ impl Scalar {
 
     /// Parses the expression grammar of the module docs.
     pub fn parse(src: &str) -> Result<Scalar, ShapeError> {
-        let mut p = Parser { src, pos: 0 };
+        let mut p = Parser {
+            src,
+            pos: 0,
+            depth: 0,
+        };
+        if let Err(e) = EXPRESSION_CHARS.check("its length", src.chars().count()) {
+            return Err(p.error(&e.to_string()));
+        }
         let e = p.expr()?;
         p.skip_ws();
         if p.pos < src.len() {
             return Err(p.error("unexpected text after the expression"));
         }
+        if let Err(e) = EXPRESSION_DEPTH.check("its depth", e.depth()) {
+            p.pos = 0;
+            return Err(p.error(&e.to_string()));
+        }
         Ok(e)
+    }
+
+    /// Levels of the tree: 1 for a number or a parameter.
+    pub fn depth(&self) -> usize {
+        match self {
+            Scalar::Const(_) | Scalar::Named(_) | Scalar::Param(_) => 1,
+            Scalar::Unary(_, a) => 1 + a.depth(),
+            Scalar::Binary(_, a, b) => 1 + a.depth().max(b.depth()),
+        }
     }
 
     fn unary(op: UnaryOp, a: Scalar) -> Scalar {
@@ -253,12 +282,20 @@ impl fmt::Display for Scalar {
 struct Parser<'a> {
     src: &'a str,
     pos: usize,
+    /// Open parentheses, calls and signs: the parser recurses once per level, so it
+    /// stops at the limit before the stack does.
+    depth: usize,
 }
 
 impl Parser<'_> {
     fn error(&self, what: &str) -> ShapeError {
+        // A refused 4,000-character expression is named by its start, not echoed whole.
+        let expr = match self.src.char_indices().nth(60) {
+            Some((i, _)) => format!("{}…", &self.src[..i]),
+            None => self.src.to_string(),
+        };
         ShapeError::Expression {
-            expr: self.src.to_string(),
+            expr,
             column: self.pos + 1,
             message: what.to_string(),
         }
@@ -305,10 +342,19 @@ impl Parser<'_> {
         }
     }
     fn unary(&mut self) -> Result<Scalar, ShapeError> {
-        if self.eat('-') {
-            return Ok(-self.unary()?);
+        self.depth += 1;
+        if self.depth > EXPRESSION_DEPTH.max as usize {
+            let e = EXPRESSION_DEPTH
+                .error("its nesting", format!("more than {}", EXPRESSION_DEPTH.max));
+            return Err(self.error(&e.to_string()));
         }
-        self.atom()
+        let r = if self.eat('-') {
+            self.unary().map(|a| -a)
+        } else {
+            self.atom()
+        };
+        self.depth -= 1;
+        r
     }
     fn atom(&mut self) -> Result<Scalar, ShapeError> {
         self.skip_ws();
@@ -362,13 +408,15 @@ impl Parser<'_> {
                         }
                     };
                     let f = match name {
-                        "sin" | "cos" | "sqrt" | "abs" => {
+                        "sin" | "cos" | "sqrt" | "abs" | "exp" | "ln" => {
                             arity(1, self)?;
                             let a = args.remove(0);
                             match name {
                                 "sin" => a.sin(),
                                 "cos" => a.cos(),
                                 "sqrt" => a.sqrt(),
+                                "exp" => Scalar::unary(UnaryOp::Exp, a),
+                                "ln" => Scalar::unary(UnaryOp::Ln, a),
                                 _ => a.abs(),
                             }
                         }
@@ -417,6 +465,34 @@ mod tests {
         let mut e = Scalar::parse("depth").unwrap();
         let err = e.resolve(&["width".into()]).unwrap_err().to_string();
         assert!(err.contains("depth"), "{err}");
+    }
+
+    #[test]
+    fn exp_and_ln_are_functions() {
+        let mut e = Scalar::parse("exp(ln(r)) + ln(exp(1))").unwrap();
+        e.resolve(&["r".into()]).unwrap();
+        assert!((e.value(&[0.3]) - 1.3).abs() < 1e-12);
+        assert_eq!(e.to_string(), "(exp(ln($0)) + ln(exp(1)))");
+    }
+
+    #[test]
+    fn long_and_deep_expressions_are_refused_not_overflowed() {
+        // Issue 19: a 9,001-term sum and 10,000 nested parentheses overflowed the stack.
+        let sum = vec!["r"; 9001].join("+");
+        let err = Scalar::parse(&sum).unwrap_err().to_string();
+        assert!(
+            err.contains("expression length") && err.contains("4096"),
+            "{err}"
+        );
+        let sum = vec!["r"; 100].join("+");
+        let err = Scalar::parse(&sum).unwrap_err().to_string();
+        assert!(err.contains("nesting depth"), "{err}");
+        let nested = format!("{}r{}", "(".repeat(1000), "+0)".repeat(1000));
+        let err = Scalar::parse(&nested).unwrap_err().to_string();
+        assert!(err.contains("nesting depth"), "{err}");
+        let signs = format!("{}r", "-".repeat(3000));
+        assert!(Scalar::parse(&signs).is_err());
+        assert!(Scalar::parse(&vec!["r"; 60].join("+")).is_ok());
     }
 
     #[test]

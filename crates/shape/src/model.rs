@@ -91,14 +91,61 @@ impl Model {
         let dim = shape.dim()?;
         let mut tree = shape.clone();
         tree.visit_scalars_mut(&mut |s| s.resolve(&names))?;
-        Ok(Model {
+        let model = Model {
             name: name.into(),
             description: description.into(),
             dim,
             params,
             source: shape,
             tree,
-        })
+        };
+        model.check_finite()?;
+        Ok(model)
+    }
+
+    /// Refuses a model whose numbers are not finite at its defaults: a radius `r/0`
+    /// or `sqrt(0-r)`, a `scale` by 0. Otherwise every value, gradient and curvature
+    /// would be NaN and look like a result.
+    fn check_finite(&self) -> Result<(), ShapeError> {
+        let theta = self.defaults();
+        let mut tree = self.source.clone();
+        let mut resolved = self.tree.clone();
+        let mut bad: Vec<String> = Vec::new();
+        let mut written = Vec::new();
+        tree.visit_scalars_mut(&mut |s| {
+            written.push(s.to_string());
+            Ok(())
+        })?;
+        let mut k = 0;
+        resolved.visit_scalars_mut(&mut |s| {
+            let v = s.value(&theta);
+            if !v.is_finite() {
+                bad.push(format!("`{}` is {v}", written[k]));
+            }
+            k += 1;
+            Ok(())
+        })?;
+        if !bad.is_empty() {
+            return Err(ShapeError::Invalid(format!(
+                "at the default parameters {}",
+                bad.join(", ")
+            )));
+        }
+        for p in [
+            [0.0; 3],
+            [0.5, 0.25, 0.125],
+            [-0.5, -0.5, 0.5],
+            [0.9, -0.9, -0.9],
+        ] {
+            let v = self.eval_f64(&theta, &p);
+            if !v.is_finite() {
+                return Err(ShapeError::Invalid(format!(
+                    "the field is {v} at {:?} at the default parameters (a `scale` by 0, a division by 0, or the root or log of a negative number)",
+                    &p[..self.dim as usize]
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// Reads a model file (JSON); errors carry the line and column.
@@ -296,5 +343,78 @@ mod tests {
         assert_eq!(m.with_overrides(&[("r".into(), 0.2)]).unwrap(), vec![0.2]);
         assert!(m.with_overrides(&[("r".into(), 2.0)]).is_err());
         assert!(m.with_overrides(&[("s".into(), 0.2)]).is_err());
+    }
+
+    fn sphere_with(shape: &str) -> Result<Model, ShapeError> {
+        Model::from_json(&format!(
+            r#"{{"name": "s", "dim": 3,
+                "params": [{{"name": "r", "default": 0.5, "min": 0.1, "max": 1.0}}],
+                "shape": {shape}}}"#
+        ))
+    }
+
+    #[test]
+    fn a_scale_takes_one_factor_or_a_list() {
+        let one =
+            sphere_with(r#"{"op": "scale", "by": 2, "child": {"op": "sphere", "radius": "r"}}"#)
+                .unwrap();
+        let expr = sphere_with(
+            r#"{"op": "scale", "by": "r * 4", "child": {"op": "sphere", "radius": "r"}}"#,
+        )
+        .unwrap();
+        let list =
+            sphere_with(r#"{"op": "scale", "by": [2], "child": {"op": "sphere", "radius": "r"}}"#)
+                .unwrap();
+        let p = [1.5, 0.0, 0.0];
+        for m in [&one, &expr, &list] {
+            let v = m.eval_f64(&m.defaults(), &p);
+            assert!((v - 0.5).abs() < 1e-9, "{v} {:?}", m.tree());
+        }
+        let err = sphere_with(
+            r#"{"op": "scale", "by": {"x": 1}, "child": {"op": "sphere", "radius": "r"}}"#,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("a factor"), "{err}");
+    }
+
+    #[test]
+    fn numbers_that_are_not_finite_at_the_defaults_are_refused() {
+        // Issue 19: these printed NaN or -inf values beside plausible gradients.
+        for (shape, says) in [
+            (r#"{"op": "sphere", "radius": "r/0"}"#, "`(r / 0)` is inf"),
+            (r#"{"op": "sphere", "radius": "sqrt(0-r)"}"#, "is NaN"),
+            (r#"{"op": "sphere", "radius": "ln(r - 0.5)"}"#, "is -inf"),
+            (
+                r#"{"op": "scale", "by": [0], "child": {"op": "sphere", "radius": "r"}}"#,
+                "`scale` by 0",
+            ),
+        ] {
+            let err = sphere_with(shape).unwrap_err().to_string();
+            assert!(err.contains(says), "{shape}: {err}");
+        }
+        assert!(sphere_with(r#"{"op": "sphere", "radius": "exp(ln(r))"}"#).is_ok());
+    }
+
+    #[test]
+    fn a_polygon_has_a_bounded_number_of_vertices() {
+        let ring = |n: usize| {
+            let pts: Vec<String> = (0..n)
+                .map(|i| {
+                    let a = i as f64 / n as f64 * std::f64::consts::TAU;
+                    format!("[{}, {}]", 0.5 * a.cos(), 0.5 * a.sin())
+                })
+                .collect();
+            format!(
+                r#"{{"name": "p", "dim": 2, "params": [], "shape": {{"op": "polygon", "points": [{}]}}}}"#,
+                pts.join(",")
+            )
+        };
+        assert!(Model::from_json(&ring(512)).is_ok());
+        let err = Model::from_json(&ring(3000)).unwrap_err().to_string();
+        assert!(
+            err.contains("`polygon` points = 3000 is outside 3..=512"),
+            "{err}"
+        );
     }
 }

@@ -15,6 +15,22 @@ use crate::expr::Scalar;
 use crate::real::Real;
 use serde::{Deserialize, Serialize};
 
+/// `scale.by`: one scalar (`2`, `"k"`) or a list of them.
+fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<Scalar>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Raw {
+        Many(Vec<Scalar>),
+        One(Scalar),
+    }
+    match Raw::deserialize(d).map_err(|_| {
+        serde::de::Error::custom("expected a factor (a number or an expression) or a list of them")
+    })? {
+        Raw::Many(v) => Ok(v),
+        Raw::One(s) => Ok(vec![s]),
+    }
+}
+
 /// A point (or a batch of points) with three coordinates.
 pub type P3<R> = [R; 3];
 
@@ -142,8 +158,10 @@ pub enum Shape {
         angle: Scalar,
         child: Box<Shape>,
     },
-    /// Scale by one factor (exact) or per axis (a distance bound).
+    /// Scale by one factor (exact) or per axis (a distance bound). A model file gives
+    /// the factor as a number or expression, or a list.
     Scale {
+        #[serde(deserialize_with = "one_or_many")]
         by: Vec<Scalar>,
         child: Box<Shape>,
     },
@@ -506,6 +524,9 @@ impl Shape {
                 2
             }
             Shape::Polygon { points } => {
+                idrag_limits::POLYGON_VERTICES
+                    .check("`polygon` points", points.len())
+                    .map_err(|e| ShapeError::Invalid(e.to_string()))?;
                 if points.len() < 3 {
                     return Err(ShapeError::Invalid(format!(
                         "`polygon` has {} points, needs at least 3",
@@ -804,5 +825,7 @@ fn polygon<R: Real>(x: &R, y: &R, v: &[Vec<R>]) -> R {
         inside = inside.clone() + flip.clone() - inside * flip.mul_c(2.0);
     }
     let sign = (inside.mul_c(-2.0)).add_c(1.0);
-    sign * d2.expect("polygon has points").add_c(1e-12).sqrt()
+    // The ε keeps derivatives finite on an edge; as sqrt(ε) it is also the value there,
+    // so it is kept far below any tolerance (1e-12) instead of the usual 1e-6.
+    sign * d2.expect("polygon has points").add_c(1e-24).sqrt()
 }

@@ -23,11 +23,18 @@ const APP_JS: &str = include_str!("../assets/app.js");
 const VIEWER_JS: &str = include_str!("../assets/viewer.js");
 const STYLE: &str = include_str!("../assets/style.css");
 
-/// Sessions kept at once; the least recently used idle one goes first.
-const MAX_SESSIONS: usize = 32;
+/// Sessions kept at once ([`idrag_limits::STUDIO_SESSIONS`]): a new one replaces the
+/// least recently used session that runs no edit and has been left alone for
+/// [`EVICT_AFTER`]; when there is none, creating a session is a 503.
+const MAX_SESSIONS: usize = idrag_limits::STUDIO_SESSIONS.max as usize;
+/// How long a session must be idle before a new session may replace it, so that
+/// someone creating sessions in a loop cannot close a person's open page.
+const EVICT_AFTER: std::time::Duration = std::time::Duration::from_secs(120);
+/// Edits solved at once across all sessions ([`idrag_limits::STUDIO_JOBS`]); more is a 503.
+const MAX_JOBS: usize = idrag_limits::STUDIO_JOBS.max as usize;
 /// The most solver iterations (× steps) one edit may ask for.
-pub const MAX_ITERATIONS: usize = 200_000;
-const MAX_CONSTRAINTS: usize = 64;
+pub const MAX_ITERATIONS: usize = idrag_limits::STUDIO_ITERATIONS.max as usize;
+const MAX_CONSTRAINTS: usize = idrag_limits::STUDIO_CONSTRAINTS.max as usize;
 
 /// The studio's shared state: the opened model and the sessions.
 #[derive(Clone)]
@@ -39,6 +46,28 @@ struct Inner {
     doc: Arc<dyn Document>,
     sessions: Mutex<HashMap<String, Arc<Mutex<Session>>>>,
     next_job: AtomicU64,
+    /// Edit jobs running now, across sessions.
+    jobs: Arc<std::sync::atomic::AtomicUsize>,
+}
+
+/// A slot among the [`MAX_JOBS`] running edits, given back when the job ends (also
+/// when it panics).
+struct JobSlot(Arc<std::sync::atomic::AtomicUsize>);
+
+impl JobSlot {
+    fn take(jobs: &Arc<std::sync::atomic::AtomicUsize>) -> Option<JobSlot> {
+        jobs.fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+            (n < MAX_JOBS).then_some(n + 1)
+        })
+        .ok()
+        .map(|_| JobSlot(jobs.clone()))
+    }
+}
+
+impl Drop for JobSlot {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::AcqRel);
+    }
 }
 
 /// A refusal: the status and a message for the page.
@@ -60,6 +89,9 @@ impl ApiError {
     }
     fn conflict(message: impl Into<String>) -> ApiError {
         ApiError::new(StatusCode::CONFLICT, message)
+    }
+    fn busy(message: impl Into<String>) -> ApiError {
+        ApiError::new(StatusCode::SERVICE_UNAVAILABLE, message)
     }
 }
 
@@ -200,6 +232,7 @@ impl Studio {
                 doc,
                 sessions: Mutex::new(HashMap::new()),
                 next_job: AtomicU64::new(1),
+                jobs: Default::default(),
             }),
         }
     }
@@ -313,7 +346,8 @@ impl Studio {
         }
     }
 
-    /// Starts a job on its own thread; the session must have none running.
+    /// Starts a job on its own thread; the session must have none running, and a 503
+    /// when [`MAX_JOBS`] edits are running already.
     fn start_job(
         &self,
         session: &Arc<Mutex<Session>>,
@@ -321,7 +355,12 @@ impl Studio {
         kind: JobKind,
         task: Task,
         with_baseline: bool,
-    ) -> JobStatus {
+    ) -> ApiResult<JobStatus> {
+        let slot = JobSlot::take(&self.inner.jobs).ok_or_else(|| {
+            ApiError::busy(format!(
+                "{MAX_JOBS} edits are running in the studio, the most it solves at once; try again when one has finished"
+            ))
+        })?;
         let status = Arc::new(Mutex::new(
             self.new_job(kind, task.spec.solver.iterations * task.spec.solver.steps),
         ));
@@ -333,6 +372,7 @@ impl Studio {
         let first = lock(&status).clone();
         let (doc, session) = (self.doc().clone(), session.clone());
         std::thread::spawn(move || {
+            let _slot = slot;
             run_job(
                 doc.as_ref(),
                 &session,
@@ -343,7 +383,7 @@ impl Studio {
                 with_baseline,
             )
         });
-        first
+        Ok(first)
     }
 }
 
@@ -453,7 +493,7 @@ async fn model_info(State(st): State<Studio>) -> Json<ModelInfo> {
     })
 }
 
-async fn new_session(State(st): State<Studio>) -> Json<StateView> {
+async fn new_session(State(st): State<Studio>) -> ApiResult<Json<StateView>> {
     let id = format!("{:016x}", rand::random::<u64>());
     let session = Arc::new(Mutex::new(Session::new(st.doc().theta0())));
     {
@@ -461,18 +501,26 @@ async fn new_session(State(st): State<Studio>) -> Json<StateView> {
         while all.len() >= MAX_SESSIONS {
             let oldest = all
                 .iter()
-                .filter(|(_, s)| !lock(s).running())
+                .filter(|(_, s)| {
+                    let s = lock(s);
+                    !s.running() && s.last_used.elapsed() >= EVICT_AFTER
+                })
                 .min_by_key(|(_, s)| lock(s).last_used)
                 .map(|(k, _)| k.clone());
             match oldest {
                 Some(k) => all.remove(&k),
-                None => break,
+                None => {
+                    return Err(ApiError::busy(format!(
+                        "the studio has {MAX_SESSIONS} sessions open, all used in the last {} s; try again later",
+                        EVICT_AFTER.as_secs()
+                    )));
+                }
             };
         }
         all.insert(id.clone(), session.clone());
     }
     let s = lock(&session);
-    Json(st.state_of(&id, &s))
+    Ok(Json(st.state_of(&id, &s)))
 }
 
 async fn state(State(st): State<Studio>, Path(id): Path<String>) -> ApiResult<Json<StateView>> {
@@ -705,7 +753,7 @@ async fn edit(
         JobKind::Edit,
         Task { start, spec },
         r.with_baseline,
-    );
+    )?;
     Ok((StatusCode::ACCEPTED, Json(status)))
 }
 
@@ -733,7 +781,7 @@ async fn baseline(
         start: entry.start,
         spec: entry.spec,
     };
-    let status = st.start_job(&session, &mut s, JobKind::Baseline, task, false);
+    let status = st.start_job(&session, &mut s, JobKind::Baseline, task, false)?;
     Ok((StatusCode::ACCEPTED, Json(status)))
 }
 

@@ -198,6 +198,7 @@ mod tests {
             notes: vec![],
             constraints: vec![],
             energy_trace: vec![],
+            energy_trace_every: 10,
         }
     }
 

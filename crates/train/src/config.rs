@@ -80,11 +80,49 @@ impl TrainConfig {
         (self.lr_weights * f, self.lr_latents * f)
     }
 
+    /// Reads a config file for a `dim`-dimensional dataset: every field is optional,
+    /// and the missing ones (the decoder's dimension among them) are
+    /// [`TrainConfig::new(dim)`](TrainConfig::new)'s.
+    pub fn from_json(text: &str, dim: usize) -> Result<TrainConfig, serde_json::Error> {
+        let given: serde_json::Value = serde_json::from_str(text)?;
+        let mut merged = serde_json::to_value(TrainConfig::new(dim)).expect("config serialises");
+        if let (Some(base), Some(given)) = (merged.as_object_mut(), given.as_object()) {
+            for (k, v) in given {
+                match (base.get_mut(k), v) {
+                    (Some(serde_json::Value::Object(b)), serde_json::Value::Object(g))
+                        if k == "decoder" =>
+                    {
+                        b.extend(g.clone());
+                    }
+                    _ => {
+                        base.insert(k.clone(), v.clone());
+                    }
+                }
+            }
+        } else {
+            return serde_json::from_value(given);
+        }
+        serde_json::from_value(merged)
+    }
+
     pub fn validate(&self) -> Result<(), crate::TrainError> {
         self.decoder.validate()?;
         let bad = |m: &str| Err(crate::TrainError::Config(m.into()));
-        if self.shapes_per_batch == 0 || self.samples_per_shape < 2 {
-            return bad("shapes_per_batch must be ≥ 1 and samples_per_shape ≥ 2");
+        for (limit, name, v) in [
+            (
+                idrag_limits::SHAPES_PER_BATCH,
+                "shapes_per_batch",
+                self.shapes_per_batch,
+            ),
+            (
+                idrag_limits::SAMPLES_PER_SHAPE,
+                "samples_per_shape",
+                self.samples_per_shape,
+            ),
+        ] {
+            limit
+                .check(name, v)
+                .map_err(|e| crate::TrainError::Config(e.to_string()))?;
         }
         if !(self.lr_weights > 0.0
             && self.lr_latents > 0.0

@@ -66,8 +66,19 @@ impl Dataset {
         }
         let mut shapes = Vec::new();
         for e in &manifest.shapes {
-            let path = dir.join(&e.file);
-            shapes.push(read_samples(&path, dim)?);
+            let path = Manifest::checked_file(dir, e)?;
+            let s = read_samples(&path, dim)?;
+            let rows = (s.pos.len() / (dim + 1), s.neg.len() / (dim + 1));
+            if rows != (e.pos, e.neg) {
+                return Err(TrainError::Input {
+                    path,
+                    message: format!(
+                        "holds {} + {} samples; the manifest says {} + {}",
+                        rows.0, rows.1, e.pos, e.neg
+                    ),
+                });
+            }
+            shapes.push(s);
         }
         Ok(Dataset {
             dir: dir.into(),
@@ -130,10 +141,14 @@ pub fn read_samples(path: &Path, dim: usize) -> Result<ShapeSamples, TrainError>
         pos: take("pos")?,
         neg: take("neg")?,
     };
-    if s.pos.is_empty() && s.neg.is_empty() {
+    if s.pos.is_empty() || s.neg.is_empty() {
         return Err(TrainError::Input {
             path: path.into(),
-            message: "holds no samples".into(),
+            message: format!(
+                "holds {} samples outside and {} inside; a shape needs both (an open surface has no inside)",
+                s.pos.len() / (dim + 1),
+                s.neg.len() / (dim + 1)
+            ),
         });
     }
     Ok(s)

@@ -53,13 +53,17 @@ pub enum TrainError {
     #[error("{0}")]
     Config(String),
     #[error(
-        "the loss became {value} at epoch {epoch}; stopped. The last good checkpoint (epoch {kept}) is kept; \
-         lower the learning rates or check the data"
+        "the loss became {value} at epoch {epoch}; stopped. {}; lower the learning rates or check the data",
+        match kept {
+            Some(k) => format!("The last good checkpoint (epoch {k}) is kept"),
+            None => "No checkpoint was written yet, so there is nothing to resume: start again".into(),
+        }
     )]
     NonFinite {
         epoch: usize,
         value: f64,
-        kept: usize,
+        /// The epoch of the newest checkpoint on disk, if any.
+        kept: Option<usize>,
     },
     #[error("`{path}`: {source}")]
     Io {

@@ -53,6 +53,12 @@ pub fn reconstruct(
     device: &Device,
     progress: &mut dyn FnMut(usize, f64),
 ) -> Result<Reconstruction, TrainError> {
+    idrag_limits::ITERATIONS
+        .check("iterations", cfg.iterations)
+        .map_err(|e| TrainError::Config(e.to_string()))?;
+    idrag_limits::SAMPLES_PER_SHAPE
+        .check("samples", cfg.samples)
+        .map_err(|e| TrainError::Config(e.to_string()))?;
     let dim = decoder.config.dim;
     let latent = decoder.config.latent;
     let decoder = decoder.clone().no_grad();
@@ -84,11 +90,9 @@ pub fn reconstruct(
             crate::trainer::clamped_l1(pred, target, d) + z.powi_scalar(2).mean() * cfg.code_reg;
         let value = idrag_model::values(loss.clone())[0] as f64;
         if !value.is_finite() {
-            return Err(TrainError::NonFinite {
-                epoch: it,
-                value,
-                kept: 0,
-            });
+            return Err(TrainError::Config(format!(
+                "the latent fit's loss became {value} at iteration {it}; lower the learning rate"
+            )));
         }
         losses.push(value);
         progress(it, value);

@@ -163,7 +163,8 @@ pub fn train(
     let mut last_dir = Checkpoint::latest_dir(run)?
         .map(|(_, d)| d)
         .unwrap_or_default();
-    let mut last_good = first_epoch;
+    // The newest checkpoint on disk: a resumed run starts from one.
+    let mut last_good = (first_epoch > 0).then_some(first_epoch);
     let delta = config.clamp;
     for epoch in first_epoch..config.epochs {
         let t0 = Instant::now();
@@ -234,6 +235,7 @@ pub fn train(
                 epoch: done,
                 names: names.clone(),
                 extra: serde_json::json!({}),
+                ..Default::default()
             };
             last_dir = Checkpoint::save(run, &decoder, &latents, &state, &mut |dir| {
                 let save = |o: &ModuleOptimizer, name: &str| {
@@ -248,7 +250,7 @@ pub fn train(
             })?;
             write_log(&run.join("train_log.csv"), &log)?;
             plot_log(&run.join("loss.png"), &log)?;
-            last_good = done;
+            last_good = Some(done);
             on_event(TrainEvent::Checkpoint {
                 epoch: done,
                 dir: last_dir.clone(),
