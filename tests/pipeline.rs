@@ -1521,3 +1521,11 @@ fn fig10b_a_tilt_pin_turns_the_vase_s_normal_by_the_requested_angle() {
     );
     assert!(angles[1] < 7.5, "the baseline turned it by {}°", angles[1]);
 }
+
+// Submodules of this one binary (files directly in tests/ would be binaries of their own).
+#[path = "pipeline/fuzz.rs"]
+mod fuzz;
+#[path = "pipeline/hostile.rs"]
+mod hostile;
+#[path = "pipeline/topology.rs"]
+mod topology;

@@ -85,9 +85,9 @@ fn check_weight(w: f64, name: &str) -> Result<f64, DragError> {
 /// How close to `f = 0` the projection aims, on the side the point starts: at a crease
 /// of the field (a polygon's edge, where `|∇f|` vanishes on the surface itself) the
 /// point then stops beside it, where the normal is defined.
-const AIM: f64 = 1e-8;
+const AIM: f64 = 1e-11;
 /// The projection has arrived when `|f| / |∇f|` is below this.
-const ARRIVED: f64 = 1e-7;
+const ARRIVED: f64 = 1e-10;
 /// Below this `|∇f|` there is no direction to the surface (a centre, a crease).
 const FLAT: f64 = 1e-6;
 

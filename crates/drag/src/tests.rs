@@ -515,8 +515,9 @@ fn fig3_the_curvature_scale_makes_the_emoji_smile_more_or_less() {
 /// Fig. 8 (examples/figures/fig8-rounded-corner-steps.json, on `rounded-rect` with
 /// hx = 0.25, hy = 0.2): dragging a point of the rounded corner far to the right
 /// fails in one step (the target sits by the flat side, which the corner's
-/// parameters do not reach: the corner collapses, the energy does not fall) and
-/// succeeds in 6 steps (the corner arrives with its curvature).
+/// parameters do not reach: the iterates collapse the corner and end above the
+/// starting energy, so the solver keeps its best iterate and says so; the point does
+/// not arrive) and succeeds in 6 steps (the corner arrives with its curvature).
 #[test]
 fn fig8_a_long_drag_fails_in_one_step_and_succeeds_in_several() {
     let f = field("rounded-rect", &[("hx", 0.25), ("hy", 0.2)]);
@@ -528,13 +529,16 @@ fn fig8_a_long_drag_fails_in_one_step_and_succeeds_in_several() {
     let (c1, c6) = (&one.report.constraints[0], &stepped.report.constraints[0]);
     let k0 = c6.curvature_target[0];
     assert!(
-        c1.curvature_after[0] < 0.5 * k0,
-        "one step kept the corner: {c1:?}"
+        c1.residual > 10.0 * c6.residual.max(2e-3),
+        "one step reached the target: {c1:?}"
     );
     assert!(
-        one.report.energy_after > 0.1 * one.report.energy_before,
+        one.report
+            .notes
+            .iter()
+            .any(|n| n.contains("kept the best iterate")),
         "{:?}",
-        one.report.energy_after
+        one.report.notes
     );
     assert!(c6.residual < 2e-3, "{c6:?}");
     assert!((c6.curvature_after[0] - k0).abs() < 0.05 * k0, "{c6:?}");

@@ -158,10 +158,17 @@ mod tests {
             epoch: 7,
             names: vec!["a".into(), "b".into(), "c".into()],
             extra: serde_json::Value::Null,
+            ..Default::default()
         };
         Checkpoint::save(&run, &dec, &lat, &state, &mut |_| Ok(())).unwrap();
         let ck = Checkpoint::load(&run, &device).unwrap();
-        assert_eq!(ck.state, state);
+        assert_eq!(
+            (ck.state.epoch, &ck.state.names),
+            (state.epoch, &state.names)
+        );
+        // Every file is checksummed in state.json.
+        let files: Vec<&str> = ck.state.files.keys().map(String::as_str).collect();
+        assert_eq!(files, ["decoder.bpk", "latents.bpk", "latents.json"]);
         assert_eq!(ck.decoder.to_plain(), dec.to_plain());
         assert_eq!(ck.latents.rows(), lat.rows());
         assert!(ck.code(3).is_err());
@@ -176,7 +183,10 @@ mod tests {
         let bytes = std::fs::read(dir.join("decoder.bpk")).unwrap();
         std::fs::write(dir.join("decoder.bpk"), &bytes[..bytes.len() / 2]).unwrap();
         let err = Checkpoint::load(&run, &device).unwrap_err().to_string();
-        assert!(err.contains("decoder.bpk"), "{err}");
+        assert!(
+            err.contains("decoder.bpk") && err.contains("corrupt"),
+            "{err}"
+        );
         assert!(Checkpoint::load(&run.join("nope"), &device).is_err());
         let _ = std::fs::remove_dir_all(&run);
     }

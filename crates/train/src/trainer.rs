@@ -395,6 +395,7 @@ mod tests {
             )
             .unwrap();
             m.shapes.push(ShapeEntry {
+                crc32: None,
                 name: name.clone(),
                 family: "circle".into(),
                 params: BTreeMap::new(),
@@ -557,6 +558,26 @@ mod tests {
         assert!(e.to_string().contains("last good checkpoint"), "{e}");
         let ck = Checkpoint::load(&run, &device).unwrap();
         assert!(ck.state.epoch >= 2);
+        // Diverging before the first checkpoint: nothing to resume, and it says so.
+        let fresh = tmp("nan-fresh");
+        let e = train(
+            &data,
+            &fresh,
+            &TrainConfig {
+                lr_weights: 1e9,
+                checkpoint_every: 1000,
+                ..wild.clone()
+            },
+            false,
+            &device,
+            &mut |_| {},
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("No checkpoint was written yet"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&fresh);
         let _ = std::fs::remove_dir_all(&data);
         let _ = std::fs::remove_dir_all(&run);
     }
