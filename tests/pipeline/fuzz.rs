@@ -225,8 +225,9 @@ fn fuzz_npz_samples_and_manifests() {
 
 #[test]
 fn fuzz_checkpoint_files() {
-    // The shipped glyph checkpoint predates checksums, so corrupt bytes reach the
-    // burnpack reader itself; a checksummed run would stop at the checksum.
+    // A copy of the shipped glyph checkpoint without its checksums, so that corrupt
+    // bytes reach the burnpack and JSON readers themselves (with them, loading stops
+    // at the checksum: tests/pipeline/hostile.rs).
     let d = tmp("fuzz-checkpoint");
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints/glyphs");
     let copy = |from: &Path, to: &Path| {
@@ -241,6 +242,10 @@ fn fuzz_checkpoint_files() {
     let (_, epoch) = idrag_model::Checkpoint::latest_dir(&src).unwrap().unwrap();
     let name = epoch.file_name().unwrap();
     copy(&epoch, &d.join(name));
+    let state_path = d.join(name).join("state.json");
+    let mut state = json(&std::fs::read_to_string(&state_path).unwrap());
+    state.as_object_mut().unwrap().remove("files");
+    std::fs::write(&state_path, state.to_string()).unwrap();
     let device = burn::tensor::Device::flex();
     for file in ["decoder.bpk", "latents.bpk", "state.json", "latents.json"] {
         let p = d.join(name).join(file);
