@@ -423,6 +423,8 @@ pub fn run_reference(
         steps: 1,
         stop_tolerance: None,
         stop_window: 50,
+        stop_energy: None,
+        stop_step: None,
         path,
         precision: if f32 {
             idrag_drag::Precision::F32

@@ -148,8 +148,12 @@ impl Engine {
 pub enum StopReason {
     /// All iterations ran.
     Iterations,
-    /// The stopping rule fired.
+    /// The relative tolerance fired (`stop_tolerance` over `stop_window`).
     Converged,
+    /// The energy reached `stop_energy`.
+    EnergyThreshold,
+    /// No parameter moved by more than `stop_step` in an iteration.
+    SmallStep,
     /// The caller asked the solver to stop ([`solve_cancellable`]); θ is where it was then.
     Cancelled,
 }
@@ -281,6 +285,17 @@ fn check_solver(s: &SolverSpec) -> Result<(), DragError> {
                 idrag_limits::ITERATIONS.what
             ),
         ));
+    }
+    for (name, v) in [
+        ("stop_tolerance", s.stop_tolerance),
+        ("stop_energy", s.stop_energy),
+        ("stop_step", s.stop_step),
+    ] {
+        if let Some(v) = v
+            && !(v.is_finite() && v >= 0.0)
+        {
+            return Err(bad(name, format!("must be a number ≥ 0, not {v}")));
+        }
     }
     if !(s.learning_rate > 0.0 && s.learning_rate.is_finite()) {
         return Err(bad(
@@ -439,6 +454,10 @@ pub fn solve_constraints<F: Field>(
                 ev.energy,
             );
             iterations += 1;
+            if s.stop_energy.is_some_and(|e| ev.energy <= e) {
+                stop_reason = StopReason::EnergyThreshold;
+                break;
+            }
             if let Some(tol) = s.stop_tolerance {
                 let w = s.stop_window.max(1);
                 if history.len() > w {
@@ -455,6 +474,7 @@ pub fn solve_constraints<F: Field>(
                     *gi = 0.0;
                 }
             }
+            let previous = s.stop_step.map(|_| theta.clone());
             adam_theta.step(&mut theta, &g, s.learning_rate);
             if let Some(b) = &bounds {
                 for (t, (lo, hi)) in theta.iter_mut().zip(b) {
@@ -464,6 +484,13 @@ pub fn solve_constraints<F: Field>(
             for (t, (f, t0)) in theta.iter_mut().zip(frozen.iter().zip(&theta0)) {
                 if *f {
                     *t = *t0;
+                }
+            }
+            if let (Some(tol), Some(prev)) = (s.stop_step, &previous) {
+                let step = largest_step(prev, &theta, bounds.as_deref());
+                if step <= tol {
+                    stop_reason = StopReason::SmallStep;
+                    break;
                 }
             }
             let mut flat: Vec<f64> = xs.iter().flatten().copied().collect();
@@ -549,6 +576,19 @@ pub fn solve_constraints<F: Field>(
         floating: xs,
         report,
     })
+}
+
+/// The largest parameter change from `a` to `b`, each as a fraction of its range
+/// (absolute without ranges).
+fn largest_step(a: &[f64], b: &[f64], bounds: Option<&[(f64, f64)]>) -> f64 {
+    a.iter()
+        .zip(b)
+        .enumerate()
+        .map(|(i, (x, y))| {
+            let range = bounds.map_or(1.0, |b| (b[i].1 - b[i].0).max(1e-300));
+            (y - x).abs() / range
+        })
+        .fold(0.0, f64::max)
 }
 
 /// The evaluation points at step `k` of `steps`: `p + (q − p) k / steps`.

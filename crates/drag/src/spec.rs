@@ -134,6 +134,15 @@ pub struct SolverSpec {
     /// Stop when the energy changes by less than this, relatively, over `stop_window` iterations.
     pub stop_tolerance: Option<f64>,
     pub stop_window: usize,
+    /// Stop when the energy is at most this (absolute): a relative tolerance never
+    /// fires while E keeps shrinking geometrically towards 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stop_energy: Option<f64>,
+    /// Stop when no parameter moves by more than this in an iteration, as a fraction of
+    /// its range (parameters without a range, latent codes: absolute). Adam's steps stay
+    /// near `learning_rate` until the gradients vanish, so this fires late for it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stop_step: Option<f64>,
     /// How derivatives are computed (SPEC §2).
     pub path: DerivativePath,
     /// Float precision of the energy and its gradients.
@@ -174,6 +183,8 @@ impl Default for SolverSpec {
             steps: 1,
             stop_tolerance: None,
             stop_window: 50,
+            stop_energy: None,
+            stop_step: None,
             path: DerivativePath::Auto,
             precision: Precision::Auto,
         }

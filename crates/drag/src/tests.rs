@@ -37,6 +37,46 @@ fn dragging_a_circle_outward_grows_its_radius_by_the_drag_length() {
 }
 
 #[test]
+fn each_stopping_rule_fires_and_the_report_says_which() {
+    let f = field("circle", &[("radius", 0.3)]);
+    let spec = |solver: &str| {
+        format!(
+            r#"{{"constraints": [{{"kind": "drag", "source": [0.0, 0.3], "target": [0.0, 0.42]}}],
+               "solver": {solver}, "freeze": ["cx", "cy"]}}"#
+        )
+    };
+    let full = edit(&f, &spec(r#"{"iterations": 3000, "learning_rate": 0.003}"#), false);
+    assert_eq!(full.report.stop_reason, StopReason::Iterations);
+    // An absolute energy threshold: stops as soon as E ≤ 1e-8, well before the cap.
+    let e = edit(
+        &f,
+        &spec(r#"{"iterations": 3000, "learning_rate": 0.003, "stop_energy": 1e-8}"#),
+        false,
+    );
+    assert_eq!(e.report.stop_reason, StopReason::EnergyThreshold);
+    assert!(e.report.energy_after <= 1e-8, "{}", e.report.energy_after);
+    assert!(e.report.iterations < 3000, "{}", e.report.iterations);
+    // A step test: Adam moves the radius by about the learning rate (0.003 of the
+    // circle's range 0.45 is 0.0067) until it is at the target, where it rings down.
+    let e = edit(
+        &f,
+        &spec(r#"{"iterations": 3000, "learning_rate": 0.003, "stop_step": 1e-4}"#),
+        false,
+    );
+    assert_eq!(e.report.stop_reason, StopReason::SmallStep);
+    assert!(e.report.iterations < 3000 && e.report.iterations > 10, "{}", e.report.iterations);
+    assert!((e.theta[0] - 0.42).abs() < 5e-3, "radius {}", e.theta[0]);
+    let err = solve(
+        &f,
+        &EditSpec::from_json(&spec(r#"{"stop_energy": -1}"#)).unwrap(),
+        false,
+        &mut |_, _, _| {},
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("solver.stop_energy"), "{err}");
+}
+
+#[test]
 fn a_tangential_drag_on_an_ellipse_tip_moves_the_tip_with_curvature_and_not_with_the_baseline() {
     // Ellipse 0.45 × 0.25 (radius 0.25 stretched 1.8 in x): tip at (0.45, 0).
     let f = field("ellipse", &[("radius", 0.25), ("sx", 1.8), ("sy", 1.0)]);
