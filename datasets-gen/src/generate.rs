@@ -146,6 +146,12 @@ pub fn generate_family(
         .check("--count", count)
         .map_err(|e| DatasetError::Invalid(e.to_string()))?;
     let mut manifest = prepare(opts, model.dim)?;
+    let builtin =
+        idrag_shape::families::builtin(&model.name).is_ok_and(|b| b.to_json() == model.to_json());
+    if !builtin {
+        manifest.model =
+            Some(serde_json::from_str(&model.to_json()).expect("a model's JSON parses"));
+    }
     for i in 0..count {
         let name = format!("{}_{i:04}", model.name);
         if complete(&manifest, &opts.out, &name) {

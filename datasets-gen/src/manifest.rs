@@ -74,6 +74,10 @@ pub struct Manifest {
     /// The generator's command, for the record.
     #[serde(default)]
     pub command: String,
+    /// The model file the shapes were drawn from, when it is not a built-in model
+    /// (`gen model --model FILE.json`): what `eval` needs for the true shapes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<serde_json::Value>,
     pub shapes: Vec<ShapeEntry>,
 }
 
@@ -87,6 +91,7 @@ impl Manifest {
             samples_per_shape,
             seed,
             command: command.into(),
+            model: None,
             shapes: Vec::new(),
         }
     }
@@ -172,6 +177,16 @@ impl Manifest {
         let path = dir.join("manifest.json");
         let text = serde_json::to_string_pretty(self).expect("a manifest always serialises");
         idrag_sdf::write_atomic(&path, text.as_bytes()).map_err(|e| DatasetError::io(&path, e))
+    }
+
+    /// The procedural model of a family: the dataset's own model file, or a built-in.
+    pub fn family_model(&self, family: &str) -> Result<idrag_shape::Model, DatasetError> {
+        if let Some(m) = &self.model
+            && m.get("name").and_then(|n| n.as_str()) == Some(family)
+        {
+            return Ok(idrag_shape::Model::from_json(&m.to_string())?);
+        }
+        Ok(idrag_shape::families::builtin(family)?)
     }
 
     pub fn find(&self, name: &str) -> Option<&ShapeEntry> {

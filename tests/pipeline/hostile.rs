@@ -789,3 +789,57 @@ fn the_readme_lists_every_limit_as_the_code_has_it() {
         assert!(readme.contains(&row), "README lacks `{row}`");
     }
 }
+
+#[test]
+fn eval_scores_a_dataset_drawn_from_a_model_file() {
+    // Issue 15: `eval` knew only the built-in families, so a dataset made with
+    // `gen model --model FILE.json` could not be evaluated; the manifest now keeps
+    // the model file.
+    let d = tmp("eval-model-file");
+    let disc = serde_json::json!({"name": "disc", "dim": 2,
+        "params": [{"name": "r", "default": 0.5, "min": 0.3, "max": 0.7}],
+        "shape": {"op": "circle", "radius": "r"}});
+    let m = write(&d, "disc.json", &disc.to_string());
+    let data = d.join("data");
+    ok(&[
+        "gen",
+        "model",
+        "--model",
+        &m,
+        "--count",
+        "2",
+        "--samples",
+        "4000",
+        "--out",
+        s(&data),
+    ]);
+    let manifest = json(&std::fs::read_to_string(data.join("manifest.json")).unwrap());
+    assert_eq!(manifest["model"]["name"], "disc");
+    let cfg = write(
+        &d,
+        "config.json",
+        r#"{"epochs": 30, "decoder": {"hidden": 32, "layers": 2}, "checkpoint_every": 30}"#,
+    );
+    let run_dir = d.join("run");
+    ok(&[
+        "train",
+        "--data",
+        s(&data),
+        "--out",
+        s(&run_dir),
+        "--config",
+        &cfg,
+    ]);
+    let v = json(&ok(&[
+        "eval",
+        "--checkpoint",
+        s(&run_dir),
+        "--resolution",
+        "64",
+        "--json",
+    ]));
+    let iou = v["train_mean"].as_f64().unwrap();
+    // A small decoder after 30 epochs: a rough disc, but a number that means something.
+    assert!(iou > 0.5 && iou <= 1.0, "{v}");
+    let _ = std::fs::remove_dir_all(&d);
+}

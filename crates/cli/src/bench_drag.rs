@@ -30,8 +30,19 @@ pub struct BenchDrag {
     /// Solver iterations per edit (with the stopping rule on).
     #[arg(long, default_value_t = 800)]
     pub iterations: usize,
+    /// The curvature term of the full method: `absolute` (the paper's) or `relative`
+    /// (the residual divided by the source's curvature scale).
+    #[arg(long, value_enum, default_value_t = CurvatureForm::Absolute)]
+    pub curvature: CurvatureForm,
     #[arg(long)]
     pub json: bool,
+}
+
+/// `bench drag --curvature`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CurvatureForm {
+    Absolute,
+    Relative,
 }
 
 /// A ray `(origin, direction)` at θ, read through a parameter accessor.
@@ -372,11 +383,15 @@ pub fn drag(a: BenchDrag) -> Result<()> {
                         .join(", ")
                 )
             };
+            let curvature = match a.curvature {
+                CurvatureForm::Absolute => "0.01",
+                CurvatureForm::Relative => r#"{"weight": 0.01, "relative": true}"#,
+            };
             let constraints: Vec<String> = pairs
                 .iter()
                 .map(|(p, q)| {
                     format!(
-                        r#"{{"kind": "drag", "source": {}, "target": {}, "terms": {{"level_set": 1.0, "orientation": 0.01, "curvature": 0.01}}}}"#,
+                        r#"{{"kind": "drag", "source": {}, "target": {}, "terms": {{"level_set": 1.0, "orientation": 0.01, "curvature": {curvature}}}}}"#,
                         fmt(p),
                         fmt(q)
                     )

@@ -56,7 +56,7 @@ pub struct InterpolateArgs {
 }
 
 /// The true shape of a dataset entry, as a field whose sign is exact.
-fn truth(entry: &ShapeEntry, dim: usize) -> Result<Box<dyn Sdf>> {
+fn truth(manifest: &Manifest, entry: &ShapeEntry, dim: usize) -> Result<Box<dyn Sdf>> {
     match entry.family.as_str() {
         "font" => {
             let src = entry
@@ -80,7 +80,8 @@ fn truth(entry: &ShapeEntry, dim: usize) -> Result<Box<dyn Sdf>> {
             Ok(Box::new(FnSdf::new(3, move |p| d.signed_distance(p))))
         }
         fam => {
-            let model = idrag_shape::families::builtin(fam)
+            let model = manifest
+                .family_model(fam)
                 .with_context(|| format!("shape `{}`", entry.name))?;
             let theta: Vec<f32> = model
                 .params
@@ -150,7 +151,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     let pb = bar(picks.len() as u64, "training set");
     for &i in &picks {
         let e = &manifest.shapes[i];
-        let t = truth(e, dim)?;
+        let t = truth(&manifest, e, dim)?;
         let v = finite_score(
             score(&net, &ck.code(i)?, t.as_ref(), a.resolution)?,
             metric,
@@ -181,7 +182,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
             };
             let rec =
                 idrag_train::reconstruct(&ck_ad.decoder, &samples, &cfg, &ad, &mut |_, _| {})?;
-            let t = truth(e, dim)?;
+            let t = truth(&held, e, dim)?;
             let v = finite_score(
                 score(&net, &rec.latent, t.as_ref(), a.resolution)?,
                 metric,

@@ -375,6 +375,21 @@ pub fn resolve<F: Field>(
             .map(|r| (0..dim).map(|k| rot[r * dim + k] * n0[k]).sum())
             .collect();
         let target = target.cloned().unwrap_or_else(|| source.clone());
+        let k0 = curvatures(&d0.grad, &d0.hess);
+        // Relative curvature (spec.rs): w (κ − ακ⁰)² / s² is the weight divided by s².
+        let curvature = match &terms.curvature {
+            Some(k) if k.relative() => {
+                let s = k0.iter().fold(1.0f64, |m, k| m.max(k.abs()));
+                if s > 1.0 {
+                    notes.push(format!(
+                        "{}: relative curvature, the weight {curvature} divided by the curvature scale {s:.3}²",
+                        at("terms.curvature")
+                    ));
+                }
+                curvature / (s * s)
+            }
+            _ => curvature,
+        };
         out.push(Constraint {
             kind,
             source,
@@ -390,7 +405,7 @@ pub fn resolve<F: Field>(
             f0: d0.value,
             n0,
             tilted_n0,
-            k0: curvatures(&d0.grad, &d0.hess),
+            k0,
         });
     }
     Ok((out, notes))

@@ -83,7 +83,11 @@ pub struct TermsSpec {
     pub tilt: Option<TiltSpec>,
 }
 
-/// `E_Curv` with target scale α: a number (weight, α = 1) or `{weight, alpha}`.
+/// `E_Curv` with target scale α: a number (weight, α = 1) or
+/// `{weight, alpha, relative}`. With `relative`, the residual `κ − ακ⁰` is divided by
+/// the source's curvature scale `s = max(max |κ⁰ᵢ|, 1)`, i.e. the weight by `s²`, so
+/// that a sharp feature (a petal tip with κ = 204) does not swamp every other term;
+/// the floor 1 (a radius of the domain's size) leaves flat points as they are.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum CurvatureSpec {
@@ -92,6 +96,8 @@ pub enum CurvatureSpec {
         weight: f64,
         #[serde(default = "one")]
         alpha: f64,
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        relative: bool,
     },
 }
 
@@ -110,6 +116,9 @@ impl CurvatureSpec {
             CurvatureSpec::Weight(_) => 1.0,
             CurvatureSpec::Full { alpha, .. } => *alpha,
         }
+    }
+    pub fn relative(&self) -> bool {
+        matches!(self, CurvatureSpec::Full { relative: true, .. })
     }
 }
 

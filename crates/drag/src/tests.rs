@@ -45,7 +45,11 @@ fn each_stopping_rule_fires_and_the_report_says_which() {
                "solver": {solver}, "freeze": ["cx", "cy"]}}"#
         )
     };
-    let full = edit(&f, &spec(r#"{"iterations": 3000, "learning_rate": 0.003}"#), false);
+    let full = edit(
+        &f,
+        &spec(r#"{"iterations": 3000, "learning_rate": 0.003}"#),
+        false,
+    );
     assert_eq!(full.report.stop_reason, StopReason::Iterations);
     // An absolute energy threshold: stops as soon as E ≤ 1e-8, well before the cap.
     let e = edit(
@@ -64,7 +68,11 @@ fn each_stopping_rule_fires_and_the_report_says_which() {
         false,
     );
     assert_eq!(e.report.stop_reason, StopReason::SmallStep);
-    assert!(e.report.iterations < 3000 && e.report.iterations > 10, "{}", e.report.iterations);
+    assert!(
+        e.report.iterations < 3000 && e.report.iterations > 10,
+        "{}",
+        e.report.iterations
+    );
     assert!((e.theta[0] - 0.42).abs() < 5e-3, "radius {}", e.theta[0]);
     let err = solve(
         &f,
@@ -74,6 +82,57 @@ fn each_stopping_rule_fires_and_the_report_says_which() {
     )
     .unwrap_err();
     assert!(err.to_string().contains("solver.stop_energy"), "{err}");
+}
+
+#[test]
+fn relative_curvature_is_the_weight_divided_by_the_source_s_curvature_scale() {
+    // Fig. 9a's source on a petal (κ₁ ≈ 1.56): relative curvature is exactly the
+    // absolute term with weight w / s², s = max(|κ⁰|, 1).
+    let f = field("flower", &[]);
+    let text = include_str!("../../../examples/figures/fig9a-flower-tangential.json");
+    let mut spec = EditSpec::from_json(text).unwrap();
+    spec.solver.iterations = 300;
+    let w = spec.constraints[0]
+        .terms()
+        .curvature
+        .as_ref()
+        .unwrap()
+        .weight();
+    let mut relative = spec.clone();
+    let ConstraintSpec::Drag { terms, .. } = &mut relative.constraints[0] else {
+        panic!("fig. 9a drags")
+    };
+    terms.curvature = Some(CurvatureSpec::Full {
+        weight: w,
+        alpha: 1.0,
+        relative: true,
+    });
+    let rel = solve(&f, &relative, false, &mut |_, _, _| {}).unwrap();
+    let c = &rel.report.constraints[0];
+    let s = c
+        .curvature_target
+        .iter()
+        .fold(1.0f64, |m, k| m.max(k.abs()));
+    assert!(s > 1.2, "a curved source: {s}");
+    assert!(
+        (c.weights.curvature - w / (s * s)).abs() < 1e-12 * w,
+        "{}",
+        c.weights.curvature
+    );
+    assert!(
+        rel.report
+            .notes
+            .iter()
+            .any(|n| n.contains("relative curvature"))
+    );
+    let ConstraintSpec::Drag { terms, .. } = &mut spec.constraints[0] else {
+        unreachable!()
+    };
+    terms.curvature = Some(CurvatureSpec::Weight(w / (s * s)));
+    let abs = solve(&f, &spec, false, &mut |_, _, _| {}).unwrap();
+    for (a, b) in abs.theta.iter().zip(&rel.theta) {
+        assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+    }
 }
 
 #[test]
