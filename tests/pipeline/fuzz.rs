@@ -141,14 +141,13 @@ fn fuzz_edit_files() {
     for base in bases {
         let mut r = runner(200);
         r.run(&mutated_json(&base), |text| {
-            if let Ok(spec) = idrag_drag::EditSpec::from_json(&text) {
-                if idrag_drag::check(&field, &spec).is_ok() {
-                    // What passes the check runs (briefly) without a panic.
-                    let mut spec = spec;
-                    spec.solver.iterations = spec.solver.iterations.min(20);
-                    spec.solver.steps = spec.solver.steps.min(2);
-                    let _ = idrag_drag::solve(&field, &spec, false, &mut |_, _, _| {});
-                }
+            if let Ok(mut spec) = idrag_drag::EditSpec::from_json(&text)
+                && idrag_drag::check(&field, &spec).is_ok()
+            {
+                // What passes the check runs (briefly) without a panic.
+                spec.solver.iterations = spec.solver.iterations.min(20);
+                spec.solver.steps = spec.solver.steps.min(2);
+                let _ = idrag_drag::solve(&field, &spec, false, &mut |_, _, _| {});
             }
             Ok(())
         })
