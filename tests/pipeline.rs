@@ -1477,8 +1477,8 @@ fn decoder_normal(run: &str, which: &[&str], p: &[f64]) -> [f64; 3] {
 /// Fig. 10b (examples/figures/fig10b-vase-tilt-rim.json): on the shipped vase decoder
 /// a pin with a 15° tilt below the rim turns the surface's normal there by 15° while
 /// the point stays on the surface. The level-set pin alone starts at zero energy, and
-/// Adam's drift in the latent still turns the normal a little (4.4° here), far from
-/// the tilt asked for.
+/// Adam's drift in the latent still turns the normal a little (0.96° on the 160-vase
+/// decoder, 4.4° on the earlier 48-vase one), far from the tilt asked for.
 #[test]
 fn fig10b_a_tilt_pin_turns_the_vase_s_normal_by_the_requested_angle() {
     let out = tmp("fig10b");
@@ -1514,6 +1514,7 @@ fn fig10b_a_tilt_pin_turns_the_vase_s_normal_by_the_requested_angle() {
         let cos: f64 = (0..3).map(|k| n0[k] * n1[k]).sum();
         angles.push(cos.clamp(-1.0, 1.0).acos().to_degrees());
     }
+    eprintln!("fig10b: ours {:.2}°, baseline {:.2}°", angles[0], angles[1]);
     assert!(
         (angles[0] - 15.0).abs() <= 2.0,
         "ours turned the normal by {}°",

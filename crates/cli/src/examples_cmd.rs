@@ -155,7 +155,7 @@ pub const EXAMPLES: &[Example] = &[
         shape: Some(0),
         params: &[],
         spec: include_str!("../../../examples/figures/fig10b-vase-tilt-rim.json"),
-        shows: "on the shipped vase decoder, a pin with a 15° tilt below the rim turns the normal there by 15° (the wall flares out); the level-set pin alone turns it by about 4° (drift of the latent)",
+        shows: "on the shipped vase decoder, a pin with a 15° tilt below the rim turns the normal there by 15° (the wall flares out); the level-set pin alone turns it by about 1° (drift of the latent)",
     },
 ];
 
