@@ -128,17 +128,15 @@ pub(crate) fn project<F: Field>(
             return Err(fail("the direction is tangent to the surface".into()));
         }
         let mut t = (d.value - side * AIM) / slope;
-        let mut next = x.clone();
-        for _ in 0..40 {
-            next = x.iter().zip(&u).map(|(xi, ui)| xi - t * ui).collect();
+        for halvings in 0..40 {
+            let next: Vec<f64> = x.iter().zip(&u).map(|(xi, ui)| xi - t * ui).collect();
             let dn = at(&next);
-            if dn.value * side >= 0.0 {
-                d = dn;
+            if dn.value * side >= 0.0 || halvings == 39 {
+                (x, d) = (next, dn);
                 break;
             }
             t *= 0.5;
         }
-        x = next;
         if x.iter()
             .zip(p)
             .map(|(a, b)| (a - b).powi(2))
