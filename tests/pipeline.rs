@@ -48,6 +48,21 @@ fn meshes() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/meshes")
 }
 
+/// `idrag gen glyph` of `count` shapes with `samples` samples each into `out`; stdout.
+fn gen_glyphs(out: &Path, count: usize, samples: usize) -> String {
+    let (count, samples) = (count.to_string(), samples.to_string());
+    ok(&[
+        "gen",
+        "glyph",
+        "--count",
+        &count,
+        "--samples",
+        &samples,
+        "--out",
+        s(out),
+    ])
+}
+
 fn json(text: &str) -> serde_json::Value {
     serde_json::from_str(text).expect("JSON output")
 }

@@ -189,16 +189,7 @@ fn fuzz_obj_meshes() {
 #[test]
 fn fuzz_npz_samples_and_manifests() {
     let d = tmp("fuzz-npz");
-    ok(&[
-        "gen",
-        "glyph",
-        "--count",
-        "1",
-        "--samples",
-        "500",
-        "--out",
-        s(&d),
-    ]);
+    gen_glyphs(&d, 1, 500);
     let npz = d.join("glyph_0000.npz");
     let good = std::fs::read(&npz).unwrap();
     let mut r = runner(300);

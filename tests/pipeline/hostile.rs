@@ -149,16 +149,7 @@ fn sizes_beyond_the_limits_are_refused_before_anything_is_allocated() {
     );
     // Network sizes, in a training config and in a checkpoint's config.json.
     let data = d.join("data");
-    ok(&[
-        "gen",
-        "glyph",
-        "--count",
-        "1",
-        "--samples",
-        "2000",
-        "--out",
-        s(&data),
-    ]);
+    gen_glyphs(&data, 1, 2000);
     for (cfg, says) in [
         (
             r#"{"decoder": {"dim": 2, "hidden": 100000}}"#,
@@ -536,16 +527,7 @@ fn outputs_never_clobber_special_files_links_or_inputs() {
 fn corrupt_or_escaping_checkpoints_and_datasets_are_named() {
     let d = tmp("hostile-data");
     let data = d.join("data");
-    ok(&[
-        "gen",
-        "glyph",
-        "--count",
-        "2",
-        "--samples",
-        "2000",
-        "--out",
-        s(&data),
-    ]);
+    gen_glyphs(&data, 2, 2000);
     let m = json(&std::fs::read_to_string(data.join("manifest.json")).unwrap());
     assert!(
         m["shapes"][0]["crc32"].is_u64(),
@@ -646,16 +628,7 @@ fn corrupt_or_escaping_checkpoints_and_datasets_are_named() {
         "corrupt",
     );
     assert!(err.contains("glyph_0001.npz"), "{err}");
-    let o = ok(&[
-        "gen",
-        "glyph",
-        "--count",
-        "2",
-        "--samples",
-        "2000",
-        "--out",
-        s(&data),
-    ]);
+    let o = gen_glyphs(&data, 2, 2000);
     assert!(o.contains("(1 new"), "{o}");
     assert_eq!(
         std::fs::read(&npz).unwrap(),
