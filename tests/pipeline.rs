@@ -1469,79 +1469,70 @@ fn an_exported_decoder_evaluates_in_numpy_to_idrags_values() {
     assert!(!Path::new("checkpoints/tables/w.npz").exists());
 }
 
-/// The unit normal of a checkpoint's field at a point (`--shape I` or `--latent FILE`).
-fn decoder_normal(run: &str, which: &[&str], p: &[f64]) -> [f64; 3] {
-    let point = p
-        .iter()
-        .map(|v| v.to_string())
-        .collect::<Vec<_>>()
-        .join(",");
-    let mut args = vec!["probe", "--model", run, "--point", &point, "--json"];
-    args.extend_from_slice(which);
-    let v = json(&ok(&args));
-    let g: Vec<f64> = v["points"][0]["gradient"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
-    let n = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-    [g[0] / n, g[1] / n, g[2] / n]
-}
-
-/// Fig. 10b (examples/figures/fig10b-vase-tilt-rim.json): on the shipped vase decoder
-/// a pin with a 15° tilt below the rim turns the surface's normal there by 15° while
-/// the point stays on the surface. The level-set pin alone starts at zero energy, and
-/// Adam's drift in the latent still turns the normal a little (0.96° on the 160-vase
-/// decoder, 4.4° on the earlier 48-vase one), far from the tilt asked for.
-#[test]
-fn fig10b_a_tilt_pin_turns_the_vase_s_normal_by_the_requested_angle() {
-    let out = tmp("fig10b");
-    let spec = "examples/figures/fig10b-vase-tilt-rim.json";
-    let run = "checkpoints/vases";
-    let mut angles = Vec::new();
-    for (name, extra) in [("ours", None), ("baseline", Some("--baseline"))] {
-        let dir = out.join(name);
-        let mut args = vec![
-            "edit",
-            "--model",
-            run,
-            "--shape",
-            "0",
-            "--spec",
-            spec,
-            "--out",
-            s(&dir),
-        ];
-        args.extend(extra);
-        ok(&args);
-        let r = json(&std::fs::read_to_string(dir.join("report.json")).unwrap());
-        let c = &r["constraints"][0];
-        assert!(c["residual"].as_f64().unwrap() < 1e-4, "{name}: {c}");
-        let p: Vec<f64> = c["source"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
-        let n0 = decoder_normal(run, &["--shape", "0"], &p);
-        let n1 = decoder_normal(run, &["--latent", s(&dir.join("result.json"))], &p);
-        let cos: f64 = (0..3).map(|k| n0[k] * n1[k]).sum();
-        angles.push(cos.clamp(-1.0, 1.0).acos().to_degrees());
-    }
-    eprintln!("fig10b: ours {:.2}°, baseline {:.2}°", angles[0], angles[1]);
-    assert!(
-        (angles[0] - 15.0).abs() <= 2.0,
-        "ours turned the normal by {}°",
-        angles[0]
-    );
-    assert!(angles[1] < 7.5, "the baseline turned it by {}°", angles[1]);
-}
-
 // Submodules of this one binary (files directly in tests/ would be binaries of their own).
+#[path = "pipeline/fig10.rs"]
+mod fig10;
 #[path = "pipeline/fuzz.rs"]
 mod fuzz;
 #[path = "pipeline/hostile.rs"]
 mod hostile;
 #[path = "pipeline/topology.rs"]
 mod topology;
+
+/// The crate graph in the README's "What is here" is the one the manifests declare.
+#[test]
+fn the_readme_s_crate_graph_is_the_workspace_s() {
+    use std::collections::{BTreeMap, BTreeSet};
+    let short = |package: &str| match package {
+        "idrag-datasets" => "datasets-gen".to_string(),
+        p => p.trim_start_matches("idrag-").to_string(),
+    };
+    let mut code: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir("crates")
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    dirs.push("datasets-gen".into());
+    for dir in dirs {
+        let toml = std::fs::read_to_string(dir.join("Cargo.toml")).unwrap();
+        let name = toml
+            .lines()
+            .find_map(|l| l.strip_prefix("name = \""))
+            .unwrap()
+            .trim_end_matches('"');
+        // Only [dependencies]: dev-dependencies may reach anywhere.
+        let deps = toml.split("[dependencies]").nth(1).unwrap_or("");
+        let deps = deps.split("\n[").next().unwrap();
+        let set = deps
+            .lines()
+            .filter_map(|l| l.split('.').next().filter(|d| d.starts_with("idrag-")))
+            .map(short)
+            .collect();
+        code.insert(short(name), set);
+    }
+    let readme = std::fs::read_to_string("README.md").unwrap();
+    let block = readme
+        .split("nothing depends upward")
+        .nth(1)
+        .and_then(|r| r.split("```").nth(1))
+        .expect("the crate graph block");
+    let mut doc: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for line in block.lines().filter(|l| !l.trim().is_empty()) {
+        match line.split_once('─') {
+            Some((name, deps)) => {
+                let deps = deps.trim_start_matches('>').trim();
+                doc.insert(
+                    name.trim().into(),
+                    deps.split(", ").map(|d| d.trim().to_string()).collect(),
+                );
+            }
+            None => {
+                let line = line.split('(').next().unwrap();
+                for name in line.split_whitespace() {
+                    doc.insert(name.into(), BTreeSet::new());
+                }
+            }
+        }
+    }
+    assert_eq!(doc, code);
+}

@@ -3,7 +3,7 @@
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use idrag_limits::{GEN_SAMPLES, GRID_RESOLUTION, IMAGE_SIZE, ITERATIONS, Limit};
-use idrag_render::{Camera, FieldStyle, field_image};
+use idrag_render::Camera;
 use std::path::PathBuf;
 
 /// implicit-drag: train neural implicit shape models and edit them, and procedural
@@ -79,27 +79,9 @@ pub struct TrainArgs {
     /// What computes the gradients of a new run (default: the config's, fused for
     /// new configs); a resumed run keeps the engine of its config.json.
     #[arg(long, value_enum, conflicts_with = "resume")]
-    pub engine: Option<TrainEngine>,
-    #[arg(long, value_enum, default_value_t)]
-    pub device: crate::device::DeviceKind,
-}
-
-/// `idrag_train::Engine` on the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum TrainEngine {
-    /// The hand-written fused step (SIREN layers, Lipschitz normalisation, latents).
-    Fused,
-    /// burn's autodiff (the reference).
-    Burn,
-}
-
-impl From<TrainEngine> for idrag_train::Engine {
-    fn from(e: TrainEngine) -> Self {
-        match e {
-            TrainEngine::Fused => idrag_train::Engine::Fused,
-            TrainEngine::Burn => idrag_train::Engine::Burn,
-        }
-    }
+    pub engine: Option<crate::choices::TrainEngine>,
+    #[arg(long, value_enum, default_value_t = crate::choices::DeviceKind::Flex)]
+    pub device: crate::choices::DeviceKind,
 }
 
 #[derive(Args, Debug)]
@@ -117,8 +99,8 @@ pub struct ReconstructArgs {
     pub iterations: usize,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    #[arg(long, value_enum, default_value_t)]
-    pub device: crate::device::DeviceKind,
+    #[arg(long, value_enum, default_value_t = crate::choices::DeviceKind::Flex)]
+    pub device: crate::choices::DeviceKind,
 }
 
 /// Where and how many samples.
@@ -206,24 +188,8 @@ pub struct MeshArgs {
     #[arg(long, default_value_t = 128)]
     pub resolution: usize,
     /// `adaptive` evaluates the field only near its zero set; `dense` every grid point.
-    #[arg(long, value_enum, default_value_t = MeshMethod::Adaptive)]
-    pub method: MeshMethod,
-}
-
-/// How `idrag mesh` samples the field.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum MeshMethod {
-    Adaptive,
-    Dense,
-}
-
-impl From<MeshMethod> for idrag_mesh::Meshing {
-    fn from(m: MeshMethod) -> Self {
-        match m {
-            MeshMethod::Adaptive => idrag_mesh::Meshing::Adaptive,
-            MeshMethod::Dense => idrag_mesh::Meshing::Dense,
-        }
-    }
+    #[arg(long, value_enum, default_value_t = crate::choices::MeshMethod::Adaptive)]
+    pub method: crate::choices::MeshMethod,
 }
 
 #[derive(Args, Debug)]
@@ -240,32 +206,7 @@ pub struct ExportArgs {
 }
 
 fn export(a: ExportArgs) -> Result<()> {
-    anyhow::ensure!(
-        idrag_train::ExportFormat::of(&a.out).is_some(),
-        "--out `{}` must end in .safetensors or .npz",
-        a.out.display()
-    );
-    anyhow::ensure!(
-        a.force || !a.out.exists(),
-        "--out `{}` exists; pass --force to replace it",
-        a.out.display()
-    );
-    let parent = a.out.parent().filter(|p| !p.as_os_str().is_empty());
-    if let (Some(dir), Ok(ck)) = (
-        parent.and_then(|p| std::fs::canonicalize(p).ok()),
-        std::fs::canonicalize(&a.checkpoint),
-    ) {
-        anyhow::ensure!(
-            !dir.starts_with(&ck),
-            "--out `{}` is inside the checkpoint `{}`: write the export elsewhere",
-            a.out.display(),
-            a.checkpoint.display()
-        );
-    }
-    let ck = idrag_model::Checkpoint::load(&a.checkpoint, &burn::tensor::Device::flex())
-        .with_context(|| format!("--checkpoint `{}`", a.checkpoint.display()))?;
-    let exported = idrag_train::ExportedDecoder::of(&ck);
-    exported.write(&a.out)?;
+    let exported = idrag_app::export::export_checkpoint(&a.checkpoint, &a.out, a.force)?;
     println!(
         "wrote {} ({} tensors: {} layers and {} latent codes of {})",
         a.out.display(),
@@ -326,18 +267,11 @@ pub struct RenderArgs {
     pub distance: f32,
     /// 3D: `mesh` rasterises the adaptive mesh and shades it with ∇f; `trace` sphere-traces
     /// the field (the slow reference).
-    #[arg(long, value_enum, default_value_t = Renderer::Mesh)]
-    pub renderer: Renderer,
+    #[arg(long, value_enum, default_value_t = crate::choices::Renderer::Mesh)]
+    pub renderer: crate::choices::Renderer,
     /// 3D, `mesh`: the mesh's resolution (default: a cell is about four pixels).
     #[arg(long, value_parser = within(GRID_RESOLUTION))]
     pub resolution: Option<usize>,
-}
-
-/// How `idrag render` draws a 3D field.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Renderer {
-    Mesh,
-    Trace,
 }
 
 pub fn run(cli: Cli) -> Result<()> {
@@ -393,25 +327,13 @@ pub(crate) fn within_u32(limit: Limit) -> impl Fn(&str) -> Result<u32, String> +
 }
 
 fn models(a: ModelsArgs) -> Result<()> {
-    let fams = idrag_shape::families::all();
-    let chosen: Vec<_> = match &a.name {
-        Some(n) => vec![idrag_shape::families::builtin(n)?],
-        None => fams.iter().map(|f| (f.build)()).collect(),
-    };
+    let chosen = idrag_app::source::builtin_models(a.name.as_deref())?;
     if a.json {
-        let v: Vec<serde_json::Value> = chosen
-            .iter()
-            .map(|m| {
-                serde_json::json!({
-                    "name": m.name, "dimension": m.dim, "description": m.description,
-                    "parameters": m.params,
-                })
-            })
-            .collect();
-        let out = if a.name.is_some() {
-            v[0].clone()
-        } else {
-            serde_json::Value::Array(v)
+        let mut v: Vec<serde_json::Value> =
+            chosen.iter().map(idrag_app::source::model_json).collect();
+        let out = match a.name {
+            Some(_) => v.remove(0),
+            None => serde_json::Value::Array(v),
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
@@ -444,32 +366,25 @@ fn models(a: ModelsArgs) -> Result<()> {
 }
 
 fn render(a: RenderArgs) -> Result<()> {
-    crate::fields::refuse_overwriting(std::slice::from_ref(&a.out), &a.model.input_files())?;
-    let loaded = crate::fields::Loaded::load(&a.model)?;
-    let theta = crate::with_field!(&loaded, f => idrag_field::Field::theta0(f), mesh => Vec::new());
-    let sdf = loaded.sdf_at(&theta);
-    let (w, h) = parse_size(&a.size)?;
-    let img = if loaded.dim() == 2 {
-        field_image(sdf.as_ref(), w, h, &FieldStyle::default())
-    } else {
-        let cam = Camera {
-            orbit_deg: a.orbit,
-            elevation_deg: a.elevation,
-            distance: a.distance,
-            ..Default::default()
-        };
-        match a.renderer {
-            Renderer::Mesh => {
-                let opts = idrag_render::SurfaceOptions {
-                    resolution: a.resolution,
-                    ..Default::default()
-                };
-                idrag_render::surface_image(sdf.as_ref(), &cam, w, h, &opts)
-            }
-            Renderer::Trace => idrag_render::trace_image(sdf.as_ref(), &cam, w, h, [200, 170, 120]),
-        }
+    let source = a.model.source();
+    idrag_app::bundle::refuse_overwriting(std::slice::from_ref(&a.out), &source.input_files())?;
+    let opened = idrag_app::open(&source)?;
+    let (width, height) = parse_size(&a.size)?;
+    let camera = Camera {
+        orbit_deg: a.orbit,
+        elevation_deg: a.elevation,
+        distance: a.distance,
+        ..Default::default()
     };
-    crate::edit_cmd::save_png(&img, &a.out)?;
+    let o = idrag_app::view::RenderOptions {
+        width,
+        height,
+        camera,
+        renderer: a.renderer.into(),
+        resolution: a.resolution,
+    };
+    let img = idrag_app::view::render(&opened, &o);
+    idrag_app::bundle::save_png(&img, &a.out)?;
     println!("wrote {}", a.out.display());
     Ok(())
 }

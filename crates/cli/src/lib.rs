@@ -5,15 +5,13 @@
 //! crate only parses arguments, shows progress and reports errors.
 
 mod bench_cmd;
-mod bench_drag;
+mod choices;
 mod commands;
-mod device;
 mod edit_cmd;
 mod eval_cmd;
 mod examples_cmd;
 mod fields;
 mod gen_cmd;
-mod models;
 mod progress;
 mod studio_cmd;
 mod train_cmd;

@@ -3,33 +3,18 @@
 use crate::commands::{ReconstructArgs, TrainArgs};
 use crate::progress::bar;
 use anyhow::{Context, Result};
-use idrag_model::ShapeDecoder;
-use idrag_render::{Camera, Sdf};
-use idrag_train::{ReconstructConfig, TrainConfig, TrainEvent};
+use idrag_app::data::TrainOverrides;
+use idrag_app::reconstruct::ReconstructOptions;
+use idrag_train::{ReconstructConfig, TrainEvent};
 
 pub fn train(a: TrainArgs) -> Result<()> {
-    let device = a.device.device(true)?;
-    let dim = idrag_datasets::Manifest::load(&a.data)
-        .with_context(|| format!("dataset `{}`", a.data.display()))?
-        .dim as usize;
-    let mut config = match &a.config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read config `{}`", p.display()))?;
-            TrainConfig::from_json(&text, dim)
-                .with_context(|| format!("config `{}`", p.display()))?
-        }
-        None => TrainConfig::new(dim),
+    let device = idrag_app::data::DeviceKind::from(a.device).device(true)?;
+    let overrides = TrainOverrides {
+        epochs: a.epochs,
+        seed: a.seed,
+        engine: a.engine.map(Into::into),
     };
-    if let Some(e) = a.epochs {
-        config.epochs = e;
-    }
-    if let Some(s) = a.seed {
-        config.seed = s;
-    }
-    if let Some(e) = a.engine {
-        config.engine = e.into();
-    }
+    let config = idrag_app::data::train_config(&a.data, a.config.as_deref(), &overrides)?;
     let pb = bar(config.epochs as u64, "training");
     let mut steps = 1;
     let summary = idrag_train::train(&a.data, &a.out, &config, a.resume, &device, &mut |ev| match ev {
@@ -66,59 +51,29 @@ pub fn train(a: TrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// Renders a decoded shape from the default camera.
-pub fn picture(field: &dyn Sdf, size: u32) -> image::RgbImage {
-    idrag_render::picture(field, &Camera::default(), size, size)
-}
-
 pub fn reconstruct(a: ReconstructArgs) -> Result<()> {
-    let outputs = ["latent.json", "shape.png", "shape.obj"].map(|n| a.out.join(n));
-    crate::fields::refuse_overwriting(&outputs, std::slice::from_ref(&a.samples))?;
-    let device = a.device.device(true)?;
-    let ck =
-        idrag_model::Checkpoint::load(&a.checkpoint, &device).context("loading the checkpoint")?;
-    let dim = ck.config.dim;
-    let samples = idrag_train_samples(&a.samples, dim)?;
-    let cfg = ReconstructConfig {
-        iterations: a.iterations,
-        seed: a.seed,
-        ..Default::default()
+    let device = idrag_app::data::DeviceKind::from(a.device).device(true)?;
+    let o = ReconstructOptions {
+        checkpoint: a.checkpoint,
+        samples: a.samples,
+        out: a.out.clone(),
+        config: ReconstructConfig {
+            iterations: a.iterations,
+            seed: a.seed,
+            ..Default::default()
+        },
     };
-    let pb = bar(cfg.iterations as u64, "fitting");
-    let rec = idrag_train::reconstruct(&ck.decoder, &samples, &cfg, &device, &mut |i, l| {
+    let pb = bar(o.config.iterations as u64, "fitting");
+    let rec = idrag_app::reconstruct::reconstruct(&o, &device, &mut |i, l| {
         pb.set_position(i as u64 + 1);
         pb.set_message(format!("loss {l:.5}"));
     })?;
     pb.finish_and_clear();
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create `{}`", a.out.display()))?;
-    let final_loss = rec.losses.last().copied().unwrap_or(f64::NAN);
-    let latent_path = a.out.join("latent.json");
-    let text = serde_json::to_string_pretty(&serde_json::json!({
-        "latent": rec.latent, "loss": final_loss, "samples": a.samples, "config": cfg,
-    }))?;
-    idrag_sdf::write_atomic(&latent_path, text.as_bytes())?;
-    let plain = Device::flex();
-    let decoder = idrag_model::Checkpoint::load(&a.checkpoint, &plain)?.decoder;
-    let field = ShapeDecoder::of(&decoder, &rec.latent);
-    let png = a.out.join("shape.png");
-    crate::edit_cmd::save_png(&picture(&field, 512), &png)?;
-    if dim == 3 {
-        let mesh = crate::gen_cmd::mesh_field(&field, 128)?;
-        let obj = a.out.join("shape.obj");
-        mesh.save_obj(&obj)
-            .with_context(|| format!("cannot write `{}`", obj.display()))?;
-    }
     println!(
-        "fit loss {final_loss:.6}; wrote {} and the shape in {}",
-        latent_path.display(),
+        "fit loss {:.6}; wrote {} and the shape in {}",
+        rec.loss,
+        rec.latent_file.display(),
         a.out.display()
     );
     Ok(())
-}
-
-use burn::tensor::Device;
-
-fn idrag_train_samples(path: &std::path::Path, dim: usize) -> Result<idrag_train::ShapeSamples> {
-    Ok(idrag_train::read_samples(path, dim)?)
 }

@@ -137,6 +137,18 @@ mod tests {
     use crate::icosphere;
 
     #[test]
+    fn contours_read_back_as_written() {
+        let c = Contours {
+            points: vec![[0.5, 0.0], [0.0, 0.5], [-0.5, -0.25]],
+            segments: vec![[0, 1], [1, 2], [2, 0]],
+        };
+        let path = std::env::temp_dir().join(format!("idrag-contour-{}.obj", std::process::id()));
+        c.save_obj(&path).unwrap();
+        assert_eq!(Contours::load_obj(&path).unwrap(), c);
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
     fn chamfer_of_concentric_spheres_is_the_radius_gap() {
         let (a, b) = (icosphere(4, 0.5), icosphere(4, 0.6));
         let c = chamfer(&a, &b, 4000, 1);
@@ -162,7 +174,38 @@ pub struct Contours {
     pub segments: Vec<[u32; 2]>,
 }
 
+impl From<crate::MarchingSquaresOutput> for Contours {
+    fn from(m: crate::MarchingSquaresOutput) -> Self {
+        Contours {
+            points: m.points,
+            segments: m.segments,
+        }
+    }
+}
+
 impl Contours {
+    /// The OBJ polyline: `v x y 0` per point, `l i j` per segment (1-based).
+    pub fn to_obj(&self) -> String {
+        let mut s = String::from("# zero contour written by implicit-drag\n");
+        for p in &self.points {
+            s.push_str(&format!("v {} {} 0\n", p[0], p[1]));
+        }
+        for [a, b] in &self.segments {
+            s.push_str(&format!("l {} {}\n", a + 1, b + 1));
+        }
+        s
+    }
+
+    /// Writes [`Contours::to_obj`] atomically.
+    pub fn save_obj(&self, path: &std::path::Path) -> Result<(), crate::MeshError> {
+        idrag_sdf::write_atomic(path, self.to_obj().as_bytes()).map_err(|source| {
+            crate::MeshError::Write {
+                path: path.into(),
+                source,
+            }
+        })
+    }
+
     /// Reads an OBJ polyline (`v x y [z]`, `l i j ...`); errors name the file and line.
     pub fn load_obj(path: &std::path::Path) -> Result<Contours, crate::MeshError> {
         let text = std::fs::read_to_string(path).map_err(|e| crate::MeshError::Io {

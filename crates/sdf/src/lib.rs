@@ -24,7 +24,7 @@
 mod ray;
 mod write;
 
-pub use ray::{Bracket, first_entry};
+pub use ray::{Bracket, first_entry, first_sign_change};
 pub use write::{checksum, file_checksum, is_plain_name, same_file, writable_target, write_atomic};
 
 /// What a field can promise about its slope.

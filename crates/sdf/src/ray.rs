@@ -1,5 +1,7 @@
-//! Where a ray first enters a field's inside, from values sampled in one batch
-//! (neural fields are cheap per batch, dear per call).
+//! Where a ray first meets a field's zero set: [`first_entry`] from values sampled
+//! in one batch (neural fields are cheap per batch, dear per call), and
+//! [`first_sign_change`] on an exact `f64` field, refined by bisection to the
+//! precision of `f64` (the benchmarks' ground truth).
 
 use crate::Sdf;
 
@@ -45,6 +47,44 @@ pub fn first_entry(
     })
 }
 
+/// The first point where `value` changes sign along `origin + t·dir/|dir|`, `t` from
+/// `from` to `to` in steps of `step`, refined by 60 bisections (any dimension).
+pub fn first_sign_change(
+    value: &dyn Fn(&[f64]) -> f64,
+    origin: &[f64],
+    dir: &[f64],
+    from: f64,
+    to: f64,
+    step: f64,
+) -> Option<Vec<f64>> {
+    let len = dir.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let at = |t: f64| -> Vec<f64> {
+        origin
+            .iter()
+            .zip(dir)
+            .map(|(o, d)| o + d / len * t)
+            .collect()
+    };
+    let sign = |t: f64| value(&at(t)).signum();
+    let (mut t, before) = (from, sign(from));
+    while t < to {
+        if sign(t + step) != before {
+            let (mut lo, mut hi) = (t, t + step);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if sign(mid) == before {
+                    lo = mid
+                } else {
+                    hi = mid
+                }
+            }
+            return Some(at(0.5 * (lo + hi)));
+        }
+        t += step;
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -61,5 +101,16 @@ mod tests {
         assert!((b.interpolated() - 0.3).abs() < 1e-6, "{b:?}");
         let miss = first_entry(&discs, [-1.0, 0.5, 0.0], [1.0, 0.0, 0.0], 0.0, 2.0, 200);
         assert!(miss.is_none());
+    }
+
+    #[test]
+    fn the_sign_change_of_a_sphere_is_found_to_f64_precision() {
+        let sphere = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt() - 0.5;
+        let p =
+            first_sign_change(&sphere, &[0.0, 0.0, 0.0], &[1.0, 2.0, 2.0], 0.0, 1.0, 0.01).unwrap();
+        for (got, want) in p.iter().zip([1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0]) {
+            assert!((got - want).abs() < 1e-12, "{p:?}");
+        }
+        assert!(first_sign_change(&sphere, &[0.0; 3], &[1.0, 0.0, 0.0], 0.0, 0.4, 0.01).is_none());
     }
 }

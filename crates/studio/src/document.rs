@@ -1,8 +1,11 @@
 //! What the studio edits: a field with parameters θ, which it can render at any θ
-//! and edit from any θ. The command-line crate implements it for the models
-//! `idrag edit` loads (procedural models, model files, checkpoints with a shape).
+//! and edit from any θ. [`Opened`] implements it for every model `idrag edit` opens
+//! ([`idrag_app::open_editable`]: procedural models, model files, checkpoints with a
+//! shape or latent).
 
+use idrag_app::{AppError, Editable, ModelSource, with_field};
 use idrag_drag::{DragError, EditResult, EditSpec};
+use idrag_field::Field;
 use idrag_render::Sdf;
 use serde::Serialize;
 use std::sync::atomic::AtomicBool;
@@ -45,4 +48,64 @@ pub trait Document: Send + Sync + 'static {
     /// The `idrag edit` command that replays an exported edit file `EDIT.json`
     /// (the file carries the state the edit started from).
     fn replay_command(&self) -> String;
+}
+
+/// A model opened by the application layer, with the `idrag edit` line that replays
+/// an exported edit on it.
+pub struct Opened {
+    pub model: Editable,
+    pub replay: String,
+}
+
+impl Opened {
+    /// Opens the model a source names; a mesh is refused (it has no parameters).
+    pub fn open(source: &ModelSource) -> Result<Opened, AppError> {
+        Ok(Opened {
+            model: idrag_app::open_editable(source)?,
+            replay: source.replay_command(),
+        })
+    }
+}
+
+impl Document for Opened {
+    fn dim(&self) -> usize {
+        self.model.dim()
+    }
+    fn describe(&self) -> String {
+        self.model.describe()
+    }
+    fn kind(&self) -> ModelKind {
+        match self.model {
+            Editable::Neural(_) => ModelKind::Neural,
+            Editable::Procedural(_) => ModelKind::Procedural,
+        }
+    }
+    fn parameter_names(&self) -> Vec<String> {
+        with_field!(&self.model, f => f.theta_names())
+    }
+    fn bounds(&self) -> Option<Vec<(f64, f64)>> {
+        with_field!(&self.model, f => f.theta_bounds())
+    }
+    fn theta0(&self) -> Vec<f64> {
+        self.model.theta()
+    }
+    fn sdf_at<'a>(&'a self, theta: &[f64]) -> Box<dyn Sdf + 'a> {
+        self.model.sdf_at(theta)
+    }
+    fn check(&self, theta: &[f64], spec: &EditSpec) -> Result<(), DragError> {
+        with_field!(&self.model.at(theta), f => idrag_drag::check(f, spec))
+    }
+    fn solve(
+        &self,
+        theta: &[f64],
+        spec: &EditSpec,
+        baseline: bool,
+        progress: &mut dyn FnMut(usize, usize, f64),
+        cancel: &AtomicBool,
+    ) -> Result<EditResult, DragError> {
+        with_field!(&self.model.at(theta), f => idrag_drag::solve_cancellable(f, spec, baseline, progress, cancel))
+    }
+    fn replay_command(&self) -> String {
+        self.replay.clone()
+    }
 }

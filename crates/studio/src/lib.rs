@@ -11,8 +11,8 @@
 //! view is rendered at a lower resolution while the camera moves.
 //!
 //! ```no_run
-//! # fn open() -> std::sync::Arc<dyn idrag_studio::Document> { unimplemented!() }
-//! let studio = idrag_studio::Studio::new(open());
+//! let opened = idrag_studio::Opened::open(&idrag_app::ModelSource::named("emoji")).unwrap();
+//! let studio = idrag_studio::Studio::new(std::sync::Arc::new(opened));
 //! idrag_studio::run(studio, "127.0.0.1:8080".parse().unwrap(), |addr| {
 //!     println!("open http://{addr}/");
 //! })
@@ -26,7 +26,7 @@ mod session;
 mod surface;
 
 pub use api::{MAX_ITERATIONS, Studio};
-pub use document::{Document, ModelKind};
+pub use document::{Document, ModelKind, Opened};
 pub use pick::{Picked, SNAP_3D, pick_3d, snap_2d, snap_3d};
 pub use session::{Entry, JobKind, JobState, JobStatus, Outcome, Session, export_spec};
 pub use surface::{DEFAULT_RESOLUTION, encode as encode_surface};

@@ -1,77 +1,24 @@
 //! The API, driven in-process through the router (no sockets), on a procedural
 //! circle and sphere whose edits have known answers.
 
-use crate::{Document, ModelKind, Studio};
+use crate::{Opened, Studio};
 use axum::body::{Body, to_bytes};
 use axum::http::{Method, Request, StatusCode};
-use idrag_drag::{DragError, EditResult, EditSpec};
-use idrag_field::{Field, ProceduralField};
-use idrag_render::{FnSdf, Sdf};
+use idrag_app::ModelSource;
+use idrag_drag::EditSpec;
+use idrag_field::ProceduralField;
 use serde_json::{Value, json};
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 use tower::ServiceExt;
 
-/// A built-in procedural model as a document.
-struct Procedural(ProceduralField);
-
-impl Procedural {
-    fn at(&self, theta: &[f64]) -> ProceduralField {
-        let mut f = self.0.clone();
-        f.theta = theta.to_vec();
-        f
-    }
-}
-
-impl Document for Procedural {
-    fn dim(&self) -> usize {
-        self.0.dim()
-    }
-    fn describe(&self) -> String {
-        self.0.describe()
-    }
-    fn kind(&self) -> ModelKind {
-        ModelKind::Procedural
-    }
-    fn parameter_names(&self) -> Vec<String> {
-        self.0.theta_names()
-    }
-    fn bounds(&self) -> Option<Vec<(f64, f64)>> {
-        self.0.theta_bounds()
-    }
-    fn theta0(&self) -> Vec<f64> {
-        self.0.theta0()
-    }
-    fn sdf_at<'a>(&'a self, theta: &[f64]) -> Box<dyn Sdf + 'a> {
-        let (theta, dim) = (theta.to_vec(), self.0.dim());
-        Box::new(FnSdf::new(dim as u8, move |p: [f32; 3]| {
-            let x: Vec<f64> = p[..dim].iter().map(|&v| v as f64).collect();
-            self.0.value(&theta, &x) as f32
-        }))
-    }
-    fn check(&self, theta: &[f64], spec: &EditSpec) -> Result<(), DragError> {
-        idrag_drag::check(&self.at(theta), spec)
-    }
-    fn solve(
-        &self,
-        theta: &[f64],
-        spec: &EditSpec,
-        baseline: bool,
-        progress: &mut dyn FnMut(usize, usize, f64),
-        cancel: &AtomicBool,
-    ) -> Result<EditResult, DragError> {
-        idrag_drag::solve_cancellable(&self.at(theta), spec, baseline, progress, cancel)
-    }
-    fn replay_command(&self) -> String {
-        "idrag edit --model test --spec EDIT.json --out OUT".into()
-    }
-}
-
+/// A built-in model at parameter overrides, opened as `idrag studio` opens it.
 fn studio(name: &str, overrides: &[(&str, f64)]) -> Studio {
-    let model = idrag_shape::families::builtin(name).unwrap();
-    let o: Vec<(String, f64)> = overrides.iter().map(|(k, v)| (k.to_string(), *v)).collect();
-    let theta = model.with_overrides(&o).unwrap();
-    Studio::new(Arc::new(Procedural(ProceduralField::new(model, theta))))
+    let source = ModelSource {
+        model: name.into(),
+        params: overrides.iter().map(|(k, v)| format!("{k}={v}")).collect(),
+        ..Default::default()
+    };
+    Studio::new(Arc::new(Opened::open(&source).unwrap()))
 }
 
 struct Reply {

@@ -7,41 +7,37 @@
 //! where the same features are at the edited θ, and by the edited shape's Chamfer
 //! distance to θ*'s shape.
 
-use crate::bench_cmd::{first_crossing, median};
-use anyhow::Result;
-use clap::Args;
+use super::median;
+use crate::bundle::surface;
+use crate::{Result, invalid};
 use idrag_drag::{EditSpec, solve};
 use idrag_field::ProceduralField;
+use idrag_mesh::{MeshOptions, ZeroSet, mesh_zero_set};
+use idrag_sdf::first_sign_change;
 use idrag_shape::Model;
 use idrag_shape::ProceduralSdf;
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
 
-#[derive(Args, Debug)]
-pub struct BenchDrag {
+/// What the drag benchmark runs.
+#[derive(Clone, Debug)]
+pub struct DragBenchOptions {
     /// Cases per model.
-    #[arg(long, default_value_t = 6)]
     pub cases: usize,
-    #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Only these models (repeatable); default: all with features.
-    #[arg(long = "model")]
+    /// Only these models; empty: all with features.
     pub models: Vec<String>,
     /// Solver iterations per edit (with the stopping rule on).
-    #[arg(long, default_value_t = 800)]
     pub iterations: usize,
-    /// The curvature term of the full method: `absolute` (the paper's) or `relative`
-    /// (the residual divided by the source's curvature scale).
-    #[arg(long, value_enum, default_value_t = CurvatureForm::Absolute)]
     pub curvature: CurvatureForm,
-    #[arg(long)]
-    pub json: bool,
 }
 
-/// `bench drag --curvature`.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+/// The curvature term of the full method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CurvatureForm {
+    /// The paper's: `w (κ − κ⁰)²`.
     Absolute,
+    /// The residual divided by the source's curvature scale.
     Relative,
 }
 
@@ -252,7 +248,7 @@ fn crossing(model: &Model, theta: &[f64], f: &Feature) -> Option<Vec<f64>> {
     let (o, d) = (f.ray)(&v);
     let dim = model.dim as usize;
     let value = |x: &[f64]| model.eval_f64(theta, x);
-    first_crossing(&value, &o[..dim], &d[..dim], 0.0, 2.5, 0.004)
+    first_sign_change(&value, &o[..dim], &d[..dim], 0.0, 2.5, 0.004)
 }
 
 fn dist(a: &[f64], b: &[f64]) -> f64 {
@@ -272,17 +268,16 @@ fn chamfer(model: &Model, a: &[f64], b: &[f64]) -> Result<f64> {
     };
     if model.dim == 2 {
         let contour = |t: &[f64]| -> Result<idrag_mesh::Contours> {
-            let m = crate::gen_cmd::mesh_field(&sdf(t), 192)?;
-            Ok(idrag_mesh::Contours {
-                points: m.vertices.iter().map(|v| [v[0], v[1]]).collect(),
-                segments: m.faces.iter().map(|f| [f[0], f[1]]).collect(),
-            })
+            let meshed = mesh_zero_set(&sdf(t), &MeshOptions::at(192), &mut |_| {})?;
+            match meshed.zero_set {
+                ZeroSet::Contour(c) => Ok(c.into()),
+                ZeroSet::Surface(_) => invalid!("a 2D model meshed as a surface"),
+            }
         };
         let (r, _) = idrag_mesh::contour_metrics(&contour(a)?, &contour(b)?, 4000, 128);
         return Ok(r.chamfer_l1);
     }
-    let ma = crate::gen_cmd::mesh_field(&sdf(a), 48)?;
-    let mb = crate::gen_cmd::mesh_field(&sdf(b), 48)?;
+    let (ma, mb) = (surface(&sdf(a), 48)?, surface(&sdf(b), 48)?);
     Ok(idrag_mesh::chamfer(&ma, &mb, 4000, 7).chamfer_l1)
 }
 
@@ -301,16 +296,24 @@ fn name_hash(name: &str) -> u64 {
     })
 }
 
-pub fn drag(a: BenchDrag) -> Result<()> {
+/// Runs the benchmark; `model_done` gets each model's summary as it finishes.
+/// Returns `{"seed", "cases_per_model", "models": {name: summary}, "overall"}`.
+pub fn drag_bench(
+    a: &DragBenchOptions,
+    model_done: &mut dyn FnMut(&str, &serde_json::Value),
+) -> Result<serde_json::Value> {
     let known: Vec<&str> = benches().iter().map(|b| b.model).collect();
     for m in &a.models {
-        anyhow::ensure!(
-            known.contains(&m.as_str()),
-            "--model `{m}` has no drag features here (models: {})",
-            known.join(", ")
-        );
+        if !known.contains(&m.as_str()) {
+            return invalid!(
+                "--model `{m}` has no drag features here (models: {})",
+                known.join(", ")
+            );
+        }
     }
-    anyhow::ensure!(a.cases > 0, "--cases must be at least 1");
+    if a.cases == 0 {
+        return invalid!("--cases must be at least 1");
+    }
     let mut per_model = serde_json::Map::new();
     let mut all: Vec<(Outcome, Outcome, bool)> = Vec::new();
     for b in benches() {
@@ -423,24 +426,14 @@ pub fn drag(a: BenchDrag) -> Result<()> {
             rows.push((ours, base, tangential));
         }
         let summary = summarise(&rows);
-        if !a.json {
-            println!("{:<13} {}", b.model, line(&summary));
-        }
+        model_done(b.model, &summary);
         per_model.insert(b.model.to_string(), summary);
         all.extend(rows);
     }
     let overall = summarise(&all);
-    if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(
-                &serde_json::json!({"seed": a.seed, "cases_per_model": a.cases, "models": per_model, "overall": overall})
-            )?
-        );
-    } else {
-        println!("{:<13} {}", "overall", line(&overall));
-    }
-    Ok(())
+    Ok(
+        serde_json::json!({"seed": a.seed, "cases_per_model": a.cases, "models": per_model, "overall": overall}),
+    )
 }
 
 fn summarise(rows: &[(Outcome, Outcome, bool)]) -> serde_json::Value {
@@ -468,21 +461,4 @@ fn summarise(rows: &[(Outcome, Outcome, bool)]) -> serde_json::Value {
         "median_ms_per_edit_ours": col(&|r| r.0.ms),
         "median_ms_per_edit_baseline": col(&|r| r.1.ms),
     })
-}
-
-fn line(s: &serde_json::Value) -> String {
-    let g = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
-    format!(
-        "cases {:>3} (tangential {:>2})  feature error ours {:.4} / baseline {:.4}  chamfer ours {:.4} / baseline {:.4}  ours better {:>5.1} % / worse {:>5.1} %  ms/edit {:.1} / {:.1}",
-        s["cases"],
-        s["tangential_cases"],
-        g("median_feature_error_ours"),
-        g("median_feature_error_baseline"),
-        g("median_chamfer_ours"),
-        g("median_chamfer_baseline"),
-        100.0 * g("share_ours_better"),
-        100.0 * g("share_ours_worse"),
-        g("median_ms_per_edit_ours"),
-        g("median_ms_per_edit_baseline"),
-    )
 }

@@ -1,0 +1,23 @@
+//! The benchmarks' problems and measurements (`idrag bench`): speed figures are
+//! measured here and never asserted in timed tests. Each returns its figures as
+//! JSON; the front end prints them.
+
+pub mod drag;
+mod mesh;
+mod reference;
+mod train;
+
+pub use mesh::{MeshBenchOptions, mesh_bench};
+pub use reference::{
+    EditBenchOptions, ReferenceProblem, ReferenceRun, deep_problem, edit_bench, load_reference,
+    run_reference,
+};
+pub use train::{
+    DerivativesBenchOptions, TrainBenchOptions, TrainSize, derivatives_bench, train_bench,
+};
+
+/// The median (the upper one of an even count; NaN when empty).
+pub fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}

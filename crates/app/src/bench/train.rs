@@ -1,0 +1,132 @@
+//! Training steps and derivative evaluation (`idrag bench train`, `idrag bench
+//! derivatives`).
+
+use super::median;
+use crate::{Result, invalid};
+use burn::tensor::Device;
+use idrag_field::{Field, NeuralField};
+use idrag_train::{Batch, Engine, FusedStep};
+use std::time::Instant;
+
+/// The decoder a training benchmark steps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrainSize {
+    /// 4 × 256, 3D.
+    Mid3d,
+    /// DeepSDF's 8 × 512 with the latent re-injected at layer 4.
+    Deep,
+}
+
+/// What the training benchmark steps.
+#[derive(Clone, Debug)]
+pub struct TrainBenchOptions {
+    pub model: TrainSize,
+    pub steps: usize,
+    /// What computes the gradients (the optimiser is burn's Adam either way).
+    pub engine: Engine,
+    /// An autodiff device.
+    pub device: Device,
+}
+
+/// Training steps of SPEC §6 (16 shapes × 1024 samples, Lipschitz term, two Adams):
+/// ms per step after a first step that is reported apart.
+pub fn train_bench(a: &TrainBenchOptions) -> Result<serde_json::Value> {
+    let device = a.device.clone();
+    if a.steps == 0 {
+        return invalid!("--steps must be at least 1");
+    }
+    let cfg = match a.model {
+        TrainSize::Mid3d => idrag_model::DecoderConfig::new(3),
+        TrainSize::Deep => idrag_model::DecoderConfig::deepsdf(3),
+    };
+    let mut decoder = cfg.init(&device, 0);
+    let mut latents = idrag_model::Latents::new(16, cfg.latent, 0.01, &device, 1);
+    let (mut ow, mut oz) = (idrag_train::adam(), idrag_train::adam());
+    // 16 shapes × 1024 samples: SPEC §6's 16384 rows per step.
+    let shapes: Vec<usize> = (0..16).collect();
+    let samples = 1024;
+    let n = shapes.len() * samples;
+    let pts: Vec<f32> = (0..n * 3)
+        .map(|i| ((i as f32 * 0.618).fract() * 2.0 - 1.0) * 0.9)
+        .collect();
+    let sdf: Vec<f32> = pts
+        .chunks(3)
+        .map(|p| p.iter().map(|v| v * v).sum::<f32>().sqrt() - 0.5)
+        .collect();
+    let batch = Batch {
+        shapes: &shapes,
+        samples,
+        points: &pts,
+        sdf: &sdf,
+    };
+    let mut fused = FusedStep::new(&cfg);
+    let mut times = Vec::new();
+    let mut loss = f64::NAN;
+    for _ in 0..a.steps + 1 {
+        let t = Instant::now();
+        let (terms, gw, gz) = match a.engine {
+            Engine::Fused => fused.gradients(&decoder, &latents, batch, 0.1, 1e-4, &device),
+            Engine::Burn => {
+                idrag_train::burn_gradients(&decoder, &latents, batch, 0.1, 1e-4, &device)
+            }
+        };
+        decoder = ow.step(5e-4, decoder, gw);
+        latents = oz.step(1e-3, latents, gz);
+        let _ = idrag_model::values(decoder.layers[0].bias.val());
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        loss = terms.total();
+    }
+    let first = times[0];
+    Ok(serde_json::json!({
+        "model": format!("{:?}", a.model), "engine": format!("{:?}", a.engine),
+        "params": decoder.num_params(), "samples_per_step": n,
+        "ms_per_step_median": median(&mut times[1..].to_vec()), "first_step_ms": first,
+        "steps": a.steps, "last_loss": loss, "threads": rayon::current_num_threads(),
+    }))
+}
+
+/// The decoder whose derivatives are timed.
+#[derive(Clone, Copy, Debug)]
+pub struct DerivativesBenchOptions {
+    pub dim: usize,
+    pub hidden: usize,
+    pub layers: usize,
+    /// Points per call.
+    pub points: usize,
+    pub repeats: usize,
+}
+
+/// Time per point of value, gradient, Hessian and curvatures on the reference
+/// (stacked autodiff) and fast (jets) paths.
+pub fn derivatives_bench(a: &DerivativesBenchOptions) -> Result<serde_json::Value> {
+    let cfg = idrag_model::DecoderConfig::new(a.dim)
+        .with_hidden(a.hidden)
+        .with_layers(a.layers);
+    cfg.validate()?;
+    let dec = cfg.init(&burn::tensor::Device::flex(), 0);
+    let field = NeuralField::new(dec.to_plain(), vec![0.01; cfg.latent]);
+    let pts: Vec<Vec<f64>> = (0..a.points)
+        .map(|i| {
+            (0..a.dim)
+                .map(|c| ((i * 7 + c * 3) as f64 * 0.618).fract() - 0.5)
+                .collect()
+        })
+        .collect();
+    let mut out = serde_json::Map::new();
+    for (name, fast) in [("reference", false), ("fast", true)] {
+        let mut times = Vec::new();
+        for _ in 0..a.repeats {
+            let t = Instant::now();
+            let p = idrag_field::probe_by(&field, &field.theta0(), &pts, fast);
+            std::hint::black_box(p);
+            times.push(t.elapsed().as_secs_f64() * 1e6 / a.points as f64);
+        }
+        out.insert(
+            format!("{name}_us_per_point"),
+            serde_json::json!(median(&mut times)),
+        );
+    }
+    out.insert("field".into(), serde_json::json!(field.describe()));
+    out.insert("points_per_call".into(), serde_json::json!(a.points));
+    Ok(serde_json::Value::Object(out))
+}

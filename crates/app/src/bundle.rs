@@ -1,0 +1,277 @@
+//! The edit bundle: what `idrag edit` (and compare, examples, the demo) writes for an
+//! edit — `report.json`, `result.json`, `before.png`, `after.png` and, in 3D,
+//! `after.obj` — and the side-by-side comparison of the baseline and the full method.
+
+use crate::{Context, Editable, Result, invalid, with_field};
+use idrag_drag::{ConstraintSpec, EditResult, EditSpec, Kind};
+use idrag_mesh::{MeshOptions, ZeroSet};
+use idrag_render::{Camera, Marker, MarkerKind, draw_markers, world_to_pixel};
+use std::path::{Path, PathBuf};
+
+/// The files an edit writes into its output directory.
+pub const EDIT_OUTPUTS: [&str; 5] = [
+    "report.json",
+    "result.json",
+    "before.png",
+    "after.png",
+    "after.obj",
+];
+
+/// The paths of [`EDIT_OUTPUTS`] in `dir`.
+pub fn edit_outputs(dir: &Path) -> Vec<PathBuf> {
+    EDIT_OUTPUTS.iter().map(|n| dir.join(n)).collect()
+}
+
+/// Refuses to run when one of `outputs` is one of `inputs` (through any path or link):
+/// writing it would destroy what the command reads.
+pub fn refuse_overwriting(outputs: &[PathBuf], inputs: &[PathBuf]) -> Result<()> {
+    for o in outputs {
+        if let Some(i) = inputs.iter().find(|i| idrag_sdf::same_file(o, i)) {
+            return invalid!(
+                "the output `{}` is the input `{}`: writing it would destroy it; choose another output",
+                o.display(),
+                i.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// How the images and the mesh of a bundle are made.
+#[derive(Clone, Copy, Debug)]
+pub struct BundleOptions {
+    /// Image side in pixels.
+    pub size: u32,
+    /// Marching-cubes resolution of `after.obj` (3D).
+    pub mesh_resolution: usize,
+}
+
+impl Default for BundleOptions {
+    fn default() -> Self {
+        BundleOptions {
+            size: 512,
+            mesh_resolution: 128,
+        }
+    }
+}
+
+/// Reads an edit file and moves `model` to the state its `start` names.
+pub fn read_spec(path: &Path, model: &mut Editable) -> Result<EditSpec> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read edit file `{}`", path.display()))?;
+    let spec =
+        EditSpec::from_json(&text).with_context(|| format!("edit file `{}`", path.display()))?;
+    if let Some(start) = &spec.start {
+        model.apply_start(start, &format!("edit file `{}`", path.display()))?;
+    }
+    Ok(spec)
+}
+
+/// Runs an edit (`baseline`: level-set terms only); `progress` gets (iteration, of, E).
+pub fn run_edit(
+    model: &Editable,
+    spec: &EditSpec,
+    baseline: bool,
+    progress: &mut dyn FnMut(usize, usize, f64),
+) -> Result<EditResult> {
+    Ok(with_field!(model, f => idrag_drag::solve(f, spec, baseline, progress))?)
+}
+
+/// An image of the model at θ with the edit's constraints drawn (`after`: floating
+/// points where they ended).
+pub fn picture(
+    model: &Editable,
+    theta: &[f64],
+    edit: Option<&EditResult>,
+    after: bool,
+    size: u32,
+) -> image::RgbImage {
+    let sdf = model.sdf_at(theta);
+    let cam = Camera::default();
+    let mut img = idrag_render::picture(sdf.as_ref(), &cam, size, size);
+    if let Some(e) = edit {
+        let px = |p: &[f64]| -> Option<[f32; 2]> {
+            if p.len() == 2 {
+                Some(world_to_pixel([p[0] as f32, p[1] as f32], size, size, 1.0))
+            } else {
+                cam.project([p[0] as f32, p[1] as f32, p[2] as f32], size, size)
+            }
+        };
+        let markers: Vec<Marker> = e
+            .constraints
+            .iter()
+            .zip(&e.floating)
+            .filter_map(|(c, x)| {
+                let at = px(&c.source)?;
+                let (kind, to) = match c.kind {
+                    Kind::Drag => (MarkerKind::Drag, px(&c.target)),
+                    Kind::Pin => (MarkerKind::Pin, None),
+                    Kind::Floating => (MarkerKind::Floating, if after { px(x) } else { None }),
+                };
+                Some(Marker { kind, at, to })
+            })
+            .collect();
+        draw_markers(&mut img, &markers);
+    }
+    img
+}
+
+/// Writes a PNG atomically.
+pub fn save_png(img: &image::RgbImage, path: &Path) -> Result<()> {
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .with_context(|| format!("cannot encode `{}`", path.display()))?;
+    idrag_sdf::write_atomic(path, &bytes)
+        .with_context(|| format!("cannot write `{}`", path.display()))
+}
+
+/// Writes pretty JSON atomically.
+pub fn save_json(v: &impl serde::Serialize, path: &Path) -> Result<()> {
+    let text = serde_json::to_string_pretty(v)
+        .with_context(|| format!("cannot encode `{}`", path.display()))?;
+    idrag_sdf::write_atomic(path, text.as_bytes())
+        .with_context(|| format!("cannot write `{}`", path.display()))
+}
+
+/// Writes the bundle of edit `r` into `dir`; returns the before and after images.
+pub fn write_edit(
+    model: &Editable,
+    r: &EditResult,
+    dir: &Path,
+    o: BundleOptions,
+) -> Result<(image::RgbImage, image::RgbImage)> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
+    save_json(&r.report, &dir.join("report.json"))?;
+    model
+        .result_file(&r.theta)
+        .write(&dir.join("result.json"))?;
+    let before = picture(model, &r.report.theta0, Some(r), false, o.size);
+    save_png(&before, &dir.join("before.png"))?;
+    let after = picture(model, &r.theta, Some(r), true, o.size);
+    save_png(&after, &dir.join("after.png"))?;
+    if model.dim() == 3 {
+        let sdf = model.sdf_at(&r.theta);
+        surface(sdf.as_ref(), o.mesh_resolution)?.save_obj(&dir.join("after.obj"))?;
+    }
+    Ok((before, after))
+}
+
+/// The triangle mesh of a 3D field's zero set (the adaptive mesher at `resolution`).
+pub fn surface(sdf: &dyn idrag_sdf::Sdf, resolution: usize) -> Result<idrag_mesh::Mesh> {
+    let meshed = idrag_mesh::mesh_zero_set(sdf, &MeshOptions::at(resolution), &mut |_| {})?;
+    match meshed.zero_set {
+        ZeroSet::Surface(mesh) => Ok(mesh),
+        ZeroSet::Contour(_) => {
+            invalid!("a 2D field has no surface mesh (its zero set is a contour)")
+        }
+    }
+}
+
+/// One line about an edit: energies, iterations, why it stopped, each constraint's
+/// residual.
+pub fn summary(name: &str, r: &EditResult) -> String {
+    let res: Vec<String> = r
+        .report
+        .constraints
+        .iter()
+        .map(|c| match c.kind {
+            Kind::Floating => format!("floating moved {:.4}", c.residual),
+            k => format!("{k:?} |f(q)| {:.2e}", c.residual).to_lowercase(),
+        })
+        .collect();
+    format!(
+        "{name}: E {:.3e} -> {:.3e} in {} iterations ({:?}, {:.2} s); {}",
+        r.report.energy_before,
+        r.report.energy_after,
+        r.report.iterations,
+        r.report.stop_reason,
+        r.report.seconds,
+        res.join(", ")
+    )
+}
+
+/// Both edits of a comparison.
+pub struct Comparison {
+    pub baseline: EditResult,
+    pub ours: EditResult,
+}
+
+/// The baseline and the full method on one edit, their bundles in `out/baseline` and
+/// `out/ours`, and `out/compare.png` (before | baseline | ours, captioned).
+/// `progress` gets (`"baseline"` or `"ours"`, iteration, of, E).
+pub fn compare_into(
+    model: &Editable,
+    spec: &EditSpec,
+    out: &Path,
+    o: BundleOptions,
+    progress: &mut dyn FnMut(&str, usize, usize, f64),
+) -> Result<Comparison> {
+    let baseline = run_edit(model, spec, true, &mut |i, n, e| {
+        progress("baseline", i, n, e)
+    })?;
+    let ours = run_edit(model, spec, false, &mut |i, n, e| progress("ours", i, n, e))?;
+    let (_, base_after) = write_edit(model, &baseline, &out.join("baseline"), o)?;
+    let (before, ours_after) = write_edit(model, &ours, &out.join("ours"), o)?;
+    let panels = [
+        (before, "before".to_string()),
+        (
+            base_after,
+            format!("baseline: {}", terms_caption(spec, true)),
+        ),
+        (ours_after, format!("ours: {}", terms_caption(spec, false))),
+    ];
+    save_png(&idrag_render::captioned(&panels), &out.join("compare.png"))?;
+    Ok(Comparison { baseline, ours })
+}
+
+/// The terms of an edit file, for a caption: `level set + curvature (α -1) + tilt;
+/// 1 pin, 1 floating` (the baseline: level set only).
+pub fn terms_caption(spec: &EditSpec, baseline: bool) -> String {
+    let mut terms = vec!["level set".to_string()];
+    if baseline {
+        terms[0] += " only";
+    } else {
+        let all = || spec.constraints.iter().map(|c| c.terms());
+        if all().any(|t| t.orientation.is_some_and(|w| w > 0.0)) {
+            terms.push("orientation".into());
+        }
+        if all().any(|t| t.tilt.as_ref().is_some_and(|t| t.weight > 0.0)) {
+            terms.push("tilt".into());
+        }
+        let curvature: Vec<f64> = all()
+            .filter_map(|t| t.curvature.as_ref().filter(|c| c.weight() > 0.0))
+            .map(|c| c.alpha())
+            .collect();
+        match curvature.first() {
+            Some(a) if (a - 1.0).abs() > 1e-9 => terms.push(format!("curvature (α {a})")),
+            Some(_) => terms.push("curvature".into()),
+            None => {}
+        }
+    }
+    let count = |pins: bool| {
+        spec.constraints
+            .iter()
+            .filter(|c| match c {
+                ConstraintSpec::Pin { .. } => pins,
+                ConstraintSpec::Floating { .. } => !pins,
+                ConstraintSpec::Drag { .. } => false,
+            })
+            .count()
+    };
+    let mut extras = Vec::new();
+    for (n, name) in [(count(true), "pin"), (count(false), "floating")] {
+        match n {
+            0 => {}
+            1 => extras.push(format!("1 {name}")),
+            n => extras.push(format!("{n} {name}s")),
+        }
+    }
+    let mut s = terms.join(" + ");
+    if !extras.is_empty() {
+        s += &format!("; {}", extras.join(", "));
+    }
+    s
+}

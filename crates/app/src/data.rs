@@ -1,0 +1,117 @@
+//! Datasets and training runs as a front end starts them: which generator makes a
+//! dataset (a procedural family, fonts, meshes), and the training config a run
+//! uses (a config file or SPEC §5's defaults for the data's dimension, with
+//! overrides).
+
+use crate::source::load_procedural;
+use crate::{Context, Result};
+use idrag_datasets::{GenerateOptions, Manifest, Progress};
+use idrag_train::{Engine, TrainConfig};
+use std::path::{Path, PathBuf};
+
+/// What a dataset is made from.
+#[derive(Clone, Debug)]
+pub enum DatasetSource {
+    /// `count` random instances of a built-in model or a model JSON file.
+    Family { model: String, count: usize },
+    /// One glyph per font file under `fonts`.
+    Fonts { fonts: PathBuf, character: char },
+    /// One shape per OBJ file (or directory of them).
+    Meshes { inputs: Vec<PathBuf> },
+}
+
+/// Generates (or resumes) a dataset; `warn` is told of meshes it repairs or skips.
+pub fn generate(
+    source: &DatasetSource,
+    o: &GenerateOptions,
+    progress: Progress,
+    warn: &mut dyn FnMut(String),
+) -> Result<Manifest> {
+    let out = o.out.display();
+    match source {
+        DatasetSource::Family { model, count } => {
+            let m = load_procedural(model)?;
+            idrag_datasets::generate_family(&m, *count, o, progress)
+                .with_context(|| format!("generating `{model}` samples into `{out}`"))
+        }
+        DatasetSource::Fonts { fonts, character } => {
+            idrag_datasets::generate_fonts(fonts, *character, o, progress)
+                .with_context(|| format!("generating font samples into `{out}`"))
+        }
+        DatasetSource::Meshes { inputs } => {
+            idrag_datasets::generate_meshes(inputs, o, progress, warn)
+                .with_context(|| format!("generating mesh samples into `{out}`"))
+        }
+    }
+}
+
+/// Overrides of a training config from the command line.
+#[derive(Clone, Debug, Default)]
+pub struct TrainOverrides {
+    pub epochs: Option<usize>,
+    pub seed: Option<u64>,
+    pub engine: Option<Engine>,
+}
+
+/// The config a run on `data` uses: `file`, or SPEC §5's settings for the data's
+/// dimension, with the overrides applied.
+pub fn train_config(
+    data: &Path,
+    file: Option<&Path>,
+    overrides: &TrainOverrides,
+) -> Result<TrainConfig> {
+    let dim = Manifest::load(data)
+        .with_context(|| format!("dataset `{}`", data.display()))?
+        .dim as usize;
+    let mut config = match file {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read config `{}`", p.display()))?;
+            TrainConfig::from_json(&text, dim)
+                .with_context(|| format!("config `{}`", p.display()))?
+        }
+        None => TrainConfig::new(dim),
+    };
+    if let Some(e) = overrides.epochs {
+        config.epochs = e;
+    }
+    if let Some(s) = overrides.seed {
+        config.seed = s;
+    }
+    if let Some(e) = overrides.engine {
+        config.engine = e;
+    }
+    Ok(config)
+}
+
+/// A burn CPU backend.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DeviceKind {
+    /// burn's pure-Rust `flex` backend (the default, fastest here).
+    #[default]
+    Flex,
+    /// The deprecated `ndarray` backend (needs the `ndarray` cargo feature).
+    Ndarray,
+}
+
+impl DeviceKind {
+    /// The device; `autodiff` wraps it for training and fitting.
+    pub fn device(self, autodiff: bool) -> Result<burn::tensor::Device> {
+        let d = match self {
+            DeviceKind::Flex => burn::tensor::Device::flex(),
+            DeviceKind::Ndarray => ndarray()?,
+        };
+        Ok(if autodiff { d.autodiff() } else { d })
+    }
+}
+
+#[cfg(feature = "ndarray")]
+#[allow(deprecated)] // burn-ndarray is deprecated in 0.22; kept for comparison
+fn ndarray() -> Result<burn::tensor::Device> {
+    Ok(burn::tensor::Device::ndarray())
+}
+
+#[cfg(not(feature = "ndarray"))]
+fn ndarray() -> Result<burn::tensor::Device> {
+    crate::invalid!("--device ndarray: this idrag was built without the `ndarray` cargo feature")
+}

@@ -1,0 +1,30 @@
+//! The application layer of implicit-drag: what every front end (the `idrag`
+//! command line, the studio) does with the libraries, so that a front end only
+//! parses its input, calls this crate and shows the result.
+//!
+//! - [`source`]: opening a model from a [`ModelSource`] (built-in or JSON procedural
+//!   model, mesh, checkpoint with a shape or latent file);
+//! - [`bundle`]: running an edit and writing its bundle (report, [`ResultFile`],
+//!   images, mesh), and the captioned comparison of the baseline and the full method;
+//! - [`examples`]: the paper's figures as edit files; [`demo`]: the README's main job;
+//! - [`eval`]: decoded shapes scored against their dataset's ground truth.
+
+pub mod bench;
+pub mod bundle;
+pub mod data;
+pub mod demo;
+mod error;
+pub mod eval;
+pub mod examples;
+pub mod export;
+pub mod metrics;
+pub mod probe;
+pub mod reconstruct;
+pub mod result_file;
+pub mod source;
+pub mod view;
+
+pub use bundle::{BundleOptions, Comparison};
+pub use error::{AppError, Context, Result};
+pub use result_file::ResultFile;
+pub use source::{Editable, MeshModel, ModelSource, Neural, Opened, open, open_editable};

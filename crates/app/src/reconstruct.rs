@@ -1,0 +1,65 @@
+//! `idrag reconstruct`: a latent code fitted to an unseen shape's samples with the
+//! decoder's weights frozen (DeepSDF's auto-decoding, SPEC §5), written as
+//! `latent.json` (readable by `--latent`), `shape.png` and, in 3D, `shape.obj`.
+
+use crate::bundle::{refuse_overwriting, save_json, save_png, surface};
+use crate::eval::picture;
+use crate::{Context, Result};
+use burn::tensor::Device;
+use idrag_model::ShapeDecoder;
+use idrag_train::ReconstructConfig;
+use std::path::PathBuf;
+
+/// What to fit.
+#[derive(Clone, Debug)]
+pub struct ReconstructOptions {
+    pub checkpoint: PathBuf,
+    /// DeepSDF samples of the shape (`.npz` with `pos` and `neg`).
+    pub samples: PathBuf,
+    /// Output directory.
+    pub out: PathBuf,
+    pub config: ReconstructConfig,
+}
+
+/// The fitted code and where it went.
+pub struct Reconstruction {
+    pub latent: Vec<f32>,
+    pub loss: f64,
+    pub latent_file: PathBuf,
+}
+
+/// Fits and writes; `device` is an autodiff device, `progress` gets (iteration, loss).
+pub fn reconstruct(
+    o: &ReconstructOptions,
+    device: &Device,
+    progress: &mut dyn FnMut(usize, f64),
+) -> Result<Reconstruction> {
+    let outputs = ["latent.json", "shape.png", "shape.obj"].map(|n| o.out.join(n));
+    refuse_overwriting(&outputs, std::slice::from_ref(&o.samples))?;
+    let ck =
+        idrag_model::Checkpoint::load(&o.checkpoint, device).context("loading the checkpoint")?;
+    let dim = ck.config.dim;
+    let samples = idrag_train::read_samples(&o.samples, dim)?;
+    let rec = idrag_train::reconstruct(&ck.decoder, &samples, &o.config, device, progress)?;
+    std::fs::create_dir_all(&o.out)
+        .with_context(|| format!("cannot create `{}`", o.out.display()))?;
+    let loss = rec.losses.last().copied().unwrap_or(f64::NAN);
+    let latent_file = o.out.join("latent.json");
+    save_json(
+        &serde_json::json!({
+            "latent": rec.latent, "loss": loss, "samples": o.samples, "config": o.config,
+        }),
+        &latent_file,
+    )?;
+    let decoder = idrag_model::Checkpoint::load(&o.checkpoint, &Device::flex())?.decoder;
+    let field = ShapeDecoder::of(&decoder, &rec.latent);
+    save_png(&picture(&field, 512), &o.out.join("shape.png"))?;
+    if dim == 3 {
+        surface(&field, 128)?.save_obj(&o.out.join("shape.obj"))?;
+    }
+    Ok(Reconstruction {
+        latent: rec.latent,
+        loss,
+        latent_file,
+    })
+}

@@ -1,0 +1,365 @@
+//! Opening a model from a source: a built-in procedural model or a model JSON file
+//! (with parameter overrides), a mesh (`.obj`, values only), or a checkpoint
+//! directory with a training shape or a latent file.
+//!
+//! What can be edited ([`Editable`]: procedural or neural, both a [`Field`]) and
+//! what can only be looked at ([`MeshModel`]) are different types, so no edit path
+//! has a mesh case to refuse.
+
+use crate::result_file::ResultFile;
+use crate::{Context, Result, invalid};
+use burn::tensor::Device;
+use idrag_field::{Field, NeuralField, ProceduralField};
+use idrag_mesh::{Mesh, MeshDistance};
+use idrag_sdf::Sdf;
+use idrag_shape::{Model, ProceduralSdf};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Where a model comes from, as `--model`, `--param`, `--params`, `--shape` and
+/// `--latent` name it.
+#[derive(Clone, Debug, Default)]
+pub struct ModelSource {
+    /// A built-in model name, a model JSON file, a mesh (`.obj`) or a checkpoint directory.
+    pub model: String,
+    /// Procedural parameter overrides, `NAME=VALUE`.
+    pub params: Vec<String>,
+    /// Procedural parameters from an edit's `result.json`.
+    pub params_file: Option<PathBuf>,
+    /// A checkpoint's training shape.
+    pub shape: Option<usize>,
+    /// A checkpoint's latent code from a file.
+    pub latent: Option<PathBuf>,
+}
+
+impl ModelSource {
+    /// A built-in model or model file at its defaults.
+    pub fn named(model: impl Into<String>) -> Self {
+        ModelSource {
+            model: model.into(),
+            ..Default::default()
+        }
+    }
+
+    /// Training shape `shape` of a checkpoint directory.
+    pub fn checkpoint_shape(run: impl Into<String>, shape: usize) -> Self {
+        ModelSource {
+            model: run.into(),
+            shape: Some(shape),
+            ..Default::default()
+        }
+    }
+
+    /// The files the model is read from: a model file or mesh, `--params`, `--latent`
+    /// (which an output must not replace).
+    pub fn input_files(&self) -> Vec<PathBuf> {
+        let model = Path::new(&self.model);
+        let mut files: Vec<PathBuf> = model
+            .is_file()
+            .then(|| model.to_path_buf())
+            .into_iter()
+            .collect();
+        files.extend(self.params_file.iter().cloned());
+        files.extend(self.latent.iter().cloned());
+        files
+    }
+
+    /// The `idrag edit` line that replays an edit file `edit.json` on this model.
+    pub fn replay_command(&self) -> String {
+        let mut cmd = format!("idrag edit --model {}", self.model);
+        if let Some(i) = self.shape {
+            cmd += &format!(" --shape {i}");
+        }
+        if let Some(l) = &self.latent {
+            cmd += &format!(" --latent {}", l.display());
+        }
+        cmd + " --spec edit.json --out edit-out"
+    }
+}
+
+/// A trained decoder with one code.
+pub struct Neural {
+    pub field: NeuralField,
+    /// The fast value path's weights (meshing, rendering, picking).
+    pub net: Arc<idrag_model::DecoderNet>,
+    pub run: PathBuf,
+}
+
+/// A model whose parameters an edit moves.
+pub enum Editable {
+    Procedural(Box<ProceduralField>),
+    Neural(Box<Neural>),
+}
+
+/// A mesh's signed distance: values and finite-difference derivatives, no parameters.
+pub struct MeshModel {
+    pub path: PathBuf,
+    pub distance: MeshDistance,
+}
+
+/// An opened model.
+pub enum Opened {
+    Editable(Editable),
+    Mesh(Box<MeshModel>),
+}
+
+/// Runs `$body` with `$f` bound to the editable model's field (procedural or neural).
+#[macro_export]
+macro_rules! with_field {
+    ($editable:expr, $f:ident => $body:expr) => {
+        match $editable {
+            $crate::Editable::Procedural(p) => {
+                let $f = p.as_ref();
+                $body
+            }
+            $crate::Editable::Neural(n) => {
+                let $f = &n.field;
+                $body
+            }
+        }
+    };
+}
+
+/// Opens any model.
+pub fn open(source: &ModelSource) -> Result<Opened> {
+    let path = Path::new(&source.model);
+    if path.is_dir() {
+        return Ok(Opened::Editable(open_checkpoint(source, path)?));
+    }
+    if source.shape.is_some() || source.latent.is_some() {
+        return invalid!(
+            "--shape and --latent are for checkpoints; `{}` is not a checkpoint directory",
+            source.model
+        );
+    }
+    if source.model.to_ascii_lowercase().ends_with(".obj") {
+        let (mesh, _) =
+            Mesh::load_obj(path).with_context(|| format!("--model `{}`", source.model))?;
+        return Ok(Opened::Mesh(Box::new(MeshModel {
+            path: path.into(),
+            distance: MeshDistance::new(&mesh),
+        })));
+    }
+    let model = load_procedural(&source.model)?;
+    let mut overrides = Vec::new();
+    if let Some(f) = &source.params_file {
+        overrides.extend(ResultFile::read(f)?.params(f)?);
+    }
+    overrides.extend(parse_params(&source.params)?);
+    let theta = model.with_overrides(&overrides)?;
+    Ok(Opened::Editable(Editable::Procedural(Box::new(
+        ProceduralField::new(model, theta),
+    ))))
+}
+
+/// Opens a model an edit can move: a mesh is refused with a message that says so.
+pub fn open_editable(source: &ModelSource) -> Result<Editable> {
+    match open(source)? {
+        Opened::Editable(e) => Ok(e),
+        Opened::Mesh(m) => invalid!(
+            "`{}` is a mesh: it has no parameters to edit; edit a procedural model or a checkpoint",
+            m.path.display()
+        ),
+    }
+}
+
+fn open_checkpoint(source: &ModelSource, run: &Path) -> Result<Editable> {
+    if !source.params.is_empty() || source.params_file.is_some() {
+        return invalid!(
+            "--param/--params are for procedural models; a checkpoint takes --shape or --latent"
+        );
+    }
+    let ck = idrag_model::Checkpoint::load(run, &Device::flex())
+        .with_context(|| format!("--model `{}`", run.display()))?;
+    let code: Vec<f32> = match (source.shape, &source.latent) {
+        (Some(_), Some(_)) => return invalid!("give --shape or --latent, not both"),
+        (Some(i), None) => ck.code(i)?,
+        (None, Some(f)) => idrag_model::read_latent(f, ck.config.latent)?,
+        (None, None) => {
+            return invalid!(
+                "`{}` is a checkpoint of {} shapes: choose one with --shape INDEX (0..{}) or --latent FILE.json",
+                run.display(),
+                ck.latents.len(),
+                ck.latents.len()
+            );
+        }
+    };
+    let plain = ck.decoder.to_plain();
+    let net = Arc::new(idrag_model::DecoderNet::from_plain(&plain));
+    let field = NeuralField::new(plain, code.iter().map(|&v| v as f64).collect());
+    Ok(Editable::Neural(Box::new(Neural {
+        field,
+        net,
+        run: run.into(),
+    })))
+}
+
+/// Parses `NAME=VALUE` pairs of `--param`.
+pub fn parse_params(raw: &[String]) -> Result<Vec<(String, f64)>> {
+    let mut out: Vec<(String, f64)> = Vec::new();
+    for s in raw {
+        let Some((n, v)) = s.split_once('=') else {
+            return invalid!("--param `{s}` is not of the form NAME=VALUE");
+        };
+        let Ok(v) = v.trim().parse::<f64>() else {
+            return invalid!("--param `{s}`: `{v}` is not a number");
+        };
+        let n = n.trim().to_string();
+        if let Some((_, old)) = out.iter().find(|(m, _)| *m == n) {
+            return invalid!("--param `{n}` is given twice ({old} and {v}); give it once");
+        }
+        out.push((n, v));
+    }
+    Ok(out)
+}
+
+/// A built-in model by name, or a model file (`.json`).
+pub fn load_procedural(spec: &str) -> Result<Model> {
+    if spec.ends_with(".json") || Path::new(spec).is_file() {
+        let text = std::fs::read_to_string(spec)
+            .with_context(|| format!("cannot read model file `{spec}`"))?;
+        return Model::from_json(&text).with_context(|| format!("model file `{spec}`"));
+    }
+    if spec.ends_with(".obj") {
+        return invalid!("`{spec}` is a mesh; this command takes a procedural model");
+    }
+    Ok(idrag_shape::families::builtin(spec)?)
+}
+
+impl Editable {
+    /// Moves the model to the state an edit file's `start` names (see
+    /// [`idrag_drag::Start`]); `what` names the file in errors.
+    pub fn apply_start(&mut self, start: &idrag_drag::Start, what: &str) -> Result<()> {
+        match (self, start) {
+            (Editable::Procedural(f), idrag_drag::Start::Params { params }) => {
+                let overrides: Vec<(String, f64)> =
+                    params.iter().map(|(k, v)| (k.clone(), *v)).collect();
+                let ProceduralField { model, theta } = f.as_mut();
+                model
+                    .apply_overrides(theta, &overrides)
+                    .with_context(|| format!("{what}: start.params"))
+            }
+            (Editable::Neural(n), idrag_drag::Start::Latent { latent }) => {
+                if latent.len() != n.field.code.len() {
+                    return invalid!(
+                        "{what}: start.latent has {} numbers; the checkpoint's codes have {}",
+                        latent.len(),
+                        n.field.code.len()
+                    );
+                }
+                if !latent.iter().all(|v| v.is_finite()) {
+                    return invalid!("{what}: start.latent holds a NaN or infinite number");
+                }
+                n.field.code = latent.clone();
+                Ok(())
+            }
+            (Editable::Procedural(_), _) => invalid!(
+                "{what}: start is a latent code, but the model is procedural (it takes start.params)"
+            ),
+            (Editable::Neural(_), _) => invalid!(
+                "{what}: start names parameters, but the model is a checkpoint (it takes start.latent)"
+            ),
+        }
+    }
+
+    /// The parameters the model is at (θ₀ of an edit).
+    pub fn theta(&self) -> Vec<f64> {
+        with_field!(self, f => f.theta0())
+    }
+
+    pub fn dim(&self) -> usize {
+        with_field!(self, f => f.dim())
+    }
+
+    pub fn describe(&self) -> String {
+        with_field!(self, f => f.describe())
+    }
+
+    /// The field's value path at parameters θ, for meshing, rendering and picking.
+    pub fn sdf_at<'a>(&'a self, theta: &[f64]) -> Box<dyn Sdf + 'a> {
+        match self {
+            Editable::Procedural(f) => Box::new(ProceduralSdf {
+                model: &f.model,
+                theta: theta.iter().map(|&t| t as f32).collect(),
+            }),
+            Editable::Neural(n) => Box::new(idrag_model::ShapeDecoder::new(
+                n.net.clone(),
+                &theta.iter().map(|&t| t as f32).collect::<Vec<_>>(),
+            )),
+        }
+    }
+
+    /// A copy of the model moved to parameters θ (an edit that starts from θ).
+    pub fn at(&self, theta: &[f64]) -> Editable {
+        match self {
+            Editable::Procedural(p) => {
+                let mut f = p.as_ref().clone();
+                f.theta = theta.to_vec();
+                Editable::Procedural(Box::new(f))
+            }
+            Editable::Neural(n) => {
+                let mut field = n.field.clone();
+                field.code = theta.to_vec();
+                Editable::Neural(Box::new(Neural {
+                    field,
+                    net: n.net.clone(),
+                    run: n.run.clone(),
+                }))
+            }
+        }
+    }
+
+    /// `result.json` for parameters θ.
+    pub fn result_file(&self, theta: &[f64]) -> ResultFile {
+        match self {
+            Editable::Procedural(f) => ResultFile::Params {
+                model: f.model.name.clone(),
+                params: f
+                    .theta_names()
+                    .into_iter()
+                    .zip(theta.iter().copied())
+                    .collect(),
+            },
+            Editable::Neural(n) => ResultFile::Latent {
+                checkpoint: n.run.clone(),
+                latent: theta.to_vec(),
+            },
+        }
+    }
+}
+
+impl Opened {
+    pub fn dim(&self) -> usize {
+        match self {
+            Opened::Editable(e) => e.dim(),
+            Opened::Mesh(_) => 3,
+        }
+    }
+
+    /// The field's value path at the parameters it was opened with.
+    pub fn sdf(&self) -> Box<dyn Sdf + '_> {
+        match self {
+            Opened::Editable(e) => e.sdf_at(&e.theta()),
+            Opened::Mesh(m) => Box::new(&m.distance),
+        }
+    }
+}
+
+/// The built-in procedural models: the one named, or all of them.
+pub fn builtin_models(name: Option<&str>) -> Result<Vec<Model>> {
+    Ok(match name {
+        Some(n) => vec![idrag_shape::families::builtin(n)?],
+        None => idrag_shape::families::all()
+            .iter()
+            .map(|f| (f.build)())
+            .collect(),
+    })
+}
+
+/// A model as `idrag models --json` lists it: name, dimension, description and its
+/// parameters with default, range and meaning.
+pub fn model_json(m: &Model) -> serde_json::Value {
+    serde_json::json!({
+        "name": m.name, "dimension": m.dim, "description": m.description, "parameters": m.params,
+    })
+}
