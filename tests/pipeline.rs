@@ -1,7 +1,7 @@
 //! The whole pipeline through the `idrag` binary: data, meshes, metrics, training,
 //! probing, editing and the demo. One integration-test binary (CI compile time).
 
-use idrag_datasets::{Manifest, read_npz};
+use idrag_datasets_gen::{Manifest, read_npz};
 use idrag_mesh::{Mesh, MeshDistance};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -1483,10 +1483,7 @@ mod topology;
 #[test]
 fn the_readme_s_crate_graph_is_the_workspace_s() {
     use std::collections::{BTreeMap, BTreeSet};
-    let short = |package: &str| match package {
-        "idrag-datasets" => "datasets-gen".to_string(),
-        p => p.trim_start_matches("idrag-").to_string(),
-    };
+    let short = |package: &str| package.trim_start_matches("idrag-").to_string();
     let mut code: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     let mut dirs: Vec<PathBuf> = std::fs::read_dir("crates")
         .unwrap()

@@ -373,8 +373,8 @@ mod tests {
         ];
         let o = Outline::from_contours(vec![c]).unwrap();
         let r = 1.0 / 1.03;
-        for (x, y) in [(0.0, 0.0), (0.3, 0.2), (0.9, 0.5), (-0.2, -0.99)] {
-            let exact = (x * x + y * y as f64).sqrt() - r;
+        for (x, y) in [(0.0f64, 0.0f64), (0.3, 0.2), (0.9, 0.5), (-0.2, -0.99)] {
+            let exact = (x * x + y * y).sqrt() - r;
             let d = o.signed_distance([x, y]);
             assert!(
                 (d - exact).abs() < 3e-4 * r + 1e-6,

@@ -15,7 +15,7 @@
 //! sign of the field. Fonts give exact distances to their outlines.
 //!
 //! ```
-//! use idrag_datasets::{sample, ProceduralSource, SampleConfig};
+//! use idrag_datasets_gen::{sample, ProceduralSource, SampleConfig};
 //! let model = idrag_shape::families::builtin("circle").unwrap();
 //! let source = ProceduralSource::new(&model, &model.defaults(), 256).unwrap();
 //! let s = sample(&source, &SampleConfig { samples: 1000, seed: 1, ..Default::default() });

@@ -199,7 +199,7 @@ mod tests {
         let back = read_npz(&p).unwrap();
         assert_eq!(back["pos"], a);
         assert_eq!(back["neg"], b);
-        assert_eq!(npy_bytes(&a).len() % 64, (4 * 12) % 64);
+        assert_eq!(npy_bytes(&a).len() % 64, 4 * 12);
         // Truncated and foreign files give errors naming the file.
         std::fs::write(dir.join("t.npz"), &std::fs::read(&p).unwrap()[..40]).unwrap();
         let e = read_npz(&dir.join("t.npz")).unwrap_err().to_string();

@@ -91,6 +91,16 @@ fn edit_both(run: &str, spec: &str, out: &Path, reach: f64) -> [PathBuf; 2] {
     })
 }
 
+/// The `idrag probe` arguments of the three states of an edit of shape 0: before,
+/// ours (its result file) and the baseline's.
+fn states<'a>(ours: &'a Path, base: &'a Path) -> [[&'a str; 2]; 3] {
+    [
+        ["--shape", "0"],
+        ["--latent", s(ours)],
+        ["--latent", s(base)],
+    ]
+}
+
 /// The unit normal of a checkpoint's field at a point.
 fn normal(run: &str, which: &[&str], p: P3) -> P3 {
     let g = probe(run, which, &[p])[0].gradient;
@@ -107,7 +117,12 @@ fn normal(run: &str, which: &[&str], p: P3) -> P3 {
 fn fig10b_a_tilt_pin_turns_the_vase_s_normal_by_the_requested_angle() {
     let out = tmp("fig10b");
     let run = "checkpoints/vases";
-    let results = edit_both(run, "examples/figures/fig10b-vase-tilt-rim.json", &out, 1e-4);
+    let results = edit_both(
+        run,
+        "examples/figures/fig10b-vase-tilt-rim.json",
+        &out,
+        1e-4,
+    );
     let r = json(&std::fs::read_to_string(out.join("ours/report.json")).unwrap());
     let p = [0, 1, 2].map(|k| r["constraints"][0]["source"][k].as_f64().unwrap());
     let n0 = normal(run, &["--shape", "0"], p);
@@ -160,10 +175,13 @@ fn leg_profile(run: &str, which: &[&str]) -> Vec<Option<f64>> {
 fn fig10c_the_curvature_term_widens_the_table_s_foot_and_keeps_its_profile() {
     let out = tmp("fig10c");
     let run = "checkpoints/tables";
-    let [ours, base] = edit_both(run, "examples/figures/fig10c-table-foot-widen.json", &out, 1e-4);
-    let before = ["--shape", "0"];
-    let ours = ["--latent", s(&ours)];
-    let base = ["--latent", s(&base)];
+    let [ours, base] = edit_both(
+        run,
+        "examples/figures/fig10c-table-foot-widen.json",
+        &out,
+        1e-4,
+    );
+    let [before, ours, base] = states(&ours, &base);
     let width = |which: &[&str], y| leg_at(run, which, y).0.expect("the leg is there");
     for y in [-0.38, -0.34] {
         let (w0, w1) = (width(&before, y), width(&ours, y));
@@ -233,9 +251,7 @@ fn fig10d_a_floating_constraint_keeps_the_table_top_s_thickness_and_rounding() {
     let run = "checkpoints/tables";
     let spec = "examples/figures/fig10d-table-raise-floating-edge.json";
     let [ours, base] = edit_both(run, spec, &out, 1e-4);
-    let (t0, k0) = table_top(run, &["--shape", "0"]);
-    let (to, ko) = table_top(run, &["--latent", s(&ours)]);
-    let (tb, kb) = table_top(run, &["--latent", s(&base)]);
+    let [(t0, k0), (to, ko), (tb, kb)] = states(&ours, &base).map(|w| table_top(run, &w));
     eprintln!(
         "fig10d: thickness {t0:.4} / baseline {tb:.4} / ours {to:.4}; edge κ₁ {k0:.1} / {kb:.1} / {ko:.1}"
     );
@@ -265,12 +281,7 @@ fn fig10a_a_negative_curvature_target_turns_the_vase_s_rim_concave() {
     let r = json(&std::fs::read_to_string(out.join("ours/report.json")).unwrap());
     let c = &r["constraints"][0];
     let p = [0, 1, 2].map(|k| c["source"][k].as_f64().unwrap());
-    let k = |which: &[&str]| probe(run, which, &[p])[0].curvatures;
-    let (k0, ko, kb) = (
-        k(&["--shape", "0"]),
-        k(&["--latent", s(&ours)]),
-        k(&["--latent", s(&base)]),
-    );
+    let [k0, ko, kb] = states(&ours, &base).map(|w| probe(run, &w, &[p])[0].curvatures);
     eprintln!("fig10a: κ before {k0:?}, ours {ko:?}, baseline {kb:?}");
     assert!(k0[0] > 1.0, "the rim is not convex before: {k0:?}");
     assert!(ko[0] < 0.0, "ours did not turn it concave: {ko:?}");

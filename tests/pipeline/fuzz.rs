@@ -147,7 +147,7 @@ fn fuzz_edit_files() {
                 // What passes the check runs (briefly) without a panic.
                 spec.solver.iterations = spec.solver.iterations.min(20);
                 spec.solver.steps = spec.solver.steps.min(2);
-                let _ = idrag_drag::solve(&field, &spec, false, &mut |_, _, _| {});
+                let _ = idrag_drag::solve(&field, &spec, idrag_drag::SolveOptions::default());
             }
             Ok(())
         })

@@ -150,7 +150,8 @@ fn every_decoded_training_glyph_has_the_regions_and_holes_of_its_true_glyph() {
                     );
                     continue;
                 }
-                let outline = idrag_datasets::load_glyph(src, e.character.unwrap_or('a')).unwrap();
+                let outline =
+                    idrag_datasets_gen::load_glyph(src, e.character.unwrap_or('a')).unwrap();
                 Box::new(idrag_sdf::FnSdf::new(2, move |p: [f32; 3]| {
                     outline.signed_distance([p[0] as f64, p[1] as f64]) as f32
                 }))

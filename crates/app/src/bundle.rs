@@ -3,7 +3,7 @@
 //! `after.obj` — and the side-by-side comparison of the baseline and the full method.
 
 use crate::{Context, Editable, Result, invalid, with_field};
-use idrag_drag::{ConstraintSpec, EditResult, EditSpec, Kind};
+use idrag_drag::{ConstraintSpec, EditResult, EditSpec, Kind, Method, SolveOptions};
 use idrag_mesh::{MeshOptions, ZeroSet};
 use idrag_render::{Camera, Marker, MarkerKind, draw_markers, world_to_pixel};
 use std::path::{Path, PathBuf};
@@ -67,14 +67,19 @@ pub fn read_spec(path: &Path, model: &mut Editable) -> Result<EditSpec> {
     Ok(spec)
 }
 
-/// Runs an edit (`baseline`: level-set terms only); `progress` gets (iteration, of, E).
+/// Runs an edit; `progress` gets (iteration, of, E).
 pub fn run_edit(
     model: &Editable,
     spec: &EditSpec,
-    baseline: bool,
+    method: Method,
     progress: &mut dyn FnMut(usize, usize, f64),
 ) -> Result<EditResult> {
-    Ok(with_field!(model, f => idrag_drag::solve(f, spec, baseline, progress))?)
+    let options = SolveOptions {
+        method,
+        progress: Some(progress),
+        cancel: None,
+    };
+    Ok(with_field!(model, f => idrag_drag::solve(f, spec, options))?)
 }
 
 /// An image of the model at θ with the edit's constraints drawn (`after`: floating
@@ -209,10 +214,12 @@ pub fn compare_into(
     o: BundleOptions,
     progress: &mut dyn FnMut(&str, usize, usize, f64),
 ) -> Result<Comparison> {
-    let baseline = run_edit(model, spec, true, &mut |i, n, e| {
+    let baseline = run_edit(model, spec, Method::Baseline, &mut |i, n, e| {
         progress("baseline", i, n, e)
     })?;
-    let ours = run_edit(model, spec, false, &mut |i, n, e| progress("ours", i, n, e))?;
+    let ours = run_edit(model, spec, Method::Full, &mut |i, n, e| {
+        progress("ours", i, n, e)
+    })?;
     let (_, base_after) = write_edit(model, &baseline, &out.join("baseline"), o)?;
     let (before, ours_after) = write_edit(model, &ours, &out.join("ours"), o)?;
     let panels = [

@@ -5,7 +5,7 @@
 
 use crate::source::load_procedural;
 use crate::{Context, Result};
-use idrag_datasets::{GenerateOptions, Manifest, Progress};
+use idrag_datasets_gen::{GenerateOptions, Manifest, Progress};
 use idrag_train::{Engine, TrainConfig};
 use std::path::{Path, PathBuf};
 
@@ -31,15 +31,15 @@ pub fn generate(
     match source {
         DatasetSource::Family { model, count } => {
             let m = load_procedural(model)?;
-            idrag_datasets::generate_family(&m, *count, o, progress)
+            idrag_datasets_gen::generate_family(&m, *count, o, progress)
                 .with_context(|| format!("generating `{model}` samples into `{out}`"))
         }
         DatasetSource::Fonts { fonts, character } => {
-            idrag_datasets::generate_fonts(fonts, *character, o, progress)
+            idrag_datasets_gen::generate_fonts(fonts, *character, o, progress)
                 .with_context(|| format!("generating font samples into `{out}`"))
         }
         DatasetSource::Meshes { inputs } => {
-            idrag_datasets::generate_meshes(inputs, o, progress, warn)
+            idrag_datasets_gen::generate_meshes(inputs, o, progress, warn)
                 .with_context(|| format!("generating mesh samples into `{out}`"))
         }
     }

@@ -63,6 +63,6 @@ pass_through!(
     idrag_model::ModelError,
     idrag_mesh::MeshError,
     idrag_limits::LimitError,
-    idrag_datasets::DatasetError,
+    idrag_datasets_gen::DatasetError,
     idrag_train::TrainError
 );

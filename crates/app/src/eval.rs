@@ -7,7 +7,7 @@
 use crate::bundle::{save_json, save_png, surface};
 use crate::{Context, Result, invalid};
 use burn::tensor::Device;
-use idrag_datasets::{Manifest, ShapeEntry};
+use idrag_datasets_gen::{Manifest, ShapeEntry};
 use idrag_mesh::{Mesh, MeshDistance, chamfer, iou_from_inside};
 use idrag_model::{DecoderNet, ShapeDecoder};
 use idrag_render::{Camera, side_by_side};
@@ -30,7 +30,7 @@ pub fn truth(manifest: &Manifest, entry: &ShapeEntry, dim: usize) -> Result<Box<
     match entry.family.as_str() {
         "font" => {
             let ch = entry.character.unwrap_or('a');
-            let outline = idrag_datasets::load_glyph(&source("font")?, ch)?;
+            let outline = idrag_datasets_gen::load_glyph(&source("font")?, ch)?;
             Ok(Box::new(FnSdf::new(2, move |p: [f32; 3]| {
                 outline.signed_distance([p[0] as f64, p[1] as f64]) as f32
             })))

@@ -116,7 +116,7 @@ pub struct GenOutput {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Marching-cubes resolution for re-distancing procedural 3D shapes (2D: 4x).
-    #[arg(long, default_value_t = idrag_datasets::DEFAULT_RESOLUTION)]
+    #[arg(long, default_value_t = idrag_datasets_gen::DEFAULT_RESOLUTION)]
     pub resolution: usize,
 }
 

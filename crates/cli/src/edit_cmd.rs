@@ -10,6 +10,7 @@ use idrag_app::bundle::{
     self, BundleOptions, edit_outputs, read_spec, refuse_overwriting, summary,
 };
 use idrag_app::demo::DemoOptions;
+use idrag_drag::Method;
 use idrag_limits::{GRID_RESOLUTION, IMAGE_SIZE};
 use std::path::{Path, PathBuf};
 
@@ -121,7 +122,12 @@ pub fn edit(a: EditArgs) -> Result<()> {
     let spec = read_spec(&a.spec, &mut model)?;
     let name = if a.baseline { "baseline" } else { "editing" };
     let mut progress = edit_progress();
-    let r = bundle::run_edit(&model, &spec, a.baseline, &mut |i, n, e| {
+    let method = if a.baseline {
+        Method::Baseline
+    } else {
+        Method::Full
+    };
+    let r = bundle::run_edit(&model, &spec, method, &mut |i, n, e| {
         progress(name, i, n, e)
     })?;
     for n in &r.report.notes {

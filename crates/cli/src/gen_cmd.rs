@@ -4,7 +4,7 @@ use crate::commands::{GenCommand, GenOutput, MeshArgs, MetricsArgs};
 use crate::progress::{Bars, spinner};
 use anyhow::Result;
 use idrag_app::data::DatasetSource;
-use idrag_datasets::GenerateOptions;
+use idrag_datasets_gen::GenerateOptions;
 use idrag_mesh::{Contours, MeshOptions, MeshProgress, Meshed, ZeroSet};
 use std::time::Instant;
 

@@ -4,7 +4,7 @@
 //! and curvature are kept.
 //!
 //! ```
-//! use idrag_drag::{EditSpec, solve};
+//! use idrag_drag::{EditSpec, SolveOptions, solve};
 //! use idrag_field::ProceduralField;
 //! let model = idrag_shape::families::builtin("circle").unwrap();
 //! let theta = model.with_overrides(&[("radius".into(), 0.3)]).unwrap();
@@ -15,13 +15,16 @@
 //!   "solver": {"iterations": 400, "learning_rate": 0.005},
 //!   "freeze": ["cx", "cy"]
 //! }"#).unwrap();
-//! let edit = solve(&field, &spec, false, &mut |_, _, _| {}).unwrap();
+//! let edit = solve(&field, &spec, SolveOptions::default()).unwrap();
 //! assert!((edit.theta[0] - 0.4).abs() < 1e-3);
 //! ```
 
+#[cfg(any(test, feature = "conformance"))]
+pub mod conformance;
 mod constraint;
 mod energy;
 mod kernel_path;
+mod path;
 mod procedural_path;
 mod solver;
 mod spec;
@@ -29,9 +32,10 @@ mod spec;
 pub use constraint::{Constraint, Kind, NEAR_SURFACE, ON_SURFACE, Terms, resolve};
 pub use energy::{Evaluation, TermValues, evaluate};
 pub use kernel_path::KernelPath;
+pub use path::{BurnPath, EditField, EnergyPath};
 pub use procedural_path::ProceduralPath;
 pub use solver::{
-    ConstraintReport, EditResult, Monitor, Report, StopReason, check, solve, solve_cancellable,
+    ConstraintReport, EditResult, Method, Problem, Report, SolveOptions, StopReason, check, solve,
     solve_constraints,
 };
 pub use spec::{

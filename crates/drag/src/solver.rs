@@ -4,10 +4,9 @@
 
 use crate::DragError;
 use crate::constraint::{Constraint, Kind, resolve};
-use crate::energy::{Evaluation, TermValues, evaluate};
-use crate::kernel_path::KernelPath;
-use crate::procedural_path::ProceduralPath;
-use crate::spec::{DerivativePath, EditSpec, Precision, SolverSpec};
+use crate::energy::TermValues;
+use crate::path::EditField;
+use crate::spec::{EditSpec, SolverSpec};
 use idrag_field::Field;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -40,108 +39,6 @@ impl Adam {
     }
 }
 
-/// Where the energy and its gradients come from (SPEC §2): burn graphs (the
-/// reference path, or forward-mode jets on tensors), the hand-written kernel
-/// (decoders) or forward jets of the model tree (procedural models).
-enum Engine {
-    Burn {
-        fast: bool,
-        dtype: burn_backend::FloatDType,
-    },
-    KernelF32(Box<KernelPath<f32>>),
-    KernelF64(Box<KernelPath<f64>>),
-    Procedural(Box<ProceduralPath>),
-}
-
-impl Engine {
-    fn new<F: Field>(
-        field: &F,
-        constraints: &[Constraint],
-        s: &SolverSpec,
-        baseline: bool,
-    ) -> Result<Engine, DragError> {
-        let unsupported = |what: &str, for_whom: &str| DragError::Constraint {
-            at: "solver.path".into(),
-            message: format!(
-                "`{what}` is only for {for_whom}; {} has the reference path",
-                field.describe()
-            ),
-        };
-        let dtype = match s.precision {
-            Precision::F64 | Precision::Auto => burn_backend::FloatDType::F64,
-            Precision::F32 => burn_backend::FloatDType::F32,
-        };
-        let kernel = |mlp| match s.precision {
-            Precision::F32 | Precision::Auto => {
-                Engine::KernelF32(Box::new(KernelPath::new(mlp, constraints, baseline)))
-            }
-            Precision::F64 => {
-                Engine::KernelF64(Box::new(KernelPath::new(mlp, constraints, baseline)))
-            }
-        };
-        if let (DerivativePath::Auto | DerivativePath::Kernel, Some(model)) =
-            (s.path, field.procedural())
-        {
-            return Ok(Engine::Procedural(Box::new(ProceduralPath::new(
-                model,
-                constraints,
-            ))));
-        }
-        Ok(match (s.path, field.decoder()) {
-            (DerivativePath::Auto | DerivativePath::Kernel, Some(mlp)) => kernel(mlp),
-            (DerivativePath::Kernel, None) => {
-                return Err(unsupported("kernel", "decoders and procedural models"));
-            }
-            (DerivativePath::Fast, _) if !field.has_fast_path() => {
-                return Err(unsupported("fast", "decoders"));
-            }
-            (DerivativePath::Fast, _) => Engine::Burn { fast: true, dtype },
-            (DerivativePath::Auto | DerivativePath::Reference, _) => {
-                Engine::Burn { fast: false, dtype }
-            }
-        })
-    }
-
-    fn precision(&self) -> &'static str {
-        match self {
-            Engine::Burn {
-                dtype: burn_backend::FloatDType::F32,
-                ..
-            }
-            | Engine::KernelF32(_) => "f32",
-            _ => "f64",
-        }
-    }
-
-    fn name(&self) -> &'static str {
-        match self {
-            Engine::Burn { fast: true, .. } => "fast",
-            Engine::Burn { fast: false, .. } => "reference",
-            Engine::KernelF32(_) | Engine::KernelF64(_) | Engine::Procedural(_) => "kernel",
-        }
-    }
-
-    /// `full`: every term and curvature to report (else energy and gradients only).
-    fn evaluate<F: Field>(
-        &mut self,
-        field: &F,
-        constraints: &[Constraint],
-        theta: &[f64],
-        xs: &[Vec<f64>],
-        baseline: bool,
-        full: bool,
-    ) -> Evaluation {
-        match self {
-            Engine::Burn { fast, dtype } => {
-                evaluate(field, constraints, theta, xs, baseline, *fast, *dtype)
-            }
-            Engine::KernelF32(k) => k.evaluate(constraints, theta, xs, baseline, full),
-            Engine::KernelF64(k) => k.evaluate(constraints, theta, xs, baseline, full),
-            Engine::Procedural(p) => p.evaluate(constraints, theta, xs, baseline),
-        }
-    }
-}
-
 /// Why the solver stopped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -154,7 +51,7 @@ pub enum StopReason {
     EnergyThreshold,
     /// No parameter moved by more than `stop_step` in an iteration.
     SmallStep,
-    /// The caller asked the solver to stop ([`solve_cancellable`]); θ is where it was then.
+    /// The caller asked the solver to stop ([`SolveOptions::cancel`]); θ is where it was then.
     Cancelled,
 }
 
@@ -216,43 +113,61 @@ pub struct EditResult {
     pub report: Report,
 }
 
-/// Runs an edit on `field` (from its θ₀). `baseline` keeps only level-set terms.
-/// `progress` is told (iteration, of, energy) at every iteration.
-pub fn solve<F: Field>(
-    field: &F,
-    spec: &EditSpec,
-    baseline: bool,
-    progress: &mut dyn FnMut(usize, usize, f64),
-) -> Result<EditResult, DragError> {
-    solve_cancellable(field, spec, baseline, progress, &AtomicBool::new(false))
+/// Which terms an edit optimises.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Method {
+    /// Every term of the edit file (SPEC §3).
+    #[default]
+    Full,
+    /// Level-set terms only: libfive's drag, the paper's comparison.
+    Baseline,
 }
 
-/// [`solve`] that stops with [`StopReason::Cancelled`] at the first iteration after
-/// `cancel` is set (an interactive editor's cancel button).
-pub fn solve_cancellable<F: Field>(
+/// How a solve runs beside what its edit file says: the method, who is told
+/// (iteration, of, energy) at every iteration, and the flag that stops it at the
+/// next one (an interactive editor's cancel button; the result then has
+/// [`StopReason::Cancelled`]).
+#[derive(Default)]
+pub struct SolveOptions<'a> {
+    pub method: Method,
+    pub progress: Option<&'a mut dyn FnMut(usize, usize, f64)>,
+    pub cancel: Option<&'a AtomicBool>,
+}
+
+impl SolveOptions<'_> {
+    /// The baseline, quietly.
+    pub fn baseline() -> Self {
+        SolveOptions {
+            method: Method::Baseline,
+            ..Default::default()
+        }
+    }
+}
+
+/// Constraints already resolved (see [`resolve`]; e.g. a reference problem whose
+/// targets are given), with the solver settings and the frozen parameters.
+pub struct Problem {
+    pub constraints: Vec<Constraint>,
+    /// What resolving the constraints changed, for the report.
+    pub notes: Vec<String>,
+    pub solver: SolverSpec,
+    pub freeze: Vec<String>,
+}
+
+/// Runs an edit on `field` from its θ₀.
+pub fn solve<F: EditField>(
     field: &F,
     spec: &EditSpec,
-    baseline: bool,
-    progress: &mut dyn FnMut(usize, usize, f64),
-    cancel: &AtomicBool,
+    options: SolveOptions<'_>,
 ) -> Result<EditResult, DragError> {
     let (constraints, notes) = resolve(field, spec)?;
-    solve_constraints(
-        field,
+    let problem = Problem {
         constraints,
         notes,
-        &spec.solver,
-        &spec.freeze,
-        baseline,
-        Monitor { progress, cancel },
-    )
-}
-
-/// Who the solver tells (iteration, of, energy) at every iteration, and the flag
-/// that stops it at the next one.
-pub struct Monitor<'a> {
-    pub progress: &'a mut dyn FnMut(usize, usize, f64),
-    pub cancel: &'a AtomicBool,
+        solver: spec.solver.clone(),
+        freeze: spec.freeze.clone(),
+    };
+    solve_constraints(field, problem, options)
 }
 
 /// Checks an edit without running it: its constraints (points on the surface, of
@@ -356,23 +271,29 @@ fn frozen_mask(names: &[String], freeze: &[String]) -> Result<Vec<bool>, DragErr
     Ok(frozen)
 }
 
-/// Runs the solver on constraints that are already resolved (see [`resolve`]), e.g.
-/// a reference problem whose targets are given.
-pub fn solve_constraints<F: Field>(
+/// Runs the solver on a resolved problem.
+pub fn solve_constraints<F: EditField>(
     field: &F,
-    constraints: Vec<Constraint>,
-    notes: Vec<String>,
-    s: &SolverSpec,
-    freeze: &[String],
-    baseline: bool,
-    monitor: Monitor<'_>,
+    problem: Problem,
+    options: SolveOptions<'_>,
 ) -> Result<EditResult, DragError> {
-    let Monitor { progress, cancel } = monitor;
+    let Problem {
+        constraints,
+        notes,
+        solver: s,
+        freeze,
+    } = problem;
+    let s = &s;
+    let baseline = options.method == Method::Baseline;
+    let mut quiet = |_: usize, _: usize, _: f64| {};
+    let progress = options.progress.unwrap_or(&mut quiet);
+    let not_cancelled = AtomicBool::new(false);
+    let cancel = options.cancel.unwrap_or(&not_cancelled);
     let started = Instant::now();
     check_solver(s)?;
-    let mut engine = Engine::new(field, &constraints, s, baseline)?;
+    let mut engine = field.energy_path(&constraints, s, baseline)?;
     let names = field.theta_names();
-    let frozen = frozen_mask(&names, freeze)?;
+    let frozen = frozen_mask(&names, &freeze)?;
     if frozen.iter().all(|f| *f) && !constraints.iter().any(|c| c.kind == Kind::Floating) {
         return Err(DragError::Constraint {
             at: "freeze".into(),
@@ -391,7 +312,6 @@ pub fn solve_constraints<F: Field>(
     let mut theta = theta0.clone();
     let mut xs: Vec<Vec<f64>> = constraints.iter().map(|c| c.target.clone()).collect();
     let before = engine.evaluate(
-        field,
         &constraints,
         &theta0,
         &targets(&constraints, 1, 1),
@@ -436,7 +356,7 @@ pub fn solve_constraints<F: Field>(
                 stop_reason = StopReason::Cancelled;
                 break 'steps;
             }
-            let ev = engine.evaluate(field, &constraints, &theta, &xs, baseline, false);
+            let ev = engine.evaluate(&constraints, &theta, &xs, baseline, false);
             if !ev.energy.is_finite() {
                 return Err(DragError::NonFinite { iteration: it });
             }
@@ -504,14 +424,14 @@ pub fn solve_constraints<F: Field>(
             }
         }
     }
-    let mut after = engine.evaluate(field, &constraints, &theta, &xs, baseline, true);
+    let mut after = engine.evaluate(&constraints, &theta, &xs, baseline, true);
     if after.energy > step_start && best.0 < after.energy {
         notes.push(format!(
             "the iterations ended at E = {:.3e}, above the step's start ({step_start:.3e}); kept the best iterate (iteration {}, E = {:.3e}); a smaller learning_rate may do better",
             after.energy, best.1, best.0
         ));
         (theta, xs) = (best.2, best.3);
-        after = engine.evaluate(field, &constraints, &theta, &xs, baseline, true);
+        after = engine.evaluate(&constraints, &theta, &xs, baseline, true);
     }
     let reports = constraints
         .iter()

@@ -11,14 +11,16 @@ fn field(name: &str, overrides: &[(&str, f64)]) -> ProceduralField {
     ProceduralField::new(m, theta)
 }
 
-fn edit(f: &impl Field, json: &str, baseline: bool) -> EditResult {
-    solve(
-        f,
-        &EditSpec::from_json(json).unwrap(),
-        baseline,
-        &mut |_, _, _| {},
-    )
-    .unwrap()
+fn edit(f: &impl EditField, json: &str, baseline: bool) -> EditResult {
+    let options = SolveOptions {
+        method: if baseline {
+            Method::Baseline
+        } else {
+            Method::Full
+        },
+        ..Default::default()
+    };
+    solve(f, &EditSpec::from_json(json).unwrap(), options).unwrap()
 }
 
 #[test]
@@ -77,8 +79,7 @@ fn each_stopping_rule_fires_and_the_report_says_which() {
     let err = solve(
         &f,
         &EditSpec::from_json(&spec(r#"{"stop_energy": -1}"#)).unwrap(),
-        false,
-        &mut |_, _, _| {},
+        SolveOptions::default(),
     )
     .unwrap_err();
     assert!(err.to_string().contains("solver.stop_energy"), "{err}");
@@ -107,7 +108,7 @@ fn relative_curvature_is_the_weight_divided_by_the_source_s_curvature_scale() {
         alpha: 1.0,
         relative: true,
     });
-    let rel = solve(&f, &relative, false, &mut |_, _, _| {}).unwrap();
+    let rel = solve(&f, &relative, SolveOptions::default()).unwrap();
     let c = &rel.report.constraints[0];
     let s = c
         .curvature_target
@@ -129,7 +130,7 @@ fn relative_curvature_is_the_weight_divided_by_the_source_s_curvature_scale() {
         unreachable!()
     };
     terms.curvature = Some(CurvatureSpec::Weight(w / (s * s)));
-    let abs = solve(&f, &spec, false, &mut |_, _, _| {}).unwrap();
+    let abs = solve(&f, &spec, SolveOptions::default()).unwrap();
     for (a, b) in abs.theta.iter().zip(&rel.theta) {
         assert!((a - b).abs() < 1e-9, "{a} vs {b}");
     }
@@ -275,7 +276,7 @@ fn bad_edit_files_name_the_field() {
     let f = field("circle", &[("radius", 0.3)]);
     let err = |json: &str| match EditSpec::from_json(json) {
         Err(e) => e.to_string(),
-        Ok(s) => solve(&f, &s, false, &mut |_, _, _| {})
+        Ok(s) => solve(&f, &s, SolveOptions::default())
             .unwrap_err()
             .to_string(),
     };
@@ -302,7 +303,7 @@ fn bad_edit_files_name_the_field() {
         r#"{"constraints": [{"kind": "pin", "point": [0.31, 0]}], "solver": {"iterations": 2}}"#,
     )
     .unwrap();
-    let r = solve(&f, &s, false, &mut |_, _, _| {}).unwrap();
+    let r = solve(&f, &s, SolveOptions::default()).unwrap();
     assert!(r.report.notes[0].contains("projected"));
     assert!((r.constraints[0].source[0] - 0.3).abs() < 1e-9);
 }
@@ -325,130 +326,90 @@ fn a_multi_step_drag_walks_the_target_in_increments() {
            "solver": {"iterations": 2}}"#,
     )
     .unwrap();
-    let r = solve(&f, &s, false, &mut |_, _, _| {}).unwrap();
+    let r = solve(&f, &s, SolveOptions::default()).unwrap();
     assert!(
         (r.constraints[0].source[1] - 0.3).abs() < 1e-9 && r.constraints[0].source[0].abs() < 1e-12
     );
 }
 
-/// A constraint with its θ₀ quantities at `source` (tilt target: `n₀` reversed), its
-/// target `offset` away along every axis.
-fn constraint_at(
-    f: &impl Field,
-    kind: Kind,
-    source: Vec<f64>,
-    offset: f64,
-    terms: Terms,
-) -> Constraint {
-    use idrag_field::curvature::{curvatures, normal};
-    let d = &idrag_field::reference::derivatives(f, &f.theta0(), std::slice::from_ref(&source))[0];
-    let n0 = normal(&d.grad);
-    Constraint {
-        kind,
-        target: source.iter().map(|v| v + offset).collect(),
-        source,
-        terms,
-        given: None,
-        f0: d.value,
-        tilted_n0: n0.iter().rev().copied().collect(),
-        n0,
-        k0: curvatures(&d.grad, &d.hess),
-    }
-}
+// Every derivative path through the public conformance suite (crate::conformance):
+// against the reference path and against finite differences of its own energy.
+use crate::conformance::{Tolerance, decoder_cases, procedural_cases};
+use burn_backend::FloatDType;
 
-/// Weights `(level set, orientation, tilt, curvature)` and the curvature scale.
-fn weights(level_set: f64, orientation: f64, tilt: f64, curvature: f64, alpha: f64) -> Terms {
-    Terms {
-        level_set,
-        orientation,
-        tilt,
-        curvature,
-        alpha,
-    }
-}
+const EXACT: Tolerance = Tolerance {
+    agree: 1e-8,
+    differences: Some(1e-5),
+};
 
-/// Asserts that `got` gives `want`'s energy and gradients to `tol` (relative), and
-/// with `full` also its curvatures and every term.
-fn assert_agree(got: &Evaluation, want: &Evaluation, tol: f64, full: bool, label: &str) {
-    let close = |a: f64, b: f64, what: &str| {
-        assert!(
-            (a - b).abs() <= tol * b.abs().max(1e-6),
-            "{label} {what}: {a} vs {b}"
-        )
-    };
-    close(got.energy, want.energy, "energy");
-    for (a, b) in got.grad_theta.iter().zip(&want.grad_theta) {
-        close(*a, *b, "∂E/∂θ");
+energy_path_conformance!(
+    the_reference_path_conforms_on_procedural_models,
+    procedural_cases(),
+    |f, _cs, _b| Box::new(BurnPath {
+        field: f,
+        fast: false,
+        dtype: FloatDType::F64
+    }),
+    EXACT
+);
+energy_path_conformance!(
+    the_reference_path_conforms_on_decoders,
+    decoder_cases(),
+    |f, _cs, _b| Box::new(BurnPath {
+        field: f,
+        fast: false,
+        dtype: FloatDType::F64
+    }),
+    EXACT
+);
+energy_path_conformance!(
+    the_fast_path_conforms_on_decoders,
+    decoder_cases(),
+    |f, _cs, _b| Box::new(BurnPath {
+        field: f,
+        fast: true,
+        dtype: FloatDType::F64
+    }),
+    EXACT
+);
+energy_path_conformance!(
+    the_f64_kernel_conforms_on_decoders,
+    decoder_cases(),
+    |f, cs, b| Box::new(KernelPath::<f64>::new(&f.mlp, cs, b)),
+    EXACT
+);
+energy_path_conformance!(
+    the_f32_kernel_conforms_on_decoders,
+    decoder_cases(),
+    |f, cs, b| Box::new(KernelPath::<f32>::new(&f.mlp, cs, b)),
+    Tolerance {
+        agree: 2e-3,
+        differences: None
     }
-    for (a, b) in got
-        .grad_x
-        .iter()
-        .flatten()
-        .zip(want.grad_x.iter().flatten())
-    {
-        close(*a, *b, "∂E/∂x");
+);
+energy_path_conformance!(
+    the_procedural_jets_conform,
+    procedural_cases(),
+    |f, cs, _b| Box::new(ProceduralPath::new(&f.model, cs)),
+    EXACT
+);
+// The path each field hands the solver by default (kernel f32 for decoders, jets
+// for procedural models).
+energy_path_conformance!(
+    the_default_paths_conform,
+    procedural_cases(),
+    |f, cs, b| f.energy_path(cs, &SolverSpec::default(), b).unwrap(),
+    EXACT
+);
+energy_path_conformance!(
+    the_default_decoder_path_conforms,
+    decoder_cases(),
+    |f, cs, b| f.energy_path(cs, &SolverSpec::default(), b).unwrap(),
+    Tolerance {
+        agree: 2e-3,
+        differences: None
     }
-    if full {
-        for (a, b) in got.terms.iter().zip(&want.terms) {
-            close(a.level_set, b.level_set, "level set");
-            close(a.orientation, b.orientation, "orientation");
-            close(a.tilt, b.tilt, "tilt");
-            close(a.curvature, b.curvature, "curvature term");
-        }
-        for (a, b) in got
-            .curvatures
-            .iter()
-            .flatten()
-            .zip(want.curvatures.iter().flatten())
-        {
-            close(*a, *b, "κ");
-        }
-    }
-}
-
-/// The kernel path gives the burn reference path's energy, terms, curvatures and
-/// gradients (θ and floating points) for every constraint kind, in 2D, 3D and with
-/// DeepSDF's re-injected input.
-#[test]
-fn the_kernel_path_agrees_with_the_reference_path() {
-    for (dim, latent_in) in [(2, None), (3, None), (3, Some(2))] {
-        let mut cfg = idrag_model::DecoderConfig::new(dim)
-            .with_hidden(24)
-            .with_layers(3)
-            .with_latent(5);
-        cfg.latent_in = latent_in;
-        let dec = cfg.init(&burn::tensor::Device::flex(), 9);
-        let z0 = vec![0.05, -0.02, 0.1, 0.03, -0.07];
-        let f = NeuralField::new(dec.to_plain(), z0.clone());
-        let pt = |a: f64| -> Vec<f64> { (0..dim).map(|c| a + 0.13 * c as f64).collect() };
-        let make = |kind, source, terms| constraint_at(&f, kind, source, 0.02, terms);
-        let cs = vec![
-            make(Kind::Drag, pt(0.1), weights(1.0, 0.3, 0.2, 0.05, 1.5)),
-            make(Kind::Pin, pt(-0.2), weights(1.0, 0.1, 0.0, 0.0, 1.0)),
-            make(Kind::Floating, pt(0.3), weights(0.0, 0.0, 0.0, 0.1, 1.0)),
-            make(Kind::Pin, pt(0.45), weights(2.0, 0.0, 0.0, 0.0, 1.0)),
-        ];
-        let theta: Vec<f64> = z0.iter().map(|v| v + 0.01).collect();
-        let xs: Vec<Vec<f64>> = cs.iter().map(|c| c.target.clone()).collect();
-        for baseline in [false, true] {
-            let want = evaluate(
-                &f,
-                &cs,
-                &theta,
-                &xs,
-                baseline,
-                false,
-                burn_backend::FloatDType::F64,
-            );
-            let mut k = KernelPath::<f64>::new(f.decoder().unwrap(), &cs, baseline);
-            for full in [true, false] {
-                let got = k.evaluate(&cs, &theta, &xs, baseline, full);
-                let label = format!("{dim}D {latent_in:?} baseline {baseline} full {full}");
-                assert_agree(&got, &want, 1e-9, full, &label);
-            }
-        }
-    }
-}
+);
 
 /// Fig. 9a (examples/figures/fig9a-flower-tangential.json): a drag tangential to a
 /// petal leaves the flower as it was with the baseline (the target is already on
@@ -499,7 +460,7 @@ fn fig9d_a_floating_neck_constraint_carries_the_head_with_the_body() {
     let with = edit(&f, spec, false);
     let mut without = EditSpec::from_json(spec).unwrap();
     without.constraints.truncate(1);
-    let without = solve(&f, &without, false, &mut |_, _, _| {}).unwrap();
+    let without = solve(&f, &without, SolveOptions::default()).unwrap();
     let t0 = f.theta0();
     let (db_with, dh_with) = (with.theta[body] - t0[body], with.theta[head] - t0[head]);
     let (db_without, dh_without) = (
@@ -516,65 +477,6 @@ fn fig9d_a_floating_neck_constraint_carries_the_head_with_the_body() {
         dh_without.abs() < 0.1 * db_without.abs(),
         "alone, the head stays: {dh_without}"
     );
-}
-
-/// The forward-jets path of procedural models gives the reference path's energy,
-/// terms, curvatures and gradients for every constraint kind, in 2D and 3D.
-#[test]
-fn the_procedural_jets_path_agrees_with_the_reference_path() {
-    for (name, points) in [
-        (
-            "emoji",
-            vec![vec![0.0, -0.4576], vec![-0.28, 0.478], vec![0.79, 0.1]],
-        ),
-        (
-            "flower",
-            vec![
-                vec![0.264, 0.266, 0.0],
-                vec![-0.1, 0.12, 0.08],
-                vec![0.05, -0.2, 0.02],
-            ],
-        ),
-        (
-            "cup",
-            vec![
-                vec![0.38, 0.375, 0.0],
-                vec![0.0, -0.4, 0.0],
-                vec![-0.35, 0.1, 0.1],
-            ],
-        ),
-    ] {
-        let f = field(name, &[]);
-        let make =
-            |kind, source: &Vec<f64>, terms| constraint_at(&f, kind, source.clone(), 0.01, terms);
-        let cs = vec![
-            make(Kind::Drag, &points[0], weights(1.0, 0.3, 0.2, 0.05, 1.5)),
-            make(Kind::Pin, &points[1], weights(1.0, 0.1, 0.0, 0.0, 1.0)),
-            make(Kind::Floating, &points[2], weights(0.5, 0.0, 0.0, 0.1, 1.0)),
-        ];
-        let theta: Vec<f64> = f.theta0().iter().map(|v| v * 1.01).collect();
-        let xs: Vec<Vec<f64>> = cs.iter().map(|c| c.target.clone()).collect();
-        let jets = ProceduralPath::new(f.procedural().unwrap(), &cs);
-        for baseline in [false, true] {
-            let want = evaluate(
-                &f,
-                &cs,
-                &theta,
-                &xs,
-                baseline,
-                false,
-                burn_backend::FloatDType::F64,
-            );
-            let got = jets.evaluate(&cs, &theta, &xs, baseline);
-            assert_agree(
-                &got,
-                &want,
-                1e-8,
-                true,
-                &format!("{name} baseline {baseline}"),
-            );
-        }
-    }
 }
 
 /// Fig. 3 (examples/figures/fig3-emoji-smile-{more,less}.json): a pin on the lower
@@ -624,7 +526,7 @@ fn fig8_a_long_drag_fails_in_one_step_and_succeeds_in_several() {
     let stepped = edit(&f, text, false);
     let mut one = EditSpec::from_json(text).unwrap();
     one.solver.steps = 1;
-    let one = solve(&f, &one, false, &mut |_, _, _| {}).unwrap();
+    let one = solve(&f, &one, SolveOptions::default()).unwrap();
     let (c1, c6) = (&one.report.constraints[0], &stepped.report.constraints[0]);
     let k0 = c6.curvature_target[0];
     assert!(
@@ -724,7 +626,7 @@ fn fig5_a_floating_constraint_keeps_the_squinting_eye_as_the_mouth_opens() {
     let floating = edit(&f, text, false);
     let mut spec = EditSpec::from_json(text).unwrap();
     spec.constraints.truncate(1);
-    let free = solve(&f, &spec, false, &mut |_, _, _| {}).unwrap();
+    let free = solve(&f, &spec, SolveOptions::default()).unwrap();
     // The dome's top: the highest point of the eye's lower outline (material below,
     // hole above) over the left eye, and the outline's curvature there.
     let dome = |theta: &[f64]| {
@@ -793,7 +695,7 @@ fn fig6_a_pin_holds_the_eyebrow_while_the_mouth_changes() {
     let pinned = edit(&f, text, false);
     let mut spec = EditSpec::from_json(text).unwrap();
     spec.constraints.truncate(1);
-    let free = solve(&f, &spec, false, &mut |_, _, _| {}).unwrap();
+    let free = solve(&f, &spec, SolveOptions::default()).unwrap();
     let lip = pinned.constraints[0].source.clone();
     // The brow's end (pinned) and a point of its lower edge (not constrained).
     let (end, lower) = (pinned.constraints[1].source.clone(), vec![-0.28, 0.4217]);
@@ -944,7 +846,7 @@ fn fig9c_a_pin_on_the_neck_keeps_the_head_s_height() {
     let pinned = edit(&f, text, false);
     let mut spec = EditSpec::from_json(text).unwrap();
     spec.constraints.truncate(1);
-    let free = solve(&f, &spec, false, &mut |_, _, _| {}).unwrap();
+    let free = solve(&f, &spec, SolveOptions::default()).unwrap();
     let names = f.theta_names();
     let change = |e: &EditResult, name: &str| {
         let i = names.iter().position(|n| n == name).unwrap();
@@ -1014,8 +916,6 @@ fn a_point_without_second_derivatives_is_named() {
         r#"{"constraints": [{"kind": "pin", "point": [0.0, 0.2478, 0.0], "terms": {"curvature": 0.01}}]}"#,
     )
     .unwrap();
-    let e = solve(&f, &spec, false, &mut |_, _, _| {})
-        .err()
-        .expect("an error");
+    let e = solve(&f, &spec, SolveOptions::default()).expect_err("an error");
     assert!(e.to_string().contains("constraints[0]"), "{e}");
 }

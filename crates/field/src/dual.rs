@@ -183,9 +183,9 @@ mod tests {
     #[test]
     fn derivatives_match_finite_differences() {
         let f = |a: Dual, b: Dual| -> Dual {
-            let t = (a.sq() + b.sq()).sqrt() / (a.clone() - b.clone().mul_c(0.3)).exp();
-            t.clone().ln().abs() + b.clone().atan2(a.clone()) + a.clone().cos() * b.clone().sin()
-                - t.max(a.clone()).min(b.clone().add_c(2.0)).clamp(-5.0, 5.0)
+            let t = (a.sq() + b.sq()).sqrt() / (a - b.mul_c(0.3)).exp();
+            t.ln().abs() + b.atan2(a) + a.cos() * b.sin()
+                - t.max(a).min(b.add_c(2.0)).clamp(-5.0, 5.0)
         };
         let (a0, b0) = (0.7, -0.4);
         let d = f(Dual::variable(a0, 0), Dual::variable(b0, 1));

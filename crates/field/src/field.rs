@@ -45,16 +45,6 @@ pub trait Field: Sync {
     fn has_fast_path(&self) -> bool {
         false
     }
-    /// The SIREN decoder behind the field, for the hand-written kernel
-    /// ([`crate::kernel`]); θ is then its latent code.
-    fn decoder(&self) -> Option<&PlainMlp> {
-        None
-    }
-    /// The procedural model behind the field, for forward-mode jets
-    /// ([`crate::hyperjet`]); θ is then its parameter vector.
-    fn procedural(&self) -> Option<&Model> {
-        None
-    }
 }
 
 /// A procedural model with its named, bounded parameters.
@@ -99,9 +89,6 @@ impl Field for ProceduralField {
     fn value(&self, theta: &[f64], x: &[f64]) -> f64 {
         let p = [x[0], x[1], x.get(2).copied().unwrap_or(0.0)];
         self.model.eval_f64(theta, &p)
-    }
-    fn procedural(&self) -> Option<&Model> {
-        Some(&self.model)
     }
     fn describe(&self) -> String {
         format!(
@@ -211,9 +198,6 @@ impl Field for NeuralField {
     }
     fn has_fast_path(&self) -> bool {
         true
-    }
-    fn decoder(&self) -> Option<&PlainMlp> {
-        Some(&self.mlp)
     }
     fn describe(&self) -> String {
         let l = &self.mlp.layers;

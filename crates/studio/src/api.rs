@@ -11,7 +11,7 @@ use axum::http::{StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
-use idrag_drag::{EditSpec, StopReason};
+use idrag_drag::{EditSpec, Method, SolveOptions, StopReason};
 use idrag_render::{Camera, FieldStyle};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -403,8 +403,11 @@ fn run_job(
     task: Task,
     with_baseline: bool,
 ) {
-    let solve = |baseline: bool| -> Result<Option<Outcome>, String> {
-        lock(status).phase = if baseline { "baseline" } else { "ours" };
+    let solve = |method: Method| -> Result<Option<Outcome>, String> {
+        lock(status).phase = match method {
+            Method::Baseline => "baseline",
+            Method::Full => "ours",
+        };
         let mut progress = |i: usize, n: usize, e: f64| {
             if i.is_multiple_of(5) {
                 let mut st = lock(status);
@@ -415,7 +418,12 @@ fn run_job(
         };
         // A bug in a model must fail this job, not leave the session waiting forever.
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            doc.solve(&task.start, &task.spec, baseline, &mut progress, cancel)
+            let options = SolveOptions {
+                method,
+                progress: Some(&mut progress),
+                cancel: Some(cancel),
+            };
+            doc.solve(&task.start, &task.spec, options)
         }))
         .map_err(|_| {
             "the solver stopped on an internal error (a bug: please report it)".to_string()
@@ -424,19 +432,19 @@ fn run_job(
         Ok((r.report.stop_reason != StopReason::Cancelled).then(|| r.into()))
     };
     let finished = match kind {
-        JobKind::Edit => solve(false).and_then(|ours| match ours {
+        JobKind::Edit => solve(Method::Full).and_then(|ours| match ours {
             // A cancelled baseline still leaves the edit itself applied.
             Some(ours) => Ok(Some(Finished::Edit {
                 ours,
                 baseline: if with_baseline {
-                    solve(true)?.map(Box::new)
+                    solve(Method::Baseline)?.map(Box::new)
                 } else {
                     None
                 },
             })),
             None => Ok(None),
         }),
-        JobKind::Baseline => solve(true).map(|b| b.map(Finished::Baseline)),
+        JobKind::Baseline => solve(Method::Baseline).map(|b| b.map(Finished::Baseline)),
     };
     let mut s = lock(session);
     let mut st = lock(status);

@@ -4,11 +4,10 @@
 //! shape or latent).
 
 use idrag_app::{AppError, Editable, ModelSource, with_field};
-use idrag_drag::{DragError, EditResult, EditSpec};
+use idrag_drag::{DragError, EditResult, EditSpec, SolveOptions};
 use idrag_field::Field;
 use idrag_render::Sdf;
 use serde::Serialize;
-use std::sync::atomic::AtomicBool;
 
 /// Procedural parameters (shown as a table) or a latent code (shown by its norm).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -36,14 +35,12 @@ pub trait Document: Send + Sync + 'static {
     /// Checks an edit from θ before it is run (points, weights, frozen names):
     /// the error names the constraint.
     fn check(&self, theta: &[f64], spec: &EditSpec) -> Result<(), DragError>;
-    /// Runs an edit from θ; `progress` gets (iteration, of, energy), `cancel` stops it.
+    /// Runs an edit from θ (the options carry the method, progress and cancel flag).
     fn solve(
         &self,
         theta: &[f64],
         spec: &EditSpec,
-        baseline: bool,
-        progress: &mut dyn FnMut(usize, usize, f64),
-        cancel: &AtomicBool,
+        options: SolveOptions<'_>,
     ) -> Result<EditResult, DragError>;
     /// The `idrag edit` command that replays an exported edit file `EDIT.json`
     /// (the file carries the state the edit started from).
@@ -99,11 +96,9 @@ impl Document for Opened {
         &self,
         theta: &[f64],
         spec: &EditSpec,
-        baseline: bool,
-        progress: &mut dyn FnMut(usize, usize, f64),
-        cancel: &AtomicBool,
+        options: SolveOptions<'_>,
     ) -> Result<EditResult, DragError> {
-        with_field!(&self.model.at(theta), f => idrag_drag::solve_cancellable(f, spec, baseline, progress, cancel))
+        with_field!(&self.model.at(theta), f => idrag_drag::solve(f, spec, options))
     }
     fn replay_command(&self) -> String {
         self.replay.clone()

@@ -214,7 +214,7 @@ async fn a_click_snaps_a_drag_edits_and_the_history_undoes_and_exports() {
     // Replaying it gives the same shape, to the last bit.
     let model = idrag_shape::families::builtin("circle").unwrap();
     let field = ProceduralField::new(model, vec![0.3, 0.0, 0.0]);
-    let replay = idrag_drag::solve(&field, &spec, false, &mut |_, _, _| {}).unwrap();
+    let replay = idrag_drag::solve(&field, &spec, idrag_drag::SolveOptions::default()).unwrap();
     assert_eq!(replay.theta, theta);
 
     // Undo, redo, reset.

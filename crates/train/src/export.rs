@@ -8,7 +8,7 @@
 //! evaluates it; a test checks it against `idrag probe`.
 
 use crate::{TrainError, io};
-use idrag_datasets::Array;
+use idrag_datasets_gen::Array;
 use idrag_model::Checkpoint;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -109,7 +109,7 @@ impl ExportedDecoder {
                     .map(|(k, a)| (k.as_str(), a))
                     .chain(extra.iter().map(|(k, a)| (k.as_str(), a)))
                     .collect();
-                idrag_datasets::write_npz(path, &all)?;
+                idrag_datasets_gen::write_npz(path, &all)?;
             }
             ExportFormat::Safetensors => {
                 let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = self

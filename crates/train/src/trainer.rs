@@ -362,7 +362,7 @@ pub fn load_for_inference(run: &Path, device: &Device) -> Result<(Decoder, Laten
 #[cfg(test)]
 mod tests {
     use super::*;
-    use idrag_datasets::{Array, Manifest, ShapeEntry, write_npz};
+    use idrag_datasets_gen::{Array, Manifest, ShapeEntry, write_npz};
     use idrag_model::DecoderConfig;
     use std::collections::BTreeMap;
 

@@ -10,7 +10,7 @@
 use super::median;
 use crate::bundle::surface;
 use crate::{Result, invalid};
-use idrag_drag::{EditSpec, solve};
+use idrag_drag::{EditSpec, Method, SolveOptions, solve};
 use idrag_field::ProceduralField;
 use idrag_mesh::{MeshOptions, ZeroSet, mesh_zero_set};
 use idrag_sdf::first_sign_change;
@@ -405,9 +405,13 @@ pub fn drag_bench(
                 constraints.join(", "),
                 a.iterations
             ))?;
-            let run = |baseline: bool| -> Result<Outcome> {
+            let run = |method: Method| -> Result<Outcome> {
                 let t = Instant::now();
-                let e = solve(&field, &spec, baseline, &mut |_, _, _| {})?;
+                let options = SolveOptions {
+                    method,
+                    ..Default::default()
+                };
+                let e = solve(&field, &spec, options)?;
                 let ms = t.elapsed().as_secs_f64() * 1e3;
                 let errs: Vec<f64> = chosen
                     .iter()
@@ -422,7 +426,7 @@ pub fn drag_bench(
                     ms,
                 })
             };
-            let (ours, base) = (run(false)?, run(true)?);
+            let (ours, base) = (run(Method::Full)?, run(Method::Baseline)?);
             rows.push((ours, base, tangential));
         }
         let summary = summarise(&rows);

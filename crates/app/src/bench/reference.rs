@@ -5,7 +5,8 @@
 use super::median;
 use crate::{Context, Result, invalid};
 use idrag_drag::{
-    Constraint, DerivativePath, Kind, Monitor, Precision, SolverSpec, Terms, solve_constraints,
+    Constraint, DerivativePath, Kind, Precision, Problem, SolveOptions, SolverSpec, Terms,
+    solve_constraints,
 };
 use idrag_field::curvature::{curvatures, normal};
 use idrag_field::reference::derivatives;
@@ -19,12 +20,12 @@ use std::time::Instant;
 pub struct ReferenceProblem {
     pub field: NeuralField,
     pub constraints: Vec<Constraint>,
-    pub arrays: std::collections::BTreeMap<String, idrag_datasets::Array>,
+    pub arrays: std::collections::BTreeMap<String, idrag_datasets_gen::Array>,
 }
 
 pub fn load_reference(path: &std::path::Path) -> Result<ReferenceProblem> {
-    let arrays = idrag_datasets::read_npz(path)?;
-    let get = |k: &str| -> Result<&idrag_datasets::Array> {
+    let arrays = idrag_datasets_gen::read_npz(path)?;
+    let get = |k: &str| -> Result<&idrag_datasets_gen::Array> {
         match arrays.get(k) {
             Some(a) => Ok(a),
             None => invalid!("`{}` has no `{k}` array", path.display()),
@@ -68,7 +69,7 @@ fn reference_problem(
     q: &[f64],
     r: &[f64],
     s: &[f64],
-    arrays: std::collections::BTreeMap<String, idrag_datasets::Array>,
+    arrays: std::collections::BTreeMap<String, idrag_datasets_gen::Array>,
 ) -> ReferenceProblem {
     let z0 = field.theta0();
     let make = |kind: Kind, source: &[f64], target: &[f64], terms: Terms| {
@@ -163,40 +164,36 @@ pub fn run_reference(
     precision: Precision,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<ReferenceRun> {
+    // SPEC §6: Adam at 1e-3 for a fixed number of iterations, no stopping rule.
     let solver = SolverSpec {
         iterations,
-        learning_rate: 1e-3,
-        steps: 1,
-        stop_tolerance: None,
-        stop_window: 50,
-        stop_energy: None,
-        stop_step: None,
         path,
         precision,
+        ..Default::default()
     };
     let mut trace = Vec::with_capacity(iterations);
     let mut times = Vec::with_capacity(iterations);
     let mut last = Instant::now();
-    let r = solve_constraints(
-        &problem.field,
-        problem.constraints.clone(),
-        vec![],
-        &solver,
-        &[],
-        false,
-        Monitor {
-            progress: &mut |i, _, e| {
-                trace.push(e);
-                let now = Instant::now();
-                times.push((now - last).as_secs_f64() * 1e3);
-                last = now;
-                if i % 50 == 0 {
-                    progress(i, iterations);
-                }
-            },
-            cancel: &std::sync::atomic::AtomicBool::new(false),
-        },
-    )?;
+    let resolved = Problem {
+        constraints: problem.constraints.clone(),
+        notes: vec![],
+        solver,
+        freeze: vec![],
+    };
+    let mut tell = |i: usize, _: usize, e: f64| {
+        trace.push(e);
+        let now = Instant::now();
+        times.push((now - last).as_secs_f64() * 1e3);
+        last = now;
+        if i.is_multiple_of(50) {
+            progress(i, iterations);
+        }
+    };
+    let options = SolveOptions {
+        progress: Some(&mut tell),
+        ..Default::default()
+    };
+    let r = solve_constraints(&problem.field, resolved, options)?;
     Ok(ReferenceRun {
         trace,
         z: r.theta,
@@ -259,21 +256,18 @@ pub fn edit_bench(
             .unwrap_or_default()
     };
     let z0 = problem.field.theta0();
-    let dz = z
-        .iter()
-        .zip(&z0)
-        .map(|(a, b)| (a - b).powi(2))
-        .sum::<f64>()
-        .sqrt();
+    let from_z0 = |z: &[f64]| {
+        z.iter()
+            .zip(&z0)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let dz = from_z0(&z);
     // Agreement with the reference outputs (SPEC §6), where the problem has them.
     let has_ref = problem.arrays.contains_key("final_z");
     let ref_z: Vec<f64> = arr("final_z").iter().map(|&v| v as f64).collect();
-    let ref_dz = ref_z
-        .iter()
-        .zip(&z0)
-        .map(|(a, b)| (a - b).powi(2))
-        .sum::<f64>()
-        .sqrt();
+    let ref_dz = from_z0(&ref_z);
     let init_ref = arr("initial_loss").first().map(|&v| v as f64);
     let ref_trace = arr("loss_trace");
     let k = 100.min(trace.len()).min(ref_trace.len());

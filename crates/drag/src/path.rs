@@ -1,0 +1,204 @@
+//! The derivative paths: every way of computing an edit's energy `E(θ, x)` (SPEC §3,
+//! eqs. 1–7) with `∂E/∂θ` and `∂E/∂x` implements [`EnergyPath`], and a field names
+//! the paths it has through [`EditField`], so the solver asks the field instead of
+//! looking at what kind of field it is.
+//!
+//! | path | fields | how |
+//! |---|---|---|
+//! | `reference` | every field | stacked burn autodiff of the tensor-built field |
+//! | `fast` | decoders | forward-mode jets through the layers, on burn tensors |
+//! | `kernel` f32 / f64 | decoders | the hand-written matrix kernel ([`KernelPath`]) |
+//! | `kernel` | procedural models | forward jets of the model tree ([`ProceduralPath`]) |
+//!
+//! All give the same numbers to their precision; the conformance suite
+//! ([`crate::conformance`], feature `conformance`) checks each against finite
+//! differences and against the reference path.
+
+use crate::DragError;
+use crate::constraint::Constraint;
+use crate::energy::{Evaluation, evaluate};
+use crate::kernel_path::KernelPath;
+use crate::procedural_path::ProceduralPath;
+use crate::spec::{DerivativePath, Precision, SolverSpec};
+use burn_backend::FloatDType;
+use idrag_field::kernel::KernelFloat;
+use idrag_field::{Field, NeuralField, ProceduralField};
+
+/// One way of computing an edit's energy and its gradients.
+pub trait EnergyPath {
+    /// `reference`, `fast` or `kernel` (the report's `path`).
+    fn name(&self) -> &'static str;
+    /// `f32` or `f64` (the report's `precision`).
+    fn precision(&self) -> &'static str;
+    /// `E`, its terms, `f` and the curvatures at the points `xs` (the constraints'
+    /// targets, or where floating points are), `∂E/∂θ` and `∂E/∂x`. `baseline` keeps
+    /// only level-set terms; with `full == false` a path may skip what only the
+    /// report needs (terms of zero weight), energy and gradients stay exact.
+    fn evaluate(
+        &mut self,
+        constraints: &[Constraint],
+        theta: &[f64],
+        xs: &[Vec<f64>],
+        baseline: bool,
+        full: bool,
+    ) -> Evaluation;
+}
+
+/// Burn autodiff on any field: stacked `Autodiff` (the reference), or forward jets
+/// through a decoder's layers (`fast`).
+pub struct BurnPath<'f, F> {
+    pub field: &'f F,
+    pub fast: bool,
+    pub dtype: FloatDType,
+}
+
+impl<F: Field> EnergyPath for BurnPath<'_, F> {
+    fn name(&self) -> &'static str {
+        if self.fast { "fast" } else { "reference" }
+    }
+    fn precision(&self) -> &'static str {
+        match self.dtype {
+            FloatDType::F32 => "f32",
+            _ => "f64",
+        }
+    }
+    fn evaluate(
+        &mut self,
+        constraints: &[Constraint],
+        theta: &[f64],
+        xs: &[Vec<f64>],
+        baseline: bool,
+        _full: bool,
+    ) -> Evaluation {
+        evaluate(
+            self.field,
+            constraints,
+            theta,
+            xs,
+            baseline,
+            self.fast,
+            self.dtype,
+        )
+    }
+}
+
+impl<T: KernelFloat> EnergyPath for KernelPath<T> {
+    fn name(&self) -> &'static str {
+        "kernel"
+    }
+    fn precision(&self) -> &'static str {
+        if std::mem::size_of::<T>() == 4 {
+            "f32"
+        } else {
+            "f64"
+        }
+    }
+    fn evaluate(
+        &mut self,
+        constraints: &[Constraint],
+        theta: &[f64],
+        xs: &[Vec<f64>],
+        baseline: bool,
+        full: bool,
+    ) -> Evaluation {
+        KernelPath::evaluate(self, constraints, theta, xs, baseline, full)
+    }
+}
+
+impl EnergyPath for ProceduralPath {
+    fn name(&self) -> &'static str {
+        "kernel"
+    }
+    fn precision(&self) -> &'static str {
+        "f64"
+    }
+    fn evaluate(
+        &mut self,
+        constraints: &[Constraint],
+        theta: &[f64],
+        xs: &[Vec<f64>],
+        baseline: bool,
+        _full: bool,
+    ) -> Evaluation {
+        ProceduralPath::evaluate(self, constraints, theta, xs, baseline)
+    }
+}
+
+/// A field an edit can run on: it hands the solver the derivative path that
+/// `solver.path` and `solver.precision` ask for (`auto`: its fastest).
+pub trait EditField: Field {
+    fn energy_path<'a>(
+        &'a self,
+        constraints: &[Constraint],
+        solver: &SolverSpec,
+        baseline: bool,
+    ) -> Result<Box<dyn EnergyPath + 'a>, DragError>;
+}
+
+/// The burn path's float type: f64 unless f32 is asked for.
+fn burn_dtype(p: Precision) -> FloatDType {
+    match p {
+        Precision::F32 => FloatDType::F32,
+        Precision::F64 | Precision::Auto => FloatDType::F64,
+    }
+}
+
+fn unsupported(field: &dyn Fn() -> String, what: &str, for_whom: &str) -> DragError {
+    DragError::Constraint {
+        at: "solver.path".into(),
+        message: format!(
+            "`{what}` is only for {for_whom}; {} has the reference path",
+            field()
+        ),
+    }
+}
+
+impl EditField for ProceduralField {
+    fn energy_path<'a>(
+        &'a self,
+        constraints: &[Constraint],
+        s: &SolverSpec,
+        _baseline: bool,
+    ) -> Result<Box<dyn EnergyPath + 'a>, DragError> {
+        Ok(match s.path {
+            DerivativePath::Auto | DerivativePath::Kernel => {
+                Box::new(ProceduralPath::new(&self.model, constraints))
+            }
+            DerivativePath::Fast => {
+                return Err(unsupported(&|| self.describe(), "fast", "decoders"));
+            }
+            DerivativePath::Reference => Box::new(BurnPath {
+                field: self,
+                fast: false,
+                dtype: burn_dtype(s.precision),
+            }),
+        })
+    }
+}
+
+impl EditField for NeuralField {
+    fn energy_path<'a>(
+        &'a self,
+        constraints: &[Constraint],
+        s: &SolverSpec,
+        baseline: bool,
+    ) -> Result<Box<dyn EnergyPath + 'a>, DragError> {
+        let burn = |fast| -> Box<dyn EnergyPath + 'a> {
+            Box::new(BurnPath {
+                field: self,
+                fast,
+                dtype: burn_dtype(s.precision),
+            })
+        };
+        Ok(match (s.path, s.precision) {
+            (DerivativePath::Auto | DerivativePath::Kernel, Precision::F64) => {
+                Box::new(KernelPath::<f64>::new(&self.mlp, constraints, baseline))
+            }
+            (DerivativePath::Auto | DerivativePath::Kernel, _) => {
+                Box::new(KernelPath::<f32>::new(&self.mlp, constraints, baseline))
+            }
+            (DerivativePath::Fast, _) => burn(true),
+            (DerivativePath::Reference, _) => burn(false),
+        })
+    }
+}
