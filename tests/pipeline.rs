@@ -1533,3 +1533,90 @@ fn the_readme_s_crate_graph_is_the_workspace_s() {
     }
     assert_eq!(doc, code);
 }
+
+/// Issue 20: an installed `idrag` (a copy of the binary outside the repository, run
+/// from another directory) finds the shipped checkpoints: the demo runs, and
+/// `--model checkpoints/NAME` opens the embedded copy, written once into the data
+/// directory (`XDG_DATA_HOME/idrag`, or `IDRAG_DATA` when set).
+#[test]
+fn the_installed_binary_runs_the_demo_from_any_directory() {
+    let root = tmp("installed");
+    let (bin, work) = (root.join("bin"), root.join("work"));
+    std::fs::create_dir_all(&bin).unwrap();
+    std::fs::create_dir_all(&work).unwrap();
+    let idrag = bin.join("idrag");
+    std::fs::copy(env!("CARGO_BIN_EXE_idrag"), &idrag).unwrap();
+    let installed = |args: &[&str], env: &[(&str, &Path)]| {
+        let mut c = Command::new(&idrag);
+        c.args(args)
+            .current_dir(&work)
+            .env_remove("IDRAG_DATA")
+            .env("HOME", &root)
+            .env("XDG_DATA_HOME", root.join("data"));
+        for (k, v) in env {
+            c.env(k, v);
+        }
+        c.output().unwrap()
+    };
+    let o = installed(&["demo", "--out", "demo-out"], &[]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        text.contains("shipped decoder checkpoints/tables"),
+        "{text}"
+    );
+    for edit in [
+        "glyph-bolder",
+        "glyph-italic",
+        "glyph-taller",
+        "table-raise",
+    ] {
+        assert!(
+            work.join("demo-out")
+                .join(edit)
+                .join("compare.png")
+                .is_file(),
+            "{edit}"
+        );
+    }
+    let shipped = |data: &Path, name: &str| {
+        std::fs::read_dir(data)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .any(|p| {
+                p.join("checkpoints")
+                    .join(name)
+                    .join("latest.json")
+                    .is_file()
+            })
+    };
+    assert!(shipped(&root.join("data/idrag"), "glyphs"));
+    // IDRAG_DATA moves the data directory.
+    let custom = root.join("custom");
+    let o = installed(
+        &[
+            "probe",
+            "--model",
+            "checkpoints/vases",
+            "--shape",
+            "0",
+            "--point",
+            "0.3,0,0",
+        ],
+        &[("IDRAG_DATA", &custom)],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(shipped(&custom, "vases"));
+    assert!(!shipped(&root.join("data/idrag"), "vases"));
+    // A name that is not shipped is still an error that names it.
+    let o = installed(
+        &["probe", "--model", "checkpoints/nope", "--point", "0,0"],
+        &[],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("checkpoints/nope"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -64,7 +64,7 @@ pub fn run_demo(
     ))
     .map_err(|e| {
         crate::AppError::Invalid(format!(
-            "the demo needs the shipped glyph checkpoint `{}` (run it from the repository root): {e}",
+            "the demo needs the glyph checkpoint `{}`: {e}",
             o.glyphs.display()
         ))
     })?;
@@ -148,7 +148,8 @@ pub fn run_demo(
 
     // One 3D edit: raise a table's top, on the shipped tables decoder when it is
     // there, else on the procedural table.
-    let neural = o.tables.join("latest.json").is_file();
+    let tables = crate::shipped::locate(&o.tables)?;
+    let neural = tables.join("latest.json").is_file();
     let table = open_editable(&if neural {
         ModelSource::checkpoint_shape(o.tables.display().to_string(), 0)
     } else {

@@ -171,10 +171,10 @@ pub fn evaluate(
     o: &EvalOptions,
     progress: &mut dyn FnMut(Set, usize, usize),
 ) -> Result<EvalReport> {
-    let ck = idrag_model::Checkpoint::load(&o.checkpoint, &Device::flex())
-        .context("loading the checkpoint")?;
-    let manifest =
-        Manifest::load(&o.checkpoint).context("the checkpoint's copy of its dataset manifest")?;
+    let run = crate::shipped::locate(&o.checkpoint)?;
+    let ck =
+        idrag_model::Checkpoint::load(&run, &Device::flex()).context("loading the checkpoint")?;
+    let manifest = Manifest::load(&run).context("the checkpoint's copy of its dataset manifest")?;
     let dim = ck.config.dim;
     let net = Arc::new(DecoderNet::of(&ck.decoder));
     let n = manifest.shapes.len();
@@ -206,7 +206,7 @@ pub fn evaluate(
             );
         }
         let ad = Device::flex().autodiff();
-        let ck_ad = idrag_model::Checkpoint::load(&o.checkpoint, &ad)?;
+        let ck_ad = idrag_model::Checkpoint::load(&run, &ad)?;
         for (done, e) in held.shapes.iter().enumerate() {
             let samples = idrag_train::read_samples(&Manifest::checked_file(dir, e)?, dim)?;
             let cfg = ReconstructConfig {
@@ -267,8 +267,9 @@ pub struct Interpolation {
 /// Decodes the straight line between two training codes, writes its pictures (and
 /// meshes in 3D) and `interpolate.json`.
 pub fn interpolate(o: &InterpolateOptions) -> Result<Interpolation> {
-    let ck = idrag_model::Checkpoint::load(&o.checkpoint, &Device::flex())
-        .context("loading the checkpoint")?;
+    let ck =
+        idrag_model::Checkpoint::load(&crate::shipped::locate(&o.checkpoint)?, &Device::flex())
+            .context("loading the checkpoint")?;
     if o.steps < 2 {
         return invalid!("--steps must be at least 2");
     }

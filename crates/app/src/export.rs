@@ -32,7 +32,8 @@ pub fn export_checkpoint(
             checkpoint.display()
         );
     }
-    let ck = idrag_model::Checkpoint::load(checkpoint, &burn::tensor::Device::flex())
+    let located = crate::shipped::locate(checkpoint)?;
+    let ck = idrag_model::Checkpoint::load(&located, &burn::tensor::Device::flex())
         .with_context(|| format!("--checkpoint `{}`", checkpoint.display()))?;
     let exported = idrag_train::ExportedDecoder::of(&ck);
     exported.write(out)?;

@@ -21,6 +21,7 @@ pub mod metrics;
 pub mod probe;
 pub mod reconstruct;
 pub mod result_file;
+pub mod shipped;
 pub mod source;
 pub mod view;
 

@@ -36,8 +36,8 @@ pub fn reconstruct(
 ) -> Result<Reconstruction> {
     let outputs = ["latent.json", "shape.png", "shape.obj"].map(|n| o.out.join(n));
     refuse_overwriting(&outputs, std::slice::from_ref(&o.samples))?;
-    let ck =
-        idrag_model::Checkpoint::load(&o.checkpoint, device).context("loading the checkpoint")?;
+    let run = crate::shipped::locate(&o.checkpoint)?;
+    let ck = idrag_model::Checkpoint::load(&run, device).context("loading the checkpoint")?;
     let dim = ck.config.dim;
     let samples = idrag_train::read_samples(&o.samples, dim)?;
     let rec = idrag_train::reconstruct(&ck.decoder, &samples, &o.config, device, progress)?;
@@ -51,7 +51,7 @@ pub fn reconstruct(
         }),
         &latent_file,
     )?;
-    let decoder = idrag_model::Checkpoint::load(&o.checkpoint, &Device::flex())?.decoder;
+    let decoder = idrag_model::Checkpoint::load(&run, &Device::flex())?.decoder;
     let field = ShapeDecoder::of(&decoder, &rec.latent);
     save_png(&picture(&field, 512), &o.out.join("shape.png"))?;
     if dim == 3 {

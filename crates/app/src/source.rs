@@ -122,7 +122,8 @@ macro_rules! with_field {
 
 /// Opens any model.
 pub fn open(source: &ModelSource) -> Result<Opened> {
-    let path = Path::new(&source.model);
+    let located = crate::shipped::locate(Path::new(&source.model))?;
+    let path = located.as_path();
     if path.is_dir() {
         return Ok(Opened::Editable(open_checkpoint(source, path)?));
     }

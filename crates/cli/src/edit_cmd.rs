@@ -122,11 +122,7 @@ pub fn edit(a: EditArgs) -> Result<()> {
     let spec = read_spec(&a.spec, &mut model)?;
     let name = if a.baseline { "baseline" } else { "editing" };
     let mut progress = edit_progress();
-    let method = if a.baseline {
-        Method::Baseline
-    } else {
-        Method::Full
-    };
+    let method = Method::baseline_if(a.baseline);
     let r = bundle::run_edit(&model, &spec, method, &mut |i, n, e| {
         progress(name, i, n, e)
     })?;

@@ -163,18 +163,12 @@ pub fn agree(got: &Evaluation, want: &Evaluation, tol: f64, full: bool) -> Resul
             Err(format!("{what}: {a} vs {b}"))
         }
     };
+    let all = |a: &[f64], b: &[f64], what: &str| -> Result<(), String> {
+        a.iter().zip(b).try_for_each(|(a, b)| close(*a, *b, what))
+    };
     close(got.energy, want.energy, "energy")?;
-    for (a, b) in got.grad_theta.iter().zip(&want.grad_theta) {
-        close(*a, *b, "∂E/∂θ")?;
-    }
-    for (a, b) in got
-        .grad_x
-        .iter()
-        .flatten()
-        .zip(want.grad_x.iter().flatten())
-    {
-        close(*a, *b, "∂E/∂x")?;
-    }
+    all(&got.grad_theta, &want.grad_theta, "∂E/∂θ")?;
+    all(&got.grad_x.concat(), &want.grad_x.concat(), "∂E/∂x")?;
     if full {
         for (a, b) in got.terms.iter().zip(&want.terms) {
             close(a.level_set, b.level_set, "level set")?;
@@ -182,20 +176,14 @@ pub fn agree(got: &Evaluation, want: &Evaluation, tol: f64, full: bool) -> Resul
             close(a.tilt, b.tilt, "tilt")?;
             close(a.curvature, b.curvature, "curvature term")?;
         }
-        for (a, b) in got.values.iter().zip(&want.values) {
-            close(*a, *b, "f")?;
-        }
-        for (a, b) in got
-            .curvatures
-            .iter()
-            .flatten()
-            .zip(want.curvatures.iter().flatten())
-        {
-            close(*a, *b, "κ")?;
-        }
+        all(&got.values, &want.values, "f")?;
+        all(&got.curvatures.concat(), &want.curvatures.concat(), "κ")?;
     }
     Ok(())
 }
+
+/// Moves one coordinate of θ or of a point by a step.
+type Bump<'a> = &'a dyn Fn(&mut [f64], &mut [Vec<f64>], f64);
 
 /// Checks `path` on `case` of `field` (both methods, both evaluation modes): against
 /// the reference path, and its gradients against central differences of its energy.
@@ -226,36 +214,27 @@ pub fn check(
             Err(label(format!("{what}: differences {d} vs gradient {g}")))
         }
     };
-    for k in 0..theta.len() {
+    // Central differences of the path's energy in one coordinate of θ or of a point.
+    let mut central = |theta: &[f64], xs: &[Vec<f64>], bump: Bump<'_>| {
         let mut e = [0.0; 2];
-        for (s, e) in [h, -h].iter().zip(&mut e) {
-            let mut t = theta.clone();
-            t[k] += s;
-            *e = path.evaluate(cs, &t, xs, baseline, false).energy;
+        for (s, e) in [h, -h].into_iter().zip(&mut e) {
+            let (mut t, mut x) = (theta.to_vec(), xs.to_vec());
+            bump(&mut t, &mut x, s);
+            *e = path.evaluate(cs, &t, &x, baseline, false).energy;
         }
-        close(
-            (e[0] - e[1]) / (2.0 * h),
-            got.grad_theta[k],
-            format!("∂E/∂θ[{k}]"),
-        )?;
+        (e[0] - e[1]) / (2.0 * h)
+    };
+    for k in 0..theta.len() {
+        let d = central(theta, xs, &|t, _, s| t[k] += s);
+        close(d, got.grad_theta[k], format!("∂E/∂θ[{k}]"))?;
     }
-    for (i, c) in cs
-        .iter()
-        .enumerate()
-        .filter(|(_, c)| c.kind == Kind::Floating)
-    {
+    for (i, c) in cs.iter().enumerate() {
+        if c.kind != Kind::Floating {
+            continue;
+        }
         for k in 0..c.target.len() {
-            let mut e = [0.0; 2];
-            for (s, e) in [h, -h].iter().zip(&mut e) {
-                let mut x = xs.clone();
-                x[i][k] += s;
-                *e = path.evaluate(cs, theta, &x, baseline, false).energy;
-            }
-            close(
-                (e[0] - e[1]) / (2.0 * h),
-                got.grad_x[i][k],
-                format!("∂E/∂x[{i}][{k}]"),
-            )?;
+            let d = central(theta, xs, &|_, x, s| x[i][k] += s);
+            close(d, got.grad_x[i][k], format!("∂E/∂x[{i}][{k}]"))?;
         }
     }
     Ok(())

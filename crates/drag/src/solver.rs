@@ -123,6 +123,17 @@ pub enum Method {
     Baseline,
 }
 
+impl Method {
+    /// The baseline when `baseline` is set (a front end's `--baseline` flag).
+    pub fn baseline_if(baseline: bool) -> Method {
+        if baseline {
+            Method::Baseline
+        } else {
+            Method::Full
+        }
+    }
+}
+
 /// How a solve runs beside what its edit file says: the method, who is told
 /// (iteration, of, energy) at every iteration, and the flag that stops it at the
 /// next one (an interactive editor's cancel button; the result then has

@@ -13,11 +13,7 @@ fn field(name: &str, overrides: &[(&str, f64)]) -> ProceduralField {
 
 fn edit(f: &impl EditField, json: &str, baseline: bool) -> EditResult {
     let options = SolveOptions {
-        method: if baseline {
-            Method::Baseline
-        } else {
-            Method::Full
-        },
+        method: Method::baseline_if(baseline),
         ..Default::default()
     };
     solve(f, &EditSpec::from_json(json).unwrap(), options).unwrap()
