@@ -63,6 +63,14 @@ fn gen_glyphs(out: &Path, count: usize, samples: usize) -> String {
     ])
 }
 
+/// `idrag edit` arguments: the model's (`--model ...`), the edit file, the output.
+fn edit_args<'a>(model: &[&'a str], spec: &'a str, out: &'a str) -> Vec<&'a str> {
+    let mut args = vec!["edit"];
+    args.extend_from_slice(model);
+    args.extend(["--spec", spec, "--out", out]);
+    args
+}
+
 fn json(text: &str) -> serde_json::Value {
     serde_json::from_str(text).expect("JSON output")
 }
@@ -460,17 +468,11 @@ fn edits_write_reports_and_results_that_chain() {
             "solver": {"iterations": 800, "learning_rate": 0.003}, "freeze": ["cx", "cy"]}"#,
     )
     .unwrap();
-    ok(&[
-        "edit",
-        "--model",
-        "circle",
-        "--param",
-        "radius=0.3",
-        "--spec",
+    ok(&edit_args(
+        &["--model", "circle", "--param", "radius=0.3"],
         s(&spec),
-        "--out",
         s(&out.join("a")),
-    ]);
+    ));
     for f in ["report.json", "result.json", "before.png", "after.png"] {
         assert!(out.join("a").join(f).is_file(), "{f}");
     }
@@ -502,17 +504,16 @@ fn edits_write_reports_and_results_that_chain() {
             "solver": {"iterations": 600, "learning_rate": 0.003}, "freeze": ["cx", "cy"]}"#,
     )
     .unwrap();
-    ok(&[
-        "edit",
-        "--model",
-        "circle",
-        "--params",
-        s(&out.join("a/result.json")),
-        "--spec",
+    ok(&edit_args(
+        &[
+            "--model",
+            "circle",
+            "--params",
+            s(&out.join("a/result.json")),
+        ],
         s(&spec),
-        "--out",
         s(&out.join("b")),
-    ]);
+    ));
     let r2 = json(&std::fs::read_to_string(out.join("b/result.json")).unwrap())["params"]["radius"]
         .as_f64()
         .unwrap();
@@ -538,37 +539,23 @@ fn edits_write_reports_and_results_that_chain() {
         r#"{"constraints": [{"kind": "drag", "source": [0.0, 0.0], "target": [0.1, 0.0]}]}"#,
     )
     .unwrap();
-    let err = fails(&[
-        "edit",
-        "--model",
-        "circle",
-        "--spec",
+    let err = fails(&edit_args(
+        &["--model", "circle"],
         s(&spec),
-        "--out",
         s(&out.join("x")),
-    ]);
+    ));
     assert!(err.contains("constraints[0].source"), "{err}");
-    let err = fails(&[
-        "edit",
-        "--model",
-        "circle",
-        "--spec",
+    let err = fails(&edit_args(
+        &["--model", "circle"],
         "missing.json",
-        "--out",
         s(&out.join("x")),
-    ]);
+    ));
     assert!(err.contains("missing.json"), "{err}");
-    let err = fails(&[
-        "edit",
-        "--model",
-        "no/such/checkpoint/",
-        "--shape",
-        "0",
-        "--spec",
+    let err = fails(&edit_args(
+        &["--model", "no/such/checkpoint/", "--shape", "0"],
         s(&spec),
-        "--out",
         s(&out.join("x")),
-    ]);
+    ));
     assert!(err.contains("no/such/checkpoint"), "{err}");
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -1125,17 +1112,11 @@ fn the_studio_edits_a_shipped_checkpoint_and_its_export_replays_with_idrag_edit(
         "idrag edit --model checkpoints/glyphs --shape 0 --spec edit.json --out edit-out"
     );
     let out = dir.join("out");
-    ok(&[
-        "edit",
-        "--model",
-        "checkpoints/glyphs",
-        "--shape",
-        "0",
-        "--spec",
+    ok(&edit_args(
+        &["--model", "checkpoints/glyphs", "--shape", "0"],
         s(&file),
-        "--out",
         s(&out),
-    ]);
+    ));
     let result = json(&std::fs::read_to_string(out.join("result.json")).unwrap());
     assert_eq!(
         result["latent"], state["theta"],
@@ -1148,17 +1129,11 @@ fn the_studio_edits_a_shipped_checkpoint_and_its_export_replays_with_idrag_edit(
         r#"{"constraints": [{"kind": "pin", "point": [0.5, 0]}], "start": {"params": {"radius": 1}}}"#,
     )
     .unwrap();
-    let err = fails(&[
-        "edit",
-        "--model",
-        "checkpoints/glyphs",
-        "--shape",
-        "0",
-        "--spec",
+    let err = fails(&edit_args(
+        &["--model", "checkpoints/glyphs", "--shape", "0"],
         s(&bad),
-        "--out",
         s(&out),
-    ]);
+    ));
     assert!(
         err.contains("start.latent") && err.contains("bad.json"),
         "{err}"
@@ -1169,15 +1144,7 @@ fn the_studio_edits_a_shipped_checkpoint_and_its_export_replays_with_idrag_edit(
         r#"{"constraints": [{"kind": "pin", "point": [0.5, 0]}], "start": {"params": {"radius": 2}}}"#,
     )
     .unwrap();
-    let err = fails(&[
-        "edit",
-        "--model",
-        "circle",
-        "--spec",
-        s(&bad),
-        "--out",
-        s(&out),
-    ]);
+    let err = fails(&edit_args(&["--model", "circle"], s(&bad), s(&out)));
     assert!(
         err.contains("start.params") && err.contains("radius"),
         "{err}"
@@ -1247,17 +1214,11 @@ fn the_studio_draws_a_table_decoder_with_webgl_and_a_drag_up_edits_it() {
     );
     // The exported edit replays with `idrag edit` to the latent the page showed.
     let replay = out.join("replay");
-    ok(&[
-        "edit",
-        "--model",
-        "checkpoints/tables",
-        "--shape",
-        "0",
-        "--spec",
+    ok(&edit_args(
+        &["--model", "checkpoints/tables", "--shape", "0"],
         s(&out.join("edit.json")),
-        "--out",
         s(&replay),
-    ]);
+    ));
     let result = json(&std::fs::read_to_string(replay.join("result.json")).unwrap());
     let page = summary["latent"].as_array().unwrap();
     let replayed = result["latent"].as_array().unwrap();
@@ -1306,15 +1267,11 @@ fn the_studio_page_drags_a_circle_in_headless_chromium() {
     }
     // The edit the page made replays with `idrag edit` to the shape it showed.
     let replay = out.join("replay");
-    ok(&[
-        "edit",
-        "--model",
-        "circle",
-        "--spec",
+    ok(&edit_args(
+        &["--model", "circle"],
         s(&out.join("edit.json")),
-        "--out",
         s(&replay),
-    ]);
+    ));
     let result = json(&std::fs::read_to_string(replay.join("result.json")).unwrap());
     let p = &result["params"];
     assert_eq!(

@@ -6,6 +6,7 @@
 
 use crate::constraint::{Constraint, Kind};
 use crate::energy::{Evaluation, dual_energy, weights};
+use crate::path::EnergyPath;
 use idrag_field::dual::Dual;
 
 /// Duals over one point's jet `(f, ∇f, pairs)`: at most 10 variables.
@@ -44,11 +45,23 @@ impl<F: KernelFloat> KernelPath<F> {
         let lean = kernel.workspace(&orders);
         KernelPath { kernel, full, lean }
     }
+}
 
+impl<F: KernelFloat> EnergyPath for KernelPath<F> {
+    fn name(&self) -> &'static str {
+        "kernel"
+    }
+    fn precision(&self) -> &'static str {
+        if std::mem::size_of::<F>() == 4 {
+            "f32"
+        } else {
+            "f64"
+        }
+    }
     /// `E` and its gradients at θ = z and the points `xs`. With `full == false`
     /// only the energy and the gradients are meaningful (terms whose weight is zero
     /// are not computed to the order they would need).
-    pub fn evaluate(
+    fn evaluate(
         &mut self,
         constraints: &[Constraint],
         theta: &[f64],

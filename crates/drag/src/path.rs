@@ -21,7 +21,6 @@ use crate::kernel_path::KernelPath;
 use crate::procedural_path::ProceduralPath;
 use crate::spec::{DerivativePath, Precision, SolverSpec};
 use burn_backend::FloatDType;
-use idrag_field::kernel::KernelFloat;
 use idrag_field::{Field, NeuralField, ProceduralField};
 
 /// One way of computing an edit's energy and its gradients.
@@ -79,48 +78,6 @@ impl<F: Field> EnergyPath for BurnPath<'_, F> {
             self.fast,
             self.dtype,
         )
-    }
-}
-
-impl<T: KernelFloat> EnergyPath for KernelPath<T> {
-    fn name(&self) -> &'static str {
-        "kernel"
-    }
-    fn precision(&self) -> &'static str {
-        if std::mem::size_of::<T>() == 4 {
-            "f32"
-        } else {
-            "f64"
-        }
-    }
-    fn evaluate(
-        &mut self,
-        constraints: &[Constraint],
-        theta: &[f64],
-        xs: &[Vec<f64>],
-        baseline: bool,
-        full: bool,
-    ) -> Evaluation {
-        KernelPath::evaluate(self, constraints, theta, xs, baseline, full)
-    }
-}
-
-impl EnergyPath for ProceduralPath {
-    fn name(&self) -> &'static str {
-        "kernel"
-    }
-    fn precision(&self) -> &'static str {
-        "f64"
-    }
-    fn evaluate(
-        &mut self,
-        constraints: &[Constraint],
-        theta: &[f64],
-        xs: &[Vec<f64>],
-        baseline: bool,
-        _full: bool,
-    ) -> Evaluation {
-        ProceduralPath::evaluate(self, constraints, theta, xs, baseline)
     }
 }
 

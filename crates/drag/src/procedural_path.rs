@@ -7,6 +7,7 @@
 
 use crate::constraint::{Constraint, Kind};
 use crate::energy::{Evaluation, dual_energy};
+use crate::path::EnergyPath;
 use idrag_field::dual::Dual;
 use idrag_field::hyperjet::{Jet2, pair};
 use idrag_shape::Model;
@@ -39,23 +40,6 @@ impl ProceduralPath {
             dim,
             slots,
             vars,
-        }
-    }
-
-    /// `E` and its gradients at θ and the points `xs` (all terms and curvatures).
-    pub fn evaluate(
-        &self,
-        constraints: &[Constraint],
-        theta: &[f64],
-        xs: &[Vec<f64>],
-        baseline: bool,
-    ) -> Evaluation {
-        // Duals as wide as needed, from a few fixed sizes.
-        match self.vars {
-            0..=8 => self.eval::<8>(constraints, theta, xs, baseline),
-            9..=16 => self.eval::<16>(constraints, theta, xs, baseline),
-            17..=32 => self.eval::<32>(constraints, theta, xs, baseline),
-            _ => self.eval::<64>(constraints, theta, xs, baseline),
         }
     }
 
@@ -104,5 +88,32 @@ impl ProceduralPath {
             ev.curvatures.push(k);
         }
         ev
+    }
+}
+
+/// Every term and curvature at any `full`: the jets carry them at no extra cost.
+impl EnergyPath for ProceduralPath {
+    fn name(&self) -> &'static str {
+        "kernel"
+    }
+    fn precision(&self) -> &'static str {
+        "f64"
+    }
+    /// `E` and its gradients at θ and the points `xs` (all terms and curvatures).
+    fn evaluate(
+        &mut self,
+        constraints: &[Constraint],
+        theta: &[f64],
+        xs: &[Vec<f64>],
+        baseline: bool,
+        _full: bool,
+    ) -> Evaluation {
+        // Duals as wide as needed, from a few fixed sizes.
+        match self.vars {
+            0..=8 => self.eval::<8>(constraints, theta, xs, baseline),
+            9..=16 => self.eval::<16>(constraints, theta, xs, baseline),
+            17..=32 => self.eval::<32>(constraints, theta, xs, baseline),
+            _ => self.eval::<64>(constraints, theta, xs, baseline),
+        }
     }
 }
