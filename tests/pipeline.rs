@@ -964,6 +964,36 @@ fn the_drag_benchmark_reports_ground_truth_errors() {
             "{k}"
         );
     }
+    // Every case is listed with both outcomes, and the strata add up.
+    let cases = v["case_results"].as_array().unwrap();
+    assert_eq!(cases.len(), 4);
+    for c in cases {
+        for m in ["ours", "baseline"] {
+            assert!(c[m]["iterations"].as_u64().unwrap() > 0, "{c}");
+            assert!(c[m]["stop_reason"].is_string(), "{c}");
+        }
+    }
+    let strata = &v["strata"];
+    let n = |k: &str| strata[k]["cases"].as_u64().unwrap();
+    assert_eq!(n("tangential") + n("normal"), 4);
+    assert_eq!(n("preserved") + n("changed"), 4);
+    // --unique freezes what a case does not move: those parameters stay at θ₀.
+    let u = json(&ok(&[
+        "bench", "drag", "--cases", "2", "--model", "snowman", "--unique", "--json",
+    ]));
+    assert_eq!(u["mode"], "unique");
+    for c in u["case_results"].as_array().unwrap() {
+        let (t0, ts) = (
+            c["theta0"].as_array().unwrap(),
+            c["theta_star"].as_array().unwrap(),
+        );
+        for m in ["ours", "baseline"] {
+            let th = c[m]["theta"].as_array().unwrap();
+            for i in (0..t0.len()).filter(|&i| t0[i] == ts[i]) {
+                assert_eq!(th[i], t0[i], "{m} moved a frozen parameter: {c}");
+            }
+        }
+    }
     assert!(fails(&["bench", "drag", "--model", "nope"]).contains("nope"));
 }
 

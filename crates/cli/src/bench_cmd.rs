@@ -5,7 +5,7 @@ use crate::progress::bar;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use idrag_app::bench;
-use idrag_app::bench::drag::{DragBenchOptions, drag_bench};
+use idrag_app::bench::drag::{CaseMode, DragBenchOptions, drag_bench, summary_line};
 use std::path::PathBuf;
 
 #[derive(Subcommand, Debug)]
@@ -191,6 +191,9 @@ pub struct BenchDrag {
     /// (the residual divided by the source's curvature scale).
     #[arg(long, value_enum, default_value_t = CurvatureForm::Absolute)]
     pub curvature: CurvatureForm,
+    /// Freeze every parameter a case does not move, so that θ* is its one exact answer.
+    #[arg(long)]
+    pub unique: bool,
     #[arg(long)]
     pub json: bool,
 }
@@ -202,33 +205,21 @@ pub fn drag(a: BenchDrag) -> Result<()> {
         models: a.models,
         iterations: a.iterations,
         curvature: a.curvature.into(),
+        mode: CaseMode::unique_if(a.unique),
     };
     let v = drag_bench(&o, &mut |model, summary| {
         if !a.json {
-            println!("{model:<13} {}", line(summary));
+            println!("{model:<13} {}", summary_line(summary));
         }
     })?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        println!("{:<13} {}", "overall", line(&v["overall"]));
+        let strata = v["strata"].as_object().into_iter().flatten();
+        let strata = strata.map(|(k, s)| (k.as_str(), s));
+        for (name, s) in [("overall", &v["overall"])].into_iter().chain(strata) {
+            println!("{:<20} {}", name.replace('_', " "), summary_line(s));
+        }
     }
     Ok(())
-}
-
-fn line(s: &serde_json::Value) -> String {
-    let g = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
-    format!(
-        "cases {:>3} (tangential {:>2})  feature error ours {:.4} / baseline {:.4}  chamfer ours {:.4} / baseline {:.4}  ours better {:>5.1} % / worse {:>5.1} %  ms/edit {:.1} / {:.1}",
-        s["cases"],
-        s["tangential_cases"],
-        g("median_feature_error_ours"),
-        g("median_feature_error_baseline"),
-        g("median_chamfer_ours"),
-        g("median_chamfer_baseline"),
-        100.0 * g("share_ours_better"),
-        100.0 * g("share_ours_worse"),
-        g("median_ms_per_edit_ours"),
-        g("median_ms_per_edit_baseline"),
-    )
 }

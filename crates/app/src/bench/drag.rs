@@ -6,6 +6,14 @@
 //! the features from their θ₀ positions to their θ* positions; an edit is judged by
 //! where the same features are at the edited θ, and by the edited shape's Chamfer
 //! distance to θ*'s shape.
+//!
+//! A case has fewer features than free parameters, so many θ can meet it exactly;
+//! [`CaseMode::Unique`] freezes every parameter the case did not move, so that θ* is
+//! its one exact answer, and the results say how often each method finds it. Each
+//! case is also put in strata: tangential or normal drags (the drag mostly along
+//! the surface or across it), and whether θ* keeps the local shape at the features
+//! (relative |Δκ| ≤ 2 % and the normal within 1°) or changes it; features on flat
+//! regions (|κ| < 0.1 everywhere at the point) are flagged.
 
 use super::median;
 use crate::bundle::surface;
@@ -30,6 +38,28 @@ pub struct DragBenchOptions {
     /// Solver iterations per edit (with the stopping rule on).
     pub iterations: usize,
     pub curvature: CurvatureForm,
+    pub mode: CaseMode,
+}
+
+/// Which parameters an edit may move.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CaseMode {
+    /// All of them (the cases' features do not pin θ* down).
+    #[default]
+    Free,
+    /// Only those the case moved: θ* is the one exact answer.
+    Unique,
+}
+
+impl CaseMode {
+    /// [`CaseMode::Unique`] when `unique` is set (a front end's `--unique` flag).
+    pub fn unique_if(unique: bool) -> CaseMode {
+        if unique {
+            CaseMode::Unique
+        } else {
+            CaseMode::Free
+        }
+    }
 }
 
 /// The curvature term of the full method.
@@ -282,11 +312,65 @@ fn chamfer(model: &Model, a: &[f64], b: &[f64]) -> Result<f64> {
 }
 
 /// One method's outcome on a case.
-#[derive(Clone, Copy)]
+#[derive(Clone, Debug, serde::Serialize)]
 struct Outcome {
+    /// Mean distance of the features from where θ* puts them.
     feature_error: f64,
+    /// The same over the mean drag length.
+    feature_error_scaled: f64,
     chamfer: f64,
     ms: f64,
+    iterations: usize,
+    stop_reason: idrag_drag::StopReason,
+    theta: Vec<f64>,
+    /// Whether θ is θ* (every parameter within 1e-3 of its range).
+    exact: bool,
+}
+
+/// A case and both methods' outcomes.
+#[derive(Clone, Debug, serde::Serialize)]
+struct CaseResult {
+    model: &'static str,
+    theta0: Vec<f64>,
+    theta_star: Vec<f64>,
+    features: Vec<&'static str>,
+    drag_length: f64,
+    tangential: bool,
+    /// θ* keeps the local shape at every feature.
+    preserved: bool,
+    /// Some feature lies where the surface is flat.
+    flat: bool,
+    ours: Outcome,
+    baseline: Outcome,
+}
+
+/// Whether θ* keeps the local shape at the features (relative |Δκ| ≤ 2 %, the normal
+/// within 1°) and whether any feature is on a flat region.
+fn local_shape(
+    model: &Model,
+    theta0: &[f64],
+    target: &[f64],
+    pairs: &[(Vec<f64>, Vec<f64>)],
+) -> (bool, bool) {
+    use idrag_field::curvature::{curvatures, normal};
+    let at = |theta: &[f64], p: &[f64]| {
+        let f = ProceduralField::new(model.clone(), theta.to_vec());
+        let d = &idrag_field::reference::derivatives(&f, theta, &[p.to_vec()])[0];
+        (normal(&d.grad), curvatures(&d.grad, &d.hess))
+    };
+    let (mut preserved, mut flat) = (true, false);
+    for (p, q) in pairs {
+        let ((n0, k0), (n1, k1)) = (at(theta0, p), at(target, q));
+        let scale = k0.iter().fold(1.0f64, |m, k| m.max(k.abs()));
+        let dk = k0
+            .iter()
+            .zip(&k1)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        let cos: f64 = n0.iter().zip(&n1).map(|(a, b)| a * b).sum();
+        preserved &= dk / scale <= 0.02 && cos.clamp(-1.0, 1.0).acos().to_degrees() <= 1.0;
+        flat |= k0.iter().all(|k| k.abs() < 0.1);
+    }
+    (preserved, flat)
 }
 
 /// FNV-1a of a name: a seed offset that does not change between builds.
@@ -315,7 +399,7 @@ pub fn drag_bench(
         return invalid!("--cases must be at least 1");
     }
     let mut per_model = serde_json::Map::new();
-    let mut all: Vec<(Outcome, Outcome, bool)> = Vec::new();
+    let mut all: Vec<CaseResult> = Vec::new();
     for b in benches() {
         if !a.models.is_empty() && !a.models.iter().any(|m| m == b.model) {
             continue;
@@ -333,7 +417,7 @@ pub fn drag_bench(
                 .map(|n| model.param_index(n))
                 .collect::<Result<_, _>>()?
         };
-        let mut rows: Vec<(Outcome, Outcome, bool)> = Vec::new();
+        let mut rows: Vec<CaseResult> = Vec::new();
         let mut attempts = 0;
         while rows.len() < a.cases && attempts < 50 * a.cases {
             attempts += 1;
@@ -400,11 +484,19 @@ pub fn drag_bench(
                     )
                 })
                 .collect();
-            let spec = EditSpec::from_json(&format!(
+            let mut spec = EditSpec::from_json(&format!(
                 r#"{{"constraints": [{}], "solver": {{"iterations": {}, "learning_rate": 0.003, "stop_tolerance": 1e-5, "stop_window": 50}}}}"#,
                 constraints.join(", "),
                 a.iterations
             ))?;
+            if a.mode == CaseMode::Unique {
+                spec.freeze = (0..model.params.len())
+                    .filter(|&i| target[i] == theta0[i])
+                    .map(|i| model.params[i].name.clone())
+                    .collect();
+            }
+            let drag_length =
+                pairs.iter().map(|(p, q)| dist(p, q)).sum::<f64>() / pairs.len() as f64;
             let run = |method: Method| -> Result<Outcome> {
                 let t = Instant::now();
                 let options = SolveOptions {
@@ -420,14 +512,37 @@ pub fn drag_bench(
                         crossing(&model, &e.theta, f).map_or(f64::INFINITY, |x| dist(&x, q))
                     })
                     .collect();
+                let feature_error = errs.iter().sum::<f64>() / errs.len() as f64;
+                let exact = model
+                    .params
+                    .iter()
+                    .enumerate()
+                    .all(|(i, p)| (e.theta[i] - target[i]).abs() <= 1e-3 * (p.max - p.min));
                 Ok(Outcome {
-                    feature_error: errs.iter().sum::<f64>() / errs.len() as f64,
+                    feature_error,
+                    feature_error_scaled: feature_error / drag_length,
                     chamfer: chamfer(&model, &e.theta, &target)?,
                     ms,
+                    iterations: e.report.iterations,
+                    stop_reason: e.report.stop_reason,
+                    theta: e.theta,
+                    exact,
                 })
             };
-            let (ours, base) = (run(Method::Full)?, run(Method::Baseline)?);
-            rows.push((ours, base, tangential));
+            let (ours, baseline) = (run(Method::Full)?, run(Method::Baseline)?);
+            let (preserved, flat) = local_shape(&model, &theta0, &target, &pairs);
+            rows.push(CaseResult {
+                model: b.model,
+                theta0: theta0.clone(),
+                theta_star: target,
+                features: chosen.iter().map(|f| f.name).collect(),
+                drag_length,
+                tangential,
+                preserved,
+                flat,
+                ours,
+                baseline,
+            });
         }
         let summary = summarise(&rows);
         model_done(b.model, &summary);
@@ -435,34 +550,79 @@ pub fn drag_bench(
         all.extend(rows);
     }
     let overall = summarise(&all);
+    let stratum = |keep: &dyn Fn(&CaseResult) -> bool| {
+        summarise(&all.iter().filter(|c| keep(c)).cloned().collect::<Vec<_>>())
+    };
+    let strata = serde_json::json!({
+        "tangential": stratum(&|c| c.tangential),
+        "normal": stratum(&|c| !c.tangential),
+        "preserved": stratum(&|c| c.preserved),
+        "changed": stratum(&|c| !c.preserved),
+        "preserved_tangential": stratum(&|c| c.preserved && c.tangential),
+        "not_flat": stratum(&|c| !c.flat),
+    });
     Ok(
-        serde_json::json!({"seed": a.seed, "cases_per_model": a.cases, "models": per_model, "overall": overall}),
+        serde_json::json!({"seed": a.seed, "cases_per_model": a.cases,
+        "mode": format!("{:?}", a.mode).to_lowercase(), "models": per_model, "overall": overall,
+        "strata": strata, "case_results": all}),
     )
 }
 
-fn summarise(rows: &[(Outcome, Outcome, bool)]) -> serde_json::Value {
-    let col = |f: &dyn Fn(&(Outcome, Outcome, bool)) -> f64| -> f64 {
+fn summarise(rows: &[CaseResult]) -> serde_json::Value {
+    let col = |f: &dyn Fn(&CaseResult) -> f64| -> f64 {
         median(&mut rows.iter().map(f).collect::<Vec<_>>())
     };
-    // Better / worse by more than 1e-4 in mean feature error; the rest are ties.
-    let better = rows
-        .iter()
-        .filter(|(o, b, _)| o.feature_error < b.feature_error - 1e-4)
-        .count();
-    let worse = rows
-        .iter()
-        .filter(|(o, b, _)| o.feature_error > b.feature_error + 1e-4)
-        .count();
+    // Better / worse by more than 1e-4 (mean feature error, Chamfer); the rest are ties.
+    let share = |f: &dyn Fn(&CaseResult) -> bool| {
+        if rows.is_empty() {
+            f64::NAN
+        } else {
+            rows.iter().filter(|r| f(r)).count() as f64 / rows.len() as f64
+        }
+    };
     serde_json::json!({
         "cases": rows.len(),
-        "tangential_cases": rows.iter().filter(|r| r.2).count(),
-        "median_feature_error_ours": col(&|r| r.0.feature_error),
-        "median_feature_error_baseline": col(&|r| r.1.feature_error),
-        "median_chamfer_ours": col(&|r| r.0.chamfer),
-        "median_chamfer_baseline": col(&|r| r.1.chamfer),
-        "share_ours_better": if rows.is_empty() { f64::NAN } else { better as f64 / rows.len() as f64 },
-        "share_ours_worse": if rows.is_empty() { f64::NAN } else { worse as f64 / rows.len() as f64 },
-        "median_ms_per_edit_ours": col(&|r| r.0.ms),
-        "median_ms_per_edit_baseline": col(&|r| r.1.ms),
+        "tangential_cases": rows.iter().filter(|r| r.tangential).count(),
+        "preserved_cases": rows.iter().filter(|r| r.preserved).count(),
+        "flat_cases": rows.iter().filter(|r| r.flat).count(),
+        "median_feature_error_ours": col(&|r| r.ours.feature_error),
+        "median_feature_error_baseline": col(&|r| r.baseline.feature_error),
+        "median_feature_error_scaled_ours": col(&|r| r.ours.feature_error_scaled),
+        "median_feature_error_scaled_baseline": col(&|r| r.baseline.feature_error_scaled),
+        "median_chamfer_ours": col(&|r| r.ours.chamfer),
+        "median_chamfer_baseline": col(&|r| r.baseline.chamfer),
+        "share_ours_better": share(&|r| r.ours.feature_error < r.baseline.feature_error - 1e-4),
+        "share_ours_worse": share(&|r| r.ours.feature_error > r.baseline.feature_error + 1e-4),
+        "share_ours_better_chamfer": share(&|r| r.ours.chamfer < r.baseline.chamfer - 1e-4),
+        "share_ours_worse_chamfer": share(&|r| r.ours.chamfer > r.baseline.chamfer + 1e-4),
+        "share_exact_ours": share(&|r| r.ours.exact),
+        "share_exact_baseline": share(&|r| r.baseline.exact),
+        "median_ms_per_edit_ours": col(&|r| r.ours.ms),
+        "median_ms_per_edit_baseline": col(&|r| r.baseline.ms),
     })
+}
+
+/// One line of a summary, as `idrag bench drag` prints it.
+pub fn summary_line(s: &serde_json::Value) -> String {
+    let g = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
+    let pct = |k: &str| 100.0 * g(k);
+    format!(
+        "cases {:>3} (tangential {:>2})  feature error ours {:.4} / baseline {:.4} (per drag length {:.3} / {:.3})  chamfer ours {:.4} / baseline {:.4}  ours better / worse: feature {:>5.1} / {:>5.1} %, chamfer {:>5.1} / {:>5.1} %  exact ours {:>5.1} % / baseline {:>5.1} %  ms/edit {:.1} / {:.1}",
+        s["cases"],
+        s["tangential_cases"],
+        g("median_feature_error_ours"),
+        g("median_feature_error_baseline"),
+        g("median_feature_error_scaled_ours"),
+        g("median_feature_error_scaled_baseline"),
+        g("median_chamfer_ours"),
+        g("median_chamfer_baseline"),
+        pct("share_ours_better"),
+        pct("share_ours_worse"),
+        pct("share_ours_better_chamfer"),
+        pct("share_ours_worse_chamfer"),
+        pct("share_exact_ours"),
+        pct("share_exact_baseline"),
+        g("median_ms_per_edit_ours"),
+        g("median_ms_per_edit_baseline"),
+    )
 }
