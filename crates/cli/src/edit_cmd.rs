@@ -12,7 +12,7 @@ use idrag_app::bundle::{
 use idrag_app::demo::DemoOptions;
 use idrag_drag::Method;
 use idrag_limits::{GRID_RESOLUTION, IMAGE_SIZE};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 #[derive(Args, Debug)]
 pub struct ProbeArgs {
@@ -28,13 +28,20 @@ pub struct ProbeArgs {
     pub json: bool,
 }
 
+/// The model and the edit file of an edit or a comparison.
 #[derive(Args, Debug)]
-pub struct EditArgs {
+pub struct EditInput {
     #[command(flatten)]
     pub field: FieldArgs,
     /// The edit file (JSON; schema in the README, examples in examples/).
     #[arg(long)]
     pub spec: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct EditArgs {
+    #[command(flatten)]
+    pub input: EditInput,
     /// Output directory: report.json, result.json, before.png, after.png (and after.obj in 3D).
     #[arg(long)]
     pub out: PathBuf,
@@ -52,9 +59,7 @@ pub struct EditArgs {
 #[derive(Args, Debug)]
 pub struct CompareArgs {
     #[command(flatten)]
-    pub field: FieldArgs,
-    #[arg(long)]
-    pub spec: PathBuf,
+    pub input: EditInput,
     /// Output directory: compare.png (before | baseline | ours) and both reports.
     #[arg(long)]
     pub out: PathBuf,
@@ -110,16 +115,16 @@ fn round(v: &[f64]) -> Vec<f64> {
 
 /// The edit's inputs (the model's files and the edit file), which the outputs must
 /// not replace.
-fn refuse_overwriting_inputs(field: &FieldArgs, spec: &Path, outputs: &[PathBuf]) -> Result<()> {
-    let mut inputs = field.source().input_files();
-    inputs.push(spec.to_path_buf());
+fn refuse_overwriting_inputs(input: &EditInput, outputs: &[PathBuf]) -> Result<()> {
+    let mut inputs = input.field.source().input_files();
+    inputs.push(input.spec.clone());
     Ok(refuse_overwriting(outputs, &inputs)?)
 }
 
 pub fn edit(a: EditArgs) -> Result<()> {
-    refuse_overwriting_inputs(&a.field, &a.spec, &edit_outputs(&a.out))?;
-    let mut model = idrag_app::open_editable(&a.field.source())?;
-    let spec = read_spec(&a.spec, &mut model)?;
+    refuse_overwriting_inputs(&a.input, &edit_outputs(&a.out))?;
+    let mut model = idrag_app::open_editable(&a.input.field.source())?;
+    let spec = read_spec(&a.input.spec, &mut model)?;
     let name = if a.baseline { "baseline" } else { "editing" };
     let mut progress = edit_progress();
     let method = Method::baseline_if(a.baseline);
@@ -149,9 +154,9 @@ pub fn compare(a: CompareArgs) -> Result<()> {
     let mut outputs = edit_outputs(&a.out.join("baseline"));
     outputs.extend(edit_outputs(&a.out.join("ours")));
     outputs.push(a.out.join("compare.png"));
-    refuse_overwriting_inputs(&a.field, &a.spec, &outputs)?;
-    let mut model = idrag_app::open_editable(&a.field.source())?;
-    let spec = read_spec(&a.spec, &mut model)?;
+    refuse_overwriting_inputs(&a.input, &outputs)?;
+    let mut model = idrag_app::open_editable(&a.input.field.source())?;
+    let spec = read_spec(&a.input.spec, &mut model)?;
     let opts = BundleOptions {
         size: a.size,
         mesh_resolution: a.resolution,

@@ -9,7 +9,7 @@
 
 use crate::constraint::{Constraint, Kind, Terms};
 use crate::energy::{Evaluation, evaluate};
-use crate::path::EnergyPath;
+use crate::path::{At, EnergyPath};
 use burn_backend::FloatDType;
 use idrag_field::curvature::{curvatures, normal};
 use idrag_field::{Field, NeuralField, ProceduralField};
@@ -199,13 +199,25 @@ pub fn check(
     let label = |what: String| format!("{} ({name}, baseline {baseline}): {what}", case.name);
     let want = evaluate(field, cs, theta, xs, baseline, false, FloatDType::F64);
     for full in [true, false] {
-        let got = path.evaluate(cs, theta, xs, baseline, full);
+        let got = path.evaluate(At {
+            constraints: cs,
+            theta,
+            xs,
+            baseline,
+            full,
+        });
         agree(&got, &want, tol.agree, full).map_err(&label)?;
     }
     let Some(fd) = tol.differences else {
         return Ok(());
     };
-    let got = path.evaluate(cs, theta, xs, baseline, false);
+    let got = path.evaluate(At {
+        constraints: cs,
+        theta,
+        xs,
+        baseline,
+        full: false,
+    });
     let h = 1e-5;
     let close = |d: f64, g: f64, what: String| {
         if (d - g).abs() <= fd * (g.abs() + got.energy.abs()).max(1e-8) {
@@ -220,7 +232,15 @@ pub fn check(
         for (s, e) in [h, -h].into_iter().zip(&mut e) {
             let (mut t, mut x) = (theta.to_vec(), xs.to_vec());
             bump(&mut t, &mut x, s);
-            *e = path.evaluate(cs, &t, &x, baseline, false).energy;
+            *e = path
+                .evaluate(At {
+                    constraints: cs,
+                    theta: &t,
+                    xs: &x,
+                    baseline,
+                    full: false,
+                })
+                .energy;
         }
         (e[0] - e[1]) / (2.0 * h)
     };

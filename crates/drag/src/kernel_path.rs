@@ -6,7 +6,7 @@
 
 use crate::constraint::{Constraint, Kind};
 use crate::energy::{Evaluation, dual_energy, weights};
-use crate::path::EnergyPath;
+use crate::path::{At, EnergyPath};
 use idrag_field::dual::Dual;
 
 /// Duals over one point's jet `(f, ∇f, pairs)`: at most 10 variables.
@@ -61,14 +61,14 @@ impl<F: KernelFloat> EnergyPath for KernelPath<F> {
     /// `E` and its gradients at θ = z and the points `xs`. With `full == false`
     /// only the energy and the gradients are meaningful (terms whose weight is zero
     /// are not computed to the order they would need).
-    fn evaluate(
-        &mut self,
-        constraints: &[Constraint],
-        theta: &[f64],
-        xs: &[Vec<f64>],
-        baseline: bool,
-        full: bool,
-    ) -> Evaluation {
+    fn evaluate(&mut self, at: At<'_>) -> Evaluation {
+        let At {
+            constraints,
+            theta,
+            xs,
+            baseline,
+            full,
+        } = at;
         let ws = if full { &mut self.full } else { &mut self.lean };
         let jets = self.kernel.forward(ws, theta, xs);
         let d = self.kernel.dim();

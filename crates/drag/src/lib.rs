@@ -32,7 +32,7 @@ mod spec;
 pub use constraint::{Constraint, Kind, NEAR_SURFACE, ON_SURFACE, Terms, resolve};
 pub use energy::{Evaluation, TermValues, evaluate};
 pub use kernel_path::KernelPath;
-pub use path::{BurnPath, EditField, EnergyPath};
+pub use path::{At, BurnPath, EditField, EnergyPath};
 pub use procedural_path::ProceduralPath;
 pub use solver::{
     ConstraintReport, EditResult, Method, Problem, Report, SolveOptions, StopReason, check, solve,

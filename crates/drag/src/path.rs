@@ -23,24 +23,32 @@ use crate::spec::{DerivativePath, Precision, SolverSpec};
 use burn_backend::FloatDType;
 use idrag_field::{Field, NeuralField, ProceduralField};
 
+/// Where an energy is evaluated: the constraints, θ, the points `xs` (the
+/// constraints' targets, or where floating points are), the method (`baseline`:
+/// level-set terms only) and whether the report's extras are needed (`full`; else a
+/// path may skip terms of zero weight, energy and gradients stay exact).
+#[derive(Clone, Copy)]
+pub struct At<'a> {
+    pub constraints: &'a [Constraint],
+    pub theta: &'a [f64],
+    pub xs: &'a [Vec<f64>],
+    pub baseline: bool,
+    pub full: bool,
+}
+
 /// One way of computing an edit's energy and its gradients.
 pub trait EnergyPath {
-    /// `reference`, `fast` or `kernel` (the report's `path`).
-    fn name(&self) -> &'static str;
+    /// `reference`, `fast` or `kernel` (the report's `path`; the hand-written
+    /// kernels by default).
+    fn name(&self) -> &'static str {
+        "kernel"
+    }
     /// `f32` or `f64` (the report's `precision`).
-    fn precision(&self) -> &'static str;
-    /// `E`, its terms, `f` and the curvatures at the points `xs` (the constraints'
-    /// targets, or where floating points are), `∂E/∂θ` and `∂E/∂x`. `baseline` keeps
-    /// only level-set terms; with `full == false` a path may skip what only the
-    /// report needs (terms of zero weight), energy and gradients stay exact.
-    fn evaluate(
-        &mut self,
-        constraints: &[Constraint],
-        theta: &[f64],
-        xs: &[Vec<f64>],
-        baseline: bool,
-        full: bool,
-    ) -> Evaluation;
+    fn precision(&self) -> &'static str {
+        "f64"
+    }
+    /// `E`, its terms, `f` and the curvatures at the points, `∂E/∂θ` and `∂E/∂x`.
+    fn evaluate(&mut self, at: At<'_>) -> Evaluation;
 }
 
 /// Burn autodiff on any field: stacked `Autodiff` (the reference), or forward jets
@@ -61,22 +69,16 @@ impl<F: Field> EnergyPath for BurnPath<'_, F> {
             _ => "f64",
         }
     }
-    fn evaluate(
-        &mut self,
-        constraints: &[Constraint],
-        theta: &[f64],
-        xs: &[Vec<f64>],
-        baseline: bool,
-        _full: bool,
-    ) -> Evaluation {
+    fn evaluate(&mut self, at: At<'_>) -> Evaluation {
+        let (fast, dtype) = (self.fast, self.dtype);
         evaluate(
             self.field,
-            constraints,
-            theta,
-            xs,
-            baseline,
-            self.fast,
-            self.dtype,
+            at.constraints,
+            at.theta,
+            at.xs,
+            at.baseline,
+            fast,
+            dtype,
         )
     }
 }

@@ -7,7 +7,7 @@
 
 use crate::constraint::{Constraint, Kind};
 use crate::energy::{Evaluation, dual_energy};
-use crate::path::EnergyPath;
+use crate::path::{At, EnergyPath};
 use idrag_field::dual::Dual;
 use idrag_field::hyperjet::{Jet2, pair};
 use idrag_shape::Model;
@@ -43,13 +43,14 @@ impl ProceduralPath {
         }
     }
 
-    fn eval<const N: usize>(
-        &self,
-        constraints: &[Constraint],
-        theta: &[f64],
-        xs: &[Vec<f64>],
-        baseline: bool,
-    ) -> Evaluation {
+    fn eval<const N: usize>(&self, at: At<'_>) -> Evaluation {
+        let At {
+            constraints,
+            theta,
+            xs,
+            baseline,
+            ..
+        } = at;
         assert!(self.vars <= N, "{} variables in duals of {N}", self.vars);
         let d = self.dim;
         let th: Vec<Jet2<N>> = theta
@@ -93,27 +94,14 @@ impl ProceduralPath {
 
 /// Every term and curvature at any `full`: the jets carry them at no extra cost.
 impl EnergyPath for ProceduralPath {
-    fn name(&self) -> &'static str {
-        "kernel"
-    }
-    fn precision(&self) -> &'static str {
-        "f64"
-    }
     /// `E` and its gradients at θ and the points `xs` (all terms and curvatures).
-    fn evaluate(
-        &mut self,
-        constraints: &[Constraint],
-        theta: &[f64],
-        xs: &[Vec<f64>],
-        baseline: bool,
-        _full: bool,
-    ) -> Evaluation {
+    fn evaluate(&mut self, at: At<'_>) -> Evaluation {
         // Duals as wide as needed, from a few fixed sizes.
         match self.vars {
-            0..=8 => self.eval::<8>(constraints, theta, xs, baseline),
-            9..=16 => self.eval::<16>(constraints, theta, xs, baseline),
-            17..=32 => self.eval::<32>(constraints, theta, xs, baseline),
-            _ => self.eval::<64>(constraints, theta, xs, baseline),
+            0..=8 => self.eval::<8>(at),
+            9..=16 => self.eval::<16>(at),
+            17..=32 => self.eval::<32>(at),
+            _ => self.eval::<64>(at),
         }
     }
 }

@@ -5,7 +5,7 @@
 use crate::DragError;
 use crate::constraint::{Constraint, Kind, resolve};
 use crate::energy::TermValues;
-use crate::path::EditField;
+use crate::path::{At, EditField};
 use crate::spec::{EditSpec, SolverSpec};
 use idrag_field::Field;
 use serde::Serialize;
@@ -322,13 +322,13 @@ pub fn solve_constraints<F: EditField>(
     let bounds = field.theta_bounds();
     let mut theta = theta0.clone();
     let mut xs: Vec<Vec<f64>> = constraints.iter().map(|c| c.target.clone()).collect();
-    let before = engine.evaluate(
-        &constraints,
-        &theta0,
-        &targets(&constraints, 1, 1),
+    let before = engine.evaluate(At {
+        constraints: &constraints,
+        theta: &theta0,
+        xs: &targets(&constraints, 1, 1),
         baseline,
-        true,
-    );
+        full: true,
+    });
     // A point where the field is not twice differentiable (a symmetry axis, a sharp
     // edge) gives non-finite derivatives: name the constraint instead of failing later.
     for (i, c) in before.curvatures.iter().enumerate() {
@@ -367,7 +367,13 @@ pub fn solve_constraints<F: EditField>(
                 stop_reason = StopReason::Cancelled;
                 break 'steps;
             }
-            let ev = engine.evaluate(&constraints, &theta, &xs, baseline, false);
+            let ev = engine.evaluate(At {
+                constraints: &constraints,
+                theta: &theta,
+                xs: &xs,
+                baseline,
+                full: false,
+            });
             if !ev.energy.is_finite() {
                 return Err(DragError::NonFinite { iteration: it });
             }
@@ -435,14 +441,26 @@ pub fn solve_constraints<F: EditField>(
             }
         }
     }
-    let mut after = engine.evaluate(&constraints, &theta, &xs, baseline, true);
+    let mut after = engine.evaluate(At {
+        constraints: &constraints,
+        theta: &theta,
+        xs: &xs,
+        baseline,
+        full: true,
+    });
     if after.energy > step_start && best.0 < after.energy {
         notes.push(format!(
             "the iterations ended at E = {:.3e}, above the step's start ({step_start:.3e}); kept the best iterate (iteration {}, E = {:.3e}); a smaller learning_rate may do better",
             after.energy, best.1, best.0
         ));
         (theta, xs) = (best.2, best.3);
-        after = engine.evaluate(&constraints, &theta, &xs, baseline, true);
+        after = engine.evaluate(At {
+            constraints: &constraints,
+            theta: &theta,
+            xs: &xs,
+            baseline,
+            full: true,
+        });
     }
     let reports = constraints
         .iter()

@@ -3,7 +3,7 @@
 //! derivatives of a curvature energy against finite differences in θ, far points.
 
 use crate::curvature::curvatures;
-use crate::reference::{derivatives, jet, split_theta};
+use crate::reference::{derivatives, jet, point_columns, split_theta};
 use crate::tensor::T;
 use crate::{Field, NeuralField, ProceduralField, probe};
 use burn_autodiff::Autodiff;
@@ -58,16 +58,7 @@ fn energy_and_grad<F: Field>(f: &F, theta: &[f64], points: &[Vec<f64>]) -> (f64,
         .into_iter()
         .map(|t| L1::float_set_require_grad(t, true))
         .collect();
-    let xs: Vec<FloatTensor<L1>> = (0..f.dim())
-        .map(|c| {
-            T::<L1>::from_f64(
-                &points.iter().map(|p| p[c]).collect::<Vec<_>>(),
-                &dev,
-                FloatDType::F64,
-            )
-            .0
-        })
-        .collect();
+    let xs = point_columns::<L1>(points, f.dim(), &dev, FloatDType::F64);
     let j = jet::<Flex, F>(f, &th, &xs);
     let g: Vec<T<L1>> = j.grad.into_iter().map(T).collect();
     let h: Vec<T<L1>> = j.hess.into_iter().map(T).collect();
@@ -245,16 +236,9 @@ fn both_paths<F: Field>(f: &F, points: &[Vec<f64>], dtype: FloatDType) -> [Vec<f
                 )
             })
             .collect();
-        let xs: Vec<FloatTensor<L1>> = (0..f.dim())
-            .map(|c| {
-                let t = T::<L1>::from_f64(
-                    &points.iter().map(|p| p[c]).collect::<Vec<_>>(),
-                    &dev,
-                    dtype,
-                )
-                .0;
-                L1::float_set_require_grad(t, true)
-            })
+        let xs: Vec<FloatTensor<L1>> = point_columns::<L1>(points, f.dim(), &dev, dtype)
+            .into_iter()
+            .map(|t| L1::float_set_require_grad(t, true))
             .collect();
         let j = if k == 0 {
             jet::<Flex, F>(f, &th, &xs)

@@ -111,6 +111,24 @@ pub struct NeuralField {
 }
 
 impl NeuralField {
+    /// The number of points `N`, the code as a `[1, latent]` row, the points as an
+    /// `[N, dim]` matrix and a column of ones (`[z, x]` per point is `ones · z` beside
+    /// `x`, so the code is never copied per point).
+    pub(crate) fn inputs<B: Backend>(
+        &self,
+        theta: &[FloatTensor<B>],
+        xs: &[FloatTensor<B>],
+    ) -> (usize, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+        use burn_backend::TensorMetadata;
+        let n = xs[0].shape().dims::<1>()[0];
+        let z = B::float_reshape(theta[0].clone(), Shape::new([1, self.mlp.latent]));
+        let cols: Vec<FloatTensor<B>> = xs
+            .iter()
+            .map(|c| B::float_reshape(c.clone(), Shape::new([n, 1])))
+            .collect();
+        let ones = constant::<B>(&vec![1.0; n], [n, 1], &xs[0]);
+        (n, z, B::float_cat(cols, 1), ones)
+    }
     pub(crate) fn layers_t(&self) -> &[(Vec<f64>, usize, usize)] {
         &self.layers_t
     }
@@ -145,16 +163,8 @@ impl Field for NeuralField {
     /// `[z, x]` through the layers; the first layer as `z W_z + x W_x + b`, so the
     /// code is never copied per point.
     fn eval<B: Backend>(&self, theta: &[FloatTensor<B>], xs: &[FloatTensor<B>]) -> FloatTensor<B> {
-        use burn_backend::TensorMetadata;
-        let n = xs[0].shape().dims::<1>()[0];
+        let (n, z, x, ones) = self.inputs::<B>(theta, xs);
         let (lat, dim) = (self.mlp.latent, self.mlp.dim);
-        let z = B::float_reshape(theta[0].clone(), Shape::new([1, lat]));
-        let cols: Vec<FloatTensor<B>> = xs
-            .iter()
-            .map(|c| B::float_reshape(c.clone(), Shape::new([n, 1])))
-            .collect();
-        let x = B::float_cat(cols, 1);
-        let ones = constant::<B>(&vec![1.0; n], [n, 1], &xs[0]);
         let u = || B::float_cat(vec![B::float_matmul(ones.clone(), z.clone()), x.clone()], 1);
         let last = self.mlp.layers.len() - 1;
         let mut h = x.clone();

@@ -9,7 +9,7 @@ use crate::NeuralField;
 use crate::kernel::{pair_index, pairs};
 use crate::reference::Jet;
 use crate::tensor::constant;
-use burn_backend::{Backend, Shape, Slice, TensorMetadata, tensor::FloatTensor};
+use burn_backend::{Backend, Shape, Slice, tensor::FloatTensor};
 
 fn rows<B: Backend>(t: FloatTensor<B>, k: usize, n: usize) -> FloatTensor<B> {
     B::float_slice(
@@ -100,16 +100,9 @@ fn linear<B: Backend>(u: Blocks<B>, w: FloatTensor<B>, b: FloatTensor<B>, n: usi
 impl NeuralField {
     /// `f`, `∇ₓf`, `∇ₓ²f` at points `xs` (`dim` tensors `[N]`) with the code `theta[0]`.
     pub fn jet<B: Backend>(&self, theta: &[FloatTensor<B>], xs: &[FloatTensor<B>]) -> Jet<B> {
-        let n = xs[0].shape().dims::<1>()[0];
+        let (n, z, x, ones) = self.inputs::<B>(theta, xs);
         let (lat, d) = (self.mlp.latent, self.mlp.dim);
         let like = &xs[0];
-        let z = B::float_reshape(theta[0].clone(), Shape::new([1, lat]));
-        let cols: Vec<FloatTensor<B>> = xs
-            .iter()
-            .map(|c| B::float_reshape(c.clone(), Shape::new([n, 1])))
-            .collect();
-        let x = B::float_cat(cols, 1);
-        let ones = constant::<B>(&vec![1.0; n], [n, 1], like);
         let npairs = d * (d + 1) / 2;
         // The input u = [z, x] as a jet (for DeepSDF's re-injection).
         let input = || -> Blocks<B> {

@@ -138,16 +138,7 @@ pub fn derivatives_by<F: Field>(
     if n == 0 {
         return Vec::new();
     }
-    let xs: Vec<FloatTensor<L1>> = (0..d)
-        .map(|c| {
-            T::<L1>::from_f64(
-                &points.iter().map(|p| p[c]).collect::<Vec<_>>(),
-                &dev,
-                FloatDType::F64,
-            )
-            .0
-        })
-        .collect();
+    let xs = point_columns::<L1>(points, d, &dev, FloatDType::F64);
     let th = split_theta::<L1>(field, theta, &dev);
     let j = match fast {
         true => field
@@ -164,6 +155,21 @@ pub fn derivatives_by<F: Field>(
             value: value[i],
             grad: grad.iter().map(|g| g[i]).collect(),
             hess: hess.iter().map(|h| h[i]).collect(),
+        })
+        .collect()
+}
+
+/// The points' coordinates as one column tensor per axis, on `B` in `dtype`.
+pub fn point_columns<B: Backend>(
+    points: &[Vec<f64>],
+    dim: usize,
+    device: &B::Device,
+    dtype: FloatDType,
+) -> Vec<FloatTensor<B>> {
+    (0..dim)
+        .map(|c| {
+            let column: Vec<f64> = points.iter().map(|p| p[c]).collect();
+            T::<B>::from_f64(&column, device, dtype).0
         })
         .collect()
 }
