@@ -33,27 +33,27 @@ pub enum Command {
     /// Fit a latent code to an unseen shape's samples with frozen weights.
     Reconstruct(ReconstructArgs),
     /// IoU (2D) or Chamfer distance (3D) of decoded shapes, training and held out.
-    Eval(crate::eval_cmd::EvalArgs),
+    Eval(crate::eval::EvalArgs),
     /// Shapes along the straight line between two latent codes, and how smooth the path is.
-    Interpolate(crate::eval_cmd::InterpolateArgs),
+    Interpolate(crate::eval::InterpolateArgs),
     /// Value, gradient, Hessian, normal and curvatures of a field at points.
-    Probe(crate::edit_cmd::ProbeArgs),
+    Probe(crate::edit::ProbeArgs),
     /// Write a checkpoint's effective decoder weights and latent table for other tools
     /// (.safetensors with the architecture in its metadata, or .npz).
     Export(ExportArgs),
     /// Edit a shape by drag constraints (edit file), writing report, result and images.
-    Edit(crate::edit_cmd::EditArgs),
+    Edit(crate::edit::EditArgs),
     /// Run an edit with the baseline (level set only) and the full method, side by side.
-    Compare(crate::edit_cmd::CompareArgs),
+    Compare(crate::edit::CompareArgs),
     /// The paper's figures as edit files; `--run DIR` writes their comparisons.
-    Examples(crate::examples_cmd::ExamplesArgs),
+    Examples(crate::examples::ExamplesArgs),
     /// The interactive editor in the browser: click a point of the shape, drag it.
-    Studio(crate::studio_cmd::StudioArgs),
+    Studio(crate::studio::StudioArgs),
     /// The README's main job: the paper's letter edits on the shipped glyph checkpoint and a 3D edit.
-    Demo(crate::edit_cmd::DemoArgs),
+    Demo(crate::edit::DemoArgs),
     /// Speed figures: mesh distance and marching cubes, the reference edit, training steps.
     #[command(subcommand)]
-    Bench(crate::bench_cmd::BenchCommand),
+    Bench(crate::bench::BenchCommand),
 }
 
 #[derive(Args, Debug)]
@@ -278,21 +278,21 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Models(a) => models(a),
         Command::Render(a) => render(a),
-        Command::Gen(g) => crate::gen_cmd::gen_command(g),
-        Command::Mesh(a) => crate::gen_cmd::mesh(a),
-        Command::Metrics(a) => crate::gen_cmd::metrics(a),
-        Command::Train(a) => crate::train_cmd::train(a),
-        Command::Reconstruct(a) => crate::train_cmd::reconstruct(a),
-        Command::Eval(a) => crate::eval_cmd::eval(a),
-        Command::Interpolate(a) => crate::eval_cmd::interpolate(a),
-        Command::Probe(a) => crate::edit_cmd::probe(a),
+        Command::Gen(g) => crate::geometry::gen_command(g),
+        Command::Mesh(a) => crate::geometry::mesh(a),
+        Command::Metrics(a) => crate::geometry::metrics(a),
+        Command::Train(a) => crate::train::train(a),
+        Command::Reconstruct(a) => crate::train::reconstruct(a),
+        Command::Eval(a) => crate::eval::eval(a),
+        Command::Interpolate(a) => crate::eval::interpolate(a),
+        Command::Probe(a) => crate::edit::probe(a),
         Command::Export(a) => export(a),
-        Command::Edit(a) => crate::edit_cmd::edit(a),
-        Command::Compare(a) => crate::edit_cmd::compare(a),
-        Command::Demo(a) => crate::edit_cmd::demo(a),
-        Command::Studio(a) => crate::studio_cmd::studio(a),
-        Command::Examples(a) => crate::examples_cmd::examples(a),
-        Command::Bench(c) => crate::bench_cmd::bench(c),
+        Command::Edit(a) => crate::edit::edit(a),
+        Command::Compare(a) => crate::edit::compare(a),
+        Command::Demo(a) => crate::edit::demo(a),
+        Command::Studio(a) => crate::studio::studio(a),
+        Command::Examples(a) => crate::examples::examples(a),
+        Command::Bench(c) => crate::bench::bench(c),
     }
 }
 

@@ -4,17 +4,17 @@
 //! → fields → editing → images); the logic lives in the library crates, this
 //! crate only parses arguments, shows progress and reports errors.
 
-mod bench_cmd;
+mod bench;
 mod choices;
 mod commands;
-mod edit_cmd;
-mod eval_cmd;
-mod examples_cmd;
+mod edit;
+mod eval;
+mod examples;
 mod fields;
-mod gen_cmd;
+mod geometry;
 mod progress;
-mod studio_cmd;
-mod train_cmd;
+mod studio;
+mod train;
 
 use clap::Parser;
 

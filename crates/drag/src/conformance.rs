@@ -1,10 +1,11 @@
 //! The conformance suite every derivative path runs (feature `conformance`, as
 //! fidget exports its own): on fixed problems — procedural models in 2D and 3D,
 //! small decoders in 2D, 3D and with DeepSDF's re-injected input; a drag, pins and a
-//! floating point with every term — a path's energy, terms, values `f`, principal
-//! curvatures and gradients agree with the reference path (stacked burn autodiff in
-//! f64), and its `∂E/∂θ` and `∂E/∂x` agree with central finite differences of its own
-//! energy. One macro, [`energy_path_conformance!`](crate::energy_path_conformance),
+//! floating point with every term — a path's energy, terms, values `f`, gradients
+//! `∇f`, Hessians `∇²f` and principal curvatures at the points, and its `∂E/∂θ` and
+//! `∂E/∂x`, agree with the reference path (stacked burn autodiff in f64); its `∂E/∂θ`
+//! and `∂E/∂x` also agree with central finite differences of its own energy, and the
+//! reference path's `f`, `∇f`, `∇²f` with central differences of the field's value. One macro, [`energy_path_conformance!`](crate::energy_path_conformance),
 //! turns a path constructor into a test.
 
 use crate::constraint::{Constraint, Kind, Terms};
@@ -163,8 +164,14 @@ pub fn agree(got: &Evaluation, want: &Evaluation, tol: f64, full: bool) -> Resul
             Err(format!("{what}: {a} vs {b}"))
         }
     };
+    // A vector's entries against its largest one: entries that cancel to near zero
+    // (a Hessian's off-diagonal) carry the rounding of the large ones.
     let all = |a: &[f64], b: &[f64], what: &str| -> Result<(), String> {
-        a.iter().zip(b).try_for_each(|(a, b)| close(*a, *b, what))
+        let scale = b.iter().fold(1e-6f64, |m, v| m.max(v.abs()));
+        match a.iter().zip(b).find(|(a, b)| (*a - *b).abs() > tol * scale) {
+            None => Ok(()),
+            Some((a, b)) => Err(format!("{what}: {a} vs {b}")),
+        }
     };
     close(got.energy, want.energy, "energy")?;
     all(&got.grad_theta, &want.grad_theta, "∂E/∂θ")?;
@@ -177,6 +184,8 @@ pub fn agree(got: &Evaluation, want: &Evaluation, tol: f64, full: bool) -> Resul
             close(a.curvature, b.curvature, "curvature term")?;
         }
         all(&got.values, &want.values, "f")?;
+        all(&got.gradients.concat(), &want.gradients.concat(), "∇f")?;
+        all(&got.hessians.concat(), &want.hessians.concat(), "∇²f")?;
         all(&got.curvatures.concat(), &want.curvatures.concat(), "κ")?;
     }
     Ok(())
@@ -226,6 +235,37 @@ pub fn check(
             Err(label(format!("{what}: differences {d} vs gradient {g}")))
         }
     };
+    // The field's own derivatives at the points, by central differences of its value
+    // (step 1e-4, to 1e-3 of the largest entry: near a smooth blend of small radius
+    // the differences' error, h² times the fourth derivative, reaches 2e-4).
+    let full = path.evaluate(At {
+        constraints: cs,
+        theta,
+        xs,
+        baseline,
+        full: true,
+    });
+    for (i, x) in xs.iter().enumerate() {
+        let value = |p: &[f64]| field.value(theta, p);
+        let fd =
+            &idrag_field::probe_by_differences(x.len(), &value, std::slice::from_ref(x), 1e-4)[0];
+        let (g, hs) = (fd.gradient.clone(), fd.hessian.concat());
+        let near = |a: &[f64], b: &[f64], what: &str| {
+            let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            match a
+                .iter()
+                .zip(b)
+                .find(|(a, b)| (*a - *b).abs() > 1e-3 * scale)
+            {
+                None => Ok(()),
+                Some((a, b)) => Err(label(format!(
+                    "{what} at point {i}: {a} vs differences {b}"
+                ))),
+            }
+        };
+        near(&full.gradients[i], &g, "∇f")?;
+        near(&full.hessians[i], &hs, "∇²f")?;
+    }
     // Central differences of the path's energy in one coordinate of θ or of a point.
     let mut central = |theta: &[f64], xs: &[Vec<f64>], bump: Bump<'_>| {
         let mut e = [0.0; 2];

@@ -32,6 +32,10 @@ pub struct Evaluation {
     pub terms: Vec<TermValues>,
     /// `f(θ, x)` at each constraint's point.
     pub values: Vec<f64>,
+    /// `∇ₓf` at each point.
+    pub gradients: Vec<Vec<f64>>,
+    /// `∇ₓ²f` at each point, row-major.
+    pub hessians: Vec<Vec<f64>>,
     pub curvatures: Vec<Vec<f64>>,
     pub grad_theta: Vec<f64>,
     /// `∂E/∂x` at each constraint's point (used for floating points only).
@@ -169,6 +173,13 @@ pub fn evaluate<F: Field>(
     let read = |t: &T<L1>| T::<Flex>(L1::inner(t.0.clone())).to_f64();
     let (vl, vo, vt, vk) = (read(&e_l), read(&e_o), read(&e_t), read(&e_k));
     let values = read(&f);
+    let per_point = |cols: &[T<L1>]| -> Vec<Vec<f64>> {
+        let cols: Vec<Vec<f64>> = cols.iter().map(read).collect();
+        (0..m)
+            .map(|i| cols.iter().map(|c| c[i]).collect())
+            .collect()
+    };
+    let (gradients, hessians) = (per_point(&g), per_point(&h));
     let kv: Vec<Vec<f64>> = k.iter().map(read).collect();
     let energy = T::<Flex>(L1::inner(total.clone())).to_f64()[0];
     let grads = L1::backward(total);
@@ -198,6 +209,8 @@ pub fn evaluate<F: Field>(
             })
             .collect(),
         values,
+        gradients,
+        hessians,
         curvatures: (0..m).map(|i| kv.iter().map(|r| r[i]).collect()).collect(),
         grad_theta,
         grad_x: (0..m)

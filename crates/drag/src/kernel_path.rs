@@ -99,6 +99,15 @@ impl<F: KernelFloat> EnergyPath for KernelPath<F> {
             energy,
             terms: term_values,
             values: jets.iter().map(|j| j.value).collect(),
+            gradients: jets.iter().map(|j| j.grad.clone()).collect(),
+            hessians: jets
+                .iter()
+                .map(|j| {
+                    (0..d * d)
+                        .map(|k| j.pairs[pair_index(d, k / d, k % d)])
+                        .collect()
+                })
+                .collect(),
             curvatures,
             grad_theta,
             grad_x: constraints

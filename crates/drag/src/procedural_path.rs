@@ -62,6 +62,8 @@ impl ProceduralPath {
             energy: 0.0,
             terms: Vec::new(),
             values: Vec::new(),
+            gradients: Vec::new(),
+            hessians: Vec::new(),
             curvatures: Vec::new(),
             grad_theta: vec![0.0; theta.len()],
             grad_x: Vec::new(),
@@ -86,6 +88,8 @@ impl ProceduralPath {
             });
             ev.terms.push(terms);
             ev.values.push(j.v.v);
+            ev.gradients.push(g.iter().map(|x| x.v).collect());
+            ev.hessians.push(h.iter().map(|x| x.v).collect());
             ev.curvatures.push(k);
         }
         ev

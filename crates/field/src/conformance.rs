@@ -25,30 +25,11 @@ fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol * (1.0 + b.abs())
 }
 
-/// Gradient and Hessian of the plain value by central differences.
+/// Gradient and Hessian (row-major) of the plain value by central differences.
 fn fd<F: Field>(f: &F, theta: &[f64], x: &[f64]) -> (Vec<f64>, Vec<f64>) {
-    let d = x.len();
-    let h = 1e-4;
-    let at = |dx: &[(usize, f64)]| {
-        let mut y = x.to_vec();
-        for &(i, v) in dx {
-            y[i] += v;
-        }
-        f.value(theta, &y)
-    };
-    let g = (0..d)
-        .map(|i| (at(&[(i, h)]) - at(&[(i, -h)])) / (2.0 * h))
-        .collect();
-    let mut hs = vec![0.0; d * d];
-    for i in 0..d {
-        for j in 0..d {
-            hs[i * d + j] =
-                (at(&[(i, h), (j, h)]) - at(&[(i, h), (j, -h)]) - at(&[(i, -h), (j, h)])
-                    + at(&[(i, -h), (j, -h)]))
-                    / (4.0 * h * h);
-        }
-    }
-    (g, hs)
+    let value = |p: &[f64]| f.value(theta, p);
+    let d = &crate::probe_by_differences(x.len(), &value, &[x.to_vec()], 1e-4)[0];
+    (d.gradient.clone(), d.hessian.concat())
 }
 
 /// A curvature energy `Σ f² + Σ κᵢ` at points, and its θ gradient by autodiff.
