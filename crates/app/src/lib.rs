@@ -6,8 +6,14 @@
 //!   model, mesh, checkpoint with a shape or latent file);
 //! - [`bundle`]: running an edit and writing its bundle (report, [`ResultFile`],
 //!   images, mesh), and the captioned comparison of the baseline and the full method;
+//! - [`probe`], [`view`], [`metrics`]: derivatives at points, pictures, mesh and
+//!   contour comparisons;
 //! - [`examples`]: the paper's figures as edit files; [`demo`]: the README's main job;
-//! - [`eval`]: decoded shapes scored against their dataset's ground truth.
+//! - [`data`], [`eval`], [`reconstruct`], [`export`]: datasets and training configs,
+//!   decoded shapes scored against their dataset's ground truth, latent fitting,
+//!   weights for other tools;
+//! - [`bench`]: the benchmarks' problems and measurements;
+//! - [`shipped`]: the checkpoints embedded in the binary, found from any directory.
 
 pub mod bench;
 pub mod bundle;
