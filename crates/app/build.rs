@@ -31,6 +31,8 @@ fn main() {
     println!("cargo:rerun-if-changed={}", root.display());
     let mut all = Vec::new();
     files(&root, &mut all);
+    // The CRC-32 of every name, path and byte: it names this build's copy.
+    let mut crc = crc32fast::Hasher::new();
     let mut code = String::from(
         "/// (checkpoint, path inside it, bytes) of every shipped checkpoint file.\npub static SHIPPED: &[(&str, &str, &[u8])] = &[\n",
     );
@@ -46,6 +48,9 @@ fn main() {
             continue;
         }
         let abs = std::fs::canonicalize(f).expect("a readable checkpoint file");
+        crc.update(name.as_bytes());
+        crc.update(inner.join("/").as_bytes());
+        crc.update(&std::fs::read(&abs).expect("a readable checkpoint file"));
         writeln!(
             code,
             "    ({name:?}, {:?}, include_bytes!({:?})),",
@@ -55,6 +60,12 @@ fn main() {
         .expect("write to a string");
     }
     code.push_str("];\n");
+    writeln!(
+        code,
+        "/// The CRC-32 of [`SHIPPED`] (names, paths, bytes).\npub const SHIPPED_CRC: u32 = {:#010x};",
+        crc.finalize()
+    )
+    .expect("write to a string");
     let out = Path::new(&std::env::var("OUT_DIR").expect("OUT_DIR")).join("shipped.rs");
     std::fs::write(out, code).expect("write shipped.rs");
 }

@@ -151,7 +151,7 @@ pub fn run_demo(
     let tables = crate::shipped::locate(&o.tables)?;
     let neural = tables.join("latest.json").is_file();
     let table = open_editable(&if neural {
-        ModelSource::checkpoint_shape(o.tables.display().to_string(), 0)
+        ModelSource::checkpoint_shape(tables.display().to_string(), 0)
     } else {
         ModelSource::named("table")
     })?;

@@ -51,8 +51,8 @@ pub fn reconstruct(
         }),
         &latent_file,
     )?;
-    let decoder = idrag_model::Checkpoint::load(&run, &Device::flex())?.decoder;
-    let field = ShapeDecoder::of(&decoder, &rec.latent);
+    // The fast value path reads the weights it is given, whichever device holds them.
+    let field = ShapeDecoder::of(&ck.decoder, &rec.latent);
     save_png(&picture(&field, 512), &o.out.join("shape.png"))?;
     if dim == 3 {
         surface(&field, 128)?.save_obj(&o.out.join("shape.obj"))?;

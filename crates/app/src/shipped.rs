@@ -33,17 +33,8 @@ pub fn data_dir() -> Option<PathBuf> {
 
 /// The folder of this build's embedded checkpoints inside the data directory.
 fn build_folder(data: &Path) -> PathBuf {
-    let mut crc = crc32fast::Hasher::new();
-    for (name, path, bytes) in SHIPPED {
-        crc.update(name.as_bytes());
-        crc.update(path.as_bytes());
-        crc.update(bytes);
-    }
-    data.join(format!(
-        "shipped-{}-{:08x}",
-        env!("CARGO_PKG_VERSION"),
-        crc.finalize()
-    ))
+    let version = env!("CARGO_PKG_VERSION");
+    data.join(format!("shipped-{version}-{SHIPPED_CRC:08x}"))
 }
 
 /// `path` itself when it exists (or is not a shipped name); else the embedded

@@ -102,16 +102,6 @@ fn burn_dtype(p: Precision) -> FloatDType {
     }
 }
 
-fn unsupported(field: &dyn Fn() -> String, what: &str, for_whom: &str) -> DragError {
-    DragError::Constraint {
-        at: "solver.path".into(),
-        message: format!(
-            "`{what}` is only for {for_whom}; {} has the reference path",
-            field()
-        ),
-    }
-}
-
 impl EditField for ProceduralField {
     fn energy_path<'a>(
         &'a self,
@@ -124,7 +114,13 @@ impl EditField for ProceduralField {
                 Box::new(ProceduralPath::new(&self.model, constraints))
             }
             DerivativePath::Fast => {
-                return Err(unsupported(&|| self.describe(), "fast", "decoders"));
+                return Err(DragError::Constraint {
+                    at: "solver.path".into(),
+                    message: format!(
+                        "`fast` is only for decoders; {} has the reference path",
+                        self.describe()
+                    ),
+                });
             }
             DerivativePath::Reference => Box::new(BurnPath {
                 field: self,

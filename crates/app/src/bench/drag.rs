@@ -344,29 +344,31 @@ struct CaseResult {
     baseline: Outcome,
 }
 
-/// Whether θ* keeps the local shape at the features (relative |Δκ| ≤ 2 %, the normal
-/// within 1°) and whether any feature is on a flat region.
-fn local_shape(
-    model: &Model,
-    theta0: &[f64],
-    target: &[f64],
-    pairs: &[(Vec<f64>, Vec<f64>)],
-) -> (bool, bool) {
+/// The unit normal and the principal curvatures of the model at θ at each point.
+fn local_frames(model: &Model, theta: &[f64], points: &[Vec<f64>]) -> Vec<Frame> {
     use idrag_field::curvature::{curvatures, normal};
-    let at = |theta: &[f64], p: &[f64]| {
-        let f = ProceduralField::new(model.clone(), theta.to_vec());
-        let d = &idrag_field::reference::derivatives(&f, theta, &[p.to_vec()])[0];
-        (normal(&d.grad), curvatures(&d.grad, &d.hess))
-    };
+    let f = ProceduralField::new(model.clone(), theta.to_vec());
+    idrag_field::reference::derivatives(&f, theta, points)
+        .iter()
+        .map(|d| (normal(&d.grad), curvatures(&d.grad, &d.hess)))
+        .collect()
+}
+
+/// A surface point's unit normal and principal curvatures.
+type Frame = (Vec<f64>, Vec<f64>);
+
+/// Whether θ* keeps the local shape at the features (relative |Δκ| ≤ 2 %, the normal
+/// within 1°), from the frames at the sources (θ₀) and at the targets (θ*), and
+/// whether any feature is on a flat region.
+fn local_shape(before: &[Frame], after: &[Frame]) -> (bool, bool) {
     let (mut preserved, mut flat) = (true, false);
-    for (p, q) in pairs {
-        let ((n0, k0), (n1, k1)) = (at(theta0, p), at(target, q));
+    for ((n0, k0), (n1, k1)) in before.iter().zip(after) {
         let scale = k0.iter().fold(1.0f64, |m, k| m.max(k.abs()));
         let dk = k0
             .iter()
-            .zip(&k1)
+            .zip(k1)
             .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-        let cos: f64 = n0.iter().zip(&n1).map(|(a, b)| a * b).sum();
+        let cos: f64 = n0.iter().zip(n1).map(|(a, b)| a * b).sum();
         preserved &= dk / scale <= 0.02 && cos.clamp(-1.0, 1.0).acos().to_degrees() <= 1.0;
         flat |= k0.iter().all(|k| k.abs() < 0.1);
     }
@@ -447,14 +449,12 @@ pub fn drag_bench(
                 continue;
             }
             let field = ProceduralField::new(model.clone(), theta0.clone());
+            let (sources, targets): (Vec<Vec<f64>>, Vec<Vec<f64>>) = pairs.iter().cloned().unzip();
+            let at_sources = local_frames(&model, &theta0, &sources);
             // Tangential if the drag is mostly along the surface at its source.
-            let tangential = pairs.iter().any(|(p, q)| {
-                let d =
-                    &idrag_field::reference::derivatives(&field, &theta0, std::slice::from_ref(p))
-                        [0];
-                let g = idrag_field::curvature::normal(&d.grad);
+            let tangential = pairs.iter().zip(&at_sources).any(|((p, q), (n, _))| {
                 let m = dist(p, q).max(1e-12);
-                let along: f64 = g
+                let along: f64 = n
                     .iter()
                     .zip(p.iter().zip(q))
                     .map(|(n, (a, b))| n * (b - a))
@@ -530,7 +530,8 @@ pub fn drag_bench(
                 })
             };
             let (ours, baseline) = (run(Method::Full)?, run(Method::Baseline)?);
-            let (preserved, flat) = local_shape(&model, &theta0, &target, &pairs);
+            let (preserved, flat) =
+                local_shape(&at_sources, &local_frames(&model, &target, &targets));
             rows.push(CaseResult {
                 model: b.model,
                 theta0: theta0.clone(),
