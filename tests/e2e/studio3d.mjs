@@ -5,9 +5,10 @@
 //
 // The server must have a 3D checkpoint open (`idrag studio --model checkpoints/tables
 // --shape 0`). The script waits for the mesh, orbits (and checks that no request
-// went to the server for it), clicks on the table top, drags upward, waits for the
-// edit and the new mesh, saves screenshots and the edit file, and prints a JSON
-// summary for the Rust test.
+// went to the server for it), clicks on the table top, drags upward in many small
+// moves (a live drag: the page must draw surfaces the server streams before the
+// release), waits for the edit's final surface, saves screenshots and the edit
+// file, and prints a JSON summary for the Rust test.
 
 import { args, check, launch } from "./browser.mjs";
 import { writeFileSync } from "node:fs";
@@ -61,10 +62,20 @@ try {
   await page.mouse.move(sx, sy);
   await page.mouse.down();
   await page.waitForFunction(() => document.getElementById("status").textContent.startsWith("source at"), null, { timeout: 20000 });
-  await page.mouse.move(sx, sy - 15, { steps: 3 });
-  await page.mouse.move(sx, sy - 30, { steps: 3 });
+  // A live drag: many small mouse moves, the server streaming surfaces back.
+  const versionAtPick = await page.evaluate(() => window.studio.mesh.version);
+  const dragStart = await page.evaluate(() => performance.now());
+  for (let i = 1; i <= 30; i++) {
+    await page.mouse.move(sx, sy - i);
+    await page.waitForTimeout(30);
+  }
+  await page.waitForFunction(() => window.studio.live.frames.length >= 3, null, { timeout: 30000 });
   const version0 = await page.evaluate(() => window.studio.mesh.version);
+  const live = await page.evaluate(() => window.studio.live);
   const released = await page.evaluate(() => performance.now());
+  check(version0 > versionAtPick, "no intermediate surface was drawn before the release");
+  check(live.final === null, "the drag ended before the release");
+  const moving = (released - dragStart) / 1000;
   await page.mouse.up();
   await page.waitForSelector("body[data-state=done], body[data-state=error]", { timeout: 120000 });
   const status = await page.locator("#status").textContent();
@@ -95,6 +106,8 @@ try {
   console.log(JSON.stringify({
     latent: after.theta, source: drag.source, target: drag.target,
     mesh: mesh1, release_to_surface_ms: releaseToSurface, edit_seconds: report.seconds, status,
+    intermediate_surfaces: live.frames.length, surfaces_per_second: live.frames.length / moving,
+    live_resolutions: live.frames.map((f) => f.resolution),
   }));
 } finally {
   await browser.close();

@@ -1,11 +1,13 @@
 //! `idrag bench`: speed figures (never timed tests).
 
-use crate::choices::{CurvatureForm, EditPath, Precision, TrainSize};
+use crate::choices::{CurvatureForm, EditPath, Precision, SolverMethod, TrainSize};
+use crate::commands::within;
 use crate::progress::bar;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use idrag_app::bench;
 use idrag_app::bench::drag::{CaseMode, DragBenchOptions, drag_bench, summary_line};
+use idrag_app::bench::neural::{NeuralDragOptions, neural_drag_bench};
 use std::path::PathBuf;
 
 #[derive(Subcommand, Debug)]
@@ -21,6 +23,52 @@ pub enum BenchCommand {
     Derivatives(BenchDerivatives),
     /// Drags with ground truth on procedural models: feature errors, Chamfer, time.
     Drag(BenchDrag),
+    /// Drags with ground truth on a decoder trained on tables or vases: Chamfer to the
+    /// intended shape, components, latent change, iterations, time.
+    NeuralDrag(BenchNeuralDrag),
+    /// The studio's live drag without the browser: surfaces per second while a scripted
+    /// mouse drags a point up, and the release-to-surface time.
+    Live(BenchLive),
+}
+
+#[derive(Args, Debug)]
+pub struct BenchLive {
+    /// A built-in model, model file or checkpoint.
+    #[arg(long, default_value = "checkpoints/tables")]
+    pub model: String,
+    /// A checkpoint's training shape.
+    #[arg(long)]
+    pub shape: Option<usize>,
+    /// How far the point is dragged (up, from the first crossing of the surface
+    /// below (0, 1, 0)).
+    #[arg(long, default_value_t = 0.14)]
+    pub length: f64,
+    /// Mouse moves, 16 ms apart.
+    #[arg(long, default_value_t = 60)]
+    pub moves: usize,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchNeuralDrag {
+    /// A checkpoint trained on procedural tables or vases.
+    #[arg(long, default_value = "checkpoints/tables")]
+    pub checkpoint: PathBuf,
+    #[arg(long, default_value_t = 24)]
+    pub cases: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long, value_enum, default_value_t = SolverMethod::Lm)]
+    pub solver: SolverMethod,
+    /// Marching-cubes resolution of the compared surfaces.
+    #[arg(long, default_value_t = 128, value_parser = within(idrag_limits::GRID_RESOLUTION))]
+    pub resolution: usize,
+    /// LM's longest target move per increment (default: the solver's).
+    #[arg(long)]
+    pub continuation_length: Option<f64>,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]
@@ -159,6 +207,18 @@ pub fn bench(c: BenchCommand) -> Result<()> {
             (a.json, bench::derivatives_bench(&o)?)
         }
         BenchCommand::Drag(a) => return drag(a),
+        BenchCommand::NeuralDrag(a) => return neural_drag(a),
+        BenchCommand::Live(a) => {
+            let mut source = idrag_app::ModelSource::named(a.model);
+            source.shape = a.shape;
+            let doc = idrag_studio::Opened::open(&source)?;
+            let o = idrag_studio::live::LiveBenchOptions {
+                length: a.length,
+                moves: a.moves,
+                ..Default::default()
+            };
+            (a.json, idrag_studio::live::live_bench(&doc, &o).map_err(anyhow::Error::msg)?)
+        }
     };
     report(json, v)
 }
@@ -194,6 +254,9 @@ pub struct BenchDrag {
     /// Freeze every parameter a case does not move, so that θ* is its one exact answer.
     #[arg(long)]
     pub unique: bool,
+    /// Adam (`--iterations`, stopping rule on) or Levenberg–Marquardt (its defaults).
+    #[arg(long, value_enum, default_value_t = SolverMethod::Lm)]
+    pub solver: SolverMethod,
     #[arg(long)]
     pub json: bool,
 }
@@ -206,6 +269,7 @@ pub fn drag(a: BenchDrag) -> Result<()> {
         iterations: a.iterations,
         curvature: a.curvature.into(),
         mode: CaseMode::unique_if(a.unique),
+        solver: a.solver.into(),
     };
     let v = drag_bench(&o, &mut |model, summary| {
         if !a.json {
@@ -220,6 +284,48 @@ pub fn drag(a: BenchDrag) -> Result<()> {
         for (name, s) in [("overall", &v["overall"])].into_iter().chain(strata) {
             println!("{:<20} {}", name.replace('_', " "), summary_line(s));
         }
+    }
+    Ok(())
+}
+
+pub fn neural_drag(a: BenchNeuralDrag) -> Result<()> {
+    let o = NeuralDragOptions {
+        checkpoint: a.checkpoint,
+        cases: a.cases,
+        seed: a.seed,
+        solver: a.solver.into(),
+        resolution: a.resolution,
+        continuation_length: a.continuation_length,
+    };
+    let pb = bar(o.cases as u64, "cases");
+    let v = neural_drag_bench(&o, &mut |i, c| {
+        pb.set_position(i as u64 + 1);
+        if !a.json {
+            pb.println(format!(
+                "case {i:>2}: shape {:>3} {} {:.3} -> {:.3} (drag {:.3})  chamfer unedited {:.4}  ours {:.4} ({} parts, {} it, {:.0} ms)  baseline {:.4} ({} parts, {} it)  truth {} parts",
+                c.shape,
+                c.param,
+                c.from,
+                c.to,
+                c.drag_length,
+                c.chamfer_unedited,
+                c.ours.chamfer,
+                c.ours.components,
+                c.ours.iterations,
+                c.ours.ms,
+                c.baseline.chamfer,
+                c.baseline.components,
+                c.baseline.iterations,
+                c.components_truth,
+            ));
+        }
+    })?;
+    pb.finish_and_clear();
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!("summary     {}", v["summary"]);
+        println!("local shape {}", v["local_shape"]);
     }
     Ok(())
 }

@@ -113,3 +113,13 @@ choice! {
         Trace,
     }
 }
+
+choice! {
+    /// Which optimiser an edit runs.
+    SolverMethod => idrag_drag::Optimizer {
+        /// Levenberg–Marquardt with continuation (the default).
+        Lm,
+        /// Adam, the paper's optimiser.
+        Adam,
+    }
+}

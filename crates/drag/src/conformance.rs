@@ -9,7 +9,7 @@
 //! turns a path constructor into a test.
 
 use crate::constraint::{Constraint, Kind, Terms};
-use crate::energy::{Evaluation, evaluate};
+use crate::energy::{Evaluation, evaluate, residuals};
 use crate::path::{At, EnergyPath};
 use burn_backend::FloatDType;
 use idrag_field::curvature::{curvatures, normal};
@@ -217,6 +217,7 @@ pub fn check(
         });
         agree(&got, &want, tol.agree, full).map_err(&label)?;
     }
+    check_residuals(field, path, case, baseline, tol).map_err(&label)?;
     let Some(fd) = tol.differences else {
         return Ok(());
     };
@@ -319,4 +320,98 @@ macro_rules! energy_path_conformance {
             }
         }
     };
+}
+
+/// The path's residuals: `Σ r² = E`, values and Jacobians against the reference
+/// path's (burn autodiff, one backward pass per residual), and with `differences`
+/// the Jacobians `∂r/∂θ`, `∂r/∂x` against central differences of its own residuals.
+fn check_residuals(
+    field: &impl Field,
+    path: &mut dyn EnergyPath,
+    case: &Case,
+    baseline: bool,
+    tol: Tolerance,
+) -> Result<(), String> {
+    let (cs, theta, xs) = (&case.constraints, &case.theta, &case.xs);
+    let at = |t: &[f64], x: &[Vec<f64>], path: &mut dyn EnergyPath, jacobian: bool| {
+        let x: Vec<Vec<f64>> = x.to_vec();
+        path.residuals(
+            At {
+                constraints: cs,
+                theta: t,
+                xs: &x,
+                baseline,
+                full: false,
+            },
+            jacobian,
+        )
+    };
+    let got = at(theta, xs, path, true);
+    let want = residuals(field, cs, theta, xs, baseline, false, FloatDType::F64, true);
+    let energy = path
+        .evaluate(At {
+            constraints: cs,
+            theta,
+            xs,
+            baseline,
+            full: false,
+        })
+        .energy;
+    if (got.energy() - energy).abs() > tol.agree * energy.abs().max(1e-6) {
+        return Err(format!("Σ r² = {} vs E = {energy}", got.energy()));
+    }
+    if got.values.len() != want.values.len() || got.owner != want.owner {
+        return Err(format!(
+            "{} residuals owned by {:?} vs the reference's {} by {:?}",
+            got.values.len(),
+            got.owner,
+            want.values.len(),
+            want.owner
+        ));
+    }
+    let all = |a: &[f64], b: &[f64], what: &str| -> Result<(), String> {
+        let scale = b.iter().fold(1e-6f64, |m, v| m.max(v.abs()));
+        match a.iter().zip(b).position(|(a, b)| (*a - *b).abs() > tol.agree * scale) {
+            None => Ok(()),
+            Some(i) => Err(format!("{what}[{i}]: {} vs {}", a[i], b[i])),
+        }
+    };
+    all(&got.values, &want.values, "r")?;
+    all(&got.d_theta, &want.d_theta, "∂r/∂θ")?;
+    all(&got.d_x, &want.d_x, "∂r/∂x")?;
+    let Some(fd) = tol.differences else {
+        return Ok(());
+    };
+    let (m, n, d) = (got.values.len(), theta.len(), xs[0].len());
+    let h = 1e-5;
+    let mut compare = |bump: &dyn Fn(&mut [f64], &mut [Vec<f64>], f64), column: &dyn Fn(usize) -> f64, what: String| {
+        let mut r = Vec::new();
+        for s in [h, -h] {
+            let (mut t, mut x) = (theta.clone(), xs.clone());
+            bump(&mut t, &mut x, s);
+            r.push(at(&t, &x, path, false).values);
+        }
+        for p in 0..m {
+            let diff = (r[0][p] - r[1][p]) / (2.0 * h);
+            // Relative to the entry and the residual, as the energy's check is: a
+            // residual of 1e7 (a curvature at a sharp rim) loses digits to rounding.
+            if (diff - column(p)).abs() > fd * (column(p).abs() + got.values[p].abs()).max(1e-4) {
+                return Err(format!("{what}, residual {p}: differences {diff} vs Jacobian {}", column(p)));
+            }
+        }
+        Ok(())
+    };
+    for k in 0..n {
+        compare(&|t, _, s| t[k] += s, &|p| got.d_theta[p * n + k], format!("∂r/∂θ[{k}]"))?;
+    }
+    for (i, c) in cs.iter().enumerate() {
+        if c.kind != Kind::Floating {
+            continue;
+        }
+        for e in 0..d {
+            let column = |p: usize| if got.owner[p] == i { got.d_x[p * d + e] } else { 0.0 };
+            compare(&|_, x, s| x[i][e] += s, &column, format!("∂r/∂x[{i}][{e}]"))?;
+        }
+    }
+    Ok(())
 }

@@ -88,18 +88,7 @@ pub(crate) fn dual_energy<const N: usize>(
     g: &[Dual<N>],
     h: &[Dual<N>],
 ) -> (Dual<N>, TermValues, Vec<f64>) {
-    let constant = |v: &[f64]| v.iter().map(|&x| Dual::constant(x)).collect();
-    let targets = Targets {
-        f0: Dual::constant(c.f0),
-        n0: constant(&c.n0),
-        tilted_n0: constant(&c.tilted_n0),
-        kappa: c
-            .k0
-            .iter()
-            .map(|k| Dual::constant(c.terms.alpha * k))
-            .collect(),
-    };
-    let (t, k) = terms(f, g, h, &targets);
+    let (t, k) = terms(f, g, h, &targets_of(c, f));
     let total = t
         .iter()
         .zip(weights(c, baseline))
@@ -223,4 +212,181 @@ pub fn evaluate<F: Field>(
             })
             .collect(),
     }
+}
+
+/// The residuals `r` of an edit with `E = |r|²` and their Jacobians, for
+/// Levenberg–Marquardt (SPEC §3, see [`residual_terms`] for the layout).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Residuals {
+    /// `r`, constraint by constraint.
+    pub values: Vec<f64>,
+    /// The constraint each residual belongs to.
+    pub owner: Vec<usize>,
+    /// `∂r/∂θ`, row-major `[values.len(), θ.len()]` (empty when not asked for).
+    pub d_theta: Vec<f64>,
+    /// `∂r/∂x` at the residual's own point, row-major `[values.len(), dim]`: the
+    /// floating points' columns (zeros for drags and pins; empty when not asked for).
+    pub d_x: Vec<f64>,
+}
+
+impl Residuals {
+    /// `|r|²`, the edit's energy.
+    pub fn energy(&self) -> f64 {
+        self.values.iter().map(|r| r * r).sum()
+    }
+}
+
+/// One constraint's residuals, in this order and only for terms of non-zero weight:
+/// level set `√w_L (f − f₀)`; orientation `√w_O (n × n₀)`; tilt `√w_T (n × R n₀)`;
+/// curvature `√w_K (κᵢ − α κᵢ⁰)`. The cross product (a scalar in 2D, three numbers in
+/// 3D) has `|n × n₀|² = 1 − (n · n₀)²` for unit vectors, so `Σ r² = E_C` exactly
+/// (eqs. 1, 3–5): Levenberg–Marquardt minimises the same energy as Adam.
+pub(crate) fn residual_terms<R: Real>(
+    f: &R,
+    g: &[R],
+    h: &[R],
+    t: &Targets<R>,
+    w: [f64; 4],
+) -> Vec<R> {
+    let cross = |a: &[R], b: &[R]| -> Vec<R> {
+        match a.len() {
+            2 => vec![a[0].clone() * b[1].clone() - a[1].clone() * b[0].clone()],
+            _ => vec![
+                a[1].clone() * b[2].clone() - a[2].clone() * b[1].clone(),
+                a[2].clone() * b[0].clone() - a[0].clone() * b[2].clone(),
+                a[0].clone() * b[1].clone() - a[1].clone() * b[0].clone(),
+            ],
+        }
+    };
+    let mut out = Vec::new();
+    if w[0] != 0.0 {
+        out.push((f.clone() - t.f0.clone()).mul_c(w[0].sqrt()));
+    }
+    let need_n = w[1] != 0.0 || w[2] != 0.0;
+    let n = if need_n { normal(g) } else { Vec::new() };
+    if w[1] != 0.0 {
+        out.extend(cross(&n, &t.n0).into_iter().map(|r| r.mul_c(w[1].sqrt())));
+    }
+    if w[2] != 0.0 {
+        out.extend(
+            cross(&n, &t.tilted_n0)
+                .into_iter()
+                .map(|r| r.mul_c(w[2].sqrt())),
+        );
+    }
+    if w[3] != 0.0 {
+        let k = curvatures(g, h);
+        out.extend(
+            k.into_iter()
+                .zip(&t.kappa)
+                .map(|(a, b)| (a - b.clone()).mul_c(w[3].sqrt())),
+        );
+    }
+    out
+}
+
+/// How many residuals a constraint has in `dim` dimensions (see [`residual_terms`]).
+pub(crate) fn residual_count(c: &Constraint, baseline: bool, dim: usize) -> usize {
+    let w = weights(c, baseline);
+    let (cross, kappa) = if dim == 2 { (1, 1) } else { (3, 2) };
+    [1, cross, cross, kappa]
+        .iter()
+        .zip(w)
+        .filter(|(_, w)| *w != 0.0)
+        .map(|(n, _)| n)
+        .sum()
+}
+
+/// A constraint's comparison targets as constants of any [`Real`] like `like`.
+pub(crate) fn targets_of<R: Real>(c: &Constraint, like: &R) -> Targets<R> {
+    let constant = |v: &[f64]| v.iter().map(|&x| like.lit(x)).collect();
+    Targets {
+        f0: like.lit(c.f0),
+        n0: constant(&c.n0),
+        tilted_n0: constant(&c.tilted_n0),
+        kappa: c.k0.iter().map(|k| like.lit(c.terms.alpha * k)).collect(),
+    }
+}
+
+/// One constraint's residuals as dual numbers, from `f`, `∇f` and `∇²f` (row-major)
+/// as duals: what the kernel and the procedural jets paths each need per constraint.
+pub(crate) fn dual_residuals<const N: usize>(
+    c: &Constraint,
+    baseline: bool,
+    f: &Dual<N>,
+    g: &[Dual<N>],
+    h: &[Dual<N>],
+) -> Vec<Dual<N>> {
+    residual_terms(f, g, h, &targets_of(c, f), weights(c, baseline))
+}
+
+/// The residuals at θ and the points `xs` on burn autodiff (the reference and fast
+/// paths): one graph per constraint for the values, and with `jacobian` one more per
+/// residual (a graph is consumed by its backward pass), so this is the reference
+/// the kernels' Jacobians are checked against, not a fast path.
+#[allow(clippy::too_many_arguments)]
+pub fn residuals<F: Field>(
+    field: &F,
+    constraints: &[Constraint],
+    theta: &[f64],
+    xs: &[Vec<f64>],
+    baseline: bool,
+    fast: bool,
+    dtype: FloatDType,
+    jacobian: bool,
+) -> Residuals {
+    let dev = Default::default();
+    let dim = field.dim();
+    // θ and the one point of constraint `i` as tracked tensors, and its residuals.
+    let graph = |i: usize| {
+        let th: Vec<FloatTensor<L1>> = split_theta_as::<L1>(field, theta, &dev, dtype)
+            .into_iter()
+            .map(|t| L1::float_set_require_grad(t, true))
+            .collect();
+        let x: Vec<FloatTensor<L1>> = (0..dim)
+            .map(|c| L1::float_set_require_grad(T::<L1>::from_f64(&[xs[i][c]], &dev, dtype).0, true))
+            .collect();
+        let j = match fast {
+            true => field
+                .fast_jet::<L1>(&th, &x)
+                .unwrap_or_else(|| jet::<Flex, F>(field, &th, &x)),
+            false => jet::<Flex, F>(field, &th, &x),
+        };
+        let f = T(j.value);
+        let g: Vec<T<L1>> = j.grad.into_iter().map(T).collect();
+        let h: Vec<T<L1>> = j.hess.into_iter().map(T).collect();
+        let c = &constraints[i];
+        let r = residual_terms(&f, &g, &h, &targets_of(c, &f), weights(c, baseline));
+        (th, x, r)
+    };
+    let read = |t: &FloatTensor<L1>| T::<Flex>(L1::inner(t.clone())).to_f64()[0];
+    let mut out = Residuals::default();
+    for i in 0..constraints.len() {
+        let (_, _, r) = graph(i);
+        for v in &r {
+            out.values.push(read(&v.0));
+            out.owner.push(i);
+        }
+        if !jacobian {
+            continue;
+        }
+        for k in 0..r.len() {
+            let (th, x, r) = graph(i);
+            let grads = L1::backward(r[k].0.clone());
+            for (t, len) in th.iter().zip(field.theta_split()) {
+                match L1::grad(t, &grads) {
+                    Some(g) => out.d_theta.extend(T::<Flex>(g).to_f64()),
+                    None => out.d_theta.extend(std::iter::repeat_n(0.0, len)),
+                }
+            }
+            for c in &x {
+                let g = match constraints[i].kind {
+                    Kind::Floating => L1::grad(c, &grads).map_or(0.0, |g| T::<Flex>(g).to_f64()[0]),
+                    _ => 0.0,
+                };
+                out.d_x.push(g);
+            }
+        }
+    }
+    out
 }

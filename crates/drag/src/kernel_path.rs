@@ -5,7 +5,10 @@
 //! from the kernel's reverse pass. Same numbers as [`crate::evaluate`]; tested against it.
 
 use crate::constraint::{Constraint, Kind};
-use crate::energy::{Evaluation, dual_energy, weights};
+use crate::energy::{
+    Evaluation, Residuals, dual_energy, dual_residuals, residual_count, residual_terms, targets_of,
+    weights,
+};
 use crate::path::{At, EnergyPath};
 use idrag_field::dual::Dual;
 
@@ -23,6 +26,20 @@ pub struct KernelPath<F> {
     full: Workspace<F>,
     /// Only the orders the weights need, for the iterations.
     lean: Workspace<F>,
+    /// Each point repeated once per residual, for the Jacobian, with the residual
+    /// counts it was made for.
+    jacobian: Option<(Vec<usize>, Workspace<F>)>,
+    orders: Vec<Order>,
+}
+
+/// A point's jet `(f, ∇f, ∇²f)` as duals in its own `1 + d + d(d+1)/2` entries.
+fn jet_duals(j: &PointJet, d: usize) -> (D, Vec<D>, Vec<D>) {
+    let np = pairs(d).len();
+    let f = D::variable(j.value, 0);
+    let g: Vec<D> = (0..d).map(|k| D::variable(j.grad[k], 1 + k)).collect();
+    let p: Vec<D> = (0..np).map(|q| D::variable(j.pairs[q], 1 + d + q)).collect();
+    let h: Vec<D> = (0..d * d).map(|k| p[pair_index(d, k / d, k % d)]).collect();
+    (f, g, h)
 }
 
 /// The order of derivatives a constraint's weighted terms need.
@@ -43,7 +60,13 @@ impl<F: KernelFloat> KernelPath<F> {
         let full = kernel.workspace(&vec![Order::Hessian; constraints.len()]);
         let orders: Vec<Order> = constraints.iter().map(|c| order(c, baseline)).collect();
         let lean = kernel.workspace(&orders);
-        KernelPath { kernel, full, lean }
+        KernelPath {
+            kernel,
+            full,
+            lean,
+            jacobian: None,
+            orders,
+        }
     }
 }
 
@@ -78,12 +101,7 @@ impl<F: KernelFloat> EnergyPath for KernelPath<F> {
         let mut term_values = Vec::with_capacity(constraints.len());
         let mut curvatures = Vec::with_capacity(constraints.len());
         for (c, j) in constraints.iter().zip(&jets) {
-            let f = D::variable(j.value, 0);
-            let g: Vec<D> = (0..d).map(|k| D::variable(j.grad[k], 1 + k)).collect();
-            let p: Vec<D> = (0..pr.len())
-                .map(|q| D::variable(j.pairs[q], 1 + d + q))
-                .collect();
-            let h: Vec<D> = (0..d * d).map(|k| p[pair_index(d, k / d, k % d)]).collect();
+            let (f, g, h) = jet_duals(j, d);
             let (total, terms, k) = dual_energy(c, baseline, &f, &g, &h);
             energy += total.v;
             adjoints.push(PointJet {
@@ -119,5 +137,73 @@ impl<F: KernelFloat> EnergyPath for KernelPath<F> {
                 })
                 .collect(),
         }
+    }
+
+    /// The residuals from the lean forward pass; with `jacobian`, one forward and one
+    /// backward pass over a workspace that holds each point once per residual, seeded
+    /// with that residual's derivatives in the point's jet, so that the per-point
+    /// `∂/∂z` of the backward pass are the rows of `∂r/∂z`.
+    fn residuals(&mut self, at: At<'_>, jacobian: bool) -> Residuals {
+        let At {
+            constraints,
+            theta,
+            xs,
+            baseline,
+            ..
+        } = at;
+        let d = self.kernel.dim();
+        let mut out = Residuals::default();
+        if !jacobian {
+            let jets = self.kernel.forward(&mut self.lean, theta, xs);
+            for (i, (c, j)) in constraints.iter().zip(&jets).enumerate() {
+                let h: Vec<f64> = (0..d * d)
+                    .map(|k| j.pairs[pair_index(d, k / d, k % d)])
+                    .collect();
+                let r = residual_terms(&j.value, &j.grad, &h, &targets_of(c, &j.value), weights(c, baseline));
+                out.owner.extend(std::iter::repeat_n(i, r.len()));
+                out.values.extend(r);
+            }
+            return out;
+        }
+        let counts: Vec<usize> = constraints
+            .iter()
+            .map(|c| residual_count(c, baseline, d))
+            .collect();
+        if self.jacobian.as_ref().is_none_or(|(c, _)| *c != counts) {
+            let orders: Vec<Order> = self
+                .orders
+                .iter()
+                .zip(&counts)
+                .flat_map(|(&o, &n)| std::iter::repeat_n(o, n))
+                .collect();
+            self.jacobian = Some((counts.clone(), self.kernel.workspace(&orders)));
+        }
+        // One forward pass on the points, copied once per residual.
+        let jets = self.kernel.forward(&mut self.lean, theta, xs);
+        let ws = &mut self.jacobian.as_mut().expect("made above").1;
+        self.kernel.replicate(ws, &self.lean, &counts);
+        let np = pairs(d).len();
+        let mut adjoints = Vec::with_capacity(counts.iter().sum());
+        for (i, (c, j)) in constraints.iter().zip(&jets).enumerate() {
+            let (f, g, h) = jet_duals(j, d);
+            for r in dual_residuals(c, baseline, &f, &g, &h) {
+                out.values.push(r.v);
+                out.owner.push(i);
+                adjoints.push(PointJet {
+                    value: r.d[0],
+                    grad: r.d[1..1 + d].to_vec(),
+                    pairs: r.d[1 + d..1 + d + np].to_vec(),
+                });
+            }
+        }
+        let (gz, gx) = self.kernel.backward_points(ws, &adjoints);
+        for (k, (gz, gx)) in gz.into_iter().zip(gx).enumerate() {
+            out.d_theta.extend(gz);
+            match constraints[out.owner[k]].kind {
+                Kind::Floating => out.d_x.extend(gx),
+                _ => out.d_x.extend(std::iter::repeat_n(0.0, d)),
+            }
+        }
+        out
     }
 }

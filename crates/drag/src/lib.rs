@@ -24,23 +24,25 @@ pub mod conformance;
 mod constraint;
 mod energy;
 mod kernel_path;
+mod lm;
 mod path;
 mod procedural_path;
 mod solver;
 mod spec;
 
 pub use constraint::{Constraint, Kind, NEAR_SURFACE, ON_SURFACE, Terms, resolve};
-pub use energy::{Evaluation, TermValues, evaluate};
+pub use energy::{Evaluation, Residuals, TermValues, evaluate, residuals};
 pub use kernel_path::KernelPath;
 pub use path::{At, BurnPath, EditField, EnergyPath};
 pub use procedural_path::ProceduralPath;
 pub use solver::{
-    ConstraintReport, EditResult, Method, Problem, Report, SolveOptions, StopReason, check, solve,
-    solve_constraints,
+    ConstraintReport, EditResult, Method, Problem, Report, SolveOptions, Solver, Status, StopReason,
+    check, solve, solve_constraints,
 };
 pub use spec::{
-    ConstraintSpec, CurvatureSpec, DerivativePath, EditSpec, Precision, SolverSpec, Start,
-    TermsSpec, TiltSpec,
+    ADAM_ITERATIONS, CONTINUATION_LENGTH, ConstraintSpec, Continuation, CurvatureSpec,
+    DerivativePath, EditSpec, LM_ITERATIONS, Optimizer, Precision, SolverSpec, Start, TermsSpec,
+    TiltSpec,
 };
 
 /// Errors of an edit; each names the place in the edit file.

@@ -16,7 +16,7 @@
 
 use crate::DragError;
 use crate::constraint::Constraint;
-use crate::energy::{Evaluation, evaluate};
+use crate::energy::{Evaluation, Residuals, evaluate};
 use crate::kernel_path::KernelPath;
 use crate::procedural_path::ProceduralPath;
 use crate::spec::{DerivativePath, Precision, SolverSpec};
@@ -49,6 +49,9 @@ pub trait EnergyPath {
     }
     /// `E`, its terms, `f` and the curvatures at the points, `∂E/∂θ` and `∂E/∂x`.
     fn evaluate(&mut self, at: At<'_>) -> Evaluation;
+    /// The residuals `r` with `E = |r|²` (every weighted term, see [`Residuals`]) and,
+    /// with `jacobian`, `∂r/∂θ` and `∂r/∂x`: what Levenberg–Marquardt steps on.
+    fn residuals(&mut self, at: At<'_>, jacobian: bool) -> Residuals;
 }
 
 /// Burn autodiff on any field: stacked `Autodiff` (the reference), or forward jets
@@ -79,6 +82,18 @@ impl<F: Field> EnergyPath for BurnPath<'_, F> {
             at.baseline,
             fast,
             dtype,
+        )
+    }
+    fn residuals(&mut self, at: At<'_>, jacobian: bool) -> Residuals {
+        crate::energy::residuals(
+            self.field,
+            at.constraints,
+            at.theta,
+            at.xs,
+            at.baseline,
+            self.fast,
+            self.dtype,
+            jacobian,
         )
     }
 }

@@ -1,12 +1,13 @@
-//! The solver: Adam on θ (and on the floating points) from θ₀ (SPEC §3), with
-//! parameters kept in their ranges, frozen parameters, an optional stopping rule,
-//! and multi-step drags.
+//! The solver: Levenberg–Marquardt on the residuals or Adam on the energy, over θ
+//! and the floating points from θ₀ (SPEC §3), with parameters kept in their ranges,
+//! frozen parameters, stopping rules and drags solved in increments (continuation),
+//! behind one steerable [`Solver`].
 
 use crate::DragError;
 use crate::constraint::{Constraint, Kind, resolve};
-use crate::energy::TermValues;
-use crate::path::{At, EditField};
-use crate::spec::{EditSpec, SolverSpec};
+use crate::energy::{Evaluation, Residuals, TermValues};
+use crate::path::{At, EditField, EnergyPath};
+use crate::spec::{EditSpec, Optimizer, SolverSpec};
 use idrag_field::Field;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -81,6 +82,8 @@ pub struct ConstraintReport {
 pub struct Report {
     pub field: String,
     pub baseline: bool,
+    /// `lm` or `adam`.
+    pub method: &'static str,
     pub parameter_names: Vec<String>,
     pub theta0: Vec<f64>,
     pub theta: Vec<f64>,
@@ -196,17 +199,17 @@ fn check_solver(s: &SolverSpec) -> Result<(), DragError> {
         message,
     };
     idrag_limits::ITERATIONS
-        .check("iterations", s.iterations)
+        .check("iterations", s.iterations())
         .map_err(|e| bad("iterations", e.to_string()))?;
     idrag_limits::STEPS
         .check("steps", s.steps)
         .map_err(|e| bad("steps", e.to_string()))?;
-    if s.iterations * s.steps > idrag_limits::ITERATIONS.max as usize {
+    if s.iterations() * s.steps > idrag_limits::ITERATIONS.max as usize {
         return Err(bad(
             "steps",
             format!(
                 "iterations × steps = {} is more than {}, the limit on the {}",
-                s.iterations * s.steps,
+                s.iterations() * s.steps,
                 idrag_limits::ITERATIONS.max,
                 idrag_limits::ITERATIONS.what
             ),
@@ -222,6 +225,12 @@ fn check_solver(s: &SolverSpec) -> Result<(), DragError> {
         {
             return Err(bad(name, format!("must be a number ≥ 0, not {v}")));
         }
+    }
+    if !(s.continuation_length > 0.0 && s.continuation_length.is_finite()) {
+        return Err(bad(
+            "continuation_length",
+            format!("must be a positive number, not {}", s.continuation_length),
+        ));
     }
     if !(s.learning_rate > 0.0 && s.learning_rate.is_finite()) {
         return Err(bad(
@@ -242,9 +251,9 @@ struct Trace {
 }
 
 impl Trace {
-    fn new() -> Trace {
+    fn new(every: usize) -> Trace {
         Trace {
-            every: 10,
+            every,
             values: Vec::new(),
         }
     }
@@ -282,249 +291,676 @@ fn frozen_mask(names: &[String], freeze: &[String]) -> Result<Vec<bool>, DragErr
     Ok(frozen)
 }
 
-/// Runs the solver on a resolved problem.
+/// Runs the solver on a resolved problem: a [`Solver`] stepped until it is done
+/// (or the caller cancels), then its result.
 pub fn solve_constraints<F: EditField>(
     field: &F,
     problem: Problem,
     options: SolveOptions<'_>,
 ) -> Result<EditResult, DragError> {
-    let Problem {
-        constraints,
-        notes,
-        solver: s,
-        freeze,
-    } = problem;
-    let s = &s;
-    let baseline = options.method == Method::Baseline;
     let mut quiet = |_: usize, _: usize, _: f64| {};
     let progress = options.progress.unwrap_or(&mut quiet);
-    let not_cancelled = AtomicBool::new(false);
-    let cancel = options.cancel.unwrap_or(&not_cancelled);
-    let started = Instant::now();
-    check_solver(s)?;
-    let mut engine = field.energy_path(&constraints, s, baseline)?;
-    let names = field.theta_names();
-    let frozen = frozen_mask(&names, &freeze)?;
-    if frozen.iter().all(|f| *f) && !constraints.iter().any(|c| c.kind == Kind::Floating) {
-        return Err(DragError::Constraint {
-            at: "freeze".into(),
-            message: if names.is_empty() {
-                "the model has no parameters, so no edit can change it".into()
-            } else {
-                format!(
-                    "freezes every parameter ({}), so nothing can move",
-                    names.join(", ")
-                )
-            },
-        });
+    let mut solver = Solver::new(field, problem, options.method)?;
+    loop {
+        if options.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            solver.cancel();
+            break;
+        }
+        let status = solver.step()?;
+        progress(status.iteration, status.planned, status.energy);
+        if status.done {
+            break;
+        }
     }
-    let theta0 = field.theta0();
-    let bounds = field.theta_bounds();
-    let mut theta = theta0.clone();
-    let mut xs: Vec<Vec<f64>> = constraints.iter().map(|c| c.target.clone()).collect();
-    let before = engine.evaluate(At {
-        constraints: &constraints,
-        theta: &theta0,
-        xs: &targets(&constraints, 1, 1),
-        baseline,
-        full: true,
-    });
-    // A point where the field is not twice differentiable (a symmetry axis, a sharp
-    // edge) gives non-finite derivatives: name the constraint instead of failing later.
-    for (i, c) in before.curvatures.iter().enumerate() {
-        if !c.iter().all(|k| k.is_finite()) || !before.values[i].is_finite() {
+    Ok(solver.finish())
+}
+
+/// Where a [`Solver`] is after one iteration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Status {
+    /// Iterations run so far (all steps).
+    pub iteration: usize,
+    /// Iterations the solve may take at most (steps × iterations per step).
+    pub planned: usize,
+    /// The energy at the iteration's start.
+    pub energy: f64,
+    /// The increment of the drag (1-based) and how many there are.
+    pub step: usize,
+    pub steps: usize,
+    /// True when the last increment has stopped: more `step` calls do nothing until a
+    /// [`Solver::retarget`].
+    pub done: bool,
+}
+
+/// The optimiser's own state within one increment.
+enum State {
+    Adam { theta: Adam, x: Adam },
+    /// The damping λ, and the residuals with their Jacobian at the current unknowns
+    /// (kept while steps are rejected, dropped when one is taken).
+    Lm { lambda: f64, at: Option<Residuals> },
+}
+
+/// LM's damping at the start of each increment, and its bounds (SPEC §3; as the
+/// reference: λ / 3 after a step that lowers E, × 4 after one that does not).
+const LM_LAMBDA0: f64 = 1e-3;
+const LM_LAMBDA_MIN: f64 = 1e-9;
+/// Above this λ the step is a vanishing gradient step: no direction lowers E.
+const LM_LAMBDA_MAX: f64 = 1e10;
+/// LM stops an increment that is not the last at this energy: later increments
+/// start from there, and the last one is solved to `stop_energy`.
+const LM_INTERMEDIATE_ENERGY: f64 = 1e-8;
+/// LM's defaults for the stopping rules of the last increment (|r| ≈ 1e-7).
+const LM_STOP_ENERGY: f64 = 1e-14;
+const LM_STOP_TOLERANCE: f64 = 1e-10;
+
+/// A solve that a front end steers: [`new`](Solver::new) resolves nothing (the
+/// problem is resolved), checks the settings and evaluates the start;
+/// [`step`](Solver::step) runs one iteration; [`retarget`](Solver::retarget) moves
+/// the drag targets (a live drag in the studio) and solves on from the current θ;
+/// [`finish`](Solver::finish) gives the result with its report. [`solve`] is this
+/// loop on top.
+///
+/// A drag is solved in increments (SPEC §3, Fig. 8): each moves the targets a
+/// fraction of the way from where the last left them, and is solved from the last
+/// one's θ. Adam: `steps` increments of `iterations` each, as the paper's solver.
+/// LM: with `continuation: auto`, as many as keep every increment's target move
+/// within `continuation_length`; each stops on its energy, a step too small to
+/// matter, or a damping too large to lower E.
+pub struct Solver<'a> {
+    engine: Box<dyn EnergyPath + 'a>,
+    describe: String,
+    dim: usize,
+    names: Vec<String>,
+    bounds: Option<Vec<(f64, f64)>>,
+    frozen: Vec<bool>,
+    freeze: Vec<String>,
+    theta0: Vec<f64>,
+    constraints: Vec<Constraint>,
+    notes: Vec<String>,
+    spec: SolverSpec,
+    baseline: bool,
+    theta: Vec<f64>,
+    /// The evaluation points: each drag's current increment target, pins' points,
+    /// floating points where they are.
+    xs: Vec<Vec<f64>>,
+    /// The current run of increments: from where, and how many.
+    from: Vec<Vec<f64>>,
+    step: usize,
+    steps: usize,
+    /// Increments run before the current run (earlier retargets).
+    steps_before: usize,
+    state: State,
+    it_in_step: usize,
+    iterations: usize,
+    history: Vec<f64>,
+    trace: Trace,
+    best: (f64, usize, Vec<f64>, Vec<Vec<f64>>),
+    step_start: f64,
+    stop_reason: StopReason,
+    done: bool,
+    before: Evaluation,
+    started: Instant,
+}
+
+impl<'a> Solver<'a> {
+    /// A solver for a resolved problem on `field`, at θ₀.
+    pub fn new<F: EditField>(
+        field: &'a F,
+        problem: Problem,
+        method: Method,
+    ) -> Result<Solver<'a>, DragError> {
+        let Problem {
+            constraints,
+            notes,
+            solver: spec,
+            freeze,
+        } = problem;
+        let baseline = method == Method::Baseline;
+        check_solver(&spec)?;
+        let mut engine = field.energy_path(&constraints, &spec, baseline)?;
+        let names = field.theta_names();
+        let frozen = frozen_mask(&names, &freeze)?;
+        if frozen.iter().all(|f| *f) && !constraints.iter().any(|c| c.kind == Kind::Floating) {
             return Err(DragError::Constraint {
-                at: format!("constraints[{i}]"),
-                message: format!(
-                    "the field's derivatives are not finite at {:?} (the surface is not twice differentiable there: a sharp edge or a symmetry axis); move the point",
-                    constraints[i].target
-                ),
+                at: "freeze".into(),
+                message: if names.is_empty() {
+                    "the model has no parameters, so no edit can change it".into()
+                } else {
+                    format!(
+                        "freezes every parameter ({}), so nothing can move",
+                        names.join(", ")
+                    )
+                },
             });
         }
-    }
-    let (mut iterations, mut stop_reason, mut trace) = (0, StopReason::Iterations, Trace::new());
-    let mut notes = notes;
-    // The lowest energy of the last step and where it was, kept in case the iterates
-    // end higher than the step began (a learning rate too large for the problem).
-    let mut best = (f64::INFINITY, 0, theta.clone(), xs.clone());
-    let mut step_start = f64::INFINITY;
-    'steps: for step in 1..=s.steps {
-        // Multi-step drags: the targets move in `steps` increments (SPEC §3, Fig. 8).
-        let goal = targets(&constraints, step, s.steps);
-        for (i, c) in constraints.iter().enumerate() {
-            if c.kind != Kind::Floating {
-                xs[i] = goal[i].clone();
-            }
-        }
-        let mut adam_theta = Adam::new(theta.len());
-        let mut adam_x = Adam::new(xs.len() * field.dim());
-        let mut history: Vec<f64> = Vec::new();
-        trace = Trace::new();
-        best.0 = f64::INFINITY;
-        stop_reason = StopReason::Iterations;
-        for it in 0..s.iterations {
-            if cancel.load(Ordering::Relaxed) {
-                stop_reason = StopReason::Cancelled;
-                break 'steps;
-            }
-            let ev = engine.evaluate(At {
-                constraints: &constraints,
-                theta: &theta,
-                xs: &xs,
-                baseline,
-                full: false,
-            });
-            if !ev.energy.is_finite() {
-                return Err(DragError::NonFinite { iteration: it });
-            }
-            history.push(ev.energy);
-            trace.record(it, ev.energy);
-            if it == 0 {
-                step_start = ev.energy;
-            }
-            if ev.energy < best.0 {
-                best = (ev.energy, it, theta.clone(), xs.clone());
-            }
-            progress(
-                (step - 1) * s.iterations + it,
-                s.steps * s.iterations,
-                ev.energy,
-            );
-            iterations += 1;
-            if s.stop_energy.is_some_and(|e| ev.energy <= e) {
-                stop_reason = StopReason::EnergyThreshold;
-                break;
-            }
-            if let Some(tol) = s.stop_tolerance {
-                let w = s.stop_window.max(1);
-                if history.len() > w {
-                    let old = history[history.len() - 1 - w];
-                    if (old - ev.energy).abs() <= tol * old.abs().max(1e-12) {
-                        stop_reason = StopReason::Converged;
-                        break;
-                    }
-                }
-            }
-            let mut g = ev.grad_theta.clone();
-            for (gi, f) in g.iter_mut().zip(&frozen) {
-                if *f {
-                    *gi = 0.0;
-                }
-            }
-            let previous = s.stop_step.map(|_| theta.clone());
-            adam_theta.step(&mut theta, &g, s.learning_rate);
-            if let Some(b) = &bounds {
-                for (t, (lo, hi)) in theta.iter_mut().zip(b) {
-                    *t = t.clamp(*lo, *hi);
-                }
-            }
-            for (t, (f, t0)) in theta.iter_mut().zip(frozen.iter().zip(&theta0)) {
-                if *f {
-                    *t = *t0;
-                }
-            }
-            if let (Some(tol), Some(prev)) = (s.stop_step, &previous) {
-                let step = largest_step(prev, &theta, bounds.as_deref());
-                if step <= tol {
-                    stop_reason = StopReason::SmallStep;
-                    break;
-                }
-            }
-            let mut flat: Vec<f64> = xs.iter().flatten().copied().collect();
-            let gx: Vec<f64> = ev.grad_x.iter().flatten().copied().collect();
-            adam_x.step(&mut flat, &gx, s.learning_rate);
-            for (i, c) in constraints.iter().enumerate() {
-                if c.kind == Kind::Floating {
-                    let d = field.dim();
-                    xs[i] = flat[i * d..(i + 1) * d].to_vec();
-                }
-            }
-        }
-    }
-    let mut after = engine.evaluate(At {
-        constraints: &constraints,
-        theta: &theta,
-        xs: &xs,
-        baseline,
-        full: true,
-    });
-    if after.energy > step_start && best.0 < after.energy {
-        notes.push(format!(
-            "the iterations ended at E = {:.3e}, above the step's start ({step_start:.3e}); kept the best iterate (iteration {}, E = {:.3e}); a smaller learning_rate may do better",
-            after.energy, best.1, best.0
-        ));
-        (theta, xs) = (best.2, best.3);
-        after = engine.evaluate(At {
+        let theta0 = field.theta0();
+        let before = engine.evaluate(At {
             constraints: &constraints,
-            theta: &theta,
-            xs: &xs,
+            theta: &theta0,
+            xs: &targets(&constraints, 1, 1),
             baseline,
             full: true,
         });
-    }
-    let reports = constraints
-        .iter()
-        .enumerate()
-        .map(|(i, c)| {
-            let w = crate::energy::weights(c, baseline);
-            let floating = c.kind == Kind::Floating;
-            ConstraintReport {
-                kind: c.kind,
-                source: c.source.clone(),
-                target: c.target.clone(),
-                given: c.given.clone(),
-                weights: TermValues {
-                    level_set: w[0],
-                    orientation: w[1],
-                    tilt: w[2],
-                    curvature: w[3],
-                },
-                terms_before: before.terms[i].clone(),
-                terms_after: after.terms[i].clone(),
-                residual: if floating {
-                    xs[i]
-                        .iter()
-                        .zip(&c.source)
-                        .map(|(a, b)| (a - b).powi(2))
-                        .sum::<f64>()
-                        .sqrt()
-                } else {
-                    after.values[i].abs()
-                },
-                final_position: floating.then(|| xs[i].clone()),
-                curvature_target: c.k0.iter().map(|k| k * c.terms.alpha).collect(),
-                curvature_before: before.curvatures[i].clone(),
-                curvature_after: after.curvatures[i].clone(),
+        // A point where the field is not twice differentiable (a symmetry axis, a sharp
+        // edge) gives non-finite derivatives: name the constraint instead of failing later.
+        for (i, c) in before.curvatures.iter().enumerate() {
+            if !c.iter().all(|k| k.is_finite()) || !before.values[i].is_finite() {
+                return Err(DragError::Constraint {
+                    at: format!("constraints[{i}]"),
+                    message: format!(
+                        "the field's derivatives are not finite at {:?} (the surface is not twice differentiable there: a sharp edge or a symmetry axis); move the point",
+                        constraints[i].target
+                    ),
+                });
             }
+        }
+        let from: Vec<Vec<f64>> = constraints.iter().map(|c| c.source.clone()).collect();
+        let xs = from.clone();
+        let mut solver = Solver {
+            engine,
+            describe: field.describe(),
+            dim: field.dim(),
+            names,
+            bounds: field.theta_bounds(),
+            frozen,
+            freeze,
+            theta: theta0.clone(),
+            theta0,
+            constraints,
+            notes,
+            spec,
+            baseline,
+            xs,
+            from,
+            step: 0,
+            steps: 0,
+            steps_before: 0,
+            state: State::Lm {
+                lambda: LM_LAMBDA0,
+                at: None,
+            },
+            it_in_step: 0,
+            iterations: 0,
+            history: Vec::new(),
+            trace: Trace::new(10),
+            best: (f64::INFINITY, 0, Vec::new(), Vec::new()),
+            step_start: f64::INFINITY,
+            stop_reason: StopReason::Iterations,
+            done: false,
+            before,
+            started: Instant::now(),
+        };
+        solver.plan();
+        Ok(solver)
+    }
+
+    /// A solver for an edit file on `field`: its constraints resolved at θ₀.
+    pub fn from_spec<F: EditField>(
+        field: &'a F,
+        spec: &EditSpec,
+        method: Method,
+    ) -> Result<Solver<'a>, DragError> {
+        let (constraints, notes) = resolve(field, spec)?;
+        let problem = Problem {
+            constraints,
+            notes,
+            solver: spec.solver.clone(),
+            freeze: spec.freeze.clone(),
+        };
+        Solver::new(field, problem, method)
+    }
+
+    /// θ now.
+    pub fn theta(&self) -> &[f64] {
+        &self.theta
+    }
+
+    /// The constraints, with their current targets.
+    pub fn constraints(&self) -> &[Constraint] {
+        &self.constraints
+    }
+
+    /// Plans the increments from the current evaluation points to the targets and
+    /// starts the first.
+    fn plan(&mut self) {
+        self.from = self.xs.clone();
+        let longest = self
+            .constraints
+            .iter()
+            .zip(&self.from)
+            .filter(|(c, _)| c.kind == Kind::Drag)
+            .map(|(c, x)| distance(&c.target, x))
+            .fold(0.0, f64::max);
+        self.steps_before += self.step;
+        self.steps = self.spec.steps_for(longest);
+        self.step = 0;
+        self.done = false;
+        self.next_step();
+    }
+
+    /// Starts the next increment: its targets, a fresh optimiser state.
+    fn next_step(&mut self) {
+        self.step += 1;
+        let t = self.step as f64 / self.steps as f64;
+        for (i, c) in self.constraints.iter().enumerate() {
+            if c.kind != Kind::Floating {
+                self.xs[i] = self.from[i]
+                    .iter()
+                    .zip(&c.target)
+                    .map(|(p, q)| p + (q - p) * t)
+                    .collect();
+            }
+        }
+        self.state = match self.spec.method {
+            Optimizer::Adam => State::Adam {
+                theta: Adam::new(self.theta.len()),
+                x: Adam::new(self.xs.len() * self.dim),
+            },
+            Optimizer::Lm => State::Lm {
+                lambda: LM_LAMBDA0,
+                at: None,
+            },
+        };
+        self.history.clear();
+        self.trace = Trace::new(match self.spec.method {
+            Optimizer::Adam => 10,
+            Optimizer::Lm => 1,
+        });
+        self.best.0 = f64::INFINITY;
+        self.stop_reason = StopReason::Iterations;
+        self.it_in_step = 0;
+    }
+
+    /// New targets for the drags (one per constraint, in order; pins and floating
+    /// points keep theirs and their entries must be their current targets). The
+    /// solve goes on from the current θ, in increments planned from where the
+    /// drags are now.
+    pub fn retarget(&mut self, targets: &[Vec<f64>]) -> Result<(), DragError> {
+        if targets.len() != self.constraints.len() {
+            return Err(DragError::Constraint {
+                at: "targets".into(),
+                message: format!(
+                    "has {} points for {} constraints",
+                    targets.len(),
+                    self.constraints.len()
+                ),
+            });
+        }
+        for (i, (c, t)) in self.constraints.iter().zip(targets).enumerate() {
+            let at = format!("targets[{i}]");
+            if t.len() != self.dim || t.iter().any(|v| !v.is_finite()) {
+                return Err(DragError::Constraint {
+                    at,
+                    message: format!("must be {} finite numbers", self.dim),
+                });
+            }
+            if c.kind != Kind::Drag && *t != c.target {
+                return Err(DragError::Constraint {
+                    at,
+                    message: "is not a drag: its target cannot move".into(),
+                });
+            }
+        }
+        for (c, t) in self.constraints.iter_mut().zip(targets) {
+            c.target = t.clone();
+        }
+        self.plan();
+        Ok(())
+    }
+
+    /// Stops where it is: the result has [`StopReason::Cancelled`].
+    pub fn cancel(&mut self) {
+        self.stop_reason = StopReason::Cancelled;
+        self.done = true;
+    }
+
+    /// The energy at the current θ and points.
+    fn evaluate(&mut self, full: bool) -> Evaluation {
+        self.engine.evaluate(At {
+            constraints: &self.constraints,
+            theta: &self.theta,
+            xs: &self.xs,
+            baseline: self.baseline,
+            full,
         })
-        .collect();
-    let report = Report {
-        field: field.describe(),
-        baseline,
-        parameter_names: names,
-        theta0,
-        theta: theta.clone(),
-        frozen: freeze.to_vec(),
-        energy_before: before.energy,
-        energy_after: after.energy,
-        iterations,
-        steps: s.steps,
-        stop_reason,
-        stop_tolerance: s.stop_tolerance,
-        path: engine.name(),
-        precision: engine.precision(),
-        seconds: started.elapsed().as_secs_f64(),
-        notes,
-        constraints: reports,
-        energy_trace: trace.values,
-        energy_trace_every: trace.every,
-    };
-    Ok(EditResult {
-        theta,
-        constraints,
-        floating: xs,
-        report,
-    })
+    }
+
+    /// One iteration of the current increment; the next increment starts when this
+    /// one stops.
+    pub fn step(&mut self) -> Result<Status, DragError> {
+        if self.done {
+            return Ok(self.status(self.history.last().copied().unwrap_or(f64::NAN)));
+        }
+        let energy = match self.spec.method {
+            Optimizer::Adam => self.adam_iteration()?,
+            Optimizer::Lm => self.lm_iteration()?,
+        };
+        self.iterations += 1;
+        self.it_in_step += 1;
+        let stopped = self.stop_reason != StopReason::Iterations
+            || self.it_in_step >= self.spec.iterations();
+        if stopped {
+            if self.step < self.steps {
+                self.next_step();
+            } else {
+                self.done = true;
+            }
+        }
+        Ok(self.status(energy))
+    }
+
+    fn status(&self, energy: f64) -> Status {
+        Status {
+            iteration: self.iterations,
+            planned: (self.steps_before + self.steps) * self.spec.iterations(),
+            energy,
+            step: self.steps_before + self.step,
+            steps: self.steps_before + self.steps,
+            done: self.done,
+        }
+    }
+
+    /// Book-keeping of an iteration's starting energy: the trace, the step's start,
+    /// the best iterate; the relative and absolute stopping rules.
+    fn record(&mut self, energy: f64, stop_energy: Option<f64>, stop_tolerance: Option<f64>) -> Result<(), DragError> {
+        if !energy.is_finite() {
+            return Err(DragError::NonFinite {
+                iteration: self.iterations,
+            });
+        }
+        let it = self.it_in_step;
+        self.history.push(energy);
+        self.trace.record(it, energy);
+        if it == 0 {
+            self.step_start = energy;
+        }
+        if energy < self.best.0 {
+            self.best = (energy, it, self.theta.clone(), self.xs.clone());
+        }
+        if stop_energy.is_some_and(|e| energy <= e) {
+            self.stop_reason = StopReason::EnergyThreshold;
+        } else if let Some(tol) = stop_tolerance {
+            let w = match self.spec.method {
+                Optimizer::Adam => self.spec.stop_window.max(1),
+                Optimizer::Lm => 1,
+            };
+            let h = &self.history;
+            if h.len() > w {
+                let old = h[h.len() - 1 - w];
+                if (old - energy).abs() <= tol * old.abs().max(1e-12) {
+                    self.stop_reason = StopReason::Converged;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Frozen parameters back at θ₀, the others inside their ranges.
+    fn keep_in_bounds(&mut self) {
+        if let Some(b) = &self.bounds {
+            for (t, (lo, hi)) in self.theta.iter_mut().zip(b) {
+                *t = t.clamp(*lo, *hi);
+            }
+        }
+        for (t, (f, t0)) in self.theta.iter_mut().zip(self.frozen.iter().zip(&self.theta0)) {
+            if *f {
+                *t = *t0;
+            }
+        }
+    }
+
+    fn adam_iteration(&mut self) -> Result<f64, DragError> {
+        let ev = self.evaluate(false);
+        let s = self.spec.clone();
+        self.record(ev.energy, s.stop_energy, s.stop_tolerance)?;
+        if self.stop_reason != StopReason::Iterations {
+            return Ok(ev.energy);
+        }
+        let mut g = ev.grad_theta.clone();
+        for (gi, f) in g.iter_mut().zip(&self.frozen) {
+            if *f {
+                *gi = 0.0;
+            }
+        }
+        let previous = s.stop_step.map(|_| self.theta.clone());
+        let State::Adam { theta: at, x: ax } = &mut self.state else {
+            unreachable!("Adam's state in an Adam solve")
+        };
+        at.step(&mut self.theta, &g, s.learning_rate);
+        let mut flat: Vec<f64> = self.xs.iter().flatten().copied().collect();
+        let gx: Vec<f64> = ev.grad_x.iter().flatten().copied().collect();
+        ax.step(&mut flat, &gx, s.learning_rate);
+        self.keep_in_bounds();
+        if let (Some(tol), Some(prev)) = (s.stop_step, &previous)
+            && largest_step(prev, &self.theta, self.bounds.as_deref()) <= tol
+        {
+            self.stop_reason = StopReason::SmallStep;
+            return Ok(ev.energy);
+        }
+        let d = self.dim;
+        for (i, c) in self.constraints.iter().enumerate() {
+            if c.kind == Kind::Floating {
+                self.xs[i] = flat[i * d..(i + 1) * d].to_vec();
+            }
+        }
+        Ok(ev.energy)
+    }
+
+    /// One Levenberg–Marquardt trial (`lm.rs`): the damped step on the free unknowns
+    /// (θ entries neither frozen nor pressed against a bound, each scaled by its
+    /// range; the floating points), taken when it lowers `E`.
+    fn lm_iteration(&mut self) -> Result<f64, DragError> {
+        let State::Lm { at, .. } = &mut self.state else {
+            unreachable!("LM's state in an LM solve")
+        };
+        let r = match at.take() {
+            Some(r) => r,
+            None => self.engine.residuals(
+                At {
+                    constraints: &self.constraints,
+                    theta: &self.theta,
+                    xs: &self.xs,
+                    baseline: self.baseline,
+                    full: false,
+                },
+                true,
+            ),
+        };
+        let energy = r.energy();
+        let last = self.step == self.steps;
+        let s = &self.spec;
+        let stop_energy = if last {
+            s.stop_energy.unwrap_or(LM_STOP_ENERGY)
+        } else {
+            s.stop_energy.unwrap_or(0.0).max(LM_INTERMEDIATE_ENERGY)
+        };
+        let tolerance = s.stop_tolerance.unwrap_or(LM_STOP_TOLERANCE);
+        // The relative test compares taken steps only (a rejected trial repeats E).
+        self.record(energy, Some(stop_energy), None)?;
+        if self.stop_reason != StopReason::Iterations {
+            return Ok(energy);
+        }
+        // The unknowns: free θ entries (scaled by their range), then floating points.
+        let (d, nt, m) = (self.dim, self.theta.len(), r.values.len());
+        let gradient = |k: usize| -> f64 { (0..m).map(|p| r.d_theta[p * nt + k] * r.values[p]).sum() };
+        let mut columns: Vec<(usize, f64)> = Vec::new();
+        for k in 0..nt {
+            if self.frozen[k] {
+                continue;
+            }
+            let mut scale = 1.0;
+            if let Some(b) = &self.bounds {
+                let (lo, hi) = b[k];
+                scale = (hi - lo).max(1e-12);
+                let g = gradient(k);
+                // Pressed against a bound by the descent direction −g: held there.
+                if (self.theta[k] <= lo && g > 0.0) || (self.theta[k] >= hi && g < 0.0) {
+                    continue;
+                }
+            }
+            columns.push((k, scale));
+        }
+        let floating: Vec<usize> = (0..self.constraints.len())
+            .filter(|&i| self.constraints[i].kind == Kind::Floating)
+            .collect();
+        let n = columns.len() + floating.len() * d;
+        let mut j = vec![0.0; m * n];
+        for p in 0..m {
+            for (c, &(k, scale)) in columns.iter().enumerate() {
+                j[p * n + c] = r.d_theta[p * nt + k] * scale;
+            }
+            for (f, &i) in floating.iter().enumerate() {
+                if r.owner[p] == i {
+                    for e in 0..d {
+                        j[p * n + columns.len() + f * d + e] = r.d_x[p * d + e];
+                    }
+                }
+            }
+        }
+        let State::Lm { lambda, .. } = &self.state else {
+            unreachable!("LM's state in an LM solve")
+        };
+        let du = (n > 0)
+            .then(|| crate::lm::damped_step(&j, m, n, &r.values, *lambda))
+            .flatten();
+        let Some(du) = du else {
+            self.stop_reason = StopReason::Converged;
+            return Ok(energy);
+        };
+        let mut theta = self.theta.clone();
+        for (c, &(k, scale)) in columns.iter().enumerate() {
+            theta[k] += du[c] * scale;
+        }
+        let mut xs = self.xs.clone();
+        for (f, &i) in floating.iter().enumerate() {
+            for e in 0..d {
+                xs[i][e] += du[columns.len() + f * d + e];
+            }
+        }
+        if let Some(b) = &self.bounds {
+            for (t, (lo, hi)) in theta.iter_mut().zip(b) {
+                *t = t.clamp(*lo, *hi);
+            }
+        }
+        let trial = self.engine.residuals(
+            At {
+                constraints: &self.constraints,
+                theta: &theta,
+                xs: &xs,
+                baseline: self.baseline,
+                full: false,
+            },
+            false,
+        );
+        let State::Lm { lambda, at } = &mut self.state else {
+            unreachable!("LM's state in an LM solve")
+        };
+        let lowered = trial.energy();
+        if lowered < energy {
+            *lambda = (*lambda / 3.0).max(LM_LAMBDA_MIN);
+            if energy - lowered <= tolerance * energy {
+                self.stop_reason = StopReason::Converged;
+            }
+            let moved = largest_step(&self.theta, &theta, self.bounds.as_deref())
+                .max(xs.iter().zip(&self.xs).map(|(a, b)| distance(a, b)).fold(0.0, f64::max));
+            (self.theta, self.xs) = (theta, xs);
+            if self.spec.stop_step.is_some_and(|tol| moved <= tol) {
+                self.stop_reason = StopReason::SmallStep;
+            }
+        } else {
+            *lambda *= 4.0;
+            if *lambda > LM_LAMBDA_MAX {
+                self.stop_reason = StopReason::Converged;
+            }
+            *at = Some(r);
+        }
+        Ok(energy)
+    }
+
+    /// The result: θ, the floating points, and the report (evaluated at the end with
+    /// every term; Adam's best iterate of the last increment when the iterations
+    /// ended above where it began).
+    pub fn finish(mut self) -> EditResult {
+        let mut after = self.evaluate(true);
+        if after.energy > self.step_start && self.best.0 < after.energy && !self.best.2.is_empty() {
+            self.notes.push(format!(
+                "the iterations ended at E = {:.3e}, above the step's start ({:.3e}); kept the best iterate (iteration {}, E = {:.3e}); a smaller learning_rate may do better",
+                after.energy, self.step_start, self.best.1, self.best.0
+            ));
+            self.theta = std::mem::take(&mut self.best.2);
+            self.xs = std::mem::take(&mut self.best.3);
+            after = self.evaluate(true);
+        }
+        let (before, xs) = (&self.before, &self.xs);
+        let reports = self
+            .constraints
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let w = crate::energy::weights(c, self.baseline);
+                let floating = c.kind == Kind::Floating;
+                ConstraintReport {
+                    kind: c.kind,
+                    source: c.source.clone(),
+                    target: c.target.clone(),
+                    given: c.given.clone(),
+                    weights: TermValues {
+                        level_set: w[0],
+                        orientation: w[1],
+                        tilt: w[2],
+                        curvature: w[3],
+                    },
+                    terms_before: before.terms[i].clone(),
+                    terms_after: after.terms[i].clone(),
+                    residual: if floating {
+                        distance(&xs[i], &c.source)
+                    } else {
+                        after.values[i].abs()
+                    },
+                    final_position: floating.then(|| xs[i].clone()),
+                    curvature_target: c.k0.iter().map(|k| k * c.terms.alpha).collect(),
+                    curvature_before: before.curvatures[i].clone(),
+                    curvature_after: after.curvatures[i].clone(),
+                }
+            })
+            .collect();
+        let report = Report {
+            field: self.describe,
+            baseline: self.baseline,
+            method: self.spec.method.name(),
+            parameter_names: self.names,
+            theta0: self.theta0,
+            theta: self.theta.clone(),
+            frozen: self.freeze,
+            energy_before: before.energy,
+            energy_after: after.energy,
+            iterations: self.iterations,
+            steps: self.steps_before + self.steps,
+            stop_reason: self.stop_reason,
+            stop_tolerance: self.spec.stop_tolerance,
+            path: self.engine.name(),
+            precision: self.engine.precision(),
+            seconds: self.started.elapsed().as_secs_f64(),
+            notes: self.notes,
+            constraints: reports,
+            energy_trace: self.trace.values,
+            energy_trace_every: self.trace.every,
+        };
+        EditResult {
+            theta: self.theta,
+            constraints: self.constraints,
+            floating: self.xs,
+            report,
+        }
+    }
+}
+
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// The largest parameter change from `a` to `b`, each as a fraction of its range

@@ -132,14 +132,26 @@ pub struct TiltSpec {
     pub axis: Option<Vec<f64>>,
 }
 
-/// The optimiser (SPEC §3: Adam, 2000 iterations, no stopping rule by default).
+/// The optimiser: Levenberg–Marquardt with continuation by default, or the paper's
+/// Adam (SPEC §3: 2000 iterations, no stopping rule).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSpec {
-    pub iterations: usize,
+    pub method: Optimizer,
+    /// Iterations per step (default: Adam 2000, LM [`LM_ITERATIONS`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iterations: Option<usize>,
+    /// Adam's step size (LM has none).
     pub learning_rate: f64,
-    /// Move the targets in this many increments, each solved from the last.
+    /// Move the targets in at least this many increments, each solved from the last.
     pub steps: usize,
+    /// `auto` (LM's default): more increments where a drag is long, so that no step
+    /// moves a target by more than `continuation_length`; `off` (Adam's default):
+    /// `steps` increments.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub continuation: Option<Continuation>,
+    /// The longest target move of one increment under `continuation: auto`.
+    pub continuation_length: f64,
     /// Stop when the energy changes by less than this, relatively, over `stop_window` iterations.
     pub stop_tolerance: Option<f64>,
     pub stop_window: usize,
@@ -184,12 +196,80 @@ pub enum DerivativePath {
     Kernel,
 }
 
+/// Which optimiser moves θ.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Optimizer {
+    /// Levenberg–Marquardt on the residuals (`lm.rs`), the default.
+    #[default]
+    Lm,
+    /// Adam on the energy (the paper's optimiser).
+    Adam,
+}
+
+impl Optimizer {
+    pub fn name(self) -> &'static str {
+        match self {
+            Optimizer::Lm => "lm",
+            Optimizer::Adam => "adam",
+        }
+    }
+}
+
+/// How a drag is split into increments (see [`SolverSpec::continuation`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Continuation {
+    Auto,
+    Off,
+}
+
+/// LM's iterations per step by default: the reference converges in 2–10 per
+/// increment.
+pub const LM_ITERATIONS: usize = 60;
+/// Adam's iterations per step by default (the paper's 2000).
+pub const ADAM_ITERATIONS: usize = 2000;
+/// The longest target move of one increment under `continuation: auto`, chosen by
+/// `idrag bench neural-drag` (README, "Solvers").
+pub const CONTINUATION_LENGTH: f64 = 0.005;
+
+impl SolverSpec {
+    /// Iterations per step, the method's default when not given.
+    pub fn iterations(&self) -> usize {
+        self.iterations.unwrap_or(match self.method {
+            Optimizer::Lm => LM_ITERATIONS,
+            Optimizer::Adam => ADAM_ITERATIONS,
+        })
+    }
+    /// The continuation in force: as given, else `auto` for LM and `off` for Adam.
+    pub fn continuation(&self) -> Continuation {
+        self.continuation.unwrap_or(match self.method {
+            Optimizer::Lm => Continuation::Auto,
+            Optimizer::Adam => Continuation::Off,
+        })
+    }
+    /// How many increments a drag whose longest target move is `longest` takes.
+    pub fn steps_for(&self, longest: f64) -> usize {
+        match self.continuation() {
+            Continuation::Off => self.steps,
+            Continuation::Auto => {
+                let auto = (longest / self.continuation_length).ceil();
+                let cap = idrag_limits::STEPS.max as f64;
+                self.steps.max(auto.min(cap) as usize).max(1)
+            }
+        }
+    }
+}
+
 impl Default for SolverSpec {
     fn default() -> Self {
         SolverSpec {
-            iterations: 2000,
+            method: Optimizer::default(),
+            iterations: None,
             learning_rate: 1e-3,
             steps: 1,
+            continuation: None,
+            continuation_length: CONTINUATION_LENGTH,
             stop_tolerance: None,
             stop_window: 50,
             stop_energy: None,

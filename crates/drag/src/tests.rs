@@ -45,14 +45,14 @@ fn each_stopping_rule_fires_and_the_report_says_which() {
     };
     let full = edit(
         &f,
-        &spec(r#"{"iterations": 3000, "learning_rate": 0.003}"#),
+        &spec(r#"{"method": "adam", "iterations": 3000, "learning_rate": 0.003}"#),
         false,
     );
     assert_eq!(full.report.stop_reason, StopReason::Iterations);
     // An absolute energy threshold: stops as soon as E ≤ 1e-8, well before the cap.
     let e = edit(
         &f,
-        &spec(r#"{"iterations": 3000, "learning_rate": 0.003, "stop_energy": 1e-8}"#),
+        &spec(r#"{"method": "adam", "iterations": 3000, "learning_rate": 0.003, "stop_energy": 1e-8}"#),
         false,
     );
     assert_eq!(e.report.stop_reason, StopReason::EnergyThreshold);
@@ -62,7 +62,7 @@ fn each_stopping_rule_fires_and_the_report_says_which() {
     // circle's range 0.45 is 0.0067) until it is at the target, where it rings down.
     let e = edit(
         &f,
-        &spec(r#"{"iterations": 3000, "learning_rate": 0.003, "stop_step": 1e-4}"#),
+        &spec(r#"{"method": "adam", "iterations": 3000, "learning_rate": 0.003, "stop_step": 1e-4}"#),
         false,
     );
     assert_eq!(e.report.stop_reason, StopReason::SmallStep);
@@ -88,7 +88,7 @@ fn relative_curvature_is_the_weight_divided_by_the_source_s_curvature_scale() {
     let f = field("flower", &[]);
     let text = include_str!("../../../examples/figures/fig9a-flower-tangential.json");
     let mut spec = EditSpec::from_json(text).unwrap();
-    spec.solver.iterations = 300;
+    spec.solver.iterations = Some(300);
     let w = spec.constraints[0]
         .terms()
         .curvature
@@ -310,7 +310,7 @@ fn a_multi_step_drag_walks_the_target_in_increments() {
     let e = edit(
         &f,
         r#"{"constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.45, 0.0]}],
-           "solver": {"iterations": 400, "learning_rate": 0.003, "steps": 3}, "freeze": ["cx", "cy"]}"#,
+           "solver": {"method": "adam", "iterations": 400, "learning_rate": 0.003, "steps": 3}, "freeze": ["cx", "cy"]}"#,
         false,
     );
     assert_eq!(e.report.steps, 3);
@@ -914,4 +914,130 @@ fn a_point_without_second_derivatives_is_named() {
     .unwrap();
     let e = solve(&f, &spec, SolveOptions::default()).expect_err("an error");
     assert!(e.to_string().contains("constraints[0]"), "{e}");
+}
+
+// ---- Levenberg–Marquardt, continuation and the steerable solver ----
+
+const CIRCLE_DRAG: &str = r#"{"constraints": [{"kind": "drag", "source": [0.0, 0.3], "target": [0.0, 0.42],
+     "terms": {"orientation": 0.01, "curvature": 0.01}}], "freeze": ["cx", "cy"]}"#;
+
+#[test]
+fn lm_lands_a_circle_drag_in_a_few_iterations_per_increment() {
+    let f = field("circle", &[("radius", 0.3)]);
+    let e = edit(&f, CIRCLE_DRAG, false);
+    assert_eq!(e.report.method, "lm");
+    // 0.12 in increments of at most 0.005 (continuation auto).
+    assert_eq!(e.report.steps, 24);
+    assert!((e.theta[0] - 0.42).abs() < 1e-6, "radius {}", e.theta[0]);
+    assert!(e.report.constraints[0].residual < 1e-6);
+    // Each increment: about two damped steps and the iteration that sees E small.
+    assert!(
+        e.report.iterations <= 4 * e.report.steps,
+        "{} iterations",
+        e.report.iterations
+    );
+    // Continuation off: one increment, and LM still lands it on this easy problem.
+    let one = edit(
+        &f,
+        &CIRCLE_DRAG.replace(r#""freeze""#, r#""solver": {"continuation": "off"}, "freeze""#),
+        false,
+    );
+    assert_eq!(one.report.steps, 1);
+    assert!((one.theta[0] - 0.42).abs() < 1e-6, "radius {}", one.theta[0]);
+}
+
+#[test]
+fn lm_keeps_parameters_in_their_ranges_and_frozen_ones_still() {
+    // The circle's radius is at most 0.5: a drag to 0.6 ends on the bound with the
+    // residual left, and the centre (frozen) does not move.
+    let f = field("circle", &[("radius", 0.45)]);
+    let e = edit(
+        &f,
+        r#"{"constraints": [{"kind": "drag", "source": [0.0, 0.45], "target": [0.0, 0.6]}],
+           "freeze": ["cx", "cy"]}"#,
+        false,
+    );
+    assert_eq!(e.theta[0], 0.5, "radius {}", e.theta[0]);
+    assert_eq!(&e.theta[1..], &f.theta0()[1..]);
+    assert!((e.report.constraints[0].residual - 0.1).abs() < 1e-6);
+    assert!(e.theta.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn the_minimum_norm_step_leaves_unconstrained_directions_alone() {
+    // One drag on a circle with every parameter free: the radius and the centre can
+    // both move the point; the minimum-norm step moves each in proportion to how
+    // much it moves the point (in range-scaled units), and nothing else.
+    let f = field("circle", &[("radius", 0.3)]);
+    let e = edit(
+        &f,
+        r#"{"constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.34, 0.0]}],
+           "solver": {"continuation": "off"}}"#,
+        false,
+    );
+    // cy does not move the point at (0.3, 0) along x: it stays.
+    let cy = f.theta_names().iter().position(|n| n == "cy").unwrap();
+    assert!((e.theta[cy] - f.theta0()[cy]).abs() < 1e-9, "cy {}", e.theta[cy]);
+    assert!(e.report.constraints[0].residual < 1e-7);
+}
+
+#[test]
+fn a_steered_solver_retargets_from_where_it_is() {
+    let f = field("circle", &[("radius", 0.3)]);
+    let spec = EditSpec::from_json(CIRCLE_DRAG).unwrap();
+    let mut s = Solver::from_spec(&f, &spec, Method::Full).unwrap();
+    // Halfway first, as a mouse would pass it.
+    s.retarget(&[vec![0.0, 0.36]]).unwrap();
+    let mut n = 0;
+    while !s.step().unwrap().done {
+        n += 1;
+        assert!(n < 500, "the solver does not finish");
+    }
+    assert!((s.theta()[0] - 0.36).abs() < 1e-6, "radius {}", s.theta()[0]);
+    s.retarget(&[vec![0.0, 0.42]]).unwrap();
+    while !s.step().unwrap().done {}
+    let e = s.finish();
+    assert!((e.theta[0] - 0.42).abs() < 1e-6, "radius {}", e.theta[0]);
+    assert_eq!(e.report.constraints[0].target, vec![0.0, 0.42]);
+    // Bad targets are named.
+    let mut s = Solver::from_spec(&f, &spec, Method::Full).unwrap();
+    let err = s.retarget(&[vec![0.0]]).unwrap_err().to_string();
+    assert!(err.contains("targets[0]"), "{err}");
+    let err = s.retarget(&[]).unwrap_err().to_string();
+    assert!(err.contains("1 constraints"), "{err}");
+}
+
+#[test]
+fn lm_moves_floating_points_and_holds_pins() {
+    // The ellipse's tip dragged out with a pin on its top: both residuals vanish.
+    let f = field("ellipse", &[]);
+    let m = builtin("ellipse").unwrap();
+    let theta = m.defaults();
+    let tip = first_crossing(&f, &theta, [1.0, 0.0], [-1.0, 0.0]);
+    let top = first_crossing(&f, &theta, [0.0, 1.0], [0.0, -1.0]);
+    let side = first_crossing(&f, &theta, [-1.0, 0.7], [0.8, -0.6]);
+    let json = format!(
+        r#"{{"constraints": [
+             {{"kind": "drag", "source": [{}, {}], "target": [{}, {}]}},
+             {{"kind": "pin", "point": [{}, {}]}},
+             {{"kind": "floating", "point": [{}, {}], "terms": {{"curvature": 0.01}}}}]}}"#,
+        tip[0],
+        tip[1],
+        tip[0] + 0.05,
+        tip[1],
+        top[0],
+        top[1],
+        side[0],
+        side[1]
+    );
+    let e = edit(&f, &json, false);
+    assert!(e.report.constraints[0].residual < 1e-5, "{:?}", e.report.constraints[0]);
+    assert!(e.report.constraints[1].residual < 1e-5, "{:?}", e.report.constraints[1]);
+    assert!(e.report.energy_after < 1e-3 * e.report.energy_before.max(1e-9) + 1e-8);
+}
+
+/// The first crossing of the 2D field's surface along a ray.
+fn first_crossing(f: &ProceduralField, theta: &[f64], o: [f64; 2], d: [f64; 2]) -> Vec<f64> {
+    let value = |x: &[f64]| f.value(theta, x);
+    idrag_sdf::first_sign_change(&value, &o, &d, 0.0, 2.0, 0.001).expect("a crossing")
 }

@@ -319,6 +319,47 @@ impl<F: KernelFloat> SirenKernel<F> {
             .collect()
     }
 
+    /// Makes `dst` hold the forward pass last run on `src` with point `p` of `src`
+    /// repeated `copies[p]` times (`dst` made by [`workspace`](Self::workspace) with
+    /// each order repeated so), without running it again: the backward pass on `dst`
+    /// then takes one adjoint per copy (a residual's Jacobian row each).
+    pub fn replicate(&self, dst: &mut Workspace<F>, src: &Workspace<F>, copies: &[usize]) {
+        assert_eq!(copies.len(), src.rows.len(), "copies per point");
+        let d = self.dim;
+        let np = d * (d + 1) / 2;
+        let mut q = 0;
+        for (p, &n) in copies.iter().enumerate() {
+            let from = &src.rows[p];
+            for _ in 0..n {
+                let to = dst.rows[q].clone();
+                for (i, l) in self.layers.iter().enumerate() {
+                    let w = l.fan_out;
+                    let mut block = |a: usize, b: usize, len: usize| {
+                        dst.pre[i][b * w..(b + len) * w]
+                            .copy_from_slice(&src.pre[i][a * w..(a + len) * w]);
+                        if l.sine {
+                            dst.post[i][b * w..(b + len) * w]
+                                .copy_from_slice(&src.post[i][a * w..(a + len) * w]);
+                        }
+                    };
+                    block(from.value, to.value, 1);
+                    if let (Some(a), Some(b)) = (from.d1, to.d1) {
+                        block(a, b, d);
+                    }
+                    if let (Some(a), Some(b)) = (from.d2, to.d2) {
+                        block(a, b, np);
+                    }
+                    if l.sine {
+                        dst.sin[i][q * w..(q + 1) * w].copy_from_slice(&src.sin[i][p * w..(p + 1) * w]);
+                        dst.cos[i][q * w..(q + 1) * w].copy_from_slice(&src.cos[i][p * w..(p + 1) * w]);
+                    }
+                }
+                q += 1;
+            }
+        }
+        assert_eq!(q, dst.rows.len(), "copies vs the replicated workspace");
+    }
+
     /// Adds the `[z, x]` input's part of layer `l` (its weight rows from `offset`)
     /// and the bias: `z W_z + x W_x + b` on value rows, `W_x[c]` on `∂_c` rows.
     fn add_input(&self, l: &Layer<F>, offset: usize, ws: &Workspace<F>, pre: &mut [F]) {
@@ -360,9 +401,27 @@ impl<F: KernelFloat> SirenKernel<F> {
         ws: &mut Workspace<F>,
         adjoint: &[PointJet],
     ) -> (Vec<f64>, Vec<Vec<f64>>) {
+        let (gz, gx) = self.backward_points(ws, adjoint);
+        let mut sum = vec![0.0f64; self.latent];
+        for g in gz {
+            for (s, v) in sum.iter_mut().zip(g) {
+                *s += v;
+            }
+        }
+        (sum, gx)
+    }
+
+    /// As [`backward`](Self::backward), with `∂/∂z` kept apart for each point: with
+    /// one point per residual (a workspace whose points repeat), one pass gives every
+    /// row of the residuals' Jacobian `∂r/∂z` (Levenberg–Marquardt).
+    pub fn backward_points(
+        &self,
+        ws: &mut Workspace<F>,
+        adjoint: &[PointJet],
+    ) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
         let (d, lat) = (self.dim, self.latent);
         let total = ws.total;
-        let mut gz = vec![0.0f64; lat];
+        let mut gz = vec![vec![0.0f64; lat]; ws.rows.len()];
         let mut gx = vec![vec![0.0f64; d]; ws.rows.len()];
         let last = self.layers.len() - 1;
         // Adjoint of the output layer's pre-activation rows (its width is 1).
@@ -418,7 +477,7 @@ impl<F: KernelFloat> SirenKernel<F> {
                             s += *x * *y;
                         }
                         if k < lat {
-                            gz[k] += s.to_f64();
+                            gz[p][k] += s.to_f64();
                         } else {
                             gx[p][k - lat] += s.to_f64();
                         }

@@ -164,6 +164,11 @@ impl Mesh {
 
     /// Connected components: faces joined through shared vertices.
     pub fn components(&self) -> usize {
+        self.component_sizes().len()
+    }
+
+    /// The faces of each connected component, largest first.
+    pub fn component_sizes(&self) -> Vec<usize> {
         let mut parent: Vec<u32> = (0..self.vertices.len() as u32).collect();
         fn root(parent: &mut [u32], mut i: u32) -> u32 {
             while parent[i as usize] != i {
@@ -179,10 +184,13 @@ impl Mesh {
                 parent[b as usize] = a;
             }
         }
-        let mut roots: Vec<u32> = self.faces.iter().map(|f| root(&mut parent, f[0])).collect();
-        roots.sort_unstable();
-        roots.dedup();
-        roots.len()
+        let mut sizes: std::collections::HashMap<u32, usize> = Default::default();
+        for f in &self.faces {
+            *sizes.entry(root(&mut parent, f[0])).or_default() += 1;
+        }
+        let mut sizes: Vec<usize> = sizes.into_values().collect();
+        sizes.sort_unstable_by(|a, b| b.cmp(a));
+        sizes
     }
 
     /// Whether every edge is shared by exactly two faces (closed, manifold).

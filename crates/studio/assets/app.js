@@ -27,12 +27,17 @@ let orbit = null; // {from, orbit, elevation}
 let rendering = false;
 let pendingRender = false;
 let lastDrag = null; // the drag of the current edit, for drawing
+let live = null; // the live drag: {events, sending, pending, released}
+let surfaces = 0; // surfaces drawn (meshes in 3D, field images in 2D)
+const liveStats = { frames: [], final: null }; // {at, version, resolution, ms} of the last drag's surfaces
 
 window.studio = {
   get model() { return model; },
   get session() { return session; },
   get state() { return state; },
   get mesh() { return meshLoaded && { ...meshLoaded, version: meshView.version }; },
+  get surfaces() { return surfaces; },
+  get live() { return liveStats; },
   get camera() { return cam; },
   // The mesh under a pixel of the view (3D), as a click would find it.
   surfaceAt: (px, py) => (meshView ? meshView.intersect(cam, px, py, W) : null),
@@ -179,6 +184,7 @@ async function render() {
       const blob = await api("GET", sess(`/view?size=${FULL}&variant=${variant()}`));
       image = await createImageBitmap(blob);
     }
+    surfaces += 1;
     draw();
   } catch (e) {
     status(`render: ${e.message}`, true);
@@ -225,10 +231,10 @@ function showState() {
   $("extras").textContent = extras.length ? extras.map((x) => `${x.kind} at (${x.point.map((v) => fmt(v, 3)).join(", ")})`).join("; ") : "none";
 }
 
-async function refresh() {
+async function refresh(withRender = true) {
   state = await api("GET", sess(""));
   showState();
-  await render();
+  if (withRender) await render();
 }
 
 // ---- edits ----
@@ -257,16 +263,17 @@ function spec(source, target, kind = "drag") {
       constraints.push({ kind: "floating", point: x.point, terms: t });
     }
   }
-  return {
-    constraints,
-    solver: {
+  const solver = $("method").value === "adam"
+    ? {
+      method: "adam",
       iterations: Number($("iterations").value),
       learning_rate: Number($("lr").value),
       steps: Number($("steps").value),
       stop_tolerance: 1e-6,
       stop_window: 50,
-    },
-  };
+    }
+    : { method: "lm", steps: Number($("steps").value) };
+  return { constraints, solver };
 }
 
 async function follow(what) {
@@ -311,6 +318,110 @@ async function runEdit(source, target, kind = "drag") {
   await follow("editing");
 }
 
+// ---- live dragging ----
+// The drag starts on the server when the source is picked; every mouse move sends
+// the newest target (one request in flight, later moves replace the waiting one),
+// and the server streams back a surface for each θ it reaches (coarse while moving).
+// On release the server solves the drag as one edit and streams the full surface.
+
+function base64Bytes(b64) {
+  const bin = atob(b64);
+  const out = new Uint8Array(bin.length);
+  for (let i = 0; i < bin.length; i++) out[i] = bin.charCodeAt(i);
+  return out;
+}
+
+async function showSurface(ev) {
+  const f = JSON.parse(ev.data);
+  const bytes = base64Bytes(f.data);
+  if (f.format === "mesh") {
+    const info = meshView.setMesh(bytes.buffer);
+    meshLoaded = { ...info, ms: f.solve_ms + f.surface_ms, at: performance.now(), resolution: f.resolution };
+  } else {
+    image = await createImageBitmap(new Blob([bytes], { type: "image/png" }));
+  }
+  surfaces += 1;
+  const rec = { at: performance.now(), version: f.version, resolution: f.resolution, iteration: f.iteration, ms: f.solve_ms + f.surface_ms };
+  if (f.final) liveStats.final = rec; else liveStats.frames.push(rec);
+  draw();
+  if (f.final) {
+    endLive();
+    await refresh(false);
+    const r = state.edit && state.edit.report;
+    status(r ? `done: ${r.stop_reason} after ${r.iterations} iterations, E ${r.energy_after.toExponential(3)}` : "done");
+    $("cancel").disabled = true;
+    setState("done");
+  } else if (!live || !live.released) {
+    status(`dragging: ${f.iteration} iterations, E ${f.energy.toExponential(3)}, surface at ${f.resolution}`);
+  }
+}
+
+function endLive() {
+  if (live && live.events) live.events.close();
+  live = null;
+}
+
+async function startLive(source) {
+  liveStats.frames = [];
+  liveStats.final = null;
+  live = { events: null, sending: false, pending: null, released: null, ready: false };
+  const mine = live;
+  setState("running");
+  $("cancel").disabled = false;
+  try {
+    await api("POST", sess("/live"), { spec: spec(source, source), with_baseline: $("baseline").checked });
+  } catch (e) {
+    if (live === mine) endLive();
+    drag = null;
+    status(`edit refused: ${e.message}`, true);
+    setState("error");
+    draw();
+    return;
+  }
+  if (live !== mine) {
+    // The click ended before the drag started on the server: end it there too.
+    await api("DELETE", sess("/job")).catch(() => {});
+    return;
+  }
+  live.events = new EventSource(sess("/live/stream"));
+  live.events.addEventListener("surface", (ev) => { showSurface(ev).catch((e) => status(`surface: ${e.message}`, true)); });
+  live.events.addEventListener("end", async (ev) => {
+    const e = JSON.parse(ev.data);
+    endLive();
+    $("cancel").disabled = true;
+    await refresh();
+    if (e.state === "failed") { status(`edit failed: ${e.error}`, true); setState("error"); }
+    else { status("edit cancelled; the shape is unchanged"); setState("idle"); }
+  });
+  live.ready = true;
+  if (live.released) sendRelease(live.released);
+  else if (live.pending) sendTarget(live.pending);
+}
+
+async function sendTarget(target) {
+  if (!live) return;
+  live.pending = target;
+  if (live.sending || !live.ready || live.released) return;
+  live.sending = true;
+  while (live && live.pending && !live.released) {
+    const t = live.pending;
+    live.pending = null;
+    try { await api("POST", sess("/live/target"), { target: t }); } catch (e) { status(e.message, true); break; }
+  }
+  if (live) live.sending = false;
+}
+
+async function sendRelease(target) {
+  live.released = target;
+  if (!live.ready) return;
+  status("released: solving the drag as one edit");
+  try { await api("POST", sess("/live/release"), { target }); } catch (e) {
+    endLive();
+    status(`release: ${e.message}`, true);
+    setState("error");
+  }
+}
+
 // ---- mouse ----
 
 function pixel(ev) {
@@ -329,13 +440,20 @@ async function pickAt(px) {
   return api("POST", sess("/pick"), body);
 }
 
-function finishDrag() {
+async function finishDrag() {
   const d = drag;
   drag = null;
   const moved = Math.hypot(d.to[0] - d.from[0], d.to[1] - d.from[1]);
   if (moved < 2) {
+    // No drag: the live job ends without an edit.
+    if (live) {
+      endLive();
+      await api("DELETE", sess("/job")).catch(() => {});
+      await waitIdle();
+    }
     // A click with the tilt on turns the surface where it is (a pin with a tilt, Fig. 2).
     if ($("tilt").checked) { runEdit(d.source, d.source, "pin"); return; }
+    setState("idle");
     draw();
     status("drag the point to move it (or turn on tilt and click to tilt it in place)");
     return;
@@ -343,7 +461,16 @@ function finishDrag() {
   const target = targetOf(d);
   lastDrag = { source: d.source, target };
   draw();
-  runEdit(d.source, target);
+  if (live) sendRelease(target); else runEdit(d.source, target);
+}
+
+// Waits until the session's job has ended (a cancelled live drag).
+async function waitIdle() {
+  for (let i = 0; i < 100; i++) {
+    const j = await api("GET", sess("/job")).catch(() => null);
+    if (!j || j.state !== "running") return;
+    await new Promise((r) => setTimeout(r, 50));
+  }
 }
 
 canvas.addEventListener("mousedown", async (ev) => {
@@ -375,11 +502,18 @@ canvas.addEventListener("mousedown", async (ev) => {
   if (!drag) return;
   drag.source = hit.point;
   status(`source at (${hit.point.map((v) => v.toFixed(3)).join(", ")}): drag it`);
-  if (drag.up) finishDrag(); else draw();
+  if (drag.up) { finishDrag(); return; }
+  draw();
+  // A tilt pin is a click, not a live drag.
+  if (!$("tilt").checked) await startLive(hit.point);
+  if (drag && drag.source && live) sendTarget(targetOf(drag));
 });
 
 window.addEventListener("mousemove", (ev) => {
-  if (drag) { drag.to = pixel(ev); if (drag.source) draw(); }
+  if (drag) {
+    drag.to = pixel(ev);
+    if (drag.source) { draw(); if (live) sendTarget(targetOf(drag)); }
+  }
   if (orbit) {
     const px = pixel(ev);
     cam.orbit = orbit.orbit - (px[0] - orbit.from[0]) * 0.4;
@@ -419,6 +553,9 @@ $("undo").onclick = () => history("undo");
 $("redo").onclick = () => history("redo");
 $("reset").onclick = () => history("reset");
 $("cancel").onclick = () => api("DELETE", sess("/job")).catch((e) => status(e.message, true));
+const adamOnly = () => document.querySelectorAll("label.adam").forEach((l) => { l.hidden = $("method").value !== "adam"; });
+$("method").onchange = adamOnly;
+adamOnly();
 $("clear-extras").onclick = () => { extras = []; showState(); draw(); };
 $("baseline").onchange = async () => {
   if ($("baseline").checked && state.edit && !state.edit.baseline) {

@@ -5,6 +5,7 @@ use crate::document::{Document, ModelKind};
 use crate::pick::{Picked, pick_3d, snap_2d, snap_3d};
 use crate::session::{Entry, Job, JobKind, JobState, JobStatus, Outcome, Session, export_spec};
 use crate::surface;
+use crate::live_job;
 use axum::extract::rejection::{JsonRejection, QueryRejection};
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
@@ -52,7 +53,7 @@ struct Inner {
 
 /// A slot among the [`MAX_JOBS`] running edits, given back when the job ends (also
 /// when it panics).
-struct JobSlot(Arc<std::sync::atomic::AtomicUsize>);
+pub(crate) struct JobSlot(Arc<std::sync::atomic::AtomicUsize>);
 
 impl JobSlot {
     fn take(jobs: &Arc<std::sync::atomic::AtomicUsize>) -> Option<JobSlot> {
@@ -72,22 +73,22 @@ impl Drop for JobSlot {
 
 /// A refusal: the status and a message for the page.
 #[derive(Debug)]
-pub struct ApiError {
+pub(crate) struct ApiError {
     status: StatusCode,
     message: String,
 }
 
 impl ApiError {
-    fn new(status: StatusCode, message: impl Into<String>) -> ApiError {
+    pub(crate) fn new(status: StatusCode, message: impl Into<String>) -> ApiError {
         ApiError {
             status,
             message: message.into(),
         }
     }
-    fn bad(message: impl Into<String>) -> ApiError {
+    pub(crate) fn bad(message: impl Into<String>) -> ApiError {
         ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, message)
     }
-    fn conflict(message: impl Into<String>) -> ApiError {
+    pub(crate) fn conflict(message: impl Into<String>) -> ApiError {
         ApiError::new(StatusCode::CONFLICT, message)
     }
     fn busy(message: impl Into<String>) -> ApiError {
@@ -117,15 +118,15 @@ impl From<QueryRejection> for ApiError {
     }
 }
 
-type ApiResult<T> = Result<T, ApiError>;
+pub(crate) type ApiResult<T> = Result<T, ApiError>;
 
 /// A poisoned lock only means a panic elsewhere; the data is still consistent
 /// (every update is a single assignment), so go on rather than fail every request.
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> ApiResult<T> {
+pub(crate) async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> ApiResult<T> {
     tokio::task::spawn_blocking(f)
         .await
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))
@@ -262,6 +263,10 @@ impl Studio {
             .route("/api/sessions/{id}/edit", post(edit))
             .route("/api/sessions/{id}/baseline", post(baseline))
             .route("/api/sessions/{id}/job", get(job).delete(cancel))
+            .route("/api/sessions/{id}/live", post(live_job::start))
+            .route("/api/sessions/{id}/live/target", post(live_job::target))
+            .route("/api/sessions/{id}/live/release", post(live_job::release))
+            .route("/api/sessions/{id}/live/stream", get(live_job::stream))
             .route("/api/sessions/{id}/undo", post(undo))
             .route("/api/sessions/{id}/redo", post(redo))
             .route("/api/sessions/{id}/reset", post(reset))
@@ -272,11 +277,11 @@ impl Studio {
             .with_state(self.clone())
     }
 
-    fn doc(&self) -> &Arc<dyn Document> {
+    pub(crate) fn doc(&self) -> &Arc<dyn Document> {
         &self.inner.doc
     }
 
-    fn session(&self, id: &str) -> ApiResult<Arc<Mutex<Session>>> {
+    pub(crate) fn session(&self, id: &str) -> ApiResult<Arc<Mutex<Session>>> {
         let s = lock(&self.inner.sessions).get(id).cloned().ok_or_else(|| {
             ApiError::new(
                 StatusCode::NOT_FOUND,
@@ -330,7 +335,7 @@ impl Studio {
     }
 
     /// A running job's status before its first iteration, with a fresh id.
-    fn new_job(&self, kind: JobKind, total: usize) -> JobStatus {
+    pub(crate) fn new_job(&self, kind: JobKind, total: usize) -> JobStatus {
         JobStatus {
             id: self.inner.next_job.fetch_add(1, Ordering::Relaxed),
             kind,
@@ -338,12 +343,55 @@ impl Studio {
             phase: match kind {
                 JobKind::Edit => "ours",
                 JobKind::Baseline => "baseline",
+                JobKind::Live => "live",
             },
             iteration: 0,
             total,
             energy: None,
             error: None,
         }
+    }
+
+    /// One of the [`MAX_JOBS`] slots for a running edit, or a 503.
+    pub(crate) fn job_slot(&self) -> ApiResult<JobSlot> {
+        JobSlot::take(&self.inner.jobs).ok_or_else(|| {
+            ApiError::busy(format!(
+                "{MAX_JOBS} edits are running in the studio, the most it solves at once; try again when one has finished"
+            ))
+        })
+    }
+
+    /// An edit a page may run: no `start` of its own, a sane number of constraints
+    /// and iterations.
+    pub(crate) fn checked_spec(&self, spec: EditSpec) -> ApiResult<EditSpec> {
+        if spec.start.is_some() {
+            return Err(ApiError::bad(
+                "`spec.start` is set by the studio (the edit starts at the shape shown)",
+            ));
+        }
+        if spec.constraints.is_empty() || spec.constraints.len() > MAX_CONSTRAINTS {
+            return Err(ApiError::bad(format!(
+                "an edit needs 1..={MAX_CONSTRAINTS} constraints, not {}",
+                spec.constraints.len()
+            )));
+        }
+        if spec.solver.iterations().saturating_mul(spec.solver.steps) > MAX_ITERATIONS {
+            return Err(ApiError::bad(format!(
+                "iterations × steps must be at most {MAX_ITERATIONS}"
+            )));
+        }
+        Ok(spec)
+    }
+
+    /// θ of a session that runs no edit (else a 409).
+    pub(crate) fn idle_theta(&self, session: &Mutex<Session>) -> ApiResult<Vec<f64>> {
+        let s = lock(session);
+        if s.running() {
+            return Err(ApiError::conflict(
+                "an edit is running in this session: wait for it or cancel it",
+            ));
+        }
+        Ok(s.theta().to_vec())
     }
 
     /// Starts a job on its own thread; the session must have none running, and a 503
@@ -356,18 +404,15 @@ impl Studio {
         task: Task,
         with_baseline: bool,
     ) -> ApiResult<JobStatus> {
-        let slot = JobSlot::take(&self.inner.jobs).ok_or_else(|| {
-            ApiError::busy(format!(
-                "{MAX_JOBS} edits are running in the studio, the most it solves at once; try again when one has finished"
-            ))
-        })?;
+        let slot = self.job_slot()?;
         let status = Arc::new(Mutex::new(
-            self.new_job(kind, task.spec.solver.iterations * task.spec.solver.steps),
+            self.new_job(kind, task.spec.solver.iterations() * task.spec.solver.steps),
         ));
         let cancel = Arc::new(AtomicBool::new(false));
         s.job = Some(Job {
             status: status.clone(),
             cancel: cancel.clone(),
+            live: None,
         });
         let first = lock(&status).clone();
         let (doc, session) = (self.doc().clone(), session.clone());
@@ -432,7 +477,8 @@ fn run_job(
         Ok((r.report.stop_reason != StopReason::Cancelled).then(|| r.into()))
     };
     let finished = match kind {
-        JobKind::Edit => solve(Method::Full).and_then(|ours| match ours {
+        // (A live drag runs its own job, `live_job::run_job`.)
+        JobKind::Edit | JobKind::Live => solve(Method::Full).and_then(|ours| match ours {
             // A cancelled baseline still leaves the edit itself applied.
             Some(ours) => Ok(Some(Finished::Edit {
                 ours,
@@ -716,33 +762,9 @@ async fn edit(
     body: Result<Json<EditRequest>, JsonRejection>,
 ) -> ApiResult<(StatusCode, Json<JobStatus>)> {
     let Json(r) = body?;
-    let spec = r.spec;
-    if spec.start.is_some() {
-        return Err(ApiError::bad(
-            "`spec.start` is set by the studio (the edit starts at the shape shown)",
-        ));
-    }
-    if spec.constraints.is_empty() || spec.constraints.len() > MAX_CONSTRAINTS {
-        return Err(ApiError::bad(format!(
-            "an edit needs 1..={MAX_CONSTRAINTS} constraints, not {}",
-            spec.constraints.len()
-        )));
-    }
-    if spec.solver.iterations.saturating_mul(spec.solver.steps) > MAX_ITERATIONS {
-        return Err(ApiError::bad(format!(
-            "iterations × steps must be at most {MAX_ITERATIONS}"
-        )));
-    }
+    let spec = st.checked_spec(r.spec)?;
     let session = st.session(&id)?;
-    let start = {
-        let s = lock(&session);
-        if s.running() {
-            return Err(ApiError::conflict(
-                "an edit is running in this session: wait for it or cancel it",
-            ));
-        }
-        s.theta().to_vec()
-    };
+    let start = st.idle_theta(&session)?;
     // Check the constraints now, so that a point off the surface is a 422 here
     // rather than a failed job.
     let (doc, th, sp) = (st.doc().clone(), start.clone(), spec.clone());
@@ -810,6 +832,9 @@ async fn cancel(State(st): State<Studio>, Path(id): Path<String>) -> ApiResult<J
         .as_ref()
         .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, "no edit has run in this session"))?;
     j.cancel.store(true, Ordering::Relaxed);
+    if let Some(live) = &j.live {
+        live.control.cancel();
+    }
     Ok(Json(lock(&j.status).clone()))
 }
 

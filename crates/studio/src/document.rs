@@ -4,7 +4,7 @@
 //! shape or latent).
 
 use idrag_app::{AppError, Editable, ModelSource, with_field};
-use idrag_drag::{DragError, EditResult, EditSpec, SolveOptions};
+use idrag_drag::{DragError, EditResult, EditSpec, Method, SolveOptions, Solver};
 use idrag_field::Field;
 use idrag_render::Sdf;
 use serde::Serialize;
@@ -42,6 +42,15 @@ pub trait Document: Send + Sync + 'static {
         spec: &EditSpec,
         options: SolveOptions<'_>,
     ) -> Result<EditResult, DragError>;
+    /// Runs `drive` on a steerable solver of an edit from θ (a live drag, see
+    /// [`crate::live`]).
+    fn live(
+        &self,
+        theta: &[f64],
+        spec: &EditSpec,
+        method: Method,
+        drive: &mut dyn FnMut(&mut Solver<'_>) -> Result<(), DragError>,
+    ) -> Result<(), DragError>;
     /// The `idrag edit` command that replays an exported edit file `EDIT.json`
     /// (the file carries the state the edit started from).
     fn replay_command(&self) -> String;
@@ -99,6 +108,15 @@ impl Document for Opened {
         options: SolveOptions<'_>,
     ) -> Result<EditResult, DragError> {
         with_field!(&self.model.at(theta), f => idrag_drag::solve(f, spec, options))
+    }
+    fn live(
+        &self,
+        theta: &[f64],
+        spec: &EditSpec,
+        method: Method,
+        drive: &mut dyn FnMut(&mut Solver<'_>) -> Result<(), DragError>,
+    ) -> Result<(), DragError> {
+        with_field!(&self.model.at(theta), f => drive(&mut Solver::from_spec(f, spec, method)?))
     }
     fn replay_command(&self) -> String {
         self.replay.clone()

@@ -21,6 +21,8 @@
 
 mod api;
 mod document;
+pub mod live;
+mod live_job;
 mod pick;
 mod session;
 mod surface;

@@ -44,6 +44,8 @@ pub enum JobKind {
     Edit,
     /// The baseline of the current entry.
     Baseline,
+    /// A drag the mouse steers (`POST live`), solved as one edit on release.
+    Live,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -73,6 +75,8 @@ pub struct JobStatus {
 pub struct Job {
     pub status: Arc<Mutex<JobStatus>>,
     pub cancel: Arc<AtomicBool>,
+    /// A live drag's channel to the page (targets in, surfaces out).
+    pub live: Option<Arc<crate::live::LiveChannel>>,
 }
 
 /// One user's history.
@@ -182,6 +186,7 @@ mod tests {
         Report {
             field: "test".into(),
             baseline: false,
+            method: "lm",
             parameter_names: vec!["a".into()],
             theta0: vec![theta - 1.0],
             theta: vec![theta],

@@ -18,7 +18,7 @@
 use super::median;
 use crate::bundle::surface;
 use crate::{Result, invalid};
-use idrag_drag::{EditSpec, Method, SolveOptions, solve};
+use idrag_drag::{EditSpec, Method, Optimizer, SolveOptions, solve};
 use idrag_field::ProceduralField;
 use idrag_mesh::{MeshOptions, ZeroSet, mesh_zero_set};
 use idrag_sdf::first_sign_change;
@@ -39,6 +39,8 @@ pub struct DragBenchOptions {
     pub iterations: usize,
     pub curvature: CurvatureForm,
     pub mode: CaseMode,
+    /// Adam (with `iterations` and a stopping rule) or Levenberg–Marquardt (its defaults).
+    pub solver: Optimizer,
 }
 
 /// Which parameters an edit may move.
@@ -484,10 +486,16 @@ pub fn drag_bench(
                     )
                 })
                 .collect();
+            let solver = match a.solver {
+                Optimizer::Adam => format!(
+                    r#"{{"method": "adam", "iterations": {}, "learning_rate": 0.003, "stop_tolerance": 1e-5, "stop_window": 50}}"#,
+                    a.iterations
+                ),
+                Optimizer::Lm => r#"{"method": "lm"}"#.to_string(),
+            };
             let mut spec = EditSpec::from_json(&format!(
-                r#"{{"constraints": [{}], "solver": {{"iterations": {}, "learning_rate": 0.003, "stop_tolerance": 1e-5, "stop_window": 50}}}}"#,
+                r#"{{"constraints": [{}], "solver": {solver}}}"#,
                 constraints.join(", "),
-                a.iterations
             ))?;
             if a.mode == CaseMode::Unique {
                 spec.freeze = (0..model.params.len())
@@ -563,7 +571,7 @@ pub fn drag_bench(
         "not_flat": stratum(&|c| !c.flat),
     });
     Ok(
-        serde_json::json!({"seed": a.seed, "cases_per_model": a.cases,
+        serde_json::json!({"seed": a.seed, "cases_per_model": a.cases, "solver": a.solver.name(),
         "mode": format!("{:?}", a.mode).to_lowercase(), "models": per_model, "overall": overall,
         "strata": strata, "case_results": all}),
     )

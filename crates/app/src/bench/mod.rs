@@ -4,6 +4,7 @@
 
 pub mod drag;
 mod mesh;
+pub mod neural;
 mod reference;
 mod train;
 

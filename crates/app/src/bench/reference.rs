@@ -166,7 +166,8 @@ pub fn run_reference(
 ) -> Result<ReferenceRun> {
     // SPEC §6: Adam at 1e-3 for a fixed number of iterations, no stopping rule.
     let solver = SolverSpec {
-        iterations,
+        method: idrag_drag::Optimizer::Adam,
+        iterations: Some(iterations),
         path,
         precision,
         ..Default::default()

@@ -1,0 +1,398 @@
+//! `idrag bench neural-drag`: drags on a trained decoder with ground truth. The
+//! training tables and vases are procedural, so an edit's intended result is known:
+//! take a training shape with parameters p, move one parameter to get p* (a table's
+//! height, top width, depth or thickness; a vase's height, body width, mouth or
+//! wall), and drag a feature of the decoded surface (the first crossing of a ray
+//! whose origin and direction are functions of the parameters: the top's centre,
+//! the middle of a side, the belly) to where the true shape at p* has it. An edit
+//! is judged by the Chamfer distance of the edited decoder surface to the true shape
+//! at p*, beside the same for the unedited shape (an edit that does not beat it has
+//! made things worse), and by its connected components against the truth's (a
+//! stretcher torn loose, a broken leg).
+
+use super::median;
+use crate::bundle::surface;
+use crate::eval::truth;
+use crate::source::{ModelSource, open_editable};
+use crate::{Context, Editable, Result, invalid};
+use idrag_datasets_gen::{Manifest, ShapeEntry};
+use idrag_drag::{EditSpec, Method, Optimizer, SolveOptions, solve};
+use idrag_field::Field;
+use idrag_mesh::Mesh;
+use idrag_model::ShapeDecoder;
+use idrag_sdf::{Sdf, first_entry};
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// What the neural drag benchmark runs.
+#[derive(Clone, Debug)]
+pub struct NeuralDragOptions {
+    /// A checkpoint trained on a procedural family (tables or vases).
+    pub checkpoint: PathBuf,
+    pub cases: usize,
+    pub seed: u64,
+    pub solver: Optimizer,
+    /// Marching-cubes resolution of the surfaces compared.
+    pub resolution: usize,
+    /// LM's continuation length (the solver's default when `None`).
+    pub continuation_length: Option<f64>,
+}
+
+impl Default for NeuralDragOptions {
+    fn default() -> Self {
+        NeuralDragOptions {
+            checkpoint: "checkpoints/tables".into(),
+            cases: 24,
+            seed: 1,
+            solver: Optimizer::Lm,
+            resolution: 128,
+            continuation_length: None,
+        }
+    }
+}
+
+/// A ray `(origin, direction)` from the parameters (read by name).
+type Ray = fn(&dyn Fn(&str) -> f64) -> ([f64; 3], [f64; 3]);
+
+/// One kind of edit: the parameter moved, by how much (either sign), and the feature
+/// dragged.
+struct EditKind {
+    param: &'static str,
+    delta: (f64, f64),
+    feature: &'static str,
+    ray: Ray,
+    /// Whether the edit changes local shape (a thickness), where the paper's terms
+    /// should show.
+    local: bool,
+}
+
+fn kinds(family: &str) -> Option<Vec<EditKind>> {
+    Some(match family {
+        "table" => vec![
+            EditKind {
+                param: "height",
+                delta: (0.07, 0.08),
+                feature: "top, centre",
+                ray: |_| ([0.0, 1.0, 0.0], [0.0, -1.0, 0.0]),
+                local: false,
+            },
+            EditKind {
+                param: "top_width",
+                delta: (0.04, 0.05),
+                feature: "top, middle of the x side",
+                ray: |v| {
+                    let y = 0.5 * v("height") - 0.5 * v("top_thickness");
+                    ([1.0, y, 0.0], [-1.0, 0.0, 0.0])
+                },
+                local: false,
+            },
+            EditKind {
+                param: "top_depth",
+                delta: (0.04, 0.05),
+                feature: "top, middle of the z side",
+                ray: |v| {
+                    let y = 0.5 * v("height") - 0.5 * v("top_thickness");
+                    ([0.0, y, 1.0], [0.0, 0.0, -1.0])
+                },
+                local: false,
+            },
+            EditKind {
+                param: "top_thickness",
+                delta: (0.015, 0.02),
+                feature: "top, underside centre",
+                ray: |_| ([0.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
+                local: true,
+            },
+        ],
+        "vase" => vec![
+            EditKind {
+                param: "height",
+                delta: (0.07, 0.08),
+                feature: "foot, bottom",
+                ray: |_| ([0.0, -1.0, 0.0], [0.0, 1.0, 0.0]),
+                local: false,
+            },
+            EditKind {
+                param: "body_width",
+                delta: (0.03, 0.04),
+                feature: "belly",
+                ray: |v| {
+                    let h = v("height");
+                    ([0.0, h * (v("h_belly") - 0.5), -1.0], [0.0, 0.0, 1.0])
+                },
+                local: false,
+            },
+            EditKind {
+                param: "r_mouth",
+                delta: (0.1, 0.15),
+                feature: "mouth, side",
+                ray: |v| ([0.0, 0.5 * v("height") - 0.05, -1.0], [0.0, 0.0, 1.0]),
+                local: false,
+            },
+            EditKind {
+                param: "wall",
+                delta: (0.006, 0.008),
+                feature: "belly",
+                ray: |v| {
+                    let h = v("height");
+                    ([0.0, h * (v("h_belly") - 0.5), -1.0], [0.0, 0.0, 1.0])
+                },
+                local: true,
+            },
+        ],
+        _ => return None,
+    })
+}
+
+/// The first entry into `sdf` along the ray, within length 2.
+fn crossing(sdf: &dyn Sdf, (o, d): ([f64; 3], [f64; 3])) -> Option<Vec<f64>> {
+    let t = first_entry(sdf, o, d, 0.0, 2.0, 1000)?.interpolated();
+    Some((0..3).map(|k| o[k] + t * d[k]).collect())
+}
+
+/// Components with at least 0.5 % of the faces (marching cubes leaves specks of a
+/// few faces where a decoder grazes zero; those are not parts).
+fn parts(m: &Mesh) -> usize {
+    let sizes = m.component_sizes();
+    let total: usize = sizes.iter().sum();
+    sizes.iter().filter(|&&s| s * 200 >= total).count()
+}
+
+fn chamfer(a: &Mesh, b: &Mesh) -> f64 {
+    idrag_mesh::chamfer(a, b, 30_000, 0).chamfer_l1
+}
+
+/// One method's outcome on a case.
+#[derive(Clone, Debug, Serialize)]
+pub struct NeuralOutcome {
+    pub chamfer: f64,
+    pub components: usize,
+    pub latent_change: f64,
+    pub iterations: usize,
+    pub steps: usize,
+    pub ms: f64,
+    pub stop_reason: idrag_drag::StopReason,
+    /// `|f(z, q)|` at the drag's target after the edit.
+    pub residual: f64,
+}
+
+/// A case with both methods' outcomes.
+#[derive(Clone, Debug, Serialize)]
+pub struct NeuralCase {
+    pub shape: usize,
+    pub param: &'static str,
+    pub from: f64,
+    pub to: f64,
+    pub feature: &'static str,
+    pub local: bool,
+    pub source: Vec<f64>,
+    pub target: Vec<f64>,
+    pub drag_length: f64,
+    pub chamfer_unedited: f64,
+    pub components_truth: usize,
+    pub components_unedited: usize,
+    pub ours: NeuralOutcome,
+    pub baseline: NeuralOutcome,
+}
+
+fn fmt(v: &[f64]) -> String {
+    let parts: Vec<String> = v.iter().map(|x| format!("{x:.6}")).collect();
+    format!("[{}]", parts.join(", "))
+}
+
+/// The edit file of a case: one drag with the demo's terms, on the solver asked for
+/// (Adam with the demo's settings).
+fn edit_spec(o: &NeuralDragOptions, source: &[f64], target: &[f64]) -> Result<EditSpec> {
+    let solver = match o.solver {
+        Optimizer::Adam => r#"{"method": "adam", "iterations": 300, "learning_rate": 0.005, "stop_tolerance": 1e-4, "stop_window": 30}"#.to_string(),
+        Optimizer::Lm => match o.continuation_length {
+            Some(l) => format!(r#"{{"method": "lm", "continuation_length": {l}}}"#),
+            None => r#"{"method": "lm"}"#.to_string(),
+        },
+    };
+    Ok(EditSpec::from_json(&format!(
+        r#"{{"constraints": [{{"kind": "drag", "source": {}, "target": {}, "terms": {{"level_set": 1.0, "orientation": 0.01, "curvature": 0.01}}}}], "solver": {solver}}}"#,
+        fmt(source),
+        fmt(target)
+    ))?)
+}
+
+/// Runs the benchmark; `case_done` gets each case as it finishes.
+pub fn neural_drag_bench(
+    o: &NeuralDragOptions,
+    case_done: &mut dyn FnMut(usize, &NeuralCase),
+) -> Result<serde_json::Value> {
+    if o.cases == 0 {
+        return invalid!("cases must be at least 1");
+    }
+    idrag_limits::GRID_RESOLUTION
+        .check("resolution", o.resolution)
+        .map_err(|e| crate::AppError::Invalid(e.to_string()))?;
+    let run = crate::shipped::locate(&o.checkpoint)?;
+    let manifest = Manifest::load(run.as_path()).with_context(|| {
+        format!(
+            "`{}`: the checkpoint's copy of its dataset manifest",
+            o.checkpoint.display()
+        )
+    })?;
+    let family = manifest.shapes.first().map(|s| s.family.clone()).unwrap_or_default();
+    let Some(kinds) = kinds(&family) else {
+        return invalid!(
+            "`{}` was trained on `{family}` shapes; the neural drag benchmark has cases for tables and vases",
+            o.checkpoint.display()
+        );
+    };
+    let model = manifest.family_model(&family)?;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(o.seed);
+    let mut cases = Vec::new();
+    let mut attempts = 0;
+    while cases.len() < o.cases {
+        attempts += 1;
+        if attempts > 20 * o.cases {
+            return invalid!(
+                "only {} of {} cases could be built in {attempts} attempts (features missed the shapes)",
+                cases.len(),
+                o.cases
+            );
+        }
+        let shape = rng.random_range(0..manifest.shapes.len());
+        let kind = &kinds[rng.random_range(0..kinds.len())];
+        let entry = &manifest.shapes[shape];
+        let value = |e: &ShapeEntry, name: &str| -> f64 {
+            e.params
+                .get(name)
+                .copied()
+                .or_else(|| model.param_index(name).ok().map(|i| model.params[i].default))
+                .unwrap_or(f64::NAN)
+        };
+        let k = model.param_index(kind.param)?;
+        let (lo, hi) = (model.params[k].min, model.params[k].max);
+        let from = value(entry, kind.param);
+        let size = rng.random_range(kind.delta.0..kind.delta.1);
+        let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        // The other way when the range ends too close on this side.
+        let mut to = from + sign * size;
+        if !(lo..=hi).contains(&to) {
+            to = from - sign * size;
+        }
+        if !(lo..=hi).contains(&to) {
+            continue;
+        }
+        let mut moved = entry.clone();
+        moved.params.insert(kind.param.to_string(), to);
+        let truth_star = truth(&manifest, &moved, 3)?;
+        let opened = open_editable(&ModelSource::checkpoint_shape(
+            run.as_path().display().to_string(),
+            shape,
+        ))?;
+        let Editable::Neural(neural) = &opened else {
+            return invalid!("`{}` is not a decoder checkpoint", o.checkpoint.display());
+        };
+        let z0: Vec<f32> = neural.field.theta0().iter().map(|&v| v as f32).collect();
+        let decoded = ShapeDecoder::new(neural.net.clone(), &z0);
+        let ray_at = |e: &ShapeEntry| (kind.ray)(&|n: &str| value(e, n));
+        let (Some(source), Some(target)) = (
+            crossing(&decoded, ray_at(entry)),
+            crossing(truth_star.as_ref(), ray_at(&moved)),
+        ) else {
+            continue;
+        };
+        let drag_length = dist(&source, &target);
+        if drag_length < 0.002 {
+            continue;
+        }
+        let truth_mesh = surface(truth_star.as_ref(), o.resolution)?;
+        let unedited = surface(&decoded, o.resolution)?;
+        let spec = edit_spec(o, &source, &target)?;
+        let outcome = |method: Method| -> Result<NeuralOutcome> {
+            let t = Instant::now();
+            let e = solve(
+                &neural.field,
+                &spec,
+                SolveOptions {
+                    method,
+                    ..Default::default()
+                },
+            )
+            .with_context(|| format!("case {}: shape {shape}, {}", cases.len(), kind.param))?;
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            let z: Vec<f32> = e.theta.iter().map(|&v| v as f32).collect();
+            let mesh = surface(&ShapeDecoder::new(neural.net.clone(), &z), o.resolution)?;
+            Ok(NeuralOutcome {
+                chamfer: chamfer(&mesh, &truth_mesh),
+                components: parts(&mesh),
+                latent_change: dist(&e.theta, &e.report.theta0),
+                iterations: e.report.iterations,
+                steps: e.report.steps,
+                ms,
+                stop_reason: e.report.stop_reason,
+                residual: e.report.constraints[0].residual,
+            })
+        };
+        let case = NeuralCase {
+            shape,
+            param: kind.param,
+            from,
+            to,
+            feature: kind.feature,
+            local: kind.local,
+            drag_length,
+            chamfer_unedited: chamfer(&unedited, &truth_mesh),
+            components_truth: parts(&truth_mesh),
+            components_unedited: parts(&unedited),
+            ours: outcome(Method::Full)?,
+            baseline: outcome(Method::Baseline)?,
+            source,
+            target,
+        };
+        case_done(cases.len(), &case);
+        cases.push(case);
+    }
+    let local: Vec<NeuralCase> = cases.iter().filter(|c| c.local).cloned().collect();
+    Ok(serde_json::json!({
+        "checkpoint": o.checkpoint.display().to_string(),
+        "family": family,
+        "solver": o.solver.name(),
+        "seed": o.seed,
+        "resolution": o.resolution,
+        "summary": summarise(&cases),
+        "local_shape": summarise(&local),
+        "cases": cases,
+    }))
+}
+
+fn dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Medians and shares over cases, for each method.
+pub fn summarise(cases: &[NeuralCase]) -> serde_json::Value {
+    let med = |f: &dyn Fn(&NeuralCase) -> f64| median(&mut cases.iter().map(f).collect::<Vec<_>>());
+    let share = |f: &dyn Fn(&NeuralCase) -> bool| {
+        cases.iter().filter(|c| f(c)).count() as f64 / cases.len().max(1) as f64
+    };
+    let method = |pick: fn(&NeuralCase) -> &NeuralOutcome| {
+        serde_json::json!({
+            "median_chamfer": med(&|c| pick(c).chamfer),
+            "share_closer_than_unedited": share(&|c| pick(c).chamfer < c.chamfer_unedited),
+            "share_true_components": share(&|c| pick(c).components == c.components_truth),
+            "median_latent_change": med(&|c| pick(c).latent_change),
+            "median_iterations": med(&|c| pick(c).iterations as f64),
+            "max_iterations": cases.iter().map(|c| pick(c).iterations).max().unwrap_or(0),
+            "median_ms": med(&|c| pick(c).ms),
+        })
+    };
+    serde_json::json!({
+        "cases": cases.len(),
+        "median_chamfer_unedited": med(&|c| c.chamfer_unedited),
+        "share_unedited_true_components": share(&|c| c.components_unedited == c.components_truth),
+        "ours": method(|c| &c.ours),
+        "baseline": method(|c| &c.baseline),
+    })
+}
