@@ -1282,6 +1282,35 @@ fn the_studio_draws_a_table_decoder_with_webgl_and_a_drag_up_edits_it() {
         f.abs() <= 2e-3,
         "the target is {f} off the edited surface: {probe}"
     );
+    // The live drag drew surfaces before the release, and the edited table keeps the
+    // parts of the one it started from (no stretcher torn loose, no leg broken).
+    assert!(
+        summary["intermediate_surfaces"].as_u64().unwrap_or(0) >= 3,
+        "{summary}"
+    );
+    eprintln!(
+        "studio 3D live drag: {} surfaces drawn while moving, {:.1} per second, resolutions {}",
+        summary["intermediate_surfaces"],
+        summary["surfaces_per_second"],
+        summary["live_resolutions"]
+    );
+    let parts = |source: &[&str], name: &str| {
+        let obj = out.join(name);
+        let mut args = vec!["mesh", "--model", "checkpoints/tables"];
+        args.extend_from_slice(source);
+        args.extend_from_slice(&["--out", s(&obj), "--resolution", "128"]);
+        ok(&args);
+        let (mesh, _) = idrag_mesh::Mesh::load_obj(&obj).unwrap();
+        let sizes = mesh.component_sizes();
+        let total: usize = sizes.iter().sum();
+        sizes.iter().filter(|&&n| n * 200 >= total).count()
+    };
+    let latent = replay.join("result.json");
+    assert_eq!(
+        parts(&["--latent", s(&latent)], "edited.obj"),
+        parts(&["--shape", "0"], "unedited.obj"),
+        "the edit changed the table's parts"
+    );
 }
 
 #[test]

@@ -145,8 +145,10 @@ fn fuzz_edit_files() {
                 && idrag_drag::check(&field, &spec).is_ok()
             {
                 // What passes the check runs (briefly) without a panic.
-                spec.solver.iterations = spec.solver.iterations.min(20);
+                spec.solver.iterations = Some(spec.solver.iterations().min(20));
                 spec.solver.steps = spec.solver.steps.min(2);
+                // (A mutated target far away would take hundreds of increments.)
+                spec.solver.continuation_length = spec.solver.continuation_length.max(0.1);
                 let _ = idrag_drag::solve(&field, &spec, idrag_drag::SolveOptions::default());
             }
             Ok(())

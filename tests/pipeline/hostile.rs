@@ -379,7 +379,10 @@ fn edits_are_bounded_and_their_numbers_are_right_or_refused() {
     );
     // A learning rate that makes the energy worse: the best iterate is kept, and said so.
     let o = run(&strs(&edit(
-        &drag("{}", r#"{"learning_rate": 1e6, "iterations": 200}"#),
+        &drag(
+            "{}",
+            r#"{"method": "adam", "learning_rate": 1e6, "iterations": 200}"#,
+        ),
         "circle",
     )));
     assert!(o.status.success());
@@ -393,7 +396,7 @@ fn edits_are_bounded_and_their_numbers_are_right_or_refused() {
     assert!(after <= before, "E {before} -> {after}");
     // A long edit's energy trace is decimated to at most 1,000 entries.
     ok(&strs(&edit(
-        &drag("{}", r#"{"iterations": 50000}"#),
+        &drag("{}", r#"{"method": "adam", "iterations": 50000}"#),
         "circle",
     )));
     let report = json(&std::fs::read_to_string(d.join("out/report.json")).unwrap());
@@ -715,7 +718,7 @@ fn the_studio_holds_its_limits_under_load() {
     }
     assert_eq!((ids.len(), refusals), (32, 68));
     // 50 long edits at once, from 50 threads: 4 run, the others are told to wait.
-    let edit = r#"{"spec": {"constraints": [{"kind": "drag", "source": [0.5, 0], "target": [0.7, 0]}], "solver": {"iterations": 200000}}}"#;
+    let edit = r#"{"spec": {"constraints": [{"kind": "drag", "source": [0.5, 0], "target": [0.7, 0]}], "solver": {"method": "adam", "iterations": 200000}}}"#;
     let statuses: Vec<u16> = std::thread::scope(|sc| {
         let handles: Vec<_> = (0..50)
             .map(|k| {

@@ -222,13 +222,28 @@ pub fn compare_into(
     })?;
     let (_, base_after) = write_edit(model, &baseline, &out.join("baseline"), o)?;
     let (before, ours_after) = write_edit(model, &ours, &out.join("ours"), o)?;
+    // Each caption says what ran: the terms, the optimiser and its iterations.
+    let ran = |e: &EditResult| {
+        let method = match e.report.method {
+            "adam" => "Adam",
+            _ => "LM",
+        };
+        format!("{method}, {} it", e.report.iterations)
+    };
     let panels = [
         (before, "before".to_string()),
         (
             base_after,
-            format!("baseline: {}", terms_caption(spec, true)),
+            format!(
+                "baseline ({}): {}",
+                ran(&baseline),
+                terms_caption(spec, true)
+            ),
         ),
-        (ours_after, format!("ours: {}", terms_caption(spec, false))),
+        (
+            ours_after,
+            format!("ours ({}): {}", ran(&ours), terms_caption(spec, false)),
+        ),
     ];
     save_png(&idrag_render::captioned(&panels), &out.join("compare.png"))?;
     Ok(Comparison { baseline, ours })

@@ -84,7 +84,8 @@ pub fn run_demo(
     let left = hit([-1.0, -0.35], [1.0, 0.0], "to the left of the bowl")?;
     let top = hit([right[0] - 0.05, 1.0], [0.0, -1.0], "above the stem")?;
     let p = |v: &[f64; 2]| format!("[{:.5}, {:.5}]", v[0], v[1]);
-    let solver = r#""solver": {"iterations": 600, "learning_rate": 0.003, "stop_tolerance": 1e-4, "stop_window": 50}"#;
+    // Levenberg–Marquardt with continuation, the default (`idrag bench neural-drag`).
+    let solver = r#""solver": {"method": "lm"}"#;
     let letters = [
         (
             "glyph-bolder",
@@ -162,7 +163,7 @@ pub fn run_demo(
     let json = format!(
         r#"{{"constraints": [{{"kind": "drag", "source": [0.0, {y:.5}, 0.0], "target": [0.0, {:.5}, 0.0],
              "terms": {{"orientation": 0.01, "curvature": 0.01}}}}],
-           "solver": {{"iterations": 300, "learning_rate": 0.005, "stop_tolerance": 1e-4, "stop_window": 30}}}}"#,
+           "solver": {{"method": "lm"}}}}"#,
         y + 0.04
     );
     let what = format!(

@@ -217,7 +217,10 @@ pub fn bench(c: BenchCommand) -> Result<()> {
                 moves: a.moves,
                 ..Default::default()
             };
-            (a.json, idrag_studio::live::live_bench(&doc, &o).map_err(anyhow::Error::msg)?)
+            (
+                a.json,
+                idrag_studio::live::live_bench(&doc, &o).map_err(anyhow::Error::msg)?,
+            )
         }
     };
     report(json, v)

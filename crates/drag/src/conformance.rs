@@ -371,7 +371,11 @@ fn check_residuals(
     }
     let all = |a: &[f64], b: &[f64], what: &str| -> Result<(), String> {
         let scale = b.iter().fold(1e-6f64, |m, v| m.max(v.abs()));
-        match a.iter().zip(b).position(|(a, b)| (*a - *b).abs() > tol.agree * scale) {
+        match a
+            .iter()
+            .zip(b)
+            .position(|(a, b)| (*a - *b).abs() > tol.agree * scale)
+        {
             None => Ok(()),
             Some(i) => Err(format!("{what}[{i}]: {} vs {}", a[i], b[i])),
         }
@@ -384,7 +388,9 @@ fn check_residuals(
     };
     let (m, n, d) = (got.values.len(), theta.len(), xs[0].len());
     let h = 1e-5;
-    let mut compare = |bump: &dyn Fn(&mut [f64], &mut [Vec<f64>], f64), column: &dyn Fn(usize) -> f64, what: String| {
+    let mut compare = |bump: &dyn Fn(&mut [f64], &mut [Vec<f64>], f64),
+                       column: &dyn Fn(usize) -> f64,
+                       what: String| {
         let mut r = Vec::new();
         for s in [h, -h] {
             let (mut t, mut x) = (theta.clone(), xs.clone());
@@ -396,20 +402,33 @@ fn check_residuals(
             // Relative to the entry and the residual, as the energy's check is: a
             // residual of 1e7 (a curvature at a sharp rim) loses digits to rounding.
             if (diff - column(p)).abs() > fd * (column(p).abs() + got.values[p].abs()).max(1e-4) {
-                return Err(format!("{what}, residual {p}: differences {diff} vs Jacobian {}", column(p)));
+                return Err(format!(
+                    "{what}, residual {p}: differences {diff} vs Jacobian {}",
+                    column(p)
+                ));
             }
         }
         Ok(())
     };
     for k in 0..n {
-        compare(&|t, _, s| t[k] += s, &|p| got.d_theta[p * n + k], format!("∂r/∂θ[{k}]"))?;
+        compare(
+            &|t, _, s| t[k] += s,
+            &|p| got.d_theta[p * n + k],
+            format!("∂r/∂θ[{k}]"),
+        )?;
     }
     for (i, c) in cs.iter().enumerate() {
         if c.kind != Kind::Floating {
             continue;
         }
         for e in 0..d {
-            let column = |p: usize| if got.owner[p] == i { got.d_x[p * d + e] } else { 0.0 };
+            let column = |p: usize| {
+                if got.owner[p] == i {
+                    got.d_x[p * d + e]
+                } else {
+                    0.0
+                }
+            };
             compare(&|_, x, s| x[i][e] += s, &column, format!("∂r/∂x[{i}][{e}]"))?;
         }
     }

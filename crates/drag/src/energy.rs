@@ -344,7 +344,9 @@ pub fn residuals<F: Field>(
             .map(|t| L1::float_set_require_grad(t, true))
             .collect();
         let x: Vec<FloatTensor<L1>> = (0..dim)
-            .map(|c| L1::float_set_require_grad(T::<L1>::from_f64(&[xs[i][c]], &dev, dtype).0, true))
+            .map(|c| {
+                L1::float_set_require_grad(T::<L1>::from_f64(&[xs[i][c]], &dev, dtype).0, true)
+            })
             .collect();
         let j = match fast {
             true => field

@@ -37,7 +37,9 @@ fn jet_duals(j: &PointJet, d: usize) -> (D, Vec<D>, Vec<D>) {
     let np = pairs(d).len();
     let f = D::variable(j.value, 0);
     let g: Vec<D> = (0..d).map(|k| D::variable(j.grad[k], 1 + k)).collect();
-    let p: Vec<D> = (0..np).map(|q| D::variable(j.pairs[q], 1 + d + q)).collect();
+    let p: Vec<D> = (0..np)
+        .map(|q| D::variable(j.pairs[q], 1 + d + q))
+        .collect();
     let h: Vec<D> = (0..d * d).map(|k| p[pair_index(d, k / d, k % d)]).collect();
     (f, g, h)
 }
@@ -159,7 +161,13 @@ impl<F: KernelFloat> EnergyPath for KernelPath<F> {
                 let h: Vec<f64> = (0..d * d)
                     .map(|k| j.pairs[pair_index(d, k / d, k % d)])
                     .collect();
-                let r = residual_terms(&j.value, &j.grad, &h, &targets_of(c, &j.value), weights(c, baseline));
+                let r = residual_terms(
+                    &j.value,
+                    &j.grad,
+                    &h,
+                    &targets_of(c, &j.value),
+                    weights(c, baseline),
+                );
                 out.owner.extend(std::iter::repeat_n(i, r.len()));
                 out.values.extend(r);
             }

@@ -36,8 +36,8 @@ pub use kernel_path::KernelPath;
 pub use path::{At, BurnPath, EditField, EnergyPath};
 pub use procedural_path::ProceduralPath;
 pub use solver::{
-    ConstraintReport, EditResult, Method, Problem, Report, SolveOptions, Solver, Status, StopReason,
-    check, solve, solve_constraints,
+    ConstraintReport, EditResult, Method, Problem, Report, SolveOptions, Solver, Status,
+    StopReason, check, solve, solve_constraints,
 };
 pub use spec::{
     ADAM_ITERATIONS, CONTINUATION_LENGTH, ConstraintSpec, Continuation, CurvatureSpec,

@@ -16,7 +16,13 @@
 
 /// `du` for the Jacobian `j` (row-major `[m, n]`), the residuals `r` (`m`) and the
 /// damping `lambda`; `None` when the system is not numerically positive definite.
-pub(crate) fn damped_step(j: &[f64], m: usize, n: usize, r: &[f64], lambda: f64) -> Option<Vec<f64>> {
+pub(crate) fn damped_step(
+    j: &[f64],
+    m: usize,
+    n: usize,
+    r: &[f64],
+    lambda: f64,
+) -> Option<Vec<f64>> {
     debug_assert_eq!(j.len(), m * n);
     if m <= n {
         // (J Jᵀ + λ I) y = r, du = −Jᵀ y.
@@ -30,7 +36,11 @@ pub(crate) fn damped_step(j: &[f64], m: usize, n: usize, r: &[f64], lambda: f64)
             a[p * m + p] += lambda;
         }
         let y = cholesky_solve(&mut a, m, r.to_vec())?;
-        Some((0..n).map(|k| -(0..m).map(|p| j[p * n + k] * y[p]).sum::<f64>()).collect())
+        Some(
+            (0..n)
+                .map(|k| -(0..m).map(|p| j[p * n + k] * y[p]).sum::<f64>())
+                .collect(),
+        )
     } else {
         // (Jᵀ J + λ I) du = −Jᵀ r.
         let mut a = vec![0.0; n * n];
@@ -42,7 +52,9 @@ pub(crate) fn damped_step(j: &[f64], m: usize, n: usize, r: &[f64], lambda: f64)
             }
             a[p * n + p] += lambda;
         }
-        let g: Vec<f64> = (0..n).map(|p| -(0..m).map(|k| j[k * n + p] * r[k]).sum::<f64>()).collect();
+        let g: Vec<f64> = (0..n)
+            .map(|p| -(0..m).map(|k| j[k * n + p] * r[k]).sum::<f64>())
+            .collect();
         cholesky_solve(&mut a, n, g)
     }
 }
@@ -95,7 +107,9 @@ mod tests {
         let r3 = [1.0, 0.5, -2.0];
         let du = damped_step(&jt, 3, 2, &r3, 1e-3).unwrap();
         for p in 0..2 {
-            let jtj: Vec<f64> = (0..2).map(|q| (0..3).map(|k| jt[k * 2 + p] * jt[k * 2 + q]).sum()).collect();
+            let jtj: Vec<f64> = (0..2)
+                .map(|q| (0..3).map(|k| jt[k * 2 + p] * jt[k * 2 + q]).sum())
+                .collect();
             let lhs: f64 = jtj[0] * du[0] + jtj[1] * du[1] + 1e-3 * du[p];
             let rhs = -(0..3).map(|k| jt[k * 2 + p] * r3[k]).sum::<f64>();
             assert!((lhs - rhs).abs() < 1e-12);

@@ -99,7 +99,12 @@ impl ProceduralPath {
             grad_theta: vec![0.0; at.theta.len()],
             grad_x: Vec::new(),
         };
-        for (((f, g, h), c), slot) in self.jets::<N>(&at).into_iter().zip(at.constraints).zip(&self.slots) {
+        for (((f, g, h), c), slot) in self
+            .jets::<N>(&at)
+            .into_iter()
+            .zip(at.constraints)
+            .zip(&self.slots)
+        {
             let (total, terms, k) = dual_energy(c, at.baseline, &f, &g, &h);
             ev.energy += total.v;
             for (gt, dt) in ev.grad_theta.iter_mut().zip(&total.d) {

@@ -334,10 +334,16 @@ pub struct Status {
 
 /// The optimiser's own state within one increment.
 enum State {
-    Adam { theta: Adam, x: Adam },
+    Adam {
+        theta: Adam,
+        x: Adam,
+    },
     /// The damping λ, and the residuals with their Jacobian at the current unknowns
     /// (kept while steps are rejected, dropped when one is taken).
-    Lm { lambda: f64, at: Option<Residuals> },
+    Lm {
+        lambda: f64,
+        at: Option<Residuals>,
+    },
 }
 
 /// LM's damping at the start of each increment, and its bounds (SPEC §3; as the
@@ -637,10 +643,13 @@ impl<'a> Solver<'a> {
         };
         self.iterations += 1;
         self.it_in_step += 1;
-        let stopped = self.stop_reason != StopReason::Iterations
-            || self.it_in_step >= self.spec.iterations();
-        if stopped {
-            if self.step < self.steps {
+        let stopped =
+            self.stop_reason != StopReason::Iterations || self.it_in_step >= self.spec.iterations();
+        // Continuation plans its increments after the settings were checked: the whole
+        // solve still stops at the iteration limit.
+        let exhausted = self.iterations >= idrag_limits::ITERATIONS.max as usize;
+        if stopped || exhausted {
+            if self.step < self.steps && !exhausted {
                 self.next_step();
             } else {
                 self.done = true;
@@ -662,7 +671,12 @@ impl<'a> Solver<'a> {
 
     /// Book-keeping of an iteration's starting energy: the trace, the step's start,
     /// the best iterate; the relative and absolute stopping rules.
-    fn record(&mut self, energy: f64, stop_energy: Option<f64>, stop_tolerance: Option<f64>) -> Result<(), DragError> {
+    fn record(
+        &mut self,
+        energy: f64,
+        stop_energy: Option<f64>,
+        stop_tolerance: Option<f64>,
+    ) -> Result<(), DragError> {
         if !energy.is_finite() {
             return Err(DragError::NonFinite {
                 iteration: self.iterations,
@@ -702,7 +716,11 @@ impl<'a> Solver<'a> {
                 *t = t.clamp(*lo, *hi);
             }
         }
-        for (t, (f, t0)) in self.theta.iter_mut().zip(self.frozen.iter().zip(&self.theta0)) {
+        for (t, (f, t0)) in self
+            .theta
+            .iter_mut()
+            .zip(self.frozen.iter().zip(&self.theta0))
+        {
             if *f {
                 *t = *t0;
             }
@@ -782,7 +800,8 @@ impl<'a> Solver<'a> {
         }
         // The unknowns: free θ entries (scaled by their range), then floating points.
         let (d, nt, m) = (self.dim, self.theta.len(), r.values.len());
-        let gradient = |k: usize| -> f64 { (0..m).map(|p| r.d_theta[p * nt + k] * r.values[p]).sum() };
+        let gradient =
+            |k: usize| -> f64 { (0..m).map(|p| r.d_theta[p * nt + k] * r.values[p]).sum() };
         let mut columns: Vec<(usize, f64)> = Vec::new();
         for k in 0..nt {
             if self.frozen[k] {
@@ -861,8 +880,12 @@ impl<'a> Solver<'a> {
             if energy - lowered <= tolerance * energy {
                 self.stop_reason = StopReason::Converged;
             }
-            let moved = largest_step(&self.theta, &theta, self.bounds.as_deref())
-                .max(xs.iter().zip(&self.xs).map(|(a, b)| distance(a, b)).fold(0.0, f64::max));
+            let moved = largest_step(&self.theta, &theta, self.bounds.as_deref()).max(
+                xs.iter()
+                    .zip(&self.xs)
+                    .map(|(a, b)| distance(a, b))
+                    .fold(0.0, f64::max),
+            );
             (self.theta, self.xs) = (theta, xs);
             if self.spec.stop_step.is_some_and(|tol| moved <= tol) {
                 self.stop_reason = StopReason::SmallStep;

@@ -52,7 +52,9 @@ fn each_stopping_rule_fires_and_the_report_says_which() {
     // An absolute energy threshold: stops as soon as E ≤ 1e-8, well before the cap.
     let e = edit(
         &f,
-        &spec(r#"{"method": "adam", "iterations": 3000, "learning_rate": 0.003, "stop_energy": 1e-8}"#),
+        &spec(
+            r#"{"method": "adam", "iterations": 3000, "learning_rate": 0.003, "stop_energy": 1e-8}"#,
+        ),
         false,
     );
     assert_eq!(e.report.stop_reason, StopReason::EnergyThreshold);
@@ -62,7 +64,9 @@ fn each_stopping_rule_fires_and_the_report_says_which() {
     // circle's range 0.45 is 0.0067) until it is at the target, where it rings down.
     let e = edit(
         &f,
-        &spec(r#"{"method": "adam", "iterations": 3000, "learning_rate": 0.003, "stop_step": 1e-4}"#),
+        &spec(
+            r#"{"method": "adam", "iterations": 3000, "learning_rate": 0.003, "stop_step": 1e-4}"#,
+        ),
         false,
     );
     assert_eq!(e.report.stop_reason, StopReason::SmallStep);
@@ -939,11 +943,18 @@ fn lm_lands_a_circle_drag_in_a_few_iterations_per_increment() {
     // Continuation off: one increment, and LM still lands it on this easy problem.
     let one = edit(
         &f,
-        &CIRCLE_DRAG.replace(r#""freeze""#, r#""solver": {"continuation": "off"}, "freeze""#),
+        &CIRCLE_DRAG.replace(
+            r#""freeze""#,
+            r#""solver": {"continuation": "off"}, "freeze""#,
+        ),
         false,
     );
     assert_eq!(one.report.steps, 1);
-    assert!((one.theta[0] - 0.42).abs() < 1e-6, "radius {}", one.theta[0]);
+    assert!(
+        (one.theta[0] - 0.42).abs() < 1e-6,
+        "radius {}",
+        one.theta[0]
+    );
 }
 
 #[test]
@@ -977,7 +988,11 @@ fn the_minimum_norm_step_leaves_unconstrained_directions_alone() {
     );
     // cy does not move the point at (0.3, 0) along x: it stays.
     let cy = f.theta_names().iter().position(|n| n == "cy").unwrap();
-    assert!((e.theta[cy] - f.theta0()[cy]).abs() < 1e-9, "cy {}", e.theta[cy]);
+    assert!(
+        (e.theta[cy] - f.theta0()[cy]).abs() < 1e-9,
+        "cy {}",
+        e.theta[cy]
+    );
     assert!(e.report.constraints[0].residual < 1e-7);
 }
 
@@ -993,7 +1008,11 @@ fn a_steered_solver_retargets_from_where_it_is() {
         n += 1;
         assert!(n < 500, "the solver does not finish");
     }
-    assert!((s.theta()[0] - 0.36).abs() < 1e-6, "radius {}", s.theta()[0]);
+    assert!(
+        (s.theta()[0] - 0.36).abs() < 1e-6,
+        "radius {}",
+        s.theta()[0]
+    );
     s.retarget(&[vec![0.0, 0.42]]).unwrap();
     while !s.step().unwrap().done {}
     let e = s.finish();
@@ -1031,8 +1050,16 @@ fn lm_moves_floating_points_and_holds_pins() {
         side[1]
     );
     let e = edit(&f, &json, false);
-    assert!(e.report.constraints[0].residual < 1e-5, "{:?}", e.report.constraints[0]);
-    assert!(e.report.constraints[1].residual < 1e-5, "{:?}", e.report.constraints[1]);
+    assert!(
+        e.report.constraints[0].residual < 1e-5,
+        "{:?}",
+        e.report.constraints[0]
+    );
+    assert!(
+        e.report.constraints[1].residual < 1e-5,
+        "{:?}",
+        e.report.constraints[1]
+    );
     assert!(e.report.energy_after < 1e-3 * e.report.energy_before.max(1e-9) + 1e-8);
 }
 

@@ -350,8 +350,10 @@ impl<F: KernelFloat> SirenKernel<F> {
                         block(a, b, np);
                     }
                     if l.sine {
-                        dst.sin[i][q * w..(q + 1) * w].copy_from_slice(&src.sin[i][p * w..(p + 1) * w]);
-                        dst.cos[i][q * w..(q + 1) * w].copy_from_slice(&src.cos[i][p * w..(p + 1) * w]);
+                        dst.sin[i][q * w..(q + 1) * w]
+                            .copy_from_slice(&src.sin[i][p * w..(p + 1) * w]);
+                        dst.cos[i][q * w..(q + 1) * w]
+                            .copy_from_slice(&src.cos[i][p * w..(p + 1) * w]);
                     }
                 }
                 q += 1;

@@ -2,10 +2,10 @@
 //! meshes. Every refusal is a 4xx with `{"error": "..."}` naming what was wrong.
 
 use crate::document::{Document, ModelKind};
+use crate::live_job;
 use crate::pick::{Picked, pick_3d, snap_2d, snap_3d};
 use crate::session::{Entry, Job, JobKind, JobState, JobStatus, Outcome, Session, export_spec};
 use crate::surface;
-use crate::live_job;
 use axum::extract::rejection::{JsonRejection, QueryRejection};
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
@@ -126,7 +126,9 @@ pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-pub(crate) async fn blocking<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> ApiResult<T> {
+pub(crate) async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> T + Send + 'static,
+) -> ApiResult<T> {
     tokio::task::spawn_blocking(f)
         .await
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))

@@ -151,18 +151,25 @@ pub enum LiveEnd {
     Cancelled,
 }
 
-/// Runs a live drag of constraint `drag` of `spec` from θ = `start` until the
-/// control releases or cancels it; `send` gets every new surface.
+/// What a live drag edits: an edit from θ = `start` whose constraint `drag` the
+/// mouse moves, by `method`.
+pub struct LiveEdit<'a> {
+    pub start: &'a [f64],
+    pub spec: &'a EditSpec,
+    pub drag: usize,
+    pub method: Method,
+}
+
+/// Runs a live drag until the control releases or cancels it; `send` gets every new
+/// surface.
 pub fn run_live(
     doc: &dyn Document,
-    start: &[f64],
-    spec: &EditSpec,
-    drag: usize,
-    method: Method,
+    edit: &LiveEdit<'_>,
     control: &LiveControl,
     options: &LiveOptions,
     send: &mut dyn FnMut(Frame),
 ) -> Result<LiveEnd, String> {
+    let drag = edit.drag;
     let mut end = LiveEnd::Cancelled;
     let mut resolution = if doc.dim() == 3 {
         options.resolution
@@ -185,8 +192,11 @@ pub fn run_live(
                 return Ok(());
             }
             if let Some(t) = target {
-                let mut targets: Vec<Vec<f64>> =
-                    solver.constraints().iter().map(|c| c.target.clone()).collect();
+                let mut targets: Vec<Vec<f64>> = solver
+                    .constraints()
+                    .iter()
+                    .map(|c| c.target.clone())
+                    .collect();
                 targets[drag] = t;
                 solver.retarget(&targets)?;
             }
@@ -234,7 +244,8 @@ pub fn run_live(
             shown = Some(theta);
         }
     };
-    doc.live(start, spec, method, drive).map_err(|e| e.to_string())?;
+    doc.live(edit.start, edit.spec, edit.method, drive)
+        .map_err(|e| e.to_string())?;
     Ok(end)
 }
 
@@ -280,9 +291,19 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> Result<serde_json
     };
     drop(sdf);
     let target_at = |s: f64| -> Vec<f64> {
-        (0..dim).map(|k| source[k] + s * o.length * o.direction[k]).collect()
+        (0..dim)
+            .map(|k| source[k] + s * o.length * o.direction[k])
+            .collect()
     };
-    let point = |p: &[f64]| format!("[{}]", p.iter().map(|v| format!("{v:.6}")).collect::<Vec<_>>().join(", "));
+    let point = |p: &[f64]| {
+        format!(
+            "[{}]",
+            p.iter()
+                .map(|v| format!("{v:.6}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
     let spec = EditSpec::from_json(&format!(
         r#"{{"constraints": [{{"kind": "drag", "source": {}, "target": {}, "terms": {{"orientation": 0.01, "curvature": 0.01}}}}]}}"#,
         point(&source),
@@ -304,7 +325,13 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> Result<serde_json
             control.release(target_at(1.0));
             at
         });
-        let end = run_live(doc, &theta, &spec, 0, Method::Full, &control, &options, &mut |f| {
+        let edit = LiveEdit {
+            start: &theta,
+            spec: &spec,
+            drag: 0,
+            method: Method::Full,
+        };
+        let end = run_live(doc, &edit, &control, &options, &mut |f| {
             frames.push((Instant::now(), f))
         });
         moved_until = feeder.join().expect("the feeder thread");
@@ -321,12 +348,19 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> Result<serde_json
     let result = doc
         .solve(&theta, &final_spec, idrag_drag::SolveOptions::default())
         .map_err(|e| e.to_string())?;
-    let full = if dim == 3 { crate::surface::DEFAULT_RESOLUTION } else { 512 };
+    let full = if dim == 3 {
+        crate::surface::DEFAULT_RESOLUTION
+    } else {
+        512
+    };
     surface_at(doc, &result.theta, full)?;
     let release_ms = released.elapsed().as_secs_f64() * 1e3;
     let moving = moved_until.duration_since(began).as_secs_f64();
     let during = frames.iter().filter(|(t, _)| *t <= moved_until).count();
-    let mut update: Vec<f64> = frames.iter().map(|(_, f)| f.solve_ms + f.surface_ms).collect();
+    let mut update: Vec<f64> = frames
+        .iter()
+        .map(|(_, f)| f.solve_ms + f.surface_ms)
+        .collect();
     update.sort_by(f64::total_cmp);
     let median = |v: &[f64]| v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
     let mut res: Vec<f64> = frames.iter().map(|(_, f)| f.resolution as f64).collect();

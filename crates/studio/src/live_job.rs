@@ -6,7 +6,9 @@
 
 use crate::api::{ApiError, ApiResult, Studio, lock};
 use crate::document::Document;
-use crate::live::{Frame, LiveChannel, LiveEnd, LiveEvent, LiveOptions, run_live, surface_at};
+use crate::live::{
+    Frame, LiveChannel, LiveEdit, LiveEnd, LiveEvent, LiveOptions, run_live, surface_at,
+};
 use crate::session::{Entry, Job, JobKind, JobState, JobStatus, Outcome, Session};
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
@@ -55,7 +57,10 @@ pub(crate) async fn start(
 ) -> ApiResult<(StatusCode, Json<JobStatus>)> {
     let Json(r) = body?;
     let spec = st.checked_spec(r.spec)?;
-    if !matches!(spec.constraints.get(r.drag), Some(ConstraintSpec::Drag { .. })) {
+    if !matches!(
+        spec.constraints.get(r.drag),
+        Some(ConstraintSpec::Drag { .. })
+    ) {
         return Err(ApiError::bad(format!(
             "constraint {} is not a drag: `drag` names the constraint the mouse moves",
             r.drag
@@ -225,12 +230,15 @@ fn run_job(
             .send_replace(Some(surface_event(dim, version, &f, false)));
     };
     let finished = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let edit = LiveEdit {
+            start: &task.start,
+            spec: &task.spec,
+            drag: task.drag,
+            method: Method::Full,
+        };
         let end = run_live(
             doc,
-            &task.start,
-            &task.spec,
-            task.drag,
-            Method::Full,
+            &edit,
             &channel.control,
             &LiveOptions::default(),
             &mut send,
@@ -274,7 +282,9 @@ fn run_job(
         };
         Ok::<_, String>(Some((spec, ours, baseline, frame)))
     }))
-    .unwrap_or_else(|_| Err("the live drag stopped on an internal error (a bug: please report it)".into()));
+    .unwrap_or_else(|_| {
+        Err("the live drag stopped on an internal error (a bug: please report it)".into())
+    });
     let mut s = lock(session);
     let mut st = lock(status);
     let end = match finished {

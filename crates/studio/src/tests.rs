@@ -84,7 +84,7 @@ fn drag(source: [f64; 2], target: [f64; 2], iterations: usize) -> String {
     json!({"spec": {
         "constraints": [{"kind": "drag", "source": source, "target": target,
                          "terms": {"curvature": 0.01}}],
-        "solver": {"iterations": iterations, "learning_rate": 0.005}
+        "solver": {"method": "adam", "iterations": iterations, "learning_rate": 0.005}
     }})
     .to_string()
 }
@@ -546,4 +546,213 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
     }
     let last = word(3 + 6 * n + 3 * faces - 1) as usize;
     assert!(last < n);
+}
+
+/// The next server-sent event of a stream: `(name, data)`.
+async fn next_event(
+    stream: &mut (impl futures_util::Stream<Item = Result<axum::body::Bytes, axum::Error>> + Unpin),
+    buffer: &mut String,
+) -> (String, Value) {
+    use futures_util::StreamExt;
+    loop {
+        if let Some(end) = buffer.find("\n\n") {
+            let block: String = buffer.drain(..end + 2).collect();
+            let mut name = String::new();
+            let mut data = String::new();
+            for line in block.lines() {
+                if let Some(v) = line.strip_prefix("event: ") {
+                    name = v.to_string();
+                } else if let Some(v) = line.strip_prefix("data: ") {
+                    data += v;
+                }
+            }
+            if !name.is_empty() {
+                return (name, serde_json::from_str(&data).unwrap());
+            }
+            continue;
+        }
+        let chunk = tokio::time::timeout(std::time::Duration::from_secs(20), stream.next())
+            .await
+            .expect("an event within 20 s")
+            .expect("the stream goes on")
+            .unwrap();
+        buffer.push_str(&String::from_utf8_lossy(&chunk));
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_live_drag_streams_surfaces_while_moving_and_one_edit_on_release() {
+    let st = studio("circle", &[("radius", 0.3)]);
+    let id = session(&st).await;
+    let url = |p: &str| format!("/api/sessions/{id}/{p}");
+    let start = json!({"spec": {
+        "constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.3, 0.0],
+                         "terms": {"curvature": 0.01}}]
+    }});
+    // The constraint the mouse moves must be a drag.
+    let mut pin = start.clone();
+    pin["drag"] = json!(1);
+    let r = call(&st, Method::POST, &url("live"), Some(&pin.to_string())).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.error());
+    let r = call(
+        &st,
+        Method::POST,
+        &url("live/target"),
+        Some(r#"{"target": [0.3, 0.0]}"#),
+    )
+    .await;
+    assert_eq!(
+        r.status,
+        StatusCode::CONFLICT,
+        "no live drag yet: {}",
+        r.error()
+    );
+    let r = call(&st, Method::POST, &url("live"), Some(&start.to_string())).await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
+    // A second drag in the same session waits for the first.
+    let again = call(
+        &st,
+        Method::POST,
+        &url("edit"),
+        Some(&drag([0.3, 0.0], [0.4, 0.0], 10)),
+    )
+    .await;
+    assert_eq!(again.status, StatusCode::CONFLICT);
+    let req = Request::builder()
+        .uri(url("live/stream"))
+        .body(Body::empty())
+        .unwrap();
+    let resp = st.router().oneshot(req).await.unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    assert!(
+        resp.headers()["content-type"]
+            .to_str()
+            .unwrap()
+            .starts_with("text/event-stream")
+    );
+    let mut stream = resp.into_body().into_data_stream();
+    let mut buffer = String::new();
+    // Move the mouse: a surface comes back whose θ has followed the target.
+    let bad = call(
+        &st,
+        Method::POST,
+        &url("live/target"),
+        Some(r#"{"target": [0.35]}"#),
+    )
+    .await;
+    assert_eq!(bad.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let r = call(
+        &st,
+        Method::POST,
+        &url("live/target"),
+        Some(r#"{"target": [0.35, 0.0]}"#),
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::NO_CONTENT, "{}", r.error());
+    let on_circle = |theta: &Value, p: [f64; 2]| {
+        let t: Vec<f64> = theta
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        ((p[0] - t[1]).hypot(p[1] - t[2]) - t[0]).abs()
+    };
+    let moved = loop {
+        let (name, e) = next_event(&mut stream, &mut buffer).await;
+        assert_eq!(name, "surface", "{e}");
+        assert_eq!(e["final"], false);
+        assert_eq!(e["format"], "png");
+        if on_circle(&e["theta"], [0.35, 0.0]) < 1e-4 {
+            break e;
+        }
+    };
+    let png = base64::Engine::decode(
+        &base64::engine::general_purpose::STANDARD,
+        moved["data"].as_str().unwrap(),
+    )
+    .unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    // Release further out: the final surface is the drag solved as one edit.
+    let r = call(
+        &st,
+        Method::POST,
+        &url("live/release"),
+        Some(r#"{"target": [0.4, 0.0]}"#),
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
+    let last = loop {
+        let (name, e) = next_event(&mut stream, &mut buffer).await;
+        assert_eq!(name, "surface", "{e}");
+        if e["final"] == true {
+            break e;
+        }
+    };
+    assert!(
+        on_circle(&last["theta"], [0.4, 0.0]) < 1e-5,
+        "{}",
+        last["theta"]
+    );
+    assert_eq!(wait(&st, &id).await["state"], "done");
+    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
+        .await
+        .json();
+    assert_eq!(s["length"], 1, "one history entry per drag");
+    assert_eq!(s["theta"], last["theta"]);
+    assert_eq!(
+        s["edit"]["spec"]["constraints"][0]["target"],
+        json!([0.4, 0.0])
+    );
+    assert_eq!(s["edit"]["report"]["method"], "lm");
+    // The exported edit replays to the same θ (a plain solve from the drag's start).
+    let spec: EditSpec = serde_json::from_value(s["edit"]["spec"].clone()).unwrap();
+    let model = idrag_shape::families::builtin("circle").unwrap();
+    let theta0 = model.with_overrides(&[("radius".into(), 0.3)]).unwrap();
+    let replay = idrag_drag::solve(
+        &ProceduralField::new(model, theta0),
+        &spec,
+        idrag_drag::SolveOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(json!(replay.theta), s["theta"]);
+    // The drag is over.
+    let r = call(
+        &st,
+        Method::POST,
+        &url("live/target"),
+        Some(r#"{"target": [0.3, 0.0]}"#),
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::CONFLICT);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cancelled_live_drag_leaves_the_shape_and_frees_the_session() {
+    let st = studio("circle", &[("radius", 0.3)]);
+    let id = session(&st).await;
+    let url = |p: &str| format!("/api/sessions/{id}/{p}");
+    let start = json!({"spec": {
+        "constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.3, 0.0]}]
+    }});
+    let r = call(&st, Method::POST, &url("live"), Some(&start.to_string())).await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
+    call(
+        &st,
+        Method::POST,
+        &url("live/target"),
+        Some(r#"{"target": [0.33, 0.0]}"#),
+    )
+    .await;
+    let r = call(&st, Method::DELETE, &url("job"), None).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(wait(&st, &id).await["state"], "cancelled");
+    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
+        .await
+        .json();
+    assert_eq!(s["length"], 0);
+    assert_eq!(s["theta"], json!([0.3, 0.0, 0.0]));
+    // The session takes a new drag.
+    let r = call(&st, Method::POST, &url("live"), Some(&start.to_string())).await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
 }

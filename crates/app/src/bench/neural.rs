@@ -237,7 +237,11 @@ pub fn neural_drag_bench(
             o.checkpoint.display()
         )
     })?;
-    let family = manifest.shapes.first().map(|s| s.family.clone()).unwrap_or_default();
+    let family = manifest
+        .shapes
+        .first()
+        .map(|s| s.family.clone())
+        .unwrap_or_default();
     let Some(kinds) = kinds(&family) else {
         return invalid!(
             "`{}` was trained on `{family}` shapes; the neural drag benchmark has cases for tables and vases",
@@ -264,7 +268,12 @@ pub fn neural_drag_bench(
             e.params
                 .get(name)
                 .copied()
-                .or_else(|| model.param_index(name).ok().map(|i| model.params[i].default))
+                .or_else(|| {
+                    model
+                        .param_index(name)
+                        .ok()
+                        .map(|i| model.params[i].default)
+                })
                 .unwrap_or(f64::NAN)
         };
         let k = model.param_index(kind.param)?;
