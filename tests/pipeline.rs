@@ -927,6 +927,61 @@ fn the_figure_examples_are_listed_and_run() {
 }
 
 #[test]
+fn the_neural_drag_benchmark_measures_edits_against_the_true_tables() {
+    let run = |solver: &str| {
+        json(&ok(&[
+            "bench",
+            "neural-drag",
+            "--cases",
+            "2",
+            "--resolution",
+            "64",
+            "--solver",
+            solver,
+            "--json",
+        ]))
+    };
+    let (lm, adam) = (run("lm"), run("adam"));
+    assert_eq!(lm["family"], "table");
+    for v in [&lm, &adam] {
+        let cases = v["cases"].as_array().unwrap();
+        assert_eq!(cases.len(), 2, "{v}");
+        for c in cases {
+            // The drag goes where the true table at p* has the feature.
+            assert!(c["drag_length"].as_f64().unwrap() > 0.002, "{c}");
+            assert!(c["chamfer_unedited"].as_f64().unwrap() > 0.0, "{c}");
+            for m in ["ours", "baseline"] {
+                let o = &c[m];
+                assert!(o["chamfer"].as_f64().unwrap().is_finite(), "{c}");
+                assert!(o["components"].as_u64().unwrap() >= 1, "{c}");
+                assert!(o["iterations"].as_u64().unwrap() >= 1, "{c}");
+            }
+        }
+    }
+    // The same seed gives the same cases to both solvers.
+    assert_eq!(lm["cases"][0]["target"], adam["cases"][0]["target"]);
+    // LM lands its drags (the target on the edited surface) and ends closer to the
+    // intended table than Adam with the demo's settings, which drifts the latent.
+    for c in lm["cases"].as_array().unwrap() {
+        assert!(c["ours"]["residual"].as_f64().unwrap() < 1e-4, "{c}");
+    }
+    let chamfer = |v: &serde_json::Value| v["summary"]["ours"]["median_chamfer"].as_f64().unwrap();
+    assert!(chamfer(&lm) < chamfer(&adam), "LM {lm} / Adam {adam}");
+}
+
+#[test]
+fn the_live_benchmark_drags_a_circle_without_a_browser() {
+    // The top of a circle of radius 0.3 dragged up by 0.1: the radius can follow.
+    let v = json(&ok(&[
+        "bench", "live", "--model", "circle", "--length", "0.1", "--moves", "20", "--json",
+    ]));
+    assert!((v["source"][1].as_f64().unwrap() - 0.5).abs() < 1e-3, "{v}");
+    assert!(v["surfaces_while_moving"].as_u64().unwrap() >= 1, "{v}");
+    assert!(v["final_residual"].as_f64().unwrap() < 1e-4, "{v}");
+    assert!(v["release_to_surface_ms"].as_f64().unwrap() > 0.0, "{v}");
+}
+
+#[test]
 fn the_drag_benchmark_reports_ground_truth_errors() {
     let v = json(&ok(&[
         "bench", "drag", "--cases", "2", "--model", "circle", "--model", "snowman", "--json",

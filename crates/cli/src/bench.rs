@@ -40,9 +40,12 @@ pub struct BenchLive {
     #[arg(long)]
     pub shape: Option<usize>,
     /// How far the point is dragged (up, from the first crossing of the surface
-    /// below (0, 1, 0)).
+    /// below `--origin`).
     #[arg(long, default_value_t = 0.14)]
     pub length: f64,
+    /// Where the ray down to the dragged point starts.
+    #[arg(long, default_value = "0,1,0", value_parser = point3)]
+    pub origin: [f64; 3],
     /// Mouse moves, 16 ms apart.
     #[arg(long, default_value_t = 60)]
     pub moves: usize,
@@ -213,6 +216,7 @@ pub fn bench(c: BenchCommand) -> Result<()> {
             source.shape = a.shape;
             let doc = idrag_studio::Opened::open(&source)?;
             let o = idrag_studio::live::LiveBenchOptions {
+                origin: a.origin,
                 length: a.length,
                 moves: a.moves,
                 ..Default::default()
@@ -331,4 +335,16 @@ pub fn neural_drag(a: BenchNeuralDrag) -> Result<()> {
         println!("local shape {}", v["local_shape"]);
     }
     Ok(())
+}
+
+/// `X,Y,Z` as three finite numbers.
+fn point3(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("`{x}`: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
+        _ => Err(format!("`{s}` is not three finite numbers X,Y,Z")),
+    }
 }

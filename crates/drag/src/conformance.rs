@@ -164,15 +164,7 @@ pub fn agree(got: &Evaluation, want: &Evaluation, tol: f64, full: bool) -> Resul
             Err(format!("{what}: {a} vs {b}"))
         }
     };
-    // A vector's entries against its largest one: entries that cancel to near zero
-    // (a Hessian's off-diagonal) carry the rounding of the large ones.
-    let all = |a: &[f64], b: &[f64], what: &str| -> Result<(), String> {
-        let scale = b.iter().fold(1e-6f64, |m, v| m.max(v.abs()));
-        match a.iter().zip(b).find(|(a, b)| (*a - *b).abs() > tol * scale) {
-            None => Ok(()),
-            Some((a, b)) => Err(format!("{what}: {a} vs {b}")),
-        }
-    };
+    let all = |a: &[f64], b: &[f64], what: &str| entries(a, b, tol, what);
     close(got.energy, want.energy, "energy")?;
     all(&got.grad_theta, &want.grad_theta, "∂E/∂θ")?;
     all(&got.grad_x.concat(), &want.grad_x.concat(), "∂E/∂x")?;
@@ -189,6 +181,20 @@ pub fn agree(got: &Evaluation, want: &Evaluation, tol: f64, full: bool) -> Resul
         all(&got.curvatures.concat(), &want.curvatures.concat(), "κ")?;
     }
     Ok(())
+}
+
+/// A vector's entries against its largest one (to `tol`): entries that cancel to
+/// near zero (a Hessian's off-diagonal) carry the rounding of the large ones.
+fn entries(a: &[f64], b: &[f64], tol: f64, what: &str) -> Result<(), String> {
+    let scale = b.iter().fold(1e-6f64, |m, v| m.max(v.abs()));
+    match a
+        .iter()
+        .zip(b)
+        .position(|(a, b)| (*a - *b).abs() > tol * scale)
+    {
+        None => Ok(()),
+        Some(i) => Err(format!("{what}[{i}]: {} vs {}", a[i], b[i])),
+    }
 }
 
 /// Moves one coordinate of θ or of a point by a step.
@@ -347,7 +353,14 @@ fn check_residuals(
         )
     };
     let got = at(theta, xs, path, true);
-    let want = residuals(field, cs, theta, xs, baseline, false, FloatDType::F64, true);
+    let at0 = At {
+        constraints: cs,
+        theta,
+        xs,
+        baseline,
+        full: false,
+    };
+    let want = residuals(field, at0, false, FloatDType::F64, true);
     let energy = path
         .evaluate(At {
             constraints: cs,
@@ -369,17 +382,7 @@ fn check_residuals(
             want.owner
         ));
     }
-    let all = |a: &[f64], b: &[f64], what: &str| -> Result<(), String> {
-        let scale = b.iter().fold(1e-6f64, |m, v| m.max(v.abs()));
-        match a
-            .iter()
-            .zip(b)
-            .position(|(a, b)| (*a - *b).abs() > tol.agree * scale)
-        {
-            None => Ok(()),
-            Some(i) => Err(format!("{what}[{i}]: {} vs {}", a[i], b[i])),
-        }
-    };
+    let all = |a: &[f64], b: &[f64], what: &str| entries(a, b, tol.agree, what);
     all(&got.values, &want.values, "r")?;
     all(&got.d_theta, &want.d_theta, "∂r/∂θ")?;
     all(&got.d_x, &want.d_x, "∂r/∂x")?;
@@ -388,9 +391,7 @@ fn check_residuals(
     };
     let (m, n, d) = (got.values.len(), theta.len(), xs[0].len());
     let h = 1e-5;
-    let mut compare = |bump: &dyn Fn(&mut [f64], &mut [Vec<f64>], f64),
-                       column: &dyn Fn(usize) -> f64,
-                       what: String| {
+    let mut compare = |bump: Bump<'_>, column: &dyn Fn(usize) -> f64, what: String| {
         let mut r = Vec::new();
         for s in [h, -h] {
             let (mut t, mut x) = (theta.clone(), xs.clone());

@@ -3,6 +3,7 @@
 //!      + w_K Σᵢ (κᵢ − α κᵢ⁰)²`, with its gradient in θ and in the floating points.
 
 use crate::constraint::{Constraint, Kind};
+use crate::path::At;
 use burn_autodiff::Autodiff;
 use burn_backend::{AutodiffBackend, FloatDType, ops::FloatTensorOps, tensor::FloatTensor};
 use burn_flex::Flex;
@@ -324,17 +325,20 @@ pub(crate) fn dual_residuals<const N: usize>(
 /// paths): one graph per constraint for the values, and with `jacobian` one more per
 /// residual (a graph is consumed by its backward pass), so this is the reference
 /// the kernels' Jacobians are checked against, not a fast path.
-#[allow(clippy::too_many_arguments)]
 pub fn residuals<F: Field>(
     field: &F,
-    constraints: &[Constraint],
-    theta: &[f64],
-    xs: &[Vec<f64>],
-    baseline: bool,
+    at: At<'_>,
     fast: bool,
     dtype: FloatDType,
     jacobian: bool,
 ) -> Residuals {
+    let At {
+        constraints,
+        theta,
+        xs,
+        baseline,
+        ..
+    } = at;
     let dev = Default::default();
     let dim = field.dim();
     // θ and the one point of constraint `i` as tracked tensors, and its residuals.

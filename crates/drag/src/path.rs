@@ -85,16 +85,7 @@ impl<F: Field> EnergyPath for BurnPath<'_, F> {
         )
     }
     fn residuals(&mut self, at: At<'_>, jacobian: bool) -> Residuals {
-        crate::energy::residuals(
-            self.field,
-            at.constraints,
-            at.theta,
-            at.xs,
-            at.baseline,
-            self.fast,
-            self.dtype,
-            jacobian,
-        )
+        crate::energy::residuals(self.field, at, self.fast, self.dtype, jacobian)
     }
 }
 

@@ -168,20 +168,26 @@ pub struct Problem {
     pub freeze: Vec<String>,
 }
 
+impl Problem {
+    /// An edit file's problem on `field`: its constraints resolved at θ₀.
+    pub fn resolve<F: Field>(field: &F, spec: &EditSpec) -> Result<Problem, DragError> {
+        let (constraints, notes) = resolve(field, spec)?;
+        Ok(Problem {
+            constraints,
+            notes,
+            solver: spec.solver.clone(),
+            freeze: spec.freeze.clone(),
+        })
+    }
+}
+
 /// Runs an edit on `field` from its θ₀.
 pub fn solve<F: EditField>(
     field: &F,
     spec: &EditSpec,
     options: SolveOptions<'_>,
 ) -> Result<EditResult, DragError> {
-    let (constraints, notes) = resolve(field, spec)?;
-    let problem = Problem {
-        constraints,
-        notes,
-        solver: spec.solver.clone(),
-        freeze: spec.freeze.clone(),
-    };
-    solve_constraints(field, problem, options)
+    solve_constraints(field, Problem::resolve(field, spec)?, options)
 }
 
 /// Checks an edit without running it: its constraints (points on the surface, of
@@ -506,14 +512,7 @@ impl<'a> Solver<'a> {
         spec: &EditSpec,
         method: Method,
     ) -> Result<Solver<'a>, DragError> {
-        let (constraints, notes) = resolve(field, spec)?;
-        let problem = Problem {
-            constraints,
-            notes,
-            solver: spec.solver.clone(),
-            freeze: spec.freeze.clone(),
-        };
-        Solver::new(field, problem, method)
+        Solver::new(field, Problem::resolve(field, spec)?, method)
     }
 
     /// θ now.

@@ -385,15 +385,39 @@ impl Studio {
         Ok(spec)
     }
 
-    /// θ of a session that runs no edit (else a 409).
-    pub(crate) fn idle_theta(&self, session: &Mutex<Session>) -> ApiResult<Vec<f64>> {
-        let s = lock(session);
-        if s.running() {
+    /// θ of a session that runs no edit (else a 409), with the edit checked from
+    /// there now, so that a point off the surface is a 422 here rather than a failed
+    /// job. The caller locks the session again and starts the job if it is
+    /// [`unchanged`](Self::unchanged).
+    pub(crate) async fn checked_start(
+        &self,
+        session: &Mutex<Session>,
+        spec: &EditSpec,
+    ) -> ApiResult<Vec<f64>> {
+        let start = {
+            let s = lock(session);
+            if s.running() {
+                return Err(ApiError::conflict(
+                    "an edit is running in this session: wait for it or cancel it",
+                ));
+            }
+            s.theta().to_vec()
+        };
+        let (doc, th, sp) = (self.doc().clone(), start.clone(), spec.clone());
+        blocking(move || doc.check(&th, &sp))
+            .await?
+            .map_err(|e| ApiError::bad(e.to_string()))?;
+        Ok(start)
+    }
+
+    /// A 409 when the session started an edit or moved off `start` meanwhile.
+    pub(crate) fn unchanged(s: &Session, start: &[f64]) -> ApiResult<()> {
+        if s.running() || s.theta() != start {
             return Err(ApiError::conflict(
-                "an edit is running in this session: wait for it or cancel it",
+                "the session changed while the edit was checked: try again",
             ));
         }
-        Ok(s.theta().to_vec())
+        Ok(())
     }
 
     /// Starts a job on its own thread; the session must have none running, and a 503
@@ -766,19 +790,9 @@ async fn edit(
     let Json(r) = body?;
     let spec = st.checked_spec(r.spec)?;
     let session = st.session(&id)?;
-    let start = st.idle_theta(&session)?;
-    // Check the constraints now, so that a point off the surface is a 422 here
-    // rather than a failed job.
-    let (doc, th, sp) = (st.doc().clone(), start.clone(), spec.clone());
-    blocking(move || doc.check(&th, &sp))
-        .await?
-        .map_err(|e| ApiError::bad(e.to_string()))?;
+    let start = st.checked_start(&session, &spec).await?;
     let mut s = lock(&session);
-    if s.running() || s.theta() != start.as_slice() {
-        return Err(ApiError::conflict(
-            "the session changed while the edit was checked: try again",
-        ));
-    }
+    Studio::unchanged(&s, &start)?;
     let status = st.start_job(
         &session,
         &mut s,

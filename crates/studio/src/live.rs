@@ -98,9 +98,9 @@ impl Default for LiveOptions {
     fn default() -> Self {
         LiveOptions {
             budget: Duration::from_millis(100),
-            solve_budget: Duration::from_millis(35),
-            resolution: 48,
-            resolutions: (24, 96),
+            solve_budget: Duration::from_millis(20),
+            resolution: 32,
+            resolutions: (16, 96),
             image_size: 256,
             idle: Duration::from_secs(60),
         }
@@ -122,12 +122,87 @@ pub struct Frame {
     pub surface_ms: f64,
 }
 
-/// The surface at θ: 3D the mesh at `resolution` with the field's normals, 2D the
-/// field image of that size.
+/// A field with a slope bound given to the adaptive mesher as if proven: the live
+/// previews of a decoder, whose bound is measured once at the drag's start (a small
+/// latent move changes the slope little), so that a coarse preview refines only near
+/// the surface instead of sampling the whole probe lattice every update.
+struct Bounded<'a> {
+    sdf: &'a dyn idrag_render::Sdf,
+    bound: f32,
+}
+
+impl idrag_render::Sdf for Bounded<'_> {
+    fn dim(&self) -> u8 {
+        self.sdf.dim()
+    }
+    fn eval_batch(&self, points: &[[f32; 3]], out: &mut [f32]) {
+        self.sdf.eval_batch(points, out)
+    }
+    fn gradient_batch(&self, points: &[[f32; 3]], values: &mut [f32], gradients: &mut [[f32; 3]]) {
+        self.sdf.gradient_batch(points, values, gradients)
+    }
+    fn lipschitz(&self) -> idrag_render::Lipschitz {
+        idrag_render::Lipschitz::Proven(self.bound)
+    }
+}
+
+/// Twice the steepest slope along the edges of a 16³ lattice over the domain, or
+/// the field's own proven bound.
+fn slope_bound(sdf: &dyn idrag_render::Sdf) -> f32 {
+    if let idrag_render::Lipschitz::Proven(l) = sdf.lipschitz() {
+        return l;
+    }
+    let n = 16usize;
+    let h = 2.0 / n as f32;
+    let at = |i: usize| -1.0 + h * i as f32;
+    let pts: Vec<[f32; 3]> = (0..(n + 1).pow(3))
+        .map(|k| {
+            [
+                at(k % (n + 1)),
+                at(k / (n + 1) % (n + 1)),
+                at(k / (n + 1).pow(2)),
+            ]
+        })
+        .collect();
+    let mut v = vec![0.0; pts.len()];
+    sdf.eval_batch(&pts, &mut v);
+    let mut slope = 0.0f32;
+    for k in 0..pts.len() {
+        let c = [k % (n + 1), k / (n + 1) % (n + 1), k / (n + 1).pow(2)];
+        for (axis, stride) in [1, n + 1, (n + 1) * (n + 1)].into_iter().enumerate() {
+            if c[axis] < n {
+                slope = slope.max((v[k + stride] - v[k]).abs() / h);
+            }
+        }
+    }
+    2.0 * slope.max(1.0)
+}
+
+/// The surface at θ: 3D the mesh at `resolution` with the field's normals (with
+/// `bound`, meshed adaptively under it), 2D the field image of that size.
 pub fn surface_at(doc: &dyn Document, theta: &[f64], resolution: usize) -> Result<Vec<u8>, String> {
+    preview_at(doc, theta, resolution, None)
+}
+
+fn preview_at(
+    doc: &dyn Document,
+    theta: &[f64],
+    resolution: usize,
+    bound: Option<f32>,
+) -> Result<Vec<u8>, String> {
     let sdf = doc.sdf_at(theta);
     if doc.dim() == 3 {
-        let mesh = idrag_mesh::mesh_surface(sdf.as_ref(), resolution).map_err(|e| e.to_string())?;
+        let mesh = match bound {
+            Some(bound) => {
+                let bounded = Bounded {
+                    sdf: sdf.as_ref(),
+                    bound,
+                };
+                idrag_mesh::mesh_surface(&bounded, resolution)
+            }
+            None => idrag_mesh::mesh_surface(sdf.as_ref(), resolution),
+        }
+        .map_err(|e| e.to_string())?;
         Ok(crate::surface::encode(sdf.as_ref(), &mesh))
     } else {
         let size = resolution as u32;
@@ -176,6 +251,7 @@ pub fn run_live(
     } else {
         options.image_size as usize
     };
+    let bound = (doc.dim() == 3).then(|| slope_bound(doc.sdf_at(edit.start).as_ref()));
     let drive = &mut |solver: &mut Solver<'_>| -> Result<(), DragError> {
         let mut shown: Option<Vec<f64>> = None;
         let mut heard = Instant::now();
@@ -201,14 +277,12 @@ pub fn run_live(
                 solver.retarget(&targets)?;
             }
             let began = Instant::now();
-            let mut status = None;
-            while began.elapsed() < options.solve_budget {
+            let status = loop {
                 let s = solver.step()?;
-                status = Some(s);
-                if s.done {
-                    break;
+                if s.done || began.elapsed() >= options.solve_budget {
+                    break s;
                 }
-            }
+            };
             let solve_ms = began.elapsed().as_secs_f64() * 1e3;
             if shown.as_deref() == Some(solver.theta()) {
                 control.wait(Duration::from_millis(50));
@@ -216,8 +290,9 @@ pub fn run_live(
             }
             let theta = solver.theta().to_vec();
             let t = Instant::now();
-            let Ok(surface) = surface_at(doc, &theta, resolution) else {
+            let Ok(surface) = preview_at(doc, &theta, resolution, bound) else {
                 // A θ whose surface cannot be meshed (it left the domain) is not shown.
+                shown = Some(theta);
                 continue;
             };
             let surface_ms = t.elapsed().as_secs_f64() * 1e3;
@@ -226,12 +301,13 @@ pub fn run_live(
                 // Keep solve + mesh within the budget: the mesh's cost grows with the
                 // square of its resolution (it follows the surface).
                 let spent = solve_ms + surface_ms;
-                let want = options.budget.as_secs_f64() * 1e3 * 0.8;
+                // Half the budget: the page still has to decode and draw, and the
+                // next target is waiting.
+                let want = options.budget.as_secs_f64() * 1e3 * 0.45;
                 let scale = (want / spent.max(1e-3)).sqrt().clamp(0.7, 1.25);
                 resolution = ((resolution as f64 * scale).round() as usize)
                     .clamp(options.resolutions.0, options.resolutions.1);
             }
-            let status = status.expect("at least one iteration ran");
             send(Frame {
                 theta: theta.clone(),
                 iteration: status.iteration,

@@ -67,17 +67,9 @@ pub(crate) async fn start(
         )));
     }
     let session = st.session(&id)?;
-    let start = st.idle_theta(&session)?;
-    let (doc, th, sp) = (st.doc().clone(), start.clone(), spec.clone());
-    crate::api::blocking(move || doc.check(&th, &sp))
-        .await?
-        .map_err(|e| ApiError::bad(e.to_string()))?;
+    let start = st.checked_start(&session, &spec).await?;
     let mut s = lock(&session);
-    if s.running() || s.theta() != start.as_slice() {
-        return Err(ApiError::conflict(
-            "the session changed while the edit was checked: try again",
-        ));
-    }
+    Studio::unchanged(&s, &start)?;
     let slot = st.job_slot()?;
     let status = Arc::new(Mutex::new(JobStatus {
         phase: "live",
@@ -129,14 +121,25 @@ fn checked_target(st: &Studio, t: Vec<f64>) -> ApiResult<Vec<f64>> {
     Ok(t)
 }
 
+/// A new target for the running live drag, given to `f` (retarget or release).
+fn steer(
+    st: &Studio,
+    id: &str,
+    body: Result<Json<TargetRequest>, JsonRejection>,
+    f: impl FnOnce(&crate::live::LiveControl, Vec<f64>),
+) -> ApiResult<()> {
+    let Json(r) = body?;
+    let t = checked_target(st, r.target)?;
+    f(&channel(st, id)?.control, t);
+    Ok(())
+}
+
 pub(crate) async fn target(
     State(st): State<Studio>,
     Path(id): Path<String>,
     body: Result<Json<TargetRequest>, JsonRejection>,
 ) -> ApiResult<StatusCode> {
-    let Json(r) = body?;
-    let t = checked_target(&st, r.target)?;
-    channel(&st, &id)?.control.retarget(t);
+    steer(&st, &id, body, |c, t| c.retarget(t))?;
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -145,9 +148,7 @@ pub(crate) async fn release(
     Path(id): Path<String>,
     body: Result<Json<TargetRequest>, JsonRejection>,
 ) -> ApiResult<StatusCode> {
-    let Json(r) = body?;
-    let t = checked_target(&st, r.target)?;
-    channel(&st, &id)?.control.release(t);
+    steer(&st, &id, body, |c, t| c.release(t))?;
     Ok(StatusCode::ACCEPTED)
 }
 

@@ -391,6 +391,10 @@ pub fn summarise(cases: &[NeuralCase]) -> serde_json::Value {
             "median_chamfer": med(&|c| pick(c).chamfer),
             "share_closer_than_unedited": share(&|c| pick(c).chamfer < c.chamfer_unedited),
             "share_true_components": share(&|c| pick(c).components == c.components_truth),
+            // Whether the edit kept the parts of the shape it started from (a stretcher
+            // torn loose, a broken leg count here; the truth's count at this resolution
+            // may differ from the decoder's before any edit).
+            "share_unedited_components": share(&|c| pick(c).components == c.components_unedited),
             "median_latent_change": med(&|c| pick(c).latent_change),
             "median_iterations": med(&|c| pick(c).iterations as f64),
             "max_iterations": cases.iter().map(|c| pick(c).iterations).max().unwrap_or(0),
