@@ -934,8 +934,6 @@ fn the_neural_drag_benchmark_measures_edits_against_the_true_tables() {
             "neural-drag",
             "--cases",
             "2",
-            "--resolution",
-            "64",
             "--solver",
             solver,
             "--json",
@@ -965,7 +963,14 @@ fn the_neural_drag_benchmark_measures_edits_against_the_true_tables() {
     for c in lm["cases"].as_array().unwrap() {
         assert!(c["ours"]["residual"].as_f64().unwrap() < 1e-4, "{c}");
     }
-    let chamfer = |v: &serde_json::Value| v["summary"]["ours"]["median_chamfer"].as_f64().unwrap();
+    // (At the default 128³: coarser meshes' own error hides the difference.)
+    let chamfer = |v: &serde_json::Value| -> f64 {
+        let cases = v["cases"].as_array().unwrap();
+        cases
+            .iter()
+            .map(|c| c["ours"]["chamfer"].as_f64().unwrap())
+            .sum()
+    };
     assert!(chamfer(&lm) < chamfer(&adam), "LM {lm} / Adam {adam}");
 }
 
