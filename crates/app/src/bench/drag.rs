@@ -15,7 +15,7 @@
 //! (relative |Δκ| ≤ 2 % and the normal within 1°) or changes it; features on flat
 //! regions (|κ| < 0.1 everywhere at the point) are flagged.
 
-use super::median;
+use super::{dist, median};
 use crate::bundle::surface;
 use crate::{Result, invalid};
 use idrag_drag::{EditSpec, Method, Optimizer, SolveOptions, solve};
@@ -281,14 +281,6 @@ fn crossing(model: &Model, theta: &[f64], f: &Feature) -> Option<Vec<f64>> {
     let dim = model.dim as usize;
     let value = |x: &[f64]| model.eval_f64(theta, x);
     first_sign_change(&value, &o[..dim], &d[..dim], 0.0, 2.5, 0.004)
-}
-
-fn dist(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).powi(2))
-        .sum::<f64>()
-        .sqrt()
 }
 
 /// Chamfer (mean distance) between the shapes at two θ: 3D marching cubes at

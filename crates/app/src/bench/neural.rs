@@ -10,7 +10,7 @@
 //! made things worse), and by its connected components against the truth's (a
 //! stretcher torn loose, a broken leg).
 
-use super::median;
+use super::{dist, median};
 use crate::bundle::surface;
 use crate::eval::truth;
 use crate::source::{ModelSource, open_editable};
@@ -370,14 +370,6 @@ pub fn neural_drag_bench(
         "local_shape": summarise(&local),
         "cases": cases,
     }))
-}
-
-fn dist(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).powi(2))
-        .sum::<f64>()
-        .sqrt()
 }
 
 /// Medians and shares over cases, for each method.
