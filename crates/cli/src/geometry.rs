@@ -84,11 +84,20 @@ pub fn mesh(a: MeshArgs) -> Result<()> {
     pb.finish_and_clear();
     let Meshed { zero_set, stats } = meshed?;
     let bound = match stats.bound {
-        Some((l, source)) => format!(", slope bound {l:.3} ({source:?})"),
+        Some(b) if b.widened > 0 => format!(
+            ", slope bound {:.3} ({:?}, widened {} times where cells were steeper)",
+            b.slope, b.source, b.widened
+        ),
+        Some(b) => format!(", slope bound {:.3} ({:?})", b.slope, b.source),
         None => String::new(),
     };
+    let fallback = if stats.dense && stats.bound.is_some() {
+        " (the bound skipped too little: the dense grid was sampled)"
+    } else {
+        ""
+    };
     let evaluated = format!(
-        "{} of {} grid points evaluated{bound}",
+        "{} of {} grid points evaluated{bound}{fallback}",
         stats.evaluated, stats.dense_points
     );
     let secs = t.elapsed().as_secs_f64();
@@ -103,6 +112,12 @@ pub fn mesh(a: MeshArgs) -> Result<()> {
             );
         }
         ZeroSet::Surface(m) => {
+            let holes = m.open_edges_inside(opts.grid.extent);
+            if holes > 0 {
+                eprintln!(
+                    "warning: the mesh has {holes} open edges inside the domain, where the field's surface is closed: the mesher missed part of it; `--method dense` evaluates every grid point"
+                );
+            }
             m.save_obj(&a.out)?;
             println!(
                 "wrote {} ({} vertices, {} faces, watertight: {}, {secs:.2} s, {evaluated})",

@@ -102,6 +102,16 @@ pub const GRID_RESOLUTION: Limit = limit(
     2048,
     "the adaptive mesher's finest grid; below 4 there is no surface to find",
 );
+/// Lattice values one adaptive run may hold. With the keys of the cells being refined,
+/// a run peaks near 90 bytes a value, so this caps a mesh at about 1.5 GB (the
+/// largest `--resolution` of a thin shell fits; a field the slope bound cannot prune
+/// falls back to the dense grid below 513³ or is refused).
+pub const ADAPTIVE_POINTS: Limit = limit(
+    "adaptive mesher's lattice values",
+    1,
+    16_000_000,
+    "about 1.5 GB; lower --resolution, or mesh densely below 513³",
+);
 /// Dense grids hold every value: 512³ is 0.5 GB of f32.
 pub const DENSE_RESOLUTION: Limit = limit(
     "dense grid resolution",
@@ -264,6 +274,7 @@ pub const STUDIO_CONSTRAINTS: Limit = limit(
 /// Every limit, for documentation and tests.
 pub const ALL: &[Limit] = &[
     GRID_RESOLUTION,
+    ADAPTIVE_POINTS,
     DENSE_RESOLUTION,
     EVAL_RESOLUTION,
     IMAGE_SIZE,

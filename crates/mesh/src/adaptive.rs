@@ -17,12 +17,18 @@
 //! and vertex rule, in the dense mesher's cell order: where the bound holds, the mesh is
 //! the dense mesh, vertex for vertex.
 //!
-//! The bound: a field's own proof ([`Lipschitz::Proven`]: exact distances, 1) or, for
-//! fields without one (neural decoders, whose trained bound is far too loose), a
-//! measured one: the steepest slope `|Δf|/Δx` along the edges of a probe lattice
-//! ([`AdaptiveOptions::probe`] cells per side) times [`AdaptiveOptions::safety`]. A
-//! measured bound can miss a zero set whose slope exceeds it between probe points: a
-//! feature thinner than a probe cell with slopes far above the rest of the field.
+//! The bound: a field's own proof ([`Lipschitz::Proven`]: exact distances, 1; a
+//! procedural tree's Lipschitz arithmetic over the domain, which counts what its warps
+//! stretch) or, for fields without one (neural decoders, whose trained bound is far
+//! too loose), a measured one: the steepest slope `|Δf|/Δx` along the edges of a probe
+//! lattice ([`AdaptiveOptions::probe`] cells per side) times
+//! [`AdaptiveOptions::safety`]. A measured bound is verified as the mesher runs: where
+//! a cell's corners are steeper than it, it is widened to the steepest slope seen (times
+//! the safety factor) and the refinement is redone from the coarsest level
+//! ([`Bound::widened`] counts how often). That catches features the probe lattice
+//! under-samples once any refined cell's edge crosses them; a feature narrower than
+//! every cell that reaches it (a spike inside a dropped coarse cell) can still be
+//! missed: only a proof rules that out.
 
 use crate::marching::{CORNER, EDGES, cube_table, face_segments};
 use crate::{MarchingSquaresOutput, Mesh};
@@ -42,6 +48,13 @@ pub struct AdaptiveOptions {
     pub safety: f32,
     /// Cells per side of the lattice on which a bound is measured.
     pub probe: usize,
+    /// The most lattice values a run may hold: a bound too loose to skip much, or a
+    /// surface too large, stops the run with [`Overrun`] instead of exhausting memory
+    /// (about 20 bytes a value).
+    pub max_points: usize,
+    /// Stop with [`Overrun`] at once when the probe lattice predicts more values than
+    /// this (a caller that would rather sample the dense grid then).
+    pub dense_above: Option<usize>,
 }
 
 impl Default for AdaptiveOptions {
@@ -51,6 +64,8 @@ impl Default for AdaptiveOptions {
             extent: 1.0,
             safety: 1.5,
             probe: 32,
+            max_points: idrag_limits::ADAPTIVE_POINTS.max as usize,
+            dense_above: None,
         }
     }
 }
@@ -71,6 +86,17 @@ pub enum BoundSource {
     Measured,
 }
 
+/// A run that would have held more than [`AdaptiveOptions::max_points`] values.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Overrun {
+    /// Values it would have held, at least (or as predicted).
+    pub needed: usize,
+    /// Values it had evaluated when it stopped.
+    pub evaluated: usize,
+    /// The bound in use then (none while measuring it).
+    pub bound: Option<Bound>,
+}
+
 /// What the mesher did.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AdaptiveStats {
@@ -79,7 +105,20 @@ pub struct AdaptiveStats {
     /// Points of the dense lattice, `(N + 1)^d`, for comparison.
     pub dense_points: usize,
     /// The slope bound `L` used, and whence (none for a dense grid).
-    pub bound: Option<(f32, BoundSource)>,
+    pub bound: Option<Bound>,
+    /// Whether every lattice point was evaluated (the dense mesher, asked for or
+    /// taken because the bound skipped too little).
+    pub dense: bool,
+}
+
+/// The slope bound an adaptive run used.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bound {
+    /// `L ≥ |∇f|` (per unit of length).
+    pub slope: f32,
+    pub source: BoundSource,
+    /// How often a measured bound was contradicted by corner values and widened.
+    pub widened: usize,
 }
 
 /// Progress of a meshing run: lattice points evaluated so far, and the level being
@@ -146,15 +185,27 @@ impl Lattice<'_> {
         p
     }
 
-    /// Evaluates every point (by [`key`]) not yet known.
-    fn ensure(&mut self, mut keys: Vec<u64>, level: usize) {
+    /// The points (by [`key`]) among `keys` not yet known, once each.
+    fn missing(&self, mut keys: Vec<u64>) -> Vec<u64> {
         keys.par_sort_unstable();
         keys.dedup();
         let values = &self.values;
-        let keys: Vec<u64> = keys
-            .into_par_iter()
+        keys.into_par_iter()
             .filter(|k| !values.contains_key(k))
-            .collect();
+            .collect()
+    }
+
+    /// Evaluates every point of `keys` (as [`Lattice::missing`] gives them), or
+    /// refuses when that would take the lattice past `budget` points.
+    fn ensure(&mut self, keys: Vec<u64>, level: usize, budget: usize) -> Result<(), Overrun> {
+        let keys = self.missing(keys);
+        if self.values.len() + keys.len() > budget {
+            return Err(Overrun {
+                needed: self.values.len() + keys.len(),
+                evaluated: self.values.len(),
+                bound: None,
+            });
+        }
         let mut vals = vec![0.0f32; BATCH.min(keys.len())];
         for chunk in keys.chunks(BATCH) {
             let pts: Vec<[f32; 3]> = chunk.iter().map(|&k| self.point(unkey(k))).collect();
@@ -167,6 +218,40 @@ impl Lattice<'_> {
                 level,
             });
         }
+        Ok(())
+    }
+
+    /// Evaluates the corners of `cells` (side `s`) not yet known, a slice of cells at
+    /// a time so that their keys (8 per cell) stay few; refuses past `budget` values.
+    fn ensure_corners(
+        &mut self,
+        cells: &[[usize; 3]],
+        corners: &[[usize; 3]],
+        s: usize,
+        level: usize,
+        budget: usize,
+    ) -> Result<(), Overrun> {
+        // Distinct cells have distinct lower corners, so the lattice will hold at least
+        // as many values as there are cells.
+        if cells.len() > budget {
+            return Err(Overrun {
+                needed: cells.len(),
+                evaluated: self.values.len(),
+                bound: None,
+            });
+        }
+        for chunk in cells.chunks(BATCH / 2) {
+            let keys: Vec<u64> = chunk
+                .par_iter()
+                .flat_map_iter(|c| {
+                    corners
+                        .iter()
+                        .map(move |o| key([0, 1, 2].map(|k| c[k] + o[k] * s)))
+                })
+                .collect();
+            self.ensure(keys, level, budget)?;
+        }
+        Ok(())
     }
 
     fn value(&self, c: [usize; 3]) -> f32 {
@@ -242,9 +327,10 @@ fn refine<'a>(
     sdf: &'a dyn Sdf,
     opts: &AdaptiveOptions,
     progress: &'a mut dyn FnMut(MeshProgress),
-) -> (Lattice<'a>, Vec<[usize; 3]>, f32, BoundSource) {
+) -> Result<(Lattice<'a>, Vec<[usize; 3]>, Bound), Overrun> {
     let dim = sdf.dim() as usize;
     let n = opts.resolution;
+    let budget = opts.max_points;
     let spacing = 2.0 * opts.extent / n as f32;
     let mut lat = Lattice {
         sdf,
@@ -275,22 +361,25 @@ fn refine<'a>(
         }
         v
     };
-    // The coarsest level: cells of 2^L fine cells, at least 4 of them per side. A
-    // measured bound starts at the probe lattice, whose values it needs anyway.
+    // The coarsest level: at least 8 cells per side, or where there is no proof, the
+    // probe lattice (about `opts.probe` cells per side) that measures a bound. Its
+    // values also predict the run's size.
+    let proof = sdf.lipschitz(opts.extent);
+    let per_side = match proof {
+        Lipschitz::Proven(_) => 8,
+        Lipschitz::Unknown => opts.probe,
+    };
     let mut level = 0;
-    while (n >> (level + 1)) >= 4 {
+    while (n >> (level + 1)) >= 4 && n.div_ceil(1 << (level + 1)) >= per_side {
         level += 1;
     }
-    let (bound, source) = match sdf.lipschitz() {
+    let s = 1usize << level;
+    let m = n.div_ceil(s);
+    let pts: Vec<[usize; 3]> = span(m + 1).into_iter().map(|c| c.map(|v| v * s)).collect();
+    lat.ensure(pts.iter().copied().map(key).collect(), level, budget)?;
+    let (bound, source) = match proof {
         Lipschitz::Proven(l) => (l, BoundSource::Proven),
         Lipschitz::Unknown => {
-            while level > 0 && n.div_ceil(1 << level) < opts.probe {
-                level -= 1;
-            }
-            let s = 1usize << level;
-            let m = n.div_ceil(s);
-            let pts: Vec<[usize; 3]> = span(m + 1).into_iter().map(|c| c.map(|v| v * s)).collect();
-            lat.ensure(pts.iter().copied().map(key).collect(), level);
             let mut slope = 0.0f32;
             for c in &pts {
                 for k in 0..dim {
@@ -307,81 +396,144 @@ fn refine<'a>(
             (slope * opts.safety, BoundSource::Measured)
         }
     };
-    let s0 = 1usize << level;
-    let mut cells: Vec<[usize; 3]> = span(n.div_ceil(s0))
-        .into_iter()
-        .map(|c| c.map(|v| v * s0))
-        .collect();
-    loop {
-        let s = 1usize << level;
-        // Every cell's corners, as keys (8 bytes each, a third of coordinates).
-        let need: Vec<u64> = cells
-            .par_iter()
-            .flat_map_iter(|c| {
-                corners
-                    .iter()
-                    .map(move |o| key([0, 1, 2].map(|k| c[k] + o[k] * s)))
-            })
-            .collect();
-        lat.ensure(need, level);
-        let values = &lat.values;
-        let at = |c: [usize; 3]| corner_values(values, &corners, c, s);
-        cells = cells
-            .into_par_iter()
-            .filter(|&c| {
-                let own = at(c);
-                let own = &own[..corners.len()];
-                if own.iter().any(|(_, v)| !v.is_finite()) {
-                    // Unknown territory: look closer (the fine level skips it as the
-                    // dense mesher does).
-                    return level > 0;
-                }
-                let neg = own.iter().any(|(_, v)| *v < 0.0);
-                let pos = own.iter().any(|(_, v)| *v >= 0.0);
-                let lo = c.map(|v| v as f32);
-                (neg && pos)
-                    || (level > 0 && !covered(own, lo, s as f32, dim, bound * spacing, COVER_DEPTH))
-            })
-            .collect();
-        if level == 0 {
-            break;
+    if let Some(limit) = opts.dense_above {
+        // A fine cell is dropped only where `|f| > L h √d`: the share of probe points
+        // below that predicts the share of the lattice the run will evaluate.
+        let near = bound * spacing * (dim as f32).sqrt();
+        let kept = pts.iter().filter(|c| !(lat.value(**c).abs() > near)).count();
+        let predicted = (kept as f64 / pts.len() as f64 * ((n + 1) as f64).powi(dim as i32)) as usize;
+        if predicted > limit {
+            return Err(Overrun {
+                needed: predicted,
+                evaluated: lat.values.len(),
+                bound: Some(Bound {
+                    slope: bound,
+                    source,
+                    widened: 0,
+                }),
+            });
         }
-        level -= 1;
-        let h = s / 2;
-        let corners = &corners;
-        cells = cells
-            .par_iter()
-            .flat_map_iter(|c| {
-                // The parent's corner values, known already, prove some children empty
-                // before any of their own corners is evaluated: `|f(q)| > L · (the
-                // farthest a point of the child is from q)`.
-                let known = at(*c);
-                corners.iter().filter_map(move |o| {
-                    let child = [0, 1, 2].map(|k| c[k] + o[k] * h);
-                    if child[..dim].iter().any(|&v| v >= n) {
-                        return None;
-                    }
-                    let lo = child.map(|v| v as f32);
-                    let known = &known[..corners.len()];
-                    let empty = covered(known, lo, h as f32, dim, bound * spacing, COVER_DEPTH);
-                    (!empty).then_some(child)
-                })
-            })
-            .collect();
     }
+    let top = level;
+    let mut bound = bound;
+    let mut widened = 0;
+    let cells = 'refine: loop {
+        let mut level = top;
+        let s0 = 1usize << level;
+        let mut cells: Vec<[usize; 3]> = span(n.div_ceil(s0))
+            .into_iter()
+            .map(|c| c.map(|v| v * s0))
+            .collect();
+        loop {
+            let s = 1usize << level;
+            let current = Bound {
+                slope: bound,
+                source,
+                widened,
+            };
+            lat.ensure_corners(&cells, &corners, s, level, budget)
+                .map_err(|o| Overrun {
+                    bound: Some(current),
+                    ..o
+                })?;
+            let values = &lat.values;
+            let at = |c: [usize; 3]| corner_values(values, &corners, c, s);
+            if source == BoundSource::Measured {
+                // A measured bound is checked on every cell it is used on: corners
+                // steeper than it disprove it, and the whole refinement is redone
+                // with the steepest slope seen (times the safety factor), since
+                // coarser levels may have dropped cells under the wrong bound.
+                let steepest = cells
+                    .par_iter()
+                    .map(|&c| edge_slope(&at(c)[..corners.len()], dim) / (s as f32 * spacing))
+                    .reduce(|| 0.0, f32::max);
+                if steepest > bound {
+                    bound = steepest * opts.safety;
+                    widened += 1;
+                    continue 'refine;
+                }
+            }
+            cells = cells
+                .into_par_iter()
+                .filter(|&c| {
+                    let own = at(c);
+                    let own = &own[..corners.len()];
+                    if own.iter().any(|(_, v)| !v.is_finite()) {
+                        // Unknown territory: look closer (the fine level skips it as the
+                        // dense mesher does).
+                        return level > 0;
+                    }
+                    let neg = own.iter().any(|(_, v)| *v < 0.0);
+                    let pos = own.iter().any(|(_, v)| *v >= 0.0);
+                    let lo = c.map(|v| v as f32);
+                    (neg && pos)
+                        || (level > 0
+                            && !covered(own, lo, s as f32, dim, bound * spacing, COVER_DEPTH))
+                })
+                .collect();
+            if level == 0 {
+                break 'refine cells;
+            }
+            level -= 1;
+            let h = s / 2;
+            let corners = &corners;
+            cells = cells
+                .par_iter()
+                .flat_map_iter(|c| {
+                    // The parent's corner values, known already, prove some children
+                    // empty before any of their own corners is evaluated: `|f(q)| > L ·
+                    // (the farthest a point of the child is from q)`.
+                    let known = at(*c);
+                    corners.iter().filter_map(move |o| {
+                        let child = [0, 1, 2].map(|k| c[k] + o[k] * h);
+                        if child[..dim].iter().any(|&v| v >= n) {
+                            return None;
+                        }
+                        let lo = child.map(|v| v as f32);
+                        let known = &known[..corners.len()];
+                        let empty =
+                            covered(known, lo, h as f32, dim, bound * spacing, COVER_DEPTH);
+                        (!empty).then_some(child)
+                    })
+                })
+                .collect();
+        }
+    };
+    let mut cells = cells;
     cells.sort_unstable_by_key(|c| (c[2], c[1], c[0]));
-    (lat, cells, bound, source)
+    let bound = Bound {
+        slope: bound,
+        source,
+        widened,
+    };
+    Ok((lat, cells, bound))
+}
+
+/// The largest `|Δf|` along the edges of a cell, from its corner values (the corners
+/// of an edge differ in one coordinate).
+fn edge_slope(corners: &[([usize; 3], f32)], dim: usize) -> f32 {
+    let mut worst = 0.0f32;
+    for (i, (a, va)) in corners.iter().enumerate() {
+        for (b, vb) in &corners[i + 1..] {
+            let apart = (0..dim).filter(|&k| a[k] != b[k]).count();
+            let d = (va - vb).abs();
+            if apart == 1 && d.is_finite() {
+                worst = worst.max(d);
+            }
+        }
+    }
+    worst
 }
 
 /// The zero set of a 3D field as a watertight triangle mesh with vertex normals,
-/// evaluating the field only near it.
+/// evaluating the field only near it (an [`Overrun`] past `opts.max_points`).
 pub fn marching_cubes_adaptive(
     sdf: &dyn Sdf,
     opts: &AdaptiveOptions,
     progress: &mut dyn FnMut(MeshProgress),
-) -> (Mesh, AdaptiveStats) {
+) -> Result<(Mesh, AdaptiveStats), Overrun> {
     assert_eq!(sdf.dim(), 3, "marching cubes needs a 3D field");
-    let (lat, cells, bound, source) = refine(sdf, opts, progress);
+    let (lat, cells, bound) = refine(sdf, opts, progress)?;
     let table = cube_table();
     let mut ids: HashMap<u64, u32, BuildHasherDefault<KeyHasher>> = HashMap::default();
     let mut vertices = Vec::new();
@@ -420,20 +572,21 @@ pub fn marching_cubes_adaptive(
     let stats = AdaptiveStats {
         evaluated: lat.values.len(),
         dense_points: (opts.resolution + 1).pow(3),
-        bound: Some((bound, source)),
+        bound: Some(bound),
+        dense: false,
     };
-    (mesh, stats)
+    Ok((mesh, stats))
 }
 
 /// The zero contour of a 2D field (as [`crate::marching_squares`] gives it), evaluating
-/// the field only near it.
+/// the field only near it (an [`Overrun`] past `opts.max_points`).
 pub fn marching_squares_adaptive(
     sdf: &dyn Sdf,
     opts: &AdaptiveOptions,
     progress: &mut dyn FnMut(MeshProgress),
-) -> (MarchingSquaresOutput, AdaptiveStats) {
+) -> Result<(MarchingSquaresOutput, AdaptiveStats), Overrun> {
     assert_eq!(sdf.dim(), 2, "marching squares needs a 2D field");
-    let (lat, cells, bound, source) = refine(sdf, opts, progress);
+    let (lat, cells, bound) = refine(sdf, opts, progress)?;
     let face = [0usize, 1, 3, 2];
     let mut out = MarchingSquaresOutput::default();
     let mut ids: HashMap<u64, u32, BuildHasherDefault<KeyHasher>> = HashMap::default();
@@ -465,9 +618,10 @@ pub fn marching_squares_adaptive(
     let stats = AdaptiveStats {
         evaluated: lat.values.len(),
         dense_points: (opts.resolution + 1).pow(2),
-        bound: Some((bound, source)),
+        bound: Some(bound),
+        dense: false,
     };
-    (out, stats)
+    Ok((out, stats))
 }
 
 #[cfg(test)]
@@ -504,12 +658,19 @@ mod tests {
         for res in [37, 64, 96] {
             let want = dense(&sdf, res);
             let (got, stats) =
-                marching_cubes_adaptive(&sdf, &AdaptiveOptions::at(res), &mut |_| {});
+                marching_cubes_adaptive(&sdf, &AdaptiveOptions::at(res), &mut |_| {}).unwrap();
             assert_eq!(got.vertices, want.vertices, "resolution {res}");
             assert_eq!(got.faces, want.faces, "resolution {res}");
             assert!(got.is_watertight());
             assert_eq!(got.components(), 2);
-            assert_eq!(stats.bound, Some((1.0, BoundSource::Proven)));
+            assert_eq!(
+                stats.bound,
+                Some(Bound {
+                    slope: 1.0,
+                    source: BoundSource::Proven,
+                    widened: 0
+                })
+            );
             assert!(
                 stats.evaluated * 3 < stats.dense_points,
                 "resolution {res}: {} of {} points",
@@ -524,9 +685,11 @@ mod tests {
         // Three times a distance: slope 3, no proof given.
         let sdf = FnSdf::new(3, |p| 3.0 * torus_and_ball(p));
         let want = dense(&sdf, 80);
-        let (got, stats) = marching_cubes_adaptive(&sdf, &AdaptiveOptions::at(80), &mut |_| {});
+        let (got, stats) = marching_cubes_adaptive(&sdf, &AdaptiveOptions::at(80), &mut |_| {}).unwrap();
         assert_eq!(got.faces, want.faces);
-        let (l, source) = stats.bound.unwrap();
+        let Bound {
+            slope: l, source, ..
+        } = stats.bound.unwrap();
         assert_eq!(source, BoundSource::Measured);
         let want = 3.0 * AdaptiveOptions::default().safety;
         assert!(
@@ -553,13 +716,35 @@ mod tests {
             2,
             "dense sees the ball and the spike"
         );
-        let (got, _) = marching_cubes_adaptive(&measured, &AdaptiveOptions::at(128), &mut |_| {});
+        let (got, _) = marching_cubes_adaptive(&measured, &AdaptiveOptions::at(128), &mut |_| {}).unwrap();
         assert_eq!(got.components(), 1, "the measured bound misses the spike");
         // The spike's true slope, given as a proof, finds it.
         let proven = FnSdf::new(3, spike).with_lipschitz(40.0);
-        let (got, _) = marching_cubes_adaptive(&proven, &AdaptiveOptions::at(128), &mut |_| {});
+        let (got, _) = marching_cubes_adaptive(&proven, &AdaptiveOptions::at(128), &mut |_| {}).unwrap();
         assert_eq!(got.components(), 2);
         assert!(chamfer(&got, &dense_mesh, 4000, 1).chamfer_l1 < 1e-6);
+    }
+
+    #[test]
+    fn a_measured_bound_that_corners_contradict_is_widened() {
+        // A thin plate twisted 40 radians per unit: the probe lattice (spacing 1/16)
+        // sees a fraction of its slope near the rim, which the refined cells then
+        // reveal.
+        let twisted = |p: [f32; 3]| {
+            let (c, s) = ((40.0 * p[1]).cos(), (40.0 * p[1]).sin());
+            let q = [c * p[0] - s * p[2], p[1], s * p[0] + c * p[2]];
+            let d = [q[0].abs() - 0.8, q[1].abs() - 0.8, q[2].abs() - 0.02];
+            let out = d.iter().map(|v| v.max(0.0).powi(2)).sum::<f32>().sqrt();
+            out + d[0].max(d[1]).max(d[2]).min(0.0)
+        };
+        let sdf = FnSdf::new(3, twisted);
+        let want = dense(&sdf, 128);
+        let (got, stats) = marching_cubes_adaptive(&sdf, &AdaptiveOptions::at(128), &mut |_| {}).unwrap();
+        let bound = stats.bound.unwrap();
+        assert!(bound.widened >= 1, "{bound:?}");
+        assert_eq!(got.components(), want.components());
+        assert_eq!(got.faces.len(), want.faces.len());
+        assert!(got.is_watertight());
     }
 
     #[test]
@@ -572,7 +757,7 @@ mod tests {
         };
         for sdf in [FnSdf::new(2, f).with_lipschitz(1.0), FnSdf::new(2, f)] {
             let res = 150;
-            let (got, _) = marching_squares_adaptive(&sdf, &AdaptiveOptions::at(res), &mut |_| {});
+            let (got, _) = marching_squares_adaptive(&sdf, &AdaptiveOptions::at(res), &mut |_| {}).unwrap();
             let v = crate::sample_square(&sdf, res, 1.0);
             let want = marching_squares([res + 1, res + 1], [-1.0; 2], 2.0 / res as f32, &v);
             assert_eq!(got.points, want.points);

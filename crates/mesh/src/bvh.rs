@@ -339,7 +339,7 @@ impl idrag_sdf::Sdf for MeshDistance {
             .with_min_len(64)
             .for_each(|(o, &q)| *o = self.signed_distance(q));
     }
-    fn lipschitz(&self) -> idrag_sdf::Lipschitz {
+    fn lipschitz(&self, _extent: f32) -> idrag_sdf::Lipschitz {
         idrag_sdf::Lipschitz::Proven(1.0)
     }
 }

@@ -30,7 +30,7 @@ mod obj;
 mod zero_set;
 
 pub use adaptive::{
-    AdaptiveOptions, AdaptiveStats, BoundSource, MeshProgress, marching_cubes_adaptive,
+    AdaptiveOptions, AdaptiveStats, Bound, BoundSource, MeshProgress, marching_cubes_adaptive,
     marching_squares_adaptive,
 };
 pub use bvh::{Bvh, Closest, MeshDistance};
@@ -160,6 +160,32 @@ impl Mesh {
         let boundary = count.values().filter(|&&c| c == 1).count();
         let non_manifold = count.values().filter(|&&c| c > 2).count();
         (boundary, non_manifold)
+    }
+
+    /// Boundary edges that do not lie on a face of the cube `[−extent, extent]³`: a
+    /// mesh of a field cut by the domain is open only there, so these are holes.
+    pub fn open_edges_inside(&self, extent: f32) -> usize {
+        let mut count: std::collections::HashMap<(u32, u32), u32> = Default::default();
+        for f in &self.faces {
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                *count.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        let on_side = |v: u32, k: usize, side: f32| {
+            (self.vertices[v as usize][k] - side).abs() <= 1e-5 * extent.max(1.0)
+        };
+        count
+            .iter()
+            .filter(|&(&(a, b), &c)| {
+                c == 1
+                    && !(0..3).any(|k| {
+                        [-extent, extent]
+                            .iter()
+                            .any(|&side| on_side(a, k, side) && on_side(b, k, side))
+                    })
+            })
+            .count()
     }
 
     /// Connected components: faces joined through shared vertices.

@@ -20,7 +20,7 @@ pub enum Meshing {
 /// coarser grid has nothing to refine; at the top, a surface's lattice points take
 /// about a gigabyte. The dense mesher stops at [`idrag_limits::DENSE_RESOLUTION`]:
 /// `513³` values are half a gigabyte.
-use idrag_limits::{DENSE_RESOLUTION, GRID_RESOLUTION};
+use idrag_limits::{ADAPTIVE_POINTS, DENSE_RESOLUTION, GRID_RESOLUTION};
 
 /// How to mesh.
 #[derive(Clone, Debug, Default)]
@@ -122,43 +122,50 @@ pub fn mesh_zero_set(
         .check("the resolution", res)
         .map_err(|e| MeshError::Geometry(e.to_string()))?;
     let dim = sdf.dim();
-    let meshed = match (opts.method, dim) {
-        (Meshing::Adaptive, 3) => {
-            let (m, stats) = marching_cubes_adaptive(sdf, g, progress);
-            Meshed {
-                zero_set: ZeroSet::Surface(m),
-                stats,
+    let dense_points = (res + 1).pow(dim as u32);
+    let meshed = match opts.method {
+        Meshing::Adaptive => {
+            // Where the dense grid is allowed, an adaptive run that would evaluate a
+            // quarter of it is slower than the dense one (values in a map, keys of
+            // every cell): stop it there and sample the grid.
+            let dense_ok = DENSE_RESOLUTION.check("", res).is_ok();
+            let mut adaptive = g.clone();
+            if dense_ok {
+                adaptive.max_points = adaptive.max_points.min(dense_points / 4).max(1);
+                adaptive.dense_above = Some(dense_points / 4);
             }
-        }
-        (Meshing::Adaptive, _) => {
-            let (c, stats) = marching_squares_adaptive(sdf, g, progress);
-            Meshed {
-                zero_set: ZeroSet::Contour(c),
-                stats,
-            }
-        }
-        (Meshing::Dense, 3) => {
-            let grid = sample_grid(sdf, res, g.extent, &mut |k, _| {
-                progress(MeshProgress {
-                    evaluated: k * (res + 1) * (res + 1),
-                    level: 0,
+            let run = if dim == 3 {
+                marching_cubes_adaptive(sdf, &adaptive, progress).map(|(m, stats)| Meshed {
+                    zero_set: ZeroSet::Surface(m),
+                    stats,
                 })
-            });
-            let m = marching_cubes(&grid);
-            Meshed {
-                stats: dense_stats(res, 3, grid.values.len()),
-                zero_set: ZeroSet::Surface(m),
+            } else {
+                marching_squares_adaptive(sdf, &adaptive, progress).map(|(c, stats)| Meshed {
+                    zero_set: ZeroSet::Contour(c),
+                    stats,
+                })
+            };
+            match run {
+                Ok(meshed) => meshed,
+                Err(over) if dense_ok => {
+                    let mut meshed = dense(sdf, g, progress);
+                    meshed.stats.evaluated += over.evaluated;
+                    meshed.stats.bound = over.bound;
+                    meshed
+                }
+                Err(over) => {
+                    let bound = over
+                        .bound
+                        .map(|b| format!(" under its slope bound {:.3}", b.slope))
+                        .unwrap_or_default();
+                    return Err(MeshError::Geometry(format!(
+                        "the field's zero set at resolution {res} needs more than {} lattice values{bound} ({} limit: {}); lower the resolution",
+                        g.max_points, ADAPTIVE_POINTS.what, ADAPTIVE_POINTS.note
+                    )));
+                }
             }
         }
-        (Meshing::Dense, _) => {
-            let v = sample_square(sdf, res, g.extent);
-            let h = 2.0 * g.extent / res as f32;
-            let c = marching_squares([res + 1, res + 1], [-g.extent; 2], h, &v);
-            Meshed {
-                stats: dense_stats(res, 2, v.len()),
-                zero_set: ZeroSet::Contour(c),
-            }
-        }
+        Meshing::Dense => dense(sdf, g, progress),
     };
     let empty = match &meshed.zero_set {
         ZeroSet::Surface(m) => m.faces.is_empty(),
@@ -172,6 +179,32 @@ pub fn mesh_zero_set(
         )));
     }
     Ok(meshed)
+}
+
+/// Every lattice point's value, then marching cubes or squares.
+fn dense(sdf: &dyn Sdf, g: &AdaptiveOptions, progress: &mut dyn FnMut(MeshProgress)) -> Meshed {
+    let res = g.resolution;
+    if sdf.dim() == 3 {
+        let grid = sample_grid(sdf, res, g.extent, &mut |k, _| {
+            progress(MeshProgress {
+                evaluated: k * (res + 1) * (res + 1),
+                level: 0,
+            })
+        });
+        let m = marching_cubes(&grid);
+        Meshed {
+            stats: dense_stats(res, 3, grid.values.len()),
+            zero_set: ZeroSet::Surface(m),
+        }
+    } else {
+        let v = sample_square(sdf, res, g.extent);
+        let h = 2.0 * g.extent / res as f32;
+        let c = marching_squares([res + 1, res + 1], [-g.extent; 2], h, &v);
+        Meshed {
+            stats: dense_stats(res, 2, v.len()),
+            zero_set: ZeroSet::Contour(c),
+        }
+    }
 }
 
 /// The adaptive mesh of a 3D field at `resolution`: [`mesh_zero_set`]'s surface, and an
@@ -190,5 +223,6 @@ fn dense_stats(res: usize, dim: u32, evaluated: usize) -> AdaptiveStats {
         evaluated,
         dense_points: (res + 1).pow(dim),
         bound: None,
+        dense: true,
     }
 }

@@ -299,7 +299,7 @@ impl Sdf for ShapeDecoder {
     }
     /// The trained bound `Π softplus(cᵢ)` is far too loose to mesh with (1e5 on the
     /// shipped tables decoder): measure instead.
-    fn lipschitz(&self) -> Lipschitz {
+    fn lipschitz(&self, _extent: f32) -> Lipschitz {
         Lipschitz::Unknown
     }
 }

@@ -54,8 +54,9 @@ pub trait Sdf: Sync {
     fn gradient_batch(&self, points: &[[f32; 3]], values: &mut [f32], gradients: &mut [[f32; 3]]) {
         central_differences(self, points, values, gradients, GRADIENT_STEP)
     }
-    /// What bounds the field's slope; [`Lipschitz::Unknown`] unless the type proves one.
-    fn lipschitz(&self) -> Lipschitz {
+    /// What bounds the field's slope on the cube `[−extent, extent]^dim`;
+    /// [`Lipschitz::Unknown`] unless the type proves one.
+    fn lipschitz(&self, _extent: f32) -> Lipschitz {
         Lipschitz::Unknown
     }
 }
@@ -104,8 +105,8 @@ impl<T: Sdf + ?Sized> Sdf for &T {
     fn gradient_batch(&self, points: &[[f32; 3]], values: &mut [f32], gradients: &mut [[f32; 3]]) {
         (**self).gradient_batch(points, values, gradients)
     }
-    fn lipschitz(&self) -> Lipschitz {
-        (**self).lipschitz()
+    fn lipschitz(&self, extent: f32) -> Lipschitz {
+        (**self).lipschitz(extent)
     }
 }
 
@@ -143,7 +144,7 @@ impl<F: Fn([f32; 3]) -> f32 + Sync> Sdf for FnSdf<F> {
             .with_min_len(512)
             .for_each(|(o, p)| *o = (self.f)(*p));
     }
-    fn lipschitz(&self) -> Lipschitz {
+    fn lipschitz(&self, _extent: f32) -> Lipschitz {
         self.lipschitz
     }
 }

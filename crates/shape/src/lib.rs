@@ -24,6 +24,7 @@
 //! assert!((d - 0.5).abs() < 1e-6);
 //! ```
 
+pub mod bound;
 pub mod builder;
 pub mod expr;
 pub mod families;
@@ -35,6 +36,7 @@ mod values;
 pub use expr::{Scalar, p};
 pub use model::{Model, Param};
 pub use node::{Axis, P3, Shape};
+pub use bound::Region;
 pub use real::Real;
 pub use values::ProceduralSdf;
 

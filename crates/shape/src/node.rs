@@ -393,16 +393,18 @@ impl Shape {
             }
             Shape::Scale { by, child } => {
                 let f = vecn(by);
+                // A negative factor mirrors: the child sees `p / s`, and distances
+                // scale by `|s|` (by the smallest `|sᵢ|` per axis, a distance bound).
                 if f.len() == 1 {
                     let k = f[0].clone();
                     let q = [x / k.clone(), y / k.clone(), z / k.clone()];
-                    child.eval(theta, &q) * k
+                    child.eval(theta, &q) * k.abs()
                 } else {
                     let mut q = p.clone();
-                    let mut m = f[0].clone();
+                    let mut m = f[0].clone().abs();
                     for (qi, fi) in q.iter_mut().zip(&f) {
                         *qi = qi.clone() / fi.clone();
-                        m = m.min(fi.clone());
+                        m = m.min(fi.clone().abs());
                     }
                     child.eval(theta, &q) * m
                 }
@@ -588,6 +590,11 @@ impl Shape {
                 let d = child.dim()?;
                 if by.len() != 1 {
                     want(by, d as usize, "`scale` by")?;
+                }
+                if by.iter().any(|f| matches!(f, Scalar::Const(v) if *v == 0.0)) {
+                    return Err(ShapeError::Invalid(
+                        "`scale` by 0 collapses the shape (a negative factor mirrors it)".into(),
+                    ));
                 }
                 d
             }

@@ -141,7 +141,7 @@ impl idrag_render::Sdf for Bounded<'_> {
     fn gradient_batch(&self, points: &[[f32; 3]], values: &mut [f32], gradients: &mut [[f32; 3]]) {
         self.sdf.gradient_batch(points, values, gradients)
     }
-    fn lipschitz(&self) -> idrag_render::Lipschitz {
+    fn lipschitz(&self, _extent: f32) -> idrag_render::Lipschitz {
         idrag_render::Lipschitz::Proven(self.bound)
     }
 }
@@ -149,7 +149,7 @@ impl idrag_render::Sdf for Bounded<'_> {
 /// Twice the steepest slope along the edges of a 16³ lattice over the domain, or
 /// the field's own proven bound.
 fn slope_bound(sdf: &dyn idrag_render::Sdf) -> f32 {
-    if let idrag_render::Lipschitz::Proven(l) = sdf.lipschitz() {
+    if let idrag_render::Lipschitz::Proven(l) = sdf.lipschitz(1.0) {
         return l;
     }
     let n = 16usize;

@@ -83,7 +83,7 @@ pub fn mesh_bench(a: &MeshBenchOptions) -> Result<serde_json::Value> {
             mc.insert(key("adaptive_points"), serde_json::json!(stats.evaluated));
             mc.insert(
                 key("slope_bound"),
-                serde_json::json!(stats.bound.map(|b| b.0)),
+                serde_json::json!(stats.bound.map(|b| b.slope)),
             );
             let adaptive = match meshed.zero_set {
                 ZeroSet::Surface(m) => m,
