@@ -4,6 +4,9 @@ fn main() -> anyhow::Result<()> {
     // SAFETY: restoring the default SIGPIPE action before any thread starts.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        // Past a file-size limit (`ulimit -f`) a write then fails with EFBIG, which is
+        // reported naming the file, instead of the signal killing the process silently.
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
     idrag_cli::main()
 }

@@ -262,7 +262,7 @@ pub fn load_glyph(path: &Path, ch: char) -> Result<Outline, DatasetError> {
         path: path.into(),
         message,
     };
-    let data = std::fs::read(path).map_err(|e| DatasetError::io(path, e))?;
+    let data = idrag_sdf::read_file(path).map_err(|e| DatasetError::io(path, e))?;
     let face = ttf_parser::Face::parse(&data, 0)
         .map_err(|e| bad(format!("not a TrueType/OpenType font ({e})")))?;
     let id = face

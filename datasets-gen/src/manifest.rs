@@ -99,7 +99,7 @@ impl Manifest {
     /// Reads `DIR/manifest.json`.
     pub fn load(dir: &Path) -> Result<Manifest, DatasetError> {
         let path = dir.join("manifest.json");
-        let text = std::fs::read_to_string(&path).map_err(|e| {
+        let text = idrag_sdf::read_text(&path).map_err(|e| {
             if e.kind() == std::io::ErrorKind::NotFound {
                 DatasetError::Manifest {
                     path: path.clone(),

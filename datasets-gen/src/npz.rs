@@ -165,6 +165,7 @@ fn parse_npy(bytes: &[u8], what: &str) -> Result<Array, String> {
 
 /// Reads every float array of an `.npz` file.
 pub fn read_npz(path: &Path) -> Result<BTreeMap<String, Array>, DatasetError> {
+    idrag_sdf::regular_file(path).map_err(|e| DatasetError::io(path, e))?;
     let file = std::fs::File::open(path).map_err(|e| DatasetError::io(path, e))?;
     let bad = |message: String| DatasetError::Npz {
         path: path.into(),

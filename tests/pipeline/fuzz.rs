@@ -323,3 +323,150 @@ fn fuzz_the_studio_request_handlers() {
     .unwrap();
     assert_eq!(st.call("GET", "/api/model", None).0, 200);
 }
+
+#[test]
+fn fuzz_the_studio_with_hostile_headers() {
+    let st = Studio::start(&["--model", "circle"]);
+    let local = ["localhost", "127.0.0.1:9", "[::1]:8", "LOCALHOST:80"];
+    let foreign = [
+        "evil",
+        "evil.com:80",
+        "127.0.0.1.evil.io",
+        "localhost.evil",
+        "[::1",
+        "null",
+    ];
+    let host = prop::sample::select([&local[..], &foreign[..], &[""]].concat());
+    let types = prop::sample::select(vec![
+        "application/json",
+        "application/json; charset=utf-8",
+        "text/plain",
+        "application/x-www-form-urlencoded",
+        "multipart/form-data; boundary=x",
+        "",
+    ]);
+    let junk = prop::collection::vec(32u8..127, 0..64)
+        .prop_map(|b| String::from_utf8(b).unwrap().replace(':', ""));
+    runner(60)
+        .run(
+            &(host.clone(), host, types, any::<bool>(), junk),
+            |(h, o, t, post, junk)| {
+                let mut headers = String::new();
+                if !h.is_empty() {
+                    headers += &format!("Host: {h}\r\n");
+                }
+                if !o.is_empty() {
+                    headers += &format!("Origin: http://{o}\r\n");
+                }
+                if !t.is_empty() {
+                    headers += &format!("Content-Type: {t}\r\n");
+                }
+                headers += &format!("X-Junk: {junk}\r\n");
+                let (method, path) = if post {
+                    ("POST", "/api/sessions")
+                } else {
+                    ("GET", "/api/model")
+                };
+                let req = format!(
+                    "{method} {path} HTTP/1.1\r\n{headers}Content-Length: 2\r\nConnection: close\r\n\r\n{{}}"
+                );
+                let (got, body) = raw_http(&st.addr, req.as_bytes());
+                let ok = |v: &str| v.is_empty() || local.contains(&v);
+                let want = if !ok(h) || !ok(o) {
+                    403
+                } else if post && !t.starts_with("application/json") {
+                    415
+                } else {
+                    200
+                };
+                // 503: the session cap, which only a request let through can meet.
+                prop_assert!(
+                    got == want || (want == 200 && got == 503),
+                    "{method} {headers:?}: {got} {body}"
+                );
+                prop_assert!(got == 200 || json(&body)["error"].is_string(), "{body}");
+                Ok(())
+            },
+        )
+        .unwrap();
+}
+
+/// A random 3D operator tree (issue 26): primitives under warps, per-axis and
+/// mirrored scales, Booleans, blends and offsets.
+fn operator_tree() -> impl Strategy<Value = serde_json::Value> {
+    use serde_json::json;
+    let leaf = prop_oneof![
+        (0.1..0.6f64).prop_map(|r| json!({"op": "sphere", "radius": r})),
+        (0.02..0.6f64, 0.02..0.6f64, 0.02..0.6f64)
+            .prop_map(|(a, b, c)| json!({"op": "box", "half": [a, b, c]})),
+        (0.2..0.5f64, 0.02..0.15f64)
+            .prop_map(|(a, b)| json!({"op": "torus", "major": a, "minor": b})),
+        (0.05..0.4f64, 0.05..0.6f64)
+            .prop_map(|(r, h)| json!({"op": "capped_cylinder", "radius": r, "half_height": h})),
+    ];
+    let axis = prop_oneof![Just("x"), Just("y"), Just("z")];
+    leaf.prop_recursive(4, 12, 2, move |inner| {
+        let axis = axis.clone();
+        prop_oneof![
+            (inner.clone(), -0.3..0.3f64, -0.3..0.3f64, -0.3..0.3f64).prop_map(|(c, x, y, z)| {
+                json!({"op": "translate", "by": [x, y, z], "child": c})
+            }),
+            (inner.clone(), axis.clone(), -3.0..3.0f64)
+                .prop_map(|(c, a, t)| json!({"op": "rotate", "axis": a, "angle": t, "child": c})),
+            (inner.clone(), prop_oneof![0.5..1.5f64, -1.5..-0.5f64])
+                .prop_map(|(c, k)| json!({"op": "scale", "by": k, "child": c})),
+            (
+                inner.clone(),
+                prop::array::uniform3(prop_oneof![0.5..1.5f64, -1.5..-0.5f64])
+            )
+                .prop_map(|(c, k)| json!({"op": "scale", "by": k, "child": c})),
+            (inner.clone(), -30.0..30.0f64)
+                .prop_map(|(c, k)| json!({"op": "twist", "k": k, "child": c})),
+            (inner.clone(), -20.0..20.0f64)
+                .prop_map(|(c, k)| json!({"op": "bend", "k": k, "child": c})),
+            (inner.clone(), -5.0..5.0f64)
+                .prop_map(|(c, k)| json!({"op": "shear", "k": k, "child": c})),
+            (inner.clone(), axis).prop_map(|(c, a)| json!({"op": "mirror", "axis": a, "child": c})),
+            (inner.clone(), 0.0..0.05f64)
+                .prop_map(|(c, r)| json!({"op": "round", "radius": r, "child": c})),
+            (inner.clone(), 0.01..0.05f64)
+                .prop_map(|(c, t)| json!({"op": "shell", "thickness": t, "child": c})),
+            (inner.clone(), inner.clone())
+                .prop_map(|(a, b)| json!({"op": "union", "children": [a, b]})),
+            (inner.clone(), inner.clone())
+                .prop_map(|(a, b)| json!({"op": "difference", "a": a, "b": b})),
+            (inner.clone(), inner.clone(), 0.02..0.2f64)
+                .prop_map(|(a, b, k)| json!({"op": "smooth_union", "children": [a, b], "k": k})),
+            (inner.clone(), inner, -0.5..1.5f64)
+                .prop_map(|(a, b, t)| json!({"op": "lerp", "a": a, "b": b, "t": t})),
+        ]
+    })
+}
+
+#[test]
+fn fuzz_the_adaptive_mesher_against_the_dense_one_on_operator_trees() {
+    use idrag_mesh::{MeshOptions, ZeroSet, mesh_zero_set};
+    runner(60)
+        .run(&operator_tree(), |shape| {
+            let file = serde_json::json!({"name": "t", "dim": 3, "params": [], "shape": shape});
+            let model = idrag_shape::Model::from_json(&file.to_string()).unwrap();
+            let sdf = idrag_shape::ProceduralSdf::new(&model, &[]);
+            let mesh = |opts: MeshOptions| match mesh_zero_set(&sdf, &opts, &mut |_| {}) {
+                Ok(m) => match m.zero_set {
+                    ZeroSet::Surface(s) => Some(s),
+                    ZeroSet::Contour(_) => unreachable!("a 3D tree"),
+                },
+                Err(_) => None,
+            };
+            let (adaptive, dense) = (mesh(MeshOptions::at(40)), mesh(MeshOptions::dense(40)));
+            match (adaptive, dense) {
+                (Some(a), Some(d)) => {
+                    prop_assert_eq!(a.faces.len(), d.faces.len(), "{}", file);
+                    prop_assert_eq!(&a.vertices, &d.vertices, "{}", file);
+                }
+                (a, d) => prop_assert_eq!(a.is_some(), d.is_some(), "{}", file),
+            }
+            Ok(())
+        })
+        .unwrap();
+}

@@ -819,3 +819,673 @@ fn eval_scores_a_dataset_drawn_from_a_model_file() {
     assert!(iou > 0.5 && iou <= 1.0, "{v}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+// ---- Hostile input, round two (issue 26) ------------------------------------------
+
+/// A model file of one shape (`m BODY` in the issue).
+fn model_of(dir: &Path, name: &str, dim: u8, shape: serde_json::Value) -> String {
+    let m = serde_json::json!({"name": "m", "description": "m", "dim": dim, "params": [], "shape": shape});
+    write(dir, &format!("{name}.json"), &m.to_string())
+}
+
+/// `idrag mesh` of a model file by `method` at `resolution`: the mesh (3D) and the
+/// command's output.
+fn meshed(model: &str, method: &str, resolution: usize, out: &Path) -> (Mesh, String) {
+    let res = resolution.to_string();
+    let o = run(&[
+        "mesh",
+        "--model",
+        model,
+        "--method",
+        method,
+        "--resolution",
+        &res,
+        "--out",
+        s(out),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "mesh {model} {method}: {err}");
+    let (m, _) = Mesh::load_obj(out).unwrap();
+    (m, String::from_utf8_lossy(&o.stdout).to_string() + &err)
+}
+
+#[test]
+fn the_adaptive_mesher_equals_the_dense_one_on_steep_warps() {
+    let d = tmp("hostile2-warps");
+    let bx = |h: [f64; 3]| serde_json::json!({"op": "box", "half": h});
+    // The issue's cases at its resolutions (twist 40 at the default 128³: Hausdorff
+    // 0.23; twist 60 at 256³: 33 components against 1; ...).
+    let cases = [
+        (
+            "twist",
+            128,
+            serde_json::json!({"op": "twist", "k": 40, "child": bx([0.8, 0.8, 0.02])}),
+        ),
+        (
+            "twist60",
+            256,
+            serde_json::json!({"op": "twist", "k": 60, "child": bx([0.8, 0.8, 0.02])}),
+        ),
+        (
+            "bend",
+            256,
+            serde_json::json!({"op": "bend", "k": 60, "child": bx([0.8, 0.02, 0.3])}),
+        ),
+        (
+            "shear",
+            256,
+            serde_json::json!({"op": "union", "children": [
+                {"op": "sphere", "radius": 0.3},
+                {"op": "shear", "k": 50, "child": {"op": "translate", "by": [0.5, 0.5, 0], "child": {"op": "sphere", "radius": 0.2}}}]}),
+        ),
+        (
+            "fin",
+            256,
+            serde_json::json!({"op": "union", "children": [
+                bx([0.4, 0.4, 0.4]),
+                {"op": "translate", "by": [0, 0.6, 0], "child": {"op": "twist", "k": 12, "child": bx([0.5, 0.2, 0.01])}}]}),
+        ),
+    ];
+    for (name, res, shape) in cases {
+        let model = model_of(&d, name, 3, shape);
+        let (dense, dense_said) =
+            meshed(&model, "dense", res, &d.join(format!("{name}-dense.obj")));
+        let (adaptive, said) = meshed(&model, "adaptive", res, &d.join(format!("{name}.obj")));
+        assert!(said.contains("Proven"), "{name}: {said}");
+        assert!(!said.contains("warning"), "{name}: {said}");
+        assert!(said.contains("watertight: true"), "{name}: {said}");
+        assert!(
+            dense_said.contains("watertight: true"),
+            "{name}: {dense_said}"
+        );
+        assert_eq!(adaptive.components(), dense.components(), "{name}");
+        let faces = adaptive.faces.len() as f64 / dense.faces.len() as f64;
+        assert!((faces - 1.0).abs() <= 0.01, "{name}: faces {faces}");
+        let c = idrag_mesh::chamfer(&adaptive, &dense, 20_000, 1).chamfer_l1;
+        assert!(c <= 1e-4, "{name}: Chamfer {c}");
+    }
+    // 2D: a bend of 60 on a thin rectangle (310 segments against 612 before).
+    let model = model_of(
+        &d,
+        "bend2",
+        2,
+        serde_json::json!({"op": "bend", "k": 60, "child": {"op": "rect", "half": [0.8, 0.02]}}),
+    );
+    let segments = |method: &str| {
+        let out = d.join(format!("bend2-{method}.obj"));
+        ok(&[
+            "mesh",
+            "--model",
+            &model,
+            "--method",
+            method,
+            "--resolution",
+            "256",
+            "--out",
+            s(&out),
+        ]);
+        std::fs::read_to_string(&out)
+            .unwrap()
+            .lines()
+            .filter(|l| l.starts_with("l "))
+            .count()
+    };
+    assert_eq!(segments("adaptive"), segments("dense"));
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn negative_scales_mirror_and_a_zero_scale_is_refused() {
+    let d = tmp("hostile2-scale");
+    let ball = serde_json::json!({"op": "sphere", "radius": 0.5});
+    for (name, by, want) in [
+        ("axes", serde_json::json!([1, -1, 1]), 0.4),
+        ("uniform", serde_json::json!(-0.5), 0.65),
+    ] {
+        let model = model_of(
+            &d,
+            name,
+            3,
+            serde_json::json!({"op": "scale", "by": by, "child": ball}),
+        );
+        let out = ok(&["probe", "--model", &model, "--point", "0.9,0,0"]);
+        let value: f64 = out
+            .lines()
+            .find_map(|l| l.trim().strip_prefix("value"))
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap();
+        assert!(
+            (value - want).abs() < 1e-5,
+            "{name}: f(0.9, 0, 0) = {value}"
+        );
+    }
+    let model = model_of(
+        &d,
+        "zero",
+        3,
+        serde_json::json!({"op": "scale", "by": 0, "child": ball}),
+    );
+    refused(
+        &["mesh", "--model", &model, "--out", s(&d.join("z.obj"))],
+        "`scale` by 0",
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Waits for `child` at most `secs` seconds; kills it and fails if it hangs.
+fn finishes(mut child: std::process::Child, secs: u64, what: &str) -> std::process::Output {
+    let t = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t.elapsed().as_secs() >= secs {
+            let _ = child.kill();
+            panic!("{what} hung for {secs} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn inputs_are_never_written_through_links_locks_or_half_bundles() {
+    let d = tmp("hostile2-inputs");
+    let data = d.join("data");
+    gen_glyphs(&data, 2, 1000);
+    let cfg = write(
+        &d,
+        "cfg.json",
+        r#"{"epochs": 2, "decoder": {"hidden": 16, "layers": 2}}"#,
+    );
+    let cfg_text = std::fs::read_to_string(&cfg).unwrap();
+    // A run whose config.json is a link to the user's config: it stays untouched.
+    let run_dir = d.join("run");
+    std::fs::create_dir_all(&run_dir).unwrap();
+    std::os::unix::fs::symlink(&cfg, run_dir.join("config.json")).unwrap();
+    let train = |extra: &[&str]| {
+        let mut a = vec!["train", "--data", s(&data), "--out", s(&run_dir)];
+        a.extend_from_slice(extra);
+        a.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    ok(&strs(&train(&["--config", &cfg])));
+    assert_eq!(std::fs::read_to_string(&cfg).unwrap(), cfg_text);
+    assert!(
+        !std::fs::symlink_metadata(run_dir.join("config.json"))
+            .unwrap()
+            .file_type()
+            .is_symlink()
+    );
+    // Export through a link to the checkpoint's own weights.
+    let decoder = run_dir.join("epoch-000002").join("decoder.bpk");
+    let weights = std::fs::read(&decoder).unwrap();
+    let link = d.join("x.npz");
+    std::os::unix::fs::symlink(&decoder, &link).unwrap();
+    refused(
+        &[
+            "export",
+            "--checkpoint",
+            s(&run_dir),
+            "--out",
+            s(&link),
+            "--force",
+        ],
+        "is the input",
+    );
+    assert_eq!(std::fs::read(&decoder).unwrap(), weights);
+    // A run being trained (its lock names a running process: this test) is refused.
+    let lock = run_dir.join("train.lock");
+    std::fs::write(&lock, std::process::id().to_string()).unwrap();
+    let err = refused(
+        &strs(&train(&["--resume", "--epochs", "4"])),
+        "is being trained by process",
+    );
+    assert!(err.contains(&std::process::id().to_string()), "{err}");
+    // A stale lock (a killed trainer's) is taken over.
+    std::fs::write(&lock, "4000000000").unwrap();
+    refused(
+        &strs(&train(&["--resume", "--epochs", "1"])),
+        "has trained 2 epochs",
+    );
+    assert_eq!(
+        json(&std::fs::read_to_string(run_dir.join("config.json")).unwrap())["epochs"],
+        2,
+        "a refused resume leaves config.json as it was"
+    );
+    let other = write(
+        &d,
+        "other.json",
+        r#"{"epochs": 4, "decoder": {"hidden": 32, "layers": 2}}"#,
+    );
+    refused(
+        &strs(&train(&["--resume", "--config", &other])),
+        "decoder.hidden: 16 → 32",
+    );
+    // Two trainers at once: the second is refused while the first runs.
+    let long = write(
+        &d,
+        "long.json",
+        r#"{"epochs": 400, "decoder": {"hidden": 16, "layers": 2}}"#,
+    );
+    let first = Command::new(env!("CARGO_BIN_EXE_idrag"))
+        .args([
+            "train",
+            "--data",
+            s(&data),
+            "--out",
+            s(&d.join("rc")),
+            "--config",
+            &long,
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = std::time::Instant::now();
+    while !d.join("rc").join("train.lock").exists() && t.elapsed().as_secs() < 30 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    refused(
+        &[
+            "train",
+            "--data",
+            s(&data),
+            "--out",
+            s(&d.join("rc")),
+            "--config",
+            &cfg,
+        ],
+        "is being trained by process",
+    );
+    let mut first = first;
+    let _ = first.kill();
+    let _ = first.wait();
+    // The checkpoint's config and pointer are checked against what it was trained with.
+    let probe = [
+        "probe",
+        "--model",
+        s(&run_dir),
+        "--shape",
+        "0",
+        "--point",
+        "0.1,0.2",
+    ];
+    ok(&probe);
+    let config = std::fs::read_to_string(run_dir.join("config.json")).unwrap();
+    std::fs::write(
+        run_dir.join("config.json"),
+        config.replace("\"omega0\": 30.0", "\"omega0\": 31.0"),
+    )
+    .unwrap();
+    refused(
+        &probe,
+        "differs from the one this checkpoint was trained with",
+    );
+    std::fs::write(run_dir.join("config.json"), &config).unwrap();
+    let latest = std::fs::read_to_string(run_dir.join("latest.json")).unwrap();
+    std::fs::write(
+        run_dir.join("latest.json"),
+        latest.replace("\"epoch\": 2", "\"epoch\": 7"),
+    )
+    .unwrap();
+    refused(&probe, "names epoch 7");
+    std::fs::write(run_dir.join("latest.json"), &latest).unwrap();
+    ok(&probe);
+    // An edit that fails midway (a file-size limit, met by after.obj) leaves the old
+    // bundle whole and no staging directory behind.
+    let out = d.join("bundle");
+    let edit = |cx: f64, limit: &str| {
+        let spec = write(
+            &d,
+            "edit.json",
+            &format!(
+                r#"{{"constraints": [{{"kind": "drag", "source": [{}, 0, 0], "target": [{}, 0, 0]}}]}}"#,
+                cx + 0.5,
+                cx + 0.55
+            ),
+        );
+        let cmd = format!(
+            "ulimit -f {limit}; exec {} edit --model sphere --param cx={cx} --spec {spec} --out {} --resolution 128",
+            env!("CARGO_BIN_EXE_idrag"),
+            s(&out)
+        );
+        Command::new("sh").args(["-c", &cmd]).output().unwrap()
+    };
+    let first = edit(0.0, "unlimited");
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let files = [
+        "report.json",
+        "result.json",
+        "before.png",
+        "after.png",
+        "after.obj",
+    ];
+    let before: Vec<Vec<u8>> = files
+        .iter()
+        .map(|f| std::fs::read(out.join(f)).unwrap())
+        .collect();
+    let failed = edit(0.1, "400");
+    assert_eq!(failed.status.code(), Some(1), "{:?}", failed.status);
+    let err = String::from_utf8_lossy(&failed.stderr);
+    assert!(err.contains("File too large"), "{err}");
+    for (f, want) in files.iter().zip(&before) {
+        assert_eq!(&std::fs::read(out.join(f)).unwrap(), want, "{f} changed");
+    }
+    let left: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn faults_are_messages_and_leave_no_temporaries() {
+    let d = tmp("hostile2-faults");
+    std::fs::create_dir_all(&d).unwrap();
+    // A file-size limit: an error naming the file (it was SIGXFSZ, exit 153, silent).
+    let cmd = format!(
+        "ulimit -f 100; exec {} mesh --model table --resolution 256 --out {}",
+        env!("CARGO_BIN_EXE_idrag"),
+        s(&d.join("big.obj"))
+    );
+    let o = Command::new("sh").args(["-c", &cmd]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{:?}: {err}", o.status);
+    assert!(
+        err.contains("big.obj") && err.contains("File too large"),
+        "{err}"
+    );
+    // A killed writer's temporary is swept by the next write there; none is left.
+    std::fs::write(d.join(".good.obj.tmp4000000000"), "partial").unwrap();
+    ok(&[
+        "mesh",
+        "--model",
+        "sphere",
+        "--resolution",
+        "16",
+        "--out",
+        s(&d.join("good.obj")),
+    ]);
+    let names: Vec<String> = std::fs::read_dir(&d)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .collect();
+    assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
+    // A pipe where a model, an edit file or a checkpoint file should be: refused, not
+    // a hang.
+    let fifo = d.join("m.json");
+    assert!(
+        Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let spawn = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_idrag"))
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    for args in [
+        vec!["mesh", "--model", s(&fifo), "--out", "x.obj"],
+        vec![
+            "edit",
+            "--model",
+            "circle",
+            "--spec",
+            s(&fifo),
+            "--out",
+            s(&d.join("e")),
+        ],
+    ] {
+        let o = finishes(spawn(&args), 20, &format!("{args:?}"));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains("not a regular file"), "{args:?}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn training_and_edits_refuse_what_can_only_go_wrong() {
+    let d = tmp("hostile2-train");
+    let data = d.join("data");
+    gen_glyphs(&data, 2, 1000);
+    let train = |cfg: &str, says: &str| {
+        let c = write(&d, "c.json", cfg);
+        refused(
+            &[
+                "train",
+                "--data",
+                s(&data),
+                "--out",
+                s(&d.join("run")),
+                "--config",
+                &c,
+            ],
+            says,
+        )
+    };
+    train(r#"{"code_reg": -1}"#, "code_reg = -1 is outside");
+    train(
+        r#"{"decoder": {"omega0": 1e39}}"#,
+        "omega0 = 1e39 is outside",
+    );
+    // A divergent run stops before the checkpoint it would corrupt (it kept epoch 1,
+    // weights 0 and biases 1e9, as "the last good checkpoint").
+    let err = train(
+        r#"{"epochs": 3, "checkpoint_every": 1, "lr_weights": 1e9, "decoder": {"hidden": 16, "layers": 2}}"#,
+        "training diverged at epoch 1: a weight or code reached 1e9",
+    );
+    assert!(err.contains("checkpoint was written yet"), "{err}");
+    assert!(!d.join("run").join("latest.json").exists());
+    // Edits that can change nothing, or tilt by no number of degrees.
+    for (edit, says) in [
+        (
+            r#"{"constraints": [{"kind": "drag", "source": [0.5, 0], "target": [0.6, 0], "terms": {"level_set": 0}}]}"#,
+            "every weight is 0",
+        ),
+        (
+            r#"{"constraints": [{"kind": "floating", "point": [0.5, 0]}, {"kind": "drag", "source": [-0.5, 0], "target": [-0.6, 0]}]}"#,
+            "this floating point does nothing",
+        ),
+        (
+            r#"{"constraints": [{"kind": "drag", "source": [0.5, 0], "target": [0.6, 0], "terms": {"tilt": {"weight": 1, "angle_deg": 1e308}}}]}"#,
+            "angle_deg",
+        ),
+    ] {
+        let spec = write(&d, "edit.json", edit);
+        refused(
+            &[
+                "edit",
+                "--model",
+                "circle",
+                "--spec",
+                &spec,
+                "--out",
+                s(&d.join("e")),
+            ],
+            says,
+        );
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// CPU seconds the process has used (user + system, from `/proc`).
+fn cpu_seconds(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+    let fields: Vec<&str> = stat
+        .rsplit_once(')')
+        .unwrap()
+        .1
+        .split_whitespace()
+        .collect();
+    let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
+    ticks / 100.0
+}
+
+#[test]
+fn the_studio_answers_only_its_own_page_and_drops_abandoned_work() {
+    let st = Studio::start(&["--model", "vase"]);
+    let addr = st.addr.clone();
+    let ask = |method: &str, path: &str, headers: &str, body: &str| {
+        let req = format!(
+            "{method} {path} HTTP/1.1\r\n{headers}Content-Length: {}\r\nConnection: close\r\n\r\n{body}",
+            body.len()
+        );
+        raw_http(&addr, req.as_bytes())
+    };
+    let host = format!("Host: {addr}\r\n");
+    let json_type = "Content-Type: application/json\r\n";
+    for (what, method, path, headers, status) in [
+        (
+            "DNS rebinding",
+            "GET",
+            "/api/model",
+            "Host: evil\r\n".to_string(),
+            403,
+        ),
+        (
+            "a cross-site form",
+            "POST",
+            "/api/sessions",
+            format!(
+                "{host}Origin: http://evil\r\nContent-Type: application/x-www-form-urlencoded\r\n"
+            ),
+            403,
+        ),
+        (
+            "a cross-site JSON call",
+            "POST",
+            "/api/sessions",
+            format!("{host}Origin: http://evil.example\r\n{json_type}"),
+            403,
+        ),
+        (
+            "a form from no origin",
+            "POST",
+            "/api/sessions",
+            format!("{host}Content-Type: text/plain\r\n"),
+            415,
+        ),
+        ("a wrong method", "PUT", "/api/sessions", host.clone(), 405),
+        (
+            "a huge session id",
+            "GET",
+            &format!("/api/sessions/{}", "a".repeat(100_000)),
+            host.clone(),
+            414,
+        ),
+        (
+            "huge headers",
+            "GET",
+            "/api/model",
+            format!("{host}X-Big: {}\r\n", "b".repeat(40_000)),
+            431,
+        ),
+    ] {
+        let (got, body) = ask(method, path, &headers, "");
+        assert_eq!(got, status, "{what}: {body}");
+        assert!(json(&body)["error"].is_string(), "{what}: {body}");
+    }
+    let (got, body) = ask(
+        "GET",
+        "/api/model",
+        "Host: localhost:1\r\nOrigin: http://127.0.0.1:1\r\n",
+        "",
+    );
+    assert_eq!(got, 200, "{body}");
+    // A half-sent request is closed (408) instead of holding its connection.
+    let t = std::time::Instant::now();
+    let (got, _) = raw_http(&addr, b"GET /api/model HTTP/1.1\r\nHost: localhost");
+    assert_eq!(got, 408);
+    assert!(t.elapsed().as_secs_f64() < 20.0, "{:?}", t.elapsed());
+    // 24 meshes at the largest resolution, abandoned after half a second: the server
+    // stops working on them at once (they kept it at 200 % CPU for minutes).
+    let id = st.json("POST", "/api/sessions", None)["session"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    std::thread::scope(|sc| {
+        for _ in 0..24 {
+            let addr = &addr;
+            let id = &id;
+            sc.spawn(move || {
+                use std::io::Write;
+                let mut s = std::net::TcpStream::connect(addr).unwrap();
+                let req = format!(
+                    "GET /api/sessions/{id}/mesh?resolution=256 HTTP/1.1\r\nHost: {addr}\r\n\r\n"
+                );
+                s.write_all(req.as_bytes()).unwrap();
+                std::thread::sleep(std::time::Duration::from_millis(500));
+            });
+        }
+    });
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let pid = st.child.id();
+    let c0 = cpu_seconds(pid);
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let busy = cpu_seconds(pid) - c0;
+    assert!(
+        busy < 0.5,
+        "the server used {busy:.2} CPU s on abandoned meshes"
+    );
+    let (status, _) = st.call("GET", "/api/model", None);
+    assert_eq!(status, 200);
+}
+
+#[test]
+fn a_mesh_at_the_largest_resolution_stays_under_the_memory_ceiling() {
+    let d = tmp("hostile2-memory");
+    let model = model_of(
+        &d,
+        "small",
+        3,
+        serde_json::json!({"op": "sphere", "radius": 0.1}),
+    );
+    let res = idrag_limits::GRID_RESOLUTION.max.to_string();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_idrag"))
+        .args([
+            "mesh",
+            "--model",
+            &model,
+            "--resolution",
+            &res,
+            "--out",
+            s(&d.join("m.obj")),
+        ])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The child's peak resident size (VmHWM), read until it exits.
+    let mut peak_kb = 0u64;
+    let status = loop {
+        if let Ok(text) = std::fs::read_to_string(format!("/proc/{}/status", child.id())) {
+            let hwm = text
+                .lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches(" kB").trim().parse().ok());
+            peak_kb = peak_kb.max(hwm.unwrap_or(0));
+        }
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    };
+    assert!(status.success());
+    // The documented ceiling (README, limits table): about 1.5 GB.
+    assert!(peak_kb < 1_600_000, "peak {peak_kb} kB");
+    let (m, _) = Mesh::load_obj(&d.join("m.obj")).unwrap();
+    assert_eq!(m.components(), 1);
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -37,6 +37,31 @@ pub fn refuse_overwriting(outputs: &[PathBuf], inputs: &[PathBuf]) -> Result<()>
     Ok(())
 }
 
+/// The regular files of a directory and its subdirectories (a checkpoint's), without
+/// following links out of it; a plain file is itself.
+pub fn files_of(path: &Path) -> Vec<PathBuf> {
+    fn walk(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let Ok(kind) = e.file_type() else { continue };
+            if kind.is_file() {
+                out.push(e.path());
+            } else if kind.is_dir() && depth > 0 {
+                walk(&e.path(), depth - 1, out);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    if path.is_file() {
+        out.push(path.to_path_buf());
+    } else {
+        walk(path, 2, &mut out);
+    }
+    out
+}
+
 /// How the images and the mesh of a bundle are made.
 #[derive(Clone, Copy, Debug)]
 pub struct BundleOptions {
@@ -57,7 +82,7 @@ impl Default for BundleOptions {
 
 /// Reads an edit file and moves `model` to the state its `start` names.
 pub fn read_spec(path: &Path, model: &mut Editable) -> Result<EditSpec> {
-    let text = std::fs::read_to_string(path)
+    let text = idrag_sdf::read_text(path)
         .with_context(|| format!("cannot read edit file `{}`", path.display()))?;
     let spec =
         EditSpec::from_json(&text).with_context(|| format!("edit file `{}`", path.display()))?;
@@ -149,19 +174,62 @@ pub fn write_edit(
     o: BundleOptions,
 ) -> Result<(image::RgbImage, image::RgbImage)> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
-    save_json(&r.report, &dir.join("report.json"))?;
-    model
-        .result_file(&r.theta)
-        .write(&dir.join("result.json"))?;
+    // Every file is made in a staging directory first and moved into `dir` only when
+    // all are made: a failure (a full disk, a mesh error) leaves the old bundle whole.
+    let staging = Staging::new(dir)?;
+    let at = |name: &str| staging.0.join(name);
+    save_json(&r.report, &at("report.json"))?;
+    model.result_file(&r.theta).write(&at("result.json"))?;
     let before = picture(model, &r.report.theta0, Some(r), false, o.size);
-    save_png(&before, &dir.join("before.png"))?;
+    save_png(&before, &at("before.png"))?;
     let after = picture(model, &r.theta, Some(r), true, o.size);
-    save_png(&after, &dir.join("after.png"))?;
+    save_png(&after, &at("after.png"))?;
     if model.dim() == 3 {
         let sdf = model.sdf_at(&r.theta);
-        surface(sdf.as_ref(), o.mesh_resolution)?.save_obj(&dir.join("after.obj"))?;
+        surface(sdf.as_ref(), o.mesh_resolution)?.save_obj(&at("after.obj"))?;
     }
+    staging.commit(dir)?;
     Ok((before, after))
+}
+
+/// A bundle's files before they are moved into place: `DIR/.bundle.tmpPID/`, removed
+/// when dropped (after a failure; a killed run's is swept by the next write there).
+struct Staging(PathBuf);
+
+impl Staging {
+    fn new(dir: &Path) -> Result<Staging> {
+        idrag_sdf::sweep_temporaries(dir);
+        let path = dir.join(format!(
+            ".bundle{}{}",
+            idrag_sdf::TEMP_MARK,
+            std::process::id()
+        ));
+        let _ = std::fs::remove_dir_all(&path);
+        std::fs::create_dir(&path)
+            .with_context(|| format!("cannot create `{}`", path.display()))?;
+        Ok(Staging(path))
+    }
+
+    /// Moves every staged file over its namesake in `dir` (or the file a link there
+    /// names).
+    fn commit(self, dir: &Path) -> Result<()> {
+        let entries = std::fs::read_dir(&self.0)
+            .with_context(|| format!("cannot read `{}`", self.0.display()))?;
+        for e in entries.flatten() {
+            let target = idrag_sdf::writable_target(&dir.join(e.file_name()))
+                .with_context(|| format!("cannot write into `{}`", dir.display()))?;
+            std::fs::rename(e.path(), &target).with_context(|| {
+                format!("cannot move the new `{}` into place", target.display())
+            })?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 /// The triangle mesh of a 3D field's zero set (the adaptive mesher at `resolution`).

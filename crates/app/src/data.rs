@@ -4,7 +4,7 @@
 //! overrides).
 
 use crate::source::load_procedural;
-use crate::{Context, Result};
+use crate::{Context, Result, invalid};
 use idrag_datasets_gen::{GenerateOptions, Manifest, Progress};
 use idrag_train::{Engine, TrainConfig};
 use std::path::{Path, PathBuf};
@@ -65,7 +65,7 @@ pub fn train_config(
         .dim as usize;
     let mut config = match file {
         Some(p) => {
-            let text = std::fs::read_to_string(p)
+            let text = idrag_sdf::read_text(p)
                 .with_context(|| format!("cannot read config `{}`", p.display()))?;
             TrainConfig::from_json(&text, dim)
                 .with_context(|| format!("config `{}`", p.display()))?
@@ -82,6 +82,34 @@ pub fn train_config(
         config.engine = e;
     }
     Ok(config)
+}
+
+/// Refuses a `--resume` given settings (a config file, `--seed`, `--engine`) that
+/// differ from the run's own: a resumed run continues with what it was trained with,
+/// and only `--epochs` may change.
+pub fn check_resume(
+    run: &Path,
+    file: Option<&Path>,
+    overrides: &TrainOverrides,
+    config: &TrainConfig,
+) -> Result<()> {
+    if file.is_none() && overrides.seed.is_none() && overrides.engine.is_none() {
+        return Ok(());
+    }
+    let path = run.join("config.json");
+    let text = idrag_sdf::read_text(&path)
+        .with_context(|| format!("--resume: cannot read `{}`", path.display()))?;
+    let saved: TrainConfig =
+        serde_json::from_str(&text).with_context(|| format!("--resume: `{}`", path.display()))?;
+    let differ = saved.differences(config);
+    if !differ.is_empty() {
+        return invalid!(
+            "--resume continues `{}` with its own settings (only --epochs may change); the given ones differ (the run's → given): {}",
+            run.display(),
+            differ.join(", ")
+        );
+    }
+    Ok(())
 }
 
 /// A burn CPU backend.

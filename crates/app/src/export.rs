@@ -33,6 +33,8 @@ pub fn export_checkpoint(
         );
     }
     let located = crate::shipped::locate(checkpoint)?;
+    // Through links and hard links too: `out` may name one of the checkpoint's files.
+    crate::bundle::refuse_overwriting(&[out.to_path_buf()], &crate::bundle::files_of(&located))?;
     let ck = idrag_model::Checkpoint::load(&located, &burn::tensor::Device::flex())
         .with_context(|| format!("--checkpoint `{}`", checkpoint.display()))?;
     let exported = idrag_train::ExportedDecoder::of(&ck);

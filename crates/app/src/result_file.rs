@@ -27,7 +27,7 @@ pub enum ResultFile {
 impl ResultFile {
     /// Reads a result file; the error names the file and what it should hold.
     pub fn read(path: &Path) -> Result<ResultFile> {
-        let text = std::fs::read_to_string(path)
+        let text = idrag_sdf::read_text(path)
             .with_context(|| format!("cannot read `{}`", path.display()))?;
         let value: serde_json::Value = serde_json::from_str(&text)
             .with_context(|| format!("`{}` is not JSON", path.display()))?;

@@ -53,12 +53,7 @@ impl ModelSource {
     /// The files the model is read from: a model file or mesh, `--params`, `--latent`
     /// (which an output must not replace).
     pub fn input_files(&self) -> Vec<PathBuf> {
-        let model = Path::new(&self.model);
-        let mut files: Vec<PathBuf> = model
-            .is_file()
-            .then(|| model.to_path_buf())
-            .into_iter()
-            .collect();
+        let mut files = crate::bundle::files_of(Path::new(&self.model));
         files.extend(self.params_file.iter().cloned());
         files.extend(self.latent.iter().cloned());
         files
@@ -217,7 +212,7 @@ pub fn parse_params(raw: &[String]) -> Result<Vec<(String, f64)>> {
 /// A built-in model by name, or a model file (`.json`).
 pub fn load_procedural(spec: &str) -> Result<Model> {
     if spec.ends_with(".json") || Path::new(spec).is_file() {
-        let text = std::fs::read_to_string(spec)
+        let text = idrag_sdf::read_text(Path::new(spec))
             .with_context(|| format!("cannot read model file `{spec}`"))?;
         return Model::from_json(&text).with_context(|| format!("model file `{spec}`"));
     }

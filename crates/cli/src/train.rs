@@ -15,6 +15,9 @@ pub fn train(a: TrainArgs) -> Result<()> {
         engine: a.engine.map(Into::into),
     };
     let config = idrag_app::data::train_config(&a.data, a.config.as_deref(), &overrides)?;
+    if a.resume {
+        idrag_app::data::check_resume(&a.out, a.config.as_deref(), &overrides, &config)?;
+    }
     let pb = bar(config.epochs as u64, "training");
     let mut steps = 1;
     let summary = idrag_train::train(&a.data, &a.out, &config, a.resume, &device, &mut |ev| match ev {

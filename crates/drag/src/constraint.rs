@@ -184,6 +184,12 @@ fn rotation(
     axis: Option<&[f64]>,
     name: &str,
 ) -> Result<Vec<f64>, DragError> {
+    if !(angle_deg.is_finite() && angle_deg.abs() <= 360.0) {
+        return Err(DragError::Constraint {
+            at: format!("{name}.angle_deg"),
+            message: format!("must be a number of degrees in -360..=360, not {angle_deg:e}"),
+        });
+    }
     let (s, c) = angle_deg.to_radians().sin_cos();
     if dim == 2 {
         if axis.is_some() {
@@ -367,6 +373,19 @@ pub fn resolve<F: Field>(
                     .collect(),
             ),
         };
+        if level_set + orientation + tilt + curvature == 0.0 {
+            return Err(DragError::Constraint {
+                at: at("terms"),
+                message: format!(
+                    "every weight is 0, so this {} does nothing; give it a level_set, orientation, tilt or curvature weight",
+                    match kind {
+                        Kind::Drag => "drag",
+                        Kind::Pin => "pin",
+                        Kind::Floating => "floating point",
+                    }
+                ),
+            });
+        }
         let d0 = &derivatives(field, &theta, std::slice::from_ref(&source))[0];
         let n0 = normal(&d0.grad);
         let tilted_n0 = (0..dim)

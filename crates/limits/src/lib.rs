@@ -85,6 +85,16 @@ impl Limit {
     }
 }
 
+/// A number as a message shows it: plainly (`-1`, `0.5`), or in exponent form when
+/// very large or small (`1e39`, not forty digits).
+pub fn show(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 const fn limit(what: &'static str, min: u64, max: u64, note: &'static str) -> Limit {
     Limit {
         what,
@@ -94,6 +104,13 @@ const fn limit(what: &'static str, min: u64, max: u64, note: &'static str) -> Li
     }
 }
 
+/// Training epochs (and the epoch counts of a schedule: checkpoints, halvings).
+pub const EPOCHS: Limit = limit(
+    "epoch count",
+    1,
+    1_000_000,
+    "a million epochs of the smallest dataset take days",
+);
 /// Marching cubes / squares grids (`mesh`, `eval`, `gen --resolution`). The adaptive
 /// mesher's memory grows with the surface: 2048³ of a sphere is 1.2 GB.
 pub const GRID_RESOLUTION: Limit = limit(
@@ -273,6 +290,7 @@ pub const STUDIO_CONSTRAINTS: Limit = limit(
 
 /// Every limit, for documentation and tests.
 pub const ALL: &[Limit] = &[
+    EPOCHS,
     GRID_RESOLUTION,
     ADAPTIVE_POINTS,
     DENSE_RESOLUTION,

@@ -400,8 +400,15 @@ fn refine<'a>(
         // A fine cell is dropped only where `|f| > L h √d`: the share of probe points
         // below that predicts the share of the lattice the run will evaluate.
         let near = bound * spacing * (dim as f32).sqrt();
-        let kept = pts.iter().filter(|c| !(lat.value(**c).abs() > near)).count();
-        let predicted = (kept as f64 / pts.len() as f64 * ((n + 1) as f64).powi(dim as i32)) as usize;
+        let kept = pts
+            .iter()
+            .filter(|c| {
+                let v = lat.value(**c).abs();
+                v <= near || v.is_nan()
+            })
+            .count();
+        let predicted =
+            (kept as f64 / pts.len() as f64 * ((n + 1) as f64).powi(dim as i32)) as usize;
         if predicted > limit {
             return Err(Overrun {
                 needed: predicted,
@@ -491,8 +498,7 @@ fn refine<'a>(
                         }
                         let lo = child.map(|v| v as f32);
                         let known = &known[..corners.len()];
-                        let empty =
-                            covered(known, lo, h as f32, dim, bound * spacing, COVER_DEPTH);
+                        let empty = covered(known, lo, h as f32, dim, bound * spacing, COVER_DEPTH);
                         (!empty).then_some(child)
                     })
                 })
@@ -685,7 +691,8 @@ mod tests {
         // Three times a distance: slope 3, no proof given.
         let sdf = FnSdf::new(3, |p| 3.0 * torus_and_ball(p));
         let want = dense(&sdf, 80);
-        let (got, stats) = marching_cubes_adaptive(&sdf, &AdaptiveOptions::at(80), &mut |_| {}).unwrap();
+        let (got, stats) =
+            marching_cubes_adaptive(&sdf, &AdaptiveOptions::at(80), &mut |_| {}).unwrap();
         assert_eq!(got.faces, want.faces);
         let Bound {
             slope: l, source, ..
@@ -716,11 +723,13 @@ mod tests {
             2,
             "dense sees the ball and the spike"
         );
-        let (got, _) = marching_cubes_adaptive(&measured, &AdaptiveOptions::at(128), &mut |_| {}).unwrap();
+        let (got, _) =
+            marching_cubes_adaptive(&measured, &AdaptiveOptions::at(128), &mut |_| {}).unwrap();
         assert_eq!(got.components(), 1, "the measured bound misses the spike");
         // The spike's true slope, given as a proof, finds it.
         let proven = FnSdf::new(3, spike).with_lipschitz(40.0);
-        let (got, _) = marching_cubes_adaptive(&proven, &AdaptiveOptions::at(128), &mut |_| {}).unwrap();
+        let (got, _) =
+            marching_cubes_adaptive(&proven, &AdaptiveOptions::at(128), &mut |_| {}).unwrap();
         assert_eq!(got.components(), 2);
         assert!(chamfer(&got, &dense_mesh, 4000, 1).chamfer_l1 < 1e-6);
     }
@@ -739,7 +748,8 @@ mod tests {
         };
         let sdf = FnSdf::new(3, twisted);
         let want = dense(&sdf, 128);
-        let (got, stats) = marching_cubes_adaptive(&sdf, &AdaptiveOptions::at(128), &mut |_| {}).unwrap();
+        let (got, stats) =
+            marching_cubes_adaptive(&sdf, &AdaptiveOptions::at(128), &mut |_| {}).unwrap();
         let bound = stats.bound.unwrap();
         assert!(bound.widened >= 1, "{bound:?}");
         assert_eq!(got.components(), want.components());
@@ -757,7 +767,8 @@ mod tests {
         };
         for sdf in [FnSdf::new(2, f).with_lipschitz(1.0), FnSdf::new(2, f)] {
             let res = 150;
-            let (got, _) = marching_squares_adaptive(&sdf, &AdaptiveOptions::at(res), &mut |_| {}).unwrap();
+            let (got, _) =
+                marching_squares_adaptive(&sdf, &AdaptiveOptions::at(res), &mut |_| {}).unwrap();
             let v = crate::sample_square(&sdf, res, 1.0);
             let want = marching_squares([res + 1, res + 1], [-1.0; 2], 2.0 / res as f32, &v);
             assert_eq!(got.points, want.points);

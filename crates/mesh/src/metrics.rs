@@ -208,7 +208,7 @@ impl Contours {
 
     /// Reads an OBJ polyline (`v x y [z]`, `l i j ...`); errors name the file and line.
     pub fn load_obj(path: &std::path::Path) -> Result<Contours, crate::MeshError> {
-        let text = std::fs::read_to_string(path).map_err(|e| crate::MeshError::Io {
+        let text = idrag_sdf::read_text(path).map_err(|e| crate::MeshError::Io {
             path: path.into(),
             source: e,
         })?;

@@ -36,7 +36,7 @@ impl Normalisation {
 impl Mesh {
     /// Loads an OBJ file; degenerate and duplicate faces are dropped and counted.
     pub fn load_obj(path: &Path) -> Result<(Mesh, LoadReport), MeshError> {
-        let bytes = std::fs::read(path).map_err(|source| MeshError::Io {
+        let bytes = idrag_sdf::read_file(path).map_err(|source| MeshError::Io {
             path: path.into(),
             source,
         })?;

@@ -159,7 +159,7 @@ pub fn mesh_zero_set(
                         .map(|b| format!(" under its slope bound {:.3}", b.slope))
                         .unwrap_or_default();
                     return Err(MeshError::Geometry(format!(
-                        "the field's zero set at resolution {res} needs more than {} lattice values{bound} ({} limit: {}); lower the resolution",
+                        "the field's zero set at resolution {res} needs more than {} lattice values{bound}, the limit on the {} ({})",
                         g.max_points, ADAPTIVE_POINTS.what, ADAPTIVE_POINTS.note
                     )));
                 }
@@ -224,5 +224,41 @@ fn dense_stats(res: usize, dim: u32, evaluated: usize) -> AdaptiveStats {
         dense_points: (res + 1).pow(dim),
         bound: None,
         dense: true,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use idrag_sdf::FnSdf;
+
+    fn ball(p: [f32; 3]) -> f32 {
+        (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - 0.5
+    }
+
+    #[test]
+    fn a_run_past_its_value_budget_falls_back_to_dense_or_is_refused() {
+        let sdf = FnSdf::new(3, ball).with_lipschitz(1.0);
+        let mut opts = MeshOptions::at(64);
+        opts.grid.max_points = 2_000;
+        let got = mesh_zero_set(&sdf, &opts, &mut |_| {}).unwrap();
+        assert!(got.stats.dense, "below 513³ the dense grid stands in");
+        let want = mesh_zero_set(&sdf, &MeshOptions::dense(64), &mut |_| {}).unwrap();
+        match (got.zero_set, want.zero_set) {
+            (ZeroSet::Surface(a), ZeroSet::Surface(b)) => assert_eq!(a.faces, b.faces),
+            _ => unreachable!(),
+        }
+        // Above the dense limit there is nothing to fall back on: a clear refusal,
+        // before the lattice outgrows its budget.
+        let mut opts = MeshOptions::at(600);
+        opts.grid.max_points = 50_000;
+        let mut most = 0;
+        let e = mesh_zero_set(&sdf, &opts, &mut |p| most = most.max(p.evaluated)).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("needs more than 50000 lattice values"),
+            "{e}"
+        );
+        assert!(most <= 50_000, "{most} values evaluated");
     }
 }

@@ -40,6 +40,43 @@ pub struct CheckpointState {
     /// (checkpoints written before the field have none).
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub files: std::collections::BTreeMap<String, u32>,
+    /// CRC-32 of the `decoder` section of the run's `config.json` (its keys sorted)
+    /// when this checkpoint was written, so that an edited architecture is refused
+    /// rather than loaded into the wrong network. (The training settings beside it
+    /// only steer a resumed run.)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub config: Option<u32>,
+}
+
+/// [`CheckpointState::config`] of a run's `config.json`.
+pub fn config_checksum(run: &Path) -> Result<u32, ModelError> {
+    let path = run.join("config.json");
+    let value: serde_json::Value = read_json(&path)?;
+    let decoder = value
+        .get("decoder")
+        .ok_or_else(|| ModelError::file(&path, "no `decoder` section"))?;
+    Ok(idrag_sdf::checksum(canonical(decoder).as_bytes()))
+}
+
+/// JSON text with every object's keys sorted (whatever order the file had).
+fn canonical(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::Object(map) => {
+            let sorted: std::collections::BTreeMap<_, _> = map.iter().collect();
+            let parts: Vec<String> = sorted
+                .into_iter()
+                .map(|(k, v)| format!("{}:{}", serde_json::Value::from(k.as_str()), canonical(v)))
+                .collect();
+            format!("{{{}}}", parts.join(","))
+        }
+        serde_json::Value::Array(items) => {
+            format!(
+                "[{}]",
+                items.iter().map(canonical).collect::<Vec<_>>().join(",")
+            )
+        }
+        other => other.to_string(),
+    }
 }
 
 #[derive(Serialize, Deserialize)]
@@ -61,7 +98,7 @@ pub struct Checkpoint {
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ModelError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io {
+    let text = idrag_sdf::read_text(path).map_err(|e| ModelError::Io {
         path: path.into(),
         source: e,
     })?;
@@ -127,10 +164,28 @@ impl Checkpoint {
     /// Loads the newest checkpoint of `run` onto `device`.
     pub fn load(run: &Path, device: &Device) -> Result<Checkpoint, ModelError> {
         let config = Checkpoint::read_config(run)?;
-        let (_, dir) = Checkpoint::latest_dir(run)?
+        let (epoch, dir) = Checkpoint::latest_dir(run)?
             .ok_or_else(|| ModelError::file(run, "holds no checkpoint yet (no latest.json)"))?;
         let state: CheckpointState = read_json(&dir.join("state.json"))?;
+        if state.epoch != epoch {
+            return Err(ModelError::file(
+                run.join(LATEST),
+                format!(
+                    "names epoch {epoch}, but `{}` records epoch {}: the run's files disagree",
+                    dir.join("state.json").display(),
+                    state.epoch
+                ),
+            ));
+        }
         state.verify(&dir)?;
+        if let Some(want) = state.config
+            && config_checksum(run)? != want
+        {
+            return Err(ModelError::file(
+                run.join("config.json"),
+                "`decoder` differs from the one this checkpoint was trained with (checksum): restore it, or train anew",
+            ));
+        }
         let decoder = load_module(config.init(device, 0), &dir.join("decoder.bpk"))?;
         let latents_template = Latents::from_values(
             vec![0.0; state.names.len() * config.latent],
@@ -190,6 +245,11 @@ impl Checkpoint {
                 state.files.insert(name, sum);
             }
         }
+        state.config = run
+            .join("config.json")
+            .is_file()
+            .then(|| config_checksum(run))
+            .transpose()?;
         write_json(&tmp.join("state.json"), &state)?;
         if dir.exists() {
             std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
@@ -288,8 +348,11 @@ fn save_module<M: Module>(m: M, path: &Path) -> Result<(), ModelError> {
 }
 
 fn load_module<M: Module>(template: M, path: &Path) -> Result<M, ModelError> {
-    if !path.is_file() {
-        return Err(ModelError::file(path, "missing"));
+    if let Err(e) = idrag_sdf::regular_file(path) {
+        return Err(ModelError::Io {
+            path: path.into(),
+            source: e,
+        });
     }
     // burnpack validates shapes and names; a truncated or foreign file is an error.
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {

@@ -108,13 +108,21 @@ impl DecoderConfig {
                 .check(name, v)
                 .map_err(|e| ModelError::Config(e.to_string()))?;
         }
-        if !(self.omega0.is_finite() && self.omega0 > 0.0) {
-            return bad(format!("omega0 must be positive, not {}", self.omega0));
-        }
-        if !(self.lipschitz_alpha.is_finite() && self.lipschitz_alpha >= 0.0) {
+        // ω₀ multiplies every first-layer product in f32: SIREN uses 30, and beyond
+        // 10⁴ sin(ω₀ x) aliases on any grid.
+        if !(self.omega0.is_finite() && self.omega0 > 0.0 && self.omega0 <= 1e4) {
             return bad(format!(
-                "lipschitz_alpha must be ≥ 0, not {}",
-                self.lipschitz_alpha
+                "omega0 = {} is outside (0, 1e4]",
+                idrag_limits::show(self.omega0)
+            ));
+        }
+        if !(self.lipschitz_alpha.is_finite()
+            && self.lipschitz_alpha >= 0.0
+            && self.lipschitz_alpha <= 1e3)
+        {
+            return bad(format!(
+                "lipschitz_alpha = {} is outside [0, 1e3]",
+                idrag_limits::show(self.lipschitz_alpha)
             ));
         }
         if let Some(k) = self.latent_in {

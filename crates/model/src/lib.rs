@@ -26,7 +26,7 @@ mod plain;
 pub mod sine;
 
 pub use batch::{DecoderNet, ShapeDecoder};
-pub use checkpoint::{Checkpoint, CheckpointState, LATEST, read_latent};
+pub use checkpoint::{Checkpoint, CheckpointState, LATEST, config_checksum, read_latent};
 pub use config::{DecoderConfig, LipschitzPenalty};
 pub use decoder::{Decoder, Latents, SineLayer, gaussian};
 pub use plain::{PlainLayer, PlainMlp};

@@ -9,6 +9,13 @@
 //! would replace it by a regular file. [`same_file`] lets a command refuse an output
 //! that is one of its inputs, and [`checksum`] / [`file_checksum`] (CRC-32) let
 //! checkpoints and datasets notice a corrupted file.
+//!
+//! Files a command owns (a training run's) are written with [`write_new`], which
+//! replaces a link at the path instead of writing through it. Inputs are read with
+//! [`read_file`] / [`read_text`], which refuse anything but a regular file: a pipe
+//! would block the reader for ever. Temporary files carry the [`TEMP_MARK`] and
+//! the writer's process id, so [`sweep_temporaries`] can remove those whose writer is
+//! gone (killed, or stopped by a full disk) at the next run in that directory.
 
 use std::io::{Error, ErrorKind, Write};
 use std::path::{Path, PathBuf};
@@ -16,7 +23,30 @@ use std::path::{Path, PathBuf};
 /// Writes `bytes` to a temporary file beside `path` (or the file a link at `path`
 /// names), then renames it into place. Refuses targets that are not regular files.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let target = writable_target(path)?;
+    replace_with(&writable_target(path)?, bytes)
+}
+
+/// Writes `bytes` to `path` as a new regular file: a link at `path` is replaced, never
+/// written through; a directory there is refused.
+pub fn write_new(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    if std::fs::symlink_metadata(path).is_ok_and(|m| m.is_dir()) {
+        return Err(Error::new(
+            ErrorKind::InvalidInput,
+            format!(
+                "`{}` is a directory; refusing to replace it",
+                path.display()
+            ),
+        ));
+    }
+    replace_with(path, bytes)
+}
+
+/// What names a temporary file: `.NAME` + this + the writer's process id.
+pub const TEMP_MARK: &str = ".tmp";
+
+/// A temporary file beside `target`, filled with `bytes` and renamed onto it; removed
+/// on every error.
+fn replace_with(target: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = target
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -25,15 +55,101 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    {
+    sweep_once(dir);
+    let tmp = dir.join(format!(".{name}{TEMP_MARK}{}", std::process::id()));
+    let written = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
-    }
-    std::fs::rename(&tmp, &target).inspect_err(|_| {
+        std::fs::rename(&tmp, target)
+    })();
+    if written.is_err() {
         let _ = std::fs::remove_file(&tmp);
-    })
+    }
+    written
+}
+
+/// Removes the temporary files (and staging directories) in `dir` ([`TEMP_MARK`])
+/// whose writing process is no longer running; returns how many. Errors (an unreadable directory) remove nothing.
+pub fn sweep_temporaries(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let Some(pid) = temp_writer(&name) else {
+            continue;
+        };
+        if pid == std::process::id() || process_alive(pid) {
+            continue;
+        }
+        // A staging directory (`.bundle.tmpPID`) or a file; never through a link.
+        let gone = match e.file_type() {
+            Ok(t) if t.is_dir() => std::fs::remove_dir_all(e.path()).is_ok(),
+            Ok(t) if t.is_file() => std::fs::remove_file(e.path()).is_ok(),
+            _ => false,
+        };
+        removed += gone as usize;
+    }
+    removed
+}
+
+/// [`sweep_temporaries`] the first time this process writes into `dir`.
+fn sweep_once(dir: &Path) {
+    use std::sync::Mutex;
+    static SWEPT: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+    let dir = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+    let mut swept = SWEPT.lock().unwrap_or_else(|p| p.into_inner());
+    if !swept.contains(&dir) {
+        sweep_temporaries(&dir);
+        swept.push(dir);
+    }
+}
+
+/// The writer's process id, if `name` is a temporary file's.
+fn temp_writer(name: &str) -> Option<u32> {
+    if !name.starts_with('.') {
+        return None;
+    }
+    let at = name.rfind(TEMP_MARK)?;
+    name[at + TEMP_MARK.len()..].parse().ok()
+}
+
+/// Whether a process with this id runs (on Linux, `/proc/PID`; elsewhere, assumed).
+pub fn process_alive(pid: u32) -> bool {
+    let proc = Path::new("/proc");
+    !proc.is_dir() || proc.join(pid.to_string()).exists()
+}
+
+/// Refuses a path that is not a regular file (after links): a pipe or a device would
+/// block or never end, and a directory is not a file.
+pub fn regular_file(path: &Path) -> std::io::Result<()> {
+    let m = std::fs::metadata(path)?;
+    if m.is_file() {
+        return Ok(());
+    }
+    let kind = if m.is_dir() {
+        "a directory"
+    } else {
+        "a pipe, device or socket"
+    };
+    Err(Error::new(
+        ErrorKind::InvalidInput,
+        format!("`{}` is {kind}, not a regular file", path.display()),
+    ))
+}
+
+/// The bytes of a regular file ([`regular_file`]).
+pub fn read_file(path: &Path) -> std::io::Result<Vec<u8>> {
+    regular_file(path)?;
+    std::fs::read(path)
+}
+
+/// The text of a regular file ([`regular_file`]).
+pub fn read_text(path: &Path) -> std::io::Result<String> {
+    regular_file(path)?;
+    std::fs::read_to_string(path)
 }
 
 /// Where a write to `path` lands: `path` itself, or the end of its chain of links;
@@ -100,7 +216,7 @@ pub fn checksum(bytes: &[u8]) -> u32 {
 
 /// [`checksum`] of a file's contents.
 pub fn file_checksum(path: &Path) -> std::io::Result<u32> {
-    Ok(checksum(&std::fs::read(path)?))
+    Ok(checksum(&read_file(path)?))
 }
 
 /// Whether `name` is a plain file name (no directory part, not `.` or `..`), so that
@@ -123,6 +239,45 @@ mod tests {
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         d
+    }
+
+    #[test]
+    fn temporaries_of_gone_writers_are_swept_and_pipes_refused() {
+        let d = scratch("sweep");
+        // A pid far above any Linux pid_max is never running.
+        let stale = d.join(".out.obj.tmp4000000000");
+        let live = d.join(format!(".other.obj.tmp{}", std::process::id()));
+        std::fs::write(&stale, b"x").unwrap();
+        std::fs::write(&live, b"x").unwrap();
+        std::fs::write(d.join("keep.tmp123"), b"x").unwrap();
+        write_atomic(&d.join("out.obj"), b"mesh").unwrap();
+        assert!(!stale.exists(), "a dead writer's temporary is swept");
+        assert!(live.exists() && d.join("keep.tmp123").exists());
+        assert!(
+            read_text(&d)
+                .unwrap_err()
+                .to_string()
+                .contains("a directory")
+        );
+        #[cfg(unix)]
+        {
+            let link = d.join("link.json");
+            std::os::unix::fs::symlink("out.obj", &link).unwrap();
+            write_new(&link, b"new").unwrap();
+            assert_eq!(std::fs::read(d.join("out.obj")).unwrap(), b"mesh");
+            assert!(
+                !std::fs::symlink_metadata(&link)
+                    .unwrap()
+                    .file_type()
+                    .is_symlink()
+            );
+            let fifo = d.join("fifo");
+            let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+            if made.is_ok_and(|s| s.success()) {
+                let e = read_file(&fifo).unwrap_err().to_string();
+                assert!(e.contains("not a regular file"), "{e}");
+            }
+        }
     }
 
     #[test]

@@ -287,8 +287,8 @@ fn plane_of(axis: &crate::Axis) -> (usize, usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::builder::*;
     use crate::Model;
+    use crate::builder::*;
 
     /// The steepest central-difference slope on a fine lattice of the region: a lower
     /// estimate of the true bound, which the proven one must not undercut.
@@ -341,7 +341,10 @@ mod tests {
             let region = Region::cube(3, 1.0);
             let proven = m.tree().slope_bound(&m.defaults(), &region).unwrap();
             let seen = measured(&m, &region, 24);
-            assert!(proven >= seen * 0.999, "{m:?}: proven {proven} < measured {seen}");
+            assert!(
+                proven >= seen * 0.999,
+                "{m:?}: proven {proven} < measured {seen}"
+            );
             // Not vacuous: within a modest factor of what the field does.
             assert!(proven < 50.0 * seen.max(1.0), "{proven} vs {seen}");
         }
@@ -356,7 +359,11 @@ mod tests {
                 continue;
             };
             let seen = measured(&m, &region, if m.dim == 3 { 24 } else { 200 });
-            assert!(proven >= seen * 0.999, "{}: proven {proven} < measured {seen}", f.name);
+            assert!(
+                proven >= seen * 0.999,
+                "{}: proven {proven} < measured {seen}",
+                f.name
+            );
         }
     }
 

@@ -33,10 +33,10 @@ pub mod node;
 pub mod real;
 mod values;
 
+pub use bound::Region;
 pub use expr::{Scalar, p};
 pub use model::{Model, Param};
 pub use node::{Axis, P3, Shape};
-pub use bound::Region;
 pub use real::Real;
 pub use values::ProceduralSdf;
 

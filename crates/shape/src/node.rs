@@ -591,9 +591,12 @@ impl Shape {
                 if by.len() != 1 {
                     want(by, d as usize, "`scale` by")?;
                 }
-                if by.iter().any(|f| matches!(f, Scalar::Const(v) if *v == 0.0)) {
+                if by
+                    .iter()
+                    .any(|f| matches!(f, Scalar::Const(v) if *v == 0.0))
+                {
                     return Err(ShapeError::Invalid(
-                        "`scale` by 0 collapses the shape (a negative factor mirrors it)".into(),
+                        "a `scale` by 0 collapses the shape (a negative factor mirrors it)".into(),
                     ));
                 }
                 d

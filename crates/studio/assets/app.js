@@ -53,6 +53,8 @@ function status(text, error = false) {
 
 async function api(method, path, body) {
   const opts = { method, headers: {} };
+  // The studio takes POSTs only as JSON (a cross-site form cannot send it).
+  if (body === undefined && method === "POST") body = {};
   if (body !== undefined) {
     opts.headers["content-type"] = "application/json";
     opts.body = JSON.stringify(body);

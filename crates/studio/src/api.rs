@@ -4,6 +4,7 @@
 use crate::document::{Document, ModelKind};
 use crate::live_job;
 use crate::pick::{Picked, pick_3d, snap_2d, snap_3d};
+use crate::server::blocking;
 use crate::session::{Entry, Job, JobKind, JobState, JobStatus, Outcome, Session, export_spec};
 use crate::surface;
 use axum::extract::rejection::{JsonRejection, QueryRejection};
@@ -74,8 +75,8 @@ impl Drop for JobSlot {
 /// A refusal: the status and a message for the page.
 #[derive(Debug)]
 pub(crate) struct ApiError {
-    status: StatusCode,
-    message: String,
+    pub(crate) status: StatusCode,
+    pub(crate) message: String,
 }
 
 impl ApiError {
@@ -124,14 +125,6 @@ pub(crate) type ApiResult<T> = Result<T, ApiError>;
 /// (every update is a single assignment), so go on rather than fail every request.
 pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-pub(crate) async fn blocking<T: Send + 'static>(
-    f: impl FnOnce() -> T + Send + 'static,
-) -> ApiResult<T> {
-    tokio::task::spawn_blocking(f)
-        .await
-        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))
 }
 
 /// The model, as the page needs it.
@@ -276,6 +269,8 @@ impl Studio {
             .route("/api/sessions/{id}/export/shape.png", get(export_png))
             .route("/api/sessions/{id}/export/edit.json", get(export_edit))
             .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such page or API call") })
+            .method_not_allowed_fallback(crate::server::method_not_allowed)
+            .layer(axum::middleware::from_fn(crate::server::guard))
             .with_state(self.clone())
     }
 
@@ -404,7 +399,7 @@ impl Studio {
             s.theta().to_vec()
         };
         let (doc, th, sp) = (self.doc().clone(), start.clone(), spec.clone());
-        blocking(move || doc.check(&th, &sp))
+        blocking(move |_| doc.check(&th, &sp))
             .await?
             .map_err(|e| ApiError::bad(e.to_string()))?;
         Ok(start)
@@ -684,7 +679,7 @@ async fn render(st: &Studio, id: &str, q: &ViewQuery) -> ApiResult<Vec<u8>> {
     let cam = q.camera()?;
     let theta = variant_theta(&lock(st.session(id)?.as_ref()), q.variant)?;
     let (doc, size) = (st.doc().clone(), q.size);
-    let img = blocking(move || {
+    let img = blocking(move |_| {
         let sdf = doc.sdf_at(&theta);
         idrag_render::picture(sdf.as_ref(), &cam, size, size)
     })
@@ -744,14 +739,14 @@ async fn pick(
         if !(radius > 0.0 && radius <= 2.0) {
             return Err(ApiError::bad("`radius` must be in (0, 2]"));
         }
-        blocking(move || snap_2d(doc.sdf_at(&theta).as_ref(), [p[0], p[1]], radius)).await?
+        blocking(move |_| snap_2d(doc.sdf_at(&theta).as_ref(), [p[0], p[1]], radius)).await?
     } else if let Some(hit) = r.hit {
         if !hit.iter().all(|v| v.is_finite()) {
             return Err(ApiError::bad(format!(
                 "`hit` must be three finite numbers, not {hit:?}"
             )));
         }
-        blocking(move || snap_3d(doc.sdf_at(&theta).as_ref(), hit)).await?
+        blocking(move |_| snap_3d(doc.sdf_at(&theta).as_ref(), hit)).await?
     } else {
         let (px, size) = match (r.pixel, r.size) {
             (Some(px), Some(size)) => (px, size),
@@ -765,7 +760,7 @@ async fn pick(
             return Err(ApiError::bad("`size` must be 16..=4096 and `pixel` finite"));
         }
         let cam = r.camera.unwrap_or_default().camera()?;
-        blocking(move || pick_3d(doc.sdf_at(&theta).as_ref(), &cam, px[0], px[1], size, size))
+        blocking(move |_| pick_3d(doc.sdf_at(&theta).as_ref(), &cam, px[0], px[1], size, size))
             .await?
     };
     found
@@ -933,11 +928,17 @@ async fn meshed<T: Send + 'static>(
     }
     let theta = variant_theta(&lock(st.session(id)?.as_ref()), q.variant)?;
     let doc = st.doc().clone();
-    blocking(move || {
+    blocking(move |cancel| {
         let sdf = doc.sdf_at(&theta);
-        idrag_mesh::mesh_surface(sdf.as_ref(), res)
-            .map(|m| f(sdf.as_ref(), &m))
-            .map_err(|e| e.to_string())
+        let opts = idrag_mesh::MeshOptions::at(res);
+        match idrag_mesh::mesh_zero_set(sdf.as_ref(), &opts, &mut |_| cancel.check()) {
+            Ok(idrag_mesh::Meshed {
+                zero_set: idrag_mesh::ZeroSet::Surface(m),
+                ..
+            }) => Ok(f(sdf.as_ref(), &m)),
+            Ok(_) => Err("a 2D field has no surface mesh".to_string()),
+            Err(e) => Err(e.to_string()),
+        }
     })
     .await?
     .map_err(ApiError::bad)

@@ -24,6 +24,7 @@ mod document;
 pub mod live;
 mod live_job;
 mod pick;
+mod server;
 mod session;
 mod surface;
 
@@ -65,7 +66,7 @@ pub fn run(
             .map_err(|source| StudioError::Bind { addr, source })?;
         let bound = listener.local_addr().map_err(StudioError::Serve)?;
         ready(bound);
-        axum::serve(listener, studio.router())
+        server::serve(listener, studio.router())
             .await
             .map_err(StudioError::Serve)
     })

@@ -38,8 +38,9 @@ impl Reply {
 }
 
 async fn call(st: &Studio, method: Method, uri: &str, body: Option<&str>) -> Reply {
+    let post = method == Method::POST;
     let mut req = Request::builder().method(method).uri(uri);
-    if body.is_some() {
+    if body.is_some() || post {
         req = req.header("content-type", "application/json");
     }
     let req = req

@@ -107,7 +107,6 @@ impl TrainConfig {
 
     pub fn validate(&self) -> Result<(), crate::TrainError> {
         self.decoder.validate()?;
-        let bad = |m: &str| Err(crate::TrainError::Config(m.into()));
         for (limit, name, v) in [
             (
                 idrag_limits::SHAPES_PER_BATCH,
@@ -124,19 +123,82 @@ impl TrainConfig {
                 .check(name, v)
                 .map_err(|e| crate::TrainError::Config(e.to_string()))?;
         }
-        if !(self.lr_weights > 0.0
-            && self.lr_latents > 0.0
-            && self.lr_weights.is_finite()
-            && self.lr_latents.is_finite())
-        {
-            return bad("learning rates must be positive");
+        // (name, value, lowest allowed, whether the lowest is excluded, highest)
+        for (name, v, lo, open, hi) in [
+            ("lr_weights", self.lr_weights, 0.0, true, 1e12),
+            ("lr_latents", self.lr_latents, 0.0, true, 1e12),
+            ("clamp", self.clamp, 0.0, true, 10.0),
+            ("code_reg", self.code_reg, 0.0, false, 1e3),
+            ("latent_sigma", self.latent_sigma, 0.0, false, 10.0),
+        ] {
+            let low_ok = if open { v > lo } else { v >= lo };
+            if !(v.is_finite() && low_ok && v <= hi) {
+                let low = if open { "(" } else { "[" };
+                return Err(crate::TrainError::Config(format!(
+                    "{name} = {} is outside {low}{lo}, {}]",
+                    idrag_limits::show(v),
+                    idrag_limits::show(hi)
+                )));
+            }
         }
-        if self.clamp.is_nan() || self.clamp <= 0.0 {
-            return bad("clamp must be positive");
-        }
-        if self.checkpoint_every == 0 {
-            return bad("checkpoint_every must be ≥ 1");
+        for (name, v) in [
+            ("epochs", self.epochs),
+            ("checkpoint_every", self.checkpoint_every),
+            ("lr_half_every", self.lr_half_every),
+        ] {
+            idrag_limits::EPOCHS
+                .check(name, v)
+                .map_err(|e| crate::TrainError::Config(e.to_string()))?;
         }
         Ok(())
+    }
+
+    /// The settings in which `self` differs from `other`, besides `epochs` (the one a
+    /// resumed run may change), as `name: ours → theirs`.
+    pub fn differences(&self, other: &TrainConfig) -> Vec<String> {
+        let flat = |c: &TrainConfig| {
+            let mut out = std::collections::BTreeMap::new();
+            flatten(
+                "",
+                &serde_json::to_value(c).expect("config serialises"),
+                &mut out,
+            );
+            out.remove("epochs");
+            out
+        };
+        let (a, b) = (flat(self), flat(other));
+        a.iter()
+            .filter(|(k, v)| b.get(*k) != Some(v))
+            .map(|(k, v)| {
+                let theirs = b
+                    .get(k)
+                    .map(|v| v.to_string())
+                    .unwrap_or_else(|| "—".into());
+                format!("{k}: {v} → {theirs}")
+            })
+            .collect()
+    }
+}
+
+/// `{"a": {"b": 1}}` as `a.b = 1`.
+fn flatten(
+    prefix: &str,
+    v: &serde_json::Value,
+    out: &mut std::collections::BTreeMap<String, serde_json::Value>,
+) {
+    match v.as_object() {
+        Some(map) => {
+            for (k, v) in map {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&key, v, out);
+            }
+        }
+        None => {
+            out.insert(prefix.to_string(), v.clone());
+        }
     }
 }

@@ -65,6 +65,18 @@ pub enum TrainError {
         /// The epoch of the newest checkpoint on disk, if any.
         kept: Option<usize>,
     },
+    #[error(
+        "training diverged at epoch {epoch}: {detail}; stopped before writing that checkpoint. {}; lower the learning rates",
+        match kept {
+            Some(k) => format!("The last good checkpoint (epoch {k}) is kept"),
+            None => "No good checkpoint was written yet: start again".into(),
+        }
+    )]
+    Diverged {
+        epoch: usize,
+        detail: String,
+        kept: Option<usize>,
+    },
     #[error("`{path}`: {source}")]
     Io {
         path: PathBuf,

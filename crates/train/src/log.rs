@@ -48,7 +48,7 @@ pub fn read_log(path: &Path) -> Result<Vec<EpochRecord>, TrainError> {
     if !path.exists() {
         return Ok(Vec::new());
     }
-    let text = std::fs::read_to_string(path).map_err(io(path))?;
+    let text = idrag_sdf::read_text(path).map_err(io(path))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let v: Vec<f64> = line

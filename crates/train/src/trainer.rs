@@ -73,7 +73,7 @@ pub fn train(
     let mut config = config.clone();
     if resume {
         let saved: TrainConfig =
-            serde_json::from_str(&std::fs::read_to_string(&config_path).map_err(io(&config_path))?)
+            serde_json::from_str(&idrag_sdf::read_text(&config_path).map_err(io(&config_path))?)
                 .map_err(|e| TrainError::Input {
                     path: config_path.clone(),
                     message: e.to_string(),
@@ -101,12 +101,27 @@ pub fn train(
         });
     }
     std::fs::create_dir_all(run).map_err(io(run))?;
+    let _lock = RunLock::take(run)?;
+    if resume {
+        let done = Checkpoint::latest_dir(run)?.map(|(e, _)| e).unwrap_or(0);
+        if config.epochs < done {
+            return Err(TrainError::Input {
+                path: run.into(),
+                message: format!(
+                    "has trained {done} epochs; --epochs {} would end before it starts (give at least {done})",
+                    config.epochs
+                ),
+            });
+        }
+    }
+    // The run's own files are written as new files: a link planted at one of them is
+    // replaced, never written through (it could name the user's config).
     let text = serde_json::to_string_pretty(&config).expect("config serialises");
-    idrag_sdf::write_atomic(&config_path, text.as_bytes()).map_err(io(&config_path))?;
+    idrag_sdf::write_new(&config_path, text.as_bytes()).map_err(io(&config_path))?;
     let manifest_copy =
         serde_json::to_string_pretty(&dataset.manifest).expect("manifest serialises");
-    idrag_sdf::write_atomic(&run.join("manifest.json"), manifest_copy.as_bytes())
-        .map_err(io(run))?;
+    let manifest_path = run.join("manifest.json");
+    idrag_sdf::write_new(&manifest_path, manifest_copy.as_bytes()).map_err(io(&manifest_path))?;
 
     let names = dataset.names();
     let n = dataset.len();
@@ -231,6 +246,18 @@ pub fn train(
         on_event(TrainEvent::Epoch(record));
         let done = epoch + 1;
         if done.is_multiple_of(config.checkpoint_every) || done == config.epochs {
+            // A checkpoint of diverged weights would be "good" only by its finite
+            // (clamped) loss: refuse it, keeping the one before.
+            let largest = largest_parameter(&decoder, &latents);
+            if largest.is_nan() || largest > MAX_PARAMETER {
+                return Err(TrainError::Diverged {
+                    epoch: done,
+                    detail: format!(
+                        "a weight or code reached {largest:e} (trained ones stay below {MAX_PARAMETER:e})"
+                    ),
+                    kept: last_good,
+                });
+            }
             let state = CheckpointState {
                 epoch: done,
                 names: names.clone(),
@@ -269,6 +296,87 @@ pub fn train(
         seconds: started.elapsed().as_secs_f64(),
         checkpoint: last_dir,
     })
+}
+
+/// The largest magnitude a checkpointed weight, bias, bound or code may have. SIREN
+/// weights are O(1) (ω₀ is applied separately) and codes O(σ); 10⁴ is far past any
+/// trained value and far below where a diverging step sends them (10⁹ at a learning
+/// rate of 10⁹).
+const MAX_PARAMETER: f64 = 1e4;
+
+/// `max |θ|` over the decoder's parameters and the codes (NaN if any is NaN).
+fn largest_parameter(decoder: &Decoder, latents: &Latents) -> f64 {
+    let max_abs = |t: Tensor<1>| scalar(t.abs().max());
+    let mut m = max_abs(latents.codes.val().flatten(0, 1));
+    for l in &decoder.layers {
+        for v in [
+            max_abs(l.weight.val().flatten(0, 1)),
+            max_abs(l.bias.val()),
+            max_abs(l.bound.val()),
+        ] {
+            m = if v.is_nan() || m.is_nan() {
+                f64::NAN
+            } else {
+                m.max(v)
+            };
+        }
+    }
+    m
+}
+
+/// A run directory's lock (`RUN/train.lock`, holding the trainer's process id), so
+/// that two trainers never write one run. A lock whose process is gone (killed) is
+/// taken over.
+struct RunLock(PathBuf);
+
+impl RunLock {
+    fn take(run: &Path) -> Result<RunLock, TrainError> {
+        let path = run.join("train.lock");
+        for _ in 0..2 {
+            let created = std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path);
+            match created {
+                Ok(mut f) => {
+                    use std::io::Write;
+                    write!(f, "{}", std::process::id()).map_err(io(&path))?;
+                    return Ok(RunLock(path));
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let holder = std::fs::read_to_string(&path)
+                        .ok()
+                        .and_then(|t| t.trim().parse::<u32>().ok());
+                    match holder {
+                        Some(pid) if idrag_sdf::process_alive(pid) => {
+                            return Err(TrainError::Input {
+                                path: run.into(),
+                                message: format!(
+                                    "is being trained by process {pid} (lock file `{}`); wait for it to end, or choose another --out",
+                                    path.display()
+                                ),
+                            });
+                        }
+                        // Stale (or half-written by a trainer killed at once).
+                        _ => {
+                            let _ = std::fs::remove_file(&path);
+                        }
+                    }
+                }
+                Err(e) => return Err(io(&path)(e)),
+            }
+        }
+        Err(TrainError::Input {
+            path: run.into(),
+            message: "another trainer took its lock file at the same moment".into(),
+        })
+    }
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
 }
 
 /// `mean |clamp(f, ±δ) − clamp(s, ±δ)|` (SPEC §5), with a straight-through clamp
@@ -554,7 +662,13 @@ mod tests {
         )
         .unwrap();
         let e = train(&data, &run, &wild, true, &device, &mut |_| {}).unwrap_err();
-        assert!(matches!(e, TrainError::NonFinite { .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                TrainError::NonFinite { .. } | TrainError::Diverged { .. }
+            ),
+            "{e}"
+        );
         assert!(e.to_string().contains("last good checkpoint"), "{e}");
         let ck = Checkpoint::load(&run, &device).unwrap();
         assert!(ck.state.epoch >= 2);
@@ -573,10 +687,7 @@ mod tests {
             &mut |_| {},
         )
         .unwrap_err();
-        assert!(
-            e.to_string().contains("No checkpoint was written yet"),
-            "{e}"
-        );
+        assert!(e.to_string().contains("checkpoint was written yet"), "{e}");
         let _ = std::fs::remove_dir_all(&fresh);
         let _ = std::fs::remove_dir_all(&data);
         let _ = std::fs::remove_dir_all(&run);
