@@ -1201,6 +1201,34 @@ fn faults_are_messages_and_leave_no_temporaries() {
         err.contains("big.obj") && err.contains("File too large"),
         "{err}"
     );
+    // Training too: the error names the checkpoint file, and no half checkpoint stays.
+    let data = d.join("data");
+    gen_glyphs(&data, 2, 1000);
+    let cfg = write(
+        &d,
+        "cfg.json",
+        r#"{"epochs": 2, "decoder": {"hidden": 64, "layers": 3}}"#,
+    );
+    let cmd = format!(
+        "ulimit -f 20; exec {} train --data {} --config {cfg} --out {}",
+        env!("CARGO_BIN_EXE_idrag"),
+        s(&data),
+        s(&d.join("run"))
+    );
+    let o = Command::new("sh").args(["-c", &cmd]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{:?}: {err}", o.status);
+    assert!(
+        err.contains(".bpk") && err.contains("File too large"),
+        "{err}"
+    );
+    let left: Vec<String> = std::fs::read_dir(d.join("run"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
     // A killed writer's temporary is swept by the next write there; none is left.
     std::fs::write(d.join(".good.obj.tmp4000000000"), "partial").unwrap();
     ok(&[
@@ -1216,6 +1244,7 @@ fn faults_are_messages_and_leave_no_temporaries() {
         .unwrap()
         .flatten()
         .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n != "data" && n != "run" && n != "cfg.json")
         .collect();
     assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
     // A pipe where a model, an edit file or a checkpoint file should be: refused, not

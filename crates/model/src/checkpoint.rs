@@ -226,31 +226,42 @@ impl Checkpoint {
             std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
         }
         std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-        save_module(decoder.clone(), &tmp.join("decoder.bpk"))?;
-        save_module(latents.clone(), &tmp.join("latents.bpk"))?;
-        write_json(
-            &tmp.join("latents.json"),
-            &LatentsFile {
-                names: state.names.clone(),
-                codes: latents.rows(),
-            },
-        )?;
-        extra(&tmp)?;
-        let mut state = state.clone();
-        state.files = std::collections::BTreeMap::new();
-        for entry in std::fs::read_dir(&tmp).map_err(io(&tmp))?.flatten() {
-            let name = entry.file_name().to_string_lossy().to_string();
-            if entry.path().is_file() && name != "state.json" {
-                let sum = idrag_sdf::file_checksum(&entry.path()).map_err(io(&entry.path()))?;
-                state.files.insert(name, sum);
+        // A failure (a full disk, a file-size limit) leaves no half checkpoint behind.
+        let filled = (|| -> Result<CheckpointState, ModelError> {
+            save_module(decoder.clone(), &tmp.join("decoder.bpk"))?;
+            save_module(latents.clone(), &tmp.join("latents.bpk"))?;
+            write_json(
+                &tmp.join("latents.json"),
+                &LatentsFile {
+                    names: state.names.clone(),
+                    codes: latents.rows(),
+                },
+            )?;
+            extra(&tmp)?;
+            let mut state = state.clone();
+            state.files = std::collections::BTreeMap::new();
+            for entry in std::fs::read_dir(&tmp).map_err(io(&tmp))?.flatten() {
+                let name = entry.file_name().to_string_lossy().to_string();
+                if entry.path().is_file() && name != "state.json" {
+                    let sum = idrag_sdf::file_checksum(&entry.path()).map_err(io(&entry.path()))?;
+                    state.files.insert(name, sum);
+                }
             }
-        }
-        state.config = run
-            .join("config.json")
-            .is_file()
-            .then(|| config_checksum(run))
-            .transpose()?;
-        write_json(&tmp.join("state.json"), &state)?;
+            state.config = run
+                .join("config.json")
+                .is_file()
+                .then(|| config_checksum(run))
+                .transpose()?;
+            write_json(&tmp.join("state.json"), &state)?;
+            Ok(state)
+        })();
+        let state = match filled {
+            Ok(state) => state,
+            Err(e) => {
+                let _ = std::fs::remove_dir_all(&tmp);
+                return Err(e);
+            }
+        };
         if dir.exists() {
             std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
         }
