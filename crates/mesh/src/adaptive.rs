@@ -50,7 +50,7 @@ pub struct AdaptiveOptions {
     pub probe: usize,
     /// The most lattice values a run may hold: a bound too loose to skip much, or a
     /// surface too large, stops the run with [`Overrun`] instead of exhausting memory
-    /// (about 20 bytes a value).
+    /// (a run peaks near 90 bytes a value, see `idrag_limits::ADAPTIVE_POINTS`).
     pub max_points: usize,
     /// Stop with [`Overrun`] at once when the probe lattice predicts more values than
     /// this (a caller that would rather sample the dense grid then).

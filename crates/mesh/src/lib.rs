@@ -148,8 +148,8 @@ impl Mesh {
         self.normals = Some(n.into_iter().map(normalise).collect());
     }
 
-    /// Boundary edges (used by one face only) and edges used by more than two faces.
-    pub fn edge_report(&self) -> (usize, usize) {
+    /// How many faces use each edge (vertex pair, lower index first).
+    fn edge_uses(&self) -> std::collections::HashMap<(u32, u32), u32> {
         let mut count: std::collections::HashMap<(u32, u32), u32> = Default::default();
         for f in &self.faces {
             for k in 0..3 {
@@ -157,6 +157,12 @@ impl Mesh {
                 *count.entry((a.min(b), a.max(b))).or_default() += 1;
             }
         }
+        count
+    }
+
+    /// Boundary edges (used by one face only) and edges used by more than two faces.
+    pub fn edge_report(&self) -> (usize, usize) {
+        let count = self.edge_uses();
         let boundary = count.values().filter(|&&c| c == 1).count();
         let non_manifold = count.values().filter(|&&c| c > 2).count();
         (boundary, non_manifold)
@@ -165,13 +171,7 @@ impl Mesh {
     /// Boundary edges that do not lie on a face of the cube `[−extent, extent]³`: a
     /// mesh of a field cut by the domain is open only there, so these are holes.
     pub fn open_edges_inside(&self, extent: f32) -> usize {
-        let mut count: std::collections::HashMap<(u32, u32), u32> = Default::default();
-        for f in &self.faces {
-            for k in 0..3 {
-                let (a, b) = (f[k], f[(k + 1) % 3]);
-                *count.entry((a.min(b), a.max(b))).or_default() += 1;
-            }
-        }
+        let count = self.edge_uses();
         let on_side = |v: u32, k: usize, side: f32| {
             (self.vertices[v as usize][k] - side).abs() <= 1e-5 * extent.max(1.0)
         };
