@@ -1,4 +1,4 @@
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
     // Let `idrag ... | head` end quietly instead of panicking on a closed pipe.
     #[cfg(unix)]
     // SAFETY: restoring the default SIGPIPE action before any thread starts.

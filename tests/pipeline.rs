@@ -683,6 +683,66 @@ fn a_small_decoder_trains_on_both_devices_and_is_probed_edited_and_reconstructed
     let _ = std::fs::remove_dir_all(&out);
 }
 
+/// What a newcomer reads: long work reports progress in a log (stderr a pipe here,
+/// as in CI), an error says each cause once, counts have their plurals and `eval`
+/// prints numbers, not `Some(..)`.
+#[test]
+fn messages_read_well_in_a_log() {
+    let out = tmp("messages");
+    let o = Command::new(env!("CARGO_BIN_EXE_idrag"))
+        .args([
+            "gen",
+            "glyph",
+            "--count",
+            "3",
+            "--samples",
+            "20000",
+            "--out",
+            s(&out),
+        ])
+        .env("IDRAG_PROGRESS_SECONDS", "0.05")
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let log = String::from_utf8_lossy(&o.stderr);
+    let line = log
+        .lines()
+        .find(|l| l.starts_with("shapes"))
+        .unwrap_or_default();
+    assert!(line.contains("/3") && line.contains("elapsed"), "{log}");
+    let err = fails(&[
+        "train",
+        "--data",
+        s(&out.join("nowhere")),
+        "--out",
+        s(&out.join("r")),
+    ]);
+    assert!(!err.contains("Caused by"), "a cause repeated:\n{err}");
+    assert_eq!(err.matches("no manifest.json").count(), 1, "{err}");
+    let text = ok(&[
+        "eval",
+        "--checkpoint",
+        "checkpoints/glyphs",
+        "--shapes",
+        "2",
+    ]);
+    assert!(!text.contains("Some(") && !text.contains("None"), "{text}");
+    assert!(text.contains("held out -"), "{text}");
+    let one = ok(&[
+        "edit",
+        "--model",
+        "circle",
+        "--spec",
+        "circle-grow",
+        "--out",
+        s(&out.join("e")),
+        "--size",
+        "32",
+    ]);
+    assert!(!one.contains(" 1 iterations"), "{one}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 #[test]
 fn the_demo_runs_on_the_shipped_checkpoint() {
     let out = tmp("demo");
@@ -1166,6 +1226,8 @@ fn the_studio_edits_a_shipped_checkpoint_and_its_export_replays_with_idrag_edit(
     let model = st.json("GET", "/api/model", None);
     assert_eq!(model["kind"], "neural");
     assert_eq!(model["dim"], 2);
+    // The page's header names the checkpoint and the shape.
+    assert_eq!(model["title"], "checkpoints/glyphs, shape 0");
     let id = st.json("POST", "/api/sessions", None)["session"]
         .as_str()
         .unwrap()
@@ -1466,6 +1528,63 @@ fn adaptive_matches_dense(name: &str, sdf: &dyn idrag_sdf::Sdf, res: usize) {
     }
 }
 
+/// The default renderer against sphere tracing on the shipped vase decoder, whose
+/// zero set has pits finer than a mesh cell in its thin wall: they showed as dark
+/// specks (4 at 256² with a 128³ mesh, before mesh points inside the wall were
+/// retraced). Pixel by pixel, the pictures agree within the shading's tolerance
+/// except along silhouettes, and no pixel is a speck.
+#[test]
+fn the_raster_renderer_draws_a_thin_walled_vase_as_sphere_tracing_does() {
+    let out = tmp("vase-specks");
+    std::fs::create_dir_all(&out).unwrap();
+    let picture = |renderer: &str| {
+        let file = out.join(format!("{renderer}.png"));
+        ok(&[
+            "render",
+            "--model",
+            "checkpoints/vases",
+            "--shape",
+            "0",
+            "--size",
+            "256x256",
+            "--resolution",
+            "128",
+            "--renderer",
+            renderer,
+            "--out",
+            s(&file),
+        ]);
+        image::open(&file).unwrap().to_rgb8()
+    };
+    let (mesh, trace) = (picture("mesh"), picture("trace"));
+    let lum = |img: &image::RgbImage, x: u32, y: u32| -> i32 {
+        img.get_pixel(x, y).0.iter().map(|&c| c as i32).sum()
+    };
+    let (mut specks, mut close, mut covered) = (Vec::new(), 0, 0);
+    for y in 1..255 {
+        for x in 1..255 {
+            let (m, t) = (lum(&mesh, x, y), lum(&trace, x, y));
+            if t < 700 {
+                covered += 1;
+                close += usize::from((m - t).abs() <= 30);
+            }
+            let around = [(1, 0), (-1, 0), (0, 1), (0, -1)].map(|(dx, dy): (i32, i32)| {
+                lum(&mesh, (x as i32 + dx) as u32, (y as i32 + dy) as u32)
+            });
+            if m < around.iter().min().unwrap() - 40 && t - m > 40 {
+                specks.push((x, y));
+            }
+        }
+    }
+    assert!(specks.is_empty(), "dark specks at {specks:?}");
+    assert!(covered > 5000, "{covered} pixels of vase");
+    assert!(
+        close as f64 >= 0.97 * covered as f64,
+        "{close} of {covered} pixels within 30 of the traced picture"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 #[test]
 fn adaptive_meshes_are_the_dense_meshes_of_models_and_shipped_decoders() {
     for family in idrag_shape::families::all() {
@@ -1634,26 +1753,55 @@ fn the_readme_s_crate_graph_is_the_workspace_s() {
 /// from another directory) finds the shipped checkpoints: the demo runs, and
 /// `--model checkpoints/NAME` opens the embedded copy, written once into the data
 /// directory (`XDG_DATA_HOME/idrag`, or `IDRAG_DATA` when set).
-#[test]
-fn the_installed_binary_runs_the_demo_from_any_directory() {
-    let root = tmp("installed");
-    let (bin, work) = (root.join("bin"), root.join("work"));
-    std::fs::create_dir_all(&bin).unwrap();
-    std::fs::create_dir_all(&work).unwrap();
-    let idrag = bin.join("idrag");
-    std::fs::copy(env!("CARGO_BIN_EXE_idrag"), &idrag).unwrap();
-    let installed = |args: &[&str], env: &[(&str, &Path)]| {
-        let mut c = Command::new(&idrag);
+/// The binary copied alone into `ROOT/bin`, run from the empty `ROOT/work` with its
+/// data directory under `ROOT` (as a user who installed it would).
+struct Installed {
+    root: PathBuf,
+    work: PathBuf,
+    idrag: PathBuf,
+}
+
+impl Installed {
+    fn new(name: &str) -> Installed {
+        let root = tmp(name);
+        let (bin, work) = (root.join("bin"), root.join("work"));
+        std::fs::create_dir_all(&bin).unwrap();
+        std::fs::create_dir_all(&work).unwrap();
+        let idrag = bin.join("idrag");
+        std::fs::copy(env!("CARGO_BIN_EXE_idrag"), &idrag).unwrap();
+        Installed { root, work, idrag }
+    }
+
+    fn run(&self, args: &[&str], env: &[(&str, &Path)]) -> Output {
+        let mut c = Command::new(&self.idrag);
         c.args(args)
-            .current_dir(&work)
+            .current_dir(&self.work)
             .env_remove("IDRAG_DATA")
-            .env("HOME", &root)
-            .env("XDG_DATA_HOME", root.join("data"));
+            .env("HOME", &self.root)
+            .env("XDG_DATA_HOME", self.root.join("data"));
         for (k, v) in env {
             c.env(k, v);
         }
         c.output().unwrap()
-    };
+    }
+
+    /// Runs, expects success, returns stdout.
+    fn ok(&self, args: &[&str]) -> String {
+        let o = self.run(args, &[]);
+        assert!(
+            o.status.success(),
+            "idrag {args:?} from an empty directory:\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        String::from_utf8_lossy(&o.stdout).to_string()
+    }
+}
+
+#[test]
+fn the_installed_binary_runs_the_demo_from_any_directory() {
+    let inst = Installed::new("installed");
+    let (root, work) = (&inst.root, &inst.work);
+    let installed = |args: &[&str], env: &[(&str, &Path)]| inst.run(args, env);
     let o = installed(&["demo", "--out", "demo-out"], &[]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -1714,5 +1862,94 @@ fn the_installed_binary_runs_the_demo_from_any_directory() {
         !o.status.success() && err.contains("checkpoints/nope"),
         "{err}"
     );
-    let _ = std::fs::remove_dir_all(&root);
+    let _ = std::fs::remove_dir_all(root);
+}
+
+/// Every command `idrag examples` prints and every example edit the README runs work
+/// from an empty directory with the binary alone; `--write` writes the files, never
+/// over one that exists; and every shipped example has a test of what it shows.
+#[test]
+fn the_shipped_examples_run_from_an_empty_directory() {
+    let inst = Installed::new("examples-anywhere");
+    let listed = inst.ok(&["examples"]);
+    let commands: Vec<&str> = listed
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("idrag "))
+        .collect();
+    let names = json(&inst.ok(&["examples", "--json"]));
+    let names = names.as_array().unwrap();
+    assert_eq!(commands.len(), names.len(), "{listed}");
+    // The README's example edits, with their optional parts and comments dropped.
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let from_readme: Vec<String> = readme
+        .lines()
+        .filter(|l| l.starts_with("idrag edit ") || l.starts_with("idrag compare "))
+        .map(|l| {
+            let l = l.split('#').next().unwrap();
+            let l = l.split(" [").next().unwrap();
+            l.trim_start_matches("idrag ").trim().to_string()
+        })
+        .collect();
+    assert!(from_readme.len() >= 2, "{from_readme:?}");
+    for command in commands
+        .iter()
+        .copied()
+        .chain(from_readme.iter().map(|s| s.as_str()))
+    {
+        let mut args: Vec<&str> = command.split_whitespace().collect();
+        // Small images and meshes: the point is that each runs.
+        args.extend(["--size", "48", "--resolution", "12"]);
+        let said = inst.ok(&args);
+        assert!(said.contains("wrote"), "{command}: {said}");
+        let out = args[args.iter().position(|a| *a == "--out").unwrap() + 1];
+        let made = if args[0] == "compare" {
+            "compare.png"
+        } else {
+            "after.png"
+        };
+        assert!(inst.work.join(out).join(made).is_file(), "{command}");
+    }
+    // Written out to read and change, then read back as files.
+    let written = inst.ok(&["examples", "--write", "mine"]);
+    assert_eq!(written.lines().count(), names.len() + 1, "{written}");
+    let file = "mine/edits/circle-grow.json";
+    assert!(
+        inst.ok(&[
+            "edit", "--model", "circle", "--spec", file, "--out", "g", "--size", "48"
+        ])
+        .contains("edit: ")
+    );
+    let again = inst.run(&["examples", "--write", "mine"], &[]);
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(!again.status.success() && err.contains("exists"), "{err}");
+    // A path to a file that is not there is not taken for the example of its name.
+    let o = inst.run(
+        &[
+            "edit",
+            "--model",
+            "circle",
+            "--spec",
+            "examples/edits/circle-grow.json",
+            "--out",
+            "x",
+        ],
+        &[],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("`--spec circle-grow`"),
+        "{err}"
+    );
+    // Each example's claim is tested where its figure is: the test sources name its file.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let sources: String = ["crates/drag/src/tests.rs", "tests/pipeline/fig10.rs"]
+        .iter()
+        .map(|f| std::fs::read_to_string(root.join(f)).unwrap())
+        .collect();
+    for e in names {
+        let file = e["file"].as_str().unwrap();
+        assert!(sources.contains(file), "no test of what {file} shows");
+    }
+    let _ = std::fs::remove_dir_all(&inst.root);
 }

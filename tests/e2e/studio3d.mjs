@@ -26,6 +26,8 @@ try {
   await page.waitForSelector("body[data-state=idle]", { timeout: 60000 });
   const model = await page.evaluate(() => window.studio.model);
   check(model.dim === 3 && model.kind === "neural", `expected a 3D checkpoint, got ${JSON.stringify(model)}`);
+  const header = await page.locator("#model-name").textContent();
+  check(header === "checkpoints/tables, shape 0", `the header names ${JSON.stringify(header)}, not the checkpoint and shape`);
   const mesh0 = await page.evaluate(() => window.studio.mesh);
   check(mesh0 && mesh0.triangles > 1000, `no mesh loaded: ${JSON.stringify(mesh0)}`);
   const box = await page.locator("#view").boundingBox();

@@ -110,9 +110,9 @@ fn normal(run: &str, which: &[&str], p: P3) -> P3 {
 
 /// Fig. 10b (fig10b-vase-tilt-rim): on the shipped vase decoder a pin with a 15° tilt
 /// below the rim turns the surface's normal there by 15° while the point stays on the
-/// surface. The level-set pin alone starts at zero energy, and Adam's drift in the
-/// latent still turns the normal a little (0.96° on the 160-vase decoder, 4.4° on the
-/// earlier 48-vase one), far from the tilt asked for.
+/// surface. The level-set pin alone starts at zero energy, so Levenberg–Marquardt
+/// takes no step and the normal stays (0.00°; Adam's drift in the latent turned it
+/// by 0.96° on the 160-vase decoder). The README and `idrag examples` quote both.
 #[test]
 fn fig10b_a_tilt_pin_turns_the_vase_s_normal_by_the_requested_angle() {
     let out = tmp("fig10b");
@@ -137,7 +137,7 @@ fn fig10b_a_tilt_pin_turns_the_vase_s_normal_by_the_requested_angle() {
         "ours turned the normal by {}°",
         angles[0]
     );
-    assert!(angles[1] < 7.5, "the baseline turned it by {}°", angles[1]);
+    assert!(angles[1] < 0.5, "the baseline turned it by {}°", angles[1]);
 }
 
 /// The table leg in the (+x, +z) quadrant of a table decoder at height `y`: its width

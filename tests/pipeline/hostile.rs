@@ -226,7 +226,7 @@ fn sizes_beyond_the_limits_are_refused_before_anything_is_allocated() {
         "--config",
         &c,
     ]);
-    assert!(o2.contains("trained 1 epochs"), "{o2}");
+    assert!(o2.contains("trained 1 epoch in"), "{o2}");
     let saved = json(&std::fs::read_to_string(d.join("nodim/config.json")).unwrap());
     assert_eq!(saved["decoder"]["dim"], 2);
     assert_eq!(saved["decoder"]["hidden"], 16);
@@ -386,8 +386,12 @@ fn edits_are_bounded_and_their_numbers_are_right_or_refused() {
         "circle",
     )));
     assert!(o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("kept the best iterate"), "{err}");
+    // The summary carries the report's notes.
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        said.contains("note: ") && said.contains("kept the best iterate"),
+        "{said}"
+    );
     let report = json(&std::fs::read_to_string(d.join("out/report.json")).unwrap());
     let (before, after) = (
         report["energy_before"].as_f64().unwrap(),
@@ -893,11 +897,8 @@ fn the_adaptive_mesher_equals_the_dense_one_on_steep_warps() {
         let (adaptive, said) = meshed(&model, "adaptive", res, &d.join(format!("{name}.obj")));
         assert!(said.contains("Proven"), "{name}: {said}");
         assert!(!said.contains("warning"), "{name}: {said}");
-        assert!(said.contains("watertight: true"), "{name}: {said}");
-        assert!(
-            dense_said.contains("watertight: true"),
-            "{name}: {dense_said}"
-        );
+        assert!(said.contains(", watertight"), "{name}: {said}");
+        assert!(dense_said.contains(", watertight"), "{name}: {dense_said}");
         assert_eq!(adaptive.components(), dense.components(), "{name}");
         let faces = adaptive.faces.len() as f64 / dense.faces.len() as f64;
         assert!((faces - 1.0).abs() <= 0.01, "{name}: faces {faces}");

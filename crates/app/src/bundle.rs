@@ -82,14 +82,45 @@ impl Default for BundleOptions {
 
 /// Reads an edit file and moves `model` to the state its `start` names.
 pub fn read_spec(path: &Path, model: &mut Editable) -> Result<EditSpec> {
-    let text = idrag_sdf::read_text(path)
-        .with_context(|| format!("cannot read edit file `{}`", path.display()))?;
-    let spec =
-        EditSpec::from_json(&text).with_context(|| format!("edit file `{}`", path.display()))?;
+    let (text, what) = spec_text(path)?;
+    let spec = EditSpec::from_json(&text).with_context(|| what.clone())?;
     if let Some(start) = &spec.start {
-        model.apply_start(start, &format!("edit file `{}`", path.display()))?;
+        model.apply_start(start, &what)?;
     }
     Ok(spec)
+}
+
+/// An edit file's text and how messages name it: the file at `path`, or, when no
+/// file is there (nothing, or a directory such as the `--out NAME` of an earlier
+/// run), the shipped example of that name (`idrag examples`).
+pub fn spec_text(path: &Path) -> Result<(String, String)> {
+    if !path.is_file() {
+        if let Some(e) = path.to_str().and_then(crate::examples::example) {
+            return Ok((
+                e.spec.text.to_string(),
+                format!("shipped example `{}`", e.name()),
+            ));
+        }
+        let hint = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .and_then(crate::examples::example)
+            .map_or(String::new(), |e| {
+                format!(
+                    "; the shipped example of that name is `--spec {}`",
+                    e.name()
+                )
+            });
+        if path.symlink_metadata().is_err() {
+            return invalid!(
+                "no edit file `{}` and no shipped example of that name (`idrag examples` lists them){hint}",
+                path.display()
+            );
+        }
+    }
+    let text = idrag_sdf::read_text(path)
+        .with_context(|| format!("cannot read edit file `{}`", path.display()))?;
+    Ok((text, format!("edit file `{}`", path.display())))
 }
 
 /// Runs an edit; `progress` gets (iteration, of, E).
@@ -255,11 +286,17 @@ pub fn summary(name: &str, r: &EditResult) -> String {
             k => format!("{k:?} |f(q)| {:.2e}", c.residual).to_lowercase(),
         })
         .collect();
+    let notes: String = r
+        .report
+        .notes
+        .iter()
+        .map(|n| format!("\n  note: {n}"))
+        .collect();
     format!(
-        "{name}: E {:.3e} -> {:.3e} in {} iterations ({:?}, {:.2} s); {}",
+        "{name}: E {:.3e} -> {:.3e} in {} ({:?}, {:.2} s); {}{notes}",
         r.report.energy_before,
         r.report.energy_after,
-        r.report.iterations,
+        idrag_limits::count(r.report.iterations, "iteration"),
         r.report.stop_reason,
         r.report.seconds,
         res.join(", ")

@@ -10,7 +10,7 @@ use burn::tensor::Device;
 use idrag_datasets_gen::{Manifest, ShapeEntry};
 use idrag_mesh::{Mesh, MeshDistance, chamfer, iou_from_inside};
 use idrag_model::{DecoderNet, ShapeDecoder};
-use idrag_render::{Camera, side_by_side};
+use idrag_render::{Camera, captioned};
 use idrag_sdf::{FnSdf, Sdf};
 use idrag_train::{ReconstructConfig, decode_grid};
 use std::path::PathBuf;
@@ -106,8 +106,8 @@ pub struct EvalOptions {
     pub shapes: usize,
     /// Grid cells per side (2D IoU grid, 3D marching cubes).
     pub resolution: usize,
-    /// Reconstruction iterations of the held-out fits.
-    pub iterations: usize,
+    /// How the held-out shapes' codes are fitted.
+    pub fit: ReconstructConfig,
 }
 
 /// Which set a scored shape is from.
@@ -127,6 +127,8 @@ pub struct EvalRow {
     pub score: f64,
     /// The held-out fit's last loss.
     pub fit_loss: Option<f64>,
+    /// Held-out shapes: the fit's seconds.
+    pub fit_seconds: Option<f64>,
 }
 
 /// Every score and the means.
@@ -158,7 +160,7 @@ impl EvalReport {
             .iter()
             .map(|r| match r.set {
                 Set::Train => serde_json::json!({"set": "train", "index": r.index, "name": r.name, self.metric: r.score}),
-                Set::HeldOut => serde_json::json!({"set": "held_out", "name": r.name, self.metric: r.score, "fit_loss": r.fit_loss}),
+                Set::HeldOut => serde_json::json!({"set": "held_out", "name": r.name, self.metric: r.score, "fit_loss": r.fit_loss, "fit_seconds": r.fit_seconds}),
             })
             .collect();
         serde_json::json!({"checkpoint": self.checkpoint, "metric": self.metric, "resolution": self.resolution,
@@ -193,6 +195,7 @@ pub fn evaluate(
             name: e.name.clone(),
             score: score(&net, &ck.code(i)?, t.as_ref(), o.resolution, e)?,
             fit_loss: None,
+            fit_seconds: None,
         });
         progress(Set::Train, done + 1, picks.len());
     }
@@ -207,14 +210,11 @@ pub fn evaluate(
         }
         let ad = Device::flex().autodiff();
         let ck_ad = idrag_model::Checkpoint::load(&run, &ad)?;
+        progress(Set::HeldOut, 0, held.shapes.len());
         for (done, e) in held.shapes.iter().enumerate() {
             let samples = idrag_train::read_samples(&Manifest::checked_file(dir, e)?, dim)?;
-            let cfg = ReconstructConfig {
-                iterations: o.iterations,
-                ..Default::default()
-            };
             let rec =
-                idrag_train::reconstruct(&ck_ad.decoder, &samples, &cfg, &ad, &mut |_, _| {})?;
+                idrag_train::reconstruct(&ck_ad.decoder, &samples, &o.fit, &ad, &mut |_, _| {})?;
             let t = truth(&held, e, dim)?;
             rows.push(EvalRow {
                 set: Set::HeldOut,
@@ -222,6 +222,7 @@ pub fn evaluate(
                 name: e.name.clone(),
                 score: score(&net, &rec.latent, t.as_ref(), o.resolution, e)?,
                 fit_loss: rec.losses.last().copied(),
+                fit_seconds: Some(rec.seconds),
             });
             progress(Set::HeldOut, done + 1, held.shapes.len());
         }
@@ -316,9 +317,15 @@ pub fn interpolate(o: &InterpolateOptions) -> Result<Interpolation> {
         if dim == 3 {
             surface(&field, o.resolution)?.save_obj(&o.out.join(format!("step-{k:02}.obj")))?;
         }
-        panels.push(img);
+        let t = k as f64 / (o.steps - 1) as f64;
+        let caption = match k {
+            0 => format!("t=0: shape {}", o.from),
+            k if k + 1 == codes.len() => format!("t=1: shape {}", o.to),
+            _ => format!("t = {t:.2}"),
+        };
+        panels.push((img, caption));
     }
-    save_png(&side_by_side(&panels), &o.out.join("strip.png"))?;
+    save_png(&captioned(&panels), &o.out.join("strip.png"))?;
     let report = Interpolation {
         from: o.from,
         to: o.to,

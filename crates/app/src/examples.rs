@@ -1,202 +1,304 @@
-//! The paper's figures as edit files (`examples/figures/`), each with the model it
-//! runs on and what the paper says it shows. The files are embedded, so the table
-//! works from any directory.
+//! The shipped examples: the paper's figures as edit files (`examples/figures/`),
+//! smaller edits (`examples/edits/`) and a model file (`examples/models/`), each
+//! edit with the model it runs on and what it shows. Every file is embedded, so
+//! `--spec NAME` and `idrag examples` work from any directory, and
+//! [`write_examples`] writes them out to read and change.
 
 use crate::bundle::{BundleOptions, Comparison, compare_into};
 use crate::source::{ModelSource, open_editable};
-use crate::{Context, Result};
+use crate::{Context, Result, invalid};
 use idrag_drag::EditSpec;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-/// One figure: its edit file (embedded, so the command works from anywhere), the
-/// model and parameters it runs on, and what the paper says it shows.
+/// A file of the repository's `examples/`, embedded in the binary.
+#[derive(Clone, Copy, Debug)]
+pub struct ShippedFile {
+    /// Its path in the repository (`examples/figures/fig1-flower-close.json`).
+    pub path: &'static str,
+    pub text: &'static str,
+}
+
+impl ShippedFile {
+    /// The file's name without folder and `.json`: what `--spec` takes.
+    pub fn name(&self) -> &'static str {
+        let file = self.path.rsplit('/').next().unwrap_or(self.path);
+        file.strip_suffix(".json").unwrap_or(file)
+    }
+
+    /// Its path below `examples/` (`figures/fig1-flower-close.json`).
+    pub fn relative(&self) -> &'static str {
+        self.path.strip_prefix("examples/").unwrap_or(self.path)
+    }
+}
+
+/// `shipped!("figures", "fig1")` embeds `examples/figures/fig1.json`.
+macro_rules! shipped {
+    ($folder:literal, $name:literal) => {
+        ShippedFile {
+            path: concat!("examples/", $folder, "/", $name, ".json"),
+            text: include_str!(concat!("../../../examples/", $folder, "/", $name, ".json")),
+        }
+    };
+}
+
+/// One shipped edit: its file, the model and parameters it runs on, the paper's
+/// figure it reproduces (if any), and what it shows.
 pub struct Example {
-    pub name: &'static str,
-    pub figure: &'static str,
+    pub figure: Option<&'static str>,
     pub model: &'static str,
     /// A checkpoint's training shape.
     pub shape: Option<usize>,
     pub params: &'static [&'static str],
-    pub spec: &'static str,
+    pub spec: ShippedFile,
     pub shows: &'static str,
 }
 
+/// Model files shipped as examples of the format (README, "Model files").
+pub const MODEL_FILES: &[ShippedFile] = &[shipped!("models", "snowball")];
+
 pub const EXAMPLES: &[Example] = &[
     Example {
-        name: "fig1-flower-close",
-        figure: "Fig. 1",
+        figure: Some("Fig. 1"),
         model: "flower",
         shape: None,
         params: &[],
-        spec: include_str!("../../../examples/figures/fig1-flower-close.json"),
+        spec: shipped!("figures", "fig1-flower-close"),
         shows: "dragging a petal up and inward closes the flower; the curvature term inflates the petals less",
     },
     Example {
-        name: "fig2-emoji-tilt-eyebrow",
-        figure: "Fig. 2",
+        figure: Some("Fig. 2"),
         model: "emoji",
         shape: None,
         params: &[],
-        spec: include_str!("../../../examples/figures/fig2-emoji-tilt-eyebrow.json"),
+        spec: shipped!("figures", "fig2-emoji-tilt-eyebrow"),
         shows: "a pin with a 15° tilt turns the eyebrow where it is",
     },
     Example {
-        name: "fig3-emoji-smile-more",
-        figure: "Fig. 3",
+        figure: Some("Fig. 3"),
         model: "emoji",
         shape: None,
         params: &[],
-        spec: include_str!("../../../examples/figures/fig3-emoji-smile-more.json"),
+        spec: shipped!("figures", "fig3-emoji-smile-more"),
         shows: "a pin on the lower lip with curvature scale α = 1.6 tightens the smile's curve",
     },
     Example {
-        name: "fig3-emoji-smile-less",
-        figure: "Fig. 3",
+        figure: Some("Fig. 3"),
         model: "emoji",
         shape: None,
         params: &[],
-        spec: include_str!("../../../examples/figures/fig3-emoji-smile-less.json"),
+        spec: shipped!("figures", "fig3-emoji-smile-less"),
         shows: "the same pin with α = 0.5 flattens it",
     },
     Example {
-        name: "fig4-emoji-upper-lip",
-        figure: "Fig. 4",
+        figure: Some("Fig. 4"),
         model: "emoji",
         shape: None,
         params: &[],
-        spec: include_str!("../../../examples/figures/fig4-emoji-upper-lip.json"),
+        spec: shipped!("figures", "fig4-emoji-upper-lip"),
         shows: "the level-set term reaches the target but turns the lip's curve over; the curvature term keeps it (a trade-off)",
     },
     Example {
-        name: "fig5-emoji-floating-eye",
-        figure: "Fig. 5",
+        figure: Some("Fig. 5"),
         model: "emoji",
         shape: None,
         params: &["happy=0.5", "laughing=0.5"],
-        spec: include_str!("../../../examples/figures/fig5-emoji-floating-eye.json"),
+        spec: shipped!("figures", "fig5-emoji-floating-eye"),
         shows: "opening the mouth of a half-laughing face: without the floating constraint the surprised face mixes in and the squinting eye's dome sinks and sharpens; a floating curvature constraint at its top keeps the eye's shape while the eyes move apart",
     },
     Example {
-        name: "fig6-emoji-pinned-eyebrow",
-        figure: "Fig. 6",
+        figure: Some("Fig. 6"),
         model: "emoji",
         shape: None,
         params: &[],
-        spec: include_str!("../../../examples/figures/fig6-emoji-pinned-eyebrow.json"),
+        spec: shipped!("figures", "fig6-emoji-pinned-eyebrow"),
         shows: "without a pin the level-set drag opens the mouth with some of the surprised face, which lifts and thins the eyebrow (test); a pin on the brow's rounded end keeps the brow (the baseline's pin, level set only, nearly as well)",
     },
     Example {
-        name: "fig7-house-tilt-bend",
-        figure: "Fig. 7",
+        figure: Some("Fig. 7"),
         model: "house",
         shape: None,
         params: &[],
-        spec: include_str!("../../../examples/figures/fig7-house-tilt-bend.json"),
+        spec: shipped!("figures", "fig7-house-tilt-bend"),
         shows: "dragging the side wall down does not bend the house (baseline); a tilt at the target does",
     },
     Example {
-        name: "fig8-rounded-corner-steps",
-        figure: "Fig. 8",
+        figure: Some("Fig. 8"),
         model: "rounded-rect",
         shape: None,
         params: &["hx=0.25", "hy=0.2"],
-        spec: include_str!("../../../examples/figures/fig8-rounded-corner-steps.json"),
+        spec: shipped!("figures", "fig8-rounded-corner-steps"),
         shows: "a long drag of a rounded corner: fails in one step (set steps to 1), succeeds in 6",
     },
     Example {
-        name: "fig9a-flower-tangential",
-        figure: "Fig. 9a",
+        figure: Some("Fig. 9a"),
         model: "flower",
         shape: None,
         params: &[],
-        spec: include_str!("../../../examples/figures/fig9a-flower-tangential.json"),
+        spec: shipped!("figures", "fig9a-flower-tangential"),
         shows: "a drag tangential to a petal: the baseline leaves the flower as it is, the curvature term turns it",
     },
     Example {
-        name: "fig9b-cup-floating-rim",
-        figure: "Fig. 9b",
+        figure: Some("Fig. 9b"),
         model: "cup",
         shape: None,
         params: &[],
-        spec: include_str!("../../../examples/figures/fig9b-cup-floating-rim.json"),
+        spec: shipped!("figures", "fig9b-cup-floating-rim"),
         shows: "widening the cup: the baseline thickens the wall, a floating curvature constraint on the rim keeps its thickness",
     },
     Example {
-        name: "fig9c-snowman-hat",
-        figure: "Fig. 9c",
+        figure: Some("Fig. 9c"),
         model: "snowman",
         shape: None,
         params: &[],
-        spec: include_str!("../../../examples/figures/fig9c-snowman-hat.json"),
+        spec: shipped!("figures", "fig9c-snowman-hat"),
         shows: "dragging the hat's side outward: the baseline widens the hat; the curvature term keeps its radius and tilts it, lowering the head",
     },
     Example {
-        name: "fig9c-snowman-hat-pinned-neck",
-        figure: "Fig. 9c",
+        figure: Some("Fig. 9c"),
         model: "snowman",
         shape: None,
         params: &[],
-        spec: include_str!("../../../examples/figures/fig9c-snowman-hat-pinned-neck.json"),
+        spec: shipped!("figures", "fig9c-snowman-hat-pinned-neck"),
         shows: "the same drag with a pin on the neck (the body frozen, as it is not tied to the head): the hat tilts and the head keeps its height",
     },
     Example {
-        name: "fig9d-snowman-floating-neck",
-        figure: "Fig. 9d",
+        figure: Some("Fig. 9d"),
         model: "snowman",
         shape: None,
         params: &[],
-        spec: include_str!("../../../examples/figures/fig9d-snowman-floating-neck.json"),
+        spec: shipped!("figures", "fig9d-snowman-floating-neck"),
         shows: "dragging the body down with a floating curvature constraint on the neck carries the head along",
     },
     Example {
-        name: "fig10a-vase-concave-rim",
-        figure: "Fig. 10a",
+        figure: Some("Fig. 10a"),
         model: "checkpoints/vases",
         shape: Some(0),
         params: &[],
-        spec: include_str!("../../../examples/figures/fig10a-vase-concave-rim.json"),
+        spec: shipped!("figures", "fig10a-vase-concave-rim"),
         shows: "a pin below the vase's rim with a target curvature of the other sign (α = -1, relative): both principal curvatures at the point turn negative (3.6, -0.4 to about -1.5, -1.5) and the point stays on the surface, but the wall below the rim tears: no vase in the training set has a concave top, so the latent leaves the shapes it knows (not reproduced as a clean edit)",
     },
     Example {
-        name: "fig10b-vase-tilt-rim",
-        figure: "Fig. 10b",
+        figure: Some("Fig. 10b"),
         model: "checkpoints/vases",
         shape: Some(0),
         params: &[],
-        spec: include_str!("../../../examples/figures/fig10b-vase-tilt-rim.json"),
-        shows: "on the shipped vase decoder, a pin with a 15° tilt below the rim turns the normal there by 15° (the wall flares out); the level-set pin alone turns it by about 1° (drift of the latent)",
+        spec: shipped!("figures", "fig10b-vase-tilt-rim"),
+        shows: "on the shipped vase decoder, a pin with a 15° tilt below the rim turns the normal there by 15° (the wall flares out); the level-set pin alone leaves it (0.0°: the pin starts satisfied, so Levenberg–Marquardt takes no step)",
     },
     Example {
-        name: "fig10c-table-foot-widen",
-        figure: "Fig. 10c",
+        figure: Some("Fig. 10c"),
         model: "checkpoints/tables",
         shape: Some(0),
         params: &[],
-        spec: include_str!("../../../examples/figures/fig10c-table-foot-widen.json"),
+        spec: shipped!("figures", "fig10c-table-foot-widen"),
         shows: "dragging a leg's foot outward on the shipped table decoder: the level-set term alone splays the legs and narrows and shortens the foot (its profile changes); with the relative curvature term the leg thickens and the foot widens with its profile kept",
     },
     Example {
-        name: "fig10d-table-raise-floating-edge",
-        figure: "Fig. 10d",
+        figure: Some("Fig. 10d"),
         model: "checkpoints/tables",
         shape: Some(0),
         params: &[],
-        spec: include_str!("../../../examples/figures/fig10d-table-raise-floating-edge.json"),
+        spec: shipped!("figures", "fig10d-table-raise-floating-edge"),
         shows: "raising the centre of the table top: the level-set term alone thickens the top (0.036 to 0.072) and squares its edge; a floating relative-curvature constraint on the top's edge keeps it thinner (0.052) and its edge rounder",
+    },
+    Example {
+        figure: None,
+        model: "circle",
+        shape: None,
+        params: &[],
+        spec: shipped!("edits", "circle-grow"),
+        shows: "a drag outward on a circle of radius 0.35 grows it onto the target (radius 0.45); its centre is frozen",
+    },
+    Example {
+        figure: None,
+        model: "ellipse",
+        shape: None,
+        params: &[],
+        spec: shipped!("edits", "ellipse-tip"),
+        shows: "raising the ellipse's tip by 0.08 with a floating curvature point on its top: the baseline lands the tip and bends the top; ours moves the ellipse up further and keeps the top's curvature",
+    },
+    Example {
+        figure: None,
+        model: "circle",
+        shape: None,
+        params: &[],
+        spec: shipped!("edits", "issue-example"),
+        shows: "every constraint kind at once: a drag with orientation, curvature and a 15° tilt, a pin on top and a floating curvature point; the radius is frozen, so the circle moves toward the target (cx 0.10) and the constraints pull against each other",
     },
 ];
 
-/// The example of this name.
+/// The shipped example edit of this name (as `idrag examples` lists it).
 pub fn example(name: &str) -> Option<&'static Example> {
-    EXAMPLES.iter().find(|e| e.name == name)
+    EXAMPLES.iter().find(|e| e.name() == name)
+}
+
+/// Every shipped file: the edits' and the model files.
+pub fn shipped_files() -> impl Iterator<Item = ShippedFile> {
+    EXAMPLES
+        .iter()
+        .map(|e| e.spec)
+        .chain(MODEL_FILES.iter().copied())
+}
+
+/// Writes every shipped file into `dir` (`dir/figures/NAME.json`, `dir/edits/…`,
+/// `dir/models/…`) and returns the paths written. Refuses, before writing anything,
+/// when one of them exists: nothing already saved is replaced.
+pub fn write_examples(dir: &Path) -> Result<Vec<PathBuf>> {
+    let targets: Vec<(PathBuf, ShippedFile)> = shipped_files()
+        .map(|f| (dir.join(f.relative()), f))
+        .collect();
+    if let Some((p, _)) = targets.iter().find(|(p, _)| p.symlink_metadata().is_ok()) {
+        return invalid!(
+            "`{}` exists; examples are written only into new files (choose another directory)",
+            p.display()
+        );
+    }
+    for (p, f) in &targets {
+        let folder = p.parent().unwrap_or(dir);
+        std::fs::create_dir_all(folder)
+            .with_context(|| format!("cannot create `{}`", folder.display()))?;
+        idrag_sdf::write_atomic(p, f.text.as_bytes())
+            .with_context(|| format!("cannot write `{}`", p.display()))?;
+    }
+    Ok(targets.into_iter().map(|(p, _)| p).collect())
 }
 
 impl Example {
-    /// The example as `idrag examples --json` lists it (the edit file by its path).
+    /// The name `--spec` and `--only` take (the edit file's name).
+    pub fn name(&self) -> &'static str {
+        self.spec.name()
+    }
+
+    /// The example as `idrag examples --json` lists it (with its file's path in the
+    /// repository and in `idrag examples --write DIR`).
     pub fn to_json(&self) -> serde_json::Value {
-        serde_json::json!({"name": self.name, "figure": self.figure, "model": self.model,
+        serde_json::json!({"name": self.name(), "figure": self.figure, "model": self.model,
             "shape": self.shape, "params": self.params,
-            "file": format!("examples/figures/{}.json", self.name), "shows": self.shows})
+            "file": self.spec.path, "shows": self.shows})
+    }
+
+    /// The model's options on a command line (`--param K=V`, `--shape I`).
+    pub fn model_options(&self) -> String {
+        let mut s: String = self
+            .params
+            .iter()
+            .map(|p| format!(" --param {p}"))
+            .collect();
+        if let Some(i) = self.shape {
+            s += &format!(" --shape {i}");
+        }
+        s
+    }
+
+    /// The `idrag compare` command that runs it from any directory.
+    pub fn command(&self) -> String {
+        format!(
+            "idrag compare --model {}{} --spec {} --out {}",
+            self.model,
+            self.model_options(),
+            self.name(),
+            self.name()
+        )
     }
 
     /// Where the example's model comes from.
@@ -209,6 +311,12 @@ impl Example {
         }
     }
 
+    /// The parsed edit file.
+    pub fn edit(&self) -> Result<EditSpec> {
+        EditSpec::from_json(self.spec.text)
+            .with_context(|| format!("shipped example `{}`", self.name()))
+    }
+
     /// Runs the example with the baseline and the full method into `dir/NAME`
     /// (`compare.png`, both bundles, `edit.json`).
     pub fn run(
@@ -216,16 +324,18 @@ impl Example {
         dir: &Path,
         progress: &mut dyn FnMut(&str, usize, usize, f64),
     ) -> Result<Comparison> {
-        let model = open_editable(&self.source())?;
-        let spec =
-            EditSpec::from_json(self.spec).with_context(|| format!("example {}", self.name))?;
-        let out = dir.join(self.name);
+        let mut model = open_editable(&self.source())?;
+        let spec = self.edit()?;
+        if let Some(start) = &spec.start {
+            model.apply_start(start, &format!("shipped example `{}`", self.name()))?;
+        }
+        let out = dir.join(self.name());
         let opts = BundleOptions {
             size: 384,
             mesh_resolution: 96,
         };
         let comparison = compare_into(&model, &spec, &out, opts, progress)?;
-        idrag_sdf::write_atomic(&out.join("edit.json"), self.spec.as_bytes())
+        idrag_sdf::write_atomic(&out.join("edit.json"), self.spec.text.as_bytes())
             .with_context(|| format!("cannot write into `{}`", out.display()))?;
         Ok(comparison)
     }

@@ -25,6 +25,9 @@ pub struct ReconstructOptions {
 pub struct Reconstruction {
     pub latent: Vec<f32>,
     pub loss: f64,
+    /// Fit iterations and seconds (the fit alone, not the files).
+    pub iterations: usize,
+    pub seconds: f64,
     pub latent_file: PathBuf,
 }
 
@@ -48,6 +51,7 @@ pub fn reconstruct(
     save_json(
         &serde_json::json!({
             "latent": rec.latent, "loss": loss, "samples": o.samples, "config": o.config,
+            "seconds": rec.seconds,
         }),
         &latent_file,
     )?;
@@ -58,6 +62,8 @@ pub fn reconstruct(
         surface(&field, 128)?.save_obj(&o.out.join("shape.obj"))?;
     }
     Ok(Reconstruction {
+        iterations: rec.iterations,
+        seconds: rec.seconds,
         latent: rec.latent,
         loss,
         latent_file,

@@ -59,6 +59,25 @@ impl ModelSource {
         files
     }
 
+    /// The model as a header names it: `checkpoints/tables, shape 3`, `flower`,
+    /// `circle, radius=0.3`.
+    pub fn title(&self) -> String {
+        let mut t = self.model.clone();
+        if let Some(i) = self.shape {
+            t += &format!(", shape {i}");
+        }
+        if let Some(l) = &self.latent {
+            t += &format!(", latent {}", l.display());
+        }
+        for p in &self.params {
+            t += &format!(", {p}");
+        }
+        if let Some(f) = &self.params_file {
+            t += &format!(", parameters of {}", f.display());
+        }
+        t
+    }
+
     /// The `idrag edit` line that replays an edit file `edit.json` on this model.
     pub fn replay_command(&self) -> String {
         let mut cmd = format!("idrag edit --model {}", self.model);

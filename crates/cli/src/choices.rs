@@ -123,3 +123,13 @@ choice! {
         Adam,
     }
 }
+
+choice! {
+    /// How `reconstruct` and `eval --data` fit a latent code.
+    FitSolver => idrag_train::ReconstructSolver {
+        /// Levenberg–Marquardt on the decoder kernel (seconds).
+        Lm,
+        /// DeepSDF's 800 Adam steps on burn's autodiff (minutes; the reference).
+        Adam,
+    }
+}

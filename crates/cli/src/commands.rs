@@ -19,7 +19,7 @@ pub struct Cli {
 pub enum Command {
     /// List the built-in procedural models, or show one with its parameters.
     Models(ModelsArgs),
-    /// Render a model to PNG: 2D the field with its contour, 3D sphere tracing.
+    /// Render a model to PNG: 2D the field with its contour, 3D its adaptive mesh shaded by ∇f (or sphere-traced).
     Render(RenderArgs),
     /// Generate DeepSDF training samples (.npz + manifest.json).
     #[command(subcommand)]
@@ -45,7 +45,7 @@ pub enum Command {
     Edit(crate::edit::EditArgs),
     /// Run an edit with the baseline (level set only) and the full method, side by side.
     Compare(crate::edit::CompareArgs),
-    /// The paper's figures as edit files; `--run DIR` writes their comparisons.
+    /// The shipped example edits (the paper's figures and more): `--run DIR` writes their comparisons, `--write DIR` the files.
     Examples(crate::examples::ExamplesArgs),
     /// The interactive editor in the browser: click a point of the shape, drag it.
     Studio(crate::studio::StudioArgs),
@@ -95,12 +95,35 @@ pub struct ReconstructArgs {
     /// Output directory: latent.json, shape.png, shape.obj (3D).
     #[arg(long)]
     pub out: PathBuf,
-    #[arg(long, default_value_t = 800, value_parser = within(ITERATIONS))]
-    pub iterations: usize,
+    #[command(flatten)]
+    pub fit: FitArgs,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The burn device of `--solver adam` (Levenberg–Marquardt runs on the CPU kernel).
     #[arg(long, value_enum, default_value_t = crate::choices::DeviceKind::Flex)]
     pub device: crate::choices::DeviceKind,
+}
+
+/// How a latent code is fitted to a shape's samples (`reconstruct`, `eval --data`).
+#[derive(Args, Debug, Clone)]
+pub struct FitArgs {
+    /// Levenberg–Marquardt on the decoder kernel, or DeepSDF's Adam.
+    #[arg(long, value_enum, default_value_t = crate::choices::FitSolver::Lm)]
+    pub solver: crate::choices::FitSolver,
+    /// Fit iterations (default: 50 for lm, at most; 800 for adam).
+    #[arg(long, value_parser = within(ITERATIONS))]
+    pub iterations: Option<usize>,
+}
+
+impl FitArgs {
+    /// The solver's defaults with the iterations given.
+    pub fn config(&self) -> idrag_train::ReconstructConfig {
+        let mut c = idrag_train::ReconstructConfig::of(self.solver.into());
+        if let Some(n) = self.iterations {
+            c.iterations = n;
+        }
+        c
+    }
 }
 
 /// Where and how many samples.

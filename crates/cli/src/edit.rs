@@ -33,7 +33,8 @@ pub struct ProbeArgs {
 pub struct EditInput {
     #[command(flatten)]
     pub field: FieldArgs,
-    /// The edit file (JSON; schema in the README, examples in examples/).
+    /// The edit file (JSON; schema in the README), or the name of a shipped example
+    /// as `idrag examples` lists it (`circle-grow`, `fig1-flower-close`).
     #[arg(long)]
     pub spec: PathBuf,
 }
@@ -131,9 +132,6 @@ pub fn edit(a: EditArgs) -> Result<()> {
     let r = bundle::run_edit(&model, &spec, method, &mut |i, n, e| {
         progress(name, i, n, e)
     })?;
-    for n in &r.report.notes {
-        eprintln!("note: {n}");
-    }
     let opts = BundleOptions {
         size: a.size,
         mesh_resolution: a.resolution,
@@ -143,8 +141,9 @@ pub fn edit(a: EditArgs) -> Result<()> {
         "{}",
         summary(if a.baseline { "baseline" } else { "edit" }, &r)
     );
+    let obj = if model.dim() == 3 { ", after.obj" } else { "" };
     println!(
-        "wrote {}/{{report.json, result.json, before.png, after.png}}",
+        "wrote {}/{{report.json, result.json, before.png, after.png{obj}}}",
         a.out.display()
     );
     Ok(())

@@ -6,7 +6,7 @@ use crate::progress::Bars;
 use anyhow::Result;
 use clap::Args;
 use idrag_app::eval::{EvalOptions, InterpolateOptions, Set};
-use idrag_limits::{EVAL_RESOLUTION, ITERATIONS, STEPS};
+use idrag_limits::{EVAL_RESOLUTION, STEPS};
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -23,9 +23,8 @@ pub struct EvalArgs {
     /// Grid cells per side (2D IoU grid, 3D marching cubes).
     #[arg(long, default_value_t = 128, value_parser = within(EVAL_RESOLUTION))]
     pub resolution: usize,
-    /// Reconstruction iterations for held-out shapes.
-    #[arg(long, default_value_t = 800, value_parser = within(ITERATIONS))]
-    pub iterations: usize,
+    #[command(flatten)]
+    pub fit: crate::commands::FitArgs,
     #[arg(long)]
     pub json: bool,
 }
@@ -55,7 +54,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         held_out: a.data,
         shapes: a.shapes,
         resolution: a.resolution,
-        iterations: a.iterations,
+        fit: a.fit.config(),
     };
     let mut bars = Bars::default();
     let report = idrag_app::eval::evaluate(&o, &mut |set, done, of| {
@@ -79,10 +78,15 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         };
         println!("{set:<10} {:<36} {:.5}", r.name, r.score);
     }
+    let mean = |set| {
+        report
+            .mean(set)
+            .map_or("-".to_string(), |m| format!("{m:.5}"))
+    };
     println!(
-        "mean {metric}: training {:?}, held out {:?}",
-        report.mean(Set::Train),
-        report.mean(Set::HeldOut)
+        "mean {metric}: training {}, held out {}",
+        mean(Set::Train),
+        mean(Set::HeldOut)
     );
     Ok(())
 }

@@ -1,11 +1,12 @@
-//! `idrag examples`: the paper's figures as edit files (`examples/figures/`), with
-//! the model each runs on; `--run DIR` writes `idrag compare`'s images for each.
+//! `idrag examples`: the shipped edits (the paper's figures and smaller ones), with
+//! the model each runs on; `--run DIR` writes `idrag compare`'s images for each,
+//! `--write DIR` writes the files themselves.
 
 use crate::progress::edit_progress;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 use idrag_app::bundle::summary;
-use idrag_app::examples::{EXAMPLES, Example};
+use idrag_app::examples::{EXAMPLES, Example, write_examples};
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -13,6 +14,9 @@ pub struct ExamplesArgs {
     /// Run each example (baseline and ours) and write DIR/NAME/compare.png and the reports.
     #[arg(long)]
     pub run: Option<PathBuf>,
+    /// Write every shipped example file (edits and model files) into DIR to read and change.
+    #[arg(long, conflicts_with = "run")]
+    pub write: Option<PathBuf>,
     /// Only the example of this name.
     #[arg(long)]
     pub only: Option<String>,
@@ -21,9 +25,21 @@ pub struct ExamplesArgs {
 }
 
 pub fn examples(a: ExamplesArgs) -> Result<()> {
+    if let Some(dir) = &a.write {
+        let written = write_examples(dir).context("--write")?;
+        for p in &written {
+            println!("{}", p.display());
+        }
+        eprintln!(
+            "wrote {} example files into {}",
+            written.len(),
+            dir.display()
+        );
+        return Ok(());
+    }
     let chosen: Vec<&Example> = EXAMPLES
         .iter()
-        .filter(|e| a.only.as_deref().is_none_or(|n| n == e.name))
+        .filter(|e| a.only.as_deref().is_none_or(|n| n == e.name()))
         .collect();
     if chosen.is_empty() {
         anyhow::bail!(
@@ -37,23 +53,12 @@ pub fn examples(a: ExamplesArgs) -> Result<()> {
         return Ok(());
     }
     for e in chosen {
-        let mut params = e
-            .params
-            .iter()
-            .map(|p| format!(" --param {p}"))
-            .collect::<String>();
-        if let Some(i) = e.shape {
-            params += &format!(" --shape {i}");
-        }
-        println!(
-            "{} ({}): {}\n  idrag compare --model {}{params} --spec examples/figures/{}.json --out {}",
-            e.name, e.figure, e.shows, e.model, e.name, e.name
-        );
+        let figure = e.figure.map_or(String::new(), |f| format!(" ({f})"));
+        println!("{}{figure}: {}\n  {}", e.name(), e.shows, e.command());
         if let Some(dir) = &a.run {
             let c = e.run(dir, &mut edit_progress())?;
-            let (base, ours) = (c.baseline, c.ours);
-            println!("  {}", summary("baseline", &base));
-            println!("  {}", summary("ours", &ours));
+            println!("  {}", summary("baseline", &c.baseline));
+            println!("  {}", summary("ours", &c.ours));
         }
     }
     Ok(())

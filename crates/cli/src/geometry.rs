@@ -119,12 +119,22 @@ pub fn mesh(a: MeshArgs) -> Result<()> {
                 );
             }
             m.save_obj(&a.out)?;
+            // Marching cubes makes zero-area triangles where the surface passes
+            // through a grid point; they close the mesh, and `metrics` drops them.
+            let slivers = m.clone().cleaned().1.degenerate_faces;
+            let closed = match (m.is_watertight(), slivers) {
+                (false, _) => "open".to_string(),
+                (true, 0) => "watertight".to_string(),
+                (true, n) => format!(
+                    "watertight with {} (which `idrag metrics` skips)",
+                    idrag_limits::count(n, "zero-area face")
+                ),
+            };
             println!(
-                "wrote {} ({} vertices, {} faces, watertight: {}, {secs:.2} s, {evaluated})",
+                "wrote {} ({} vertices, {} faces, {closed}, {secs:.2} s, {evaluated})",
                 a.out.display(),
                 m.vertices.len(),
                 m.faces.len(),
-                m.is_watertight()
             );
         }
     }

@@ -19,10 +19,10 @@ pub fn train(a: TrainArgs) -> Result<()> {
         idrag_app::data::check_resume(&a.out, a.config.as_deref(), &overrides, &config)?;
     }
     let pb = bar(config.epochs as u64, "training");
-    let mut steps = 1;
+    let (mut steps, mut first) = (1, 0);
     let summary = idrag_train::train(&a.data, &a.out, &config, a.resume, &device, &mut |ev| match ev {
         TrainEvent::Start { first_epoch, epochs, steps_per_epoch, shapes, params } => {
-            steps = steps_per_epoch;
+            (steps, first) = (steps_per_epoch, first_epoch);
             pb.set_length(epochs as u64);
             pb.set_position(first_epoch as u64);
             pb.println(format!(
@@ -42,9 +42,19 @@ pub fn train(a: TrainArgs) -> Result<()> {
     })
     .with_context(|| format!("training on `{}` into `{}`", a.data.display(), a.out.display()))?;
     pb.finish_and_clear();
+    let ran = summary.epochs.saturating_sub(first);
+    let resumed = if first > 0 {
+        format!(
+            " (epochs {}..={} after {first} before)",
+            first + 1,
+            summary.epochs
+        )
+    } else {
+        String::new()
+    };
     println!(
-        "trained {} epochs in {:.1} s: loss {:.6} (clamped L1 {:.6}), Lipschitz bound {:.3e}; checkpoint {}",
-        summary.epochs,
+        "trained {}{resumed} in {:.1} s: loss {:.6} (clamped L1 {:.6}), Lipschitz bound {:.3e}; checkpoint {}",
+        idrag_limits::count(ran, "epoch"),
         summary.seconds,
         summary.last.loss,
         summary.last.l1,
@@ -61,9 +71,8 @@ pub fn reconstruct(a: ReconstructArgs) -> Result<()> {
         samples: a.samples,
         out: a.out.clone(),
         config: ReconstructConfig {
-            iterations: a.iterations,
             seed: a.seed,
-            ..Default::default()
+            ..a.fit.config()
         },
     };
     let pb = bar(o.config.iterations as u64, "fitting");
@@ -73,8 +82,10 @@ pub fn reconstruct(a: ReconstructArgs) -> Result<()> {
     })?;
     pb.finish_and_clear();
     println!(
-        "fit loss {:.6}; wrote {} and the shape in {}",
+        "fit loss {:.6} in {} ({:.2} s); wrote {} and the shape in {}",
         rec.loss,
+        idrag_limits::count(rec.iterations, "iteration"),
+        rec.seconds,
         rec.latent_file.display(),
         a.out.display()
     );

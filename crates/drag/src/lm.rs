@@ -11,8 +11,10 @@
 //! where no constraint holds it; large λ turns the step into a short gradient step.
 //!
 //! The systems are at most a few hundred unknowns or residuals and symmetric
-//! positive definite (λ > 0): a dense Cholesky factorisation, written here in a few
-//! lines, is all they need.
+//! positive definite (λ > 0): a dense Cholesky factorisation
+//! ([`idrag_model::dense::cholesky_solve`]) is all they need.
+
+use idrag_model::dense::cholesky_solve;
 
 /// `du` for the Jacobian `j` (row-major `[m, n]`), the residuals `r` (`m`) and the
 /// damping `lambda`; `None` when the system is not numerically positive definite.
@@ -57,31 +59,6 @@ pub(crate) fn damped_step(
             .collect();
         cholesky_solve(&mut a, n, g)
     }
-}
-
-/// Solves `A x = b` for a symmetric positive definite `A` (row-major `[n, n]`,
-/// overwritten by its Cholesky factor `L`, `A = L Lᵀ`).
-fn cholesky_solve(a: &mut [f64], n: usize, mut b: Vec<f64>) -> Option<Vec<f64>> {
-    for i in 0..n {
-        for k in 0..=i {
-            let s = a[i * n + k] - (0..k).map(|p| a[i * n + p] * a[k * n + p]).sum::<f64>();
-            if i == k {
-                if !(s > 0.0 && s.is_finite()) {
-                    return None;
-                }
-                a[i * n + i] = s.sqrt();
-            } else {
-                a[i * n + k] = s / a[k * n + k];
-            }
-        }
-    }
-    for i in 0..n {
-        b[i] = (b[i] - (0..i).map(|p| a[i * n + p] * b[p]).sum::<f64>()) / a[i * n + i];
-    }
-    for i in (0..n).rev() {
-        b[i] = (b[i] - (i + 1..n).map(|p| a[p * n + i] * b[p]).sum::<f64>()) / a[i * n + i];
-    }
-    Some(b)
 }
 
 #[cfg(test)]

@@ -914,7 +914,7 @@ impl<'a> Solver<'a> {
             after = self.evaluate(true);
         }
         let (before, xs) = (&self.before, &self.xs);
-        let reports = self
+        let reports: Vec<ConstraintReport> = self
             .constraints
             .iter()
             .enumerate()
@@ -946,6 +946,14 @@ impl<'a> Solver<'a> {
                 }
             })
             .collect();
+        let in_the_way = bounds_in_the_way(
+            &self.names,
+            self.bounds.as_deref(),
+            &self.frozen,
+            &self.theta,
+            &reports,
+        );
+        self.notes.extend(in_the_way);
         let report = Report {
             field: self.describe,
             baseline: self.baseline,
@@ -975,6 +983,46 @@ impl<'a> Solver<'a> {
             report,
         }
     }
+}
+
+/// A drag or pin residual above this, with a parameter on a bound, is worth a note.
+const RESIDUAL_NOTED: f64 = 1e-4;
+
+/// A note for each free parameter that ends on a bound of its range while a drag or
+/// pin stays off the surface: the edit asks for a shape outside the model's range.
+fn bounds_in_the_way(
+    names: &[String],
+    bounds: Option<&[(f64, f64)]>,
+    frozen: &[bool],
+    theta: &[f64],
+    reports: &[ConstraintReport],
+) -> Vec<String> {
+    let worst = reports
+        .iter()
+        .filter(|c| c.kind != Kind::Floating)
+        .map(|c| c.residual)
+        .fold(0.0, f64::max);
+    let Some(bounds) = bounds.filter(|_| worst > RESIDUAL_NOTED) else {
+        return Vec::new();
+    };
+    let mut notes = Vec::new();
+    for (i, &(lo, hi)) in bounds.iter().enumerate() {
+        let tol = 1e-9 * (hi - lo).abs().max(1e-300);
+        let side = if theta[i] <= lo + tol {
+            ("lower", lo)
+        } else if theta[i] >= hi - tol {
+            ("upper", hi)
+        } else {
+            continue;
+        };
+        if !frozen[i] {
+            notes.push(format!(
+                "`{}` ends on its {} bound {} while a constraint stays {worst:.2e} off the surface: the edit asks for `{}` beyond its range",
+                names[i], side.0, side.1, names[i]
+            ));
+        }
+    }
+    notes
 }
 
 fn distance(a: &[f64], b: &[f64]) -> f64 {

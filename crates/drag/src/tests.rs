@@ -1068,3 +1068,85 @@ fn first_crossing(f: &ProceduralField, theta: &[f64], o: [f64; 2], d: [f64; 2]) 
     let value = |x: &[f64]| f.value(theta, x);
     idrag_sdf::first_sign_change(&value, &o, &d, 0.0, 2.0, 0.001).expect("a crossing")
 }
+
+/// `examples/edits/circle-grow.json`: from its start (radius 0.35) a drag outward by
+/// 0.1 grows the circle onto the target. From the circle's default radius, which is
+/// its maximum, the same drag cannot land, and the report says which bound is in
+/// the way.
+#[test]
+fn circle_grow_grows_the_circle_and_a_bound_in_the_way_is_named() {
+    let spec = include_str!("../../../examples/edits/circle-grow.json");
+    let start = EditSpec::from_json(spec).unwrap().start;
+    assert!(
+        matches!(&start, Some(Start::Params { params }) if params["radius"] == 0.35),
+        "{start:?}"
+    );
+    let e = edit(&field("circle", &[("radius", 0.35)]), spec, false);
+    assert!((e.theta[0] - 0.45).abs() < 1e-6, "radius {}", e.theta[0]);
+    assert!(e.report.constraints[0].residual < 1e-6);
+    assert!(e.report.notes.is_empty(), "{:?}", e.report.notes);
+    let at_max = edit(
+        &field("circle", &[]),
+        r#"{"constraints": [{"kind": "drag", "source": [0.5, 0.0], "target": [0.6, 0.0]}],
+           "freeze": ["cx", "cy"]}"#,
+        false,
+    );
+    assert!(at_max.report.constraints[0].residual > 0.05);
+    let said = at_max.report.notes.join("\n");
+    assert!(
+        said.contains("`radius` ends on its upper bound 0.5"),
+        "{said}"
+    );
+}
+
+/// `examples/edits/ellipse-tip.json`: raising the ellipse's tip with a floating
+/// curvature point on its top. The baseline lands the tip and bends the top
+/// (κ 1.235 → 1.251); ours moves the ellipse up further and keeps the top's
+/// curvature.
+#[test]
+fn ellipse_tip_moves_the_ellipse_up_and_keeps_the_top_s_curvature() {
+    let f = field("ellipse", &[]);
+    let spec = include_str!("../../../examples/edits/ellipse-tip.json");
+    let (ours, base) = (edit(&f, spec, false), edit(&f, spec, true));
+    let cy = f.theta_names().iter().position(|n| n == "cy").unwrap();
+    for e in [&ours, &base] {
+        assert!(e.report.constraints[0].residual < 1e-6, "{:?}", e.report);
+    }
+    assert!(
+        ours.theta[cy] > base.theta[cy] + 0.02,
+        "cy: ours {}, baseline {}",
+        ours.theta[cy],
+        base.theta[cy]
+    );
+    let change = |e: &EditResult| {
+        let c = &e.report.constraints[1];
+        (c.curvature_after[0] - c.curvature_before[0]).abs()
+    };
+    assert!(change(&ours) < 1e-4, "ours changed κ by {}", change(&ours));
+    assert!(
+        change(&base) > 0.01,
+        "the baseline changed κ by {}",
+        change(&base)
+    );
+}
+
+/// `examples/edits/issue-example.json`: every constraint kind at once on a circle
+/// whose radius is frozen, so only its centre can answer: it moves toward the
+/// drag's target, the floating point keeps its curvature with our terms, and the
+/// constraints pull against each other (the drag lands within 1e-2).
+#[test]
+fn issue_example_moves_the_circle_and_balances_its_constraints() {
+    let f = field("circle", &[]);
+    let spec = include_str!("../../../examples/edits/issue-example.json");
+    let (ours, base) = (edit(&f, spec, false), edit(&f, spec, true));
+    for e in [&ours, &base] {
+        assert_eq!(e.theta[0], 0.5, "the radius is frozen");
+        assert!(e.theta[1] > 0.09 && e.theta[1] < 0.12, "cx {}", e.theta[1]);
+    }
+    assert!(ours.report.constraints[0].residual < 1e-2);
+    let floating = &ours.report.constraints[2];
+    assert!(
+        (floating.curvature_after[0] - floating.curvature_before[0]).abs() < 1e-4,
+        "{floating:?}"
+    );
+}

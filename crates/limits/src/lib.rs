@@ -95,6 +95,15 @@ pub fn show(v: f64) -> String {
     }
 }
 
+/// A count with its noun, singular for one: `1 step`, `8 steps`.
+pub fn count(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
 const fn limit(what: &'static str, min: u64, max: u64, note: &'static str) -> Limit {
     Limit {
         what,

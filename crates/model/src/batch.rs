@@ -107,6 +107,13 @@ pub struct ShapeDecoder {
     biases: Vec<Vec<f32>>,
 }
 
+/// What a backward pass accumulates: `∂f/∂x` per point, or `∂f/∂z` per point
+/// (`[rows, latent]` row-major).
+enum Adjoint<'a> {
+    Point(&'a mut [[f32; 3]]),
+    Code(&'a mut [f32]),
+}
+
 /// One chunk's buffers, reused across the chunks a thread runs.
 #[derive(Default)]
 struct Work {
@@ -175,7 +182,35 @@ impl ShapeDecoder {
             .zip(gradients.par_chunks_mut(CHUNK))
             .for_each_init(Work::default, |w, ((p, v), g)| {
                 self.forward(w, p, v, true);
-                self.backward(w, p, g);
+                self.backward(w, p, Adjoint::Point(g));
+            });
+    }
+
+    /// `f(z, p)` and the code Jacobian `∂f/∂z` for every point, `jacobians` row-major
+    /// `[points, latent]`: the backward pass of the gradients with the code's rows of
+    /// the weights in place of the point's (`z̄ += ā W_zᵀ` where `z` enters), so the
+    /// whole Jacobian costs about what the spatial gradients cost. Gauss–Newton fits
+    /// of a code to samples (reconstruction) solve with it.
+    pub fn values_and_code_jacobians(
+        &self,
+        points: &[[f32; 3]],
+        values: &mut [f32],
+        jacobians: &mut [f32],
+    ) {
+        let latent = self.net.latent;
+        assert_eq!(points.len(), values.len(), "one value per point");
+        assert_eq!(
+            points.len() * latent,
+            jacobians.len(),
+            "one Jacobian row per point"
+        );
+        points
+            .par_chunks(CHUNK)
+            .zip(values.par_chunks_mut(CHUNK))
+            .zip(jacobians.par_chunks_mut(CHUNK * latent))
+            .for_each_init(Work::default, |w, ((p, v), j)| {
+                self.forward(w, p, v, true);
+                self.backward(w, p, Adjoint::Code(j));
             });
     }
 
@@ -233,12 +268,13 @@ impl ShapeDecoder {
         }
     }
 
-    fn backward(&self, w: &mut Work, points: &[[f32; 3]], grads: &mut [[f32; 3]]) {
+    fn backward(&self, w: &mut Work, points: &[[f32; 3]], mut into: Adjoint) {
         let net = &*self.net;
         let (rows, dim, latent) = (points.len(), net.dim, net.latent);
         let hidden = net.hidden();
-        for g in grads.iter_mut() {
-            *g = [0.0; 3];
+        match &mut into {
+            Adjoint::Point(g) => g.fill([0.0; 3]),
+            Adjoint::Code(j) => j.fill(0.0),
         }
         // ā of the last hidden layer: w_out ⊙ cos a.
         let top = net.layers[hidden - 1].fan_out;
@@ -256,13 +292,26 @@ impl ShapeDecoder {
         for i in (0..hidden).rev() {
             let l = &net.layers[i];
             if let Some(off) = net.input_offset(i) {
-                // x̄_k += ā · W[off + latent + k, :]
-                for k in 0..dim {
-                    let wrow =
-                        &l.w[(off + latent + k) * l.fan_out..(off + latent + k + 1) * l.fan_out];
-                    for (g, a) in grads.iter_mut().zip(abar.chunks_exact(l.fan_out)) {
-                        g[k] += a.iter().zip(wrow).map(|(a, w)| a * w).sum::<f32>();
+                match &mut into {
+                    // x̄_k += ā · W[off + latent + k, :]
+                    Adjoint::Point(grads) => {
+                        for k in 0..dim {
+                            let wrow = &l.w[(off + latent + k) * l.fan_out
+                                ..(off + latent + k + 1) * l.fan_out];
+                            for (g, a) in grads.iter_mut().zip(abar.chunks_exact(l.fan_out)) {
+                                g[k] += a.iter().zip(wrow).map(|(a, w)| a * w).sum::<f32>();
+                            }
+                        }
                     }
+                    // z̄ += ā W[off..off + latent, :]ᵀ
+                    Adjoint::Code(jac) => product(
+                        (rows, latent, l.fan_out),
+                        jac,
+                        true,
+                        (abar, l.fan_out, 1),
+                        (&l.w[off * l.fan_out..], 1, l.fan_out),
+                        false,
+                    ),
                 }
             }
             if i == 0 {
@@ -418,6 +467,46 @@ mod tests {
                         (g[k] as f64 - want).abs() <= 2e-4 * scale,
                         "config {c}: ∂f/∂x{k} {} vs {want}",
                         g[k]
+                    );
+                }
+            }
+        }
+    }
+    #[test]
+    fn code_jacobians_match_finite_differences_of_the_f64_network() {
+        for (c, cfg) in configs().into_iter().enumerate() {
+            let dec = cfg.init(&Device::flex(), 21 + c as u64);
+            let code: Vec<f32> = (0..cfg.latent).map(|i| 0.02 * i as f32 - 0.05).collect();
+            let plain = dec.to_plain();
+            let fast = ShapeDecoder::new(Arc::new(DecoderNet::from_plain(&plain)), &code);
+            let pts = points(CHUNK + 9, 4);
+            let (mut v, mut j) = (vec![0.0; pts.len()], vec![0.0; pts.len() * cfg.latent]);
+            fast.values_and_code_jacobians(&pts, &mut v, &mut j);
+            let mut only = vec![0.0; pts.len()];
+            fast.values(&pts, &mut only);
+            for (a, b) in v.iter().zip(&only) {
+                assert!(
+                    (a - b).abs() <= 1e-5,
+                    "config {c}: values with and without Jacobians"
+                );
+            }
+            let f = |z: &[f64], p: &[f32; 3]| {
+                let mut u = z.to_vec();
+                u.extend(p[..cfg.dim].iter().map(|&x| x as f64));
+                plain.eval(&u)
+            };
+            let z: Vec<f64> = code.iter().map(|&v| v as f64).collect();
+            let h = 1e-5;
+            for (r, p) in pts.iter().enumerate().step_by(41) {
+                for k in 0..cfg.latent {
+                    let (mut a, mut b) = (z.clone(), z.clone());
+                    a[k] += h;
+                    b[k] -= h;
+                    let want = (f(&a, p) - f(&b, p)) / (2.0 * h);
+                    let got = j[r * cfg.latent + k] as f64;
+                    assert!(
+                        (got - want).abs() <= 2e-4 * want.abs().max(1.0),
+                        "config {c}, point {r}: ∂f/∂z{k} {got} vs {want}"
                     );
                 }
             }

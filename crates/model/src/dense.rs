@@ -84,6 +84,33 @@ pub fn product<T: Element>(
     }
 }
 
+/// Solves `A x = b` for a symmetric positive definite `A` (row-major `[n, n]`,
+/// overwritten by its Cholesky factor `L`, `A = L Lᵀ`); `None` when `A` is not
+/// numerically positive definite. For the small normal equations of
+/// Levenberg–Marquardt (edits, reconstruction): a few hundred unknowns at most.
+pub fn cholesky_solve(a: &mut [f64], n: usize, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    for i in 0..n {
+        for k in 0..=i {
+            let s = a[i * n + k] - (0..k).map(|p| a[i * n + p] * a[k * n + p]).sum::<f64>();
+            if i == k {
+                if !(s > 0.0 && s.is_finite()) {
+                    return None;
+                }
+                a[i * n + i] = s.sqrt();
+            } else {
+                a[i * n + k] = s / a[k * n + k];
+            }
+        }
+    }
+    for i in 0..n {
+        b[i] = (b[i] - (0..i).map(|p| a[i * n + p] * b[p]).sum::<f64>()) / a[i * n + i];
+    }
+    for i in (0..n).rev() {
+        b[i] = (b[i] - (i + 1..n).map(|p| a[p * n + i] * b[p]).sum::<f64>()) / a[i * n + i];
+    }
+    Some(b)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -18,7 +18,7 @@ mod trace;
 
 pub use idrag_sdf::{Bracket, FnSdf, Lipschitz, Sdf, first_entry};
 pub use overlay::{Marker, MarkerKind, captioned, draw_markers, draw_text, side_by_side};
-pub use plot::{Series, line_plot};
+pub use plot::{PlotOptions, PlotText, Series, line_plot};
 pub use raster::{
     BACKGROUND, SurfaceOptions, picture, rasterise, resolution_for, shade_mesh, surface_image,
 };

@@ -103,6 +103,19 @@ const LINE: u32 = 8 * TEXT_SCALE + 6;
 /// Draws `text` with its top-left corner at (x, y), in the public-domain 8 × 8 bitmap
 /// font (font8x8) at [`TEXT_SCALE`]; characters it lacks are drawn as `?`.
 pub fn draw_text(img: &mut RgbImage, x: u32, y: u32, text: &str, colour: [u8; 3]) {
+    draw_text_at_scale(img, x, y, text, colour, TEXT_SCALE);
+}
+
+/// [`draw_text`] with each font pixel drawn `scale × scale` (1: 8 px characters, as
+/// plots' tick labels use).
+pub fn draw_text_at_scale(
+    img: &mut RgbImage,
+    x: u32,
+    y: u32,
+    text: &str,
+    colour: [u8; 3],
+    scale: u32,
+) {
     use font8x8::UnicodeFonts;
     for (i, ch) in text.chars().enumerate() {
         let glyph = font8x8::BASIC_FONTS
@@ -111,16 +124,15 @@ pub fn draw_text(img: &mut RgbImage, x: u32, y: u32, text: &str, colour: [u8; 3]
             .or_else(|| font8x8::LATIN_FONTS.get(ch))
             .or_else(|| font8x8::BASIC_FONTS.get('?'))
             .unwrap_or([0; 8]);
-        let x0 = x + i as u32 * 8 * TEXT_SCALE;
+        let x0 = x + i as u32 * 8 * scale;
         for (row, bits) in glyph.iter().enumerate() {
             for col in 0..8 {
                 if bits >> col & 1 == 0 {
                     continue;
                 }
-                for dy in 0..TEXT_SCALE {
-                    for dx in 0..TEXT_SCALE {
-                        let (px, py) =
-                            (x0 + col * TEXT_SCALE + dx, y + row as u32 * TEXT_SCALE + dy);
+                for dy in 0..scale {
+                    for dx in 0..scale {
+                        let (px, py) = (x0 + col * scale + dx, y + row as u32 * scale + dy);
                         if px < img.width() && py < img.height() {
                             img.put_pixel(px, py, Rgb(colour));
                         }

@@ -80,18 +80,27 @@ pub fn shade_mesh(
             .1
         })
         .collect();
-    let gradients = |hits: &[Option<[f32; 3]>], which: &[usize]| {
+    let evaluate = |hits: &[Option<[f32; 3]>], which: &[usize]| {
         let points: Vec<[f32; 3]> = which.iter().map(|&i| hits[i].expect("hit")).collect();
         let (mut v, mut g) = (vec![0.0; points.len()], vec![[0.0; 3]; points.len()]);
         sdf.gradient_batch(&points, &mut v, &mut g);
-        g
+        (v, g)
     };
-    let mut g = gradients(&hits, &pixels);
+    let (v, mut g) = evaluate(&hits, &pixels);
     // A mesh point off a wall thinner than a cell can lie behind the wall's far side,
-    // where ∇f faces away from the eye: find the wall on the ray and shade it there.
+    // where ∇f faces away from the eye; and where the decoder's zero set has a pit
+    // finer than a cell, the mesh can show a bubble inside the wall, where f < 0 and
+    // ∇f is nearly 0 (the dark specks of thin vase walls). Either way, find the first
+    // crossing on the ray and shade it there.
     let eye = cam.eye();
+    let inside = -INSIDE * cell;
     let back: Vec<usize> = (0..pixels.len())
-        .filter(|&j| g[j].iter().zip(&dirs[j]).map(|(a, b)| a * b).sum::<f32>() > 0.0)
+        .filter(|&j| {
+            let flat = g[j].iter().map(|c| c * c).sum::<f32>() < FLAT * FLAT;
+            g[j].iter().zip(&dirs[j]).map(|(a, b)| a * b).sum::<f32>() > 0.0
+                || v[j] < inside
+                || (v[j] < 0.0 && flat)
+        })
         .collect();
     let spans: Vec<(usize, f32, f32)> = back
         .iter()
@@ -103,7 +112,7 @@ pub fn shade_mesh(
         .collect();
     retrace(sdf, cam, w, h, &mut hits, &spans);
     let which: Vec<usize> = back.iter().map(|&j| pixels[j]).collect();
-    for (&j, gj) in back.iter().zip(gradients(&hits, &which)) {
+    for (&j, gj) in back.iter().zip(evaluate(&hits, &which).1) {
         g[j] = gj;
     }
     let mut img = RgbImage::from_pixel(w, h, Rgb(BACKGROUND));
@@ -112,6 +121,13 @@ pub fn shade_mesh(
     }
     img
 }
+
+/// A mesh point deeper inside than this many cells is not on the visible surface
+/// (linear interpolation in a cell errs by far less).
+const INSIDE: f32 = 0.1;
+/// Below this |∇f| a point inside is taken for such a bubble too (a distance field's
+/// gradient has length 1 on its surface).
+const FLAT: f32 = 0.5;
 
 /// How far (pixels) on both sides of an uncovered pixel [`fill_holes`] looks for
 /// covered ones, and how many samples it takes along each such pixel's ray.

@@ -577,7 +577,10 @@ async function start() {
     cam = { ...model.camera };
     document.body.dataset.dim = model.dim;
     if (model.dim === 3) meshView = new MeshView($("gl"));
-    $("model-name").textContent = model.describe;
+    $("model-name").textContent = model.title;
+    $("model-name").title = model.describe;
+    $("model-kind").textContent = model.describe;
+    document.title = `${model.title} · implicit-drag studio`;
     $("help").textContent = model.dim === 2
       ? "Click on the outline and drag: the point follows the mouse. Shift+click pins, Alt+click floats."
       : "Click on the shape and drag: the target moves on the plane parallel to the screen. Drag the background to orbit, wheel to zoom. Shift+click pins, Alt+click floats.";

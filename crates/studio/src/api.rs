@@ -130,6 +130,8 @@ pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 /// The model, as the page needs it.
 #[derive(Serialize)]
 struct ModelInfo {
+    /// Where the model came from: `checkpoints/tables, shape 3`, `flower`.
+    title: String,
     describe: String,
     dim: usize,
     kind: ModelKind,
@@ -558,6 +560,7 @@ enum Finished {
 async fn model_info(State(st): State<Studio>) -> Json<ModelInfo> {
     let d = st.doc();
     Json(ModelInfo {
+        title: d.title(),
         describe: d.describe(),
         dim: d.dim(),
         kind: d.kind(),

@@ -23,6 +23,8 @@ pub trait Document: Send + Sync + 'static {
     fn dim(&self) -> usize;
     /// One line naming the model (`circle`, `checkpoint checkpoints/glyphs, shape 3`).
     fn describe(&self) -> String;
+    /// Where the model came from (checkpoint and shape, model name or file).
+    fn title(&self) -> String;
     fn kind(&self) -> ModelKind;
     /// θ's names (procedural parameters, or `z0..` for a latent code).
     fn parameter_names(&self) -> Vec<String>;
@@ -61,6 +63,8 @@ pub trait Document: Send + Sync + 'static {
 pub struct Opened {
     pub model: Editable,
     pub replay: String,
+    /// What the model was opened from ([`ModelSource::title`]).
+    pub title: String,
 }
 
 impl Opened {
@@ -69,6 +73,7 @@ impl Opened {
         Ok(Opened {
             model: idrag_app::open_editable(source)?,
             replay: source.replay_command(),
+            title: source.title(),
         })
     }
 }
@@ -79,6 +84,9 @@ impl Document for Opened {
     }
     fn describe(&self) -> String {
         self.model.describe()
+    }
+    fn title(&self) -> String {
+        self.title.clone()
     }
     fn kind(&self) -> ModelKind {
         match self.model {

@@ -103,6 +103,7 @@ async fn the_page_and_its_assets_are_served() {
     assert_eq!(m["dim"], 2);
     assert_eq!(m["kind"], "procedural");
     assert_eq!(m["parameter_names"], json!(["radius", "cx", "cy"]));
+    assert!(m["title"].as_str().unwrap().starts_with("circle"), "{m}");
     let missing = call(&st, Method::GET, "/nothing", None).await;
     assert_eq!(missing.status, StatusCode::NOT_FOUND);
     assert!(missing.error().contains("no such page"));

@@ -34,7 +34,7 @@ pub use decode::decode_grid;
 pub use export::{ExportFormat, ExportedDecoder};
 pub use fused::{Batch, FusedStep, LossTerms, Parameters};
 pub use log::{EpochRecord, read_log};
-pub use reconstruct::{ReconstructConfig, Reconstruction, reconstruct};
+pub use reconstruct::{ReconstructConfig, ReconstructSolver, Reconstruction, reconstruct};
 pub use trainer::{
     TrainEvent, TrainSummary, adam, burn_gradients, clamped_l1, load_for_inference, train,
 };

@@ -1,7 +1,7 @@
 //! `RUN/train_log.csv` (one row per epoch) and `RUN/loss.png`.
 
 use crate::{TrainError, io};
-use idrag_render::{Series, line_plot};
+use idrag_render::{PlotOptions, PlotText, Series, line_plot};
 use std::path::Path;
 
 /// One epoch's figures.
@@ -96,7 +96,7 @@ pub(crate) fn write_log(path: &Path, rows: &[EpochRecord]) -> Result<(), TrainEr
 pub(crate) fn plot_log(path: &Path, rows: &[EpochRecord]) -> Result<(), TrainError> {
     let series = vec![
         Series {
-            label: "loss".into(),
+            label: "total loss".into(),
             points: rows.iter().map(|r| (r.epoch as f64, r.loss)).collect(),
         },
         Series {
@@ -104,7 +104,17 @@ pub(crate) fn plot_log(path: &Path, rows: &[EpochRecord]) -> Result<(), TrainErr
             points: rows.iter().map(|r| (r.epoch as f64, r.l1)).collect(),
         },
     ];
-    let img = line_plot(&series, 640, 400, true);
+    let options = PlotOptions {
+        width: 640,
+        height: 400,
+        log_y: true,
+        text: PlotText {
+            title: "training loss per epoch".into(),
+            x_label: "epoch".into(),
+            y_label: "loss (log scale)".into(),
+        },
+    };
+    let img = line_plot(&series, &options);
     let mut bytes = Vec::new();
     img.write_to(
         &mut std::io::Cursor::new(&mut bytes),
