@@ -83,9 +83,15 @@ impl Default for BundleOptions {
 /// Reads an edit file and moves `model` to the state its `start` names.
 pub fn read_spec(path: &Path, model: &mut Editable) -> Result<EditSpec> {
     let (text, what) = spec_text(path)?;
-    let spec = EditSpec::from_json(&text).with_context(|| what.clone())?;
+    parse_spec(&text, &what, model)
+}
+
+/// An edit file's text parsed, and `model` moved to the state it starts from;
+/// messages name the file as `what`.
+pub fn parse_spec(text: &str, what: &str, model: &mut Editable) -> Result<EditSpec> {
+    let spec = EditSpec::from_json(text).with_context(|| what.to_string())?;
     if let Some(start) = &spec.start {
-        model.apply_start(start, &what)?;
+        model.apply_start(start, what)?;
     }
     Ok(spec)
 }
@@ -96,10 +102,7 @@ pub fn read_spec(path: &Path, model: &mut Editable) -> Result<EditSpec> {
 pub fn spec_text(path: &Path) -> Result<(String, String)> {
     if !path.is_file() {
         if let Some(e) = path.to_str().and_then(crate::examples::example) {
-            return Ok((
-                e.spec.text.to_string(),
-                format!("shipped example `{}`", e.name()),
-            ));
+            return Ok((e.spec.text.to_string(), e.what()));
         }
         let hint = path
             .file_stem()

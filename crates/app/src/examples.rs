@@ -4,10 +4,9 @@
 //! `--spec NAME` and `idrag examples` work from any directory, and
 //! [`write_examples`] writes them out to read and change.
 
-use crate::bundle::{BundleOptions, Comparison, compare_into};
+use crate::bundle::{BundleOptions, Comparison, compare_into, parse_spec};
 use crate::source::{ModelSource, open_editable};
 use crate::{Context, Result, invalid};
-use idrag_drag::EditSpec;
 use std::path::{Path, PathBuf};
 
 /// A file of the repository's `examples/`, embedded in the binary.
@@ -311,10 +310,9 @@ impl Example {
         }
     }
 
-    /// The parsed edit file.
-    pub fn edit(&self) -> Result<EditSpec> {
-        EditSpec::from_json(self.spec.text)
-            .with_context(|| format!("shipped example `{}`", self.name()))
+    /// How messages name it.
+    pub fn what(&self) -> String {
+        format!("shipped example `{}`", self.name())
     }
 
     /// Runs the example with the baseline and the full method into `dir/NAME`
@@ -325,10 +323,7 @@ impl Example {
         progress: &mut dyn FnMut(&str, usize, usize, f64),
     ) -> Result<Comparison> {
         let mut model = open_editable(&self.source())?;
-        let spec = self.edit()?;
-        if let Some(start) = &spec.start {
-            model.apply_start(start, &format!("shipped example `{}`", self.name()))?;
-        }
+        let spec = parse_spec(self.spec.text, &self.what(), &mut model)?;
         let out = dir.join(self.name());
         let opts = BundleOptions {
             size: 384,
