@@ -1685,6 +1685,8 @@ fn an_exported_decoder_evaluates_in_numpy_to_idrags_values() {
 }
 
 // Submodules of this one binary (files directly in tests/ would be binaries of their own).
+#[path = "pipeline/devices.rs"]
+mod devices;
 #[path = "pipeline/fig10.rs"]
 mod fig10;
 #[path = "pipeline/fuzz.rs"]

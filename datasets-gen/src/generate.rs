@@ -23,6 +23,8 @@ pub struct GenerateOptions {
     pub resolution: usize,
     /// Recorded in the manifest.
     pub command: String,
+    /// Which part of the shapes to make (`Shard::WHOLE`: all).
+    pub shard: crate::Shard,
 }
 
 impl Default for GenerateOptions {
@@ -33,6 +35,7 @@ impl Default for GenerateOptions {
             seed: 0,
             resolution: crate::DEFAULT_RESOLUTION,
             command: String::new(),
+            shard: crate::Shard::WHOLE,
         }
     }
 }
@@ -40,7 +43,7 @@ impl Default for GenerateOptions {
 /// Called after each shape: (done, total, name, skipped because already complete).
 pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, &str, bool);
 
-fn prepare(opts: &GenerateOptions, dim: u8) -> Result<Manifest, DatasetError> {
+fn prepare(opts: &GenerateOptions, dim: u8, total: usize) -> Result<Manifest, DatasetError> {
     let limit = |l: idrag_limits::Limit, what: &str, v: usize| {
         l.check(what, v)
             .map_err(|e| DatasetError::Invalid(e.to_string()))
@@ -56,8 +59,22 @@ fn prepare(opts: &GenerateOptions, dim: u8) -> Result<Manifest, DatasetError> {
     let probe = opts.out.join(".idrag-write-test");
     std::fs::write(&probe, b"").map_err(|e| DatasetError::io(&opts.out, e))?;
     let _ = std::fs::remove_file(&probe);
+    let shard = (!opts.shard.is_whole()).then_some(opts.shard);
     if opts.out.join("manifest.json").exists() {
         let m = Manifest::load(&opts.out)?;
+        if m.shard != shard {
+            let part = |s: Option<crate::Shard>| {
+                s.map_or("the whole dataset".into(), |s| format!("part {s}"))
+            };
+            return Err(DatasetError::Manifest {
+                path: opts.out.join("manifest.json"),
+                message: format!(
+                    "the directory holds {}, not {}; use another --out",
+                    part(m.shard),
+                    part(shard)
+                ),
+            });
+        }
         if m.dim != dim || m.samples_per_shape != opts.samples || m.seed != opts.seed {
             return Err(DatasetError::Manifest {
                 path: opts.out.join("manifest.json"),
@@ -70,7 +87,10 @@ fn prepare(opts: &GenerateOptions, dim: u8) -> Result<Manifest, DatasetError> {
         }
         return Ok(m);
     }
-    Ok(Manifest::new(dim, opts.samples, opts.seed, &opts.command))
+    let mut m = Manifest::new(dim, opts.samples, opts.seed, &opts.command);
+    m.shard = shard;
+    m.total = shard.map(|_| total);
+    Ok(m)
 }
 
 /// Whether a shape is already complete: listed, with its sample file present and
@@ -145,17 +165,19 @@ pub fn generate_family(
     idrag_limits::GEN_COUNT
         .check("--count", count)
         .map_err(|e| DatasetError::Invalid(e.to_string()))?;
-    let mut manifest = prepare(opts, model.dim)?;
+    let mut manifest = prepare(opts, model.dim, count)?;
     let builtin =
         idrag_shape::families::builtin(&model.name).is_ok_and(|b| b.to_json() == model.to_json());
     if !builtin {
         manifest.model =
             Some(serde_json::from_str(&model.to_json()).expect("a model's JSON parses"));
     }
-    for i in 0..count {
+    let part = opts.shard.range(count);
+    let (first, todo) = (part.start, part.len());
+    for i in part {
         let name = format!("{}_{i:04}", model.name);
         if complete(&manifest, &opts.out, &name) {
-            progress(i + 1, count, &name, true);
+            progress(i + 1 - first, todo, &name, true);
             continue;
         }
         let mut rng = StdRng::seed_from_u64(shape_seed(opts.seed, i));
@@ -178,7 +200,7 @@ pub fn generate_family(
             &src,
             shape_seed(opts.seed, i) ^ 0x5555,
         )?;
-        progress(i + 1, count, &name, false);
+        progress(i + 1 - first, todo, &name, false);
     }
     Ok(manifest)
 }
@@ -221,12 +243,16 @@ pub fn generate_fonts(
         .iter()
         .map(|f| load_glyph(f, ch))
         .collect::<Result<_, _>>()?;
-    let mut manifest = prepare(opts, 2)?;
-    let n = files.len();
+    let mut manifest = prepare(opts, 2, files.len())?;
+    let part = opts.shard.range(files.len());
+    let (first, todo) = (part.start, part.len());
     for (i, (file, outline)) in files.iter().zip(&outlines).enumerate() {
+        if !part.contains(&i) {
+            continue;
+        }
         let name = format!("font_{}", stem(file));
         if complete(&manifest, &opts.out, &name) {
-            progress(i + 1, n, &name, true);
+            progress(i + 1 - first, todo, &name, true);
             continue;
         }
         let entry = ShapeEntry {
@@ -245,7 +271,7 @@ pub fn generate_fonts(
             outline,
             shape_seed(opts.seed, i),
         )?;
-        progress(i + 1, n, &name, false);
+        progress(i + 1 - first, todo, &name, false);
     }
     Ok(manifest)
 }
@@ -277,9 +303,10 @@ pub fn generate_meshes(
             files.push(p.clone());
         }
     }
-    // Load and check every mesh before writing anything.
+    // Load and check every mesh of this part before writing anything.
+    let part = opts.shard.range(files.len());
     let mut meshes = Vec::new();
-    for f in &files {
+    for f in &files[part.clone()] {
         let (mut m, report): (Mesh, _) = Mesh::load_obj(f)?;
         if report.degenerate_faces + report.duplicate_faces > 0 {
             warn(format!(
@@ -294,12 +321,13 @@ pub fn generate_meshes(
             .map_err(|e| DatasetError::Invalid(format!("`{}`: {e}", f.display())))?;
         meshes.push((m, t));
     }
-    let mut manifest = prepare(opts, 3)?;
-    let n = files.len();
-    for (i, (file, (mesh, t))) in files.iter().zip(meshes).enumerate() {
+    let mut manifest = prepare(opts, 3, files.len())?;
+    let (first, todo) = (part.start, part.len());
+    for (k, (file, (mesh, t))) in files[part].iter().zip(meshes).enumerate() {
+        let i = first + k;
         let name = format!("mesh_{}", stem(file));
         if complete(&manifest, &opts.out, &name) {
-            progress(i + 1, n, &name, true);
+            progress(i + 1 - first, todo, &name, true);
             continue;
         }
         let entry = ShapeEntry {
@@ -317,7 +345,7 @@ pub fn generate_meshes(
             &MeshSource::new(mesh),
             shape_seed(opts.seed, i),
         )?;
-        progress(i + 1, n, &name, false);
+        progress(i + 1 - first, todo, &name, false);
     }
     Ok(manifest)
 }

@@ -29,6 +29,7 @@ mod manifest;
 mod npz;
 mod procedural;
 mod sampling;
+mod shard;
 
 pub use font::{Outline, Segment, font_files, load_glyph};
 pub use generate::{GenerateOptions, Progress, generate_family, generate_fonts, generate_meshes};
@@ -36,6 +37,7 @@ pub use manifest::{Manifest, ShapeEntry};
 pub use npz::{Array, read_npz, write_npz};
 pub use procedural::ProceduralSource;
 pub use sampling::{DistanceSource, MeshSource, SampleConfig, Samples, sample};
+pub use shard::{Shard, merge};
 
 use std::path::{Path, PathBuf};
 

@@ -78,6 +78,12 @@ pub struct Manifest {
     /// (`gen model --model FILE.json`): what `eval` needs for the true shapes.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model: Option<serde_json::Value>,
+    /// For a part made with `--shard I/N`: which part (a whole dataset has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<crate::Shard>,
+    /// For a part: how many shapes the whole run has.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub total: Option<usize>,
     pub shapes: Vec<ShapeEntry>,
 }
 
@@ -92,6 +98,8 @@ impl Manifest {
             seed,
             command: command.into(),
             model: None,
+            shard: None,
+            total: None,
             shapes: Vec::new(),
         }
     }

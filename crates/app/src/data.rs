@@ -3,6 +3,7 @@
 //! uses (a config file or SPEC §5's defaults for the data's dimension, with
 //! overrides).
 
+use crate::device::DeviceSpec;
 use crate::source::load_procedural;
 use crate::{Context, Result, invalid};
 use idrag_datasets_gen::{GenerateOptions, Manifest, Progress};
@@ -84,6 +85,55 @@ pub fn train_config(
     Ok(config)
 }
 
+/// [`train_config`] for training on `devices`: the fused engine computes on this CPU
+/// alone, so a GPU device or several devices train with the burn engine. Given
+/// explicitly, `--engine fused` is refused there; taken from a config, it is replaced
+/// and the note says so.
+pub fn train_config_on(
+    data: &Path,
+    file: Option<&Path>,
+    overrides: &TrainOverrides,
+    devices: &[DeviceSpec],
+) -> Result<(TrainConfig, Option<String>)> {
+    let mut config = train_config(data, file, overrides)?;
+    let needs_burn = devices.len() > 1 || devices.iter().any(|d| !d.is_cpu());
+    if !needs_burn || config.engine == Engine::Burn {
+        return Ok((config, None));
+    }
+    let on = devices
+        .iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(",");
+    if overrides.engine == Some(Engine::Fused) {
+        return invalid!(
+            "engine fused computes on this CPU alone (its own kernels); on device {on}, train with engine burn"
+        );
+    }
+    config.engine = Engine::Burn;
+    Ok((
+        config,
+        Some(format!(
+            "training with the burn engine on {on}: the fused engine computes on this CPU alone"
+        )),
+    ))
+}
+
+/// The autodiff devices of a training run, brought up in order.
+pub fn open_devices(devices: &[DeviceSpec]) -> Result<Vec<burn::tensor::Device>> {
+    devices.iter().map(|d| d.device(true)).collect()
+}
+
+/// The autodiff device of a benchmark's training steps with `engine`.
+pub fn training_device(device: DeviceSpec, engine: Engine) -> Result<burn::tensor::Device> {
+    if engine == Engine::Fused && !device.is_cpu() {
+        return invalid!(
+            "engine fused computes on this CPU alone (its own kernels); on device {device}, use engine burn"
+        );
+    }
+    device.device(true)
+}
+
 /// Refuses a `--resume` given settings (a config file, `--seed`, `--engine`) that
 /// differ from the run's own: a resumed run continues with what it was trained with,
 /// and only `--epochs` may change.
@@ -110,36 +160,4 @@ pub fn check_resume(
         );
     }
     Ok(())
-}
-
-/// A burn CPU backend.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum DeviceKind {
-    /// burn's pure-Rust `flex` backend (the default, fastest here).
-    #[default]
-    Flex,
-    /// The deprecated `ndarray` backend (needs the `ndarray` cargo feature).
-    Ndarray,
-}
-
-impl DeviceKind {
-    /// The device; `autodiff` wraps it for training and fitting.
-    pub fn device(self, autodiff: bool) -> Result<burn::tensor::Device> {
-        let d = match self {
-            DeviceKind::Flex => burn::tensor::Device::flex(),
-            DeviceKind::Ndarray => ndarray()?,
-        };
-        Ok(if autodiff { d.autodiff() } else { d })
-    }
-}
-
-#[cfg(feature = "ndarray")]
-#[allow(deprecated)] // burn-ndarray is deprecated in 0.22; kept for comparison
-fn ndarray() -> Result<burn::tensor::Device> {
-    Ok(burn::tensor::Device::ndarray())
-}
-
-#[cfg(not(feature = "ndarray"))]
-fn ndarray() -> Result<burn::tensor::Device> {
-    crate::invalid!("--device ndarray: this idrag was built without the `ndarray` cargo feature")
 }

@@ -108,6 +108,10 @@ pub struct EvalOptions {
     pub resolution: usize,
     /// How the held-out shapes' codes are fitted.
     pub fit: ReconstructConfig,
+    /// Where a `ReconstructSolver::Adam` fit computes.
+    pub device: crate::device::DeviceSpec,
+    /// Which part of the shapes (training picks and held-out shapes alike) to score.
+    pub shard: idrag_datasets_gen::Shard,
 }
 
 /// Which set a scored shape is from.
@@ -185,6 +189,7 @@ pub fn evaluate(
     } else {
         (0..o.shapes).map(|k| k * n / o.shapes).collect()
     };
+    let picks = &picks[o.shard.range(picks.len())];
     let mut rows = Vec::new();
     for (done, &i) in picks.iter().enumerate() {
         let e = &manifest.shapes[i];
@@ -208,10 +213,11 @@ pub fn evaluate(
                 held.dim
             );
         }
-        let ad = Device::flex().autodiff();
+        let ad = o.device.device(true)?;
         let ck_ad = idrag_model::Checkpoint::load(&run, &ad)?;
-        progress(Set::HeldOut, 0, held.shapes.len());
-        for (done, e) in held.shapes.iter().enumerate() {
+        let held_part = &held.shapes[o.shard.range(held.shapes.len())];
+        progress(Set::HeldOut, 0, held_part.len());
+        for (done, e) in held_part.iter().enumerate() {
             let samples = idrag_train::read_samples(&Manifest::checked_file(dir, e)?, dim)?;
             let rec =
                 idrag_train::reconstruct(&ck_ad.decoder, &samples, &o.fit, &ad, &mut |_, _| {})?;
@@ -224,7 +230,7 @@ pub fn evaluate(
                 fit_loss: rec.losses.last().copied(),
                 fit_seconds: Some(rec.seconds),
             });
-            progress(Set::HeldOut, done + 1, held.shapes.len());
+            progress(Set::HeldOut, done + 1, held_part.len());
         }
     }
     Ok(EvalReport {

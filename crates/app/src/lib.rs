@@ -19,6 +19,7 @@ pub mod bench;
 pub mod bundle;
 pub mod data;
 pub mod demo;
+pub mod device;
 mod error;
 pub mod eval;
 pub mod examples;

@@ -31,6 +31,45 @@ pub struct Reconstruction {
     pub latent_file: PathBuf,
 }
 
+/// Every shape of a dataset (or of one part of it), each fitted into `out/NAME/` as
+/// [`reconstruct`] fits one.
+#[derive(Clone, Debug)]
+pub struct DatasetReconstructOptions {
+    pub checkpoint: PathBuf,
+    /// A dataset directory (from `idrag gen`).
+    pub data: PathBuf,
+    pub out: PathBuf,
+    pub config: ReconstructConfig,
+    /// Which part of the dataset's shapes to fit.
+    pub shard: idrag_datasets_gen::Shard,
+}
+
+/// Fits the shapes of a dataset's part in order; `progress` gets (done, of, name)
+/// before each fit and once more at the end.
+pub fn reconstruct_dataset(
+    o: &DatasetReconstructOptions,
+    device: &Device,
+    progress: &mut dyn FnMut(usize, usize, &str),
+) -> Result<Vec<(String, Reconstruction)>> {
+    let manifest = idrag_datasets_gen::Manifest::load(&o.data)?;
+    let part = &manifest.shapes[o.shard.range(manifest.shapes.len())];
+    let mut done = Vec::new();
+    for (k, e) in part.iter().enumerate() {
+        progress(k, part.len(), &e.name);
+        let one = ReconstructOptions {
+            checkpoint: o.checkpoint.clone(),
+            samples: idrag_datasets_gen::Manifest::checked_file(&o.data, e)?,
+            out: o.out.join(&e.name),
+            config: o.config.clone(),
+        };
+        let rec = reconstruct(&one, device, &mut |_, _| {})
+            .with_context(|| format!("shape `{}`", e.name))?;
+        done.push((e.name.clone(), rec));
+    }
+    progress(part.len(), part.len(), "");
+    Ok(done)
+}
+
 /// Fits and writes; `device` is an autodiff device, `progress` gets (iteration, loss).
 pub fn reconstruct(
     o: &ReconstructOptions,

@@ -157,8 +157,11 @@ pub struct BenchTrain {
     /// What computes the gradients (the optimiser is burn's Adam either way).
     #[arg(long, value_enum, default_value_t = crate::choices::TrainEngine::Fused)]
     pub engine: crate::choices::TrainEngine,
-    #[arg(long, value_enum, default_value_t = crate::choices::DeviceKind::Flex)]
-    pub device: crate::choices::DeviceKind,
+    #[command(flatten)]
+    pub device: crate::commands::DeviceArg,
+    /// Step on several devices at once, each step's shapes split across them (burn engine).
+    #[arg(long, value_delimiter = ',', value_parser = crate::commands::device_spec, conflicts_with = "device")]
+    pub devices: Vec<idrag_app::device::DeviceSpec>,
     #[arg(long)]
     pub json: bool,
 }
@@ -195,7 +198,14 @@ pub fn bench(c: BenchCommand) -> Result<()> {
                 model: a.model.into(),
                 steps: a.steps,
                 engine: a.engine.into(),
-                device: idrag_app::data::DeviceKind::from(a.device).device(true)?,
+                devices: if a.devices.is_empty() {
+                    vec![idrag_app::data::training_device(
+                        a.device.device,
+                        a.engine.into(),
+                    )?]
+                } else {
+                    idrag_app::data::open_devices(&a.devices)?
+                },
             };
             (a.json, bench::train_bench(&o)?)
         }

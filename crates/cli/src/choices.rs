@@ -95,16 +95,6 @@ choice! {
 }
 
 choice! {
-    /// A burn CPU backend.
-    DeviceKind => idrag_app::data::DeviceKind {
-        /// burn's pure-Rust `flex` backend (default, fastest here).
-        Flex,
-        /// The deprecated `ndarray` backend (needs the `ndarray` cargo feature).
-        Ndarray,
-    }
-}
-
-choice! {
     /// How `idrag render` draws a 3D field.
     Renderer => idrag_app::view::Renderer {
         /// Rasterise the adaptive mesh and shade it with ∇f.

@@ -2,6 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
+use idrag_app::device::DeviceSpec;
 use idrag_limits::{GEN_SAMPLES, GRID_RESOLUTION, IMAGE_SIZE, ITERATIONS, Limit};
 use idrag_render::Camera;
 use std::path::PathBuf;
@@ -51,6 +52,8 @@ pub enum Command {
     Studio(crate::studio::StudioArgs),
     /// The README's main job: the paper's letter edits on the shipped glyph checkpoint and a 3D edit.
     Demo(crate::edit::DemoArgs),
+    /// The burn backends this build has and the GPU adapters it finds.
+    Devices(crate::devices::DevicesArgs),
     /// Speed figures: mesh distance and marching cubes, the reference edit, training steps.
     #[command(subcommand)]
     Bench(crate::bench::BenchCommand),
@@ -80,8 +83,26 @@ pub struct TrainArgs {
     /// new configs); a resumed run keeps the engine of its config.json.
     #[arg(long, value_enum, conflicts_with = "resume")]
     pub engine: Option<crate::choices::TrainEngine>,
-    #[arg(long, value_enum, default_value_t = crate::choices::DeviceKind::Flex)]
-    pub device: crate::choices::DeviceKind,
+    #[command(flatten)]
+    pub device: DeviceArg,
+    /// Train on several devices at once (`wgpu:0,wgpu:1`, any list): each batch's
+    /// shapes are split across them (burn engine). The first holds the model.
+    #[arg(long, value_delimiter = ',', value_parser = device_spec, conflicts_with = "device")]
+    pub devices: Vec<DeviceSpec>,
+}
+
+/// Where burn computes.
+#[derive(Args, Debug, Clone)]
+pub struct DeviceArg {
+    /// The burn device: flex (the CPU, default), ndarray, wgpu[:N], vulkan[:N] or
+    /// cuda[:N]; GPU backends need their cargo feature (`idrag devices` lists what
+    /// this build has and finds).
+    #[arg(long, default_value = "flex", value_parser = device_spec)]
+    pub device: DeviceSpec,
+}
+
+pub(crate) fn device_spec(text: &str) -> Result<DeviceSpec, String> {
+    text.parse().map_err(|e: idrag_app::AppError| e.to_string())
 }
 
 #[derive(Args, Debug)]
@@ -90,8 +111,15 @@ pub struct ReconstructArgs {
     #[arg(long)]
     pub checkpoint: PathBuf,
     /// DeepSDF samples of the shape (.npz with pos and neg).
+    #[arg(long, required_unless_present = "data", conflicts_with = "data")]
+    pub samples: Option<PathBuf>,
+    /// A dataset directory instead: every shape (or, with --shard, one part of them),
+    /// each into OUT/NAME/.
     #[arg(long)]
-    pub samples: PathBuf,
+    pub data: Option<PathBuf>,
+    /// With --data: fit only part I of N (0-based) of the shapes, for a job array.
+    #[arg(long, default_value = "0/1", value_name = "I/N", requires = "data")]
+    pub shard: idrag_datasets_gen::Shard,
     /// Output directory: latent.json, shape.png, shape.obj (3D).
     #[arg(long)]
     pub out: PathBuf,
@@ -99,9 +127,9 @@ pub struct ReconstructArgs {
     pub fit: FitArgs,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// The burn device of `--solver adam` (Levenberg–Marquardt runs on the CPU kernel).
-    #[arg(long, value_enum, default_value_t = crate::choices::DeviceKind::Flex)]
-    pub device: crate::choices::DeviceKind,
+    /// (`--device`: where `--solver adam` computes; Levenberg–Marquardt runs on the CPU kernel.)
+    #[command(flatten)]
+    pub device: DeviceArg,
 }
 
 /// How a latent code is fitted to a shape's samples (`reconstruct`, `eval --data`).
@@ -141,6 +169,10 @@ pub struct GenOutput {
     /// Marching-cubes resolution for re-distancing procedural 3D shapes (2D: 4x).
     #[arg(long, default_value_t = idrag_datasets_gen::DEFAULT_RESOLUTION)]
     pub resolution: usize,
+    /// Make only part I of N (0-based) of the shapes, for a job array; join the parts
+    /// with `idrag gen merge`.
+    #[arg(long, default_value = "0/1", value_name = "I/N")]
+    pub shard: idrag_datasets_gen::Shard,
 }
 
 #[derive(Subcommand, Debug)]
@@ -157,6 +189,18 @@ pub enum GenCommand {
     Font(GenFont),
     /// One shape per OBJ mesh (files, or directories of .obj files).
     Mesh(GenMesh),
+    /// Join the parts made with `--shard I/N` into the dataset one run would write.
+    Merge(GenMerge),
+}
+
+#[derive(Args, Debug)]
+pub struct GenMerge {
+    /// The parts' output directories (every I of one N).
+    #[arg(required = true)]
+    pub parts: Vec<PathBuf>,
+    /// The merged dataset's directory (new).
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -305,6 +349,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Mesh(a) => crate::geometry::mesh(a),
         Command::Metrics(a) => crate::geometry::metrics(a),
         Command::Train(a) => crate::train::train(a),
+        Command::Devices(a) => crate::devices::devices(a),
         Command::Reconstruct(a) => crate::train::reconstruct(a),
         Command::Eval(a) => crate::eval::eval(a),
         Command::Interpolate(a) => crate::eval::interpolate(a),

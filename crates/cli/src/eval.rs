@@ -25,6 +25,12 @@ pub struct EvalArgs {
     pub resolution: usize,
     #[command(flatten)]
     pub fit: crate::commands::FitArgs,
+    /// (`--device`: where `--solver adam` fits; Levenberg–Marquardt runs on the CPU kernel.)
+    #[command(flatten)]
+    pub device: crate::commands::DeviceArg,
+    /// Score only part I of N (0-based) of the shapes, for a job array.
+    #[arg(long, default_value = "0/1", value_name = "I/N")]
+    pub shard: idrag_datasets_gen::Shard,
     #[arg(long)]
     pub json: bool,
 }
@@ -55,6 +61,8 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         shapes: a.shapes,
         resolution: a.resolution,
         fit: a.fit.config(),
+        device: a.device.device,
+        shard: a.shard,
     };
     let mut bars = Bars::default();
     let report = idrag_app::eval::evaluate(&o, &mut |set, done, of| {

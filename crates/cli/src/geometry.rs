@@ -2,7 +2,7 @@
 
 use crate::commands::{GenCommand, GenOutput, MeshArgs, MetricsArgs};
 use crate::progress::{Bars, spinner};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use idrag_app::data::DatasetSource;
 use idrag_datasets_gen::GenerateOptions;
 use idrag_mesh::{Contours, MeshOptions, MeshProgress, Meshed, ZeroSet};
@@ -14,8 +14,28 @@ fn options(o: &GenOutput) -> GenerateOptions {
         samples: o.samples,
         seed: o.seed,
         resolution: o.resolution,
-        command: std::env::args().collect::<Vec<_>>().join(" "),
+        command: recipe(std::env::args().skip(1)),
+        shard: o.shard,
     }
+}
+
+/// The gen command as the manifest records it: what makes the shapes, without where
+/// they go (`--out`) or which part this run makes (`--shard`), so the parts of one run
+/// and the run itself record the same.
+fn recipe(args: impl Iterator<Item = String>) -> String {
+    let mut kept = vec!["idrag".to_string()];
+    let mut skip_value = false;
+    for a in args {
+        if std::mem::take(&mut skip_value) {
+            continue;
+        }
+        match a.as_str() {
+            "--out" | "--shard" => skip_value = true,
+            s if s.starts_with("--out=") || s.starts_with("--shard=") => {}
+            _ => kept.push(a),
+        }
+    }
+    kept.join(" ")
 }
 
 pub fn gen_command(g: GenCommand) -> Result<()> {
@@ -39,6 +59,17 @@ pub fn gen_command(g: GenCommand) -> Result<()> {
             a.output,
         ),
         GenCommand::Mesh(a) => (DatasetSource::Meshes { inputs: a.inputs }, a.output),
+        GenCommand::Merge(a) => {
+            let m = idrag_datasets_gen::merge(&a.parts, &a.out)
+                .with_context(|| format!("merging into `{}`", a.out.display()))?;
+            println!(
+                "merged {} parts: {} shapes in {}",
+                a.parts.len(),
+                m.shapes.len(),
+                a.out.display()
+            );
+            return Ok(());
+        }
     };
     let m = idrag_app::data::generate(&source, &options(&output), &mut progress, &mut |w| {
         eprintln!("warning: {w}")

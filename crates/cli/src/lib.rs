@@ -7,6 +7,7 @@
 mod bench;
 mod choices;
 mod commands;
+mod devices;
 mod edit;
 mod eval;
 mod examples;

@@ -1,26 +1,40 @@
 //! `idrag train` and `idrag reconstruct`.
 
 use crate::commands::{ReconstructArgs, TrainArgs};
-use crate::progress::bar;
+use crate::progress::{Bars, bar};
 use anyhow::{Context, Result};
 use idrag_app::data::TrainOverrides;
-use idrag_app::reconstruct::ReconstructOptions;
+use idrag_app::reconstruct::{DatasetReconstructOptions, ReconstructOptions};
 use idrag_train::{ReconstructConfig, TrainEvent};
 
 pub fn train(a: TrainArgs) -> Result<()> {
-    let device = idrag_app::data::DeviceKind::from(a.device).device(true)?;
+    let specs = if a.devices.is_empty() {
+        vec![a.device.device]
+    } else {
+        a.devices
+    };
     let overrides = TrainOverrides {
         epochs: a.epochs,
         seed: a.seed,
         engine: a.engine.map(Into::into),
     };
-    let config = idrag_app::data::train_config(&a.data, a.config.as_deref(), &overrides)?;
+    // A resumed run keeps the engine of its config.json (the trainer reads it).
+    let (config, note) = if a.resume {
+        let config = idrag_app::data::train_config(&a.data, a.config.as_deref(), &overrides)?;
+        (config, None)
+    } else {
+        idrag_app::data::train_config_on(&a.data, a.config.as_deref(), &overrides, &specs)?
+    };
+    let devices = idrag_app::data::open_devices(&specs)?;
+    if let Some(note) = note {
+        eprintln!("{note}");
+    }
     if a.resume {
         idrag_app::data::check_resume(&a.out, a.config.as_deref(), &overrides, &config)?;
     }
     let pb = bar(config.epochs as u64, "training");
     let (mut steps, mut first) = (1, 0);
-    let summary = idrag_train::train(&a.data, &a.out, &config, a.resume, &device, &mut |ev| match ev {
+    let summary = idrag_train::train(&a.data, &a.out, &config, a.resume, &devices, &mut |ev| match ev {
         TrainEvent::Start { first_epoch, epochs, steps_per_epoch, shapes, params } => {
             (steps, first) = (steps_per_epoch, first_epoch);
             pb.set_length(epochs as u64);
@@ -65,15 +79,45 @@ pub fn train(a: TrainArgs) -> Result<()> {
 }
 
 pub fn reconstruct(a: ReconstructArgs) -> Result<()> {
-    let device = idrag_app::data::DeviceKind::from(a.device).device(true)?;
+    let device = a.device.device.device(true)?;
+    let config = ReconstructConfig {
+        seed: a.seed,
+        ..a.fit.config()
+    };
+    let Some(samples) = a.samples else {
+        let o = DatasetReconstructOptions {
+            checkpoint: a.checkpoint,
+            data: a.data.expect("clap requires --samples or --data"),
+            out: a.out,
+            config,
+            shard: a.shard,
+        };
+        let mut bars = Bars::default();
+        let done = idrag_app::reconstruct::reconstruct_dataset(&o, &device, &mut |k, n, name| {
+            bars.at("shapes", k, n).set_message(name.to_string());
+        })?;
+        drop(bars);
+        for (name, rec) in &done {
+            println!(
+                "{name}: fit loss {:.6} in {} ({:.2} s); {}",
+                rec.loss,
+                idrag_limits::count(rec.iterations, "iteration"),
+                rec.seconds,
+                rec.latent_file.display()
+            );
+        }
+        println!(
+            "fitted {} into {}",
+            idrag_limits::count(done.len(), "shape"),
+            o.out.display()
+        );
+        return Ok(());
+    };
     let o = ReconstructOptions {
         checkpoint: a.checkpoint,
-        samples: a.samples,
+        samples,
         out: a.out.clone(),
-        config: ReconstructConfig {
-            seed: a.seed,
-            ..a.fit.config()
-        },
+        config,
     };
     let pb = bar(o.config.iterations as u64, "fitting");
     let rec = idrag_app::reconstruct::reconstruct(&o, &device, &mut |i, l| {

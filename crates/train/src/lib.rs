@@ -10,12 +10,14 @@
 //! step on plain buffers (the default; module `fused` explains its math), or burn's
 //! autodiff through the [`Decoder`](idrag_model::Decoder) module ([`burn_gradients`]),
 //! the reference the fused step is tested against. Both feed the same optimisers.
+//! Given several devices, the burn engine splits each batch's shapes across them
+//! ([`batch_gradients`]; module `parallel` gives the algebra of the split).
 //!
 //! ```no_run
 //! use idrag_train::{TrainConfig, train};
 //! let config = TrainConfig { epochs: 10, ..TrainConfig::new(2) };
 //! let summary = train("data/glyphs".as_ref(), "runs/glyphs".as_ref(), &config, false,
-//!                     &burn::tensor::Device::flex().autodiff(), &mut |_| {}).unwrap();
+//!                     &[burn::tensor::Device::flex().autodiff()], &mut |_| {}).unwrap();
 //! println!("final loss {}", summary.last.loss);
 //! ```
 
@@ -25,6 +27,7 @@ mod decode;
 mod export;
 mod fused;
 mod log;
+mod parallel;
 mod reconstruct;
 mod trainer;
 
@@ -34,6 +37,7 @@ pub use decode::decode_grid;
 pub use export::{ExportFormat, ExportedDecoder};
 pub use fused::{Batch, FusedStep, LossTerms, Parameters};
 pub use log::{EpochRecord, read_log};
+pub use parallel::{LossWeights, batch_gradients};
 pub use reconstruct::{ReconstructConfig, ReconstructSolver, Reconstruction, reconstruct};
 pub use trainer::{
     TrainEvent, TrainSummary, adam, burn_gradients, clamped_l1, load_for_inference, train,

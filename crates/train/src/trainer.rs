@@ -1,13 +1,14 @@
 //! The training loop.
 
 use crate::log::{plot_log, write_log};
+use crate::parallel::{LossWeights, batch_gradients};
 use crate::{
     Batch, Dataset, Engine, EpochRecord, FusedStep, LossTerms, TrainConfig, TrainError, io,
     read_log,
 };
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 use idrag_model::{Checkpoint, CheckpointState, Decoder, Latents, ModelError};
 use rand::{SeedableRng, rngs::StdRng, seq::SliceRandom};
 use std::path::{Path, PathBuf};
@@ -60,14 +61,22 @@ pub fn adam() -> ModuleOptimizer {
 ///
 /// With `resume`, continues from `run`'s newest checkpoint, with the config saved
 /// there (only `epochs` may change); the result is the same as an uninterrupted run.
+/// `devices` are autodiff devices: the first holds the decoder and the latents, and
+/// with more than one the burn engine splits each batch's shapes across them
+/// ([`batch_gradients`]); the checkpoint is the same whatever their number.
 pub fn train(
     data: &Path,
     run: &Path,
     config: &TrainConfig,
     resume: bool,
-    device: &Device,
+    devices: &[Device],
     on_event: &mut dyn FnMut(TrainEvent),
 ) -> Result<TrainSummary, TrainError> {
+    let Some(device) = devices.first() else {
+        return Err(TrainError::Config(
+            "training needs at least one device".into(),
+        ));
+    };
     let dataset = Dataset::load(data)?;
     let config_path = run.join("config.json");
     let mut config = config.clone();
@@ -91,6 +100,12 @@ pub fn train(
         });
     }
     config.validate()?;
+    if devices.len() > 1 && config.engine == Engine::Fused {
+        return Err(TrainError::Config(format!(
+            "the fused engine computes on this CPU alone; training on {} devices needs the burn engine",
+            devices.len()
+        )));
+    }
     if config.decoder.dim != dataset.dim {
         return Err(TrainError::Input {
             path: data.join("manifest.json"),
@@ -181,6 +196,10 @@ pub fn train(
     // The newest checkpoint on disk: a resumed run starts from one.
     let mut last_good = (first_epoch > 0).then_some(first_epoch);
     let delta = config.clamp;
+    let loss = LossWeights {
+        clamp: delta,
+        code_reg: config.code_reg,
+    };
     for epoch in first_epoch..config.epochs {
         let t0 = Instant::now();
         let (lr_w, lr_z) = config.learning_rates(epoch);
@@ -202,7 +221,7 @@ pub fn train(
                 Some(fused) => {
                     fused.gradients(&decoder, &latents, batch, delta, config.code_reg, device)
                 }
-                None => burn_gradients(&decoder, &latents, batch, delta, config.code_reg, device),
+                None => batch_gradients(&decoder, &latents, batch, loss, devices),
             };
             let value = terms.total();
             if !value.is_finite() {
@@ -394,7 +413,7 @@ pub fn clamped_l1(pred: Tensor<2>, sdf: Tensor<2>, delta: f64) -> Tensor<1> {
     (clamped - sdf.clamp(-delta, delta)).abs().mean()
 }
 
-fn scalar(t: Tensor<1>) -> f64 {
+pub(crate) fn scalar(t: Tensor<1>) -> f64 {
     t.into_data()
         .convert::<f64>()
         .try_to_vec::<f64>()
@@ -403,8 +422,8 @@ fn scalar(t: Tensor<1>) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-/// The loss terms of a batch and their gradients by burn's autodiff (the reference
-/// engine; [`FusedStep`] computes the same by hand).
+/// The loss terms of a batch and their gradients by burn's autodiff on one device (the
+/// reference engine; [`FusedStep`] computes the same by hand).
 pub fn burn_gradients(
     decoder: &Decoder,
     latents: &Latents,
@@ -413,35 +432,11 @@ pub fn burn_gradients(
     code_reg: f64,
     device: &Device,
 ) -> (LossTerms, GradientsParams, GradientsParams) {
-    let rows = batch.sdf.len();
-    let dim = batch.points.len() / rows.max(1);
-    let ids: Vec<i64> = batch
-        .shapes
-        .iter()
-        .flat_map(|&s| std::iter::repeat_n(s as i64, batch.samples))
-        .collect();
-    let ids = Tensor::<1, Int>::from_data(TensorData::new(ids, [rows]), device);
-    let points =
-        Tensor::<2>::from_data(TensorData::new(batch.points.to_vec(), [rows, dim]), device);
-    let sdf = Tensor::<2>::from_data(TensorData::new(batch.sdf.to_vec(), [rows, 1]), device);
-    let shape_ids: Vec<i64> = batch.shapes.iter().map(|&i| i as i64).collect();
-    let shape_ids =
-        Tensor::<1, Int>::from_data(TensorData::new(shape_ids, [batch.shapes.len()]), device);
-
-    let pred = decoder.forward(latents.select(ids), points);
-    let l1 = clamped_l1(pred, sdf, delta);
-    let reg = latents.select(shape_ids).powi_scalar(2).sum_dim(1).mean() * code_reg;
-    let lip = decoder.lipschitz_penalty();
-    let loss = l1.clone() + reg.clone() + lip.clone();
-    let mut grads = loss.backward();
-    let gw = GradientsParams::from_module(&mut grads, decoder);
-    let gz = GradientsParams::from_module(&mut grads, latents);
-    let terms = LossTerms {
-        l1: scalar(l1),
-        code_reg: scalar(reg),
-        lipschitz: scalar(lip),
+    let loss = LossWeights {
+        clamp: delta,
+        code_reg,
     };
-    (terms, gw, gz)
+    batch_gradients(decoder, latents, batch, loss, std::slice::from_ref(device))
 }
 
 /// `samples` rows per shape of `shapes`: half from `pos`, half from `neg`, with
@@ -552,11 +547,45 @@ mod tests {
                 ..tiny(epochs)
             };
             let (full, part) = (tmp("full"), tmp("part"));
-            let a = train(&data, &full, &cfg(4), false, &device, &mut |_| {}).unwrap();
-            train(&data, &part, &cfg(2), false, &device, &mut |_| {}).unwrap();
+            let a = train(
+                &data,
+                &full,
+                &cfg(4),
+                false,
+                std::slice::from_ref(&device),
+                &mut |_| {},
+            )
+            .unwrap();
+            train(
+                &data,
+                &part,
+                &cfg(2),
+                false,
+                std::slice::from_ref(&device),
+                &mut |_| {},
+            )
+            .unwrap();
             // A fresh start on a run that has a checkpoint is refused.
-            assert!(train(&data, &part, &cfg(4), false, &device, &mut |_| {}).is_err());
-            let b = train(&data, &part, &cfg(4), true, &device, &mut |_| {}).unwrap();
+            assert!(
+                train(
+                    &data,
+                    &part,
+                    &cfg(4),
+                    false,
+                    std::slice::from_ref(&device),
+                    &mut |_| {}
+                )
+                .is_err()
+            );
+            let b = train(
+                &data,
+                &part,
+                &cfg(4),
+                true,
+                std::slice::from_ref(&device),
+                &mut |_| {},
+            )
+            .unwrap();
             assert_eq!(a.last.loss, b.last.loss, "{engine:?}");
             let (ca, cb) = (
                 Checkpoint::load(&full, &device).unwrap(),
@@ -571,6 +600,67 @@ mod tests {
             }
         }
         let _ = std::fs::remove_dir_all(data);
+    }
+
+    /// A run on two devices trains as a run on one (the split only reorders sums), and
+    /// its checkpoints are the same format: a run started on two devices resumes on one
+    /// and ends where a one-device run does.
+    #[test]
+    fn two_devices_train_as_one_and_resume_on_one() {
+        let data = tmp("data-dp");
+        circles(&data);
+        let one = vec![Device::flex().autodiff()];
+        let two = vec![Device::flex().autodiff(); 2];
+        let cfg = |epochs| TrainConfig {
+            engine: Engine::Burn,
+            shapes_per_batch: 2,
+            ..tiny(epochs)
+        };
+        let (a, b, c) = (tmp("dp-one"), tmp("dp-two"), tmp("dp-mixed"));
+        train(&data, &a, &cfg(4), false, &one, &mut |_| {}).unwrap();
+        train(&data, &b, &cfg(4), false, &two, &mut |_| {}).unwrap();
+        train(&data, &c, &cfg(2), false, &two, &mut |_| {}).unwrap();
+        train(&data, &c, &cfg(4), true, &one, &mut |_| {}).unwrap();
+        let log_a = read_log(&a.join("train_log.csv")).unwrap();
+        for run in [&b, &c] {
+            let log = read_log(&run.join("train_log.csv")).unwrap();
+            assert_eq!(log.len(), 4);
+            for (x, y) in log.iter().zip(&log_a) {
+                assert!(
+                    (x.loss - y.loss).abs() <= 1e-5 * y.loss,
+                    "{}: epoch {} loss {} against one device's {}",
+                    run.display(),
+                    x.epoch,
+                    x.loss,
+                    y.loss
+                );
+            }
+            let (ca, cb) = (
+                Checkpoint::load(&a, &one[0]).unwrap(),
+                Checkpoint::load(run, &one[0]).unwrap(),
+            );
+            let (pa, pb) = (ca.decoder.to_plain(), cb.decoder.to_plain());
+            for (la, lb) in pa.layers.iter().zip(&pb.layers) {
+                for (x, y) in la.w.iter().zip(&lb.w) {
+                    assert!((x - y).abs() < 1e-5, "weights {x} against {y}");
+                }
+            }
+            for (ra, rb) in ca.latents.rows().iter().zip(cb.latents.rows()) {
+                for (x, y) in ra.iter().zip(&rb) {
+                    assert!((x - y).abs() < 1e-5, "codes {x} against {y}");
+                }
+            }
+        }
+        // The fused engine computes on this CPU alone.
+        let fused = TrainConfig {
+            engine: Engine::Fused,
+            ..cfg(1)
+        };
+        let e = train(&data, &tmp("dp-fused"), &fused, false, &two, &mut |_| {}).unwrap_err();
+        assert!(e.to_string().contains("burn engine"), "{e}");
+        for d in [a, b, c, data] {
+            let _ = std::fs::remove_dir_all(d);
+        }
     }
 
     /// Both engines train the same: the fused step is only a faster way to the same
@@ -588,7 +678,15 @@ mod tests {
                 checkpoint_every: 10,
                 ..tiny(10)
             };
-            train(&data, &run, &cfg, false, &device, &mut |_| {}).unwrap();
+            train(
+                &data,
+                &run,
+                &cfg,
+                false,
+                std::slice::from_ref(&device),
+                &mut |_| {},
+            )
+            .unwrap();
             logs.push(read_log(&run.join("train_log.csv")).unwrap());
             let _ = std::fs::remove_dir_all(&run);
         }
@@ -625,7 +723,7 @@ mod tests {
             &run,
             &cfg,
             false,
-            &Device::flex().autodiff(),
+            &[Device::flex().autodiff()],
             &mut |_| {},
         )
         .unwrap();
@@ -646,7 +744,15 @@ mod tests {
         circles(&data);
         let run = tmp("nan");
         let device = Device::flex().autodiff();
-        train(&data, &run, &tiny(2), false, &device, &mut |_| {}).unwrap();
+        train(
+            &data,
+            &run,
+            &tiny(2),
+            false,
+            std::slice::from_ref(&device),
+            &mut |_| {},
+        )
+        .unwrap();
         // An absurd learning rate drives the Lipschitz bounds to softplus(c) = 0: log 0 = −∞.
         let wild = TrainConfig {
             epochs: 40,
@@ -661,7 +767,15 @@ mod tests {
             .unwrap(),
         )
         .unwrap();
-        let e = train(&data, &run, &wild, true, &device, &mut |_| {}).unwrap_err();
+        let e = train(
+            &data,
+            &run,
+            &wild,
+            true,
+            std::slice::from_ref(&device),
+            &mut |_| {},
+        )
+        .unwrap_err();
         assert!(
             matches!(
                 e,
@@ -683,7 +797,7 @@ mod tests {
                 ..wild.clone()
             },
             false,
-            &device,
+            std::slice::from_ref(&device),
             &mut |_| {},
         )
         .unwrap_err();
@@ -698,9 +812,16 @@ mod tests {
         let device = Device::flex().autodiff();
         let empty = tmp("empty");
         std::fs::create_dir_all(&empty).unwrap();
-        let e = train(&empty, &tmp("x"), &tiny(1), false, &device, &mut |_| {})
-            .unwrap_err()
-            .to_string();
+        let e = train(
+            &empty,
+            &tmp("x"),
+            &tiny(1),
+            false,
+            std::slice::from_ref(&device),
+            &mut |_| {},
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("manifest"), "{e}");
         let data = tmp("data3");
         circles(&data);
@@ -708,17 +829,31 @@ mod tests {
             decoder: DecoderConfig::new(3),
             ..tiny(1)
         };
-        let e = train(&data, &tmp("y"), &three, false, &device, &mut |_| {})
-            .unwrap_err()
-            .to_string();
+        let e = train(
+            &data,
+            &tmp("y"),
+            &three,
+            false,
+            std::slice::from_ref(&device),
+            &mut |_| {},
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("2D dataset"), "{e}");
         let zero = TrainConfig {
             decoder: DecoderConfig::new(2).with_layers(0),
             ..tiny(1)
         };
-        let e = train(&data, &tmp("z"), &zero, false, &device, &mut |_| {})
-            .unwrap_err()
-            .to_string();
+        let e = train(
+            &data,
+            &tmp("z"),
+            &zero,
+            false,
+            std::slice::from_ref(&device),
+            &mut |_| {},
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("layers"), "{e}");
         // An npz without `neg`.
         write_npz(
@@ -726,9 +861,16 @@ mod tests {
             &[("pos", &Array::new(vec![1, 3], vec![0.0, 0.0, 0.1]))],
         )
         .unwrap();
-        let e = train(&data, &tmp("w"), &tiny(1), false, &device, &mut |_| {})
-            .unwrap_err()
-            .to_string();
+        let e = train(
+            &data,
+            &tmp("w"),
+            &tiny(1),
+            false,
+            std::slice::from_ref(&device),
+            &mut |_| {},
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("neg") && e.contains("circle1.npz"), "{e}");
         let _ = std::fs::remove_dir_all(&data);
         let _ = std::fs::remove_dir_all(&empty);

@@ -24,16 +24,24 @@ pub struct TrainBenchOptions {
     pub steps: usize,
     /// What computes the gradients (the optimiser is burn's Adam either way).
     pub engine: Engine,
-    /// An autodiff device.
-    pub device: Device,
+    /// Autodiff devices: the first holds the model; with several, the burn engine
+    /// splits each step's shapes across them.
+    pub devices: Vec<Device>,
 }
 
 /// Training steps of SPEC §6 (16 shapes × 1024 samples, Lipschitz term, two Adams):
 /// ms per step after a first step that is reported apart.
 pub fn train_bench(a: &TrainBenchOptions) -> Result<serde_json::Value> {
-    let device = a.device.clone();
+    let Some(device) = a.devices.first().cloned() else {
+        return invalid!("devices: the list is empty");
+    };
     if a.steps == 0 {
         return invalid!("--steps must be at least 1");
+    }
+    if a.devices.len() > 1 && a.engine == Engine::Fused {
+        return invalid!(
+            "engine fused computes on this CPU alone; several devices need engine burn"
+        );
     }
     let cfg = match a.model {
         TrainSize::Mid3d => idrag_model::DecoderConfig::new(3),
@@ -67,7 +75,11 @@ pub fn train_bench(a: &TrainBenchOptions) -> Result<serde_json::Value> {
         let (terms, gw, gz) = match a.engine {
             Engine::Fused => fused.gradients(&decoder, &latents, batch, 0.1, 1e-4, &device),
             Engine::Burn => {
-                idrag_train::burn_gradients(&decoder, &latents, batch, 0.1, 1e-4, &device)
+                let loss = idrag_train::LossWeights {
+                    clamp: 0.1,
+                    code_reg: 1e-4,
+                };
+                idrag_train::batch_gradients(&decoder, &latents, batch, loss, &a.devices)
             }
         };
         decoder = ow.step(5e-4, decoder, gw);
@@ -82,6 +94,7 @@ pub fn train_bench(a: &TrainBenchOptions) -> Result<serde_json::Value> {
         "params": decoder.num_params(), "samples_per_step": n,
         "ms_per_step_median": median(&mut times[1..].to_vec()), "first_step_ms": first,
         "steps": a.steps, "last_loss": loss, "threads": rayon::current_num_threads(),
+        "devices": a.devices.len(),
     }))
 }
 
