@@ -740,6 +740,30 @@ fn messages_read_well_in_a_log() {
         "32",
     ]);
     assert!(!one.contains(" 1 iterations"), "{one}");
+    // The application names an input as the library knows it (`steps`, `shape`);
+    // the command line shows it as its flag, also inside a longer message.
+    let png = out.join("p.png");
+    for (args, says) in [
+        (
+            vec!["bench", "train", "--steps", "0"],
+            "Error: --steps must be at least 1",
+        ),
+        (
+            vec!["render", "--model", "checkpoints/glyphs"],
+            "--shape is missing",
+        ),
+        (
+            vec!["render", "--model", "circle", "--latent", "z.json"],
+            "--latent is for checkpoints",
+        ),
+    ] {
+        let mut args = args;
+        if args[0] == "render" {
+            args.extend(["--out", s(&png)]);
+        }
+        let err = fails(&args);
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -1940,7 +1964,9 @@ fn the_shipped_examples_run_from_an_empty_directory() {
     );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        !o.status.success() && err.contains("`--spec circle-grow`"),
+        !o.status.success()
+            && err.contains("--spec `examples/edits/circle-grow.json`")
+            && err.contains("the shipped example of that name is `circle-grow`"),
         "{err}"
     );
     // Each example's claim is tested where its figure is: the test sources name its file.

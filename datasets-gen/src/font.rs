@@ -2,7 +2,7 @@
 //! TrueType/OpenType file, normalised into the unit disc, with the exact distance to
 //! the outline and the sign of the non-zero winding rule.
 
-use crate::DatasetError;
+use crate::GenerateError;
 use crate::sampling::DistanceSource;
 use rand::{Rng, rngs::StdRng};
 use std::path::{Path, PathBuf};
@@ -257,12 +257,12 @@ impl Outline {
 }
 
 /// Loads the outline of `ch` from a TrueType/OpenType font file.
-pub fn load_glyph(path: &Path, ch: char) -> Result<Outline, DatasetError> {
-    let bad = |message: String| DatasetError::Font {
+pub fn load_glyph(path: &Path, ch: char) -> Result<Outline, GenerateError> {
+    let bad = |message: String| GenerateError::Font {
         path: path.into(),
         message,
     };
-    let data = idrag_sdf::read_file(path).map_err(|e| DatasetError::io(path, e))?;
+    let data = idrag_files::read_file(path).map_err(|e| GenerateError::io(path, e))?;
     let face = ttf_parser::Face::parse(&data, 0)
         .map_err(|e| bad(format!("not a TrueType/OpenType font ({e})")))?;
     let id = face
@@ -280,12 +280,12 @@ pub fn load_glyph(path: &Path, ch: char) -> Result<Outline, DatasetError> {
 }
 
 /// Every `.ttf`/`.otf` file under `dir` (recursively), sorted.
-pub fn font_files(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
+pub fn font_files(dir: &Path) -> Result<Vec<PathBuf>, GenerateError> {
     let mut out = Vec::new();
     let mut stack = vec![dir.to_path_buf()];
     while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).map_err(|e| DatasetError::io(&d, e))? {
-            let p = e.map_err(|e| DatasetError::io(&d, e))?.path();
+        for e in std::fs::read_dir(&d).map_err(|e| GenerateError::io(&d, e))? {
+            let p = e.map_err(|e| GenerateError::io(&d, e))?.path();
             if p.is_dir() {
                 stack.push(p);
             } else if p.extension().is_some_and(|x| {

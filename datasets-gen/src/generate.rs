@@ -2,12 +2,12 @@
 //! Each shape's `.npz` is written atomically and the manifest after it, so a killed
 //! run keeps every finished shape and a rerun skips them.
 
-use crate::DatasetError;
+use crate::GenerateError;
 use crate::font::{font_files, load_glyph};
-use crate::manifest::{Manifest, Normalisation, ShapeEntry};
-use crate::npz::write_npz;
 use crate::procedural::ProceduralSource;
 use crate::sampling::{DistanceSource, MeshSource, SampleConfig, sample};
+use idrag_dataset::write_npz;
+use idrag_dataset::{Manifest, Normalisation, ShapeEntry};
 use idrag_mesh::Mesh;
 use rand::{SeedableRng, rngs::StdRng};
 use std::collections::BTreeMap;
@@ -43,10 +43,10 @@ impl Default for GenerateOptions {
 /// Called after each shape: (done, total, name, skipped because already complete).
 pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, &str, bool);
 
-fn prepare(opts: &GenerateOptions, dim: u8, total: usize) -> Result<Manifest, DatasetError> {
+fn prepare(opts: &GenerateOptions, dim: u8, total: usize) -> Result<Manifest, GenerateError> {
     let limit = |l: idrag_limits::Limit, what: &str, v: usize| {
         l.check(what, v)
-            .map_err(|e| DatasetError::Invalid(e.to_string()))
+            .map_err(|e| GenerateError::Invalid(e.to_string()))
     };
     limit(idrag_limits::GEN_SAMPLES, "--samples", opts.samples)?;
     limit(
@@ -54,10 +54,10 @@ fn prepare(opts: &GenerateOptions, dim: u8, total: usize) -> Result<Manifest, Da
         "--resolution",
         opts.resolution,
     )?;
-    std::fs::create_dir_all(&opts.out).map_err(|e| DatasetError::io(&opts.out, e))?;
+    std::fs::create_dir_all(&opts.out).map_err(|e| GenerateError::io(&opts.out, e))?;
     // Probe that the directory is writable before any work.
     let probe = opts.out.join(".idrag-write-test");
-    std::fs::write(&probe, b"").map_err(|e| DatasetError::io(&opts.out, e))?;
+    std::fs::write(&probe, b"").map_err(|e| GenerateError::io(&opts.out, e))?;
     let _ = std::fs::remove_file(&probe);
     let shard = (!opts.shard.is_whole()).then_some(opts.shard);
     if opts.out.join("manifest.json").exists() {
@@ -66,24 +66,24 @@ fn prepare(opts: &GenerateOptions, dim: u8, total: usize) -> Result<Manifest, Da
             let part = |s: Option<crate::Shard>| {
                 s.map_or("the whole dataset".into(), |s| format!("part {s}"))
             };
-            return Err(DatasetError::Manifest {
-                path: opts.out.join("manifest.json"),
-                message: format!(
+            return Err(GenerateError::manifest(
+                &opts.out.join("manifest.json"),
+                format!(
                     "the directory holds {}, not {}; use another --out",
                     part(m.shard),
                     part(shard)
                 ),
-            });
+            ));
         }
         if m.dim != dim || m.samples_per_shape != opts.samples || m.seed != opts.seed {
-            return Err(DatasetError::Manifest {
-                path: opts.out.join("manifest.json"),
-                message: format!(
+            return Err(GenerateError::manifest(
+                &opts.out.join("manifest.json"),
+                format!(
                     "the directory holds a {}D dataset with {} samples per shape and seed {}; \
                      use another --out or the same settings to resume",
                     m.dim, m.samples_per_shape, m.seed
                 ),
-            });
+            ));
         }
         return Ok(m);
     }
@@ -99,7 +99,7 @@ fn complete(m: &Manifest, dir: &Path, name: &str) -> bool {
     m.find(name)
         .is_some_and(|e| match Manifest::checked_file(dir, e) {
             Ok(_) if e.crc32.is_some() => true,
-            Ok(path) => crate::npz::read_npz(&path).is_ok_and(|a| {
+            Ok(path) => idrag_dataset::read_npz(&path).is_ok_and(|a| {
                 a.get("pos")
                     .is_some_and(|p| p.shape.first() == Some(&e.pos))
                     && a.get("neg")
@@ -115,7 +115,7 @@ fn write_shape(
     mut entry: ShapeEntry,
     source: &dyn DistanceSource,
     seed: u64,
-) -> Result<(), DatasetError> {
+) -> Result<(), GenerateError> {
     let cfg = SampleConfig {
         samples: opts.samples,
         seed,
@@ -123,7 +123,7 @@ fn write_shape(
     };
     let s = sample(source, &cfg);
     if s.neg.shape[0] == 0 || s.pos.shape[0] == 0 {
-        return Err(DatasetError::Invalid(format!(
+        return Err(GenerateError::Invalid(format!(
             "`{}`: no sample is {} the shape ({} outside, {} inside): is it a closed surface?",
             entry.source.as_deref().unwrap_or(&entry.name),
             if s.neg.shape[0] == 0 {
@@ -146,7 +146,7 @@ fn write_shape(
     )?);
     manifest.shapes.retain(|e| e.name != entry.name);
     manifest.shapes.push(entry);
-    manifest.save(&opts.out)
+    Ok(manifest.save(&opts.out)?)
 }
 
 /// A per-shape seed derived from the run's seed, so shapes are independent of order.
@@ -161,10 +161,10 @@ pub fn generate_family(
     count: usize,
     opts: &GenerateOptions,
     progress: Progress,
-) -> Result<Manifest, DatasetError> {
+) -> Result<Manifest, GenerateError> {
     idrag_limits::GEN_COUNT
         .check("--count", count)
-        .map_err(|e| DatasetError::Invalid(e.to_string()))?;
+        .map_err(|e| GenerateError::Invalid(e.to_string()))?;
     let mut manifest = prepare(opts, model.dim, count)?;
     let builtin =
         idrag_shape::families::builtin(&model.name).is_ok_and(|b| b.to_json() == model.to_json());
@@ -226,14 +226,14 @@ pub fn generate_fonts(
     ch: char,
     opts: &GenerateOptions,
     progress: Progress,
-) -> Result<Manifest, DatasetError> {
+) -> Result<Manifest, GenerateError> {
     let files = if fonts.is_file() {
         vec![fonts.to_path_buf()]
     } else {
         font_files(fonts)?
     };
     if files.is_empty() {
-        return Err(DatasetError::Font {
+        return Err(GenerateError::Font {
             path: fonts.into(),
             message: "no .ttf or .otf files found".into(),
         });
@@ -282,18 +282,18 @@ pub fn generate_meshes(
     opts: &GenerateOptions,
     progress: Progress,
     warn: &mut dyn FnMut(String),
-) -> Result<Manifest, DatasetError> {
+) -> Result<Manifest, GenerateError> {
     let mut files = Vec::new();
     for p in inputs {
         if p.is_dir() {
             let mut v: Vec<PathBuf> = std::fs::read_dir(p)
-                .map_err(|e| DatasetError::io(p, e))?
+                .map_err(|e| GenerateError::io(p, e))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|f| f.extension().is_some_and(|x| x.eq_ignore_ascii_case("obj")))
                 .collect();
             v.sort();
             if v.is_empty() {
-                return Err(DatasetError::Invalid(format!(
+                return Err(GenerateError::Invalid(format!(
                     "`{}` has no .obj files",
                     p.display()
                 )));
@@ -318,7 +318,7 @@ pub fn generate_meshes(
         }
         let t = m
             .normalise_unit_ball()
-            .map_err(|e| DatasetError::Invalid(format!("`{}`: {e}", f.display())))?;
+            .map_err(|e| GenerateError::Invalid(format!("`{}`: {e}", f.display())))?;
         meshes.push((m, t));
     }
     let mut manifest = prepare(opts, 3, files.len())?;

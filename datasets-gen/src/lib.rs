@@ -4,9 +4,8 @@
 //! Sampling follows DeepSDF (SPEC §4): of `N` samples per shape, `47/50` lie near
 //! the surface (surface points drawn uniformly by area, each perturbed twice with
 //! Gaussian noise of variance 0.005 and 0.0005) and the rest are uniform in
-//! `[-1, 1]^D`. Each shape is one `.npz` with arrays `pos` (sdf ≥ 0) and `neg`
-//! (sdf < 0), rows `(x, y, z, sdf)` float32 (2D: `(x, y, sdf)`), and a
-//! `manifest.json` lists the shapes with their parameters and normalisation.
+//! `[-1, 1]^D`. The files are written in the dataset format of `idrag-dataset`
+//! (one `.npz` per shape and a `manifest.json`), which training reads.
 //!
 //! The distances are true Euclidean distances to the zero set. A procedural
 //! model's field is only a bound away from its primitives (CSG, blends, warps),
@@ -25,19 +24,16 @@
 
 mod font;
 mod generate;
-mod manifest;
-mod npz;
 mod procedural;
 mod sampling;
-mod shard;
 
 pub use font::{Outline, Segment, font_files, load_glyph};
 pub use generate::{GenerateOptions, Progress, generate_family, generate_fonts, generate_meshes};
-pub use manifest::{Manifest, ShapeEntry};
-pub use npz::{Array, read_npz, write_npz};
+pub use idrag_dataset::{
+    Array, DatasetError, Manifest, ShapeEntry, Shard, merge, read_npz, write_npz,
+};
 pub use procedural::ProceduralSource;
 pub use sampling::{DistanceSource, MeshSource, SampleConfig, Samples, sample};
-pub use shard::{Shard, merge};
 
 use std::path::{Path, PathBuf};
 
@@ -46,19 +42,11 @@ use std::path::{Path, PathBuf};
 /// `1e-3 + 2 %` tolerance of an independent computation (test in `procedural`).
 pub const DEFAULT_RESOLUTION: usize = 320;
 
-/// What can go wrong while making or reading a dataset.
+/// What can go wrong while making a dataset.
 #[derive(Debug, thiserror::Error)]
-pub enum DatasetError {
-    #[error("`{path}`: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("`{path}` is not a valid .npz sample file: {message}")]
-    Npz { path: PathBuf, message: String },
-    #[error("`{path}`: {message}")]
-    Manifest { path: PathBuf, message: String },
+pub enum GenerateError {
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
     #[error("font `{path}`: {message}")]
     Font { path: PathBuf, message: String },
     #[error(transparent)]
@@ -69,11 +57,29 @@ pub enum DatasetError {
     Invalid(String),
 }
 
-impl DatasetError {
-    pub(crate) fn io(path: &Path, source: std::io::Error) -> DatasetError {
-        DatasetError::Io {
-            path: path.into(),
-            source,
-        }
+impl GenerateError {
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> GenerateError {
+        DatasetError::io(path, source).into()
     }
+    pub(crate) fn manifest(path: &Path, message: String) -> GenerateError {
+        DatasetError::Manifest {
+            path: path.into(),
+            message,
+        }
+        .into()
+    }
+}
+
+/// The procedural model of a dataset's family: the dataset's own model file, or a
+/// built-in.
+pub fn family_model(
+    manifest: &Manifest,
+    family: &str,
+) -> Result<idrag_shape::Model, idrag_shape::ShapeError> {
+    if let Some(m) = &manifest.model
+        && m.get("name").and_then(|n| n.as_str()) == Some(family)
+    {
+        return idrag_shape::Model::from_json(&m.to_string());
+    }
+    idrag_shape::families::builtin(family)
 }

@@ -3,7 +3,7 @@
 //! onto the zero set by Newton steps, distances measured to that mesh and the
 //! sign taken from the field itself.
 
-use crate::DatasetError;
+use crate::GenerateError;
 use crate::sampling::DistanceSource;
 use idrag_mesh::{Bvh, Grid, Mesh, marching_cubes, marching_squares, sample_surface};
 use idrag_shape::Model;
@@ -23,37 +23,42 @@ pub struct ProceduralSource {
     segments: Vec<([f32; 2], [f32; 2])>,
 }
 
-/// Newton steps `x ← x − f ∇f / |∇f|²` (central differences in f64) onto the zero set.
+/// Four Newton steps ([`idrag_sdf::newton`], central differences in f64) onto the
+/// zero set, kept only when they improved the field and stayed local.
 fn project(model: &Model, theta: &[f64], p: [f32; 3], dim: usize) -> [f32; 3] {
-    let mut x = [p[0] as f64, p[1] as f64, p[2] as f64];
-    let f = |x: &[f64; 3]| model.eval_f64(theta, &x[..dim]);
-    let f0 = f(&x).abs();
-    let start = x;
-    for _ in 0..4 {
-        let v = f(&x);
+    let f = |x: &[f64]| model.eval_f64(theta, x);
+    let mut at = |x: &[f64]| {
         let h = 1e-6;
-        let mut g = [0.0; 3];
-        for k in 0..dim {
-            let (mut a, mut b) = (x, x);
-            a[k] += h;
-            b[k] -= h;
-            g[k] = (f(&a) - f(&b)) / (2.0 * h);
-        }
-        let g2: f64 = g.iter().map(|c| c * c).sum();
-        if g2 < 1e-12 {
-            break;
-        }
-        for k in 0..dim {
-            x[k] -= v * g[k] / g2;
-        }
-    }
-    // Keep the step only when it improved the field and stayed local.
-    let moved: f64 = (0..3)
-        .map(|k| (x[k] - start[k]).powi(2))
+        let grad = (0..dim)
+            .map(|k| {
+                let (mut a, mut b) = (x.to_vec(), x.to_vec());
+                a[k] += h;
+                b[k] -= h;
+                (f(&a) - f(&b)) / (2.0 * h)
+            })
+            .collect();
+        (f(x), grad)
+    };
+    let start: Vec<f64> = p[..dim].iter().map(|&v| v as f64).collect();
+    let steps = idrag_sdf::Newton {
+        steps: 4,
+        arrived: 0.0,
+        ..idrag_sdf::Newton::default()
+    };
+    let end = idrag_sdf::newton(&mut at, &start, &steps);
+    let moved = end
+        .x
+        .iter()
+        .zip(&start)
+        .map(|(a, b)| (a - b).powi(2))
         .sum::<f64>()
         .sqrt();
-    if f(&x).abs() < f0 && moved < 0.02 {
-        [x[0] as f32, x[1] as f32, x[2] as f32]
+    if end.value.abs() < f(&start).abs() && moved < 0.02 {
+        let mut q = p;
+        for k in 0..dim {
+            q[k] = end.x[k] as f32;
+        }
+        q
     } else {
         p
     }
@@ -65,9 +70,9 @@ impl ProceduralSource {
         model: &Model,
         theta: &[f64],
         resolution: usize,
-    ) -> Result<ProceduralSource, DatasetError> {
+    ) -> Result<ProceduralSource, GenerateError> {
         if theta.len() != model.params.len() {
-            return Err(DatasetError::Invalid(format!(
+            return Err(GenerateError::Invalid(format!(
                 "model `{}` has {} parameters, got {}",
                 model.name,
                 model.params.len(),
@@ -122,7 +127,7 @@ impl ProceduralSource {
             (m, Vec::new())
         };
         if surface.faces.is_empty() {
-            return Err(DatasetError::Invalid(format!(
+            return Err(GenerateError::Invalid(format!(
                 "model `{}` has no surface inside the domain for these parameters",
                 model.name
             )));

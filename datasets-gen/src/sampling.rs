@@ -5,7 +5,7 @@ use rand::{Rng, SeedableRng, rngs::StdRng};
 use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 
-use crate::npz::Array;
+use idrag_dataset::Array;
 
 /// Anything with a surface to sample and a signed distance to it.
 pub trait DistanceSource: Sync {

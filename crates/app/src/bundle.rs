@@ -2,7 +2,7 @@
 //! edit — `report.json`, `result.json`, `before.png`, `after.png` and, in 3D,
 //! `after.obj` — and the side-by-side comparison of the baseline and the full method.
 
-use crate::{Context, Editable, Result, invalid, with_field};
+use crate::{Context, Editable, Result, invalid, refuse, with_field};
 use idrag_drag::{ConstraintSpec, EditResult, EditSpec, Kind, Method, SolveOptions};
 use idrag_mesh::{MeshOptions, ZeroSet};
 use idrag_render::{Camera, Marker, MarkerKind, draw_markers, world_to_pixel};
@@ -26,7 +26,7 @@ pub fn edit_outputs(dir: &Path) -> Vec<PathBuf> {
 /// writing it would destroy what the command reads.
 pub fn refuse_overwriting(outputs: &[PathBuf], inputs: &[PathBuf]) -> Result<()> {
     for o in outputs {
-        if let Some(i) = inputs.iter().find(|i| idrag_sdf::same_file(o, i)) {
+        if let Some(i) = inputs.iter().find(|i| idrag_files::same_file(o, i)) {
             return invalid!(
                 "the output `{}` is the input `{}`: writing it would destroy it; choose another output",
                 o.display(),
@@ -109,19 +109,17 @@ pub fn spec_text(path: &Path) -> Result<(String, String)> {
             .and_then(|s| s.to_str())
             .and_then(crate::examples::example)
             .map_or(String::new(), |e| {
-                format!(
-                    "; the shipped example of that name is `--spec {}`",
-                    e.name()
-                )
+                format!("; the shipped example of that name is `{}`", e.name())
             });
         if path.symlink_metadata().is_err() {
-            return invalid!(
-                "no edit file `{}` and no shipped example of that name (`idrag examples` lists them){hint}",
+            return refuse!(
+                "spec",
+                "`{}`: no edit file and no shipped example of that name (`idrag examples` lists them){hint}",
                 path.display()
             );
         }
     }
-    let text = idrag_sdf::read_text(path)
+    let text = idrag_files::read_text(path)
         .with_context(|| format!("cannot read edit file `{}`", path.display()))?;
     Ok((text, format!("edit file `{}`", path.display())))
 }
@@ -188,7 +186,7 @@ pub fn save_png(img: &image::RgbImage, path: &Path) -> Result<()> {
         image::ImageFormat::Png,
     )
     .with_context(|| format!("cannot encode `{}`", path.display()))?;
-    idrag_sdf::write_atomic(path, &bytes)
+    idrag_files::write_atomic(path, &bytes)
         .with_context(|| format!("cannot write `{}`", path.display()))
 }
 
@@ -196,7 +194,7 @@ pub fn save_png(img: &image::RgbImage, path: &Path) -> Result<()> {
 pub fn save_json(v: &impl serde::Serialize, path: &Path) -> Result<()> {
     let text = serde_json::to_string_pretty(v)
         .with_context(|| format!("cannot encode `{}`", path.display()))?;
-    idrag_sdf::write_atomic(path, text.as_bytes())
+    idrag_files::write_atomic(path, text.as_bytes())
         .with_context(|| format!("cannot write `{}`", path.display()))
 }
 
@@ -232,10 +230,10 @@ struct Staging(PathBuf);
 
 impl Staging {
     fn new(dir: &Path) -> Result<Staging> {
-        idrag_sdf::sweep_temporaries(dir);
+        idrag_files::sweep_temporaries(dir);
         let path = dir.join(format!(
             ".bundle{}{}",
-            idrag_sdf::TEMP_MARK,
+            idrag_files::TEMP_MARK,
             std::process::id()
         ));
         let _ = std::fs::remove_dir_all(&path);
@@ -250,7 +248,7 @@ impl Staging {
         let entries = std::fs::read_dir(&self.0)
             .with_context(|| format!("cannot read `{}`", self.0.display()))?;
         for e in entries.flatten() {
-            let target = idrag_sdf::writable_target(&dir.join(e.file_name()))
+            let target = idrag_files::writable_target(&dir.join(e.file_name()))
                 .with_context(|| format!("cannot write into `{}`", dir.display()))?;
             std::fs::rename(e.path(), &target).with_context(|| {
                 format!("cannot move the new `{}` into place", target.display())

@@ -1,13 +1,13 @@
 //! Datasets and training runs as a front end starts them: which generator makes a
 //! dataset (a procedural family, fonts, meshes), and the training config a run
 //! uses (a config file or SPEC §5's defaults for the data's dimension, with
-//! overrides).
+//! overrides), and the run itself with its loss plot.
 
 use crate::device::DeviceSpec;
 use crate::source::load_procedural;
-use crate::{Context, Result, invalid};
+use crate::{Context, Result, invalid, refuse};
 use idrag_datasets_gen::{GenerateOptions, Manifest, Progress};
-use idrag_train::{Engine, TrainConfig};
+use idrag_train::{Engine, TrainConfig, TrainEvent, TrainSummary};
 use std::path::{Path, PathBuf};
 
 /// What a dataset is made from.
@@ -66,7 +66,7 @@ pub fn train_config(
         .dim as usize;
     let mut config = match file {
         Some(p) => {
-            let text = idrag_sdf::read_text(p)
+            let text = idrag_files::read_text(p)
                 .with_context(|| format!("cannot read config `{}`", p.display()))?;
             TrainConfig::from_json(&text, dim)
                 .with_context(|| format!("config `{}`", p.display()))?
@@ -147,17 +147,64 @@ pub fn check_resume(
         return Ok(());
     }
     let path = run.join("config.json");
-    let text = idrag_sdf::read_text(&path)
-        .with_context(|| format!("--resume: cannot read `{}`", path.display()))?;
+    let text = idrag_files::read_text(&path)
+        .with_context(|| format!("resume: cannot read `{}`", path.display()))?;
     let saved: TrainConfig =
-        serde_json::from_str(&text).with_context(|| format!("--resume: `{}`", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("resume: `{}`", path.display()))?;
     let differ = saved.differences(config);
     if !differ.is_empty() {
-        return invalid!(
-            "--resume continues `{}` with its own settings (only --epochs may change); the given ones differ (the run's → given): {}",
+        return refuse!(
+            "resume",
+            "continues `{}` with its own settings (only the epochs may change); the given ones differ (the run's → given): {}",
             run.display(),
             differ.join(", ")
         );
     }
     Ok(())
+}
+
+/// What a training run reads, writes and runs on.
+pub struct TrainRun<'a> {
+    /// The dataset directory.
+    pub data: &'a Path,
+    /// The run directory (config, checkpoints, `train_log.csv`, `loss.png`).
+    pub run: &'a Path,
+    pub config: &'a TrainConfig,
+    /// Continue the run in `run` from its last checkpoint.
+    pub resume: bool,
+    pub devices: &'a [burn::tensor::Device],
+}
+
+/// Trains ([`idrag_train::train`]) and draws `RUN/loss.png` from the run's log at
+/// each checkpoint. A plot that cannot be written does not stop the training: its
+/// error is returned once the run has ended, with the checkpoints kept.
+pub fn train(r: &TrainRun<'_>, on_event: &mut dyn FnMut(TrainEvent)) -> Result<TrainSummary> {
+    let mut plot_error = None;
+    let summary = idrag_train::train(r.data, r.run, r.config, r.resume, r.devices, &mut |ev| {
+        if matches!(ev, TrainEvent::Checkpoint { .. }) && plot_error.is_none() {
+            plot_error = plot_loss(r.run).err();
+        }
+        on_event(ev)
+    })
+    .with_context(|| {
+        format!(
+            "training on `{}` into `{}`",
+            r.data.display(),
+            r.run.display()
+        )
+    })?;
+    match plot_error {
+        Some(e) => Err(e),
+        None => Ok(summary),
+    }
+}
+
+/// `RUN/loss.png` from `RUN/train_log.csv`.
+fn plot_loss(run: &Path) -> Result<()> {
+    let rows = idrag_train::read_log(&run.join("train_log.csv"))?;
+    let curve = |f: fn(&idrag_train::EpochRecord) -> f64| {
+        rows.iter().map(|r| (r.epoch as f64, f(r))).collect()
+    };
+    let img = idrag_render::loss_plot(curve(|r| r.loss), curve(|r| r.l1));
+    crate::bundle::save_png(&img, &run.join("loss.png"))
 }

@@ -62,11 +62,11 @@ pub fn run_demo(
         o.glyphs.display().to_string(),
         0,
     ))
-    .map_err(|e| {
-        crate::AppError::Invalid(format!(
-            "the demo needs the glyph checkpoint `{}`: {e}",
+    .with_context(|| {
+        format!(
+            "the demo needs the glyph checkpoint `{}`",
             o.glyphs.display()
-        ))
+        )
     })?;
     let hit = |from: [f64; 2], dir: [f64; 2], what: &str| -> Result<[f64; 2]> {
         match surface_hit(

@@ -92,7 +92,7 @@ pub fn parse_devices(text: &str) -> Result<Vec<DeviceSpec>> {
         .map(|s| s.trim().parse())
         .collect::<Result<Vec<DeviceSpec>>>()?;
     if specs.is_empty() {
-        return Err(AppError::Invalid("devices: the list is empty".into()));
+        return Err(AppError::input("devices", "is an empty list"));
     }
     Ok(specs)
 }

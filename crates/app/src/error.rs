@@ -1,13 +1,46 @@
 //! The application layer's error: what went wrong, in words that name the input.
+//!
+//! Library errors stay typed ([`AppError::source`] is the library's own error), so a
+//! front end chooses how to show them by their [`ErrorKind`], never by their text,
+//! and an input the task refuses is named as the library knows it (`cases`,
+//! `out`): the command line shows it as its flag (`--cases`), the studio as is
+//! ([`AppError::naming`]).
 
 use std::error::Error as StdError;
 
-/// Why an application task failed. `Invalid` is a user's input the task refuses;
-/// `Context` wraps a library's typed error with what was being done.
+/// Why an application task failed.
 #[derive(Debug, thiserror::Error)]
 pub enum AppError {
+    /// One named input the task refuses: `{input} {message}`, e.g. `cases` and
+    /// "must be at least 1".
+    #[error("{input} {message}")]
+    Input {
+        input: &'static str,
+        message: String,
+    },
+    /// A refusal that is not about one input (a combination, a file's content).
     #[error("{0}")]
     Invalid(String),
+    #[error(transparent)]
+    Drag(#[from] idrag_drag::DragError),
+    #[error(transparent)]
+    Shape(#[from] idrag_shape::ShapeError),
+    #[error(transparent)]
+    Model(#[from] idrag_model::ModelError),
+    #[error(transparent)]
+    Mesh(#[from] idrag_mesh::MeshError),
+    #[error(transparent)]
+    Limit(#[from] idrag_limits::LimitError),
+    #[error(transparent)]
+    Dataset(#[from] idrag_datasets_gen::DatasetError),
+    #[error(transparent)]
+    Generate(#[from] idrag_datasets_gen::GenerateError),
+    #[error(transparent)]
+    Train(#[from] idrag_train::TrainError),
+    /// A bug: code that should not fail did (a caught panic); names what stopped.
+    #[error("{0} stopped on an internal error (a bug: please report it)")]
+    Internal(String),
+    /// A library's typed error with what was being done.
     #[error("{what}: {source}")]
     Context {
         what: String,
@@ -18,11 +51,108 @@ pub enum AppError {
 
 pub type Result<T, E = AppError> = std::result::Result<T, E>;
 
+/// What kind of failure an error is, for a front end to choose how to answer (the
+/// studio's HTTP status, an exit code).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// The input is wrong: a value, a file's content, a combination of options.
+    Input,
+    /// The numbers failed (a NaN energy, a diverged training): the input may be
+    /// right but the settings do not work for it.
+    Numerical,
+    /// Reading or writing a file failed.
+    Io,
+    /// A bug ([`AppError::Internal`]).
+    Internal,
+}
+
+impl AppError {
+    /// A refusal of the named input: `AppError::input("cases", "must be at least 1")`.
+    pub fn input(input: &'static str, message: impl Into<String>) -> AppError {
+        AppError::Input {
+            input,
+            message: message.into(),
+        }
+    }
+
+    pub fn kind(&self) -> ErrorKind {
+        use ErrorKind::*;
+        use idrag_datasets_gen::DatasetError as D;
+        use idrag_drag::DragError as G;
+        use idrag_mesh::MeshError as M;
+        use idrag_model::ModelError as O;
+        use idrag_train::TrainError as T;
+        let model = |e: &O| match e {
+            O::Io { .. } => Io,
+            O::Config(_) | O::File { .. } => Input,
+        };
+        let mesh = |e: &M| match e {
+            M::Io { .. } | M::Write { .. } => Io,
+            _ => Input,
+        };
+        let dataset = |e: &D| match e {
+            D::Io { .. } => Io,
+            _ => Input,
+        };
+        match self {
+            AppError::Input { .. }
+            | AppError::Invalid(_)
+            | AppError::Shape(_)
+            | AppError::Limit(_) => Input,
+            AppError::Internal(_) => Internal,
+            AppError::Drag(G::NonFinite { .. }) => Numerical,
+            AppError::Drag(_) => Input,
+            AppError::Model(e) => model(e),
+            AppError::Mesh(e) => mesh(e),
+            AppError::Dataset(e) => dataset(e),
+            AppError::Generate(e) => match e {
+                idrag_datasets_gen::GenerateError::Dataset(e) => dataset(e),
+                idrag_datasets_gen::GenerateError::Mesh(e) => mesh(e),
+                _ => Input,
+            },
+            AppError::Train(e) => match e {
+                T::Model(e) => model(e),
+                T::Dataset(e) => dataset(e),
+                T::NonFinite { .. } | T::Diverged { .. } => Numerical,
+                T::Io { .. } => Io,
+                _ => Input,
+            },
+            AppError::Context { source, .. } => {
+                if let Some(e) = source.downcast_ref::<AppError>() {
+                    e.kind()
+                } else if source.is::<std::io::Error>() {
+                    Io
+                } else {
+                    Input
+                }
+            }
+        }
+    }
+
+    /// The message with a named input shown as `name` shows it (the command line
+    /// passes `|i| format!("--{i}")`); other errors read as their `Display`.
+    pub fn naming(&self, name: impl Fn(&str) -> String) -> String {
+        match self {
+            AppError::Input { input, message } => format!("{} {message}", name(input)),
+            e => e.to_string(),
+        }
+    }
+}
+
 /// `Err(AppError::Invalid(..))` from a format string.
 #[macro_export]
 macro_rules! invalid {
     ($($t:tt)*) => {
         Err($crate::AppError::Invalid(format!($($t)*)))
+    };
+}
+
+/// `Err(AppError::input(name, ..))` from an input's name and a format string:
+/// `refuse!("cases", "must be at least 1")`.
+#[macro_export]
+macro_rules! refuse {
+    ($input:literal, $($t:tt)*) => {
+        Err($crate::AppError::input($input, format!($($t)*)))
     };
 }
 
@@ -47,22 +177,28 @@ impl<T, E: StdError + Send + Sync + 'static> Context<T> for std::result::Result<
     }
 }
 
-/// Library errors that already name their input pass through unchanged.
-macro_rules! pass_through {
-    ($($t:ty),*) => {$(
-        impl From<$t> for AppError {
-            fn from(e: $t) -> Self {
-                AppError::Invalid(e.to_string())
-            }
-        }
-    )*};
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn library_errors_keep_their_type_and_kind() {
+        let drag: AppError = idrag_drag::DragError::NonFinite { iteration: 3 }.into();
+        assert!(matches!(drag, AppError::Drag(_)));
+        assert_eq!(drag.kind(), ErrorKind::Numerical);
+        let io = std::fs::read("/nonexistent/idrag").context("cannot read `/nonexistent/idrag`");
+        let io = io.unwrap_err();
+        assert_eq!(io.kind(), ErrorKind::Io);
+        assert!(io.source().unwrap().is::<std::io::Error>());
+        let wrapped: Result<()> =
+            Err(AppError::input("cases", "must be at least 1")).context("bench drag");
+        assert_eq!(wrapped.unwrap_err().kind(), ErrorKind::Input);
+    }
+
+    #[test]
+    fn a_named_input_is_shown_as_the_front_end_names_it() {
+        let e = AppError::input("cases", "must be at least 1");
+        assert_eq!(e.to_string(), "cases must be at least 1");
+        assert_eq!(e.naming(|i| format!("--{i}")), "--cases must be at least 1");
+    }
 }
-pass_through!(
-    idrag_drag::DragError,
-    idrag_shape::ShapeError,
-    idrag_model::ModelError,
-    idrag_mesh::MeshError,
-    idrag_limits::LimitError,
-    idrag_datasets_gen::DatasetError,
-    idrag_train::TrainError
-);

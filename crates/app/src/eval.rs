@@ -5,7 +5,7 @@
 //! between two latent codes.
 
 use crate::bundle::{save_json, save_png, surface};
-use crate::{Context, Result, invalid};
+use crate::{Context, Result, invalid, refuse};
 use burn::tensor::Device;
 use idrag_datasets_gen::{Manifest, ShapeEntry};
 use idrag_mesh::{Mesh, MeshDistance, chamfer, iou_from_inside};
@@ -42,8 +42,7 @@ pub fn truth(manifest: &Manifest, entry: &ShapeEntry, dim: usize) -> Result<Box<
             Ok(Box::new(FnSdf::new(3, move |p| d.signed_distance(p))))
         }
         fam => {
-            let model = manifest
-                .family_model(fam)
+            let model = idrag_datasets_gen::family_model(manifest, fam)
                 .with_context(|| format!("shape `{}`", entry.name))?;
             let theta: Vec<f32> = model
                 .params
@@ -70,7 +69,7 @@ pub fn score(
     entry: &ShapeEntry,
 ) -> Result<f64> {
     let field = ShapeDecoder::new(net.clone(), code);
-    let (v, metric) = if net.dim() == 2 {
+    let (v, metric) = if net.dim == 2 {
         let v = decode_grid(&field, resolution);
         let n = resolution + 1;
         let h = 2.0 / resolution as f32;
@@ -278,7 +277,7 @@ pub fn interpolate(o: &InterpolateOptions) -> Result<Interpolation> {
         idrag_model::Checkpoint::load(&crate::shipped::locate(&o.checkpoint)?, &Device::flex())
             .context("loading the checkpoint")?;
     if o.steps < 2 {
-        return invalid!("--steps must be at least 2");
+        return refuse!("steps", "must be at least 2");
     }
     let (za, zb) = (ck.code(o.from)?, ck.code(o.to)?);
     std::fs::create_dir_all(&o.out)

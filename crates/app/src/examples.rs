@@ -256,7 +256,7 @@ pub fn write_examples(dir: &Path) -> Result<Vec<PathBuf>> {
         let folder = p.parent().unwrap_or(dir);
         std::fs::create_dir_all(folder)
             .with_context(|| format!("cannot create `{}`", folder.display()))?;
-        idrag_sdf::write_atomic(p, f.text.as_bytes())
+        idrag_files::write_atomic(p, f.text.as_bytes())
             .with_context(|| format!("cannot write `{}`", p.display()))?;
     }
     Ok(targets.into_iter().map(|(p, _)| p).collect())
@@ -330,7 +330,7 @@ impl Example {
             mesh_resolution: 96,
         };
         let comparison = compare_into(&model, &spec, &out, opts, progress)?;
-        idrag_sdf::write_atomic(&out.join("edit.json"), self.spec.text.as_bytes())
+        idrag_files::write_atomic(&out.join("edit.json"), self.spec.text.as_bytes())
             .with_context(|| format!("cannot write into `{}`", out.display()))?;
         Ok(comparison)
     }

@@ -1,7 +1,7 @@
 //! `idrag export`: a checkpoint's effective decoder weights and latent table in a
 //! format other tools read (`.safetensors` or `.npz`, see `idrag_train::export`).
 
-use crate::{Context, Result, invalid};
+use crate::{Context, Result, refuse};
 use std::path::Path;
 
 /// Writes the export of `checkpoint` to `out`; refuses another extension, an
@@ -12,13 +12,14 @@ pub fn export_checkpoint(
     force: bool,
 ) -> Result<idrag_train::ExportedDecoder> {
     if idrag_train::ExportFormat::of(out).is_none() {
-        return invalid!("--out `{}` must end in .safetensors or .npz", out.display());
-    }
-    if !force && out.exists() {
-        return invalid!(
-            "--out `{}` exists; pass --force to replace it",
+        return refuse!(
+            "out",
+            "`{}` must end in .safetensors or .npz",
             out.display()
         );
+    }
+    if !force && out.exists() {
+        return refuse!("out", "`{}` exists; replace it with force", out.display());
     }
     let parent = out.parent().filter(|p| !p.as_os_str().is_empty());
     if let (Some(dir), Ok(ck)) = (
@@ -26,8 +27,9 @@ pub fn export_checkpoint(
         std::fs::canonicalize(checkpoint),
     ) && dir.starts_with(&ck)
     {
-        return invalid!(
-            "--out `{}` is inside the checkpoint `{}`: write the export elsewhere",
+        return refuse!(
+            "out",
+            "`{}` is inside the checkpoint `{}`: write the export elsewhere",
             out.display(),
             checkpoint.display()
         );
@@ -36,7 +38,7 @@ pub fn export_checkpoint(
     // Through links and hard links too: `out` may name one of the checkpoint's files.
     crate::bundle::refuse_overwriting(&[out.to_path_buf()], &crate::bundle::files_of(&located))?;
     let ck = idrag_model::Checkpoint::load(&located, &burn::tensor::Device::flex())
-        .with_context(|| format!("--checkpoint `{}`", checkpoint.display()))?;
+        .with_context(|| format!("checkpoint `{}`", checkpoint.display()))?;
     let exported = idrag_train::ExportedDecoder::of(&ck);
     exported.write(out)?;
     Ok(exported)

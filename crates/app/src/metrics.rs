@@ -2,7 +2,7 @@
 //! normal consistency, volumetric IoU) or two 2D contours (Chamfer and the IoU of
 //! their inside regions), as `idrag mesh` writes them.
 
-use crate::{Result, invalid};
+use crate::{Result, invalid, refuse};
 use idrag_mesh::{
     Mesh, MeshDistance, chamfer, iou_from_inside, normal_consistency, uniform_points,
 };
@@ -35,7 +35,7 @@ pub fn compare_files(
     warn: &mut dyn FnMut(String),
 ) -> Result<serde_json::Value> {
     if o.samples == 0 {
-        return invalid!("--samples must be at least 1");
+        return refuse!("samples", "must be at least 1");
     }
     match (is_contour(&o.a), is_contour(&o.b)) {
         (true, true) => {

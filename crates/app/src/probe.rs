@@ -2,7 +2,7 @@
 //! curvatures (SPEC §2), on the field's own derivative path or, for a mesh, by
 //! finite differences of its signed distance.
 
-use crate::{Opened, Result, invalid, with_field};
+use crate::{Opened, Result, invalid, refuse, with_field};
 use idrag_field::{Field, Probe};
 
 /// Which derivatives a probe uses.
@@ -29,9 +29,9 @@ pub fn parse_point(s: &str) -> Result<Vec<f64>> {
     let v: std::result::Result<Vec<f64>, _> =
         s.split(',').map(|c| c.trim().parse::<f64>()).collect();
     match v {
-        Err(_) => invalid!("--point `{s}` is not X,Y or X,Y,Z"),
+        Err(_) => refuse!("point", "`{s}` is not X,Y or X,Y,Z"),
         Ok(v) if !v.iter().all(|x| x.is_finite()) => {
-            invalid!("--point `{s}` holds a NaN or infinite number")
+            refuse!("point", "`{s}` holds a NaN or infinite number")
         }
         Ok(v) => Ok(v),
     }
@@ -48,8 +48,9 @@ pub fn probe(opened: &Opened, points: &[String], path: ProbePath) -> Result<Prob
         .collect::<Result<_>>()?;
     for (s, p) in points.iter().zip(&parsed) {
         if p.len() != dim {
-            return invalid!(
-                "--point `{s}` has {} coordinates; the model is {dim}D",
+            return refuse!(
+                "point",
+                "`{s}` has {} coordinates; the model is {dim}D",
                 p.len()
             );
         }
@@ -58,8 +59,9 @@ pub fn probe(opened: &Opened, points: &[String], path: ProbePath) -> Result<Prob
     let report = match opened {
         Opened::Editable(e) => {
             if fast && !with_field!(e, f => f.has_fast_path()) {
-                return invalid!(
-                    "--path fast (forward-mode jets) is for checkpoints (decoders); use --path reference"
+                return refuse!(
+                    "path",
+                    "fast (forward-mode jets) is for checkpoints (decoders); use the reference path"
                 );
             }
             ProbeReport {

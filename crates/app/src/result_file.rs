@@ -1,7 +1,7 @@
 //! `result.json`: where an edit ended, in a form the next command reads back
 //! (`--params` for procedural models, `--latent` for checkpoints).
 
-use crate::{Context, Result, invalid};
+use crate::{Context, Result, invalid, refuse};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -27,7 +27,7 @@ pub enum ResultFile {
 impl ResultFile {
     /// Reads a result file; the error names the file and what it should hold.
     pub fn read(path: &Path) -> Result<ResultFile> {
-        let text = idrag_sdf::read_text(path)
+        let text = idrag_files::read_text(path)
             .with_context(|| format!("cannot read `{}`", path.display()))?;
         let value: serde_json::Value = serde_json::from_str(&text)
             .with_context(|| format!("`{}` is not JSON", path.display()))?;
@@ -46,8 +46,9 @@ impl ResultFile {
             ResultFile::Params { params, .. } => {
                 Ok(params.iter().map(|(k, v)| (k.clone(), *v)).collect())
             }
-            ResultFile::Latent { .. } => invalid!(
-                "--params `{}` holds a latent code; a checkpoint's result is read with --latent",
+            ResultFile::Latent { .. } => refuse!(
+                "params",
+                "`{}` holds a latent code; a checkpoint's result is read as a latent",
                 path.display()
             ),
         }

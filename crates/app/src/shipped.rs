@@ -64,7 +64,7 @@ pub fn locate(path: &Path) -> Result<PathBuf> {
             std::fs::create_dir_all(parent)
                 .with_context(|| format!("cannot create `{}`", parent.display()))?;
         }
-        idrag_sdf::write_atomic(&file, bytes)
+        idrag_files::write_atomic(&file, bytes)
             .with_context(|| format!("cannot write `{}`", file.display()))?;
     }
     match std::fs::rename(&tmp, &dir) {

@@ -7,7 +7,7 @@
 //! has a mesh case to refuse.
 
 use crate::result_file::ResultFile;
-use crate::{Context, Result, invalid};
+use crate::{Context, Result, invalid, refuse};
 use burn::tensor::Device;
 use idrag_field::{Field, NeuralField, ProceduralField};
 use idrag_mesh::{Mesh, MeshDistance};
@@ -142,14 +142,16 @@ pub fn open(source: &ModelSource) -> Result<Opened> {
         return Ok(Opened::Editable(open_checkpoint(source, path)?));
     }
     if source.shape.is_some() || source.latent.is_some() {
-        return invalid!(
-            "--shape and --latent are for checkpoints; `{}` is not a checkpoint directory",
+        let message = format!(
+            "is for checkpoints; `{}` is not a checkpoint directory",
             source.model
         );
+        let input = ["shape", "latent"][usize::from(source.shape.is_none())];
+        return Err(crate::AppError::input(input, message));
     }
     if source.model.to_ascii_lowercase().ends_with(".obj") {
         let (mesh, _) =
-            Mesh::load_obj(path).with_context(|| format!("--model `{}`", source.model))?;
+            Mesh::load_obj(path).with_context(|| format!("model `{}`", source.model))?;
         return Ok(Opened::Mesh(Box::new(MeshModel {
             path: path.into(),
             distance: MeshDistance::new(&mesh),
@@ -180,19 +182,21 @@ pub fn open_editable(source: &ModelSource) -> Result<Editable> {
 
 fn open_checkpoint(source: &ModelSource, run: &Path) -> Result<Editable> {
     if !source.params.is_empty() || source.params_file.is_some() {
-        return invalid!(
-            "--param/--params are for procedural models; a checkpoint takes --shape or --latent"
-        );
+        let input = ["param", "params"][usize::from(source.params.is_empty())];
+        let message =
+            "is for procedural models; a checkpoint is opened at a shape or a latent code";
+        return Err(crate::AppError::input(input, message));
     }
     let ck = idrag_model::Checkpoint::load(run, &Device::flex())
-        .with_context(|| format!("--model `{}`", run.display()))?;
+        .with_context(|| format!("model `{}`", run.display()))?;
     let code: Vec<f32> = match (source.shape, &source.latent) {
-        (Some(_), Some(_)) => return invalid!("give --shape or --latent, not both"),
+        (Some(_), Some(_)) => return refuse!("latent", "is given with a shape; give one of them"),
         (Some(i), None) => ck.code(i)?,
         (None, Some(f)) => idrag_model::read_latent(f, ck.config.latent)?,
         (None, None) => {
-            return invalid!(
-                "`{}` is a checkpoint of {} shapes: choose one with --shape INDEX (0..{}) or --latent FILE.json",
+            return refuse!(
+                "shape",
+                "is missing: `{}` is a checkpoint of {} shapes; choose one (0..{}) or give a latent file",
                 run.display(),
                 ck.latents.len(),
                 ck.latents.len()
@@ -214,14 +218,17 @@ pub fn parse_params(raw: &[String]) -> Result<Vec<(String, f64)>> {
     let mut out: Vec<(String, f64)> = Vec::new();
     for s in raw {
         let Some((n, v)) = s.split_once('=') else {
-            return invalid!("--param `{s}` is not of the form NAME=VALUE");
+            return refuse!("param", "`{s}` is not of the form NAME=VALUE");
         };
         let Ok(v) = v.trim().parse::<f64>() else {
-            return invalid!("--param `{s}`: `{v}` is not a number");
+            return refuse!("param", "`{s}`: `{v}` is not a number");
         };
         let n = n.trim().to_string();
         if let Some((_, old)) = out.iter().find(|(m, _)| *m == n) {
-            return invalid!("--param `{n}` is given twice ({old} and {v}); give it once");
+            return refuse!(
+                "param",
+                "`{n}` is given twice ({old} and {v}); give it once"
+            );
         }
         out.push((n, v));
     }
@@ -231,7 +238,7 @@ pub fn parse_params(raw: &[String]) -> Result<Vec<(String, f64)>> {
 /// A built-in model by name, or a model file (`.json`).
 pub fn load_procedural(spec: &str) -> Result<Model> {
     if spec.ends_with(".json") || Path::new(spec).is_file() {
-        let text = idrag_sdf::read_text(Path::new(spec))
+        let text = idrag_files::read_text(Path::new(spec))
             .with_context(|| format!("cannot read model file `{spec}`"))?;
         return Model::from_json(&text).with_context(|| format!("model file `{spec}`"));
     }

@@ -178,7 +178,7 @@ pub fn bench(c: BenchCommand) -> Result<()> {
                 resolutions: a.resolutions,
                 no_dense: a.no_dense,
             };
-            (a.json, bench::mesh_bench(&o)?)
+            (a.json, serde_json::to_value(bench::mesh_bench(&o)?)?)
         }
         BenchCommand::Edit(a) => {
             let o = bench::EditBenchOptions {
@@ -189,7 +189,9 @@ pub fn bench(c: BenchCommand) -> Result<()> {
                 path: a.path.into(),
             };
             let pb = bar(a.iterations as u64, "editing");
-            let v = bench::edit_bench(&o, &mut |i, _| pb.set_position(i as u64))?;
+            let v = serde_json::to_value(bench::edit_bench(&o, &mut |i, _| {
+                pb.set_position(i as u64)
+            })?)?;
             pb.finish_and_clear();
             (a.json, v)
         }
@@ -207,7 +209,7 @@ pub fn bench(c: BenchCommand) -> Result<()> {
                     idrag_app::data::open_devices(&a.devices)?
                 },
             };
-            (a.json, bench::train_bench(&o)?)
+            (a.json, serde_json::to_value(bench::train_bench(&o)?)?)
         }
         BenchCommand::Derivatives(a) => {
             let o = bench::DerivativesBenchOptions {
@@ -217,14 +219,14 @@ pub fn bench(c: BenchCommand) -> Result<()> {
                 points: a.points,
                 repeats: a.repeats,
             };
-            (a.json, bench::derivatives_bench(&o)?)
+            (a.json, serde_json::to_value(bench::derivatives_bench(&o)?)?)
         }
         BenchCommand::Drag(a) => return drag(a),
         BenchCommand::NeuralDrag(a) => return neural_drag(a),
         BenchCommand::Live(a) => {
             let mut source = idrag_app::ModelSource::named(a.model);
             source.shape = a.shape;
-            let doc = idrag_studio::Opened::open(&source)?;
+            let doc = idrag_studio::ModelDocument::open(&source)?;
             let o = idrag_studio::live::LiveBenchOptions {
                 origin: a.origin,
                 length: a.length,
@@ -233,7 +235,7 @@ pub fn bench(c: BenchCommand) -> Result<()> {
             };
             (
                 a.json,
-                idrag_studio::live::live_bench(&doc, &o).map_err(anyhow::Error::msg)?,
+                serde_json::to_value(idrag_studio::live::live_bench(&doc, &o)?)?,
             )
         }
     };
@@ -296,9 +298,8 @@ pub fn drag(a: BenchDrag) -> Result<()> {
     if a.json {
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        let strata = v["strata"].as_object().into_iter().flatten();
-        let strata = strata.map(|(k, s)| (k.as_str(), s));
-        for (name, s) in [("overall", &v["overall"])].into_iter().chain(strata) {
+        let strata = v.strata.iter().map(|(k, s)| (*k, s));
+        for (name, s) in [("overall", &v.overall)].into_iter().chain(strata) {
             println!("{:<20} {}", name.replace('_', " "), summary_line(s));
         }
     }
@@ -341,8 +342,8 @@ pub fn neural_drag(a: BenchNeuralDrag) -> Result<()> {
     if a.json {
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        println!("summary     {}", v["summary"]);
-        println!("local shape {}", v["local_shape"]);
+        println!("summary     {}", serde_json::to_value(&v.summary)?);
+        println!("local shape {}", serde_json::to_value(&v.local_shape)?);
     }
     Ok(())
 }

@@ -34,11 +34,24 @@ pub fn main() -> std::process::ExitCode {
 
 /// `Error: …` and, below it, the causes a reader has not read yet: the library
 /// errors quote their sources, which anyhow's report would repeat line by line.
+/// An input the application refuses by its name (`cases`) is shown as its flag
+/// (`--cases`), also where a context quotes it.
 pub fn report(e: &anyhow::Error) -> String {
-    let mut read = e.to_string();
+    let flags: Vec<(String, String)> = e
+        .chain()
+        .filter_map(|c| c.downcast_ref::<idrag_app::AppError>())
+        .filter(|a| matches!(a, idrag_app::AppError::Input { .. }))
+        .map(|a| (a.to_string(), a.naming(flag)))
+        .collect();
+    let shown = |c: &(dyn std::error::Error + 'static)| {
+        flags
+            .iter()
+            .fold(c.to_string(), |text, (lib, cli)| text.replace(lib, cli))
+    };
+    let mut read = shown(e.as_ref());
     let mut out = format!("Error: {read}");
     let mut causes = Vec::new();
-    for cause in e.chain().skip(1).map(|c| c.to_string()) {
+    for cause in e.chain().skip(1).map(shown) {
         if !read.contains(&cause) {
             read.push('\n');
             read.push_str(&cause);
@@ -55,10 +68,30 @@ pub fn report(e: &anyhow::Error) -> String {
     out
 }
 
+/// The flag of an application input: `cases` → `--cases`, `max_points` → `--max-points`.
+fn flag(input: &str) -> String {
+    format!("--{}", input.replace('_', "-"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::report;
     use anyhow::Context;
+
+    #[test]
+    fn a_refused_input_is_named_by_its_flag() {
+        let e: anyhow::Error = idrag_app::AppError::input("cases", "must be at least 1").into();
+        assert_eq!(report(&e), "Error: --cases must be at least 1");
+        let wrapped: anyhow::Result<()> = Err(idrag_app::AppError::input(
+            "max_points",
+            "must be at least 1",
+        ))
+        .context("bench mesh");
+        assert_eq!(
+            report(&wrapped.unwrap_err()),
+            "Error: bench mesh\n\nCaused by:\n    --max-points must be at least 1"
+        );
+    }
 
     #[test]
     fn a_report_names_each_cause_once() {

@@ -4,7 +4,7 @@
 use crate::fields::FieldArgs;
 use anyhow::{Context, Result};
 use clap::Args;
-use idrag_studio::{Document, Opened, Studio};
+use idrag_studio::{Document, ModelDocument, Studio};
 use std::io::Write;
 use std::net::{Ipv4Addr, SocketAddr};
 use std::sync::Arc;
@@ -21,7 +21,7 @@ pub struct StudioArgs {
 }
 
 pub fn studio(a: StudioArgs) -> Result<()> {
-    let opened = Opened::open(&a.field.source())?;
+    let opened = ModelDocument::open(&a.field.source())?;
     let describe = opened.describe();
     let studio = Studio::new(Arc::new(opened));
     let addr = SocketAddr::from((Ipv4Addr::LOCALHOST, a.port));

@@ -2,7 +2,7 @@
 
 use crate::commands::{ReconstructArgs, TrainArgs};
 use crate::progress::{Bars, bar};
-use anyhow::{Context, Result};
+use anyhow::Result;
 use idrag_app::data::TrainOverrides;
 use idrag_app::reconstruct::{DatasetReconstructOptions, ReconstructOptions};
 use idrag_train::{ReconstructConfig, TrainEvent};
@@ -34,8 +34,21 @@ pub fn train(a: TrainArgs) -> Result<()> {
     }
     let pb = bar(config.epochs as u64, "training");
     let (mut steps, mut first) = (1, 0);
-    let summary = idrag_train::train(&a.data, &a.out, &config, a.resume, &devices, &mut |ev| match ev {
-        TrainEvent::Start { first_epoch, epochs, steps_per_epoch, shapes, params } => {
+    let run = idrag_app::data::TrainRun {
+        data: &a.data,
+        run: &a.out,
+        config: &config,
+        resume: a.resume,
+        devices: &devices,
+    };
+    let summary = idrag_app::data::train(&run, &mut |ev| match ev {
+        TrainEvent::Start {
+            first_epoch,
+            epochs,
+            steps_per_epoch,
+            shapes,
+            params,
+        } => {
             (steps, first) = (steps_per_epoch, first_epoch);
             pb.set_length(epochs as u64);
             pb.set_position(first_epoch as u64);
@@ -43,18 +56,29 @@ pub fn train(a: TrainArgs) -> Result<()> {
                 "{shapes} shapes, {params} weights, {steps_per_epoch} steps per epoch, epochs {first_epoch}..{epochs}"
             ));
         }
-        TrainEvent::Step { epoch, step, loss, samples_per_second } => {
-            pb.set_message(format!("e{} {}/{steps} loss {loss:.5} {samples_per_second:.0}/s", epoch + 1, step + 1));
+        TrainEvent::Step {
+            epoch,
+            step,
+            loss,
+            samples_per_second,
+        } => {
+            pb.set_message(format!(
+                "e{} {}/{steps} loss {loss:.5} {samples_per_second:.0}/s",
+                epoch + 1,
+                step + 1
+            ));
         }
         TrainEvent::Epoch(r) => {
             pb.set_position(r.epoch as u64);
-            pb.set_message(format!("loss {:.5} L1 {:.5} {:.0}/s", r.loss, r.l1, r.samples_per_second));
+            pb.set_message(format!(
+                "loss {:.5} L1 {:.5} {:.0}/s",
+                r.loss, r.l1, r.samples_per_second
+            ));
         }
         TrainEvent::Checkpoint { epoch, dir } => {
             pb.println(format!("epoch {epoch}: checkpoint {}", dir.display()));
         }
-    })
-    .with_context(|| format!("training on `{}` into `{}`", a.data.display(), a.out.display()))?;
+    })?;
     pb.finish_and_clear();
     let ran = summary.epochs.saturating_sub(first);
     let resumed = if first > 0 {

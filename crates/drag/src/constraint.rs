@@ -6,6 +6,7 @@ use crate::spec::{ConstraintSpec, EditSpec, TermsSpec};
 use idrag_field::Field;
 use idrag_field::curvature::{curvatures, normal};
 use idrag_field::reference::derivatives;
+use idrag_sdf::NewtonEnd;
 use serde::Serialize;
 
 /// Which constraint (SPEC §3).
@@ -91,9 +92,10 @@ const ARRIVED: f64 = 1e-10;
 /// Below this `|∇f|` there is no direction to the surface (a centre, a crease).
 const FLAT: f64 = 1e-6;
 
-/// Newton steps onto the surface, along `dir` if given, else along `∇f`, each aimed
-/// at `f = ±AIM` and halved while it would cross the surface. An error when a step
-/// has no direction, leaves the neighbourhood, or 50 steps do not arrive.
+/// Newton steps onto the surface ([`idrag_sdf::newton`]), along `dir` if given,
+/// else along `∇f`, each aimed at `f = ±AIM` and halved while it would cross the
+/// surface. An error when a step has no direction, leaves the neighbourhood, or 50
+/// steps do not arrive.
 pub(crate) fn project<F: Field>(
     field: &F,
     theta: &[f64],
@@ -101,59 +103,43 @@ pub(crate) fn project<F: Field>(
     dir: Option<&[f64]>,
     name: &str,
 ) -> Result<Vec<f64>, DragError> {
-    let at = |x: &Vec<f64>| derivatives(field, theta, std::slice::from_ref(x)).remove(0);
-    let fail = |message: String| DragError::Constraint {
+    let mut at = |x: &[f64]| {
+        let d = derivatives(field, theta, &[x.to_vec()]).remove(0);
+        (d.value, d.grad)
+    };
+    let steps = idrag_sdf::Newton {
+        steps: 50,
+        arrived: ARRIVED,
+        flat: FLAT,
+        along: dir,
+        aim: AIM,
+        keep_side: true,
+        within: 2.0 * NEAR_SURFACE,
+    };
+    let end = idrag_sdf::newton(&mut at, p, &steps);
+    let (x, f) = (&end.x, end.value);
+    let message = match end.end {
+        NewtonEnd::Arrived => return Ok(end.x),
+        NewtonEnd::Flat => format!(
+            "{p:?} cannot be projected onto the surface: at {x:?} |∇f| = {:.1e} (a centre or a crease of the field) and |f| = {:.4}",
+            end.slope(),
+            f.abs()
+        ),
+        NewtonEnd::Tangent => "the direction is tangent to the surface".into(),
+        NewtonEnd::NotFinite => {
+            format!("{p:?} cannot be projected onto the surface: the field is not finite at {x:?}")
+        }
+        NewtonEnd::Left => format!(
+            "{p:?} cannot be projected onto the surface: the Newton steps left its neighbourhood (at {x:?}, f = {f:.4})"
+        ),
+        NewtonEnd::Steps => {
+            format!("{p:?} did not reach the surface in 50 Newton steps (at {x:?}, f = {f:.2e})")
+        }
+    };
+    Err(DragError::Constraint {
         at: name.into(),
         message,
-    };
-    let mut x = p.to_vec();
-    let mut d = at(&x);
-    let side = d.value.signum();
-    for _ in 0..50 {
-        let g = d.grad.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if d.value.abs() / g.max(1e-300) <= ARRIVED {
-            return Ok(x);
-        }
-        if g < FLAT {
-            return Err(fail(format!(
-                "{p:?} cannot be projected onto the surface: at {x:?} |∇f| = {g:.1e} (a centre or a crease of the field) and |f| = {:.4}",
-                d.value.abs()
-            )));
-        }
-        let (u, slope): (Vec<f64>, f64) = match dir {
-            Some(u) => (u.to_vec(), d.grad.iter().zip(u).map(|(a, b)| a * b).sum()),
-            None => (d.grad.iter().map(|v| v / g).collect(), g),
-        };
-        if slope.abs() < 1e-12 {
-            return Err(fail("the direction is tangent to the surface".into()));
-        }
-        let mut t = (d.value - side * AIM) / slope;
-        for halvings in 0..40 {
-            let next: Vec<f64> = x.iter().zip(&u).map(|(xi, ui)| xi - t * ui).collect();
-            let dn = at(&next);
-            if dn.value * side >= 0.0 || halvings == 39 {
-                (x, d) = (next, dn);
-                break;
-            }
-            t *= 0.5;
-        }
-        if x.iter()
-            .zip(p)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f64>()
-            .sqrt()
-            > 2.0 * NEAR_SURFACE
-        {
-            return Err(fail(format!(
-                "{p:?} cannot be projected onto the surface: the Newton steps left its neighbourhood (at {x:?}, f = {:.4})",
-                d.value
-            )));
-        }
-    }
-    Err(fail(format!(
-        "{p:?} did not reach the surface in 50 Newton steps (at {x:?}, f = {:.2e})",
-        d.value
-    )))
+    })
 }
 
 /// A point within `CREASE_STEP` of `p` along an axis, still on the surface, whose

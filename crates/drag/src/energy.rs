@@ -11,7 +11,7 @@ use idrag_field::Field;
 use idrag_field::curvature::{curvatures, normal};
 use idrag_field::dual::Dual;
 use idrag_field::reference::{jet, split_theta_as};
-use idrag_field::tensor::T;
+use idrag_field::tensor::TensorBatch;
 use idrag_shape::Real;
 use serde::Serialize;
 
@@ -132,7 +132,7 @@ pub fn evaluate<F: Field>(
         .map(|t| L1::float_set_require_grad(t, true))
         .collect();
     let col = |f: &dyn Fn(usize) -> f64| {
-        T::<L1>::from_f64(&(0..m).map(f).collect::<Vec<_>>(), &dev, dtype)
+        TensorBatch::<L1>::from_f64(&(0..m).map(f).collect::<Vec<_>>(), &dev, dtype)
     };
     let x: Vec<FloatTensor<L1>> = (0..dim)
         .map(|c| L1::float_set_require_grad(col(&|i| xs[i][c]).0, true))
@@ -143,9 +143,9 @@ pub fn evaluate<F: Field>(
             .unwrap_or_else(|| jet::<Flex, F>(field, &th, &x)),
         false => jet::<Flex, F>(field, &th, &x),
     };
-    let f = T(j.value);
-    let g: Vec<T<L1>> = j.grad.into_iter().map(T).collect();
-    let h: Vec<T<L1>> = j.hess.into_iter().map(T).collect();
+    let f = TensorBatch(j.value);
+    let g: Vec<TensorBatch<L1>> = j.grad.into_iter().map(TensorBatch).collect();
+    let h: Vec<TensorBatch<L1>> = j.hess.into_iter().map(TensorBatch).collect();
     let targets = Targets {
         f0: col(&|i| constraints[i].f0),
         n0: (0..dim).map(|c| col(&|i| constraints[i].n0[c])).collect(),
@@ -160,10 +160,10 @@ pub fn evaluate<F: Field>(
     let w = |t: usize| col(&|i| weights(&constraints[i], baseline)[t]);
     let total = w(0) * e_l.clone() + w(1) * e_o.clone() + w(2) * e_t.clone() + w(3) * e_k.clone();
     let total = L1::float_sum(total.0);
-    let read = |t: &T<L1>| T::<Flex>(L1::inner(t.0.clone())).to_f64();
+    let read = |t: &TensorBatch<L1>| TensorBatch::<Flex>(L1::inner(t.0.clone())).to_f64();
     let (vl, vo, vt, vk) = (read(&e_l), read(&e_o), read(&e_t), read(&e_k));
     let values = read(&f);
-    let per_point = |cols: &[T<L1>]| -> Vec<Vec<f64>> {
+    let per_point = |cols: &[TensorBatch<L1>]| -> Vec<Vec<f64>> {
         let cols: Vec<Vec<f64>> = cols.iter().map(read).collect();
         (0..m)
             .map(|i| cols.iter().map(|c| c[i]).collect())
@@ -171,12 +171,12 @@ pub fn evaluate<F: Field>(
     };
     let (gradients, hessians) = (per_point(&g), per_point(&h));
     let kv: Vec<Vec<f64>> = k.iter().map(read).collect();
-    let energy = T::<Flex>(L1::inner(total.clone())).to_f64()[0];
+    let energy = TensorBatch::<Flex>(L1::inner(total.clone())).to_f64()[0];
     let grads = L1::backward(total);
     let mut grad_theta = Vec::with_capacity(theta.len());
     for (t, len) in th.iter().zip(field.theta_split()) {
         match L1::grad(t, &grads) {
-            Some(g) => grad_theta.extend(T::<Flex>(g).to_f64()),
+            Some(g) => grad_theta.extend(TensorBatch::<Flex>(g).to_f64()),
             None => grad_theta.extend(std::iter::repeat_n(0.0, len)),
         }
     }
@@ -184,7 +184,7 @@ pub fn evaluate<F: Field>(
         .iter()
         .map(|c| {
             L1::grad(c, &grads)
-                .map(|g| T::<Flex>(g).to_f64())
+                .map(|g| TensorBatch::<Flex>(g).to_f64())
                 .unwrap_or(vec![0.0; m])
         })
         .collect();
@@ -349,7 +349,10 @@ pub fn residuals<F: Field>(
             .collect();
         let x: Vec<FloatTensor<L1>> = (0..dim)
             .map(|c| {
-                L1::float_set_require_grad(T::<L1>::from_f64(&[xs[i][c]], &dev, dtype).0, true)
+                L1::float_set_require_grad(
+                    TensorBatch::<L1>::from_f64(&[xs[i][c]], &dev, dtype).0,
+                    true,
+                )
             })
             .collect();
         let j = match fast {
@@ -358,14 +361,14 @@ pub fn residuals<F: Field>(
                 .unwrap_or_else(|| jet::<Flex, F>(field, &th, &x)),
             false => jet::<Flex, F>(field, &th, &x),
         };
-        let f = T(j.value);
-        let g: Vec<T<L1>> = j.grad.into_iter().map(T).collect();
-        let h: Vec<T<L1>> = j.hess.into_iter().map(T).collect();
+        let f = TensorBatch(j.value);
+        let g: Vec<TensorBatch<L1>> = j.grad.into_iter().map(TensorBatch).collect();
+        let h: Vec<TensorBatch<L1>> = j.hess.into_iter().map(TensorBatch).collect();
         let c = &constraints[i];
         let r = residual_terms(&f, &g, &h, &targets_of(c, &f), weights(c, baseline));
         (th, x, r)
     };
-    let read = |t: &FloatTensor<L1>| T::<Flex>(L1::inner(t.clone())).to_f64()[0];
+    let read = |t: &FloatTensor<L1>| TensorBatch::<Flex>(L1::inner(t.clone())).to_f64()[0];
     let mut out = Residuals::default();
     for i in 0..constraints.len() {
         let (_, _, r) = graph(i);
@@ -381,13 +384,15 @@ pub fn residuals<F: Field>(
             let grads = L1::backward(r[k].0.clone());
             for (t, len) in th.iter().zip(field.theta_split()) {
                 match L1::grad(t, &grads) {
-                    Some(g) => out.d_theta.extend(T::<Flex>(g).to_f64()),
+                    Some(g) => out.d_theta.extend(TensorBatch::<Flex>(g).to_f64()),
                     None => out.d_theta.extend(std::iter::repeat_n(0.0, len)),
                 }
             }
             for c in &x {
                 let g = match constraints[i].kind {
-                    Kind::Floating => L1::grad(c, &grads).map_or(0.0, |g| T::<Flex>(g).to_f64()[0]),
+                    Kind::Floating => {
+                        L1::grad(c, &grads).map_or(0.0, |g| TensorBatch::<Flex>(g).to_f64()[0])
+                    }
                     _ => 0.0,
                 };
                 out.d_x.push(g);

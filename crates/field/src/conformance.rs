@@ -4,7 +4,7 @@
 
 use crate::curvature::curvatures;
 use crate::reference::{derivatives, jet, point_columns, split_theta};
-use crate::tensor::T;
+use crate::tensor::TensorBatch;
 use crate::{Field, NeuralField, ProceduralField, probe};
 use burn_autodiff::Autodiff;
 use burn_backend::{AutodiffBackend, FloatDType, ops::FloatTensorOps, tensor::FloatTensor};
@@ -41,20 +41,20 @@ fn energy_and_grad<F: Field>(f: &F, theta: &[f64], points: &[Vec<f64>]) -> (f64,
         .collect();
     let xs = point_columns::<L1>(points, f.dim(), &dev, FloatDType::F64);
     let j = jet::<Flex, F>(f, &th, &xs);
-    let g: Vec<T<L1>> = j.grad.into_iter().map(T).collect();
-    let h: Vec<T<L1>> = j.hess.into_iter().map(T).collect();
-    let mut e = T(j.value).sq();
+    let g: Vec<TensorBatch<L1>> = j.grad.into_iter().map(TensorBatch).collect();
+    let h: Vec<TensorBatch<L1>> = j.hess.into_iter().map(TensorBatch).collect();
+    let mut e = TensorBatch(j.value).sq();
     for k in curvatures(&g, &h) {
         e = e + k;
     }
     let total = L1::float_sum(e.0);
-    let value = T::<Flex>(L1::inner(total.clone())).to_f64()[0];
+    let value = TensorBatch::<Flex>(L1::inner(total.clone())).to_f64()[0];
     let grads = L1::backward(total);
     let mut out = Vec::new();
     for t in &th {
         out.extend(
             L1::grad(t, &grads)
-                .map(|g| T::<Flex>(g).to_f64())
+                .map(|g| TensorBatch::<Flex>(g).to_f64())
                 .unwrap_or_default(),
         );
     }
@@ -212,7 +212,7 @@ fn both_paths<F: Field>(f: &F, points: &[Vec<f64>], dtype: FloatDType) -> [Vec<f
             .map(|len| {
                 at += len;
                 L1::float_set_require_grad(
-                    T::<L1>::from_f64(&theta[at - len..at], &dev, dtype).0,
+                    TensorBatch::<L1>::from_f64(&theta[at - len..at], &dev, dtype).0,
                     true,
                 )
             })
@@ -226,15 +226,16 @@ fn both_paths<F: Field>(f: &F, points: &[Vec<f64>], dtype: FloatDType) -> [Vec<f
         } else {
             f.fast_jet::<L1>(&th, &xs).expect("a fast path")
         };
-        let read = |t: &FloatTensor<L1>| T::<Flex>(L1::inner(t.clone())).to_f64();
+        let read = |t: &FloatTensor<L1>| TensorBatch::<Flex>(L1::inner(t.clone())).to_f64();
         o.extend(read(&j.value));
         j.grad.iter().chain(&j.hess).for_each(|t| o.extend(read(t)));
-        let g: Vec<T<L1>> = j.grad.into_iter().map(T).collect();
-        let h: Vec<T<L1>> = j.hess.into_iter().map(T).collect();
-        let e = curvatures(&g, &h).into_iter().reduce(|a, b| a + b).unwrap() + T(j.value).sq();
+        let g: Vec<TensorBatch<L1>> = j.grad.into_iter().map(TensorBatch).collect();
+        let h: Vec<TensorBatch<L1>> = j.hess.into_iter().map(TensorBatch).collect();
+        let e = curvatures(&g, &h).into_iter().reduce(|a, b| a + b).unwrap()
+            + TensorBatch(j.value).sq();
         let grads = L1::backward(L1::float_sum(e.0));
         for t in th.iter().chain(&xs) {
-            o.extend(T::<Flex>(L1::grad(t, &grads).unwrap()).to_f64());
+            o.extend(TensorBatch::<Flex>(L1::grad(t, &grads).unwrap()).to_f64());
         }
     }
     out

@@ -2,7 +2,7 @@
 //! backend ops so that the same code runs on plain tensors and on any depth of
 //! stacked `Autodiff` backends (SPEC §2).
 
-use crate::tensor::{T, constant};
+use crate::tensor::{TensorBatch, constant};
 use burn_backend::{Backend, Shape, tensor::FloatTensor};
 use idrag_model::PlainMlp;
 use idrag_shape::Model;
@@ -77,13 +77,17 @@ impl Field for ProceduralField {
         vec![1; self.model.params.len()]
     }
     fn eval<B: Backend>(&self, theta: &[FloatTensor<B>], xs: &[FloatTensor<B>]) -> FloatTensor<B> {
-        let th: Vec<T<B>> = theta.iter().cloned().map(T).collect();
+        let th: Vec<TensorBatch<B>> = theta.iter().cloned().map(TensorBatch).collect();
         // 2D trees ignore z; give them a zero coordinate of the right shape.
         let z = match xs.get(2) {
             Some(z) => z.clone(),
             None => B::float_mul_scalar(xs[0].clone(), burn_backend::Scalar::Float(0.0)),
         };
-        let x = [T(xs[0].clone()), T(xs[1].clone()), T(z)];
+        let x = [
+            TensorBatch(xs[0].clone()),
+            TensorBatch(xs[1].clone()),
+            TensorBatch(z),
+        ];
         self.model.eval(&th, &x).0
     }
     fn value(&self, theta: &[f64], x: &[f64]) -> f64 {

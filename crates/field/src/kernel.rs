@@ -22,8 +22,8 @@
 //! The burn paths (`reference::jet`, `NeuralField::jet`) stay the reference this
 //! kernel is tested against.
 
-use idrag_model::PlainMlp;
 use idrag_model::dense::{Element, product};
+use idrag_model::{NetLayer, PlainMlp, SineNet};
 
 /// `f32` or `f64`.
 pub trait KernelFloat:
@@ -34,16 +34,12 @@ pub trait KernelFloat:
     + std::ops::Neg<Output = Self>
     + std::ops::AddAssign
 {
-    fn of(v: f64) -> Self;
     fn to_f64(self) -> f64;
     /// `sin` and `cos` of every entry of `a`.
     fn sin_cos_slice(a: &[Self], s: &mut [Self], c: &mut [Self]);
 }
 
 impl KernelFloat for f32 {
-    fn of(v: f64) -> f32 {
-        v as f32
-    }
     fn to_f64(self) -> f64 {
         self as f64
     }
@@ -54,9 +50,6 @@ impl KernelFloat for f32 {
 }
 
 impl KernelFloat for f64 {
-    fn of(v: f64) -> f64 {
-        v
-    }
     fn to_f64(self) -> f64 {
         self
     }
@@ -101,24 +94,10 @@ pub fn pair_index(dim: usize, i: usize, j: usize) -> usize {
     a * dim - a * a.saturating_sub(1) / 2 + (b - a)
 }
 
-struct Layer<F> {
-    fan_in: usize,
-    fan_out: usize,
-    /// `[fan_in, fan_out]` row-major, so that `a = u W`.
-    w: Vec<F>,
-    /// `Wᵀ`, `[fan_out, fan_in]` row-major, for the backward product `ū = ā Wᵀ`
-    /// (contiguous rows pack faster than strided ones).
-    wt: Vec<F>,
-    b: Vec<F>,
-    sine: bool,
-}
-
-/// A SIREN decoder's weights in the kernel's layout and precision.
+/// A SIREN decoder's weights in the kernel's precision ([`SineNet`], shared with the
+/// value and gradient path of `idrag_model::ShapeDecoder`).
 pub struct SirenKernel<F> {
-    layers: Vec<Layer<F>>,
-    dim: usize,
-    latent: usize,
-    latent_in: Option<usize>,
+    net: SineNet<F>,
 }
 
 /// Where each point's rows are.
@@ -156,45 +135,22 @@ const PARALLEL_ABOVE: usize = 1 << 21;
 impl<F: KernelFloat> SirenKernel<F> {
     /// The decoder's layers, converted to `F`.
     pub fn new(mlp: &PlainMlp) -> SirenKernel<F> {
-        let layers = mlp
-            .layers
-            .iter()
-            .map(|l| {
-                let mut w = vec![F::ZERO; l.fan_in * l.fan_out];
-                for j in 0..l.fan_out {
-                    for k in 0..l.fan_in {
-                        w[k * l.fan_out + j] = F::of(l.w[j * l.fan_in + k]);
-                    }
-                }
-                Layer {
-                    fan_in: l.fan_in,
-                    fan_out: l.fan_out,
-                    w,
-                    wt: l.w.iter().map(|&v| F::of(v)).collect(),
-                    b: l.b.iter().map(|&v| F::of(v)).collect(),
-                    sine: l.sine,
-                }
-            })
-            .collect();
         SirenKernel {
-            layers,
-            dim: mlp.dim,
-            latent: mlp.latent,
-            latent_in: mlp.latent_in,
+            net: SineNet::from_plain(mlp),
         }
     }
 
     pub fn dim(&self) -> usize {
-        self.dim
+        self.net.dim
     }
 
     pub fn latent(&self) -> usize {
-        self.latent
+        self.net.latent
     }
 
     /// Buffers for points that need the given orders.
     pub fn workspace(&self, orders: &[Order]) -> Workspace<F> {
-        let d = self.dim;
+        let d = self.net.dim;
         let p = d * (d + 1) / 2;
         let m = orders.len();
         // Value rows first (points 0..m), then each point's derivative blocks.
@@ -216,6 +172,7 @@ impl<F: KernelFloat> SirenKernel<F> {
             .collect();
         let total = next;
         let widest = self
+            .net
             .layers
             .iter()
             .map(|l| l.fan_in.max(l.fan_out))
@@ -224,24 +181,28 @@ impl<F: KernelFloat> SirenKernel<F> {
         Workspace {
             rows,
             total,
-            z: vec![F::ZERO; self.latent],
+            z: vec![F::ZERO; self.net.latent],
             x: vec![vec![F::ZERO; d]; m],
             pre: self
+                .net
                 .layers
                 .iter()
                 .map(|l| vec![F::ZERO; total * l.fan_out])
                 .collect(),
             sin: self
+                .net
                 .layers
                 .iter()
                 .map(|l| vec![F::ZERO; m * l.fan_out])
                 .collect(),
             cos: self
+                .net
                 .layers
                 .iter()
                 .map(|l| vec![F::ZERO; m * l.fan_out])
                 .collect(),
             post: self
+                .net
                 .layers
                 .iter()
                 .map(|l| vec![F::ZERO; total * l.fan_out])
@@ -254,7 +215,7 @@ impl<F: KernelFloat> SirenKernel<F> {
 
     /// `f`, `∇ₓf`, `∇ₓ²f` at the workspace's points `xs` for the code `z`.
     pub fn forward(&self, ws: &mut Workspace<F>, z: &[f64], xs: &[Vec<f64>]) -> Vec<PointJet> {
-        let (d, lat) = (self.dim, self.latent);
+        let (d, lat) = (self.net.dim, self.net.latent);
         assert_eq!(z.len(), lat, "latent length");
         assert_eq!(xs.len(), ws.rows.len(), "points vs workspace");
         for (t, &v) in ws.z.iter_mut().zip(z) {
@@ -266,18 +227,17 @@ impl<F: KernelFloat> SirenKernel<F> {
             }
         }
         let total = ws.total;
-        for (i, l) in self.layers.iter().enumerate() {
+        for (i, l) in self.net.layers.iter().enumerate() {
             let n = l.fan_out;
             let mut pre = std::mem::take(&mut ws.pre[i]);
             if i == 0 {
                 pre.iter_mut().for_each(|v| *v = F::ZERO);
                 self.add_input(l, 0, ws, &mut pre);
             } else {
-                let skip = self.latent_in == Some(i);
-                let wa = if skip { l.fan_in - lat - d } else { l.fan_in };
+                let wa = self.net.hidden_rows(i);
                 // a = h W_h (the previous layer's jets through the weights).
                 matmul(total, n, wa, &mut pre, &ws.post[i - 1], wa, 1, &l.w, n, 1);
-                if skip {
+                if self.net.input_offset(i).is_some() {
                     self.add_input(l, wa, ws, &mut pre);
                 } else {
                     for r in &ws.rows {
@@ -303,7 +263,7 @@ impl<F: KernelFloat> SirenKernel<F> {
             }
             ws.pre[i] = pre;
         }
-        let out = &ws.pre[self.layers.len() - 1];
+        let out = &ws.pre[self.net.layers.len() - 1];
         let np = d * (d + 1) / 2;
         ws.rows
             .iter()
@@ -325,14 +285,14 @@ impl<F: KernelFloat> SirenKernel<F> {
     /// then takes one adjoint per copy (a residual's Jacobian row each).
     pub fn replicate(&self, dst: &mut Workspace<F>, src: &Workspace<F>, copies: &[usize]) {
         assert_eq!(copies.len(), src.rows.len(), "copies per point");
-        let d = self.dim;
+        let d = self.net.dim;
         let np = d * (d + 1) / 2;
         let mut q = 0;
         for (p, &n) in copies.iter().enumerate() {
             let from = &src.rows[p];
             for _ in 0..n {
                 let to = dst.rows[q].clone();
-                for (i, l) in self.layers.iter().enumerate() {
+                for (i, l) in self.net.layers.iter().enumerate() {
                     let w = l.fan_out;
                     let mut block = |a: usize, b: usize, len: usize| {
                         dst.pre[i][b * w..(b + len) * w]
@@ -364,8 +324,8 @@ impl<F: KernelFloat> SirenKernel<F> {
 
     /// Adds the `[z, x]` input's part of layer `l` (its weight rows from `offset`)
     /// and the bias: `z W_z + x W_x + b` on value rows, `W_x[c]` on `∂_c` rows.
-    fn add_input(&self, l: &Layer<F>, offset: usize, ws: &Workspace<F>, pre: &mut [F]) {
-        let (d, lat, n) = (self.dim, self.latent, l.fan_out);
+    fn add_input(&self, l: &NetLayer<F>, offset: usize, ws: &Workspace<F>, pre: &mut [F]) {
+        let (d, lat, n) = (self.net.dim, self.net.latent, l.fan_out);
         let w = |k: usize| &l.w[(offset + k) * n..(offset + k + 1) * n];
         let mut zw = l.b.clone();
         for k in 0..lat {
@@ -404,7 +364,7 @@ impl<F: KernelFloat> SirenKernel<F> {
         adjoint: &[PointJet],
     ) -> (Vec<f64>, Vec<Vec<f64>>) {
         let (gz, gx) = self.backward_points(ws, adjoint);
-        let mut sum = vec![0.0f64; self.latent];
+        let mut sum = vec![0.0f64; self.net.latent];
         for g in gz {
             for (s, v) in sum.iter_mut().zip(g) {
                 *s += v;
@@ -421,11 +381,11 @@ impl<F: KernelFloat> SirenKernel<F> {
         ws: &mut Workspace<F>,
         adjoint: &[PointJet],
     ) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
-        let (d, lat) = (self.dim, self.latent);
+        let (d, lat) = (self.net.dim, self.net.latent);
         let total = ws.total;
         let mut gz = vec![vec![0.0f64; lat]; ws.rows.len()];
         let mut gx = vec![vec![0.0f64; d]; ws.rows.len()];
-        let last = self.layers.len() - 1;
+        let last = self.net.layers.len() - 1;
         // Adjoint of the output layer's pre-activation rows (its width is 1).
         let mut abar = std::mem::take(&mut ws.adj_a);
         let mut ubar = std::mem::take(&mut ws.adj_b);
@@ -444,7 +404,7 @@ impl<F: KernelFloat> SirenKernel<F> {
             }
         }
         for i in (0..=last).rev() {
-            let l = &self.layers[i];
+            let l = &self.net.layers[i];
             let n = l.fan_out;
             if l.sine {
                 // abar holds h̄ of this layer; turn it into ā.
@@ -460,15 +420,8 @@ impl<F: KernelFloat> SirenKernel<F> {
                     i == 0,
                 );
             }
-            let skip = i == 0 || self.latent_in == Some(i);
-            let offset = if i == 0 {
-                0
-            } else if skip {
-                l.fan_in - lat - d
-            } else {
-                l.fan_in
-            };
-            if skip {
+            let offset = self.net.hidden_rows(i);
+            if self.net.input_offset(i).is_some() {
                 // z̄ += Σ ā W_zᵀ, x̄ += ā W_xᵀ over value rows.
                 for (p, r) in ws.rows.iter().enumerate() {
                     let a = &abar[r.value * n..(r.value + 1) * n];
@@ -666,17 +619,18 @@ mod tests {
     }
 
     fn burn_jet(field: &NeuralField, z: &[f64], xs: &[Vec<f64>]) -> Vec<PointJet> {
-        use crate::tensor::T;
+        use crate::tensor::TensorBatch;
         let dev = Default::default();
-        let th = vec![T::<Flex>::from_f64(z, &dev, burn_backend::FloatDType::F64).0];
+        let th = vec![TensorBatch::<Flex>::from_f64(z, &dev, burn_backend::FloatDType::F64).0];
         let cols: Vec<_> = (0..field.mlp.dim)
             .map(|c| {
                 let v: Vec<f64> = xs.iter().map(|x| x[c]).collect();
-                T::<Flex>::from_f64(&v, &dev, burn_backend::FloatDType::F64).0
+                TensorBatch::<Flex>::from_f64(&v, &dev, burn_backend::FloatDType::F64).0
             })
             .collect();
         let j: Jet<Flex> = field.jet::<Flex>(&th, &cols);
-        let read = |t: &burn_backend::tensor::FloatTensor<Flex>| T::<Flex>(t.clone()).to_f64();
+        let read =
+            |t: &burn_backend::tensor::FloatTensor<Flex>| TensorBatch::<Flex>(t.clone()).to_f64();
         let d = field.mlp.dim;
         let v = read(&j.value);
         let g: Vec<Vec<f64>> = j.grad.iter().map(read).collect();

@@ -10,7 +10,7 @@
 //! L1 leaves), which is what the editor minimises.
 
 use crate::Field;
-use crate::tensor::T;
+use crate::tensor::TensorBatch;
 use burn_autodiff::Autodiff;
 use burn_backend::{
     AutodiffBackend, Backend, FloatDType, Shape, Slice, TensorMetadata, ops::FloatTensorOps,
@@ -146,7 +146,7 @@ pub fn derivatives_by<F: Field>(
             .unwrap_or_else(|| jet::<Flex, F>(field, &th, &xs)),
         false => jet::<Flex, F>(field, &th, &xs),
     };
-    let read = |t: FloatTensor<L1>| T::<Flex>(L1::inner(t)).to_f64();
+    let read = |t: FloatTensor<L1>| TensorBatch::<Flex>(L1::inner(t)).to_f64();
     let value = read(j.value);
     let grad: Vec<Vec<f64>> = j.grad.into_iter().map(read).collect();
     let hess: Vec<Vec<f64>> = j.hess.into_iter().map(read).collect();
@@ -169,7 +169,7 @@ pub fn point_columns<B: Backend>(
     (0..dim)
         .map(|c| {
             let column: Vec<f64> = points.iter().map(|p| p[c]).collect();
-            T::<B>::from_f64(&column, device, dtype).0
+            TensorBatch::<B>::from_f64(&column, device, dtype).0
         })
         .collect()
 }
@@ -193,7 +193,7 @@ pub fn split_theta_as<B: Backend>(
     let mut out = Vec::new();
     let mut at = 0;
     for len in field.theta_split() {
-        let t = T::<B>::from_f64(&theta[at..at + len], device, dtype).0;
+        let t = TensorBatch::<B>::from_f64(&theta[at..at + len], device, dtype).0;
         out.push(B::float_reshape(t, Shape::new([len])));
         at += len;
     }

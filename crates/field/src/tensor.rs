@@ -1,5 +1,5 @@
-//! Shape trees on burn tensors: [`T`] wraps a float tensor primitive of any
-//! backend `B` and implements [`Real`], so a procedural tree evaluated on `T<B>`
+//! Shape trees on burn tensors: [`TensorBatch`] wraps a float tensor primitive of any
+//! backend `B` and implements [`Real`], so a procedural tree evaluated on `TensorBatch<B>`
 //! is one burn graph. With `B = Autodiff<..>` (stacked as deep as needed) that
 //! graph gives `∇ₓf`, `∇ₓ²f` and `∂/∂θ` of anything built from them (SPEC §2).
 //!
@@ -13,19 +13,19 @@ use idrag_shape::Real;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// A batch of reals on backend `B`.
-pub struct T<B: Backend>(pub FloatTensor<B>);
+pub struct TensorBatch<B: Backend>(pub FloatTensor<B>);
 
-impl<B: Backend> Clone for T<B> {
+impl<B: Backend> Clone for TensorBatch<B> {
     fn clone(&self) -> Self {
-        T(self.0.clone())
+        TensorBatch(self.0.clone())
     }
 }
 
-impl<B: Backend> T<B> {
+impl<B: Backend> TensorBatch<B> {
     /// A tensor from values, in the given precision.
-    pub fn from_f64(values: &[f64], device: &B::Device, dtype: FloatDType) -> T<B> {
+    pub fn from_f64(values: &[f64], device: &B::Device, dtype: FloatDType) -> TensorBatch<B> {
         let data = TensorData::new(values.to_vec(), [values.len()]).convert_dtype(dtype.into());
-        T(B::float_from_data(data, device))
+        TensorBatch(B::float_from_data(data, device))
     }
 
     /// The values, as f64.
@@ -43,10 +43,10 @@ impl<B: Backend> T<B> {
 
 macro_rules! bin {
     ($tr:ident, $f:ident, $op:ident) => {
-        impl<B: Backend> $tr for T<B> {
-            type Output = T<B>;
-            fn $f(self, o: T<B>) -> T<B> {
-                T(B::$op(self.0, o.0))
+        impl<B: Backend> $tr for TensorBatch<B> {
+            type Output = TensorBatch<B>;
+            fn $f(self, o: TensorBatch<B>) -> TensorBatch<B> {
+                TensorBatch(B::$op(self.0, o.0))
             }
         }
     };
@@ -56,16 +56,16 @@ bin!(Sub, sub, float_sub);
 bin!(Mul, mul, float_mul);
 bin!(Div, div, float_div);
 
-impl<B: Backend> Neg for T<B> {
-    type Output = T<B>;
-    fn neg(self) -> T<B> {
-        T(B::float_neg(self.0))
+impl<B: Backend> Neg for TensorBatch<B> {
+    type Output = TensorBatch<B>;
+    fn neg(self) -> TensorBatch<B> {
+        TensorBatch(B::float_neg(self.0))
     }
 }
 
-impl<B: Backend> Real for T<B> {
+impl<B: Backend> Real for TensorBatch<B> {
     fn lit(&self, v: f64) -> Self {
-        T(B::float_full(
+        TensorBatch(B::float_full(
             Shape::new([1]),
             Scalar::Float(v),
             &self.0.device(),
@@ -73,34 +73,34 @@ impl<B: Backend> Real for T<B> {
         ))
     }
     fn add_c(self, c: f64) -> Self {
-        T(B::float_add_scalar(self.0, Scalar::Float(c)))
+        TensorBatch(B::float_add_scalar(self.0, Scalar::Float(c)))
     }
     fn mul_c(self, c: f64) -> Self {
-        T(B::float_mul_scalar(self.0, Scalar::Float(c)))
+        TensorBatch(B::float_mul_scalar(self.0, Scalar::Float(c)))
     }
     fn sqrt(self) -> Self {
-        T(B::float_sqrt(self.0))
+        TensorBatch(B::float_sqrt(self.0))
     }
     fn sin(self) -> Self {
-        T(B::float_sin(self.0))
+        TensorBatch(B::float_sin(self.0))
     }
     fn cos(self) -> Self {
-        T(B::float_cos(self.0))
+        TensorBatch(B::float_cos(self.0))
     }
     fn exp(self) -> Self {
-        T(B::float_exp(self.0))
+        TensorBatch(B::float_exp(self.0))
     }
     fn ln(self) -> Self {
-        T(B::float_log(self.0))
+        TensorBatch(B::float_log(self.0))
     }
     fn abs(self) -> Self {
-        T(B::float_abs(self.0))
+        TensorBatch(B::float_abs(self.0))
     }
     fn floor(self) -> Self {
-        T(B::float_floor(self.0))
+        TensorBatch(B::float_floor(self.0))
     }
     fn atan2(self, x: Self) -> Self {
-        T(B::float_atan2(self.0, x.0))
+        TensorBatch(B::float_atan2(self.0, x.0))
     }
     /// `½ (a + b + |a − b|)`: broadcasts like the arithmetic ops on every backend.
     fn max(self, o: Self) -> Self {
@@ -112,17 +112,17 @@ impl<B: Backend> Real for T<B> {
         (self + o - d).mul_c(0.5)
     }
     fn clamp(self, lo: f64, hi: f64) -> Self {
-        T(B::float_clamp(self.0, Scalar::Float(lo), Scalar::Float(hi)))
+        TensorBatch(B::float_clamp(self.0, Scalar::Float(lo), Scalar::Float(hi)))
     }
     fn step(self) -> Self {
         let dtype = self.dtype();
         let m = B::float_greater_equal_elem(self.0, Scalar::Float(0.0), BoolStore::Native);
-        T(B::bool_into_float(m, dtype))
+        TensorBatch(B::bool_into_float(m, dtype))
     }
     fn step_strict(self) -> Self {
         let dtype = self.dtype();
         let m = B::float_greater_elem(self.0, Scalar::Float(0.0), BoolStore::Native);
-        T(B::bool_into_float(m, dtype))
+        TensorBatch(B::bool_into_float(m, dtype))
     }
 }
 
@@ -132,6 +132,6 @@ pub(crate) fn constant<B: Backend>(
     shape: [usize; 2],
     like: &FloatTensor<B>,
 ) -> FloatTensor<B> {
-    let t = T::<B>::from_f64(values, &like.device(), FloatDType::from(like.dtype())).0;
+    let t = TensorBatch::<B>::from_f64(values, &like.device(), FloatDType::from(like.dtype())).0;
     B::float_reshape(t, Shape::new(shape))
 }

@@ -198,7 +198,7 @@ impl Contours {
 
     /// Writes [`Contours::to_obj`] atomically.
     pub fn save_obj(&self, path: &std::path::Path) -> Result<(), crate::MeshError> {
-        idrag_sdf::write_atomic(path, self.to_obj().as_bytes()).map_err(|source| {
+        idrag_files::write_atomic(path, self.to_obj().as_bytes()).map_err(|source| {
             crate::MeshError::Write {
                 path: path.into(),
                 source,
@@ -208,7 +208,7 @@ impl Contours {
 
     /// Reads an OBJ polyline (`v x y [z]`, `l i j ...`); errors name the file and line.
     pub fn load_obj(path: &std::path::Path) -> Result<Contours, crate::MeshError> {
-        let text = idrag_sdf::read_text(path).map_err(|e| crate::MeshError::Io {
+        let text = idrag_files::read_text(path).map_err(|e| crate::MeshError::Io {
             path: path.into(),
             source: e,
         })?;

@@ -2,7 +2,7 @@
 //! and DeepSDF's normalisation into the unit ball.
 
 use crate::{Mesh, MeshError, len, sub};
-use idrag_sdf::write_atomic;
+use idrag_files::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 use std::path::Path;
@@ -36,7 +36,7 @@ impl Normalisation {
 impl Mesh {
     /// Loads an OBJ file; degenerate and duplicate faces are dropped and counted.
     pub fn load_obj(path: &Path) -> Result<(Mesh, LoadReport), MeshError> {
-        let bytes = idrag_sdf::read_file(path).map_err(|source| MeshError::Io {
+        let bytes = idrag_files::read_file(path).map_err(|source| MeshError::Io {
             path: path.into(),
             source,
         })?;

@@ -14,8 +14,9 @@
 //! and `x̄ += ā W_xᵀ` where `x` enters (the first layer, the re-injection), about twice
 //! the cost of values alone.
 
+use crate::Decoder;
 use crate::dense::product;
-use crate::{Decoder, PlainMlp};
+use crate::net::SineNet;
 use idrag_sdf::{Lipschitz, Sdf};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -24,77 +25,14 @@ use std::sync::Arc;
 /// activations stay in cache.
 const CHUNK: usize = 256;
 
-/// One layer's effective numbers, `[fan_in, fan_out]` row-major (rows of the input).
-#[derive(Clone, Debug)]
-struct Layer {
-    fan_in: usize,
-    fan_out: usize,
-    w: Vec<f32>,
-    b: Vec<f32>,
-}
-
 /// A decoder's effective weights (Lipschitz clipping applied, ω₀ folded into the first
 /// layer) as `f32` buffers, shared by every code evaluated with it.
-#[derive(Clone, Debug)]
-pub struct DecoderNet {
-    layers: Vec<Layer>,
-    latent: usize,
-    dim: usize,
-    latent_in: Option<usize>,
-}
+pub type DecoderNet = SineNet<f32>;
 
-impl DecoderNet {
-    /// From the plain (`f64`) effective weights.
-    pub fn from_plain(mlp: &PlainMlp) -> DecoderNet {
-        let layers = mlp
-            .layers
-            .iter()
-            .map(|l| {
-                // Products here take points as rows: store Wᵀ.
-                let w = l.transposed().into_iter().map(|v| v as f32).collect();
-                Layer {
-                    fan_in: l.fan_in,
-                    fan_out: l.fan_out,
-                    w,
-                    b: l.b.iter().map(|&v| v as f32).collect(),
-                }
-            })
-            .collect();
-        DecoderNet {
-            layers,
-            latent: mlp.latent,
-            dim: mlp.dim,
-            latent_in: mlp.latent_in,
-        }
-    }
-
+impl SineNet<f32> {
     /// From a burn decoder's effective weights.
     pub fn of(decoder: &Decoder) -> DecoderNet {
         DecoderNet::from_plain(&decoder.to_plain())
-    }
-
-    pub fn latent(&self) -> usize {
-        self.latent
-    }
-
-    pub fn dim(&self) -> usize {
-        self.dim
-    }
-
-    fn hidden(&self) -> usize {
-        self.layers.len() - 1
-    }
-
-    /// Rows of layer `i`'s weight where the code and the point enter: `Some(offset of z)`
-    /// for the first layer and the re-injection layer.
-    fn input_offset(&self, i: usize) -> Option<usize> {
-        if i == 0 {
-            Some(0)
-        } else if self.latent_in == Some(i) {
-            Some(self.layers[i - 1].fan_out)
-        } else {
-            None
-        }
     }
 }
 

@@ -55,7 +55,7 @@ pub fn config_checksum(run: &Path) -> Result<u32, ModelError> {
     let decoder = value
         .get("decoder")
         .ok_or_else(|| ModelError::file(&path, "no `decoder` section"))?;
-    Ok(idrag_sdf::checksum(canonical(decoder).as_bytes()))
+    Ok(idrag_files::checksum(canonical(decoder).as_bytes()))
 }
 
 /// JSON text with every object's keys sorted (whatever order the file had).
@@ -98,7 +98,7 @@ pub struct Checkpoint {
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ModelError> {
-    let text = idrag_sdf::read_text(path).map_err(|e| ModelError::Io {
+    let text = idrag_files::read_text(path).map_err(|e| ModelError::Io {
         path: path.into(),
         source: e,
     })?;
@@ -112,7 +112,7 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ModelErro
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ModelError> {
     let text = serde_json::to_string_pretty(value).map_err(|e| ModelError::file(path, e))?;
-    idrag_sdf::write_atomic(path, text.as_bytes()).map_err(|e| ModelError::Io {
+    idrag_files::write_atomic(path, text.as_bytes()).map_err(|e| ModelError::Io {
         path: path.into(),
         source: e,
     })
@@ -142,7 +142,7 @@ impl Checkpoint {
             return Ok(None);
         }
         let latest: Latest = read_json(&path)?;
-        if !idrag_sdf::is_plain_name(&latest.dir) {
+        if !idrag_files::is_plain_name(&latest.dir) {
             return Err(ModelError::file(
                 &path,
                 format!(
@@ -243,7 +243,8 @@ impl Checkpoint {
             for entry in std::fs::read_dir(&tmp).map_err(io(&tmp))?.flatten() {
                 let name = entry.file_name().to_string_lossy().to_string();
                 if entry.path().is_file() && name != "state.json" {
-                    let sum = idrag_sdf::file_checksum(&entry.path()).map_err(io(&entry.path()))?;
+                    let sum =
+                        idrag_files::file_checksum(&entry.path()).map_err(io(&entry.path()))?;
                     state.files.insert(name, sum);
                 }
             }
@@ -305,13 +306,13 @@ impl CheckpointState {
     pub fn verify(&self, dir: &Path) -> Result<(), ModelError> {
         for (name, want) in &self.files {
             let path = dir.join(name);
-            if !idrag_sdf::is_plain_name(name) {
+            if !idrag_files::is_plain_name(name) {
                 return Err(ModelError::file(
                     dir.join("state.json"),
                     format!("lists `{name}`, which is not a file of the checkpoint"),
                 ));
             }
-            let sum = idrag_sdf::file_checksum(&path).map_err(io(&path))?;
+            let sum = idrag_files::file_checksum(&path).map_err(io(&path))?;
             if sum != *want {
                 return Err(ModelError::file(
                     &path,
@@ -359,7 +360,7 @@ fn save_module<M: Module>(m: M, path: &Path) -> Result<(), ModelError> {
 }
 
 fn load_module<M: Module>(template: M, path: &Path) -> Result<M, ModelError> {
-    if let Err(e) = idrag_sdf::regular_file(path) {
+    if let Err(e) = idrag_files::regular_file(path) {
         return Err(ModelError::Io {
             path: path.into(),
             source: e,

@@ -8,16 +8,24 @@ use gemm::{Parallelism, gemm};
 pub trait Element: Copy + Send + Sync + 'static {
     const ZERO: Self;
     const ONE: Self;
+    /// The nearest value to `v` (weights are kept in `f64` and converted once).
+    fn of(v: f64) -> Self;
 }
 
 impl Element for f32 {
     const ZERO: f32 = 0.0;
     const ONE: f32 = 1.0;
+    fn of(v: f64) -> f32 {
+        v as f32
+    }
 }
 
 impl Element for f64 {
     const ZERO: f64 = 0.0;
     const ONE: f64 = 1.0;
+    fn of(v: f64) -> f64 {
+        v
+    }
 }
 
 /// `dst[m, n] (row-major) = [dst +] lhs · rhs` (`+` with `accumulate`), each operand

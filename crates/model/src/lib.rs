@@ -22,6 +22,7 @@ mod checkpoint;
 mod config;
 mod decoder;
 pub mod dense;
+pub mod net;
 mod plain;
 pub mod sine;
 
@@ -29,6 +30,7 @@ pub use batch::{DecoderNet, ShapeDecoder};
 pub use checkpoint::{Checkpoint, CheckpointState, LATEST, config_checksum, read_latent};
 pub use config::{DecoderConfig, LipschitzPenalty};
 pub use decoder::{Decoder, Latents, SineLayer, gaussian};
+pub use net::{NetLayer, SineNet};
 pub use plain::{PlainLayer, PlainMlp};
 
 use std::path::PathBuf;

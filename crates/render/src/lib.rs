@@ -1,8 +1,11 @@
-//! Images of implicit fields: 2D field plots, sphere-traced 3D views, overlays, plots.
+//! Images of implicit fields: 2D field plots, 3D views, overlays, plots.
 //!
-//! The renderer asks a field only for values, in batches ([`Sdf`]); normals come
-//! from central differences of those values. That keeps it independent of how a
-//! field is computed (procedural tree, mesh, neural decoder).
+//! The renderer asks a field only for values and gradients, in batches ([`Sdf`]),
+//! which keeps it independent of how a field is computed (procedural tree, mesh,
+//! neural decoder). A 3D view ([`picture`]) is the field's surface mesh rasterised
+//! with a depth buffer and shaded by the field's gradient at each pixel's surface
+//! point; [`trace_image`] sphere-traces the field instead (normals from central
+//! differences), the reference the rasterised view is tested against.
 //!
 //! ```
 //! use idrag_render::{field_image, FieldStyle, FnSdf};
@@ -18,7 +21,7 @@ mod trace;
 
 pub use idrag_sdf::{Bracket, FnSdf, Lipschitz, Sdf, first_entry};
 pub use overlay::{Marker, MarkerKind, captioned, draw_markers, draw_text, side_by_side};
-pub use plot::{PlotOptions, PlotText, Series, line_plot};
+pub use plot::{PlotOptions, PlotText, Series, line_plot, loss_plot};
 pub use raster::{
     BACKGROUND, SurfaceOptions, picture, rasterise, resolution_for, shade_mesh, surface_image,
 };

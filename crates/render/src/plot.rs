@@ -247,6 +247,32 @@ pub fn line_plot(series: &[Series], o: &PlotOptions) -> RgbImage {
     img
 }
 
+/// A training run's `loss.png`: the total loss and the clamped L1 term against the
+/// epoch, on a log scale.
+pub fn loss_plot(total: Vec<(f64, f64)>, l1: Vec<(f64, f64)>) -> RgbImage {
+    let series = vec![
+        Series {
+            label: "total loss".into(),
+            points: total,
+        },
+        Series {
+            label: "clamped L1".into(),
+            points: l1,
+        },
+    ];
+    let options = PlotOptions {
+        width: 640,
+        height: 400,
+        log_y: true,
+        text: PlotText {
+            title: "training loss per epoch".into(),
+            x_label: "epoch".into(),
+            y_label: "loss (log scale)".into(),
+        },
+    };
+    line_plot(&series, &options)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -21,14 +21,11 @@
 //! assert_eq!(v, [0.0, -0.5]);
 //! ```
 
+mod newton;
 mod ray;
-mod write;
 
+pub use newton::{Newton, NewtonEnd, NewtonPoint, ValueGradient, newton};
 pub use ray::{Bracket, first_entry, first_sign_change};
-pub use write::{
-    TEMP_MARK, checksum, file_checksum, is_plain_name, process_alive, read_file, read_text,
-    regular_file, same_file, sweep_temporaries, writable_target, write_atomic, write_new,
-};
 
 /// What a field can promise about its slope.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -5,7 +5,7 @@
 // onto the exact surface. Drag targets move on the plane through the picked point
 // parallel to the screen, as the paper's tool does.
 
-import { MeshView } from "/viewer.js";
+import { MeshView, cameraFrame, dot, sub } from "/viewer.js";
 
 const $ = (id) => document.getElementById(id);
 const canvas = $("view");
@@ -80,30 +80,12 @@ function worldToPixel(p) {
   return [p[0] * s + W / 2, W / 2 - p[1] * s];
 }
 
-const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
-const norm = (a) => { const l = Math.hypot(...a) || 1e-12; return a.map((v) => v / l); };
-const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
-const rad = (d) => (d * Math.PI) / 180;
-
-// The same orbit camera as the renderer (idrag_render::Camera).
-function eye() {
-  const a = rad(cam.orbit), e = rad(cam.elevation);
-  return [cam.distance * Math.cos(e) * Math.sin(a), cam.distance * Math.sin(e), cam.distance * Math.cos(e) * Math.cos(a)];
-}
-
-function basis() {
-  const f = norm(sub([0, 0, 0], eye()));
-  const r = norm(cross(f, [0, 1, 0]));
-  return [r, cross(r, f), f];
-}
-
+// The camera is viewer.js's, the renderer's orbit camera (idrag_render::Camera).
 function project(p) {
-  const [r, u, f] = basis();
-  const d = sub(p, eye());
+  const { eye, right: r, up: u, forward: f, tanHalf: t } = cameraFrame(cam);
+  const d = sub(p, eye);
   const z = dot(d, f);
   if (z <= 1e-6) return null;
-  const t = Math.tan(rad(cam.fov) / 2);
   return [((dot(d, r) / z / t) + 1) * 0.5 * W, (1 - dot(d, u) / z / t) * 0.5 * W];
 }
 
@@ -113,9 +95,9 @@ function toPixel(p) { return p.length === 2 ? worldToPixel(p) : project(p); }
 // the plane through the source parallel to the screen (paper §4).
 function targetOf(d) {
   if (model.dim === 2) return pixelToWorld(d.to);
-  const [r, u, f] = basis();
-  const z = dot(sub(d.source, eye()), f);
-  const scale = (2 * z * Math.tan(rad(cam.fov) / 2)) / W;
+  const { eye, right: r, up: u, forward: f, tanHalf } = cameraFrame(cam);
+  const z = dot(sub(d.source, eye), f);
+  const scale = (2 * z * tanHalf) / W;
   const dx = d.to[0] - d.from[0], dy = d.to[1] - d.from[1];
   return [0, 1, 2].map((k) => d.source[k] + (dx * r[k] - dy * u[k]) * scale);
 }
@@ -248,7 +230,7 @@ function terms(withTilt) {
   if ($("curvature").checked) t.curvature = { weight: w, alpha: Number($("alpha").value) };
   if (withTilt && $("tilt").checked) {
     t.tilt = { weight: w, angle_deg: Number($("angle").value) };
-    if (model.dim === 3) t.tilt.axis = basis()[2]; // rotate in the screen's plane
+    if (model.dim === 3) t.tilt.axis = cameraFrame(cam).forward; // rotate in the screen's plane
   }
   return t;
 }

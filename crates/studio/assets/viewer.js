@@ -43,8 +43,8 @@ void main() {
 const BACKGROUND = [250 / 255, 250 / 255, 250 / 255];
 const COLOUR = [200 / 255, 170 / 255, 120 / 255];
 
-const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+export const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+export const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
 const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
 const norm = (a) => { const l = Math.hypot(...a) || 1e-12; return a.map((v) => v / l); };
 const rad = (d) => (d * Math.PI) / 180;

@@ -1,5 +1,5 @@
 //! What the studio edits: a field with parameters θ, which it can render at any θ
-//! and edit from any θ. [`Opened`] implements it for every model `idrag edit` opens
+//! and edit from any θ. [`ModelDocument`] implements it for every model `idrag edit` opens
 //! ([`idrag_app::open_editable`]: procedural models, model files, checkpoints with a
 //! shape or latent).
 
@@ -60,17 +60,17 @@ pub trait Document: Send + Sync + 'static {
 
 /// A model opened by the application layer, with the `idrag edit` line that replays
 /// an exported edit on it.
-pub struct Opened {
+pub struct ModelDocument {
     pub model: Editable,
     pub replay: String,
     /// What the model was opened from ([`ModelSource::title`]).
     pub title: String,
 }
 
-impl Opened {
+impl ModelDocument {
     /// Opens the model a source names; a mesh is refused (it has no parameters).
-    pub fn open(source: &ModelSource) -> Result<Opened, AppError> {
-        Ok(Opened {
+    pub fn open(source: &ModelSource) -> Result<ModelDocument, AppError> {
+        Ok(ModelDocument {
             model: idrag_app::open_editable(source)?,
             replay: source.replay_command(),
             title: source.title(),
@@ -78,7 +78,7 @@ impl Opened {
     }
 }
 
-impl Document for Opened {
+impl Document for ModelDocument {
     fn dim(&self) -> usize {
         self.model.dim()
     }

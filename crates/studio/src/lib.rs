@@ -11,7 +11,7 @@
 //! view is rendered at a lower resolution while the camera moves.
 //!
 //! ```no_run
-//! let opened = idrag_studio::Opened::open(&idrag_app::ModelSource::named("emoji")).unwrap();
+//! let opened = idrag_studio::ModelDocument::open(&idrag_app::ModelSource::named("emoji")).unwrap();
 //! let studio = idrag_studio::Studio::new(std::sync::Arc::new(opened));
 //! idrag_studio::run(studio, "127.0.0.1:8080".parse().unwrap(), |addr| {
 //!     println!("open http://{addr}/");
@@ -21,17 +21,22 @@
 
 mod api;
 mod document;
+mod error;
+mod jobs;
 pub mod live;
 mod live_job;
 mod pick;
 mod server;
 mod session;
+mod sessions;
 mod surface;
+mod views;
 
-pub use api::{MAX_ITERATIONS, Studio};
-pub use document::{Document, ModelKind, Opened};
+pub use api::Studio;
+pub use document::{Document, ModelDocument, ModelKind};
+pub use jobs::{JobKind, JobState, JobStatus, MAX_ITERATIONS};
 pub use pick::{Picked, SNAP_3D, pick_3d, snap_2d, snap_3d};
-pub use session::{Entry, JobKind, JobState, JobStatus, Outcome, Session, export_spec};
+pub use session::{Entry, Outcome, Session, export_spec};
 pub use surface::{DEFAULT_RESOLUTION, encode as encode_surface};
 
 use std::net::SocketAddr;

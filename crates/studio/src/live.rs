@@ -14,7 +14,9 @@
 //! page's targets, `idrag bench live` with a scripted mouse path.
 
 use crate::document::Document;
+use idrag_app::AppError;
 use idrag_drag::{DragError, EditSpec, Method, Solver};
+use serde::Serialize;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
@@ -180,7 +182,11 @@ fn slope_bound(sdf: &dyn idrag_render::Sdf) -> f32 {
 
 /// The surface at θ: 3D the mesh at `resolution` with the field's normals (with
 /// `bound`, meshed adaptively under it), 2D the field image of that size.
-pub fn surface_at(doc: &dyn Document, theta: &[f64], resolution: usize) -> Result<Vec<u8>, String> {
+pub fn surface_at(
+    doc: &dyn Document,
+    theta: &[f64],
+    resolution: usize,
+) -> idrag_app::Result<Vec<u8>> {
     preview_at(doc, theta, resolution, None)
 }
 
@@ -189,7 +195,7 @@ fn preview_at(
     theta: &[f64],
     resolution: usize,
     bound: Option<f32>,
-) -> Result<Vec<u8>, String> {
+) -> idrag_app::Result<Vec<u8>> {
     let sdf = doc.sdf_at(theta);
     if doc.dim() == 3 {
         let mesh = match bound {
@@ -201,20 +207,12 @@ fn preview_at(
                 idrag_mesh::mesh_surface(&bounded, resolution)
             }
             None => idrag_mesh::mesh_surface(sdf.as_ref(), resolution),
-        }
-        .map_err(|e| e.to_string())?;
+        }?;
         Ok(crate::surface::encode(sdf.as_ref(), &mesh))
     } else {
         let size = resolution as u32;
         let cam = idrag_render::Camera::default();
-        let img = idrag_render::picture(sdf.as_ref(), &cam, size, size);
-        let mut bytes = Vec::new();
-        img.write_to(
-            &mut std::io::Cursor::new(&mut bytes),
-            image::ImageFormat::Png,
-        )
-        .map_err(|e| e.to_string())?;
-        Ok(bytes)
+        crate::surface::png(&idrag_render::picture(sdf.as_ref(), &cam, size, size))
     }
 }
 
@@ -243,7 +241,7 @@ pub fn run_live(
     control: &LiveControl,
     options: &LiveOptions,
     send: &mut dyn FnMut(Frame),
-) -> Result<LiveEnd, String> {
+) -> idrag_app::Result<LiveEnd> {
     let drag = edit.drag;
     let mut end = LiveEnd::Cancelled;
     let mut resolution = if doc.dim() == 3 {
@@ -320,8 +318,7 @@ pub fn run_live(
             shown = Some(theta);
         }
     };
-    doc.live(edit.start, edit.spec, edit.method, drive)
-        .map_err(|e| e.to_string())?;
+    doc.live(edit.start, edit.spec, edit.method, drive)?;
     Ok(end)
 }
 
@@ -351,17 +348,36 @@ impl Default for LiveBenchOptions {
     }
 }
 
+/// The figures of [`live_bench`].
+#[derive(Clone, Debug, Serialize)]
+pub struct LiveBench {
+    pub model: String,
+    /// Where the drag starts (the ray's first surface crossing).
+    pub source: Vec<f64>,
+    pub drag_length: f64,
+    pub moves: usize,
+    pub moving_seconds: f64,
+    pub surfaces_while_moving: usize,
+    pub surfaces_per_second: f64,
+    pub median_update_ms: f64,
+    pub max_update_ms: f64,
+    pub median_resolution: f64,
+    pub release_to_surface_ms: f64,
+    pub final_iterations: usize,
+    pub final_residual: f64,
+}
+
 /// Runs the scripted drag on `doc` (the studio's live loop, on this thread's
 /// neighbour) and returns its figures: surfaces per second while the mouse moves,
 /// update times, and the release-to-surface time (the drag solved as one edit and
 /// its full surface, as the studio does on release).
-pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> Result<serde_json::Value, String> {
+pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result<LiveBench> {
     let dim = doc.dim();
     let theta = doc.theta0();
     let sdf = doc.sdf_at(&theta);
     let source: Vec<f64> = {
         let hit = idrag_render::first_entry(sdf.as_ref(), o.origin, o.toward, 0.0, 2.0, 1000)
-            .ok_or("the ray misses the surface")?;
+            .ok_or_else(|| AppError::Invalid("the ray misses the surface".into()))?;
         let t = hit.interpolated();
         (0..dim).map(|k| o.origin[k] + t * o.toward[k]).collect()
     };
@@ -384,8 +400,7 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> Result<serde_json
         r#"{{"constraints": [{{"kind": "drag", "source": {}, "target": {}, "terms": {{"orientation": 0.01, "curvature": 0.01}}}}]}}"#,
         point(&source),
         point(&source)
-    ))
-    .map_err(|e| e.to_string())?;
+    ))?;
     let control = LiveControl::default();
     let options = LiveOptions::default();
     let mut frames: Vec<(Instant, Frame)> = Vec::new();
@@ -414,16 +429,14 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> Result<serde_json
         end
     })?;
     let LiveEnd::Released(target) = end else {
-        return Err("the drag was not released".into());
+        return Err(AppError::Invalid("the drag was not released".into()));
     };
     let released = Instant::now();
     let mut final_spec = spec.clone();
     if let idrag_drag::ConstraintSpec::Drag { target: t, .. } = &mut final_spec.constraints[0] {
         *t = target;
     }
-    let result = doc
-        .solve(&theta, &final_spec, idrag_drag::SolveOptions::default())
-        .map_err(|e| e.to_string())?;
+    let result = doc.solve(&theta, &final_spec, idrag_drag::SolveOptions::default())?;
     let full = if dim == 3 {
         crate::surface::DEFAULT_RESOLUTION
     } else {
@@ -441,19 +454,19 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> Result<serde_json
     let median = |v: &[f64]| v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
     let mut res: Vec<f64> = frames.iter().map(|(_, f)| f.resolution as f64).collect();
     res.sort_by(f64::total_cmp);
-    Ok(serde_json::json!({
-        "model": doc.describe(),
-        "source": source,
-        "drag_length": o.length,
-        "moves": o.moves,
-        "moving_seconds": moving,
-        "surfaces_while_moving": during,
-        "surfaces_per_second": during as f64 / moving,
-        "median_update_ms": median(&update),
-        "max_update_ms": update.last().copied().unwrap_or(f64::NAN),
-        "median_resolution": median(&res),
-        "release_to_surface_ms": release_ms,
-        "final_iterations": result.report.iterations,
-        "final_residual": result.report.constraints[0].residual,
-    }))
+    Ok(LiveBench {
+        model: doc.describe(),
+        source,
+        drag_length: o.length,
+        moves: o.moves,
+        moving_seconds: moving,
+        surfaces_while_moving: during,
+        surfaces_per_second: during as f64 / moving,
+        median_update_ms: median(&update),
+        max_update_ms: update.last().copied().unwrap_or(f64::NAN),
+        median_resolution: median(&res),
+        release_to_surface_ms: release_ms,
+        final_iterations: result.report.iterations,
+        final_residual: result.report.constraints[0].residual,
+    })
 }

@@ -4,18 +4,21 @@
 //! the base64 mesh or PNG; `end`: how the job ended). The loop itself is
 //! [`crate::live::run_live`].
 
-use crate::api::{ApiError, ApiResult, Studio, lock};
+use crate::api::Studio;
 use crate::document::Document;
+use crate::error::{ApiError, ApiResult, lock};
+use crate::jobs::{Job, JobKind, JobState, JobStatus, checked_spec};
 use crate::live::{
     Frame, LiveChannel, LiveEdit, LiveEnd, LiveEvent, LiveOptions, run_live, surface_at,
 };
-use crate::session::{Entry, Job, JobKind, JobState, JobStatus, Outcome, Session};
+use crate::session::{Entry, Outcome, Session};
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use base64::Engine;
+use idrag_app::AppError;
 use idrag_drag::{ConstraintSpec, EditSpec, Method, SolveOptions};
 use serde::Deserialize;
 use std::sync::atomic::AtomicBool;
@@ -56,7 +59,7 @@ pub(crate) async fn start(
     body: Result<Json<LiveRequest>, JsonRejection>,
 ) -> ApiResult<(StatusCode, Json<JobStatus>)> {
     let Json(r) = body?;
-    let spec = st.checked_spec(r.spec)?;
+    let spec = checked_spec(r.spec)?;
     if !matches!(
         spec.constraints.get(r.drag),
         Some(ConstraintSpec::Drag { .. })
@@ -70,10 +73,11 @@ pub(crate) async fn start(
     let start = st.checked_start(&session, &spec).await?;
     let mut s = lock(&session);
     Studio::unchanged(&s, &start)?;
-    let slot = st.job_slot()?;
+    let slot = st.jobs().slot()?;
     let status = Arc::new(Mutex::new(JobStatus {
         phase: "live",
-        ..st.new_job(JobKind::Live, spec.solver.iterations() * spec.solver.steps)
+        ..st.jobs()
+            .status(JobKind::Live, spec.solver.iterations() * spec.solver.steps)
     }));
     let cancel = Arc::new(AtomicBool::new(false));
     let channel = Arc::new(LiveChannel {
@@ -251,16 +255,13 @@ fn run_job(
         if let ConstraintSpec::Drag { target: t, .. } = &mut spec.constraints[task.drag] {
             *t = target;
         }
-        let solve = |method: Method, phase: &'static str| -> Result<Outcome, String> {
+        let solve = |method: Method, phase: &'static str| -> Result<Outcome, AppError> {
             lock(status).phase = phase;
             let options = SolveOptions {
                 method,
                 ..Default::default()
             };
-            Ok(doc
-                .solve(&task.start, &spec, options)
-                .map_err(|e| e.to_string())?
-                .into())
+            Ok(doc.solve(&task.start, &spec, options)?.into())
         };
         let released = Instant::now();
         let ours = solve(Method::Full, "ours")?;
@@ -281,18 +282,16 @@ fn run_job(
         } else {
             None
         };
-        Ok::<_, String>(Some((spec, ours, baseline, frame)))
+        Ok::<_, AppError>(Some((spec, ours, baseline, frame)))
     }))
-    .unwrap_or_else(|_| {
-        Err("the live drag stopped on an internal error (a bug: please report it)".into())
-    });
+    .unwrap_or_else(|_| Err(AppError::Internal("the live drag".into())));
     let mut s = lock(session);
     let mut st = lock(status);
     let end = match finished {
         Err(e) => {
             st.state = JobState::Failed;
-            st.error = Some(e.clone());
-            serde_json::json!({"state": "failed", "error": e})
+            st.error = Some(e.to_string());
+            serde_json::json!({"state": "failed", "error": e.to_string()})
         }
         Ok(None) => {
             st.state = JobState::Cancelled;

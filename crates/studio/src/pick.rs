@@ -26,25 +26,30 @@ fn value_gradient(sdf: &dyn Sdf, x: [f32; 3]) -> (f32, [f32; 3]) {
     (v[0], g[0])
 }
 
-/// Newton steps onto the zero set from `x`; `None` if the gradient vanishes or
-/// the steps do not settle.
-fn newton(sdf: &dyn Sdf, mut x: [f32; 3], dim: usize) -> Option<([f32; 3], f32, [f32; 3])> {
-    for _ in 0..40 {
-        let (f, g) = value_gradient(sdf, x);
-        let g2 = g.iter().map(|v| v * v).sum::<f32>();
-        if !(f.is_finite() && g2.is_finite()) || g2 < 1e-12 {
-            return None;
-        }
-        if f.abs() / g2.sqrt() < 1e-6 {
-            return Some((x, f, g));
-        }
+/// Newton steps onto the zero set from `x` ([`idrag_sdf::newton`], on the field's
+/// own gradient); `None` if the gradient vanishes or the steps do not settle.
+fn newton(sdf: &dyn Sdf, x: [f32; 3], dim: usize) -> Option<([f32; 3], f32, [f32; 3])> {
+    let point = |p: &[f64]| {
+        let mut q = [0.0f32; 3];
         for k in 0..dim {
-            x[k] -= f * g[k] / g2;
+            q[k] = p[k] as f32;
         }
-    }
-    let (f, g) = value_gradient(sdf, x);
-    let g2 = g.iter().map(|v| v * v).sum::<f32>();
-    (g2 > 1e-12 && f.abs() / g2.sqrt() < 1e-4).then_some((x, f, g))
+        q
+    };
+    let mut at = |p: &[f64]| {
+        let (v, g) = value_gradient(sdf, point(p));
+        (v as f64, g[..dim].iter().map(|&c| c as f64).collect())
+    };
+    let start: Vec<f64> = x[..dim].iter().map(|&v| v as f64).collect();
+    let p = idrag_sdf::newton(&mut at, &start, &idrag_sdf::Newton::default());
+    // The field is f32: its last steps may stall a little short of the tolerance.
+    let settled =
+        p.arrived() || (p.end == idrag_sdf::NewtonEnd::Steps && p.value.abs() < 1e-4 * p.slope());
+    settled.then(|| {
+        let x = point(&p.x);
+        let (f, g) = value_gradient(sdf, x);
+        (x, f, g)
+    })
 }
 
 fn picked(x: [f32; 3], f: f32, g: [f32; 3], dim: usize) -> Picked {

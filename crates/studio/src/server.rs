@@ -16,7 +16,7 @@
 //!   whose client has gone is cancelled: its queued work never starts, and running
 //!   meshing stops at its next progress report.
 
-use crate::api::ApiError;
+use crate::error::ApiError;
 use axum::body::Body;
 use axum::http::{Method, Request, StatusCode, header};
 use axum::middleware::Next;

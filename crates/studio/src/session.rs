@@ -4,11 +4,9 @@
 //! started from, the edit file, and its result, so that it can be exported and
 //! replayed by `idrag edit`.
 
+use crate::jobs::{Job, JobState};
 use idrag_drag::{EditResult, EditSpec, Report, Start};
-use serde::Serialize;
 use std::collections::BTreeMap;
-use std::sync::atomic::AtomicBool;
-use std::sync::{Arc, Mutex};
 
 /// The result of one run of the solver.
 #[derive(Clone, Debug)]
@@ -34,49 +32,6 @@ pub struct Entry {
     pub ours: Outcome,
     /// The level-set-only result of the same drag, once asked for.
     pub baseline: Option<Outcome>,
-}
-
-/// What a job is computing.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum JobKind {
-    /// A new edit (and, if asked, its baseline).
-    Edit,
-    /// The baseline of the current entry.
-    Baseline,
-    /// A drag the mouse steers (`POST live`), solved as one edit on release.
-    Live,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum JobState {
-    Running,
-    Done,
-    Failed,
-    Cancelled,
-}
-
-/// A job's progress, as the page polls it.
-#[derive(Clone, Debug, Serialize)]
-pub struct JobStatus {
-    pub id: u64,
-    pub kind: JobKind,
-    pub state: JobState,
-    /// `ours` or `baseline`: which solve is running.
-    pub phase: &'static str,
-    pub iteration: usize,
-    pub total: usize,
-    pub energy: Option<f64>,
-    pub error: Option<String>,
-}
-
-/// The running (or last) job of a session.
-pub struct Job {
-    pub status: Arc<Mutex<JobStatus>>,
-    pub cancel: Arc<AtomicBool>,
-    /// A live drag's channel to the page (targets in, surfaces out).
-    pub live: Option<Arc<crate::live::LiveChannel>>,
 }
 
 /// One user's history.

@@ -11,6 +11,19 @@ use idrag_render::Sdf;
 pub const DEFAULT_RESOLUTION: usize = 128;
 pub const RESOLUTIONS: std::ops::RangeInclusive<usize> = 16..=256;
 
+/// A picture as PNG bytes (the 2D view and the exported image).
+pub(crate) fn png(img: &image::RgbImage) -> idrag_app::Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    idrag_app::Context::context(
+        img.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        ),
+        "encoding the picture as PNG",
+    )?;
+    Ok(bytes)
+}
+
 /// `mesh` in the binary layout above, normals from `sdf`'s gradient.
 pub fn encode(sdf: &dyn Sdf, mesh: &Mesh) -> Vec<u8> {
     let n = mesh.vertices.len();

@@ -1,7 +1,7 @@
 //! The API, driven in-process through the router (no sockets), on a procedural
 //! circle and sphere whose edits have known answers.
 
-use crate::{Opened, Studio};
+use crate::{ModelDocument, Studio};
 use axum::body::{Body, to_bytes};
 use axum::http::{Method, Request, StatusCode};
 use idrag_app::ModelSource;
@@ -18,7 +18,7 @@ fn studio(name: &str, overrides: &[(&str, f64)]) -> Studio {
         params: overrides.iter().map(|(k, v)| format!("{k}={v}")).collect(),
         ..Default::default()
     };
-    Studio::new(Arc::new(Opened::open(&source).unwrap()))
+    Studio::new(Arc::new(ModelDocument::open(&source).unwrap()))
 }
 
 struct Reply {
@@ -59,6 +59,11 @@ async fn call(st: &Studio, method: Method, uri: &str, body: Option<&str>) -> Rep
         content_type,
         body,
     }
+}
+
+/// A call on session `id`'s `path` (`edit`, `export/shape.obj`).
+async fn call_on(st: &Studio, method: Method, id: &str, path: &str, body: Option<&str>) -> Reply {
+    call(st, method, &format!("/api/sessions/{id}/{path}"), body).await
 }
 
 async fn session(st: &Studio) -> String {
@@ -114,10 +119,11 @@ async fn a_click_snaps_a_drag_edits_and_the_history_undoes_and_exports() {
     let st = studio("circle", &[("radius", 0.3)]);
     let id = session(&st).await;
     // A click 0.05 outside the circle snaps onto it.
-    let p = call(
+    let p = call_on(
         &st,
         Method::POST,
-        &format!("/api/sessions/{id}/pick"),
+        &id,
+        "pick",
         Some(r#"{"point": [0.35, 0.0]}"#),
     )
     .await;
@@ -125,10 +131,11 @@ async fn a_click_snaps_a_drag_edits_and_the_history_undoes_and_exports() {
     let p = p.json();
     assert!((p["point"][0].as_f64().unwrap() - 0.3).abs() < 1e-5, "{p}");
     assert!((p["normal"][0].as_f64().unwrap() - 1.0).abs() < 1e-3);
-    let far = call(
+    let far = call_on(
         &st,
         Method::POST,
-        &format!("/api/sessions/{id}/pick"),
+        &id,
+        "pick",
         Some(r#"{"point": [0.9, 0.9]}"#),
     )
     .await;
@@ -138,13 +145,7 @@ async fn a_click_snaps_a_drag_edits_and_the_history_undoes_and_exports() {
     // Drag the rightmost point out by 0.1, with its baseline.
     let mut body: Value = serde_json::from_str(&drag([0.3, 0.0], [0.4, 0.0], 400)).unwrap();
     body["with_baseline"] = json!(true);
-    let r = call(
-        &st,
-        Method::POST,
-        &format!("/api/sessions/{id}/edit"),
-        Some(&body.to_string()),
-    )
-    .await;
+    let r = call_on(&st, Method::POST, &id, "edit", Some(&body.to_string())).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
     let j = wait(&st, &id).await;
     assert_eq!(j["state"], "done", "{j}");
@@ -179,30 +180,12 @@ async fn a_click_snaps_a_drag_edits_and_the_history_undoes_and_exports() {
         assert_eq!((decoded.width(), decoded.height()), (64, 64));
     }
     // The current view differs from the one before the edit.
-    let a = call(
-        &st,
-        Method::GET,
-        &format!("/api/sessions/{id}/view?size=64"),
-        None,
-    )
-    .await;
-    let b = call(
-        &st,
-        Method::GET,
-        &format!("/api/sessions/{id}/view?size=64&variant=before"),
-        None,
-    )
-    .await;
+    let a = call_on(&st, Method::GET, &id, "view?size=64", None).await;
+    let b = call_on(&st, Method::GET, &id, "view?size=64&variant=before", None).await;
     assert_ne!(a.body, b.body);
 
     // Export: the edit file carries where it started and parses as an edit file.
-    let e = call(
-        &st,
-        Method::GET,
-        &format!("/api/sessions/{id}/export/edit.json"),
-        None,
-    )
-    .await;
+    let e = call_on(&st, Method::GET, &id, "export/edit.json", None).await;
     assert_eq!(e.status, StatusCode::OK);
     let spec = EditSpec::from_json(std::str::from_utf8(&e.body).unwrap()).unwrap();
     assert_eq!(
@@ -220,36 +203,19 @@ async fn a_click_snaps_a_drag_edits_and_the_history_undoes_and_exports() {
     assert_eq!(replay.theta, theta);
 
     // Undo, redo, reset.
-    let u = call(&st, Method::POST, &format!("/api/sessions/{id}/undo"), None)
-        .await
-        .json();
+    let u = call_on(&st, Method::POST, &id, "undo", None).await.json();
     assert_eq!(u["theta"], json!([0.3, 0.0, 0.0]));
     assert!(u["edit"].is_null());
-    let nothing = call(&st, Method::POST, &format!("/api/sessions/{id}/undo"), None).await;
+    let nothing = call_on(&st, Method::POST, &id, "undo", None).await;
     assert_eq!(nothing.status, StatusCode::CONFLICT);
     assert!(nothing.error().contains("nothing to undo"));
-    let r = call(&st, Method::POST, &format!("/api/sessions/{id}/redo"), None)
-        .await
-        .json();
+    let r = call_on(&st, Method::POST, &id, "redo", None).await.json();
     assert_eq!(r["theta"], s["theta"]);
-    let z = call(
-        &st,
-        Method::POST,
-        &format!("/api/sessions/{id}/reset"),
-        None,
-    )
-    .await
-    .json();
+    let z = call_on(&st, Method::POST, &id, "reset", None).await.json();
     assert_eq!(z["theta"], json!([0.3, 0.0, 0.0]));
     assert_eq!(z["can_redo"], true);
     // A 2D model has no OBJ.
-    let obj = call(
-        &st,
-        Method::GET,
-        &format!("/api/sessions/{id}/export/shape.obj"),
-        None,
-    )
-    .await;
+    let obj = call_on(&st, Method::GET, &id, "export/shape.obj", None).await;
     assert_eq!(obj.status, StatusCode::UNPROCESSABLE_ENTITY);
 }
 
@@ -257,38 +223,21 @@ async fn a_click_snaps_a_drag_edits_and_the_history_undoes_and_exports() {
 async fn the_baseline_of_an_edit_is_computed_on_request() {
     let st = studio("circle", &[("radius", 0.3)]);
     let id = session(&st).await;
-    let none = call(
-        &st,
-        Method::POST,
-        &format!("/api/sessions/{id}/baseline"),
-        None,
-    )
-    .await;
+    let none = call_on(&st, Method::POST, &id, "baseline", None).await;
     assert_eq!(none.status, StatusCode::CONFLICT);
-    let r = call(
+    let r = call_on(
         &st,
         Method::POST,
-        &format!("/api/sessions/{id}/edit"),
+        &id,
+        "edit",
         Some(&drag([0.0, 0.3], [0.0, 0.36], 300)),
     )
     .await;
     assert_eq!(r.status, StatusCode::ACCEPTED);
     wait(&st, &id).await;
-    let v = call(
-        &st,
-        Method::GET,
-        &format!("/api/sessions/{id}/view?variant=baseline"),
-        None,
-    )
-    .await;
+    let v = call_on(&st, Method::GET, &id, "view?variant=baseline", None).await;
     assert_eq!(v.status, StatusCode::CONFLICT, "not computed yet");
-    let b = call(
-        &st,
-        Method::POST,
-        &format!("/api/sessions/{id}/baseline"),
-        None,
-    )
-    .await;
+    let b = call_on(&st, Method::POST, &id, "baseline", None).await;
     assert_eq!(b.status, StatusCode::ACCEPTED);
     assert_eq!(wait(&st, &id).await["state"], "done");
     let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
@@ -309,19 +258,18 @@ async fn the_baseline_of_an_edit_is_computed_on_request() {
 async fn a_long_edit_shows_progress_refuses_a_second_and_can_be_cancelled() {
     let st = studio("circle", &[("radius", 0.3)]);
     let id = session(&st).await;
-    let r = call(
+    let r = call_on(
         &st,
         Method::POST,
-        &format!("/api/sessions/{id}/edit"),
+        &id,
+        "edit",
         Some(&drag([0.3, 0.0], [0.42, 0.0], crate::MAX_ITERATIONS)),
     )
     .await;
     assert_eq!(r.status, StatusCode::ACCEPTED);
     let mut seen = 0;
     for _ in 0..400 {
-        let j = call(&st, Method::GET, &format!("/api/sessions/{id}/job"), None)
-            .await
-            .json();
+        let j = call_on(&st, Method::GET, &id, "job", None).await.json();
         seen = j["iteration"].as_u64().unwrap();
         if seen > 0 {
             assert_eq!(j["total"], crate::MAX_ITERATIONS);
@@ -331,28 +279,23 @@ async fn a_long_edit_shows_progress_refuses_a_second_and_can_be_cancelled() {
         tokio::time::sleep(std::time::Duration::from_millis(5)).await;
     }
     assert!(seen > 0, "no progress reported");
-    let second = call(
+    let second = call_on(
         &st,
         Method::POST,
-        &format!("/api/sessions/{id}/edit"),
+        &id,
+        "edit",
         Some(&drag([0.3, 0.0], [0.4, 0.0], 10)),
     )
     .await;
     assert_eq!(second.status, StatusCode::CONFLICT);
     assert!(second.error().contains("running"));
-    let undo = call(&st, Method::POST, &format!("/api/sessions/{id}/undo"), None).await;
+    let undo = call_on(&st, Method::POST, &id, "undo", None).await;
     assert_eq!(undo.status, StatusCode::CONFLICT);
     // Another session is not blocked.
     let other = session(&st).await;
     let o = call(&st, Method::GET, &format!("/api/sessions/{other}"), None).await;
     assert_eq!(o.status, StatusCode::OK);
-    let c = call(
-        &st,
-        Method::DELETE,
-        &format!("/api/sessions/{id}/job"),
-        None,
-    )
-    .await;
+    let c = call_on(&st, Method::DELETE, &id, "job", None).await;
     assert_eq!(c.status, StatusCode::OK);
     let j = wait(&st, &id).await;
     assert_eq!(j["state"], "cancelled");
@@ -431,15 +374,9 @@ async fn malformed_requests_get_a_4xx_with_a_message() {
     let gone = call(&st, Method::GET, "/api/sessions/0123/view", None).await;
     assert_eq!(gone.status, StatusCode::NOT_FOUND);
     assert!(gone.error().contains("no session `0123`"));
-    let no_job = call(&st, Method::GET, &format!("/api/sessions/{id}/job"), None).await;
+    let no_job = call_on(&st, Method::GET, &id, "job", None).await;
     assert_eq!(no_job.status, StatusCode::NOT_FOUND);
-    let no_edit = call(
-        &st,
-        Method::GET,
-        &format!("/api/sessions/{id}/export/edit.json"),
-        None,
-    )
-    .await;
+    let no_edit = call_on(&st, Method::GET, &id, "export/edit.json", None).await;
     assert_eq!(no_edit.status, StatusCode::CONFLICT);
 }
 
@@ -449,10 +386,11 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
     let id = session(&st).await;
     let m = call(&st, Method::GET, "/api/model", None).await.json();
     let cam = m["camera"].clone();
-    let p = call(
+    let p = call_on(
         &st,
         Method::POST,
-        &format!("/api/sessions/{id}/pick"),
+        &id,
+        "pick",
         Some(&json!({"pixel": [64, 64], "size": 128, "camera": cam}).to_string()),
     )
     .await;
@@ -461,10 +399,11 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
     let point: Vec<f64> = serde_json::from_value(p["point"].clone()).unwrap();
     let r = point.iter().map(|v| v * v).sum::<f64>().sqrt();
     assert!((r - 0.4).abs() < 1e-4, "{point:?}");
-    let miss = call(
+    let miss = call_on(
         &st,
         Method::POST,
-        &format!("/api/sessions/{id}/pick"),
+        &id,
+        "pick",
         Some(&json!({"pixel": [1, 1], "size": 128, "camera": cam}).to_string()),
     )
     .await;
@@ -475,13 +414,7 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
         "solver": {"iterations": 300, "learning_rate": 0.005},
         "freeze": ["cx", "cy", "cz"]
     }});
-    let e = call(
-        &st,
-        Method::POST,
-        &format!("/api/sessions/{id}/edit"),
-        Some(&body.to_string()),
-    )
-    .await;
+    let e = call_on(&st, Method::POST, &id, "edit", Some(&body.to_string())).await;
     assert_eq!(e.status, StatusCode::ACCEPTED, "{}", e.error());
     assert_eq!(wait(&st, &id).await["state"], "done");
     let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
@@ -489,18 +422,20 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
         .json();
     let radius = s["parameters"][0]["value"].as_f64().unwrap();
     assert!((radius - 0.48).abs() < 2e-3, "radius {radius}");
-    let v = call(
+    let v = call_on(
         &st,
         Method::GET,
-        &format!("/api/sessions/{id}/view?size=48&orbit=80&elevation=-30&distance=4"),
+        &id,
+        "view?size=48&orbit=80&elevation=-30&distance=4",
         None,
     )
     .await;
     assert_eq!(v.status, StatusCode::OK);
-    let obj = call(
+    let obj = call_on(
         &st,
         Method::GET,
-        &format!("/api/sessions/{id}/export/shape.obj?resolution=16"),
+        &id,
+        "export/shape.obj?resolution=16",
         None,
     )
     .await;
@@ -524,13 +459,7 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
         assert!((r - radius).abs() < 0.01, "vertex at radius {r}");
     }
     // The WebGL view's mesh: the same surface, with the field's unit normals.
-    let m = call(
-        &st,
-        Method::GET,
-        &format!("/api/sessions/{id}/mesh?resolution=32"),
-        None,
-    )
-    .await;
+    let m = call_on(&st, Method::GET, &id, "mesh?resolution=32", None).await;
     assert_eq!(m.status, StatusCode::OK, "{}", m.error());
     let b = &m.body;
     assert_eq!(&b[..4], b"IDRM");

@@ -1,7 +1,7 @@
 //! A dataset directory in memory: the manifest and every shape's samples.
 
 use crate::{TrainError, io};
-use idrag_datasets_gen::{Manifest, read_npz};
+use idrag_dataset::{Manifest, read_npz};
 use std::path::{Path, PathBuf};
 
 /// One shape's samples, rows `(x, [y, z,] sdf)` flattened.

@@ -9,7 +9,7 @@ pub fn decode_grid(field: &ShapeDecoder, res: usize) -> Vec<f32> {
     let n = res + 1;
     let h = 2.0 / res as f32;
     let c = |i: usize| -1.0 + h * i as f32;
-    let count = if field.net().dim() == 2 {
+    let count = if field.net().dim == 2 {
         n * n
     } else {
         n * n * n

@@ -8,7 +8,7 @@
 //! evaluates it; a test checks it against `idrag probe`.
 
 use crate::{TrainError, io};
-use idrag_datasets_gen::Array;
+use idrag_dataset::Array;
 use idrag_model::Checkpoint;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -109,7 +109,7 @@ impl ExportedDecoder {
                     .map(|(k, a)| (k.as_str(), a))
                     .chain(extra.iter().map(|(k, a)| (k.as_str(), a)))
                     .collect();
-                idrag_datasets_gen::write_npz(path, &all)?;
+                idrag_dataset::write_npz(path, &all)?;
             }
             ExportFormat::Safetensors => {
                 let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = self
@@ -135,7 +135,7 @@ impl ExportedDecoder {
                 let meta: HashMap<String, String> = self.metadata.clone().into_iter().collect();
                 let data = safetensors::tensor::serialize(views, Some(meta))
                     .map_err(|e| TrainError::Config(format!("safetensors: {e}")))?;
-                idrag_sdf::write_atomic(path, &data).map_err(io(path))?;
+                idrag_files::write_atomic(path, &data).map_err(io(path))?;
             }
         }
         Ok(())

@@ -51,7 +51,7 @@ pub enum TrainError {
     #[error(transparent)]
     Model(#[from] idrag_model::ModelError),
     #[error(transparent)]
-    Dataset(#[from] idrag_datasets_gen::DatasetError),
+    Dataset(#[from] idrag_dataset::DatasetError),
     #[error("`{path}`: {message}")]
     Input { path: PathBuf, message: String },
     #[error("{0}")]

@@ -1,7 +1,6 @@
-//! `RUN/train_log.csv` (one row per epoch) and `RUN/loss.png`.
+//! `RUN/train_log.csv`: one row per epoch (the application draws it as `RUN/loss.png`).
 
 use crate::{TrainError, io};
-use idrag_render::{PlotOptions, PlotText, Series, line_plot};
 use std::path::Path;
 
 /// One epoch's figures.
@@ -48,7 +47,7 @@ pub fn read_log(path: &Path) -> Result<Vec<EpochRecord>, TrainError> {
     if !path.exists() {
         return Ok(Vec::new());
     }
-    let text = idrag_sdf::read_text(path).map_err(io(path))?;
+    let text = idrag_files::read_text(path).map_err(io(path))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let v: Vec<f64> = line
@@ -89,40 +88,5 @@ pub(crate) fn write_log(path: &Path, rows: &[EpochRecord]) -> Result<(), TrainEr
         text.push_str(&r.row());
         text.push('\n');
     }
-    idrag_sdf::write_atomic(path, text.as_bytes()).map_err(io(path))
-}
-
-/// `loss.png`: total loss and L1 term per epoch, log scale.
-pub(crate) fn plot_log(path: &Path, rows: &[EpochRecord]) -> Result<(), TrainError> {
-    let series = vec![
-        Series {
-            label: "total loss".into(),
-            points: rows.iter().map(|r| (r.epoch as f64, r.loss)).collect(),
-        },
-        Series {
-            label: "clamped L1".into(),
-            points: rows.iter().map(|r| (r.epoch as f64, r.l1)).collect(),
-        },
-    ];
-    let options = PlotOptions {
-        width: 640,
-        height: 400,
-        log_y: true,
-        text: PlotText {
-            title: "training loss per epoch".into(),
-            x_label: "epoch".into(),
-            y_label: "loss (log scale)".into(),
-        },
-    };
-    let img = line_plot(&series, &options);
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .map_err(|e| TrainError::Input {
-        path: path.into(),
-        message: e.to_string(),
-    })?;
-    idrag_sdf::write_atomic(path, &bytes).map_err(io(path))
+    idrag_files::write_atomic(path, text.as_bytes()).map_err(io(path))
 }

@@ -204,7 +204,7 @@ fn fit_lm(
     mut rng: StdRng,
     progress: &mut dyn FnMut(usize, f64),
 ) -> Result<(Vec<f32>, Vec<f64>, usize), TrainError> {
-    let (dim, latent, n) = (net.dim(), net.latent(), cfg.samples);
+    let (dim, latent, n) = (net.dim, net.latent, cfg.samples);
     let (mut pts, mut sdf) = (Vec::with_capacity(n * dim), Vec::with_capacity(n));
     samples.draw(n, dim, &mut rng, &mut pts, &mut sdf);
     let points: Vec<[f32; 3]> = pts

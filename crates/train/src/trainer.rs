@@ -1,6 +1,6 @@
 //! The training loop.
 
-use crate::log::{plot_log, write_log};
+use crate::log::write_log;
 use crate::parallel::{LossWeights, batch_gradients};
 use crate::{
     Batch, Dataset, Engine, EpochRecord, FusedStep, LossTerms, TrainConfig, TrainError, io,
@@ -82,7 +82,7 @@ pub fn train(
     let mut config = config.clone();
     if resume {
         let saved: TrainConfig =
-            serde_json::from_str(&idrag_sdf::read_text(&config_path).map_err(io(&config_path))?)
+            serde_json::from_str(&idrag_files::read_text(&config_path).map_err(io(&config_path))?)
                 .map_err(|e| TrainError::Input {
                     path: config_path.clone(),
                     message: e.to_string(),
@@ -132,11 +132,11 @@ pub fn train(
     // The run's own files are written as new files: a link planted at one of them is
     // replaced, never written through (it could name the user's config).
     let text = serde_json::to_string_pretty(&config).expect("config serialises");
-    idrag_sdf::write_new(&config_path, text.as_bytes()).map_err(io(&config_path))?;
+    idrag_files::write_new(&config_path, text.as_bytes()).map_err(io(&config_path))?;
     let manifest_copy =
         serde_json::to_string_pretty(&dataset.manifest).expect("manifest serialises");
     let manifest_path = run.join("manifest.json");
-    idrag_sdf::write_new(&manifest_path, manifest_copy.as_bytes()).map_err(io(&manifest_path))?;
+    idrag_files::write_new(&manifest_path, manifest_copy.as_bytes()).map_err(io(&manifest_path))?;
 
     let names = dataset.names();
     let n = dataset.len();
@@ -295,7 +295,6 @@ pub fn train(
                 save(&opt_z, "optim-latents.bpk")
             })?;
             write_log(&run.join("train_log.csv"), &log)?;
-            plot_log(&run.join("loss.png"), &log)?;
             last_good = Some(done);
             on_event(TrainEvent::Checkpoint {
                 epoch: done,
@@ -367,7 +366,7 @@ impl RunLock {
                         .ok()
                         .and_then(|t| t.trim().parse::<u32>().ok());
                     match holder {
-                        Some(pid) if idrag_sdf::process_alive(pid) => {
+                        Some(pid) if idrag_files::process_alive(pid) => {
                             return Err(TrainError::Input {
                                 path: run.into(),
                                 message: format!(
@@ -465,7 +464,7 @@ pub fn load_for_inference(run: &Path, device: &Device) -> Result<(Decoder, Laten
 #[cfg(test)]
 mod tests {
     use super::*;
-    use idrag_datasets_gen::{Array, Manifest, ShapeEntry, write_npz};
+    use idrag_dataset::{Array, Manifest, ShapeEntry, write_npz};
     use idrag_model::DecoderConfig;
     use std::collections::BTreeMap;
 
@@ -594,7 +593,6 @@ mod tests {
             assert_eq!(ca.latents.rows(), cb.latents.rows());
             assert_eq!(ca.decoder.to_plain(), cb.decoder.to_plain());
             assert_eq!(read_log(&part.join("train_log.csv")).unwrap().len(), 4);
-            assert!(part.join("loss.png").is_file());
             for d in [full, part] {
                 let _ = std::fs::remove_dir_all(d);
             }

@@ -17,7 +17,7 @@
 
 use super::{dist, median};
 use crate::bundle::surface;
-use crate::{Result, invalid};
+use crate::{Result, invalid, refuse};
 use idrag_drag::{EditSpec, Method, Optimizer, SolveOptions, solve};
 use idrag_field::ProceduralField;
 use idrag_mesh::{MeshOptions, ZeroSet, mesh_zero_set};
@@ -25,6 +25,8 @@ use idrag_sdf::first_sign_change;
 use idrag_shape::Model;
 use idrag_shape::ProceduralSdf;
 use rand::{Rng, SeedableRng};
+use serde::Serialize;
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 /// What the drag benchmark runs.
@@ -305,37 +307,37 @@ fn chamfer(model: &Model, a: &[f64], b: &[f64]) -> Result<f64> {
     Ok(idrag_mesh::chamfer(&ma, &mb, 4000, 7).chamfer_l1)
 }
 
-/// One method's outcome on a case.
-#[derive(Clone, Debug, serde::Serialize)]
-struct Outcome {
+/// One method's outcome on a case of the drag benchmark.
+#[derive(Clone, Debug, Serialize)]
+pub struct Outcome {
     /// Mean distance of the features from where θ* puts them.
-    feature_error: f64,
+    pub feature_error: f64,
     /// The same over the mean drag length.
-    feature_error_scaled: f64,
-    chamfer: f64,
-    ms: f64,
-    iterations: usize,
-    stop_reason: idrag_drag::StopReason,
-    theta: Vec<f64>,
+    pub feature_error_scaled: f64,
+    pub chamfer: f64,
+    pub ms: f64,
+    pub iterations: usize,
+    pub stop_reason: idrag_drag::StopReason,
+    pub theta: Vec<f64>,
     /// Whether θ is θ* (every parameter within 1e-3 of its range).
-    exact: bool,
+    pub exact: bool,
 }
 
 /// A case and both methods' outcomes.
-#[derive(Clone, Debug, serde::Serialize)]
-struct CaseResult {
-    model: &'static str,
-    theta0: Vec<f64>,
-    theta_star: Vec<f64>,
-    features: Vec<&'static str>,
-    drag_length: f64,
-    tangential: bool,
+#[derive(Clone, Debug, Serialize)]
+pub struct CaseResult {
+    pub model: &'static str,
+    pub theta0: Vec<f64>,
+    pub theta_star: Vec<f64>,
+    pub features: Vec<&'static str>,
+    pub drag_length: f64,
+    pub tangential: bool,
     /// θ* keeps the local shape at every feature.
-    preserved: bool,
+    pub preserved: bool,
     /// Some feature lies where the surface is flat.
-    flat: bool,
-    ours: Outcome,
-    baseline: Outcome,
+    pub flat: bool,
+    pub ours: Outcome,
+    pub baseline: Outcome,
 }
 
 /// The unit normal and the principal curvatures of the model at θ at each point.
@@ -376,25 +378,63 @@ fn name_hash(name: &str) -> u64 {
     })
 }
 
+/// What [`drag_bench`] measured: a summary per model, over all cases and over the
+/// strata of cases (`tangential`, `preserved`, ...), and every case.
+#[derive(Clone, Debug, Serialize)]
+pub struct DragBench {
+    pub seed: u64,
+    pub cases_per_model: usize,
+    pub solver: &'static str,
+    pub mode: String,
+    pub models: BTreeMap<&'static str, DragSummary>,
+    pub overall: DragSummary,
+    pub strata: BTreeMap<&'static str, DragSummary>,
+    pub case_results: Vec<CaseResult>,
+}
+
+/// Medians and shares over a set of cases, ours against the baseline.
+#[derive(Clone, Debug, Serialize)]
+pub struct DragSummary {
+    pub cases: usize,
+    pub tangential_cases: usize,
+    pub preserved_cases: usize,
+    pub flat_cases: usize,
+    pub median_feature_error_ours: f64,
+    pub median_feature_error_baseline: f64,
+    pub median_feature_error_scaled_ours: f64,
+    pub median_feature_error_scaled_baseline: f64,
+    pub median_chamfer_ours: f64,
+    pub median_chamfer_baseline: f64,
+    /// Better / worse by more than 1e-4 (mean feature error, Chamfer); the rest are ties.
+    pub share_ours_better: f64,
+    pub share_ours_worse: f64,
+    pub share_ours_better_chamfer: f64,
+    pub share_ours_worse_chamfer: f64,
+    pub share_exact_ours: f64,
+    pub share_exact_baseline: f64,
+    pub median_ms_per_edit_ours: f64,
+    pub median_ms_per_edit_baseline: f64,
+}
+
 /// Runs the benchmark; `model_done` gets each model's summary as it finishes.
-/// Returns `{"seed", "cases_per_model", "models": {name: summary}, "overall"}`.
 pub fn drag_bench(
     a: &DragBenchOptions,
-    model_done: &mut dyn FnMut(&str, &serde_json::Value),
-) -> Result<serde_json::Value> {
+    model_done: &mut dyn FnMut(&str, &DragSummary),
+) -> Result<DragBench> {
     let known: Vec<&str> = benches().iter().map(|b| b.model).collect();
     for m in &a.models {
         if !known.contains(&m.as_str()) {
-            return invalid!(
-                "--model `{m}` has no drag features here (models: {})",
+            return refuse!(
+                "model",
+                "`{m}` has no drag features here (models: {})",
                 known.join(", ")
             );
         }
     }
     if a.cases == 0 {
-        return invalid!("--cases must be at least 1");
+        return refuse!("cases", "must be at least 1");
     }
-    let mut per_model = serde_json::Map::new();
+    let mut per_model = BTreeMap::new();
     let mut all: Vec<CaseResult> = Vec::new();
     for b in benches() {
         if !a.models.is_empty() && !a.models.iter().any(|m| m == b.model) {
@@ -547,33 +587,40 @@ pub fn drag_bench(
         }
         let summary = summarise(&rows);
         model_done(b.model, &summary);
-        per_model.insert(b.model.to_string(), summary);
+        per_model.insert(b.model, summary);
         all.extend(rows);
     }
     let overall = summarise(&all);
     let stratum = |keep: &dyn Fn(&CaseResult) -> bool| {
         summarise(&all.iter().filter(|c| keep(c)).cloned().collect::<Vec<_>>())
     };
-    let strata = serde_json::json!({
-        "tangential": stratum(&|c| c.tangential),
-        "normal": stratum(&|c| !c.tangential),
-        "preserved": stratum(&|c| c.preserved),
-        "changed": stratum(&|c| !c.preserved),
-        "preserved_tangential": stratum(&|c| c.preserved && c.tangential),
-        "not_flat": stratum(&|c| !c.flat),
-    });
-    Ok(
-        serde_json::json!({"seed": a.seed, "cases_per_model": a.cases, "solver": a.solver.name(),
-        "mode": format!("{:?}", a.mode).to_lowercase(), "models": per_model, "overall": overall,
-        "strata": strata, "case_results": all}),
-    )
+    let strata = BTreeMap::from([
+        ("tangential", stratum(&|c| c.tangential)),
+        ("normal", stratum(&|c| !c.tangential)),
+        ("preserved", stratum(&|c| c.preserved)),
+        ("changed", stratum(&|c| !c.preserved)),
+        (
+            "preserved_tangential",
+            stratum(&|c| c.preserved && c.tangential),
+        ),
+        ("not_flat", stratum(&|c| !c.flat)),
+    ]);
+    Ok(DragBench {
+        seed: a.seed,
+        cases_per_model: a.cases,
+        solver: a.solver.name(),
+        mode: format!("{:?}", a.mode).to_lowercase(),
+        models: per_model,
+        overall,
+        strata,
+        case_results: all,
+    })
 }
 
-fn summarise(rows: &[CaseResult]) -> serde_json::Value {
+fn summarise(rows: &[CaseResult]) -> DragSummary {
     let col = |f: &dyn Fn(&CaseResult) -> f64| -> f64 {
         median(&mut rows.iter().map(f).collect::<Vec<_>>())
     };
-    // Better / worse by more than 1e-4 (mean feature error, Chamfer); the rest are ties.
     let share = |f: &dyn Fn(&CaseResult) -> bool| {
         if rows.is_empty() {
             f64::NAN
@@ -581,49 +628,48 @@ fn summarise(rows: &[CaseResult]) -> serde_json::Value {
             rows.iter().filter(|r| f(r)).count() as f64 / rows.len() as f64
         }
     };
-    serde_json::json!({
-        "cases": rows.len(),
-        "tangential_cases": rows.iter().filter(|r| r.tangential).count(),
-        "preserved_cases": rows.iter().filter(|r| r.preserved).count(),
-        "flat_cases": rows.iter().filter(|r| r.flat).count(),
-        "median_feature_error_ours": col(&|r| r.ours.feature_error),
-        "median_feature_error_baseline": col(&|r| r.baseline.feature_error),
-        "median_feature_error_scaled_ours": col(&|r| r.ours.feature_error_scaled),
-        "median_feature_error_scaled_baseline": col(&|r| r.baseline.feature_error_scaled),
-        "median_chamfer_ours": col(&|r| r.ours.chamfer),
-        "median_chamfer_baseline": col(&|r| r.baseline.chamfer),
-        "share_ours_better": share(&|r| r.ours.feature_error < r.baseline.feature_error - 1e-4),
-        "share_ours_worse": share(&|r| r.ours.feature_error > r.baseline.feature_error + 1e-4),
-        "share_ours_better_chamfer": share(&|r| r.ours.chamfer < r.baseline.chamfer - 1e-4),
-        "share_ours_worse_chamfer": share(&|r| r.ours.chamfer > r.baseline.chamfer + 1e-4),
-        "share_exact_ours": share(&|r| r.ours.exact),
-        "share_exact_baseline": share(&|r| r.baseline.exact),
-        "median_ms_per_edit_ours": col(&|r| r.ours.ms),
-        "median_ms_per_edit_baseline": col(&|r| r.baseline.ms),
-    })
+    DragSummary {
+        cases: rows.len(),
+        tangential_cases: rows.iter().filter(|r| r.tangential).count(),
+        preserved_cases: rows.iter().filter(|r| r.preserved).count(),
+        flat_cases: rows.iter().filter(|r| r.flat).count(),
+        median_feature_error_ours: col(&|r| r.ours.feature_error),
+        median_feature_error_baseline: col(&|r| r.baseline.feature_error),
+        median_feature_error_scaled_ours: col(&|r| r.ours.feature_error_scaled),
+        median_feature_error_scaled_baseline: col(&|r| r.baseline.feature_error_scaled),
+        median_chamfer_ours: col(&|r| r.ours.chamfer),
+        median_chamfer_baseline: col(&|r| r.baseline.chamfer),
+        share_ours_better: share(&|r| r.ours.feature_error < r.baseline.feature_error - 1e-4),
+        share_ours_worse: share(&|r| r.ours.feature_error > r.baseline.feature_error + 1e-4),
+        share_ours_better_chamfer: share(&|r| r.ours.chamfer < r.baseline.chamfer - 1e-4),
+        share_ours_worse_chamfer: share(&|r| r.ours.chamfer > r.baseline.chamfer + 1e-4),
+        share_exact_ours: share(&|r| r.ours.exact),
+        share_exact_baseline: share(&|r| r.baseline.exact),
+        median_ms_per_edit_ours: col(&|r| r.ours.ms),
+        median_ms_per_edit_baseline: col(&|r| r.baseline.ms),
+    }
 }
 
 /// One line of a summary, as `idrag bench drag` prints it.
-pub fn summary_line(s: &serde_json::Value) -> String {
-    let g = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
-    let pct = |k: &str| 100.0 * g(k);
+pub fn summary_line(s: &DragSummary) -> String {
+    let pct = |v: f64| 100.0 * v;
     format!(
         "cases {:>3} (tangential {:>2})  feature error ours {:.4} / baseline {:.4} (per drag length {:.3} / {:.3})  chamfer ours {:.4} / baseline {:.4}  ours better / worse: feature {:>5.1} / {:>5.1} %, chamfer {:>5.1} / {:>5.1} %  exact ours {:>5.1} % / baseline {:>5.1} %  ms/edit {:.1} / {:.1}",
-        s["cases"],
-        s["tangential_cases"],
-        g("median_feature_error_ours"),
-        g("median_feature_error_baseline"),
-        g("median_feature_error_scaled_ours"),
-        g("median_feature_error_scaled_baseline"),
-        g("median_chamfer_ours"),
-        g("median_chamfer_baseline"),
-        pct("share_ours_better"),
-        pct("share_ours_worse"),
-        pct("share_ours_better_chamfer"),
-        pct("share_ours_worse_chamfer"),
-        pct("share_exact_ours"),
-        pct("share_exact_baseline"),
-        g("median_ms_per_edit_ours"),
-        g("median_ms_per_edit_baseline"),
+        s.cases,
+        s.tangential_cases,
+        s.median_feature_error_ours,
+        s.median_feature_error_baseline,
+        s.median_feature_error_scaled_ours,
+        s.median_feature_error_scaled_baseline,
+        s.median_chamfer_ours,
+        s.median_chamfer_baseline,
+        pct(s.share_ours_better),
+        pct(s.share_ours_worse),
+        pct(s.share_ours_better_chamfer),
+        pct(s.share_ours_worse_chamfer),
+        pct(s.share_exact_ours),
+        pct(s.share_exact_baseline),
+        s.median_ms_per_edit_ours,
+        s.median_ms_per_edit_baseline,
     )
 }

@@ -1,6 +1,6 @@
 //! The benchmarks' problems and measurements (`idrag bench`): speed figures are
-//! measured here and never asserted in timed tests. Each returns its figures as
-//! JSON; the front end prints them.
+//! measured here and never asserted in timed tests. Each returns its figures as a
+//! `Serialize` struct; the front end prints them or writes them as JSON.
 
 pub mod drag;
 mod mesh;
@@ -8,13 +8,14 @@ pub mod neural;
 mod reference;
 mod train;
 
-pub use mesh::{MeshBenchOptions, mesh_bench};
+pub use mesh::{MeshBench, MeshBenchOptions, MeshRun, mesh_bench};
 pub use reference::{
-    EditBenchOptions, ReferenceProblem, ReferenceRun, deep_problem, edit_bench, load_reference,
-    run_reference,
+    EditBench, EditBenchOptions, ReferenceProblem, ReferenceRun, deep_problem, edit_bench,
+    load_reference, run_reference,
 };
 pub use train::{
-    DerivativesBenchOptions, TrainBenchOptions, TrainSize, derivatives_bench, train_bench,
+    DerivativesBench, DerivativesBenchOptions, TrainBench, TrainBenchOptions, TrainSize,
+    derivatives_bench, train_bench,
 };
 
 /// The median (the upper one of an even count; NaN when empty).

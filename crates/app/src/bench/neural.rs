@@ -14,7 +14,7 @@ use super::{dist, median};
 use crate::bundle::surface;
 use crate::eval::truth;
 use crate::source::{ModelSource, open_editable};
-use crate::{Context, Editable, Result, invalid};
+use crate::{Context, Editable, Result, invalid, refuse};
 use idrag_datasets_gen::{Manifest, ShapeEntry};
 use idrag_drag::{EditSpec, Method, Optimizer, SolveOptions, solve};
 use idrag_field::Field;
@@ -223,13 +223,11 @@ fn edit_spec(o: &NeuralDragOptions, source: &[f64], target: &[f64]) -> Result<Ed
 pub fn neural_drag_bench(
     o: &NeuralDragOptions,
     case_done: &mut dyn FnMut(usize, &NeuralCase),
-) -> Result<serde_json::Value> {
+) -> Result<NeuralDragBench> {
     if o.cases == 0 {
-        return invalid!("cases must be at least 1");
+        return refuse!("cases", "must be at least 1");
     }
-    idrag_limits::GRID_RESOLUTION
-        .check("resolution", o.resolution)
-        .map_err(|e| crate::AppError::Invalid(e.to_string()))?;
+    idrag_limits::GRID_RESOLUTION.check("resolution", o.resolution)?;
     let run = crate::shipped::locate(&o.checkpoint)?;
     let manifest = Manifest::load(run.as_path()).with_context(|| {
         format!(
@@ -248,7 +246,7 @@ pub fn neural_drag_bench(
             o.checkpoint.display()
         );
     };
-    let model = manifest.family_model(&family)?;
+    let model = idrag_datasets_gen::family_model(&manifest, &family)?;
     let mut rng = rand::rngs::StdRng::seed_from_u64(o.seed);
     let mut cases = Vec::new();
     let mut attempts = 0;
@@ -360,44 +358,79 @@ pub fn neural_drag_bench(
         cases.push(case);
     }
     let local: Vec<NeuralCase> = cases.iter().filter(|c| c.local).cloned().collect();
-    Ok(serde_json::json!({
-        "checkpoint": o.checkpoint.display().to_string(),
-        "family": family,
-        "solver": o.solver.name(),
-        "seed": o.seed,
-        "resolution": o.resolution,
-        "summary": summarise(&cases),
-        "local_shape": summarise(&local),
-        "cases": cases,
-    }))
+    Ok(NeuralDragBench {
+        checkpoint: o.checkpoint.display().to_string(),
+        family,
+        solver: o.solver.name(),
+        seed: o.seed,
+        resolution: o.resolution,
+        summary: summarise(&cases),
+        local_shape: summarise(&local),
+        cases,
+    })
+}
+
+/// What [`neural_drag_bench`] measured: summaries over all cases and over those
+/// whose drag keeps the local shape, and every case.
+#[derive(Clone, Debug, Serialize)]
+pub struct NeuralDragBench {
+    pub checkpoint: String,
+    pub family: String,
+    pub solver: &'static str,
+    pub seed: u64,
+    pub resolution: usize,
+    pub summary: NeuralSummary,
+    pub local_shape: NeuralSummary,
+    pub cases: Vec<NeuralCase>,
 }
 
 /// Medians and shares over cases, for each method.
-pub fn summarise(cases: &[NeuralCase]) -> serde_json::Value {
+#[derive(Clone, Debug, Serialize)]
+pub struct NeuralSummary {
+    pub cases: usize,
+    pub median_chamfer_unedited: f64,
+    pub share_unedited_true_components: f64,
+    pub ours: MethodSummary,
+    pub baseline: MethodSummary,
+}
+
+/// One method's medians and shares over cases.
+#[derive(Clone, Debug, Serialize)]
+pub struct MethodSummary {
+    pub median_chamfer: f64,
+    pub share_closer_than_unedited: f64,
+    pub share_true_components: f64,
+    /// Whether the edit kept the parts of the shape it started from (a stretcher
+    /// torn loose, a broken leg count here; the truth's count at this resolution
+    /// may differ from the decoder's before any edit).
+    pub share_unedited_components: f64,
+    pub median_latent_change: f64,
+    pub median_iterations: f64,
+    pub max_iterations: usize,
+    pub median_ms: f64,
+}
+
+/// Medians and shares over cases, for each method.
+pub fn summarise(cases: &[NeuralCase]) -> NeuralSummary {
     let med = |f: &dyn Fn(&NeuralCase) -> f64| median(&mut cases.iter().map(f).collect::<Vec<_>>());
     let share = |f: &dyn Fn(&NeuralCase) -> bool| {
         cases.iter().filter(|c| f(c)).count() as f64 / cases.len().max(1) as f64
     };
-    let method = |pick: fn(&NeuralCase) -> &NeuralOutcome| {
-        serde_json::json!({
-            "median_chamfer": med(&|c| pick(c).chamfer),
-            "share_closer_than_unedited": share(&|c| pick(c).chamfer < c.chamfer_unedited),
-            "share_true_components": share(&|c| pick(c).components == c.components_truth),
-            // Whether the edit kept the parts of the shape it started from (a stretcher
-            // torn loose, a broken leg count here; the truth's count at this resolution
-            // may differ from the decoder's before any edit).
-            "share_unedited_components": share(&|c| pick(c).components == c.components_unedited),
-            "median_latent_change": med(&|c| pick(c).latent_change),
-            "median_iterations": med(&|c| pick(c).iterations as f64),
-            "max_iterations": cases.iter().map(|c| pick(c).iterations).max().unwrap_or(0),
-            "median_ms": med(&|c| pick(c).ms),
-        })
+    let method = |pick: fn(&NeuralCase) -> &NeuralOutcome| MethodSummary {
+        median_chamfer: med(&|c| pick(c).chamfer),
+        share_closer_than_unedited: share(&|c| pick(c).chamfer < c.chamfer_unedited),
+        share_true_components: share(&|c| pick(c).components == c.components_truth),
+        share_unedited_components: share(&|c| pick(c).components == c.components_unedited),
+        median_latent_change: med(&|c| pick(c).latent_change),
+        median_iterations: med(&|c| pick(c).iterations as f64),
+        max_iterations: cases.iter().map(|c| pick(c).iterations).max().unwrap_or(0),
+        median_ms: med(&|c| pick(c).ms),
     };
-    serde_json::json!({
-        "cases": cases.len(),
-        "median_chamfer_unedited": med(&|c| c.chamfer_unedited),
-        "share_unedited_true_components": share(&|c| c.components_unedited == c.components_truth),
-        "ours": method(|c| &c.ours),
-        "baseline": method(|c| &c.baseline),
-    })
+    NeuralSummary {
+        cases: cases.len(),
+        median_chamfer_unedited: med(&|c| c.chamfer_unedited),
+        share_unedited_true_components: share(&|c| c.components_unedited == c.components_truth),
+        ours: method(|c| &c.ours),
+        baseline: method(|c| &c.baseline),
+    }
 }

@@ -13,6 +13,7 @@ use idrag_field::reference::derivatives;
 use idrag_field::{Field, NeuralField};
 use idrag_model::PlainMlp;
 use idrag_sdf::first_sign_change;
+use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -221,7 +222,7 @@ pub struct EditBenchOptions {
 pub fn edit_bench(
     a: &EditBenchOptions,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<serde_json::Value> {
+) -> Result<EditBench> {
     let problem = match &a.problem {
         Some(p) => load_reference(p)?,
         None => deep_problem()?,
@@ -280,18 +281,64 @@ pub fn edit_bench(
     let first = trace.first().copied().unwrap_or(f64::NAN);
     let at = |i: usize| trace.get(i).copied().unwrap_or(f64::NAN);
     let ms = median(&mut times[1..].to_vec());
-    Ok(serde_json::json!({
-        "problem": a.problem.as_ref().map_or("8x512 (built)".to_string(), |p| p.display().to_string()),
-        "field": problem.field.describe(), "path": format!("{:?}", a.path).to_lowercase(), "precision": format!("{:?}", a.precision).to_lowercase(),
-        "initial_energy": at(0), "reference_initial_energy": init_ref,
-        "initial_energy_relative_error": init_ref.map(|r| (first - r).abs() / r.abs().max(1e-30)),
-        "energy_after_10": at(10), "energy_after_100": at(100), "final_energy": final_energy,
-        "trace_first_100_max_relative_error": trace_err, "trace_first_100_median_relative_error": trace_median,
-        "dz": dz, "reference_dz": has_ref.then_some(ref_dz),
-        "dz_relative_error": has_ref.then(|| (dz - ref_dz).abs() / ref_dz.max(1e-30)),
-        "final_floating_x": x, "reference_final_floating_x": arr("final_x_float"),
-        "ms_per_step_median": ms, "first_step_ms": times.first().copied().unwrap_or(f64::NAN),
-        "total_seconds": total, "iterations": a.iterations, "edit_seconds": edit_seconds,
-        "jax_ms_per_step": jax.map(|j| j.0), "jax_2000_steps_seconds": jax.map(|j| j.1),
-    }))
+    Ok(EditBench {
+        problem: a
+            .problem
+            .as_ref()
+            .map_or("8x512 (built)".to_string(), |p| p.display().to_string()),
+        field: problem.field.describe(),
+        path: format!("{:?}", a.path).to_lowercase(),
+        precision: format!("{:?}", a.precision).to_lowercase(),
+        initial_energy: at(0),
+        reference_initial_energy: init_ref,
+        initial_energy_relative_error: init_ref.map(|r| (first - r).abs() / r.abs().max(1e-30)),
+        energy_after_10: at(10),
+        energy_after_100: at(100),
+        final_energy,
+        trace_first_100_max_relative_error: trace_err,
+        trace_first_100_median_relative_error: trace_median,
+        dz,
+        reference_dz: has_ref.then_some(ref_dz),
+        dz_relative_error: has_ref.then(|| (dz - ref_dz).abs() / ref_dz.max(1e-30)),
+        final_floating_x: x,
+        reference_final_floating_x: arr("final_x_float"),
+        ms_per_step_median: ms,
+        first_step_ms: times.first().copied().unwrap_or(f64::NAN),
+        total_seconds: total,
+        iterations: a.iterations,
+        edit_seconds,
+        jax_ms_per_step: jax.map(|j| j.0),
+        jax_2000_steps_seconds: jax.map(|j| j.1),
+    })
+}
+
+/// What [`edit_bench`] measured, beside the problem's reference outputs (SPEC §6)
+/// and JAX's figures for a network of the same size.
+#[derive(Clone, Debug, Serialize)]
+pub struct EditBench {
+    pub problem: String,
+    pub field: String,
+    pub path: String,
+    pub precision: String,
+    pub initial_energy: f64,
+    pub reference_initial_energy: Option<f64>,
+    pub initial_energy_relative_error: Option<f64>,
+    pub energy_after_10: f64,
+    pub energy_after_100: f64,
+    pub final_energy: f64,
+    pub trace_first_100_max_relative_error: Option<f64>,
+    pub trace_first_100_median_relative_error: Option<f64>,
+    /// `|z − z₀|` after the edit.
+    pub dz: f64,
+    pub reference_dz: Option<f64>,
+    pub dz_relative_error: Option<f64>,
+    pub final_floating_x: Vec<f64>,
+    pub reference_final_floating_x: Vec<f32>,
+    pub ms_per_step_median: f64,
+    pub first_step_ms: f64,
+    pub total_seconds: f64,
+    pub iterations: usize,
+    pub edit_seconds: Vec<f64>,
+    pub jax_ms_per_step: Option<f64>,
+    pub jax_2000_steps_seconds: Option<f64>,
 }

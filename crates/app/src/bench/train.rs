@@ -2,10 +2,11 @@
 //! derivatives`).
 
 use super::median;
-use crate::{Result, invalid};
+use crate::{Result, invalid, refuse};
 use burn::tensor::Device;
 use idrag_field::{Field, NeuralField};
 use idrag_train::{Batch, Engine, FusedStep};
+use serde::Serialize;
 use std::time::Instant;
 
 /// The decoder a training benchmark steps.
@@ -31,12 +32,12 @@ pub struct TrainBenchOptions {
 
 /// Training steps of SPEC §6 (16 shapes × 1024 samples, Lipschitz term, two Adams):
 /// ms per step after a first step that is reported apart.
-pub fn train_bench(a: &TrainBenchOptions) -> Result<serde_json::Value> {
+pub fn train_bench(a: &TrainBenchOptions) -> Result<TrainBench> {
     let Some(device) = a.devices.first().cloned() else {
-        return invalid!("devices: the list is empty");
+        return refuse!("devices", "is an empty list");
     };
     if a.steps == 0 {
-        return invalid!("--steps must be at least 1");
+        return refuse!("steps", "must be at least 1");
     }
     if a.devices.len() > 1 && a.engine == Engine::Fused {
         return invalid!(
@@ -89,13 +90,34 @@ pub fn train_bench(a: &TrainBenchOptions) -> Result<serde_json::Value> {
         loss = terms.total();
     }
     let first = times[0];
-    Ok(serde_json::json!({
-        "model": format!("{:?}", a.model), "engine": format!("{:?}", a.engine),
-        "params": decoder.num_params(), "samples_per_step": n,
-        "ms_per_step_median": median(&mut times[1..].to_vec()), "first_step_ms": first,
-        "steps": a.steps, "last_loss": loss, "threads": rayon::current_num_threads(),
-        "devices": a.devices.len(),
-    }))
+    Ok(TrainBench {
+        model: format!("{:?}", a.model),
+        engine: format!("{:?}", a.engine),
+        params: decoder.num_params(),
+        samples_per_step: n,
+        ms_per_step_median: median(&mut times[1..].to_vec()),
+        first_step_ms: first,
+        steps: a.steps,
+        last_loss: loss,
+        threads: rayon::current_num_threads(),
+        devices: a.devices.len(),
+    })
+}
+
+/// What [`train_bench`] measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainBench {
+    pub model: String,
+    pub engine: String,
+    pub params: usize,
+    pub samples_per_step: usize,
+    /// The median step after the first (which builds the kernels and workspaces).
+    pub ms_per_step_median: f64,
+    pub first_step_ms: f64,
+    pub steps: usize,
+    pub last_loss: f64,
+    pub threads: usize,
+    pub devices: usize,
 }
 
 /// The decoder whose derivatives are timed.
@@ -111,7 +133,7 @@ pub struct DerivativesBenchOptions {
 
 /// Time per point of value, gradient, Hessian and curvatures on the reference
 /// (stacked autodiff) and fast (jets) paths.
-pub fn derivatives_bench(a: &DerivativesBenchOptions) -> Result<serde_json::Value> {
+pub fn derivatives_bench(a: &DerivativesBenchOptions) -> Result<DerivativesBench> {
     let cfg = idrag_model::DecoderConfig::new(a.dim)
         .with_hidden(a.hidden)
         .with_layers(a.layers);
@@ -125,8 +147,7 @@ pub fn derivatives_bench(a: &DerivativesBenchOptions) -> Result<serde_json::Valu
                 .collect()
         })
         .collect();
-    let mut out = serde_json::Map::new();
-    for (name, fast) in [("reference", false), ("fast", true)] {
+    let us_per_point = |fast: bool| {
         let mut times = Vec::new();
         for _ in 0..a.repeats {
             let t = Instant::now();
@@ -134,12 +155,22 @@ pub fn derivatives_bench(a: &DerivativesBenchOptions) -> Result<serde_json::Valu
             std::hint::black_box(p);
             times.push(t.elapsed().as_secs_f64() * 1e6 / a.points as f64);
         }
-        out.insert(
-            format!("{name}_us_per_point"),
-            serde_json::json!(median(&mut times)),
-        );
-    }
-    out.insert("field".into(), serde_json::json!(field.describe()));
-    out.insert("points_per_call".into(), serde_json::json!(a.points));
-    Ok(serde_json::Value::Object(out))
+        median(&mut times)
+    };
+    Ok(DerivativesBench {
+        reference_us_per_point: us_per_point(false),
+        fast_us_per_point: us_per_point(true),
+        field: field.describe(),
+        points_per_call: a.points,
+    })
+}
+
+/// What [`derivatives_bench`] measured: the median time per point of a probe
+/// (value, gradient, Hessian, curvatures) on each derivative path.
+#[derive(Clone, Debug, Serialize)]
+pub struct DerivativesBench {
+    pub reference_us_per_point: f64,
+    pub fast_us_per_point: f64,
+    pub field: String,
+    pub points_per_call: usize,
 }

@@ -107,7 +107,7 @@ impl Manifest {
     /// Reads `DIR/manifest.json`.
     pub fn load(dir: &Path) -> Result<Manifest, DatasetError> {
         let path = dir.join("manifest.json");
-        let text = idrag_sdf::read_text(&path).map_err(|e| {
+        let text = idrag_files::read_text(&path).map_err(|e| {
             if e.kind() == std::io::ErrorKind::NotFound {
                 DatasetError::Manifest {
                     path: path.clone(),
@@ -132,7 +132,7 @@ impl Manifest {
         let mut names = std::collections::HashSet::new();
         let mut files = std::collections::HashSet::new();
         for (i, e) in m.shapes.iter().enumerate() {
-            if !idrag_sdf::is_plain_name(&e.file) {
+            if !idrag_files::is_plain_name(&e.file) {
                 return Err(bad(format!(
                     "shapes[{i}].file `{}` is not a file name in the dataset's directory",
                     e.file
@@ -166,7 +166,7 @@ impl Manifest {
         entry: &ShapeEntry,
     ) -> Result<std::path::PathBuf, DatasetError> {
         let path = dir.join(&entry.file);
-        let sum = idrag_sdf::file_checksum(&path).map_err(|e| DatasetError::io(&path, e))?;
+        let sum = idrag_files::file_checksum(&path).map_err(|e| DatasetError::io(&path, e))?;
         if let Some(want) = entry.crc32
             && sum != want
         {
@@ -184,17 +184,7 @@ impl Manifest {
     pub fn save(&self, dir: &Path) -> Result<(), DatasetError> {
         let path = dir.join("manifest.json");
         let text = serde_json::to_string_pretty(self).expect("a manifest always serialises");
-        idrag_sdf::write_atomic(&path, text.as_bytes()).map_err(|e| DatasetError::io(&path, e))
-    }
-
-    /// The procedural model of a family: the dataset's own model file, or a built-in.
-    pub fn family_model(&self, family: &str) -> Result<idrag_shape::Model, DatasetError> {
-        if let Some(m) = &self.model
-            && m.get("name").and_then(|n| n.as_str()) == Some(family)
-        {
-            return Ok(idrag_shape::Model::from_json(&m.to_string())?);
-        }
-        Ok(idrag_shape::families::builtin(family)?)
+        idrag_files::write_atomic(&path, text.as_bytes()).map_err(|e| DatasetError::io(&path, e))
     }
 
     pub fn find(&self, name: &str) -> Option<&ShapeEntry> {

@@ -79,8 +79,8 @@ pub fn write_npz(path: &Path, arrays: &[(&str, &Array)]) -> Result<u32, DatasetE
             message: e.to_string(),
         })?;
     }
-    idrag_sdf::write_atomic(path, buf.get_ref()).map_err(io)?;
-    Ok(idrag_sdf::checksum(buf.get_ref()))
+    idrag_files::write_atomic(path, buf.get_ref()).map_err(io)?;
+    Ok(idrag_files::checksum(buf.get_ref()))
 }
 
 fn parse_npy(bytes: &[u8], what: &str) -> Result<Array, String> {
@@ -165,7 +165,7 @@ fn parse_npy(bytes: &[u8], what: &str) -> Result<Array, String> {
 
 /// Reads every float array of an `.npz` file.
 pub fn read_npz(path: &Path) -> Result<BTreeMap<String, Array>, DatasetError> {
-    idrag_sdf::regular_file(path).map_err(|e| DatasetError::io(path, e))?;
+    idrag_files::regular_file(path).map_err(|e| DatasetError::io(path, e))?;
     let file = std::fs::File::open(path).map_err(|e| DatasetError::io(path, e))?;
     let bad = |message: String| DatasetError::Npz {
         path: path.into(),

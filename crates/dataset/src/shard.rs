@@ -171,10 +171,10 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
         }
     }
     for (from, to) in &files {
-        let bytes = idrag_sdf::read_file(from).map_err(|e| DatasetError::io(from, e))?;
+        let bytes = idrag_files::read_file(from).map_err(|e| DatasetError::io(from, e))?;
         if to.exists() {
             // Left by an interrupted merge of these parts, or someone else's file.
-            if idrag_sdf::read_file(to).is_ok_and(|b| b == bytes) {
+            if idrag_files::read_file(to).is_ok_and(|b| b == bytes) {
                 continue;
             }
             return Err(invalid(format!(
@@ -182,7 +182,7 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
                 to.display()
             )));
         }
-        idrag_sdf::write_new(to, &bytes).map_err(|e| DatasetError::io(to, e))?;
+        idrag_files::write_new(to, &bytes).map_err(|e| DatasetError::io(to, e))?;
     }
     merged.save(out)?;
     Ok(merged)
