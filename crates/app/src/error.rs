@@ -76,57 +76,7 @@ impl AppError {
     }
 
     pub fn kind(&self) -> ErrorKind {
-        use ErrorKind::*;
-        use idrag_datasets_gen::DatasetError as D;
-        use idrag_drag::DragError as G;
-        use idrag_mesh::MeshError as M;
-        use idrag_model::ModelError as O;
-        use idrag_train::TrainError as T;
-        let model = |e: &O| match e {
-            O::Io { .. } => Io,
-            O::Config(_) | O::File { .. } => Input,
-        };
-        let mesh = |e: &M| match e {
-            M::Io { .. } | M::Write { .. } => Io,
-            _ => Input,
-        };
-        let dataset = |e: &D| match e {
-            D::Io { .. } => Io,
-            _ => Input,
-        };
-        match self {
-            AppError::Input { .. }
-            | AppError::Invalid(_)
-            | AppError::Shape(_)
-            | AppError::Limit(_) => Input,
-            AppError::Internal(_) => Internal,
-            AppError::Drag(G::NonFinite { .. }) => Numerical,
-            AppError::Drag(_) => Input,
-            AppError::Model(e) => model(e),
-            AppError::Mesh(e) => mesh(e),
-            AppError::Dataset(e) => dataset(e),
-            AppError::Generate(e) => match e {
-                idrag_datasets_gen::GenerateError::Dataset(e) => dataset(e),
-                idrag_datasets_gen::GenerateError::Mesh(e) => mesh(e),
-                _ => Input,
-            },
-            AppError::Train(e) => match e {
-                T::Model(e) => model(e),
-                T::Dataset(e) => dataset(e),
-                T::NonFinite { .. } | T::Diverged { .. } => Numerical,
-                T::Io { .. } => Io,
-                _ => Input,
-            },
-            AppError::Context { source, .. } => {
-                if let Some(e) = source.downcast_ref::<AppError>() {
-                    e.kind()
-                } else if source.is::<std::io::Error>() {
-                    Io
-                } else {
-                    Input
-                }
-            }
-        }
+        kind_of(self)
     }
 
     /// The message with a named input shown as `name` shows it (the command line
@@ -137,6 +87,50 @@ impl AppError {
             e => e.to_string(),
         }
     }
+}
+
+/// The kind of an error the application meets, wherever it stands in a chain: a
+/// library's error inside an [`AppError`] or a context, an I/O error anywhere among
+/// its sources (the libraries' `Io` variants carry it as theirs).
+fn kind_of(e: &(dyn StdError + 'static)) -> ErrorKind {
+    use idrag_drag::DragError;
+    use idrag_train::TrainError;
+    if let Some(a) = e.downcast_ref::<AppError>() {
+        // The transparent variants forward `source()` past the library error, so
+        // look at it here.
+        let inner: &(dyn StdError + 'static) = match a {
+            AppError::Input { .. } | AppError::Invalid(_) => return ErrorKind::Input,
+            AppError::Internal(_) => return ErrorKind::Internal,
+            AppError::Drag(e) => e,
+            AppError::Shape(e) => e,
+            AppError::Model(e) => e,
+            AppError::Mesh(e) => e,
+            AppError::Limit(e) => e,
+            AppError::Dataset(e) => e,
+            AppError::Generate(e) => e,
+            AppError::Train(e) => e,
+            AppError::Context { source, .. } => source.as_ref(),
+        };
+        return kind_of(inner);
+    }
+    let numerical = matches!(
+        e.downcast_ref::<DragError>(),
+        Some(DragError::NonFinite { .. })
+    ) || matches!(
+        e.downcast_ref::<TrainError>(),
+        Some(TrainError::NonFinite { .. } | TrainError::Diverged { .. })
+    );
+    if numerical {
+        return ErrorKind::Numerical;
+    }
+    let mut cause = Some(e);
+    while let Some(c) = cause {
+        if c.is::<std::io::Error>() {
+            return ErrorKind::Io;
+        }
+        cause = c.source();
+    }
+    ErrorKind::Input
 }
 
 /// `Err(AppError::Invalid(..))` from a format string.
@@ -193,6 +187,23 @@ mod tests {
         let wrapped: Result<()> =
             Err(AppError::input("cases", "must be at least 1")).context("bench drag");
         assert_eq!(wrapped.unwrap_err().kind(), ErrorKind::Input);
+        // A library's I/O error is Io under a context too, and inside another
+        // library's transparent variant.
+        let missing = || std::io::Error::from(std::io::ErrorKind::NotFound);
+        let mesh: Result<()> = Err(idrag_mesh::MeshError::Io {
+            path: "a.obj".into(),
+            source: missing(),
+        })
+        .context("model `a.obj`");
+        assert_eq!(mesh.unwrap_err().kind(), ErrorKind::Io);
+        let model = idrag_model::ModelError::Io {
+            path: "ck".into(),
+            source: missing(),
+        };
+        let train: AppError = idrag_train::TrainError::Model(model).into();
+        assert_eq!(train.kind(), ErrorKind::Io);
+        let parse: AppError = idrag_mesh::MeshError::Geometry("no faces".into()).into();
+        assert_eq!(parse.kind(), ErrorKind::Input);
     }
 
     #[test]
