@@ -6,10 +6,19 @@ use idrag_mesh::{Mesh, MeshDistance};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// The repository, as `cargo test` tells this binary when it runs it; the path
+/// compiled in only when run by hand, since a test binary reused from a build cache
+/// may have been built in another clone.
+fn repo() -> PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into())
+}
+
 fn run(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_idrag"))
         .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .current_dir(repo())
         .output()
         .expect("idrag runs")
 }
@@ -45,7 +54,7 @@ fn s(p: &Path) -> &str {
 }
 
 fn meshes() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/meshes")
+    repo().join("tests/data/meshes")
 }
 
 /// `idrag gen glyph` of `count` shapes with `samples` samples each into `out`; stdout.
@@ -612,20 +621,29 @@ fn a_small_decoder_trains_on_both_devices_and_is_probed_edited_and_reconstructed
     let log = std::fs::read_to_string(run.join("train_log.csv")).unwrap();
     assert_eq!(log.lines().count(), 31);
     assert!(run.join("loss.png").is_file());
-    // The deprecated ndarray backend runs the same loop.
-    ok(&[
+    // The deprecated ndarray backend (the `ndarray` feature) runs the same loop; a
+    // build without it refuses the device by naming the feature.
+    let nd_out = out.join("nd");
+    let nd = [
         "train",
         "--data",
         s(&data),
         "--out",
-        s(&out.join("nd")),
+        s(&nd_out),
         "--config",
         s(&cfg),
         "--epochs",
         "2",
         "--device",
         "ndarray",
-    ]);
+    ];
+    let built = json(&ok(&["devices", "--json"]))["built"].clone();
+    if built.as_array().unwrap().iter().any(|b| b == "ndarray") {
+        ok(&nd);
+    } else {
+        let err = fails(&nd);
+        assert!(err.contains("--features ndarray"), "{err}");
+    }
     // Probe and edit the trained decoder.
     let v = json(&ok(&[
         "probe",
@@ -1154,7 +1172,7 @@ impl Studio {
             .arg("studio")
             .args(args)
             .args(["--port", "0"])
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .current_dir(repo())
             .stdout(std::process::Stdio::piped())
             .spawn()
             .expect("idrag studio starts");
@@ -1360,7 +1378,7 @@ fn the_studio_edits_a_shipped_checkpoint_and_its_export_replays_with_idrag_edit(
 /// Whether the browser tests can run here; under `.ci/run` (IDRAG_REQUIRE_BROWSER) they
 /// must.
 fn browser_ready() -> bool {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = repo();
     let chromium = std::env::var("IDRAG_CHROMIUM").unwrap_or("/usr/bin/chromium".into());
     let ready = Path::new(&chromium).is_file()
         && root.join("tests/e2e/node_modules/playwright-core").is_dir();
@@ -1377,7 +1395,7 @@ fn browser_ready() -> bool {
 
 /// Runs a browser script against a studio; the JSON summary it prints last.
 fn browser_script(script: &str, st: &Studio, out: &Path) -> serde_json::Value {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = repo();
     let o = Command::new("node")
         .arg(root.join("tests/e2e").join(script))
         .arg(format!("http://{}/", st.addr))
@@ -1617,7 +1635,7 @@ fn adaptive_meshes_are_the_dense_meshes_of_models_and_shipped_decoders() {
         let res = if model.dim == 2 { 200 } else { 64 };
         adaptive_matches_dense(family.name, &sdf, res);
     }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = repo();
     let device = burn::tensor::Device::flex();
     for (run, shapes, res) in [
         ("checkpoints/glyphs", 0..4, 256),
@@ -1688,7 +1706,7 @@ fn an_exported_decoder_evaluates_in_numpy_to_idrags_values() {
             .arg(&file)
             .arg("2")
             .args(&points)
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .current_dir(repo())
             .output()
             .expect("python3 runs");
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -1709,6 +1727,8 @@ fn an_exported_decoder_evaluates_in_numpy_to_idrags_values() {
 }
 
 // Submodules of this one binary (files directly in tests/ would be binaries of their own).
+#[path = "pipeline/ci.rs"]
+mod ci;
 #[path = "pipeline/devices.rs"]
 mod devices;
 #[path = "pipeline/fig10.rs"]
@@ -1906,8 +1926,7 @@ fn the_shipped_examples_run_from_an_empty_directory() {
     let names = names.as_array().unwrap();
     assert_eq!(commands.len(), names.len(), "{listed}");
     // The README's example edits, with their optional parts and comments dropped.
-    let readme =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();
     let from_readme: Vec<String> = readme
         .lines()
         .filter(|l| l.starts_with("idrag edit ") || l.starts_with("idrag compare "))
@@ -1970,7 +1989,7 @@ fn the_shipped_examples_run_from_an_empty_directory() {
         "{err}"
     );
     // Each example's claim is tested where its figure is: the test sources name its file.
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = repo();
     let sources: String = ["crates/drag/src/tests.rs", "tests/pipeline/fig10.rs"]
         .iter()
         .map(|f| std::fs::read_to_string(root.join(f)).unwrap())

@@ -1,5 +1,6 @@
-//! Embeds the shipped checkpoints (`checkpoints/*` at the workspace root) so that an
-//! installed `idrag` finds them from any directory (see `src/shipped.rs`).
+//! Embeds the shipped checkpoints (`checkpoints/*` at the workspace root) and examples
+//! (`examples/`) so that an installed `idrag` finds them from any directory (see
+//! `src/shipped.rs` and `src/examples.rs`).
 
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -27,10 +28,30 @@ fn files(dir: &Path, out: &mut Vec<PathBuf>) {
 }
 
 fn main() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../checkpoints");
+    // Paths relative to this package, and copies in OUT_DIR for the compiler to
+    // include: Cargo records both relative to the package or the target directory, so
+    // a build cache shared by clones in other folders stays fresh (absolute paths
+    // would name the clone that built it).
+    let out = PathBuf::from(std::env::var("OUT_DIR").expect("OUT_DIR"));
+    let embedded = out.join("embedded");
+    let _ = std::fs::remove_dir_all(&embedded);
+    let examples = Path::new("../../examples");
+    println!("cargo:rerun-if-changed={}", examples.display());
+    let mut all = Vec::new();
+    files(examples, &mut all);
+    for f in &all {
+        copy(
+            f,
+            &embedded
+                .join("examples")
+                .join(f.strip_prefix(examples).unwrap()),
+        );
+    }
+
+    let root = Path::new("../../checkpoints");
     println!("cargo:rerun-if-changed={}", root.display());
     let mut all = Vec::new();
-    files(&root, &mut all);
+    files(root, &mut all);
     // The CRC-32 of every name, path and byte: it names this build's copy.
     let mut crc = crc32fast::Hasher::new();
     let mut code = String::from(
@@ -38,7 +59,7 @@ fn main() {
     );
     for f in &all {
         println!("cargo:rerun-if-changed={}", f.display());
-        let rel = f.strip_prefix(&root).expect("below the root");
+        let rel = f.strip_prefix(root).expect("below the root");
         let mut parts = rel
             .components()
             .map(|c| c.as_os_str().to_string_lossy().into_owned());
@@ -47,15 +68,17 @@ fn main() {
         if inner.is_empty() {
             continue;
         }
-        let abs = std::fs::canonicalize(f).expect("a readable checkpoint file");
+        let bytes = std::fs::read(f).expect("a readable checkpoint file");
         crc.update(name.as_bytes());
         crc.update(inner.join("/").as_bytes());
-        crc.update(&std::fs::read(&abs).expect("a readable checkpoint file"));
+        crc.update(&bytes);
+        let copy_at = embedded.join("checkpoints").join(rel);
+        copy(f, &copy_at);
         writeln!(
             code,
             "    ({name:?}, {:?}, include_bytes!({:?})),",
             inner.join("/"),
-            abs.display().to_string()
+            copy_at.display().to_string()
         )
         .expect("write to a string");
     }
@@ -66,6 +89,11 @@ fn main() {
         crc.finalize()
     )
     .expect("write to a string");
-    let out = Path::new(&std::env::var("OUT_DIR").expect("OUT_DIR")).join("shipped.rs");
-    std::fs::write(out, code).expect("write shipped.rs");
+    std::fs::write(out.join("shipped.rs"), code).expect("write shipped.rs");
+}
+
+fn copy(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to.parent().expect("a file in a folder"))
+        .expect("make OUT_DIR folders");
+    std::fs::copy(from, to).expect("copy an embedded file into OUT_DIR");
 }

@@ -356,17 +356,21 @@ mod tests {
             let theta = m.sample(&mut rng);
             let src = ProceduralSource::new(&m, &theta, crate::DEFAULT_RESOLUTION).unwrap();
             let pts = src.surface_points(30, &mut rng);
+            // The brute-force distances are independent of each other: on every core.
+            let checked: Vec<([f32; 3], f32, f32)> = pts
+                .par_iter()
+                .enumerate()
+                .filter_map(|(i, p)| {
+                    let mut q = *p;
+                    for k in 0..m.dim as usize {
+                        q[k] += 0.05 * (((i * 7 + k * 3) % 11) as f32 / 5.0 - 1.0);
+                    }
+                    let d = src.signed_distance(q);
+                    (d.abs() <= 0.1).then(|| (q, d, brute_distance(&m, &theta, q, d, i as u64)))
+                })
+                .collect();
             let mut worst = 0.0f32;
-            for (i, p) in pts.iter().enumerate() {
-                let mut q = *p;
-                for k in 0..m.dim as usize {
-                    q[k] += 0.05 * (((i * 7 + k * 3) % 11) as f32 / 5.0 - 1.0);
-                }
-                let d = src.signed_distance(q);
-                if d.abs() > 0.1 {
-                    continue;
-                }
-                let b = brute_distance(&m, &theta, q, d, i as u64);
+            for (q, d, b) in checked {
                 let err = (d.abs() - b).abs();
                 worst = worst.max(err / (1e-3 + 0.02 * b));
                 assert!(

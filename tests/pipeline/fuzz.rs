@@ -113,10 +113,7 @@ fn fuzz_model_files_and_expressions() {
         Ok(())
     })
     .unwrap();
-    let base = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/models/snowball.json"),
-    )
-    .unwrap();
+    let base = std::fs::read_to_string(repo().join("examples/models/snowball.json")).unwrap();
     let mut r = runner(400);
     r.run(&mutated_json(&base), |text| {
         if let Ok(m) = idrag_shape::Model::from_json(&text) {
@@ -131,7 +128,7 @@ fn fuzz_model_files_and_expressions() {
 fn fuzz_edit_files() {
     let model = idrag_shape::families::builtin("circle").unwrap();
     let field = idrag_field::ProceduralField::new(model.clone(), model.defaults());
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = repo();
     let bases = [
         "examples/edits/circle-grow.json",
         "examples/edits/ellipse-tip.json",
@@ -221,7 +218,7 @@ fn fuzz_checkpoint_files() {
     // bytes reach the burnpack and JSON readers themselves (with them, loading stops
     // at the checksum: tests/pipeline/hostile.rs).
     let d = tmp("fuzz-checkpoint");
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints/glyphs");
+    let src = repo().join("checkpoints/glyphs");
     let copy = |from: &Path, to: &Path| {
         std::fs::create_dir_all(to).unwrap();
         for e in std::fs::read_dir(from).unwrap().flatten() {

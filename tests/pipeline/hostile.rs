@@ -9,7 +9,7 @@ use super::*;
 fn refused(args: &[&str], says: &str) -> String {
     let o = Command::new(env!("CARGO_BIN_EXE_idrag"))
         .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .current_dir(repo())
         .env("RUST_BACKTRACE", "0")
         .output()
         .expect("idrag runs");
@@ -762,8 +762,7 @@ fn the_studio_holds_its_limits_under_load() {
 
 #[test]
 fn the_readme_lists_every_limit_as_the_code_has_it() {
-    let readme =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();
     for l in idrag_limits::ALL {
         let row = format!("| {} | {}..={} |", l.what, l.min, l.max);
         assert!(readme.contains(&row), "README lacks `{row}`");

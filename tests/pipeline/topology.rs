@@ -130,52 +130,58 @@ const STILL_WRONG: &[&str] = &["glyph_0084"];
 
 #[test]
 fn every_decoded_training_glyph_has_the_regions_and_holes_of_its_true_glyph() {
-    let run = Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints/glyphs");
+    let run = repo().join("checkpoints/glyphs");
     let ck = idrag_model::Checkpoint::load(&run, &burn::tensor::Device::flex()).unwrap();
     let manifest = Manifest::load(&run).unwrap();
     let net = std::sync::Arc::new(idrag_model::DecoderNet::of(&ck.decoder));
     let glyph = idrag_shape::families::builtin("glyph").unwrap();
     let n = 256;
-    let mut wrong = Vec::new();
-    for (i, e) in manifest.shapes.iter().enumerate() {
-        let truth: Box<dyn Sdf> = match e.family.as_str() {
-            "font" => {
-                let src = Path::new(e.source.as_deref().unwrap());
-                if !src.is_file() {
-                    // The font of the base image this was trained on; .ci/run installs it.
-                    assert!(
-                        std::env::var_os("IDRAG_REQUIRE_BROWSER").is_none(),
-                        "{} missing",
-                        src.display()
-                    );
-                    continue;
+    // Each glyph on its own: on every core.
+    use rayon::prelude::*;
+    let wrong: Vec<(String, String)> = manifest
+        .shapes
+        .par_iter()
+        .enumerate()
+        .filter_map(|(i, e)| {
+            let truth: Box<dyn Sdf> = match e.family.as_str() {
+                "font" => {
+                    let src = Path::new(e.source.as_deref().unwrap());
+                    if !src.is_file() {
+                        // The font of the base image this was trained on; .ci/run installs it.
+                        assert!(
+                            std::env::var_os("IDRAG_REQUIRE_BROWSER").is_none(),
+                            "{} missing",
+                            src.display()
+                        );
+                        return None;
+                    }
+                    let outline =
+                        idrag_datasets_gen::load_glyph(src, e.character.unwrap_or('a')).unwrap();
+                    Box::new(idrag_sdf::FnSdf::new(2, move |p: [f32; 3]| {
+                        outline.signed_distance([p[0] as f64, p[1] as f64]) as f32
+                    }))
                 }
-                let outline =
-                    idrag_datasets_gen::load_glyph(src, e.character.unwrap_or('a')).unwrap();
-                Box::new(idrag_sdf::FnSdf::new(2, move |p: [f32; 3]| {
-                    outline.signed_distance([p[0] as f64, p[1] as f64]) as f32
-                }))
-            }
-            _ => {
-                let theta: Vec<f32> = glyph
-                    .params
-                    .iter()
-                    .map(|p| e.params[&p.name] as f32)
-                    .collect();
-                let g = glyph.clone();
-                Box::new(idrag_sdf::FnSdf::new(2, move |p| g.eval_f32(&theta, p)))
-            }
-        };
-        let decoded = idrag_model::ShapeDecoder::new(net.clone(), &ck.code(i).unwrap());
-        let want = regions_and_holes(&signs(truth.as_ref(), n));
-        let got = regions_and_holes(&signs(&decoded, n));
-        if got != want {
-            wrong.push((
-                e.name.clone(),
-                format!("{} ({i}): decoded {got:?}, true {want:?}", e.name),
-            ));
-        }
-    }
+                _ => {
+                    let theta: Vec<f32> = glyph
+                        .params
+                        .iter()
+                        .map(|p| e.params[&p.name] as f32)
+                        .collect();
+                    let g = glyph.clone();
+                    Box::new(idrag_sdf::FnSdf::new(2, move |p| g.eval_f32(&theta, p)))
+                }
+            };
+            let decoded = idrag_model::ShapeDecoder::new(net.clone(), &ck.code(i).unwrap());
+            let want = regions_and_holes(&signs(truth.as_ref(), n));
+            let got = regions_and_holes(&signs(&decoded, n));
+            (got != want).then(|| {
+                (
+                    e.name.clone(),
+                    format!("{} ({i}): decoded {got:?}, true {want:?}", e.name),
+                )
+            })
+        })
+        .collect();
     let names: Vec<&str> = wrong.iter().map(|(n, _)| n.as_str()).collect();
     let lines: Vec<&str> = wrong.iter().map(|(_, l)| l.as_str()).collect();
     assert_eq!(

@@ -30,12 +30,20 @@ impl ShippedFile {
     }
 }
 
-/// `shipped!("figures", "fig1")` embeds `examples/figures/fig1.json`.
+/// `shipped!("figures", "fig1")` embeds `examples/figures/fig1.json` (from the copy
+/// the build script makes of `examples/`).
 macro_rules! shipped {
     ($folder:literal, $name:literal) => {
         ShippedFile {
             path: concat!("examples/", $folder, "/", $name, ".json"),
-            text: include_str!(concat!("../../../examples/", $folder, "/", $name, ".json")),
+            text: include_str!(concat!(
+                env!("OUT_DIR"),
+                "/embedded/examples/",
+                $folder,
+                "/",
+                $name,
+                ".json"
+            )),
         }
     };
 }
