@@ -11,14 +11,14 @@ fn field(name: &str, overrides: &[(&str, f64)]) -> ProceduralField {
     ProceduralField::new(m, theta)
 }
 
-/// A shipped example's text (`examples/` at the repository root), read from the
-/// package folder `cargo test` gives this binary: `include_str!` would record its
-/// absolute path, tying a cached build to the clone that made it.
+/// A shipped example's text, by its path in the repository, read from the package
+/// folder `cargo test` gives this binary: `include_str!` would record its absolute
+/// path, tying a cached build to the clone that made it.
 fn example(path: &str) -> &'static str {
     let dir = std::env::var_os("CARGO_MANIFEST_DIR")
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into());
-    let file = dir.join("../../examples").join(path);
+    let file = dir.join("../..").join(path);
     let text = std::fs::read_to_string(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
     Box::leak(text.into_boxed_str())
 }
@@ -102,7 +102,7 @@ fn relative_curvature_is_the_weight_divided_by_the_source_s_curvature_scale() {
     // Fig. 9a's source on a petal (κ₁ ≈ 1.56): relative curvature is exactly the
     // absolute term with weight w / s², s = max(|κ⁰|, 1).
     let f = field("flower", &[]);
-    let text = example("figures/fig9a-flower-tangential.json");
+    let text = example("examples/figures/fig9a-flower-tangential.json");
     let mut spec = EditSpec::from_json(text).unwrap();
     spec.solver.iterations = Some(300);
     let w = spec.constraints[0]
@@ -430,7 +430,7 @@ energy_path_conformance!(
 #[test]
 fn fig9a_a_tangential_drag_turns_the_flower_only_with_curvature() {
     let f = field("flower", &[]);
-    let spec = example("figures/fig9a-flower-tangential.json");
+    let spec = example("examples/figures/fig9a-flower-tangential.json");
     let ours = edit(&f, spec, false);
     let base = edit(&f, spec, true);
     let names = f.theta_names();
@@ -465,7 +465,7 @@ fn fig9a_a_tangential_drag_turns_the_flower_only_with_curvature() {
 #[test]
 fn fig9d_a_floating_neck_constraint_carries_the_head_with_the_body() {
     let f = field("snowman", &[]);
-    let spec = example("figures/fig9d-snowman-floating-neck.json");
+    let spec = example("examples/figures/fig9d-snowman-floating-neck.json");
     let names = f.theta_names();
     let at = |n: &str| names.iter().position(|m| m == n).unwrap();
     let (body, head) = (at("body_y"), at("head_y"));
@@ -499,8 +499,8 @@ fn fig3_the_curvature_scale_makes_the_emoji_smile_more_or_less() {
     let f = field("emoji", &[]);
     let mut seen = Vec::new();
     for (spec, alpha) in [
-        (example("figures/fig3-emoji-smile-more.json"), 1.6),
-        (example("figures/fig3-emoji-smile-less.json"), 0.5),
+        (example("examples/figures/fig3-emoji-smile-more.json"), 1.6),
+        (example("examples/figures/fig3-emoji-smile-less.json"), 0.5),
     ] {
         let e = edit(&f, spec, false);
         let c = &e.report.constraints[0];
@@ -528,7 +528,7 @@ fn fig3_the_curvature_scale_makes_the_emoji_smile_more_or_less() {
 #[test]
 fn fig8_a_long_drag_fails_in_one_step_and_succeeds_in_several() {
     let f = field("rounded-rect", &[("hx", 0.25), ("hy", 0.2)]);
-    let text = example("figures/fig8-rounded-corner-steps.json");
+    let text = example("examples/figures/fig8-rounded-corner-steps.json");
     let stepped = edit(&f, text, false);
     let mut one = EditSpec::from_json(text).unwrap();
     one.solver.steps = 1;
@@ -557,7 +557,7 @@ fn fig8_a_long_drag_fails_in_one_step_and_succeeds_in_several() {
 #[test]
 fn fig1_closing_the_flower_inflates_the_petals_less_with_curvature() {
     let f = field("flower", &[]);
-    let spec = example("figures/fig1-flower-close.json");
+    let spec = example("examples/figures/fig1-flower-close.json");
     let (ours, base) = (edit(&f, spec, false), edit(&f, spec, true));
     let names = f.theta_names();
     let at = |n: &str| names.iter().position(|m| m == n).unwrap();
@@ -582,7 +582,7 @@ fn fig1_closing_the_flower_inflates_the_petals_less_with_curvature() {
 #[test]
 fn fig4_the_upper_lip_keeps_its_curve_only_with_curvature() {
     let f = field("emoji", &[]);
-    let spec = example("figures/fig4-emoji-upper-lip.json");
+    let spec = example("examples/figures/fig4-emoji-upper-lip.json");
     let (ours, base) = (edit(&f, spec, false), edit(&f, spec, true));
     let (o, b) = (&ours.report.constraints[0], &base.report.constraints[0]);
     let k0 = o.curvature_target[0];
@@ -603,7 +603,7 @@ fn fig4_the_upper_lip_keeps_its_curve_only_with_curvature() {
 #[test]
 fn fig2_a_tilt_pin_turns_the_eyebrow() {
     let f = field("emoji", &[]);
-    let spec = example("figures/fig2-emoji-tilt-eyebrow.json");
+    let spec = example("examples/figures/fig2-emoji-tilt-eyebrow.json");
     let e = edit(&f, spec, false);
     let p = e.constraints[0].source.clone();
     let before = &probe(&f, &f.theta0(), std::slice::from_ref(&p))[0];
@@ -628,7 +628,7 @@ fn fig2_a_tilt_pin_turns_the_eyebrow() {
 #[test]
 fn fig5_a_floating_constraint_keeps_the_squinting_eye_as_the_mouth_opens() {
     let f = field("emoji", &[("happy", 0.5), ("laughing", 0.5)]);
-    let text = example("figures/fig5-emoji-floating-eye.json");
+    let text = example("examples/figures/fig5-emoji-floating-eye.json");
     let floating = edit(&f, text, false);
     let mut spec = EditSpec::from_json(text).unwrap();
     spec.constraints.truncate(1);
@@ -697,7 +697,7 @@ fn fig5_a_floating_constraint_keeps_the_squinting_eye_as_the_mouth_opens() {
 #[test]
 fn fig6_a_pin_holds_the_eyebrow_while_the_mouth_changes() {
     let f = field("emoji", &[]);
-    let text = example("figures/fig6-emoji-pinned-eyebrow.json");
+    let text = example("examples/figures/fig6-emoji-pinned-eyebrow.json");
     let pinned = edit(&f, text, false);
     let mut spec = EditSpec::from_json(text).unwrap();
     spec.constraints.truncate(1);
@@ -760,7 +760,7 @@ fn fig6_a_pin_holds_the_eyebrow_while_the_mouth_changes() {
 #[test]
 fn fig9b_a_floating_rim_constraint_keeps_the_cup_s_thickness() {
     let f = field("cup", &[]);
-    let spec = example("figures/fig9b-cup-floating-rim.json");
+    let spec = example("examples/figures/fig9b-cup-floating-rim.json");
     let (ours, base) = (edit(&f, spec, false), edit(&f, spec, true));
     let (radius, wall) = (0, 1);
     let change = |e: &EditResult, i: usize| e.theta[i] - e.report.theta0[i];
@@ -800,7 +800,7 @@ fn fig9b_a_floating_rim_constraint_keeps_the_cup_s_thickness() {
 #[test]
 fn fig9c_the_curvature_term_tilts_the_hat_instead_of_widening_it() {
     let f = field("snowman", &[]);
-    let spec = example("figures/fig9c-snowman-hat.json");
+    let spec = example("examples/figures/fig9c-snowman-hat.json");
     let (ours, base) = (edit(&f, spec, false), edit(&f, spec, true));
     let names = f.theta_names();
     let change = |e: &EditResult, name: &str| {
@@ -848,7 +848,7 @@ fn fig9c_the_curvature_term_tilts_the_hat_instead_of_widening_it() {
 #[test]
 fn fig9c_a_pin_on_the_neck_keeps_the_head_s_height() {
     let f = field("snowman", &[]);
-    let text = example("figures/fig9c-snowman-hat-pinned-neck.json");
+    let text = example("examples/figures/fig9c-snowman-hat-pinned-neck.json");
     let pinned = edit(&f, text, false);
     let mut spec = EditSpec::from_json(text).unwrap();
     spec.constraints.truncate(1);
@@ -887,7 +887,7 @@ fn fig9c_a_pin_on_the_neck_keeps_the_head_s_height() {
 #[test]
 fn fig7_a_tilt_bends_the_house_where_a_drag_does_not() {
     let f = field("house", &[]);
-    let spec = example("figures/fig7-house-tilt-bend.json");
+    let spec = example("examples/figures/fig7-house-tilt-bend.json");
     let bend = f.theta_names().iter().position(|n| n == "bend").unwrap();
     let tilted = edit(&f, spec, false);
     let plain = edit(&f, spec, true);
@@ -1081,7 +1081,7 @@ fn first_crossing(f: &ProceduralField, theta: &[f64], o: [f64; 2], d: [f64; 2]) 
 /// the way.
 #[test]
 fn circle_grow_grows_the_circle_and_a_bound_in_the_way_is_named() {
-    let spec = example("edits/circle-grow.json");
+    let spec = example("examples/edits/circle-grow.json");
     let start = EditSpec::from_json(spec).unwrap().start;
     assert!(
         matches!(&start, Some(Start::Params { params }) if params["radius"] == 0.35),
@@ -1112,7 +1112,7 @@ fn circle_grow_grows_the_circle_and_a_bound_in_the_way_is_named() {
 #[test]
 fn ellipse_tip_moves_the_ellipse_up_and_keeps_the_top_s_curvature() {
     let f = field("ellipse", &[]);
-    let spec = example("edits/ellipse-tip.json");
+    let spec = example("examples/edits/ellipse-tip.json");
     let (ours, base) = (edit(&f, spec, false), edit(&f, spec, true));
     let cy = f.theta_names().iter().position(|n| n == "cy").unwrap();
     for e in [&ours, &base] {
@@ -1143,7 +1143,7 @@ fn ellipse_tip_moves_the_ellipse_up_and_keeps_the_top_s_curvature() {
 #[test]
 fn issue_example_moves_the_circle_and_balances_its_constraints() {
     let f = field("circle", &[]);
-    let spec = example("edits/issue-example.json");
+    let spec = example("examples/edits/issue-example.json");
     let (ours, base) = (edit(&f, spec, false), edit(&f, spec, true));
     for e in [&ours, &base] {
         assert_eq!(e.theta[0], 0.5, "the radius is frozen");
