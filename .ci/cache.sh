@@ -87,29 +87,29 @@ $*"
 # last complete build, and directories in which no tracked path was added, removed or
 # changed (a build script may watch a directory), get the old time.
 cache_restore_times() {
-  local slot=$1 path dir
-  local -A moved=()
+  local slot=$1
   git ls-files -s -z | sort -z >"$slot/current"
   sort -z "$slot/sources" >"$slot/recorded"
   comm -z -12 "$slot/current" "$slot/recorded" | cut -z -f2- >"$slot/unchanged"
   xargs -0 -r touch -h -d @978307200 <"$slot/unchanged"
-  # The paths added, removed or changed (lines of either list alone; comm puts a tab
-  # before the second list's), and every directory above them.
+  # The folders above a path added, removed or changed (a line of either list alone;
+  # comm puts a tab before the second list's) keep their new time.
+  comm -z -3 "$slot/current" "$slot/recorded" | sed -z 's/^\t//' | cut -z -f2- |
+    cache_folders >"$slot/moved"
+  git ls-files -z | cache_folders | comm -z -23 - "$slot/moved" |
+    xargs -0 -r touch -h -d @978307200
+  rm -f "$slot/current" "$slot/recorded" "$slot/moved"
+}
+
+# cache_folders: the folders above the NUL-separated paths on stdin, sorted, once each.
+cache_folders() {
+  local path
   while IFS= read -r -d '' path; do
-    dir=$path
-    while [[ $dir == */* ]]; do
-      dir=${dir%/*}
-      moved[$dir]=1
+    while [[ $path == */* ]]; do
+      path=${path%/*}
+      printf '%s\0' "$path"
     done
-  done < <(comm -z -3 "$slot/current" "$slot/recorded" | sed -z 's/^\t//' | cut -z -f2-)
-  git ls-files -z | while IFS= read -r -d '' path; do
-    dir=$path
-    while [[ $dir == */* ]]; do
-      dir=${dir%/*}
-      [ -n "${moved[$dir]:-}" ] || printf '%s\0' "$dir"
-    done
-  done | sort -zu | xargs -0 -r touch -h -d @978307200
-  rm -f "$slot/current" "$slot/recorded"
+  done | sort -zu
 }
 
 # cache_built: the build from this tree is complete; the next run may reuse it.

@@ -40,11 +40,12 @@ fn main() {
     let mut all = Vec::new();
     files(examples, &mut all);
     for f in &all {
-        copy(
-            f,
+        let bytes = std::fs::read(f).expect("a readable example file");
+        place(
             &embedded
                 .join("examples")
                 .join(f.strip_prefix(examples).unwrap()),
+            &bytes,
         );
     }
 
@@ -73,7 +74,7 @@ fn main() {
         crc.update(inner.join("/").as_bytes());
         crc.update(&bytes);
         let copy_at = embedded.join("checkpoints").join(rel);
-        copy(f, &copy_at);
+        place(&copy_at, &bytes);
         writeln!(
             code,
             "    ({name:?}, {:?}, include_bytes!({:?})),",
@@ -92,8 +93,9 @@ fn main() {
     std::fs::write(out.join("shipped.rs"), code).expect("write shipped.rs");
 }
 
-fn copy(from: &Path, to: &Path) {
+/// Writes an embedded file's copy into OUT_DIR (from the bytes already read).
+fn place(to: &Path, bytes: &[u8]) {
     std::fs::create_dir_all(to.parent().expect("a file in a folder"))
         .expect("make OUT_DIR folders");
-    std::fs::copy(from, to).expect("copy an embedded file into OUT_DIR");
+    std::fs::write(to, bytes).expect("write an embedded file into OUT_DIR");
 }
