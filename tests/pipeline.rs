@@ -1419,7 +1419,13 @@ fn the_studio_draws_a_table_decoder_with_webgl_and_a_drag_up_edits_it() {
     let st = Studio::start(&["--model", "checkpoints/tables", "--shape", "0"]);
     let out = tmp("studio-e2e-3d");
     let summary = browser_script("studio3d.mjs", &st, &out);
-    for shot in ["before.png", "orbited.png", "after.png", "page.png"] {
+    for shot in [
+        "before.png",
+        "orbited.png",
+        "live.png",
+        "after.png",
+        "page.png",
+    ] {
         assert!(out.join(shot).is_file(), "{shot}");
     }
     eprintln!(
@@ -1466,18 +1472,34 @@ fn the_studio_draws_a_table_decoder_with_webgl_and_a_drag_up_edits_it() {
         f.abs() <= 2e-3,
         "the target is {f} off the edited surface: {probe}"
     );
-    // The live drag drew surfaces before the release, and the edited table keeps the
-    // parts of the one it started from (no stretcher torn loose, no leg broken).
-    assert!(
-        summary["intermediate_surfaces"].as_u64().unwrap_or(0) >= 3,
-        "{summary}"
-    );
+    // The live drag drew surfaces while moving, and the one drawn half way is the
+    // exact surface at its θ within a bound loose enough for a loaded machine
+    // (`idrag bench live` measures the rate and fidelity on an idle one).
+    let rate = summary["surfaces_per_second"].as_f64().unwrap_or(0.0);
+    let exact = out.join("live-exact.obj");
+    ok(&[
+        "mesh",
+        "--model",
+        "checkpoints/tables",
+        "--latent",
+        s(&out.join("live-frame.json")),
+        "--resolution",
+        "128",
+        "--out",
+        s(&exact),
+    ]);
+    let (drawn, _) = idrag_mesh::Mesh::load_obj(&out.join("live-frame.obj")).unwrap();
+    let (truth, _) = idrag_mesh::Mesh::load_obj(&exact).unwrap();
+    let chamfer = idrag_mesh::chamfer(&drawn, &truth, 20_000, 3).chamfer_l1;
     eprintln!(
-        "studio 3D live drag: {} surfaces drawn while moving, {:.1} per second, resolutions {}",
-        summary["intermediate_surfaces"],
-        summary["surfaces_per_second"],
-        summary["live_resolutions"]
+        "studio 3D live drag: {} surfaces drawn while moving, {rate:.1} per second; the one half way: {}, Chamfer {chamfer:.4} to the exact mesh at its θ",
+        summary["intermediate_surfaces"], summary["sampled_frame"]
     );
+    assert!(rate >= 4.0, "{summary}");
+    assert!(drawn.faces.len() >= 15_000, "{} faces", drawn.faces.len());
+    assert!(chamfer <= 0.012, "Chamfer {chamfer} of the drawn frame");
+    // The edited table keeps the parts of the one it started from (no stretcher torn
+    // loose, no leg broken).
     let parts = |source: &[&str], name: &str| {
         let obj = out.join(name);
         let mut args = vec!["mesh", "--model", "checkpoints/tables"];

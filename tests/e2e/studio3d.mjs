@@ -7,8 +7,9 @@
 // --shape 0`). The script waits for the mesh, orbits (and checks that no request
 // went to the server for it), clicks on the table top, drags upward in many small
 // moves (a live drag: the page must draw surfaces the server streams before the
-// release), waits for the edit's final surface, saves screenshots and the edit
-// file, and prints a JSON summary for the Rust test.
+// release, and keeps one drawn half way with its θ as live-frame.obj/json), waits
+// for the edit's final surface, saves screenshots and the edit file, and prints a
+// JSON summary for the Rust test.
 
 import { args, check, launch } from "./browser.mjs";
 import { writeFileSync } from "node:fs";
@@ -64,12 +65,19 @@ try {
   await page.mouse.move(sx, sy);
   await page.mouse.down();
   await page.waitForFunction(() => document.getElementById("status").textContent.startsWith("source at"), null, { timeout: 20000 });
-  // A live drag: many small mouse moves, the server streaming surfaces back.
+  // A live drag: a mouse move every 16 ms, the server streaming surfaces back; half
+  // way, the mesh drawn is kept with its frame's θ (the Rust test remeshes it there).
   const versionAtPick = await page.evaluate(() => window.studio.mesh.version);
+  const framesAtPick = await page.evaluate(() => window.studio.live.frames.length);
   const dragStart = await page.evaluate(() => performance.now());
-  for (let i = 1; i <= 30; i++) {
-    await page.mouse.move(sx, sy - i);
-    await page.waitForTimeout(30);
+  let sample = null;
+  for (let i = 1; i <= 60; i++) {
+    await page.mouse.move(sx, sy - i * 0.5);
+    await page.waitForTimeout(16);
+    if (i === 45) {
+      sample = await page.evaluate(() => window.studio.snapshot());
+      await page.locator("#canvases").screenshot({ path: `${out}/live.png` });
+    }
   }
   await page.waitForFunction(() => window.studio.live.frames.length >= 3, null, { timeout: 30000 });
   const version0 = await page.evaluate(() => window.studio.mesh.version);
@@ -77,7 +85,14 @@ try {
   const released = await page.evaluate(() => performance.now());
   check(version0 > versionAtPick, "no intermediate surface was drawn before the release");
   check(live.final === null, "the drag ended before the release");
+  check(sample && sample.frame && sample.frame.theta, "no live frame was drawn half way");
+  const lines = [];
+  for (let k = 0; k < sample.positions.length; k += 3) lines.push(`v ${sample.positions[k]} ${sample.positions[k + 1]} ${sample.positions[k + 2]}`);
+  for (let k = 0; k < sample.indices.length; k += 3) lines.push(`f ${sample.indices[k] + 1} ${sample.indices[k + 1] + 1} ${sample.indices[k + 2] + 1}`);
+  writeFileSync(`${out}/live-frame.obj`, lines.join("\n") + "\n");
+  writeFileSync(`${out}/live-frame.json`, JSON.stringify({ latent: sample.frame.theta }));
   const moving = (released - dragStart) / 1000;
+  const drawn = live.frames.length - framesAtPick;
   await page.mouse.up();
   await page.waitForSelector("body[data-state=done], body[data-state=error]", { timeout: 120000 });
   const status = await page.locator("#status").textContent();
@@ -108,8 +123,9 @@ try {
   console.log(JSON.stringify({
     latent: after.theta, source: drag.source, target: drag.target,
     mesh: mesh1, release_to_surface_ms: releaseToSurface, edit_seconds: report.seconds, status,
-    intermediate_surfaces: live.frames.length, surfaces_per_second: live.frames.length / moving,
-    live_resolutions: live.frames.map((f) => f.resolution),
+    intermediate_surfaces: drawn, surfaces_per_second: drawn / moving,
+    live_kinds: live.frames.map((f) => f.kind), live_faces: live.frames.map((f) => f.faces),
+    sampled_frame: { kind: sample.frame.kind, faces: sample.frame.faces, error: sample.frame.error },
   }));
 } finally {
   await browser.close();

@@ -311,6 +311,78 @@ impl Editable {
         }
     }
 
+    /// `f`, `∇ₓf` and `∂f/∂θ` at every point at parameters θ: what carrying a mesh
+    /// to a nearby θ needs ([`idrag_mesh::CarriedMesh`]). A decoder takes one
+    /// forward and two backward passes of its fast path; a procedural tree is
+    /// evaluated in dual numbers, `x` and θ's entries as the variables, a chunk of
+    /// them at a time.
+    pub fn sensitivities(&self, theta: &[f64], points: &[[f32; 3]]) -> idrag_mesh::Sensitivities {
+        use rayon::prelude::*;
+        let n = points.len();
+        let p = theta.len();
+        let mut s = idrag_mesh::Sensitivities {
+            values: vec![0.0; n],
+            gradients: vec![[0.0; 3]; n],
+            // (One column at least, so that the rows below are never empty.)
+            jacobian: vec![0.0; n * p.max(1)],
+            parameters: p,
+        };
+        match self {
+            Editable::Neural(net) => {
+                let code: Vec<f32> = theta.iter().map(|&t| t as f32).collect();
+                idrag_model::ShapeDecoder::new(net.net.clone(), &code)
+                    .values_gradients_and_code_jacobians(
+                        points,
+                        &mut s.values,
+                        &mut s.gradients,
+                        &mut s.jacobian,
+                    );
+            }
+            Editable::Procedural(f) => {
+                use idrag_field::dual::Dual;
+                const N: usize = 8;
+                let dim = f.model.dim as usize;
+                // Variables: the point's `dim` coordinates, then θ's entries.
+                let chunks = (dim + p).div_ceil(N);
+                s.values
+                    .par_iter_mut()
+                    .zip(s.gradients.par_iter_mut())
+                    .zip(s.jacobian.par_chunks_mut(p.max(1)))
+                    .zip(points.par_iter())
+                    .with_min_len(64)
+                    .for_each(|(((v, g), j), x)| {
+                        for c in 0..chunks {
+                            let var = |k: usize, value: f64| match k.checked_sub(c * N) {
+                                Some(slot) if slot < N => Dual::<N>::variable(value, slot),
+                                _ => Dual::constant(value),
+                            };
+                            let th: Vec<Dual<N>> = theta
+                                .iter()
+                                .enumerate()
+                                .map(|(k, &t)| var(dim + k, t))
+                                .collect();
+                            let xs: [Dual<N>; 3] = std::array::from_fn(|k| match k < dim {
+                                true => var(k, x[k] as f64),
+                                false => Dual::constant(0.0),
+                            });
+                            let r = f.model.eval(&th, &xs);
+                            *v = r.v as f32;
+                            for slot in 0..N {
+                                let k = c * N + slot;
+                                if k < dim {
+                                    g[k] = r.d[slot] as f32;
+                                } else if k < dim + p {
+                                    j[k - dim] = r.d[slot] as f32;
+                                }
+                            }
+                        }
+                    });
+            }
+        }
+        s.jacobian.truncate(n * p);
+        s
+    }
+
     /// A copy of the model moved to parameters θ (an edit that starts from θ).
     pub fn at(&self, theta: &[f64]) -> Editable {
         match self {
@@ -384,4 +456,62 @@ pub fn model_json(m: &Model) -> serde_json::Value {
     serde_json::json!({
         "name": m.name, "dimension": m.dim, "description": m.description, "parameters": m.params,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A procedural tree's dual-number sensitivities match central differences of
+    /// its f64 evaluation, in x and in every θ entry (more entries than one chunk).
+    #[test]
+    fn procedural_sensitivities_match_finite_differences() {
+        for name in ["table", "flower", "vase"] {
+            let source = ModelSource {
+                model: name.into(),
+                ..Default::default()
+            };
+            let ed = open_editable(&source).unwrap();
+            let Editable::Procedural(f) = &ed else {
+                panic!("{name} is procedural")
+            };
+            // Off the defaults, where a parameter may sit on a kink (the vase's
+            // ovality of 1 is where the smaller of its two stretches switches).
+            let theta: Vec<f64> = ed
+                .theta()
+                .iter()
+                .zip(f.theta_bounds().unwrap())
+                .map(|(t, (lo, hi))| 0.8 * t + 0.2 * (0.37 * lo + 0.63 * hi))
+                .collect();
+            let dim = ed.dim();
+            let pts = [[0.21f32, 0.13, -0.07], [-0.3, 0.4, 0.1]];
+            let s = ed.sensitivities(&theta, &pts);
+            assert_eq!(s.parameters, theta.len());
+            let h = 1e-6;
+            for (r, x) in pts.iter().enumerate() {
+                let x64: Vec<f64> = x[..dim].iter().map(|&c| c as f64).collect();
+                let val = f.model.eval_f64(&theta, &x64);
+                assert!((s.values[r] as f64 - val).abs() < 1e-5, "{name} value");
+                for k in 0..dim {
+                    let (mut a, mut b) = (x64.clone(), x64.clone());
+                    a[k] += h;
+                    b[k] -= h;
+                    let fd =
+                        (f.model.eval_f64(&theta, &a) - f.model.eval_f64(&theta, &b)) / (2.0 * h);
+                    assert!(
+                        (s.gradients[r][k] as f64 - fd).abs() < 1e-4,
+                        "{name} ∂f/∂x{k}"
+                    );
+                }
+                for k in 0..theta.len() {
+                    let (mut a, mut b) = (theta.clone(), theta.clone());
+                    a[k] += h;
+                    b[k] -= h;
+                    let fd = (f.model.eval_f64(&a, &x64) - f.model.eval_f64(&b, &x64)) / (2.0 * h);
+                    let got = s.jacobian[r * theta.len() + k] as f64;
+                    assert!((got - fd).abs() < 1e-4, "{name} ∂f/∂θ{k}: {got} vs {fd}");
+                }
+            }
+        }
+    }
 }

@@ -3,7 +3,7 @@
 use crate::choices::{CurvatureForm, EditPath, Precision, SolverMethod, TrainSize};
 use crate::commands::within;
 use crate::progress::bar;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use idrag_app::bench;
 use idrag_app::bench::drag::{CaseMode, DragBenchOptions, drag_bench, summary_line};
@@ -33,9 +33,10 @@ pub enum BenchCommand {
 
 #[derive(Args, Debug)]
 pub struct BenchLive {
-    /// A built-in model, model file or checkpoint.
-    #[arg(long, default_value = "checkpoints/tables")]
-    pub model: String,
+    /// A built-in model, model file or checkpoint; without it, the four standard
+    /// drags: the tables and vases checkpoints, a glyph and the flower.
+    #[arg(long)]
+    pub model: Option<String>,
     /// A checkpoint's training shape.
     #[arg(long)]
     pub shape: Option<usize>,
@@ -49,6 +50,12 @@ pub struct BenchLive {
     /// Mouse moves, 16 ms apart.
     #[arg(long, default_value_t = 60)]
     pub moves: usize,
+    /// Frames compared with an exact remesh at their θ.
+    #[arg(long, default_value_t = 6)]
+    pub checked: usize,
+    /// Every frame's figures as well (JSON).
+    #[arg(long)]
+    pub frames: bool,
     #[arg(long)]
     pub json: bool,
 }
@@ -223,23 +230,87 @@ pub fn bench(c: BenchCommand) -> Result<()> {
         }
         BenchCommand::Drag(a) => return drag(a),
         BenchCommand::NeuralDrag(a) => return neural_drag(a),
-        BenchCommand::Live(a) => {
-            let mut source = idrag_app::ModelSource::named(a.model);
-            source.shape = a.shape;
-            let doc = idrag_studio::ModelDocument::open(&source)?;
-            let o = idrag_studio::live::LiveBenchOptions {
-                origin: a.origin,
-                length: a.length,
-                moves: a.moves,
-                ..Default::default()
-            };
-            (
-                a.json,
-                serde_json::to_value(idrag_studio::live::live_bench(&doc, &o)?)?,
-            )
-        }
+        BenchCommand::Live(a) => return live(a),
     };
     report(json, v)
+}
+
+/// The standard live drags: model, shape, where the ray down to the point starts.
+const LIVE_CASES: [(&str, Option<usize>, [f64; 3]); 4] = [
+    ("checkpoints/tables", Some(0), [0.0, 1.0, 0.0]),
+    ("checkpoints/vases", Some(0), [0.12, 1.0, 0.0]),
+    ("checkpoints/glyphs", Some(0), [0.05, 1.0, 0.0]),
+    ("flower", None, [0.3, 1.0, 0.0]),
+];
+
+fn live(a: BenchLive) -> Result<()> {
+    let cases: Vec<(String, Option<usize>, [f64; 3])> = match &a.model {
+        Some(m) => vec![(m.clone(), a.shape, a.origin)],
+        None => LIVE_CASES
+            .iter()
+            .map(|(m, s, o)| (m.to_string(), *s, *o))
+            .collect(),
+    };
+    let mut rows = Vec::new();
+    for (model, shape, origin) in cases {
+        let mut source = idrag_app::ModelSource::named(model.clone());
+        source.shape = shape;
+        let doc = idrag_studio::ModelDocument::open(&source)
+            .with_context(|| format!("opening `{model}`"))?;
+        let o = idrag_studio::live_bench::LiveBenchOptions {
+            origin,
+            length: a.length,
+            moves: a.moves,
+            checked: a.checked,
+            ..Default::default()
+        };
+        let mut b = idrag_studio::live_bench::live_bench(&doc, &o)
+            .with_context(|| format!("the live drag on `{model}`"))?;
+        if !a.frames {
+            b.frames.clear();
+        }
+        let mut v = serde_json::to_value(&b)?;
+        v["model"] = serde_json::Value::String(match shape {
+            Some(s) => format!("{model} shape {s}"),
+            None => model,
+        });
+        rows.push(v);
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+        return Ok(());
+    }
+    let num = |v: &serde_json::Value, k: &str, digits: usize| {
+        v[k].as_f64()
+            .map_or("—".into(), |x| format!("{x:.digits$}"))
+    };
+    println!(
+        "{:<26} {:>9} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10}",
+        "model",
+        "surf/s",
+        "exact",
+        "faces≥",
+        "med |f|",
+        "chamfer≤",
+        "refresh ms",
+        "first ms",
+        "release ms"
+    );
+    for v in &rows {
+        println!(
+            "{:<26} {:>9} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10}",
+            v["model"].as_str().unwrap_or(""),
+            num(v, "surfaces_per_second", 1),
+            format!("{}/{}", v["exact_frames"], v["surfaces_while_moving"]),
+            v["min_faces"],
+            num(v, "median_error", 5),
+            num(v, "max_chamfer", 4),
+            num(v, "median_refresh_ms", 0),
+            num(v, "first_surface_ms", 0),
+            num(v, "release_to_surface_ms", 0),
+        );
+    }
+    Ok(())
 }
 
 fn report(json: bool, v: serde_json::Value) -> Result<()> {

@@ -540,11 +540,24 @@ pub fn marching_cubes_adaptive(
 ) -> Result<(Mesh, AdaptiveStats), Overrun> {
     assert_eq!(sdf.dim(), 3, "marching cubes needs a 3D field");
     let (lat, cells, bound) = refine(sdf, opts, progress)?;
+    let mesh = triangulate(&lat, &cells);
+    let stats = AdaptiveStats {
+        evaluated: lat.values.len(),
+        dense_points: (opts.resolution + 1).pow(3),
+        bound: Some(bound),
+        dense: false,
+    };
+    Ok((mesh, stats))
+}
+
+/// The kept fine cells (in the dense mesher's order) triangulated with its tables
+/// and vertex rule, normals from the facets.
+fn triangulate(lat: &Lattice<'_>, cells: &[[usize; 3]]) -> Mesh {
     let table = cube_table();
     let mut ids: HashMap<u64, u32, BuildHasherDefault<KeyHasher>> = HashMap::default();
     let mut vertices = Vec::new();
     let mut faces = Vec::new();
-    for c in &cells {
+    for c in cells {
         let mut vals = [0.0f32; 8];
         let mut case = 0usize;
         for (i, off) in CORNER.iter().enumerate() {
@@ -575,10 +588,107 @@ pub fn marching_cubes_adaptive(
         normals: None,
     };
     mesh.compute_normals();
+    mesh
+}
+
+/// The marching-cubes surface of a 3D field traced from `seeds`, points near it
+/// (a previous mesh's vertices carried to the field, see [`crate::CarriedMesh`]):
+/// the fine cells that hold a seed are evaluated, and from every cell the surface
+/// crosses, the neighbour across each face whose corners change sign, until no new
+/// cell is reached (a seed whose own cell the surface misses looks in the 26 around
+/// it). The result is the dense mesh's, vertex for vertex, on every part
+/// of the surface a seed's cell touches; a part no seed reaches (one that appeared
+/// away from all of them) is missing, which only a full run
+/// ([`marching_cubes_adaptive`]) rules out. It evaluates little more than the
+/// corners of the surface's own cells, no bound needed.
+pub fn marching_cubes_traced(
+    sdf: &dyn Sdf,
+    opts: &AdaptiveOptions,
+    seeds: &[[f32; 3]],
+    progress: &mut dyn FnMut(MeshProgress),
+) -> Result<(Mesh, AdaptiveStats), Overrun> {
+    assert_eq!(sdf.dim(), 3, "marching cubes needs a 3D field");
+    let n = opts.resolution;
+    let spacing = 2.0 * opts.extent / n as f32;
+    let mut lat = Lattice {
+        sdf,
+        dim: 3,
+        origin: -opts.extent,
+        spacing,
+        values: Values::default(),
+        progress,
+    };
+    let cell_of = |p: &[f32; 3]| -> Option<[usize; 3]> {
+        let c = p.map(|x| ((x + opts.extent) / spacing).floor());
+        c.iter()
+            .all(|v| v.is_finite() && *v >= 0.0 && *v < n as f32)
+            .then(|| c.map(|v| v as usize))
+    };
+    let mut seen: std::collections::HashSet<u64, BuildHasherDefault<KeyHasher>> =
+        Default::default();
+    let mut frontier: Vec<[usize; 3]> = seeds
+        .iter()
+        .filter_map(cell_of)
+        .filter(|c| seen.insert(key(*c)))
+        .collect();
+    let mut surface = Vec::new();
+    let mut first = true;
+    while !frontier.is_empty() {
+        lat.ensure_corners(&frontier, &CORNER, 1, 0, opts.max_points)?;
+        let mut next = Vec::new();
+        for c in frontier {
+            let inside: [bool; 8] =
+                std::array::from_fn(|i| lat.value([0, 1, 2].map(|k| c[k] + CORNER[i][k])) < 0.0);
+            if inside.iter().all(|&b| b == inside[0]) {
+                // A seed a little off the surface: the surface may be in a neighbour.
+                if first {
+                    for o in 0..27 {
+                        let m = [o % 3, o / 3 % 3, o / 9].map(|d| d as isize - 1);
+                        let m: Option<Vec<usize>> = (0..3)
+                            .map(|k| c[k].checked_add_signed(m[k]).filter(|&v| v < n))
+                            .collect();
+                        if let Some(m) = m {
+                            let m = [m[0], m[1], m[2]];
+                            if seen.insert(key(m)) {
+                                next.push(m);
+                            }
+                        }
+                    }
+                }
+                continue;
+            }
+            surface.push(c);
+            for axis in 0..3 {
+                for side in 0..2 {
+                    let face = (0..8).filter(|&i| CORNER[i][axis] == side);
+                    let mut signs = face.map(|i| inside[i]);
+                    let first = signs.next();
+                    if signs.all(|b| Some(b) == first) {
+                        continue;
+                    }
+                    let mut m = c;
+                    if side == 1 {
+                        m[axis] += 1;
+                    } else if let Some(v) = m[axis].checked_sub(1) {
+                        m[axis] = v;
+                    } else {
+                        continue;
+                    }
+                    if m[axis] < n && seen.insert(key(m)) {
+                        next.push(m);
+                    }
+                }
+            }
+        }
+        frontier = next;
+        first = false;
+    }
+    surface.sort_unstable_by_key(|c| (c[2], c[1], c[0]));
+    let mesh = triangulate(&lat, &surface);
     let stats = AdaptiveStats {
         evaluated: lat.values.len(),
-        dense_points: (opts.resolution + 1).pow(3),
-        bound: Some(bound),
+        dense_points: (n + 1).pow(3),
+        bound: None,
         dense: false,
     };
     Ok((mesh, stats))
@@ -775,5 +885,34 @@ mod tests {
             assert_eq!(got.segments, want.segments);
             assert_eq!(got.loops.len(), 3);
         }
+    }
+
+    #[test]
+    fn a_traced_surface_is_the_dense_mesh_on_every_part_a_seed_reaches() {
+        let sdf = FnSdf::new(3, torus_and_ball);
+        let res = 48;
+        let full = dense(&sdf, res);
+        // One seed on the torus, one on the ball: both parts, vertex for vertex.
+        let seeds = [[0.65, 0.0, 0.0], [0.1, 0.75, 0.0]];
+        let opts = AdaptiveOptions::at(res);
+        let (both, stats) = marching_cubes_traced(&sdf, &opts, &seeds, &mut |_| {}).unwrap();
+        assert_eq!(
+            (both.faces.len(), both.vertices.len(), both.components()),
+            (full.faces.len(), full.vertices.len(), full.components())
+        );
+        assert!(both.faces == full.faces && both.vertices == full.vertices);
+        assert!(stats.evaluated < stats.dense_points / 4, "{stats:?}");
+        // A seed on the torus alone misses the ball; no seed near the surface, nothing.
+        let (torus, _) = marching_cubes_traced(&sdf, &opts, &seeds[..1], &mut |_| {}).unwrap();
+        assert!(!torus.faces.is_empty() && torus.faces.len() < full.faces.len());
+        assert_eq!(torus.components(), 1);
+        let (none, _) = marching_cubes_traced(
+            &sdf,
+            &opts,
+            &[[0.0, 0.0, 0.0], [5.0, 0.0, f32::NAN]],
+            &mut |_| {},
+        )
+        .unwrap();
+        assert!(none.faces.is_empty());
     }
 }

@@ -24,6 +24,7 @@
 
 mod adaptive;
 mod bvh;
+mod carry;
 mod marching;
 mod metrics;
 mod obj;
@@ -31,9 +32,10 @@ mod zero_set;
 
 pub use adaptive::{
     AdaptiveOptions, AdaptiveStats, Bound, BoundSource, MeshProgress, marching_cubes_adaptive,
-    marching_squares_adaptive,
+    marching_cubes_traced, marching_squares_adaptive,
 };
 pub use bvh::{Bvh, Closest, MeshDistance};
+pub use carry::{CarriedMesh, Sensitivities};
 pub use marching::{Grid, MarchingSquaresOutput, icosphere, marching_cubes, marching_squares};
 pub use metrics::{
     ChamferReport, Contours, SurfaceSamples, chamfer, contour_metrics, iou_from_inside,

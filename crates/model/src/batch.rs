@@ -45,11 +45,27 @@ pub struct ShapeDecoder {
     biases: Vec<Vec<f32>>,
 }
 
-/// What a backward pass accumulates: `∂f/∂x` per point, or `∂f/∂z` per point
-/// (`[rows, latent]` row-major).
-enum Adjoint<'a> {
-    Point(&'a mut [[f32; 3]]),
-    Code(&'a mut [f32]),
+/// What a backward pass accumulates: `∂f/∂x` per point, `∂f/∂z` per point
+/// (`[rows, latent]` row-major), or both from one walk down the layers.
+#[derive(Default)]
+struct Adjoint<'a> {
+    point: Option<&'a mut [[f32; 3]]>,
+    code: Option<&'a mut [f32]>,
+}
+
+impl<'a> Adjoint<'a> {
+    fn point(g: &'a mut [[f32; 3]]) -> Self {
+        Adjoint {
+            point: Some(g),
+            code: None,
+        }
+    }
+    fn code(j: &'a mut [f32]) -> Self {
+        Adjoint {
+            point: None,
+            code: Some(j),
+        }
+    }
 }
 
 /// One chunk's buffers, reused across the chunks a thread runs.
@@ -120,7 +136,7 @@ impl ShapeDecoder {
             .zip(gradients.par_chunks_mut(CHUNK))
             .for_each_init(Work::default, |w, ((p, v), g)| {
                 self.forward(w, p, v, true);
-                self.backward(w, p, Adjoint::Point(g));
+                self.backward(w, p, Adjoint::point(g));
             });
     }
 
@@ -148,7 +164,43 @@ impl ShapeDecoder {
             .zip(jacobians.par_chunks_mut(CHUNK * latent))
             .for_each_init(Work::default, |w, ((p, v), j)| {
                 self.forward(w, p, v, true);
-                self.backward(w, p, Adjoint::Code(j));
+                self.backward(w, p, Adjoint::code(j));
+            });
+    }
+
+    /// `f`, `∇ₓf` and `∂f/∂z` at every point from one forward and one backward pass
+    /// (the adjoints of `x` and `z` read the same `ā` where the inputs enter): what
+    /// carrying a mesh to a new code needs per vertex (`idrag_mesh::CarriedMesh`).
+    pub fn values_gradients_and_code_jacobians(
+        &self,
+        points: &[[f32; 3]],
+        values: &mut [f32],
+        gradients: &mut [[f32; 3]],
+        jacobians: &mut [f32],
+    ) {
+        let latent = self.net.latent;
+        assert_eq!(points.len(), values.len(), "one value per point");
+        assert_eq!(points.len(), gradients.len(), "one gradient per point");
+        assert_eq!(
+            points.len() * latent,
+            jacobians.len(),
+            "one Jacobian row per point"
+        );
+        points
+            .par_chunks(CHUNK)
+            .zip(values.par_chunks_mut(CHUNK))
+            .zip(gradients.par_chunks_mut(CHUNK))
+            .zip(jacobians.par_chunks_mut(CHUNK * latent))
+            .for_each_init(Work::default, |w, (((p, v), g), j)| {
+                self.forward(w, p, v, true);
+                self.backward(
+                    w,
+                    p,
+                    Adjoint {
+                        point: Some(g),
+                        code: Some(j),
+                    },
+                );
             });
     }
 
@@ -206,13 +258,15 @@ impl ShapeDecoder {
         }
     }
 
-    fn backward(&self, w: &mut Work, points: &[[f32; 3]], mut into: Adjoint) {
+    fn backward(&self, w: &mut Work, points: &[[f32; 3]], mut into: Adjoint<'_>) {
         let net = &*self.net;
         let (rows, dim, latent) = (points.len(), net.dim, net.latent);
         let hidden = net.hidden();
-        match &mut into {
-            Adjoint::Point(g) => g.fill([0.0; 3]),
-            Adjoint::Code(j) => j.fill(0.0),
+        if let Some(g) = into.point.as_deref_mut() {
+            g.fill([0.0; 3]);
+        }
+        if let Some(j) = into.code.as_deref_mut() {
+            j.fill(0.0);
         }
         // ā of the last hidden layer: w_out ⊙ cos a.
         let top = net.layers[hidden - 1].fan_out;
@@ -230,26 +284,26 @@ impl ShapeDecoder {
         for i in (0..hidden).rev() {
             let l = &net.layers[i];
             if let Some(off) = net.input_offset(i) {
-                match &mut into {
-                    // x̄_k += ā · W[off + latent + k, :]
-                    Adjoint::Point(grads) => {
-                        for k in 0..dim {
-                            let wrow = &l.w[(off + latent + k) * l.fan_out
-                                ..(off + latent + k + 1) * l.fan_out];
-                            for (g, a) in grads.iter_mut().zip(abar.chunks_exact(l.fan_out)) {
-                                g[k] += a.iter().zip(wrow).map(|(a, w)| a * w).sum::<f32>();
-                            }
+                // x̄_k += ā · W[off + latent + k, :]
+                if let Some(grads) = into.point.as_deref_mut() {
+                    for k in 0..dim {
+                        let wrow = &l.w
+                            [(off + latent + k) * l.fan_out..(off + latent + k + 1) * l.fan_out];
+                        for (g, a) in grads.iter_mut().zip(abar.chunks_exact(l.fan_out)) {
+                            g[k] += a.iter().zip(wrow).map(|(a, w)| a * w).sum::<f32>();
                         }
                     }
-                    // z̄ += ā W[off..off + latent, :]ᵀ
-                    Adjoint::Code(jac) => product(
+                }
+                // z̄ += ā W[off..off + latent, :]ᵀ
+                if let Some(jac) = into.code.as_deref_mut() {
+                    product(
                         (rows, latent, l.fan_out),
                         jac,
                         true,
                         (abar, l.fan_out, 1),
                         (&l.w[off * l.fan_out..], 1, l.fan_out),
                         false,
-                    ),
+                    );
                 }
             }
             if i == 0 {
@@ -448,6 +502,26 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// One forward and two backward passes give what the separate calls give.
+    #[test]
+    fn the_combined_pass_is_the_gradients_and_the_code_jacobians() {
+        for (c, cfg) in configs().into_iter().enumerate() {
+            let dec = cfg.init(&Device::flex(), 31 + c as u64);
+            let code: Vec<f32> = (0..cfg.latent).map(|i| 0.03 * i as f32 - 0.1).collect();
+            let fast = ShapeDecoder::of(&dec, &code);
+            let pts = points(CHUNK + 5, 8);
+            let n = pts.len();
+            let (mut v, mut g, mut j) =
+                (vec![0.0; n], vec![[0.0; 3]; n], vec![0.0; n * cfg.latent]);
+            fast.values_gradients_and_code_jacobians(&pts, &mut v, &mut g, &mut j);
+            let (mut v1, mut g1, mut j1) =
+                (vec![0.0; n], vec![[0.0; 3]; n], vec![0.0; n * cfg.latent]);
+            fast.values_and_gradients(&pts, &mut v1, &mut g1);
+            fast.values_and_code_jacobians(&pts, &mut v1, &mut j1);
+            assert_eq!((v, g, j), (v1, g1, j1), "config {c}");
         }
     }
 }

@@ -29,7 +29,7 @@ let pendingRender = false;
 let lastDrag = null; // the drag of the current edit, for drawing
 let live = null; // the live drag: {events, sending, pending, released}
 let surfaces = 0; // surfaces drawn (meshes in 3D, field images in 2D)
-const liveStats = { frames: [], final: null }; // {at, version, resolution, ms} of the last drag's surfaces
+const liveStats = { frames: [], final: null }; // the last drag's surfaces: {at, version, kind, format, faces, error, theta, …}
 
 window.studio = {
   get model() { return model; },
@@ -41,6 +41,12 @@ window.studio = {
   get camera() { return cam; },
   // The mesh under a pixel of the view (3D), as a click would find it.
   surfaceAt: (px, py) => (meshView ? meshView.intersect(cam, px, py, W) : null),
+  // The mesh drawn now and the θ of the live frame it came from (a test compares it
+  // with an exact mesh at that θ).
+  snapshot: () => meshView && meshView.positions && {
+    positions: Array.from(meshView.positions), indices: Array.from(meshView.indices),
+    frame: liveStats.frames[liveStats.frames.length - 1] || null,
+  },
 };
 
 function setState(s) { document.body.dataset.state = s; }
@@ -305,27 +311,31 @@ async function runEdit(source, target, kind = "drag") {
 // ---- live dragging ----
 // The drag starts on the server when the source is picked; every mouse move sends
 // the newest target (one request in flight, later moves replace the waiting one),
-// and the server streams back a surface for each θ it reaches (coarse while moving).
-// On release the server solves the drag as one edit and streams the full surface.
+// and the server streams back a surface for each θ it reaches: its last exact mesh
+// carried there (only new positions while the topology stays), with exact refreshes
+// behind it. On release the server solves the drag as one edit and streams the
+// exact surface.
 
-function base64Bytes(b64) {
-  const bin = atob(b64);
-  const out = new Uint8Array(bin.length);
-  for (let i = 0; i < bin.length; i++) out[i] = bin.charCodeAt(i);
-  return out;
+// The browser's own base64 decoder (a data: URL) is several times faster than atob
+// and a loop over a mesh's hundreds of kilobytes.
+async function base64Bytes(b64) {
+  const r = await fetch(`data:application/octet-stream;base64,${b64}`);
+  return new Uint8Array(await r.arrayBuffer());
 }
 
-async function showSurface(ev) {
-  const f = JSON.parse(ev.data);
-  const bytes = base64Bytes(f.data);
-  if (f.format === "mesh") {
-    const info = meshView.setMesh(bytes.buffer);
-    meshLoaded = { ...info, ms: f.solve_ms + f.surface_ms, at: performance.now(), resolution: f.resolution };
+async function showSurface(f) {
+  const bytes = await base64Bytes(f.data);
+  if (f.format === "mesh" || f.format === "positions") {
+    const info = f.format === "mesh" ? meshView.setMesh(bytes.buffer) : meshView.setPositions(bytes.buffer);
+    meshLoaded = { ...info, ms: f.solve_ms + f.surface_ms, at: performance.now(), resolution: f.resolution, kind: f.kind };
   } else {
     image = await createImageBitmap(new Blob([bytes], { type: "image/png" }));
   }
   surfaces += 1;
-  const rec = { at: performance.now(), version: f.version, resolution: f.resolution, iteration: f.iteration, ms: f.solve_ms + f.surface_ms };
+  const rec = {
+    at: performance.now(), version: f.version, resolution: f.resolution, iteration: f.iteration, ms: f.solve_ms + f.surface_ms,
+    kind: f.kind, format: f.format, faces: f.faces, error: f.error, theta: f.theta,
+  };
   if (f.final) liveStats.final = rec; else liveStats.frames.push(rec);
   draw();
   if (f.final) {
@@ -336,7 +346,9 @@ async function showSurface(ev) {
     $("cancel").disabled = true;
     setState("done");
   } else if (!live || !live.released) {
-    status(`dragging: ${f.iteration} iterations, E ${f.energy.toExponential(3)}, surface at ${f.resolution}`);
+    const err = f.error === null ? "" : `, |f| ≈ ${f.error.toExponential(1)}`;
+    const what = f.format === "png" ? `image ${f.resolution}²` : `${f.kind} surface, ${f.faces} faces${err}`;
+    status(`dragging: ${f.iteration} iterations, E ${f.energy.toExponential(3)}, ${what}${f.note ? ` (${f.note})` : ""}`);
   }
 }
 
@@ -368,7 +380,30 @@ async function startLive(source) {
     return;
   }
   live.events = new EventSource(sess("/live/stream"));
-  live.events.addEventListener("surface", (ev) => { showSurface(ev).catch((e) => status(`surface: ${e.message}`, true)); });
+  // One surface at a time, the newest first: frames that came while one was drawn
+  // are skipped, except the last whole mesh (the positions after it need it).
+  let newest = null, mesh = null, drawing = false;
+  const drain = async () => {
+    drawing = true;
+    try {
+      while (newest) {
+        const f = newest, m = mesh;
+        newest = mesh = null;
+        if (m && m !== f) await showSurface(m);
+        await showSurface(f);
+      }
+    } catch (e) {
+      status(`surface: ${e.message}`, true);
+    } finally {
+      drawing = false;
+    }
+  };
+  live.events.addEventListener("surface", (ev) => {
+    const f = JSON.parse(ev.data);
+    if (f.format !== "positions") mesh = f;
+    newest = f;
+    if (!drawing) drain();
+  });
   live.events.addEventListener("end", async (ev) => {
     const e = JSON.parse(ev.data);
     endLive();

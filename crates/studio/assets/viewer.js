@@ -113,6 +113,22 @@ export class MeshView {
     return { vertices: n, triangles: m };
   }
 
+  /// Takes new positions for the vertices of the mesh shown (a live drag's frame
+  /// that keeps the topology, crates/studio/src/surface.rs): normals and faces stay.
+  setPositions(buffer) {
+    const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
+    if (magic !== "IDRP") throw new Error("not positions from the studio");
+    const n = new DataView(buffer, 4, 4).getUint32(0, true);
+    if (!this.positions || n * 3 !== this.positions.length) throw new Error(`positions for ${n} vertices, the mesh has ${this.positions ? this.positions.length / 3 : 0}`);
+    if (buffer.byteLength !== 8 + 12 * n) throw new Error("truncated positions");
+    this.positions = new Float32Array(buffer, 8, 3 * n);
+    const gl = this.gl;
+    gl.bindBuffer(gl.ARRAY_BUFFER, this.buffers.position);
+    gl.bufferSubData(gl.ARRAY_BUFFER, 0, this.positions);
+    this.version += 1;
+    return { vertices: n, triangles: this.count / 3 };
+  }
+
   draw(cam) {
     const gl = this.gl;
     gl.viewport(0, 0, this.canvas.width, this.canvas.height);

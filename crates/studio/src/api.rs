@@ -12,7 +12,7 @@ use crate::server::blocking;
 use crate::session::{Session, export_spec};
 use crate::sessions::Sessions;
 use crate::surface;
-use crate::views::{ModelInfo, StateView, ViewQuery, state_view, variant_theta};
+use crate::views::{ModelInfo, StateView, Variant, ViewQuery, state_view, variant_theta};
 use axum::extract::rejection::{JsonRejection, QueryRejection};
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
@@ -396,18 +396,18 @@ async fn export_obj(
     Path(id): Path<String>,
     q: Result<Query<ViewQuery>, QueryRejection>,
 ) -> ApiResult<Response> {
-    let obj = meshed(&st, &id, q?.0, |_, m| m.to_obj()).await?;
+    let (obj, _) = meshed(&st, &id, q?.0, |_, m| m.to_obj()).await?;
     Ok(download("model/obj", "shape.obj", obj))
 }
 
 /// The 3D shape of the asked-for variant at the asked-for resolution, handed to `f`
-/// with its field (on a blocking thread).
+/// with its field (on a blocking thread), and the θ it is at.
 async fn meshed<T: Send + 'static>(
     st: &Studio,
     id: &str,
     q: ViewQuery,
     f: impl FnOnce(&dyn idrag_render::Sdf, &idrag_mesh::Mesh) -> T + Send + 'static,
-) -> ApiResult<T> {
+) -> ApiResult<(T, Vec<f64>)> {
     if st.doc().dim() != 3 {
         return Err(ApiError::bad(
             "a 2D model has no surface mesh: its picture is GET view or export/shape.png",
@@ -423,7 +423,8 @@ async fn meshed<T: Send + 'static>(
     }
     let theta = variant_theta(&lock(st.session(id)?.as_ref()), q.variant)?;
     let doc = st.doc().clone();
-    Ok(blocking(move |cancel| {
+    let at = theta.clone();
+    let made = blocking(move |cancel| {
         let sdf = doc.sdf_at(&theta);
         let opts = idrag_mesh::MeshOptions::at(res);
         match idrag_mesh::mesh_zero_set(sdf.as_ref(), &opts, &mut |_| cancel.check()) {
@@ -435,7 +436,8 @@ async fn meshed<T: Send + 'static>(
             Err(e) => Err(e.into()),
         }
     })
-    .await??)
+    .await??;
+    Ok((made, at))
 }
 
 /// The 3D shape for the page's WebGL view ([`surface::encode`]'s binary).
@@ -444,7 +446,19 @@ async fn surface_mesh(
     Path(id): Path<String>,
     q: Result<Query<ViewQuery>, QueryRejection>,
 ) -> ApiResult<Response> {
-    let bytes = meshed(&st, &id, q?.0, surface::encode).await?;
+    let q = q?.0;
+    let keep = q.variant == Variant::Current
+        && q.resolution.unwrap_or(surface::DEFAULT_RESOLUTION) == surface::DEFAULT_RESOLUTION;
+    let ((bytes, mesh), theta) =
+        meshed(&st, &id, q, |sdf, m| (surface::encode(sdf, m), m.clone())).await?;
+    if keep {
+        // The mesh the page now shows: a live drag from this θ starts from it,
+        // linearised behind this response.
+        let shown = crate::live::ShownMesh::new(theta, mesh);
+        lock(st.session(&id)?.as_ref()).shown = Some(shown.clone());
+        let doc = st.doc().clone();
+        std::thread::spawn(move || shown.linearise(doc.as_ref(), &Default::default()));
+    }
     Ok((
         [
             (header::CONTENT_TYPE, "application/octet-stream"),

@@ -34,6 +34,9 @@ pub trait Document: Send + Sync + 'static {
     fn theta0(&self) -> Vec<f64>;
     /// The field at θ: rendering, picking and meshing only ask for values.
     fn sdf_at<'a>(&'a self, theta: &[f64]) -> Box<dyn Sdf + 'a>;
+    /// `f`, `∇ₓf` and `∂f/∂θ` at points at θ: the linearisation a live drag carries
+    /// its last exact mesh by ([`idrag_mesh::CarriedMesh`]).
+    fn sensitivities(&self, theta: &[f64], points: &[[f32; 3]]) -> idrag_mesh::Sensitivities;
     /// Checks an edit from θ before it is run (points, weights, frozen names):
     /// the error names the constraint.
     fn check(&self, theta: &[f64], spec: &EditSpec) -> Result<(), DragError>;
@@ -105,6 +108,9 @@ impl Document for ModelDocument {
     }
     fn sdf_at<'a>(&'a self, theta: &[f64]) -> Box<dyn Sdf + 'a> {
         self.model.sdf_at(theta)
+    }
+    fn sensitivities(&self, theta: &[f64], points: &[[f32; 3]]) -> idrag_mesh::Sensitivities {
+        self.model.sensitivities(theta, points)
     }
     fn check(&self, theta: &[f64], spec: &EditSpec) -> Result<(), DragError> {
         with_field!(&self.model.at(theta), f => idrag_drag::check(f, spec))

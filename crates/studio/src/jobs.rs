@@ -39,14 +39,25 @@ pub enum JobState {
     Cancelled,
 }
 
+/// Which part of a job is running.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// The full method's solve.
+    Ours,
+    /// The level-set-only baseline's solve.
+    Baseline,
+    /// A live drag the mouse steers (the solve after release is [`Phase::Ours`]).
+    Live,
+}
+
 /// A job's progress, as the page polls it.
 #[derive(Clone, Debug, Serialize)]
 pub struct JobStatus {
     pub id: u64,
     pub kind: JobKind,
     pub state: JobState,
-    /// `ours` or `baseline`: which solve is running.
-    pub phase: &'static str,
+    pub phase: Phase,
     pub iteration: usize,
     pub total: usize,
     pub energy: Option<f64>,
@@ -86,9 +97,9 @@ impl Jobs {
             kind,
             state: JobState::Running,
             phase: match kind {
-                JobKind::Edit => "ours",
-                JobKind::Baseline => "baseline",
-                JobKind::Live => "live",
+                JobKind::Edit => Phase::Ours,
+                JobKind::Baseline => Phase::Baseline,
+                JobKind::Live => Phase::Live,
             },
             iteration: 0,
             total,
@@ -111,8 +122,42 @@ impl Jobs {
             })
     }
 
-    /// Starts an edit or baseline job on its own thread; the session must have none
-    /// running, and a 503 when [`MAX_JOBS`] jobs are running already.
+    /// Starts a job on its own thread: `work` runs (a panic in it fails the job
+    /// rather than leave the session waiting forever), what it finished is applied to
+    /// the session, then `ended` hears the final status. The session must have no
+    /// job running; a 503 when [`MAX_JOBS`] jobs are running already.
+    pub(crate) fn spawn(
+        &self,
+        session: &Arc<Mutex<Session>>,
+        s: &mut Session,
+        job: NewJob,
+        work: impl FnOnce(&JobContext) -> Result<Option<Finished>, AppError> + Send + 'static,
+        ended: impl FnOnce(&JobStatus) + Send + 'static,
+    ) -> ApiResult<JobStatus> {
+        let slot = self.slot()?;
+        let ctx = JobContext {
+            status: Arc::new(Mutex::new(self.status(job.kind, job.total))),
+            cancel: job.cancel,
+        };
+        s.job = Some(Job {
+            status: ctx.status.clone(),
+            cancel: ctx.cancel.clone(),
+            live: job.live,
+        });
+        let first = lock(&ctx.status).clone();
+        let session = session.clone();
+        std::thread::spawn(move || {
+            let _slot = slot;
+            let finished = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| work(&ctx)))
+                .unwrap_or_else(|_| Err(AppError::Internal("the job".into())));
+            finish(&session, &ctx, finished);
+            let last = lock(&ctx.status).clone();
+            ended(&last);
+        });
+        Ok(first)
+    }
+
+    /// Starts an edit or baseline job ([`solve_task`]).
     pub(crate) fn start(
         &self,
         doc: &Arc<dyn Document>,
@@ -121,24 +166,74 @@ impl Jobs {
         kind: JobKind,
         task: Task,
     ) -> ApiResult<JobStatus> {
-        let slot = self.slot()?;
-        let status = Arc::new(Mutex::new(
-            self.status(kind, task.spec.solver.iterations() * task.spec.solver.steps),
-        ));
-        let cancel = Arc::new(AtomicBool::new(false));
-        s.job = Some(Job {
-            status: status.clone(),
-            cancel: cancel.clone(),
+        let job = NewJob {
+            kind,
+            total: task.spec.solver.iterations() * task.spec.solver.steps,
+            cancel: Arc::default(),
             live: None,
+        };
+        let doc = doc.clone();
+        self.spawn(
+            session,
+            s,
+            job,
+            move |ctx| solve_task(doc.as_ref(), ctx, kind, task),
+            |_| {},
+        )
+    }
+}
+
+/// What [`Jobs::spawn`] starts: its kind, planned iterations, cancel flag (shared
+/// with a live drag's control) and a live drag's channel.
+pub(crate) struct NewJob {
+    pub(crate) kind: JobKind,
+    pub(crate) total: usize,
+    pub(crate) cancel: Arc<AtomicBool>,
+    pub(crate) live: Option<Arc<crate::live::LiveChannel>>,
+}
+
+/// What a running job sees: its status (which it updates) and its cancel flag.
+pub(crate) struct JobContext {
+    pub(crate) status: Arc<Mutex<JobStatus>>,
+    pub(crate) cancel: Arc<AtomicBool>,
+}
+
+impl JobContext {
+    pub(crate) fn phase(&self, phase: Phase) {
+        lock(&self.status).phase = phase;
+    }
+    /// Iteration `i` of `n` at energy `e`.
+    pub(crate) fn progress(&self, i: usize, n: usize, e: f64) {
+        let mut st = lock(&self.status);
+        st.iteration = i;
+        st.total = n;
+        st.energy = Some(e);
+    }
+    /// One solve of `spec` from `start` by `method`, reporting progress and stopping
+    /// at the cancel flag; `None` when cancelled.
+    pub(crate) fn solve(
+        &self,
+        doc: &dyn Document,
+        start: &[f64],
+        spec: &EditSpec,
+        method: Method,
+    ) -> Result<Option<Outcome>, AppError> {
+        self.phase(match method {
+            Method::Baseline => Phase::Baseline,
+            Method::Full => Phase::Ours,
         });
-        let first = lock(&status).clone();
-        let (doc, session) = (doc.clone(), session.clone());
-        std::thread::spawn(move || {
-            let _slot = slot;
-            let finished = solve_task(doc.as_ref(), &status, &cancel, kind, &task);
-            finish(&session, &status, &cancel, task, finished);
-        });
-        Ok(first)
+        let mut progress = |i: usize, n: usize, e: f64| {
+            if i.is_multiple_of(5) {
+                self.progress(i, n, e);
+            }
+        };
+        let options = SolveOptions {
+            method,
+            progress: Some(&mut progress),
+            cancel: Some(&self.cancel),
+        };
+        let r = doc.solve(start, spec, options)?;
+        Ok((r.report.stop_reason != StopReason::Cancelled).then(|| r.into()))
     }
 }
 
@@ -175,75 +270,49 @@ pub(crate) struct Task {
 /// What a job that ran to the end adds to the session.
 pub(crate) enum Finished {
     /// A new entry, with its baseline if one was asked for and not cancelled.
-    Edit {
-        ours: Outcome,
-        baseline: Option<Box<Outcome>>,
-    },
+    Edit(Box<Entry>),
     /// The baseline of the current entry.
     Baseline(Outcome),
 }
 
-/// The job's solves; `None` when cancelled. A bug in a model fails the job rather
-/// than leave the session waiting forever.
+/// The job's solves; `None` when cancelled.
 pub(crate) fn solve_task(
     doc: &dyn Document,
-    status: &Mutex<JobStatus>,
-    cancel: &AtomicBool,
+    ctx: &JobContext,
     kind: JobKind,
-    task: &Task,
+    task: Task,
 ) -> Result<Option<Finished>, AppError> {
-    let solve = |method: Method| -> Result<Option<Outcome>, AppError> {
-        lock(status).phase = match method {
-            Method::Baseline => "baseline",
-            Method::Full => "ours",
-        };
-        let mut progress = |i: usize, n: usize, e: f64| {
-            if i.is_multiple_of(5) {
-                let mut st = lock(status);
-                st.iteration = i;
-                st.total = n;
-                st.energy = Some(e);
-            }
-        };
-        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            let options = SolveOptions {
-                method,
-                progress: Some(&mut progress),
-                cancel: Some(cancel),
-            };
-            doc.solve(&task.start, &task.spec, options)
-        }))
-        .map_err(|_| AppError::Internal("the solver".into()))??;
-        Ok((r.report.stop_reason != StopReason::Cancelled).then(|| r.into()))
-    };
+    let solve = |method| ctx.solve(doc, &task.start, &task.spec, method);
     match kind {
-        // (A live drag runs its own job, `live_job::run_job`.)
-        JobKind::Edit | JobKind::Live => match solve(Method::Full)? {
+        JobKind::Edit | JobKind::Live => {
+            let Some(ours) = solve(Method::Full)? else {
+                return Ok(None);
+            };
             // A cancelled baseline still leaves the edit itself applied.
-            Some(ours) => Ok(Some(Finished::Edit {
+            let baseline = if task.with_baseline {
+                solve(Method::Baseline)?
+            } else {
+                None
+            };
+            Ok(Some(Finished::Edit(Box::new(Entry {
+                start: task.start,
+                spec: task.spec,
                 ours,
-                baseline: if task.with_baseline {
-                    solve(Method::Baseline)?.map(Box::new)
-                } else {
-                    None
-                },
-            })),
-            None => Ok(None),
-        },
+                baseline,
+            }))))
+        }
         JobKind::Baseline => Ok(solve(Method::Baseline)?.map(Finished::Baseline)),
     }
 }
 
 /// Applies what a job found to its session and sets its final state.
-pub(crate) fn finish(
+fn finish(
     session: &Mutex<Session>,
-    status: &Mutex<JobStatus>,
-    cancel: &AtomicBool,
-    task: Task,
+    ctx: &JobContext,
     finished: Result<Option<Finished>, AppError>,
 ) {
     let mut s = lock(session);
-    let mut st = lock(status);
+    let mut st = lock(&ctx.status);
     match finished {
         Err(e) => {
             st.state = JobState::Failed;
@@ -252,19 +321,14 @@ pub(crate) fn finish(
         Ok(None) => st.state = JobState::Cancelled,
         Ok(Some(f)) => {
             match f {
-                Finished::Edit { ours, baseline } => s.push(Entry {
-                    start: task.start,
-                    spec: task.spec,
-                    ours,
-                    baseline: baseline.map(|b| *b),
-                }),
+                Finished::Edit(entry) => s.push(*entry),
                 Finished::Baseline(b) => {
                     if let Some(i) = s.cursor.checked_sub(1) {
                         s.entries[i].baseline = Some(b);
                     }
                 }
             }
-            st.state = if cancel.load(Ordering::Relaxed) {
+            st.state = if ctx.cancel.load(Ordering::Relaxed) {
                 JobState::Cancelled
             } else {
                 JobState::Done
@@ -300,17 +364,19 @@ mod tests {
     fn run(spec: EditSpec, with_baseline: bool) -> (Session, JobStatus, bool) {
         let (doc, jobs) = (circle(), Jobs::default());
         let session = Mutex::new(Session::new(doc.theta0()));
-        let status = Mutex::new(jobs.status(JobKind::Edit, 0));
-        let cancel = AtomicBool::new(false);
+        let ctx = JobContext {
+            status: Arc::new(Mutex::new(jobs.status(JobKind::Edit, 0))),
+            cancel: Arc::default(),
+        };
         let task = Task {
             start: doc.theta0(),
             spec,
             with_baseline,
         };
-        let found = solve_task(doc.as_ref(), &status, &cancel, JobKind::Edit, &task);
+        let found = solve_task(doc.as_ref(), &ctx, JobKind::Edit, task);
         let typed = matches!(found, Err(AppError::Drag(_)));
-        finish(&session, &status, &cancel, task, found);
-        let st = lock(&status).clone();
+        finish(&session, &ctx, found);
+        let st = lock(&ctx.status).clone();
         (session.into_inner().unwrap(), st, typed)
     }
 
@@ -348,6 +414,6 @@ mod tests {
         drop(held);
         assert!(jobs.slot().is_ok());
         let (a, b) = (jobs.status(JobKind::Edit, 1), jobs.status(JobKind::Live, 1));
-        assert!(b.id > a.id && b.phase == "live");
+        assert!(b.id > a.id && b.phase == Phase::Live);
     }
 }

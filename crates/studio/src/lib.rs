@@ -24,6 +24,7 @@ mod document;
 mod error;
 mod jobs;
 pub mod live;
+pub mod live_bench;
 mod live_job;
 mod pick;
 mod server;
@@ -34,7 +35,7 @@ mod views;
 
 pub use api::Studio;
 pub use document::{Document, ModelDocument, ModelKind};
-pub use jobs::{JobKind, JobState, JobStatus, MAX_ITERATIONS};
+pub use jobs::{JobKind, JobState, JobStatus, MAX_ITERATIONS, Phase};
 pub use pick::{Picked, SNAP_3D, pick_3d, snap_2d, snap_3d};
 pub use session::{Entry, Outcome, Session, export_spec};
 pub use surface::{DEFAULT_RESOLUTION, encode as encode_surface};

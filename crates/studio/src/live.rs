@@ -1,22 +1,40 @@
 //! Live dragging: while the mouse moves, the drag's target is retargeted on one
 //! steerable [`Solver`] that goes on from the last θ, a few iterations per update,
-//! and each new θ is sent back as a surface (3D: the adaptive mesh in
-//! [`crate::surface`]'s binary; 2D: the field image as PNG) at a resolution that
-//! keeps one update (solve and mesh) within [`LiveOptions::budget`]. Targets that
-//! arrive while an update runs replace each other: only the latest is solved for.
+//! and each new θ is shown at once as the last exact mesh **carried** to it
+//! (`docs/studio.md`, "Live previews"):
+//!
+//! - every vertex of the last exact mesh keeps `f`, `∇ₓf` and `∂f/∂θ` from the θ it
+//!   was meshed at ([`Document::sensitivities`]), and moves along its normal by the
+//!   first-order change of `f`, `−(f + ∂f/∂θ·Δθ)/|∇ₓf|` ([`CarriedMesh`], a few
+//!   multiply-adds per vertex);
+//! - each update, a round-robin share of the vertices is evaluated exactly at the
+//!   new θ where it was carried to, and re-based there (a chord Newton step,
+//!   [`CarriedMesh::correct`]): the median `|f|` of that share is the frame's
+//!   measured error;
+//! - behind it a worker meshes the current θ exactly whenever its last refresh is
+//!   done (the adaptive mesher under the slope bound measured at the drag's start, on
+//!   a thread pool of its own so that updates keep their core) and the loop swaps
+//!   the new mesh in, linearised afresh: a topology change (a part separating or
+//!   joining, the surface vanishing) appears within one refresh.
+//!
+//! Frames say what they are ([`FrameKind`]): `exact` when the mesh is the refresh of
+//! the θ shown, `advected` when it was carried there. A frame carries the whole mesh
+//! when its topology is new and only the vertex positions otherwise. A 2D model shows
+//! its field image, at a size that keeps the update rate.
 //!
 //! On release the drag is solved once more from where it started, as one edit with
 //! the released target (the same [`crate::Document::solve`] `idrag edit` runs), so
-//! the history entry replays exactly from its exported edit file; the live θ is a
-//! preview on the way there.
+//! the history entry replays exactly from its exported edit file; its exact surface
+//! is the last frame ([`release`]).
 //!
 //! [`run_live`] is the loop without HTTP: the studio's live job runs it with the
 //! page's targets, `idrag bench live` with a scripted mouse path.
 
 use crate::document::Document;
 use idrag_app::AppError;
-use idrag_drag::{DragError, EditSpec, Method, Solver};
-use serde::Serialize;
+use idrag_drag::{ConstraintSpec, DragError, EditResult, EditSpec, Method, SolveOptions, Solver};
+use idrag_mesh::{AdaptiveOptions, CarriedMesh, Mesh};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
@@ -25,16 +43,25 @@ use std::time::{Duration, Instant};
 pub struct LiveControl {
     state: Mutex<Control>,
     wake: Condvar,
+    /// Set by [`cancel`](Self::cancel) (and by the job's `DELETE`): the loop, the
+    /// refresh worker and the solve after release all read it.
+    cancelled: Arc<AtomicBool>,
 }
 
 #[derive(Default)]
 struct Control {
     target: Option<Vec<f64>>,
     release: Option<Vec<f64>>,
-    cancel: bool,
 }
 
 impl LiveControl {
+    /// A control whose cancel flag is `cancelled` (the job's).
+    pub fn with_cancel(cancelled: Arc<AtomicBool>) -> LiveControl {
+        LiveControl {
+            cancelled,
+            ..Default::default()
+        }
+    }
     fn update(&self, f: impl FnOnce(&mut Control)) {
         let mut c = self.state.lock().unwrap_or_else(|e| e.into_inner());
         f(&mut c);
@@ -49,18 +76,26 @@ impl LiveControl {
         self.update(|c| c.release = Some(target));
     }
     pub fn cancel(&self) {
-        self.update(|c| c.cancel = true);
+        self.cancelled.store(true, Ordering::Relaxed);
+        self.update(|_| {});
+    }
+    pub fn is_cancelled(&self) -> bool {
+        self.cancelled.load(Ordering::Relaxed)
+    }
+    /// The flag [`cancel`](Self::cancel) sets.
+    pub fn cancel_flag(&self) -> &AtomicBool {
+        &self.cancelled
     }
     /// Waits up to `timeout` for news.
     fn wait(&self, timeout: Duration) {
         let c = self.state.lock().unwrap_or_else(|e| e.into_inner());
-        if c.target.is_none() && c.release.is_none() && !c.cancel {
+        if c.target.is_none() && c.release.is_none() && !self.is_cancelled() {
             let _ = self.wake.wait_timeout(c, timeout);
         }
     }
-    fn take(&self) -> (Option<Vec<f64>>, Option<Vec<f64>>, bool) {
+    fn take(&self) -> (Option<Vec<f64>>, Option<Vec<f64>>) {
         let mut c = self.state.lock().unwrap_or_else(|e| e.into_inner());
-        (c.target.take(), c.release.clone(), c.cancel)
+        (c.target.take(), c.release.clone())
     }
 }
 
@@ -82,15 +117,29 @@ pub struct LiveEvent {
 /// How a live drag spends its time.
 #[derive(Clone, Debug)]
 pub struct LiveOptions {
-    /// One update (solve, mesh) should take at most this.
-    pub budget: Duration,
     /// Solver iterations per update stop after this (or when the solver is done).
     pub solve_budget: Duration,
-    /// The coarse surfaces' mesh resolution: where it starts, and its range.
+    /// Exact values per update for the carried mesh's corrections stop after about this.
+    pub correct_budget: Duration,
+    /// The exact refreshes' mesh resolution while the mouse moves (the release's
+    /// surface is at the page's, [`crate::surface::DEFAULT_RESOLUTION`]).
     pub resolution: usize,
-    pub resolutions: (usize, usize),
-    /// 2D: the field image's size while moving.
+    /// The farthest a carry moves a vertex from where it was last exact or corrected.
+    pub max_step: f32,
+    /// Threads of the refresh worker's pool.
+    pub refresh_threads: usize,
+    /// Of the refreshes, every this many is a full adaptive run; the others are
+    /// traced from the surface shown.
+    pub full_refresh_every: usize,
+    /// Frames come at most this often (the page draws no faster; the time left is
+    /// the refreshes').
+    pub frame_interval: Duration,
+    /// 2D: the field image's size while moving, where it starts and its range (it
+    /// follows the update rate).
     pub image_size: u32,
+    pub image_sizes: (u32, u32),
+    /// 2D: one update (solve and image) should take at most this.
+    pub image_budget: Duration,
     /// A drag that hears nothing (no target, no release) for this long is cancelled,
     /// so that a closed page does not hold a solver slot.
     pub idle: Duration,
@@ -98,36 +147,77 @@ pub struct LiveOptions {
 
 impl Default for LiveOptions {
     fn default() -> Self {
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         LiveOptions {
-            budget: Duration::from_millis(100),
-            solve_budget: Duration::from_millis(20),
-            resolution: 32,
-            resolutions: (16, 96),
-            image_size: 256,
+            solve_budget: Duration::from_millis(12),
+            correct_budget: Duration::from_millis(10),
+            // Below the page's 128: a refresh's cost goes with the square of it, and
+            // how far a carried preview is from the exact surface goes with the time
+            // since the last refresh (measured with `idrag bench live`, docs/studio.md).
+            resolution: 108,
+            max_step: 0.04,
+            refresh_threads: cores,
+            full_refresh_every: 4,
+            frame_interval: Duration::from_millis(28),
+            image_size: 192,
+            image_sizes: (96, 512),
+            image_budget: Duration::from_millis(33),
             idle: Duration::from_secs(60),
         }
     }
 }
 
+/// What a frame's surface is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrameKind {
+    /// Meshed (or imaged) exactly at the frame's θ.
+    Exact,
+    /// The last exact mesh carried to the frame's θ.
+    Advected,
+}
+
+/// A frame's surface as sent.
+#[derive(Clone, Debug)]
+pub enum Picture {
+    /// A mesh with new topology (its normals are the field's, unit length).
+    Mesh(Mesh),
+    /// New positions for the vertices of the last [`Picture::Mesh`].
+    Positions(Vec<[f32; 3]>),
+    /// 2D: the field image as PNG.
+    Png(Vec<u8>),
+}
+
 /// One surface of a live drag.
 #[derive(Clone, Debug)]
 pub struct Frame {
+    pub kind: FrameKind,
     pub theta: Vec<f64>,
     /// Iterations so far and the energy at the last one.
     pub iteration: usize,
     pub energy: f64,
-    /// Mesh resolution (3D) or image size (2D).
+    /// Mesh resolution of the exact mesh (3D) or image size (2D).
     pub resolution: usize,
-    /// 3D: [`crate::surface::encode`]'s binary; 2D: a PNG.
-    pub surface: Vec<u8>,
+    pub vertices: usize,
+    pub faces: usize,
+    /// The median `|f|` at θ over the vertices evaluated for this frame, before
+    /// they were corrected (`None` where none were: 2D images).
+    pub error: Option<f64>,
+    pub picture: Picture,
+    /// Why the surface is not what one would expect (none found at θ, a refresh
+    /// that failed).
+    pub note: Option<String>,
     pub solve_ms: f64,
     pub surface_ms: f64,
+    /// How long the exact mesh shown (or carried) took to mesh and linearise.
+    pub refresh_ms: Option<f64>,
 }
 
-/// A field with a slope bound given to the adaptive mesher as if proven: the live
-/// previews of a decoder, whose bound is measured once at the drag's start (a small
-/// latent move changes the slope little), so that a coarse preview refines only near
-/// the surface instead of sampling the whole probe lattice every update.
+/// A field with a slope bound given to the adaptive mesher as if proven: a decoder
+/// during a live drag, whose bound is measured once at the drag's start (a small
+/// latent move changes the slope little; the mesher widens the bound where corner
+/// values contradict it), so that a refresh evaluates only near the surface without
+/// sampling the probe lattice every time.
 struct Bounded<'a> {
     sdf: &'a dyn idrag_render::Sdf,
     bound: f32,
@@ -180,57 +270,328 @@ fn slope_bound(sdf: &dyn idrag_render::Sdf) -> f32 {
     2.0 * slope.max(1.0)
 }
 
-/// The surface at θ: 3D the mesh at `resolution` with the field's normals (with
-/// `bound`, meshed adaptively under it), 2D the field image of that size.
+/// The exact mesh of a 3D field at `resolution`: traced from `seeds` (points near
+/// the surface, [`idrag_mesh::marching_cubes_traced`]) when given, else adaptive
+/// (with `bound`, under it); possibly empty. `stop` unwinds it (see [`Stopped`]).
+fn exact_mesh(
+    sdf: &dyn idrag_render::Sdf,
+    resolution: usize,
+    bound: Option<f32>,
+    seeds: Option<&[[f32; 3]]>,
+    stop: &dyn Fn() -> bool,
+) -> Result<Mesh, String> {
+    let bounded;
+    let field: &dyn idrag_render::Sdf = match bound {
+        Some(bound) => {
+            bounded = Bounded { sdf, bound };
+            &bounded
+        }
+        None => sdf,
+    };
+    let mut progress = |_: idrag_mesh::MeshProgress| {
+        if stop() {
+            std::panic::resume_unwind(Box::new(Stopped));
+        }
+    };
+    let opts = AdaptiveOptions::at(resolution);
+    match seeds {
+        Some(seeds) => idrag_mesh::marching_cubes_traced(field, &opts, seeds, &mut progress),
+        None => idrag_mesh::marching_cubes_adaptive(field, &opts, &mut progress),
+    }
+    .map(|(m, _)| m)
+    .map_err(|over| {
+        format!(
+            "the surface needs more than {} lattice values at resolution {resolution}",
+            over.evaluated
+        )
+    })
+}
+
+/// What a stopped refresh unwinds with (caught by the worker).
+struct Stopped;
+
+/// The full exact surface at θ: 3D the mesh at `resolution` with the field's unit
+/// normals, 2D the field image of that size.
 pub fn surface_at(
     doc: &dyn Document,
     theta: &[f64],
     resolution: usize,
 ) -> idrag_app::Result<Vec<u8>> {
-    preview_at(doc, theta, resolution, None)
+    let sdf = doc.sdf_at(theta);
+    if doc.dim() == 3 {
+        let mesh = idrag_mesh::mesh_surface(sdf.as_ref(), resolution)?;
+        Ok(crate::surface::encode(sdf.as_ref(), &mesh))
+    } else {
+        image_at(sdf.as_ref(), resolution as u32)
+    }
 }
 
-fn preview_at(
+fn image_at(sdf: &dyn idrag_render::Sdf, size: u32) -> idrag_app::Result<Vec<u8>> {
+    let cam = idrag_render::Camera::default();
+    crate::surface::png(&idrag_render::picture(sdf, &cam, size, size))
+}
+
+/// The exact frame at θ (release): the mesh at `resolution` (traced from `seeds`,
+/// or adaptive under `bound`), normals from the field's gradient; 2D the field image.
+pub(crate) fn exact_frame(
     doc: &dyn Document,
     theta: &[f64],
     resolution: usize,
     bound: Option<f32>,
-) -> idrag_app::Result<Vec<u8>> {
+    seeds: Option<&[[f32; 3]]>,
+) -> idrag_app::Result<Frame> {
+    let t = Instant::now();
     let sdf = doc.sdf_at(theta);
-    if doc.dim() == 3 {
-        let mesh = match bound {
-            Some(bound) => {
-                let bounded = Bounded {
-                    sdf: sdf.as_ref(),
-                    bound,
-                };
-                idrag_mesh::mesh_surface(&bounded, resolution)
-            }
-            None => idrag_mesh::mesh_surface(sdf.as_ref(), resolution),
-        }?;
-        Ok(crate::surface::encode(sdf.as_ref(), &mesh))
+    let (picture, vertices, faces, note) = if doc.dim() == 3 {
+        let mut mesh = exact_mesh(sdf.as_ref(), resolution, bound, seeds, &|| false)
+            .map_err(AppError::Invalid)?;
+        let n = mesh.vertices.len();
+        let (mut v, mut g) = (vec![0.0; n], vec![[0.0f32; 3]; n]);
+        sdf.gradient_batch(&mesh.vertices, &mut v, &mut g);
+        mesh.normals = Some(crate::surface::unit_normals(&g, mesh.normals.as_deref()));
+        let (n, m) = (mesh.vertices.len(), mesh.faces.len());
+        let note = (m == 0).then(|| NO_SURFACE.to_string());
+        (Picture::Mesh(mesh), n, m, note)
     } else {
-        let size = resolution as u32;
-        let cam = idrag_render::Camera::default();
-        crate::surface::png(&idrag_render::picture(sdf.as_ref(), &cam, size, size))
-    }
+        (
+            Picture::Png(image_at(sdf.as_ref(), resolution as u32)?),
+            0,
+            0,
+            None,
+        )
+    };
+    Ok(Frame {
+        kind: FrameKind::Exact,
+        theta: theta.to_vec(),
+        iteration: 0,
+        energy: f64::NAN,
+        resolution,
+        vertices,
+        faces,
+        error: None,
+        picture,
+        note,
+        solve_ms: 0.0,
+        surface_ms: t.elapsed().as_secs_f64() * 1e3,
+        refresh_ms: None,
+    })
 }
 
+const NO_SURFACE: &str = "no surface at this θ inside the domain";
+
 /// How a live drag ended.
-#[derive(Debug, PartialEq)]
 pub enum LiveEnd {
-    /// Released at this target.
-    Released(Vec<f64>),
+    /// Released at `target`; `bound` is the slope bound the refreshes used, and
+    /// `carried` the last mesh shown (3D), from which the release's exact mesh is
+    /// traced.
+    Released {
+        target: Vec<f64>,
+        bound: Option<f32>,
+        carried: Option<Box<CarriedMesh>>,
+    },
     Cancelled,
 }
 
 /// What a live drag edits: an edit from θ = `start` whose constraint `drag` the
-/// mouse moves, by `method`.
+/// mouse moves, by `method`; `shown` is the exact mesh the page shows at `start`, if
+/// it has one (linearised already, the drag's first frame needs no field values).
 pub struct LiveEdit<'a> {
     pub start: &'a [f64],
     pub spec: &'a EditSpec,
     pub drag: usize,
     pub method: Method,
+    pub shown: Option<Arc<ShownMesh>>,
+}
+
+/// The exact mesh a page shows at θ, and once [`linearise`](Self::linearise) has
+/// run (the studio runs it behind the mesh's request), its linearisation: a live
+/// drag from θ starts carrying it at once.
+pub struct ShownMesh {
+    pub theta: Vec<f64>,
+    pub mesh: Arc<Mesh>,
+    linearised: std::sync::OnceLock<Arc<CarriedMesh>>,
+}
+
+impl ShownMesh {
+    pub fn new(theta: Vec<f64>, mesh: Mesh) -> Arc<ShownMesh> {
+        Arc::new(ShownMesh {
+            theta,
+            mesh: Arc::new(mesh),
+            linearised: Default::default(),
+        })
+    }
+    /// Computes the sensitivities at the mesh's vertices (once).
+    pub fn linearise(&self, doc: &dyn Document, options: &LiveOptions) {
+        if self.linearised.get().is_some() || doc.dim() != 3 {
+            return;
+        }
+        let s = doc.sensitivities(&self.theta, &self.mesh.vertices);
+        if let Ok(c) = CarriedMesh::new(&self.mesh, &self.theta, &s, options.max_step) {
+            let _ = self.linearised.set(Arc::new(c));
+        }
+    }
+    pub fn linearised(&self) -> Option<Arc<CarriedMesh>> {
+        self.linearised.get().cloned()
+    }
+}
+
+/// The refresh worker's mailbox: the θ to mesh next (latest wins), the last
+/// refresh done, whether one is running.
+#[derive(Default)]
+struct Refresher {
+    state: Mutex<RefreshState>,
+    wake: Condvar,
+}
+
+#[derive(Default)]
+struct RefreshState {
+    want: Option<Vec<f64>>,
+    /// Points near the surface at `want` (the mesh shown, carried there) to trace
+    /// the exact mesh from; `None` for a full adaptive run.
+    seeds: Option<Vec<[f32; 3]>>,
+    /// The exact mesh at `want`, when it is known already (the drag's start).
+    known: Option<Arc<Mesh>>,
+    done: Option<Refreshed>,
+    busy: bool,
+    stop: bool,
+    /// The θ shown last: a refresh done is corrected there before it is handed over.
+    latest: Option<Vec<f64>>,
+}
+
+/// One exact refresh: the θ it was meshed at, the linearised mesh (or why there is
+/// none), whether it is still exact (not corrected to a later θ) and its time.
+struct Refreshed {
+    theta: Vec<f64>,
+    carried: Result<CarriedMesh, String>,
+    exact: bool,
+    ms: f64,
+}
+
+impl Refresher {
+    fn lock(&self) -> std::sync::MutexGuard<'_, RefreshState> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+    /// Whether a refresh would be taken now (none running or waiting).
+    fn idle(&self) -> bool {
+        let s = self.lock();
+        !(s.busy || s.want.is_some() || s.done.is_some())
+    }
+    /// Asks for θ, traced from `seeds` (or a full run), unless a refresh is running
+    /// or waiting.
+    fn offer(&self, theta: &[f64], seeds: Option<Vec<[f32; 3]>>) {
+        let mut s = self.lock();
+        if s.busy || s.want.is_some() || s.done.is_some() {
+            return;
+        }
+        s.want = Some(theta.to_vec());
+        s.seeds = seeds;
+        self.wake.notify_all();
+    }
+    fn take_done(&self) -> Option<Refreshed> {
+        self.lock().done.take()
+    }
+    /// The θ shown now.
+    fn shown(&self, theta: &[f64]) {
+        self.lock().latest = Some(theta.to_vec());
+    }
+    fn stop(&self) {
+        self.lock().stop = true;
+        self.wake.notify_all();
+    }
+    fn stopped(&self) -> bool {
+        self.lock().stop
+    }
+
+    /// The worker: meshes each θ asked for on `pool` until stopped.
+    fn run(
+        &self,
+        doc: &dyn Document,
+        pool: &rayon::ThreadPool,
+        bound: f32,
+        options: &LiveOptions,
+        cancelled: &AtomicBool,
+    ) {
+        loop {
+            let (theta, known, seeds) = {
+                let mut s = self.lock();
+                while s.want.is_none() && !s.stop {
+                    s = self.wake.wait(s).unwrap_or_else(|e| e.into_inner());
+                }
+                if s.stop {
+                    return;
+                }
+                s.busy = true;
+                (
+                    s.want.take().expect("asked for"),
+                    s.known.take(),
+                    s.seeds.take(),
+                )
+            };
+            let t = Instant::now();
+            let stop = || self.stopped() || cancelled.load(Ordering::Relaxed);
+            let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                pool.install(|| {
+                    let mesh = match known {
+                        Some(m) => m,
+                        None => {
+                            let sdf = doc.sdf_at(&theta);
+                            let res = options.resolution;
+                            let traced = match seeds.as_deref() {
+                                Some(seeds) => {
+                                    exact_mesh(sdf.as_ref(), res, None, Some(seeds), &stop)?
+                                }
+                                None => Mesh::default(),
+                            };
+                            // A trace that found nothing proves nothing: look everywhere.
+                            Arc::new(if traced.faces.is_empty() {
+                                exact_mesh(sdf.as_ref(), res, Some(bound), None, &stop)?
+                            } else {
+                                traced
+                            })
+                        }
+                    };
+                    // The drag went on while this was meshed: linearise the mesh at
+                    // the θ shown now instead, where its first carry is a Newton step
+                    // onto the surface there (and its ∂f/∂θ is the newest).
+                    let at = self.lock().latest.clone().unwrap_or_else(|| theta.clone());
+                    let s = doc.sensitivities(&at, &mesh.vertices);
+                    let c = CarriedMesh::new(&mesh, &at, &s, options.max_step)
+                        .map_err(|e| e.to_string())?;
+                    let exact = at == theta;
+                    Ok::<_, String>((c, exact))
+                })
+            }));
+            let (carried, exact) = match ran {
+                Ok(Ok((c, exact))) => (Ok(c), exact),
+                Ok(Err(e)) => (Err(e), false),
+                Err(p) if p.is::<Stopped>() => return,
+                Err(_) => (Err("the exact refresh failed unexpectedly".into()), false),
+            };
+            let mut s = self.lock();
+            s.busy = false;
+            s.done = Some(Refreshed {
+                theta,
+                carried,
+                exact,
+                ms: t.elapsed().as_secs_f64() * 1e3,
+            });
+        }
+    }
+}
+
+/// The median of `|v|`.
+fn median_abs(v: &[f32]) -> Option<f64> {
+    let mut a: Vec<f32> = v
+        .iter()
+        .map(|x| x.abs())
+        .filter(|x| x.is_finite())
+        .collect();
+    if a.is_empty() {
+        return None;
+    }
+    let mid = a.len() / 2;
+    let (_, m, _) = a.select_nth_unstable_by(mid, f32::total_cmp);
+    Some(*m as f64)
 }
 
 /// Runs a live drag until the control releases or cancels it; `send` gets every new
@@ -242,231 +603,358 @@ pub fn run_live(
     options: &LiveOptions,
     send: &mut dyn FnMut(Frame),
 ) -> idrag_app::Result<LiveEnd> {
-    let drag = edit.drag;
-    let mut end = LiveEnd::Cancelled;
-    let mut resolution = if doc.dim() == 3 {
-        options.resolution
+    if doc.dim() == 3 {
+        run_live_3d(doc, edit, control, options, send)
     } else {
-        options.image_size as usize
+        run_live_2d(doc, edit, control, options, send)
+    }
+}
+
+/// Control news for the solver: `Some(end)` when the drag is over.
+fn steer(
+    solver: &mut Solver<'_>,
+    control: &LiveControl,
+    drag: usize,
+    heard: &mut Instant,
+    idle: Duration,
+) -> Result<Option<Option<Vec<f64>>>, DragError> {
+    let (target, release) = control.take();
+    if control.is_cancelled() || heard.elapsed() > idle {
+        return Ok(Some(None));
+    }
+    if let Some(t) = release {
+        return Ok(Some(Some(t)));
+    }
+    if let Some(t) = target {
+        *heard = Instant::now();
+        let mut targets: Vec<Vec<f64>> = solver
+            .constraints()
+            .iter()
+            .map(|c| c.target.clone())
+            .collect();
+        targets[drag] = t;
+        solver.retarget(&targets)?;
+    }
+    Ok(None)
+}
+
+/// Solver steps until done or `budget`; the last status.
+fn iterate(
+    solver: &mut Solver<'_>,
+    budget: Duration,
+) -> Result<(idrag_drag::Status, f64), DragError> {
+    let began = Instant::now();
+    let status = loop {
+        let s = solver.step()?;
+        if s.done || began.elapsed() >= budget {
+            break s;
+        }
     };
-    let bound = (doc.dim() == 3).then(|| slope_bound(doc.sdf_at(edit.start).as_ref()));
-    let drive = &mut |solver: &mut Solver<'_>| -> Result<(), DragError> {
-        let mut shown: Option<Vec<f64>> = None;
-        let mut heard = Instant::now();
-        loop {
-            let (target, release, cancel) = control.take();
-            if cancel || heard.elapsed() > options.idle {
-                return Ok(());
-            }
-            if target.is_some() {
-                heard = Instant::now();
-            }
-            if let Some(t) = release {
-                end = LiveEnd::Released(t);
-                return Ok(());
-            }
-            if let Some(t) = target {
-                let mut targets: Vec<Vec<f64>> = solver
-                    .constraints()
-                    .iter()
-                    .map(|c| c.target.clone())
-                    .collect();
-                targets[drag] = t;
-                solver.retarget(&targets)?;
-            }
-            let began = Instant::now();
-            let status = loop {
-                let s = solver.step()?;
-                if s.done || began.elapsed() >= options.solve_budget {
-                    break s;
+    Ok((status, began.elapsed().as_secs_f64() * 1e3))
+}
+
+fn run_live_3d(
+    doc: &dyn Document,
+    edit: &LiveEdit<'_>,
+    control: &LiveControl,
+    options: &LiveOptions,
+    send: &mut dyn FnMut(Frame),
+) -> idrag_app::Result<LiveEnd> {
+    let bound = slope_bound(doc.sdf_at(edit.start).as_ref());
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.refresh_threads.max(1))
+        .thread_name(|i| format!("idrag-refresh-{i}"))
+        .build()
+        .map_err(|e| AppError::Internal(format!("the refresh worker's threads: {e}")))?;
+    let refresher = Refresher::default();
+    let shown = edit.shown.as_ref().filter(|s| s.theta == edit.start);
+    let linearised = shown.and_then(|s| s.linearised());
+    if linearised.is_none() {
+        let mut s = refresher.lock();
+        s.want = Some(edit.start.to_vec());
+        s.known = shown.map(|s| s.mesh.clone());
+    }
+    let mut released = None;
+    let mut last_carried = None;
+    let ran = std::thread::scope(|scope| {
+        let worker = scope.spawn(|| {
+            refresher.run(doc, &pool, bound, options, control.cancel_flag());
+        });
+        let drive = &mut |solver: &mut Solver<'_>| -> Result<(), DragError> {
+            let mut heard = Instant::now();
+            let mut carried: Option<(CarriedMesh, Vec<f64>, f64)> = linearised
+                .as_deref()
+                .map(|c| (c.clone(), edit.start.to_vec(), 0.0));
+            // The refresh whose topology the page has, and the one loaded: the first
+            // frame sends its mesh whole.
+            let (mut topology, mut sent_topology) = (0u64, u64::MAX);
+            let mut fresh = false;
+            let mut shown: Option<Vec<f64>> = None;
+            let mut note: Option<String> = None;
+            let (mut cursor, mut corrected) = (0usize, 0usize);
+            // Milliseconds per exact value, measured on the corrections.
+            let mut per_value = 0.01f64;
+            let (mut refreshes, mut sent_at) = (0usize, None::<Instant>);
+            loop {
+                if let Some(end) = steer(solver, control, edit.drag, &mut heard, options.idle)? {
+                    released = end;
+                    last_carried = carried.map(|(c, _, _)| Box::new(c));
+                    return Ok(());
                 }
-            };
-            let solve_ms = began.elapsed().as_secs_f64() * 1e3;
+                let (status, solve_ms) = iterate(solver, options.solve_budget)?;
+                let theta = solver.theta().to_vec();
+                if let Some(r) = refresher.take_done() {
+                    match r.carried {
+                        Ok(c) => {
+                            note = c.is_empty().then(|| NO_SURFACE.to_string());
+                            // (A refresh corrected to a later θ is exact nowhere.)
+                            let at = if r.exact { r.theta } else { Vec::new() };
+                            carried = Some((c, at, r.ms));
+                            topology += 1;
+                            fresh = true;
+                            corrected = 0;
+                            cursor = 0;
+                        }
+                        // The last mesh stays; the page hears why.
+                        Err(e) => note = Some(format!("the exact refresh failed: {e}")),
+                    }
+                }
+                let Some((c, refreshed, refresh_ms)) = carried.as_mut() else {
+                    control.wait(Duration::from_millis(5));
+                    continue;
+                };
+                let n = c.vertex_count();
+                let moved = shown.as_deref() != Some(theta.as_slice());
+                if moved {
+                    corrected = 0;
+                }
+                if !moved && !fresh && corrected >= n {
+                    control.wait(Duration::from_millis(20));
+                    continue;
+                }
+                let t = Instant::now();
+                let exact = fresh && *refreshed == theta;
+                let mut error = None;
+                let positions = if exact {
+                    corrected = n;
+                    c.linearised_at().to_vec()
+                } else {
+                    let mut positions = c.positions(&theta);
+                    if n > 0 {
+                        // A round-robin share of the vertices, exact at θ where they
+                        // were carried: the frame's error, then each re-based there.
+                        let k = ((options.correct_budget.as_secs_f64() * 1e3 / per_value) as usize)
+                            .clamp(64.min(n), n);
+                        let idx: Vec<usize> = (cursor..cursor + k).map(|i| i % n).collect();
+                        let pts: Vec<[f32; 3]> = idx.iter().map(|&i| positions[i]).collect();
+                        let mut values = vec![0.0; k];
+                        let tv = Instant::now();
+                        doc.sdf_at(&theta).eval_batch(&pts, &mut values);
+                        per_value = (tv.elapsed().as_secs_f64() * 1e3 / k as f64).max(1e-5);
+                        error = median_abs(&values);
+                        // (The rows are built above, one per index: it cannot refuse them.)
+                        let _ = c.correct(&idx, &pts, &theta, &values);
+                        for &i in &idx {
+                            positions[i] = c.position(i, &theta);
+                        }
+                        cursor = (cursor + k) % n;
+                        corrected += k;
+                    }
+                    positions
+                };
+                if exact {
+                    // The refresh's own residual, on a sample of its vertices.
+                    let sample: Vec<[f32; 3]> = positions
+                        .iter()
+                        .step_by((n / 512).max(1))
+                        .copied()
+                        .collect();
+                    let mut values = vec![0.0; sample.len()];
+                    doc.sdf_at(&theta).eval_batch(&sample, &mut values);
+                    error = median_abs(&values);
+                }
+                if refresher.idle() {
+                    // Traced from the surface shown, but every so often a full run:
+                    // a part that appears away from the shown surface shows then.
+                    refreshes += 1;
+                    let traced = refreshes % options.full_refresh_every.max(1) != 0;
+                    let seeds = (traced && n > 0).then(|| positions.clone());
+                    refresher.offer(&theta, seeds);
+                }
+                let picture = if sent_topology != topology {
+                    sent_topology = topology;
+                    Picture::Mesh(c.mesh(positions))
+                } else {
+                    Picture::Positions(positions)
+                };
+                let surface_ms = t.elapsed().as_secs_f64() * 1e3;
+                // Frames no faster than the page draws: the time left is the
+                // refreshes'.
+                if let Some(left) =
+                    sent_at.and_then(|t: Instant| options.frame_interval.checked_sub(t.elapsed()))
+                {
+                    std::thread::sleep(left);
+                }
+                send(Frame {
+                    kind: if exact {
+                        FrameKind::Exact
+                    } else {
+                        FrameKind::Advected
+                    },
+                    theta: theta.clone(),
+                    iteration: status.iteration,
+                    energy: status.energy,
+                    resolution: options.resolution,
+                    vertices: n,
+                    faces: c.faces.len(),
+                    error,
+                    picture,
+                    note: note.clone(),
+                    solve_ms,
+                    surface_ms,
+                    refresh_ms: Some(*refresh_ms),
+                });
+                fresh = false;
+                refresher.shown(&theta);
+                shown = Some(theta);
+                sent_at = Some(Instant::now());
+            }
+        };
+        let ran = doc.live(edit.start, edit.spec, edit.method, drive);
+        refresher.stop();
+        let _ = worker.join();
+        ran
+    });
+    ran?;
+    Ok(match released {
+        Some(target) => LiveEnd::Released {
+            target,
+            bound: Some(bound),
+            carried: last_carried,
+        },
+        None => LiveEnd::Cancelled,
+    })
+}
+
+/// 2D: the field image of each new θ, its size following the update rate.
+fn run_live_2d(
+    doc: &dyn Document,
+    edit: &LiveEdit<'_>,
+    control: &LiveControl,
+    options: &LiveOptions,
+    send: &mut dyn FnMut(Frame),
+) -> idrag_app::Result<LiveEnd> {
+    let mut size = options.image_size;
+    let mut released = None;
+    let mut failed = None;
+    let drive = &mut |solver: &mut Solver<'_>| -> Result<(), DragError> {
+        let mut heard = Instant::now();
+        let mut shown: Option<Vec<f64>> = None;
+        loop {
+            if let Some(end) = steer(solver, control, edit.drag, &mut heard, options.idle)? {
+                released = end;
+                return Ok(());
+            }
+            let (status, solve_ms) = iterate(solver, options.solve_budget)?;
             if shown.as_deref() == Some(solver.theta()) {
-                control.wait(Duration::from_millis(50));
+                control.wait(Duration::from_millis(20));
                 continue;
             }
             let theta = solver.theta().to_vec();
             let t = Instant::now();
-            let Ok(surface) = preview_at(doc, &theta, resolution, bound) else {
-                // A θ whose surface cannot be meshed (it left the domain) is not shown.
-                shown = Some(theta);
-                continue;
+            let png = match image_at(doc.sdf_at(&theta).as_ref(), size) {
+                Ok(png) => png,
+                Err(e) => {
+                    failed = Some(e);
+                    return Ok(());
+                }
             };
             let surface_ms = t.elapsed().as_secs_f64() * 1e3;
-            let used = resolution;
-            if doc.dim() == 3 {
-                // Keep solve + mesh within the budget: the mesh's cost grows with the
-                // square of its resolution (it follows the surface).
-                let spent = solve_ms + surface_ms;
-                // Half the budget: the page still has to decode and draw, and the
-                // next target is waiting.
-                let want = options.budget.as_secs_f64() * 1e3 * 0.45;
-                let scale = (want / spent.max(1e-3)).sqrt().clamp(0.7, 1.25);
-                resolution = ((resolution as f64 * scale).round() as usize)
-                    .clamp(options.resolutions.0, options.resolutions.1);
-            }
+            let used = size;
+            // The image's cost grows with its area: keep solve + image in the budget.
+            let want = options.image_budget.as_secs_f64() * 1e3 - solve_ms;
+            let scale = (want.max(1.0) / surface_ms.max(1e-3))
+                .sqrt()
+                .clamp(0.7, 1.25);
+            size = ((size as f64 * scale).round() as u32)
+                .clamp(options.image_sizes.0, options.image_sizes.1);
             send(Frame {
+                kind: FrameKind::Exact,
                 theta: theta.clone(),
                 iteration: status.iteration,
                 energy: status.energy,
-                resolution: used,
-                surface,
+                resolution: used as usize,
+                vertices: 0,
+                faces: 0,
+                error: None,
+                picture: Picture::Png(png),
+                note: None,
                 solve_ms,
                 surface_ms,
+                refresh_ms: None,
             });
             shown = Some(theta);
         }
     };
     doc.live(edit.start, edit.spec, edit.method, drive)?;
-    Ok(end)
-}
-
-/// What `idrag bench live` measures: a scripted drag of `length` along `direction`
-/// from the first surface crossing of the ray `(origin, toward)`, the mouse moving
-/// every `interval` for `moves` moves, then released.
-#[derive(Clone, Debug)]
-pub struct LiveBenchOptions {
-    pub origin: [f64; 3],
-    pub toward: [f64; 3],
-    pub direction: [f64; 3],
-    pub length: f64,
-    pub moves: usize,
-    pub interval: Duration,
-}
-
-impl Default for LiveBenchOptions {
-    fn default() -> Self {
-        LiveBenchOptions {
-            origin: [0.0, 1.0, 0.0],
-            toward: [0.0, -1.0, 0.0],
-            direction: [0.0, 1.0, 0.0],
-            length: 0.14,
-            moves: 60,
-            interval: Duration::from_millis(16),
-        }
+    if let Some(e) = failed {
+        return Err(e);
     }
+    Ok(match released {
+        Some(target) => LiveEnd::Released {
+            target,
+            bound: None,
+            carried: None,
+        },
+        None => LiveEnd::Cancelled,
+    })
 }
 
-/// The figures of [`live_bench`].
-#[derive(Clone, Debug, Serialize)]
-pub struct LiveBench {
-    pub model: String,
-    /// Where the drag starts (the ray's first surface crossing).
-    pub source: Vec<f64>,
-    pub drag_length: f64,
-    pub moves: usize,
-    pub moving_seconds: f64,
-    pub surfaces_while_moving: usize,
-    pub surfaces_per_second: f64,
-    pub median_update_ms: f64,
-    pub max_update_ms: f64,
-    pub median_resolution: f64,
-    pub release_to_surface_ms: f64,
-    pub final_iterations: usize,
-    pub final_residual: f64,
+/// A released drag: the edit file with the released target, the edit solved from
+/// the drag's start, and the exact frame of its result.
+pub struct Released {
+    pub spec: EditSpec,
+    pub result: EditResult,
+    pub frame: Frame,
+    pub solve_ms: f64,
 }
 
-/// Runs the scripted drag on `doc` (the studio's live loop, on this thread's
-/// neighbour) and returns its figures: surfaces per second while the mouse moves,
-/// update times, and the release-to-surface time (the drag solved as one edit and
-/// its full surface, as the studio does on release).
-pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result<LiveBench> {
-    let dim = doc.dim();
-    let theta = doc.theta0();
-    let sdf = doc.sdf_at(&theta);
-    let source: Vec<f64> = {
-        let hit = idrag_render::first_entry(sdf.as_ref(), o.origin, o.toward, 0.0, 2.0, 1000)
-            .ok_or_else(|| AppError::Invalid("the ray misses the surface".into()))?;
-        let t = hit.interpolated();
-        (0..dim).map(|k| o.origin[k] + t * o.toward[k]).collect()
-    };
-    drop(sdf);
-    let target_at = |s: f64| -> Vec<f64> {
-        (0..dim)
-            .map(|k| source[k] + s * o.length * o.direction[k])
-            .collect()
-    };
-    let point = |p: &[f64]| {
-        format!(
-            "[{}]",
-            p.iter()
-                .map(|v| format!("{v:.6}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        )
-    };
-    let spec = EditSpec::from_json(&format!(
-        r#"{{"constraints": [{{"kind": "drag", "source": {}, "target": {}, "terms": {{"orientation": 0.01, "curvature": 0.01}}}}]}}"#,
-        point(&source),
-        point(&source)
-    ))?;
-    let control = LiveControl::default();
-    let options = LiveOptions::default();
-    let mut frames: Vec<(Instant, Frame)> = Vec::new();
-    let began = Instant::now();
-    let mut moved_until = began;
-    let end = std::thread::scope(|scope| {
-        let feeder = scope.spawn(|| {
-            for i in 1..=o.moves {
-                std::thread::sleep(o.interval);
-                control.retarget(target_at(i as f64 / o.moves as f64));
-            }
-            let at = Instant::now();
-            control.release(target_at(1.0));
-            at
-        });
-        let edit = LiveEdit {
-            start: &theta,
-            spec: &spec,
-            drag: 0,
-            method: Method::Full,
-        };
-        let end = run_live(doc, &edit, &control, &options, &mut |f| {
-            frames.push((Instant::now(), f))
-        });
-        moved_until = feeder.join().expect("the feeder thread");
-        end
-    })?;
-    let LiveEnd::Released(target) = end else {
-        return Err(AppError::Invalid("the drag was not released".into()));
-    };
-    let released = Instant::now();
-    let mut final_spec = spec.clone();
-    if let idrag_drag::ConstraintSpec::Drag { target: t, .. } = &mut final_spec.constraints[0] {
+/// The drag released at `target`, solved as one edit from its start (what
+/// `idrag edit` replays) with `options` (progress, cancel), and its exact surface at
+/// the page's resolution (3D, traced from `carried`, the last mesh shown, carried
+/// to the result) or image size (2D).
+pub fn release(
+    doc: &dyn Document,
+    edit: &LiveEdit<'_>,
+    target: Vec<f64>,
+    bound: Option<f32>,
+    carried: Option<&CarriedMesh>,
+    options: SolveOptions<'_>,
+) -> idrag_app::Result<Released> {
+    let mut spec = edit.spec.clone();
+    if let Some(ConstraintSpec::Drag { target: t, .. }) = spec.constraints.get_mut(edit.drag) {
         *t = target;
     }
-    let result = doc.solve(&theta, &final_spec, idrag_drag::SolveOptions::default())?;
-    let full = if dim == 3 {
+    let began = Instant::now();
+    let result = doc.solve(edit.start, &spec, options)?;
+    let solve_ms = began.elapsed().as_secs_f64() * 1e3;
+    let full = if doc.dim() == 3 {
         crate::surface::DEFAULT_RESOLUTION
     } else {
         512
     };
-    surface_at(doc, &result.theta, full)?;
-    let release_ms = released.elapsed().as_secs_f64() * 1e3;
-    let moving = moved_until.duration_since(began).as_secs_f64();
-    let during = frames.iter().filter(|(t, _)| *t <= moved_until).count();
-    let mut update: Vec<f64> = frames
-        .iter()
-        .map(|(_, f)| f.solve_ms + f.surface_ms)
-        .collect();
-    update.sort_by(f64::total_cmp);
-    let median = |v: &[f64]| v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
-    let mut res: Vec<f64> = frames.iter().map(|(_, f)| f.resolution as f64).collect();
-    res.sort_by(f64::total_cmp);
-    Ok(LiveBench {
-        model: doc.describe(),
-        source,
-        drag_length: o.length,
-        moves: o.moves,
-        moving_seconds: moving,
-        surfaces_while_moving: during,
-        surfaces_per_second: during as f64 / moving,
-        median_update_ms: median(&update),
-        max_update_ms: update.last().copied().unwrap_or(f64::NAN),
-        median_resolution: median(&res),
-        release_to_surface_ms: release_ms,
-        final_iterations: result.report.iterations,
-        final_residual: result.report.constraints[0].residual,
+    // Traced from the last mesh shown carried to the result, when there is one.
+    let seeds = carried
+        .filter(|c| !c.is_empty())
+        .map(|c| c.positions(&result.theta));
+    let mut frame = exact_frame(doc, &result.theta, full, bound, seeds.as_deref())?;
+    frame.iteration = result.report.iterations;
+    frame.energy = result.report.energy_after;
+    frame.solve_ms = solve_ms;
+    Ok(Released {
+        spec,
+        result,
+        frame,
+        solve_ms,
     })
 }

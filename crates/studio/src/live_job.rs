@@ -7,11 +7,13 @@
 use crate::api::Studio;
 use crate::document::Document;
 use crate::error::{ApiError, ApiResult, lock};
-use crate::jobs::{Job, JobKind, JobState, JobStatus, checked_spec};
-use crate::live::{
-    Frame, LiveChannel, LiveEdit, LiveEnd, LiveEvent, LiveOptions, run_live, surface_at,
+use crate::jobs::{
+    Finished, JobContext, JobKind, JobState, JobStatus, NewJob, Phase, checked_spec,
 };
-use crate::session::{Entry, Outcome, Session};
+use crate::live::{
+    Frame, LiveChannel, LiveControl, LiveEdit, LiveEnd, LiveEvent, LiveOptions, Picture, run_live,
+};
+use crate::session::Entry;
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, State};
@@ -19,11 +21,10 @@ use axum::http::StatusCode;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use base64::Engine;
 use idrag_app::AppError;
-use idrag_drag::{ConstraintSpec, EditSpec, Method, SolveOptions};
+use idrag_drag::{ConstraintSpec, EditSpec, Method, SolveOptions, StopReason};
 use serde::Deserialize;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -42,15 +43,6 @@ pub(crate) struct LiveRequest {
 #[serde(deny_unknown_fields)]
 pub(crate) struct TargetRequest {
     target: Vec<f64>,
-}
-
-/// The full surface sent on release: the page's mesh resolution (3D) or image size (2D).
-fn full_resolution(dim: usize) -> usize {
-    if dim == 3 {
-        crate::surface::DEFAULT_RESOLUTION
-    } else {
-        512
-    }
 }
 
 pub(crate) async fn start(
@@ -73,35 +65,38 @@ pub(crate) async fn start(
     let start = st.checked_start(&session, &spec).await?;
     let mut s = lock(&session);
     Studio::unchanged(&s, &start)?;
-    let slot = st.jobs().slot()?;
-    let status = Arc::new(Mutex::new(JobStatus {
-        phase: "live",
-        ..st.jobs()
-            .status(JobKind::Live, spec.solver.iterations() * spec.solver.steps)
-    }));
     let cancel = Arc::new(AtomicBool::new(false));
     let channel = Arc::new(LiveChannel {
-        control: Default::default(),
+        control: LiveControl::with_cancel(cancel.clone()),
         events: tokio::sync::watch::channel(None).0,
     });
-    s.job = Some(Job {
-        status: status.clone(),
-        cancel: cancel.clone(),
+    let job = NewJob {
+        kind: JobKind::Live,
+        total: spec.solver.iterations() * spec.solver.steps,
+        cancel,
         live: Some(channel.clone()),
-    });
-    let first = lock(&status).clone();
-    let (doc, session) = (st.doc().clone(), session.clone());
+    };
+    // The exact mesh the page shows, if it was meshed at this θ: the first
+    // refresh only linearises it.
+    let shown = s.shown_mesh(&start);
     let task = LiveTask {
         start,
         spec,
         drag: r.drag,
         with_baseline: r.with_baseline,
+        shown,
     };
-    std::thread::spawn(move || {
-        let _slot = slot;
-        run_job(doc.as_ref(), &session, &status, &channel, task)
-    });
-    Ok((StatusCode::ACCEPTED, Json(first)))
+    let doc = st.doc().clone();
+    let last: Arc<Mutex<Sent>> = Arc::default();
+    let (work_channel, work_last) = (channel.clone(), last.clone());
+    let status = st.jobs().spawn(
+        &session,
+        &mut s,
+        job,
+        move |ctx| run_job(doc.as_ref(), ctx, &work_channel, task, &work_last),
+        move |status| ended(&channel, status, &mut lock(&last)),
+    )?;
+    Ok((StatusCode::ACCEPTED, Json(status)))
 }
 
 /// The live drag running in a session.
@@ -116,10 +111,16 @@ fn channel(st: &Studio, id: &str) -> ApiResult<Arc<LiveChannel>> {
 }
 
 fn checked_target(st: &Studio, t: Vec<f64>) -> ApiResult<Vec<f64>> {
-    if t.len() != st.doc().dim() || !t.iter().all(|v| v.is_finite()) {
+    let dim = st.doc().dim();
+    if t.len() != dim || !t.iter().all(|v| v.is_finite()) {
         return Err(ApiError::bad(format!(
-            "target must be {} finite numbers",
-            st.doc().dim()
+            "target must be {dim} finite numbers"
+        )));
+    }
+    // The surfaces are meshed in [-1, 1]^d: a target outside could not be shown.
+    if t.iter().any(|v| v.abs() > 1.0) {
+        return Err(ApiError::bad(format!(
+            "target {t:?} is outside the domain [-1, 1]^{dim} the shape is shown in"
         )));
     }
     Ok(t)
@@ -190,21 +191,34 @@ struct LiveTask {
     spec: EditSpec,
     drag: usize,
     with_baseline: bool,
+    shown: Option<Arc<crate::live::ShownMesh>>,
 }
 
-/// The surface event the page draws.
-fn surface_event(dim: usize, version: u64, f: &Frame, last: bool) -> LiveEvent {
+/// The surface event the page draws: the frame's figures as JSON, its surface in
+/// base64 (`format`: `mesh` or `positions` in [`crate::surface`]'s binaries, `png`).
+fn surface_event(version: u64, f: &Frame, last: bool) -> LiveEvent {
+    let (format, bytes) = match &f.picture {
+        Picture::Mesh(m) => ("mesh", crate::surface::encode_mesh(m)),
+        Picture::Positions(p) => ("positions", crate::surface::encode_positions(p)),
+        Picture::Png(png) => ("png", png.clone()),
+    };
     let data = serde_json::json!({
         "version": version,
         "final": last,
+        "kind": f.kind,
         "iteration": f.iteration,
         "energy": f.energy,
         "resolution": f.resolution,
+        "vertices": f.vertices,
+        "faces": f.faces,
+        "error": f.error,
+        "note": f.note,
         "solve_ms": f.solve_ms,
         "surface_ms": f.surface_ms,
-        "format": if dim == 3 { "mesh" } else { "png" },
+        "refresh_ms": f.refresh_ms,
+        "format": format,
         "theta": f.theta,
-        "data": base64::engine::general_purpose::STANDARD.encode(&f.surface),
+        "data": base64::engine::general_purpose::STANDARD.encode(bytes),
     });
     LiveEvent {
         name: "surface",
@@ -213,107 +227,99 @@ fn surface_event(dim: usize, version: u64, f: &Frame, last: bool) -> LiveEvent {
 }
 
 /// The job: the live loop, then on release the drag solved as one edit (and its
-/// baseline), its full surface sent, and one history entry.
+/// baseline) and its exact surface kept for [`ended`] to send once the entry is in
+/// the history.
 fn run_job(
     doc: &dyn Document,
-    session: &Mutex<Session>,
-    status: &Mutex<JobStatus>,
+    ctx: &JobContext,
     channel: &LiveChannel,
     task: LiveTask,
-) {
-    let dim = doc.dim();
-    let mut version = 0u64;
+    sent: &Mutex<Sent>,
+) -> Result<Option<Finished>, AppError> {
     let mut send = |f: Frame| {
-        version += 1;
-        {
-            let mut st = lock(status);
-            st.iteration = f.iteration;
-            st.energy = Some(f.energy);
-        }
+        let version = {
+            let mut s = lock(sent);
+            s.version += 1;
+            s.version
+        };
+        let total = lock(&ctx.status).total;
+        ctx.progress(f.iteration, total, f.energy);
         channel
             .events
-            .send_replace(Some(surface_event(dim, version, &f, false)));
+            .send_replace(Some(surface_event(version, &f, false)));
     };
-    let finished = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        let edit = LiveEdit {
-            start: &task.start,
-            spec: &task.spec,
-            drag: task.drag,
-            method: Method::Full,
-        };
-        let end = run_live(
-            doc,
-            &edit,
-            &channel.control,
-            &LiveOptions::default(),
-            &mut send,
-        )?;
-        let LiveEnd::Released(target) = end else {
-            return Ok(None);
-        };
-        let mut spec = task.spec.clone();
-        if let ConstraintSpec::Drag { target: t, .. } = &mut spec.constraints[task.drag] {
-            *t = target;
-        }
-        let solve = |method: Method, phase: &'static str| -> Result<Outcome, AppError> {
-            lock(status).phase = phase;
-            let options = SolveOptions {
-                method,
-                ..Default::default()
-            };
-            Ok(doc.solve(&task.start, &spec, options)?.into())
-        };
-        let released = Instant::now();
-        let ours = solve(Method::Full, "ours")?;
-        let solve_ms = released.elapsed().as_secs_f64() * 1e3;
-        let t = Instant::now();
-        let surface = surface_at(doc, &ours.theta, full_resolution(dim))?;
-        let frame = Frame {
-            theta: ours.theta.clone(),
-            iteration: ours.report.iterations,
-            energy: ours.report.energy_after,
-            resolution: full_resolution(dim),
-            surface,
-            solve_ms,
-            surface_ms: t.elapsed().as_secs_f64() * 1e3,
-        };
-        let baseline = if task.with_baseline {
-            Some(solve(Method::Baseline, "baseline")?)
-        } else {
-            None
-        };
-        Ok::<_, AppError>(Some((spec, ours, baseline, frame)))
-    }))
-    .unwrap_or_else(|_| Err(AppError::Internal("the live drag".into())));
-    let mut s = lock(session);
-    let mut st = lock(status);
-    let end = match finished {
-        Err(e) => {
-            st.state = JobState::Failed;
-            st.error = Some(e.to_string());
-            serde_json::json!({"state": "failed", "error": e.to_string()})
-        }
-        Ok(None) => {
-            st.state = JobState::Cancelled;
-            serde_json::json!({"state": "cancelled"})
-        }
-        Ok(Some((spec, ours, baseline, frame))) => {
-            s.push(Entry {
-                start: task.start,
-                spec,
-                ours,
-                baseline,
-            });
-            st.state = JobState::Done;
-            // The final surface ends the stream, sent once the entry is in the history.
-            channel
-                .events
-                .send_replace(Some(surface_event(dim, version + 1, &frame, true)));
-            return;
+    let edit = LiveEdit {
+        start: &task.start,
+        spec: &task.spec,
+        drag: task.drag,
+        method: Method::Full,
+        shown: task.shown.clone(),
+    };
+    let end = run_live(
+        doc,
+        &edit,
+        &channel.control,
+        &LiveOptions::default(),
+        &mut send,
+    )?;
+    let LiveEnd::Released {
+        target,
+        bound,
+        carried,
+    } = end
+    else {
+        return Ok(None);
+    };
+    ctx.phase(Phase::Ours);
+    let mut progress = |i: usize, n: usize, e: f64| {
+        if i.is_multiple_of(5) {
+            ctx.progress(i, n, e);
         }
     };
-    channel.events.send_replace(Some(LiveEvent {
-        name: "end",
-        data: Arc::new(end.to_string()),
-    }));
+    let options = SolveOptions {
+        method: Method::Full,
+        progress: Some(&mut progress),
+        cancel: Some(&ctx.cancel),
+    };
+    let released = crate::live::release(doc, &edit, target, bound, carried.as_deref(), options)?;
+    if released.result.report.stop_reason == StopReason::Cancelled {
+        return Ok(None);
+    }
+    let mut frame = released.frame;
+    frame.iteration = released.result.report.iterations;
+    let baseline = if task.with_baseline {
+        ctx.solve(doc, &task.start, &released.spec, Method::Baseline)?
+    } else {
+        None
+    };
+    lock(sent).last = Some(frame);
+    Ok(Some(Finished::Edit(Box::new(Entry {
+        start: task.start,
+        spec: released.spec,
+        ours: released.result.into(),
+        baseline,
+    }))))
+}
+
+/// The surfaces a live job has streamed, and its exact surface after release.
+#[derive(Default)]
+struct Sent {
+    version: u64,
+    last: Option<Frame>,
+}
+
+/// The stream's last event: the exact surface of the edit (once it is in the
+/// history), or how the job ended.
+fn ended(channel: &LiveChannel, status: &JobStatus, sent: &mut Sent) {
+    let event = match (status.state, sent.last.take()) {
+        (JobState::Done, Some(frame)) => surface_event(sent.version + 1, &frame, true),
+        (state, _) => {
+            let data = serde_json::json!({"state": state, "error": status.error});
+            LiveEvent {
+                name: "end",
+                data: Arc::new(data.to_string()),
+            }
+        }
+    };
+    channel.events.send_replace(Some(event));
 }

@@ -42,6 +42,9 @@ pub struct Session {
     pub cursor: usize,
     pub job: Option<Job>,
     pub last_used: std::time::Instant,
+    /// The last exact mesh the page fetched at the page's resolution: a live drag
+    /// from its θ starts from it.
+    pub shown: Option<std::sync::Arc<crate::live::ShownMesh>>,
 }
 
 impl Session {
@@ -52,7 +55,13 @@ impl Session {
             cursor: 0,
             job: None,
             last_used: std::time::Instant::now(),
+            shown: None,
         }
+    }
+
+    /// The exact mesh the page fetched at θ, if that is the last it fetched.
+    pub fn shown_mesh(&self, theta: &[f64]) -> Option<std::sync::Arc<crate::live::ShownMesh>> {
+        self.shown.as_ref().filter(|s| s.theta == theta).cloned()
     }
 
     /// The entry whose result is shown, if any edit is applied.

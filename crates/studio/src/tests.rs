@@ -687,3 +687,172 @@ async fn a_cancelled_live_drag_leaves_the_shape_and_frees_the_session() {
     let r = call(&st, Method::POST, &url("live"), Some(&start.to_string())).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
 }
+
+/// The live loop on a procedural sphere, as `idrag bench live` drives it: previews
+/// come as one mesh then positions, carried within a Chamfer of an exact remesh at
+/// their θ, with exact refreshes behind them, and the release's exact surface.
+#[test]
+fn a_live_drag_carries_the_exact_mesh_and_refreshes_it() {
+    let doc = ModelDocument::open(&ModelSource {
+        model: "sphere".into(),
+        params: vec!["radius=0.4".into()],
+        ..Default::default()
+    })
+    .unwrap();
+    let o = crate::live_bench::LiveBenchOptions {
+        length: 0.1,
+        moves: 40,
+        checked: 4,
+        ..Default::default()
+    };
+    let b = crate::live_bench::live_bench(&doc, &o).unwrap();
+    eprintln!(
+        "sphere: {:.1} surfaces/s, chamfer ≤ {:?}, refresh {:?} ms, release {:.0} ms",
+        b.surfaces_per_second, b.max_chamfer, b.median_refresh_ms, b.release_to_surface_ms
+    );
+    assert!(b.surfaces_while_moving >= 5, "{b:?}");
+    assert!(b.frames[0].full_mesh, "the first frame sends the mesh");
+    assert!(b.frames.iter().any(|f| !f.full_mesh), "positions follow");
+    assert!(b.refreshes >= 1, "an exact refresh came while moving");
+    assert!(b.min_faces > 10_000, "{}", b.min_faces);
+    let chamfer = b.max_chamfer.expect("frames were checked");
+    assert!(chamfer < 0.004, "{chamfer}");
+    assert!(b.median_error.unwrap() < 1e-3);
+    // The dragged top followed the target: radius + cy reached the target's height.
+    assert!(b.final_residual < 1e-3, "{}", b.final_residual);
+}
+
+/// A θ with no surface inside the domain: the exact frame is empty and says so.
+#[test]
+fn an_exact_frame_without_a_surface_is_empty_and_says_so() {
+    let doc = ModelDocument::open(&ModelSource {
+        model: "sphere".into(),
+        ..Default::default()
+    })
+    .unwrap();
+    // The sphere moved out of the domain far enough that no lattice point is inside.
+    let gone = crate::live::exact_frame(&doc, &[0.05, 5.0, 5.0, 5.0], 108, None, None).unwrap();
+    assert_eq!((gone.vertices, gone.faces), (0, 0));
+    assert_eq!(gone.kind, crate::live::FrameKind::Exact);
+    assert!(
+        gone.note.as_deref().unwrap().contains("no surface"),
+        "{:?}",
+        gone.note
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_release_solve() {
+    let st = studio("sphere", &[("radius", 0.4)]);
+    let id = session(&st).await;
+    let url = |p: &str| format!("/api/sessions/{id}/{p}");
+    // The page's mesh first: the drag starts from it.
+    let r = call(&st, Method::GET, &url("mesh"), None).await;
+    assert_eq!(r.status, StatusCode::OK);
+    let live = |iterations: usize| {
+        json!({"spec": {
+            "constraints": [{"kind": "drag", "source": [0.0, 0.4, 0.0], "target": [0.0, 0.4, 0.0]}],
+            "solver": {"method": "adam", "iterations": iterations, "steps": 1, "learning_rate": 1e-7}
+        }})
+        .to_string()
+    };
+    let r = call(&st, Method::POST, &url("live"), Some(&live(200))).await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
+    let req = Request::builder()
+        .uri(url("live/stream"))
+        .body(Body::empty())
+        .unwrap();
+    let resp = st.router().oneshot(req).await.unwrap();
+    let mut stream = resp.into_body().into_data_stream();
+    let mut buffer = String::new();
+    // A target outside the domain is refused, naming the domain.
+    let out = call(
+        &st,
+        Method::POST,
+        &url("live/target"),
+        Some(r#"{"target": [0.0, 1.5, 0.0]}"#),
+    )
+    .await;
+    assert_eq!(out.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(out.error().contains("[-1, 1]"), "{}", out.error());
+    let mut formats = Vec::new();
+    let mut vertices = 0;
+    for k in 1..=40 {
+        let t = format!(r#"{{"target": [0.0, {}, 0.0]}}"#, 0.4 + 0.002 * k as f64);
+        call(&st, Method::POST, &url("live/target"), Some(&t)).await;
+        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+        if k % 10 == 0 {
+            let (name, e) = next_event(&mut stream, &mut buffer).await;
+            assert_eq!(name, "surface", "{e}");
+            let bytes = base64::Engine::decode(
+                &base64::engine::general_purpose::STANDARD,
+                e["data"].as_str().unwrap(),
+            )
+            .unwrap();
+            match e["format"].as_str().unwrap() {
+                "mesh" => {
+                    assert_eq!(&bytes[..4], b"IDRM");
+                    vertices = u32::from_le_bytes(bytes[4..8].try_into().unwrap()) as usize;
+                }
+                "positions" => {
+                    assert_eq!(&bytes[..4], b"IDRP");
+                    assert_eq!(
+                        bytes.len(),
+                        8 + 12 * e["vertices"].as_u64().unwrap() as usize
+                    );
+                }
+                f => panic!("format {f}"),
+            }
+            assert!(
+                ["advected", "exact"].contains(&e["kind"].as_str().unwrap()),
+                "{e}"
+            );
+            assert!(e["faces"].as_u64().unwrap() > 1000);
+            assert!(e["error"].as_f64().unwrap() < 0.01, "{}", e["error"]);
+            formats.push(e["format"].as_str().unwrap().to_string());
+        }
+    }
+    assert!(
+        vertices > 0 || formats.iter().all(|f| f == "positions"),
+        "{formats:?}"
+    );
+    let r = call(
+        &st,
+        Method::POST,
+        &url("live/release"),
+        Some(r#"{"target": [0.0, 0.5, 0.0]}"#),
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED);
+    assert_eq!(wait(&st, &id).await["state"], "done");
+    // A release solve that runs long is stopped by DELETE job.
+    let r = call(&st, Method::POST, &url("live"), Some(&live(190_000))).await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
+    call(
+        &st,
+        Method::POST,
+        &url("live/release"),
+        Some(r#"{"target": [0.0, 0.55, 0.0]}"#),
+    )
+    .await;
+    // Cancel once the solve after release runs.
+    let job = loop {
+        let job = call(&st, Method::GET, &url("job"), None).await.json();
+        if job["phase"] != "live" || job["state"] != "running" {
+            break job;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(1)).await;
+    };
+    assert_eq!(
+        (job["state"].as_str(), job["phase"].as_str()),
+        (Some("running"), Some("ours")),
+        "{job}"
+    );
+    let r = call(&st, Method::DELETE, &url("job"), None).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(wait(&st, &id).await["state"], "cancelled");
+    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
+        .await
+        .json();
+    assert_eq!(s["length"], 1, "the cancelled drag left the history alone");
+}

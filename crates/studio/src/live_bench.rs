@@ -1,0 +1,264 @@
+//! `idrag bench live`: the studio's live drag without HTTP, driven by a scripted
+//! mouse, and what it shows measured against exact remeshes (`docs/studio.md`).
+
+use crate::document::Document;
+use crate::live::{Frame, FrameKind, LiveControl, LiveEdit, LiveEnd, LiveOptions, Picture};
+use idrag_app::AppError;
+use idrag_drag::{EditSpec, Method, SolveOptions};
+use idrag_mesh::Mesh;
+use serde::Serialize;
+use std::time::{Duration, Instant};
+
+/// A scripted drag of `length` along `direction` from the first surface crossing of
+/// the ray `(origin, toward)`, the mouse moving every `interval` for `moves` moves,
+/// then released; `checked` frames (spread over the drag) are compared with an
+/// exact remesh at their θ.
+#[derive(Clone, Debug)]
+pub struct LiveBenchOptions {
+    pub origin: [f64; 3],
+    pub toward: [f64; 3],
+    pub direction: [f64; 3],
+    pub length: f64,
+    pub moves: usize,
+    pub interval: Duration,
+    pub checked: usize,
+}
+
+impl Default for LiveBenchOptions {
+    fn default() -> Self {
+        LiveBenchOptions {
+            origin: [0.0, 1.0, 0.0],
+            toward: [0.0, -1.0, 0.0],
+            direction: [0.0, 1.0, 0.0],
+            length: 0.14,
+            moves: 60,
+            interval: Duration::from_millis(16),
+            checked: 6,
+        }
+    }
+}
+
+/// One frame as the bench saw it.
+#[derive(Clone, Debug, Serialize)]
+pub struct FrameFigures {
+    /// Milliseconds since the first mouse move.
+    pub at_ms: f64,
+    pub kind: FrameKind,
+    pub faces: usize,
+    /// Median `|f|` over the frame's evaluated vertices.
+    pub error: Option<f64>,
+    /// Chamfer (L1) to the exact mesh at the frame's θ, for the checked frames.
+    pub chamfer: Option<f64>,
+    pub solve_ms: f64,
+    pub surface_ms: f64,
+    pub full_mesh: bool,
+    /// `|θ − θ₀|` of the frame.
+    pub theta_distance: f64,
+}
+
+/// The figures of [`live_bench`].
+#[derive(Clone, Debug, Serialize)]
+pub struct LiveBench {
+    pub model: String,
+    /// Where the drag starts (the ray's first surface crossing).
+    pub source: Vec<f64>,
+    pub drag_length: f64,
+    pub moves: usize,
+    pub moving_seconds: f64,
+    pub surfaces_while_moving: usize,
+    pub surfaces_per_second: f64,
+    pub exact_frames: usize,
+    pub advected_frames: usize,
+    /// Faces of the previews while moving (3D): the least.
+    pub min_faces: usize,
+    pub median_error: Option<f64>,
+    /// Chamfer of the checked frames to exact remeshes at their θ: the largest.
+    pub max_chamfer: Option<f64>,
+    /// The exact refreshes behind the previews: how many, and their median time.
+    pub refreshes: usize,
+    pub median_refresh_ms: Option<f64>,
+    /// The first surface after the first mouse move.
+    pub first_surface_ms: Option<f64>,
+    /// Linearising the mesh shown before the drag (the studio does it behind the
+    /// page's mesh request).
+    pub linearise_ms: f64,
+    pub median_update_ms: f64,
+    /// Release to the exact surface of the edit: the solve from the start, then the mesh.
+    pub release_to_surface_ms: f64,
+    pub release_solve_ms: f64,
+    pub final_iterations: usize,
+    pub final_residual: f64,
+    pub frames: Vec<FrameFigures>,
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    v.retain(|x| x.is_finite());
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied()
+}
+
+/// Runs the scripted drag on `doc` (the studio's live loop, the mouse on a thread
+/// beside it) and measures it: surfaces per second while the mouse moves, each
+/// frame's kind, faces and error, the Chamfer of a sample of frames to exact
+/// remeshes at their θ, and release to the exact surface (the drag solved as one
+/// edit from its start, as the studio does on release). As the page does, the drag
+/// starts from the exact mesh shown before it (meshed here before the clock starts).
+pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result<LiveBench> {
+    let dim = doc.dim();
+    let theta = doc.theta0();
+    let options = LiveOptions::default();
+    let sdf = doc.sdf_at(&theta);
+    let source: Vec<f64> = {
+        let hit = idrag_render::first_entry(sdf.as_ref(), o.origin, o.toward, 0.0, 2.0, 1000)
+            .ok_or_else(|| AppError::Invalid("the ray misses the surface".into()))?;
+        let t = hit.interpolated();
+        (0..dim).map(|k| o.origin[k] + t * o.toward[k]).collect()
+    };
+    let shown = (dim == 3)
+        .then(|| idrag_mesh::mesh_surface(sdf.as_ref(), options.resolution))
+        .transpose()?
+        .map(|m| crate::live::ShownMesh::new(theta.clone(), m));
+    drop(sdf);
+    let t = Instant::now();
+    if let Some(s) = &shown {
+        s.linearise(doc, &options);
+    }
+    let linearise_ms = t.elapsed().as_secs_f64() * 1e3;
+    let target_at = |s: f64| -> Vec<f64> {
+        (0..dim)
+            .map(|k| source[k] + s * o.length * o.direction[k])
+            .collect()
+    };
+    let point = |p: &[f64]| serde_json::to_string(p).unwrap_or_default();
+    let spec = EditSpec::from_json(&format!(
+        r#"{{"constraints": [{{"kind": "drag", "source": {}, "target": {}, "terms": {{"orientation": 0.01, "curvature": 0.01}}}}]}}"#,
+        point(&source),
+        point(&source)
+    ))?;
+    let edit = LiveEdit {
+        start: &theta,
+        spec: &spec,
+        drag: 0,
+        method: Method::Full,
+        shown,
+    };
+    let control = LiveControl::default();
+    let mut frames: Vec<(Instant, Frame)> = Vec::new();
+    let began = Instant::now();
+    let (end, moved_until) = std::thread::scope(|scope| {
+        let feeder = scope.spawn(|| {
+            for i in 1..=o.moves {
+                std::thread::sleep(o.interval);
+                control.retarget(target_at(i as f64 / o.moves as f64));
+            }
+            let at = Instant::now();
+            control.release(target_at(1.0));
+            at
+        });
+        let end = crate::live::run_live(doc, &edit, &control, &options, &mut |f| {
+            frames.push((Instant::now(), f))
+        });
+        let moved_until = feeder.join();
+        (end, moved_until)
+    });
+    let moved_until =
+        moved_until.map_err(|_| AppError::Internal("the bench's mouse thread".into()))?;
+    let LiveEnd::Released {
+        target,
+        bound,
+        carried,
+    } = end?
+    else {
+        return Err(AppError::Invalid("the drag was not released".into()));
+    };
+    let released_at = Instant::now();
+    let released = crate::live::release(
+        doc,
+        &edit,
+        target,
+        bound,
+        carried.as_deref(),
+        SolveOptions::default(),
+    )?;
+    let release_ms = released_at.elapsed().as_secs_f64() * 1e3;
+
+    // Each frame's mesh: the last full mesh's faces with the frame's positions.
+    let moving: Vec<&(Instant, Frame)> = frames.iter().filter(|(t, _)| *t <= moved_until).collect();
+    let step = (moving.len() / o.checked.max(1)).max(1);
+    let mut faces: Option<Vec<[u32; 3]>> = None;
+    let mut figures = Vec::new();
+    for (k, (t, f)) in frames.iter().enumerate() {
+        let mesh = match &f.picture {
+            Picture::Mesh(m) => {
+                faces = Some(m.faces.clone());
+                Some(m.clone())
+            }
+            Picture::Positions(p) => faces.clone().map(|faces| Mesh {
+                vertices: p.clone(),
+                faces,
+                normals: None,
+            }),
+            Picture::Png(_) => None,
+        };
+        let checked = k < moving.len() && k % step == step / 2;
+        let chamfer = match (checked, mesh) {
+            (true, Some(mesh)) if !mesh.faces.is_empty() => {
+                let exact =
+                    idrag_mesh::mesh_surface(doc.sdf_at(&f.theta).as_ref(), options.resolution)?;
+                Some(idrag_mesh::chamfer(&mesh, &exact, 20_000, 7).chamfer_l1)
+            }
+            _ => None,
+        };
+        figures.push(FrameFigures {
+            at_ms: t.duration_since(began).as_secs_f64() * 1e3,
+            kind: f.kind,
+            faces: f.faces,
+            error: f.error,
+            chamfer,
+            solve_ms: f.solve_ms,
+            surface_ms: f.surface_ms,
+            full_mesh: matches!(f.picture, Picture::Mesh(_)),
+            theta_distance: f
+                .theta
+                .iter()
+                .zip(&theta)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt(),
+        });
+    }
+    let during = moving.len();
+    let seconds = moved_until.duration_since(began).as_secs_f64();
+    let mut refreshes: Vec<f64> = frames
+        .iter()
+        .filter(|(_, f)| matches!(f.picture, Picture::Mesh(_)))
+        .filter_map(|(_, f)| f.refresh_ms)
+        .collect();
+    refreshes.dedup();
+    let fig = &figures[..during];
+    Ok(LiveBench {
+        model: doc.describe(),
+        source,
+        drag_length: o.length,
+        moves: o.moves,
+        moving_seconds: seconds,
+        surfaces_while_moving: during,
+        surfaces_per_second: during as f64 / seconds,
+        exact_frames: fig.iter().filter(|f| f.kind == FrameKind::Exact).count(),
+        advected_frames: fig.iter().filter(|f| f.kind == FrameKind::Advected).count(),
+        min_faces: fig.iter().map(|f| f.faces).min().unwrap_or(0),
+        median_error: median(fig.iter().filter_map(|f| f.error).collect()),
+        max_chamfer: fig.iter().filter_map(|f| f.chamfer).reduce(f64::max),
+        refreshes: refreshes.len(),
+        median_refresh_ms: median(refreshes),
+        first_surface_ms: figures.first().map(|f| f.at_ms),
+        linearise_ms,
+        median_update_ms: median(fig.iter().map(|f| f.solve_ms + f.surface_ms).collect())
+            .unwrap_or(f64::NAN),
+        release_to_surface_ms: release_ms,
+        release_solve_ms: released.solve_ms,
+        final_iterations: released.result.report.iterations,
+        final_residual: released.result.report.constraints[0].residual,
+        frames: figures,
+    })
+}
