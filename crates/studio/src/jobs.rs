@@ -272,7 +272,7 @@ pub(crate) enum Finished {
     /// A new entry, with its baseline if one was asked for and not cancelled.
     Edit(Box<Entry>),
     /// The baseline of the current entry.
-    Baseline(Outcome),
+    Baseline(Box<Outcome>),
 }
 
 /// The job's solves; `None` when cancelled.
@@ -301,7 +301,7 @@ pub(crate) fn solve_task(
                 baseline,
             }))))
         }
-        JobKind::Baseline => Ok(solve(Method::Baseline)?.map(Finished::Baseline)),
+        JobKind::Baseline => Ok(solve(Method::Baseline)?.map(|b| Finished::Baseline(Box::new(b)))),
     }
 }
 
@@ -324,7 +324,7 @@ fn finish(
                 Finished::Edit(entry) => s.push(*entry),
                 Finished::Baseline(b) => {
                     if let Some(i) = s.cursor.checked_sub(1) {
-                        s.entries[i].baseline = Some(b);
+                        s.entries[i].baseline = Some(*b);
                     }
                 }
             }
