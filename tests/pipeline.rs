@@ -1492,8 +1492,13 @@ fn the_studio_draws_a_table_decoder_with_webgl_and_a_drag_up_edits_it() {
     let (truth, _) = idrag_mesh::Mesh::load_obj(&exact).unwrap();
     let chamfer = idrag_mesh::chamfer(&drawn, &truth, 20_000, 3).chamfer_l1;
     eprintln!(
-        "studio 3D live drag: {} surfaces drawn while moving, {rate:.1} per second; the one half way: {}, Chamfer {chamfer:.4} to the exact mesh at its θ",
-        summary["intermediate_surfaces"], summary["sampled_frame"]
+        "studio 3D live drag: {} surfaces drawn while moving, {rate:.1} per second (median per frame: decode {} ms, upload {} ms, draw {} ms; a mouse move {} ms); the one half way: {}, Chamfer {chamfer:.4} to the exact mesh at its θ",
+        summary["intermediate_surfaces"],
+        summary["median_decode_ms"],
+        summary["median_upload_ms"],
+        summary["median_draw_ms"],
+        summary["median_move_ms"],
+        summary["sampled_frame"]
     );
     assert!(rate >= 4.0, "{summary}");
     assert!(drawn.faces.len() >= 15_000, "{} faces", drawn.faces.len());

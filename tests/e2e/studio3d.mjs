@@ -15,6 +15,7 @@ import { args, check, launch } from "./browser.mjs";
 import { writeFileSync } from "node:fs";
 
 const [url, out] = args("studio3d.mjs");
+const median = (v) => [...v].sort((a, b) => a - b)[Math.floor(v.length / 2)];
 
 const browser = await launch();
 try {
@@ -71,8 +72,11 @@ try {
   const framesAtPick = await page.evaluate(() => window.studio.live.frames.length);
   const dragStart = await page.evaluate(() => performance.now());
   let sample = null;
+  const moves = [];
   for (let i = 1; i <= 60; i++) {
+    const m0 = Date.now();
     await page.mouse.move(sx, sy - i * 0.5);
+    moves.push(Date.now() - m0);
     await page.waitForTimeout(16);
     if (i === 45) {
       sample = await page.evaluate(() => window.studio.snapshot());
@@ -126,6 +130,9 @@ try {
     intermediate_surfaces: drawn, surfaces_per_second: drawn / moving,
     live_kinds: live.frames.map((f) => f.kind), live_faces: live.frames.map((f) => f.faces),
     sampled_frame: { kind: sample.frame.kind, faces: sample.frame.faces, error: sample.frame.error },
+    median_move_ms: median(moves),
+    median_decode_ms: median(live.frames.map((f) => f.decode_ms)), median_upload_ms: median(live.frames.map((f) => f.upload_ms)),
+    median_draw_ms: median(live.frames.map((f) => f.draw_ms)),
   }));
 } finally {
   await browser.close();

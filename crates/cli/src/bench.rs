@@ -255,8 +255,10 @@ fn live(a: BenchLive) -> Result<()> {
     for (model, shape, origin) in cases {
         let mut source = idrag_app::ModelSource::named(model.clone());
         source.shape = shape;
-        let doc = idrag_studio::ModelDocument::open(&source)
-            .with_context(|| format!("opening `{model}`"))?;
+        let doc = std::sync::Arc::new(
+            idrag_studio::ModelDocument::open(&source)
+                .with_context(|| format!("opening `{model}`"))?,
+        );
         let o = idrag_studio::live_bench::LiveBenchOptions {
             origin,
             length: a.length,
@@ -264,12 +266,15 @@ fn live(a: BenchLive) -> Result<()> {
             checked: a.checked,
             ..Default::default()
         };
-        let mut b = idrag_studio::live_bench::live_bench(&doc, &o)
+        let mut b = idrag_studio::live_bench::live_bench(doc.as_ref(), &o)
             .with_context(|| format!("the live drag on `{model}`"))?;
         if !a.frames {
             b.frames.clear();
         }
+        let http = idrag_studio::live_bench::live_bench_http(doc.clone(), &o, &b.source)
+            .with_context(|| format!("the live drag on `{model}` over HTTP"))?;
         let mut v = serde_json::to_value(&b)?;
+        v["http"] = serde_json::to_value(&http)?;
         v["model"] = serde_json::Value::String(match shape {
             Some(s) => format!("{model} shape {s}"),
             None => model,
@@ -285,9 +290,10 @@ fn live(a: BenchLive) -> Result<()> {
             .map_or("—".into(), |x| format!("{x:.digits$}"))
     };
     println!(
-        "{:<26} {:>9} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10}",
+        "{:<26} {:>7} {:>7} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10}",
         "model",
         "surf/s",
+        "http/s",
         "exact",
         "faces≥",
         "med |f|",
@@ -298,9 +304,10 @@ fn live(a: BenchLive) -> Result<()> {
     );
     for v in &rows {
         println!(
-            "{:<26} {:>9} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10}",
+            "{:<26} {:>7} {:>7} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10}",
             v["model"].as_str().unwrap_or(""),
             num(v, "surfaces_per_second", 1),
+            num(&v["http"], "surfaces_per_second", 1),
             format!("{}/{}", v["exact_frames"], v["surfaces_while_moving"]),
             v["min_faces"],
             num(v, "median_error", 5),

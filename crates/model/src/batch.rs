@@ -47,7 +47,6 @@ pub struct ShapeDecoder {
 
 /// What a backward pass accumulates: `∂f/∂x` per point, `∂f/∂z` per point
 /// (`[rows, latent]` row-major), or both from one walk down the layers.
-#[derive(Default)]
 struct Adjoint<'a> {
     point: Option<&'a mut [[f32; 3]]>,
     code: Option<&'a mut [f32]>,

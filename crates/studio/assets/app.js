@@ -324,7 +324,9 @@ async function base64Bytes(b64) {
 }
 
 async function showSurface(f) {
+  const t0 = performance.now();
   const bytes = await base64Bytes(f.data);
+  const t1 = performance.now();
   if (f.format === "mesh" || f.format === "positions") {
     const info = f.format === "mesh" ? meshView.setMesh(bytes.buffer) : meshView.setPositions(bytes.buffer);
     meshLoaded = { ...info, ms: f.solve_ms + f.surface_ms, at: performance.now(), resolution: f.resolution, kind: f.kind };
@@ -332,12 +334,14 @@ async function showSurface(f) {
     image = await createImageBitmap(new Blob([bytes], { type: "image/png" }));
   }
   surfaces += 1;
+  const t2 = performance.now();
+  draw();
   const rec = {
     at: performance.now(), version: f.version, resolution: f.resolution, iteration: f.iteration, ms: f.solve_ms + f.surface_ms,
     kind: f.kind, format: f.format, faces: f.faces, error: f.error, theta: f.theta,
+    decode_ms: t1 - t0, upload_ms: t2 - t1, draw_ms: performance.now() - t2,
   };
   if (f.final) liveStats.final = rec; else liveStats.frames.push(rec);
-  draw();
   if (f.final) {
     endLive();
     await refresh(false);
@@ -355,12 +359,17 @@ async function showSurface(f) {
 function endLive() {
   if (live && live.events) live.events.close();
   live = null;
+  if (meshView && !meshView.smooth) {
+    meshView.smooth = true;
+    draw();
+  }
 }
 
 async function startLive(source) {
   liveStats.frames = [];
   liveStats.final = null;
   live = { events: null, sending: false, pending: null, released: null, ready: false };
+  if (meshView) meshView.smooth = false;
   const mine = live;
   setState("running");
   $("cancel").disabled = false;

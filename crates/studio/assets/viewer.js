@@ -68,7 +68,9 @@ function compile(gl, type, source) {
 
 export class MeshView {
   constructor(canvas) {
-    const gl = canvas.getContext("webgl2", { antialias: true, preserveDrawingBuffer: true });
+    // Antialiased by a multisampled framebuffer of our own (draw), so that live
+    // frames can skip it.
+    const gl = canvas.getContext("webgl2", { antialias: false, preserveDrawingBuffer: true });
     if (!gl) throw new Error("this browser has no WebGL2");
     this.gl = gl;
     this.canvas = canvas;
@@ -84,6 +86,7 @@ export class MeshView {
     this.positions = null;
     this.indices = null;
     this.version = 0;
+    this.smooth = true;
   }
 
   /// Takes the server's binary mesh (crates/studio/src/surface.rs).
@@ -130,20 +133,55 @@ export class MeshView {
   }
 
   draw(cam) {
+    // The page redraws its overlay on every mouse move: the mesh only when it or the
+    // camera changed (on a CPU rasteriser a draw of a 30k-triangle mesh is costly).
+    const { width: w, height: h } = this.canvas;
+    const key = `${this.version} ${cam.orbit} ${cam.elevation} ${cam.distance} ${cam.fov} ${w} ${this.smooth}`;
+    if (key === this.drawnKey) return;
+    this.drawnKey = key;
     const gl = this.gl;
-    gl.viewport(0, 0, this.canvas.width, this.canvas.height);
+    // Multisampled when still; while a live drag streams surfaces, straight to the
+    // canvas (four samples a pixel cost a CPU rasteriser a third of the frame rate).
+    const target = this.smooth ? this.multisampled(w, h) : null;
+    gl.bindFramebuffer(gl.FRAMEBUFFER, target);
+    gl.viewport(0, 0, w, h);
     gl.clearColor(...BACKGROUND, 1);
     gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
-    if (!this.count) return;
-    const f = cameraFrame(cam);
-    gl.useProgram(this.prog);
-    for (const k of ["eye", "right", "up", "forward"]) gl.uniform3fv(gl.getUniformLocation(this.prog, k), f[k]);
-    gl.uniform1f(gl.getUniformLocation(this.prog, "tanHalf"), f.tanHalf);
-    gl.uniform3fv(gl.getUniformLocation(this.prog, "colour"), COLOUR);
-    gl.enable(gl.DEPTH_TEST);
-    gl.bindVertexArray(this.vao);
-    gl.drawElements(gl.TRIANGLES, this.count, gl.UNSIGNED_INT, 0);
-    gl.bindVertexArray(null);
+    if (this.count) {
+      const f = cameraFrame(cam);
+      gl.useProgram(this.prog);
+      for (const k of ["eye", "right", "up", "forward"]) gl.uniform3fv(gl.getUniformLocation(this.prog, k), f[k]);
+      gl.uniform1f(gl.getUniformLocation(this.prog, "tanHalf"), f.tanHalf);
+      gl.uniform3fv(gl.getUniformLocation(this.prog, "colour"), COLOUR);
+      gl.enable(gl.DEPTH_TEST);
+      gl.bindVertexArray(this.vao);
+      gl.drawElements(gl.TRIANGLES, this.count, gl.UNSIGNED_INT, 0);
+      gl.bindVertexArray(null);
+    }
+    if (target) {
+      gl.bindFramebuffer(gl.READ_FRAMEBUFFER, target);
+      gl.bindFramebuffer(gl.DRAW_FRAMEBUFFER, null);
+      gl.blitFramebuffer(0, 0, w, h, 0, 0, w, h, gl.COLOR_BUFFER_BIT, gl.NEAREST);
+      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    }
+  }
+
+  /// A framebuffer of up to four samples a pixel at w × h (made once per size).
+  multisampled(w, h) {
+    const gl = this.gl;
+    if (this.msaa && this.msaa.w === w && this.msaa.h === h) return this.msaa.fb;
+    const samples = Math.min(4, gl.getParameter(gl.MAX_SAMPLES));
+    const fb = gl.createFramebuffer();
+    gl.bindFramebuffer(gl.FRAMEBUFFER, fb);
+    for (const [format, attachment] of [[gl.RGBA8, gl.COLOR_ATTACHMENT0], [gl.DEPTH_COMPONENT24, gl.DEPTH_ATTACHMENT]]) {
+      const rb = gl.createRenderbuffer();
+      gl.bindRenderbuffer(gl.RENDERBUFFER, rb);
+      gl.renderbufferStorageMultisample(gl.RENDERBUFFER, samples, format, w, h);
+      gl.framebufferRenderbuffer(gl.FRAMEBUFFER, attachment, gl.RENDERBUFFER, rb);
+    }
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    this.msaa = { w, h, fb };
+    return fb;
   }
 
   /// The nearest point where the camera ray through pixel (px, py) of a size × size

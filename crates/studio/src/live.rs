@@ -121,9 +121,17 @@ pub struct LiveOptions {
     pub solve_budget: Duration,
     /// Exact values per update for the carried mesh's corrections stop after about this.
     pub correct_budget: Duration,
-    /// The exact refreshes' mesh resolution while the mouse moves (the release's
-    /// surface is at the page's, [`crate::surface::DEFAULT_RESOLUTION`]).
+    /// The exact refreshes' mesh resolution while the mouse moves, where it starts
+    /// and its range: it follows `refresh_target` (the release's surface is at the
+    /// page's, [`crate::surface::DEFAULT_RESOLUTION`]).
     pub resolution: usize,
+    pub resolutions: (usize, usize),
+    /// The fewest faces a refresh should have (the resolution goes no lower).
+    pub min_faces: usize,
+    /// How long a refresh should take: a preview's distance from the exact surface
+    /// grows with the time since the last refresh, a refresh's cost with the square
+    /// of its resolution.
+    pub refresh_target: Duration,
     /// The farthest a carry moves a vertex from where it was last exact or corrected.
     pub max_step: f32,
     /// Threads of the refresh worker's pool.
@@ -151,17 +159,18 @@ impl Default for LiveOptions {
         LiveOptions {
             solve_budget: Duration::from_millis(12),
             correct_budget: Duration::from_millis(10),
-            // Below the page's 128: a refresh's cost goes with the square of it, and
-            // how far a carried preview is from the exact surface goes with the time
-            // since the last refresh (measured with `idrag bench live`, docs/studio.md).
+            // (Measured with `idrag bench live`, docs/studio.md.)
             resolution: 108,
+            resolutions: (80, 128),
+            min_faces: 21_000,
+            refresh_target: Duration::from_millis(200),
             max_step: 0.04,
             refresh_threads: cores,
             full_refresh_every: 4,
             frame_interval: Duration::from_millis(28),
             image_size: 192,
             image_sizes: (96, 512),
-            image_budget: Duration::from_millis(33),
+            image_budget: Duration::from_millis(28),
             idle: Duration::from_secs(60),
         }
     }
@@ -310,22 +319,6 @@ fn exact_mesh(
 /// What a stopped refresh unwinds with (caught by the worker).
 struct Stopped;
 
-/// The full exact surface at θ: 3D the mesh at `resolution` with the field's unit
-/// normals, 2D the field image of that size.
-pub fn surface_at(
-    doc: &dyn Document,
-    theta: &[f64],
-    resolution: usize,
-) -> idrag_app::Result<Vec<u8>> {
-    let sdf = doc.sdf_at(theta);
-    if doc.dim() == 3 {
-        let mesh = idrag_mesh::mesh_surface(sdf.as_ref(), resolution)?;
-        Ok(crate::surface::encode(sdf.as_ref(), &mesh))
-    } else {
-        image_at(sdf.as_ref(), resolution as u32)
-    }
-}
-
 fn image_at(sdf: &dyn idrag_render::Sdf, size: u32) -> idrag_app::Result<Vec<u8>> {
     let cam = idrag_render::Camera::default();
     crate::surface::png(&idrag_render::picture(sdf, &cam, size, size))
@@ -449,6 +442,7 @@ struct RefreshState {
     /// Points near the surface at `want` (the mesh shown, carried there) to trace
     /// the exact mesh from; `None` for a full adaptive run.
     seeds: Option<Vec<[f32; 3]>>,
+    resolution: usize,
     /// The exact mesh at `want`, when it is known already (the drag's start).
     known: Option<Arc<Mesh>>,
     done: Option<Refreshed>,
@@ -464,6 +458,9 @@ struct Refreshed {
     theta: Vec<f64>,
     carried: Result<CarriedMesh, String>,
     exact: bool,
+    /// Traced from the shown surface (the refreshes whose time steers the resolution).
+    traced: bool,
+    resolution: usize,
     ms: f64,
 }
 
@@ -478,13 +475,14 @@ impl Refresher {
     }
     /// Asks for θ, traced from `seeds` (or a full run), unless a refresh is running
     /// or waiting.
-    fn offer(&self, theta: &[f64], seeds: Option<Vec<[f32; 3]>>) {
+    fn offer(&self, theta: &[f64], seeds: Option<Vec<[f32; 3]>>, resolution: usize) {
         let mut s = self.lock();
         if s.busy || s.want.is_some() || s.done.is_some() {
             return;
         }
         s.want = Some(theta.to_vec());
         s.seeds = seeds;
+        s.resolution = resolution;
         self.wake.notify_all();
     }
     fn take_done(&self) -> Option<Refreshed> {
@@ -512,7 +510,7 @@ impl Refresher {
         cancelled: &AtomicBool,
     ) {
         loop {
-            let (theta, known, seeds) = {
+            let (theta, known, seeds, res) = {
                 let mut s = self.lock();
                 while s.want.is_none() && !s.stop {
                     s = self.wake.wait(s).unwrap_or_else(|e| e.into_inner());
@@ -525,9 +523,11 @@ impl Refresher {
                     s.want.take().expect("asked for"),
                     s.known.take(),
                     s.seeds.take(),
+                    s.resolution.max(1),
                 )
             };
             let t = Instant::now();
+            let traced = known.is_none() && seeds.is_some();
             let stop = || self.stopped() || cancelled.load(Ordering::Relaxed);
             let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 pool.install(|| {
@@ -535,7 +535,6 @@ impl Refresher {
                         Some(m) => m,
                         None => {
                             let sdf = doc.sdf_at(&theta);
-                            let res = options.resolution;
                             let traced = match seeds.as_deref() {
                                 Some(seeds) => {
                                     exact_mesh(sdf.as_ref(), res, None, Some(seeds), &stop)?
@@ -573,9 +572,23 @@ impl Refresher {
                 theta,
                 carried,
                 exact,
+                traced,
+                resolution: res,
                 ms: t.elapsed().as_secs_f64() * 1e3,
             });
         }
+    }
+}
+
+/// Lowers the calling thread's scheduling priority (a refresh worker's): the
+/// updates, and a browser drawing them on the same machine, come first; a refresh
+/// takes the cores they leave idle.
+fn behind() {
+    // On Linux the nice value is per thread (setpriority(2), "Bugs").
+    #[cfg(target_os = "linux")]
+    // SAFETY: setpriority has no memory effects; who = 0 is the calling thread.
+    unsafe {
+        libc::setpriority(libc::PRIO_PROCESS, 0, 10);
     }
 }
 
@@ -664,6 +677,7 @@ fn run_live_3d(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.refresh_threads.max(1))
         .thread_name(|i| format!("idrag-refresh-{i}"))
+        .start_handler(|_| behind())
         .build()
         .map_err(|e| AppError::Internal(format!("the refresh worker's threads: {e}")))?;
     let refresher = Refresher::default();
@@ -673,6 +687,7 @@ fn run_live_3d(
         let mut s = refresher.lock();
         s.want = Some(edit.start.to_vec());
         s.known = shown.map(|s| s.mesh.clone());
+        s.resolution = options.resolution;
     }
     let mut released = None;
     let mut last_carried = None;
@@ -682,9 +697,17 @@ fn run_live_3d(
         });
         let drive = &mut |solver: &mut Solver<'_>| -> Result<(), DragError> {
             let mut heard = Instant::now();
-            let mut carried: Option<(CarriedMesh, Vec<f64>, f64)> = linearised
-                .as_deref()
-                .map(|c| (c.clone(), edit.start.to_vec(), 0.0));
+            // The mesh carried, the θ it is exact at (if any), its refresh's time and
+            // resolution.
+            let mut carried: Option<(CarriedMesh, Vec<f64>, f64, usize)> =
+                linearised.as_deref().map(|c| {
+                    (
+                        c.clone(),
+                        edit.start.to_vec(),
+                        0.0,
+                        crate::surface::DEFAULT_RESOLUTION,
+                    )
+                });
             // The refresh whose topology the page has, and the one loaded: the first
             // frame sends its mesh whole.
             let (mut topology, mut sent_topology) = (0u64, u64::MAX);
@@ -695,10 +718,11 @@ fn run_live_3d(
             // Milliseconds per exact value, measured on the corrections.
             let mut per_value = 0.01f64;
             let (mut refreshes, mut sent_at) = (0usize, None::<Instant>);
+            let mut resolution = options.resolution;
             loop {
                 if let Some(end) = steer(solver, control, edit.drag, &mut heard, options.idle)? {
                     released = end;
-                    last_carried = carried.map(|(c, _, _)| Box::new(c));
+                    last_carried = carried.map(|(c, ..)| Box::new(c));
                     return Ok(());
                 }
                 let (status, solve_ms) = iterate(solver, options.solve_budget)?;
@@ -709,7 +733,23 @@ fn run_live_3d(
                             note = c.is_empty().then(|| NO_SURFACE.to_string());
                             // (A refresh corrected to a later θ is exact nowhere.)
                             let at = if r.exact { r.theta } else { Vec::new() };
-                            carried = Some((c, at, r.ms));
+                            // Keep refreshes near their target time.
+                            if r.traced && !c.is_empty() {
+                                // Faces go with the square of the resolution: no
+                                // coarser than `min_faces` allows.
+                                let faces = c.faces.len().max(1) as f64;
+                                let fewest = (r.resolution as f64
+                                    * (options.min_faces as f64 / faces).sqrt())
+                                .ceil() as usize;
+                                let scale = (options.refresh_target.as_secs_f64() * 1e3
+                                    / r.ms.max(1.0))
+                                .sqrt()
+                                .clamp(0.8, 1.25);
+                                let lo = fewest.clamp(options.resolutions.0, options.resolutions.1);
+                                resolution = ((resolution as f64 * scale).round() as usize)
+                                    .clamp(lo, options.resolutions.1);
+                            }
+                            carried = Some((c, at, r.ms, r.resolution));
                             topology += 1;
                             fresh = true;
                             corrected = 0;
@@ -719,7 +759,7 @@ fn run_live_3d(
                         Err(e) => note = Some(format!("the exact refresh failed: {e}")),
                     }
                 }
-                let Some((c, refreshed, refresh_ms)) = carried.as_mut() else {
+                let Some((c, refreshed, refresh_ms, meshed_at)) = carried.as_mut() else {
                     control.wait(Duration::from_millis(5));
                     continue;
                 };
@@ -779,7 +819,7 @@ fn run_live_3d(
                     refreshes += 1;
                     let traced = refreshes % options.full_refresh_every.max(1) != 0;
                     let seeds = (traced && n > 0).then(|| positions.clone());
-                    refresher.offer(&theta, seeds);
+                    refresher.offer(&theta, seeds, resolution);
                 }
                 let picture = if sent_topology != topology {
                     sent_topology = topology;
@@ -804,7 +844,7 @@ fn run_live_3d(
                     theta: theta.clone(),
                     iteration: status.iteration,
                     energy: status.energy,
-                    resolution: options.resolution,
+                    resolution: *meshed_at,
                     vertices: n,
                     faces: c.faces.len(),
                     error,

@@ -7,6 +7,7 @@ use idrag_app::AppError;
 use idrag_drag::{EditSpec, Method, SolveOptions};
 use idrag_mesh::Mesh;
 use serde::Serialize;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// A scripted drag of `length` along `direction` from the first surface crossing of
@@ -260,5 +261,138 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
         final_iterations: released.result.report.iterations,
         final_residual: released.result.report.constraints[0].residual,
         frames: figures,
+    })
+}
+
+/// The same scripted drag through the studio's HTTP API (its router in process,
+/// no sockets): what the page gets.
+#[derive(Clone, Debug, Serialize)]
+pub struct HttpFigures {
+    /// `surface` events the stream delivered while the mouse moved, per second.
+    pub surfaces_per_second: f64,
+    /// The mean size of an event (JSON with the base64 surface).
+    pub mean_event_kb: f64,
+    /// Release to the stream's final (exact) surface.
+    pub release_to_surface_ms: f64,
+}
+
+/// Runs `o`'s drag from `source` on a studio serving `doc`: the page's mesh first
+/// (`GET mesh`, and its linearisation behind it), then `POST live`, a `POST
+/// live/target` every `o.interval` and `POST live/release`, reading `GET
+/// live/stream` all along.
+pub fn live_bench_http(
+    doc: Arc<dyn Document>,
+    o: &LiveBenchOptions,
+    source: &[f64],
+) -> idrag_app::Result<HttpFigures> {
+    use axum::body::Body;
+    use axum::http::{Method as Http, Request};
+    use futures_util::StreamExt;
+    use tower::ServiceExt;
+    let fail = |what: &str, e: &dyn std::fmt::Display| AppError::Internal(format!("{what}: {e}"));
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| fail("the bench's runtime", &e))?;
+    let st = crate::Studio::new(doc.clone());
+    let dim = doc.dim();
+    let at = |s: f64| -> Vec<f64> {
+        (0..dim)
+            .map(|k| source[k] + s * o.length * o.direction[k])
+            .collect()
+    };
+    runtime.block_on(async {
+        let call = |method: Http, uri: String, body: Option<String>| {
+            let router = st.router();
+            async move {
+                let req = Request::builder()
+                    .method(method)
+                    .uri(uri)
+                    .header("content-type", "application/json")
+                    .body(body.map_or(Body::empty(), Body::from))
+                    .map_err(|e| fail("a request", &e))?;
+                router.oneshot(req).await.map_err(|e| fail("a request", &e))
+            }
+        };
+        let body = |r: axum::response::Response| async move {
+            axum::body::to_bytes(r.into_body(), 1 << 28)
+                .await
+                .map_err(|e| fail("a response", &e))
+        };
+        let r = call(Http::POST, "/api/sessions".into(), None).await?;
+        let v: serde_json::Value =
+            serde_json::from_slice(&body(r).await?).map_err(|e| fail("a session", &e))?;
+        let id = v["session"].as_str().unwrap_or_default().to_string();
+        let url = |p: &str| format!("/api/sessions/{id}/{p}");
+        if dim == 3 {
+            body(call(Http::GET, url("mesh"), None).await?).await?;
+            // The page shows the mesh for a moment before the mouse goes down.
+            let session = st.session(&id).map_err(|e| fail("the session", &e.message))?;
+            for _ in 0..400 {
+                let ready = crate::error::lock(&session)
+                    .shown
+                    .as_ref()
+                    .is_some_and(|s| s.linearised().is_some());
+                if ready {
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+        }
+        let point = serde_json::to_string(source).unwrap_or_default();
+        let start = format!(
+            r#"{{"spec": {{"constraints": [{{"kind": "drag", "source": {point}, "target": {point}, "terms": {{"orientation": 0.01, "curvature": 0.01}}}}]}}}}"#
+        );
+        let r = call(Http::POST, url("live"), Some(start)).await?;
+        if !r.status().is_success() {
+            let text = String::from_utf8_lossy(&body(r).await?).to_string();
+            return Err(AppError::Invalid(format!("POST live: {text}")));
+        }
+        let stream = call(Http::GET, url("live/stream"), None).await?;
+        // The reader: each event's arrival, size and whether it is the final one.
+        let reader = tokio::spawn(async move {
+            let mut data = stream.into_body().into_data_stream();
+            let (mut buffer, mut events) = (String::new(), Vec::new());
+            while let Some(Ok(chunk)) = data.next().await {
+                buffer.push_str(&String::from_utf8_lossy(&chunk));
+                while let Some(end) = buffer.find("\n\n") {
+                    let event: String = buffer.drain(..end + 2).collect();
+                    let last = event.contains(r#""final":true"#) || event.starts_with("event: end");
+                    if event.starts_with("event: surface") || last {
+                        events.push((Instant::now(), event.len(), last));
+                    }
+                    if last {
+                        return events;
+                    }
+                }
+            }
+            events
+        });
+        let began = Instant::now();
+        for i in 1..=o.moves {
+            tokio::time::sleep(o.interval).await;
+            let t = serde_json::json!({ "target": at(i as f64 / o.moves as f64) });
+            call(Http::POST, url("live/target"), Some(t.to_string())).await?;
+        }
+        let released = Instant::now();
+        let t = serde_json::json!({ "target": at(1.0) });
+        call(Http::POST, url("live/release"), Some(t.to_string())).await?;
+        let events = tokio::time::timeout(Duration::from_secs(120), reader)
+            .await
+            .map_err(|e| fail("the stream", &e))?
+            .map_err(|e| fail("the stream", &e))?;
+        let moving: Vec<_> = events.iter().filter(|(t, _, _)| *t <= released).collect();
+        let end = events
+            .iter()
+            .find(|(_, _, last)| *last)
+            .ok_or_else(|| AppError::Invalid("the stream ended without a final surface".into()))?;
+        Ok(HttpFigures {
+            surfaces_per_second: moving.len() as f64 / released.duration_since(began).as_secs_f64(),
+            mean_event_kb: moving.iter().map(|e| e.1 as f64).sum::<f64>()
+                / moving.len().max(1) as f64
+                / 1024.0,
+            release_to_surface_ms: end.0.duration_since(released).as_secs_f64() * 1e3,
+        })
     })
 }
