@@ -1079,13 +1079,26 @@ fn the_neural_drag_benchmark_measures_edits_against_the_true_tables() {
 #[test]
 fn the_live_benchmark_drags_a_circle_without_a_browser() {
     // The top of a circle of radius 0.3 dragged up by 0.1: the radius can follow.
-    let v = json(&ok(&[
+    let rows = json(&ok(&[
         "bench", "live", "--model", "circle", "--length", "0.1", "--moves", "20", "--json",
     ]));
+    let v = &rows[0];
+    assert_eq!(
+        rows.as_array().map(Vec::len),
+        Some(1),
+        "one model asked for"
+    );
     assert!((v["source"][1].as_f64().unwrap() - 0.5).abs() < 1e-3, "{v}");
-    assert!(v["surfaces_while_moving"].as_u64().unwrap() >= 1, "{v}");
+    let frames = v["surfaces_while_moving"].as_u64().unwrap();
+    assert!(frames >= 1, "{v}");
+    // A 2D model's frames are its field images, exact at their θ.
+    assert_eq!(v["exact_frames"].as_u64(), Some(frames), "{v}");
     assert!(v["final_residual"].as_f64().unwrap() < 1e-4, "{v}");
     assert!(v["release_to_surface_ms"].as_f64().unwrap() > 0.0, "{v}");
+    // The same drag through the HTTP API streamed surfaces and the final one.
+    let http = &v["http"];
+    assert!(http["surfaces_per_second"].as_f64().unwrap() > 0.0, "{v}");
+    assert!(http["release_to_surface_ms"].as_f64().unwrap() > 0.0, "{v}");
 }
 
 #[test]

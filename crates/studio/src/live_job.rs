@@ -88,13 +88,26 @@ pub(crate) async fn start(
     };
     let doc = st.doc().clone();
     let last: Arc<Mutex<Sent>> = Arc::default();
-    let (work_channel, work_last) = (channel.clone(), last.clone());
+    let (work_doc, work_channel, work_last) = (doc.clone(), channel.clone(), last.clone());
+    let shown_in = session.clone();
     let status = st.jobs().spawn(
         &session,
         &mut s,
         job,
-        move |ctx| run_job(doc.as_ref(), ctx, &work_channel, task, &work_last),
-        move |status| ended(&channel, status, &mut lock(&last)),
+        move |ctx| run_job(work_doc.as_ref(), ctx, &work_channel, task, &work_last),
+        move |status| {
+            let mut sent = lock(&last);
+            // The release's exact mesh is what the page shows now: the next drag
+            // starts from it, linearised behind.
+            if let (JobState::Done, Some(frame)) = (status.state, &sent.last)
+                && let Picture::Mesh(m) = &frame.picture
+            {
+                let shown = crate::live::ShownMesh::new(frame.theta.clone(), m.clone());
+                lock(&shown_in).shown = Some(shown.clone());
+                std::thread::spawn(move || shown.linearise(doc.as_ref(), &LiveOptions::default()));
+            }
+            ended(&channel, status, &mut sent)
+        },
     )?;
     Ok((StatusCode::ACCEPTED, Json(status)))
 }

@@ -825,6 +825,11 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
     .await;
     assert_eq!(r.status, StatusCode::ACCEPTED);
     assert_eq!(wait(&st, &id).await["state"], "done");
+    // The release's exact mesh is the one the next drag starts from.
+    let session = st.session(&id).unwrap();
+    let theta = crate::error::lock(&session).theta().to_vec();
+    let shown = crate::error::lock(&session).shown_mesh(&theta);
+    assert!(shown.is_some_and(|s| !s.mesh.faces.is_empty()));
     // A release solve that runs long is stopped by DELETE job.
     let r = call(&st, Method::POST, &url("live"), Some(&live(190_000))).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
