@@ -731,7 +731,8 @@ fn run_live_3d(
                     match r.carried {
                         Ok(c) => {
                             note = c.is_empty().then(|| NO_SURFACE.to_string());
-                            // (A refresh corrected to a later θ is exact nowhere.)
+                            // (A refresh linearised at a later θ than it was meshed at
+                            // is exact at neither.)
                             let at = if r.exact { r.theta } else { Vec::new() };
                             // Keep refreshes near their target time.
                             if r.traced && !c.is_empty() {
