@@ -12,6 +12,34 @@ use std::time::{Duration, Instant};
 /// Seconds between plain progress lines; `IDRAG_PROGRESS_SECONDS` changes it.
 const PLAIN_EVERY: f64 = 5.0;
 
+/// The longest gap between plain progress lines: a day (a larger one would overflow
+/// the clock's arithmetic, and nobody waits longer for a line).
+const PLAIN_AT_MOST: f64 = 86_400.0;
+
+/// Seconds between plain progress lines from `IDRAG_PROGRESS_SECONDS`, and the
+/// warning for a value that is not used as given (not a number, not positive, or
+/// past [`PLAIN_AT_MOST`], which is used instead).
+fn plain_every(var: Option<&str>) -> (f64, Option<String>) {
+    let Some(text) = var else {
+        return (PLAIN_EVERY, None);
+    };
+    match text.trim().parse::<f64>() {
+        Ok(s) if s.is_finite() && s > 0.0 && s <= PLAIN_AT_MOST => (s, None),
+        Ok(s) if s > PLAIN_AT_MOST => (
+            PLAIN_AT_MOST,
+            Some(format!(
+                "IDRAG_PROGRESS_SECONDS={text} is more than a day; a progress line comes every {PLAIN_AT_MOST} s"
+            )),
+        ),
+        _ => (
+            PLAIN_EVERY,
+            Some(format!(
+                "IDRAG_PROGRESS_SECONDS={text:?} is not a positive number of seconds; a progress line comes every {PLAIN_EVERY} s"
+            )),
+        ),
+    }
+}
+
 /// A rate with the precision it deserves: `11752/s`, `48.3/s`, `0.42/s`.
 pub fn rate(per_second: f64) -> String {
     match per_second.abs() {
@@ -34,11 +62,10 @@ impl Progress {
         if std::io::stderr().is_terminal() {
             return Progress { bar, plain: None };
         }
-        let every = std::env::var("IDRAG_PROGRESS_SECONDS")
-            .ok()
-            .and_then(|s| s.parse::<f64>().ok())
-            .filter(|s| s.is_finite() && *s > 0.0)
-            .unwrap_or(PLAIN_EVERY);
+        let (every, warning) = plain_every(std::env::var("IDRAG_PROGRESS_SECONDS").ok().as_deref());
+        if let Some(w) = warning {
+            eprintln!("warning: {w}");
+        }
         bar.set_draw_target(ProgressDrawTarget::hidden());
         let stop = Arc::new(AtomicBool::new(false));
         let (b, done, label) = (bar.clone(), stop.clone(), label.to_string());
@@ -199,6 +226,23 @@ pub fn edit_progress() -> impl FnMut(&str, usize, usize, f64) {
 
 #[cfg(test)]
 mod tests {
+    /// Huge values panicked the progress thread (`Instant + Duration` overflow).
+    #[test]
+    fn progress_seconds_out_of_range_are_clamped_or_refused_with_a_warning() {
+        assert_eq!(super::plain_every(None), (super::PLAIN_EVERY, None));
+        assert_eq!(super::plain_every(Some("2.5")), (2.5, None));
+        for huge in ["1e30", "1e19", "9.3e18", "18446744073709551616", "inf"] {
+            let (s, w) = super::plain_every(Some(huge));
+            assert!(s <= super::PLAIN_AT_MOST && w.is_some(), "{huge}");
+            let _ = std::time::Instant::now() + std::time::Duration::from_secs_f64(s);
+        }
+        for bad in ["0", "-3", "nan", "soon", ""] {
+            let (s, w) = super::plain_every(Some(bad));
+            assert_eq!(s, super::PLAIN_EVERY, "{bad}");
+            assert!(w.unwrap().contains("IDRAG_PROGRESS_SECONDS"), "{bad}");
+        }
+    }
+
     use super::rate;
 
     #[test]

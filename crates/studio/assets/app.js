@@ -407,8 +407,11 @@ async function startLive(source) {
       drawing = false;
     }
   };
+  const events = live.events;
   live.events.addEventListener("surface", (ev) => {
     const f = JSON.parse(ev.data);
+    // The server ends the stream after the final surface: no reconnect.
+    if (f.final) events.close();
     if (f.format !== "positions") mesh = f;
     newest = f;
     if (!drawing) drain();

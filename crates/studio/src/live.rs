@@ -112,6 +112,9 @@ pub struct LiveChannel {
 pub struct LiveEvent {
     pub name: &'static str,
     pub data: Arc<String>,
+    /// The job's last event (its final surface, or how it ended): the stream ends
+    /// after it.
+    pub last: bool,
 }
 
 /// How a live drag spends its time.

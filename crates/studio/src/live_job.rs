@@ -184,14 +184,16 @@ pub(crate) async fn stream(
             .ok_or_else(|| ApiError::conflict("no live drag in this session (POST live)"))?
     };
     // The newest event first (one sent before the page listened), then each change;
-    // the stream ends with the job.
-    let events = futures_util::stream::unfold((rx, true), |(mut rx, first)| async move {
-        if !first && rx.changed().await.is_err() {
-            return None;
-        }
-        let ev = rx.borrow_and_update().clone();
-        Some((ev, (rx, false)))
-    });
+    // the stream ends with the job's last event (a late listener gets just that one).
+    let events =
+        futures_util::stream::unfold((rx, true, false), |(mut rx, first, ended)| async move {
+            if ended || (!first && rx.changed().await.is_err()) {
+                return None;
+            }
+            let ev = rx.borrow_and_update().clone();
+            let last = ev.as_ref().is_some_and(|e| e.last);
+            Some((ev, (rx, false, last)))
+        });
     use futures_util::StreamExt;
     let events = events.filter_map(|e| async move {
         e.map(|e| Ok(Event::default().event(e.name).data(e.data.as_str())))
@@ -236,6 +238,7 @@ fn surface_event(version: u64, f: &Frame, last: bool) -> LiveEvent {
     LiveEvent {
         name: "surface",
         data: Arc::new(data.to_string()),
+        last,
     }
 }
 
@@ -331,6 +334,7 @@ fn ended(channel: &LiveChannel, status: &JobStatus, sent: &mut Sent) {
             LiveEvent {
                 name: "end",
                 data: Arc::new(data.to_string()),
+                last: true,
             }
         }
     };

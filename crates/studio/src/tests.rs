@@ -625,11 +625,44 @@ async fn a_live_drag_streams_surfaces_while_moving_and_one_edit_on_release() {
         "{}",
         last["theta"]
     );
+    // The stream ends with the job (it stayed open with keep-alives before).
+    let closed = tokio::time::timeout(
+        std::time::Duration::from_secs(5),
+        futures_util::StreamExt::next(&mut stream),
+    )
+    .await
+    .expect("the stream closes after the final surface");
+    assert!(closed.is_none(), "{closed:?}");
     assert_eq!(wait(&st, &id).await["state"], "done");
     let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
         .await
         .json();
     assert_eq!(s["length"], 1, "one history entry per drag");
+    // A late listener gets the final surface once, and the stream closes.
+    let req = Request::builder()
+        .uri(url("live/stream"))
+        .body(Body::empty())
+        .unwrap();
+    let mut late = st
+        .router()
+        .oneshot(req)
+        .await
+        .unwrap()
+        .into_body()
+        .into_data_stream();
+    let mut late_buffer = String::new();
+    let (name, e) = next_event(&mut late, &mut late_buffer).await;
+    assert_eq!(
+        (name.as_str(), e["final"].as_bool()),
+        ("surface", Some(true))
+    );
+    let closed = tokio::time::timeout(
+        std::time::Duration::from_secs(5),
+        futures_util::StreamExt::next(&mut late),
+    )
+    .await
+    .expect("a late stream closes too");
+    assert!(closed.is_none());
     assert_eq!(s["theta"], last["theta"]);
     assert_eq!(
         s["edit"]["spec"]["constraints"][0]["target"],
