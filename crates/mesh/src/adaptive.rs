@@ -257,6 +257,16 @@ impl Lattice<'_> {
     fn value(&self, c: [usize; 3]) -> f32 {
         self.values[&key(c)]
     }
+
+    /// What a run at `resolution` evaluated, against the dense grid.
+    fn stats(&self, resolution: usize, bound: Option<Bound>) -> AdaptiveStats {
+        AdaptiveStats {
+            evaluated: self.values.len(),
+            dense_points: (resolution + 1).pow(self.dim as u32),
+            bound,
+            dense: false,
+        }
+    }
 }
 
 /// The corners of the cell with lower corner `c` and side `s`, with their values
@@ -541,12 +551,7 @@ pub fn marching_cubes_adaptive(
     assert_eq!(sdf.dim(), 3, "marching cubes needs a 3D field");
     let (lat, cells, bound) = refine(sdf, opts, progress)?;
     let mesh = triangulate(&lat, &cells);
-    let stats = AdaptiveStats {
-        evaluated: lat.values.len(),
-        dense_points: (opts.resolution + 1).pow(3),
-        bound: Some(bound),
-        dense: false,
-    };
+    let stats = lat.stats(opts.resolution, Some(bound));
     Ok((mesh, stats))
 }
 
@@ -685,12 +690,7 @@ pub fn marching_cubes_traced(
     }
     surface.sort_unstable_by_key(|c| (c[2], c[1], c[0]));
     let mesh = triangulate(&lat, &surface);
-    let stats = AdaptiveStats {
-        evaluated: lat.values.len(),
-        dense_points: (n + 1).pow(3),
-        bound: None,
-        dense: false,
-    };
+    let stats = lat.stats(n, None);
     Ok((mesh, stats))
 }
 
@@ -731,12 +731,7 @@ pub fn marching_squares_adaptive(
         }
     }
     crate::marching::chain_loops(&mut out);
-    let stats = AdaptiveStats {
-        evaluated: lat.values.len(),
-        dense_points: (opts.resolution + 1).pow(2),
-        bound: Some(bound),
-        dense: false,
-    };
+    let stats = lat.stats(opts.resolution, Some(bound));
     Ok((out, stats))
 }
 

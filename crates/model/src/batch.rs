@@ -52,21 +52,6 @@ struct Adjoint<'a> {
     code: Option<&'a mut [f32]>,
 }
 
-impl<'a> Adjoint<'a> {
-    fn point(g: &'a mut [[f32; 3]]) -> Self {
-        Adjoint {
-            point: Some(g),
-            code: None,
-        }
-    }
-    fn code(j: &'a mut [f32]) -> Self {
-        Adjoint {
-            point: None,
-            code: Some(j),
-        }
-    }
-}
-
 /// One chunk's buffers, reused across the chunks a thread runs.
 #[derive(Default)]
 struct Work {
@@ -127,16 +112,7 @@ impl ShapeDecoder {
         values: &mut [f32],
         gradients: &mut [[f32; 3]],
     ) {
-        assert_eq!(points.len(), values.len(), "one value per point");
-        assert_eq!(points.len(), gradients.len(), "one gradient per point");
-        points
-            .par_chunks(CHUNK)
-            .zip(values.par_chunks_mut(CHUNK))
-            .zip(gradients.par_chunks_mut(CHUNK))
-            .for_each_init(Work::default, |w, ((p, v), g)| {
-                self.forward(w, p, v, true);
-                self.backward(w, p, Adjoint::point(g));
-            });
+        self.with_adjoints(points, values, Some(gradients), None);
     }
 
     /// `f(z, p)` and the code Jacobian `∂f/∂z` for every point, `jacobians` row-major
@@ -150,21 +126,7 @@ impl ShapeDecoder {
         values: &mut [f32],
         jacobians: &mut [f32],
     ) {
-        let latent = self.net.latent;
-        assert_eq!(points.len(), values.len(), "one value per point");
-        assert_eq!(
-            points.len() * latent,
-            jacobians.len(),
-            "one Jacobian row per point"
-        );
-        points
-            .par_chunks(CHUNK)
-            .zip(values.par_chunks_mut(CHUNK))
-            .zip(jacobians.par_chunks_mut(CHUNK * latent))
-            .for_each_init(Work::default, |w, ((p, v), j)| {
-                self.forward(w, p, v, true);
-                self.backward(w, p, Adjoint::code(j));
-            });
+        self.with_adjoints(points, values, None, Some(jacobians));
     }
 
     /// `f`, `∇ₓf` and `∂f/∂z` at every point from one forward and one backward pass
@@ -177,29 +139,43 @@ impl ShapeDecoder {
         gradients: &mut [[f32; 3]],
         jacobians: &mut [f32],
     ) {
+        self.with_adjoints(points, values, Some(gradients), Some(jacobians));
+    }
+
+    /// Values, then one backward pass per chunk into the adjoints asked for.
+    fn with_adjoints(
+        &self,
+        points: &[[f32; 3]],
+        values: &mut [f32],
+        gradients: Option<&mut [[f32; 3]]>,
+        jacobians: Option<&mut [f32]>,
+    ) {
         let latent = self.net.latent;
         assert_eq!(points.len(), values.len(), "one value per point");
-        assert_eq!(points.len(), gradients.len(), "one gradient per point");
-        assert_eq!(
-            points.len() * latent,
-            jacobians.len(),
-            "one Jacobian row per point"
-        );
+        let chunks = points.len().div_ceil(CHUNK);
+        // Each adjoint cut into the chunks of the points (or none per chunk).
+        fn cut<T>(buf: Option<&mut [T]>, rows: usize, chunks: usize) -> Vec<Option<&mut [T]>> {
+            match buf {
+                Some(b) => b.chunks_mut(rows).map(Some).collect(),
+                None => (0..chunks).map(|_| None).collect(),
+            }
+        }
+        if let Some(g) = &gradients {
+            assert_eq!(points.len(), g.len(), "one gradient per point");
+        }
+        if let Some(j) = &jacobians {
+            assert_eq!(points.len() * latent, j.len(), "one Jacobian row per point");
+        }
+        let gradients = cut(gradients, CHUNK, chunks);
+        let jacobians = cut(jacobians, CHUNK * latent, chunks);
         points
             .par_chunks(CHUNK)
             .zip(values.par_chunks_mut(CHUNK))
-            .zip(gradients.par_chunks_mut(CHUNK))
-            .zip(jacobians.par_chunks_mut(CHUNK * latent))
-            .for_each_init(Work::default, |w, (((p, v), g), j)| {
+            .zip(gradients)
+            .zip(jacobians)
+            .for_each_init(Work::default, |w, (((p, v), point), code)| {
                 self.forward(w, p, v, true);
-                self.backward(
-                    w,
-                    p,
-                    Adjoint {
-                        point: Some(g),
-                        code: Some(j),
-                    },
-                );
+                self.backward(w, p, Adjoint { point, code });
             });
     }
 

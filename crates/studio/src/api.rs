@@ -454,10 +454,7 @@ async fn surface_mesh(
     if keep {
         // The mesh the page now shows: a live drag from this θ starts from it,
         // linearised behind this response.
-        let shown = crate::live::ShownMesh::new(theta, mesh);
-        lock(st.session(&id)?.as_ref()).shown = Some(shown.clone());
-        let doc = st.doc().clone();
-        std::thread::spawn(move || shown.linearise(doc.as_ref(), &Default::default()));
+        lock(st.session(&id)?.as_ref()).show(st.doc(), theta, mesh);
     }
     Ok((
         [

@@ -39,6 +39,26 @@ impl Default for LiveBenchOptions {
     }
 }
 
+impl LiveBenchOptions {
+    /// Where the mouse is at `s` of the way (0 to 1) from `source`.
+    fn target(&self, source: &[f64], s: f64) -> Vec<f64> {
+        source
+            .iter()
+            .zip(self.direction)
+            .map(|(p, d)| p + s * self.length * d)
+            .collect()
+    }
+}
+
+/// The bench's edit: one drag with its target at its source, orientation and
+/// curvature kept with the paper's weight.
+fn drag_spec(source: &[f64]) -> String {
+    let point = serde_json::to_string(source).unwrap_or_default();
+    format!(
+        r#"{{"constraints": [{{"kind": "drag", "source": {point}, "target": {point}, "terms": {{"orientation": 0.01, "curvature": 0.01}}}}]}}"#
+    )
+}
+
 /// One frame as the bench saw it.
 #[derive(Clone, Debug, Serialize)]
 pub struct FrameFigures {
@@ -125,17 +145,8 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
         s.linearise(doc, &options);
     }
     let linearise_ms = t.elapsed().as_secs_f64() * 1e3;
-    let target_at = |s: f64| -> Vec<f64> {
-        (0..dim)
-            .map(|k| source[k] + s * o.length * o.direction[k])
-            .collect()
-    };
-    let point = |p: &[f64]| serde_json::to_string(p).unwrap_or_default();
-    let spec = EditSpec::from_json(&format!(
-        r#"{{"constraints": [{{"kind": "drag", "source": {}, "target": {}, "terms": {{"orientation": 0.01, "curvature": 0.01}}}}]}}"#,
-        point(&source),
-        point(&source)
-    ))?;
+    let target_at = |s: f64| o.target(&source, s);
+    let spec = EditSpec::from_json(&drag_spec(&source))?;
     let edit = LiveEdit {
         start: &theta,
         spec: &spec,
@@ -297,11 +308,7 @@ pub fn live_bench_http(
         .map_err(|e| fail("the bench's runtime", &e))?;
     let st = crate::Studio::new(doc.clone());
     let dim = doc.dim();
-    let at = |s: f64| -> Vec<f64> {
-        (0..dim)
-            .map(|k| source[k] + s * o.length * o.direction[k])
-            .collect()
-    };
+    let at = |s: f64| o.target(source, s);
     runtime.block_on(async {
         let call = |method: Http, uri: String, body: Option<String>| {
             let router = st.router();
@@ -328,7 +335,9 @@ pub fn live_bench_http(
         if dim == 3 {
             body(call(Http::GET, url("mesh"), None).await?).await?;
             // The page shows the mesh for a moment before the mouse goes down.
-            let session = st.session(&id).map_err(|e| fail("the session", &e.message))?;
+            let session = st
+                .session(&id)
+                .map_err(|e| fail("the session", &e.message))?;
             for _ in 0..400 {
                 let ready = crate::error::lock(&session)
                     .shown
@@ -340,10 +349,7 @@ pub fn live_bench_http(
                 tokio::time::sleep(Duration::from_millis(5)).await;
             }
         }
-        let point = serde_json::to_string(source).unwrap_or_default();
-        let start = format!(
-            r#"{{"spec": {{"constraints": [{{"kind": "drag", "source": {point}, "target": {point}, "terms": {{"orientation": 0.01, "curvature": 0.01}}}}]}}}}"#
-        );
+        let start = format!(r#"{{"spec": {}}}"#, drag_spec(source));
         let r = call(Http::POST, url("live"), Some(start)).await?;
         if !r.status().is_success() {
             let text = String::from_utf8_lossy(&body(r).await?).to_string();

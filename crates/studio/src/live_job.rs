@@ -102,9 +102,7 @@ pub(crate) async fn start(
             if let (JobState::Done, Some(frame)) = (status.state, &sent.last)
                 && let Picture::Mesh(m) = &frame.picture
             {
-                let shown = crate::live::ShownMesh::new(frame.theta.clone(), m.clone());
-                lock(&shown_in).shown = Some(shown.clone());
-                std::thread::spawn(move || shown.linearise(doc.as_ref(), &LiveOptions::default()));
+                lock(&shown_in).show(&doc, frame.theta.clone(), m.clone());
             }
             ended(&channel, status, &mut sent)
         },
@@ -301,8 +299,7 @@ fn run_job(
     if released.result.report.stop_reason == StopReason::Cancelled {
         return Ok(None);
     }
-    let mut frame = released.frame;
-    frame.iteration = released.result.report.iterations;
+    let frame = released.frame;
     let baseline = if task.with_baseline {
         ctx.solve(doc, &task.start, &released.spec, Method::Baseline)?
     } else {

@@ -59,6 +59,20 @@ impl Session {
         }
     }
 
+    /// `mesh`, exact at θ, is what the page shows now: a live drag from θ starts from
+    /// it, linearised on a thread of its own behind the caller.
+    pub fn show(
+        &mut self,
+        doc: &std::sync::Arc<dyn crate::Document>,
+        theta: Vec<f64>,
+        mesh: idrag_mesh::Mesh,
+    ) {
+        let shown = crate::live::ShownMesh::new(theta, mesh);
+        self.shown = Some(shown.clone());
+        let doc = doc.clone();
+        std::thread::spawn(move || shown.linearise(doc.as_ref(), &Default::default()));
+    }
+
     /// The exact mesh the page fetched at θ, if that is the last it fetched.
     pub fn shown_mesh(&self, theta: &[f64]) -> Option<std::sync::Arc<crate::live::ShownMesh>> {
         self.shown.as_ref().filter(|s| s.theta == theta).cloned()

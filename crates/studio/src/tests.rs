@@ -479,6 +479,23 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
     assert!(last < n);
 }
 
+/// `GET live/stream` of session `id`: an event stream.
+async fn live_stream(st: &Studio, id: &str) -> axum::body::BodyDataStream {
+    let req = Request::builder()
+        .uri(format!("/api/sessions/{id}/live/stream"))
+        .body(Body::empty())
+        .unwrap();
+    let resp = st.router().oneshot(req).await.unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    assert!(
+        resp.headers()["content-type"]
+            .to_str()
+            .unwrap()
+            .starts_with("text/event-stream")
+    );
+    resp.into_body().into_data_stream()
+}
+
 /// The next server-sent event of a stream: `(name, data)`.
 async fn next_event(
     stream: &mut (impl futures_util::Stream<Item = Result<axum::body::Bytes, axum::Error>> + Unpin),
@@ -549,19 +566,7 @@ async fn a_live_drag_streams_surfaces_while_moving_and_one_edit_on_release() {
     )
     .await;
     assert_eq!(again.status, StatusCode::CONFLICT);
-    let req = Request::builder()
-        .uri(url("live/stream"))
-        .body(Body::empty())
-        .unwrap();
-    let resp = st.router().oneshot(req).await.unwrap();
-    assert_eq!(resp.status(), StatusCode::OK);
-    assert!(
-        resp.headers()["content-type"]
-            .to_str()
-            .unwrap()
-            .starts_with("text/event-stream")
-    );
-    let mut stream = resp.into_body().into_data_stream();
+    let mut stream = live_stream(&st, &id).await;
     let mut buffer = String::new();
     // Move the mouse: a surface comes back whose θ has followed the target.
     let bad = call(
@@ -639,17 +644,7 @@ async fn a_live_drag_streams_surfaces_while_moving_and_one_edit_on_release() {
         .json();
     assert_eq!(s["length"], 1, "one history entry per drag");
     // A late listener gets the final surface once, and the stream closes.
-    let req = Request::builder()
-        .uri(url("live/stream"))
-        .body(Body::empty())
-        .unwrap();
-    let mut late = st
-        .router()
-        .oneshot(req)
-        .await
-        .unwrap()
-        .into_body()
-        .into_data_stream();
+    let mut late = live_stream(&st, &id).await;
     let mut late_buffer = String::new();
     let (name, e) = next_event(&mut late, &mut late_buffer).await;
     assert_eq!(
@@ -791,12 +786,7 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
     };
     let r = call(&st, Method::POST, &url("live"), Some(&live(200))).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
-    let req = Request::builder()
-        .uri(url("live/stream"))
-        .body(Body::empty())
-        .unwrap();
-    let resp = st.router().oneshot(req).await.unwrap();
-    let mut stream = resp.into_body().into_data_stream();
+    let mut stream = live_stream(&st, &id).await;
     let mut buffer = String::new();
     // A target outside the domain is refused, naming the domain.
     let out = call(
