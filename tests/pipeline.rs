@@ -1564,6 +1564,37 @@ fn the_studio_page_drags_a_circle_in_headless_chromium() {
     );
 }
 
+/// Issue 38, item 1: a model file whose every shown string carries markup (its
+/// name, description, parameter names and meanings, its folder and file names, and
+/// so the notes and the replay line) scripts nothing on the studio page.
+#[test]
+fn no_string_of_a_model_file_runs_as_markup_on_the_studio_page() {
+    if !browser_ready() {
+        return;
+    }
+    let dir = tmp("studio-markup").join("<svg onload=alert('folder')>");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("<img src=x onerror=alert('file')>.json");
+    let model = serde_json::json!({
+        "name": "<svg onload=alert('name')>",
+        "description": "<img src=x onerror=alert('description')> a circle",
+        "dim": 2,
+        "params": [
+            {"name": "r", "default": 0.4, "min": 0.1, "max": 0.8,
+             "meaning": "<iframe src=javascript:alert('meaning')></iframe>"},
+            {"name": "<img src=x onerror=\"window.__ran='parameter'\">", "default": 0.0,
+             "min": 0.0, "max": 1.0, "meaning": "<b>unused</b>"}
+        ],
+        "shape": {"op": "circle", "radius": "r"}
+    });
+    std::fs::write(&file, model.to_string()).unwrap();
+    let st = Studio::start(&["--model", s(&file)]);
+    let out = tmp("studio-markup-out");
+    let summary = browser_script("markup.mjs", &st, &out);
+    assert!(out.join("markup.png").is_file());
+    eprintln!("markup shown as text: {summary}");
+}
+
 /// Symmetric mean distance between two 2D point sets (brute force).
 fn point_set_chamfer(a: &[[f32; 2]], b: &[[f32; 2]]) -> f64 {
     let one_way = |a: &[[f32; 2]], b: &[[f32; 2]]| {

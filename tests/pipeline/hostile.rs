@@ -1473,6 +1473,70 @@ fn the_studio_answers_only_its_own_page_and_drops_abandoned_work() {
     assert_eq!(status, 200);
 }
 
+/// Issue 38, item 3: 64 streams of a finished drag each end after its last event
+/// (they stayed open and kept the studio from answering), and streams of a running
+/// drag are bounded with a 429 while the studio goes on answering.
+#[test]
+fn live_streams_end_with_their_drag_and_are_bounded() {
+    let st = Studio::start(&["--model", "circle", "--param", "radius=0.3"]);
+    let id = st.json("POST", "/api/sessions", None)["session"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let start = r#"{"spec": {"constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.3, 0.0]}]}}"#;
+    let url = |p: &str| format!("/api/sessions/{id}/{p}");
+    st.json("POST", &url("live"), Some(start));
+    st.json("POST", &url("live/target"), Some(r#"{"target": [0.32, 0.0]}"#));
+    st.json("POST", &url("live/release"), None);
+    let t = std::time::Instant::now();
+    while st.json("GET", &url("job"), None)["state"] == "running" {
+        assert!(t.elapsed().as_secs() < 30, "the release did not finish");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let stream = format!(
+        "GET {} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n",
+        url("live/stream"),
+        st.addr
+    );
+    let t = std::time::Instant::now();
+    let late: Vec<(u16, String)> = std::thread::scope(|sc| {
+        let handles: Vec<_> = (0..64)
+            .map(|_| sc.spawn(|| raw_http(&st.addr, stream.as_bytes())))
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert!(t.elapsed().as_secs() < 20, "{:?}", t.elapsed());
+    for (status, body) in &late {
+        assert_eq!(*status, 200, "{body}");
+        assert!(body.contains("\"final\":true"), "{body}");
+    }
+    assert_eq!(st.call("GET", "/api/model", None).0, 200);
+
+    // A running drag: its streams held open, the fifth refused by name.
+    st.json("POST", &url("live"), Some(start));
+    let held: Vec<(u16, std::net::TcpStream)> = (0..6)
+        .map(|_| {
+            use std::io::{Read, Write};
+            let mut s = std::net::TcpStream::connect(&st.addr).unwrap();
+            s.write_all(stream.as_bytes()).unwrap();
+            s.set_read_timeout(Some(std::time::Duration::from_secs(10)))
+                .unwrap();
+            let mut head = [0u8; 12];
+            s.read_exact(&mut head).unwrap();
+            let status = String::from_utf8_lossy(&head[9..12]).parse().unwrap();
+            (status, s)
+        })
+        .collect();
+    let statuses: Vec<u16> = held.iter().map(|(c, _)| *c).collect();
+    let per_session = idrag_limits::STUDIO_STREAMS_PER_SESSION.max as usize;
+    assert_eq!(
+        statuses,
+        [vec![200; per_session], vec![429; 6 - per_session]].concat()
+    );
+    assert_eq!(st.call("GET", "/api/model", None).0, 200);
+    assert_eq!(st.call("DELETE", &url("job"), None).0, 200);
+}
+
 #[test]
 fn a_mesh_at_the_largest_resolution_stays_under_the_memory_ceiling() {
     let d = tmp("hostile2-memory");

@@ -80,14 +80,28 @@ impl ModelSource {
 
     /// The `idrag edit` line that replays an edit file `edit.json` on this model.
     pub fn replay_command(&self) -> String {
-        let mut cmd = format!("idrag edit --model {}", self.model);
+        let mut cmd = format!("idrag edit --model {}", shell_word(&self.model));
         if let Some(i) = self.shape {
             cmd += &format!(" --shape {i}");
         }
         if let Some(l) = &self.latent {
-            cmd += &format!(" --latent {}", l.display());
+            cmd += &format!(" --latent {}", shell_word(&l.display().to_string()));
         }
         cmd + " --spec edit.json --out edit-out"
+    }
+}
+
+/// `word` as one word of a POSIX shell command: as it is when it has nothing the
+/// shell reads specially, else in single quotes (a `'` in it as `'\''`).
+pub fn shell_word(word: &str) -> String {
+    let plain = !word.is_empty()
+        && word
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_-./:=,+@%".contains(c));
+    if plain {
+        word.to_string()
+    } else {
+        format!("'{}'", word.replace('\'', "'\\''"))
     }
 }
 
@@ -461,6 +475,26 @@ pub fn model_json(m: &Model) -> serde_json::Value {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A shell reads each quoted word back as it was (the studio's replay line names
+    /// model files whose paths may hold anything).
+    #[test]
+    fn shell_words_read_back_through_sh() {
+        for word in [
+            "checkpoints/tables",
+            "<img src=x onerror=alert('file')>.json",
+            "it's a \"dir\"/$HOME `ls` \\ x",
+            "",
+            "a b\tc\nd",
+        ] {
+            let out = std::process::Command::new("sh")
+                .args(["-c", &format!("printf %s {}", shell_word(word))])
+                .output()
+                .unwrap();
+            assert_eq!(String::from_utf8(out.stdout).unwrap(), word);
+        }
+        assert_eq!(shell_word("checkpoints/tables"), "checkpoints/tables");
+    }
 
     /// A procedural tree's dual-number sensitivities match central differences of
     /// its f64 evaluation, in x and in every θ entry (more entries than one chunk).

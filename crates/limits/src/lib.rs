@@ -282,6 +282,22 @@ pub const STUDIO_JOBS: Limit = limit(
     4,
     "each solve takes a core; more would only queue behind each other",
 );
+/// Live streams open at once on one studio session (a page needs one; a reload
+/// or a second tab, a few).
+pub const STUDIO_STREAMS_PER_SESSION: Limit = limit(
+    "number of open live streams of one studio session",
+    1,
+    4,
+    "a page listens to one live drag at a time",
+);
+/// Live streams open at once on one studio, across sessions: well below its
+/// connection cap, so that open streams never keep the page's other requests out.
+pub const STUDIO_STREAMS: Limit = limit(
+    "number of open live streams of a studio",
+    1,
+    8,
+    "each stream holds one of the studio's 64 connections",
+);
 /// Iterations of one studio edit.
 pub const STUDIO_ITERATIONS: Limit = limit(
     "number of iterations of a studio edit",
@@ -322,6 +338,8 @@ pub const ALL: &[Limit] = &[
     POLYGON_VERTICES,
     STUDIO_SESSIONS,
     STUDIO_JOBS,
+    STUDIO_STREAMS_PER_SESSION,
+    STUDIO_STREAMS,
     STUDIO_ITERATIONS,
     STUDIO_CONSTRAINTS,
 ];

@@ -51,6 +51,16 @@ window.studio = {
 
 function setState(s) { document.body.dataset.state = s; }
 
+// An element with attributes and children; a string child goes in as text, never
+// as markup: every string the page shows (model and parameter names, meanings,
+// file names, notes, errors) comes from a file someone else may have written.
+function h(tag, attrs, ...children) {
+  const el = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) if (v !== undefined && v !== null) el.setAttribute(k, v);
+  el.append(...children.flat().filter((c) => c !== null && c !== undefined).map((c) => (c instanceof Node ? c : String(c))));
+  return el;
+}
+
 function status(text, error = false) {
   const el = $("status");
   el.textContent = text;
@@ -195,22 +205,32 @@ function showState() {
   const e = state.edit;
   const rep = e ? ($("baseline").checked && e.baseline ? e.baseline : e.report) : null;
   if (rep) {
-    const rows = rep.constraints.map((c, i) => `<tr><td>${i}: ${c.kind}</td><td>${c.kind === "floating" ? "moved " + fmt(c.residual) : "|f(q)| " + c.residual.toExponential(2)}</td><td>κ ${c.curvature_before.map((k) => fmt(k, 2)).join(", ")} → ${c.curvature_after.map((k) => fmt(k, 2)).join(", ")}</td></tr>`).join("");
-    $("report").innerHTML = `<h2>${rep.baseline ? "Baseline" : "Edit"} ${state.position} of ${state.length}</h2>
-      <p id="energies">E ${rep.energy_before.toExponential(3)} → ${rep.energy_after.toExponential(3)} in ${rep.iterations} iterations (${rep.stop_reason}, ${fmt(rep.seconds, 2)} s, ${rep.path} ${rep.precision})</p>
-      <table>${rows}</table>`;
+    const rows = rep.constraints.map((c, i) => h("tr", null,
+      h("td", null, `${i}: ${c.kind}`),
+      h("td", null, c.kind === "floating" ? "moved " + fmt(c.residual) : "|f(q)| " + c.residual.toExponential(2)),
+      h("td", null, `κ ${c.curvature_before.map((k) => fmt(k, 2)).join(", ")} → ${c.curvature_after.map((k) => fmt(k, 2)).join(", ")}`)));
+    $("report").replaceChildren(
+      h("h2", null, `${rep.baseline ? "Baseline" : "Edit"} ${state.position} of ${state.length}`),
+      h("p", { id: "energies" }, `E ${rep.energy_before.toExponential(3)} → ${rep.energy_after.toExponential(3)} in ${rep.iterations} iterations (${rep.stop_reason}, ${fmt(rep.seconds, 2)} s, ${rep.path} ${rep.precision})`),
+      h("table", null, rows),
+      rep.notes.length ? h("ul", { class: "notes" }, rep.notes.map((n) => h("li", null, n))) : null);
     lastDrag = null;
     const d = rep.constraints.find((c) => c.kind === "drag" || (c.kind === "pin" && c.weights.tilt > 0));
     if (d) lastDrag = { source: d.source, target: d.target };
   } else {
-    $("report").innerHTML = `<h2>No edit yet</h2>`;
+    $("report").replaceChildren(h("h2", null, "No edit yet"));
     lastDrag = null;
   }
   if (state.parameters.length) {
-    const rows = state.parameters.map((p) => `<tr class="${Math.abs(p.value - p.opened) > 1e-9 ? "changed" : ""}"><td>${p.name}</td><td>${fmt(p.value)}</td><td>${fmt(p.opened)}</td><td>${p.min === null ? "" : fmt(p.min, 2) + " … " + fmt(p.max, 2)}</td></tr>`).join("");
-    $("parameters").innerHTML = `<h2>Parameters</h2><table><tr><th>name</th><th>value</th><th>opened</th><th>range</th></tr>${rows}</table>`;
+    const rows = state.parameters.map((p) => h("tr", { class: Math.abs(p.value - p.opened) > 1e-9 ? "changed" : null, title: p.meaning || null },
+      h("td", null, p.name), h("td", null, fmt(p.value)), h("td", null, fmt(p.opened)),
+      h("td", null, p.min === null ? "" : fmt(p.min, 2) + " … " + fmt(p.max, 2)),
+      h("td", null, p.meaning)));
+    $("parameters").replaceChildren(h("h2", null, "Parameters"),
+      h("table", null, h("tr", null, ["name", "value", "opened", "range", "meaning"].map((t) => h("th", null, t))), rows));
   } else {
-    $("parameters").innerHTML = `<h2>Latent code</h2><p>|z| = ${fmt(state.latent_norm)}, |z − z<sub>opened</sub>| = ${fmt(state.latent_change)}</p>`;
+    $("parameters").replaceChildren(h("h2", null, "Latent code"),
+      h("p", null, `|z| = ${fmt(state.latent_norm)}, |z − z`, h("sub", null, "opened"), `| = ${fmt(state.latent_change)}`));
   }
   const shape = model.dim === 3 ? "shape.obj?resolution=128" : "shape.png?size=1024";
   $("export-shape").href = sess(`/export/${shape}&variant=${variant()}`);
@@ -609,6 +629,7 @@ async function start() {
     $("model-name").textContent = model.title;
     $("model-name").title = model.describe;
     $("model-kind").textContent = model.describe;
+    $("model-about").textContent = model.description || "";
     document.title = `${model.title} · implicit-drag studio`;
     $("help").textContent = model.dim === 2
       ? "Click on the outline and drag: the point follows the mouse. Shift+click pins, Alt+click floats."

@@ -40,6 +40,8 @@ struct Inner {
     doc: Arc<dyn Document>,
     sessions: Sessions,
     jobs: Jobs,
+    /// The live streams open across sessions.
+    streams: live_job::OpenStreams,
 }
 
 impl Studio {
@@ -49,6 +51,7 @@ impl Studio {
                 doc,
                 sessions: Sessions::default(),
                 jobs: Jobs::default(),
+                streams: Default::default(),
             }),
         }
     }
@@ -104,6 +107,10 @@ impl Studio {
 
     pub(crate) fn jobs(&self) -> &Jobs {
         &self.inner.jobs
+    }
+
+    pub(crate) fn streams(&self) -> &live_job::OpenStreams {
+        &self.inner.streams
     }
 
     /// θ of a session that runs no edit (else a 409), with the edit checked from

@@ -28,6 +28,10 @@ pub trait Document: Send + Sync + 'static {
     fn kind(&self) -> ModelKind;
     /// θ's names (procedural parameters, or `z0..` for a latent code).
     fn parameter_names(&self) -> Vec<String>;
+    /// What each procedural parameter means (as the model file says), else nothing.
+    fn parameter_meanings(&self) -> Vec<String>;
+    /// A procedural model's description (as its file says), else nothing.
+    fn description(&self) -> Option<String>;
     /// θ's ranges, when the model has them.
     fn bounds(&self) -> Option<Vec<(f64, f64)>>;
     /// θ as opened.
@@ -99,6 +103,18 @@ impl Document for ModelDocument {
     }
     fn parameter_names(&self) -> Vec<String> {
         with_field!(&self.model, f => f.theta_names())
+    }
+    fn parameter_meanings(&self) -> Vec<String> {
+        match &self.model {
+            Editable::Procedural(f) => f.model.params.iter().map(|p| p.meaning.clone()).collect(),
+            Editable::Neural(_) => Vec::new(),
+        }
+    }
+    fn description(&self) -> Option<String> {
+        match &self.model {
+            Editable::Procedural(f) => Some(f.model.description.clone()).filter(|d| !d.is_empty()),
+            Editable::Neural(_) => None,
+        }
     }
     fn bounds(&self) -> Option<Vec<(f64, f64)>> {
         with_field!(&self.model, f => f.theta_bounds())

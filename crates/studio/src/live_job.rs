@@ -23,7 +23,7 @@ use base64::Engine;
 use idrag_app::AppError;
 use idrag_drag::{ConstraintSpec, EditSpec, Method, SolveOptions, StopReason};
 use serde::Deserialize;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 #[derive(Deserialize)]
@@ -173,30 +173,77 @@ pub(crate) async fn stream(
     Path(id): Path<String>,
 ) -> ApiResult<Sse<impl futures_util::Stream<Item = Result<Event, std::convert::Infallible>>>> {
     let session = st.session(&id)?;
-    let rx = {
+    let (rx, slots) = {
         let s = lock(&session);
-        s.job
+        let rx = s
+            .job
             .as_ref()
             .and_then(|j| j.live.as_ref())
             .map(|c| c.events.subscribe())
-            .ok_or_else(|| ApiError::conflict("no live drag in this session (POST live)"))?
+            .ok_or_else(|| ApiError::conflict("no live drag in this session (POST live)"))?;
+        let limit = |l: idrag_limits::Limit, whose: &str| {
+            ApiError::new(
+                StatusCode::TOO_MANY_REQUESTS,
+                format!(
+                    "{whose} has {} live streams open already, the most it serves: close one (an ended drag's stream closes by itself)",
+                    l.max
+                ),
+            )
+        };
+        let session_slot = s
+            .streams
+            .take(idrag_limits::STUDIO_STREAMS_PER_SESSION.max as usize)
+            .ok_or_else(|| limit(idrag_limits::STUDIO_STREAMS_PER_SESSION, "this session"))?;
+        let studio_slot = st
+            .streams()
+            .take(idrag_limits::STUDIO_STREAMS.max as usize)
+            .ok_or_else(|| limit(idrag_limits::STUDIO_STREAMS, "the studio"))?;
+        (rx, [session_slot, studio_slot])
     };
     // The newest event first (one sent before the page listened), then each change;
     // the stream ends with the job's last event (a late listener gets just that one).
-    let events =
-        futures_util::stream::unfold((rx, true, false), |(mut rx, first, ended)| async move {
+    // The slots go with the stream's state: freed when it ends or its client leaves.
+    let events = futures_util::stream::unfold(
+        (rx, true, false, slots),
+        |(mut rx, first, ended, slots)| async move {
             if ended || (!first && rx.changed().await.is_err()) {
                 return None;
             }
             let ev = rx.borrow_and_update().clone();
             let last = ev.as_ref().is_some_and(|e| e.last);
-            Some((ev, (rx, false, last)))
-        });
+            Some((ev, (rx, false, last, slots)))
+        },
+    );
     use futures_util::StreamExt;
     let events = events.filter_map(|e| async move {
         e.map(|e| Ok(Event::default().event(e.name).data(e.data.as_str())))
     });
     Ok(Sse::new(events).keep_alive(KeepAlive::default()))
+}
+
+/// Live streams open at once, counted (per session and per studio).
+#[derive(Clone, Default)]
+pub(crate) struct OpenStreams(Arc<AtomicUsize>);
+
+/// One open stream's place in an [`OpenStreams`], given back when dropped.
+pub(crate) struct StreamSlot(Arc<AtomicUsize>);
+
+impl OpenStreams {
+    /// A slot, unless `max` streams are open.
+    pub(crate) fn take(&self, max: usize) -> Option<StreamSlot> {
+        self.0
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| {
+                (n < max).then_some(n + 1)
+            })
+            .ok()
+            .map(|_| StreamSlot(self.0.clone()))
+    }
+}
+
+impl Drop for StreamSlot {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::SeqCst);
+    }
 }
 
 struct LiveTask {

@@ -11,6 +11,8 @@
 //!   domain), an `Origin` of another host, a `POST` whose body is not JSON (a
 //!   cross-site form cannot send `application/json` without a CORS preflight, which
 //!   the studio never grants); and it reads request bodies within [`BODY_TIMEOUT`].
+//!   Every answer carries a Content-Security-Policy that lets the page run its own
+//!   script files only.
 //! - Views, meshes, picks and exports share a pool of worker threads ([`blocking`]):
 //!   at most one per core runs, at most [`QUEUE`] wait (503 beyond), and a request
 //!   whose client has gone is cancelled: its queued work never starts, and running
@@ -257,9 +259,26 @@ pub(crate) async fn guard(req: Request<Body>, next: Next) -> Response {
         }
         Ok(Ok(b)) => b,
     };
-    next.run(Request::from_parts(parts, Body::from(bytes)))
-        .await
+    let mut response = next.run(Request::from_parts(parts, Body::from(bytes))).await;
+    let headers = response.headers_mut();
+    headers.insert(
+        header::CONTENT_SECURITY_POLICY,
+        header::HeaderValue::from_static(CONTENT_SECURITY_POLICY),
+    );
+    headers.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        header::HeaderValue::from_static("nosniff"),
+    );
+    response
 }
+
+/// The page runs only its own scripts: no inline script, no `on…=` handler, no
+/// `eval`, no other site. A string that slipped into the page as markup (a model
+/// file's parameter name, say) could not run. `data:` is for the live stream's
+/// base64 meshes, which the page decodes with `fetch`.
+const CONTENT_SECURITY_POLICY: &str = "default-src 'none'; script-src 'self'; style-src 'self'; \
+     img-src 'self' blob: data:; connect-src 'self' data:; base-uri 'none'; form-action 'none'; \
+     frame-ancestors 'none'";
 
 /// The 405 of a route that exists with other methods.
 pub(crate) async fn method_not_allowed(method: Method) -> ApiError {

@@ -45,6 +45,8 @@ pub struct Session {
     /// The last exact mesh the page fetched at the page's resolution: a live drag
     /// from its θ starts from it.
     pub shown: Option<std::sync::Arc<crate::live::ShownMesh>>,
+    /// The live streams open on this session.
+    pub(crate) streams: crate::live_job::OpenStreams,
 }
 
 impl Session {
@@ -56,6 +58,7 @@ impl Session {
             job: None,
             last_used: std::time::Instant::now(),
             shown: None,
+            streams: Default::default(),
         }
     }
 

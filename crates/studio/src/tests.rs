@@ -884,3 +884,61 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
         .json();
     assert_eq!(s["length"], 1, "the cancelled drag left the history alone");
 }
+
+/// Open live streams are bounded per session and per studio, each with a 429 that
+/// names the limit; a stream's slot comes back when its client leaves.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn open_live_streams_are_bounded_per_session_and_per_studio() {
+    let st = studio("circle", &[("radius", 0.3)]);
+    let start = json!({"spec": {
+        "constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.3, 0.0]}]
+    }})
+    .to_string();
+    let stream_status = |id: String| {
+        let st = st.clone();
+        async move {
+            let req = Request::builder()
+                .uri(format!("/api/sessions/{id}/live/stream"))
+                .body(Body::empty())
+                .unwrap();
+            let resp = st.router().oneshot(req).await.unwrap();
+            (resp.status(), resp)
+        }
+    };
+    let per_session = idrag_limits::STUDIO_STREAMS_PER_SESSION.max as usize;
+    let per_studio = idrag_limits::STUDIO_STREAMS.max as usize;
+    let mut held = Vec::new();
+    let mut ids = Vec::new();
+    for _ in 0..per_studio.div_ceil(per_session) + 1 {
+        let id = session(&st).await;
+        let r = call_on(&st, Method::POST, &id, "live", Some(&start)).await;
+        assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
+        ids.push(id);
+    }
+    for id in &ids[..per_studio / per_session] {
+        for _ in 0..per_session {
+            let (status, resp) = stream_status(id.clone()).await;
+            assert_eq!(status, StatusCode::OK);
+            held.push(resp);
+        }
+        let (status, resp) = stream_status(id.clone()).await;
+        assert_eq!(status, StatusCode::TOO_MANY_REQUESTS);
+        let body = to_bytes(resp.into_body(), 1 << 16).await.unwrap();
+        let message = serde_json::from_slice::<Value>(&body).unwrap()["error"].to_string();
+        let want = format!("this session has {per_session} live streams open");
+        assert!(message.contains(&want), "{message}");
+    }
+    let last = ids.last().unwrap().clone();
+    let (status, resp) = stream_status(last.clone()).await;
+    assert_eq!(status, StatusCode::TOO_MANY_REQUESTS);
+    let body = to_bytes(resp.into_body(), 1 << 16).await.unwrap();
+    let want = format!("the studio has {per_studio} live streams open");
+    assert!(String::from_utf8_lossy(&body).contains(&want));
+    // The other calls are answered, and a stream whose client left frees its place.
+    assert_eq!(call(&st, Method::GET, "/api/model", None).await.status, StatusCode::OK);
+    drop(held.pop());
+    assert_eq!(stream_status(last).await.0, StatusCode::OK);
+    for id in &ids {
+        call_on(&st, Method::DELETE, id, "job", None).await;
+    }
+}

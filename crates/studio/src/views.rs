@@ -15,6 +15,8 @@ pub(crate) struct ModelInfo {
     /// Where the model came from: `checkpoints/tables, shape 3`, `flower`.
     title: String,
     describe: String,
+    /// A procedural model's description, from its file.
+    description: Option<String>,
     dim: usize,
     kind: ModelKind,
     parameter_names: Vec<String>,
@@ -30,6 +32,7 @@ impl ModelInfo {
         ModelInfo {
             title: d.title(),
             describe: d.describe(),
+            description: d.description(),
             dim: d.dim(),
             kind: d.kind(),
             parameter_names: d.parameter_names(),
@@ -91,6 +94,7 @@ pub(crate) struct ParameterRow {
     opened: f64,
     min: Option<f64>,
     max: Option<f64>,
+    meaning: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -125,11 +129,13 @@ pub(crate) fn state_view(doc: &dyn Document, id: &str, s: &Session) -> StateView
     let theta = s.theta().to_vec();
     let procedural = doc.kind() == ModelKind::Procedural;
     let bounds = doc.bounds();
+    let meanings = doc.parameter_meanings();
     let parameters = if procedural {
         doc.parameter_names()
             .into_iter()
             .enumerate()
             .map(|(i, name)| ParameterRow {
+                meaning: meanings.get(i).filter(|m| !m.is_empty()).cloned(),
                 name,
                 value: theta[i],
                 opened: s.theta0[i],
