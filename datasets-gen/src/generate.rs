@@ -43,7 +43,14 @@ impl Default for GenerateOptions {
 /// Called after each shape: (done, total, name, skipped because already complete).
 pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, &str, bool);
 
-fn prepare(opts: &GenerateOptions, dim: u8, total: usize) -> Result<Manifest, GenerateError> {
+/// The manifest a run writes into `opts.out`: the one there when it is a run of the
+/// same settings drawing from the same `family` (a resume), else a new one.
+fn prepare(
+    opts: &GenerateOptions,
+    dim: u8,
+    total: usize,
+    family: &str,
+) -> Result<Manifest, GenerateError> {
     let limit = |l: idrag_limits::Limit, what: &str, v: usize| {
         l.check(what, v)
             .map_err(|e| GenerateError::Invalid(e.to_string()))
@@ -75,6 +82,21 @@ fn prepare(opts: &GenerateOptions, dim: u8, total: usize) -> Result<Manifest, Ge
                 ),
             ));
         }
+        // Manifests written before the family was recorded: their shapes' families.
+        let theirs = m.family.clone().or_else(|| {
+            m.shapes
+                .iter()
+                .find(|e| e.family != family)
+                .map(|e| e.family.clone())
+        });
+        if let Some(theirs) = theirs.filter(|t| t != family) {
+            return Err(GenerateError::manifest(
+                &opts.out.join("manifest.json"),
+                format!(
+                    "the directory holds shapes of `{theirs}`, not `{family}`; use another --out"
+                ),
+            ));
+        }
         if m.dim != dim || m.samples_per_shape != opts.samples || m.seed != opts.seed {
             return Err(GenerateError::manifest(
                 &opts.out.join("manifest.json"),
@@ -88,6 +110,7 @@ fn prepare(opts: &GenerateOptions, dim: u8, total: usize) -> Result<Manifest, Ge
         return Ok(m);
     }
     let mut m = Manifest::new(dim, opts.samples, opts.seed, &opts.command);
+    m.family = Some(family.to_string());
     m.shard = shard;
     m.total = shard.map(|_| total);
     Ok(m)
@@ -165,13 +188,21 @@ pub fn generate_family(
     idrag_limits::GEN_COUNT
         .check("--count", count)
         .map_err(|e| GenerateError::Invalid(e.to_string()))?;
-    let mut manifest = prepare(opts, model.dim, count)?;
+    let mut manifest = prepare(opts, model.dim, count, &model.name)?;
     let builtin =
         idrag_shape::families::builtin(&model.name).is_ok_and(|b| b.to_json() == model.to_json());
-    if !builtin {
-        manifest.model =
-            Some(serde_json::from_str(&model.to_json()).expect("a model's JSON parses"));
+    let json = (!builtin)
+        .then(|| serde_json::from_str(&model.to_json()).expect("a model's JSON parses"));
+    if !manifest.shapes.is_empty() && manifest.model != json {
+        return Err(GenerateError::manifest(
+            &opts.out.join("manifest.json"),
+            format!(
+                "the directory holds shapes of another `{}` model (a different model file, or the built-in one); use another --out",
+                model.name
+            ),
+        ));
     }
+    manifest.model = json;
     let part = opts.shard.range(count);
     let (first, todo) = (part.start, part.len());
     for i in part {
@@ -202,6 +233,8 @@ pub fn generate_family(
         )?;
         progress(i + 1 - first, todo, &name, false);
     }
+    // Also when the part is empty or every shape was there: an empty part merges.
+    manifest.save(&opts.out)?;
     Ok(manifest)
 }
 
@@ -243,7 +276,7 @@ pub fn generate_fonts(
         .iter()
         .map(|f| load_glyph(f, ch))
         .collect::<Result<_, _>>()?;
-    let mut manifest = prepare(opts, 2, files.len())?;
+    let mut manifest = prepare(opts, 2, files.len(), "font")?;
     let part = opts.shard.range(files.len());
     let (first, todo) = (part.start, part.len());
     for (i, (file, outline)) in files.iter().zip(&outlines).enumerate() {
@@ -273,6 +306,8 @@ pub fn generate_fonts(
         )?;
         progress(i + 1 - first, todo, &name, false);
     }
+    // Also when the part is empty or every shape was there: an empty part merges.
+    manifest.save(&opts.out)?;
     Ok(manifest)
 }
 
@@ -321,7 +356,7 @@ pub fn generate_meshes(
             .map_err(|e| GenerateError::Invalid(format!("`{}`: {e}", f.display())))?;
         meshes.push((m, t));
     }
-    let mut manifest = prepare(opts, 3, files.len())?;
+    let mut manifest = prepare(opts, 3, files.len(), "mesh")?;
     let (first, todo) = (part.start, part.len());
     for (k, (file, (mesh, t))) in files[part].iter().zip(meshes).enumerate() {
         let i = first + k;
@@ -347,5 +382,7 @@ pub fn generate_meshes(
         )?;
         progress(i + 1 - first, todo, &name, false);
     }
+    // Also when the part is empty or every shape was there: an empty part merges.
+    manifest.save(&opts.out)?;
     Ok(manifest)
 }

@@ -185,6 +185,115 @@ fn a_decoder_trains_on_wgpu_as_on_flex() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
+/// Issue 38, items 5–7: an empty part is a part that merges; a rerun into another
+/// family's dataset is refused by name; `gen merge` checks every file's content (not
+/// only a recorded checksum) and a refusal leaves the target as it was.
+#[test]
+fn gen_parts_always_merge_and_a_merge_checks_every_file() {
+    let out = tmp("shards-hostile");
+    let gen_args = |family: &str, count: &str, shard: &str, dir: &Path| {
+        vec![
+            "gen".to_string(),
+            family.into(),
+            "--count".into(),
+            count.into(),
+            "--samples".into(),
+            "1000".into(),
+            "--resolution".into(),
+            "32".into(),
+            "--shard".into(),
+            shard.into(),
+            "--out".into(),
+            s(dir).into(),
+        ]
+    };
+    let run = |args: Vec<String>| ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let refused = |args: Vec<String>| fails(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    // Item 5: 2 shapes in 3 parts; the last part is empty, and mergeable.
+    let q: Vec<PathBuf> = (0..3).map(|i| out.join(format!("q{i}"))).collect();
+    for (i, dir) in q.iter().enumerate() {
+        run(gen_args("glyph", "2", &format!("{i}/3"), dir));
+    }
+    assert!(Manifest::load(&q[2]).unwrap().shapes.is_empty());
+    let merge = |parts: &[&PathBuf], to: &Path| {
+        let mut args = vec!["gen".to_string(), "merge".into()];
+        args.extend(parts.iter().map(|p| s(p).to_string()));
+        args.extend(["--out".into(), s(to).into()]);
+        args
+    };
+    run(merge(&[&q[0], &q[1], &q[2]], &out.join("q")));
+    assert_eq!(Manifest::load(&out.join("q")).unwrap().shapes.len(), 2);
+
+    // Item 6: a vase run into a table dataset.
+    let mix = out.join("mix");
+    run(gen_args("table", "1", "0/1", &mix));
+    let err = refused(gen_args("vase", "1", "0/1", &mix));
+    assert!(err.contains("shapes of `table`, not `vase`"), "{err}");
+    assert_eq!(Manifest::load(&mix).unwrap().shapes.len(), 1);
+
+    // Item 7: parts whose checksums were removed from their manifests.
+    let p: Vec<PathBuf> = (0..2).map(|i| out.join(format!("p{i}"))).collect();
+    for (i, dir) in p.iter().enumerate() {
+        run(gen_args("glyph", "4", &format!("{i}/2"), dir));
+    }
+    let edit_manifest = |dir: &Path, f: &dyn Fn(&mut serde_json::Value)| {
+        let path = dir.join("manifest.json");
+        let mut m = json(&std::fs::read_to_string(&path).unwrap());
+        for e in m["shapes"].as_array_mut().unwrap() {
+            e.as_object_mut().unwrap().remove("crc32");
+        }
+        f(&mut m);
+        std::fs::write(&path, m.to_string()).unwrap();
+    };
+    let first_file = Manifest::load(&p[1]).unwrap().shapes[0].file.clone();
+    let sample_file = p[1].join(&first_file);
+    let original = std::fs::read(&sample_file).unwrap();
+    // The sample file altered: an outside sample moved inside.
+    let mut arrays = idrag_dataset::read_npz(&sample_file).unwrap();
+    let pos = arrays.get_mut("pos").unwrap();
+    let w = pos.shape[1];
+    pos.data[w - 1] = -0.25;
+    let neg = arrays["neg"].clone();
+    idrag_dataset::write_npz(&sample_file, &[("pos", &arrays["pos"]), ("neg", &neg)]).unwrap();
+    edit_manifest(&p[1], &|_| {});
+    let target = out.join("p");
+    let err = refused(merge(&[&p[0], &p[1]], &target));
+    assert!(err.contains(&first_file) && err.contains("row 0 of `pos`"), "{err}");
+    assert!(!target.exists(), "a refused merge made its target");
+    // The file as made, but the manifest's count of outside samples off by one.
+    std::fs::write(&sample_file, &original).unwrap();
+    edit_manifest(&p[1], &|m| {
+        let e = &mut m["shapes"][0];
+        e["pos"] = (e["pos"].as_u64().unwrap() - 1).into();
+    });
+    let err = refused(merge(&[&p[0], &p[1]], &target));
+    assert!(err.contains("the manifest lists"), "{err}");
+    edit_manifest(&p[1], &|m| {
+        let e = &mut m["shapes"][0];
+        e["pos"] = (e["pos"].as_u64().unwrap() + 1).into();
+    });
+    // A clash with another file in the target: refused before anything is copied.
+    let last = Manifest::load(&p[1]).unwrap().shapes[1].file.clone();
+    std::fs::create_dir_all(&target).unwrap();
+    std::fs::write(target.join(&last), b"someone else's").unwrap();
+    let err = refused(merge(&[&p[0], &p[1]], &target));
+    assert!(err.contains("is not the part's file"), "{err}");
+    let left: Vec<_> = std::fs::read_dir(&target).unwrap().collect();
+    assert_eq!(left.len(), 1, "the refused merge wrote into its target");
+    std::fs::remove_file(target.join(&last)).unwrap();
+    // Checked, the parts merge, and the merged manifest records every checksum.
+    run(merge(&[&p[0], &p[1]], &target));
+    let merged = Manifest::load(&target).unwrap();
+    assert_eq!(merged.shapes.len(), 4);
+    for e in &merged.shapes {
+        assert_eq!(
+            e.crc32,
+            Some(idrag_files::file_checksum(&target.join(&e.file)).unwrap())
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 /// A dataset made in parts and merged is, file for file and byte for byte, the
 /// dataset one run writes; `eval --shard` scores disjoint parts of the shapes.
 #[test]

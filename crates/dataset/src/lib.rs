@@ -14,7 +14,7 @@ mod npz;
 mod shard;
 
 pub use manifest::{FORMAT, Manifest, Normalisation, ShapeEntry};
-pub use npz::{Array, read_npz, write_npz};
+pub use npz::{Array, read_npz, read_npz_bytes, write_npz};
 pub use shard::{Shard, merge};
 
 use std::path::{Path, PathBuf};

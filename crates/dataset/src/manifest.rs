@@ -74,6 +74,11 @@ pub struct Manifest {
     /// The generator's command, for the record.
     #[serde(default)]
     pub command: String,
+    /// What the run draws its shapes from: a family (`table`), a model file's model,
+    /// `font` or `mesh`; a rerun into the directory must draw from the same
+    /// (manifests written before the field have none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub family: Option<String>,
     /// The model file the shapes were drawn from, when it is not a built-in model
     /// (`gen model --model FILE.json`): what `eval` needs for the true shapes.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -97,6 +102,7 @@ impl Manifest {
             samples_per_shape,
             seed,
             command: command.into(),
+            family: None,
             model: None,
             shard: None,
             total: None,
@@ -170,14 +176,61 @@ impl Manifest {
         if let Some(want) = entry.crc32
             && sum != want
         {
-            return Err(DatasetError::Npz {
-                path,
-                message: format!(
-                    "corrupt: its checksum {sum:08x} is not the manifest's {want:08x} (regenerate it: rerun the `gen` command, which replaces corrupt files)"
-                ),
-            });
+            return Err(corrupt(path, sum, want));
         }
         Ok(path)
+    }
+
+    /// The sample file of `entry` read whole and checked against its entry: its
+    /// checksum when one is recorded, and its content in any case: arrays `pos` and
+    /// `neg` of rows `(x, sdf)` with `dim + 1` finite values, as many rows as the
+    /// entry lists, each on the side of the surface its array names. Returns the
+    /// file's bytes and checksum.
+    pub fn verified_file(
+        &self,
+        dir: &Path,
+        entry: &ShapeEntry,
+    ) -> Result<(Vec<u8>, u32), DatasetError> {
+        let path = dir.join(&entry.file);
+        let bytes = idrag_files::read_file(&path).map_err(|e| DatasetError::io(&path, e))?;
+        let sum = idrag_files::checksum(&bytes);
+        if let Some(want) = entry.crc32
+            && sum != want
+        {
+            return Err(corrupt(path, sum, want));
+        }
+        let bad = |message: String| DatasetError::Npz {
+            path: path.clone(),
+            message,
+        };
+        let arrays = crate::read_npz_bytes(&path, &bytes)?;
+        let width = self.dim as usize + 1;
+        for (name, rows, side) in [("pos", entry.pos, 1.0f32), ("neg", entry.neg, -1.0)] {
+            let a = arrays
+                .get(name)
+                .ok_or_else(|| bad(format!("has no `{name}` array")))?;
+            if a.shape.len() != 2 || a.shape[1] != width {
+                return Err(bad(format!(
+                    "`{name}` has shape {:?}; a {}D dataset has rows of {width}",
+                    a.shape, self.dim
+                )));
+            }
+            if a.shape[0] != rows {
+                return Err(bad(format!(
+                    "`{name}` holds {} rows; the manifest lists {rows} for `{}`",
+                    a.shape[0], entry.name
+                )));
+            }
+            if let Some(r) = a.rows().position(|r| {
+                !r.iter().all(|v| v.is_finite()) || r[width - 1] * side < 0.0
+            }) {
+                return Err(bad(format!(
+                    "row {r} of `{name}` is not a finite sample {} the surface",
+                    if side > 0.0 { "outside" } else { "inside" }
+                )));
+            }
+        }
+        Ok((bytes, sum))
     }
 
     /// Writes `DIR/manifest.json` atomically.
@@ -189,5 +242,14 @@ impl Manifest {
 
     pub fn find(&self, name: &str) -> Option<&ShapeEntry> {
         self.shapes.iter().find(|s| s.name == name)
+    }
+}
+
+fn corrupt(path: std::path::PathBuf, sum: u32, want: u32) -> DatasetError {
+    DatasetError::Npz {
+        path,
+        message: format!(
+            "corrupt: its checksum {sum:08x} is not the manifest's {want:08x} (regenerate it: rerun the `gen` command, which replaces corrupt files)"
+        ),
     }
 }

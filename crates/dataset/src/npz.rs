@@ -167,6 +167,18 @@ fn parse_npy(bytes: &[u8], what: &str) -> Result<Array, String> {
 pub fn read_npz(path: &Path) -> Result<BTreeMap<String, Array>, DatasetError> {
     idrag_files::regular_file(path).map_err(|e| DatasetError::io(path, e))?;
     let file = std::fs::File::open(path).map_err(|e| DatasetError::io(path, e))?;
+    parse_npz(path, file)
+}
+
+/// The float arrays of an `.npz` file read already (`path` names it in errors).
+pub fn read_npz_bytes(path: &Path, bytes: &[u8]) -> Result<BTreeMap<String, Array>, DatasetError> {
+    parse_npz(path, std::io::Cursor::new(bytes))
+}
+
+fn parse_npz(
+    path: &Path,
+    file: impl std::io::Read + std::io::Seek,
+) -> Result<BTreeMap<String, Array>, DatasetError> {
     let bad = |message: String| DatasetError::Npz {
         path: path.into(),
         message,

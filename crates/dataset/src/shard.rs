@@ -2,7 +2,7 @@
 //! ranges of shape indices (a job array's task), and [`merge`] joins the parts into
 //! the dataset one run would have written, file for file and byte for byte.
 
-use crate::{DatasetError, Manifest};
+use crate::{DatasetError, Manifest, ShapeEntry};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
@@ -60,9 +60,11 @@ impl FromStr for Shard {
 }
 
 /// Joins datasets made with `--shard I/N` for every I of one N into `out`: their
-/// settings must agree, every part must be there once and complete, and each sample
-/// file must match its checksum. `out` must not hold a dataset; nothing in it is
-/// replaced.
+/// settings must agree, every part must be there once and complete (an empty part
+/// is a part), and each sample file is checked against its content
+/// ([`Manifest::verified_file`]). `out` must not hold a dataset; nothing in it is
+/// replaced, and a refusal leaves it as it was. The merged manifest records every
+/// file's checksum.
 pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
     let invalid = |m: String| DatasetError::Invalid(m);
     let mut loaded: Vec<(PathBuf, Manifest)> = parts
@@ -103,7 +105,11 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
         {
             return Err(differs("dimension, samples per shape or seed"));
         }
-        if m.command != first.command || m.model != first.model || m.total != first.total {
+        if m.command != first.command
+            || m.family != first.family
+            || m.model != first.model
+            || m.total != first.total
+        {
             return Err(differs("the command that made them"));
         }
     }
@@ -153,38 +159,67 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
         first.seed,
         &first.command,
     );
+    merged.family = first.family.clone();
     merged.model = first.model.clone();
-    std::fs::create_dir_all(out).map_err(|e| DatasetError::io(out, e))?;
-    // Check every file before writing one.
+    // Every file is read and checked against its content before one is written, and
+    // none may clash with a different file in `out`: a refusal leaves `out` as it was.
     let mut files = Vec::new();
     for (dir, m) in &loaded {
         for e in &m.shapes {
-            let from = Manifest::checked_file(dir, e)?;
             if merged.find(&e.name).is_some() {
                 return Err(invalid(format!(
                     "merge: the shape `{}` is in two parts",
                     e.name
                 )));
             }
-            merged.shapes.push(e.clone());
-            files.push((from, out.join(&e.file)));
-        }
-    }
-    for (from, to) in &files {
-        let bytes = idrag_files::read_file(from).map_err(|e| DatasetError::io(from, e))?;
-        if to.exists() {
+            let (_, sum) = m.verified_file(dir, e)?;
+            let to = out.join(&e.file);
             // Left by an interrupted merge of these parts, or someone else's file.
-            if idrag_files::read_file(to).is_ok_and(|b| b == bytes) {
-                continue;
+            let there = to.exists();
+            if there && idrag_files::file_checksum(&to).ok() != Some(sum) {
+                return Err(invalid(format!(
+                    "merge: `{}` exists and is not the part's file; merge into a new directory",
+                    to.display()
+                )));
             }
-            return Err(invalid(format!(
-                "merge: `{}` exists and is not the part's file; merge into a new directory",
-                to.display()
-            )));
+            merged.shapes.push(ShapeEntry {
+                crc32: Some(sum),
+                ..e.clone()
+            });
+            if !there {
+                files.push((dir.join(&e.file), to, sum));
+            }
         }
-        idrag_files::write_new(to, &bytes).map_err(|e| DatasetError::io(to, e))?;
     }
-    merged.save(out)?;
+    // The copies go to a staging directory in `out` (swept if this process dies),
+    // then are renamed into place, the manifest last.
+    std::fs::create_dir_all(out).map_err(|e| DatasetError::io(out, e))?;
+    let staging = out.join(format!(".merge{}{}", idrag_files::TEMP_MARK, std::process::id()));
+    let staged = (|| {
+        std::fs::create_dir_all(&staging).map_err(|e| DatasetError::io(&staging, e))?;
+        for (from, to, sum) in &files {
+            let bytes = idrag_files::read_file(from).map_err(|e| DatasetError::io(from, e))?;
+            if idrag_files::checksum(&bytes) != *sum {
+                return Err(invalid(format!(
+                    "merge: `{}` changed while the parts were merged",
+                    from.display()
+                )));
+            }
+            let name = to.file_name().expect("a plain file name");
+            idrag_files::write_new(&staging.join(name), &bytes)
+                .map_err(|e| DatasetError::io(to, e))?;
+        }
+        Ok(())
+    })();
+    let placed = staged.and_then(|()| {
+        for (_, to, _) in &files {
+            let name = to.file_name().expect("a plain file name");
+            std::fs::rename(staging.join(name), to).map_err(|e| DatasetError::io(to, e))?;
+        }
+        merged.save(out)
+    });
+    let _ = std::fs::remove_dir_all(&staging);
+    placed?;
     Ok(merged)
 }
 
