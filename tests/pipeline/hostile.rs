@@ -1473,6 +1473,49 @@ fn the_studio_answers_only_its_own_page_and_drops_abandoned_work() {
     assert_eq!(status, 200);
 }
 
+/// Issue 38, item 8: on the shipped tables, a drag of the top 3 units up (or 1e6)
+/// claimed success with the latent moved by 2.6; targets outside the decoder's
+/// domain are refused, and an edit inside it that carries the latent far from the
+/// training codes says so (a short one does not).
+#[test]
+fn decoder_drags_outside_the_domain_are_refused_and_far_latents_noted() {
+    let d = tmp("hostile4-domain");
+    std::fs::create_dir_all(&d).unwrap();
+    let model = ["--model", "checkpoints/tables", "--shape", "3"];
+    let drag = |name: &str, up: f64| {
+        write(
+            &d,
+            name,
+            &format!(
+                r#"{{"constraints": [{{"kind": "drag", "source": [0.0, 0.32, 0.0], "target": [0.0, {}, 0.0], "terms": {{"curvature": 0.01}}}}]}}"#,
+                0.32 + up
+            ),
+        )
+    };
+    for (name, up) in [("far.json", 3.0), ("farther.json", 1e6)] {
+        let spec = drag(name, up);
+        let out = d.join(name).with_extension("out");
+        let err = fails(&edit_args(&model, &spec, s(&out)));
+        assert!(
+            err.contains("constraints[0].target") && err.contains("outside the model's domain"),
+            "{err}"
+        );
+        assert!(!out.exists());
+    }
+    let notes = |name: &str, up: f64| {
+        let spec = drag(name, up);
+        let out = d.join(name).with_extension("out");
+        ok(&edit_args(&model, &spec, s(&out)));
+        let report = json(&std::fs::read_to_string(out.join("report.json")).unwrap());
+        report["notes"].to_string()
+    };
+    let long = notes("long.json", 0.4);
+    assert!(long.contains("spreads from the training codes' mean"), "{long}");
+    let short = notes("short.json", 0.05);
+    assert!(!short.contains("training codes"), "{short}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
 /// Issue 38, item 3: 64 streams of a finished drag each end after its last event
 /// (they stayed open and kept the studio from answering), and streams of a running
 /// drag are bounded with a 429 while the studio goes on answering.

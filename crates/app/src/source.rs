@@ -219,7 +219,11 @@ fn open_checkpoint(source: &ModelSource, run: &Path) -> Result<Editable> {
     };
     let plain = ck.decoder.to_plain();
     let net = Arc::new(idrag_model::DecoderNet::from_plain(&plain));
-    let field = NeuralField::new(plain, code.iter().map(|&v| v as f64).collect());
+    let mut field = NeuralField::new(plain, code.iter().map(|&v| v as f64).collect());
+    let training: Vec<Vec<f64>> = (0..ck.latents.len())
+        .map(|i| ck.code(i).map(|c| c.iter().map(|&v| v as f64).collect()))
+        .collect::<std::result::Result<_, _>>()?;
+    field.spread = idrag_field::CodeSpread::of(&training);
     Ok(Editable::Neural(Box::new(Neural {
         field,
         net,

@@ -18,6 +18,17 @@ pub enum Kind {
     Floating,
 }
 
+impl Kind {
+    /// As the edit file spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Drag => "drag",
+            Kind::Pin => "pin",
+            Kind::Floating => "floating",
+        }
+    }
+}
+
 /// Term weights of one constraint (0 = absent).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Terms {
@@ -67,6 +78,21 @@ fn check_point(p: &[f64], dim: usize, name: &str) -> Result<(), DragError> {
         });
     }
     Ok(())
+}
+
+/// Refuses a point outside the field's domain `[-half, half]^dim` (a decoder knows no
+/// shape there: a target outside drags it into what it never saw).
+pub(crate) fn check_in_domain(p: &[f64], half: f64, name: &str) -> Result<(), DragError> {
+    if p.iter().all(|v| v.abs() <= half) {
+        return Ok(());
+    }
+    Err(DragError::Constraint {
+        at: name.into(),
+        message: format!(
+            "{p:?} is outside the model's domain [-{half}, {half}]^{}, where the decoder was trained: it knows no shape there; keep the point within it",
+            p.len()
+        ),
+    })
 }
 
 /// The largest term weight: the energy's gradients hold the weight times squared
@@ -268,6 +294,12 @@ pub fn resolve<F: Field>(
         check_point(point, dim, &at(pname))?;
         if let Some(t) = target {
             check_point(t, dim, &at("target"))?;
+        }
+        if let Some(half) = field.domain() {
+            check_in_domain(point, half, &at(pname))?;
+            if let Some(t) = target {
+                check_in_domain(t, half, &at("target"))?;
+            }
         }
         if let Some(d) = dir {
             check_point(d, dim, &at("direction"))?;

@@ -195,8 +195,29 @@ pub fn solve<F: EditField>(
 /// interactive editor refuses a bad edit with this before starting a solve.
 pub fn check<F: Field>(field: &F, spec: &EditSpec) -> Result<(), DragError> {
     resolve(field, spec)?;
-    frozen_mask(&field.theta_names(), &spec.freeze)?;
+    movable_mask(&field.theta_names(), &spec.freeze)?;
     check_solver(&spec.solver)
+}
+
+/// [`frozen_mask`], refused when it leaves nothing free: with every parameter
+/// frozen no constraint can move the shape (a floating point alone only slides
+/// along it), so such an edit could only report what it started from.
+fn movable_mask(names: &[String], freeze: &[String]) -> Result<Vec<bool>, DragError> {
+    let frozen = frozen_mask(names, freeze)?;
+    if frozen.iter().all(|f| *f) {
+        return Err(DragError::Constraint {
+            at: "freeze".into(),
+            message: if names.is_empty() {
+                "the model has no parameters, so no edit can change it".into()
+            } else {
+                format!(
+                    "freezes every parameter ({}), so nothing can move",
+                    names.join(", ")
+                )
+            },
+        });
+    }
+    Ok(frozen)
 }
 
 fn check_solver(s: &SolverSpec) -> Result<(), DragError> {
@@ -384,6 +405,10 @@ pub struct Solver<'a> {
     dim: usize,
     names: Vec<String>,
     bounds: Option<Vec<(f64, f64)>>,
+    /// The field's domain ([`Field::domain`]): retargets stay within it.
+    domain: Option<f64>,
+    /// The θ the field knows ([`Field::theta_spread`]), for the report's note.
+    spread: Option<idrag_field::CodeSpread>,
     frozen: Vec<bool>,
     freeze: Vec<String>,
     theta0: Vec<f64>,
@@ -431,20 +456,7 @@ impl<'a> Solver<'a> {
         check_solver(&spec)?;
         let mut engine = field.energy_path(&constraints, &spec, baseline)?;
         let names = field.theta_names();
-        let frozen = frozen_mask(&names, &freeze)?;
-        if frozen.iter().all(|f| *f) && !constraints.iter().any(|c| c.kind == Kind::Floating) {
-            return Err(DragError::Constraint {
-                at: "freeze".into(),
-                message: if names.is_empty() {
-                    "the model has no parameters, so no edit can change it".into()
-                } else {
-                    format!(
-                        "freezes every parameter ({}), so nothing can move",
-                        names.join(", ")
-                    )
-                },
-            });
-        }
+        let frozen = movable_mask(&names, &freeze)?;
         let theta0 = field.theta0();
         let before = engine.evaluate(At {
             constraints: &constraints,
@@ -474,6 +486,8 @@ impl<'a> Solver<'a> {
             dim: field.dim(),
             names,
             bounds: field.theta_bounds(),
+            domain: field.domain(),
+            spread: field.theta_spread().cloned(),
             frozen,
             freeze,
             theta: theta0.clone(),
@@ -604,6 +618,9 @@ impl<'a> Solver<'a> {
                     at,
                     message: "is not a drag: its target cannot move".into(),
                 });
+            }
+            if let Some(half) = self.domain {
+                crate::constraint::check_in_domain(t, half, &at)?;
             }
         }
         for (c, t) in self.constraints.iter_mut().zip(targets) {
@@ -954,6 +971,16 @@ impl<'a> Solver<'a> {
             &reports,
         );
         self.notes.extend(in_the_way);
+        self.notes.extend(constraints_off(&reports));
+        if let Some(s) = &self.spread {
+            let d = s.distance(&self.theta);
+            if d > FAR_FROM_TRAINING * s.farthest.max(1.0) {
+                self.notes.push(format!(
+                    "the latent code ends {d:.1} spreads from the training codes' mean (the farthest training code is {:.1}): a shape the decoder never learned, which may look nothing like its training shapes; a shorter drag, or pins on what should stay, keep it closer",
+                    s.farthest
+                ));
+            }
+        }
         let report = Report {
             field: self.describe,
             baseline: self.baseline,
@@ -987,6 +1014,41 @@ impl<'a> Solver<'a> {
 
 /// A drag or pin residual above this, with a parameter on a bound, is worth a note.
 const RESIDUAL_NOTED: f64 = 1e-4;
+
+/// A latent code this many times farther from the training codes' mean than the
+/// farthest of them (in [`idrag_field::CodeSpread::distance`]) is noted.
+const FAR_FROM_TRAINING: f64 = 1.5;
+
+/// One note naming the drags and pins that end off the surface, worst first, and by
+/// how much: constraints that contradict each other (one source to two targets, a
+/// drag and a pin at one point) or ask for a shape the model cannot take end with a
+/// least-squares compromise, and the report says so.
+fn constraints_off(reports: &[ConstraintReport]) -> Option<String> {
+    const LISTED: usize = 8;
+    let mut off: Vec<(usize, &ConstraintReport)> = reports
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.kind != Kind::Floating && c.residual > RESIDUAL_NOTED)
+        .collect();
+    if off.is_empty() {
+        return None;
+    }
+    off.sort_by(|a, b| b.1.residual.total_cmp(&a.1.residual));
+    let mut list: Vec<String> = off
+        .iter()
+        .take(LISTED)
+        .map(|(i, c)| format!("constraints[{i}] ({}) by {:.2e}", c.kind.name(), c.residual))
+        .collect();
+    if off.len() > LISTED {
+        list.push(format!("and {} more", off.len() - LISTED));
+    }
+    Some(format!(
+        "{} of {} constraints end off the surface: {}; the model cannot meet them all (they contradict each other, or ask for a shape beyond it), so this is the least-squares compromise",
+        off.len(),
+        reports.len(),
+        list.join(", ")
+    ))
+}
 
 /// A note for each free parameter that ends on a bound of its range while a drag or
 /// pin stays off the surface: the edit asks for a shape outside the model's range.

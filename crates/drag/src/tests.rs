@@ -230,6 +230,31 @@ fn a_floating_curvature_constraint_keeps_its_curvature() {
     assert!(fl.final_position.is_some());
 }
 
+/// A point of a 2D field's zero set on the line `y`: walk along x from the origin
+/// until f changes sign, then bisect.
+fn surface_point(f: &impl Field, y: f64) -> [f64; 2] {
+    let th = f.theta0();
+    let mut a = 0.0;
+    let (mut lo, mut hi) = (0.0, 0.0);
+    while a < 1.0 {
+        if f.value(&th, &[a, y]).signum() != f.value(&th, &[a + 0.01, y]).signum() {
+            (lo, hi) = (a, a + 0.01);
+            break;
+        }
+        a += 0.01;
+    }
+    assert!(hi > 0.0, "the random decoder has no zero crossing on the test line");
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if f.value(&th, &[lo, y]).signum() == f.value(&th, &[mid, y]).signum() {
+            lo = mid
+        } else {
+            hi = mid
+        }
+    }
+    [0.5 * (lo + hi), y]
+}
+
 #[test]
 fn an_edit_on_a_decoder_lowers_the_energy_and_moves_the_surface() {
     let cfg = idrag_model::DecoderConfig::new(2)
@@ -238,30 +263,8 @@ fn an_edit_on_a_decoder_lowers_the_energy_and_moves_the_surface() {
         .with_latent(4);
     let dec = cfg.init(&burn::tensor::Device::flex(), 3);
     let f = NeuralField::new(dec.to_plain(), vec![0.2, -0.1, 0.3, 0.05]);
-    // A surface point: walk along x from the origin until f changes sign, then project.
     let th = f.theta0();
-    let mut a = 0.0;
-    let (mut lo, mut hi) = (0.0, 0.0);
-    while a < 1.0 {
-        if f.value(&th, &[a, 0.1]).signum() != f.value(&th, &[a + 0.01, 0.1]).signum() {
-            (lo, hi) = (a, a + 0.01);
-            break;
-        }
-        a += 0.01;
-    }
-    assert!(
-        hi > 0.0,
-        "the random decoder has no zero crossing on the test line"
-    );
-    for _ in 0..60 {
-        let mid = 0.5 * (lo + hi);
-        if f.value(&th, &[lo, 0.1]).signum() == f.value(&th, &[mid, 0.1]).signum() {
-            lo = mid
-        } else {
-            hi = mid
-        }
-    }
-    let p = [0.5 * (lo + hi), 0.1];
+    let p = surface_point(&f, 0.1);
     let spec = format!(
         r#"{{"constraints": [{{"kind": "drag", "source": [{}, {}], "target": [{}, {}], "terms": {{"curvature": 0.01}}}}],
             "solver": {{"iterations": 300, "learning_rate": 0.01}}}}"#,
@@ -1155,4 +1158,118 @@ fn issue_example_moves_the_circle_and_balances_its_constraints() {
         (floating.curvature_after[0] - floating.curvature_before[0]).abs() < 1e-4,
         "{floating:?}"
     );
+}
+
+/// Issue 38, item 9: with every parameter frozen nothing can move, with or without
+/// a floating point (which ran 242 iterations and reported `Converged`); both are
+/// refused the same way, by `check` as by `solve`.
+#[test]
+fn an_edit_that_cannot_move_is_refused_with_or_without_a_floating_point() {
+    let f = field("circle", &[("radius", 0.3)]);
+    let drag = r#"{"kind": "drag", "source": [0.3, 0.0], "target": [0.35, 0.0]}"#;
+    let floating = r#"{"kind": "floating", "point": [0.0, 0.3], "terms": {"curvature": 0.01}}"#;
+    let mut messages = Vec::new();
+    for constraints in [drag.to_string(), format!("{drag}, {floating}")] {
+        let spec = EditSpec::from_json(&format!(
+            r#"{{"constraints": [{constraints}], "freeze": ["radius", "cx", "cy"]}}"#
+        ))
+        .unwrap();
+        let solved = solve(&f, &spec, SolveOptions::default()).unwrap_err().to_string();
+        let checked = check(&f, &spec).unwrap_err().to_string();
+        assert_eq!(solved, checked);
+        assert!(solved.contains("freezes every parameter"), "{solved}");
+        messages.push(solved);
+    }
+    assert_eq!(messages[0], messages[1]);
+}
+
+/// Issue 38, item 10: constraints that cannot all hold end in a least-squares
+/// compromise, and the report says which stay off and by how much.
+#[test]
+fn contradicting_constraints_are_noted_with_how_far_each_stays_off() {
+    let f = field("circle", &[("radius", 0.3)]);
+    let solved = |constraints: &str| {
+        let spec = format!(r#"{{"constraints": [{constraints}], "freeze": ["cx", "cy"]}}"#);
+        edit(&f, &spec, false)
+    };
+    let off = |e: &EditResult| {
+        e.report
+            .notes
+            .iter()
+            .find(|n| n.contains("end off the surface"))
+            .cloned()
+            .unwrap_or_default()
+    };
+    // One source to two targets: the radius settles between them.
+    let e = solved(
+        r#"{"kind": "drag", "source": [0.3, 0.0], "target": [0.36, 0.0]},
+           {"kind": "drag", "source": [0.3, 0.0], "target": [0.4, 0.0]}"#,
+    );
+    let note = off(&e);
+    assert!(note.starts_with("2 of 2 constraints"), "{note}");
+    for (i, c) in e.report.constraints.iter().enumerate() {
+        assert!(c.residual > 0.01, "{c:?}");
+        assert!(note.contains(&format!("constraints[{i}] (drag) by {:.2e}", c.residual)), "{note}");
+    }
+    // A drag and a pin at one point.
+    let e = solved(
+        r#"{"kind": "drag", "source": [0.3, 0.0], "target": [0.36, 0.0]},
+           {"kind": "pin", "point": [0.3, 0.0]}"#,
+    );
+    let note = off(&e);
+    assert!(note.contains("(drag)") && note.contains("(pin)"), "{note}");
+    // One drag against 255 pins: the note lists the worst and counts the rest.
+    let pins: Vec<String> = (0..255)
+        .map(|k| {
+            let a = 0.3 + 5.5 * k as f64 / 255.0;
+            format!(
+                r#"{{"kind": "pin", "point": [{}, {}]}}"#,
+                0.3 * a.cos(),
+                0.3 * a.sin()
+            )
+        })
+        .collect();
+    let e = solved(&format!(
+        r#"{{"kind": "drag", "source": [0.3, 0.0], "target": [0.36, 0.0]}}, {}"#,
+        pins.join(", ")
+    ));
+    let note = off(&e);
+    assert!(note.contains("of 256 constraints") && note.contains("more"), "{note}");
+    // Constraints that agree leave no such note.
+    let e = solved(r#"{"kind": "drag", "source": [0.3, 0.0], "target": [0.36, 0.0]}"#);
+    assert!(off(&e).is_empty(), "{:?}", e.report.notes);
+}
+
+/// Issue 38, item 8: a decoder knows shapes only in `[-1, 1]^dim`; a target (or a
+/// retarget) outside is refused by name instead of claiming a converged edit.
+#[test]
+fn a_decoder_refuses_targets_outside_its_domain() {
+    let cfg = idrag_model::DecoderConfig::new(2)
+        .with_hidden(16)
+        .with_layers(2)
+        .with_latent(4);
+    let f = NeuralField::new(
+        cfg.init(&burn::tensor::Device::flex(), 3).to_plain(),
+        vec![0.2, -0.1, 0.3, 0.05],
+    );
+    let p = surface_point(&f, 0.1);
+    for target in ["[0.1, 3.0]", "[1e6, 0.0]", "[-1.01, 0.0]"] {
+        let spec = EditSpec::from_json(&format!(
+            r#"{{"constraints": [{{"kind": "drag", "source": {p:?}, "target": {target}}}]}}"#
+        ))
+        .unwrap();
+        let e = check(&f, &spec).unwrap_err().to_string();
+        assert!(
+            e.contains("constraints[0].target") && e.contains("outside the model's domain"),
+            "{target}: {e}"
+        );
+    }
+    // The same for a live drag's new target.
+    let spec = EditSpec::from_json(&format!(
+        r#"{{"constraints": [{{"kind": "drag", "source": {p:?}, "target": {p:?}}}]}}"#
+    ))
+    .unwrap();
+    let mut solver = Solver::from_spec(&f, &spec, Method::Full).unwrap();
+    let e = solver.retarget(&[vec![p[0], 2.0]]).unwrap_err().to_string();
+    assert!(e.contains("targets[0]") && e.contains("domain"), "{e}");
 }

@@ -45,6 +45,62 @@ pub trait Field: Sync {
     fn has_fast_path(&self) -> bool {
         false
     }
+    /// The half-width `a` of the box `[-a, a]^dim` the field is defined on (a
+    /// decoder: where it was trained); `None`: everywhere.
+    fn domain(&self) -> Option<f64> {
+        None
+    }
+    /// Where the θ the field knows lie (a decoder: its training codes), for noting
+    /// an edit that leaves them; `None` when the field has no such set.
+    fn theta_spread(&self) -> Option<&CodeSpread> {
+        None
+    }
+}
+
+/// The spread of a decoder's training codes: their mean μ and per-entry standard
+/// deviation σ (DeepSDF's Gaussian prior on codes is centred there), and how far the
+/// farthest of them lies, as [`distance`](CodeSpread::distance) measures.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CodeSpread {
+    pub mean: Vec<f64>,
+    pub std: Vec<f64>,
+    /// The largest distance of a training code.
+    pub farthest: f64,
+}
+
+impl CodeSpread {
+    /// The spread of `codes` (rows of one length); `None` for fewer than two codes.
+    pub fn of(codes: &[Vec<f64>]) -> Option<CodeSpread> {
+        let n = codes.len();
+        let d = codes.first()?.len();
+        if n < 2 || d == 0 {
+            return None;
+        }
+        let mean: Vec<f64> = (0..d)
+            .map(|k| codes.iter().map(|c| c[k]).sum::<f64>() / n as f64)
+            .collect();
+        let var = |k: usize| codes.iter().map(|c| (c[k] - mean[k]).powi(2)).sum::<f64>() / n as f64;
+        // A floor: an entry the codes barely use must not make every step in it "far".
+        let scale = (0..d).map(var).sum::<f64>().sqrt() / (d as f64).sqrt();
+        let std = (0..d).map(|k| var(k).sqrt().max(0.1 * scale).max(1e-6)).collect();
+        let mut s = CodeSpread {
+            mean,
+            std,
+            farthest: 0.0,
+        };
+        s.farthest = codes.iter().map(|c| s.distance(c)).fold(0.0, f64::max);
+        Some(s)
+    }
+
+    /// `‖(z − μ) / σ‖ / √d`: about 1 for a typical training code.
+    pub fn distance(&self, z: &[f64]) -> f64 {
+        let sum: f64 = z
+            .iter()
+            .zip(self.mean.iter().zip(&self.std))
+            .map(|(z, (m, s))| ((z - m) / s).powi(2))
+            .sum();
+        (sum / self.mean.len() as f64).sqrt()
+    }
 }
 
 /// A procedural model with its named, bounded parameters.
@@ -109,6 +165,8 @@ impl Field for ProceduralField {
 pub struct NeuralField {
     pub mlp: PlainMlp,
     pub code: Vec<f64>,
+    /// The training codes' spread, when the decoder came with them (a checkpoint).
+    pub spread: Option<CodeSpread>,
     /// The weights as `[fan_in, fan_out]` rows for tensors (burn's layout), the
     /// first layer split into its latent and point parts.
     layers_t: Vec<(Vec<f64>, usize, usize)>,
@@ -146,6 +204,7 @@ impl NeuralField {
         NeuralField {
             mlp,
             code,
+            spread: None,
             layers_t,
         }
     }
@@ -213,6 +272,13 @@ impl Field for NeuralField {
     fn has_fast_path(&self) -> bool {
         true
     }
+    /// A decoder learned its shapes in `[-1, 1]^dim` (the datasets' samples).
+    fn domain(&self) -> Option<f64> {
+        Some(1.0)
+    }
+    fn theta_spread(&self) -> Option<&CodeSpread> {
+        self.spread.as_ref()
+    }
     fn describe(&self) -> String {
         let l = &self.mlp.layers;
         format!(
@@ -222,5 +288,28 @@ impl Field for NeuralField {
             l[0].fan_out,
             self.mlp.latent
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CodeSpread;
+
+    /// The spread of codes whose mean and deviations are known by hand.
+    #[test]
+    fn a_code_spread_measures_in_units_of_the_training_deviation() {
+        // Entry 0: ±1 about 2 (σ = 1); entry 1: ±3 about 0 (σ = 3).
+        let codes = vec![vec![1.0, -3.0], vec![3.0, 3.0], vec![1.0, 3.0], vec![3.0, -3.0]];
+        let s = CodeSpread::of(&codes).unwrap();
+        assert_eq!(s.mean, vec![2.0, 0.0]);
+        assert_eq!(s.std, vec![1.0, 3.0]);
+        assert!((s.farthest - 1.0).abs() < 1e-12, "{}", s.farthest);
+        assert_eq!(s.distance(&[2.0, 0.0]), 0.0);
+        // Four deviations along entry 0, none along entry 1: √(16 / 2).
+        assert!((s.distance(&[6.0, 0.0]) - 8f64.sqrt()).abs() < 1e-12);
+        assert!(CodeSpread::of(&codes[..1]).is_none());
+        // An entry the codes do not use gets a floor, not a zero deviation.
+        let flat = CodeSpread::of(&[vec![0.0, 1.0], vec![0.0, -1.0]]).unwrap();
+        assert!(flat.std[0] > 0.0 && flat.distance(&[0.1, 0.0]).is_finite());
     }
 }

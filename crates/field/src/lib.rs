@@ -28,5 +28,5 @@ mod probe;
 pub mod reference;
 pub mod tensor;
 
-pub use field::{Field, NeuralField, ProceduralField};
+pub use field::{CodeSpread, Field, NeuralField, ProceduralField};
 pub use probe::{Probe, probe, probe_by, probe_by_differences};
