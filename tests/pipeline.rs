@@ -2039,6 +2039,21 @@ fn the_shipped_examples_run_from_an_empty_directory() {
     let again = inst.run(&["examples", "--write", "mine"], &[]);
     let err = String::from_utf8_lossy(&again.stderr);
     assert!(!again.status.success() && err.contains("exists"), "{err}");
+    // Issue 38, item 11: a folder that cannot take its files (here `edits` is a
+    // file) fails the write before any file is placed (it left `figures/` written).
+    std::fs::create_dir_all(inst.work.join("blocked")).unwrap();
+    std::fs::write(inst.work.join("blocked/edits"), "not a folder").unwrap();
+    let blocked = inst.run(&["examples", "--write", "blocked"], &[]);
+    let err = String::from_utf8_lossy(&blocked.stderr);
+    assert!(
+        !blocked.status.success() && err.contains("blocked/edits"),
+        "{err}"
+    );
+    let left: Vec<String> = std::fs::read_dir(inst.work.join("blocked"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(left, ["edits"]);
     // A path to a file that is not there is not taken for the example of its name.
     let o = inst.run(
         &[

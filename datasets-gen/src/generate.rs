@@ -25,6 +25,8 @@ pub struct GenerateOptions {
     pub command: String,
     /// Which part of the shapes to make (`Shard::WHOLE`: all).
     pub shard: crate::Shard,
+    /// Add the shapes to a dataset of another family in `out` (else refused).
+    pub add: bool,
 }
 
 impl Default for GenerateOptions {
@@ -36,6 +38,7 @@ impl Default for GenerateOptions {
             resolution: crate::DEFAULT_RESOLUTION,
             command: String::new(),
             shard: crate::Shard::WHOLE,
+            add: false,
         }
     }
 }
@@ -63,9 +66,7 @@ fn prepare(
     )?;
     std::fs::create_dir_all(&opts.out).map_err(|e| GenerateError::io(&opts.out, e))?;
     // Probe that the directory is writable before any work.
-    let probe = opts.out.join(".idrag-write-test");
-    std::fs::write(&probe, b"").map_err(|e| GenerateError::io(&opts.out, e))?;
-    let _ = std::fs::remove_file(&probe);
+    idrag_files::probe_writable(&opts.out).map_err(|e| GenerateError::io(&opts.out, e))?;
     let shard = (!opts.shard.is_whole()).then_some(opts.shard);
     if opts.out.join("manifest.json").exists() {
         let m = Manifest::load(&opts.out)?;
@@ -82,18 +83,16 @@ fn prepare(
                 ),
             ));
         }
-        // Manifests written before the family was recorded: their shapes' families.
-        let theirs = m.family.clone().or_else(|| {
-            m.shapes
-                .iter()
-                .find(|e| e.family != family)
-                .map(|e| e.family.clone())
-        });
-        if let Some(theirs) = theirs.filter(|t| t != family) {
+        // Manifests written before the family was recorded: their first shape's.
+        let theirs = m
+            .family
+            .clone()
+            .or_else(|| m.shapes.first().map(|e| e.family.clone()));
+        if let Some(theirs) = theirs.filter(|t| t != family && !opts.add) {
             return Err(GenerateError::manifest(
                 &opts.out.join("manifest.json"),
                 format!(
-                    "the directory holds shapes of `{theirs}`, not `{family}`; use another --out"
+                    "the directory holds shapes of `{theirs}`, not `{family}`; use another --out, or --add to add `{family}` shapes to it"
                 ),
             ));
         }
@@ -167,6 +166,9 @@ fn write_shape(
         &opts.out.join(&entry.file),
         &[("pos", &s.pos), ("neg", &s.neg)],
     )?);
+    if !manifest.recipe().any(|c| c == opts.command) {
+        manifest.added_by.push(opts.command.clone());
+    }
     manifest.shapes.retain(|e| e.name != entry.name);
     manifest.shapes.push(entry);
     Ok(manifest.save(&opts.out)?)
@@ -191,8 +193,8 @@ pub fn generate_family(
     let mut manifest = prepare(opts, model.dim, count, &model.name)?;
     let builtin =
         idrag_shape::families::builtin(&model.name).is_ok_and(|b| b.to_json() == model.to_json());
-    let json = (!builtin)
-        .then(|| serde_json::from_str(&model.to_json()).expect("a model's JSON parses"));
+    let json =
+        (!builtin).then(|| serde_json::from_str(&model.to_json()).expect("a model's JSON parses"));
     if !manifest.shapes.is_empty() && manifest.model != json {
         return Err(GenerateError::manifest(
             &opts.out.join("manifest.json"),

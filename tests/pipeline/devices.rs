@@ -98,6 +98,27 @@ fn devices_are_listed_chosen_and_split_a_batch() {
     }
     let err = fails(&["train", "--data", "x", "--out", "y", "--device", "tpu:0"]);
     assert!(err.contains("`tpu:0` is not one of"), "{err}");
+    // Issue 38, item 11: a signed adapter number, a device no fit uses, and a part
+    // of one shape are refused, not read as something else or ignored.
+    let err = fails(&["train", "--data", "x", "--out", "y", "--device", "wgpu:+1"]);
+    assert!(err.contains("`+1` is not an adapter number"), "{err}");
+    let ck = ["--checkpoint", "checkpoints/glyphs"];
+    let err = fails(&[&["eval", "--shapes", "1", "--device", "cuda:0"], &ck[..]].concat());
+    assert!(
+        err.contains("--device `cuda:0` would not be used: nothing is fitted"),
+        "{err}"
+    );
+    let one = ["reconstruct", "--samples", "x.npz", "--out", "x"];
+    let err = fails(&[&one[..], &ck, &["--device", "wgpu"]].concat());
+    assert!(
+        err.contains("Levenberg–Marquardt fits on the CPU kernel"),
+        "{err}"
+    );
+    let err = fails(&[&one[..], &ck, &["--shard", "1/3"]].concat());
+    assert!(
+        err.contains("--shard 1/3 splits the shapes of a dataset"),
+        "{err}"
+    );
 
     let out = tmp("devices");
     let (data, cfg) = circle_data(&out);
@@ -230,6 +251,14 @@ fn gen_parts_always_merge_and_a_merge_checks_every_file() {
     let err = refused(gen_args("vase", "1", "0/1", &mix));
     assert!(err.contains("shapes of `table`, not `vase`"), "{err}");
     assert_eq!(Manifest::load(&mix).unwrap().shapes.len(), 1);
+    // Asked for, the vase is added, and the manifest's recipe says by what.
+    run([gen_args("vase", "1", "0/1", &mix), vec!["--add".into()]].concat());
+    let m = Manifest::load(&mix).unwrap();
+    assert_eq!(m.shapes.len(), 2);
+    assert!(m.command.starts_with("idrag gen table"), "{}", m.command);
+    assert_eq!(m.added_by.len(), 1);
+    assert!(m.added_by[0].starts_with("idrag gen vase") && m.added_by[0].ends_with("--add"));
+    assert!(!m.added_by[0].contains("--out"), "{:?}", m.added_by);
 
     // Item 7: parts whose checksums were removed from their manifests.
     let p: Vec<PathBuf> = (0..2).map(|i| out.join(format!("p{i}"))).collect();
@@ -258,7 +287,10 @@ fn gen_parts_always_merge_and_a_merge_checks_every_file() {
     edit_manifest(&p[1], &|_| {});
     let target = out.join("p");
     let err = refused(merge(&[&p[0], &p[1]], &target));
-    assert!(err.contains(&first_file) && err.contains("row 0 of `pos`"), "{err}");
+    assert!(
+        err.contains(&first_file) && err.contains("row 0 of `pos`"),
+        "{err}"
+    );
     assert!(!target.exists(), "a refused merge made its target");
     // The file as made, but the manifest's count of outside samples off by one.
     std::fs::write(&sample_file, &original).unwrap();

@@ -1473,6 +1473,56 @@ fn the_studio_answers_only_its_own_page_and_drops_abandoned_work() {
     assert_eq!(status, 200);
 }
 
+/// Issue 38, item 11: each shipped checkpoint's manifest records the recipe that
+/// makes its dataset (they named counts and machines that did not), and a shape
+/// regenerated from it is the shipped one: the same parameters and sample counts (the
+/// counts depend on every sample's side of the surface), and where the manifest has
+/// checksums, the same file.
+#[test]
+fn the_shipped_datasets_are_regenerated_by_their_recorded_recipes() {
+    let d = tmp("hostile4-recipes");
+    for (checkpoint, shape) in [("tables", "table_0007"), ("glyphs", "glyph_0100")] {
+        let shipped = Manifest::load(&repo().join("checkpoints").join(checkpoint)).unwrap();
+        let entry = shipped.find(shape).unwrap();
+        let (family, index) = shape.rsplit_once('_').unwrap();
+        let index: usize = index.parse().unwrap();
+        // The last command of the recipe that makes this family's shape `index`.
+        let command = shipped
+            .recipe()
+            .filter_map(|c| {
+                let words: Vec<&str> = c.split_whitespace().collect();
+                let at = words.iter().position(|w| *w == "--count")?;
+                let count: usize = words.get(at + 1)?.parse().ok()?;
+                (words[..3] == ["idrag", "gen", family] && index < count).then(|| (words, count))
+            })
+            .last();
+        let (words, count) =
+            command.unwrap_or_else(|| panic!("{checkpoint}: no command makes {shape}"));
+        assert!(!words.contains(&"--out"), "{words:?}");
+        let out = d.join(checkpoint);
+        let mut args: Vec<String> = words[1..].iter().map(|w| w.to_string()).collect();
+        args.extend([
+            "--shard".into(),
+            format!("{index}/{count}"),
+            "--out".into(),
+            s(&out).into(),
+        ]);
+        ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let made = Manifest::load(&out).unwrap();
+        let again = made.find(shape).unwrap();
+        assert_eq!(again.params, entry.params, "{shape}");
+        assert_eq!((again.pos, again.neg), (entry.pos, entry.neg), "{shape}");
+        if let Some(crc) = entry.crc32 {
+            assert_eq!(again.crc32, Some(crc), "{shape}: another file");
+        }
+        assert_eq!(
+            (made.dim, made.samples_per_shape, made.seed),
+            (shipped.dim, shipped.samples_per_shape, shipped.seed)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
 /// Issue 38, item 8: on the shipped tables, a drag of the top 3 units up (or 1e6)
 /// claimed success with the latent moved by 2.6; targets outside the decoder's
 /// domain are refused, and an edit inside it that carries the latent far from the
@@ -1510,7 +1560,10 @@ fn decoder_drags_outside_the_domain_are_refused_and_far_latents_noted() {
         report["notes"].to_string()
     };
     let long = notes("long.json", 0.4);
-    assert!(long.contains("spreads from the training codes' mean"), "{long}");
+    assert!(
+        long.contains("spreads from the training codes' mean"),
+        "{long}"
+    );
     let short = notes("short.json", 0.05);
     assert!(!short.contains("training codes"), "{short}");
     let _ = std::fs::remove_dir_all(&d);
@@ -1529,7 +1582,11 @@ fn live_streams_end_with_their_drag_and_are_bounded() {
     let start = r#"{"spec": {"constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.3, 0.0]}]}}"#;
     let url = |p: &str| format!("/api/sessions/{id}/{p}");
     st.json("POST", &url("live"), Some(start));
-    st.json("POST", &url("live/target"), Some(r#"{"target": [0.32, 0.0]}"#));
+    st.json(
+        "POST",
+        &url("live/target"),
+        Some(r#"{"target": [0.32, 0.0]}"#),
+    );
     st.json("POST", &url("live/release"), None);
     let t = std::time::Instant::now();
     while st.json("GET", &url("job"), None)["state"] == "running" {

@@ -226,10 +226,10 @@ pub fn write_edit(
 
 /// A bundle's files before they are moved into place: `DIR/.bundle.tmpPID/`, removed
 /// when dropped (after a failure; a killed run's is swept by the next write there).
-struct Staging(PathBuf);
+pub(crate) struct Staging(pub(crate) PathBuf);
 
 impl Staging {
-    fn new(dir: &Path) -> Result<Staging> {
+    pub(crate) fn new(dir: &Path) -> Result<Staging> {
         idrag_files::sweep_temporaries(dir);
         let path = dir.join(format!(
             ".bundle{}{}",

@@ -39,7 +39,9 @@ impl FromStr for DeviceSpec {
     fn from_str(text: &str) -> Result<Self> {
         let (name, index) = match text.split_once(':') {
             Some((name, n)) => {
-                let index = n.parse::<usize>().map_err(|_| {
+                // Digits only: `usize::from_str` also takes a sign (`+1`).
+                let digits = !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit());
+                let index = n.parse::<usize>().ok().filter(|_| digits).ok_or_else(|| {
                     AppError::Invalid(format!(
                         "device `{text}`: `{n}` is not an adapter number (0, 1, …; `idrag devices` lists them)"
                     ))

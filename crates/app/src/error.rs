@@ -177,7 +177,11 @@ mod tests {
 
     #[test]
     fn library_errors_keep_their_type_and_kind() {
-        let drag: AppError = idrag_drag::DragError::NonFinite { iteration: 3 }.into();
+        let drag: AppError = idrag_drag::DragError::NonFinite {
+            iteration: 3,
+            advice: "shorten each increment",
+        }
+        .into();
         assert!(matches!(drag, AppError::Drag(_)));
         assert_eq!(drag.kind(), ErrorKind::Numerical);
         let io = std::fs::read("/nonexistent/idrag").context("cannot read `/nonexistent/idrag`");

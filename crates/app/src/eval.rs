@@ -177,6 +177,8 @@ pub fn evaluate(
     progress: &mut dyn FnMut(Set, usize, usize),
 ) -> Result<EvalReport> {
     let run = crate::shipped::locate(&o.checkpoint)?;
+    // Before the training set's scores: a device that cannot be used is refused now.
+    let fit_device = crate::reconstruct::fit_device(o.device, &o.fit, o.held_out.is_some())?;
     let ck =
         idrag_model::Checkpoint::load(&run, &Device::flex()).context("loading the checkpoint")?;
     let manifest = Manifest::load(&run).context("the checkpoint's copy of its dataset manifest")?;
@@ -212,7 +214,7 @@ pub fn evaluate(
                 held.dim
             );
         }
-        let ad = o.device.device(true)?;
+        let ad = fit_device;
         let ck_ad = idrag_model::Checkpoint::load(&run, &ad)?;
         let held_part = &held.shapes[o.shard.range(held.shapes.len())];
         progress(Set::HeldOut, 0, held_part.len());

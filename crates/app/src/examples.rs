@@ -249,7 +249,9 @@ pub fn shipped_files() -> impl Iterator<Item = ShippedFile> {
 
 /// Writes every shipped file into `dir` (`dir/figures/NAME.json`, `dir/edits/…`,
 /// `dir/models/…`) and returns the paths written. Refuses, before writing anything,
-/// when one of them exists: nothing already saved is replaced.
+/// when one of them exists: nothing already saved is replaced. The files are made in
+/// a staging directory, every target folder is made and checked writable, and only
+/// then are they moved into place, so a failure writes none of them.
 pub fn write_examples(dir: &Path) -> Result<Vec<PathBuf>> {
     let targets: Vec<(PathBuf, ShippedFile)> = shipped_files()
         .map(|f| (dir.join(f.relative()), f))
@@ -260,12 +262,32 @@ pub fn write_examples(dir: &Path) -> Result<Vec<PathBuf>> {
             p.display()
         );
     }
-    for (p, f) in &targets {
-        let folder = p.parent().unwrap_or(dir);
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
+    let staging = crate::bundle::Staging::new(dir)?;
+    let staged = |f: &ShippedFile| staging.0.join(f.relative());
+    for (_, f) in &targets {
+        let s = staged(f);
+        std::fs::create_dir_all(s.parent().unwrap_or(&staging.0))
+            .and_then(|()| std::fs::write(&s, f.text))
+            .with_context(|| format!("cannot write `{}`", s.display()))?;
+    }
+    let folders: std::collections::BTreeSet<&Path> = targets
+        .iter()
+        .map(|(p, _)| p.parent().unwrap_or(dir))
+        .collect();
+    for folder in folders {
         std::fs::create_dir_all(folder)
-            .with_context(|| format!("cannot create `{}`", folder.display()))?;
-        idrag_files::write_atomic(p, f.text.as_bytes())
-            .with_context(|| format!("cannot write `{}`", p.display()))?;
+            .and_then(|()| idrag_files::probe_writable(folder))
+            .with_context(|| format!("cannot write into `{}`", folder.display()))?;
+    }
+    for (k, (p, f)) in targets.iter().enumerate() {
+        if let Err(e) = std::fs::rename(staged(f), p) {
+            // The ones moved already are new files: take them back out.
+            for (q, _) in &targets[..k] {
+                let _ = std::fs::remove_file(q);
+            }
+            return Err(e).with_context(|| format!("cannot write `{}`", p.display()));
+        }
     }
     Ok(targets.into_iter().map(|(p, _)| p).collect())
 }

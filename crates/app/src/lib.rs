@@ -35,4 +35,6 @@ pub mod view;
 pub use bundle::{BundleOptions, Comparison};
 pub use error::{AppError, Context, ErrorKind, Result};
 pub use result_file::ResultFile;
-pub use source::{Editable, MeshModel, ModelSource, Neural, Opened, open, open_editable, shell_word};
+pub use source::{
+    Editable, MeshModel, ModelSource, Neural, Opened, open, open_editable, shell_word,
+};

@@ -10,6 +10,32 @@ use idrag_model::ShapeDecoder;
 use idrag_train::ReconstructConfig;
 use std::path::PathBuf;
 
+/// The autodiff device latent fits run on, brought up: `spec`, refused when no fit
+/// would use it (there is nothing to fit, or Levenberg–Marquardt fits on the CPU
+/// kernel), so that a device asked for is never silently ignored.
+pub fn fit_device(
+    spec: crate::device::DeviceSpec,
+    config: &ReconstructConfig,
+    fits: bool,
+) -> Result<Device> {
+    if spec != crate::device::DeviceSpec::default() {
+        let unused = if !fits {
+            Some("nothing is fitted (no held-out shapes)")
+        } else if config.solver == idrag_train::ReconstructSolver::Lm {
+            Some("Levenberg–Marquardt fits on the CPU kernel; the device is for the Adam solver")
+        } else {
+            None
+        };
+        if let Some(why) = unused {
+            return Err(crate::AppError::input(
+                "device",
+                format!("`{spec}` would not be used: {why}"),
+            ));
+        }
+    }
+    spec.device(true)
+}
+
 /// What to fit.
 #[derive(Clone, Debug)]
 pub struct ReconstructOptions {

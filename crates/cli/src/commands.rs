@@ -117,9 +117,10 @@ pub struct ReconstructArgs {
     /// each into OUT/NAME/.
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// With --data: fit only part I of N (0-based) of the shapes, for a job array.
-    #[arg(long, default_value = "0/1", value_name = "I/N", requires = "data")]
-    pub shard: idrag_datasets_gen::Shard,
+    /// With --data: fit only part I of N (0-based) of the shapes, for a job array
+    /// (default: all of them).
+    #[arg(long, value_name = "I/N", requires = "data")]
+    pub shard: Option<idrag_datasets_gen::Shard>,
     /// Output directory: latent.json, shape.png, shape.obj (3D).
     #[arg(long)]
     pub out: PathBuf,
@@ -173,6 +174,11 @@ pub struct GenOutput {
     /// with `idrag gen merge`.
     #[arg(long, default_value = "0/1", value_name = "I/N")]
     pub shard: idrag_datasets_gen::Shard,
+    /// Add these shapes to the dataset in --out even though it holds another family's
+    /// (a dataset of procedural glyphs and font outlines); the manifest records the
+    /// command.
+    #[arg(long)]
+    pub add: bool,
 }
 
 #[derive(Subcommand, Debug)]

@@ -16,6 +16,7 @@ fn options(o: &GenOutput) -> GenerateOptions {
         resolution: o.resolution,
         command: recipe(std::env::args().skip(1)),
         shard: o.shard,
+        add: o.add,
     }
 }
 

@@ -103,18 +103,26 @@ pub fn train(a: TrainArgs) -> Result<()> {
 }
 
 pub fn reconstruct(a: ReconstructArgs) -> Result<()> {
-    let device = a.device.device.device(true)?;
+    // clap drops `--shard`'s need of `--data` once `--samples` (which excludes it) is given.
+    if a.samples.is_some()
+        && let Some(s) = a.shard
+    {
+        anyhow::bail!(
+            "--shard {s} splits the shapes of a dataset (--data); --samples fits one shape, so there is nothing to split"
+        );
+    }
     let config = ReconstructConfig {
         seed: a.seed,
         ..a.fit.config()
     };
+    let device = idrag_app::reconstruct::fit_device(a.device.device, &config, true)?;
     let Some(samples) = a.samples else {
         let o = DatasetReconstructOptions {
             checkpoint: a.checkpoint,
             data: a.data.expect("clap requires --samples or --data"),
             out: a.out,
             config,
-            shard: a.shard,
+            shard: a.shard.unwrap_or_default(),
         };
         let mut bars = Bars::default();
         let done = idrag_app::reconstruct::reconstruct_dataset(&o, &device, &mut |k, n, name| {

@@ -71,9 +71,15 @@ pub struct Manifest {
     pub dim: u8,
     pub samples_per_shape: usize,
     pub seed: u64,
-    /// The generator's command, for the record.
+    /// The generator's command that made the dataset (without `--out` and
+    /// `--shard`): with [`added_by`](Manifest::added_by), the recipe that makes it
+    /// again.
     #[serde(default)]
     pub command: String,
+    /// Later commands that added shapes, in order (a resume with a larger count, or
+    /// another family's shapes added with `--add`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub added_by: Vec<String>,
     /// What the run draws its shapes from: a family (`table`), a model file's model,
     /// `font` or `mesh`; a rerun into the directory must draw from the same
     /// (manifests written before the field have none).
@@ -102,6 +108,7 @@ impl Manifest {
             samples_per_shape,
             seed,
             command: command.into(),
+            added_by: Vec::new(),
             family: None,
             model: None,
             shard: None,
@@ -221,9 +228,10 @@ impl Manifest {
                     a.shape[0], entry.name
                 )));
             }
-            if let Some(r) = a.rows().position(|r| {
-                !r.iter().all(|v| v.is_finite()) || r[width - 1] * side < 0.0
-            }) {
+            if let Some(r) = a
+                .rows()
+                .position(|r| !r.iter().all(|v| v.is_finite()) || r[width - 1] * side < 0.0)
+            {
                 return Err(bad(format!(
                     "row {r} of `{name}` is not a finite sample {} the surface",
                     if side > 0.0 { "outside" } else { "inside" }
@@ -238,6 +246,11 @@ impl Manifest {
         let path = dir.join("manifest.json");
         let text = serde_json::to_string_pretty(self).expect("a manifest always serialises");
         idrag_files::write_atomic(&path, text.as_bytes()).map_err(|e| DatasetError::io(&path, e))
+    }
+
+    /// Every command that made the dataset, in order.
+    pub fn recipe(&self) -> impl Iterator<Item = &str> {
+        std::iter::once(self.command.as_str()).chain(self.added_by.iter().map(String::as_str))
     }
 
     pub fn find(&self, name: &str) -> Option<&ShapeEntry> {

@@ -106,6 +106,7 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
             return Err(differs("dimension, samples per shape or seed"));
         }
         if m.command != first.command
+            || m.added_by != first.added_by
             || m.family != first.family
             || m.model != first.model
             || m.total != first.total
@@ -160,6 +161,7 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
         &first.command,
     );
     merged.family = first.family.clone();
+    merged.added_by = first.added_by.clone();
     merged.model = first.model.clone();
     // Every file is read and checked against its content before one is written, and
     // none may clash with a different file in `out`: a refusal leaves `out` as it was.
@@ -194,7 +196,11 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
     // The copies go to a staging directory in `out` (swept if this process dies),
     // then are renamed into place, the manifest last.
     std::fs::create_dir_all(out).map_err(|e| DatasetError::io(out, e))?;
-    let staging = out.join(format!(".merge{}{}", idrag_files::TEMP_MARK, std::process::id()));
+    let staging = out.join(format!(
+        ".merge{}{}",
+        idrag_files::TEMP_MARK,
+        std::process::id()
+    ));
     let staged = (|| {
         std::fs::create_dir_all(&staging).map_err(|e| DatasetError::io(&staging, e))?;
         for (from, to, sum) in &files {

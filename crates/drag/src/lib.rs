@@ -52,10 +52,12 @@ pub enum DragError {
     Spec { at: String, message: String },
     #[error("edit file, `{at}` {message}")]
     Constraint { at: String, message: String },
-    #[error(
-        "the energy became NaN or infinite at iteration {iteration}: lower the learning rate, or keep the points away from sharp edges and symmetry axes"
-    )]
-    NonFinite { iteration: usize },
+    #[error("the energy became NaN or infinite at iteration {iteration}: {advice}")]
+    NonFinite {
+        iteration: usize,
+        /// What to change, for the optimiser that ran.
+        advice: &'static str,
+    },
 }
 
 #[cfg(test)]

@@ -696,6 +696,14 @@ impl<'a> Solver<'a> {
         if !energy.is_finite() {
             return Err(DragError::NonFinite {
                 iteration: self.iterations,
+                advice: match self.state {
+                    State::Adam { .. } => {
+                        "lower the solver's learning_rate, or keep the points away from sharp edges and symmetry axes"
+                    }
+                    State::Lm { .. } => {
+                        "keep the points away from sharp edges and symmetry axes, or shorten each increment (a smaller solver.continuation_length)"
+                    }
+                },
             });
         }
         let it = self.it_in_step;

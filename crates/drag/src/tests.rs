@@ -243,7 +243,10 @@ fn surface_point(f: &impl Field, y: f64) -> [f64; 2] {
         }
         a += 0.01;
     }
-    assert!(hi > 0.0, "the random decoder has no zero crossing on the test line");
+    assert!(
+        hi > 0.0,
+        "the random decoder has no zero crossing on the test line"
+    );
     for _ in 0..60 {
         let mid = 0.5 * (lo + hi);
         if f.value(&th, &[lo, y]).signum() == f.value(&th, &[mid, y]).signum() {
@@ -1174,7 +1177,9 @@ fn an_edit_that_cannot_move_is_refused_with_or_without_a_floating_point() {
             r#"{{"constraints": [{constraints}], "freeze": ["radius", "cx", "cy"]}}"#
         ))
         .unwrap();
-        let solved = solve(&f, &spec, SolveOptions::default()).unwrap_err().to_string();
+        let solved = solve(&f, &spec, SolveOptions::default())
+            .unwrap_err()
+            .to_string();
         let checked = check(&f, &spec).unwrap_err().to_string();
         assert_eq!(solved, checked);
         assert!(solved.contains("freezes every parameter"), "{solved}");
@@ -1209,7 +1214,10 @@ fn contradicting_constraints_are_noted_with_how_far_each_stays_off() {
     assert!(note.starts_with("2 of 2 constraints"), "{note}");
     for (i, c) in e.report.constraints.iter().enumerate() {
         assert!(c.residual > 0.01, "{c:?}");
-        assert!(note.contains(&format!("constraints[{i}] (drag) by {:.2e}", c.residual)), "{note}");
+        assert!(
+            note.contains(&format!("constraints[{i}] (drag) by {:.2e}", c.residual)),
+            "{note}"
+        );
     }
     // A drag and a pin at one point.
     let e = solved(
@@ -1234,7 +1242,10 @@ fn contradicting_constraints_are_noted_with_how_far_each_stays_off() {
         pins.join(", ")
     ));
     let note = off(&e);
-    assert!(note.contains("of 256 constraints") && note.contains("more"), "{note}");
+    assert!(
+        note.contains("of 256 constraints") && note.contains("more"),
+        "{note}"
+    );
     // Constraints that agree leave no such note.
     let e = solved(r#"{"kind": "drag", "source": [0.3, 0.0], "target": [0.36, 0.0]}"#);
     assert!(off(&e).is_empty(), "{:?}", e.report.notes);

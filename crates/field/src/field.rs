@@ -82,7 +82,9 @@ impl CodeSpread {
         let var = |k: usize| codes.iter().map(|c| (c[k] - mean[k]).powi(2)).sum::<f64>() / n as f64;
         // A floor: an entry the codes barely use must not make every step in it "far".
         let scale = (0..d).map(var).sum::<f64>().sqrt() / (d as f64).sqrt();
-        let std = (0..d).map(|k| var(k).sqrt().max(0.1 * scale).max(1e-6)).collect();
+        let std = (0..d)
+            .map(|k| var(k).sqrt().max(0.1 * scale).max(1e-6))
+            .collect();
         let mut s = CodeSpread {
             mean,
             std,
@@ -299,7 +301,12 @@ mod tests {
     #[test]
     fn a_code_spread_measures_in_units_of_the_training_deviation() {
         // Entry 0: ±1 about 2 (σ = 1); entry 1: ±3 about 0 (σ = 3).
-        let codes = vec![vec![1.0, -3.0], vec![3.0, 3.0], vec![1.0, 3.0], vec![3.0, -3.0]];
+        let codes = vec![
+            vec![1.0, -3.0],
+            vec![3.0, 3.0],
+            vec![1.0, 3.0],
+            vec![3.0, -3.0],
+        ];
         let s = CodeSpread::of(&codes).unwrap();
         assert_eq!(s.mean, vec![2.0, 0.0]);
         assert_eq!(s.std, vec![1.0, 3.0]);

@@ -69,6 +69,14 @@ fn replace_with(target: &Path, bytes: &[u8]) -> std::io::Result<()> {
     written
 }
 
+/// Whether files can be made in `dir`: a temporary file made and removed (a
+/// directory's mode bits do not tell, e.g. for root or on a read-only mount).
+pub fn probe_writable(dir: &Path) -> std::io::Result<()> {
+    let probe = dir.join(format!(".probe{TEMP_MARK}{}", std::process::id()));
+    std::fs::File::create(&probe)?;
+    std::fs::remove_file(&probe)
+}
+
 /// Removes the temporary files (and staging directories) in `dir` ([`TEMP_MARK`])
 /// whose writing process is no longer running; returns how many. Errors (an unreadable directory) remove nothing.
 pub fn sweep_temporaries(dir: &Path) -> usize {

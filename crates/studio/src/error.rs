@@ -96,7 +96,11 @@ mod tests {
     fn the_status_follows_the_kind_not_the_text() {
         let input: ApiError = AppError::input("size", "must be 16..=1024").into();
         assert_eq!(input.status, StatusCode::UNPROCESSABLE_ENTITY);
-        let diverged: ApiError = idrag_drag::DragError::NonFinite { iteration: 4 }.into();
+        let diverged: ApiError = idrag_drag::DragError::NonFinite {
+            iteration: 4,
+            advice: "shorten each increment",
+        }
+        .into();
         assert_eq!(diverged.status, StatusCode::UNPROCESSABLE_ENTITY);
         let bug: ApiError = AppError::Internal("the solver".into()).into();
         assert_eq!(bug.status, StatusCode::INTERNAL_SERVER_ERROR);

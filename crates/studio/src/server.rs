@@ -259,7 +259,9 @@ pub(crate) async fn guard(req: Request<Body>, next: Next) -> Response {
         }
         Ok(Ok(b)) => b,
     };
-    let mut response = next.run(Request::from_parts(parts, Body::from(bytes))).await;
+    let mut response = next
+        .run(Request::from_parts(parts, Body::from(bytes)))
+        .await;
     let headers = response.headers_mut();
     headers.insert(
         header::CONTENT_SECURITY_POLICY,

@@ -935,7 +935,10 @@ async fn open_live_streams_are_bounded_per_session_and_per_studio() {
     let want = format!("the studio has {per_studio} live streams open");
     assert!(String::from_utf8_lossy(&body).contains(&want));
     // The other calls are answered, and a stream whose client left frees its place.
-    assert_eq!(call(&st, Method::GET, "/api/model", None).await.status, StatusCode::OK);
+    assert_eq!(
+        call(&st, Method::GET, "/api/model", None).await.status,
+        StatusCode::OK
+    );
     drop(held.pop());
     assert_eq!(stream_status(last).await.0, StatusCode::OK);
     for id in &ids {
