@@ -1025,6 +1025,29 @@ fn the_figure_examples_are_listed_and_run() {
     let r = json(&std::fs::read_to_string(dir.join("ours/report.json")).unwrap());
     assert_eq!(r["path"], "kernel");
     assert!(fails(&["examples", "--only", "no-such-figure"]).contains("no example"));
+    // A second run into the same folder: the index shows both, in Chromium.
+    let text = ok(&["examples", "--only", "circle-grow", "--run", s(&out)]);
+    assert!(
+        text.contains("index.html: every example run into"),
+        "{text}"
+    );
+    let index = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert_eq!(index.matches("<figure").count(), 2, "{index}");
+    if browser_ready() {
+        let o = Command::new("node")
+            .arg(repo().join("tests/e2e/index.mjs"))
+            .arg(format!("file://{}", out.join("index.html").display()))
+            .arg(out.join("shots"))
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(out.join("shots/index.png").is_file());
+    }
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -1593,6 +1616,31 @@ fn no_string_of_a_model_file_runs_as_markup_on_the_studio_page() {
     let summary = browser_script("markup.mjs", &st, &out);
     assert!(out.join("markup.png").is_file());
     eprintln!("markup shown as text: {summary}");
+}
+
+/// `idrag plot RUN` redraws a run's loss.png from its train_log.csv (the shipped
+/// checkpoints' pictures were drawn by an older plot), and names what is missing.
+#[test]
+fn plot_draws_a_runs_loss_from_its_log() {
+    let run = tmp("plot");
+    std::fs::create_dir_all(&run).unwrap();
+    let err = fails(&["plot", s(&run)]);
+    assert!(err.contains("train_log.csv"), "{err}");
+    std::fs::copy(
+        repo().join("checkpoints/tables/train_log.csv"),
+        run.join("train_log.csv"),
+    )
+    .unwrap();
+    assert!(ok(&["plot", s(&run)]).contains("loss.png"));
+    let img = image::open(run.join("loss.png")).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (640, 400));
+    // Two curves in their legend colours, not a blank frame.
+    let coloured = img
+        .pixels()
+        .filter(|p| p.0.iter().max().unwrap() - p.0.iter().min().unwrap() > 80)
+        .count();
+    assert!(coloured > 500, "{coloured} coloured pixels");
+    let _ = std::fs::remove_dir_all(&run);
 }
 
 /// Symmetric mean distance between two 2D point sets (brute force).

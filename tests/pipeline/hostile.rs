@@ -1493,7 +1493,7 @@ fn the_shipped_datasets_are_regenerated_by_their_recorded_recipes() {
                 let words: Vec<&str> = c.split_whitespace().collect();
                 let at = words.iter().position(|w| *w == "--count")?;
                 let count: usize = words.get(at + 1)?.parse().ok()?;
-                (words[..3] == ["idrag", "gen", family] && index < count).then(|| (words, count))
+                (words[..3] == ["idrag", "gen", family] && index < count).then_some((words, count))
             })
             .last();
         let (words, count) =
@@ -1582,12 +1582,18 @@ fn live_streams_end_with_their_drag_and_are_bounded() {
     let start = r#"{"spec": {"constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.3, 0.0]}]}}"#;
     let url = |p: &str| format!("/api/sessions/{id}/{p}");
     st.json("POST", &url("live"), Some(start));
-    st.json(
+    let target = st.call(
         "POST",
         &url("live/target"),
         Some(r#"{"target": [0.32, 0.0]}"#),
     );
-    st.json("POST", &url("live/release"), None);
+    assert!(target.0 < 300, "{target:?}");
+    let release = st.call(
+        "POST",
+        &url("live/release"),
+        Some(r#"{"target": [0.32, 0.0]}"#),
+    );
+    assert!(release.0 < 300, "{release:?}");
     let t = std::time::Instant::now();
     while st.json("GET", &url("job"), None)["state"] == "running" {
         assert!(t.elapsed().as_secs() < 30, "the release did not finish");

@@ -199,12 +199,21 @@ pub fn train(r: &TrainRun<'_>, on_event: &mut dyn FnMut(TrainEvent)) -> Result<T
     }
 }
 
-/// `RUN/loss.png` from `RUN/train_log.csv`.
-fn plot_loss(run: &Path) -> Result<()> {
+/// `RUN/loss.png` from `RUN/train_log.csv` (`idrag plot RUN`; training redraws it
+/// at each checkpoint). Returns the picture's path.
+pub fn plot_loss(run: &Path) -> Result<std::path::PathBuf> {
     let rows = idrag_train::read_log(&run.join("train_log.csv"))?;
+    if rows.is_empty() {
+        return crate::invalid!(
+            "`{}` has no epoch yet: nothing to plot",
+            run.join("train_log.csv").display()
+        );
+    }
     let curve = |f: fn(&idrag_train::EpochRecord) -> f64| {
         rows.iter().map(|r| (r.epoch as f64, f(r))).collect()
     };
     let img = idrag_render::loss_plot(curve(|r| r.loss), curve(|r| r.l1));
-    crate::bundle::save_png(&img, &run.join("loss.png"))
+    let path = run.join("loss.png");
+    crate::bundle::save_png(&img, &path)?;
+    Ok(path)
 }

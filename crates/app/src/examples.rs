@@ -362,6 +362,105 @@ impl Example {
         let comparison = compare_into(&model, &spec, &out, opts, progress)?;
         idrag_files::write_atomic(&out.join("edit.json"), self.spec.text.as_bytes())
             .with_context(|| format!("cannot write into `{}`", out.display()))?;
+        let record = RunRecord {
+            name: self.name().into(),
+            figure: self.figure.map(str::to_string),
+            shows: self.shows.into(),
+            command: self.command(),
+            ours: RunFigures::of(&comparison.ours),
+            baseline: RunFigures::of(&comparison.baseline),
+        };
+        crate::bundle::save_json(&record, &out.join("run.json"))?;
         Ok(comparison)
     }
+}
+
+/// What `DIR/NAME/run.json` keeps of an example's run, for [`write_index`].
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+pub struct RunRecord {
+    pub name: String,
+    pub figure: Option<String>,
+    pub shows: String,
+    pub command: String,
+    pub ours: RunFigures,
+    pub baseline: RunFigures,
+}
+
+/// One method's solve in a [`RunRecord`].
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+pub struct RunFigures {
+    pub method: String,
+    pub iterations: usize,
+    pub seconds: f64,
+    pub stop_reason: String,
+}
+
+impl RunFigures {
+    fn of(e: &idrag_drag::EditResult) -> RunFigures {
+        RunFigures {
+            method: e.report.method.to_string(),
+            iterations: e.report.iterations,
+            seconds: e.report.seconds,
+            stop_reason: format!("{:?}", e.report.stop_reason),
+        }
+    }
+}
+
+/// Writes `dir/index.html`: every example run into `dir` (a `NAME/run.json` beside
+/// its `compare.png`, in the order `idrag examples` lists them) on one page, each
+/// picture with its caption, solver, iterations and time, for a reader to see them
+/// all at once in a browser. Returns its path and how many it shows.
+pub fn write_index(dir: &Path) -> Result<(PathBuf, usize)> {
+    let mut figures = String::new();
+    let mut shown = 0;
+    for e in EXAMPLES {
+        let run = dir.join(e.name()).join("run.json");
+        let Ok(text) = idrag_files::read_text(&run) else {
+            continue;
+        };
+        let r: RunRecord = serde_json::from_str(&text)
+            .with_context(|| format!("`{}` is not a run record", run.display()))?;
+        let solve = |label: &str, f: &RunFigures| {
+            format!(
+                "{label}: {}, {} iterations, {:.2} s ({})",
+                f.method, f.iterations, f.seconds, f.stop_reason
+            )
+        };
+        figures += &format!(
+            "<figure id=\"{name}\">\n<img src=\"{name}/compare.png\" alt=\"{name}: before, baseline, ours\">\n<figcaption><h2>{title}</h2><p>{shows}</p><p class=\"solve\">{ours}<br>{baseline}</p><p><code>{command}</code></p></figcaption>\n</figure>\n",
+            name = escape(&r.name),
+            title = escape(&match &r.figure {
+                Some(f) => format!("{f}: {}", r.name),
+                None => r.name.clone(),
+            }),
+            shows = escape(&r.shows),
+            ours = escape(&solve("ours", &r.ours)),
+            baseline = escape(&solve("baseline", &r.baseline)),
+            command = escape(&r.command),
+        );
+        shown += 1;
+    }
+    let page = format!(
+        "<!doctype html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>implicit-drag examples</title>\n<style>\nbody {{ font: 14px/1.4 system-ui, sans-serif; margin: 1em 2em; color: #222; background: #f4f2ee; }}\nfigure {{ margin: 0 0 2em; padding: 1em; background: #fff; border: 1px solid #ddd; }}\nimg {{ max-width: 100%; display: block; }}\nh2 {{ font-size: 16px; margin: 0.5em 0 0.2em; }}\n.solve {{ color: #555; }}\n</style>\n</head>\n<body>\n<h1>implicit-drag examples</h1>\n<p>Each picture: before, the baseline (level set only) and ours (the full method). Made by <code>idrag examples --run</code>.</p>\n{figures}</body>\n</html>\n"
+    );
+    let path = dir.join("index.html");
+    idrag_files::write_atomic(&path, page.as_bytes())
+        .with_context(|| format!("cannot write `{}`", path.display()))?;
+    Ok((path, shown))
+}
+
+/// `text` for HTML: `&`, `<`, `>` and quotes as entities.
+fn escape(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
 }

@@ -398,7 +398,7 @@ pub fn neural_drag(a: BenchNeuralDrag) -> Result<()> {
         pb.set_position(i as u64 + 1);
         if !a.json {
             pb.println(format!(
-                "case {i:>2}: shape {:>3} {} {:.3} -> {:.3} (drag {:.3})  chamfer unedited {:.4}  ours {:.4} ({} parts, {} it, {:.0} ms)  baseline {:.4} ({} parts, {} it)  truth {} parts",
+                "case {i:>2}: shape {:>3} {} {:.3} -> {:.3} (drag {:.3})  chamfer unedited {:.4}  ours {:.4} ({} parts, {} it, {:.0} ms, |Δz| {:.2}, spread {:.1})  baseline {:.4} ({} parts, {} it, |Δz| {:.2}, spread {:.1})  truth {} parts",
                 c.shape,
                 c.param,
                 c.from,
@@ -409,9 +409,13 @@ pub fn neural_drag(a: BenchNeuralDrag) -> Result<()> {
                 c.ours.components,
                 c.ours.iterations,
                 c.ours.ms,
+                c.ours.latent_change,
+                c.ours.code_spread,
                 c.baseline.chamfer,
                 c.baseline.components,
                 c.baseline.iterations,
+                c.baseline.latent_change,
+                c.baseline.code_spread,
                 c.components_truth,
             ));
         }

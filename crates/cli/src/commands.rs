@@ -31,6 +31,8 @@ pub enum Command {
     Metrics(MetricsArgs),
     /// Train a SIREN DeepSDF auto-decoder on a dataset directory.
     Train(TrainArgs),
+    /// Draw a training run's loss.png from its train_log.csv (training redraws it at each checkpoint).
+    Plot(PlotArgs),
     /// Fit a latent code to an unseen shape's samples with frozen weights.
     Reconstruct(ReconstructArgs),
     /// IoU (2D) or Chamfer distance (3D) of decoded shapes, training and held out.
@@ -57,6 +59,12 @@ pub enum Command {
     /// Speed figures: mesh distance and marching cubes, the reference edit, training steps.
     #[command(subcommand)]
     Bench(crate::bench::BenchCommand),
+}
+
+#[derive(Args, Debug)]
+pub struct PlotArgs {
+    /// The run directory (from `idrag train`; e.g. checkpoints/tables).
+    pub run: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -355,6 +363,12 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Mesh(a) => crate::geometry::mesh(a),
         Command::Metrics(a) => crate::geometry::metrics(a),
         Command::Train(a) => crate::train::train(a),
+        Command::Plot(a) => {
+            let path = idrag_app::data::plot_loss(&a.run)
+                .with_context(|| format!("plotting the run `{}`", a.run.display()))?;
+            println!("wrote {}", path.display());
+            Ok(())
+        }
         Command::Devices(a) => crate::devices::devices(a),
         Command::Reconstruct(a) => crate::train::reconstruct(a),
         Command::Eval(a) => crate::eval::eval(a),

@@ -6,12 +6,13 @@ use crate::progress::edit_progress;
 use anyhow::{Context, Result};
 use clap::Args;
 use idrag_app::bundle::summary;
-use idrag_app::examples::{EXAMPLES, Example, write_examples};
+use idrag_app::examples::{EXAMPLES, Example, write_examples, write_index};
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
 pub struct ExamplesArgs {
-    /// Run each example (baseline and ours) and write DIR/NAME/compare.png and the reports.
+    /// Run each example (baseline and ours) and write DIR/NAME/compare.png and the
+    /// reports, and DIR/index.html with every example run into DIR.
     #[arg(long)]
     pub run: Option<PathBuf>,
     /// Write every shipped example file (edits and model files) into DIR to read and change.
@@ -60,6 +61,14 @@ pub fn examples(a: ExamplesArgs) -> Result<()> {
             println!("  {}", summary("baseline", &c.baseline));
             println!("  {}", summary("ours", &c.ours));
         }
+    }
+    if let Some(dir) = &a.run {
+        let (index, shown) = write_index(dir)?;
+        println!(
+            "{}: every example run into {} ({shown}), on one page",
+            index.display(),
+            dir.display()
+        );
     }
     Ok(())
 }

@@ -1058,41 +1058,51 @@ fn constraints_off(reports: &[ConstraintReport]) -> Option<String> {
     ))
 }
 
-/// A note for each free parameter that ends on a bound of its range while a drag or
-/// pin stays off the surface: the edit asks for a shape outside the model's range.
+/// One note naming the free parameters that end on a bound of their range while a
+/// drag or pin stays off the surface: the edit asks for a shape outside the model's
+/// range.
 fn bounds_in_the_way(
     names: &[String],
     bounds: Option<&[(f64, f64)]>,
     frozen: &[bool],
     theta: &[f64],
     reports: &[ConstraintReport],
-) -> Vec<String> {
+) -> Option<String> {
     let worst = reports
         .iter()
         .filter(|c| c.kind != Kind::Floating)
         .map(|c| c.residual)
         .fold(0.0, f64::max);
-    let Some(bounds) = bounds.filter(|_| worst > RESIDUAL_NOTED) else {
-        return Vec::new();
-    };
-    let mut notes = Vec::new();
-    for (i, &(lo, hi)) in bounds.iter().enumerate() {
-        let tol = 1e-9 * (hi - lo).abs().max(1e-300);
-        let side = if theta[i] <= lo + tol {
-            ("lower", lo)
-        } else if theta[i] >= hi - tol {
-            ("upper", hi)
-        } else {
-            continue;
-        };
-        if !frozen[i] {
-            notes.push(format!(
-                "`{}` ends on its {} bound {} while a constraint stays {worst:.2e} off the surface: the edit asks for `{}` beyond its range",
-                names[i], side.0, side.1, names[i]
-            ));
-        }
+    let bounds = bounds.filter(|_| worst > RESIDUAL_NOTED)?;
+    let held: Vec<(&String, &str, f64)> = bounds
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| !frozen[i])
+        .filter_map(|(i, &(lo, hi))| {
+            let tol = 1e-9 * (hi - lo).abs().max(1e-300);
+            if theta[i] <= lo + tol {
+                Some((&names[i], "lower", lo))
+            } else if theta[i] >= hi - tol {
+                Some((&names[i], "upper", hi))
+            } else {
+                None
+            }
+        })
+        .collect();
+    let off = format!("while a constraint stays {worst:.2e} off the surface");
+    match held.as_slice() {
+        [] => None,
+        [(name, side, v)] => Some(format!(
+            "`{name}` ends on its {side} bound {v} {off}: the edit asks for `{name}` beyond its range"
+        )),
+        many => Some(format!(
+            "{} end on their bounds {off}: the edit asks for them beyond their ranges",
+            many.iter()
+                .map(|(name, side, v)| format!("`{name}` ({side} bound {v})"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )),
     }
-    notes
 }
 
 fn distance(a: &[f64], b: &[f64]) -> f64 {

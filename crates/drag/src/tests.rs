@@ -601,6 +601,14 @@ fn fig4_the_upper_lip_keeps_its_curve_only_with_curvature() {
         "no progress: {} of {start}",
         o.residual
     );
+    // The parameters the trade-off holds on their bounds come as one note.
+    let bounded: Vec<&String> = ours
+        .report
+        .notes
+        .iter()
+        .filter(|n| n.contains(" bound"))
+        .collect();
+    assert!(bounded.len() <= 1, "{bounded:#?}");
 }
 
 /// Fig. 2 (examples/figures/fig2-emoji-tilt-eyebrow.json): a pin with a tilt of 15°

@@ -170,6 +170,9 @@ pub struct NeuralOutcome {
     pub chamfer: f64,
     pub components: usize,
     pub latent_change: f64,
+    /// The edited code's distance from the training codes' mean in units of their
+    /// spread ([`idrag_field::CodeSpread::distance`]; a training code: about 1).
+    pub code_spread: f64,
     pub iterations: usize,
     pub steps: usize,
     pub ms: f64,
@@ -191,6 +194,8 @@ pub struct NeuralCase {
     pub target: Vec<f64>,
     pub drag_length: f64,
     pub chamfer_unedited: f64,
+    /// The unedited code's [`NeuralOutcome::code_spread`].
+    pub code_spread_unedited: f64,
     pub components_truth: usize,
     pub components_unedited: usize,
     pub ours: NeuralOutcome,
@@ -250,6 +255,8 @@ pub fn neural_drag_bench(
     let mut rng = rand::rngs::StdRng::seed_from_u64(o.seed);
     let mut cases = Vec::new();
     let mut attempts = 0;
+    // The farthest training code's spread distance (the same for every shape).
+    let mut farthest = f64::NAN;
     while cases.len() < o.cases {
         attempts += 1;
         if attempts > 20 * o.cases {
@@ -313,6 +320,18 @@ pub fn neural_drag_bench(
         let truth_mesh = surface(truth_star.as_ref(), o.resolution)?;
         let unedited = surface(&decoded, o.resolution)?;
         let spec = edit_spec(o, &source, &target)?;
+        let spread = |z: &[f64]| {
+            neural
+                .field
+                .spread
+                .as_ref()
+                .map_or(f64::NAN, |s| s.distance(z))
+        };
+        farthest = neural
+            .field
+            .spread
+            .as_ref()
+            .map_or(f64::NAN, |s| s.farthest);
         let outcome = |method: Method| -> Result<NeuralOutcome> {
             let t = Instant::now();
             let e = solve(
@@ -331,6 +350,7 @@ pub fn neural_drag_bench(
                 chamfer: chamfer(&mesh, &truth_mesh),
                 components: parts(&mesh),
                 latent_change: dist(&e.theta, &e.report.theta0),
+                code_spread: spread(&e.theta),
                 iterations: e.report.iterations,
                 steps: e.report.steps,
                 ms,
@@ -347,6 +367,7 @@ pub fn neural_drag_bench(
             local: kind.local,
             drag_length,
             chamfer_unedited: chamfer(&unedited, &truth_mesh),
+            code_spread_unedited: spread(&neural.field.theta0()),
             components_truth: parts(&truth_mesh),
             components_unedited: parts(&unedited),
             ours: outcome(Method::Full)?,
@@ -358,14 +379,15 @@ pub fn neural_drag_bench(
         cases.push(case);
     }
     let local: Vec<NeuralCase> = cases.iter().filter(|c| c.local).cloned().collect();
+
     Ok(NeuralDragBench {
         checkpoint: o.checkpoint.display().to_string(),
         family,
         solver: o.solver.name(),
         seed: o.seed,
         resolution: o.resolution,
-        summary: summarise(&cases),
-        local_shape: summarise(&local),
+        summary: summarise(&cases, farthest),
+        local_shape: summarise(&local, farthest),
         cases,
     })
 }
@@ -405,13 +427,17 @@ pub struct MethodSummary {
     /// may differ from the decoder's before any edit).
     pub share_unedited_components: f64,
     pub median_latent_change: f64,
+    pub median_code_spread: f64,
+    /// Cases whose edited code lies farther from the training codes' mean than the
+    /// farthest training code.
+    pub share_beyond_training_codes: f64,
     pub median_iterations: f64,
     pub max_iterations: usize,
     pub median_ms: f64,
 }
 
 /// Medians and shares over cases, for each method.
-pub fn summarise(cases: &[NeuralCase]) -> NeuralSummary {
+pub fn summarise(cases: &[NeuralCase], farthest: f64) -> NeuralSummary {
     let med = |f: &dyn Fn(&NeuralCase) -> f64| median(&mut cases.iter().map(f).collect::<Vec<_>>());
     let share = |f: &dyn Fn(&NeuralCase) -> bool| {
         cases.iter().filter(|c| f(c)).count() as f64 / cases.len().max(1) as f64
@@ -422,6 +448,8 @@ pub fn summarise(cases: &[NeuralCase]) -> NeuralSummary {
         share_true_components: share(&|c| pick(c).components == c.components_truth),
         share_unedited_components: share(&|c| pick(c).components == c.components_unedited),
         median_latent_change: med(&|c| pick(c).latent_change),
+        median_code_spread: med(&|c| pick(c).code_spread),
+        share_beyond_training_codes: share(&|c| pick(c).code_spread > farthest),
         median_iterations: med(&|c| pick(c).iterations as f64),
         max_iterations: cases.iter().map(|c| pick(c).iterations).max().unwrap_or(0),
         median_ms: med(&|c| pick(c).ms),
