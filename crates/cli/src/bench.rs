@@ -77,8 +77,30 @@ pub struct BenchNeuralDrag {
     /// LM's longest target move per increment (default: the solver's).
     #[arg(long)]
     pub continuation_length: Option<f64>,
+    /// The edits' latent prior weight (the edit file's `latent_prior.weight`).
+    #[arg(long)]
+    pub latent_prior: Option<f64>,
+    /// The latent prior's centre: `start` (the unedited code) or `mean` (the
+    /// training codes' mean).
+    #[arg(long, value_enum, default_value_t = PriorCentreArg::Start, requires = "latent_prior")]
+    pub prior_centre: PriorCentreArg,
+    /// LM's latent step units (the edit file's `solver.latent_scale`).
+    #[arg(long, value_enum)]
+    pub latent_scale: Option<LatentScaleArg>,
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum LatentScaleArg {
+    Unit,
+    Spread,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PriorCentreArg {
+    Start,
+    Mean,
 }
 
 #[derive(Args, Debug)]
@@ -392,6 +414,18 @@ pub fn neural_drag(a: BenchNeuralDrag) -> Result<()> {
         solver: a.solver.into(),
         resolution: a.resolution,
         continuation_length: a.continuation_length,
+        latent_prior: a.latent_prior.map(|weight| idrag_drag::LatentPriorSpec {
+            weight,
+            centre: match a.prior_centre {
+                PriorCentreArg::Start => idrag_drag::PriorCentre::Start,
+                PriorCentreArg::Mean => idrag_drag::PriorCentre::Mean,
+            },
+        }),
+        latent_scale: match a.latent_scale {
+            None => idrag_drag::LatentScale::default(),
+            Some(LatentScaleArg::Unit) => idrag_drag::LatentScale::Unit,
+            Some(LatentScaleArg::Spread) => idrag_drag::LatentScale::Spread,
+        },
     };
     let pb = bar(o.cases as u64, "cases");
     let v = neural_drag_bench(&o, &mut |i, c| {

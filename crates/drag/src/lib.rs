@@ -41,8 +41,8 @@ pub use solver::{
 };
 pub use spec::{
     ADAM_ITERATIONS, CONTINUATION_LENGTH, ConstraintSpec, Continuation, CurvatureSpec,
-    DerivativePath, EditSpec, LM_ITERATIONS, Optimizer, Precision, SolverSpec, Start, TermsSpec,
-    TiltSpec,
+    DerivativePath, EditSpec, LM_ITERATIONS, LatentPriorSpec, LatentScale, Optimizer, Precision,
+    PriorCentre, SolverSpec, Start, TermsSpec, TiltSpec,
 };
 
 /// Errors of an edit; each names the place in the edit file.

@@ -166,6 +166,7 @@ pub struct Problem {
     pub notes: Vec<String>,
     pub solver: SolverSpec,
     pub freeze: Vec<String>,
+    pub latent_prior: Option<crate::spec::LatentPriorSpec>,
 }
 
 impl Problem {
@@ -177,6 +178,7 @@ impl Problem {
             notes,
             solver: spec.solver.clone(),
             freeze: spec.freeze.clone(),
+            latent_prior: spec.latent_prior.clone(),
         })
     }
 }
@@ -196,7 +198,84 @@ pub fn solve<F: EditField>(
 pub fn check<F: Field>(field: &F, spec: &EditSpec) -> Result<(), DragError> {
     resolve(field, spec)?;
     movable_mask(&field.theta_names(), &spec.freeze)?;
+    Prior::of(field, spec.latent_prior.as_ref())?;
     check_solver(&spec.solver)
+}
+
+/// The latent prior's residuals `√w (θ_k − c_k) / σ_k`, one per θ entry.
+struct Prior {
+    centre: Vec<f64>,
+    /// `√w / σ_k`.
+    scale: Vec<f64>,
+}
+
+impl Prior {
+    fn of<F: Field>(
+        field: &F,
+        spec: Option<&crate::spec::LatentPriorSpec>,
+    ) -> Result<Option<Prior>, DragError> {
+        let Some(spec) = spec else {
+            return Ok(None);
+        };
+        let bad = |message: String| DragError::Constraint {
+            at: "latent_prior".into(),
+            message,
+        };
+        if !(spec.weight.is_finite()
+            && (0.0..=crate::constraint::MAX_WEIGHT).contains(&spec.weight))
+        {
+            return Err(bad(format!(
+                "weight must be a number in 0..={:e}, not {:e}",
+                crate::constraint::MAX_WEIGHT,
+                spec.weight
+            )));
+        }
+        let spread = field.theta_spread().ok_or_else(|| {
+            bad("is for decoders with training codes (a checkpoint); this model has none".into())
+        })?;
+        if spec.weight == 0.0 {
+            return Ok(None);
+        }
+        let centre = match spec.centre {
+            crate::spec::PriorCentre::Start => field.theta0(),
+            crate::spec::PriorCentre::Mean => spread.mean.clone(),
+        };
+        let w = spec.weight.sqrt();
+        Ok(Some(Prior {
+            centre,
+            scale: spread.std.iter().map(|s| w / s).collect(),
+        }))
+    }
+
+    fn residual(&self, k: usize, theta: &[f64]) -> f64 {
+        self.scale[k] * (theta[k] - self.centre[k])
+    }
+
+    /// `E` and `∂E/∂θ` with the prior's `Σ r_k²` added.
+    fn add_to(&self, theta: &[f64], ev: &mut Evaluation) {
+        for k in 0..theta.len() {
+            let r = self.residual(k, theta);
+            ev.energy += r * r;
+            if let Some(g) = ev.grad_theta.get_mut(k) {
+                *g += 2.0 * r * self.scale[k];
+            }
+        }
+    }
+
+    /// The residuals with the prior's rows appended (owned by no constraint).
+    fn append(&self, theta: &[f64], dim: usize, r: &mut Residuals, jacobian: bool) {
+        let n = theta.len();
+        for k in 0..n {
+            r.values.push(self.residual(k, theta));
+            r.owner.push(usize::MAX);
+            if jacobian {
+                let mut row = vec![0.0; n];
+                row[k] = self.scale[k];
+                r.d_theta.extend(row);
+                r.d_x.extend(std::iter::repeat_n(0.0, dim));
+            }
+        }
+    }
 }
 
 /// [`frozen_mask`], refused when it leaves nothing free: with every parameter
@@ -409,6 +488,8 @@ pub struct Solver<'a> {
     domain: Option<f64>,
     /// The θ the field knows ([`Field::theta_spread`]), for the report's note.
     spread: Option<idrag_field::CodeSpread>,
+    /// The latent prior's residuals, when the edit asks for it.
+    prior: Option<Prior>,
     frozen: Vec<bool>,
     freeze: Vec<String>,
     theta0: Vec<f64>,
@@ -451,20 +532,26 @@ impl<'a> Solver<'a> {
             notes,
             solver: spec,
             freeze,
+            latent_prior,
         } = problem;
         let baseline = method == Method::Baseline;
+        // The baseline is the level-set energy alone: no prior either.
+        let prior = Prior::of(field, latent_prior.as_ref())?.filter(|_| !baseline);
         check_solver(&spec)?;
         let mut engine = field.energy_path(&constraints, &spec, baseline)?;
         let names = field.theta_names();
         let frozen = movable_mask(&names, &freeze)?;
         let theta0 = field.theta0();
-        let before = engine.evaluate(At {
+        let mut before = engine.evaluate(At {
             constraints: &constraints,
             theta: &theta0,
             xs: &targets(&constraints, 1, 1),
             baseline,
             full: true,
         });
+        if let Some(p) = &prior {
+            p.add_to(&theta0, &mut before);
+        }
         // A point where the field is not twice differentiable (a symmetry axis, a sharp
         // edge) gives non-finite derivatives: name the constraint instead of failing later.
         for (i, c) in before.curvatures.iter().enumerate() {
@@ -488,6 +575,7 @@ impl<'a> Solver<'a> {
             bounds: field.theta_bounds(),
             domain: field.domain(),
             spread: field.theta_spread().cloned(),
+            prior,
             frozen,
             freeze,
             theta: theta0.clone(),
@@ -638,13 +726,36 @@ impl<'a> Solver<'a> {
 
     /// The energy at the current θ and points.
     fn evaluate(&mut self, full: bool) -> Evaluation {
-        self.engine.evaluate(At {
+        let mut ev = self.engine.evaluate(At {
             constraints: &self.constraints,
             theta: &self.theta,
             xs: &self.xs,
             baseline: self.baseline,
             full,
-        })
+        });
+        if let Some(p) = &self.prior {
+            p.add_to(&self.theta, &mut ev);
+        }
+        ev
+    }
+
+    /// The residuals at `theta` and `xs` (with their Jacobian when asked), the
+    /// prior's rows after the constraints'.
+    fn residuals(&mut self, theta: &[f64], xs: &[Vec<f64>], jacobian: bool) -> Residuals {
+        let mut r = self.engine.residuals(
+            At {
+                constraints: &self.constraints,
+                theta,
+                xs,
+                baseline: self.baseline,
+                full: false,
+            },
+            jacobian,
+        );
+        if let Some(p) = &self.prior {
+            p.append(theta, self.dim, &mut r, jacobian);
+        }
+        r
     }
 
     /// One iteration of the current increment; the next increment starts when this
@@ -797,16 +908,10 @@ impl<'a> Solver<'a> {
         };
         let r = match at.take() {
             Some(r) => r,
-            None => self.engine.residuals(
-                At {
-                    constraints: &self.constraints,
-                    theta: &self.theta,
-                    xs: &self.xs,
-                    baseline: self.baseline,
-                    full: false,
-                },
-                true,
-            ),
+            None => {
+                let (theta, xs) = (self.theta.clone(), self.xs.clone());
+                self.residuals(&theta, &xs, true)
+            }
         };
         let energy = r.energy();
         let last = self.step == self.steps;
@@ -827,11 +932,15 @@ impl<'a> Solver<'a> {
         let gradient =
             |k: usize| -> f64 { (0..m).map(|p| r.d_theta[p * nt + k] * r.values[p]).sum() };
         let mut columns: Vec<(usize, f64)> = Vec::new();
+        let latent_units = match (&self.spread, self.spec.latent_scale) {
+            (Some(s), crate::spec::LatentScale::Spread) => Some(&s.std),
+            _ => None,
+        };
         for k in 0..nt {
             if self.frozen[k] {
                 continue;
             }
-            let mut scale = 1.0;
+            let mut scale = latent_units.map_or(1.0, |std| std[k]);
             if let Some(b) = &self.bounds {
                 let (lo, hi) = b[k];
                 scale = (hi - lo).max(1e-12);
@@ -885,16 +994,7 @@ impl<'a> Solver<'a> {
                 *t = t.clamp(*lo, *hi);
             }
         }
-        let trial = self.engine.residuals(
-            At {
-                constraints: &self.constraints,
-                theta: &theta,
-                xs: &xs,
-                baseline: self.baseline,
-                full: false,
-            },
-            false,
-        );
+        let trial = self.residuals(&theta, &xs, false);
         let State::Lm { lambda, at } = &mut self.state else {
             unreachable!("LM's state in an LM solve")
         };

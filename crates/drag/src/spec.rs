@@ -18,6 +18,31 @@ pub struct EditSpec {
     /// `idrag studio` after earlier edits carries the state it started from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start: Option<Start>,
+    /// A decoder's latent prior (checkpoints only): `w Σ ((z − c) / σ)²` added to
+    /// the energy, σ the training codes' spread, so that the code moves along the
+    /// directions the training shapes vary in (README "Edit files").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latent_prior: Option<LatentPriorSpec>,
+}
+
+/// The latent prior's weight and centre.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LatentPriorSpec {
+    pub weight: f64,
+    /// `start` (the code the edit starts from: a cost on the change, which leaves
+    /// unconstrained directions where they are) or `mean` (the training codes'
+    /// mean: DeepSDF's Gaussian prior on codes).
+    #[serde(default)]
+    pub centre: PriorCentre,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PriorCentre {
+    #[default]
+    Start,
+    Mean,
 }
 
 /// The state an edit starts from: parameters by name (procedural models; the ones
@@ -168,6 +193,22 @@ pub struct SolverSpec {
     pub path: DerivativePath,
     /// Float precision of the energy and its gradients.
     pub precision: Precision,
+    /// LM on a decoder's latent: the units its steps are measured in (see
+    /// [`LatentScale`]).
+    pub latent_scale: LatentScale,
+}
+
+/// The units of LM's minimum-norm step in a decoder's latent: `unit` (each entry as
+/// it is) or `spread` (each entry in units of the training codes' deviation σ_k, so
+/// that of the steps meeting the constraints LM takes the one that moves the code
+/// least as the training codes vary: along the directions the training shapes
+/// differ in, where the decoder knows its shapes).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LatentScale {
+    #[default]
+    Unit,
+    Spread,
 }
 
 /// `auto` (default): `f32` on the kernel path (decoders: their weights are trained
@@ -273,6 +314,7 @@ impl Default for SolverSpec {
             stop_tolerance: None,
             stop_window: 50,
             stop_energy: None,
+            latent_scale: LatentScale::default(),
             stop_step: None,
             path: DerivativePath::Auto,
             precision: Precision::Auto,

@@ -1292,3 +1292,111 @@ fn a_decoder_refuses_targets_outside_its_domain() {
     let e = solver.retarget(&[vec![p[0], 2.0]]).unwrap_err().to_string();
     assert!(e.contains("targets[0]") && e.contains("domain"), "{e}");
 }
+
+/// The latent prior `w Σ ((z − c) / σ)²`: added to the energy as the report shows it
+/// (checked by hand at the start), it holds the code closer the larger its weight,
+/// the baseline goes without it, and it is refused where there are no training codes.
+#[test]
+fn the_latent_prior_holds_the_code_and_adds_its_energy() {
+    let cfg = idrag_model::DecoderConfig::new(2)
+        .with_hidden(32)
+        .with_layers(2)
+        .with_latent(4);
+    let mut f = NeuralField::new(
+        cfg.init(&burn::tensor::Device::flex(), 3).to_plain(),
+        vec![0.2, -0.1, 0.3, 0.05],
+    );
+    let codes: Vec<Vec<f64>> = (0..6)
+        .map(|i| {
+            let t = i as f64;
+            vec![
+                0.2 + 0.1 * t.sin(),
+                -0.1 + 0.05 * t.cos(),
+                0.3 + 0.2 * (2.0 * t).sin(),
+                0.02 * t,
+            ]
+        })
+        .collect();
+    f.spread = idrag_field::CodeSpread::of(&codes);
+    let spread = f.spread.clone().unwrap();
+    let p = surface_point(&f, 0.1);
+    let spec = |prior: &str| {
+        format!(
+            r#"{{"constraints": [{{"kind": "drag", "source": {p:?}, "target": [{}, {}]}}]{prior}}}"#,
+            p[0] + 0.05,
+            p[1]
+        )
+    };
+    let plain = edit(&f, &spec(""), false);
+    // Measured from the start: the larger the weight, the shorter the code's move.
+    let moved = |e: &EditResult| -> f64 {
+        e.theta
+            .iter()
+            .zip(&f.code)
+            .zip(&spread.std)
+            .map(|((z, z0), s)| ((z - z0) / s).powi(2))
+            .sum()
+    };
+    let mut from_start = vec![moved(&plain)];
+    for w in [1e-3, 1e-1] {
+        let e = edit(
+            &f,
+            &spec(&format!(r#", "latent_prior": {{"weight": {w}}}"#)),
+            false,
+        );
+        // Centred at the start, the prior adds nothing there.
+        assert!((e.report.energy_before - plain.report.energy_before).abs() < 1e-12);
+        from_start.push(moved(&e));
+    }
+    assert!(
+        from_start[2] < from_start[1] && from_start[1] < from_start[0],
+        "{from_start:?}"
+    );
+    // Centred at the training mean: at the start it adds w Σ ((z₀ − μ) / σ)².
+    let w = 0.01;
+    let mean = edit(
+        &f,
+        &spec(&format!(
+            r#", "latent_prior": {{"weight": {w}, "centre": "mean"}}"#
+        )),
+        false,
+    );
+    let by_hand: f64 = f
+        .code
+        .iter()
+        .zip(spread.mean.iter().zip(&spread.std))
+        .map(|(z, (m, s))| w * ((z - m) / s).powi(2))
+        .sum();
+    let added = mean.report.energy_before - plain.report.energy_before;
+    assert!(
+        (added - by_hand).abs() < 1e-9 * by_hand.max(1.0),
+        "{added} vs {by_hand}"
+    );
+    // The baseline is the level set alone.
+    let base = edit(
+        &f,
+        &spec(r#", "latent_prior": {"weight": 0.01, "centre": "mean"}"#),
+        true,
+    );
+    let plain_base = edit(&f, &spec(""), true);
+    assert_eq!(base.theta, plain_base.theta);
+    // Refused: a weight that is not a number ≥ 0, and a model without training codes.
+    let bad = EditSpec::from_json(&spec(r#", "latent_prior": {"weight": -1}"#)).unwrap();
+    assert!(
+        check(&f, &bad)
+            .unwrap_err()
+            .to_string()
+            .contains("latent_prior")
+    );
+    let circle = field("circle", &[("radius", 0.3)]);
+    let spec = EditSpec::from_json(
+        r#"{"constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.35, 0.0]}],
+            "latent_prior": {"weight": 0.01}}"#,
+    )
+    .unwrap();
+    let e = check(&circle, &spec).unwrap_err().to_string();
+    assert!(
+        e.contains("latent_prior") && e.contains("training codes"),
+        "{e}"
+    );
+}

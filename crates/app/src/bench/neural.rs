@@ -38,6 +38,10 @@ pub struct NeuralDragOptions {
     pub resolution: usize,
     /// LM's continuation length (the solver's default when `None`).
     pub continuation_length: Option<f64>,
+    /// The edits' latent prior (none when `None`).
+    pub latent_prior: Option<idrag_drag::LatentPriorSpec>,
+    /// LM's latent step units.
+    pub latent_scale: idrag_drag::LatentScale,
 }
 
 impl Default for NeuralDragOptions {
@@ -49,6 +53,8 @@ impl Default for NeuralDragOptions {
             solver: Optimizer::Lm,
             resolution: 128,
             continuation_length: None,
+            latent_prior: None,
+            latent_scale: idrag_drag::LatentScale::default(),
         }
     }
 }
@@ -217,11 +223,14 @@ fn edit_spec(o: &NeuralDragOptions, source: &[f64], target: &[f64]) -> Result<Ed
             None => r#"{"method": "lm"}"#.to_string(),
         },
     };
-    Ok(EditSpec::from_json(&format!(
+    let mut spec = EditSpec::from_json(&format!(
         r#"{{"constraints": [{{"kind": "drag", "source": {}, "target": {}, "terms": {{"level_set": 1.0, "orientation": 0.01, "curvature": 0.01}}}}], "solver": {solver}}}"#,
         fmt(source),
         fmt(target)
-    ))?)
+    ))?;
+    spec.latent_prior = o.latent_prior.clone();
+    spec.solver.latent_scale = o.latent_scale;
+    Ok(spec)
 }
 
 /// Runs the benchmark; `case_done` gets each case as it finishes.

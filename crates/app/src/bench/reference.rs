@@ -181,6 +181,7 @@ pub fn run_reference(
         notes: vec![],
         solver,
         freeze: vec![],
+        latent_prior: None,
     };
     let mut tell = |i: usize, _: usize, e: f64| {
         trace.push(e);
