@@ -1150,12 +1150,19 @@ fn constraints_off(reports: &[ConstraintReport]) -> Option<String> {
     if off.len() > LISTED {
         list.push(format!("and {} more", off.len() - LISTED));
     }
-    Some(format!(
-        "{} of {} constraints end off the surface: {}; the model cannot meet them all (they contradict each other, or ask for a shape beyond it), so this is the least-squares compromise",
-        off.len(),
-        reports.len(),
-        list.join(", ")
-    ))
+    Some(if reports.len() == 1 {
+        format!(
+            "{} ends off the surface: the solve found no shape that meets it (one beyond the model, or more iterations needed), so this is the closest it came",
+            list[0]
+        )
+    } else {
+        format!(
+            "{} of {} constraints end off the surface: {}; the solve found no shape that meets them all (they contradict each other, ask for a shape beyond the model, or need more iterations), so this is the least-squares compromise",
+            off.len(),
+            reports.len(),
+            list.join(", ")
+        )
+    })
 }
 
 /// One note naming the free parameters that end on a bound of their range while a

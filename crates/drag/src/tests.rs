@@ -1209,7 +1209,7 @@ fn contradicting_constraints_are_noted_with_how_far_each_stays_off() {
         e.report
             .notes
             .iter()
-            .find(|n| n.contains("end off the surface"))
+            .find(|n| n.contains("the solve found no shape"))
             .cloned()
             .unwrap_or_default()
     };
@@ -1252,6 +1252,18 @@ fn contradicting_constraints_are_noted_with_how_far_each_stays_off() {
     let note = off(&e);
     assert!(
         note.contains("of 256 constraints") && note.contains("more"),
+        "{note}"
+    );
+    // One drag beyond the model's range (the radius at its maximum 0.5).
+    let at_max = edit(
+        &field("circle", &[]),
+        r#"{"constraints": [{"kind": "drag", "source": [0.5, 0.0], "target": [0.6, 0.0]}],
+           "freeze": ["cx", "cy"]}"#,
+        false,
+    );
+    let note = off(&at_max);
+    assert!(
+        note.starts_with("constraints[0] (drag) by") && note.contains("ends off the surface"),
         "{note}"
     );
     // Constraints that agree leave no such note.
