@@ -1696,25 +1696,34 @@ fn adaptive_matches_dense(name: &str, sdf: &dyn idrag_sdf::Sdf, res: usize) {
 /// except along silhouettes, and no pixel is a speck.
 #[test]
 fn the_raster_renderer_draws_a_thin_walled_vase_as_sphere_tracing_does() {
-    let out = tmp("vase-specks");
+    let decoder = [
+        "--model",
+        "checkpoints/vases",
+        "--shape",
+        "0",
+        "--resolution",
+        "128",
+    ];
+    raster_agrees_with_trace("vase-specks", &decoder, 256);
+    // A procedural vase whose wall (0.012) is thinner than the default mesh's cell
+    // (0.0156 at 512²): it streaked until the renderer meshed finer by itself.
+    let thin = ["--model", "vase", "--param", "wall=0.012"];
+    raster_agrees_with_trace("vase-streaks", &thin, 512);
+}
+
+/// The default renderer's picture against sphere tracing's, pixel by pixel: within
+/// the shading's tolerance except along silhouettes, and no pixel inside the
+/// surface's picture a dark speck.
+fn raster_agrees_with_trace(name: &str, model: &[&str], size: u32) {
+    let out = tmp(name);
     std::fs::create_dir_all(&out).unwrap();
     let picture = |renderer: &str| {
         let file = out.join(format!("{renderer}.png"));
-        ok(&[
-            "render",
-            "--model",
-            "checkpoints/vases",
-            "--shape",
-            "0",
-            "--size",
-            "256x256",
-            "--resolution",
-            "128",
-            "--renderer",
-            renderer,
-            "--out",
-            s(&file),
-        ]);
+        let size = format!("{size}x{size}");
+        let mut args = vec!["render", "--size", &size, "--renderer", renderer];
+        args.extend_from_slice(model);
+        args.extend_from_slice(&["--out", s(&file)]);
+        ok(&args);
         image::open(&file).unwrap().to_rgb8()
     };
     let (mesh, trace) = (picture("mesh"), picture("trace"));
@@ -1722,26 +1731,31 @@ fn the_raster_renderer_draws_a_thin_walled_vase_as_sphere_tracing_does() {
         img.get_pixel(x, y).0.iter().map(|&c| c as i32).sum()
     };
     let (mut specks, mut close, mut covered) = (Vec::new(), 0, 0);
-    for y in 1..255 {
-        for x in 1..255 {
+    for y in 1..size - 1 {
+        for x in 1..size - 1 {
             let (m, t) = (lum(&mesh, x, y), lum(&trace, x, y));
             if t < 700 {
                 covered += 1;
                 close += usize::from((m - t).abs() <= 30);
             }
-            let around = [(1, 0), (-1, 0), (0, 1), (0, -1)].map(|(dx, dy): (i32, i32)| {
-                lum(&mesh, (x as i32 + dx) as u32, (y as i32 + dy) as u32)
-            });
-            if m < around.iter().min().unwrap() - 40 && t - m > 40 {
+            let near = |img: &image::RgbImage| {
+                [(1, 0), (-1, 0), (0, 1), (0, -1)].map(|(dx, dy): (i32, i32)| {
+                    lum(img, (x as i32 + dx) as u32, (y as i32 + dy) as u32)
+                })
+            };
+            let around = near(&mesh);
+            // Inside the surface's picture: a silhouette pixel may differ by coverage.
+            let inside = around.iter().chain(&near(&trace)).all(|&l| l < 700);
+            if inside && m < around.iter().min().unwrap() - 40 && t - m > 40 {
                 specks.push((x, y));
             }
         }
     }
-    assert!(specks.is_empty(), "dark specks at {specks:?}");
-    assert!(covered > 5000, "{covered} pixels of vase");
+    assert!(specks.is_empty(), "{name}: dark specks at {specks:?}");
+    assert!(covered > 5000, "{name}: {covered} pixels of vase");
     assert!(
         close as f64 >= 0.97 * covered as f64,
-        "{close} of {covered} pixels within 30 of the traced picture"
+        "{name}: {close} of {covered} pixels within 30 of the traced picture"
     );
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -350,7 +350,8 @@ pub struct RenderArgs {
     /// the field (the slow reference).
     #[arg(long, value_enum, default_value_t = crate::choices::Renderer::Mesh)]
     pub renderer: crate::choices::Renderer,
-    /// 3D, `mesh`: the mesh's resolution (default: a cell is about four pixels).
+    /// 3D, `mesh`: the mesh's resolution (default: a cell is about four pixels, and
+    /// twice as fine where the mesh misses walls thinner than a cell).
     #[arg(long, value_parser = within(GRID_RESOLUTION))]
     pub resolution: Option<usize>,
 }

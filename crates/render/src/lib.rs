@@ -23,7 +23,8 @@ pub use idrag_sdf::{Bracket, FnSdf, Lipschitz, Sdf, first_entry};
 pub use overlay::{Marker, MarkerKind, captioned, draw_markers, draw_text, side_by_side};
 pub use plot::{PlotOptions, PlotText, Series, line_plot, loss_plot};
 pub use raster::{
-    BACKGROUND, SurfaceOptions, picture, rasterise, resolution_for, shade_mesh, surface_image,
+    BACKGROUND, Shaded, SurfaceOptions, picture, rasterise, resolution_for, shade_mesh,
+    surface_image,
 };
 pub use trace::{Camera, trace_image};
 

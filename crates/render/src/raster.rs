@@ -7,6 +7,9 @@
 //! perspective-correct interpolation of its triangle, within a mesh cell of the zero
 //! set) gets one gradient evaluation for its normal. So the picture has the field's
 //! normals, not the facets', at the cost of one mesh and one gradient per pixel.
+//! Pixels whose mesh point is off the visible surface (behind or inside a wall
+//! thinner than a cell) are retraced along their ray; when many are, the mesh is too
+//! coarse for the shape and is made again finer.
 
 use crate::trace::{Camera, shade};
 use idrag_mesh::{Mesh, mesh_surface};
@@ -17,7 +20,8 @@ use image::{Rgb, RgbImage};
 #[derive(Clone, Debug)]
 pub struct SurfaceOptions {
     /// Mesh resolution; `None` picks one from the image height (a mesh cell about
-    /// four pixels of a field at the default camera).
+    /// four pixels of a field at the default camera), and twice that (up to 256)
+    /// where the mesh misses walls thinner than a cell.
     pub resolution: Option<usize>,
     pub colour: [u8; 3],
 }
@@ -48,11 +52,36 @@ pub fn surface_image(
     h: u32,
     opts: &SurfaceOptions,
 ) -> RgbImage {
-    let res = opts.resolution.unwrap_or_else(|| resolution_for(h));
-    let Ok(mesh) = mesh_surface(sdf, res) else {
-        return RgbImage::from_pixel(w, h, Rgb(BACKGROUND));
-    };
-    shade_mesh(sdf, &mesh, 2.0 / res as f32, cam, w, h, opts.colour)
+    let mut res = opts.resolution.unwrap_or_else(|| resolution_for(h));
+    loop {
+        let Ok(mesh) = mesh_surface(sdf, res) else {
+            return RgbImage::from_pixel(w, h, Rgb(BACKGROUND));
+        };
+        let shaded = shade_mesh(sdf, &mesh, 2.0 / res as f32, cam, w, h, opts.colour);
+        // Walls thinner than a cell leave the mesh off the visible surface in many
+        // pixels (streaks, even where each pixel is retraced): mesh finer then, when
+        // the caller left the resolution to this function.
+        if shaded.off_surface <= FINER_ABOVE || opts.resolution.is_some() || res >= FINEST {
+            return shaded.image;
+        }
+        res = (2 * res).min(FINEST);
+    }
+}
+
+/// The share of covered pixels whose mesh point lay more than half a cell from the
+/// visible surface above which [`surface_image`] meshes again at twice the
+/// resolution, up to [`FINEST`]. Measured at 512² with a 128³ mesh: 0.1–2.4 % on the
+/// built-in models and shipped decoders, 17 % on a vase whose wall (0.012) is
+/// thinner than a cell (0.0156).
+const FINER_ABOVE: f64 = 0.05;
+const FINEST: usize = 256;
+
+/// A picture [`shade_mesh`] made, and how well its mesh fitted the field.
+pub struct Shaded {
+    pub image: RgbImage,
+    /// The share of covered pixels whose mesh point was more than half a cell from
+    /// the visible surface (moved there by retracing).
+    pub off_surface: f64,
 }
 
 /// Rasterises `mesh` and shades each covered pixel with `sdf`'s gradient there.
@@ -64,7 +93,7 @@ pub fn shade_mesh(
     w: u32,
     h: u32,
     colour: [u8; 3],
-) -> RgbImage {
+) -> Shaded {
     let mut hits = rasterise(mesh, cam, w, h);
     fill_holes(sdf, cell, cam, w, h, &mut hits);
     let pixels: Vec<usize> = (0..hits.len()).filter(|&i| hits[i].is_some()).collect();
@@ -110,7 +139,19 @@ pub fn shade_mesh(
             (pixels[j], t - 2.0 * cell, t + 2.0 * cell)
         })
         .collect();
+    let old: Vec<[f32; 3]> = back
+        .iter()
+        .map(|&j| hits[pixels[j]].expect("hit"))
+        .collect();
     retrace(sdf, cam, w, h, &mut hits, &spans);
+    let moved = back
+        .iter()
+        .zip(&old)
+        .filter(|&(&j, o)| {
+            let p = hits[pixels[j]].expect("hit");
+            (0..3).map(|k| (p[k] - o[k]).powi(2)).sum::<f32>().sqrt() > 0.5 * cell
+        })
+        .count();
     let which: Vec<usize> = back.iter().map(|&j| pixels[j]).collect();
     for (&j, gj) in back.iter().zip(evaluate(&hits, &which).1) {
         g[j] = gj;
@@ -119,7 +160,10 @@ pub fn shade_mesh(
     for ((&i, g), dir) in pixels.iter().zip(&g).zip(&dirs) {
         img.put_pixel(i as u32 % w, i as u32 / w, Rgb(shade(*g, *dir, colour)));
     }
-    img
+    Shaded {
+        image: img,
+        off_surface: moved as f64 / pixels.len().max(1) as f64,
+    }
 }
 
 /// A mesh point deeper inside than this many cells is not on the visible surface
