@@ -192,12 +192,8 @@ impl Manifest {
     /// checksum when one is recorded, and its content in any case: arrays `pos` and
     /// `neg` of rows `(x, sdf)` with `dim + 1` finite values, as many rows as the
     /// entry lists, each on the side of the surface its array names. Returns the
-    /// file's bytes and checksum.
-    pub fn verified_file(
-        &self,
-        dir: &Path,
-        entry: &ShapeEntry,
-    ) -> Result<(Vec<u8>, u32), DatasetError> {
+    /// file's checksum.
+    pub fn verified_file(&self, dir: &Path, entry: &ShapeEntry) -> Result<u32, DatasetError> {
         let path = dir.join(&entry.file);
         let bytes = idrag_files::read_file(&path).map_err(|e| DatasetError::io(&path, e))?;
         let sum = idrag_files::checksum(&bytes);
@@ -238,7 +234,7 @@ impl Manifest {
                 )));
             }
         }
-        Ok((bytes, sum))
+        Ok(sum)
     }
 
     /// Writes `DIR/manifest.json` atomically.

@@ -174,7 +174,7 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
                     e.name
                 )));
             }
-            let (_, sum) = m.verified_file(dir, e)?;
+            let sum = m.verified_file(dir, e)?;
             let to = out.join(&e.file);
             // Left by an interrupted merge of these parts, or someone else's file.
             let there = to.exists();
