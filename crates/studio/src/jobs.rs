@@ -150,9 +150,11 @@ impl Jobs {
             let _slot = slot;
             let finished = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| work(&ctx)))
                 .unwrap_or_else(|_| Err(AppError::Internal("the job".into())));
-            finish(&session, &ctx, finished);
-            let last = lock(&ctx.status).clone();
+            // The job's last event goes out before its state stops reading
+            // `running`: whoever sees it ended finds the last event there.
+            let last = finish(&session, &ctx, finished);
             ended(&last);
+            *lock(&ctx.status) = last;
         });
         Ok(first)
     }
@@ -306,13 +308,15 @@ pub(crate) fn solve_task(
 }
 
 /// Applies what a job found to its session and sets its final state.
+/// Files a finished job's result in its session and returns its final status (which
+/// the caller publishes).
 fn finish(
     session: &Mutex<Session>,
     ctx: &JobContext,
     finished: Result<Option<Finished>, AppError>,
-) {
+) -> JobStatus {
     let mut s = lock(session);
-    let mut st = lock(&ctx.status);
+    let mut st = lock(&ctx.status).clone();
     match finished {
         Err(e) => {
             st.state = JobState::Failed;
@@ -335,6 +339,7 @@ fn finish(
             };
         }
     }
+    st
 }
 
 #[cfg(test)]
@@ -375,8 +380,7 @@ mod tests {
         };
         let found = solve_task(doc.as_ref(), &ctx, JobKind::Edit, task);
         let typed = matches!(found, Err(AppError::Drag(_)));
-        finish(&session, &ctx, found);
-        let st = lock(&ctx.status).clone();
+        let st = finish(&session, &ctx, found);
         (session.into_inner().unwrap(), st, typed)
     }
 

@@ -190,15 +190,21 @@ pub(crate) async fn stream(
                 ),
             )
         };
-        let session_slot = s
-            .streams
-            .take(idrag_limits::STUDIO_STREAMS_PER_SESSION.max as usize)
-            .ok_or_else(|| limit(idrag_limits::STUDIO_STREAMS_PER_SESSION, "this session"))?;
-        let studio_slot = st
-            .streams()
-            .take(idrag_limits::STUDIO_STREAMS.max as usize)
-            .ok_or_else(|| limit(idrag_limits::STUDIO_STREAMS, "the studio"))?;
-        (rx, [session_slot, studio_slot])
+        // An ended drag's stream sends its last event and closes at once: it holds
+        // no slot, so any number of late listeners are answered.
+        if rx.borrow().as_ref().is_some_and(|e| e.last) {
+            (rx, None)
+        } else {
+            let session_slot = s
+                .streams
+                .take(idrag_limits::STUDIO_STREAMS_PER_SESSION.max as usize)
+                .ok_or_else(|| limit(idrag_limits::STUDIO_STREAMS_PER_SESSION, "this session"))?;
+            let studio_slot = st
+                .streams()
+                .take(idrag_limits::STUDIO_STREAMS.max as usize)
+                .ok_or_else(|| limit(idrag_limits::STUDIO_STREAMS, "the studio"))?;
+            (rx, Some([session_slot, studio_slot]))
+        }
     };
     // The newest event first (one sent before the page listened), then each change;
     // the stream ends with the job's last event (a late listener gets just that one).
