@@ -1097,6 +1097,30 @@ fn the_neural_drag_benchmark_measures_edits_against_the_true_tables() {
             .sum()
     };
     assert!(chamfer(&lm) < chamfer(&adam), "LM {lm} / Adam {adam}");
+
+    // The edit options it measures are recorded with the run, and named when wrong.
+    let options = json(&ok(&[
+        "bench",
+        "neural-drag",
+        "--cases",
+        "1",
+        "--alpha",
+        "offset",
+        "--trust-radius",
+        "0.02",
+        "--json",
+    ]));
+    assert_eq!(options["alpha"], "offset", "{options}");
+    assert_eq!(options["trust_radius"], 0.02, "{options}");
+    assert_eq!(lm["alpha"], 1.0, "{lm}");
+    assert!(
+        options["cases"][0]["ours"]["chamfer"]
+            .as_f64()
+            .unwrap()
+            .is_finite()
+    );
+    let err = fails(&["bench", "neural-drag", "--alpha", "bigger"]);
+    assert!(err.contains("--alpha") && err.contains("`offset`"), "{err}");
 }
 
 #[test]

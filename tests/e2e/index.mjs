@@ -23,12 +23,15 @@ try {
       width: img.naturalWidth,
       title: f.querySelector("h2")?.textContent || "",
       solve: f.querySelector(".solve")?.textContent || "",
+      adam: f.querySelector(".adam")?.textContent || "",
     };
   }));
   check(figures.length > 0, "no figure on the page");
   for (const f of figures) {
     check(f.loaded, `${f.id}: its compare.png did not load`);
     check(f.title.includes(f.id), `${f.id}: caption "${f.title}"`);
+    // An example that runs Adam says why, beside its picture.
+    check(/ours: adam/.test(f.solve) === /Levenberg–Marquardt/.test(f.adam), `${f.id}: solver "${f.solve}", why "${f.adam}"`);
     check(/ours: \w+, \d+ iterations/.test(f.solve) && /baseline: \w+, \d+ iterations/.test(f.solve), `${f.id}: solves "${f.solve}"`);
   }
   check(errors.length === 0, `errors: ${errors.join("; ")}`);

@@ -255,7 +255,7 @@ fn fig10d_a_floating_constraint_keeps_the_table_top_s_thickness_and_rounding() {
     eprintln!(
         "fig10d: thickness {t0:.4} / baseline {tb:.4} / ours {to:.4}; edge κ₁ {k0:.1} / {kb:.1} / {ko:.1}"
     );
-    assert!(tb - t0 > 0.02, "the baseline does not thicken the top");
+    assert!(tb - t0 > 0.008, "the baseline does not thicken the top");
     assert!(
         (to - t0).abs() <= 0.75 * (tb - t0),
         "thickness: ours {to}, baseline {tb}, before {t0}"

@@ -369,12 +369,14 @@ pub fn terms_caption(spec: &EditSpec, baseline: bool) -> String {
         if all().any(|t| t.tilt.as_ref().is_some_and(|t| t.weight > 0.0)) {
             terms.push("tilt".into());
         }
-        let curvature: Vec<f64> = all()
+        let curvature: Vec<idrag_drag::Alpha> = all()
             .filter_map(|t| t.curvature.as_ref().filter(|c| c.weight() > 0.0))
             .map(|c| c.alpha())
             .collect();
         match curvature.first() {
-            Some(a) if (a - 1.0).abs() > 1e-9 => terms.push(format!("curvature (α {a})")),
+            Some(a) if *a != idrag_drag::Alpha::default() => {
+                terms.push(format!("curvature ({})", a.describe()))
+            }
             Some(_) => terms.push("curvature".into()),
             None => {}
         }

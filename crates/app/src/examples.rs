@@ -58,6 +58,10 @@ pub struct Example {
     pub params: &'static [&'static str],
     pub spec: ShippedFile,
     pub shows: &'static str,
+    /// Why the example runs Adam, the paper's optimiser, instead of the default
+    /// Levenberg–Marquardt (each says what LM does there, as measured): the
+    /// figure's claim holds on gradient descent's path. `None`: the default solver.
+    pub adam_because: Option<&'static str>,
 }
 
 /// Model files shipped as examples of the format (README, "Model files").
@@ -71,6 +75,9 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig1-flower-close"),
         shows: "dragging a petal up and inward closes the flower; the curvature term inflates the petals less",
+        adam_because: Some(
+            "with Levenberg–Marquardt the level-set term alone hardly inflates the petals (its minimum-norm step changes the fewest parameters), so there is no inflation for the curvature term to avoid; the contrast is gradient descent's",
+        ),
     },
     Example {
         figure: Some("Fig. 2"),
@@ -78,7 +85,8 @@ pub const EXAMPLES: &[Example] = &[
         shape: None,
         params: &[],
         spec: shipped!("figures", "fig2-emoji-tilt-eyebrow"),
-        shows: "a pin with a 15° tilt turns the eyebrow where it is",
+        shows: "a pin with a 15° tilt turns the eyebrow where it is; this emoji tilts a brow only by blending expressions (sad, surprised, skeptical), so the whole face changes with it, with either optimiser (pins on the mouth and the other brow contradict the tilt)",
+        adam_because: None,
     },
     Example {
         figure: Some("Fig. 3"),
@@ -87,6 +95,7 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig3-emoji-smile-more"),
         shows: "a pin on the lower lip with curvature scale α = 1.6 tightens the smile's curve",
+        adam_because: None,
     },
     Example {
         figure: Some("Fig. 3"),
@@ -95,6 +104,7 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig3-emoji-smile-less"),
         shows: "the same pin with α = 0.5 flattens it",
+        adam_because: None,
     },
     Example {
         figure: Some("Fig. 4"),
@@ -103,6 +113,7 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig4-emoji-upper-lip"),
         shows: "the level-set term reaches the target but turns the lip's curve over; the curvature term keeps it (a trade-off)",
+        adam_because: None,
     },
     Example {
         figure: Some("Fig. 5"),
@@ -111,6 +122,9 @@ pub const EXAMPLES: &[Example] = &[
         params: &["happy=0.5", "laughing=0.5"],
         spec: shipped!("figures", "fig5-emoji-floating-eye"),
         shows: "opening the mouth of a half-laughing face: without the floating constraint the surprised face mixes in and the squinting eye's dome sinks and sharpens; a floating curvature constraint at its top keeps the eye's shape while the eyes move apart",
+        adam_because: Some(
+            "with Levenberg–Marquardt the drag alone already keeps the squinting eye (the free and the floating edit end with the same dome), so the floating constraint has nothing to show",
+        ),
     },
     Example {
         figure: Some("Fig. 6"),
@@ -119,6 +133,7 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig6-emoji-pinned-eyebrow"),
         shows: "without a pin the level-set drag opens the mouth with some of the surprised face, which lifts and thins the eyebrow (test); a pin on the brow's rounded end keeps the brow (the baseline's pin, level set only, nearly as well)",
+        adam_because: None,
     },
     Example {
         figure: Some("Fig. 7"),
@@ -127,6 +142,7 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig7-house-tilt-bend"),
         shows: "dragging the side wall down does not bend the house (baseline); a tilt at the target does",
+        adam_because: None,
     },
     Example {
         figure: Some("Fig. 8"),
@@ -135,6 +151,9 @@ pub const EXAMPLES: &[Example] = &[
         params: &["hx=0.25", "hy=0.2"],
         spec: shipped!("figures", "fig8-rounded-corner-steps"),
         shows: "a long drag of a rounded corner: fails in one step (set steps to 1), succeeds in 6",
+        adam_because: Some(
+            "Levenberg–Marquardt reaches this target in one step (17 iterations, residual 1e-6): failing in one step is gradient descent's",
+        ),
     },
     Example {
         figure: Some("Fig. 9a"),
@@ -143,6 +162,7 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig9a-flower-tangential"),
         shows: "a drag tangential to a petal: the baseline leaves the flower as it is, the curvature term turns it",
+        adam_because: None,
     },
     Example {
         figure: Some("Fig. 9b"),
@@ -151,6 +171,9 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig9b-cup-floating-rim"),
         shows: "widening the cup: the baseline thickens the wall, a floating curvature constraint on the rim keeps its thickness",
+        adam_because: Some(
+            "with Levenberg–Marquardt the baseline hardly thickens the wall (0.001), so the floating constraint has nothing to keep",
+        ),
     },
     Example {
         figure: Some("Fig. 9c"),
@@ -159,6 +182,9 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig9c-snowman-hat"),
         shows: "dragging the hat's side outward: the baseline widens the hat; the curvature term keeps its radius and tilts it, lowering the head",
+        adam_because: Some(
+            "with Levenberg–Marquardt the baseline widens the hat by 0.005 only, and no tilt is needed to keep its radius: ours looks like the baseline",
+        ),
     },
     Example {
         figure: Some("Fig. 9c"),
@@ -167,6 +193,9 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig9c-snowman-hat-pinned-neck"),
         shows: "the same drag with a pin on the neck (the body frozen, as it is not tied to the head): the hat tilts and the head keeps its height",
+        adam_because: Some(
+            "with Levenberg–Marquardt the same edit without the pin lowers the head by 0.002 only, so the pin has nothing to hold",
+        ),
     },
     Example {
         figure: Some("Fig. 9d"),
@@ -175,6 +204,7 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig9d-snowman-floating-neck"),
         shows: "dragging the body down with a floating curvature constraint on the neck carries the head along",
+        adam_because: None,
     },
     Example {
         figure: Some("Fig. 10a"),
@@ -183,6 +213,9 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig10a-vase-concave-rim"),
         shows: "a pin below the vase's rim with a target curvature of the other sign (α = -1, relative): both principal curvatures at the point turn negative (3.6, -0.4 to about -1.5, -1.5) and the point stays on the surface, but the wall below the rim tears: no vase in the training set has a concave top, so the latent leaves the shapes it knows (not reproduced as a clean edit)",
+        adam_because: Some(
+            "with Levenberg–Marquardt the point stays convex (κ 0.64, 0.33) and 0.009 off the surface",
+        ),
     },
     Example {
         figure: Some("Fig. 10b"),
@@ -191,6 +224,7 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig10b-vase-tilt-rim"),
         shows: "on the shipped vase decoder, a pin with a 15° tilt below the rim turns the normal there by 15° (the wall flares out); the level-set pin alone leaves it (0.0°: the pin starts satisfied, so Levenberg–Marquardt takes no step)",
+        adam_because: None,
     },
     Example {
         figure: Some("Fig. 10c"),
@@ -199,6 +233,9 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("figures", "fig10c-table-foot-widen"),
         shows: "dragging a leg's foot outward on the shipped table decoder: the level-set term alone splays the legs and narrows and shortens the foot (its profile changes); with the relative curvature term the leg thickens and the foot widens with its profile kept",
+        adam_because: Some(
+            "with Levenberg–Marquardt the foot widens, but the curvature along the leg changes by up to 4.0 (Adam: under 2) and the baseline's foot widens too",
+        ),
     },
     Example {
         figure: Some("Fig. 10d"),
@@ -206,7 +243,8 @@ pub const EXAMPLES: &[Example] = &[
         shape: Some(0),
         params: &[],
         spec: shipped!("figures", "fig10d-table-raise-floating-edge"),
-        shows: "raising the centre of the table top: the level-set term alone thickens the top (0.036 to 0.072) and squares its edge; a floating relative-curvature constraint on the top's edge keeps it thinner (0.052) and its edge rounder",
+        shows: "raising the centre of the table top: the level-set term alone thickens the top (0.036 to 0.049) and squares its edge (its larger curvature 45 to 30); a floating relative-curvature constraint on the top's edge keeps its thickness (0.040) and its rounding (44)",
+        adam_because: None,
     },
     Example {
         figure: None,
@@ -215,6 +253,7 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("edits", "circle-grow"),
         shows: "a drag outward on a circle of radius 0.35 grows it onto the target (radius 0.45); its centre is frozen",
+        adam_because: None,
     },
     Example {
         figure: None,
@@ -223,6 +262,7 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("edits", "ellipse-tip"),
         shows: "raising the ellipse's tip by 0.08 with a floating curvature point on its top: the baseline lands the tip and bends the top; ours moves the ellipse up further and keeps the top's curvature",
+        adam_because: None,
     },
     Example {
         figure: None,
@@ -231,6 +271,7 @@ pub const EXAMPLES: &[Example] = &[
         params: &[],
         spec: shipped!("edits", "issue-example"),
         shows: "every constraint kind at once: a drag with orientation, curvature and a 15° tilt, a pin on top and a floating curvature point; the radius is frozen, so the circle moves toward the target (cx 0.10) and the constraints pull against each other",
+        adam_because: None,
     },
 ];
 
@@ -303,7 +344,7 @@ impl Example {
     pub fn to_json(&self) -> serde_json::Value {
         serde_json::json!({"name": self.name(), "figure": self.figure, "model": self.model,
             "shape": self.shape, "params": self.params,
-            "file": self.spec.path, "shows": self.shows})
+            "file": self.spec.path, "shows": self.shows, "adam_because": self.adam_because})
     }
 
     /// The model's options on a command line (`--param K=V`, `--shape I`).
@@ -366,6 +407,7 @@ impl Example {
             name: self.name().into(),
             figure: self.figure.map(str::to_string),
             shows: self.shows.into(),
+            adam_because: self.adam_because.map(str::to_string),
             command: self.command(),
             ours: RunFigures::of(&comparison.ours),
             baseline: RunFigures::of(&comparison.baseline),
@@ -381,6 +423,8 @@ pub struct RunRecord {
     pub name: String,
     pub figure: Option<String>,
     pub shows: String,
+    #[serde(default)]
+    pub adam_because: Option<String>,
     pub command: String,
     pub ours: RunFigures,
     pub baseline: RunFigures,
@@ -427,13 +471,17 @@ pub fn write_index(dir: &Path) -> Result<(PathBuf, usize)> {
             )
         };
         figures += &format!(
-            "<figure id=\"{name}\">\n<img src=\"{name}/compare.png\" alt=\"{name}: before, baseline, ours\">\n<figcaption><h2>{title}</h2><p>{shows}</p><p class=\"solve\">{ours}<br>{baseline}</p><p><code>{command}</code></p></figcaption>\n</figure>\n",
+            "<figure id=\"{name}\">\n<img src=\"{name}/compare.png\" alt=\"{name}: before, baseline, ours\">\n<figcaption><h2>{title}</h2><p>{shows}</p>{adam}<p class=\"solve\">{ours}<br>{baseline}</p><p><code>{command}</code></p></figcaption>\n</figure>\n",
             name = escape(&r.name),
             title = escape(&match &r.figure {
                 Some(f) => format!("{f}: {}", r.name),
                 None => r.name.clone(),
             }),
             shows = escape(&r.shows),
+            adam = r.adam_because.as_deref().map_or(String::new(), |w| format!(
+                "<p class=\"adam\">Runs Adam, the paper's optimiser: {}.</p>",
+                escape(w)
+            )),
             ours = escape(&solve("ours", &r.ours)),
             baseline = escape(&solve("baseline", &r.baseline)),
             command = escape(&r.command),
@@ -463,4 +511,19 @@ fn escape(text: &str) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An example runs Adam exactly when it says why (the rest run the default).
+    #[test]
+    fn the_examples_that_run_adam_say_why_and_only_they() {
+        for e in EXAMPLES {
+            let spec = idrag_drag::EditSpec::from_json(e.spec.text).unwrap();
+            let adam = spec.solver.method == idrag_drag::Optimizer::Adam;
+            assert_eq!(adam, e.adam_because.is_some(), "{}", e.name());
+        }
+    }
 }

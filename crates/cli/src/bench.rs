@@ -87,8 +87,27 @@ pub struct BenchNeuralDrag {
     /// LM's latent step units (the edit file's `solver.latent_scale`).
     #[arg(long, value_enum)]
     pub latent_scale: Option<LatentScaleArg>,
+    /// The curvature term's target: a scale α, or `offset` (the edit file's
+    /// `terms.curvature.alpha`).
+    #[arg(long, default_value = "1", value_parser = parse_alpha)]
+    pub alpha: idrag_drag::Alpha,
+    /// LM's trust radius per increment (the edit file's `solver.trust_radius`).
+    #[arg(long)]
+    pub trust_radius: Option<f64>,
     #[arg(long)]
     pub json: bool,
+}
+
+fn parse_alpha(s: &str) -> std::result::Result<idrag_drag::Alpha, String> {
+    match s {
+        "offset" => Ok(idrag_drag::Alpha::Rule(idrag_drag::AlphaRule::Offset)),
+        _ => s
+            .parse::<f64>()
+            .ok()
+            .filter(|a| a.is_finite())
+            .map(idrag_drag::Alpha::Scale)
+            .ok_or_else(|| format!("`{s}` is neither a finite number nor `offset`")),
+    }
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -426,6 +445,8 @@ pub fn neural_drag(a: BenchNeuralDrag) -> Result<()> {
             Some(LatentScaleArg::Unit) => idrag_drag::LatentScale::Unit,
             Some(LatentScaleArg::Spread) => idrag_drag::LatentScale::Spread,
         },
+        alpha: a.alpha,
+        trust_radius: a.trust_radius,
     };
     let pb = bar(o.cases as u64, "cases");
     let v = neural_drag_bench(&o, &mut |i, c| {

@@ -55,7 +55,11 @@ pub fn examples(a: ExamplesArgs) -> Result<()> {
     }
     for e in chosen {
         let figure = e.figure.map_or(String::new(), |f| format!(" ({f})"));
-        println!("{}{figure}: {}\n  {}", e.name(), e.shows, e.command());
+        println!("{}{figure}: {}", e.name(), e.shows);
+        if let Some(why) = e.adam_because {
+            println!("  runs Adam, the paper's optimiser: {why}");
+        }
+        println!("  {}", e.command());
         if let Some(dir) = &a.run {
             let c = e.run(dir, &mut edit_progress())?;
             println!("  {}", summary("baseline", &c.baseline));

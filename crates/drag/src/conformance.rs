@@ -65,7 +65,7 @@ pub fn weights(level_set: f64, orientation: f64, tilt: f64, curvature: f64, alph
         orientation,
         tilt,
         curvature,
-        alpha,
+        alpha: crate::Alpha::Scale(alpha),
     }
 }
 

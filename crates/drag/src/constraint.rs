@@ -2,7 +2,7 @@
 //! and the reference quantities `f(θ₀, p)`, `n(θ₀, p)`, `κ(θ₀, p)` computed once.
 
 use crate::DragError;
-use crate::spec::{ConstraintSpec, EditSpec, TermsSpec};
+use crate::spec::{Alpha, ConstraintSpec, EditSpec, TermsSpec};
 use idrag_field::Field;
 use idrag_field::curvature::{curvatures, normal};
 use idrag_field::reference::derivatives;
@@ -36,8 +36,8 @@ pub struct Terms {
     pub orientation: f64,
     pub tilt: f64,
     pub curvature: f64,
-    /// Scale α of the target curvature.
-    pub alpha: f64,
+    /// The target curvature's rule.
+    pub alpha: Alpha,
 }
 
 /// A constraint ready for the energy.
@@ -57,6 +57,16 @@ pub struct Constraint {
     pub n0: Vec<f64>,
     pub tilted_n0: Vec<f64>,
     pub k0: Vec<f64>,
+}
+
+impl Constraint {
+    /// The curvatures `E_Curv` asks for at the target ([`Alpha::target`]).
+    pub fn curvature_target(&self) -> Vec<f64> {
+        let d: f64 = (0..self.n0.len())
+            .map(|k| (self.target[k] - self.source[k]) * self.n0[k])
+            .sum();
+        self.terms.alpha.target(&self.k0, d)
+    }
 }
 
 /// A source within this distance estimate `|f| / |∇f|` is on the surface.
@@ -371,9 +381,9 @@ pub fn resolve<F: Field>(
         let orientation = check_weight(terms.orientation.unwrap_or(0.0), &at("terms.orientation"))?;
         let (curvature, alpha) = match &terms.curvature {
             Some(k) => (check_weight(k.weight(), &at("terms.curvature"))?, k.alpha()),
-            None => (0.0, 1.0),
+            None => (0.0, Alpha::default()),
         };
-        if !alpha.is_finite() {
+        if matches!(alpha, Alpha::Scale(a) if !a.is_finite()) {
             return Err(DragError::Constraint {
                 at: at("terms.curvature.alpha"),
                 message: "must be a finite number".into(),

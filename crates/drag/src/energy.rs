@@ -152,9 +152,12 @@ pub fn evaluate<F: Field>(
         tilted_n0: (0..dim)
             .map(|c| col(&|i| constraints[i].tilted_n0[c]))
             .collect(),
-        kappa: (0..constraints.first().map_or(0, |c| c.k0.len()))
-            .map(|r| col(&|i| constraints[i].terms.alpha * constraints[i].k0[r]))
-            .collect(),
+        kappa: {
+            let kappa: Vec<Vec<f64>> = constraints.iter().map(|c| c.curvature_target()).collect();
+            (0..constraints.first().map_or(0, |c| c.k0.len()))
+                .map(|r| col(&|i| kappa[i][r]))
+                .collect()
+        },
     };
     let ([e_l, e_o, e_t, e_k], k) = terms(&f, &g, &h, &targets);
     let w = |t: usize| col(&|i| weights(&constraints[i], baseline)[t]);
@@ -305,7 +308,11 @@ pub(crate) fn targets_of<R: Real>(c: &Constraint, like: &R) -> Targets<R> {
         f0: like.lit(c.f0),
         n0: constant(&c.n0),
         tilted_n0: constant(&c.tilted_n0),
-        kappa: c.k0.iter().map(|k| like.lit(c.terms.alpha * k)).collect(),
+        kappa: c
+            .curvature_target()
+            .into_iter()
+            .map(|k| like.lit(k))
+            .collect(),
     }
 }
 

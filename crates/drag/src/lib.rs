@@ -40,9 +40,9 @@ pub use solver::{
     StopReason, check, solve, solve_constraints,
 };
 pub use spec::{
-    ADAM_ITERATIONS, CONTINUATION_LENGTH, ConstraintSpec, Continuation, CurvatureSpec,
-    DerivativePath, EditSpec, LM_ITERATIONS, LatentPriorSpec, LatentScale, Optimizer, Precision,
-    PriorCentre, SolverSpec, Start, TermsSpec, TiltSpec,
+    ADAM_ITERATIONS, Alpha, AlphaRule, CONTINUATION_LENGTH, ConstraintSpec, Continuation,
+    CurvatureSpec, DerivativePath, EditSpec, LM_ITERATIONS, LatentPriorSpec, LatentScale,
+    Optimizer, Precision, PriorCentre, SolverSpec, Start, TermsSpec, TiltSpec,
 };
 
 /// Errors of an edit; each names the place in the edit file.

@@ -332,6 +332,14 @@ fn check_solver(s: &SolverSpec) -> Result<(), DragError> {
             return Err(bad(name, format!("must be a number ≥ 0, not {v}")));
         }
     }
+    if let Some(r) = s.trust_radius
+        && !(r > 0.0 && r.is_finite())
+    {
+        return Err(bad(
+            "trust_radius",
+            format!("must be a positive number, not {r}"),
+        ));
+    }
     if !(s.continuation_length > 0.0 && s.continuation_length.is_finite()) {
         return Err(bad(
             "continuation_length",
@@ -446,9 +454,11 @@ enum State {
     },
     /// The damping λ, and the residuals with their Jacobian at the current unknowns
     /// (kept while steps are rejected, dropped when one is taken).
+    /// `origin`: θ where the increment began (the trust region's centre).
     Lm {
         lambda: f64,
         at: Option<Residuals>,
+        origin: Vec<f64>,
     },
 }
 
@@ -592,6 +602,7 @@ impl<'a> Solver<'a> {
             state: State::Lm {
                 lambda: LM_LAMBDA0,
                 at: None,
+                origin: Vec::new(),
             },
             it_in_step: 0,
             iterations: 0,
@@ -666,6 +677,7 @@ impl<'a> Solver<'a> {
             Optimizer::Lm => State::Lm {
                 lambda: LM_LAMBDA0,
                 at: None,
+                origin: self.theta.clone(),
             },
         };
         self.history.clear();
@@ -969,7 +981,7 @@ impl<'a> Solver<'a> {
                 }
             }
         }
-        let State::Lm { lambda, .. } = &self.state else {
+        let State::Lm { lambda, origin, .. } = &self.state else {
             unreachable!("LM's state in an LM solve")
         };
         let du = (n > 0)
@@ -983,6 +995,23 @@ impl<'a> Solver<'a> {
         for (c, &(k, scale)) in columns.iter().enumerate() {
             theta[k] += du[c] * scale;
         }
+        // The trust region: θ stays within `trust_radius` (in the step's units) of
+        // where the increment began; a trial beyond it is drawn back onto it.
+        if let Some(radius) = self.spec.trust_radius {
+            let offset = |theta: &[f64]| -> f64 {
+                columns
+                    .iter()
+                    .map(|&(k, scale)| ((theta[k] - origin[k]) / scale).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            };
+            let reach = offset(&theta);
+            if reach > radius {
+                for &(k, _) in &columns {
+                    theta[k] = origin[k] + (theta[k] - origin[k]) * radius / reach;
+                }
+            }
+        }
         let mut xs = self.xs.clone();
         for (f, &i) in floating.iter().enumerate() {
             for e in 0..d {
@@ -995,7 +1024,7 @@ impl<'a> Solver<'a> {
             }
         }
         let trial = self.residuals(&theta, &xs, false);
-        let State::Lm { lambda, at } = &mut self.state else {
+        let State::Lm { lambda, at, .. } = &mut self.state else {
             unreachable!("LM's state in an LM solve")
         };
         let lowered = trial.energy();
@@ -1065,7 +1094,7 @@ impl<'a> Solver<'a> {
                         after.values[i].abs()
                     },
                     final_position: floating.then(|| xs[i].clone()),
-                    curvature_target: c.k0.iter().map(|k| k * c.terms.alpha).collect(),
+                    curvature_target: c.curvature_target(),
                     curvature_before: before.curvatures[i].clone(),
                     curvature_after: after.curvatures[i].clone(),
                 }

@@ -109,7 +109,8 @@ pub struct TermsSpec {
 }
 
 /// `E_Curv` with target scale α: a number (weight, α = 1) or
-/// `{weight, alpha, relative}`. With `relative`, the residual `κ − ακ⁰` is divided by
+/// `{weight, alpha, relative}`; `alpha` is a number or `"offset"` ([`Alpha`]).
+/// With `relative`, the residual `κ − ακ⁰` is divided by
 /// the source's curvature scale `s = max(max |κ⁰ᵢ|, 1)`, i.e. the weight by `s²`, so
 /// that a sharp feature (a petal tip with κ = 204) does not swamp every other term;
 /// the floor 1 (a radius of the domain's size) leaves flat points as they are.
@@ -119,15 +120,63 @@ pub enum CurvatureSpec {
     Weight(f64),
     Full {
         weight: f64,
-        #[serde(default = "one")]
-        alpha: f64,
+        #[serde(default)]
+        alpha: Alpha,
         #[serde(default, skip_serializing_if = "std::ops::Not::not")]
         relative: bool,
     },
 }
 
-fn one() -> f64 {
-    1.0
+/// The curvature target of `E_Curv` (paper, eq. 5: `κ(θ, q) ≈ α κ(θ₀, p)`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Alpha {
+    /// Every principal curvature scaled by this number (1: keep the curvature).
+    Scale(f64),
+    /// The curvatures the surface would have at the target had it moved by the
+    /// drag's normal distance `d = (q − p)·n₀` as an offset surface:
+    /// `κᵢ / (1 + κᵢ d)` (a sphere of radius r dragged out by d keeps its shape:
+    /// radius r + d): what a drag that changes a local size asks for, not one that
+    /// moves a feature (README, "Edit files", has the measurements).
+    Rule(AlphaRule),
+}
+
+/// The named rules of [`Alpha`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AlphaRule {
+    Offset,
+}
+
+impl Default for Alpha {
+    fn default() -> Self {
+        Alpha::Scale(1.0)
+    }
+}
+
+impl Alpha {
+    /// How much `1 + κd` may shrink: past the centre of curvature the offset surface
+    /// has a cusp, so the target curvature grows at most this many times.
+    pub const OFFSET_FLOOR: f64 = 0.2;
+
+    /// The target curvatures for source curvatures `k0` and normal drag distance `d`.
+    pub fn target(self, k0: &[f64], d: f64) -> Vec<f64> {
+        match self {
+            Alpha::Scale(a) => k0.iter().map(|k| a * k).collect(),
+            Alpha::Rule(AlphaRule::Offset) => k0
+                .iter()
+                .map(|k| k / (1.0 + k * d).max(Self::OFFSET_FLOOR))
+                .collect(),
+        }
+    }
+
+    /// As the edit file spells it.
+    pub fn describe(self) -> String {
+        match self {
+            Alpha::Scale(a) => format!("α {a}"),
+            Alpha::Rule(AlphaRule::Offset) => "α offset".into(),
+        }
+    }
 }
 
 impl CurvatureSpec {
@@ -136,9 +185,9 @@ impl CurvatureSpec {
             CurvatureSpec::Weight(w) | CurvatureSpec::Full { weight: w, .. } => *w,
         }
     }
-    pub fn alpha(&self) -> f64 {
+    pub fn alpha(&self) -> Alpha {
         match self {
-            CurvatureSpec::Weight(_) => 1.0,
+            CurvatureSpec::Weight(_) => Alpha::default(),
             CurvatureSpec::Full { alpha, .. } => *alpha,
         }
     }
@@ -196,6 +245,11 @@ pub struct SolverSpec {
     /// LM on a decoder's latent: the units its steps are measured in (see
     /// [`LatentScale`]).
     pub latent_scale: LatentScale,
+    /// LM's trust region: θ moves at most this far (Euclidean, in the step's units:
+    /// [`LatentScale`] on a latent, each parameter's range on a procedural model)
+    /// within one continuation increment. None (default): no region.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trust_radius: Option<f64>,
 }
 
 /// The units of LM's minimum-norm step in a decoder's latent: `unit` (each entry as
@@ -315,6 +369,7 @@ impl Default for SolverSpec {
             stop_window: 50,
             stop_energy: None,
             latent_scale: LatentScale::default(),
+            trust_radius: None,
             stop_step: None,
             path: DerivativePath::Auto,
             precision: Precision::Auto,

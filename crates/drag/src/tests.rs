@@ -46,6 +46,94 @@ fn dragging_a_circle_outward_grows_its_radius_by_the_drag_length() {
     assert!(e.report.constraints[0].residual < 2e-3);
 }
 
+/// `alpha: offset` asks for the curvature of the surface moved by the drag's normal
+/// distance: a circle of radius 0.3 dragged out by 0.06 at (0.3, 0) grows to 0.36
+/// in place (κ 1/0.36), where α = 1 keeps κ = 1/0.3 and moves the circle instead.
+#[test]
+fn an_offset_curvature_target_grows_a_circle_where_alpha_one_moves_it() {
+    let f = field("circle", &[("radius", 0.3)]);
+    let run = |alpha: &str| {
+        edit(
+            &f,
+            &format!(
+                r#"{{"constraints": [{{"kind": "drag", "source": [0.3, 0.0], "target": [0.36, 0.0],
+                     "terms": {{"curvature": {{"weight": 1.0, "alpha": {alpha}}}}}}}]}}"#
+            ),
+            false,
+        )
+    };
+    let names = f.theta_names();
+    let at = |e: &EditResult, name: &str| e.theta[names.iter().position(|n| n == name).unwrap()];
+    let offset = run(r#""offset""#);
+    let c = &offset.report.constraints[0];
+    assert!((c.curvature_target[0] - 1.0 / 0.36).abs() < 1e-6, "{c:?}");
+    assert!(
+        (at(&offset, "radius") - 0.36).abs() < 1e-4,
+        "{:?}",
+        offset.theta
+    );
+    assert!(at(&offset, "cx").abs() < 1e-4, "{:?}", offset.theta);
+    let kept = run("1.0");
+    assert!((kept.report.constraints[0].curvature_target[0] - 1.0 / 0.3).abs() < 1e-6);
+    assert!((at(&kept, "radius") - 0.3).abs() < 1e-4, "{:?}", kept.theta);
+    assert!((at(&kept, "cx") - 0.06).abs() < 1e-4, "{:?}", kept.theta);
+    for e in [&offset, &kept] {
+        assert!(e.report.constraints[0].residual < 1e-6);
+    }
+    let bad = EditSpec::from_json(
+        r#"{"constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.36, 0.0],
+             "terms": {"curvature": {"weight": 1.0, "alpha": "bigger"}}}]}"#,
+    );
+    assert!(bad.is_err());
+}
+
+/// `solver.trust_radius`: within one increment θ moves at most the radius (in units
+/// of each parameter's range), so one increment stops short; more increments land.
+#[test]
+fn a_trust_radius_bounds_each_increment_s_move() {
+    let f = field("circle", &[("radius", 0.3)]);
+    let (lo, hi) = f.theta_bounds().unwrap()[0];
+    let radius = 0.02;
+    let run = |steps: usize| {
+        edit(
+            &f,
+            &format!(
+                r#"{{"constraints": [{{"kind": "drag", "source": [0.0, 0.3], "target": [0.0, 0.36]}}],
+                   "solver": {{"continuation": "off", "steps": {steps}, "trust_radius": {radius}}},
+                   "freeze": ["cx", "cy"]}}"#
+            ),
+            false,
+        )
+    };
+    let one = run(1);
+    let moved = one.theta[0] - 0.3;
+    assert!(
+        (moved - radius * (hi - lo)).abs() < 1e-9,
+        "moved {moved}, range {}",
+        hi - lo
+    );
+    assert!(one.report.constraints[0].residual > 0.01);
+    let steps = (0.06 / (radius * (hi - lo))).ceil() as usize + 1;
+    let many = run(steps);
+    assert!(
+        many.report.constraints[0].residual < 1e-6,
+        "{steps} steps: {:?}",
+        many.theta
+    );
+    let refused = solve(
+        &f,
+        &EditSpec::from_json(
+            r#"{"constraints": [{"kind": "drag", "source": [0.0, 0.3], "target": [0.0, 0.36]}],
+               "solver": {"trust_radius": -1}}"#,
+        )
+        .unwrap(),
+        SolveOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(refused.contains("solver.trust_radius"), "{refused}");
+}
+
 #[test]
 fn each_stopping_rule_fires_and_the_report_says_which() {
     let f = field("circle", &[("radius", 0.3)]);
@@ -117,7 +205,7 @@ fn relative_curvature_is_the_weight_divided_by_the_source_s_curvature_scale() {
     };
     terms.curvature = Some(CurvatureSpec::Full {
         weight: w,
-        alpha: 1.0,
+        alpha: crate::Alpha::Scale(1.0),
         relative: true,
     });
     let rel = solve(&f, &relative, SolveOptions::default()).unwrap();

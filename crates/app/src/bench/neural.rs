@@ -42,6 +42,10 @@ pub struct NeuralDragOptions {
     pub latent_prior: Option<idrag_drag::LatentPriorSpec>,
     /// LM's latent step units.
     pub latent_scale: idrag_drag::LatentScale,
+    /// The curvature term's target.
+    pub alpha: idrag_drag::Alpha,
+    /// LM's trust radius per increment.
+    pub trust_radius: Option<f64>,
 }
 
 impl Default for NeuralDragOptions {
@@ -55,6 +59,8 @@ impl Default for NeuralDragOptions {
             continuation_length: None,
             latent_prior: None,
             latent_scale: idrag_drag::LatentScale::default(),
+            alpha: idrag_drag::Alpha::default(),
+            trust_radius: None,
         }
     }
 }
@@ -224,12 +230,14 @@ fn edit_spec(o: &NeuralDragOptions, source: &[f64], target: &[f64]) -> Result<Ed
         },
     };
     let mut spec = EditSpec::from_json(&format!(
-        r#"{{"constraints": [{{"kind": "drag", "source": {}, "target": {}, "terms": {{"level_set": 1.0, "orientation": 0.01, "curvature": 0.01}}}}], "solver": {solver}}}"#,
+        r#"{{"constraints": [{{"kind": "drag", "source": {}, "target": {}, "terms": {{"level_set": 1.0, "orientation": 0.01, "curvature": {{"weight": 0.01, "alpha": {}}}}}}}], "solver": {solver}}}"#,
         fmt(source),
-        fmt(target)
+        fmt(target),
+        serde_json::to_string(&o.alpha).expect("a number or a name")
     ))?;
     spec.latent_prior = o.latent_prior.clone();
     spec.solver.latent_scale = o.latent_scale;
+    spec.solver.trust_radius = o.trust_radius;
     Ok(spec)
 }
 
@@ -395,6 +403,9 @@ pub fn neural_drag_bench(
         solver: o.solver.name(),
         seed: o.seed,
         resolution: o.resolution,
+        latent_prior: o.latent_prior.clone(),
+        alpha: o.alpha,
+        trust_radius: o.trust_radius,
         summary: summarise(&cases, farthest),
         local_shape: summarise(&local, farthest),
         cases,
@@ -410,6 +421,11 @@ pub struct NeuralDragBench {
     pub solver: &'static str,
     pub seed: u64,
     pub resolution: usize,
+    /// The edits' options beside the solver (what `--latent-prior`, `--alpha` and
+    /// `--trust-radius` set), so that a saved run says what it measured.
+    pub latent_prior: Option<idrag_drag::LatentPriorSpec>,
+    pub alpha: idrag_drag::Alpha,
+    pub trust_radius: Option<f64>,
     pub summary: NeuralSummary,
     pub local_shape: NeuralSummary,
     pub cases: Vec<NeuralCase>,

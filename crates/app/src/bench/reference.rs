@@ -93,7 +93,7 @@ fn reference_problem(
         orientation: o,
         tilt: 0.0,
         curvature: k,
-        alpha: 1.0,
+        alpha: idrag_drag::Alpha::Scale(1.0),
     };
     let constraints = vec![
         make(Kind::Drag, p, q, t(1.0, 0.0, 0.01)),
