@@ -813,7 +813,7 @@ fn the_demo_runs_on_the_shipped_checkpoint() {
 
 #[test]
 fn the_reference_edit_agrees_with_the_reference_outputs() {
-    // SPEC §6: initial loss to 1e-4 relative, the trace of the first 100 steps to a few %,
+    // docs/method.md: initial loss to 1e-4 relative, the trace of the first 100 steps to a few %,
     // the final |z − z0| to 1 % (the time is a benchmark, not a test).
     let v = json(&ok(&[
         "bench",
@@ -1888,6 +1888,8 @@ fn an_exported_decoder_evaluates_in_numpy_to_idrags_values() {
 mod ci;
 #[path = "pipeline/devices.rs"]
 mod devices;
+#[path = "pipeline/docs.rs"]
+mod docs;
 #[path = "pipeline/fig10.rs"]
 mod fig10;
 #[path = "pipeline/fuzz.rs"]

@@ -170,7 +170,7 @@ const FLAT_STEPS: usize = 32;
 
 impl Outline {
     /// Builds an outline from contours in font units, normalising it as DeepSDF does
-    /// meshes (SPEC §4): centred on its bounding box, farthest point at `1/1.03`.
+    /// meshes (docs/training.md, "Datasets"): centred on its bounding box, farthest point at `1/1.03`.
     pub fn from_contours(contours: Vec<Vec<Segment>>) -> Option<Outline> {
         let contours: Vec<Vec<Segment>> = contours.into_iter().filter(|c| !c.is_empty()).collect();
         let flatten = |c: &Vec<Segment>| -> Vec<P> {

@@ -55,15 +55,10 @@ fn prepare(
     family: &str,
 ) -> Result<Manifest, GenerateError> {
     let limit = |l: idrag_limits::Limit, what: &str, v: usize| {
-        l.check(what, v)
-            .map_err(|e| GenerateError::Invalid(e.to_string()))
+        l.check(what, v).map_err(GenerateError::from)
     };
-    limit(idrag_limits::GEN_SAMPLES, "--samples", opts.samples)?;
-    limit(
-        idrag_limits::GRID_RESOLUTION,
-        "--resolution",
-        opts.resolution,
-    )?;
+    limit(idrag_limits::GEN_SAMPLES, "samples", opts.samples)?;
+    limit(idrag_limits::GRID_RESOLUTION, "resolution", opts.resolution)?;
     std::fs::create_dir_all(&opts.out).map_err(|e| GenerateError::io(&opts.out, e))?;
     // Probe that the directory is writable before any work.
     idrag_files::probe_writable(&opts.out).map_err(|e| GenerateError::io(&opts.out, e))?;
@@ -77,7 +72,7 @@ fn prepare(
             return Err(GenerateError::manifest(
                 &opts.out.join("manifest.json"),
                 format!(
-                    "the directory holds {}, not {}; use another --out",
+                    "the directory holds {}, not {}; use another output directory",
                     part(m.shard),
                     part(shard)
                 ),
@@ -92,7 +87,7 @@ fn prepare(
             return Err(GenerateError::manifest(
                 &opts.out.join("manifest.json"),
                 format!(
-                    "the directory holds shapes of `{theirs}`, not `{family}`; use another --out, or --add to add `{family}` shapes to it"
+                    "the directory holds shapes of `{theirs}`, not `{family}`; use another output directory, or add `{family}` shapes to it (`add`)"
                 ),
             ));
         }
@@ -187,9 +182,7 @@ pub fn generate_family(
     opts: &GenerateOptions,
     progress: Progress,
 ) -> Result<Manifest, GenerateError> {
-    idrag_limits::GEN_COUNT
-        .check("--count", count)
-        .map_err(|e| GenerateError::Invalid(e.to_string()))?;
+    idrag_limits::GEN_COUNT.check("count", count)?;
     let mut manifest = prepare(opts, model.dim, count, &model.name)?;
     let builtin =
         idrag_shape::families::builtin(&model.name).is_ok_and(|b| b.to_json() == model.to_json());
@@ -199,7 +192,7 @@ pub fn generate_family(
         return Err(GenerateError::manifest(
             &opts.out.join("manifest.json"),
             format!(
-                "the directory holds shapes of another `{}` model (a different model file, or the built-in one); use another --out",
+                "the directory holds shapes of another `{}` model (a different model file, or the built-in one); use another output directory",
                 model.name
             ),
         ));

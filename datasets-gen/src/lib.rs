@@ -1,7 +1,7 @@
 //! Signed-distance training data in DeepSDF's format, from procedural models,
 //! meshes and fonts.
 //!
-//! Sampling follows DeepSDF (SPEC §4): of `N` samples per shape, `47/50` lie near
+//! Sampling follows DeepSDF (docs/training.md, "Datasets"): of `N` samples per shape, `47/50` lie near
 //! the surface (surface points drawn uniformly by area, each perturbed twice with
 //! Gaussian noise of variance 0.005 and 0.0005) and the rest are uniform in
 //! `[-1, 1]^D`. The files are written in the dataset format of `idrag-dataset`
@@ -53,6 +53,10 @@ pub enum GenerateError {
     Shape(#[from] idrag_shape::ShapeError),
     #[error(transparent)]
     Mesh(#[from] idrag_mesh::MeshError),
+    /// A size beyond its limit, naming the input (`samples`): a front end shows it
+    /// as its option.
+    #[error(transparent)]
+    Limit(#[from] idrag_limits::LimitError),
     #[error("{0}")]
     Invalid(String),
 }

@@ -17,7 +17,7 @@ pub trait DistanceSource: Sync {
     fn signed_distance(&self, p: [f32; 3]) -> f32;
 }
 
-/// How many samples and how they are spread (SPEC §4 defaults).
+/// How many samples and how they are spread (DeepSDF's defaults, docs/training.md).
 #[derive(Clone, Debug)]
 pub struct SampleConfig {
     /// Samples per shape.

@@ -1,4 +1,4 @@
-"""The reference edit of SPEC §6 in JAX + Optax (the paper's stack), to time it on
+"""The reference edit (docs/method.md, "Reference problems") in JAX + Optax (the paper's stack), to time it on
 the same machine in the same session as `idrag bench edit`.
 
     pip install jax optax numpy

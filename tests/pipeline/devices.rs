@@ -370,7 +370,10 @@ fn gen_shards_merge_into_the_dataset_one_run_writes() {
         "--out",
         s(&out.join("m1")),
     ]);
-    assert!(err.contains("not a part made with --shard"), "{err}");
+    assert!(
+        err.contains("not a part (one made with a `shard` setting)"),
+        "{err}"
+    );
     assert!(!out.join("m1").join("manifest.json").exists());
     // A part's directory resumes only as that part.
     let err = fails(&[

@@ -762,10 +762,10 @@ fn the_studio_holds_its_limits_under_load() {
 
 #[test]
 fn the_readme_lists_every_limit_as_the_code_has_it() {
-    let readme = std::fs::read_to_string(repo().join("README.md")).unwrap();
+    let readme = std::fs::read_to_string(repo().join("docs/limits.md")).unwrap();
     for l in idrag_limits::ALL {
         let row = format!("| {} | {}..={} |", l.what, l.min, l.max);
-        assert!(readme.contains(&row), "README lacks `{row}`");
+        assert!(readme.contains(&row), "docs/limits.md lacks `{row}`");
     }
 }
 
@@ -1682,7 +1682,7 @@ fn a_mesh_at_the_largest_resolution_stays_under_the_memory_ceiling() {
         std::thread::sleep(std::time::Duration::from_millis(10));
     };
     assert!(status.success());
-    // The documented ceiling (README, limits table): about 1.5 GB.
+    // The documented ceiling (docs/limits.md, limits table): about 1.5 GB.
     assert!(peak_kb < 1_600_000, "peak {peak_kb} kB");
     let (m, _) = Mesh::load_obj(&d.join("m.obj")).unwrap();
     assert_eq!(m.components(), 1);

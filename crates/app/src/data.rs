@@ -1,6 +1,6 @@
 //! Datasets and training runs as a front end starts them: which generator makes a
 //! dataset (a procedural family, fonts, meshes), and the training config a run
-//! uses (a config file or SPEC §5's defaults for the data's dimension, with
+//! uses (a config file or the defaults of docs/training.md for the data's dimension, with
 //! overrides), and the run itself with its loss plot.
 
 use crate::device::DeviceSpec;
@@ -54,7 +54,7 @@ pub struct TrainOverrides {
     pub engine: Option<Engine>,
 }
 
-/// The config a run on `data` uses: `file`, or SPEC §5's settings for the data's
+/// The config a run on `data` uses: `file`, or the settings of docs/training.md for the data's
 /// dimension, with the overrides applied.
 pub fn train_config(
     data: &Path,

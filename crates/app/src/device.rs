@@ -301,7 +301,7 @@ mod gpu {
             DeviceSpec::Vulkan(i) => (i, true),
             _ => unreachable!("only wgpu devices come here"),
         };
-        let mut open = OPEN.lock().unwrap_or_else(|e| e.into_inner());
+        let mut open = idrag_files::lock(&OPEN);
         let open = open.get_or_insert_with(HashMap::new);
         if let Some(d) = open.get(&spec) {
             return Ok(d.clone());

@@ -89,6 +89,23 @@ impl AppError {
     }
 }
 
+/// The limit a task's own option went past, where `e` is such a refusal (the
+/// application's, or a generation option's inside the dataset generator's error):
+/// its input is the option's name (`samples`), for a front end to show as its own.
+/// Limits met inside files (a training config's `hidden`) are not options and are
+/// not found here.
+pub fn option_limit<'a>(e: &'a (dyn StdError + 'static)) -> Option<&'a idrag_limits::LimitError> {
+    use idrag_datasets_gen::GenerateError;
+    match e.downcast_ref::<AppError>() {
+        Some(AppError::Limit(l) | AppError::Generate(GenerateError::Limit(l))) => Some(l),
+        Some(_) => None,
+        None => match e.downcast_ref::<GenerateError>() {
+            Some(GenerateError::Limit(l)) => Some(l),
+            _ => None,
+        },
+    }
+}
+
 /// The kind of an error the application meets, wherever it stands in a chain: a
 /// library's error inside an [`AppError`] or a context, an I/O error anywhere among
 /// its sources (the libraries' `Io` variants carry it as theirs).

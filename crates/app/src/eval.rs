@@ -156,7 +156,7 @@ impl EvalReport {
         (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
     }
 
-    /// The JSON `idrag eval --json` prints (schema in the README).
+    /// The JSON `idrag eval --json` prints.
     pub fn to_json(&self) -> serde_json::Value {
         let rows: Vec<serde_json::Value> = self
             .rows

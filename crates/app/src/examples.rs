@@ -64,7 +64,7 @@ pub struct Example {
     pub adam_because: Option<&'static str>,
 }
 
-/// Model files shipped as examples of the format (README, "Model files").
+/// Model files shipped as examples of the format (docs/model-files.md).
 pub const MODEL_FILES: &[ShippedFile] = &[shipped!("models", "snowball")];
 
 pub const EXAMPLES: &[Example] = &[

@@ -33,7 +33,7 @@ pub mod source;
 pub mod view;
 
 pub use bundle::{BundleOptions, Comparison};
-pub use error::{AppError, Context, ErrorKind, Result};
+pub use error::{AppError, Context, ErrorKind, Result, option_limit};
 pub use result_file::ResultFile;
 pub use source::{
     Editable, MeshModel, ModelSource, Neural, Opened, open, open_editable, shell_word,

@@ -1,5 +1,5 @@
 //! Probing a field at points: value, gradient, Hessian, normal and principal
-//! curvatures (SPEC §2), on the field's own derivative path or, for a mesh, by
+//! curvatures (docs/method.md, "Derivatives"), on the field's own derivative path or, for a mesh, by
 //! finite differences of its signed distance.
 
 use crate::{Opened, Result, invalid, refuse, with_field};

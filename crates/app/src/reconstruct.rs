@@ -1,5 +1,5 @@
 //! `idrag reconstruct`: a latent code fitted to an unseen shape's samples with the
-//! decoder's weights frozen (DeepSDF's auto-decoding, SPEC §5), written as
+//! decoder's weights frozen (DeepSDF's auto-decoding, docs/training.md), written as
 //! `latent.json` (readable by `--latent`), `shape.png` and, in 3D, `shape.obj`.
 
 use crate::bundle::{refuse_overwriting, save_json, save_png, surface};

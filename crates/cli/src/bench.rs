@@ -15,9 +15,9 @@ pub enum BenchCommand {
     /// Dense and adaptive meshing (seconds, points evaluated) of a procedural model and a
     /// decoder, the 512² render, and signed-distance queries per second on a mesh.
     Mesh(BenchMesh),
-    /// The reference edit of SPEC §6 on a network from an npz, checked against its outputs.
+    /// The reference edit (docs/method.md, "Reference problems") on a network from an npz, checked against its outputs.
     Edit(BenchEdit),
-    /// Training steps of SPEC §6 (16384 samples, Lipschitz term, two Adams).
+    /// The reference training steps (16384 samples, Lipschitz term, two Adams).
     Train(BenchTrain),
     /// Time per point of value, gradient, Hessian and curvatures on both derivative paths.
     Derivatives(BenchDerivatives),
@@ -166,7 +166,7 @@ pub struct BenchMesh {
 
 #[derive(Args, Debug)]
 pub struct BenchEdit {
-    /// Reference problem (SPEC §6): tests/data/bench/small2d_init.npz or mid3d_init.npz.
+    /// Reference problem (docs/method.md, "Reference problems"): tests/data/bench/small2d_init.npz or mid3d_init.npz.
     #[arg(long, required_unless_present = "model", conflicts_with = "model")]
     pub problem: Option<PathBuf>,
     /// Instead of a problem file: build the same kind of problem on a network of

@@ -75,7 +75,7 @@ pub struct TrainArgs {
     /// Run directory: config, checkpoints, train_log.csv, loss.png.
     #[arg(long)]
     pub out: PathBuf,
-    /// Training config JSON (see README); default: the SPEC §5 settings for the data's dimension.
+    /// Training config JSON (docs/training.md); default: the settings there for the data's dimension.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Total epochs (overrides the config; with --resume, extends the run).

@@ -23,7 +23,7 @@ pub struct ProbeArgs {
     pub points: Vec<String>,
     #[arg(long, value_enum, default_value_t = ProbePath::Reference)]
     pub path: ProbePath,
-    /// Print JSON (schema in the README).
+    /// Print JSON (schema in docs/edit-files.md).
     #[arg(long)]
     pub json: bool,
 }
@@ -33,7 +33,7 @@ pub struct ProbeArgs {
 pub struct EditInput {
     #[command(flatten)]
     pub field: FieldArgs,
-    /// The edit file (JSON; schema in the README), or the name of a shipped example
+    /// The edit file (JSON; schema in docs/edit-files.md), or the name of a shipped example
     /// as `idrag examples` lists it (`circle-grow`, `fig1-flower-close`).
     #[arg(long)]
     pub spec: PathBuf,

@@ -37,12 +37,23 @@ pub fn main() -> std::process::ExitCode {
 /// An input the application refuses by its name (`cases`) is shown as its flag
 /// (`--cases`), also where a context quotes it.
 pub fn report(e: &anyhow::Error) -> String {
-    let flags: Vec<(String, String)> = e
+    let inputs = e
         .chain()
         .filter_map(|c| c.downcast_ref::<idrag_app::AppError>())
         .filter(|a| matches!(a, idrag_app::AppError::Input { .. }))
-        .map(|a| (a.to_string(), a.naming(flag)))
-        .collect();
+        .map(|a| (a.to_string(), a.naming(flag)));
+    let limits = e
+        .chain()
+        .filter_map(idrag_app::option_limit)
+        .filter(|l| !l.input.is_empty() && !l.input.starts_with('-'))
+        .map(|l| {
+            let named = idrag_limits::LimitError {
+                input: flag(&l.input),
+                ..l.clone()
+            };
+            (l.to_string(), named.to_string())
+        });
+    let flags: Vec<(String, String)> = inputs.chain(limits).collect();
     let shown = |c: &(dyn std::error::Error + 'static)| {
         flags
             .iter()

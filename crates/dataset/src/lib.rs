@@ -1,4 +1,4 @@
-//! The dataset format: what `idrag gen` writes and training reads (SPEC §4).
+//! The dataset format: what `idrag gen` writes and training reads (docs/training.md, "Datasets").
 //!
 //! A dataset is a directory. Each shape is one `.npz` (DeepSDF's format) with
 //! arrays `pos` (sdf ≥ 0) and `neg` (sdf < 0), rows `(x, y, z, sdf)` float32 (2D:

@@ -79,7 +79,7 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
         .shard
         .ok_or_else(|| {
             invalid(format!(
-                "merge: `{}` is a whole dataset, not a part made with --shard",
+                "merge: `{}` is a whole dataset, not a part (one made with a `shard` setting)",
                 first_dir.display()
             ))
         })?
@@ -94,7 +94,7 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
         };
         let Some(s) = m.shard else {
             return Err(invalid(format!(
-                "merge: `{}` is a whole dataset, not a part made with --shard",
+                "merge: `{}` is a whole dataset, not a part (one made with a `shard` setting)",
                 dir.display()
             )));
         };

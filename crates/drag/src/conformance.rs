@@ -212,28 +212,23 @@ pub fn check(
     let (cs, theta, xs) = (&case.constraints, &case.theta, &case.xs);
     let name = path.name();
     let label = |what: String| format!("{} ({name}, baseline {baseline}): {what}", case.name);
-    let want = evaluate(field, cs, theta, xs, baseline, false, FloatDType::F64);
+    let at = |full: bool| At {
+        constraints: cs,
+        theta,
+        xs,
+        baseline,
+        full,
+    };
+    let want = evaluate(field, at(true), false, FloatDType::F64);
     for full in [true, false] {
-        let got = path.evaluate(At {
-            constraints: cs,
-            theta,
-            xs,
-            baseline,
-            full,
-        });
+        let got = path.evaluate(at(full));
         agree(&got, &want, tol.agree, full).map_err(&label)?;
     }
     check_residuals(field, path, case, baseline, tol).map_err(&label)?;
     let Some(fd) = tol.differences else {
         return Ok(());
     };
-    let got = path.evaluate(At {
-        constraints: cs,
-        theta,
-        xs,
-        baseline,
-        full: false,
-    });
+    let got = path.evaluate(at(false));
     let h = 1e-5;
     let close = |d: f64, g: f64, what: String| {
         if (d - g).abs() <= fd * (g.abs() + got.energy.abs()).max(1e-8) {
@@ -245,13 +240,7 @@ pub fn check(
     // The field's own derivatives at the points, by central differences of its value
     // (step 1e-4, to 1e-3 of the largest entry: near a smooth blend of small radius
     // the differences' error, h² times the fourth derivative, reaches 2e-4).
-    let full = path.evaluate(At {
-        constraints: cs,
-        theta,
-        xs,
-        baseline,
-        full: true,
-    });
+    let full = path.evaluate(at(true));
     for (i, x) in xs.iter().enumerate() {
         let value = |p: &[f64]| field.value(theta, p);
         let fd =

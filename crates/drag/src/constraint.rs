@@ -9,7 +9,7 @@ use idrag_field::reference::derivatives;
 use idrag_sdf::NewtonEnd;
 use serde::Serialize;
 
-/// Which constraint (SPEC §3).
+/// Which constraint (docs/method.md, "Energies").
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Kind {
@@ -371,7 +371,7 @@ pub fn resolve<F: Field>(
                 },
             });
         };
-        // A floating point moves freely by default (SPEC §6's reference problem); a
+        // A floating point moves freely by default (as in the reference problem, docs/method.md); a
         // level-set weight keeps it on the surface as it moves.
         let level_default = if kind == Kind::Floating { 0.0 } else { 1.0 };
         let level_set = check_weight(

@@ -1,4 +1,4 @@
-//! The edit energy (SPEC §3, eqs. 1–7) as one burn graph on the reference path:
+//! The edit energy (the paper's eqs. 1–7; docs/method.md, "Energies") as one burn graph on the reference path:
 //! `E = Σ w_L (f(θ,q) − f(θ₀,p))² + w_O (1 − (n·n₀)²) + w_T (1 − (n·R n₀)²)
 //!      + w_K Σᵢ (κᵢ − α κᵢ⁰)²`, with its gradient in θ and in the floating points.
 
@@ -114,38 +114,83 @@ pub(crate) fn weights(c: &Constraint, baseline: bool) -> [f64; 4] {
     }
 }
 
-/// Evaluates `E` at θ and the constraint points `xs`, with gradients.
-pub fn evaluate<F: Field>(
-    field: &F,
-    constraints: &[Constraint],
-    theta: &[f64],
-    xs: &[Vec<f64>],
-    baseline: bool,
-    fast: bool,
-    dtype: FloatDType,
-) -> Evaluation {
+/// θ and a batch of points as tracked tensors (one column per coordinate), and the
+/// field's value, gradient and Hessian there on the path asked for: what
+/// [`evaluate`] and [`residuals`] differentiate.
+struct Tracked {
+    theta: Vec<FloatTensor<L1>>,
+    x: Vec<FloatTensor<L1>>,
+    f: TensorBatch<L1>,
+    g: Vec<TensorBatch<L1>>,
+    h: Vec<TensorBatch<L1>>,
+}
+
+impl Tracked {
+    fn new<F: Field>(
+        field: &F,
+        theta: &[f64],
+        points: &[Vec<f64>],
+        fast: bool,
+        dtype: FloatDType,
+    ) -> Tracked {
+        let dev = Default::default();
+        let th: Vec<FloatTensor<L1>> = split_theta_as::<L1>(field, theta, &dev, dtype)
+            .into_iter()
+            .map(|t| L1::float_set_require_grad(t, true))
+            .collect();
+        let x: Vec<FloatTensor<L1>> = (0..field.dim())
+            .map(|c| {
+                let column: Vec<f64> = points.iter().map(|p| p[c]).collect();
+                L1::float_set_require_grad(
+                    TensorBatch::<L1>::from_f64(&column, &dev, dtype).0,
+                    true,
+                )
+            })
+            .collect();
+        let j = match fast {
+            true => field
+                .fast_jet::<L1>(&th, &x)
+                .unwrap_or_else(|| jet::<Flex, F>(field, &th, &x)),
+            false => jet::<Flex, F>(field, &th, &x),
+        };
+        Tracked {
+            theta: th,
+            x,
+            f: TensorBatch(j.value),
+            g: j.grad.into_iter().map(TensorBatch).collect(),
+            h: j.hess.into_iter().map(TensorBatch).collect(),
+        }
+    }
+
+    /// `∂/∂θ` of what `grads` differentiated, in θ's order (zeros where θ's part
+    /// did not enter).
+    fn theta_gradient<F: Field>(
+        &self,
+        field: &F,
+        grads: &<L1 as AutodiffBackend>::Gradients,
+    ) -> Vec<f64> {
+        let mut out = Vec::new();
+        for (t, len) in self.theta.iter().zip(field.theta_split()) {
+            match L1::grad(t, grads) {
+                Some(g) => out.extend(TensorBatch::<Flex>(g).to_f64()),
+                None => out.extend(std::iter::repeat_n(0.0, len)),
+            }
+        }
+        out
+    }
+}
+
+/// Evaluates `E` at `at` (θ and the constraint points), with gradients.
+pub fn evaluate<F: Field>(field: &F, at: At<'_>, fast: bool, dtype: FloatDType) -> Evaluation {
+    let (constraints, theta, xs, baseline) = (at.constraints, at.theta, at.xs, at.baseline);
     let dev = Default::default();
     let dim = field.dim();
     let m = constraints.len();
-    let th: Vec<FloatTensor<L1>> = split_theta_as::<L1>(field, theta, &dev, dtype)
-        .into_iter()
-        .map(|t| L1::float_set_require_grad(t, true))
-        .collect();
     let col = |f: &dyn Fn(usize) -> f64| {
         TensorBatch::<L1>::from_f64(&(0..m).map(f).collect::<Vec<_>>(), &dev, dtype)
     };
-    let x: Vec<FloatTensor<L1>> = (0..dim)
-        .map(|c| L1::float_set_require_grad(col(&|i| xs[i][c]).0, true))
-        .collect();
-    let j = match fast {
-        true => field
-            .fast_jet::<L1>(&th, &x)
-            .unwrap_or_else(|| jet::<Flex, F>(field, &th, &x)),
-        false => jet::<Flex, F>(field, &th, &x),
-    };
-    let f = TensorBatch(j.value);
-    let g: Vec<TensorBatch<L1>> = j.grad.into_iter().map(TensorBatch).collect();
-    let h: Vec<TensorBatch<L1>> = j.hess.into_iter().map(TensorBatch).collect();
+    let tracked = Tracked::new(field, theta, xs, fast, dtype);
+    let (f, g, h, x) = (&tracked.f, &tracked.g, &tracked.h, &tracked.x);
     let targets = Targets {
         f0: col(&|i| constraints[i].f0),
         n0: (0..dim).map(|c| col(&|i| constraints[i].n0[c])).collect(),
@@ -159,30 +204,24 @@ pub fn evaluate<F: Field>(
                 .collect()
         },
     };
-    let ([e_l, e_o, e_t, e_k], k) = terms(&f, &g, &h, &targets);
+    let ([e_l, e_o, e_t, e_k], k) = terms(f, g, h, &targets);
     let w = |t: usize| col(&|i| weights(&constraints[i], baseline)[t]);
     let total = w(0) * e_l.clone() + w(1) * e_o.clone() + w(2) * e_t.clone() + w(3) * e_k.clone();
     let total = L1::float_sum(total.0);
     let read = |t: &TensorBatch<L1>| TensorBatch::<Flex>(L1::inner(t.0.clone())).to_f64();
     let (vl, vo, vt, vk) = (read(&e_l), read(&e_o), read(&e_t), read(&e_k));
-    let values = read(&f);
+    let values = read(f);
     let per_point = |cols: &[TensorBatch<L1>]| -> Vec<Vec<f64>> {
         let cols: Vec<Vec<f64>> = cols.iter().map(read).collect();
         (0..m)
             .map(|i| cols.iter().map(|c| c[i]).collect())
             .collect()
     };
-    let (gradients, hessians) = (per_point(&g), per_point(&h));
+    let (gradients, hessians) = (per_point(g), per_point(h));
     let kv: Vec<Vec<f64>> = k.iter().map(read).collect();
     let energy = TensorBatch::<Flex>(L1::inner(total.clone())).to_f64()[0];
     let grads = L1::backward(total);
-    let mut grad_theta = Vec::with_capacity(theta.len());
-    for (t, len) in th.iter().zip(field.theta_split()) {
-        match L1::grad(t, &grads) {
-            Some(g) => grad_theta.extend(TensorBatch::<Flex>(g).to_f64()),
-            None => grad_theta.extend(std::iter::repeat_n(0.0, len)),
-        }
-    }
+    let grad_theta = tracked.theta_gradient(field, &grads);
     let gx: Vec<Vec<f64>> = x
         .iter()
         .map(|c| {
@@ -219,7 +258,7 @@ pub fn evaluate<F: Field>(
 }
 
 /// The residuals `r` of an edit with `E = |r|²` and their Jacobians, for
-/// Levenberg–Marquardt (SPEC §3, see [`residual_terms`] for the layout).
+/// Levenberg–Marquardt (docs/method.md, see [`residual_terms`] for the layout).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Residuals {
     /// `r`, constraint by constraint.
@@ -339,46 +378,18 @@ pub fn residuals<F: Field>(
     dtype: FloatDType,
     jacobian: bool,
 ) -> Residuals {
-    let At {
-        constraints,
-        theta,
-        xs,
-        baseline,
-        ..
-    } = at;
-    let dev = Default::default();
-    let dim = field.dim();
+    let (constraints, theta, xs, baseline) = (at.constraints, at.theta, at.xs, at.baseline);
     // θ and the one point of constraint `i` as tracked tensors, and its residuals.
     let graph = |i: usize| {
-        let th: Vec<FloatTensor<L1>> = split_theta_as::<L1>(field, theta, &dev, dtype)
-            .into_iter()
-            .map(|t| L1::float_set_require_grad(t, true))
-            .collect();
-        let x: Vec<FloatTensor<L1>> = (0..dim)
-            .map(|c| {
-                L1::float_set_require_grad(
-                    TensorBatch::<L1>::from_f64(&[xs[i][c]], &dev, dtype).0,
-                    true,
-                )
-            })
-            .collect();
-        let j = match fast {
-            true => field
-                .fast_jet::<L1>(&th, &x)
-                .unwrap_or_else(|| jet::<Flex, F>(field, &th, &x)),
-            false => jet::<Flex, F>(field, &th, &x),
-        };
-        let f = TensorBatch(j.value);
-        let g: Vec<TensorBatch<L1>> = j.grad.into_iter().map(TensorBatch).collect();
-        let h: Vec<TensorBatch<L1>> = j.hess.into_iter().map(TensorBatch).collect();
+        let t = Tracked::new(field, theta, std::slice::from_ref(&xs[i]), fast, dtype);
         let c = &constraints[i];
-        let r = residual_terms(&f, &g, &h, &targets_of(c, &f), weights(c, baseline));
-        (th, x, r)
+        let r = residual_terms(&t.f, &t.g, &t.h, &targets_of(c, &t.f), weights(c, baseline));
+        (t, r)
     };
     let read = |t: &FloatTensor<L1>| TensorBatch::<Flex>(L1::inner(t.clone())).to_f64()[0];
     let mut out = Residuals::default();
     for i in 0..constraints.len() {
-        let (_, _, r) = graph(i);
+        let (_, r) = graph(i);
         for v in &r {
             out.values.push(read(&v.0));
             out.owner.push(i);
@@ -387,15 +398,10 @@ pub fn residuals<F: Field>(
             continue;
         }
         for k in 0..r.len() {
-            let (th, x, r) = graph(i);
+            let (t, r) = graph(i);
             let grads = L1::backward(r[k].0.clone());
-            for (t, len) in th.iter().zip(field.theta_split()) {
-                match L1::grad(t, &grads) {
-                    Some(g) => out.d_theta.extend(TensorBatch::<Flex>(g).to_f64()),
-                    None => out.d_theta.extend(std::iter::repeat_n(0.0, len)),
-                }
-            }
-            for c in &x {
+            out.d_theta.extend(t.theta_gradient(field, &grads));
+            for c in &t.x {
                 let g = match constraints[i].kind {
                     Kind::Floating => {
                         L1::grad(c, &grads).map_or(0.0, |g| TensorBatch::<Flex>(g).to_f64()[0])

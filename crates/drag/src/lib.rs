@@ -1,4 +1,4 @@
-//! Drag editing (SPEC §3): constraints on a field's surface, the energy that
+//! Drag editing (docs/method.md, "Energies"): constraints on a field's surface, the energy that
 //! measures them, and the solver that moves θ (a latent code or procedural
 //! parameters) until a dragged point lands on its target while local orientation
 //! and curvature are kept.
@@ -19,6 +19,7 @@
 //! assert!((edit.theta[0] - 0.4).abs() < 1e-3);
 //! ```
 
+mod adam;
 #[cfg(any(test, feature = "conformance"))]
 pub mod conformance;
 mod constraint;
@@ -27,6 +28,7 @@ mod kernel_path;
 mod lm;
 mod path;
 mod procedural_path;
+mod report;
 mod solver;
 mod spec;
 

@@ -1,5 +1,5 @@
 //! The damped Gauss–Newton step of Levenberg–Marquardt on `E(u) = |r(u)|²`
-//! (SPEC §3; the reference is `shared/bench/jax_lm_drag.py`):
+//! (docs/method.md, "Solvers"):
 //!
 //! `du = −Jᵀ (J Jᵀ + λ I)⁻¹ r = −(Jᵀ J + λ I)⁻¹ Jᵀ r`.
 //!

@@ -1,4 +1,4 @@
-//! The derivative paths: every way of computing an edit's energy `E(θ, x)` (SPEC §3,
+//! The derivative paths: every way of computing an edit's energy `E(θ, x)` (docs/method.md,
 //! eqs. 1–7) with `∂E/∂θ` and `∂E/∂x` implements [`EnergyPath`], and a field names
 //! the paths it has through [`EditField`], so the solver asks the field instead of
 //! looking at what kind of field it is.
@@ -73,16 +73,7 @@ impl<F: Field> EnergyPath for BurnPath<'_, F> {
         }
     }
     fn evaluate(&mut self, at: At<'_>) -> Evaluation {
-        let (fast, dtype) = (self.fast, self.dtype);
-        evaluate(
-            self.field,
-            at.constraints,
-            at.theta,
-            at.xs,
-            at.baseline,
-            fast,
-            dtype,
-        )
+        evaluate(self.field, at, self.fast, self.dtype)
     }
     fn residuals(&mut self, at: At<'_>, jacobian: bool) -> Residuals {
         crate::energy::residuals(self.field, at, self.fast, self.dtype, jacobian)

@@ -1,125 +1,24 @@
 //! The solver: Levenberg–Marquardt on the residuals or Adam on the energy, over θ
-//! and the floating points from θ₀ (SPEC §3), with parameters kept in their ranges,
+//! and the floating points from θ₀ (docs/method.md, "Energies"), with parameters kept in their ranges,
 //! frozen parameters, stopping rules and drags solved in increments (continuation),
 //! behind one steerable [`Solver`].
 
 use crate::DragError;
+use crate::adam::Adam;
 use crate::constraint::{Constraint, Kind, resolve};
 use crate::energy::{Evaluation, Residuals, TermValues};
 use crate::path::{At, EditField, EnergyPath};
+pub use crate::report::{ConstraintReport, EditResult, Report, StopReason};
+use crate::report::{FAR_FROM_TRAINING, bounds_in_the_way, constraints_off};
 use crate::spec::{EditSpec, Optimizer, SolverSpec};
 use idrag_field::Field;
-use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
-
-/// Adam's moments for a vector (β₁ 0.9, β₂ 0.999, ε 1e-8, as Optax).
-struct Adam {
-    m: Vec<f64>,
-    v: Vec<f64>,
-    t: i32,
-}
-
-impl Adam {
-    fn new(n: usize) -> Adam {
-        Adam {
-            m: vec![0.0; n],
-            v: vec![0.0; n],
-            t: 0,
-        }
-    }
-    fn step(&mut self, x: &mut [f64], g: &[f64], lr: f64) {
-        self.t += 1;
-        let (b1, b2) = (0.9f64, 0.999f64);
-        let (c1, c2) = (1.0 - b1.powi(self.t), 1.0 - b2.powi(self.t));
-        for i in 0..x.len() {
-            self.m[i] = b1 * self.m[i] + (1.0 - b1) * g[i];
-            self.v[i] = b2 * self.v[i] + (1.0 - b2) * g[i] * g[i];
-            x[i] -= lr * (self.m[i] / c1) / ((self.v[i] / c2).sqrt() + 1e-8);
-        }
-    }
-}
-
-/// Why the solver stopped.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StopReason {
-    /// All iterations ran.
-    Iterations,
-    /// The relative tolerance fired (`stop_tolerance` over `stop_window`).
-    Converged,
-    /// The energy reached `stop_energy`.
-    EnergyThreshold,
-    /// No parameter moved by more than `stop_step` in an iteration.
-    SmallStep,
-    /// The caller asked the solver to stop ([`SolveOptions::cancel`]); θ is where it was then.
-    Cancelled,
-}
-
-/// One constraint in the report.
-#[derive(Clone, Debug, Serialize)]
-pub struct ConstraintReport {
-    pub kind: Kind,
-    pub source: Vec<f64>,
-    pub target: Vec<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub given: Option<Vec<f64>>,
-    pub weights: TermValues,
-    pub terms_before: TermValues,
-    pub terms_after: TermValues,
-    /// `|f(θ, q)|` for drags and pins; for floating points, the distance moved.
-    pub residual: f64,
-    /// Floating points: where the point ended.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub final_position: Option<Vec<f64>>,
-    pub curvature_target: Vec<f64>,
-    pub curvature_before: Vec<f64>,
-    pub curvature_after: Vec<f64>,
-}
-
-/// `report.json`.
-#[derive(Clone, Debug, Serialize)]
-pub struct Report {
-    pub field: String,
-    pub baseline: bool,
-    /// `lm` or `adam`.
-    pub method: &'static str,
-    pub parameter_names: Vec<String>,
-    pub theta0: Vec<f64>,
-    pub theta: Vec<f64>,
-    pub frozen: Vec<String>,
-    pub energy_before: f64,
-    pub energy_after: f64,
-    pub iterations: usize,
-    pub steps: usize,
-    pub stop_reason: StopReason,
-    pub stop_tolerance: Option<f64>,
-    /// `reference` (stacked autodiff), `fast` (jets on burn tensors) or `kernel`.
-    pub path: &'static str,
-    /// `f32` or `f64`.
-    pub precision: &'static str,
-    pub seconds: f64,
-    pub notes: Vec<String>,
-    pub constraints: Vec<ConstraintReport>,
-    /// The energy every `energy_trace_every` iterations (of the last step), at most
-    /// [`idrag_limits::ENERGY_TRACE`] entries.
-    pub energy_trace: Vec<f64>,
-    pub energy_trace_every: usize,
-}
-
-/// The edited parameters and the report.
-#[derive(Clone, Debug)]
-pub struct EditResult {
-    pub theta: Vec<f64>,
-    pub constraints: Vec<Constraint>,
-    pub floating: Vec<Vec<f64>>,
-    pub report: Report,
-}
 
 /// Which terms an edit optimises.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Method {
-    /// Every term of the edit file (SPEC §3).
+    /// Every term of the edit file (docs/method.md, "Energies").
     #[default]
     Full,
     /// Level-set terms only: libfive's drag, the paper's comparison.
@@ -199,7 +98,7 @@ pub fn check<F: Field>(field: &F, spec: &EditSpec) -> Result<(), DragError> {
     resolve(field, spec)?;
     movable_mask(&field.theta_names(), &spec.freeze)?;
     Prior::of(field, spec.latent_prior.as_ref())?;
-    check_solver(&spec.solver)
+    spec.solver.validate()
 }
 
 /// The latent prior's residuals `√w (θ_k − c_k) / σ_k`, one per θ entry.
@@ -297,62 +196,6 @@ fn movable_mask(names: &[String], freeze: &[String]) -> Result<Vec<bool>, DragEr
         });
     }
     Ok(frozen)
-}
-
-fn check_solver(s: &SolverSpec) -> Result<(), DragError> {
-    let bad = |at: &str, message: String| DragError::Constraint {
-        at: format!("solver.{at}"),
-        message,
-    };
-    idrag_limits::ITERATIONS
-        .check("iterations", s.iterations())
-        .map_err(|e| bad("iterations", e.to_string()))?;
-    idrag_limits::STEPS
-        .check("steps", s.steps)
-        .map_err(|e| bad("steps", e.to_string()))?;
-    if s.iterations() * s.steps > idrag_limits::ITERATIONS.max as usize {
-        return Err(bad(
-            "steps",
-            format!(
-                "iterations × steps = {} is more than {}, the limit on the {}",
-                s.iterations() * s.steps,
-                idrag_limits::ITERATIONS.max,
-                idrag_limits::ITERATIONS.what
-            ),
-        ));
-    }
-    for (name, v) in [
-        ("stop_tolerance", s.stop_tolerance),
-        ("stop_energy", s.stop_energy),
-        ("stop_step", s.stop_step),
-    ] {
-        if let Some(v) = v
-            && !(v.is_finite() && v >= 0.0)
-        {
-            return Err(bad(name, format!("must be a number ≥ 0, not {v}")));
-        }
-    }
-    if let Some(r) = s.trust_radius
-        && !(r > 0.0 && r.is_finite())
-    {
-        return Err(bad(
-            "trust_radius",
-            format!("must be a positive number, not {r}"),
-        ));
-    }
-    if !(s.continuation_length > 0.0 && s.continuation_length.is_finite()) {
-        return Err(bad(
-            "continuation_length",
-            format!("must be a positive number, not {}", s.continuation_length),
-        ));
-    }
-    if !(s.learning_rate > 0.0 && s.learning_rate.is_finite()) {
-        return Err(bad(
-            "learning_rate",
-            format!("must be a positive number, not {}", s.learning_rate),
-        ));
-    }
-    Ok(())
 }
 
 /// The energy every `every` iterations, decimated to at most
@@ -462,7 +305,7 @@ enum State {
     },
 }
 
-/// LM's damping at the start of each increment, and its bounds (SPEC §3; as the
+/// LM's damping at the start of each increment, and its bounds (docs/method.md; as the
 /// reference: λ / 3 after a step that lowers E, × 4 after one that does not).
 const LM_LAMBDA0: f64 = 1e-3;
 const LM_LAMBDA_MIN: f64 = 1e-9;
@@ -482,7 +325,7 @@ const LM_STOP_TOLERANCE: f64 = 1e-10;
 /// [`finish`](Solver::finish) gives the result with its report. [`solve`] is this
 /// loop on top.
 ///
-/// A drag is solved in increments (SPEC §3, Fig. 8): each moves the targets a
+/// A drag is solved in increments (docs/method.md, "Solvers"; the paper's Fig. 8): each moves the targets a
 /// fraction of the way from where the last left them, and is solved from the last
 /// one's θ. Adam: `steps` increments of `iterations` each, as the paper's solver.
 /// LM: with `continuation: auto`, as many as keep every increment's target move
@@ -547,7 +390,7 @@ impl<'a> Solver<'a> {
         let baseline = method == Method::Baseline;
         // The baseline is the level-set energy alone: no prior either.
         let prior = Prior::of(field, latent_prior.as_ref())?.filter(|_| !baseline);
-        check_solver(&spec)?;
+        spec.validate()?;
         let mut engine = field.energy_path(&constraints, &spec, baseline)?;
         let names = field.theta_names();
         let frozen = movable_mask(&names, &freeze)?;
@@ -1146,98 +989,6 @@ impl<'a> Solver<'a> {
             floating: self.xs,
             report,
         }
-    }
-}
-
-/// A drag or pin residual above this, with a parameter on a bound, is worth a note.
-const RESIDUAL_NOTED: f64 = 1e-4;
-
-/// A latent code this many times farther from the training codes' mean than the
-/// farthest of them (in [`idrag_field::CodeSpread::distance`]) is noted.
-const FAR_FROM_TRAINING: f64 = 1.5;
-
-/// One note naming the drags and pins that end off the surface, worst first, and by
-/// how much: constraints that contradict each other (one source to two targets, a
-/// drag and a pin at one point) or ask for a shape the model cannot take end with a
-/// least-squares compromise, and the report says so.
-fn constraints_off(reports: &[ConstraintReport]) -> Option<String> {
-    const LISTED: usize = 8;
-    let mut off: Vec<(usize, &ConstraintReport)> = reports
-        .iter()
-        .enumerate()
-        .filter(|(_, c)| c.kind != Kind::Floating && c.residual > RESIDUAL_NOTED)
-        .collect();
-    if off.is_empty() {
-        return None;
-    }
-    off.sort_by(|a, b| b.1.residual.total_cmp(&a.1.residual));
-    let mut list: Vec<String> = off
-        .iter()
-        .take(LISTED)
-        .map(|(i, c)| format!("constraints[{i}] ({}) by {:.2e}", c.kind.name(), c.residual))
-        .collect();
-    if off.len() > LISTED {
-        list.push(format!("and {} more", off.len() - LISTED));
-    }
-    Some(if reports.len() == 1 {
-        format!(
-            "{} ends off the surface: the solve found no shape that meets it (one beyond the model, or more iterations needed), so this is the closest it came",
-            list[0]
-        )
-    } else {
-        format!(
-            "{} of {} constraints end off the surface: {}; the solve found no shape that meets them all (they contradict each other, ask for a shape beyond the model, or need more iterations), so this is the least-squares compromise",
-            off.len(),
-            reports.len(),
-            list.join(", ")
-        )
-    })
-}
-
-/// One note naming the free parameters that end on a bound of their range while a
-/// drag or pin stays off the surface: the edit asks for a shape outside the model's
-/// range.
-fn bounds_in_the_way(
-    names: &[String],
-    bounds: Option<&[(f64, f64)]>,
-    frozen: &[bool],
-    theta: &[f64],
-    reports: &[ConstraintReport],
-) -> Option<String> {
-    let worst = reports
-        .iter()
-        .filter(|c| c.kind != Kind::Floating)
-        .map(|c| c.residual)
-        .fold(0.0, f64::max);
-    let bounds = bounds.filter(|_| worst > RESIDUAL_NOTED)?;
-    let held: Vec<(&String, &str, f64)> = bounds
-        .iter()
-        .enumerate()
-        .filter(|&(i, _)| !frozen[i])
-        .filter_map(|(i, &(lo, hi))| {
-            let tol = 1e-9 * (hi - lo).abs().max(1e-300);
-            if theta[i] <= lo + tol {
-                Some((&names[i], "lower", lo))
-            } else if theta[i] >= hi - tol {
-                Some((&names[i], "upper", hi))
-            } else {
-                None
-            }
-        })
-        .collect();
-    let off = format!("while a constraint stays {worst:.2e} off the surface");
-    match held.as_slice() {
-        [] => None,
-        [(name, side, v)] => Some(format!(
-            "`{name}` ends on its {side} bound {v} {off}: the edit asks for `{name}` beyond its range"
-        )),
-        many => Some(format!(
-            "{} end on their bounds {off}: the edit asks for them beyond their ranges",
-            many.iter()
-                .map(|(name, side, v)| format!("`{name}` ({side} bound {v})"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        )),
     }
 }
 

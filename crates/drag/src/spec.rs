@@ -1,6 +1,7 @@
-//! The edit file (README "Edit files"): constraints, solver settings, frozen
+//! The edit file (docs/edit-files.md): constraints, solver settings, frozen
 //! parameters. Unknown fields are errors that name them.
 
+use crate::DragError;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -20,7 +21,7 @@ pub struct EditSpec {
     pub start: Option<Start>,
     /// A decoder's latent prior (checkpoints only): `w Σ ((z − c) / σ)²` added to
     /// the energy, σ the training codes' spread, so that the code moves along the
-    /// directions the training shapes vary in (README "Edit files").
+    /// directions the training shapes vary in (docs/edit-files.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub latent_prior: Option<LatentPriorSpec>,
 }
@@ -137,7 +138,7 @@ pub enum Alpha {
     /// drag's normal distance `d = (q − p)·n₀` as an offset surface:
     /// `κᵢ / (1 + κᵢ d)` (a sphere of radius r dragged out by d keeps its shape:
     /// radius r + d): what a drag that changes a local size asks for, not one that
-    /// moves a feature (README, "Edit files", has the measurements).
+    /// moves a feature (docs/edit-files.md has the measurements).
     Rule(AlphaRule),
 }
 
@@ -207,7 +208,7 @@ pub struct TiltSpec {
 }
 
 /// The optimiser: Levenberg–Marquardt with continuation by default, or the paper's
-/// Adam (SPEC §3: 2000 iterations, no stopping rule).
+/// Adam (docs/method.md: 2000 iterations, no stopping rule).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSpec {
@@ -238,7 +239,7 @@ pub struct SolverSpec {
     /// near `learning_rate` until the gradients vanish, so this fires late for it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stop_step: Option<f64>,
-    /// How derivatives are computed (SPEC §2).
+    /// How derivatives are computed (docs/method.md, "Derivatives").
     pub path: DerivativePath,
     /// Float precision of the energy and its gradients.
     pub precision: Precision,
@@ -325,10 +326,68 @@ pub const LM_ITERATIONS: usize = 60;
 /// Adam's iterations per step by default (the paper's 2000).
 pub const ADAM_ITERATIONS: usize = 2000;
 /// The longest target move of one increment under `continuation: auto`, chosen by
-/// `idrag bench neural-drag` (README, "Solvers").
+/// `idrag bench neural-drag` (docs/edit-files.md).
 pub const CONTINUATION_LENGTH: f64 = 0.005;
 
 impl SolverSpec {
+    /// Refuses settings no solve can run with, naming the field (`solver.steps`).
+    pub fn validate(&self) -> Result<(), DragError> {
+        let s = self;
+        let bad = |at: &str, message: String| DragError::Constraint {
+            at: format!("solver.{at}"),
+            message,
+        };
+        idrag_limits::ITERATIONS
+            .check("iterations", s.iterations())
+            .map_err(|e| bad("iterations", e.to_string()))?;
+        idrag_limits::STEPS
+            .check("steps", s.steps)
+            .map_err(|e| bad("steps", e.to_string()))?;
+        if s.iterations() * s.steps > idrag_limits::ITERATIONS.max as usize {
+            return Err(bad(
+                "steps",
+                format!(
+                    "iterations × steps = {} is more than {}, the limit on the {}",
+                    s.iterations() * s.steps,
+                    idrag_limits::ITERATIONS.max,
+                    idrag_limits::ITERATIONS.what
+                ),
+            ));
+        }
+        for (name, v) in [
+            ("stop_tolerance", s.stop_tolerance),
+            ("stop_energy", s.stop_energy),
+            ("stop_step", s.stop_step),
+        ] {
+            if let Some(v) = v
+                && !(v.is_finite() && v >= 0.0)
+            {
+                return Err(bad(name, format!("must be a number ≥ 0, not {v}")));
+            }
+        }
+        if let Some(r) = s.trust_radius
+            && !(r > 0.0 && r.is_finite())
+        {
+            return Err(bad(
+                "trust_radius",
+                format!("must be a positive number, not {r}"),
+            ));
+        }
+        if !(s.continuation_length > 0.0 && s.continuation_length.is_finite()) {
+            return Err(bad(
+                "continuation_length",
+                format!("must be a positive number, not {}", s.continuation_length),
+            ));
+        }
+        if !(s.learning_rate > 0.0 && s.learning_rate.is_finite()) {
+            return Err(bad(
+                "learning_rate",
+                format!("must be a positive number, not {}", s.learning_rate),
+            ));
+        }
+        Ok(())
+    }
+
     /// Iterations per step, the method's default when not given.
     pub fn iterations(&self) -> usize {
         self.iterations.unwrap_or(match self.method {

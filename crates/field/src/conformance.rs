@@ -1,5 +1,5 @@
 //! The conformance suite every [`Field`] kind runs: values and derivatives against
-//! central finite differences, curvatures against exact answers (SPEC §2), θ
+//! central finite differences, curvatures against exact answers (docs/method.md, "Derivatives"), θ
 //! derivatives of a curvature energy against finite differences in θ, far points.
 
 use crate::curvature::curvatures;

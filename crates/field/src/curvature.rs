@@ -1,5 +1,5 @@
 //! Normals and curvatures from the gradient `g = ∇ₓf` and the Hessian `H = ∇ₓ²f`
-//! (SPEC §2), written once over [`Real`] so that the same formulas give plain
+//! (docs/method.md, "Derivatives"), written once over [`Real`] so that the same formulas give plain
 //! numbers (probe) and differentiable tensors (the editor's energies).
 //!
 //! - 3D (Kindlmann et al. 2003, convex positive): `P = I − n nᵀ`, `G = P H P / |g|`,
@@ -12,7 +12,7 @@
 
 use idrag_shape::Real;
 
-/// `ε` of SPEC §2.
+/// `ε` of the curvature formula (docs/method.md, "Derivatives").
 pub const UMBILIC_EPS: f64 = 1e-12;
 /// Smallest `|g|²` used in divisions.
 pub const GRAD_FLOOR: f64 = 1e-24;

@@ -1,13 +1,13 @@
 //! The [`Field`] abstraction: `f(θ, x)` for a batch of points, written with burn
 //! backend ops so that the same code runs on plain tensors and on any depth of
-//! stacked `Autodiff` backends (SPEC §2).
+//! stacked `Autodiff` backends (docs/method.md, "Derivatives").
 
 use crate::tensor::{TensorBatch, constant};
 use burn_backend::{Backend, Shape, tensor::FloatTensor};
 use idrag_model::PlainMlp;
 use idrag_shape::Model;
 
-/// A parametric field `f(θ, x)`: negative inside, the shape is `f = 0` (SPEC §1).
+/// A parametric field `f(θ, x)`: negative inside, the shape is `f = 0` (docs/method.md, "Fields").
 ///
 /// θ is a flat vector; [`theta_split`](Field::theta_split) says how it is cut into
 /// tensors for [`eval`](Field::eval) (procedural: one `[1]` per parameter; neural:
@@ -32,7 +32,7 @@ pub trait Field: Sync {
     fn value(&self, theta: &[f64], x: &[f64]) -> f64;
     /// What the field is, for reports.
     fn describe(&self) -> String;
-    /// The fast path (SPEC §2), where the field has one: `f`, `∇ₓf`, `∇ₓ²f` by
+    /// The fast path (docs/method.md, "Derivatives"), where the field has one: `f`, `∇ₓf`, `∇ₓ²f` by
     /// forward-mode jets on the backend it is given (no stacking needed).
     fn fast_jet<B: Backend>(
         &self,

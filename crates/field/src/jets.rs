@@ -1,4 +1,4 @@
-//! The fast path for SIREN decoders: forward-mode jets (SPEC §2). Each layer
+//! The fast path for SIREN decoders: forward-mode jets (docs/method.md, "Derivatives"). Each layer
 //! carries the value, the `D` first derivatives in `x` and the `D(D+1)/2` second
 //! derivatives as one stacked matrix, so every linear layer is one matmul:
 //! `a = W u + b`, `da = W du`, `d²a = W d²u`; `h = sin a`, `dh = cos a · da`,

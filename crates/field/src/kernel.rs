@@ -1,5 +1,5 @@
 //! A hand-written kernel for the editor's inner loop on SIREN decoders: the
-//! forward-mode jets of the fast path (SPEC §2, [`crate::NeuralField::jet`]) on
+//! forward-mode jets of the fast path (docs/method.md, [`crate::NeuralField::jet`]) on
 //! plain `f32`/`f64` buffers, and their reverse pass, which turns the adjoints of
 //! `(f, ∇f, ∇²f)` at a few points into `∂E/∂z` and `∂E/∂x`.
 //!

@@ -1,4 +1,4 @@
-//! Fields `f(θ, x)` on burn tensors and their differential quantities (SPEC §2).
+//! Fields `f(θ, x)` on burn tensors and their differential quantities (docs/method.md, "Derivatives").
 //!
 //! A [`Field`] is a procedural model with its parameters ([`ProceduralField`]) or a
 //! trained decoder with its latent code ([`NeuralField`]); both are written with

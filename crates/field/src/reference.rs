@@ -1,5 +1,5 @@
 //! The reference path: `f`, `∇ₓf` and `∇ₓ²f` through burn autodiff itself, by
-//! stacking `Autodiff` backends (SPEC §2). It works for every field written with
+//! stacking `Autodiff` backends (docs/method.md, "Derivatives"). It works for every field written with
 //! tensor ops, so a new primitive needs no hand-written derivative.
 //!
 //! With `L1 = Autodiff<B>`, `L2 = Autodiff<L1>`, `L3 = Autodiff<L2>`: the points

@@ -1,7 +1,7 @@
 //! Shape trees on burn tensors: [`TensorBatch`] wraps a float tensor primitive of any
 //! backend `B` and implements [`Real`], so a procedural tree evaluated on `TensorBatch<B>`
 //! is one burn graph. With `B = Autodiff<..>` (stacked as deep as needed) that
-//! graph gives `∇ₓf`, `∇ₓ²f` and `∂/∂θ` of anything built from them (SPEC §2).
+//! graph gives `∇ₓf`, `∇ₓ²f` and `∂/∂θ` of anything built from them (docs/method.md, "Derivatives").
 //!
 //! Points are batches: each coordinate a tensor of shape `[N]`; parameters and
 //! constants have shape `[1]` and broadcast.

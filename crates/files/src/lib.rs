@@ -103,12 +103,20 @@ pub fn sweep_temporaries(dir: &Path) -> usize {
     removed
 }
 
+/// Locks `m` whether or not a thread panicked while holding it. Every user of this
+/// idiom keeps its data consistent across a panic (each update is one assignment,
+/// or a list that a half-done push leaves valid), so going on is right where failing
+/// every later caller is not.
+pub fn lock<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// [`sweep_temporaries`] the first time this process writes into `dir`.
 fn sweep_once(dir: &Path) {
     use std::sync::Mutex;
     static SWEPT: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
     let dir = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
-    let mut swept = SWEPT.lock().unwrap_or_else(|p| p.into_inner());
+    let mut swept = lock(&SWEPT);
     if !swept.contains(&dir) {
         sweep_temporaries(&dir);
         swept.push(dir);

@@ -136,7 +136,7 @@ pub const ADAPTIVE_POINTS: Limit = limit(
     "adaptive mesher's lattice values",
     1,
     16_000_000,
-    "about 1.5 GB; lower --resolution, or mesh densely below 513³",
+    "about 1.5 GB; lower the resolution, or mesh densely below 513³",
 );
 /// Dense grids hold every value: 512³ is 0.5 GB of f32.
 pub const DENSE_RESOLUTION: Limit = limit(
@@ -158,6 +158,13 @@ pub const IMAGE_SIZE: Limit = limit(
     16,
     4096,
     "a 4096² picture of a neural field already takes minutes",
+);
+/// The studio's pictures (`GET view`).
+pub const STUDIO_IMAGE_SIZE: Limit = limit(
+    "studio picture size in pixels",
+    16,
+    1024,
+    "the page shows one picture per update; larger ones would not keep the rate",
 );
 /// The studio's meshes of 3D sessions.
 pub const STUDIO_MESH_RESOLUTION: Limit = limit(
@@ -321,6 +328,7 @@ pub const ALL: &[Limit] = &[
     DENSE_RESOLUTION,
     EVAL_RESOLUTION,
     IMAGE_SIZE,
+    STUDIO_IMAGE_SIZE,
     STUDIO_MESH_RESOLUTION,
     DECODER_LAYERS,
     DECODER_HIDDEN,

@@ -176,7 +176,7 @@ impl Mesh {
         (self, report)
     }
 
-    /// DeepSDF's normalisation (SPEC §4): centre on the bounding-box centre, scale so
+    /// DeepSDF's normalisation (docs/training.md, "Datasets"): centre on the bounding-box centre, scale so
     /// the farthest vertex lies at `1/1.03`. Returns the transform applied.
     pub fn normalise_unit_ball(&mut self) -> Result<Normalisation, MeshError> {
         let (lo, hi) = self

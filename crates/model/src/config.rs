@@ -1,10 +1,10 @@
-//! Decoder hyper-parameters (SPEC §5), saved as `config.json` beside the weights.
+//! Decoder hyper-parameters (docs/training.md, "The model"), saved as `config.json` beside the weights.
 
 use crate::{Decoder, ModelError};
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
-/// How the Lipschitz bounds `cᵢ` enter the loss (SPEC §5).
+/// How the Lipschitz bounds `cᵢ` enter the loss (docs/training.md, "The model").
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LipschitzPenalty {

@@ -55,7 +55,7 @@ impl Decoder {
             .enumerate()
             .map(|(i, &(fan_in, fan_out))| {
                 let n = fan_in as f64;
-                // SPEC §5: first layer U(±1/n) under sin(ω₀ ·); hidden U(±√(6/n)) (ω₀ folded);
+                // docs/training.md: first layer U(±1/n) under sin(ω₀ ·); hidden U(±√(6/n)) (ω₀ folded);
                 // the linear output layer as SIREN's last layer, U(±√(6/n)/ω₀).
                 let wb = if i == 0 {
                     1.0 / n

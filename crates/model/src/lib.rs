@@ -1,4 +1,4 @@
-//! The SIREN DeepSDF auto-decoder (SPEC §5) as a burn [`Module`](burn::module::Module)
+//! The SIREN DeepSDF auto-decoder (docs/training.md, "The model") as a burn [`Module`](burn::module::Module)
 //! with a [`DecoderConfig`] that owns `init`, its Lipschitz-bounded layers, the latent
 //! table, and the checkpoint files they are saved in.
 //!

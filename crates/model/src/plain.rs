@@ -1,6 +1,6 @@
 //! The decoder's numbers outside burn: effective weights as plain `f64` rows, for
-//! code that evaluates a few points many times (the editor's jets, SPEC §2) and for
-//! networks read from other tools (the reference problems of SPEC §6).
+//! code that evaluates a few points many times (the editor's jets, docs/method.md) and for
+//! networks read from other tools (the reference problems of docs/method.md).
 
 use crate::{Decoder, ModelError};
 
@@ -40,7 +40,7 @@ pub struct PlainMlp {
 }
 
 impl PlainMlp {
-    /// From weights shaped `(out, in)` as in the reference npz files (SPEC §6):
+    /// From weights shaped `(out, in)` as in the reference npz files (docs/method.md, "Reference problems"):
     /// the first layer is `sin(ω₀ (W₀ u + b₀))`, the last is linear.
     pub fn from_reference(
         weights: &[(Vec<usize>, Vec<f32>)],

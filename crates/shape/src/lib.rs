@@ -2,13 +2,13 @@
 //!
 //! A [`Model`] is a tree of primitives and operators over signed distance
 //! fields ([`Shape`]) whose numbers are expressions over named, bounded
-//! parameters θ: the parametric field `f(θ, x)` of the paper (SPEC §1), negative
+//! parameters θ: the parametric field `f(θ, x)` of the paper (docs/method.md, "Fields"), negative
 //! inside. One tree, many evaluators: it is generic over [`Real`], so the same
 //! model runs on plain `f32` for sampling and meshing, and on burn tensors
 //! (crate `idrag-field`) for gradients, Hessians and `∂/∂θ` through autodiff.
 //!
 //! Models come from the builder API, from a JSON model file
-//! ([`Model::from_json`], schema in the README), or from the built-in
+//! ([`Model::from_json`], schema in docs/model-files.md), or from the built-in
 //! [`families`] (`table`, `vase`, `glyph`, the primitives).
 //!
 //! ```

@@ -1,6 +1,6 @@
 //! The shape tree: primitives and operators over signed distance fields.
 //!
-//! Conventions (SPEC §1): negative inside, zero on the surface. Points are
+//! Conventions (docs/method.md, "Fields"): negative inside, zero on the surface. Points are
 //! evaluated as three coordinates; 2D shapes read only `x` and `y`. Primitives
 //! give exact Euclidean distances; CSG, smooth blends, non-uniform scales and
 //! warps (bend, twist) give bounds or smooth approximations, which is why the
@@ -8,7 +8,7 @@
 //!
 //! Formulas follow Inigo Quilez's distance-function catalogue; the smooth
 //! minimum is the cubic one, `min(a, b) − h³k/6` with `h = max(k − |a − b|, 0)/k`,
-//! which is C² so that curvatures (SPEC §2) stay continuous across blends.
+//! which is C² so that curvatures (docs/method.md, "Derivatives") stay continuous across blends.
 
 use crate::ShapeError;
 use crate::expr::Scalar;

@@ -1,4 +1,4 @@
-//! The HTTP API (README "Studio"): JSON in and out, PNG and OBJ for pictures and
+//! The HTTP API (docs/studio.md): JSON in and out, PNG and OBJ for pictures and
 //! meshes. Every refusal is a 4xx with `{"error": "..."}` naming what was wrong
 //! ([`crate::error`]); the handlers read the request, call the session, job and
 //! view code, and answer.
@@ -168,12 +168,7 @@ async fn state(State(st): State<Studio>, Path(id): Path<String>) -> ApiResult<Js
 }
 
 async fn render(st: &Studio, id: &str, q: &ViewQuery) -> ApiResult<Vec<u8>> {
-    if !(16..=1024).contains(&q.size) {
-        return Err(ApiError::bad(format!(
-            "size must be 16..=1024 pixels, not {}",
-            q.size
-        )));
-    }
+    idrag_limits::STUDIO_IMAGE_SIZE.check("size", q.size as usize)?;
     let cam = q.camera()?;
     let theta = variant_theta(&lock(st.session(id)?.as_ref()), q.variant)?;
     let (doc, size) = (st.doc().clone(), q.size);
@@ -254,8 +249,9 @@ async fn pick(
                 ));
             }
         };
-        if !(16..=4096).contains(&size) || !px.iter().all(|v| v.is_finite()) {
-            return Err(ApiError::bad("`size` must be 16..=4096 and `pixel` finite"));
+        idrag_limits::IMAGE_SIZE.check("size", size as usize)?;
+        if !px.iter().all(|v| v.is_finite()) {
+            return Err(ApiError::bad("`pixel` must be finite"));
         }
         let cam = r.camera.unwrap_or_default().camera()?;
         blocking(move |_| pick_3d(doc.sdf_at(&theta).as_ref(), &cam, px[0], px[1], size, size))
@@ -421,13 +417,7 @@ async fn meshed<T: Send + 'static>(
         ));
     }
     let res = q.resolution.unwrap_or(surface::DEFAULT_RESOLUTION);
-    if !surface::RESOLUTIONS.contains(&res) {
-        return Err(ApiError::bad(format!(
-            "resolution must be {}..={}, not {res}",
-            surface::RESOLUTIONS.start(),
-            surface::RESOLUTIONS.end()
-        )));
-    }
+    idrag_limits::STUDIO_MESH_RESOLUTION.check("resolution", res)?;
     let theta = variant_theta(&lock(st.session(id)?.as_ref()), q.variant)?;
     let doc = st.doc().clone();
     let at = theta.clone();

@@ -8,7 +8,6 @@ use axum::extract::rejection::{JsonRejection, QueryRejection};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use idrag_app::{AppError, ErrorKind};
-use std::sync::{Mutex, MutexGuard};
 
 /// A refusal: the status and a message for the page.
 #[derive(Debug)]
@@ -54,6 +53,12 @@ impl From<AppError> for ApiError {
     }
 }
 
+impl From<idrag_limits::LimitError> for ApiError {
+    fn from(e: idrag_limits::LimitError) -> ApiError {
+        ApiError::bad(e.to_string())
+    }
+}
+
 impl From<idrag_drag::DragError> for ApiError {
     fn from(e: idrag_drag::DragError) -> ApiError {
         AppError::from(e).into()
@@ -82,11 +87,9 @@ impl From<QueryRejection> for ApiError {
     }
 }
 
-/// A poisoned lock only means a panic elsewhere; the data is still consistent
-/// (every update is a single assignment), so go on rather than fail every request.
-pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
-}
+/// A poisoned lock only means a panic elsewhere: go on rather than fail every
+/// request ([`idrag_files::lock`]).
+pub(crate) use idrag_files::lock;
 
 #[cfg(test)]
 mod tests {

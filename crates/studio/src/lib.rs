@@ -45,7 +45,9 @@ use std::net::SocketAddr;
 /// Why the server could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum StudioError {
-    #[error("cannot listen on {addr}: {source} (is another studio running there? try --port)")]
+    #[error(
+        "cannot listen on {addr}: {source} (is another studio running there? choose another port)"
+    )]
     Bind {
         addr: SocketAddr,
         source: std::io::Error,

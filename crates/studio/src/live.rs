@@ -31,6 +31,7 @@
 //! page's targets, `idrag bench live` with a scripted mouse path.
 
 use crate::document::Document;
+use crate::error::lock;
 use idrag_app::AppError;
 use idrag_drag::{ConstraintSpec, DragError, EditResult, EditSpec, Method, SolveOptions, Solver};
 use idrag_mesh::{AdaptiveOptions, CarriedMesh, Mesh};
@@ -63,7 +64,7 @@ impl LiveControl {
         }
     }
     fn update(&self, f: impl FnOnce(&mut Control)) {
-        let mut c = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let mut c = lock(&self.state);
         f(&mut c);
         self.wake.notify_all();
     }
@@ -88,13 +89,13 @@ impl LiveControl {
     }
     /// Waits up to `timeout` for news.
     fn wait(&self, timeout: Duration) {
-        let c = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let c = lock(&self.state);
         if c.target.is_none() && c.release.is_none() && !self.is_cancelled() {
             let _ = self.wake.wait_timeout(c, timeout);
         }
     }
     fn take(&self) -> (Option<Vec<f64>>, Option<Vec<f64>>) {
-        let mut c = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let mut c = lock(&self.state);
         (c.target.take(), c.release.clone())
     }
 }
@@ -469,7 +470,7 @@ struct Refreshed {
 
 impl Refresher {
     fn lock(&self) -> std::sync::MutexGuard<'_, RefreshState> {
-        self.state.lock().unwrap_or_else(|e| e.into_inner())
+        lock(&self.state)
     }
     /// Whether a refresh would be taken now (none running or waiting).
     fn idle(&self) -> bool {

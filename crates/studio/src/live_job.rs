@@ -1,4 +1,4 @@
-//! The live drag's HTTP side (README "Studio"): `POST live` starts a drag at its
+//! The live drag's HTTP side (docs/studio.md): `POST live` starts a drag at its
 //! source, `POST live/target` moves it, `POST live/release` ends it, and
 //! `GET live/stream` sends the surfaces as server-sent events (`surface`: JSON with
 //! the base64 mesh or PNG; `end`: how the job ended). The loop itself is

@@ -286,7 +286,7 @@ const CONTENT_SECURITY_POLICY: &str = "default-src 'none'; script-src 'self'; st
 pub(crate) async fn method_not_allowed(method: Method) -> ApiError {
     ApiError::new(
         StatusCode::METHOD_NOT_ALLOWED,
-        format!("this API call does not take {method}; see the README for its methods"),
+        format!("this API call does not take {method}; see docs/studio.md for its methods"),
     )
 }
 

@@ -9,9 +9,9 @@
 use idrag_mesh::Mesh;
 use idrag_render::Sdf;
 
-/// The page's mesh resolution, and the range a request may ask for.
+/// The page's mesh resolution (a request may ask for any within
+/// [`idrag_limits::STUDIO_MESH_RESOLUTION`]).
 pub const DEFAULT_RESOLUTION: usize = 128;
-pub const RESOLUTIONS: std::ops::RangeInclusive<usize> = 16..=256;
 
 /// A picture as PNG bytes (the 2D view and the exported image).
 pub(crate) fn png(img: &image::RgbImage) -> idrag_app::Result<Vec<u8>> {

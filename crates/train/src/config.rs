@@ -1,4 +1,4 @@
-//! Training settings (SPEC §5), saved in `RUN/config.json` with the decoder's.
+//! Training settings (docs/training.md, "Training config"), saved in `RUN/config.json` with the decoder's.
 
 use idrag_model::DecoderConfig;
 use serde::{Deserialize, Serialize};

@@ -2,7 +2,7 @@
 //! clipping applied and ω₀ folded into the first layer, exactly what idrag evaluates)
 //! and the latent table, as `.safetensors` (architecture in its metadata) or `.npz`.
 //!
-//! With `u = [z, x]` and weights shaped `(out, in)` as in SPEC §6's reference files:
+//! With `u = [z, x]` and weights shaped `(out, in)` as in the reference problems' files (docs/method.md):
 //! `h₀ = u`; for each layer `i`, `hᵢ₊₁ = sin(Wᵢ hᵢ + bᵢ)` (the last layer linear),
 //! where the layer named by `latent_in` takes `[hᵢ, u]`. The README's numpy function
 //! evaluates it; a test checks it against `idrag probe`.

@@ -1,4 +1,4 @@
-//! The fused training step: the loss of SPEC §5 and its gradients in every weight,
+//! The fused training step: the loss of docs/training.md and its gradients in every weight,
 //! bias, Lipschitz bound and latent code, written by hand on plain `f32` buffers.
 //!
 //! Why: burn's autodiff step spends half its time outside the matrix products
@@ -11,7 +11,7 @@
 //! checkpoints; the burn engine stays the reference this one is tested against.
 //!
 //! Per layer, with input rows `u`, weights `W` `[fan_in, fan_out]` (burn's layout) and
-//! bound `c` (Liu et al. 2022, SPEC §5):
+//! bound `c` (Liu et al. 2022, docs/training.md):
 //! - effective weight: `r_j = Σ_k |W_kj|`, `q_j = softplus(c) / r_j`,
 //!   `Ŵ_kj = W_kj min(1, q_j)` (no clipping when the penalty is off);
 //! - forward: `a = ω (u Ŵ + b)` with `ω = ω₀` on the first layer and 1 after,

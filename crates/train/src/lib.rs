@@ -1,4 +1,4 @@
-//! Training SIREN auto-decoders (SPEC §5): the loop, its schedule, logs and
+//! Training SIREN auto-decoders (docs/training.md, "The model"): the loop, its schedule, logs and
 //! checkpoints; fitting a latent for an unseen shape; decoding fields in batches.
 //!
 //! Training reads top to bottom in [`train`]: load the dataset, build (or resume)

@@ -1,6 +1,6 @@
 //! Data parallelism: a batch's shapes split across burn devices.
 //!
-//! The loss of a batch (SPEC §5) is a mean over its rows, a mean over its shapes and a
+//! The loss of a batch (docs/training.md, "The model") is a mean over its rows, a mean over its shapes and a
 //! term of the decoder alone. With the shapes split into parts `P_d`, one per device,
 //!
 //! ```text

@@ -1,4 +1,4 @@
-//! Fitting a latent code to an unseen shape with frozen weights (SPEC §5).
+//! Fitting a latent code to an unseen shape with frozen weights (docs/training.md, "The model").
 //!
 //! Two solvers. [`ReconstructSolver::Adam`] is DeepSDF's: `z ~ N(0, σ²)`, 800 Adam
 //! steps on the clamped L1 loss of 8,000 fresh samples each, the learning rate ÷ 10

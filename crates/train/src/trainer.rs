@@ -51,7 +51,7 @@ fn epoch_rng(seed: u64, epoch: usize) -> StdRng {
     StdRng::seed_from_u64(seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15))
 }
 
-/// The Adam of training and reconstruction (SPEC §5).
+/// The Adam of training and reconstruction (docs/training.md, "The model").
 pub fn adam() -> ModuleOptimizer {
     // Optax/PyTorch ε (burn's default is 1e-5).
     AdamConfig::new().with_epsilon(1e-8).init()
@@ -95,7 +95,7 @@ pub fn train(
         return Err(TrainError::Input {
             path: run.into(),
             message:
-                "already holds a checkpoint: pass --resume to continue it, or choose another --out"
+                "already holds a checkpoint: resume it (`resume`), or choose another run directory"
                     .into(),
         });
     }
@@ -123,7 +123,7 @@ pub fn train(
             return Err(TrainError::Input {
                 path: run.into(),
                 message: format!(
-                    "has trained {done} epochs; --epochs {} would end before it starts (give at least {done})",
+                    "has trained {done} epochs; `epochs` = {} would end before it starts (give at least {done})",
                     config.epochs
                 ),
             });
@@ -370,7 +370,7 @@ impl RunLock {
                             return Err(TrainError::Input {
                                 path: run.into(),
                                 message: format!(
-                                    "is being trained by process {pid} (lock file `{}`); wait for it to end, or choose another --out",
+                                    "is being trained by process {pid} (lock file `{}`); wait for it to end, or choose another run directory",
                                     path.display()
                                 ),
                             });
@@ -397,7 +397,7 @@ impl Drop for RunLock {
     }
 }
 
-/// `mean |clamp(f, ±δ) − clamp(s, ±δ)|` (SPEC §5), with a straight-through clamp
+/// `mean |clamp(f, ±δ) − clamp(s, ±δ)|` (docs/training.md, "The model"), with a straight-through clamp
 /// of the prediction: the value is exactly the clamped loss, but a prediction beyond
 /// ±δ on the wrong side of its target still gets a gradient. With a plain clamp such
 /// predictions get none, and a 3D decoder that overshoots early (all outside) never

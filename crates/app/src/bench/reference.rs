@@ -1,4 +1,4 @@
-//! The reference edit of SPEC §6 (`idrag bench edit`): a drag with curvature, a pin
+//! The reference edit (`idrag bench edit`; docs/method.md, "Reference problems"): a drag with curvature, a pin
 //! with orientation and a floating curvature constraint on a network from a problem
 //! file (with its reference outputs) or on a DeepSDF-sized network built here.
 
@@ -17,7 +17,7 @@ use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// The network and problem of a reference npz (SPEC §6).
+/// The network and problem of a reference npz (docs/method.md, "Reference problems").
 pub struct ReferenceProblem {
     pub field: NeuralField,
     pub constraints: Vec<Constraint>,
@@ -62,7 +62,7 @@ pub fn load_reference(path: &std::path::Path) -> Result<ReferenceProblem> {
     Ok(reference_problem(field, &p, &q, &r, &s, arrays))
 }
 
-/// SPEC §6's problem on `field`: drag `p → q` with curvature, pin `r` with
+/// The reference problem on `field`: drag `p → q` with curvature, pin `r` with
 /// orientation, floating curvature at `s`.
 fn reference_problem(
     field: NeuralField,
@@ -107,7 +107,7 @@ fn reference_problem(
     }
 }
 
-/// The problem of SPEC §6 on a DeepSDF-sized network: SIREN initialisation (seed
+/// The reference problem on a DeepSDF-sized network: SIREN initialisation (seed
 /// 0; the output bias centred on `[-1, 1]³`), `z0 ~ N(0, 0.01²)`, `p`, `r`, `s`
 /// the first zero crossings along the rays
 /// through mid3d's points, and `q = p + 0.05 (1, 1, 1)/√3` as there.
@@ -165,7 +165,7 @@ pub fn run_reference(
     precision: Precision,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<ReferenceRun> {
-    // SPEC §6: Adam at 1e-3 for a fixed number of iterations, no stopping rule.
+    // docs/method.md: Adam at 1e-3 for a fixed number of iterations, no stopping rule.
     let solver = SolverSpec {
         method: idrag_drag::Optimizer::Adam,
         iterations: Some(iterations),
@@ -209,7 +209,7 @@ pub fn run_reference(
 /// What the reference-edit benchmark runs.
 #[derive(Clone, Debug)]
 pub struct EditBenchOptions {
-    /// A reference problem file (SPEC §6); `None`: the 8 × 512 problem built here.
+    /// A reference problem file (docs/method.md, "Reference problems"); `None`: the 8 × 512 problem built here.
     pub problem: Option<PathBuf>,
     pub iterations: usize,
     /// Runs of the whole edit in this process (the figures are the first run's).
@@ -218,7 +218,7 @@ pub struct EditBenchOptions {
     pub path: DerivativePath,
 }
 
-/// Runs the reference edit of SPEC §6 and compares it with the problem's reference
+/// Runs the reference edit (docs/method.md, "Reference problems") and compares it with the problem's reference
 /// outputs and JAX's figures; `progress` gets (iteration, of) of the first run.
 pub fn edit_bench(
     a: &EditBenchOptions,
@@ -243,7 +243,7 @@ pub fn edit_bench(
         run_reference(&problem, a.iterations, a.path, a.precision, &mut |_, _| {})?;
         edit_seconds.push(t.elapsed().as_secs_f64());
     }
-    // SPEC §6's JAX figures for the same size (ms per step, seconds for 2000 steps).
+    // The JAX implementation's figures for the same size (ms per step, seconds for 2000 steps).
     let l = &problem.field.mlp.layers;
     let jax = match (problem.field.dim(), l.len() - 1, l[0].fan_out) {
         (2, 4, 128) => Some((0.38, 0.61)),
@@ -267,7 +267,7 @@ pub fn edit_bench(
             .sqrt()
     };
     let dz = from_z0(&z);
-    // Agreement with the reference outputs (SPEC §6), where the problem has them.
+    // Agreement with the reference outputs (docs/method.md, "Reference problems"), where the problem has them.
     let has_ref = problem.arrays.contains_key("final_z");
     let ref_z: Vec<f64> = arr("final_z").iter().map(|&v| v as f64).collect();
     let ref_dz = from_z0(&ref_z);
@@ -313,7 +313,7 @@ pub fn edit_bench(
     })
 }
 
-/// What [`edit_bench`] measured, beside the problem's reference outputs (SPEC §6)
+/// What [`edit_bench`] measured, beside the problem's reference outputs (docs/method.md, "Reference problems")
 /// and JAX's figures for a network of the same size.
 #[derive(Clone, Debug, Serialize)]
 pub struct EditBench {

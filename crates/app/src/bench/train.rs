@@ -30,7 +30,7 @@ pub struct TrainBenchOptions {
     pub devices: Vec<Device>,
 }
 
-/// Training steps of SPEC §6 (16 shapes × 1024 samples, Lipschitz term, two Adams):
+/// The reference training steps (16 shapes × 1024 samples, Lipschitz term, two Adams):
 /// ms per step after a first step that is reported apart.
 pub fn train_bench(a: &TrainBenchOptions) -> Result<TrainBench> {
     let Some(device) = a.devices.first().cloned() else {
@@ -51,7 +51,7 @@ pub fn train_bench(a: &TrainBenchOptions) -> Result<TrainBench> {
     let mut decoder = cfg.init(&device, 0);
     let mut latents = idrag_model::Latents::new(16, cfg.latent, 0.01, &device, 1);
     let (mut ow, mut oz) = (idrag_train::adam(), idrag_train::adam());
-    // 16 shapes × 1024 samples: SPEC §6's 16384 rows per step.
+    // 16 shapes × 1024 samples: the reference's 16384 rows per step.
     let shapes: Vec<usize> = (0..16).collect();
     let samples = 1024;
     let n = shapes.len() * samples;

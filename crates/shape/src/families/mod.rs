@@ -2,7 +2,7 @@
 //!
 //! Each family is a function returning a [`Model`] whose parameters carry a
 //! default, a range and a meaning (shown by `idrag models`). Shapes fit the
-//! domain of SPEC §1: the unit ball (3D) or `[-1, 1]²` (2D) for any parameter
+//! domain (docs/method.md, "Fields"): the unit ball (3D) or `[-1, 1]²` (2D) for any parameter
 //! values in range.
 
 mod glyph;
@@ -187,7 +187,7 @@ mod tests {
                 }
                 assert!(min_inside < 0.0, "{}: empty shape for {theta:?}", f.name);
                 // On the boundary of the domain the field must be outside (the cylinder is
-                // infinite on purpose: it has exact curvatures for the tests of SPEC §2).
+                // infinite on purpose: it has exact curvatures for the curvature tests).
                 for i in 0..(if f.name == "cylinder" { 0 } else { 400 }) {
                     let a = i as f64 * 0.61803398875 * std::f64::consts::TAU;
                     let b = (i as f64 / 400.0) * std::f64::consts::PI;

@@ -2,8 +2,8 @@
 //!
 //! The outer profile radius `r(y)` blends six control radii placed at six
 //! heights (bottom, bottom curve, belly, shoulder, neck, mouth) with Gaussian
-//! weights, so every parameter moves the surface smoothly (SPEC §4 lists
-//! GeoCode's vase parameters this follows).
+//! weights, so every parameter moves the surface smoothly (after
+//! GeoCode's vase parameters).
 
 use crate::builder::*;
 use crate::{Axis, Model, Param, Scalar, Shape, p};
