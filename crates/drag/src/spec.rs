@@ -116,21 +116,54 @@ pub struct TermsSpec {
 /// that a sharp feature (a petal tip with κ = 204) does not swamp every other term;
 /// the floor 1 (a radius of the domain's size) leaves flat points as they are.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, try_from = "serde_json::Value")]
 pub enum CurvatureSpec {
     Weight(f64),
     Full {
         weight: f64,
-        #[serde(default)]
         alpha: Alpha,
         #[serde(default, skip_serializing_if = "std::ops::Not::not")]
         relative: bool,
     },
 }
 
+/// The fields of a [`CurvatureSpec::Full`] as an edit file writes them, read
+/// before they are checked (so that a wrong `alpha` or an unknown field is named,
+/// not "did not match any variant").
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CurvatureFields {
+    weight: f64,
+    #[serde(default)]
+    alpha: Option<AlphaText>,
+    #[serde(default)]
+    relative: bool,
+}
+
+impl TryFrom<serde_json::Value> for CurvatureSpec {
+    type Error = String;
+    fn try_from(v: serde_json::Value) -> Result<CurvatureSpec, String> {
+        if let Some(w) = v.as_f64() {
+            return Ok(CurvatureSpec::Weight(w));
+        }
+        if !v.is_object() {
+            return Err(format!(
+                "curvature must be a weight or {{\"weight\", \"alpha\", \"relative\"}}, not {v}"
+            ));
+        }
+        let f: CurvatureFields =
+            serde_json::from_value(v).map_err(|e| format!("curvature: {e}"))?;
+        Ok(CurvatureSpec::Full {
+            weight: f.weight,
+            alpha: f.alpha.map_or(Ok(Alpha::default()), Alpha::try_from)?,
+            relative: f.relative,
+        })
+    }
+}
+
 /// The curvature target of `E_Curv` (paper, eq. 5: `κ(θ, q) ≈ α κ(θ₀, p)`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, try_from = "AlphaText")]
 pub enum Alpha {
     /// Every principal curvature scaled by this number (1: keep the curvature).
     Scale(f64),
@@ -147,6 +180,27 @@ pub enum Alpha {
 #[serde(rename_all = "snake_case")]
 pub enum AlphaRule {
     Offset,
+}
+
+/// How an edit file writes [`Alpha`], read before it is checked.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum AlphaText {
+    Number(f64),
+    Name(String),
+}
+
+impl TryFrom<AlphaText> for Alpha {
+    type Error = String;
+    fn try_from(t: AlphaText) -> Result<Alpha, String> {
+        match t {
+            AlphaText::Number(a) => Ok(Alpha::Scale(a)),
+            AlphaText::Name(n) if n == "offset" => Ok(Alpha::Rule(AlphaRule::Offset)),
+            AlphaText::Name(n) => Err(format!(
+                "alpha `{n}` is neither a number (the scale of the source's curvature) nor `offset`"
+            )),
+        }
+    }
 }
 
 impl Default for Alpha {

@@ -83,8 +83,18 @@ fn an_offset_curvature_target_grows_a_circle_where_alpha_one_moves_it() {
     let bad = EditSpec::from_json(
         r#"{"constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.36, 0.0],
              "terms": {"curvature": {"weight": 1.0, "alpha": "bigger"}}}]}"#,
-    );
-    assert!(bad.is_err());
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(bad.contains("alpha `bigger` is neither a number"), "{bad}");
+    // A misspelt field is named, not ignored.
+    let misspelt = EditSpec::from_json(
+        r#"{"constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.36, 0.0],
+             "terms": {"curvature": {"weight": 1.0, "alpah": 2.0}}}]}"#,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(misspelt.contains("unknown field `alpah`"), "{misspelt}");
 }
 
 /// `solver.trust_radius`: within one increment θ moves at most the radius (in units
