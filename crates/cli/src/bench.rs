@@ -89,25 +89,13 @@ pub struct BenchNeuralDrag {
     pub latent_scale: Option<LatentScaleArg>,
     /// The curvature term's target: a scale α, or `offset` (the edit file's
     /// `terms.curvature.alpha`).
-    #[arg(long, default_value = "1", value_parser = parse_alpha)]
+    #[arg(long, default_value = "1", value_parser = str::parse::<idrag_drag::Alpha>)]
     pub alpha: idrag_drag::Alpha,
     /// LM's trust radius per increment (the edit file's `solver.trust_radius`).
     #[arg(long)]
     pub trust_radius: Option<f64>,
     #[arg(long)]
     pub json: bool,
-}
-
-fn parse_alpha(s: &str) -> std::result::Result<idrag_drag::Alpha, String> {
-    match s {
-        "offset" => Ok(idrag_drag::Alpha::Rule(idrag_drag::AlphaRule::Offset)),
-        _ => s
-            .parse::<f64>()
-            .ok()
-            .filter(|a| a.is_finite())
-            .map(idrag_drag::Alpha::Scale)
-            .ok_or_else(|| format!("`{s}` is neither a finite number nor `offset`")),
-    }
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]

@@ -841,14 +841,11 @@ impl<'a> Solver<'a> {
         // The trust region: θ stays within `trust_radius` (in the step's units) of
         // where the increment began; a trial beyond it is drawn back onto it.
         if let Some(radius) = self.spec.trust_radius {
-            let offset = |theta: &[f64]| -> f64 {
-                columns
-                    .iter()
-                    .map(|&(k, scale)| ((theta[k] - origin[k]) / scale).powi(2))
-                    .sum::<f64>()
-                    .sqrt()
-            };
-            let reach = offset(&theta);
+            let reach = columns
+                .iter()
+                .map(|&(k, scale)| ((theta[k] - origin[k]) / scale).powi(2))
+                .sum::<f64>()
+                .sqrt();
             if reach > radius {
                 for &(k, _) in &columns {
                     theta[k] = origin[k] + (theta[k] - origin[k]) * radius / reach;

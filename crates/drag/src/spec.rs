@@ -162,8 +162,8 @@ impl TryFrom<serde_json::Value> for CurvatureSpec {
 }
 
 /// The curvature target of `E_Curv` (paper, eq. 5: `κ(θ, q) ≈ α κ(θ₀, p)`).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(untagged, try_from = "AlphaText")]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(untagged)]
 pub enum Alpha {
     /// Every principal curvature scaled by this number (1: keep the curvature).
     Scale(f64),
@@ -176,7 +176,7 @@ pub enum Alpha {
 }
 
 /// The named rules of [`Alpha`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AlphaRule {
     Offset,
@@ -195,10 +195,19 @@ impl TryFrom<AlphaText> for Alpha {
     fn try_from(t: AlphaText) -> Result<Alpha, String> {
         match t {
             AlphaText::Number(a) => Ok(Alpha::Scale(a)),
-            AlphaText::Name(n) if n == "offset" => Ok(Alpha::Rule(AlphaRule::Offset)),
-            AlphaText::Name(n) => Err(format!(
-                "alpha `{n}` is neither a number (the scale of the source's curvature) nor `offset`"
-            )),
+            AlphaText::Name(n) => Alpha::named(&n),
+        }
+    }
+}
+
+/// `alpha` as a command line gives it: a finite number or a rule's name.
+impl std::str::FromStr for Alpha {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Alpha, String> {
+        match s.parse::<f64>() {
+            Ok(a) if a.is_finite() => Ok(Alpha::Scale(a)),
+            Ok(_) => Err(format!("alpha `{s}` must be a finite number")),
+            Err(_) => Alpha::named(s),
         }
     }
 }
@@ -210,6 +219,16 @@ impl Default for Alpha {
 }
 
 impl Alpha {
+    /// The rule of this name (`offset`).
+    fn named(name: &str) -> Result<Alpha, String> {
+        match name {
+            "offset" => Ok(Alpha::Rule(AlphaRule::Offset)),
+            _ => Err(format!(
+                "alpha `{name}` is neither a number (the scale of the source's curvature) nor `offset`"
+            )),
+        }
+    }
+
     /// How much `1 + κd` may shrink: past the centre of curvature the offset surface
     /// has a cusp, so the target curvature grows at most this many times.
     pub const OFFSET_FLOOR: f64 = 0.2;
