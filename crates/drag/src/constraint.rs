@@ -316,11 +316,9 @@ pub fn resolve<F: Field>(
         }
         let d = &derivatives(field, &theta, std::slice::from_ref(point))[0];
         if !d.value.is_finite() || !d.grad.iter().chain(&d.hess).all(|v| v.is_finite()) {
-            return Err(DragError::Constraint {
+            return Err(DragError::NotTwiceDifferentiable {
                 at: at(pname),
-                message: format!(
-                    "the field's derivatives are not finite at {point:?} (the surface is not twice differentiable there: a sharp edge or a symmetry axis); move the point"
-                ),
+                point: point.clone(),
             });
         }
         let glen = d.grad.iter().map(|v| v * v).sum::<f64>().sqrt();

@@ -27,6 +27,7 @@ mod energy;
 mod kernel_path;
 mod lm;
 mod path;
+mod prior;
 mod procedural_path;
 mod report;
 mod solver;
@@ -47,13 +48,33 @@ pub use spec::{
     Optimizer, Precision, PriorCentre, SolverSpec, Start, TermsSpec, TiltSpec,
 };
 
-/// Errors of an edit; each names the place in the edit file.
+/// Errors of an edit; each names the place in the edit file (or in the new targets
+/// of a live drag).
 #[derive(Debug, thiserror::Error)]
 pub enum DragError {
+    /// The edit file is not JSON of the edit-file format.
     #[error("edit file, {at}: {message}")]
     Spec { at: String, message: String },
+    /// A constraint's points, weights or terms are wrong for this model.
     #[error("edit file, `{at}` {message}")]
     Constraint { at: String, message: String },
+    /// A constraint's point is where the field has no second derivatives.
+    #[error(
+        "edit file, `{at}` the field's derivatives are not finite at {point:?} (the surface is not twice differentiable there: a sharp edge or a symmetry axis); move the point"
+    )]
+    NotTwiceDifferentiable { at: String, point: Vec<f64> },
+    /// A solver setting (`solver.…`) is out of its range or wrong for this model.
+    #[error("edit file, `{at}` {message}")]
+    Solver { at: String, message: String },
+    /// `freeze` names an unknown parameter, or every parameter.
+    #[error("edit file, `freeze` {message}")]
+    Freeze { message: String },
+    /// The latent prior's weight, or a model without training codes.
+    #[error("edit file, `latent_prior` {message}")]
+    LatentPrior { message: String },
+    /// New drag targets of a live solve that do not fit its constraints.
+    #[error("new targets, `{at}` {message}")]
+    Retarget { at: String, message: String },
     #[error("the energy became NaN or infinite at iteration {iteration}: {advice}")]
     NonFinite {
         iteration: usize,

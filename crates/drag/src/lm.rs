@@ -1,5 +1,6 @@
-//! The damped Gauss–Newton step of Levenberg–Marquardt on `E(u) = |r(u)|²`
-//! (docs/method.md, "Solvers"):
+//! Levenberg–Marquardt on `E(u) = |r(u)|²` (docs/method.md, "Solvers"): the
+//! unknowns of a step, their Jacobian, the damping rules, and the damped
+//! Gauss–Newton step:
 //!
 //! `du = −Jᵀ (J Jᵀ + λ I)⁻¹ r = −(Jᵀ J + λ I)⁻¹ Jᵀ r`.
 //!
@@ -14,7 +15,217 @@
 //! positive definite (λ > 0): a dense Cholesky factorisation
 //! ([`idrag_model::dense::cholesky_solve`]) is all they need.
 
+use crate::DragError;
+use crate::constraint::Kind;
+use crate::energy::Residuals;
+use crate::report::StopReason;
+use crate::solver::{Optimiser, SolverCore, distance, largest_step};
 use idrag_model::dense::cholesky_solve;
+
+/// The damping at the start of each increment, and its bounds (as the reference:
+/// λ / 3 after a step that lowers E, × 4 after one that does not).
+const LAMBDA0: f64 = 1e-3;
+const LAMBDA_MIN: f64 = 1e-9;
+/// Above this λ the step is a vanishing gradient step: no direction lowers E.
+const LAMBDA_MAX: f64 = 1e10;
+/// An increment that is not the last stops at this energy: later increments start
+/// from there, and the last one is solved to `stop_energy`.
+const INTERMEDIATE_ENERGY: f64 = 1e-8;
+/// The defaults for the stopping rules of the last increment (|r| ≈ 1e-7).
+const STOP_ENERGY: f64 = 1e-14;
+const STOP_TOLERANCE: f64 = 1e-10;
+
+/// Levenberg–Marquardt within one increment.
+pub(crate) struct LmSolver {
+    lambda: f64,
+    /// The residuals with their Jacobian at the current unknowns, kept while trials
+    /// are rejected and dropped when one is taken.
+    at: Option<Residuals>,
+    /// θ where the increment began: the trust region's centre.
+    origin: Vec<f64>,
+}
+
+impl LmSolver {
+    pub(crate) fn new(core: &SolverCore<'_>) -> LmSolver {
+        LmSolver {
+            lambda: LAMBDA0,
+            at: None,
+            origin: core.theta.clone(),
+        }
+    }
+}
+
+/// The unknowns of a step: the free θ entries (neither frozen nor pressed against a
+/// bound by the descent direction), each with its unit, then the floating points.
+struct Unknowns {
+    /// `(k, unit)`: θ_k moves by `unit` per unit of the step.
+    columns: Vec<(usize, f64)>,
+    /// The floating constraints, `dim` unknowns each.
+    floating: Vec<usize>,
+    dim: usize,
+}
+
+impl Unknowns {
+    fn of(core: &SolverCore<'_>, r: &Residuals) -> Unknowns {
+        let (nt, m) = (core.theta.len(), r.values.len());
+        let gradient =
+            |k: usize| -> f64 { (0..m).map(|p| r.d_theta[p * nt + k] * r.values[p]).sum() };
+        let latent_units = match (&core.spread, core.spec.latent_scale) {
+            (Some(s), crate::spec::LatentScale::Spread) => Some(&s.std),
+            _ => None,
+        };
+        let mut columns = Vec::new();
+        for k in 0..nt {
+            if core.frozen[k] {
+                continue;
+            }
+            let mut unit = latent_units.map_or(1.0, |std| std[k]);
+            if let Some(b) = &core.bounds {
+                let (lo, hi) = b[k];
+                unit = (hi - lo).max(1e-12);
+                let g = gradient(k);
+                if (core.theta[k] <= lo && g > 0.0) || (core.theta[k] >= hi && g < 0.0) {
+                    continue;
+                }
+            }
+            columns.push((k, unit));
+        }
+        let floating = (0..core.constraints.len())
+            .filter(|&i| core.constraints[i].kind == Kind::Floating)
+            .collect();
+        Unknowns {
+            columns,
+            floating,
+            dim: core.dim,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.columns.len() + self.floating.len() * self.dim
+    }
+
+    /// The Jacobian of the residuals in these unknowns, row-major `[m, len]`.
+    fn jacobian(&self, r: &Residuals, nt: usize) -> Vec<f64> {
+        let (m, n, d) = (r.values.len(), self.len(), self.dim);
+        let mut j = vec![0.0; m * n];
+        for p in 0..m {
+            for (c, &(k, unit)) in self.columns.iter().enumerate() {
+                j[p * n + c] = r.d_theta[p * nt + k] * unit;
+            }
+            for (f, &i) in self.floating.iter().enumerate() {
+                if r.owner[p] == i {
+                    let at = p * n + self.columns.len() + f * d;
+                    j[at..at + d].copy_from_slice(&r.d_x[p * d..(p + 1) * d]);
+                }
+            }
+        }
+        j
+    }
+}
+
+impl Optimiser for LmSolver {
+    fn trace_every(&self) -> usize {
+        1
+    }
+
+    /// One trial: the damped step on the free unknowns, taken when it lowers `E`.
+    fn iterate(&mut self, core: &mut SolverCore<'_>) -> Result<f64, DragError> {
+        let r = match self.at.take() {
+            Some(r) => r,
+            None => {
+                let (theta, xs) = (core.theta.clone(), core.xs.clone());
+                core.residuals(&theta, &xs, true)
+            }
+        };
+        let energy = r.energy();
+        let s = &core.spec;
+        let stop_energy = if core.step == core.steps {
+            s.stop_energy.unwrap_or(STOP_ENERGY)
+        } else {
+            s.stop_energy.unwrap_or(0.0).max(INTERMEDIATE_ENERGY)
+        };
+        let tolerance = s.stop_tolerance.unwrap_or(STOP_TOLERANCE);
+        // The relative test compares taken steps only (a rejected trial repeats E).
+        core.record(
+            energy,
+            Some(stop_energy),
+            None,
+            "keep the points away from sharp edges and symmetry axes, or shorten each increment (a smaller solver.continuation_length)",
+        )?;
+        if core.stop_reason != StopReason::Iterations {
+            return Ok(energy);
+        }
+        let unknowns = Unknowns::of(core, &r);
+        let (m, n) = (r.values.len(), unknowns.len());
+        let du = (n > 0)
+            .then(|| {
+                damped_step(
+                    &unknowns.jacobian(&r, core.theta.len()),
+                    m,
+                    n,
+                    &r.values,
+                    self.lambda,
+                )
+            })
+            .flatten();
+        let Some(du) = du else {
+            core.stop_reason = StopReason::Converged;
+            return Ok(energy);
+        };
+        let mut theta = core.theta.clone();
+        for (c, &(k, unit)) in unknowns.columns.iter().enumerate() {
+            theta[k] += du[c] * unit;
+        }
+        // The trust region: θ stays within `trust_radius` (in the step's units) of
+        // where the increment began; a trial beyond it is drawn back onto it.
+        if let Some(radius) = core.spec.trust_radius {
+            let reach = unknowns
+                .columns
+                .iter()
+                .map(|&(k, unit)| ((theta[k] - self.origin[k]) / unit).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if reach > radius {
+                for &(k, _) in &unknowns.columns {
+                    theta[k] = self.origin[k] + (theta[k] - self.origin[k]) * radius / reach;
+                }
+            }
+        }
+        let mut xs = core.xs.clone();
+        let d = core.dim;
+        for (f, &i) in unknowns.floating.iter().enumerate() {
+            let at = unknowns.columns.len() + f * d;
+            for e in 0..d {
+                xs[i][e] += du[at + e];
+            }
+        }
+        core.clamp_to_bounds(&mut theta);
+        let lowered = core.residuals(&theta, &xs, false).energy();
+        if lowered < energy {
+            self.lambda = (self.lambda / 3.0).max(LAMBDA_MIN);
+            if energy - lowered <= tolerance * energy {
+                core.stop_reason = StopReason::Converged;
+            }
+            let moved = largest_step(&core.theta, &theta, core.bounds.as_deref()).max(
+                xs.iter()
+                    .zip(&core.xs)
+                    .map(|(a, b)| distance(a, b))
+                    .fold(0.0, f64::max),
+            );
+            (core.theta, core.xs) = (theta, xs);
+            if core.spec.stop_step.is_some_and(|tol| moved <= tol) {
+                core.stop_reason = StopReason::SmallStep;
+            }
+        } else {
+            self.lambda *= 4.0;
+            if self.lambda > LAMBDA_MAX {
+                core.stop_reason = StopReason::Converged;
+            }
+            self.at = Some(r);
+        }
+        Ok(energy)
+    }
+}
 
 /// `du` for the Jacobian `j` (row-major `[m, n]`), the residuals `r` (`m`) and the
 /// damping `lambda`; `None` when the system is not numerically positive definite.
@@ -28,15 +239,9 @@ pub(crate) fn damped_step(
     debug_assert_eq!(j.len(), m * n);
     if m <= n {
         // (J Jᵀ + λ I) y = r, du = −Jᵀ y.
-        let mut a = vec![0.0; m * m];
-        for p in 0..m {
-            for q in 0..=p {
-                let s: f64 = (0..n).map(|k| j[p * n + k] * j[q * n + k]).sum();
-                a[p * m + q] = s;
-                a[q * m + p] = s;
-            }
-            a[p * m + p] += lambda;
-        }
+        let mut a = damped_gram(m, lambda, |p, q| {
+            (0..n).map(|k| j[p * n + k] * j[q * n + k]).sum()
+        });
         let y = cholesky_solve(&mut a, m, r.to_vec())?;
         Some(
             (0..n)
@@ -45,20 +250,29 @@ pub(crate) fn damped_step(
         )
     } else {
         // (Jᵀ J + λ I) du = −Jᵀ r.
-        let mut a = vec![0.0; n * n];
-        for p in 0..n {
-            for q in 0..=p {
-                let s: f64 = (0..m).map(|k| j[k * n + p] * j[k * n + q]).sum();
-                a[p * n + q] = s;
-                a[q * n + p] = s;
-            }
-            a[p * n + p] += lambda;
-        }
+        let mut a = damped_gram(n, lambda, |p, q| {
+            (0..m).map(|k| j[k * n + p] * j[k * n + q]).sum()
+        });
         let g: Vec<f64> = (0..n)
             .map(|p| -(0..m).map(|k| j[k * n + p] * r[k]).sum::<f64>())
             .collect();
         cholesky_solve(&mut a, n, g)
     }
+}
+
+/// The symmetric `[size, size]` matrix of `entry(p, q)` (computed for `q ≤ p`) with
+/// `λ` added on the diagonal.
+fn damped_gram(size: usize, lambda: f64, entry: impl Fn(usize, usize) -> f64) -> Vec<f64> {
+    let mut a = vec![0.0; size * size];
+    for p in 0..size {
+        for q in 0..=p {
+            let s = entry(p, q);
+            a[p * size + q] = s;
+            a[q * size + p] = s;
+        }
+        a[p * size + p] += lambda;
+    }
+    a
 }
 
 #[cfg(test)]

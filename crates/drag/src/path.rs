@@ -111,7 +111,7 @@ impl EditField for ProceduralField {
                 Box::new(ProceduralPath::new(&self.model, constraints))
             }
             DerivativePath::Fast => {
-                return Err(DragError::Constraint {
+                return Err(DragError::Solver {
                     at: "solver.path".into(),
                     message: format!(
                         "`fast` is only for decoders; {} has the reference path",

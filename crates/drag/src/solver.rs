@@ -4,10 +4,12 @@
 //! behind one steerable [`Solver`].
 
 use crate::DragError;
-use crate::adam::Adam;
+use crate::adam::AdamSolver;
 use crate::constraint::{Constraint, Kind, resolve};
 use crate::energy::{Evaluation, Residuals, TermValues};
+use crate::lm::LmSolver;
 use crate::path::{At, EditField, EnergyPath};
+use crate::prior::Prior;
 pub use crate::report::{ConstraintReport, EditResult, Report, StopReason};
 use crate::report::{FAR_FROM_TRAINING, bounds_in_the_way, constraints_off};
 use crate::spec::{EditSpec, Optimizer, SolverSpec};
@@ -101,90 +103,13 @@ pub fn check<F: Field>(field: &F, spec: &EditSpec) -> Result<(), DragError> {
     spec.solver.validate()
 }
 
-/// The latent prior's residuals `√w (θ_k − c_k) / σ_k`, one per θ entry.
-struct Prior {
-    centre: Vec<f64>,
-    /// `√w / σ_k`.
-    scale: Vec<f64>,
-}
-
-impl Prior {
-    fn of<F: Field>(
-        field: &F,
-        spec: Option<&crate::spec::LatentPriorSpec>,
-    ) -> Result<Option<Prior>, DragError> {
-        let Some(spec) = spec else {
-            return Ok(None);
-        };
-        let bad = |message: String| DragError::Constraint {
-            at: "latent_prior".into(),
-            message,
-        };
-        if !(spec.weight.is_finite()
-            && (0.0..=crate::constraint::MAX_WEIGHT).contains(&spec.weight))
-        {
-            return Err(bad(format!(
-                "weight must be a number in 0..={:e}, not {:e}",
-                crate::constraint::MAX_WEIGHT,
-                spec.weight
-            )));
-        }
-        let spread = field.theta_spread().ok_or_else(|| {
-            bad("is for decoders with training codes (a checkpoint); this model has none".into())
-        })?;
-        if spec.weight == 0.0 {
-            return Ok(None);
-        }
-        let centre = match spec.centre {
-            crate::spec::PriorCentre::Start => field.theta0(),
-            crate::spec::PriorCentre::Mean => spread.mean.clone(),
-        };
-        let w = spec.weight.sqrt();
-        Ok(Some(Prior {
-            centre,
-            scale: spread.std.iter().map(|s| w / s).collect(),
-        }))
-    }
-
-    fn residual(&self, k: usize, theta: &[f64]) -> f64 {
-        self.scale[k] * (theta[k] - self.centre[k])
-    }
-
-    /// `E` and `∂E/∂θ` with the prior's `Σ r_k²` added.
-    fn add_to(&self, theta: &[f64], ev: &mut Evaluation) {
-        for k in 0..theta.len() {
-            let r = self.residual(k, theta);
-            ev.energy += r * r;
-            if let Some(g) = ev.grad_theta.get_mut(k) {
-                *g += 2.0 * r * self.scale[k];
-            }
-        }
-    }
-
-    /// The residuals with the prior's rows appended (owned by no constraint).
-    fn append(&self, theta: &[f64], dim: usize, r: &mut Residuals, jacobian: bool) {
-        let n = theta.len();
-        for k in 0..n {
-            r.values.push(self.residual(k, theta));
-            r.owner.push(usize::MAX);
-            if jacobian {
-                let mut row = vec![0.0; n];
-                row[k] = self.scale[k];
-                r.d_theta.extend(row);
-                r.d_x.extend(std::iter::repeat_n(0.0, dim));
-            }
-        }
-    }
-}
-
 /// [`frozen_mask`], refused when it leaves nothing free: with every parameter
 /// frozen no constraint can move the shape (a floating point alone only slides
 /// along it), so such an edit could only report what it started from.
 fn movable_mask(names: &[String], freeze: &[String]) -> Result<Vec<bool>, DragError> {
     let frozen = frozen_mask(names, freeze)?;
     if frozen.iter().all(|f| *f) {
-        return Err(DragError::Constraint {
-            at: "freeze".into(),
+        return Err(DragError::Freeze {
             message: if names.is_empty() {
                 "the model has no parameters, so no edit can change it".into()
             } else {
@@ -236,8 +161,7 @@ fn frozen_mask(names: &[String], freeze: &[String]) -> Result<Vec<bool>, DragErr
         let i = names
             .iter()
             .position(|n| n == f)
-            .ok_or_else(|| DragError::Constraint {
-                at: "freeze".into(),
+            .ok_or_else(|| DragError::Freeze {
                 message: format!(
                     "`{f}` is not a parameter of this model (it has: {})",
                     names.join(", ")
@@ -289,34 +213,32 @@ pub struct Status {
     pub done: bool,
 }
 
-/// The optimiser's own state within one increment.
-enum State {
-    Adam {
-        theta: Adam,
-        x: Adam,
-    },
-    /// The damping λ, and the residuals with their Jacobian at the current unknowns
-    /// (kept while steps are rejected, dropped when one is taken).
-    /// `origin`: θ where the increment began (the trust region's centre).
-    Lm {
-        lambda: f64,
-        at: Option<Residuals>,
-        origin: Vec<f64>,
-    },
+/// An optimiser within one increment of a drag: a fresh one starts each increment
+/// and is stepped on the [`SolverCore`] until the core's stop reason is set or the
+/// increment's iterations are spent.
+pub(crate) trait Optimiser {
+    /// One iteration: records the energy at its start ([`SolverCore::record`]) and
+    /// moves θ and the floating points; returns that energy.
+    fn iterate(&mut self, core: &mut SolverCore<'_>) -> Result<f64, DragError>;
+    /// How often the report's energy trace samples the iterations.
+    fn trace_every(&self) -> usize;
 }
 
-/// LM's damping at the start of each increment, and its bounds (docs/method.md; as the
-/// reference: λ / 3 after a step that lowers E, × 4 after one that does not).
-const LM_LAMBDA0: f64 = 1e-3;
-const LM_LAMBDA_MIN: f64 = 1e-9;
-/// Above this λ the step is a vanishing gradient step: no direction lowers E.
-const LM_LAMBDA_MAX: f64 = 1e10;
-/// LM stops an increment that is not the last at this energy: later increments
-/// start from there, and the last one is solved to `stop_energy`.
-const LM_INTERMEDIATE_ENERGY: f64 = 1e-8;
-/// LM's defaults for the stopping rules of the last increment (|r| ≈ 1e-7).
-const LM_STOP_ENERGY: f64 = 1e-14;
-const LM_STOP_TOLERANCE: f64 = 1e-10;
+/// A fresh optimiser of the kind the edit file asks for.
+fn optimiser_for(core: &SolverCore<'_>) -> Box<dyn Optimiser> {
+    match core.spec.method {
+        Optimizer::Adam => Box::new(AdamSolver::new(core)),
+        Optimizer::Lm => Box::new(LmSolver::new(core)),
+    }
+}
+
+/// The lowest-energy iterate of the current increment.
+struct Best {
+    energy: f64,
+    iteration: usize,
+    theta: Vec<f64>,
+    xs: Vec<Vec<f64>>,
+}
 
 /// A solve that a front end steers: [`new`](Solver::new) resolves nothing (the
 /// problem is resolved), checks the settings and evaluates the start;
@@ -332,42 +254,50 @@ const LM_STOP_TOLERANCE: f64 = 1e-10;
 /// within `continuation_length`; each stops on its energy, a step too small to
 /// matter, or a damping too large to lower E.
 pub struct Solver<'a> {
+    core: SolverCore<'a>,
+    optimiser: Box<dyn Optimiser>,
+}
+
+/// Everything of a solve but the optimiser's own state: the problem, the unknowns
+/// (θ and the evaluation points), the increments and the book-keeping the report
+/// is made of.
+pub(crate) struct SolverCore<'a> {
     engine: Box<dyn EnergyPath + 'a>,
     describe: String,
-    dim: usize,
+    pub(crate) dim: usize,
     names: Vec<String>,
-    bounds: Option<Vec<(f64, f64)>>,
+    pub(crate) bounds: Option<Vec<(f64, f64)>>,
     /// The field's domain ([`Field::domain`]): retargets stay within it.
     domain: Option<f64>,
-    /// The θ the field knows ([`Field::theta_spread`]), for the report's note.
-    spread: Option<idrag_field::CodeSpread>,
+    /// The θ the field knows ([`Field::theta_spread`]), for the report's note and
+    /// LM's latent units.
+    pub(crate) spread: Option<idrag_field::CodeSpread>,
     /// The latent prior's residuals, when the edit asks for it.
     prior: Option<Prior>,
-    frozen: Vec<bool>,
+    pub(crate) frozen: Vec<bool>,
     freeze: Vec<String>,
     theta0: Vec<f64>,
-    constraints: Vec<Constraint>,
+    pub(crate) constraints: Vec<Constraint>,
     notes: Vec<String>,
-    spec: SolverSpec,
+    pub(crate) spec: SolverSpec,
     baseline: bool,
-    theta: Vec<f64>,
+    pub(crate) theta: Vec<f64>,
     /// The evaluation points: each drag's current increment target, pins' points,
     /// floating points where they are.
-    xs: Vec<Vec<f64>>,
+    pub(crate) xs: Vec<Vec<f64>>,
     /// The current run of increments: from where, and how many.
     from: Vec<Vec<f64>>,
-    step: usize,
-    steps: usize,
+    pub(crate) step: usize,
+    pub(crate) steps: usize,
     /// Increments run before the current run (earlier retargets).
     steps_before: usize,
-    state: State,
     it_in_step: usize,
     iterations: usize,
     history: Vec<f64>,
     trace: Trace,
-    best: (f64, usize, Vec<f64>, Vec<Vec<f64>>),
+    best: Option<Best>,
     step_start: f64,
-    stop_reason: StopReason,
+    pub(crate) stop_reason: StopReason,
     done: bool,
     before: Evaluation,
     started: Instant,
@@ -409,18 +339,15 @@ impl<'a> Solver<'a> {
         // edge) gives non-finite derivatives: name the constraint instead of failing later.
         for (i, c) in before.curvatures.iter().enumerate() {
             if !c.iter().all(|k| k.is_finite()) || !before.values[i].is_finite() {
-                return Err(DragError::Constraint {
+                return Err(DragError::NotTwiceDifferentiable {
                     at: format!("constraints[{i}]"),
-                    message: format!(
-                        "the field's derivatives are not finite at {:?} (the surface is not twice differentiable there: a sharp edge or a symmetry axis); move the point",
-                        constraints[i].target
-                    ),
+                    point: constraints[i].target.clone(),
                 });
             }
         }
         let from: Vec<Vec<f64>> = constraints.iter().map(|c| c.source.clone()).collect();
         let xs = from.clone();
-        let mut solver = Solver {
+        let core = SolverCore {
             engine,
             describe: field.describe(),
             dim: field.dim(),
@@ -442,22 +369,19 @@ impl<'a> Solver<'a> {
             step: 0,
             steps: 0,
             steps_before: 0,
-            state: State::Lm {
-                lambda: LM_LAMBDA0,
-                at: None,
-                origin: Vec::new(),
-            },
             it_in_step: 0,
             iterations: 0,
             history: Vec::new(),
-            trace: Trace::new(10),
-            best: (f64::INFINITY, 0, Vec::new(), Vec::new()),
+            trace: Trace::new(1),
+            best: None,
             step_start: f64::INFINITY,
             stop_reason: StopReason::Iterations,
             done: false,
             before,
             started: Instant::now(),
         };
+        let optimiser = optimiser_for(&core);
+        let mut solver = Solver { core, optimiser };
         solver.plan();
         Ok(solver)
     }
@@ -473,16 +397,110 @@ impl<'a> Solver<'a> {
 
     /// θ now.
     pub fn theta(&self) -> &[f64] {
-        &self.theta
+        &self.core.theta
     }
 
     /// The constraints, with their current targets.
     pub fn constraints(&self) -> &[Constraint] {
-        &self.constraints
+        &self.core.constraints
     }
 
     /// Plans the increments from the current evaluation points to the targets and
     /// starts the first.
+    fn plan(&mut self) {
+        self.core.plan();
+        self.next_step();
+    }
+
+    /// Starts the next increment: its targets, a fresh optimiser.
+    fn next_step(&mut self) {
+        self.core.next_step();
+        self.optimiser = optimiser_for(&self.core);
+        self.core.trace = Trace::new(self.optimiser.trace_every());
+    }
+
+    /// New targets for the drags (one per constraint, in order; pins and floating
+    /// points keep theirs and their entries must be their current targets). The
+    /// solve goes on from the current θ, in increments planned from where the
+    /// drags are now.
+    pub fn retarget(&mut self, targets: &[Vec<f64>]) -> Result<(), DragError> {
+        let core = &mut self.core;
+        if targets.len() != core.constraints.len() {
+            return Err(DragError::Retarget {
+                at: "targets".into(),
+                message: format!(
+                    "has {} points for {} constraints",
+                    targets.len(),
+                    core.constraints.len()
+                ),
+            });
+        }
+        for (i, (c, t)) in core.constraints.iter().zip(targets).enumerate() {
+            let at = format!("targets[{i}]");
+            if t.len() != core.dim || t.iter().any(|v| !v.is_finite()) {
+                return Err(DragError::Retarget {
+                    at,
+                    message: format!("must be {} finite numbers", core.dim),
+                });
+            }
+            if c.kind != Kind::Drag && *t != c.target {
+                return Err(DragError::Retarget {
+                    at,
+                    message: "is not a drag: its target cannot move".into(),
+                });
+            }
+            if let Some(half) = core.domain {
+                crate::constraint::check_in_domain(t, half, &at)?;
+            }
+        }
+        for (c, t) in core.constraints.iter_mut().zip(targets) {
+            c.target = t.clone();
+        }
+        self.plan();
+        Ok(())
+    }
+
+    /// Stops where it is: the result has [`StopReason::Cancelled`].
+    pub fn cancel(&mut self) {
+        self.core.stop_reason = StopReason::Cancelled;
+        self.core.done = true;
+    }
+
+    /// One iteration of the current increment; the next increment starts when this
+    /// one stops.
+    pub fn step(&mut self) -> Result<Status, DragError> {
+        let core = &mut self.core;
+        if core.done {
+            return Ok(core.status(core.history.last().copied().unwrap_or(f64::NAN)));
+        }
+        let energy = self.optimiser.iterate(core)?;
+        core.iterations += 1;
+        core.it_in_step += 1;
+        let stopped =
+            core.stop_reason != StopReason::Iterations || core.it_in_step >= core.spec.iterations();
+        // Continuation plans its increments after the settings were checked: the whole
+        // solve still stops at the iteration limit.
+        let exhausted = core.iterations >= idrag_limits::ITERATIONS.max as usize;
+        if stopped || exhausted {
+            if core.step < core.steps && !exhausted {
+                self.next_step();
+            } else {
+                core.done = true;
+            }
+        }
+        Ok(self.core.status(energy))
+    }
+
+    /// The result: θ, the floating points, and the report (evaluated at the end with
+    /// every term; Adam's best iterate of the last increment when the iterations
+    /// ended above where it began).
+    pub fn finish(self) -> EditResult {
+        self.core.finish()
+    }
+}
+
+impl SolverCore<'_> {
+    /// Plans the increments from the current evaluation points to the targets.
     fn plan(&mut self) {
         self.from = self.xs.clone();
         let longest = self
@@ -496,10 +514,9 @@ impl<'a> Solver<'a> {
         self.steps = self.spec.steps_for(longest);
         self.step = 0;
         self.done = false;
-        self.next_step();
     }
 
-    /// Starts the next increment: its targets, a fresh optimiser state.
+    /// The next increment's targets, and its book-keeping reset.
     fn next_step(&mut self) {
         self.step += 1;
         let t = self.step as f64 / self.steps as f64;
@@ -512,75 +529,25 @@ impl<'a> Solver<'a> {
                     .collect();
             }
         }
-        self.state = match self.spec.method {
-            Optimizer::Adam => State::Adam {
-                theta: Adam::new(self.theta.len()),
-                x: Adam::new(self.xs.len() * self.dim),
-            },
-            Optimizer::Lm => State::Lm {
-                lambda: LM_LAMBDA0,
-                at: None,
-                origin: self.theta.clone(),
-            },
-        };
         self.history.clear();
-        self.trace = Trace::new(match self.spec.method {
-            Optimizer::Adam => 10,
-            Optimizer::Lm => 1,
-        });
-        self.best.0 = f64::INFINITY;
+        self.best = None;
         self.stop_reason = StopReason::Iterations;
         self.it_in_step = 0;
     }
 
-    /// New targets for the drags (one per constraint, in order; pins and floating
-    /// points keep theirs and their entries must be their current targets). The
-    /// solve goes on from the current θ, in increments planned from where the
-    /// drags are now.
-    pub fn retarget(&mut self, targets: &[Vec<f64>]) -> Result<(), DragError> {
-        if targets.len() != self.constraints.len() {
-            return Err(DragError::Constraint {
-                at: "targets".into(),
-                message: format!(
-                    "has {} points for {} constraints",
-                    targets.len(),
-                    self.constraints.len()
-                ),
-            });
+    fn status(&self, energy: f64) -> Status {
+        Status {
+            iteration: self.iterations,
+            planned: (self.steps_before + self.steps) * self.spec.iterations(),
+            energy,
+            step: self.steps_before + self.step,
+            steps: self.steps_before + self.steps,
+            done: self.done,
         }
-        for (i, (c, t)) in self.constraints.iter().zip(targets).enumerate() {
-            let at = format!("targets[{i}]");
-            if t.len() != self.dim || t.iter().any(|v| !v.is_finite()) {
-                return Err(DragError::Constraint {
-                    at,
-                    message: format!("must be {} finite numbers", self.dim),
-                });
-            }
-            if c.kind != Kind::Drag && *t != c.target {
-                return Err(DragError::Constraint {
-                    at,
-                    message: "is not a drag: its target cannot move".into(),
-                });
-            }
-            if let Some(half) = self.domain {
-                crate::constraint::check_in_domain(t, half, &at)?;
-            }
-        }
-        for (c, t) in self.constraints.iter_mut().zip(targets) {
-            c.target = t.clone();
-        }
-        self.plan();
-        Ok(())
-    }
-
-    /// Stops where it is: the result has [`StopReason::Cancelled`].
-    pub fn cancel(&mut self) {
-        self.stop_reason = StopReason::Cancelled;
-        self.done = true;
     }
 
     /// The energy at the current θ and points.
-    fn evaluate(&mut self, full: bool) -> Evaluation {
+    pub(crate) fn evaluate(&mut self, full: bool) -> Evaluation {
         let mut ev = self.engine.evaluate(At {
             constraints: &self.constraints,
             theta: &self.theta,
@@ -596,7 +563,12 @@ impl<'a> Solver<'a> {
 
     /// The residuals at `theta` and `xs` (with their Jacobian when asked), the
     /// prior's rows after the constraints'.
-    fn residuals(&mut self, theta: &[f64], xs: &[Vec<f64>], jacobian: bool) -> Residuals {
+    pub(crate) fn residuals(
+        &mut self,
+        theta: &[f64],
+        xs: &[Vec<f64>],
+        jacobian: bool,
+    ) -> Residuals {
         let mut r = self.engine.residuals(
             At {
                 constraints: &self.constraints,
@@ -613,63 +585,20 @@ impl<'a> Solver<'a> {
         r
     }
 
-    /// One iteration of the current increment; the next increment starts when this
-    /// one stops.
-    pub fn step(&mut self) -> Result<Status, DragError> {
-        if self.done {
-            return Ok(self.status(self.history.last().copied().unwrap_or(f64::NAN)));
-        }
-        let energy = match self.spec.method {
-            Optimizer::Adam => self.adam_iteration()?,
-            Optimizer::Lm => self.lm_iteration()?,
-        };
-        self.iterations += 1;
-        self.it_in_step += 1;
-        let stopped =
-            self.stop_reason != StopReason::Iterations || self.it_in_step >= self.spec.iterations();
-        // Continuation plans its increments after the settings were checked: the whole
-        // solve still stops at the iteration limit.
-        let exhausted = self.iterations >= idrag_limits::ITERATIONS.max as usize;
-        if stopped || exhausted {
-            if self.step < self.steps && !exhausted {
-                self.next_step();
-            } else {
-                self.done = true;
-            }
-        }
-        Ok(self.status(energy))
-    }
-
-    fn status(&self, energy: f64) -> Status {
-        Status {
-            iteration: self.iterations,
-            planned: (self.steps_before + self.steps) * self.spec.iterations(),
-            energy,
-            step: self.steps_before + self.step,
-            steps: self.steps_before + self.steps,
-            done: self.done,
-        }
-    }
-
     /// Book-keeping of an iteration's starting energy: the trace, the step's start,
-    /// the best iterate; the relative and absolute stopping rules.
-    fn record(
+    /// the best iterate; the relative and absolute stopping rules. `advice` is what
+    /// to change when the energy is not finite, for the optimiser that ran.
+    pub(crate) fn record(
         &mut self,
         energy: f64,
         stop_energy: Option<f64>,
         stop_tolerance: Option<f64>,
+        advice: &'static str,
     ) -> Result<(), DragError> {
         if !energy.is_finite() {
             return Err(DragError::NonFinite {
                 iteration: self.iterations,
-                advice: match self.state {
-                    State::Adam { .. } => {
-                        "lower the solver's learning_rate, or keep the points away from sharp edges and symmetry axes"
-                    }
-                    State::Lm { .. } => {
-                        "keep the points away from sharp edges and symmetry axes, or shorten each increment (a smaller solver.continuation_length)"
-                    }
-                },
+                advice,
             });
         }
         let it = self.it_in_step;
@@ -678,16 +607,18 @@ impl<'a> Solver<'a> {
         if it == 0 {
             self.step_start = energy;
         }
-        if energy < self.best.0 {
-            self.best = (energy, it, self.theta.clone(), self.xs.clone());
+        if self.best.as_ref().is_none_or(|b| energy < b.energy) {
+            self.best = Some(Best {
+                energy,
+                iteration: it,
+                theta: self.theta.clone(),
+                xs: self.xs.clone(),
+            });
         }
         if stop_energy.is_some_and(|e| energy <= e) {
             self.stop_reason = StopReason::EnergyThreshold;
         } else if let Some(tol) = stop_tolerance {
-            let w = match self.spec.method {
-                Optimizer::Adam => self.spec.stop_window.max(1),
-                Optimizer::Lm => 1,
-            };
+            let w = self.spec.stop_window.max(1);
             let h = &self.history;
             if h.len() > w {
                 let old = h[h.len() - 1 - w];
@@ -699,212 +630,39 @@ impl<'a> Solver<'a> {
         Ok(())
     }
 
-    /// Frozen parameters back at θ₀, the others inside their ranges.
-    fn keep_in_bounds(&mut self) {
-        if let Some(b) = &self.bounds {
-            for (t, (lo, hi)) in self.theta.iter_mut().zip(b) {
-                *t = t.clamp(*lo, *hi);
-            }
-        }
-        for (t, (f, t0)) in self
-            .theta
-            .iter_mut()
-            .zip(self.frozen.iter().zip(&self.theta0))
-        {
-            if *f {
-                *t = *t0;
-            }
-        }
-    }
-
-    fn adam_iteration(&mut self) -> Result<f64, DragError> {
-        let ev = self.evaluate(false);
-        let s = self.spec.clone();
-        self.record(ev.energy, s.stop_energy, s.stop_tolerance)?;
-        if self.stop_reason != StopReason::Iterations {
-            return Ok(ev.energy);
-        }
-        let mut g = ev.grad_theta.clone();
-        for (gi, f) in g.iter_mut().zip(&self.frozen) {
-            if *f {
-                *gi = 0.0;
-            }
-        }
-        let previous = s.stop_step.map(|_| self.theta.clone());
-        let State::Adam { theta: at, x: ax } = &mut self.state else {
-            unreachable!("Adam's state in an Adam solve")
-        };
-        at.step(&mut self.theta, &g, s.learning_rate);
-        let mut flat: Vec<f64> = self.xs.iter().flatten().copied().collect();
-        let gx: Vec<f64> = ev.grad_x.iter().flatten().copied().collect();
-        ax.step(&mut flat, &gx, s.learning_rate);
-        self.keep_in_bounds();
-        if let (Some(tol), Some(prev)) = (s.stop_step, &previous)
-            && largest_step(prev, &self.theta, self.bounds.as_deref()) <= tol
-        {
-            self.stop_reason = StopReason::SmallStep;
-            return Ok(ev.energy);
-        }
-        let d = self.dim;
-        for (i, c) in self.constraints.iter().enumerate() {
-            if c.kind == Kind::Floating {
-                self.xs[i] = flat[i * d..(i + 1) * d].to_vec();
-            }
-        }
-        Ok(ev.energy)
-    }
-
-    /// One Levenberg–Marquardt trial (`lm.rs`): the damped step on the free unknowns
-    /// (θ entries neither frozen nor pressed against a bound, each scaled by its
-    /// range; the floating points), taken when it lowers `E`.
-    fn lm_iteration(&mut self) -> Result<f64, DragError> {
-        let State::Lm { at, .. } = &mut self.state else {
-            unreachable!("LM's state in an LM solve")
-        };
-        let r = match at.take() {
-            Some(r) => r,
-            None => {
-                let (theta, xs) = (self.theta.clone(), self.xs.clone());
-                self.residuals(&theta, &xs, true)
-            }
-        };
-        let energy = r.energy();
-        let last = self.step == self.steps;
-        let s = &self.spec;
-        let stop_energy = if last {
-            s.stop_energy.unwrap_or(LM_STOP_ENERGY)
-        } else {
-            s.stop_energy.unwrap_or(0.0).max(LM_INTERMEDIATE_ENERGY)
-        };
-        let tolerance = s.stop_tolerance.unwrap_or(LM_STOP_TOLERANCE);
-        // The relative test compares taken steps only (a rejected trial repeats E).
-        self.record(energy, Some(stop_energy), None)?;
-        if self.stop_reason != StopReason::Iterations {
-            return Ok(energy);
-        }
-        // The unknowns: free θ entries (scaled by their range), then floating points.
-        let (d, nt, m) = (self.dim, self.theta.len(), r.values.len());
-        let gradient =
-            |k: usize| -> f64 { (0..m).map(|p| r.d_theta[p * nt + k] * r.values[p]).sum() };
-        let mut columns: Vec<(usize, f64)> = Vec::new();
-        let latent_units = match (&self.spread, self.spec.latent_scale) {
-            (Some(s), crate::spec::LatentScale::Spread) => Some(&s.std),
-            _ => None,
-        };
-        for k in 0..nt {
-            if self.frozen[k] {
-                continue;
-            }
-            let mut scale = latent_units.map_or(1.0, |std| std[k]);
-            if let Some(b) = &self.bounds {
-                let (lo, hi) = b[k];
-                scale = (hi - lo).max(1e-12);
-                let g = gradient(k);
-                // Pressed against a bound by the descent direction −g: held there.
-                if (self.theta[k] <= lo && g > 0.0) || (self.theta[k] >= hi && g < 0.0) {
-                    continue;
-                }
-            }
-            columns.push((k, scale));
-        }
-        let floating: Vec<usize> = (0..self.constraints.len())
-            .filter(|&i| self.constraints[i].kind == Kind::Floating)
-            .collect();
-        let n = columns.len() + floating.len() * d;
-        let mut j = vec![0.0; m * n];
-        for p in 0..m {
-            for (c, &(k, scale)) in columns.iter().enumerate() {
-                j[p * n + c] = r.d_theta[p * nt + k] * scale;
-            }
-            for (f, &i) in floating.iter().enumerate() {
-                if r.owner[p] == i {
-                    for e in 0..d {
-                        j[p * n + columns.len() + f * d + e] = r.d_x[p * d + e];
-                    }
-                }
-            }
-        }
-        let State::Lm { lambda, origin, .. } = &self.state else {
-            unreachable!("LM's state in an LM solve")
-        };
-        let du = (n > 0)
-            .then(|| crate::lm::damped_step(&j, m, n, &r.values, *lambda))
-            .flatten();
-        let Some(du) = du else {
-            self.stop_reason = StopReason::Converged;
-            return Ok(energy);
-        };
-        let mut theta = self.theta.clone();
-        for (c, &(k, scale)) in columns.iter().enumerate() {
-            theta[k] += du[c] * scale;
-        }
-        // The trust region: θ stays within `trust_radius` (in the step's units) of
-        // where the increment began; a trial beyond it is drawn back onto it.
-        if let Some(radius) = self.spec.trust_radius {
-            let reach = columns
-                .iter()
-                .map(|&(k, scale)| ((theta[k] - origin[k]) / scale).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            if reach > radius {
-                for &(k, _) in &columns {
-                    theta[k] = origin[k] + (theta[k] - origin[k]) * radius / reach;
-                }
-            }
-        }
-        let mut xs = self.xs.clone();
-        for (f, &i) in floating.iter().enumerate() {
-            for e in 0..d {
-                xs[i][e] += du[columns.len() + f * d + e];
-            }
-        }
+    /// `theta` inside the parameters' ranges.
+    pub(crate) fn clamp_to_bounds(&self, theta: &mut [f64]) {
         if let Some(b) = &self.bounds {
             for (t, (lo, hi)) in theta.iter_mut().zip(b) {
                 *t = t.clamp(*lo, *hi);
             }
         }
-        let trial = self.residuals(&theta, &xs, false);
-        let State::Lm { lambda, at, .. } = &mut self.state else {
-            unreachable!("LM's state in an LM solve")
-        };
-        let lowered = trial.energy();
-        if lowered < energy {
-            *lambda = (*lambda / 3.0).max(LM_LAMBDA_MIN);
-            if energy - lowered <= tolerance * energy {
-                self.stop_reason = StopReason::Converged;
-            }
-            let moved = largest_step(&self.theta, &theta, self.bounds.as_deref()).max(
-                xs.iter()
-                    .zip(&self.xs)
-                    .map(|(a, b)| distance(a, b))
-                    .fold(0.0, f64::max),
-            );
-            (self.theta, self.xs) = (theta, xs);
-            if self.spec.stop_step.is_some_and(|tol| moved <= tol) {
-                self.stop_reason = StopReason::SmallStep;
-            }
-        } else {
-            *lambda *= 4.0;
-            if *lambda > LM_LAMBDA_MAX {
-                self.stop_reason = StopReason::Converged;
-            }
-            *at = Some(r);
-        }
-        Ok(energy)
     }
 
-    /// The result: θ, the floating points, and the report (evaluated at the end with
-    /// every term; Adam's best iterate of the last increment when the iterations
-    /// ended above where it began).
-    pub fn finish(mut self) -> EditResult {
+    /// Frozen parameters back at θ₀, the others inside their ranges.
+    pub(crate) fn keep_in_bounds(&mut self) {
+        let mut theta = std::mem::take(&mut self.theta);
+        self.clamp_to_bounds(&mut theta);
+        for (t, (f, t0)) in theta.iter_mut().zip(self.frozen.iter().zip(&self.theta0)) {
+            if *f {
+                *t = *t0;
+            }
+        }
+        self.theta = theta;
+    }
+
+    fn finish(mut self) -> EditResult {
         let mut after = self.evaluate(true);
-        if after.energy > self.step_start && self.best.0 < after.energy && !self.best.2.is_empty() {
+        if let Some(best) = self.best.take()
+            && after.energy > self.step_start
+            && best.energy < after.energy
+        {
             self.notes.push(format!(
                 "the iterations ended at E = {:.3e}, above the step's start ({:.3e}); kept the best iterate (iteration {}, E = {:.3e}); a smaller learning_rate may do better",
-                after.energy, self.step_start, self.best.1, self.best.0
+                after.energy, self.step_start, best.iteration, best.energy
             ));
-            self.theta = std::mem::take(&mut self.best.2);
-            self.xs = std::mem::take(&mut self.best.3);
+            self.theta = best.theta;
+            self.xs = best.xs;
             after = self.evaluate(true);
         }
         let (before, xs) = (&self.before, &self.xs);
@@ -989,7 +747,7 @@ impl<'a> Solver<'a> {
     }
 }
 
-fn distance(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn distance(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
         .zip(b)
         .map(|(x, y)| (x - y).powi(2))
@@ -999,7 +757,7 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
 
 /// The largest parameter change from `a` to `b`, each as a fraction of its range
 /// (absolute without ranges).
-fn largest_step(a: &[f64], b: &[f64], bounds: Option<&[(f64, f64)]>) -> f64 {
+pub(crate) fn largest_step(a: &[f64], b: &[f64], bounds: Option<&[(f64, f64)]>) -> f64 {
     a.iter()
         .zip(b)
         .enumerate()

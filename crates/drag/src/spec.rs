@@ -406,7 +406,7 @@ impl SolverSpec {
     /// Refuses settings no solve can run with, naming the field (`solver.steps`).
     pub fn validate(&self) -> Result<(), DragError> {
         let s = self;
-        let bad = |at: &str, message: String| DragError::Constraint {
+        let bad = |at: &str, message: String| DragError::Solver {
             at: format!("solver.{at}"),
             message,
         };

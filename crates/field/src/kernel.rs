@@ -22,7 +22,7 @@
 //! The burn paths (`reference::jet`, `NeuralField::jet`) stay the reference this
 //! kernel is tested against.
 
-use idrag_model::dense::{Element, product};
+use idrag_model::dense::{Element, Threads, product};
 use idrag_model::{NetLayer, PlainMlp, SineNet};
 
 /// `f32` or `f64`.
@@ -128,10 +128,6 @@ pub struct Workspace<F> {
     scratch: Vec<F>,
 }
 
-/// Products with more multiply-adds than this run on two threads, smaller ones on
-/// one (thread start-up costs more than it saves below it; measured on 4 × 256).
-const PARALLEL_ABOVE: usize = 1 << 21;
-
 impl<F: KernelFloat> SirenKernel<F> {
     /// The decoder's layers, converted to `F`.
     pub fn new(mlp: &PlainMlp) -> SirenKernel<F> {
@@ -236,7 +232,14 @@ impl<F: KernelFloat> SirenKernel<F> {
             } else {
                 let wa = self.net.hidden_rows(i);
                 // a = h W_h (the previous layer's jets through the weights).
-                matmul(total, n, wa, &mut pre, &ws.post[i - 1], wa, 1, &l.w, n, 1);
+                product(
+                    (total, n, wa),
+                    &mut pre,
+                    false,
+                    (&ws.post[i - 1], wa, 1),
+                    (&l.w, n, 1),
+                    Threads::BySize,
+                );
                 if self.net.input_offset(i).is_some() {
                     self.add_input(l, wa, ws, &mut pre);
                 } else {
@@ -444,39 +447,20 @@ impl<F: KernelFloat> SirenKernel<F> {
             }
             // ū = ā W_hᵀ (the first `wa` columns of Wᵀ).
             let wa = offset;
-            matmul(total, wa, n, &mut ubar, &abar, n, 1, &l.wt, l.fan_in, 1);
+            product(
+                (total, wa, n),
+                &mut ubar,
+                false,
+                (&abar, n, 1),
+                (&l.wt, l.fan_in, 1),
+                Threads::BySize,
+            );
             std::mem::swap(&mut abar, &mut ubar);
         }
         ws.adj_a = abar;
         ws.adj_b = ubar;
         (gz, gx)
     }
-}
-
-/// `dst[m, n] = lhs[m, k] · rhs[k, n]` (row-major `dst`, strides given for the
-/// operands as (row, column)).
-#[allow(clippy::too_many_arguments)]
-fn matmul<F: KernelFloat>(
-    m: usize,
-    n: usize,
-    k: usize,
-    dst: &mut [F],
-    lhs: &[F],
-    lhs_rs: usize,
-    lhs_cs: usize,
-    rhs: &[F],
-    rhs_rs: usize,
-    rhs_cs: usize,
-) {
-    let parallel = m * n * k > PARALLEL_ABOVE;
-    product(
-        (m, n, k),
-        dst,
-        false,
-        (lhs, lhs_rs, lhs_cs),
-        (rhs, rhs_rs, rhs_cs),
-        parallel,
-    );
 }
 
 /// Row `r` of a `[_, n]` row-major buffer.
@@ -605,9 +589,6 @@ fn sine_backward<F: KernelFloat>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::NeuralField;
-    use crate::reference::Jet;
-    use burn_flex::Flex;
     use idrag_model::{DecoderConfig, PlainMlp};
 
     fn mlp(dim: usize, latent_in: Option<usize>, layers: usize, hidden: usize) -> PlainMlp {
@@ -616,32 +597,6 @@ mod tests {
         cfg.layers = layers;
         cfg.latent_in = latent_in;
         cfg.init(&burn::tensor::Device::flex(), 7).to_plain()
-    }
-
-    fn burn_jet(field: &NeuralField, z: &[f64], xs: &[Vec<f64>]) -> Vec<PointJet> {
-        use crate::tensor::TensorBatch;
-        let dev = Default::default();
-        let th = vec![TensorBatch::<Flex>::from_f64(z, &dev, burn_backend::FloatDType::F64).0];
-        let cols: Vec<_> = (0..field.mlp.dim)
-            .map(|c| {
-                let v: Vec<f64> = xs.iter().map(|x| x[c]).collect();
-                TensorBatch::<Flex>::from_f64(&v, &dev, burn_backend::FloatDType::F64).0
-            })
-            .collect();
-        let j: Jet<Flex> = field.jet::<Flex>(&th, &cols);
-        let read =
-            |t: &burn_backend::tensor::FloatTensor<Flex>| TensorBatch::<Flex>(t.clone()).to_f64();
-        let d = field.mlp.dim;
-        let v = read(&j.value);
-        let g: Vec<Vec<f64>> = j.grad.iter().map(read).collect();
-        let h: Vec<Vec<f64>> = j.hess.iter().map(read).collect();
-        (0..xs.len())
-            .map(|p| PointJet {
-                value: v[p],
-                grad: (0..d).map(|c| g[c][p]).collect(),
-                pairs: pairs(d).iter().map(|&(c, e)| h[c * d + e][p]).collect(),
-            })
-            .collect()
     }
 
     /// `Σ_p w·jet_p` with fixed random weights, for the backward check.
@@ -672,32 +627,13 @@ mod tests {
                     .collect()
             })
             .collect();
-        let field = NeuralField::new(m.clone(), z.clone());
-        let want = burn_jet(&field, &z, &xs);
         let kernel = SirenKernel::<f64>::new(&m);
         let orders = [Order::Hessian, Order::Gradient, Order::Hessian];
         let mut ws = kernel.workspace(&orders);
-        let got = kernel.forward(&mut ws, &z, &xs);
-        let scale = want
-            .iter()
-            .flat_map(|j| j.grad.iter().chain(&j.pairs).chain([&j.value]))
-            .fold(0.0f64, |a, v| a.max(v.abs()));
-        for (p, (g, w)) in got.iter().zip(&want).enumerate() {
-            assert!((g.value - w.value).abs() < 1e-12 * scale, "value {p}");
-            for c in 0..dim {
-                assert!(
-                    (g.grad[c] - w.grad[c]).abs() < 1e-12 * scale,
-                    "grad {p} {c}"
-                );
-            }
-            if orders[p] == Order::Hessian {
-                for (a, b) in g.pairs.iter().zip(&w.pairs) {
-                    assert!((a - b).abs() < 1e-11 * scale, "pairs {p}: {a} vs {b}");
-                }
-            }
-        }
-        // Backward: the gradient of a weighted sum of the jets, against central
-        // differences of the kernel's own forward in z and x.
+        kernel.forward(&mut ws, &z, &xs);
+        // The gradient of a weighted sum of the jets (every adjoint: values, gradients,
+        // pairs), against central differences of the kernel's own forward in z and x;
+        // the forward itself is the SIREN conformance suite's (`siren_suite`).
         let np = dim * (dim + 1) / 2;
         let adj: Vec<PointJet> = (0..3)
             .map(|p| PointJet {
@@ -736,17 +672,17 @@ mod tests {
     }
 
     #[test]
-    fn kernel_matches_the_burn_jets_and_finite_differences_2d() {
+    fn the_reverse_pass_matches_finite_differences_2d() {
         check(2, None, 4, 32);
     }
 
     #[test]
-    fn kernel_matches_the_burn_jets_and_finite_differences_3d() {
+    fn the_reverse_pass_matches_finite_differences_3d() {
         check(3, None, 4, 48);
     }
 
     #[test]
-    fn kernel_handles_deepsdf_reinjection() {
+    fn the_reverse_pass_handles_deepsdf_reinjection() {
         check(3, Some(2), 4, 40);
     }
 
@@ -756,23 +692,6 @@ mod tests {
             for (k, &(i, j)) in pairs(dim).iter().enumerate() {
                 assert_eq!((pair_index(dim, i, j), pair_index(dim, j, i)), (k, k));
             }
-        }
-    }
-
-    #[test]
-    fn f32_kernel_is_close_to_f64() {
-        let m = mlp(3, None, 4, 64);
-        let z = vec![0.01; m.latent];
-        let xs = vec![vec![0.1, -0.2, 0.3]];
-        let k64 = SirenKernel::<f64>::new(&m);
-        let k32 = SirenKernel::<f32>::new(&m);
-        let mut w64 = k64.workspace(&[Order::Hessian]);
-        let mut w32 = k32.workspace(&[Order::Hessian]);
-        let a = k64.forward(&mut w64, &z, &xs);
-        let b = k32.forward(&mut w32, &z, &xs);
-        let scale = a[0].pairs.iter().fold(1.0f64, |s, v| s.max(v.abs()));
-        for (x, y) in a[0].pairs.iter().zip(&b[0].pairs) {
-            assert!((x - y).abs() < 1e-4 * scale, "{x} vs {y}");
         }
     }
 }

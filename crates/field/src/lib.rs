@@ -26,6 +26,8 @@ mod jets;
 pub mod kernel;
 mod probe;
 pub mod reference;
+#[cfg(test)]
+mod siren_suite;
 pub mod tensor;
 
 pub use field::{CodeSpread, Field, NeuralField, ProceduralField};

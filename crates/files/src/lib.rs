@@ -111,6 +111,66 @@ pub fn lock<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// A lock file holding its owner's process id, so that two processes never own one
+/// directory (two trainers never write one run). It is removed when dropped; a lock
+/// whose process is gone (killed, or half-written by one killed at once) is taken over.
+#[derive(Debug)]
+pub struct LockFile(PathBuf);
+
+/// Why a [`LockFile`] could not be taken.
+#[derive(Debug)]
+pub enum LockError {
+    /// A running process holds it.
+    Held {
+        pid: u32,
+    },
+    /// Another process took it at the same moment this one took it over.
+    Raced,
+    Io(std::io::Error),
+}
+
+impl LockFile {
+    /// Takes the lock at `path`.
+    pub fn take(path: &Path) -> Result<LockFile, LockError> {
+        for _ in 0..2 {
+            let created = std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(path);
+            match created {
+                Ok(mut f) => {
+                    use std::io::Write;
+                    write!(f, "{}", std::process::id()).map_err(LockError::Io)?;
+                    return Ok(LockFile(path.into()));
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let holder = std::fs::read_to_string(path)
+                        .ok()
+                        .and_then(|t| t.trim().parse::<u32>().ok());
+                    match holder {
+                        Some(pid) if process_alive(pid) => return Err(LockError::Held { pid }),
+                        _ => {
+                            let _ = std::fs::remove_file(path);
+                        }
+                    }
+                }
+                Err(e) => return Err(LockError::Io(e)),
+            }
+        }
+        Err(LockError::Raced)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for LockFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
 /// [`sweep_temporaries`] the first time this process writes into `dir`.
 fn sweep_once(dir: &Path) {
     use std::sync::Mutex;
@@ -248,6 +308,29 @@ pub fn is_plain_name(name: &str) -> bool {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_lock_is_held_while_its_process_runs_and_taken_over_after() {
+        let dir = std::env::temp_dir().join(format!("idrag-lock-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("train.lock");
+        let held = LockFile::take(&path).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            std::process::id().to_string()
+        );
+        assert!(
+            matches!(LockFile::take(&path), Err(LockError::Held { pid }) if pid == std::process::id())
+        );
+        drop(held);
+        assert!(!path.exists(), "a dropped lock is removed");
+        // A lock of a process that is gone (no pid is this large) is taken over.
+        std::fs::write(&path, "4294967295").unwrap();
+        let taken = LockFile::take(&path).unwrap();
+        assert_eq!(taken.path(), path);
+        drop(taken);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     use super::*;
 
     fn scratch(name: &str) -> PathBuf {

@@ -15,15 +15,13 @@
 //! the cost of values alone.
 
 use crate::Decoder;
-use crate::dense::product;
+use crate::dense::{Threads, product};
 use crate::net::SineNet;
 use idrag_sdf::{Lipschitz, Sdf};
 use rayon::prelude::*;
 use std::sync::Arc;
 
-/// Rows per chunk: large enough for efficient products, small enough that a chunk's
-/// activations stay in cache.
-const CHUNK: usize = 256;
+use crate::dense::ROW_CHUNK as CHUNK;
 
 /// A decoder's effective weights (Lipschitz clipping applied, ω₀ folded into the first
 /// layer) as `f32` buffers, shared by every code evaluated with it.
@@ -213,7 +211,7 @@ impl ShapeDecoder {
                     true,
                     (&w.sines[i - 1], prev, 1),
                     (&l.w, l.fan_out, 1),
-                    false,
+                    Threads::One,
                 );
             }
             w.sines[i].resize(n, 0.0);
@@ -277,7 +275,7 @@ impl ShapeDecoder {
                         true,
                         (abar, l.fan_out, 1),
                         (&l.w[off * l.fan_out..], 1, l.fan_out),
-                        false,
+                        Threads::One,
                     );
                 }
             }
@@ -293,7 +291,7 @@ impl ShapeDecoder {
                 false,
                 (abar, l.fan_out, 1),
                 (&l.w, 1, l.fan_out),
-                false,
+                Threads::One,
             );
             for (u, c) in next.iter_mut().zip(&w.cosines[i - 1]) {
                 *u *= c;
@@ -324,7 +322,7 @@ impl Sdf for ShapeDecoder {
 mod tests {
     use super::*;
     use crate::{DecoderConfig, LipschitzPenalty};
-    use burn::tensor::{Device, Tensor, TensorData};
+    use burn::tensor::Device;
 
     fn points(n: usize, seed: u64) -> Vec<[f32; 3]> {
         use rand::{Rng, SeedableRng};
@@ -332,20 +330,6 @@ mod tests {
         (0..n)
             .map(|_| [0; 3].map(|_| rng.random_range(-1.0f32..1.0)))
             .collect()
-    }
-
-    fn burn_values(dec: &Decoder, code: &[f32], pts: &[[f32; 3]]) -> Vec<f32> {
-        let dim = dec.config.dim;
-        let mut u = Vec::new();
-        for p in pts {
-            u.extend_from_slice(code);
-            u.extend_from_slice(&p[..dim]);
-        }
-        let input = Tensor::<2>::from_data(
-            TensorData::new(u, [pts.len(), code.len() + dim]),
-            &Device::flex(),
-        );
-        crate::values(dec.forward_input(input))
     }
 
     fn configs() -> Vec<DecoderConfig> {
@@ -363,121 +347,6 @@ mod tests {
                 .with_latent(16)
                 .with_lipschitz(LipschitzPenalty::Off, 0.0),
         ]
-    }
-
-    #[test]
-    fn values_match_the_burn_forward() {
-        for (c, cfg) in configs().into_iter().enumerate() {
-            let mut dec = cfg.init(&Device::flex(), 3 + c as u64);
-            if cfg.lipschitz != LipschitzPenalty::Off {
-                // Bounds between the layers' row sums, so that some columns clip.
-                for l in dec.layers.iter_mut() {
-                    let r = crate::values(l.weight.val().abs().sum_dim(0));
-                    let mid = r.iter().copied().sum::<f32>() / r.len() as f32;
-                    let c = (mid.exp() - 1.0).ln();
-                    l.bound = burn::module::Param::from_tensor(Tensor::from_data(
-                        TensorData::new(vec![c], [1]),
-                        &Device::flex(),
-                    ));
-                }
-            }
-            let code: Vec<f32> = (0..cfg.latent).map(|i| 0.05 * (i as f32 - 3.0)).collect();
-            // More points than one chunk, and a ragged last chunk.
-            let pts = points(3 * CHUNK + 17, 7);
-            let want = burn_values(&dec, &code, &pts);
-            let fast = ShapeDecoder::of(&dec, &code);
-            let mut got = vec![0.0; pts.len()];
-            fast.values(&pts, &mut got);
-            let worst = want
-                .iter()
-                .zip(&got)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0f32, f32::max);
-            assert!(worst <= 1e-5, "config {c}: largest difference {worst}");
-        }
-    }
-
-    #[test]
-    fn gradients_match_finite_differences_of_the_f64_network() {
-        for (c, cfg) in configs().into_iter().enumerate() {
-            let dec = cfg.init(&Device::flex(), 11 + c as u64);
-            let code: Vec<f32> = (0..cfg.latent).map(|i| 0.03 * i as f32).collect();
-            let plain = dec.to_plain();
-            let fast = ShapeDecoder::new(Arc::new(DecoderNet::from_plain(&plain)), &code);
-            let pts = points(CHUNK + 5, 9);
-            let (mut v, mut g) = (vec![0.0; pts.len()], vec![[0.0; 3]; pts.len()]);
-            fast.values_and_gradients(&pts, &mut v, &mut g);
-            let mut only = vec![0.0; pts.len()];
-            fast.values(&pts, &mut only);
-            for (a, b) in v.iter().zip(&only) {
-                assert!((a - b).abs() <= 1e-5, "values with and without gradients");
-            }
-            let f = |p: [f64; 3]| {
-                let mut u: Vec<f64> = code.iter().map(|&z| z as f64).collect();
-                u.extend_from_slice(&p[..cfg.dim]);
-                plain.eval(&u)
-            };
-            let h = 1e-5;
-            for (p, g) in pts.iter().zip(&g).step_by(37) {
-                let p = p.map(|v| v as f64);
-                for k in 0..3 {
-                    let want = if k < cfg.dim {
-                        let (mut a, mut b) = (p, p);
-                        a[k] += h;
-                        b[k] -= h;
-                        (f(a) - f(b)) / (2.0 * h)
-                    } else {
-                        0.0
-                    };
-                    let scale = want.abs().max(1.0);
-                    assert!(
-                        (g[k] as f64 - want).abs() <= 2e-4 * scale,
-                        "config {c}: ∂f/∂x{k} {} vs {want}",
-                        g[k]
-                    );
-                }
-            }
-        }
-    }
-    #[test]
-    fn code_jacobians_match_finite_differences_of_the_f64_network() {
-        for (c, cfg) in configs().into_iter().enumerate() {
-            let dec = cfg.init(&Device::flex(), 21 + c as u64);
-            let code: Vec<f32> = (0..cfg.latent).map(|i| 0.02 * i as f32 - 0.05).collect();
-            let plain = dec.to_plain();
-            let fast = ShapeDecoder::new(Arc::new(DecoderNet::from_plain(&plain)), &code);
-            let pts = points(CHUNK + 9, 4);
-            let (mut v, mut j) = (vec![0.0; pts.len()], vec![0.0; pts.len() * cfg.latent]);
-            fast.values_and_code_jacobians(&pts, &mut v, &mut j);
-            let mut only = vec![0.0; pts.len()];
-            fast.values(&pts, &mut only);
-            for (a, b) in v.iter().zip(&only) {
-                assert!(
-                    (a - b).abs() <= 1e-5,
-                    "config {c}: values with and without Jacobians"
-                );
-            }
-            let f = |z: &[f64], p: &[f32; 3]| {
-                let mut u = z.to_vec();
-                u.extend(p[..cfg.dim].iter().map(|&x| x as f64));
-                plain.eval(&u)
-            };
-            let z: Vec<f64> = code.iter().map(|&v| v as f64).collect();
-            let h = 1e-5;
-            for (r, p) in pts.iter().enumerate().step_by(41) {
-                for k in 0..cfg.latent {
-                    let (mut a, mut b) = (z.clone(), z.clone());
-                    a[k] += h;
-                    b[k] -= h;
-                    let want = (f(&a, p) - f(&b, p)) / (2.0 * h);
-                    let got = j[r * cfg.latent + k] as f64;
-                    assert!(
-                        (got - want).abs() <= 2e-4 * want.abs().max(1.0),
-                        "config {c}, point {r}: ∂f/∂z{k} {got} vs {want}"
-                    );
-                }
-            }
-        }
     }
 
     /// One forward and two backward passes give what the separate calls give.

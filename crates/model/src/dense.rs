@@ -4,6 +4,24 @@
 
 use gemm::{Parallelism, gemm};
 
+/// Rows per parallel chunk of the batched kernels (meshing's values, the fused
+/// training step): large enough for efficient products, small enough that a chunk's
+/// activations stay in cache; fixed, so that sums do not depend on the thread count.
+pub const ROW_CHUNK: usize = 256;
+
+/// On how many threads a [`product`] runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Threads {
+    /// This thread (the caller already runs in parallel, one chunk per task).
+    One,
+    /// All of rayon's threads.
+    All,
+    /// All of them when the product has more than 2²¹ multiply-adds; this thread
+    /// below, where the threads' start-up costs more than it saves (measured on the
+    /// edit kernel's products, 4 × 256).
+    BySize,
+}
+
 /// `f32` or `f64`.
 pub trait Element: Copy + Send + Sync + 'static {
     const ZERO: Self;
@@ -30,7 +48,7 @@ impl Element for f64 {
 
 /// `dst[m, n] (row-major) = [dst +] lhs · rhs` (`+` with `accumulate`), each operand
 /// given as `(values, row stride, column stride)`, so transposes are strides; on
-/// all of rayon's threads when `parallel`.
+/// `threads`.
 ///
 /// Panics if a slice is too short for its dimensions and strides (a caller's bug).
 pub fn product<T: Element>(
@@ -39,7 +57,7 @@ pub fn product<T: Element>(
     accumulate: bool,
     (lhs, lhs_rs, lhs_cs): (&[T], usize, usize),
     (rhs, rhs_rs, rhs_cs): (&[T], usize, usize),
-    parallel: bool,
+    threads: Threads,
 ) {
     if m == 0 || n == 0 {
         return;
@@ -60,6 +78,11 @@ pub fn product<T: Element>(
         rhs.len() > last(k, n, rhs_rs, rhs_cs),
         "product: rhs too short"
     );
+    let parallel = match threads {
+        Threads::One => false,
+        Threads::All => true,
+        Threads::BySize => m * n * k > 1 << 21,
+    };
     let parallelism = if parallel {
         Parallelism::Rayon(0)
     } else {
@@ -129,11 +152,13 @@ mod tests {
         let a = [1.0f64, 2.0, 3.0, 4.0, 5.0, 6.0];
         let bt = [7.0f64, 9.0, 11.0, 8.0, 10.0, 12.0];
         let mut c = [1.0f64; 4];
-        product((2, 2, 3), &mut c, false, (&a, 3, 1), (&bt, 1, 3), false);
+        let one = Threads::One;
+        product((2, 2, 3), &mut c, false, (&a, 3, 1), (&bt, 1, 3), one);
         assert_eq!(c, [58.0, 64.0, 139.0, 154.0]);
         // aᵀ · aᵀᵀ = aᵀ a, accumulated onto what is there.
         let mut d = [1.0f64; 9];
-        product((3, 3, 2), &mut d, true, (&a, 1, 3), (&a, 3, 1), true);
+        let all = Threads::All;
+        product((3, 3, 2), &mut d, true, (&a, 1, 3), (&a, 3, 1), all);
         assert_eq!(d[0], 1.0 + 1.0 + 16.0);
         assert_eq!(d[5], 1.0 + 2.0 * 3.0 + 5.0 * 6.0);
     }

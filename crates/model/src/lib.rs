@@ -20,6 +20,7 @@
 mod batch;
 mod checkpoint;
 mod config;
+pub mod conformance;
 mod decoder;
 pub mod dense;
 pub mod net;
@@ -77,29 +78,6 @@ mod tests {
             .with_hidden(16)
             .with_layers(3)
             .with_latent(4)
-    }
-
-    #[test]
-    fn forward_agrees_with_the_plain_numbers() {
-        let device = Device::flex();
-        for cfg in [
-            small(),
-            DecoderConfig {
-                latent_in: Some(2),
-                hidden: 24,
-                ..small()
-            },
-        ] {
-            let dec = cfg.init(&device, 3);
-            let u: Vec<f32> = (0..7).map(|i| (i as f32 * 0.37).sin() * 0.5).collect();
-            let f = values(dec.forward_input(Tensor::from_data(
-                TensorData::new(u.clone(), [1, 7]),
-                &device,
-            )))[0];
-            let plain = dec.to_plain();
-            let g = plain.eval(&u.iter().map(|&v| v as f64).collect::<Vec<_>>());
-            assert!((f as f64 - g).abs() < 1e-5, "{f} vs {g}");
-        }
     }
 
     #[test]

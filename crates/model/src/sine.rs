@@ -49,36 +49,45 @@ fn sin_cos_loop(a: &[f32], s: &mut [f32], c: &mut [f32]) {
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl")]
-fn sin_cos_avx512(a: &[f32], s: &mut [f32], c: &mut [f32]) {
-    sin_cos_loop(a, s, c)
+/// `$vis fn $name(args)` running `$body(args)` compiled for AVX-512 or AVX2 + FMA when
+/// this CPU has them (std caches the detection), else as compiled: the one dispatch
+/// of the vectorised loops.
+macro_rules! vectorised {
+    ($(#[$doc:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),*) = $body:ident) => {
+        $(#[$doc])*
+        $vis fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx512dq,avx512vl")]
+                fn avx512($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                #[target_feature(enable = "avx2,fma")]
+                fn avx2($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512dq")
+                    && std::arch::is_x86_feature_detected!("avx512vl")
+                {
+                    // SAFETY: the CPU has the features the function is compiled for.
+                    return unsafe { avx512($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: as above.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $body($($arg),*)
+        }
+    };
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn sin_cos_avx2(a: &[f32], s: &mut [f32], c: &mut [f32]) {
-    sin_cos_loop(a, s, c)
-}
-
-/// `s[i] = sin a[i]`, `c[i] = cos a[i]` over the common length.
-pub fn sin_cos_slice(a: &[f32], s: &mut [f32], c: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-        {
-            // SAFETY: the CPU has the features the function is compiled for.
-            return unsafe { sin_cos_avx512(a, s, c) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: as above.
-            return unsafe { sin_cos_avx2(a, s, c) };
-        }
-    }
-    sin_cos_loop(a, s, c)
+vectorised! {
+    /// `s[i] = sin a[i]`, `c[i] = cos a[i]` over the common length.
+    pub fn sin_cos_slice(a: &[f32], s: &mut [f32], c: &mut [f32]) = sin_cos_loop
 }
 
 /// `sin a` of one value for value-only passes, all in `f32` (16 lanes with AVX-512):
@@ -116,16 +125,8 @@ fn sin_loop(a: &[f32], s: &mut [f32]) {
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl")]
-fn sin_avx512(a: &[f32], s: &mut [f32]) {
-    sin_loop(a, s)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn sin_avx2(a: &[f32], s: &mut [f32]) {
-    sin_loop(a, s)
+vectorised! {
+    fn sin_vectorised(a: &[f32], s: &mut [f32]) = sin_loop
 }
 
 /// `s[i] = sin a[i]` over the common length ([`sin_f32`], vectorised as
@@ -136,22 +137,7 @@ pub fn sin_slice(a: &[f32], s: &mut [f32]) {
         let mut c = vec![0.0; a.len()];
         return sin_cos_slice(a, s, &mut c);
     }
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-        {
-            // SAFETY: the CPU has the features the function is compiled for.
-            return unsafe { sin_avx512(a, s) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: as above.
-            return unsafe { sin_avx2(a, s) };
-        }
-    }
-    sin_loop(a, s)
+    sin_vectorised(a, s)
 }
 
 #[cfg(test)]

@@ -66,8 +66,29 @@ async fn call_on(st: &Studio, method: Method, id: &str, path: &str, body: Option
     call(st, method, &format!("/api/sessions/{id}/{path}"), body).await
 }
 
+async fn post(st: &Studio, uri: &str, body: Option<&str>) -> Reply {
+    call(st, Method::POST, uri, body).await
+}
+
+async fn get(st: &Studio, uri: &str) -> Reply {
+    call(st, Method::GET, uri, None).await
+}
+
+/// `POST /api/sessions/{id}/{path}`, with `body` (`None`: an empty one).
+async fn post_on(st: &Studio, id: &str, path: &str, body: Option<&str>) -> Reply {
+    post(st, &format!("/api/sessions/{id}/{path}"), body).await
+}
+
+async fn get_on(st: &Studio, id: &str, path: &str) -> Reply {
+    call_on(st, Method::GET, id, path, None).await
+}
+
+async fn delete_on(st: &Studio, id: &str, path: &str) -> Reply {
+    call_on(st, Method::DELETE, id, path, None).await
+}
+
 async fn session(st: &Studio) -> String {
-    let r = call(st, Method::POST, "/api/sessions", None).await;
+    let r = post(st, "/api/sessions", None).await;
     assert_eq!(r.status, StatusCode::OK);
     r.json()["session"].as_str().unwrap().to_string()
 }
@@ -75,9 +96,7 @@ async fn session(st: &Studio) -> String {
 /// Polls the session's job until it leaves `running`.
 async fn wait(st: &Studio, id: &str) -> Value {
     for _ in 0..2000 {
-        let j = call(st, Method::GET, &format!("/api/sessions/{id}/job"), None)
-            .await
-            .json();
+        let j = get(st, &format!("/api/sessions/{id}/job")).await.json();
         if j["state"] != "running" {
             return j;
         }
@@ -98,18 +117,18 @@ fn drag(source: [f64; 2], target: [f64; 2], iterations: usize) -> String {
 #[tokio::test]
 async fn the_page_and_its_assets_are_served() {
     let st = studio("circle", &[]);
-    let page = call(&st, Method::GET, "/", None).await;
+    let page = get(&st, "/").await;
     assert_eq!(page.status, StatusCode::OK);
     assert!(page.content_type.starts_with("text/html"));
     assert!(String::from_utf8_lossy(&page.body).contains("app.js"));
-    let js = call(&st, Method::GET, "/app.js", None).await;
+    let js = get(&st, "/app.js").await;
     assert_eq!(js.content_type, "text/javascript");
-    let m = call(&st, Method::GET, "/api/model", None).await.json();
+    let m = get(&st, "/api/model").await.json();
     assert_eq!(m["dim"], 2);
     assert_eq!(m["kind"], "procedural");
     assert_eq!(m["parameter_names"], json!(["radius", "cx", "cy"]));
     assert!(m["title"].as_str().unwrap().starts_with("circle"), "{m}");
-    let missing = call(&st, Method::GET, "/nothing", None).await;
+    let missing = get(&st, "/nothing").await;
     assert_eq!(missing.status, StatusCode::NOT_FOUND);
     assert!(missing.error().contains("no such page"));
 }
@@ -119,39 +138,23 @@ async fn a_click_snaps_a_drag_edits_and_the_history_undoes_and_exports() {
     let st = studio("circle", &[("radius", 0.3)]);
     let id = session(&st).await;
     // A click 0.05 outside the circle snaps onto it.
-    let p = call_on(
-        &st,
-        Method::POST,
-        &id,
-        "pick",
-        Some(r#"{"point": [0.35, 0.0]}"#),
-    )
-    .await;
+    let p = post_on(&st, &id, "pick", Some(r#"{"point": [0.35, 0.0]}"#)).await;
     assert_eq!(p.status, StatusCode::OK, "{}", p.error());
     let p = p.json();
     assert!((p["point"][0].as_f64().unwrap() - 0.3).abs() < 1e-5, "{p}");
     assert!((p["normal"][0].as_f64().unwrap() - 1.0).abs() < 1e-3);
-    let far = call_on(
-        &st,
-        Method::POST,
-        &id,
-        "pick",
-        Some(r#"{"point": [0.9, 0.9]}"#),
-    )
-    .await;
+    let far = post_on(&st, &id, "pick", Some(r#"{"point": [0.9, 0.9]}"#)).await;
     assert_eq!(far.status, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(far.error().contains("no surface there"));
 
     // Drag the rightmost point out by 0.1, with its baseline.
     let mut body: Value = serde_json::from_str(&drag([0.3, 0.0], [0.4, 0.0], 400)).unwrap();
     body["with_baseline"] = json!(true);
-    let r = call_on(&st, Method::POST, &id, "edit", Some(&body.to_string())).await;
+    let r = post_on(&st, &id, "edit", Some(&body.to_string())).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
     let j = wait(&st, &id).await;
     assert_eq!(j["state"], "done", "{j}");
-    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
-        .await
-        .json();
+    let s = get(&st, &format!("/api/sessions/{id}")).await.json();
     let theta: Vec<f64> = serde_json::from_value(s["theta"].clone()).unwrap();
     // The target is on the new circle: |q − c| = r.
     let on = ((0.4 - theta[1]).hypot(theta[2]) - theta[0]).abs();
@@ -167,25 +170,19 @@ async fn a_click_snaps_a_drag_edits_and_the_history_undoes_and_exports() {
 
     // The three views: current, before, baseline; PNG of the asked size.
     for v in ["current", "before", "baseline"] {
-        let img = call(
-            &st,
-            Method::GET,
-            &format!("/api/sessions/{id}/view?size=64&variant={v}"),
-            None,
-        )
-        .await;
+        let img = get(&st, &format!("/api/sessions/{id}/view?size=64&variant={v}")).await;
         assert_eq!(img.status, StatusCode::OK);
         assert_eq!(img.content_type, "image/png");
         let decoded = image::load_from_memory(&img.body).unwrap();
         assert_eq!((decoded.width(), decoded.height()), (64, 64));
     }
     // The current view differs from the one before the edit.
-    let a = call_on(&st, Method::GET, &id, "view?size=64", None).await;
-    let b = call_on(&st, Method::GET, &id, "view?size=64&variant=before", None).await;
+    let a = get_on(&st, &id, "view?size=64").await;
+    let b = get_on(&st, &id, "view?size=64&variant=before").await;
     assert_ne!(a.body, b.body);
 
     // Export: the edit file carries where it started and parses as an edit file.
-    let e = call_on(&st, Method::GET, &id, "export/edit.json", None).await;
+    let e = get_on(&st, &id, "export/edit.json").await;
     assert_eq!(e.status, StatusCode::OK);
     let spec = EditSpec::from_json(std::str::from_utf8(&e.body).unwrap()).unwrap();
     assert_eq!(
@@ -203,19 +200,19 @@ async fn a_click_snaps_a_drag_edits_and_the_history_undoes_and_exports() {
     assert_eq!(replay.theta, theta);
 
     // Undo, redo, reset.
-    let u = call_on(&st, Method::POST, &id, "undo", None).await.json();
+    let u = post_on(&st, &id, "undo", None).await.json();
     assert_eq!(u["theta"], json!([0.3, 0.0, 0.0]));
     assert!(u["edit"].is_null());
-    let nothing = call_on(&st, Method::POST, &id, "undo", None).await;
+    let nothing = post_on(&st, &id, "undo", None).await;
     assert_eq!(nothing.status, StatusCode::CONFLICT);
     assert!(nothing.error().contains("nothing to undo"));
-    let r = call_on(&st, Method::POST, &id, "redo", None).await.json();
+    let r = post_on(&st, &id, "redo", None).await.json();
     assert_eq!(r["theta"], s["theta"]);
-    let z = call_on(&st, Method::POST, &id, "reset", None).await.json();
+    let z = post_on(&st, &id, "reset", None).await.json();
     assert_eq!(z["theta"], json!([0.3, 0.0, 0.0]));
     assert_eq!(z["can_redo"], true);
     // A 2D model has no OBJ.
-    let obj = call_on(&st, Method::GET, &id, "export/shape.obj", None).await;
+    let obj = get_on(&st, &id, "export/shape.obj").await;
     assert_eq!(obj.status, StatusCode::UNPROCESSABLE_ENTITY);
 }
 
@@ -223,26 +220,17 @@ async fn a_click_snaps_a_drag_edits_and_the_history_undoes_and_exports() {
 async fn the_baseline_of_an_edit_is_computed_on_request() {
     let st = studio("circle", &[("radius", 0.3)]);
     let id = session(&st).await;
-    let none = call_on(&st, Method::POST, &id, "baseline", None).await;
+    let none = post_on(&st, &id, "baseline", None).await;
     assert_eq!(none.status, StatusCode::CONFLICT);
-    let r = call_on(
-        &st,
-        Method::POST,
-        &id,
-        "edit",
-        Some(&drag([0.0, 0.3], [0.0, 0.36], 300)),
-    )
-    .await;
+    let r = post_on(&st, &id, "edit", Some(&drag([0.0, 0.3], [0.0, 0.36], 300))).await;
     assert_eq!(r.status, StatusCode::ACCEPTED);
     wait(&st, &id).await;
-    let v = call_on(&st, Method::GET, &id, "view?variant=baseline", None).await;
+    let v = get_on(&st, &id, "view?variant=baseline").await;
     assert_eq!(v.status, StatusCode::CONFLICT, "not computed yet");
-    let b = call_on(&st, Method::POST, &id, "baseline", None).await;
+    let b = post_on(&st, &id, "baseline", None).await;
     assert_eq!(b.status, StatusCode::ACCEPTED);
     assert_eq!(wait(&st, &id).await["state"], "done");
-    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
-        .await
-        .json();
+    let s = get(&st, &format!("/api/sessions/{id}")).await.json();
     let base = &s["edit"]["baseline"];
     assert_eq!(base["baseline"], true);
     // Baseline and ours are different solves of the same drag from the same start.
@@ -258,9 +246,8 @@ async fn the_baseline_of_an_edit_is_computed_on_request() {
 async fn a_long_edit_shows_progress_refuses_a_second_and_can_be_cancelled() {
     let st = studio("circle", &[("radius", 0.3)]);
     let id = session(&st).await;
-    let r = call_on(
+    let r = post_on(
         &st,
-        Method::POST,
         &id,
         "edit",
         Some(&drag([0.3, 0.0], [0.42, 0.0], crate::MAX_ITERATIONS)),
@@ -269,7 +256,7 @@ async fn a_long_edit_shows_progress_refuses_a_second_and_can_be_cancelled() {
     assert_eq!(r.status, StatusCode::ACCEPTED);
     let mut seen = 0;
     for _ in 0..400 {
-        let j = call_on(&st, Method::GET, &id, "job", None).await.json();
+        let j = get_on(&st, &id, "job").await.json();
         seen = j["iteration"].as_u64().unwrap();
         if seen > 0 {
             assert_eq!(j["total"], crate::MAX_ITERATIONS);
@@ -279,30 +266,21 @@ async fn a_long_edit_shows_progress_refuses_a_second_and_can_be_cancelled() {
         tokio::time::sleep(std::time::Duration::from_millis(5)).await;
     }
     assert!(seen > 0, "no progress reported");
-    let second = call_on(
-        &st,
-        Method::POST,
-        &id,
-        "edit",
-        Some(&drag([0.3, 0.0], [0.4, 0.0], 10)),
-    )
-    .await;
+    let second = post_on(&st, &id, "edit", Some(&drag([0.3, 0.0], [0.4, 0.0], 10))).await;
     assert_eq!(second.status, StatusCode::CONFLICT);
     assert!(second.error().contains("running"));
-    let undo = call_on(&st, Method::POST, &id, "undo", None).await;
+    let undo = post_on(&st, &id, "undo", None).await;
     assert_eq!(undo.status, StatusCode::CONFLICT);
     // Another session is not blocked.
     let other = session(&st).await;
-    let o = call(&st, Method::GET, &format!("/api/sessions/{other}"), None).await;
+    let o = get(&st, &format!("/api/sessions/{other}")).await;
     assert_eq!(o.status, StatusCode::OK);
-    let c = call_on(&st, Method::DELETE, &id, "job", None).await;
+    let c = delete_on(&st, &id, "job").await;
     assert_eq!(c.status, StatusCode::OK);
     let j = wait(&st, &id).await;
     assert_eq!(j["state"], "cancelled");
     assert!(j["iteration"].as_u64().unwrap() < crate::MAX_ITERATIONS as u64);
-    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
-        .await
-        .json();
+    let s = get(&st, &format!("/api/sessions/{id}")).await.json();
     assert_eq!(s["length"], 0, "a cancelled edit is not applied");
     assert_eq!(s["theta"], json!([0.3, 0.0, 0.0]));
 }
@@ -346,7 +324,7 @@ async fn malformed_requests_get_a_4xx_with_a_message() {
         ),
     ];
     for (what, body, says) in cases {
-        let r = call(&st, Method::POST, &edit, Some(&body)).await;
+        let r = post(&st, &edit, Some(&body)).await;
         assert!(r.status.is_client_error(), "{what}: {}", r.status);
         assert!(r.error().contains(says), "{what}: `{}`", r.error());
     }
@@ -356,27 +334,21 @@ async fn malformed_requests_get_a_4xx_with_a_message() {
         (r#"{"pixel": [1, 2]}"#, "needs `point`"),
         (r#"{"point": [0.3, 0], "radius": -1}"#, "radius"),
     ] {
-        let r = call(&st, Method::POST, &pick, Some(body)).await;
+        let r = post(&st, &pick, Some(body)).await;
         assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
         assert!(r.error().contains(says), "{body}: {}", r.error());
     }
     for q in ["size=0", "size=abc", "variant=sideways", "distance=0.1"] {
-        let r = call(
-            &st,
-            Method::GET,
-            &format!("/api/sessions/{id}/view?{q}"),
-            None,
-        )
-        .await;
+        let r = get(&st, &format!("/api/sessions/{id}/view?{q}")).await;
         assert!(r.status.is_client_error(), "{q}: {}", r.status);
         assert!(!r.error().is_empty(), "{q}");
     }
-    let gone = call(&st, Method::GET, "/api/sessions/0123/view", None).await;
+    let gone = get(&st, "/api/sessions/0123/view").await;
     assert_eq!(gone.status, StatusCode::NOT_FOUND);
     assert!(gone.error().contains("no session `0123`"));
-    let no_job = call_on(&st, Method::GET, &id, "job", None).await;
+    let no_job = get_on(&st, &id, "job").await;
     assert_eq!(no_job.status, StatusCode::NOT_FOUND);
-    let no_edit = call_on(&st, Method::GET, &id, "export/edit.json", None).await;
+    let no_edit = get_on(&st, &id, "export/edit.json").await;
     assert_eq!(no_edit.status, StatusCode::CONFLICT);
 }
 
@@ -384,11 +356,10 @@ async fn malformed_requests_get_a_4xx_with_a_message() {
 async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
     let st = studio("sphere", &[("radius", 0.4)]);
     let id = session(&st).await;
-    let m = call(&st, Method::GET, "/api/model", None).await.json();
+    let m = get(&st, "/api/model").await.json();
     let cam = m["camera"].clone();
-    let p = call_on(
+    let p = post_on(
         &st,
-        Method::POST,
         &id,
         "pick",
         Some(&json!({"pixel": [64, 64], "size": 128, "camera": cam}).to_string()),
@@ -399,9 +370,8 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
     let point: Vec<f64> = serde_json::from_value(p["point"].clone()).unwrap();
     let r = point.iter().map(|v| v * v).sum::<f64>().sqrt();
     assert!((r - 0.4).abs() < 1e-4, "{point:?}");
-    let miss = call_on(
+    let miss = post_on(
         &st,
-        Method::POST,
         &id,
         "pick",
         Some(&json!({"pixel": [1, 1], "size": 128, "camera": cam}).to_string()),
@@ -414,31 +384,15 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
         "solver": {"iterations": 300, "learning_rate": 0.005},
         "freeze": ["cx", "cy", "cz"]
     }});
-    let e = call_on(&st, Method::POST, &id, "edit", Some(&body.to_string())).await;
+    let e = post_on(&st, &id, "edit", Some(&body.to_string())).await;
     assert_eq!(e.status, StatusCode::ACCEPTED, "{}", e.error());
     assert_eq!(wait(&st, &id).await["state"], "done");
-    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
-        .await
-        .json();
+    let s = get(&st, &format!("/api/sessions/{id}")).await.json();
     let radius = s["parameters"][0]["value"].as_f64().unwrap();
     assert!((radius - 0.48).abs() < 2e-3, "radius {radius}");
-    let v = call_on(
-        &st,
-        Method::GET,
-        &id,
-        "view?size=48&orbit=80&elevation=-30&distance=4",
-        None,
-    )
-    .await;
+    let v = get_on(&st, &id, "view?size=48&orbit=80&elevation=-30&distance=4").await;
     assert_eq!(v.status, StatusCode::OK);
-    let obj = call_on(
-        &st,
-        Method::GET,
-        &id,
-        "export/shape.obj?resolution=16",
-        None,
-    )
-    .await;
+    let obj = get_on(&st, &id, "export/shape.obj?resolution=16").await;
     assert_eq!(obj.status, StatusCode::OK);
     // The real export: a sphere of the edited radius about the (frozen) centre.
     let text = String::from_utf8_lossy(&obj.body).to_string();
@@ -459,7 +413,7 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
         assert!((r - radius).abs() < 0.01, "vertex at radius {r}");
     }
     // The WebGL view's mesh: the same surface, with the field's unit normals.
-    let m = call_on(&st, Method::GET, &id, "mesh?resolution=32", None).await;
+    let m = get_on(&st, &id, "mesh?resolution=32").await;
     assert_eq!(m.status, StatusCode::OK, "{}", m.error());
     let b = &m.body;
     assert_eq!(&b[..4], b"IDRM");
@@ -540,50 +494,26 @@ async fn a_live_drag_streams_surfaces_while_moving_and_one_edit_on_release() {
     // The constraint the mouse moves must be a drag.
     let mut pin = start.clone();
     pin["drag"] = json!(1);
-    let r = call(&st, Method::POST, &url("live"), Some(&pin.to_string())).await;
+    let r = post(&st, &url("live"), Some(&pin.to_string())).await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.error());
-    let r = call(
-        &st,
-        Method::POST,
-        &url("live/target"),
-        Some(r#"{"target": [0.3, 0.0]}"#),
-    )
-    .await;
+    let r = post(&st, &url("live/target"), Some(r#"{"target": [0.3, 0.0]}"#)).await;
     assert_eq!(
         r.status,
         StatusCode::CONFLICT,
         "no live drag yet: {}",
         r.error()
     );
-    let r = call(&st, Method::POST, &url("live"), Some(&start.to_string())).await;
+    let r = post(&st, &url("live"), Some(&start.to_string())).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
     // A second drag in the same session waits for the first.
-    let again = call(
-        &st,
-        Method::POST,
-        &url("edit"),
-        Some(&drag([0.3, 0.0], [0.4, 0.0], 10)),
-    )
-    .await;
+    let again = post(&st, &url("edit"), Some(&drag([0.3, 0.0], [0.4, 0.0], 10))).await;
     assert_eq!(again.status, StatusCode::CONFLICT);
     let mut stream = live_stream(&st, &id).await;
     let mut buffer = String::new();
     // Move the mouse: a surface comes back whose θ has followed the target.
-    let bad = call(
-        &st,
-        Method::POST,
-        &url("live/target"),
-        Some(r#"{"target": [0.35]}"#),
-    )
-    .await;
+    let bad = post(&st, &url("live/target"), Some(r#"{"target": [0.35]}"#)).await;
     assert_eq!(bad.status, StatusCode::UNPROCESSABLE_ENTITY);
-    let r = call(
-        &st,
-        Method::POST,
-        &url("live/target"),
-        Some(r#"{"target": [0.35, 0.0]}"#),
-    )
-    .await;
+    let r = post(&st, &url("live/target"), Some(r#"{"target": [0.35, 0.0]}"#)).await;
     assert_eq!(r.status, StatusCode::NO_CONTENT, "{}", r.error());
     let on_circle = |theta: &Value, p: [f64; 2]| {
         let t: Vec<f64> = theta
@@ -610,13 +540,7 @@ async fn a_live_drag_streams_surfaces_while_moving_and_one_edit_on_release() {
     .unwrap();
     assert_eq!(&png[1..4], b"PNG");
     // Release further out: the final surface is the drag solved as one edit.
-    let r = call(
-        &st,
-        Method::POST,
-        &url("live/release"),
-        Some(r#"{"target": [0.4, 0.0]}"#),
-    )
-    .await;
+    let r = post(&st, &url("live/release"), Some(r#"{"target": [0.4, 0.0]}"#)).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
     let last = loop {
         let (name, e) = next_event(&mut stream, &mut buffer).await;
@@ -639,9 +563,7 @@ async fn a_live_drag_streams_surfaces_while_moving_and_one_edit_on_release() {
     .expect("the stream closes after the final surface");
     assert!(closed.is_none(), "{closed:?}");
     assert_eq!(wait(&st, &id).await["state"], "done");
-    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
-        .await
-        .json();
+    let s = get(&st, &format!("/api/sessions/{id}")).await.json();
     assert_eq!(s["length"], 1, "one history entry per drag");
     // A late listener gets the final surface once, and the stream closes.
     let mut late = live_stream(&st, &id).await;
@@ -676,13 +598,7 @@ async fn a_live_drag_streams_surfaces_while_moving_and_one_edit_on_release() {
     .unwrap();
     assert_eq!(json!(replay.theta), s["theta"]);
     // The drag is over.
-    let r = call(
-        &st,
-        Method::POST,
-        &url("live/target"),
-        Some(r#"{"target": [0.3, 0.0]}"#),
-    )
-    .await;
+    let r = post(&st, &url("live/target"), Some(r#"{"target": [0.3, 0.0]}"#)).await;
     assert_eq!(r.status, StatusCode::CONFLICT);
 }
 
@@ -694,25 +610,17 @@ async fn a_cancelled_live_drag_leaves_the_shape_and_frees_the_session() {
     let start = json!({"spec": {
         "constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.3, 0.0]}]
     }});
-    let r = call(&st, Method::POST, &url("live"), Some(&start.to_string())).await;
+    let r = post(&st, &url("live"), Some(&start.to_string())).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
-    call(
-        &st,
-        Method::POST,
-        &url("live/target"),
-        Some(r#"{"target": [0.33, 0.0]}"#),
-    )
-    .await;
+    post(&st, &url("live/target"), Some(r#"{"target": [0.33, 0.0]}"#)).await;
     let r = call(&st, Method::DELETE, &url("job"), None).await;
     assert_eq!(r.status, StatusCode::OK);
     assert_eq!(wait(&st, &id).await["state"], "cancelled");
-    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
-        .await
-        .json();
+    let s = get(&st, &format!("/api/sessions/{id}")).await.json();
     assert_eq!(s["length"], 0);
     assert_eq!(s["theta"], json!([0.3, 0.0, 0.0]));
     // The session takes a new drag.
-    let r = call(&st, Method::POST, &url("live"), Some(&start.to_string())).await;
+    let r = post(&st, &url("live"), Some(&start.to_string())).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
 }
 
@@ -775,7 +683,7 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
     let id = session(&st).await;
     let url = |p: &str| format!("/api/sessions/{id}/{p}");
     // The page's mesh first: the drag starts from it.
-    let r = call(&st, Method::GET, &url("mesh"), None).await;
+    let r = get(&st, &url("mesh")).await;
     assert_eq!(r.status, StatusCode::OK);
     let live = |iterations: usize| {
         json!({"spec": {
@@ -784,14 +692,13 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
         }})
         .to_string()
     };
-    let r = call(&st, Method::POST, &url("live"), Some(&live(200))).await;
+    let r = post(&st, &url("live"), Some(&live(200))).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
     let mut stream = live_stream(&st, &id).await;
     let mut buffer = String::new();
     // A target outside the domain is refused, naming the domain.
-    let out = call(
+    let out = post(
         &st,
-        Method::POST,
         &url("live/target"),
         Some(r#"{"target": [0.0, 1.5, 0.0]}"#),
     )
@@ -802,7 +709,7 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
     let mut vertices = 0;
     for k in 1..=40 {
         let t = format!(r#"{{"target": [0.0, {}, 0.0]}}"#, 0.4 + 0.002 * k as f64);
-        call(&st, Method::POST, &url("live/target"), Some(&t)).await;
+        post(&st, &url("live/target"), Some(&t)).await;
         tokio::time::sleep(std::time::Duration::from_millis(10)).await;
         if k % 10 == 0 {
             let (name, e) = next_event(&mut stream, &mut buffer).await;
@@ -839,9 +746,8 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
         vertices > 0 || formats.iter().all(|f| f == "positions"),
         "{formats:?}"
     );
-    let r = call(
+    let r = post(
         &st,
-        Method::POST,
         &url("live/release"),
         Some(r#"{"target": [0.0, 0.5, 0.0]}"#),
     )
@@ -854,18 +760,17 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
     let shown = crate::error::lock(&session).shown_mesh(&theta);
     assert!(shown.is_some_and(|s| !s.mesh.faces.is_empty()));
     // A release solve that runs long is stopped by DELETE job.
-    let r = call(&st, Method::POST, &url("live"), Some(&live(190_000))).await;
+    let r = post(&st, &url("live"), Some(&live(190_000))).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
-    call(
+    post(
         &st,
-        Method::POST,
         &url("live/release"),
         Some(r#"{"target": [0.0, 0.55, 0.0]}"#),
     )
     .await;
     // Cancel once the solve after release runs.
     let job = loop {
-        let job = call(&st, Method::GET, &url("job"), None).await.json();
+        let job = get(&st, &url("job")).await.json();
         if job["phase"] != "live" || job["state"] != "running" {
             break job;
         }
@@ -879,9 +784,7 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
     let r = call(&st, Method::DELETE, &url("job"), None).await;
     assert_eq!(r.status, StatusCode::OK);
     assert_eq!(wait(&st, &id).await["state"], "cancelled");
-    let s = call(&st, Method::GET, &format!("/api/sessions/{id}"), None)
-        .await
-        .json();
+    let s = get(&st, &format!("/api/sessions/{id}")).await.json();
     assert_eq!(s["length"], 1, "the cancelled drag left the history alone");
 }
 
@@ -911,7 +814,7 @@ async fn open_live_streams_are_bounded_per_session_and_per_studio() {
     let mut ids = Vec::new();
     for _ in 0..per_studio.div_ceil(per_session) + 1 {
         let id = session(&st).await;
-        let r = call_on(&st, Method::POST, &id, "live", Some(&start)).await;
+        let r = post_on(&st, &id, "live", Some(&start)).await;
         assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
         ids.push(id);
     }
@@ -935,13 +838,10 @@ async fn open_live_streams_are_bounded_per_session_and_per_studio() {
     let want = format!("the studio has {per_studio} live streams open");
     assert!(String::from_utf8_lossy(&body).contains(&want));
     // The other calls are answered, and a stream whose client left frees its place.
-    assert_eq!(
-        call(&st, Method::GET, "/api/model", None).await.status,
-        StatusCode::OK
-    );
+    assert_eq!(get(&st, "/api/model").await.status, StatusCode::OK);
     drop(held.pop());
     assert_eq!(stream_status(last).await.0, StatusCode::OK);
     for id in &ids {
-        call_on(&st, Method::DELETE, id, "job", None).await;
+        delete_on(&st, id, "job").await;
     }
 }

@@ -29,13 +29,14 @@
 //! `z` part once per shape, `∂Ŵ_z = ω Σ_s z_sᵀ A_s` and `z̄_s = A_s (ωŴ_z)ᵀ` with
 //! `A_s = Σ_{rows of s} ā`.
 
+use crate::loss::{Batch, BatchGradients, LossTerms, LossWeights, clamped_l1_row, code_term};
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
-use idrag_model::{Decoder, DecoderConfig, Latents, LipschitzPenalty, values};
+use idrag_model::{Decoder, DecoderConfig, Latents, LipschitzPenalty, NetLayer, SineNet, values};
 use rayon::prelude::*;
 
-/// Rows per parallel chunk; fixed, so that sums do not depend on the thread count.
-const CHUNK: usize = 256;
+use idrag_model::dense::ROW_CHUNK as CHUNK;
+use idrag_model::dense::{Threads, product};
 
 /// The trainable numbers, layer by layer (the output layer last), and the latent table.
 #[derive(Clone, Debug, PartialEq)]
@@ -104,31 +105,6 @@ impl Parameters {
     }
 }
 
-/// One batch: `samples` rows for each shape of `shapes`, in that order.
-#[derive(Clone, Copy, Debug)]
-pub struct Batch<'a> {
-    pub shapes: &'a [usize],
-    pub samples: usize,
-    /// `[rows, dim]` row-major.
-    pub points: &'a [f32],
-    /// `[rows]`.
-    pub sdf: &'a [f32],
-}
-
-/// The loss of one step, term by term.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct LossTerms {
-    pub l1: f64,
-    pub code_reg: f64,
-    pub lipschitz: f64,
-}
-
-impl LossTerms {
-    pub fn total(&self) -> f64 {
-        self.l1 + self.code_reg + self.lipschitz
-    }
-}
-
 /// Buffers of one step, kept between steps (a run's memory does not grow).
 #[derive(Default)]
 struct Workspace {
@@ -156,11 +132,16 @@ fn softplus(c: f64) -> (f64, f64) {
     (sp, 1.0 / (1.0 + (-c).exp()))
 }
 
-/// A layer's clipped weight and, per column, `q_j` and `r_j`.
-struct Effective {
-    /// `ωŴ`: the clipped weight with the layer's frequency folded in, as the
-    /// forward pass and `ū` use it.
-    w: Vec<f32>,
+/// The effective layers of one step: `ωŴ` and `ωb` (the clipped weight and the bias
+/// with the layer's frequency folded in) in [`SineNet`]'s layout, whose re-injection
+/// rule the passes follow, and each layer's clipping.
+struct Layers {
+    net: SineNet<f32>,
+    clips: Vec<Clip>,
+}
+
+/// A layer's clipping, per column: `q_j` and `r_j`.
+struct Clip {
     q: Vec<f32>,
     r: Vec<f32>,
 }
@@ -174,15 +155,33 @@ impl FusedStep {
         }
     }
 
-    fn effective(&self, params: &Parameters, i: usize, omega: f32) -> Effective {
+    /// Layer `i`'s effective numbers and its clipping.
+    fn effective(&self, params: &Parameters, i: usize) -> (NetLayer<f32>, Clip) {
         let (fan_in, fan_out) = self.sizes[i];
+        let omega = self.omega(i);
         let w = &params.weights[i];
+        let layer = |w: Vec<f32>| {
+            let mut wt = vec![0.0; w.len()];
+            for (k, row) in w.chunks_exact(fan_out).enumerate() {
+                for (j, &v) in row.iter().enumerate() {
+                    wt[j * fan_in + k] = v;
+                }
+            }
+            NetLayer {
+                fan_in,
+                fan_out,
+                w,
+                wt,
+                b: params.biases[i].iter().map(|v| v * omega).collect(),
+                sine: i < self.config.layers,
+            }
+        };
         if self.config.lipschitz == LipschitzPenalty::Off {
-            return Effective {
-                w: w.iter().map(|v| v * omega).collect(),
+            let clip = Clip {
                 q: vec![1.0; fan_out],
                 r: vec![1.0; fan_out],
             };
+            return (layer(w.iter().map(|v| v * omega).collect()), clip);
         }
         let (sp, _) = softplus(params.bounds[i] as f64);
         let mut r = vec![0.0f32; fan_out];
@@ -199,7 +198,7 @@ impl FusedStep {
                 *v = *v * q.min(1.0) * omega;
             }
         }
-        Effective { w: we, q, r }
+        (layer(we), Clip { q, r })
     }
 
     /// [`run`](Self::run) on a burn decoder and latent table, the gradients as
@@ -209,60 +208,121 @@ impl FusedStep {
         decoder: &Decoder,
         latents: &Latents,
         batch: Batch,
-        clamp: f64,
-        code_reg: f64,
+        loss: LossWeights,
         device: &Device,
-    ) -> (LossTerms, GradientsParams, GradientsParams) {
-        let (terms, grads) = self.run(&Parameters::of(decoder, latents), batch, clamp, code_reg);
-        let (gw, gz) = grads.into_gradients(decoder, latents, device);
-        (terms, gw, gz)
+    ) -> BatchGradients {
+        let (terms, grads) = self.run(&Parameters::of(decoder, latents), batch, loss);
+        let (decoder, codes) = grads.into_gradients(decoder, latents, device);
+        BatchGradients {
+            terms,
+            decoder,
+            codes,
+        }
     }
 
-    /// Loss and gradients of one batch (the gradients' layout is `params`').
+    /// Loss and gradients of one batch (the gradients' layout is `params`'): the
+    /// forward pass, the loss with `∂L/∂f`, the backward pass, then the Lipschitz and
+    /// code terms.
     pub fn run(
         &mut self,
         params: &Parameters,
         batch: Batch,
-        clamp: f64,
-        code_reg: f64,
+        loss: LossWeights,
     ) -> (LossTerms, Parameters) {
-        let cfg = &self.config;
-        let (latent, dim) = (cfg.latent, cfg.dim);
         let rows = batch.shapes.len() * batch.samples;
-        assert_eq!(batch.points.len(), rows * dim, "points of the batch");
+        assert_eq!(
+            batch.points.len(),
+            rows * self.config.dim,
+            "points of the batch"
+        );
         assert_eq!(batch.sdf.len(), rows, "distances of the batch");
-        let hidden = cfg.layers;
-        let omega = |i: usize| if i == 0 { cfg.omega0 as f32 } else { 1.0 };
-        // Ŵ and b with ω folded in (ωŴ, ωb): what the forward pass and `ū` use.
-        let eff: Vec<Effective> = (0..=hidden)
-            .map(|i| self.effective(params, i, omega(i)))
-            .collect();
-        let biases: Vec<Vec<f32>> = (0..=hidden)
-            .map(|i| params.biases[i].iter().map(|v| v * omega(i)).collect())
-            .collect();
-        self.ws.resize(rows, &self.sizes);
-        let ws = &mut self.ws;
+        let (layers, input) = self.forward_batch(params, batch);
+        let l1 = self.output_loss(&layers, batch, loss.clamp);
+        let mut grads = self.backward(&layers, params, &input);
+        let lipschitz = self.lipschitz(params, &layers.clips, &mut grads);
+        let code_reg = code_term(
+            &params.codes,
+            batch.shapes,
+            self.config.latent,
+            loss.code_reg,
+            &mut grads.codes,
+        );
+        let terms = LossTerms {
+            l1,
+            code_reg,
+            lipschitz,
+        };
+        (terms, grads)
+    }
+
+    /// The decoder's values `f` at the batch's rows: the forward pass alone (what the
+    /// loss compares with the samples' distances).
+    pub fn predictions(&mut self, params: &Parameters, batch: Batch) -> Vec<f32> {
+        let (layers, _) = self.forward_batch(params, batch);
+        let out = &layers.net.layers[self.config.layers];
+        self.ws.sines[self.config.layers - 1]
+            .chunks_exact(out.fan_in)
+            .map(|h| output(h, out))
+            .collect()
+    }
+
+    /// The effective layers, the batch's input rows, and the forward pass through the
+    /// hidden layers into the workspace.
+    fn forward_batch<'a>(
+        &mut self,
+        params: &'a Parameters,
+        batch: Batch<'a>,
+    ) -> (Layers, InputRows<'a>) {
+        let layers = self.layers(params);
+        self.ws.resize(batch.sdf.len(), &self.sizes);
         let input = InputRows {
             batch,
             codes: &params.codes,
-            latent,
-            dim,
+            latent: self.config.latent,
+            dim: self.config.dim,
         };
+        self.forward(&layers, &input);
+        (layers, input)
+    }
 
-        // Forward through the hidden layers.
-        for i in 0..hidden {
-            let (fan_in, fan_out) = self.sizes[i];
+    /// `ω` of layer `i`: ω₀ on the first, 1 after.
+    fn omega(&self, i: usize) -> f32 {
+        if i == 0 {
+            self.config.omega0 as f32
+        } else {
+            1.0
+        }
+    }
+
+    /// Every layer's effective numbers: what the forward pass and `ū` use.
+    fn layers(&self, params: &Parameters) -> Layers {
+        let (layers, clips) = (0..=self.config.layers)
+            .map(|i| self.effective(params, i))
+            .unzip();
+        let cfg = &self.config;
+        Layers {
+            net: SineNet {
+                layers,
+                dim: cfg.dim,
+                latent: cfg.latent,
+                latent_in: cfg.latent_in,
+            },
+            clips,
+        }
+    }
+
+    /// The hidden layers: `sin a` and `cos a` of each into the workspace.
+    fn forward(&mut self, layers: &Layers, input: &InputRows) {
+        let rows = input.batch.shapes.len() * input.batch.samples;
+        let ws = &mut self.ws;
+        for i in 0..self.config.layers {
+            let fan_out = self.sizes[i].1;
             let pre = &mut ws.front[..rows * fan_out];
-            let offset = if i == 0 {
-                Some(0)
-            } else if cfg.latent_in == Some(i) {
-                Some(fan_in - latent - dim)
-            } else {
-                None
-            };
-            match offset {
-                Some(off) => input.project(&eff[i].w, fan_out, off, &biases[i], pre),
-                None => broadcast_rows(pre, &biases[i]),
+            let l = &layers.net.layers[i];
+            let w = &l.w;
+            match layers.net.input_offset(i) {
+                Some(off) => input.project(w, fan_out, off, &l.b, pre),
+                None => broadcast_rows(pre, &l.b),
             }
             if i > 0 {
                 let prev = self.sizes[i - 1].1;
@@ -272,7 +332,8 @@ impl FusedStep {
                     pre,
                     true,
                     (&ws.sines[i - 1], prev, 1),
-                    (&eff[i].w, fan_out, 1),
+                    (w, fan_out, 1),
+                    Threads::All,
                 );
             }
             let (s, c) = (&mut ws.sines[i], &mut ws.cosines[i]);
@@ -281,58 +342,61 @@ impl FusedStep {
                 .zip(c.par_chunks_mut(CHUNK * fan_out))
                 .for_each(|((a, s), c)| idrag_model::sine::sin_cos_slice(a, s, c));
         }
+    }
 
-        // Output and loss: f = h ŵ + b, ∂L/∂f per row.
+    /// The output `f = h ŵ + b` and the L1 term; `∂L/∂f` per row into the workspace.
+    fn output_loss(&mut self, layers: &Layers, batch: Batch, clamp: f64) -> f64 {
+        let hidden = self.config.layers;
+        let rows = batch.sdf.len();
         let prev = self.sizes[hidden].0;
-        let (w_out, b_out) = (&eff[hidden].w, biases[hidden][0]);
+        let out = &layers.net.layers[hidden];
         let delta = clamp as f32;
         let inv_rows = 1.0 / rows as f32;
-        let l1: f64 = ws.sines[hidden - 1]
+        let ws = &mut self.ws;
+        ws.sines[hidden - 1]
             .par_chunks(CHUNK * prev)
             .zip(ws.df.par_chunks_mut(CHUNK))
             .zip(batch.sdf.par_chunks(CHUNK))
             .map(|((h, df), sdf)| {
                 let mut sum = 0.0f64;
                 for ((h, df), &s) in h.chunks_exact(prev).zip(df.iter_mut()).zip(sdf) {
-                    let f = h.iter().zip(w_out).map(|(h, w)| h * w).sum::<f32>() + b_out;
-                    let (fc, sc) = (f.clamp(-delta, delta), s.clamp(-delta, delta));
-                    let e = fc - sc;
-                    sum += e.abs() as f64;
-                    // The straight-through clamp: a prediction beyond ±δ on the wrong
-                    // side of its target keeps its gradient.
-                    let pass = (-delta..=delta).contains(&f)
-                        || (f > delta && s < delta)
-                        || (f < -delta && s > -delta);
-                    let sign = if e > 0.0 {
-                        1.0
-                    } else if e < 0.0 {
-                        -1.0
-                    } else {
-                        0.0
-                    };
-                    *df = if pass { sign * inv_rows } else { 0.0 };
+                    let f = output(h, out);
+                    let (e, d) = clamped_l1_row(f, s, delta);
+                    sum += e as f64;
+                    *df = d * inv_rows;
                 }
                 sum
             })
             .collect::<Vec<f64>>()
             .iter()
             .sum::<f64>()
-            / rows as f64;
+            / rows as f64
+    }
 
+    /// From `∂L/∂f` down: `∂Ŵ`, `∂b` of every layer and the codes' share of the L1
+    /// term (the clipping and the Lipschitz term come after, in [`Self::lipschitz`]).
+    fn backward(&mut self, layers: &Layers, params: &Parameters, input: &InputRows) -> Parameters {
+        let hidden = self.config.layers;
+        let rows = input.batch.shapes.len() * input.batch.samples;
         let mut grads = Parameters {
             weights: self.sizes.iter().map(|&(i, o)| vec![0.0; i * o]).collect(),
             biases: self.sizes.iter().map(|&(_, o)| vec![0.0; o]).collect(),
             bounds: vec![0.0; hidden + 1],
             codes: vec![0.0; params.codes.len()],
         };
+        let omegas: Vec<f32> = (0..hidden).map(|i| self.omega(i)).collect();
+        let ws = &mut self.ws;
         // Output layer: ∂ŵ = hᵀ ∂f, ∂b = Σ ∂f, then ā of the last hidden layer
         // = ∂f ŵ ⊙ cos a.
+        let prev = self.sizes[hidden].0;
+        let w_out = &layers.net.layers[hidden].w;
         product(
             (prev, 1, rows),
             &mut grads.weights[hidden],
             false,
             (&ws.sines[hidden - 1], 1, prev),
             (&ws.df, 1, 1),
+            Threads::All,
         );
         grads.biases[hidden][0] = ws.df.iter().map(|&v| v as f64).sum::<f64>() as f32;
         ws.front[..rows * prev]
@@ -353,8 +417,8 @@ impl FusedStep {
 
         // Hidden layers, top down; `front` holds this layer's ā.
         for i in (0..hidden).rev() {
-            let (fan_in, fan_out) = self.sizes[i];
-            let om = omega(i);
+            let fan_out = self.sizes[i].1;
+            let om = omegas[i];
             let abar = &ws.front[..rows * fan_out];
             let g = &mut grads.weights[i];
             let prev = if i > 0 { self.sizes[i - 1].1 } else { 0 };
@@ -366,18 +430,19 @@ impl FusedStep {
                     false,
                     (&ws.sines[i - 1], 1, prev),
                     (abar, fan_out, 1),
+                    Threads::All,
                 );
             }
-            let sums = column_sums(abar, fan_out, batch.samples);
+            let sums = column_sums(abar, fan_out, input.batch.samples);
             let bias_grad = &mut grads.biases[i];
             for s in &sums {
                 for (b, v) in bias_grad.iter_mut().zip(s) {
                     *b += v;
                 }
             }
-            if i == 0 || cfg.latent_in == Some(i) {
-                let off = fan_in - latent - dim;
-                input.backward(&eff[i].w, fan_out, off, abar, &sums, g, &mut grads.codes);
+            let l = &layers.net.layers[i];
+            if let Some(off) = layers.net.input_offset(i) {
+                input.backward(&l.w, fan_out, off, abar, &sums, g, &mut grads.codes);
             }
             for v in g.iter_mut() {
                 *v *= om;
@@ -393,7 +458,8 @@ impl FusedStep {
                     ubar,
                     false,
                     (abar, fan_out, 1),
-                    (&eff[i].w, 1, fan_out),
+                    (&l.wt, l.fan_in, 1),
+                    Threads::All,
                 );
                 ubar.par_chunks_mut(CHUNK * prev)
                     .zip(ws.cosines[i - 1].par_chunks(CHUNK * prev))
@@ -405,30 +471,12 @@ impl FusedStep {
                 std::mem::swap(&mut ws.front, &mut ws.back);
             }
         }
-
-        // Through the clipping to W and c; then the Lipschitz and latent terms.
-        let lipschitz = self.lipschitz(params, &eff, &mut grads);
-        let mut reg = 0.0f64;
-        let scale = 2.0 * code_reg / batch.shapes.len() as f64;
-        for &s in batch.shapes {
-            let z = &params.codes[s * latent..(s + 1) * latent];
-            let gz = &mut grads.codes[s * latent..(s + 1) * latent];
-            for (g, &v) in gz.iter_mut().zip(z) {
-                reg += (v as f64) * (v as f64);
-                *g += (scale * v as f64) as f32;
-            }
-        }
-        let terms = LossTerms {
-            l1,
-            code_reg: code_reg * reg / batch.shapes.len() as f64,
-            lipschitz,
-        };
-        (terms, grads)
+        grads
     }
 
     /// Turns `grads.weights` from `∂Ŵ` into `∂W`, fills `grads.bounds`, and returns the
     /// Lipschitz term of the loss.
-    fn lipschitz(&self, params: &Parameters, eff: &[Effective], grads: &mut Parameters) -> f64 {
+    fn lipschitz(&self, params: &Parameters, clips: &[Clip], grads: &mut Parameters) -> f64 {
         let cfg = &self.config;
         let alpha = cfg.lipschitz_alpha;
         let sp: Vec<(f64, f64)> = params.bounds.iter().map(|&c| softplus(c as f64)).collect();
@@ -439,7 +487,7 @@ impl FusedStep {
             LipschitzPenalty::Product => alpha * sp.iter().map(|s| s.0).product::<f64>(),
         };
         for (i, &(fan_in, fan_out)) in self.sizes.iter().enumerate() {
-            let (w, e, g) = (&params.weights[i], &eff[i], &mut grads.weights[i]);
+            let (w, e, g) = (&params.weights[i], &clips[i], &mut grads.weights[i]);
             // t_j = Σ_k ∂Ŵ_kj W_kj
             let mut t = vec![0.0f64; fan_out];
             for (gr, wr) in g
@@ -593,8 +641,14 @@ impl InputRows<'_> {
             false,
             (self.batch.points, 1, dim),
             (abar, n, 1),
+            Threads::All,
         );
     }
+}
+
+/// The output layer's `f = h ŵ + b` for one row `h` of the last hidden layer.
+fn output(h: &[f32], out: &NetLayer<f32>) -> f32 {
+    h.iter().zip(&out.w).map(|(h, w)| h * w).sum::<f32>() + out.b[0]
 }
 
 /// `out[r] = b` for every row.
@@ -619,21 +673,12 @@ fn column_sums(a: &[f32], n: usize, samples: usize) -> Vec<Vec<f32>> {
         .collect()
 }
 
-/// [`idrag_model::dense::product`] on all threads.
-fn product(
-    dims: (usize, usize, usize),
-    dst: &mut [f32],
-    accumulate: bool,
-    lhs: (&[f32], usize, usize),
-    rhs: (&[f32], usize, usize),
-) {
-    idrag_model::dense::product(dims, dst, accumulate, lhs, rhs, true)
-}
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::burn_gradients;
     use burn::module::Param;
+    use idrag_model::conformance::{self, SirenEvaluator, Subject};
     use rand::{Rng, SeedableRng, rngs::StdRng};
 
     fn max_rel(a: &[f32], b: &[f32]) -> f64 {
@@ -691,9 +736,17 @@ mod tests {
             points: &points,
             sdf: &sdf,
         };
-        let (reference, gw, gz) = burn_gradients(&decoder, &latents, batch, 0.1, 1e-2, &device);
+        let loss = LossWeights {
+            clamp: 0.1,
+            code_reg: 1e-2,
+        };
+        let BatchGradients {
+            terms: reference,
+            decoder: gw,
+            codes: gz,
+        } = burn_gradients(&decoder, &latents, batch, loss, &device);
         let mut fused = FusedStep::new(&config);
-        let (terms, grads) = fused.run(&Parameters::of(&decoder, &latents), batch, 0.1, 1e-2);
+        let (terms, grads) = fused.run(&Parameters::of(&decoder, &latents), batch, loss);
         for (a, b, what) in [
             (terms.l1, reference.l1, "l1"),
             (terms.code_reg, reference.code_reg, "code_reg"),
@@ -781,4 +834,40 @@ mod tests {
         );
         agrees_with_burn(base.with_lipschitz(LipschitzPenalty::Off, 0.0), false);
     }
+
+    /// The fused step's forward pass, from the decoder's raw numbers (its own
+    /// clipping and ω), one shape whose rows are the points.
+    struct Forward {
+        step: FusedStep,
+        params: Parameters,
+    }
+
+    impl SirenEvaluator for Forward {
+        const TOLERANCE: f64 = 1e-5;
+        fn new(s: &Subject) -> Self {
+            let code: Vec<f32> = s.code.iter().map(|&v| v as f32).collect();
+            let latents = Latents::from_values(code, 1, s.code.len(), &conformance::device());
+            Forward {
+                step: FusedStep::new(&s.decoder.config),
+                params: Parameters::of(&s.decoder, &latents),
+            }
+        }
+        fn values(&mut self, points: &[Vec<f64>]) -> Vec<f64> {
+            let flat: Vec<f32> = points.iter().flatten().map(|&v| v as f32).collect();
+            let sdf = vec![0.0; points.len()];
+            let batch = Batch {
+                shapes: &[0],
+                samples: points.len(),
+                points: &flat,
+                sdf: &sdf,
+            };
+            self.step
+                .predictions(&self.params, batch)
+                .into_iter()
+                .map(f64::from)
+                .collect()
+        }
+    }
+
+    idrag_model::siren_conformance!(fused_forward, Forward, [values]);
 }

@@ -27,21 +27,22 @@ mod decode;
 mod export;
 mod fused;
 mod log;
+mod loss;
 mod parallel;
 mod reconstruct;
+mod run_dir;
 mod trainer;
 
 pub use config::{Engine, TrainConfig};
 pub use dataset::{Dataset, ShapeSamples, read_samples};
 pub use decode::decode_grid;
 pub use export::{ExportFormat, ExportedDecoder};
-pub use fused::{Batch, FusedStep, LossTerms, Parameters};
+pub use fused::{FusedStep, Parameters};
 pub use log::{EpochRecord, read_log};
-pub use parallel::{LossWeights, batch_gradients};
+pub use loss::{Batch, BatchGradients, LossTerms, LossWeights, clamped_l1};
+pub use parallel::{batch_gradients, burn_gradients};
 pub use reconstruct::{ReconstructConfig, ReconstructSolver, Reconstruction, reconstruct};
-pub use trainer::{
-    TrainEvent, TrainSummary, adam, burn_gradients, clamped_l1, load_for_inference, train,
-};
+pub use trainer::{TrainEvent, TrainSummary, adam, load_for_inference, train};
 
 use std::path::PathBuf;
 

@@ -23,22 +23,12 @@
 //! Flex(Cpu)". Gathering the gradients on the lead device works on every backend, at
 //! one transfer of the decoder's gradients per device and step.
 
-use crate::trainer::{clamped_l1, scalar};
-use crate::{Batch, LossTerms};
+use crate::loss::{Batch, BatchGradients, LossTerms, LossWeights, clamped_l1, scalar};
 use burn::module::{Module, Param, ParamId};
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use idrag_model::{Decoder, Latents};
 use std::ops::Range;
-
-/// The loss settings a batch's gradient needs.
-#[derive(Clone, Copy, Debug)]
-pub struct LossWeights {
-    /// The clamp δ of the L1 term.
-    pub clamp: f64,
-    /// The code regulariser's λ.
-    pub code_reg: f64,
-}
 
 /// The parts of `shapes` shapes over `devices` devices: contiguous, sizes differing by
 /// at most one, the first the largest (a device gets none when there are fewer shapes).
@@ -70,10 +60,10 @@ struct Part<'a> {
     device: Device,
 }
 
+/// A part's loss terms and gradients, its codes' as `[shapes, latent]` row-major.
 struct PartGradients {
     terms: LossTerms,
     decoder: GradientsParams,
-    /// `[shapes, latent]` row-major.
     codes: Vec<f32>,
 }
 
@@ -126,7 +116,7 @@ pub fn batch_gradients(
     batch: Batch,
     loss: LossWeights,
     devices: &[Device],
-) -> (LossTerms, GradientsParams, GradientsParams) {
+) -> BatchGradients {
     let lead = &devices[0];
     let rows = batch.sdf.len();
     let dim = batch.points.len() / rows.max(1);
@@ -204,7 +194,23 @@ pub fn batch_gradients(
         latents.codes.id,
         Tensor::<2>::from_data(TensorData::new(table, [latents.len(), latent]), &inner),
     );
-    (terms, gw, gz)
+    BatchGradients {
+        terms,
+        decoder: gw,
+        codes: gz,
+    }
+}
+
+/// [`batch_gradients`] on one device: burn's autodiff, the reference engine
+/// ([`crate::FusedStep`] computes the same by hand).
+pub fn burn_gradients(
+    decoder: &Decoder,
+    latents: &Latents,
+    batch: Batch,
+    loss: LossWeights,
+    device: &Device,
+) -> BatchGradients {
+    batch_gradients(decoder, latents, batch, loss, std::slice::from_ref(device))
 }
 
 /// Adds a part's gradient of `param` (moved to the lead device) into `sum`.
@@ -268,10 +274,18 @@ mod tests {
         };
         let run =
             |n: usize| batch_gradients(&decoder, &latents, batch, loss, &vec![device.clone(); n]);
-        let (terms, gw, gz) = run(1);
+        let BatchGradients {
+            terms,
+            decoder: gw,
+            codes: gz,
+        } = run(1);
         assert!(terms.l1 > 0.0 && terms.code_reg > 0.0 && terms.lipschitz != 0.0);
         for n in [2, 4] {
-            let (t, w, z) = run(n);
+            let BatchGradients {
+                terms: t,
+                decoder: w,
+                codes: z,
+            } = run(n);
             for (a, b) in [
                 (t.l1, terms.l1),
                 (t.code_reg, terms.code_reg),
@@ -293,27 +307,18 @@ mod tests {
                 }
             };
             for (k, l) in decoder.layers.iter().enumerate() {
+                let weight = &l.weight;
                 close(
-                    grads_of(&w, &l.weight),
-                    grads_of(&gw, &l.weight),
+                    grads_of(&w, weight),
+                    grads_of(&gw, weight),
                     &format!("W{k}"),
                 );
-                close(
-                    grads_of(&w, &l.bias),
-                    grads_of(&gw, &l.bias),
-                    &format!("b{k}"),
-                );
-                close(
-                    grads_of(&w, &l.bound),
-                    grads_of(&gw, &l.bound),
-                    &format!("c{k}"),
-                );
+                for (p, what) in [(&l.bias, "b"), (&l.bound, "c")] {
+                    close(grads_of(&w, p), grads_of(&gw, p), &format!("{what}{k}"));
+                }
             }
-            close(
-                grads_of(&z, &latents.codes),
-                grads_of(&gz, &latents.codes),
-                "codes",
-            );
+            let codes = &latents.codes;
+            close(grads_of(&z, codes), grads_of(&gz, codes), "codes");
         }
         // Shapes outside the batch get no code gradient.
         let codes = grads_of(&gz, &latents.codes);

@@ -172,7 +172,7 @@ fn fit_adam(
         let pred = decoder.forward(z.clone().expand([n, latent]), points);
         let d = cfg.clamp;
         let loss =
-            crate::trainer::clamped_l1(pred, target, d) + z.powi_scalar(2).mean() * cfg.code_reg;
+            crate::loss::clamped_l1(pred, target, d) + z.powi_scalar(2).mean() * cfg.code_reg;
         let value = idrag_model::values(loss.clone())[0] as f64;
         if !value.is_finite() {
             return Err(TrainError::Config(format!(

@@ -1,13 +1,14 @@
-//! The training loop.
+//! The training loop, top to bottom in [`train`]: open the run directory
+//! ([`RunDir`]), start or resume the state ([`TrainState`]), then run epochs
+//! ([`TrainState::run_epoch`]) and write checkpoints ([`TrainState::checkpoint`]).
 
 use crate::log::write_log;
-use crate::parallel::{LossWeights, batch_gradients};
-use crate::{
-    Batch, Dataset, Engine, EpochRecord, FusedStep, LossTerms, TrainConfig, TrainError, io,
-    read_log,
-};
+use crate::loss::{Batch, BatchGradients, LossWeights};
+use crate::parallel::batch_gradients;
+use crate::run_dir::RunDir;
+use crate::{Dataset, Engine, EpochRecord, FusedStep, TrainConfig, TrainError, read_log};
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use idrag_model::{Checkpoint, CheckpointState, Decoder, Latents, ModelError};
 use rand::{SeedableRng, rngs::StdRng, seq::SliceRandom};
@@ -78,231 +79,41 @@ pub fn train(
         ));
     };
     let dataset = Dataset::load(data)?;
-    let config_path = run.join("config.json");
-    let mut config = config.clone();
-    if resume {
-        let saved: TrainConfig =
-            serde_json::from_str(&idrag_files::read_text(&config_path).map_err(io(&config_path))?)
-                .map_err(|e| TrainError::Input {
-                    path: config_path.clone(),
-                    message: e.to_string(),
-                })?;
-        config = TrainConfig {
-            epochs: config.epochs,
-            ..saved
-        };
-    } else if Checkpoint::latest_dir(run).ok().flatten().is_some() {
-        return Err(TrainError::Input {
-            path: run.into(),
-            message:
-                "already holds a checkpoint: resume it (`resume`), or choose another run directory"
-                    .into(),
-        });
-    }
-    config.validate()?;
-    if devices.len() > 1 && config.engine == Engine::Fused {
-        return Err(TrainError::Config(format!(
-            "the fused engine computes on this CPU alone; training on {} devices needs the burn engine",
-            devices.len()
-        )));
-    }
-    if config.decoder.dim != dataset.dim {
-        return Err(TrainError::Input {
-            path: data.join("manifest.json"),
-            message: format!(
-                "is a {}D dataset; the decoder config is {}D",
-                dataset.dim, config.decoder.dim
-            ),
-        });
-    }
-    std::fs::create_dir_all(run).map_err(io(run))?;
-    let _lock = RunLock::take(run)?;
-    if resume {
-        let done = Checkpoint::latest_dir(run)?.map(|(e, _)| e).unwrap_or(0);
-        if config.epochs < done {
-            return Err(TrainError::Input {
-                path: run.into(),
-                message: format!(
-                    "has trained {done} epochs; `epochs` = {} would end before it starts (give at least {done})",
-                    config.epochs
-                ),
-            });
-        }
-    }
-    // The run's own files are written as new files: a link planted at one of them is
-    // replaced, never written through (it could name the user's config).
-    let text = serde_json::to_string_pretty(&config).expect("config serialises");
-    idrag_files::write_new(&config_path, text.as_bytes()).map_err(io(&config_path))?;
-    let manifest_copy =
-        serde_json::to_string_pretty(&dataset.manifest).expect("manifest serialises");
-    let manifest_path = run.join("manifest.json");
-    idrag_files::write_new(&manifest_path, manifest_copy.as_bytes()).map_err(io(&manifest_path))?;
-
-    let names = dataset.names();
-    let n = dataset.len();
-    let dim = dataset.dim;
-    let (mut decoder, mut latents, mut opt_w, mut opt_z, first_epoch, mut log) = if resume {
-        let ck = Checkpoint::load(run, device)?;
-        if ck.state.names != names {
-            return Err(TrainError::Input {
-                path: data.into(),
-                message: format!(
-                    "holds other shapes than the run `{}` was trained on",
-                    run.display()
-                ),
-            });
-        }
-        let load_opt = |name: &str| -> Result<ModuleOptimizer, TrainError> {
-            let p = ck.dir.join(name);
-            adam().load(&p).map_err(|e| {
-                ModelError::File {
-                    path: p,
-                    message: format!("optimiser state: {e}"),
-                }
-                .into()
-            })
-        };
-        let (ow, oz) = (
-            load_opt("optim-weights.bpk")?,
-            load_opt("optim-latents.bpk")?,
-        );
-        let mut log = read_log(&run.join("train_log.csv"))?;
-        log.retain(|r| r.epoch <= ck.state.epoch);
-        (ck.decoder, ck.latents, ow, oz, ck.state.epoch, log)
+    let (run, config) = RunDir::open(run, data, &dataset, config, resume, devices.len())?;
+    let mut state = if resume {
+        TrainState::resume(&run, data, &dataset, device)?
     } else {
-        let decoder = config.decoder.init(device, config.seed);
-        let latents = Latents::new(
-            n,
-            config.decoder.latent,
-            config.latent_sigma,
-            device,
-            config.seed ^ 0xC0DE,
-        );
-        (decoder, latents, adam(), adam(), 0, Vec::new())
+        TrainState::fresh(&config, dataset.len(), device)
     };
-    let mut fused = (config.engine == Engine::Fused).then(|| FusedStep::new(&config.decoder));
-    let steps_per_epoch = n.div_ceil(config.shapes_per_batch);
+    let mut engine = match config.engine {
+        Engine::Fused => GradientEngine::Fused(Box::new(FusedStep::new(&config.decoder)), device),
+        Engine::Burn => GradientEngine::Burn(devices),
+    };
+    let first_epoch = state.epoch;
     on_event(TrainEvent::Start {
         first_epoch,
         epochs: config.epochs,
-        steps_per_epoch,
-        shapes: n,
-        params: decoder.num_params(),
+        steps_per_epoch: dataset.len().div_ceil(config.shapes_per_batch),
+        shapes: dataset.len(),
+        params: state.decoder.num_params(),
     });
     let started = Instant::now();
-    let mut last_dir = Checkpoint::latest_dir(run)?
+    let mut last_dir = Checkpoint::latest_dir(&run.path)?
         .map(|(_, d)| d)
         .unwrap_or_default();
-    // The newest checkpoint on disk: a resumed run starts from one.
-    let mut last_good = (first_epoch > 0).then_some(first_epoch);
-    let delta = config.clamp;
-    let loss = LossWeights {
-        clamp: delta,
-        code_reg: config.code_reg,
-    };
-    for epoch in first_epoch..config.epochs {
-        let t0 = Instant::now();
-        let (lr_w, lr_z) = config.learning_rates(epoch);
-        let mut rng = epoch_rng(config.seed, epoch);
-        let mut order: Vec<usize> = (0..n).collect();
-        order.shuffle(&mut rng);
-        let (mut sum, mut sum_l1, mut sum_reg, mut sum_lip, mut samples) =
-            (0.0, 0.0, 0.0, 0.0, 0usize);
-        for (step, shapes) in order.chunks(config.shapes_per_batch).enumerate() {
-            let (points, sdf) =
-                draw_batch(&dataset, shapes, config.samples_per_shape, dim, &mut rng);
-            let batch = Batch {
-                shapes,
-                samples: config.samples_per_shape,
-                points: &points,
-                sdf: &sdf,
-            };
-            let (terms, gw, gz) = match &mut fused {
-                Some(fused) => {
-                    fused.gradients(&decoder, &latents, batch, delta, config.code_reg, device)
-                }
-                None => batch_gradients(&decoder, &latents, batch, loss, devices),
-            };
-            let value = terms.total();
-            if !value.is_finite() {
-                return Err(TrainError::NonFinite {
-                    epoch,
-                    value,
-                    kept: last_good,
-                });
-            }
-            decoder = opt_w.step(lr_w, decoder, gw);
-            latents = opt_z.step(lr_z, latents, gz);
-            let rows = sdf.len();
-
-            sum += value;
-            sum_l1 += terms.l1;
-            sum_reg += terms.code_reg;
-            sum_lip += terms.lipschitz;
-            samples += rows;
-            on_event(TrainEvent::Step {
-                epoch,
-                step,
-                loss: value,
-                samples_per_second: samples as f64 / t0.elapsed().as_secs_f64(),
-            });
-        }
-        let steps = steps_per_epoch as f64;
-        let seconds = t0.elapsed().as_secs_f64();
-        let record = EpochRecord {
-            epoch: epoch + 1,
-            loss: sum / steps,
-            l1: sum_l1 / steps,
-            code_reg: sum_reg / steps,
-            lipschitz: sum_lip / steps,
-            lr_weights: lr_w,
-            lr_latents: lr_z,
-            seconds,
-            samples_per_second: samples as f64 / seconds,
-            lipschitz_bound: decoder.valid().lipschitz_bound(),
-        };
-        log.push(record.clone());
+    while state.epoch < config.epochs {
+        let record;
+        (state, record) = state.run_epoch(&dataset, &config, &mut engine, on_event)?;
         on_event(TrainEvent::Epoch(record));
-        let done = epoch + 1;
-        if done.is_multiple_of(config.checkpoint_every) || done == config.epochs {
-            // A checkpoint of diverged weights would be "good" only by its finite
-            // (clamped) loss: refuse it, keeping the one before.
-            let largest = largest_parameter(&decoder, &latents);
-            if largest.is_nan() || largest > MAX_PARAMETER {
-                return Err(TrainError::Diverged {
-                    epoch: done,
-                    detail: format!(
-                        "a weight or code reached {largest:e} (trained ones stay below {MAX_PARAMETER:e})"
-                    ),
-                    kept: last_good,
-                });
-            }
-            let state = CheckpointState {
-                epoch: done,
-                names: names.clone(),
-                extra: serde_json::json!({}),
-                ..Default::default()
-            };
-            last_dir = Checkpoint::save(run, &decoder, &latents, &state, &mut |dir| {
-                let save = |o: &ModuleOptimizer, name: &str| {
-                    let p = dir.join(name);
-                    o.save(&p).map_err(|e| ModelError::File {
-                        path: p,
-                        message: e.to_string(),
-                    })
-                };
-                save(&opt_w, "optim-weights.bpk")?;
-                save(&opt_z, "optim-latents.bpk")
-            })?;
-            write_log(&run.join("train_log.csv"), &log)?;
-            last_good = Some(done);
+        if state.epoch.is_multiple_of(config.checkpoint_every) || state.epoch == config.epochs {
+            last_dir = state.checkpoint(&run, &dataset.names())?;
             on_event(TrainEvent::Checkpoint {
-                epoch: done,
+                epoch: state.epoch,
                 dir: last_dir.clone(),
             });
         }
     }
-    let last = log.last().cloned().ok_or_else(|| {
+    let last = state.log.last().cloned().ok_or_else(|| {
         TrainError::Config(format!(
             "nothing to do: the run is already at epoch {first_epoch} of {}",
             config.epochs
@@ -316,6 +127,227 @@ pub fn train(
     })
 }
 
+/// Where a batch's gradients come from (the config's [`Engine`]).
+enum GradientEngine<'a> {
+    /// The hand-written step; its gradients go to the optimisers on this device.
+    Fused(Box<FusedStep>, &'a Device),
+    /// burn's autodiff, the batch's shapes split across these devices.
+    Burn(&'a [Device]),
+}
+
+impl GradientEngine<'_> {
+    fn gradients(
+        &mut self,
+        decoder: &Decoder,
+        latents: &Latents,
+        batch: Batch,
+        loss: LossWeights,
+    ) -> BatchGradients {
+        match self {
+            GradientEngine::Fused(step, device) => {
+                step.gradients(decoder, latents, batch, loss, device)
+            }
+            GradientEngine::Burn(devices) => {
+                batch_gradients(decoder, latents, batch, loss, devices)
+            }
+        }
+    }
+}
+
+/// What a run trains and has trained: the decoder, the latent table, their
+/// optimisers, the epochs done and their log.
+struct TrainState {
+    decoder: Decoder,
+    latents: Latents,
+    opt_weights: ModuleOptimizer,
+    opt_latents: ModuleOptimizer,
+    /// Epochs done.
+    epoch: usize,
+    log: Vec<EpochRecord>,
+    /// The newest checkpoint on disk, if any (a resumed run starts from one).
+    saved: Option<usize>,
+}
+
+impl TrainState {
+    /// A new decoder and latent table, from the config's seed.
+    fn fresh(config: &TrainConfig, shapes: usize, device: &Device) -> TrainState {
+        TrainState {
+            decoder: config.decoder.init(device, config.seed),
+            latents: Latents::new(
+                shapes,
+                config.decoder.latent,
+                config.latent_sigma,
+                device,
+                config.seed ^ 0xC0DE,
+            ),
+            opt_weights: adam(),
+            opt_latents: adam(),
+            epoch: 0,
+            log: Vec::new(),
+            saved: None,
+        }
+    }
+
+    /// The run's newest checkpoint, with its optimiser states and the log up to it.
+    fn resume(
+        run: &RunDir,
+        data: &Path,
+        dataset: &Dataset,
+        device: &Device,
+    ) -> Result<TrainState, TrainError> {
+        let ck = Checkpoint::load(&run.path, device)?;
+        if ck.state.names != dataset.names() {
+            return Err(TrainError::Input {
+                path: data.into(),
+                message: format!(
+                    "holds other shapes than the run `{}` was trained on",
+                    run.path.display()
+                ),
+            });
+        }
+        let load = |name: &str| -> Result<ModuleOptimizer, TrainError> {
+            let p = ck.dir.join(name);
+            adam().load(&p).map_err(|e| {
+                ModelError::File {
+                    path: p,
+                    message: format!("optimiser state: {e}"),
+                }
+                .into()
+            })
+        };
+        let (opt_weights, opt_latents) = (load(OPT_WEIGHTS)?, load(OPT_LATENTS)?);
+        let mut log = read_log(&run.log())?;
+        log.retain(|r| r.epoch <= ck.state.epoch);
+        Ok(TrainState {
+            decoder: ck.decoder,
+            latents: ck.latents,
+            opt_weights,
+            opt_latents,
+            epoch: ck.state.epoch,
+            log,
+            saved: Some(ck.state.epoch),
+        })
+    }
+
+    /// One epoch: the shapes shuffled, then per batch of shapes the samples drawn,
+    /// the gradients taken and both optimisers stepped. The state is taken and given
+    /// back so that the optimisers own the parameters they step (and may update them
+    /// in place).
+    fn run_epoch(
+        mut self,
+        dataset: &Dataset,
+        config: &TrainConfig,
+        engine: &mut GradientEngine,
+        on_event: &mut dyn FnMut(TrainEvent),
+    ) -> Result<(TrainState, EpochRecord), TrainError> {
+        let (epoch, t0) = (self.epoch, Instant::now());
+        let (lr_w, lr_z) = config.learning_rates(epoch);
+        let mut rng = epoch_rng(config.seed, epoch);
+        let mut order: Vec<usize> = (0..dataset.len()).collect();
+        order.shuffle(&mut rng);
+        let loss = LossWeights::of(config);
+        let mut sums = crate::LossTerms::default();
+        let (mut total, mut samples, mut steps) = (0.0, 0usize, 0usize);
+        for (step, shapes) in order.chunks(config.shapes_per_batch).enumerate() {
+            let (points, sdf) = draw_batch(dataset, shapes, config.samples_per_shape, &mut rng);
+            let batch = Batch {
+                shapes,
+                samples: config.samples_per_shape,
+                points: &points,
+                sdf: &sdf,
+            };
+            let g = engine.gradients(&self.decoder, &self.latents, batch, loss);
+            let value = g.terms.total();
+            if !value.is_finite() {
+                return Err(TrainError::NonFinite {
+                    epoch,
+                    value,
+                    kept: self.saved,
+                });
+            }
+            self.decoder = self.opt_weights.step(lr_w, self.decoder, g.decoder);
+            self.latents = self.opt_latents.step(lr_z, self.latents, g.codes);
+            total += value;
+            sums.l1 += g.terms.l1;
+            sums.code_reg += g.terms.code_reg;
+            sums.lipschitz += g.terms.lipschitz;
+            samples += sdf.len();
+            steps += 1;
+            on_event(TrainEvent::Step {
+                epoch,
+                step,
+                loss: value,
+                samples_per_second: samples as f64 / t0.elapsed().as_secs_f64(),
+            });
+        }
+        let steps = steps as f64;
+        let seconds = t0.elapsed().as_secs_f64();
+        let record = EpochRecord {
+            epoch: epoch + 1,
+            loss: total / steps,
+            l1: sums.l1 / steps,
+            code_reg: sums.code_reg / steps,
+            lipschitz: sums.lipschitz / steps,
+            lr_weights: lr_w,
+            lr_latents: lr_z,
+            seconds,
+            samples_per_second: samples as f64 / seconds,
+            lipschitz_bound: self.decoder.valid().lipschitz_bound(),
+        };
+        self.log.push(record.clone());
+        self.epoch += 1;
+        Ok((self, record))
+    }
+
+    /// Writes a checkpoint of the epochs done (weights, codes, optimiser states) and
+    /// the log; refuses diverged weights, keeping the checkpoint before.
+    fn checkpoint(&mut self, run: &RunDir, names: &[String]) -> Result<PathBuf, TrainError> {
+        // A checkpoint of diverged weights would be "good" only by its finite
+        // (clamped) loss.
+        let largest = largest_parameter(&self.decoder, &self.latents);
+        if largest.is_nan() || largest > MAX_PARAMETER {
+            return Err(TrainError::Diverged {
+                epoch: self.epoch,
+                detail: format!(
+                    "a weight or code reached {largest:e} (trained ones stay below {MAX_PARAMETER:e})"
+                ),
+                kept: self.saved,
+            });
+        }
+        let state = CheckpointState {
+            epoch: self.epoch,
+            names: names.to_vec(),
+            extra: serde_json::json!({}),
+            ..Default::default()
+        };
+        let (ow, oz) = (&self.opt_weights, &self.opt_latents);
+        let dir = Checkpoint::save(
+            &run.path,
+            &self.decoder,
+            &self.latents,
+            &state,
+            &mut |dir| {
+                let save = |o: &ModuleOptimizer, name: &str| {
+                    let p = dir.join(name);
+                    o.save(&p).map_err(|e| ModelError::File {
+                        path: p,
+                        message: e.to_string(),
+                    })
+                };
+                save(ow, OPT_WEIGHTS)?;
+                save(oz, OPT_LATENTS)
+            },
+        )?;
+        write_log(&run.log(), &self.log)?;
+        self.saved = Some(self.epoch);
+        Ok(dir)
+    }
+}
+
+/// The optimiser states' files in a checkpoint.
+const OPT_WEIGHTS: &str = "optim-weights.bpk";
+const OPT_LATENTS: &str = "optim-latents.bpk";
+
 /// The largest magnitude a checkpointed weight, bias, bound or code may have. SIREN
 /// weights are O(1) (ω₀ is applied separately) and codes O(σ); 10⁴ is far past any
 /// trained value and far below where a diverging step sends them (10⁹ at a learning
@@ -324,7 +356,7 @@ const MAX_PARAMETER: f64 = 1e4;
 
 /// `max |θ|` over the decoder's parameters and the codes (NaN if any is NaN).
 fn largest_parameter(decoder: &Decoder, latents: &Latents) -> f64 {
-    let max_abs = |t: Tensor<1>| scalar(t.abs().max());
+    let max_abs = |t: Tensor<1>| crate::loss::scalar(t.abs().max());
     let mut m = max_abs(latents.codes.val().flatten(0, 1));
     for l in &decoder.layers {
         for v in [
@@ -342,111 +374,15 @@ fn largest_parameter(decoder: &Decoder, latents: &Latents) -> f64 {
     m
 }
 
-/// A run directory's lock (`RUN/train.lock`, holding the trainer's process id), so
-/// that two trainers never write one run. A lock whose process is gone (killed) is
-/// taken over.
-struct RunLock(PathBuf);
-
-impl RunLock {
-    fn take(run: &Path) -> Result<RunLock, TrainError> {
-        let path = run.join("train.lock");
-        for _ in 0..2 {
-            let created = std::fs::OpenOptions::new()
-                .write(true)
-                .create_new(true)
-                .open(&path);
-            match created {
-                Ok(mut f) => {
-                    use std::io::Write;
-                    write!(f, "{}", std::process::id()).map_err(io(&path))?;
-                    return Ok(RunLock(path));
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let holder = std::fs::read_to_string(&path)
-                        .ok()
-                        .and_then(|t| t.trim().parse::<u32>().ok());
-                    match holder {
-                        Some(pid) if idrag_files::process_alive(pid) => {
-                            return Err(TrainError::Input {
-                                path: run.into(),
-                                message: format!(
-                                    "is being trained by process {pid} (lock file `{}`); wait for it to end, or choose another run directory",
-                                    path.display()
-                                ),
-                            });
-                        }
-                        // Stale (or half-written by a trainer killed at once).
-                        _ => {
-                            let _ = std::fs::remove_file(&path);
-                        }
-                    }
-                }
-                Err(e) => return Err(io(&path)(e)),
-            }
-        }
-        Err(TrainError::Input {
-            path: run.into(),
-            message: "another trainer took its lock file at the same moment".into(),
-        })
-    }
-}
-
-impl Drop for RunLock {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.0);
-    }
-}
-
-/// `mean |clamp(f, ±δ) − clamp(s, ±δ)|` (docs/training.md, "The model"), with a straight-through clamp
-/// of the prediction: the value is exactly the clamped loss, but a prediction beyond
-/// ±δ on the wrong side of its target still gets a gradient. With a plain clamp such
-/// predictions get none, and a 3D decoder that overshoots early (all outside) never
-/// recovers (seen here on the tables: L1 stuck at 0.114).
-pub fn clamped_l1(pred: Tensor<2>, sdf: Tensor<2>, delta: f64) -> Tensor<1> {
-    let p = pred.clone().detach();
-    // Beyond ±δ on the wrong side of the (clamped) target: let the gradient through.
-    let above = p.clone().greater_elem(delta).float() * sdf.clone().lower_elem(delta).float();
-    let below = p.lower_elem(-delta).float() * sdf.clone().greater_elem(-delta).float();
-    let clamped =
-        pred.clone().clamp(-delta, delta) + (pred.clone() - pred.detach()) * (above + below);
-    (clamped - sdf.clamp(-delta, delta)).abs().mean()
-}
-
-pub(crate) fn scalar(t: Tensor<1>) -> f64 {
-    t.into_data()
-        .convert::<f64>()
-        .try_to_vec::<f64>()
-        .ok()
-        .and_then(|v| v.first().copied())
-        .unwrap_or(f64::NAN)
-}
-
-/// The loss terms of a batch and their gradients by burn's autodiff on one device (the
-/// reference engine; [`FusedStep`] computes the same by hand).
-pub fn burn_gradients(
-    decoder: &Decoder,
-    latents: &Latents,
-    batch: Batch,
-    delta: f64,
-    code_reg: f64,
-    device: &Device,
-) -> (LossTerms, GradientsParams, GradientsParams) {
-    let loss = LossWeights {
-        clamp: delta,
-        code_reg,
-    };
-    batch_gradients(decoder, latents, batch, loss, std::slice::from_ref(device))
-}
-
 /// `samples` rows per shape of `shapes`: half from `pos`, half from `neg`, with
 /// replacement (all from one side if the other is empty).
 fn draw_batch(
     dataset: &Dataset,
     shapes: &[usize],
     samples: usize,
-    dim: usize,
     rng: &mut StdRng,
 ) -> (Vec<f32>, Vec<f32>) {
+    let dim = dataset.dim;
     let mut points = Vec::with_capacity(shapes.len() * samples * dim);
     let mut sdf = Vec::with_capacity(shapes.len() * samples);
     for &s in shapes {
@@ -529,6 +465,17 @@ mod tests {
         }
     }
 
+    /// [`train`] with no one told of its progress.
+    fn quietly(
+        data: &Path,
+        run: &Path,
+        config: &TrainConfig,
+        resume: bool,
+        devices: &[Device],
+    ) -> Result<TrainSummary, TrainError> {
+        train(data, run, config, resume, devices, &mut |_| {})
+    }
+
     fn tmp(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("idrag-train-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
@@ -546,45 +493,11 @@ mod tests {
                 ..tiny(epochs)
             };
             let (full, part) = (tmp("full"), tmp("part"));
-            let a = train(
-                &data,
-                &full,
-                &cfg(4),
-                false,
-                std::slice::from_ref(&device),
-                &mut |_| {},
-            )
-            .unwrap();
-            train(
-                &data,
-                &part,
-                &cfg(2),
-                false,
-                std::slice::from_ref(&device),
-                &mut |_| {},
-            )
-            .unwrap();
+            let a = quietly(&data, &full, &cfg(4), false, &[device.clone()]).unwrap();
+            quietly(&data, &part, &cfg(2), false, &[device.clone()]).unwrap();
             // A fresh start on a run that has a checkpoint is refused.
-            assert!(
-                train(
-                    &data,
-                    &part,
-                    &cfg(4),
-                    false,
-                    std::slice::from_ref(&device),
-                    &mut |_| {}
-                )
-                .is_err()
-            );
-            let b = train(
-                &data,
-                &part,
-                &cfg(4),
-                true,
-                std::slice::from_ref(&device),
-                &mut |_| {},
-            )
-            .unwrap();
+            assert!(quietly(&data, &part, &cfg(4), false, &[device.clone()]).is_err());
+            let b = quietly(&data, &part, &cfg(4), true, &[device.clone()]).unwrap();
             assert_eq!(a.last.loss, b.last.loss, "{engine:?}");
             let (ca, cb) = (
                 Checkpoint::load(&full, &device).unwrap(),
@@ -615,10 +528,10 @@ mod tests {
             ..tiny(epochs)
         };
         let (a, b, c) = (tmp("dp-one"), tmp("dp-two"), tmp("dp-mixed"));
-        train(&data, &a, &cfg(4), false, &one, &mut |_| {}).unwrap();
-        train(&data, &b, &cfg(4), false, &two, &mut |_| {}).unwrap();
-        train(&data, &c, &cfg(2), false, &two, &mut |_| {}).unwrap();
-        train(&data, &c, &cfg(4), true, &one, &mut |_| {}).unwrap();
+        quietly(&data, &a, &cfg(4), false, &one).unwrap();
+        quietly(&data, &b, &cfg(4), false, &two).unwrap();
+        quietly(&data, &c, &cfg(2), false, &two).unwrap();
+        quietly(&data, &c, &cfg(4), true, &one).unwrap();
         let log_a = read_log(&a.join("train_log.csv")).unwrap();
         for run in [&b, &c] {
             let log = read_log(&run.join("train_log.csv")).unwrap();
@@ -654,7 +567,7 @@ mod tests {
             engine: Engine::Fused,
             ..cfg(1)
         };
-        let e = train(&data, &tmp("dp-fused"), &fused, false, &two, &mut |_| {}).unwrap_err();
+        let e = quietly(&data, &tmp("dp-fused"), &fused, false, &two).unwrap_err();
         assert!(e.to_string().contains("burn engine"), "{e}");
         for d in [a, b, c, data] {
             let _ = std::fs::remove_dir_all(d);
@@ -676,15 +589,7 @@ mod tests {
                 checkpoint_every: 10,
                 ..tiny(10)
             };
-            train(
-                &data,
-                &run,
-                &cfg,
-                false,
-                std::slice::from_ref(&device),
-                &mut |_| {},
-            )
-            .unwrap();
+            quietly(&data, &run, &cfg, false, &[device.clone()]).unwrap();
             logs.push(read_log(&run.join("train_log.csv")).unwrap());
             let _ = std::fs::remove_dir_all(&run);
         }
@@ -716,15 +621,7 @@ mod tests {
             lr_half_every: 1000,
             ..tiny(60)
         };
-        train(
-            &data,
-            &run,
-            &cfg,
-            false,
-            &[Device::flex().autodiff()],
-            &mut |_| {},
-        )
-        .unwrap();
+        quietly(&data, &run, &cfg, false, &[Device::flex().autodiff()]).unwrap();
         let log = read_log(&run.join("train_log.csv")).unwrap();
         assert!(
             log[59].l1 < 0.5 * log[0].l1,
@@ -742,15 +639,7 @@ mod tests {
         circles(&data);
         let run = tmp("nan");
         let device = Device::flex().autodiff();
-        train(
-            &data,
-            &run,
-            &tiny(2),
-            false,
-            std::slice::from_ref(&device),
-            &mut |_| {},
-        )
-        .unwrap();
+        quietly(&data, &run, &tiny(2), false, &[device.clone()]).unwrap();
         // An absurd learning rate drives the Lipschitz bounds to softplus(c) = 0: log 0 = −∞.
         let wild = TrainConfig {
             epochs: 40,
@@ -765,15 +654,7 @@ mod tests {
             .unwrap(),
         )
         .unwrap();
-        let e = train(
-            &data,
-            &run,
-            &wild,
-            true,
-            std::slice::from_ref(&device),
-            &mut |_| {},
-        )
-        .unwrap_err();
+        let e = quietly(&data, &run, &wild, true, &[device.clone()]).unwrap_err();
         assert!(
             matches!(
                 e,
@@ -786,7 +667,7 @@ mod tests {
         assert!(ck.state.epoch >= 2);
         // Diverging before the first checkpoint: nothing to resume, and it says so.
         let fresh = tmp("nan-fresh");
-        let e = train(
+        let e = quietly(
             &data,
             &fresh,
             &TrainConfig {
@@ -795,8 +676,7 @@ mod tests {
                 ..wild.clone()
             },
             false,
-            std::slice::from_ref(&device),
-            &mut |_| {},
+            &[device.clone()],
         )
         .unwrap_err();
         assert!(e.to_string().contains("checkpoint was written yet"), "{e}");
@@ -810,16 +690,9 @@ mod tests {
         let device = Device::flex().autodiff();
         let empty = tmp("empty");
         std::fs::create_dir_all(&empty).unwrap();
-        let e = train(
-            &empty,
-            &tmp("x"),
-            &tiny(1),
-            false,
-            std::slice::from_ref(&device),
-            &mut |_| {},
-        )
-        .unwrap_err()
-        .to_string();
+        let e = quietly(&empty, &tmp("x"), &tiny(1), false, &[device.clone()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("manifest"), "{e}");
         let data = tmp("data3");
         circles(&data);
@@ -827,31 +700,17 @@ mod tests {
             decoder: DecoderConfig::new(3),
             ..tiny(1)
         };
-        let e = train(
-            &data,
-            &tmp("y"),
-            &three,
-            false,
-            std::slice::from_ref(&device),
-            &mut |_| {},
-        )
-        .unwrap_err()
-        .to_string();
+        let e = quietly(&data, &tmp("y"), &three, false, &[device.clone()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("2D dataset"), "{e}");
         let zero = TrainConfig {
             decoder: DecoderConfig::new(2).with_layers(0),
             ..tiny(1)
         };
-        let e = train(
-            &data,
-            &tmp("z"),
-            &zero,
-            false,
-            std::slice::from_ref(&device),
-            &mut |_| {},
-        )
-        .unwrap_err()
-        .to_string();
+        let e = quietly(&data, &tmp("z"), &zero, false, &[device.clone()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("layers"), "{e}");
         // An npz without `neg`.
         write_npz(
@@ -859,39 +718,11 @@ mod tests {
             &[("pos", &Array::new(vec![1, 3], vec![0.0, 0.0, 0.1]))],
         )
         .unwrap();
-        let e = train(
-            &data,
-            &tmp("w"),
-            &tiny(1),
-            false,
-            std::slice::from_ref(&device),
-            &mut |_| {},
-        )
-        .unwrap_err()
-        .to_string();
+        let e = quietly(&data, &tmp("w"), &tiny(1), false, &[device.clone()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("neg") && e.contains("circle1.npz"), "{e}");
         let _ = std::fs::remove_dir_all(&data);
         let _ = std::fs::remove_dir_all(&empty);
-    }
-}
-
-#[cfg(test)]
-mod loss_tests {
-    use super::clamped_l1;
-    use burn::tensor::{Device, Tensor, TensorData};
-
-    #[test]
-    fn the_clamped_loss_has_its_value_and_a_gradient_on_the_wrong_side() {
-        let device = Device::flex().autodiff();
-        // f = 0.5 beyond δ, target −0.05: loss |0.1 − (−0.05)| = 0.15, and f must be pushed down.
-        let f = Tensor::<2>::from_data(TensorData::new(vec![0.5f32, 0.3], [2, 1]), &device)
-            .require_grad();
-        let s = Tensor::<2>::from_data(TensorData::new(vec![-0.05f32, 0.4], [2, 1]), &device);
-        let loss = clamped_l1(f.clone(), s, 0.1);
-        let v = idrag_model::values(loss.clone())[0];
-        assert!((v - 0.075).abs() < 1e-6, "{v}");
-        let g = idrag_model::values(f.grad(&loss.backward()).unwrap());
-        assert!(g[0] > 0.0, "{g:?}");
-        assert_eq!(g[1], 0.0);
     }
 }

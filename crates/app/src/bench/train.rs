@@ -71,20 +71,19 @@ pub fn train_bench(a: &TrainBenchOptions) -> Result<TrainBench> {
     let mut fused = FusedStep::new(&cfg);
     let mut times = Vec::new();
     let mut loss = f64::NAN;
+    // The default run's clamp δ = 0.1 and code regulariser λ = 1e-4.
+    let weights = idrag_train::LossWeights::of(&idrag_train::TrainConfig::new(3));
     for _ in 0..a.steps + 1 {
         let t = Instant::now();
-        let (terms, gw, gz) = match a.engine {
-            Engine::Fused => fused.gradients(&decoder, &latents, batch, 0.1, 1e-4, &device),
+        let g = match a.engine {
+            Engine::Fused => fused.gradients(&decoder, &latents, batch, weights, &device),
             Engine::Burn => {
-                let loss = idrag_train::LossWeights {
-                    clamp: 0.1,
-                    code_reg: 1e-4,
-                };
-                idrag_train::batch_gradients(&decoder, &latents, batch, loss, &a.devices)
+                idrag_train::batch_gradients(&decoder, &latents, batch, weights, &a.devices)
             }
         };
-        decoder = ow.step(5e-4, decoder, gw);
-        latents = oz.step(1e-3, latents, gz);
+        decoder = ow.step(5e-4, decoder, g.decoder);
+        latents = oz.step(1e-3, latents, g.codes);
+        let terms = g.terms;
         let _ = idrag_model::values(decoder.layers[0].bias.val());
         times.push(t.elapsed().as_secs_f64() * 1e3);
         loss = terms.total();
