@@ -31,6 +31,12 @@ fn strs(v: &[String]) -> Vec<&str> {
     v.iter().map(String::as_str).collect()
 }
 
+/// `idrag train --data DATA --out OUT --config CONFIG`.
+fn train_args<'a>(data: &'a Path, out: &'a Path, config: &'a str) -> [&'a str; 7] {
+    let (data, out) = (s(data), s(out));
+    ["train", "--data", data, "--out", out, "--config", config]
+}
+
 fn write(dir: &Path, name: &str, text: &str) -> String {
     std::fs::create_dir_all(dir).unwrap();
     let p = dir.join(name);
@@ -173,18 +179,7 @@ fn sizes_beyond_the_limits_are_refused_before_anything_is_allocated() {
         ),
     ] {
         let c = write(&d, "config.json", cfg);
-        refused(
-            &[
-                "train",
-                "--data",
-                s(&data),
-                "--out",
-                s(&d.join("run")),
-                "--config",
-                &c,
-            ],
-            says,
-        );
+        refused(&train_args(&data, &d.join("run"), &c), says);
     }
     let fake = d.join("fake-run");
     write(
@@ -217,15 +212,7 @@ fn sizes_beyond_the_limits_are_refused_before_anything_is_allocated() {
         "config.json",
         r#"{"epochs": 1, "decoder": {"hidden": 16, "layers": 2}}"#,
     );
-    let o2 = ok(&[
-        "train",
-        "--data",
-        s(&data),
-        "--out",
-        s(&d.join("nodim")),
-        "--config",
-        &c,
-    ]);
+    let o2 = ok(&train_args(&data, &d.join("nodim"), &c));
     assert!(o2.contains("trained 1 epoch in"), "{o2}");
     let saved = json(&std::fs::read_to_string(d.join("nodim/config.json")).unwrap());
     assert_eq!(saved["decoder"]["dim"], 2);
@@ -546,15 +533,7 @@ fn corrupt_or_escaping_checkpoints_and_datasets_are_named() {
         r#"{"epochs": 2, "decoder": {"hidden": 16, "layers": 2}}"#,
     );
     let run_dir = d.join("run");
-    ok(&[
-        "train",
-        "--data",
-        s(&data),
-        "--out",
-        s(&run_dir),
-        "--config",
-        &cfg,
-    ]);
+    ok(&train_args(&data, &run_dir, &cfg));
     let probe = [
         "probe",
         "--model",
@@ -591,18 +570,7 @@ fn corrupt_or_escaping_checkpoints_and_datasets_are_named() {
     // Manifests: entries outside the directory, twice, or with wrong counts.
     let manifest = std::fs::read_to_string(data.join("manifest.json")).unwrap();
     let train = |says: &str| {
-        refused(
-            &[
-                "train",
-                "--data",
-                s(&data),
-                "--out",
-                s(&d.join("run2")),
-                "--config",
-                &cfg,
-            ],
-            says,
-        );
+        refused(&train_args(&data, &d.join("run2"), &cfg), says);
     };
     let mut m: serde_json::Value = json(&manifest);
     m["shapes"][1]["file"] = "../other/x.npz".into();
@@ -622,18 +590,7 @@ fn corrupt_or_escaping_checkpoints_and_datasets_are_named() {
     let npz = data.join("glyph_0001.npz");
     let whole = std::fs::read(&npz).unwrap();
     std::fs::write(&npz, &whole[..whole.len() / 2]).unwrap();
-    let err = refused(
-        &[
-            "train",
-            "--data",
-            s(&data),
-            "--out",
-            s(&d.join("run3")),
-            "--config",
-            &cfg,
-        ],
-        "corrupt",
-    );
+    let err = refused(&train_args(&data, &d.join("run3"), &cfg), "corrupt");
     assert!(err.contains("glyph_0001.npz"), "{err}");
     let o = gen_glyphs(&data, 2, 2000);
     assert!(o.contains("(1 new"), "{o}");
@@ -800,15 +757,7 @@ fn eval_scores_a_dataset_drawn_from_a_model_file() {
         r#"{"epochs": 30, "decoder": {"hidden": 32, "layers": 2}, "checkpoint_every": 30}"#,
     );
     let run_dir = d.join("run");
-    ok(&[
-        "train",
-        "--data",
-        s(&data),
-        "--out",
-        s(&run_dir),
-        "--config",
-        &cfg,
-    ]);
+    ok(&train_args(&data, &run_dir, &cfg));
     let v = json(&ok(&[
         "eval",
         "--checkpoint",
@@ -1067,15 +1016,7 @@ fn inputs_are_never_written_through_links_locks_or_half_bundles() {
         r#"{"epochs": 400, "decoder": {"hidden": 16, "layers": 2}}"#,
     );
     let first = Command::new(env!("CARGO_BIN_EXE_idrag"))
-        .args([
-            "train",
-            "--data",
-            s(&data),
-            "--out",
-            s(&d.join("rc")),
-            "--config",
-            &long,
-        ])
+        .args(train_args(&data, &d.join("rc"), &long))
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
@@ -1085,15 +1026,7 @@ fn inputs_are_never_written_through_links_locks_or_half_bundles() {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     refused(
-        &[
-            "train",
-            "--data",
-            s(&data),
-            "--out",
-            s(&d.join("rc")),
-            "--config",
-            &cfg,
-        ],
+        &train_args(&data, &d.join("rc"), &cfg),
         "is being trained by process",
     );
     let mut first = first;
@@ -1292,18 +1225,7 @@ fn training_and_edits_refuse_what_can_only_go_wrong() {
     gen_glyphs(&data, 2, 1000);
     let train = |cfg: &str, says: &str| {
         let c = write(&d, "c.json", cfg);
-        refused(
-            &[
-                "train",
-                "--data",
-                s(&data),
-                "--out",
-                s(&d.join("run")),
-                "--config",
-                &c,
-            ],
-            says,
-        )
+        refused(&train_args(&data, &d.join("run"), &c), says)
     };
     train(r#"{"code_reg": -1}"#, "code_reg = -1 is outside");
     train(

@@ -4,7 +4,7 @@
 
 use crate::tensor::{TensorBatch, constant};
 use burn_backend::{Backend, Shape, tensor::FloatTensor};
-use idrag_model::PlainMlp;
+use idrag_model::{PlainMlp, SineNet};
 use idrag_shape::Model;
 
 /// A parametric field `f(θ, x)`: negative inside, the shape is `f = 0` (docs/method.md, "Fields").
@@ -169,9 +169,9 @@ pub struct NeuralField {
     pub code: Vec<f64>,
     /// The training codes' spread, when the decoder came with them (a checkpoint).
     pub spread: Option<CodeSpread>,
-    /// The weights as `[fan_in, fan_out]` rows for tensors (burn's layout), the
-    /// first layer split into its latent and point parts.
-    layers_t: Vec<(Vec<f64>, usize, usize)>,
+    /// The effective layers in [`SineNet`]'s layout (`W` as `[fan_in, fan_out]` rows,
+    /// burn's), which the tensor paths read.
+    net: SineNet<f64>,
 }
 
 impl NeuralField {
@@ -193,21 +193,16 @@ impl NeuralField {
         let ones = constant::<B>(&vec![1.0; n], [n, 1], &xs[0]);
         (n, z, B::float_cat(cols, 1), ones)
     }
-    pub(crate) fn layers_t(&self) -> &[(Vec<f64>, usize, usize)] {
-        &self.layers_t
+    pub(crate) fn net(&self) -> &SineNet<f64> {
+        &self.net
     }
 
     pub fn new(mlp: PlainMlp, code: Vec<f64>) -> NeuralField {
-        let layers_t = mlp
-            .layers
-            .iter()
-            .map(|l| (l.transposed(), l.fan_in, l.fan_out))
-            .collect();
         NeuralField {
+            net: SineNet::from_plain(&mlp),
             mlp,
             code,
             spread: None,
-            layers_t,
         }
     }
 }
@@ -231,11 +226,9 @@ impl Field for NeuralField {
         let (n, z, x, ones) = self.inputs::<B>(theta, xs);
         let (lat, dim) = (self.mlp.latent, self.mlp.dim);
         let u = || B::float_cat(vec![B::float_matmul(ones.clone(), z.clone()), x.clone()], 1);
-        let last = self.mlp.layers.len() - 1;
         let mut h = x.clone();
-        for (i, (l, (wt, fan_in, fan_out))) in
-            self.mlp.layers.iter().zip(&self.layers_t).enumerate()
-        {
+        for (i, l) in self.net.layers.iter().enumerate() {
+            let (wt, fan_in, fan_out) = (&l.w, &l.fan_in, &l.fan_out);
             let b = constant::<B>(&l.b, [1, *fan_out], &xs[0]);
             let a = if i == 0 {
                 let wz = constant::<B>(&wt[..lat * fan_out], [lat, *fan_out], &xs[0]);
@@ -255,7 +248,6 @@ impl Field for NeuralField {
                 B::float_add(B::float_matmul(h, w), b)
             };
             h = if l.sine { B::float_sin(a) } else { a };
-            let _ = last;
         }
         B::float_reshape(h, Shape::new([n]))
     }

@@ -124,9 +124,8 @@ impl NeuralField {
             }
         };
         let mut h: Option<Blocks<B>> = None;
-        for (i, (l, (wt, fan_in, fan_out))) in
-            self.mlp.layers.iter().zip(self.layers_t()).enumerate()
-        {
+        for (i, l) in self.net().layers.iter().enumerate() {
+            let (wt, fan_in, fan_out) = (&l.w, &l.fan_in, &l.fan_out);
             let b = constant::<B>(&l.b, [1, *fan_out], like);
             let a = if i == 0 {
                 // a = x W_x + z W_z + b; ∂a/∂x_c is row c of W_x for every point.
