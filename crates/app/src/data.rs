@@ -163,24 +163,15 @@ pub fn check_resume(
     Ok(())
 }
 
-/// What a training run reads, writes and runs on.
-pub struct TrainRun<'a> {
-    /// The dataset directory.
-    pub data: &'a Path,
-    /// The run directory (config, checkpoints, `train_log.csv`, `loss.png`).
-    pub run: &'a Path,
-    pub config: &'a TrainConfig,
-    /// Continue the run in `run` from its last checkpoint.
-    pub resume: bool,
-    pub devices: &'a [burn::tensor::Device],
-}
+pub use idrag_train::TrainRun;
 
-/// Trains ([`idrag_train::train`]) and draws `RUN/loss.png` from the run's log at
+/// Trains ([`idrag_train::train`]) and draws `RUN/loss.png` (beside the run's
+/// checkpoints) from the run's log at
 /// each checkpoint. A plot that cannot be written does not stop the training: its
 /// error is returned once the run has ended, with the checkpoints kept.
 pub fn train(r: &TrainRun<'_>, on_event: &mut dyn FnMut(TrainEvent)) -> Result<TrainSummary> {
     let mut plot_error = None;
-    let summary = idrag_train::train(r.data, r.run, r.config, r.resume, r.devices, &mut |ev| {
+    let summary = idrag_train::train(r, &mut |ev| {
         if matches!(ev, TrainEvent::Checkpoint { .. }) && plot_error.is_none() {
             plot_error = plot_loss(r.run).err();
         }

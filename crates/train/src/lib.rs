@@ -14,10 +14,16 @@
 //! ([`batch_gradients`]; module `parallel` gives the algebra of the split).
 //!
 //! ```no_run
-//! use idrag_train::{TrainConfig, train};
+//! use idrag_train::{TrainConfig, TrainRun, train};
 //! let config = TrainConfig { epochs: 10, ..TrainConfig::new(2) };
-//! let summary = train("data/glyphs".as_ref(), "runs/glyphs".as_ref(), &config, false,
-//!                     &[burn::tensor::Device::flex().autodiff()], &mut |_| {}).unwrap();
+//! let run = TrainRun {
+//!     data: "data/glyphs".as_ref(),
+//!     run: "runs/glyphs".as_ref(),
+//!     config: &config,
+//!     resume: false,
+//!     devices: &[burn::tensor::Device::flex().autodiff()],
+//! };
+//! let summary = train(&run, &mut |_| {}).unwrap();
 //! println!("final loss {}", summary.last.loss);
 //! ```
 
@@ -42,7 +48,7 @@ pub use log::{EpochRecord, read_log};
 pub use loss::{Batch, BatchGradients, LossTerms, LossWeights, clamped_l1};
 pub use parallel::{batch_gradients, burn_gradients};
 pub use reconstruct::{ReconstructConfig, ReconstructSolver, Reconstruction, reconstruct};
-pub use trainer::{TrainEvent, TrainSummary, adam, load_for_inference, train};
+pub use trainer::{TrainEvent, TrainRun, TrainSummary, adam, load_for_inference, train};
 
 use std::path::PathBuf;
 

@@ -58,21 +58,36 @@ pub fn adam() -> ModuleOptimizer {
     AdamConfig::new().with_epsilon(1e-8).init()
 }
 
-/// Trains a decoder on `data` into `run` (see the crate docs for the loop).
-///
-/// With `resume`, continues from `run`'s newest checkpoint, with the config saved
-/// there (only `epochs` may change); the result is the same as an uninterrupted run.
-/// `devices` are autodiff devices: the first holds the decoder and the latents, and
-/// with more than one the burn engine splits each batch's shapes across them
-/// ([`batch_gradients`]); the checkpoint is the same whatever their number.
+/// What a training run reads, writes and runs on.
+#[derive(Clone, Copy)]
+pub struct TrainRun<'a> {
+    /// The dataset directory.
+    pub data: &'a Path,
+    /// The run directory (config, manifest, checkpoints, `train_log.csv`).
+    pub run: &'a Path,
+    pub config: &'a TrainConfig,
+    /// Continue from the run's newest checkpoint, with the config saved there (only
+    /// `epochs` may change); the result is the same as an uninterrupted run.
+    pub resume: bool,
+    /// Autodiff devices: the first holds the decoder and the latents, and with more
+    /// than one the burn engine splits each batch's shapes across them
+    /// ([`batch_gradients`]); the checkpoint is the same whatever their number.
+    pub devices: &'a [Device],
+}
+
+/// Trains a decoder on `r.data` into `r.run` (see the crate docs for the loop),
+/// telling `on_event` of each step, epoch and checkpoint.
 pub fn train(
-    data: &Path,
-    run: &Path,
-    config: &TrainConfig,
-    resume: bool,
-    devices: &[Device],
+    r: &TrainRun<'_>,
     on_event: &mut dyn FnMut(TrainEvent),
 ) -> Result<TrainSummary, TrainError> {
+    let TrainRun {
+        data,
+        run,
+        config,
+        resume,
+        devices,
+    } = *r;
     let Some(device) = devices.first() else {
         return Err(TrainError::Config(
             "training needs at least one device".into(),
@@ -473,7 +488,14 @@ mod tests {
         resume: bool,
         devices: &[Device],
     ) -> Result<TrainSummary, TrainError> {
-        train(data, run, config, resume, devices, &mut |_| {})
+        let r = TrainRun {
+            data,
+            run,
+            config,
+            resume,
+            devices,
+        };
+        train(&r, &mut |_| {})
     }
 
     fn tmp(name: &str) -> PathBuf {
