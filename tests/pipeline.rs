@@ -1896,6 +1896,8 @@ mod fig10;
 mod fuzz;
 #[path = "pipeline/hostile.rs"]
 mod hostile;
+#[path = "pipeline/python.rs"]
+mod python;
 #[path = "pipeline/topology.rs"]
 mod topology;
 

@@ -12,6 +12,8 @@ use idrag_mesh::Mesh;
 use rand::{SeedableRng, rngs::StdRng};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Settings shared by the generators.
 #[derive(Clone, Debug)]
@@ -27,6 +29,17 @@ pub struct GenerateOptions {
     pub shard: crate::Shard,
     /// Add the shapes to a dataset of another family in `out` (else refused).
     pub add: bool,
+    /// Read before each shape: once set, the run saves the manifest of the shapes
+    /// made so far and returns; a rerun resumes it.
+    pub stop: Option<Arc<AtomicBool>>,
+}
+
+impl GenerateOptions {
+    fn stopped(&self) -> bool {
+        self.stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed))
+    }
 }
 
 impl Default for GenerateOptions {
@@ -39,6 +52,7 @@ impl Default for GenerateOptions {
             command: String::new(),
             shard: crate::Shard::WHOLE,
             add: false,
+            stop: None,
         }
     }
 }
@@ -201,6 +215,9 @@ pub fn generate_family(
     let part = opts.shard.range(count);
     let (first, todo) = (part.start, part.len());
     for i in part {
+        if opts.stopped() {
+            break;
+        }
         let name = format!("{}_{i:04}", model.name);
         if complete(&manifest, &opts.out, &name) {
             progress(i + 1 - first, todo, &name, true);
@@ -275,6 +292,9 @@ pub fn generate_fonts(
     let part = opts.shard.range(files.len());
     let (first, todo) = (part.start, part.len());
     for (i, (file, outline)) in files.iter().zip(&outlines).enumerate() {
+        if opts.stopped() {
+            break;
+        }
         if !part.contains(&i) {
             continue;
         }
@@ -354,6 +374,9 @@ pub fn generate_meshes(
     let mut manifest = prepare(opts, 3, files.len(), "mesh")?;
     let (first, todo) = (part.start, part.len());
     for (k, (file, (mesh, t))) in files[part].iter().zip(meshes).enumerate() {
+        if opts.stopped() {
+            break;
+        }
         let i = first + k;
         let name = format!("mesh_{}", stem(file));
         if complete(&manifest, &opts.out, &name) {

@@ -124,18 +124,9 @@ pub fn spec_text(path: &Path) -> Result<(String, String)> {
     Ok((text, format!("edit file `{}`", path.display())))
 }
 
-/// Runs an edit; `progress` gets (iteration, of, E).
-pub fn run_edit(
-    model: &Editable,
-    spec: &EditSpec,
-    method: Method,
-    progress: &mut dyn FnMut(usize, usize, f64),
-) -> Result<EditResult> {
-    let options = SolveOptions {
-        method,
-        progress: Some(progress),
-        cancel: None,
-    };
+/// Runs an edit: `options` carry the method, who is told of each iteration
+/// (iteration, of, E) and the flag that stops it.
+pub fn run_edit(model: &Editable, spec: &EditSpec, options: SolveOptions) -> Result<EditResult> {
     Ok(with_field!(model, f => idrag_drag::solve(f, spec, options))?)
 }
 
@@ -320,12 +311,16 @@ pub fn compare_into(
     o: BundleOptions,
     progress: &mut dyn FnMut(&str, usize, usize, f64),
 ) -> Result<Comparison> {
-    let baseline = run_edit(model, spec, Method::Baseline, &mut |i, n, e| {
-        progress("baseline", i, n, e)
-    })?;
-    let ours = run_edit(model, spec, Method::Full, &mut |i, n, e| {
-        progress("ours", i, n, e)
-    })?;
+    let mut run = |method, name| {
+        let options = SolveOptions {
+            method,
+            progress: Some(&mut |i, n, e| progress(name, i, n, e)),
+            cancel: None,
+        };
+        run_edit(model, spec, options)
+    };
+    let baseline = run(Method::Baseline, "baseline")?;
+    let ours = run(Method::Full, "ours")?;
     let (_, base_after) = write_edit(model, &baseline, &out.join("baseline"), o)?;
     let (before, ours_after) = write_edit(model, &ours, &out.join("ours"), o)?;
     // Each caption says what ran: the terms, the optimiser and its iterations.

@@ -146,11 +146,7 @@ pub fn check_resume(
     if file.is_none() && overrides.seed.is_none() && overrides.engine.is_none() {
         return Ok(());
     }
-    let path = run.join("config.json");
-    let text = idrag_files::read_text(&path)
-        .with_context(|| format!("resume: cannot read `{}`", path.display()))?;
-    let saved: TrainConfig =
-        serde_json::from_str(&text).with_context(|| format!("resume: `{}`", path.display()))?;
+    let saved = saved_config(run)?;
     let differ = saved.differences(config);
     if !differ.is_empty() {
         return refuse!(
@@ -161,6 +157,82 @@ pub fn check_resume(
         );
     }
     Ok(())
+}
+
+/// What a front end asks a training run for: the dataset, the run directory, a config
+/// file, overrides, the devices and whether to resume.
+#[derive(Clone, Debug)]
+pub struct TrainRequest {
+    pub data: PathBuf,
+    pub run: PathBuf,
+    pub config: Option<PathBuf>,
+    pub overrides: TrainOverrides,
+    /// The devices, in order (the first holds the model).
+    pub devices: Vec<DeviceSpec>,
+    pub resume: bool,
+}
+
+/// A request checked and resolved: the config the run uses, its devices brought up,
+/// and a note for the user when the engine was changed to suit the devices.
+pub struct TrainPlan {
+    pub config: TrainConfig,
+    pub devices: Vec<burn::tensor::Device>,
+    pub note: Option<String>,
+}
+
+impl TrainPlan {
+    /// The run of `request` by this plan; `stop` is read after every epoch
+    /// ([`TrainRun::stop`]).
+    pub fn run<'a>(
+        &'a self,
+        request: &'a TrainRequest,
+        stop: Option<&'a std::sync::atomic::AtomicBool>,
+    ) -> TrainRun<'a> {
+        TrainRun {
+            data: &request.data,
+            run: &request.run,
+            config: &self.config,
+            resume: request.resume,
+            devices: &self.devices,
+            stop,
+        }
+    }
+}
+
+impl TrainRequest {
+    /// The config ([`train_config_on`]; a resumed run keeps the engine of its
+    /// `config.json`, which the trainer reads, and is refused settings that differ
+    /// from its own, [`check_resume`]) and the devices.
+    pub fn plan(&self) -> Result<TrainPlan> {
+        let file = self.config.as_deref();
+        let (config, note) = if self.resume {
+            let mut config = train_config(&self.data, file, &self.overrides)?;
+            // Resumed with nothing that says otherwise, a run trains to its own end.
+            if file.is_none() && self.overrides.epochs.is_none() {
+                config.epochs = saved_config(&self.run)?.epochs;
+            }
+            (config, None)
+        } else {
+            train_config_on(&self.data, file, &self.overrides, &self.devices)?
+        };
+        let devices = open_devices(&self.devices)?;
+        if self.resume {
+            check_resume(&self.run, file, &self.overrides, &config)?;
+        }
+        Ok(TrainPlan {
+            config,
+            devices,
+            note,
+        })
+    }
+}
+
+/// The config a run directory was trained with (its `config.json`).
+fn saved_config(run: &Path) -> Result<TrainConfig> {
+    let path = run.join("config.json");
+    let text = idrag_files::read_text(&path)
+        .with_context(|| format!("resume: cannot read `{}`", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("resume: `{}`", path.display()))
 }
 
 pub use idrag_train::TrainRun;

@@ -55,6 +55,11 @@ pub fn probe(opened: &Opened, points: &[String], path: ProbePath) -> Result<Prob
             );
         }
     }
+    probe_points(opened, &parsed, path)
+}
+
+/// [`probe`] at points given as numbers, each of the model's dimension and finite.
+pub fn probe_points(opened: &Opened, parsed: &[Vec<f64>], path: ProbePath) -> Result<ProbeReport> {
     let fast = path == ProbePath::Fast;
     let report = match opened {
         Opened::Editable(e) => {
@@ -67,7 +72,7 @@ pub fn probe(opened: &Opened, points: &[String], path: ProbePath) -> Result<Prob
             ProbeReport {
                 field: e.describe(),
                 path: if fast { "fast" } else { "reference" },
-                points: with_field!(e, f => idrag_field::probe_by(f, &f.theta0(), &parsed, fast)),
+                points: with_field!(e, f => idrag_field::probe_by(f, &f.theta0(), parsed, fast)),
             }
         }
         Opened::Mesh(m) => {
@@ -78,7 +83,7 @@ pub fn probe(opened: &Opened, points: &[String], path: ProbePath) -> Result<Prob
             ProbeReport {
                 field: format!("mesh `{}` (signed distance)", m.path.display()),
                 path: "finite_differences",
-                points: idrag_field::probe_by_differences(3, &sd, &parsed, 1e-3),
+                points: idrag_field::probe_by_differences(3, &sd, parsed, 1e-3),
             }
         }
     };

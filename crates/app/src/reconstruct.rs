@@ -8,7 +8,7 @@ use crate::{Context, Result};
 use burn::tensor::Device;
 use idrag_model::ShapeDecoder;
 use idrag_train::ReconstructConfig;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// The autodiff device latent fits run on, brought up: `spec`, refused when no fit
 /// would use it (there is nothing to fit, or Levenberg–Marquardt fits on the CPU
@@ -96,7 +96,42 @@ pub fn reconstruct_dataset(
     Ok(done)
 }
 
-/// Fits and writes; `device` is an autodiff device, `progress` gets (iteration, loss).
+/// A latent code fitted to one shape's samples, before anything is written.
+pub struct Fit {
+    pub latent: Vec<f32>,
+    /// The last iteration's loss.
+    pub loss: f64,
+    pub iterations: usize,
+    pub seconds: f64,
+    /// The checkpoint whose decoder was fitted, on the fit's device.
+    pub checkpoint: idrag_model::Checkpoint,
+}
+
+/// Fits a code to `samples` (`.npz` with `pos` and `neg`) with the decoder of
+/// `checkpoint` frozen; `device` is an autodiff device, `progress` gets
+/// (iteration, loss).
+pub fn fit(
+    checkpoint: &Path,
+    samples: &Path,
+    config: &ReconstructConfig,
+    device: &Device,
+    progress: &mut dyn FnMut(usize, f64),
+) -> Result<Fit> {
+    let run = crate::shipped::locate(checkpoint)?;
+    let ck = idrag_model::Checkpoint::load(&run, device).context("loading the checkpoint")?;
+    let samples = idrag_train::read_samples(samples, ck.config.dim)?;
+    let rec = idrag_train::reconstruct(&ck.decoder, &samples, config, device, progress)?;
+    Ok(Fit {
+        loss: rec.losses.last().copied().unwrap_or(f64::NAN),
+        latent: rec.latent,
+        iterations: rec.iterations,
+        seconds: rec.seconds,
+        checkpoint: ck,
+    })
+}
+
+/// Fits ([`fit`]) and writes; `device` is an autodiff device, `progress` gets
+/// (iteration, loss).
 pub fn reconstruct(
     o: &ReconstructOptions,
     device: &Device,
@@ -104,33 +139,28 @@ pub fn reconstruct(
 ) -> Result<Reconstruction> {
     let outputs = ["latent.json", "shape.png", "shape.obj"].map(|n| o.out.join(n));
     refuse_overwriting(&outputs, std::slice::from_ref(&o.samples))?;
-    let run = crate::shipped::locate(&o.checkpoint)?;
-    let ck = idrag_model::Checkpoint::load(&run, device).context("loading the checkpoint")?;
-    let dim = ck.config.dim;
-    let samples = idrag_train::read_samples(&o.samples, dim)?;
-    let rec = idrag_train::reconstruct(&ck.decoder, &samples, &o.config, device, progress)?;
+    let fit = fit(&o.checkpoint, &o.samples, &o.config, device, progress)?;
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create `{}`", o.out.display()))?;
-    let loss = rec.losses.last().copied().unwrap_or(f64::NAN);
     let latent_file = o.out.join("latent.json");
     save_json(
         &serde_json::json!({
-            "latent": rec.latent, "loss": loss, "samples": o.samples, "config": o.config,
-            "seconds": rec.seconds,
+            "latent": fit.latent, "loss": fit.loss, "samples": o.samples, "config": o.config,
+            "seconds": fit.seconds,
         }),
         &latent_file,
     )?;
     // The fast value path reads the weights it is given, whichever device holds them.
-    let field = ShapeDecoder::of(&ck.decoder, &rec.latent);
+    let field = ShapeDecoder::of(&fit.checkpoint.decoder, &fit.latent);
     save_png(&picture(&field, 512), &o.out.join("shape.png"))?;
-    if dim == 3 {
+    if fit.checkpoint.config.dim == 3 {
         surface(&field, 128)?.save_obj(&o.out.join("shape.obj"))?;
     }
     Ok(Reconstruction {
-        iterations: rec.iterations,
-        seconds: rec.seconds,
-        latent: rec.latent,
-        loss,
+        iterations: fit.iterations,
+        seconds: fit.seconds,
+        loss: fit.loss,
+        latent: fit.latent,
         latent_file,
     })
 }

@@ -201,8 +201,7 @@ fn open_checkpoint(source: &ModelSource, run: &Path) -> Result<Editable> {
             "is for procedural models; a checkpoint is opened at a shape or a latent code";
         return Err(crate::AppError::input(input, message));
     }
-    let ck = idrag_model::Checkpoint::load(run, &Device::flex())
-        .with_context(|| format!("model `{}`", run.display()))?;
+    let ck = load_checkpoint(run)?;
     let code: Vec<f32> = match (source.shape, &source.latent) {
         (Some(_), Some(_)) => return refuse!("latent", "is given with a shape; give one of them"),
         (Some(i), None) => ck.code(i)?,
@@ -217,6 +216,42 @@ fn open_checkpoint(source: &ModelSource, run: &Path) -> Result<Editable> {
             );
         }
     };
+    neural(&ck, run, &code)
+}
+
+/// A checkpoint (built-in name, shipped or any run directory) at a latent code given
+/// as numbers: `latent` must have the checkpoint's latent size and be finite.
+pub fn open_at_latent(model: &str, latent: &[f32]) -> Result<Editable> {
+    let run = crate::shipped::locate(Path::new(model))?;
+    if !run.as_path().is_dir() {
+        return refuse!(
+            "latent",
+            "is for checkpoints; `{model}` is not a checkpoint directory"
+        );
+    }
+    let ck = load_checkpoint(run.as_path())?;
+    if latent.len() != ck.config.latent {
+        return refuse!(
+            "latent",
+            "has {} numbers; the checkpoint `{model}` has codes of {}",
+            latent.len(),
+            ck.config.latent
+        );
+    }
+    if let Some(i) = latent.iter().position(|v| !v.is_finite()) {
+        return refuse!("latent", "holds a NaN or infinite number at {i}");
+    }
+    neural(&ck, run.as_path(), latent)
+}
+
+fn load_checkpoint(run: &Path) -> Result<idrag_model::Checkpoint> {
+    idrag_model::Checkpoint::load(run, &Device::flex())
+        .with_context(|| format!("model `{}`", run.display()))
+}
+
+/// The decoder of `ck` at `code`, with the spread of its training codes (the latent
+/// prior's scale).
+fn neural(ck: &idrag_model::Checkpoint, run: &Path, code: &[f32]) -> Result<Editable> {
     let plain = ck.decoder.to_plain();
     let net = Arc::new(idrag_model::DecoderNet::from_plain(&plain));
     let mut field = NeuralField::new(plain, code.iter().map(|&v| v as f64).collect());

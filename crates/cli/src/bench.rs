@@ -21,6 +21,9 @@ pub enum BenchCommand {
     Train(BenchTrain),
     /// Time per point of value, gradient, Hessian and curvatures on both derivative paths.
     Derivatives(BenchDerivatives),
+    /// The value path's time on a batch of points (what meshing, rendering and the
+    /// Python package's `Model.values` run).
+    Values(BenchValues),
     /// Drags with ground truth on procedural models: feature errors, Chamfer, time.
     Drag(BenchDrag),
     /// Drags with ground truth on a decoder trained on tables or vases: Chamfer to the
@@ -108,6 +111,21 @@ pub enum LatentScaleArg {
 pub enum PriorCentreArg {
     Start,
     Mean,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchValues {
+    #[command(flatten)]
+    pub model: crate::fields::FieldArgs,
+    /// Points per call, uniform in [-1, 1]^dim.
+    #[arg(long, default_value_t = 100_000)]
+    pub points: usize,
+    #[arg(long, default_value_t = 7)]
+    pub repeats: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]
@@ -256,6 +274,15 @@ pub fn bench(c: BenchCommand) -> Result<()> {
                 repeats: a.repeats,
             };
             (a.json, serde_json::to_value(bench::derivatives_bench(&o)?)?)
+        }
+        BenchCommand::Values(a) => {
+            let o = bench::ValuesBenchOptions {
+                source: a.model.source(),
+                points: a.points,
+                repeats: a.repeats,
+                seed: a.seed,
+            };
+            (a.json, serde_json::to_value(bench::values_bench(&o)?)?)
         }
         BenchCommand::Drag(a) => return drag(a),
         BenchCommand::NeuralDrag(a) => return neural_drag(a),

@@ -10,7 +10,7 @@ use idrag_app::bundle::{
     self, BundleOptions, edit_outputs, read_spec, refuse_overwriting, summary,
 };
 use idrag_app::demo::DemoOptions;
-use idrag_drag::Method;
+use idrag_drag::{Method, SolveOptions};
 use idrag_limits::{GRID_RESOLUTION, IMAGE_SIZE};
 use std::path::PathBuf;
 
@@ -128,10 +128,12 @@ pub fn edit(a: EditArgs) -> Result<()> {
     let spec = read_spec(&a.input.spec, &mut model)?;
     let name = if a.baseline { "baseline" } else { "editing" };
     let mut progress = edit_progress();
-    let method = Method::baseline_if(a.baseline);
-    let r = bundle::run_edit(&model, &spec, method, &mut |i, n, e| {
-        progress(name, i, n, e)
-    })?;
+    let options = SolveOptions {
+        method: Method::baseline_if(a.baseline),
+        progress: Some(&mut |i, n, e| progress(name, i, n, e)),
+        cancel: None,
+    };
+    let r = bundle::run_edit(&model, &spec, options)?;
     let opts = BundleOptions {
         size: a.size,
         mesh_resolution: a.resolution,

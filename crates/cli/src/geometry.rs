@@ -17,6 +17,7 @@ fn options(o: &GenOutput) -> GenerateOptions {
         command: recipe(std::env::args().skip(1)),
         shard: o.shard,
         add: o.add,
+        stop: None,
     }
 }
 

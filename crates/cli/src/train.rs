@@ -3,7 +3,7 @@
 use crate::commands::{ReconstructArgs, TrainArgs};
 use crate::progress::{Bars, bar};
 use anyhow::Result;
-use idrag_app::data::TrainOverrides;
+use idrag_app::data::{TrainOverrides, TrainRequest};
 use idrag_app::reconstruct::{DatasetReconstructOptions, ReconstructOptions};
 use idrag_train::{ReconstructConfig, TrainEvent};
 
@@ -13,35 +13,25 @@ pub fn train(a: TrainArgs) -> Result<()> {
     } else {
         a.devices
     };
-    let overrides = TrainOverrides {
-        epochs: a.epochs,
-        seed: a.seed,
-        engine: a.engine.map(Into::into),
+    let request = TrainRequest {
+        data: a.data,
+        run: a.out,
+        config: a.config,
+        overrides: TrainOverrides {
+            epochs: a.epochs,
+            seed: a.seed,
+            engine: a.engine.map(Into::into),
+        },
+        devices: specs,
+        resume: a.resume,
     };
-    // A resumed run keeps the engine of its config.json (the trainer reads it).
-    let (config, note) = if a.resume {
-        let config = idrag_app::data::train_config(&a.data, a.config.as_deref(), &overrides)?;
-        (config, None)
-    } else {
-        idrag_app::data::train_config_on(&a.data, a.config.as_deref(), &overrides, &specs)?
-    };
-    let devices = idrag_app::data::open_devices(&specs)?;
-    if let Some(note) = note {
+    let plan = request.plan()?;
+    if let Some(note) = &plan.note {
         eprintln!("{note}");
     }
-    if a.resume {
-        idrag_app::data::check_resume(&a.out, a.config.as_deref(), &overrides, &config)?;
-    }
-    let pb = bar(config.epochs as u64, "training");
+    let pb = bar(plan.config.epochs as u64, "training");
     let (mut steps, mut first) = (1, 0);
-    let run = idrag_app::data::TrainRun {
-        data: &a.data,
-        run: &a.out,
-        config: &config,
-        resume: a.resume,
-        devices: &devices,
-    };
-    let summary = idrag_app::data::train(&run, &mut |ev| match ev {
+    let summary = idrag_app::data::train(&plan.run(&request, None), &mut |ev| match ev {
         TrainEvent::Start {
             first_epoch,
             epochs,

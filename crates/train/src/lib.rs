@@ -22,6 +22,7 @@
 //!     config: &config,
 //!     resume: false,
 //!     devices: &[burn::tensor::Device::flex().autodiff()],
+//!     stop: None,
 //! };
 //! let summary = train(&run, &mut |_| {}).unwrap();
 //! println!("final loss {}", summary.last.loss);

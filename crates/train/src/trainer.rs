@@ -13,6 +13,7 @@ use burn::tensor::{Device, Tensor};
 use idrag_model::{Checkpoint, CheckpointState, Decoder, Latents, ModelError};
 use rand::{SeedableRng, rngs::StdRng, seq::SliceRandom};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// What the loop reports as it goes (for progress bars).
@@ -45,6 +46,9 @@ pub struct TrainSummary {
     pub epochs: usize,
     pub seconds: f64,
     pub checkpoint: PathBuf,
+    /// The run ended early at [`TrainRun::stop`]'s request; [`TrainSummary::epochs`]
+    /// is where it stopped (a checkpoint is there, so `resume` continues it).
+    pub stopped: bool,
 }
 
 /// An RNG per epoch, so a resumed run draws the same batches as an uninterrupted one.
@@ -73,6 +77,10 @@ pub struct TrainRun<'a> {
     /// than one the burn engine splits each batch's shapes across them
     /// ([`batch_gradients`]); the checkpoint is the same whatever their number.
     pub devices: &'a [Device],
+    /// Read after every epoch: once set, the run writes a checkpoint of the epoch just
+    /// finished and returns ([`TrainSummary::stopped`]). Stopping at an epoch's end
+    /// keeps the run exact: resumed, it gives what an uninterrupted run gives.
+    pub stop: Option<&'a AtomicBool>,
 }
 
 /// Trains a decoder on `r.data` into `r.run` (see the crate docs for the loop),
@@ -87,6 +95,7 @@ pub fn train(
         config,
         resume,
         devices,
+        stop,
     } = *r;
     let Some(device) = devices.first() else {
         return Err(TrainError::Config(
@@ -116,11 +125,16 @@ pub fn train(
     let mut last_dir = Checkpoint::latest_dir(&run.path)?
         .map(|(_, d)| d)
         .unwrap_or_default();
-    while state.epoch < config.epochs {
+    let mut stopped = false;
+    while state.epoch < config.epochs && !stopped {
         let record;
         (state, record) = state.run_epoch(&dataset, &config, &mut engine, on_event)?;
         on_event(TrainEvent::Epoch(record));
-        if state.epoch.is_multiple_of(config.checkpoint_every) || state.epoch == config.epochs {
+        stopped = stop.is_some_and(|s| s.load(Ordering::Relaxed));
+        if stopped
+            || state.epoch.is_multiple_of(config.checkpoint_every)
+            || state.epoch == config.epochs
+        {
             last_dir = state.checkpoint(&run, &dataset.names())?;
             on_event(TrainEvent::Checkpoint {
                 epoch: state.epoch,
@@ -136,9 +150,10 @@ pub fn train(
     })?;
     Ok(TrainSummary {
         last,
-        epochs: config.epochs,
+        epochs: state.epoch,
         seconds: started.elapsed().as_secs_f64(),
         checkpoint: last_dir,
+        stopped,
     })
 }
 
@@ -494,6 +509,7 @@ mod tests {
             config,
             resume,
             devices,
+            stop: None,
         };
         train(&r, &mut |_| {})
     }
@@ -533,6 +549,49 @@ mod tests {
             }
         }
         let _ = std::fs::remove_dir_all(data);
+    }
+
+    /// A stop asked for mid-run ends the run at the end of that epoch with a checkpoint
+    /// there, and the run resumed ends where an uninterrupted one does.
+    #[test]
+    fn a_stopped_run_checkpoints_its_epoch_and_resumes_exactly() {
+        let data = tmp("data-stop");
+        circles(&data);
+        let device = Device::flex().autodiff();
+        let (full, part) = (tmp("full-stop"), tmp("part-stop"));
+        let cfg = TrainConfig {
+            checkpoint_every: 10,
+            ..tiny(4)
+        };
+        let a = quietly(&data, &full, &cfg, false, &[device.clone()]).unwrap();
+        let stop = AtomicBool::new(false);
+        let r = TrainRun {
+            data: &data,
+            run: &part,
+            config: &cfg,
+            resume: false,
+            devices: &[device.clone()],
+            stop: Some(&stop),
+        };
+        let stopped = train(&r, &mut |ev| {
+            if let TrainEvent::Step { epoch: 1, .. } = ev {
+                stop.store(true, Ordering::Relaxed);
+            }
+        })
+        .unwrap();
+        assert!(stopped.stopped);
+        assert_eq!(stopped.epochs, 2, "the epoch in progress is finished");
+        assert_eq!(Checkpoint::latest_dir(&part).unwrap().unwrap().0, 2);
+        let b = quietly(&data, &part, &cfg, true, &[device.clone()]).unwrap();
+        assert!(!b.stopped);
+        assert_eq!(a.last.loss, b.last.loss);
+        assert_eq!(
+            Checkpoint::load(&full, &device).unwrap().decoder.to_plain(),
+            Checkpoint::load(&part, &device).unwrap().decoder.to_plain()
+        );
+        for d in [full, part, data] {
+            let _ = std::fs::remove_dir_all(d);
+        }
     }
 
     /// A run on two devices trains as a run on one (the split only reorders sums), and

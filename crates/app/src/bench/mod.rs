@@ -7,6 +7,7 @@ mod mesh;
 pub mod neural;
 mod reference;
 mod train;
+mod values;
 
 pub use mesh::{MeshBench, MeshBenchOptions, MeshRun, mesh_bench};
 pub use reference::{
@@ -17,6 +18,7 @@ pub use train::{
     DerivativesBench, DerivativesBenchOptions, TrainBench, TrainBenchOptions, TrainSize,
     derivatives_bench, train_bench,
 };
+pub use values::{ValuesBench, ValuesBenchOptions, values_bench};
 
 /// The median (the upper one of an even count; NaN when empty).
 pub fn median(v: &mut [f64]) -> f64 {

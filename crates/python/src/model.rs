@@ -1,0 +1,487 @@
+//! `idrag.open` and the `Model` it returns: a procedural model, a mesh or a
+//! checkpoint at a code, opened as `idrag --model … [--shape | --latent | --param]`
+//! opens it, with its values and derivatives at points, its mesh, its picture and
+//! its edits.
+
+use crate::errors::{OrRaise, choice};
+use crate::points::Input;
+use crate::watch::Watch;
+use idrag_app::probe::{ProbePath, ProbeReport};
+use idrag_app::view::{RenderOptions, Renderer};
+use idrag_app::{Editable, ModelSource, Opened, bundle};
+use idrag_drag::{Method, SolveOptions};
+use idrag_mesh::{MeshOptions, MeshProgress, ZeroSet};
+use numpy::prelude::*;
+use numpy::{PyArray1, PyArray2, PyArray3};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyString};
+use std::path::{Path, PathBuf};
+
+/// An opened model: procedural (parameters θ), neural (a checkpoint's decoder at a
+/// latent code θ) or a mesh (a signed distance, no θ).
+#[pyclass(module = "idrag", frozen)]
+pub struct Model {
+    opened: Opened,
+    title: String,
+}
+
+/// Opens a model, as the command line's `--model` with `--shape`, `--latent` and
+/// `--param`/`--params` opens it.
+///
+/// model: a built-in model name (`idrag.models()`), a model JSON file, a mesh
+///     (.obj), or a checkpoint directory (`checkpoints/tables`; the shipped names
+///     work from any directory).
+/// shape: a checkpoint's training shape.
+/// latent: a checkpoint's latent code: a file (`{"latent": [...]}`, e.g. an edit's
+///     result.json) or the numbers themselves.
+/// params: a procedural model's parameters: a dict of overrides
+///     (`{"radius": 0.3}`) or a result.json of an earlier edit.
+///
+/// Raises ValueError for a bad input, OSError for a file that cannot be read.
+#[pyfunction]
+#[pyo3(signature = (model, shape=None, latent=None, params=None))]
+pub fn open(
+    py: Python<'_>,
+    model: PathBuf,
+    shape: Option<usize>,
+    latent: Option<&Bound<'_, PyAny>>,
+    params: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Model> {
+    let name = path_text(&model, "model")?;
+    let mut source = ModelSource {
+        model: name.clone(),
+        shape,
+        ..Default::default()
+    };
+    match params {
+        None => {}
+        Some(p) if p.is_instance_of::<PyDict>() => {
+            for (k, v) in p.cast::<PyDict>()?.iter() {
+                let value: f64 = v.extract().map_err(|_| {
+                    PyTypeError::new_err(format!("params[{k}] must be a number, not {v}"))
+                })?;
+                source.params.push(format!("{k}={value}"));
+            }
+        }
+        Some(p) => source.params_file = Some(p.extract::<PathBuf>()?),
+    }
+    let code = match latent {
+        None => None,
+        Some(l) if l.is_instance_of::<PyString>() || l.hasattr("__fspath__")? => {
+            source.latent = Some(l.extract::<PathBuf>()?);
+            None
+        }
+        Some(l) => {
+            if shape.is_some() {
+                return Err(PyValueError::new_err(
+                    "latent is given with a shape; give one of them",
+                ));
+            }
+            let v: Vec<f32> = l.extract().map_err(|_| {
+                PyTypeError::new_err("latent must be a file or a sequence of numbers")
+            })?;
+            Some(v)
+        }
+    };
+    let title = source.title();
+    let opened = py
+        .detach(|| match &code {
+            Some(c) => idrag_app::open_at_latent(&name, c).map(Opened::Editable),
+            None => idrag_app::open(&source),
+        })
+        .or_raise()?;
+    Ok(Model { opened, title })
+}
+
+/// The built-in procedural models: name, dimension, description and parameters
+/// (default, min, max, meaning), as `idrag models --json` prints them.
+#[pyfunction]
+pub fn models(py: Python<'_>) -> PyResult<Py<PyAny>> {
+    let all = idrag_app::source::builtin_models(None).or_raise()?;
+    let v: Vec<serde_json::Value> = all.iter().map(idrag_app::source::model_json).collect();
+    to_python(py, &serde_json::Value::Array(v))
+}
+
+/// The shipped example edits (the paper's figures and more) as `idrag examples
+/// --json` lists them: name, figure, model (with shape or params), what it shows.
+/// `Model.edit` takes a name as its spec.
+#[pyfunction]
+pub fn examples(py: Python<'_>) -> PyResult<Py<PyAny>> {
+    let all = idrag_app::examples::EXAMPLES
+        .iter()
+        .map(|e| e.to_json())
+        .collect();
+    to_python(py, &serde_json::Value::Array(all))
+}
+
+#[pymethods]
+impl Model {
+    /// 2 or 3.
+    #[getter]
+    fn dim(&self) -> usize {
+        self.opened.dim()
+    }
+
+    /// The parameters an edit moves (a procedural model's θ, a decoder's latent
+    /// code), as float64; empty for a mesh.
+    #[getter]
+    fn theta<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let theta = match &self.opened {
+            Opened::Editable(e) => e.theta(),
+            Opened::Mesh(_) => Vec::new(),
+        };
+        theta.into_pyarray(py)
+    }
+
+    /// f at `points`, an (N, dim) float array: (N,) float32, on the fast value path
+    /// meshing and rendering use.
+    fn values<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let input = Input::of(points, self.dim(), "points")?;
+        let out = PyArray1::<f32>::zeros(py, input.len(), false);
+        {
+            let mut write = out.readwrite();
+            let values = write.as_slice_mut().expect("a new array is contiguous");
+            let sdf = self.opened.sdf();
+            let rows = input.rows();
+            py.detach(|| sdf.eval_batch(&rows, values));
+        }
+        Ok(out)
+    }
+
+    /// ∇ₓf at `points`, an (N, dim) float array: (N, dim) float32 (the value
+    /// path's gradients: analytic for decoders and procedural models, central
+    /// differences for meshes).
+    fn gradients<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let dim = self.dim();
+        let input = Input::of(points, dim, "points")?;
+        let n = input.len();
+        let sdf = self.opened.sdf();
+        let rows = input.rows();
+        let gradients = py.detach(|| {
+            let mut values = vec![0.0; n];
+            let mut g = vec![[0.0f32; 3]; n];
+            sdf.gradient_batch(&rows, &mut values, &mut g);
+            g.iter()
+                .flat_map(|r| r[..dim].to_vec())
+                .collect::<Vec<f32>>()
+        });
+        PyArray1::from_vec(py, gradients).reshape([n, dim])
+    }
+
+    /// The principal curvatures at `points` (3D: (N, 2) with κ₁ ≥ κ₂; 2D: (N, 1)),
+    /// float64, convex positive, as `idrag probe` gives them (`path`: "reference",
+    /// burn's autodiff; "fast", a decoder's forward-mode jets).
+    #[pyo3(signature = (points, path="reference"))]
+    fn curvatures<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+        path: &str,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let report = self.probe_report(py, points, path)?;
+        let k = self.dim() - 1;
+        let flat: Vec<f64> = report
+            .points
+            .iter()
+            .flat_map(|p| p.curvatures.clone())
+            .collect();
+        PyArray1::from_vec(py, flat).reshape([report.points.len(), k])
+    }
+
+    /// Everything `idrag probe --json` reports at `points`, as arrays: `value` (N,),
+    /// `gradient` (N, dim), `hessian` (N, dim, dim), `normal` (N, dim),
+    /// `curvatures` (N, dim − 1), float64.
+    #[pyo3(signature = (points, path="reference"))]
+    fn probe<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+        path: &str,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let report = self.probe_report(py, points, path)?;
+        let (n, d) = (report.points.len(), self.dim());
+        let out = PyDict::new(py);
+        let p = &report.points;
+        let column = |f: &dyn Fn(&idrag_field::Probe) -> Vec<f64>| -> Vec<f64> {
+            p.iter().flat_map(f).collect()
+        };
+        out.set_item("value", PyArray1::from_vec(py, column(&|q| vec![q.value])))?;
+        out.set_item(
+            "gradient",
+            PyArray1::from_vec(py, column(&|q| q.gradient.clone())).reshape([n, d])?,
+        )?;
+        out.set_item(
+            "hessian",
+            PyArray1::from_vec(py, column(&|q| q.hessian.concat())).reshape([n, d, d])?,
+        )?;
+        out.set_item(
+            "normal",
+            PyArray1::from_vec(py, column(&|q| q.normal.clone())).reshape([n, d])?,
+        )?;
+        out.set_item(
+            "curvatures",
+            PyArray1::from_vec(py, column(&|q| q.curvatures.clone())).reshape([n, d - 1])?,
+        )?;
+        out.set_item("path", report.path)?;
+        Ok(out)
+    }
+
+    /// The zero set by marching cubes (2D: marching squares) on a grid of
+    /// `resolution` cells per side, as `idrag mesh` makes it: `(vertices, faces)`,
+    /// (V, 3) float32 and (F, 3) uint32; in 2D `(points, segments)`, (V, 2) and
+    /// (S, 2). `progress` (optional) is called with a dict per refinement level.
+    #[pyo3(signature = (resolution=128, progress=None))]
+    fn mesh<'py>(
+        &self,
+        py: Python<'py>,
+        resolution: usize,
+        progress: Option<Py<PyAny>>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        idrag_limits::GRID_RESOLUTION
+            .check("resolution", resolution)
+            .or_raise()?;
+        let watch = Watch::new(progress);
+        let sdf = self.opened.sdf();
+        let meshed = py.detach(|| {
+            idrag_mesh::mesh_zero_set(
+                sdf.as_ref(),
+                &MeshOptions::at(resolution),
+                &mut |p: MeshProgress| {
+                    watch.tell("mesh", |d| {
+                        d.set_item("level", p.level)?;
+                        d.set_item("evaluated", p.evaluated)
+                    })
+                },
+            )
+        });
+        let meshed = watch.finish(py, meshed.or_raise())?;
+        Ok(match meshed.zero_set {
+            ZeroSet::Surface(m) => (
+                rows(py, m.vertices.concat(), 3)?,
+                rows(py, m.faces.concat(), 3)?,
+            ),
+            ZeroSet::Contour(c) => (
+                rows(py, c.points.concat(), 2)?,
+                rows(py, c.segments.concat(), 2)?,
+            ),
+        })
+    }
+
+    /// A picture, as `idrag render` draws it: (height, width, 3) uint8. 2D: the
+    /// field with its contour; 3D: the adaptive mesh shaded by ∇f, from a camera
+    /// orbiting `orbit` degrees about the vertical axis at `elevation` degrees.
+    #[pyo3(signature = (size=(512, 512), orbit=35.0, elevation=20.0, distance=3.2))]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        size: (u32, u32),
+        orbit: f32,
+        elevation: f32,
+        distance: f32,
+    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        let (width, height) = size;
+        for (what, v) in [("size width", width), ("size height", height)] {
+            idrag_limits::IMAGE_SIZE
+                .check(what, v as usize)
+                .or_raise()?;
+        }
+        let o = RenderOptions {
+            width,
+            height,
+            camera: idrag_render::Camera {
+                orbit_deg: orbit,
+                elevation_deg: elevation,
+                distance,
+                ..Default::default()
+            },
+            renderer: Renderer::Mesh,
+            resolution: None,
+        };
+        let img = py.detach(|| idrag_app::view::render(&self.opened, &o));
+        PyArray1::from_vec(py, img.into_raw()).reshape([height as usize, width as usize, 3])
+    }
+
+    /// Runs an edit with the full method (level set, orientation, curvature, …):
+    /// `spec` is an edit file's JSON as a dict, an edit file, or a shipped example's
+    /// name (`idrag.examples()`). `progress` (optional) is called with a dict per
+    /// iteration. Ctrl-C stops the solve and raises KeyboardInterrupt.
+    #[pyo3(signature = (spec, progress=None))]
+    fn edit(
+        &self,
+        py: Python<'_>,
+        spec: &Bound<'_, PyAny>,
+        progress: Option<Py<PyAny>>,
+    ) -> PyResult<EditResult> {
+        self.run_edit(py, spec, Method::Full, progress)
+    }
+
+    /// The same edit with the baseline: level-set terms only (libfive's drag).
+    #[pyo3(signature = (spec, progress=None))]
+    fn baseline(
+        &self,
+        py: Python<'_>,
+        spec: &Bound<'_, PyAny>,
+        progress: Option<Py<PyAny>>,
+    ) -> PyResult<EditResult> {
+        self.run_edit(py, spec, Method::Baseline, progress)
+    }
+
+    fn __repr__(&self) -> String {
+        format!("<idrag.Model {} ({}D)>", self.title, self.dim())
+    }
+}
+
+impl Model {
+    fn editable(&self) -> PyResult<&Editable> {
+        match &self.opened {
+            Opened::Editable(e) => Ok(e),
+            Opened::Mesh(m) => Err(PyValueError::new_err(format!(
+                "`{}` is a mesh: it has no parameters to edit; edit a procedural model or a checkpoint",
+                m.path.display()
+            ))),
+        }
+    }
+
+    fn probe_report(
+        &self,
+        py: Python<'_>,
+        points: &Bound<'_, PyAny>,
+        path: &str,
+    ) -> PyResult<ProbeReport> {
+        let path = choice(
+            "path",
+            path,
+            &[
+                ("reference", ProbePath::Reference),
+                ("fast", ProbePath::Fast),
+            ],
+        )?;
+        let rows = Input::of(points, self.dim(), "points")?.rows_f64();
+        py.detach(|| idrag_app::probe::probe_points(&self.opened, &rows, path))
+            .or_raise()
+    }
+
+    fn run_edit(
+        &self,
+        py: Python<'_>,
+        spec: &Bound<'_, PyAny>,
+        method: Method,
+        progress: Option<Py<PyAny>>,
+    ) -> PyResult<EditResult> {
+        let editable = self.editable()?;
+        let (text, what) = if spec.is_instance_of::<PyDict>() {
+            let json = py.import("json")?.call_method1("dumps", (spec,))?;
+            (json.extract::<String>()?, "edit spec".to_string())
+        } else {
+            let path: PathBuf = spec.extract().map_err(|_| {
+                PyTypeError::new_err(
+                    "spec must be a dict (an edit file's JSON), an edit file or an example's name",
+                )
+            })?;
+            bundle::spec_text(&path).or_raise()?
+        };
+        let mut model = editable.at(&editable.theta());
+        let spec = bundle::parse_spec(&text, &what, &mut model).or_raise()?;
+        let watch = Watch::new(progress);
+        let result = py.detach(|| {
+            let options = SolveOptions {
+                method,
+                progress: Some(&mut |i, n, e| {
+                    watch.tell("edit", |d| {
+                        d.set_item("iteration", i)?;
+                        d.set_item("iterations", n)?;
+                        d.set_item("energy", e)
+                    })
+                }),
+                cancel: Some(&watch.stop),
+            };
+            bundle::run_edit(&model, &spec, options)
+        });
+        let r = watch.finish(py, result.or_raise())?;
+        let name = if method == Method::Baseline {
+            "baseline"
+        } else {
+            "edit"
+        };
+        let report = serde_json::to_value(&r.report)
+            .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+        let after = Model {
+            title: format!("{} after {what}", self.title),
+            opened: Opened::Editable(model.at(&r.theta)),
+        };
+        Ok(EditResult {
+            summary: bundle::summary(name, &r),
+            theta: r.theta.clone().into_pyarray(py).unbind(),
+            report: to_python(py, &report)?,
+            model: Py::new(py, after)?,
+        })
+    }
+}
+
+/// An edit's outcome: θ after it, its report (energies, constraints, stop reason,
+/// as report.json holds it) and the model at that θ.
+#[pyclass(module = "idrag", frozen)]
+pub struct EditResult {
+    /// θ after the edit (float64).
+    #[pyo3(get)]
+    theta: Py<PyArray1<f64>>,
+    /// The report as a dict (the edit bundle's report.json).
+    #[pyo3(get)]
+    report: Py<PyAny>,
+    /// The model at the new θ.
+    #[pyo3(get)]
+    model: Py<Model>,
+    /// One line: energies, iterations, why it stopped, each constraint's residual.
+    #[pyo3(get)]
+    summary: String,
+}
+
+#[pymethods]
+impl EditResult {
+    fn __repr__(&self) -> String {
+        format!("<idrag.EditResult {}>", self.summary)
+    }
+}
+
+impl Model {
+    /// A model for a front end of this crate (a reconstruction's fitted code).
+    pub fn of(editable: Editable, title: String) -> Model {
+        Model {
+            opened: Opened::Editable(editable),
+            title,
+        }
+    }
+}
+
+/// A flat buffer as an (N, width) array.
+fn rows<'py, T: numpy::Element>(
+    py: Python<'py>,
+    flat: Vec<T>,
+    width: usize,
+) -> PyResult<Bound<'py, PyAny>> {
+    let n = flat.len() / width;
+    Ok(PyArray1::from_vec(py, flat).reshape([n, width])?.into_any())
+}
+
+/// A path as the library takes it (text).
+pub fn path_text(p: &Path, what: &str) -> PyResult<String> {
+    p.to_str()
+        .map(str::to_string)
+        .ok_or_else(|| PyValueError::new_err(format!("{what} `{}` is not UTF-8", p.display())))
+}
+
+/// A JSON value as Python objects (dicts, lists, floats), through `json.loads`.
+pub fn to_python(py: Python<'_>, v: &serde_json::Value) -> PyResult<Py<PyAny>> {
+    let text = serde_json::to_string(v)
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    Ok(py.import("json")?.call_method1("loads", (text,))?.unbind())
+}

@@ -1,0 +1,304 @@
+"""The Python package against the command line, numpy, and its own promises."""
+
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import idrag
+from conftest import REPO
+
+
+def read_obj(path):
+    """Vertices and faces (0-based) of an OBJ file."""
+    v, f = [], []
+    for line in open(path):
+        parts = line.split()
+        if parts and parts[0] == "v":
+            v.append([float(x) for x in parts[1:4]])
+        elif parts and parts[0] == "f":
+            f.append([int(x.split("/")[0]) - 1 for x in parts[1:4]])
+    return np.array(v), np.array(f)
+
+
+def spread(n, dim, seed=0):
+    return np.random.default_rng(seed).uniform(-0.9, 0.9, (n, dim))
+
+
+# --- the same numbers as the command line ------------------------------------------
+
+
+def test_a_mesh_is_the_one_idrag_mesh_writes(cli, tmp_path):
+    out = tmp_path / "table.obj"
+    cli("mesh", "--model", "table", "--resolution", "64", "--out", out)
+    want_v, want_f = read_obj(out)
+    v, f = idrag.open("table").mesh(resolution=64)
+    assert v.dtype == np.float32 and f.dtype == np.uint32
+    assert v.shape == want_v.shape and f.shape == want_f.shape
+    np.testing.assert_allclose(v, want_v, atol=1e-5)
+    np.testing.assert_array_equal(f, want_f)
+
+
+def test_a_probe_gives_idrag_probes_numbers(cli):
+    points = spread(5, 3)
+    args = ["probe", "--model", "checkpoints/tables", "--shape", "3", "--json"]
+    for p in points:
+        args += ["--point", ",".join(f"{x:.17g}" for x in p)]
+    want = cli.json(*args)["points"]
+    got = idrag.open("checkpoints/tables", shape=3).probe(points)
+    for i, w in enumerate(want):
+        assert got["value"][i] == pytest.approx(w["value"], abs=1e-12)
+        np.testing.assert_allclose(got["gradient"][i], w["gradient"], atol=1e-12)
+        np.testing.assert_allclose(got["hessian"][i], w["hessian"], atol=1e-9)
+        np.testing.assert_allclose(got["curvatures"][i], w["curvatures"], rtol=1e-9, atol=1e-9)
+    k = idrag.open("checkpoints/tables", shape=3).curvatures(points)
+    np.testing.assert_allclose(k, [w["curvatures"] for w in want], rtol=1e-9, atol=1e-9)
+
+
+def test_an_edit_gives_idrag_edits_theta(cli, tmp_path):
+    cli("edit", "--model", "circle", "--spec", "circle-grow", "--out", tmp_path / "e")
+    want = json.load(open(tmp_path / "e" / "report.json"))
+    r = idrag.open("circle").edit("circle-grow")
+    np.testing.assert_allclose(r.theta, want["theta"], rtol=0, atol=1e-12)
+    assert r.report["energy_after"] == pytest.approx(want["energy_after"], rel=1e-9)
+    cli("edit", "--model", "circle", "--spec", "circle-grow", "--baseline", "--out", tmp_path / "b")
+    want = json.load(open(tmp_path / "b" / "report.json"))
+    base = idrag.open("circle").baseline("circle-grow")
+    np.testing.assert_allclose(base.theta, want["theta"], rtol=0, atol=1e-12)
+    assert base.summary.startswith("baseline")
+    assert "circle-grow" in [e["name"] for e in idrag.examples()]
+
+
+def test_an_edits_theta_replayed_by_the_cli_gives_the_same_surface(cli, tmp_path):
+    table = idrag.open("checkpoints/tables", shape=3)
+    top = np.array([0.0, 0.0, 0.0])
+    ys = np.linspace(1, -1, 2001)
+    f = table.values(np.stack([0 * ys, ys, 0 * ys], 1))
+    top[1] = ys[np.argmax(f < 0)]
+    spec = {
+        "constraints": [{"kind": "drag", "source": top.tolist(), "target": (top + [0, 0.04, 0]).tolist()}],
+        "solver": {"method": "lm"},
+    }
+    r = table.edit(spec)
+    assert not np.allclose(r.theta, table.theta)
+    latent = tmp_path / "latent.json"
+    latent.write_text(json.dumps({"latent": r.theta.tolist()}))
+    cli("mesh", "--model", "checkpoints/tables", "--latent", latent, "--resolution", "64", "--out", tmp_path / "a.obj")
+    want_v, want_f = read_obj(tmp_path / "a.obj")
+    v, faces = r.model.mesh(resolution=64)
+    assert v.shape == want_v.shape
+    np.testing.assert_allclose(v, want_v, atol=1e-5)
+    np.testing.assert_array_equal(faces, want_f)
+
+
+# --- against numpy -------------------------------------------------------------------
+
+
+def test_a_decoders_values_are_numpys_on_the_exported_weights(cli, tmp_path):
+    sys.path.insert(0, str(REPO / "examples" / "numpy"))
+    import decoder
+
+    export = tmp_path / "tables.npz"
+    cli("export", "--checkpoint", "checkpoints/tables", "--out", export)
+    t, arch = decoder.load(str(export))
+    x = spread(1000, 3)
+    want = decoder.decode(t, arch, t["latents"][3], x)
+    got = idrag.open("checkpoints/tables", shape=3).values(x)
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    # A latent given as numbers is the same model.
+    same = idrag.open("checkpoints/tables", latent=t["latents"][3]).values(x)
+    np.testing.assert_array_equal(same, got)
+
+
+def test_gradients_match_central_differences_of_values():
+    m = idrag.open("checkpoints/glyphs", shape=1)
+    x = spread(50, 2)
+    h = 1e-3
+    g = m.gradients(x)
+    fd = np.stack(
+        [(m.values(x + h * e) - m.values(x - h * e)) / (2 * h) for e in np.eye(2)], 1
+    )
+    np.testing.assert_allclose(g, fd, atol=2e-2 * np.abs(fd).max())
+
+
+def test_float32_and_float64_points_give_the_same_values():
+    m = idrag.open("checkpoints/tables", shape=0)
+    x = spread(300, 3)
+    np.testing.assert_array_equal(m.values(x), m.values(x.astype(np.float32)))
+    # Not contiguous: a column slice.
+    wide = np.concatenate([x, x], 1).astype(np.float32)[:, :3]
+    np.testing.assert_array_equal(m.values(wide), m.values(x))
+
+
+# --- refusals ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "points, error, words",
+    [
+        (np.zeros((4, 2)), ValueError, "shape (N, 3)"),
+        (np.zeros(3), ValueError, "shape (N, 3)"),
+        (np.zeros((4, 3), dtype=np.int64), TypeError, "float32 or float64"),
+        (np.array([[0, 0, 0], [0, np.nan, 0]], dtype=np.float32), ValueError, "points[1]"),
+        (np.array([[0, 0, np.inf]]), ValueError, "NaN or infinite"),
+    ],
+)
+def test_bad_points_are_refused(points, error, words):
+    m = idrag.open("table")
+    for call in (m.values, m.gradients, m.curvatures):
+        with pytest.raises(error, match=None) as e:
+            call(points)
+        assert words in str(e.value)
+
+
+def test_errors_carry_the_librarys_message():
+    with pytest.raises(ValueError, match="no-such-model"):
+        idrag.open("no-such-model")
+    with pytest.raises(ValueError, match="shape"):
+        idrag.open("checkpoints/tables")
+    with pytest.raises(ValueError, match="has 3 numbers"):
+        idrag.open("checkpoints/tables", latent=[0.0, 1.0, 2.0])
+    with pytest.raises(ValueError, match="is a mesh"):
+        idrag.open(str(REPO / "tests/data/meshes/fandisk.obj")).edit("circle-grow")
+    with pytest.raises(ValueError, match="resolution"):
+        idrag.open("table").mesh(resolution=1)
+    with pytest.raises(OSError, match="missing.json"):
+        idrag.open("checkpoints/tables", latent="missing.json")
+    with pytest.raises(ValueError, match="path"):
+        idrag.open("table").curvatures(np.zeros((1, 3)), path="slow")
+
+
+def test_numbers_that_fail_raise_numerical_error():
+    glyph = idrag.open("checkpoints/glyphs", shape=0)
+    xs = np.linspace(-1, 1, 2001)
+    line = np.stack([xs, 0 * xs], 1)
+    source = line[np.argmax(glyph.values(line) < 0)]
+    # Adam with an absurd step throws the code to where the latent prior overflows.
+    spec = {
+        "constraints": [{"kind": "drag", "source": source.tolist(), "target": (source - [0.05, 0]).tolist()}],
+        "solver": {"method": "adam", "learning_rate": 1e200, "iterations": 20},
+    }
+    with pytest.raises(idrag.NumericalError, match="NaN or infinite"):
+        glyph.edit(spec)
+
+
+# --- long calls ----------------------------------------------------------------------
+
+
+def test_a_python_thread_runs_while_a_mesh_is_computed():
+    m = idrag.open("checkpoints/tables", shape=1)
+    ticks = []
+    running = threading.Event()
+
+    def count():
+        running.set()
+        while not done.is_set():
+            ticks.append(time.perf_counter())
+            time.sleep(0.001)
+
+    done = threading.Event()
+    t = threading.Thread(target=count)
+    t.start()
+    running.wait()
+    start = time.perf_counter()
+    m.mesh(resolution=192)
+    end = time.perf_counter()
+    done.set()
+    t.join()
+    during = [x for x in ticks if start < x < end]
+    assert end - start > 0.1, "the mesh took too little time to tell"
+    # With the GIL held the thread would not tick at all until the mesh returned.
+    assert len(during) >= 10, f"{len(during)} ticks in {end - start:.2f} s"
+
+
+def test_progress_is_told_and_an_exception_in_it_stops_the_call():
+    seen = []
+    idrag.open("circle").edit("circle-grow", progress=seen.append)
+    assert seen and seen[0]["stage"] == "edit" and "energy" in seen[0]
+
+    def stop(event):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        idrag.open("checkpoints/tables", shape=0).mesh(progress=stop)
+
+
+def test_gen_train_reconstruct_eval_and_a_stopped_training_resumes(tmp_path):
+    data = tmp_path / "data"
+    manifest = idrag.gen("circle", count=3, out=data, samples=2000, seed=1)
+    assert len(manifest["shapes"]) == 3
+    config = tmp_path / "config.json"
+    config.write_text(json.dumps({
+        "decoder": {"dim": 2, "latent": 4, "hidden": 16, "layers": 2},
+        "epochs": 3, "shapes_per_batch": 3, "samples_per_shape": 256, "checkpoint_every": 10,
+    }))
+    events = []
+
+    def stop_in_epoch_two(e):
+        events.append(e)
+        if e["stage"] == "step" and e["epoch"] == 1:
+            raise KeyboardInterrupt
+
+    run = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        idrag.train(data, run, config=config, progress=stop_in_epoch_two)
+    assert (run / "latest.json").is_file(), "the stopped run left a checkpoint"
+    resumed = idrag.train(data, run, resume=True)
+    assert resumed["epochs"] == 3 and not resumed["stopped"]
+    full = idrag.train(data, tmp_path / "full", config=config)
+    assert full["loss"] == resumed["loss"], "the resumed run ends where an uninterrupted one does"
+
+    fit = idrag.reconstruct(run, data / f"{manifest['shapes'][0]['file']}", iterations=5)
+    assert fit.latent.shape == (4,) and np.isfinite(fit.loss)
+    assert fit.model.dim == 2
+    report = idrag.eval(run, shapes=2, resolution=32)
+    assert report["metric"] == "iou" and len(report["shapes"]) == 2
+
+
+def test_ctrl_c_stops_a_training_at_an_epochs_end_and_leaves_it_resumable(tmp_path):
+    data, run = tmp_path / "data", tmp_path / "run"
+    idrag.gen("circle", count=2, out=data, samples=1000, seed=2)
+    config = tmp_path / "config.json"
+    config.write_text(json.dumps({
+        "decoder": {"dim": 2, "latent": 4, "hidden": 16, "layers": 2},
+        "epochs": 100000, "shapes_per_batch": 2, "samples_per_shape": 128, "checkpoint_every": 100000,
+    }))
+    script = (
+        "import idrag\n"
+        "def tell(e):\n"
+        "    if e['stage'] == 'epoch' and e['epoch'] == 3: print('epoch 3', flush=True)\n"
+        f"idrag.train({str(data)!r}, {str(run)!r}, config={str(config)!r}, progress=tell)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "epoch 3"
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode != 0 and "KeyboardInterrupt" in err, err
+    latest = json.load(open(run / "latest.json"))
+    stopped_at = latest["epoch"]
+    assert 3 <= stopped_at < 100000, "a checkpoint where it stopped, long before the end"
+    more = idrag.train(data, run, epochs=stopped_at + 2, resume=True)
+    assert more["epochs"] == stopped_at + 2 and not more["stopped"]
+
+
+# --- the example ---------------------------------------------------------------------
+
+
+def test_the_example_script_drags_the_table_top_up(tmp_path):
+    p = subprocess.run(
+        [sys.executable, "examples/python/drag_table.py", str(tmp_path)],
+        cwd=REPO, capture_output=True, text=True,
+    )
+    assert p.returncode == 0, p.stderr
+    import trimesh
+
+    before = trimesh.load(tmp_path / "before.obj")
+    after = trimesh.load(tmp_path / "after.obj")
+    assert after.bounds[1][1] == pytest.approx(before.bounds[1][1] + 0.05, abs=0.01)
+    assert "moved up 0.05" in p.stdout
