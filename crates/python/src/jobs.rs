@@ -11,7 +11,7 @@ use idrag_app::data::{DatasetSource, TrainOverrides, TrainRequest};
 use idrag_app::device::DeviceSpec;
 use idrag_app::eval::{EvalOptions, Set};
 use idrag_datasets_gen::{GenerateOptions, Shard};
-use idrag_train::{ReconstructConfig, ReconstructSolver, TrainEvent};
+use idrag_train::{ReconstructConfig, ReconstructSolver};
 use numpy::PyArray1;
 use numpy::prelude::*;
 use pyo3::prelude::*;
@@ -119,7 +119,7 @@ pub fn train(
             watch.tell("note", |d| d.set_item("message", note));
         }
         let run = plan.run(&request, Some(&watch.stop));
-        idrag_app::data::train(&run, &mut |ev| tell_training(&watch, ev))
+        idrag_app::data::train(&run, &mut |ev| watch.tell_event(&ev))
     });
     let s = watch.finish(py, summary.or_raise())?;
     to_python(
@@ -130,41 +130,6 @@ pub fn train(
             "checkpoint": s.checkpoint, "stopped": s.stopped,
         }),
     )
-}
-
-fn tell_training(watch: &Watch, ev: TrainEvent) {
-    match ev {
-        TrainEvent::Start {
-            first_epoch,
-            epochs,
-            steps_per_epoch,
-            shapes,
-            params,
-        } => watch.tell("start", |d| {
-            d.set_item("first_epoch", first_epoch)?;
-            d.set_item("epochs", epochs)?;
-            d.set_item("steps_per_epoch", steps_per_epoch)?;
-            d.set_item("shapes", shapes)?;
-            d.set_item("params", params)
-        }),
-        TrainEvent::Step {
-            epoch, step, loss, ..
-        } => watch.tell("step", |d| {
-            d.set_item("epoch", epoch)?;
-            d.set_item("step", step)?;
-            d.set_item("loss", loss)
-        }),
-        TrainEvent::Epoch(r) => watch.tell("epoch", |d| {
-            d.set_item("epoch", r.epoch)?;
-            d.set_item("loss", r.loss)?;
-            d.set_item("l1", r.l1)?;
-            d.set_item("seconds", r.seconds)
-        }),
-        TrainEvent::Checkpoint { epoch, dir } => watch.tell("checkpoint", |d| {
-            d.set_item("epoch", epoch)?;
-            d.set_item("dir", dir)
-        }),
-    }
 }
 
 /// A latent code fitted to a shape: the code, the fit's last loss, iterations and

@@ -49,6 +49,22 @@ impl Watch {
         }
     }
 
+    /// Tells the callback of a library event as its JSON form says it (a dict
+    /// whose `stage` is the event's name).
+    pub fn tell_event(&self, event: &impl serde::Serialize) {
+        let Ok(value) = serde_json::to_value(event) else {
+            return;
+        };
+        let stage = value["stage"].as_str().unwrap_or("");
+        self.tell(stage, |d| {
+            let fields = crate::model::to_python(d.py(), &value)?;
+            for (k, v) in fields.bind(d.py()).cast::<PyDict>()?.iter() {
+                d.set_item(k, v)?;
+            }
+            Ok(())
+        });
+    }
+
     /// The call's result, or the exception that stopped it (which comes first: a
     /// call that stopped early may have returned a partial result).
     pub fn finish<T>(&self, py: Python<'_>, result: PyResult<T>) -> PyResult<T> {

@@ -4,7 +4,7 @@ use crate::{TrainError, io};
 use std::path::Path;
 
 /// One epoch's figures.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct EpochRecord {
     pub epoch: usize,
     /// Total loss, mean over the epoch's batches.

@@ -16,8 +16,10 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-/// What the loop reports as it goes (for progress bars).
-#[derive(Clone, Debug)]
+/// What the loop reports as it goes (for progress bars; as JSON, `{"stage":
+/// "epoch", "loss": …}`).
+#[derive(Clone, Debug, serde::Serialize)]
+#[serde(tag = "stage", rename_all = "snake_case")]
 pub enum TrainEvent {
     Start {
         first_epoch: usize,
