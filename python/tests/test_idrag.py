@@ -163,6 +163,14 @@ def test_errors_carry_the_librarys_message():
         idrag.open("checkpoints/tables")
     with pytest.raises(ValueError, match="has 3 numbers"):
         idrag.open("checkpoints/tables", latent=[0.0, 1.0, 2.0])
+    with pytest.raises(ValueError, match="latent is given with a shape"):
+        idrag.open("checkpoints/tables", shape=1, latent=np.zeros(32))
+    with pytest.raises(ValueError, match="param .*procedural"):
+        idrag.open("checkpoints/tables", latent=np.zeros(32), params={"height": 1.0})
+    with pytest.raises(ValueError, match="latent is for checkpoints"):
+        idrag.open("table", latent=np.zeros(32))
+    with pytest.raises(ValueError, match="NaN"):
+        idrag.open("checkpoints/tables", latent=np.full(32, np.nan))
     with pytest.raises(ValueError, match="is a mesh"):
         idrag.open(str(REPO / "tests/data/meshes/fandisk.obj")).edit("circle-grow")
     with pytest.raises(ValueError, match="resolution"):

@@ -36,6 +36,5 @@ pub use bundle::{BundleOptions, Comparison};
 pub use error::{AppError, Context, ErrorKind, Result, option_limit};
 pub use result_file::ResultFile;
 pub use source::{
-    Editable, MeshModel, ModelSource, Neural, Opened, open, open_at_latent, open_editable,
-    shell_word,
+    Editable, MeshModel, ModelSource, Neural, Opened, open, open_editable, shell_word,
 };

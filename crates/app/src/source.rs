@@ -30,6 +30,8 @@ pub struct ModelSource {
     pub shape: Option<usize>,
     /// A checkpoint's latent code from a file.
     pub latent: Option<PathBuf>,
+    /// A checkpoint's latent code as numbers (the Python package's `latent=`).
+    pub code: Option<Vec<f32>>,
 }
 
 impl ModelSource {
@@ -68,6 +70,9 @@ impl ModelSource {
         }
         if let Some(l) = &self.latent {
             t += &format!(", latent {}", l.display());
+        }
+        if self.code.is_some() {
+            t += ", latent code";
         }
         for p in &self.params {
             t += &format!(", {p}");
@@ -155,7 +160,7 @@ pub fn open(source: &ModelSource) -> Result<Opened> {
     if path.is_dir() {
         return Ok(Opened::Editable(open_checkpoint(source, path)?));
     }
-    if source.shape.is_some() || source.latent.is_some() {
+    if source.shape.is_some() || source.latent.is_some() || source.code.is_some() {
         let message = format!(
             "is for checkpoints; `{}` is not a checkpoint directory",
             source.model
@@ -202,11 +207,34 @@ fn open_checkpoint(source: &ModelSource, run: &Path) -> Result<Editable> {
         return Err(crate::AppError::input(input, message));
     }
     let ck = load_checkpoint(run)?;
-    let code: Vec<f32> = match (source.shape, &source.latent) {
-        (Some(_), Some(_)) => return refuse!("latent", "is given with a shape; give one of them"),
-        (Some(i), None) => ck.code(i)?,
-        (None, Some(f)) => idrag_model::read_latent(f, ck.config.latent)?,
-        (None, None) => {
+    let code: Vec<f32> = match (source.shape, &source.latent, &source.code) {
+        (Some(_), Some(_), _) | (Some(_), _, Some(_)) => {
+            return refuse!("latent", "is given with a shape; give one of them");
+        }
+        (None, Some(_), Some(_)) => {
+            return refuse!(
+                "latent",
+                "is given as a file and as numbers; give one of them"
+            );
+        }
+        (Some(i), None, None) => ck.code(i)?,
+        (None, Some(f), None) => idrag_model::read_latent(f, ck.config.latent)?,
+        (None, None, Some(c)) => {
+            if c.len() != ck.config.latent {
+                return refuse!(
+                    "latent",
+                    "has {} numbers; the codes of `{}` have {}",
+                    c.len(),
+                    run.display(),
+                    ck.config.latent
+                );
+            }
+            if let Some(i) = c.iter().position(|v| !v.is_finite()) {
+                return refuse!("latent", "holds a NaN or infinite number at {i}");
+            }
+            c.clone()
+        }
+        (None, None, None) => {
             return refuse!(
                 "shape",
                 "is missing: `{}` is a checkpoint of {} shapes; choose one (0..{}) or give a latent file",
@@ -217,31 +245,6 @@ fn open_checkpoint(source: &ModelSource, run: &Path) -> Result<Editable> {
         }
     };
     neural(&ck, run, &code)
-}
-
-/// A checkpoint (built-in name, shipped or any run directory) at a latent code given
-/// as numbers: `latent` must have the checkpoint's latent size and be finite.
-pub fn open_at_latent(model: &str, latent: &[f32]) -> Result<Editable> {
-    let run = crate::shipped::locate(Path::new(model))?;
-    if !run.as_path().is_dir() {
-        return refuse!(
-            "latent",
-            "is for checkpoints; `{model}` is not a checkpoint directory"
-        );
-    }
-    let ck = load_checkpoint(run.as_path())?;
-    if latent.len() != ck.config.latent {
-        return refuse!(
-            "latent",
-            "has {} numbers; the checkpoint `{model}` has codes of {}",
-            latent.len(),
-            ck.config.latent
-        );
-    }
-    if let Some(i) = latent.iter().position(|v| !v.is_finite()) {
-        return refuse!("latent", "holds a NaN or infinite number at {i}");
-    }
-    neural(&ck, run.as_path(), latent)
 }
 
 fn load_checkpoint(run: &Path) -> Result<idrag_model::Checkpoint> {

@@ -34,6 +34,7 @@ impl FieldArgs {
             params_file: self.params_file.clone(),
             shape: self.shape,
             latent: self.latent.clone(),
+            code: None,
         }
     }
 }

@@ -7,6 +7,7 @@
 use crate::errors::{OrRaise, choice};
 use crate::model::{Model, path_text, to_python};
 use crate::watch::Watch;
+use idrag_app::ModelSource;
 use idrag_app::data::{DatasetSource, TrainOverrides, TrainRequest};
 use idrag_app::device::DeviceSpec;
 use idrag_app::eval::{EvalOptions, Set};
@@ -215,7 +216,11 @@ pub fn reconstruct(
                 (f.latent, f.loss, f.iterations, f.seconds)
             }
         };
-        let model = idrag_app::open_at_latent(&name, &latent)?;
+        let model = idrag_app::open_editable(&ModelSource {
+            model: name.clone(),
+            code: Some(latent.clone()),
+            ..Default::default()
+        })?;
         Ok::<_, idrag_app::AppError>((latent, loss, iterations, seconds, model))
     });
     let (latent, loss, iterations, seconds, model) = watch.finish(py, fitted.or_raise())?;

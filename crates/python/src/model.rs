@@ -48,9 +48,8 @@ pub fn open(
     latent: Option<&Bound<'_, PyAny>>,
     params: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Model> {
-    let name = path_text(&model, "model")?;
     let mut source = ModelSource {
-        model: name.clone(),
+        model: path_text(&model, "model")?,
         shape,
         ..Default::default()
     };
@@ -66,32 +65,22 @@ pub fn open(
         }
         Some(p) => source.params_file = Some(p.extract::<PathBuf>()?),
     }
-    let code = match latent {
-        None => None,
+    match latent {
+        None => {}
         Some(l) if l.is_instance_of::<PyString>() || l.hasattr("__fspath__")? => {
             source.latent = Some(l.extract::<PathBuf>()?);
-            None
         }
         Some(l) => {
-            if shape.is_some() {
-                return Err(PyValueError::new_err(
-                    "latent is given with a shape; give one of them",
-                ));
-            }
-            let v: Vec<f32> = l.extract().map_err(|_| {
+            source.code = Some(l.extract().map_err(|_| {
                 PyTypeError::new_err("latent must be a file or a sequence of numbers")
-            })?;
-            Some(v)
+            })?);
         }
-    };
-    let title = source.title();
-    let opened = py
-        .detach(|| match &code {
-            Some(c) => idrag_app::open_at_latent(&name, c).map(Opened::Editable),
-            None => idrag_app::open(&source),
-        })
-        .or_raise()?;
-    Ok(Model { opened, title })
+    }
+    let opened = py.detach(|| idrag_app::open(&source)).or_raise()?;
+    Ok(Model {
+        opened,
+        title: source.title(),
+    })
 }
 
 /// The built-in procedural models: name, dimension, description and parameters
