@@ -1,6 +1,7 @@
 """The Python package against the command line, numpy, and its own promises."""
 
 import json
+import shlex
 import signal
 import subprocess
 import sys
@@ -266,6 +267,16 @@ def test_gen_train_reconstruct_eval_and_a_stopped_training_resumes(tmp_path):
     assert fit.model.dim == 2
     report = idrag.eval(run, shapes=2, resolution=32)
     assert report["metric"] == "iou" and len(report["shapes"]) == 2
+
+
+def test_a_datasets_recorded_command_remakes_it_with_the_cli(cli, tmp_path):
+    made = idrag.gen("glyph", count=2, out=tmp_path / "py", samples=1000, seed=4)
+    args = shlex.split(made["command"])
+    assert args[0] == "idrag"
+    cli(*args[1:], "--out", tmp_path / "cli")
+    again = json.load(open(tmp_path / "cli" / "manifest.json"))
+    assert again["command"] == made["command"]
+    assert [e["crc32"] for e in again["shapes"]] == [e["crc32"] for e in made["shapes"]]
 
 
 def test_ctrl_c_stops_a_training_at_an_epochs_end_and_leaves_it_resumable(tmp_path):

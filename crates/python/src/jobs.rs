@@ -42,8 +42,10 @@ pub fn gen_samples(
     let family = path_text(&family, "family")?;
     let watch = Watch::new(progress);
     let options = GenerateOptions {
+        // The manifest's recipe as the command line that makes the same files.
         command: format!(
-            "python: idrag.gen({family:?}, count={count}, samples={samples}, seed={seed}, resolution={resolution})"
+            "idrag gen model --model {} --count {count} --samples {samples} --seed {seed} --resolution {resolution}",
+            idrag_app::shell_word(&family)
         ),
         out,
         samples,
