@@ -160,7 +160,7 @@ impl Model {
             let mut g = vec![[0.0f32; 3]; n];
             sdf.gradient_batch(&rows, &mut values, &mut g);
             g.iter()
-                .flat_map(|r| r[..dim].to_vec())
+                .flat_map(|r| r[..dim].iter().copied())
                 .collect::<Vec<f32>>()
         });
         PyArray1::from_vec(py, gradients).reshape([n, dim])
