@@ -75,7 +75,7 @@ pub fn gen_samples(
         )
     });
     let manifest = watch.finish(py, manifest.or_raise())?;
-    to_python(py, &json(&manifest)?)
+    to_python(py, &manifest)
 }
 
 /// Trains a SIREN DeepSDF auto-decoder on a dataset directory (`idrag train`) into
@@ -305,8 +305,4 @@ fn fit_config(solver: &str, iterations: Option<usize>) -> PyResult<ReconstructCo
         c.iterations = n;
     }
     Ok(c)
-}
-
-fn json(v: &impl serde::Serialize) -> PyResult<serde_json::Value> {
-    serde_json::to_value(v).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
 }

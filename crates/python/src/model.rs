@@ -160,7 +160,7 @@ impl Model {
             let mut g = vec![[0.0f32; 3]; n];
             sdf.gradient_batch(&rows, &mut values, &mut g);
             g.iter()
-                .flat_map(|r| r[..dim].iter().copied())
+                .flat_map(|r| r[..dim].to_vec())
                 .collect::<Vec<f32>>()
         });
         PyArray1::from_vec(py, gradients).reshape([n, dim])
@@ -401,8 +401,6 @@ impl Model {
         } else {
             "edit"
         };
-        let report = serde_json::to_value(&r.report)
-            .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
         let after = Model {
             title: format!("{} after {what}", self.title),
             opened: Opened::Editable(model.at(&r.theta)),
@@ -410,7 +408,7 @@ impl Model {
         Ok(EditResult {
             summary: bundle::summary(name, &r),
             theta: r.theta.clone().into_pyarray(py).unbind(),
-            report: to_python(py, &report)?,
+            report: to_python(py, &r.report)?,
             model: Py::new(py, after)?,
         })
     }
@@ -468,8 +466,8 @@ pub fn path_text(p: &Path, what: &str) -> PyResult<String> {
         .ok_or_else(|| PyValueError::new_err(format!("{what} `{}` is not UTF-8", p.display())))
 }
 
-/// A JSON value as Python objects (dicts, lists, floats), through `json.loads`.
-pub fn to_python(py: Python<'_>, v: &serde_json::Value) -> PyResult<Py<PyAny>> {
+/// A value's JSON form as Python objects (dicts, lists, floats), through `json.loads`.
+pub fn to_python(py: Python<'_>, v: &impl serde::Serialize) -> PyResult<Py<PyAny>> {
     let text = serde_json::to_string(v)
         .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
     Ok(py.import("json")?.call_method1("loads", (text,))?.unbind())
