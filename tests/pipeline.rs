@@ -474,7 +474,7 @@ fn edits_write_reports_and_results_that_chain() {
     std::fs::write(
         &spec,
         r#"{"constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.36, 0.0], "terms": {"curvature": 0.01}}],
-            "solver": {"iterations": 800, "learning_rate": 0.003}, "freeze": ["cx", "cy"]}"#,
+            "solver": {"iterations": 800}, "freeze": ["cx", "cy"]}"#,
     )
     .unwrap();
     ok(&edit_args(
@@ -510,7 +510,7 @@ fn edits_write_reports_and_results_that_chain() {
     std::fs::write(
         &spec,
         r#"{"constraints": [{"kind": "drag", "source": [0.36, 0.0], "target": [0.4, 0.0]}],
-            "solver": {"iterations": 600, "learning_rate": 0.003}, "freeze": ["cx", "cy"]}"#,
+            "solver": {"iterations": 600}, "freeze": ["cx", "cy"]}"#,
     )
     .unwrap();
     ok(&edit_args(
@@ -1353,7 +1353,7 @@ fn the_studio_edits_a_shipped_checkpoint_and_its_export_replays_with_idrag_edit(
     let edit = format!(
         r#"{{"spec": {{"constraints": [{{"kind": "drag", "source": [{sx}, {sy}], "target": [{}, {sy}],
             "terms": {{"curvature": 0.01}}}}],
-          "solver": {{"iterations": 300, "learning_rate": 0.003}}}}}}"#,
+          "solver": {{"iterations": 300}}}}}}"#,
         sx + 0.05
     );
     let job = st.json("POST", &format!("/api/sessions/{id}/edit"), Some(&edit));

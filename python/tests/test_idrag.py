@@ -136,6 +136,81 @@ def test_float32_and_float64_points_give_the_same_values():
     np.testing.assert_array_equal(m.values(wide), m.values(x))
 
 
+def layouts(x):
+    """The same (N, 3) points in every layout numpy makes, float32 and float64: C and
+    Fortran order, a transpose's transpose, a column slice, a row slice with a step,
+    and negative strides (a reversed copy reversed back in place)."""
+    out = {}
+    for dtype in (np.float32, np.float64):
+        c = np.ascontiguousarray(x, dtype=dtype)
+        out[f"{dtype.__name__} C"] = c
+        out[f"{dtype.__name__} F"] = np.asfortranarray(c)
+        out[f"{dtype.__name__} vstack.T"] = np.vstack([c[:, 0], c[:, 1], c[:, 2]]).T
+        out[f"{dtype.__name__} column slice"] = np.concatenate([c, c], 1)[:, 3:]
+        out[f"{dtype.__name__} column step"] = np.repeat(c, 2, axis=1)[:, ::2]
+        out[f"{dtype.__name__} row step"] = np.repeat(c, 2, axis=0)[::2]
+        out[f"{dtype.__name__} negative strides"] = c[::-1, ::-1][::-1, ::-1]
+        out[f"{dtype.__name__} reversed rows"] = c[::-1][::-1]
+    return out
+
+
+def test_every_numpy_layout_gives_the_c_order_result_for_every_call_that_takes_points():
+    m = idrag.open("checkpoints/tables", shape=0)
+    x = spread(200, 3, seed=5)
+    c = np.ascontiguousarray(x, dtype=np.float32)
+    want = {
+        "values": m.values(c),
+        "gradients": m.gradients(c),
+        "curvatures": m.curvatures(x[:8]),
+        "probe": m.probe(x[:8])["gradient"],
+    }
+    assert not np.array_equal(want["values"], m.values(np.asfortranarray(c)[::-1])), "the check can fail"
+    for name, a in layouts(x).items():
+        assert not (name.endswith(" F") and a.flags.c_contiguous), "the Fortran layout is one"
+        np.testing.assert_array_equal(m.values(a), want["values"], err_msg=name)
+        np.testing.assert_array_equal(m.gradients(a), want["gradients"], err_msg=name)
+        np.testing.assert_allclose(m.curvatures(a[:8]), want["curvatures"], rtol=1e-6, atol=1e-6, err_msg=name)
+        np.testing.assert_allclose(m.probe(a[:8])["gradient"], want["probe"], rtol=1e-6, atol=1e-7, err_msg=name)
+    # A 2D model's points too.
+    g = idrag.open("checkpoints/glyphs", shape=1)
+    y = spread(100, 2, seed=6)
+    want2 = g.values(np.ascontiguousarray(y, dtype=np.float32))
+    for a in (np.asfortranarray(y, dtype=np.float32), np.vstack([y[:, 0], y[:, 1]]).T.astype(np.float32), y[::-1][::-1]):
+        np.testing.assert_array_equal(g.values(a), want2)
+
+
+def test_ctrl_c_stops_a_long_values_call_between_chunks():
+    """A SIGINT while values() runs on many points is raised at once, not after the
+    call; measured against the same call's own time on a tenth of the rows."""
+    script = (
+        "import time, numpy as np, idrag\n"
+        "m = idrag.open('checkpoints/tables', shape=0)\n"
+        "x = np.random.default_rng(0).uniform(-0.9, 0.9, (2_000_000, 3)).astype(np.float32)\n"
+        "t = time.perf_counter(); m.values(x[:200_000]); tenth = time.perf_counter() - t\n"
+        "print(tenth, flush=True)\n"
+        "for call in (m.values, m.gradients):\n"
+        "    print('start', flush=True)\n"
+        "    try:\n"
+        "        call(x)\n"
+        "        print('finished', time.perf_counter(), flush=True)\n"
+        "    except KeyboardInterrupt:\n"
+        "        print('interrupted', time.perf_counter(), flush=True)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    tenth = float(p.stdout.readline())
+    for _ in range(2):
+        assert p.stdout.readline().strip() == "start"
+        time.sleep(min(0.3, tenth))
+        sent = time.perf_counter()
+        p.send_signal(signal.SIGINT)
+        word, at = p.stdout.readline().split()
+        assert word == "interrupted", "the call ran to its end"
+        # The whole call takes about ten times `tenth` (gradients longer); the stop
+        # comes within a chunk of rows, far sooner.
+        assert float(at) - sent < 0.3 * 10 * tenth + 0.2, (float(at) - sent, tenth)
+    p.communicate(timeout=60)
+
+
 # --- refusals ------------------------------------------------------------------------
 
 
@@ -147,6 +222,8 @@ def test_float32_and_float64_points_give_the_same_values():
         (np.zeros((4, 3), dtype=np.int64), TypeError, "float32 or float64"),
         (np.array([[0, 0, 0], [0, np.nan, 0]], dtype=np.float32), ValueError, "points[1]"),
         (np.array([[0, 0, np.inf]]), ValueError, "NaN or infinite"),
+        # Finite as float64, infinite as the float32 the model is evaluated in.
+        (np.array([[0, 0, 0], [0, 0, 1e39]]), ValueError, "points[1] holds 1e39, beyond what float32 holds"),
     ],
 )
 def test_bad_points_are_refused(points, error, words):
@@ -180,6 +257,83 @@ def test_errors_carry_the_librarys_message():
         idrag.open("checkpoints/tables", latent="missing.json")
     with pytest.raises(ValueError, match="path"):
         idrag.open("table").curvatures(np.zeros((1, 3)), path="slow")
+
+
+def test_latents_beyond_the_training_codes_or_float32_or_complex_are_refused():
+    with pytest.raises(ValueError, match="latent lies 1e30 spreads|latent lies .*e\\+?\\d+ spreads"):
+        idrag.open("checkpoints/tables", latent=[1e30] * 32)
+    with pytest.raises(ValueError, match=r"latent\[0\] holds 1e39, beyond float32"):
+        idrag.open("checkpoints/tables", latent=[1e39] + [0.0] * 31)
+    with pytest.raises(TypeError, match="complex"):
+        idrag.open("checkpoints/tables", latent=np.zeros(32) + 1j)
+    with pytest.raises(TypeError, match="real numbers"):
+        idrag.open("checkpoints/tables", latent=["a"] * 32)
+    # A training code, and one a little beyond the farthest of them, open.
+    codes = np.array([idrag.open("checkpoints/tables", shape=i).theta for i in range(4)])
+    far = codes[0] + 3 * (codes[0] - codes.mean(0))
+    assert np.isfinite(idrag.open("checkpoints/tables", latent=far).values(np.zeros((1, 3)))).all()
+
+
+def test_shape_is_a_whole_number_and_not_a_bool():
+    with pytest.raises(ValueError, match="shape must be a training shape's index, 0 or more, not -1"):
+        idrag.open("checkpoints/tables", shape=-1)
+    with pytest.raises(TypeError, match="not True"):
+        idrag.open("checkpoints/tables", shape=True)
+    with pytest.raises(TypeError, match="whole number"):
+        idrag.open("checkpoints/tables", shape=1.0)
+    one = idrag.open("checkpoints/tables", shape=np.int64(1))
+    np.testing.assert_array_equal(one.theta, idrag.open("checkpoints/tables", shape=1).theta)
+
+
+def test_a_path_that_is_no_model_is_named_as_what_it_is(tmp_path):
+    import os
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    loop = tmp_path / "loop"
+    os.symlink(loop, loop)
+    for path, words in [
+        (fifo, "pipe, device or socket"),
+        ("/dev/null", "pipe, device or socket"),
+        (loop, "symbolic links"),
+        (tmp_path / "missing" / "model", "No such file"),
+    ]:
+        with pytest.raises(OSError, match=words) as e:
+            idrag.open(str(path))
+        assert str(path) in str(e.value)
+    with pytest.raises(ValueError, match="unknown model"):
+        idrag.open("no-such-model")
+
+
+def test_a_spec_dict_takes_numpy_values_and_names_a_bad_field():
+    circle = idrag.open("circle")
+    source = np.array([0.5, 0.0])
+    spec = {
+        "constraints": [{"kind": "drag", "source": source, "target": source + np.float64(0.05)}],
+        "solver": {"iterations": np.int64(40)},
+    }
+    as_lists = {
+        "constraints": [{"kind": "drag", "source": [0.5, 0.0], "target": [0.55, 0.05]}],
+        "solver": {"iterations": 40},
+    }
+    np.testing.assert_array_equal(circle.edit(spec).theta, circle.edit(as_lists).theta)
+    spec["constraints"][0]["target"] = [0.55, float("nan")]
+    with pytest.raises(ValueError, match=r'spec\["constraints"\]\[0\]\["target"\]\[1\] is NaN'):
+        circle.edit(spec)
+    with pytest.raises(TypeError, match=r'spec\["constraints"\] is set'):
+        circle.edit({"constraints": {1, 2}})
+    with pytest.raises(ValueError, match="direction.*no length"):
+        circle.edit({"constraints": [{"kind": "drag", "source": [0.5, 0], "target": [0.55, 0], "direction": [0, 0]}]})
+
+
+def test_a_progress_that_cannot_be_called_is_refused_before_the_work():
+    m = idrag.open("checkpoints/tables", shape=0)
+    start = time.perf_counter()
+    with pytest.raises(TypeError, match="progress must be callable"):
+        m.mesh(resolution=256, progress=5)
+    assert time.perf_counter() - start < 1.0, "refused before meshing"
+    with pytest.raises(TypeError, match="progress must be callable"):
+        idrag.open("circle").edit("circle-grow", progress="yes")
 
 
 def test_numbers_that_fail_raise_numerical_error():

@@ -455,6 +455,7 @@ impl RunFigures {
 /// picture with its caption, solver, iterations and time, for a reader to see them
 /// all at once in a browser. Returns its path and how many it shows.
 pub fn write_index(dir: &Path) -> Result<(PathBuf, usize)> {
+    check_index(dir)?;
     let mut figures = String::new();
     let mut shown = 0;
     for e in EXAMPLES {
@@ -489,12 +490,39 @@ pub fn write_index(dir: &Path) -> Result<(PathBuf, usize)> {
         shown += 1;
     }
     let page = format!(
-        "<!doctype html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>implicit-drag examples</title>\n<style>\nbody {{ font: 14px/1.4 system-ui, sans-serif; margin: 1em 2em; color: #222; background: #f4f2ee; }}\nfigure {{ margin: 0 0 2em; padding: 1em; background: #fff; border: 1px solid #ddd; }}\nimg {{ max-width: 100%; display: block; }}\nh2 {{ font-size: 16px; margin: 0.5em 0 0.2em; }}\n.solve {{ color: #555; }}\n</style>\n</head>\n<body>\n<h1>implicit-drag examples</h1>\n<p>Each picture: before, the baseline (level set only) and ours (the full method). Made by <code>idrag examples --run</code>.</p>\n{figures}</body>\n</html>\n"
+        "<!doctype html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>implicit-drag examples</title>\n<meta name=\"generator\" content=\"{INDEX_MARK}\">\n<style>\nbody {{ font: 14px/1.4 system-ui, sans-serif; margin: 1em 2em; color: #222; background: #f4f2ee; }}\nfigure {{ margin: 0 0 2em; padding: 1em; background: #fff; border: 1px solid #ddd; }}\nimg {{ max-width: 100%; display: block; }}\nh2 {{ font-size: 16px; margin: 0.5em 0 0.2em; }}\n.solve {{ color: #555; }}\n</style>\n</head>\n<body>\n<h1>implicit-drag examples</h1>\n<p>Each picture: before, the baseline (level set only) and ours (the full method). Made by <code>idrag examples --run</code>.</p>\n{figures}</body>\n</html>\n"
     );
     let path = dir.join("index.html");
     idrag_files::write_atomic(&path, page.as_bytes())
         .with_context(|| format!("cannot write `{}`", path.display()))?;
     Ok((path, shown))
+}
+
+/// What the index page carries to say who wrote it: a page at `DIR/index.html`
+/// without it is the user's, and is not replaced.
+const INDEX_MARK: &str = "idrag examples --run";
+
+/// Refuses a run into `dir` whose `index.html` exists and is not a page
+/// [`write_index`] wrote (a user's own page, a directory): the run would replace it.
+/// A front end calls this before running the examples, so that nothing runs for
+/// nothing.
+pub fn check_index(dir: &Path) -> Result<()> {
+    let path = dir.join("index.html");
+    if path.symlink_metadata().is_err() {
+        return Ok(());
+    }
+    let ours = idrag_files::read_text(&path).is_ok_and(|t| {
+        t.contains(&format!(
+            "<meta name=\"generator\" content=\"{INDEX_MARK}\">"
+        ))
+    });
+    if ours {
+        return Ok(());
+    }
+    invalid!(
+        "`{}` exists and is not a page `{INDEX_MARK}` wrote; the run writes its index there, so move it away or run into another directory",
+        path.display()
+    )
 }
 
 /// `text` for HTML: `&`, `<`, `>` and quotes as entities.

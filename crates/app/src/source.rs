@@ -244,7 +244,26 @@ fn open_checkpoint(source: &ModelSource, run: &Path) -> Result<Editable> {
             );
         }
     };
-    neural(&ck, run, &code)
+    let editable = neural(&ck, run, &code)?;
+    if source.shape.is_none()
+        && let Editable::Neural(n) = &editable
+        && let Some(spread) = &n.field.spread
+    {
+        let d = spread.distance(&n.field.code);
+        let limit = idrag_limits::LATENT_DISTANCE;
+        if d > limit.max as f64 || d.is_nan() {
+            return refuse!(
+                "latent",
+                "lies {} spreads of the training codes from their mean (the farthest training code of `{}` lies {:.2}); the limit is {} ({})",
+                idrag_limits::show(d),
+                run.display(),
+                spread.farthest,
+                limit.max,
+                limit.note
+            );
+        }
+    }
+    Ok(editable)
 }
 
 fn load_checkpoint(run: &Path) -> Result<idrag_model::Checkpoint> {
@@ -301,7 +320,18 @@ pub fn load_procedural(spec: &str) -> Result<Model> {
     if spec.ends_with(".obj") {
         return invalid!("`{spec}` is a mesh; this command takes a procedural model");
     }
-    Ok(idrag_shape::families::builtin(spec)?)
+    idrag_shape::families::builtin(spec).or_else(|unknown| {
+        // Something at that path that is no model (a pipe, a device, a link that
+        // loops, a missing file named by a path) is named as what it is; a bare
+        // word that is no built-in name gets the list of names.
+        let path = Path::new(spec);
+        if std::fs::symlink_metadata(path).is_ok() || spec.contains(std::path::MAIN_SEPARATOR) {
+            idrag_files::regular_file(path).with_context(|| {
+                format!("model `{spec}` (a built-in name, a model file, a mesh or a checkpoint directory)")
+            })?;
+        }
+        Err(unknown.into())
+    })
 }
 
 impl Editable {

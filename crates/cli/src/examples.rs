@@ -6,7 +6,7 @@ use crate::progress::edit_progress;
 use anyhow::{Context, Result};
 use clap::Args;
 use idrag_app::bundle::summary;
-use idrag_app::examples::{EXAMPLES, Example, write_examples, write_index};
+use idrag_app::examples::{EXAMPLES, Example, check_index, write_examples, write_index};
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -52,6 +52,9 @@ pub fn examples(a: ExamplesArgs) -> Result<()> {
         let v: Vec<serde_json::Value> = chosen.iter().map(|e| e.to_json()).collect();
         println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
+    }
+    if let Some(dir) = &a.run {
+        check_index(dir).context("--run")?;
     }
     for e in chosen {
         let figure = e.figure.map_or(String::new(), |f| format!(" ({f})"));

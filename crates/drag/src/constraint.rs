@@ -62,10 +62,19 @@ pub struct Constraint {
 impl Constraint {
     /// The curvatures `E_Curv` asks for at the target ([`Alpha::target`]).
     pub fn curvature_target(&self) -> Vec<f64> {
-        let d: f64 = (0..self.n0.len())
+        self.terms.alpha.target(&self.k0, self.normal_distance())
+    }
+
+    /// Whether the curvature target is held at its floor ([`Alpha::clamped`]).
+    pub fn curvature_clamped(&self) -> bool {
+        self.terms.curvature > 0.0 && self.terms.alpha.clamped(&self.k0, self.normal_distance())
+    }
+
+    /// The drag's distance along the source normal, `d = (q − p)·n₀`.
+    fn normal_distance(&self) -> f64 {
+        (0..self.n0.len())
             .map(|k| (self.target[k] - self.source[k]) * self.n0[k])
-            .sum();
-        self.terms.alpha.target(&self.k0, d)
+            .sum()
     }
 }
 
@@ -313,6 +322,15 @@ pub fn resolve<F: Field>(
         }
         if let Some(d) = dir {
             check_point(d, dim, &at("direction"))?;
+            // The source is projected along it: a zero vector names no line.
+            if d.iter().map(|v| v * v).sum::<f64>().sqrt() < 1e-12 {
+                return Err(DragError::Constraint {
+                    at: at("direction"),
+                    message: format!(
+                        "{d:?} has no length; give the direction to project the source along, or leave it out (then along ∇f)"
+                    ),
+                });
+            }
         }
         let d = &derivatives(field, &theta, std::slice::from_ref(point))[0];
         if !d.value.is_finite() || !d.grad.iter().chain(&d.hess).all(|v| v.is_finite()) {
@@ -381,10 +399,13 @@ pub fn resolve<F: Field>(
             Some(k) => (check_weight(k.weight(), &at("terms.curvature"))?, k.alpha()),
             None => (0.0, Alpha::default()),
         };
-        if matches!(alpha, Alpha::Scale(a) if !a.is_finite()) {
+        // Built in code rather than read from a file, α has not met its range yet.
+        if let Alpha::Scale(a) = alpha
+            && let Err(message) = Alpha::scale(a)
+        {
             return Err(DragError::Constraint {
                 at: at("terms.curvature.alpha"),
-                message: "must be a finite number".into(),
+                message,
             });
         }
         let (tilt, rot) = match &terms.tilt {

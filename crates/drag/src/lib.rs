@@ -12,7 +12,7 @@
 //! // Drag the rightmost point of the circle outward by 0.1, centre frozen.
 //! let spec = EditSpec::from_json(r#"{
 //!   "constraints": [{"kind": "drag", "source": [0.3, 0.0], "target": [0.4, 0.0]}],
-//!   "solver": {"iterations": 400, "learning_rate": 0.005},
+//!   "solver": {"iterations": 400},
 //!   "freeze": ["cx", "cy"]
 //! }"#).unwrap();
 //! let edit = solve(&field, &spec, SolveOptions::default()).unwrap();

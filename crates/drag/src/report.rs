@@ -89,6 +89,37 @@ const RESIDUAL_NOTED: f64 = 1e-4;
 /// farthest of them (in [`idrag_field::CodeSpread::distance`]) is noted.
 pub(crate) const FAR_FROM_TRAINING: f64 = 1.5;
 
+/// One note naming the floating points that end outside the box `[-a, a]^dim`
+/// (`a` the field's domain, else 1: what meshes and pictures cover): a curvature or
+/// orientation target no nearby point meets pushes a free point away without end.
+pub(crate) fn floating_outside(
+    reports: &[ConstraintReport],
+    domain: Option<f64>,
+) -> Option<String> {
+    let a = domain.unwrap_or(1.0);
+    let out: Vec<String> = reports
+        .iter()
+        .enumerate()
+        .filter_map(|(i, c)| {
+            let x = c.final_position.as_ref()?;
+            let far = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            (far > a || far.is_nan()).then(|| {
+                let at: Vec<String> = x.iter().map(|&v| idrag_limits::show(v)).collect();
+                format!("constraints[{i}] at ({})", at.join(", "))
+            })
+        })
+        .collect();
+    (!out.is_empty()).then(|| {
+        format!(
+            "{} {} outside the domain [-{a}, {a}]^{} that meshes and pictures cover: no point on the surface meets {} terms there, so the free point was pushed away; a smaller curvature change (alpha nearer 1) or a level-set weight keeps it on the shape",
+            out.join(", "),
+            if out.len() == 1 { "ends" } else { "end" },
+            reports[0].source.len(),
+            if out.len() == 1 { "its" } else { "their" },
+        )
+    })
+}
+
 /// One note naming the drags and pins that end off the surface, worst first, and by
 /// how much: constraints that contradict each other (one source to two targets, a
 /// drag and a pin at one point) or ask for a shape the model cannot take end with a
@@ -171,5 +202,39 @@ pub(crate) fn bounds_in_the_way(
                 .collect::<Vec<_>>()
                 .join(", ")
         )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn floating_at(x: Vec<f64>) -> ConstraintReport {
+        ConstraintReport {
+            kind: Kind::Floating,
+            source: vec![0.3, 0.0],
+            target: vec![0.3, 0.0],
+            given: None,
+            weights: TermValues::default(),
+            terms_before: TermValues::default(),
+            terms_after: TermValues::default(),
+            residual: 0.0,
+            final_position: Some(x),
+            curvature_target: vec![],
+            curvature_before: vec![],
+            curvature_after: vec![],
+        }
+    }
+
+    #[test]
+    fn a_floating_point_that_ends_outside_the_domain_is_named() {
+        let inside = floating_at(vec![0.9, -1.0]);
+        assert_eq!(floating_outside(std::slice::from_ref(&inside), None), None);
+        let far = floating_at(vec![259_519.0, 0.2]);
+        let note = floating_outside(&[inside, far], Some(1.0)).unwrap();
+        assert!(
+            note.starts_with("constraints[1] at (259519, 0.2) ends outside the domain [-1, 1]^2"),
+            "{note}"
+        );
     }
 }

@@ -194,7 +194,7 @@ impl TryFrom<AlphaText> for Alpha {
     type Error = String;
     fn try_from(t: AlphaText) -> Result<Alpha, String> {
         match t {
-            AlphaText::Number(a) => Ok(Alpha::Scale(a)),
+            AlphaText::Number(a) => Alpha::scale(a),
             AlphaText::Name(n) => Alpha::named(&n),
         }
     }
@@ -205,8 +205,7 @@ impl std::str::FromStr for Alpha {
     type Err = String;
     fn from_str(s: &str) -> Result<Alpha, String> {
         match s.parse::<f64>() {
-            Ok(a) if a.is_finite() => Ok(Alpha::Scale(a)),
-            Ok(_) => Err(format!("alpha `{s}` must be a finite number")),
+            Ok(a) => Alpha::scale(a),
             Err(_) => Alpha::named(s),
         }
     }
@@ -219,6 +218,25 @@ impl Default for Alpha {
 }
 
 impl Alpha {
+    /// The largest |α| an edit may ask for: ten times the source's curvature (or
+    /// its mirror image) is already a crease or a bubble; beyond it a floating
+    /// point is pushed arbitrarily far to meet it (α = −1e5 moved one 259,519
+    /// units away).
+    pub const MAX_SCALE: f64 = 10.0;
+
+    /// A scale α, refused outside ±[`MAX_SCALE`](Self::MAX_SCALE).
+    pub fn scale(a: f64) -> Result<Alpha, String> {
+        if a.is_finite() && a.abs() <= Self::MAX_SCALE {
+            Ok(Alpha::Scale(a))
+        } else {
+            Err(format!(
+                "alpha {} is outside -{m}..={m}: it scales the source's curvature, and beyond {m} times it there is no surface to keep (a crease or a bubble)",
+                idrag_limits::show(a),
+                m = Self::MAX_SCALE
+            ))
+        }
+    }
+
     /// The rule of this name (`offset`).
     fn named(name: &str) -> Result<Alpha, String> {
         match name {
@@ -242,6 +260,14 @@ impl Alpha {
                 .map(|k| k / (1.0 + k * d).max(Self::OFFSET_FLOOR))
                 .collect(),
         }
+    }
+
+    /// Whether [`target`](Self::target) held a curvature at `1/OFFSET_FLOOR` times
+    /// the source's: the drag `d` passes the centre of curvature (`1 + κd` below the
+    /// floor), where the offset surface has a cusp.
+    pub fn clamped(self, k0: &[f64], d: f64) -> bool {
+        matches!(self, Alpha::Rule(AlphaRule::Offset))
+            && k0.iter().any(|k| 1.0 + k * d < Self::OFFSET_FLOOR)
     }
 
     /// As the edit file spells it.
@@ -289,7 +315,10 @@ pub struct SolverSpec {
     /// Iterations per step (default: Adam 2000, LM [`LM_ITERATIONS`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub iterations: Option<usize>,
-    /// Adam's step size (LM has none).
+    /// Adam's step size (LM has none). Like the other settings that one method
+    /// reads, written out only where it is not the default, so that an exported LM
+    /// edit carries no Adam setting (which reading it back would refuse).
+    #[serde(skip_serializing_if = "is_default_learning_rate")]
     pub learning_rate: f64,
     /// Move the targets in at least this many increments, each solved from the last.
     pub steps: usize,
@@ -302,6 +331,7 @@ pub struct SolverSpec {
     pub continuation_length: f64,
     /// Stop when the energy changes by less than this, relatively, over `stop_window` iterations.
     pub stop_tolerance: Option<f64>,
+    #[serde(skip_serializing_if = "is_default_stop_window")]
     pub stop_window: usize,
     /// Stop when the energy is at most this (absolute): a relative tolerance never
     /// fires while E keeps shrinking geometrically towards 0.
@@ -318,6 +348,7 @@ pub struct SolverSpec {
     pub precision: Precision,
     /// LM on a decoder's latent: the units its steps are measured in (see
     /// [`LatentScale`]).
+    #[serde(skip_serializing_if = "LatentScale::is_unit")]
     pub latent_scale: LatentScale,
     /// LM's trust region: θ moves at most this far (Euclidean, in the step's units:
     /// [`LatentScale`] on a latent, each parameter's range on a procedural model)
@@ -402,7 +433,54 @@ pub const ADAM_ITERATIONS: usize = 2000;
 /// `idrag bench neural-drag` (docs/edit-files.md).
 pub const CONTINUATION_LENGTH: f64 = 0.005;
 
+const DEFAULT_LEARNING_RATE: f64 = 1e-3;
+const DEFAULT_STOP_WINDOW: usize = 50;
+
+fn is_default_learning_rate(v: &f64) -> bool {
+    *v == DEFAULT_LEARNING_RATE
+}
+
+fn is_default_stop_window(v: &usize) -> bool {
+    *v == DEFAULT_STOP_WINDOW
+}
+
+impl LatentScale {
+    fn is_unit(&self) -> bool {
+        *self == LatentScale::Unit
+    }
+}
+
+/// The solver settings that only one method reads.
+const LM_ONLY: [&str; 2] = ["trust_radius", "latent_scale"];
+const ADAM_ONLY: [&str; 2] = ["learning_rate", "stop_window"];
+
 impl SolverSpec {
+    /// Refuses a setting, among those an edit file gives (`given`), that the
+    /// chosen method does not read: it would be ignored without a word.
+    fn refuse_others_settings<'k>(
+        &self,
+        given: impl Iterator<Item = &'k String>,
+    ) -> Result<(), DragError> {
+        let (others, other) = match self.method {
+            Optimizer::Lm => (ADAM_ONLY, Optimizer::Adam),
+            Optimizer::Adam => (LM_ONLY, Optimizer::Lm),
+        };
+        for key in given {
+            if others.contains(&key.as_str()) {
+                return Err(DragError::Solver {
+                    at: format!("solver.{key}"),
+                    message: format!(
+                        "is read by the {} method only, and this edit runs {}; remove it, or set \"method\": \"{}\"",
+                        other.name(),
+                        self.method.name(),
+                        other.name()
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Refuses settings no solve can run with, naming the field (`solver.steps`).
     pub fn validate(&self) -> Result<(), DragError> {
         let s = self;
@@ -493,12 +571,12 @@ impl Default for SolverSpec {
         SolverSpec {
             method: Optimizer::default(),
             iterations: None,
-            learning_rate: 1e-3,
+            learning_rate: DEFAULT_LEARNING_RATE,
             steps: 1,
             continuation: None,
             continuation_length: CONTINUATION_LENGTH,
             stop_tolerance: None,
-            stop_window: 50,
+            stop_window: DEFAULT_STOP_WINDOW,
             stop_energy: None,
             latent_scale: LatentScale::default(),
             trust_radius: None,
@@ -512,9 +590,39 @@ impl Default for SolverSpec {
 impl EditSpec {
     /// Parses an edit file's text; errors give the line, column and field.
     pub fn from_json(text: &str) -> Result<EditSpec, crate::DragError> {
-        serde_json::from_str(text).map_err(|e| crate::DragError::Spec {
+        let spec: EditSpec = serde_json::from_str(text).map_err(|e| crate::DragError::Spec {
             at: format!("line {}, column {}", e.line(), e.column()),
             message: e.to_string(),
-        })
+        })?;
+        // What the typed parse lets through: a settings object written as a list
+        // (serde reads `[1e-5]` as a struct's first field), and settings that the
+        // chosen method does not read.
+        let raw: serde_json::Value = serde_json::from_str(text).unwrap_or_default();
+        let list_for_object = |at: String| crate::DragError::Spec {
+            message: format!("{at} must be an object of named fields, not a list"),
+            at,
+        };
+        for field in ["solver", "latent_prior", "start"] {
+            if raw[field].is_array() {
+                return Err(list_for_object(field.into()));
+            }
+        }
+        for (i, c) in raw["constraints"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .enumerate()
+        {
+            if c["terms"].is_array() {
+                return Err(list_for_object(format!("constraints[{i}].terms")));
+            }
+            if c["terms"]["tilt"].is_array() {
+                return Err(list_for_object(format!("constraints[{i}].terms.tilt")));
+            }
+        }
+        if let Some(given) = raw["solver"].as_object() {
+            spec.solver.refuse_others_settings(given.keys())?;
+        }
+        Ok(spec)
     }
 }

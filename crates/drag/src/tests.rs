@@ -38,7 +38,7 @@ fn dragging_a_circle_outward_grows_its_radius_by_the_drag_length() {
         &f,
         r#"{"constraints": [{"kind": "drag", "source": [0.0, 0.3], "target": [0.0, 0.42],
              "terms": {"orientation": 0.01, "curvature": 0.01}}],
-           "solver": {"iterations": 1500, "learning_rate": 0.003}, "freeze": ["cx", "cy"]}"#,
+           "solver": {"iterations": 1500}, "freeze": ["cx", "cy"]}"#,
         false,
     );
     assert!((e.theta[0] - 0.42).abs() < 2e-3, "radius {}", e.theta[0]);
@@ -95,6 +95,35 @@ fn an_offset_curvature_target_grows_a_circle_where_alpha_one_moves_it() {
     .unwrap_err()
     .to_string();
     assert!(misspelt.contains("unknown field `alpah`"), "{misspelt}");
+    // An inward drag past the centre of curvature (1 + κd = 1 − 0.28/0.3 < 0.2): the
+    // offset target is held at 5κ, and the report says so; a drag short of it is not
+    // noted.
+    let past = |target: f64| {
+        edit(
+            &f,
+            &format!(
+                r#"{{"constraints": [{{"kind": "drag", "source": [0.3, 0.0], "target": [{target}, 0.0],
+                     "terms": {{"curvature": {{"weight": 1.0, "alpha": "offset"}}}}}}], "solver": {{"iterations": 5}}}}"#
+            ),
+            false,
+        )
+    };
+    let clamped = past(0.02);
+    assert!(
+        (clamped.report.constraints[0].curvature_target[0] - 5.0 / 0.3).abs() < 1e-9,
+        "{:?}",
+        clamped.report.constraints[0]
+    );
+    assert!(
+        clamped
+            .report
+            .notes
+            .iter()
+            .any(|n| n.contains("constraints[0]: alpha \"offset\"") && n.contains("held at 5κ")),
+        "{:?}",
+        clamped.report.notes
+    );
+    assert!(!past(0.25).report.notes.iter().any(|n| n.contains("offset")));
 }
 
 /// `solver.trust_radius`: within one increment θ moves at most the radius (in units
@@ -252,7 +281,7 @@ fn a_tangential_drag_on_an_ellipse_tip_moves_the_tip_with_curvature_and_not_with
     let f = field("ellipse", &[("radius", 0.25), ("sx", 1.8), ("sy", 1.0)]);
     let spec = r#"{"constraints": [{"kind": "drag", "source": [0.45, 0.0], "target": [0.45, 0.08],
          "terms": {"level_set": 1.0, "curvature": 0.01}}],
-       "solver": {"iterations": 1500, "learning_rate": 0.003}}"#;
+       "solver": {"iterations": 1500}}"#;
     let k_tip = probe(&f, &f.theta0(), &[vec![0.45, 0.0]])[0].curvatures[0];
     let ours = edit(&f, spec, false);
     let base = edit(&f, spec, true);
@@ -296,7 +325,7 @@ fn a_pin_holds_its_point_while_a_drag_changes_the_shape() {
         r#"{"constraints": [
               {"kind": "drag", "source": [0.3, 0.0], "target": [0.4, 0.0]},
               {"kind": "pin", "point": [-0.3, 0.0], "terms": {"orientation": 0.01}}],
-            "solver": {"iterations": 1500, "learning_rate": 0.003}}"#,
+            "solver": {"iterations": 1500}}"#,
         false,
     );
     let pin = &e.report.constraints[1];
@@ -318,7 +347,7 @@ fn a_floating_curvature_constraint_keeps_its_curvature() {
         r#"{"constraints": [
               {"kind": "drag", "source": [0.0, 0.25], "target": [0.0, 0.3]},
               {"kind": "floating", "point": [0.375, 0.0], "terms": {"curvature": 0.01}}],
-            "solver": {"iterations": 1500, "learning_rate": 0.003}, "freeze": ["cx", "cy"]}"#,
+            "solver": {"iterations": 1500}, "freeze": ["cx", "cy"]}"#,
         false,
     );
     let fl = &e.report.constraints[1];
@@ -368,7 +397,7 @@ fn an_edit_on_a_decoder_lowers_the_energy_and_moves_the_surface() {
     let p = surface_point(&f, 0.1);
     let spec = format!(
         r#"{{"constraints": [{{"kind": "drag", "source": [{}, {}], "target": [{}, {}], "terms": {{"curvature": 0.01}}}}],
-            "solver": {{"iterations": 300, "learning_rate": 0.01}}}}"#,
+            "solver": {{"iterations": 300}}}}"#,
         p[0],
         p[1],
         p[0] + 0.03,
@@ -414,6 +443,66 @@ fn bad_edit_files_name_the_field() {
     assert!(e.contains("line 1"), "{e}");
     let e = err(r#"{"constraints": [{"kind": "pin", "point": [0.3, 0]}], "freeze": ["radiuz"]}"#);
     assert!(e.contains("radiuz") && e.contains("radius"), "{e}");
+    // A direction without length names no line to project along.
+    let e = err(
+        r#"{"constraints": [{"kind": "drag", "source": [0.3, 0], "target": [0.4, 0], "direction": [0, 0]}]}"#,
+    );
+    assert!(
+        e.contains("constraints[0].direction") && e.contains("no length"),
+        "{e}"
+    );
+    // α outside its range, a settings object written as a list, and a setting the
+    // chosen method does not read are refused, each naming itself.
+    let drag = r#"{"kind": "drag", "source": [0.3, 0], "target": [0.4, 0]"#;
+    let e = err(&format!(
+        r#"{{"constraints": [{drag}, "terms": {{"curvature": {{"weight": 1, "alpha": -1e5}}}}}}]}}"#
+    ));
+    assert!(e.contains("alpha -100000 is outside -10..=10"), "{e}");
+    let edge = format!(
+        r#"{{"constraints": [{drag}, "terms": {{"curvature": {{"weight": 1, "alpha": -10}}}}}}]}}"#
+    );
+    assert!(
+        EditSpec::from_json(&edge).is_ok(),
+        "α = −10 is within the range"
+    );
+    let e = err(&format!(
+        r#"{{"constraints": [{drag}}}], "latent_prior": [1e-5]}}"#
+    ));
+    assert!(
+        e.contains("latent_prior must be an object") && e.contains("not a list"),
+        "{e}"
+    );
+    let e = err(&format!(
+        r#"{{"constraints": [{drag}, "terms": [1, 0]}}]}}"#
+    ));
+    assert!(e.contains("constraints[0].terms must be an object"), "{e}");
+    for (solver, field, method) in [
+        (r#"{"learning_rate": 0.01}"#, "learning_rate", "adam"),
+        (
+            r#"{"method": "lm", "stop_window": 5}"#,
+            "stop_window",
+            "adam",
+        ),
+        (
+            r#"{"method": "adam", "trust_radius": 0.1}"#,
+            "trust_radius",
+            "lm",
+        ),
+        (
+            r#"{"method": "adam", "latent_scale": "spread"}"#,
+            "latent_scale",
+            "lm",
+        ),
+    ] {
+        let e = err(&format!(
+            r#"{{"constraints": [{drag}}}], "solver": {solver}}}"#
+        ));
+        assert!(
+            e.contains(&format!("solver.{field}"))
+                && e.contains(&format!("read by the {method} method only")),
+            "{e}"
+        );
+    }
     // A point slightly off the surface is projected, and the report says so.
     let s = EditSpec::from_json(
         r#"{"constraints": [{"kind": "pin", "point": [0.31, 0]}], "solver": {"iterations": 2}}"#,

@@ -111,9 +111,12 @@ pub fn lock<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// A lock file holding its owner's process id, so that two processes never own one
-/// directory (two trainers never write one run). It is removed when dropped; a lock
-/// whose process is gone (killed, or half-written by one killed at once) is taken over.
+/// A lock file holding its owner's process id and start time, so that two processes
+/// never own one directory (two trainers never write one run). It is removed when
+/// dropped; a lock whose process is gone (killed, or half-written by one killed at
+/// once) is taken over, and so is one whose id now belongs to a process that started
+/// later (the id was reused). Anything at the path that is not a regular file (a
+/// pipe, which would block a reader, or a directory) is refused, not touched.
 #[derive(Debug)]
 pub struct LockFile(PathBuf);
 
@@ -126,7 +129,28 @@ pub enum LockError {
     },
     /// Another process took it at the same moment this one took it over.
     Raced,
+    /// Something other than a lock file is at the path (`kind`: "a directory", …).
+    NotAFile {
+        kind: &'static str,
+    },
     Io(std::io::Error),
+}
+
+/// The holder a lock file names: `PID START` (START: its start time in clock ticks
+/// since boot, `/proc/PID/stat`'s field 22), or `PID` alone (older locks).
+fn lock_holder(text: &str) -> Option<(u32, Option<u64>)> {
+    let mut words = text.split_whitespace();
+    let pid = words.next()?.parse().ok()?;
+    Some((pid, words.next().and_then(|w| w.parse().ok())))
+}
+
+/// A process's start time, in clock ticks since boot (Linux; `None` elsewhere or
+/// when it is gone).
+fn process_start(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name (field 2) is in parentheses and may hold spaces.
+    let after = &stat[stat.rfind(')')? + 1..];
+    after.split_whitespace().nth(19)?.parse().ok()
 }
 
 impl LockFile {
@@ -140,15 +164,35 @@ impl LockFile {
             match created {
                 Ok(mut f) => {
                     use std::io::Write;
-                    write!(f, "{}", std::process::id()).map_err(LockError::Io)?;
+                    let me = std::process::id();
+                    let start = process_start(me)
+                        .map(|s| format!(" {s}"))
+                        .unwrap_or_default();
+                    write!(f, "{me}{start}").map_err(LockError::Io)?;
                     return Ok(LockFile(path.into()));
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let holder = std::fs::read_to_string(path)
-                        .ok()
-                        .and_then(|t| t.trim().parse::<u32>().ok());
-                    match holder {
-                        Some(pid) if process_alive(pid) => return Err(LockError::Held { pid }),
+                    // Read only a regular file: a pipe would block the read forever.
+                    let meta = std::fs::symlink_metadata(path).map_err(LockError::Io)?;
+                    if !meta.is_file() {
+                        return Err(LockError::NotAFile {
+                            kind: if meta.is_dir() {
+                                "a directory"
+                            } else if meta.file_type().is_symlink() {
+                                "a symbolic link"
+                            } else {
+                                "a pipe, device or socket"
+                            },
+                        });
+                    }
+                    let holder = std::fs::read_to_string(path).ok();
+                    match holder.as_deref().and_then(lock_holder) {
+                        Some((pid, start))
+                            if process_alive(pid)
+                                && (start.is_none() || start == process_start(pid)) =>
+                        {
+                            return Err(LockError::Held { pid });
+                        }
                         _ => {
                             let _ = std::fs::remove_file(path);
                         }
@@ -314,9 +358,10 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("train.lock");
         let held = LockFile::take(&path).unwrap();
+        let written = std::fs::read_to_string(&path).unwrap();
         assert_eq!(
-            std::fs::read_to_string(&path).unwrap(),
-            std::process::id().to_string()
+            lock_holder(&written),
+            Some((std::process::id(), process_start(std::process::id())))
         );
         assert!(
             matches!(LockFile::take(&path), Err(LockError::Held { pid }) if pid == std::process::id())
@@ -328,6 +373,40 @@ mod tests {
         let taken = LockFile::take(&path).unwrap();
         assert_eq!(taken.path(), path);
         drop(taken);
+        // A running process whose id the lock names, but which started at another
+        // time, is not the holder (the id was reused): the lock is taken over.
+        if let Some(start) = process_start(std::process::id()) {
+            std::fs::write(&path, format!("{} {}", std::process::id(), start + 1)).unwrap();
+            let taken = LockFile::take(&path).unwrap();
+            drop(taken);
+            // The same id and start time: held.
+            std::fs::write(&path, format!("{} {start}", std::process::id())).unwrap();
+            assert!(matches!(LockFile::take(&path), Err(LockError::Held { .. })));
+            std::fs::remove_file(&path).unwrap();
+        }
+        // A directory or a pipe at the lock's path is refused as what it is, and left.
+        std::fs::create_dir(&path).unwrap();
+        assert!(matches!(
+            LockFile::take(&path),
+            Err(LockError::NotAFile {
+                kind: "a directory"
+            })
+        ));
+        assert!(path.is_dir());
+        std::fs::remove_dir(&path).unwrap();
+        if std::process::Command::new("mkfifo")
+            .arg(&path)
+            .status()
+            .is_ok_and(|s| s.success())
+        {
+            assert!(matches!(
+                LockFile::take(&path),
+                Err(LockError::NotAFile {
+                    kind: "a pipe, device or socket"
+                })
+            ));
+            std::fs::remove_file(&path).unwrap();
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

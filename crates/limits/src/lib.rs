@@ -224,6 +224,18 @@ pub const GEN_COUNT: Limit = limit(
     "split larger collections into several datasets",
 );
 
+/// How far a latent code given by the user (numbers or a file) may lie from the
+/// training codes' mean, in their spreads (`‖(z − μ)/σ‖/√d`, about 1 for a training
+/// code): far beyond any shape the decoder learned, and where its values head for
+/// overflow (a code of 1e30 gives NaN). Generous, since a barely trained decoder's
+/// codes hardly spread at all (a code fitted to a new shape then lies 150 away); an
+/// edit that leaves the training codes is noted in its report long before.
+pub const LATENT_DISTANCE: Limit = limit(
+    "distance of a latent code from the training codes' mean, in their spreads",
+    0,
+    10_000,
+    "a training code lies about 1 away",
+);
 /// Solver iterations per step of an edit (and of `reconstruct`'s latent fit).
 pub const ITERATIONS: Limit = limit(
     "number of iterations",
@@ -337,6 +349,7 @@ pub const ALL: &[Limit] = &[
     SHAPES_PER_BATCH,
     GEN_SAMPLES,
     GEN_COUNT,
+    LATENT_DISTANCE,
     ITERATIONS,
     STEPS,
     CONSTRAINTS,

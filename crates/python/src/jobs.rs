@@ -40,7 +40,7 @@ pub fn gen_samples(
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Py<PyAny>> {
     let family = path_text(&family, "family")?;
-    let watch = Watch::new(progress);
+    let watch = Watch::new(py, progress)?;
     let options = GenerateOptions {
         // The manifest's recipe as the command line that makes the same files.
         command: format!(
@@ -115,7 +115,7 @@ pub fn train(
         devices: vec![device_spec(device)?],
         resume,
     };
-    let watch = Watch::new(progress);
+    let watch = Watch::new(py, progress)?;
     let summary = py.detach(|| {
         let plan = request.plan()?;
         if let Some(note) = &plan.note {
@@ -187,7 +187,7 @@ pub fn reconstruct(
     };
     let spec = device_spec(device)?;
     let name = path_text(&checkpoint, "checkpoint")?;
-    let watch = Watch::new(progress);
+    let watch = Watch::new(py, progress)?;
     let fitted = py.detach(|| {
         let device = idrag_app::reconstruct::fit_device(spec, &config, true)?;
         let mut tell = |i: usize, loss: f64| {
@@ -265,7 +265,7 @@ pub fn evaluate(
         device: device_spec(device)?,
         shard: Shard::WHOLE,
     };
-    let watch = Watch::new(progress);
+    let watch = Watch::new(py, progress)?;
     let report = py.detach(|| {
         idrag_app::eval::evaluate(&o, &mut |set, done, of| {
             watch.tell("eval", |d| {

@@ -7,7 +7,8 @@
 //! - [`jobs`]: the long calls (`gen`, `train`, `reconstruct`, `eval`);
 //! - [`watch`]: how a long call runs without the GIL, tells a progress callback and
 //!   stops on Ctrl-C;
-//! - [`points`]: `(N, dim)` arrays in, with at most one conversion;
+//! - [`points`]: `(N, dim)` arrays in, in any layout, with at most one conversion;
+//! - [`spec`]: an edit spec given as a dict (numpy values too) as the edit file's JSON;
 //! - [`errors`]: the library's errors as Python exceptions.
 //!
 //! The package's guide is docs/python.md; `python/idrag/__init__.pyi` gives the types.
@@ -18,6 +19,7 @@ mod errors;
 mod jobs;
 mod model;
 mod points;
+mod spec;
 mod watch;
 
 /// The native module, re-exported by the `idrag` package.

@@ -4,7 +4,7 @@
 //! its edits.
 
 use crate::errors::{OrRaise, choice};
-use crate::points::Input;
+use crate::points::{Input, in_chunks};
 use crate::watch::Watch;
 use idrag_app::probe::{ProbePath, ProbeReport};
 use idrag_app::view::{RenderOptions, Renderer};
@@ -44,13 +44,13 @@ pub struct Model {
 pub fn open(
     py: Python<'_>,
     model: PathBuf,
-    shape: Option<usize>,
+    shape: Option<&Bound<'_, PyAny>>,
     latent: Option<&Bound<'_, PyAny>>,
     params: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Model> {
     let mut source = ModelSource {
         model: path_text(&model, "model")?,
-        shape,
+        shape: shape.map(shape_index).transpose()?,
         ..Default::default()
     };
     match params {
@@ -70,17 +70,68 @@ pub fn open(
         Some(l) if l.is_instance_of::<PyString>() || l.hasattr("__fspath__")? => {
             source.latent = Some(l.extract::<PathBuf>()?);
         }
-        Some(l) => {
-            source.code = Some(l.extract().map_err(|_| {
-                PyTypeError::new_err("latent must be a file or a sequence of numbers")
-            })?);
-        }
+        Some(l) => source.code = Some(latent_numbers(l)?),
     }
     let opened = py.detach(|| idrag_app::open(&source)).or_raise()?;
     Ok(Model {
         opened,
         title: source.title(),
     })
+}
+
+/// A training shape's index: a whole number ≥ 0 (not a bool, which Python would
+/// take for 0 or 1).
+fn shape_index(shape: &Bound<'_, PyAny>) -> PyResult<usize> {
+    let index = if shape.is_instance_of::<pyo3::types::PyBool>() {
+        None
+    } else {
+        shape.call_method0("__index__").ok()
+    };
+    let Some(index) = index else {
+        return Err(PyTypeError::new_err(format!(
+            "shape must be a whole number (a training shape's index), not {}",
+            shape.repr()?
+        )));
+    };
+    index.extract::<usize>().map_err(|_| {
+        PyValueError::new_err(format!(
+            "shape must be a training shape's index, 0 or more, not {index}"
+        ))
+    })
+}
+
+/// A latent code given as numbers: a 1-D sequence of real numbers (a complex one
+/// is refused: its imaginary part would be lost).
+fn latent_numbers(latent: &Bound<'_, PyAny>) -> PyResult<Vec<f32>> {
+    let py = latent.py();
+    let refuse = || PyTypeError::new_err("latent must be a file or a sequence of real numbers");
+    let array = py
+        .import("numpy")?
+        .call_method1("asarray", (latent,))
+        .map_err(|_| refuse())?;
+    let kind: String = array.getattr("dtype")?.getattr("kind")?.extract()?;
+    if kind == "c" {
+        return Err(PyTypeError::new_err(
+            "latent holds complex numbers; a latent code is real (its imaginary part would be lost)",
+        ));
+    }
+    if !matches!(kind.as_str(), "f" | "i" | "u") || array.getattr("ndim")?.extract::<usize>()? != 1
+    {
+        return Err(refuse());
+    }
+    let values: Vec<f64> = array
+        .call_method1("astype", ("float64",))?
+        .call_method0("tolist")?
+        .extract()?;
+    if let Some(i) = values.iter().position(|v| !(*v as f32).is_finite()) {
+        let v = values[i];
+        return Err(PyValueError::new_err(if v.is_finite() {
+            format!("latent[{i}] holds {v:e}, beyond float32, in which a decoder's code is held")
+        } else {
+            format!("latent[{i}] holds a NaN or infinite number")
+        }));
+    }
+    Ok(values.into_iter().map(|v| v as f32).collect())
 }
 
 /// The built-in procedural models: name, dimension, description and parameters
@@ -124,27 +175,30 @@ impl Model {
     }
 
     /// f at `points`, an (N, dim) float array: (N,) float32, on the fast value path
-    /// meshing and rendering use.
+    /// meshing and rendering use. Ctrl-C stops a long call within a chunk of rows.
     fn values<'py>(
         &self,
         py: Python<'py>,
         points: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let input = Input::of(points, self.dim(), "points")?;
-        let out = PyArray1::<f32>::zeros(py, input.len(), false);
-        {
-            let mut write = out.readwrite();
-            let values = write.as_slice_mut().expect("a new array is contiguous");
-            let sdf = self.opened.sdf();
-            let rows = input.rows();
-            py.detach(|| sdf.eval_batch(&rows, values));
-        }
-        Ok(out)
+        let rows = input.rows();
+        let sdf = self.opened.sdf();
+        let mut values = vec![0.0f32; rows.len()];
+        let watch = Watch::new(py, None)?;
+        let mut out = values.as_mut_slice();
+        in_chunks(py, &watch, rows.len(), |r| {
+            let (chunk, rest) = std::mem::take(&mut out).split_at_mut(r.len());
+            sdf.eval_batch(&rows[r], chunk);
+            out = rest;
+        });
+        watch.finish(py, Ok(()))?;
+        Ok(PyArray1::from_vec(py, values))
     }
 
     /// ∇ₓf at `points`, an (N, dim) float array: (N, dim) float32 (the value
     /// path's gradients: analytic for decoders and procedural models, central
-    /// differences for meshes).
+    /// differences for meshes). Ctrl-C stops a long call within a chunk of rows.
     fn gradients<'py>(
         &self,
         py: Python<'py>,
@@ -152,17 +206,18 @@ impl Model {
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let dim = self.dim();
         let input = Input::of(points, dim, "points")?;
-        let n = input.len();
-        let sdf = self.opened.sdf();
         let rows = input.rows();
-        let gradients = py.detach(|| {
-            let mut values = vec![0.0; n];
-            let mut g = vec![[0.0f32; 3]; n];
-            sdf.gradient_batch(&rows, &mut values, &mut g);
-            g.iter()
-                .flat_map(|r| r[..dim].to_vec())
-                .collect::<Vec<f32>>()
+        let n = rows.len();
+        let sdf = self.opened.sdf();
+        let mut gradients = Vec::with_capacity(n * dim);
+        let watch = Watch::new(py, None)?;
+        in_chunks(py, &watch, n, |r| {
+            let mut values = vec![0.0; r.len()];
+            let mut g = vec![[0.0f32; 3]; r.len()];
+            sdf.gradient_batch(&rows[r], &mut values, &mut g);
+            gradients.extend(g.iter().flat_map(|row| row[..dim].iter().copied()));
         });
+        watch.finish(py, Ok(()))?;
         PyArray1::from_vec(py, gradients).reshape([n, dim])
     }
 
@@ -238,7 +293,7 @@ impl Model {
         idrag_limits::GRID_RESOLUTION
             .check("resolution", resolution)
             .or_raise()?;
-        let watch = Watch::new(progress);
+        let watch = Watch::new(py, progress)?;
         let sdf = self.opened.sdf();
         let meshed = py.detach(|| {
             idrag_mesh::mesh_zero_set(
@@ -368,8 +423,8 @@ impl Model {
     ) -> PyResult<EditResult> {
         let editable = self.editable()?;
         let (text, what) = if spec.is_instance_of::<PyDict>() {
-            let json = py.import("json")?.call_method1("dumps", (spec,))?;
-            (json.extract::<String>()?, "edit spec".to_string())
+            let json = crate::spec::spec_json(spec, "spec")?;
+            (json.to_string(), "edit spec".to_string())
         } else {
             let path: PathBuf = spec.extract().map_err(|_| {
                 PyTypeError::new_err(
@@ -380,7 +435,7 @@ impl Model {
         };
         let mut model = editable.at(&editable.theta());
         let spec = bundle::parse_spec(&text, &what, &mut model).or_raise()?;
-        let watch = Watch::new(progress);
+        let watch = Watch::new(py, progress)?;
         let result = py.detach(|| {
             let options = SolveOptions {
                 method,

@@ -7,6 +7,7 @@
 //! wrote is whole: a stopped training has a checkpoint to resume from, a stopped
 //! `gen` a manifest a rerun continues.
 
+use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -19,18 +20,33 @@ pub struct Watch {
 }
 
 impl Watch {
-    pub fn new(callback: Option<Py<PyAny>>) -> Watch {
-        Watch {
+    /// A watch that calls `callback`: refused with a `TypeError` before any work
+    /// when it cannot be called.
+    pub fn new(py: Python<'_>, callback: Option<Py<PyAny>>) -> PyResult<Watch> {
+        if let Some(cb) = &callback
+            && !cb.bind(py).is_callable()
+        {
+            return Err(PyTypeError::new_err(format!(
+                "progress must be callable (a function that takes a dict), not {}",
+                cb.bind(py).repr()?
+            )));
+        }
+        Ok(Watch {
             callback,
             stop: Arc::default(),
             raised: Mutex::new(None),
-        }
+        })
+    }
+
+    /// True once Ctrl-C or the callback stopped the call.
+    pub fn stopped(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
     }
 
     /// Tells the callback of an event, a dict that `fill` writes (`stage` names it);
     /// notices Ctrl-C. After a stop nothing more is told.
     pub fn tell(&self, stage: &str, fill: impl FnOnce(&Bound<'_, PyDict>) -> PyResult<()>) {
-        if self.stop.load(Ordering::Relaxed) {
+        if self.stopped() {
             return;
         }
         let outcome = Python::attach(|py| -> PyResult<()> {

@@ -307,7 +307,6 @@ pub(crate) fn solve_task(
     }
 }
 
-/// Applies what a job found to its session and sets its final state.
 /// Files a finished job's result in its session and returns its final status (which
 /// the caller publishes).
 fn finish(
@@ -332,11 +331,10 @@ fn finish(
                     }
                 }
             }
-            st.state = if ctx.cancel.load(Ordering::Relaxed) {
-                JobState::Cancelled
-            } else {
-                JobState::Done
-            };
+            // A cancel that came after the result existed changes nothing: the
+            // edit is in the history, so the job says so (and a live drag's stream
+            // sends its surface).
+            st.state = JobState::Done;
         }
     }
     st
@@ -367,11 +365,27 @@ mod tests {
     /// Runs an edit job on the circle to its end as the job's thread does, and
     /// returns the session and the job's last status.
     fn run(spec: EditSpec, with_baseline: bool) -> (Session, JobStatus, bool) {
+        run_cancelled(spec, with_baseline, Cancel::Never)
+    }
+
+    /// When the job's cancel flag is set.
+    #[derive(PartialEq)]
+    enum Cancel {
+        Never,
+        BeforeTheSolve,
+        AfterTheSolve,
+    }
+
+    fn run_cancelled(
+        spec: EditSpec,
+        with_baseline: bool,
+        cancel: Cancel,
+    ) -> (Session, JobStatus, bool) {
         let (doc, jobs) = (circle(), Jobs::default());
         let session = Mutex::new(Session::new(doc.theta0()));
         let ctx = JobContext {
             status: Arc::new(Mutex::new(jobs.status(JobKind::Edit, 0))),
-            cancel: Arc::default(),
+            cancel: Arc::new(AtomicBool::new(cancel == Cancel::BeforeTheSolve)),
         };
         let task = Task {
             start: doc.theta0(),
@@ -380,6 +394,9 @@ mod tests {
         };
         let found = solve_task(doc.as_ref(), &ctx, JobKind::Edit, task);
         let typed = matches!(found, Err(AppError::Drag(_)));
+        if cancel == Cancel::AfterTheSolve {
+            ctx.cancel.store(true, Ordering::Relaxed);
+        }
         let st = finish(&session, &ctx, found);
         (session.into_inner().unwrap(), st, typed)
     }
@@ -393,6 +410,21 @@ mod tests {
         // The dragged point (radius + cx, 0) reached 0.4.
         let th = s.theta();
         assert!((th[0] + th[1] - 0.4).abs() < 0.01, "{th:?}");
+    }
+
+    #[test]
+    fn a_cancel_before_the_result_leaves_the_history_and_one_after_it_reports_done() {
+        let (s, st, _) = run_cancelled(grow(300), false, Cancel::BeforeTheSolve);
+        assert_eq!(st.state, JobState::Cancelled);
+        assert!(
+            s.current().is_none() && s.entries.is_empty(),
+            "nothing entered the history"
+        );
+        // The result existed when the cancel came: it is in the history, and the job
+        // says so rather than "cancelled".
+        let (s, st, _) = run_cancelled(grow(300), false, Cancel::AfterTheSolve);
+        assert_eq!(st.state, JobState::Done);
+        assert!(s.current().is_some() && s.cursor == 1);
     }
 
     #[test]

@@ -33,7 +33,9 @@
 use crate::document::Document;
 use crate::error::lock;
 use idrag_app::AppError;
-use idrag_drag::{ConstraintSpec, DragError, EditResult, EditSpec, Method, SolveOptions, Solver};
+use idrag_drag::{
+    ConstraintSpec, DragError, EditResult, EditSpec, Method, SolveOptions, Solver, StopReason,
+};
 use idrag_mesh::{AdaptiveOptions, CarriedMesh, Mesh};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -967,7 +969,8 @@ pub struct Released {
 /// The drag released at `target`, solved as one edit from its start (what
 /// `idrag edit` replays) with `options` (progress, cancel), and its exact surface at
 /// the page's resolution (3D, traced from `carried`, the last mesh shown, carried
-/// to the result) or image size (2D).
+/// to the result) or image size (2D); `None` when the solve was cancelled (no
+/// surface is made for a result nobody keeps).
 pub fn release(
     doc: &dyn Document,
     edit: &LiveEdit<'_>,
@@ -975,13 +978,16 @@ pub fn release(
     bound: Option<f32>,
     carried: Option<&CarriedMesh>,
     options: SolveOptions<'_>,
-) -> idrag_app::Result<Released> {
+) -> idrag_app::Result<Option<Released>> {
     let mut spec = edit.spec.clone();
     if let Some(ConstraintSpec::Drag { target: t, .. }) = spec.constraints.get_mut(edit.drag) {
         *t = target;
     }
     let began = Instant::now();
     let result = doc.solve(edit.start, &spec, options)?;
+    if result.report.stop_reason == StopReason::Cancelled {
+        return Ok(None);
+    }
     let solve_ms = began.elapsed().as_secs_f64() * 1e3;
     let full = if doc.dim() == 3 {
         crate::surface::DEFAULT_RESOLUTION
@@ -996,10 +1002,10 @@ pub fn release(
     frame.iteration = result.report.iterations;
     frame.energy = result.report.energy_after;
     frame.solve_ms = solve_ms;
-    Ok(Released {
+    Ok(Some(Released {
         spec,
         result,
         frame,
         solve_ms,
-    })
+    }))
 }

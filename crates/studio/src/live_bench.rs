@@ -191,7 +191,8 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
         bound,
         carried.as_deref(),
         SolveOptions::default(),
-    )?;
+    )?
+    .ok_or_else(|| AppError::Internal("the bench's release solve".into()))?;
     let release_ms = released_at.elapsed().as_secs_f64() * 1e3;
 
     // Each frame's mesh: the last full mesh's faces with the frame's positions.

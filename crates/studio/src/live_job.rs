@@ -21,7 +21,7 @@ use axum::http::StatusCode;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use base64::Engine;
 use idrag_app::AppError;
-use idrag_drag::{ConstraintSpec, EditSpec, Method, SolveOptions, StopReason};
+use idrag_drag::{ConstraintSpec, EditSpec, Method, SolveOptions};
 use serde::Deserialize;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -348,10 +348,11 @@ fn run_job(
         progress: Some(&mut progress),
         cancel: Some(&ctx.cancel),
     };
-    let released = crate::live::release(doc, &edit, target, bound, carried.as_deref(), options)?;
-    if released.result.report.stop_reason == StopReason::Cancelled {
+    let Some(released) =
+        crate::live::release(doc, &edit, target, bound, carried.as_deref(), options)?
+    else {
         return Ok(None);
-    }
+    };
     let frame = released.frame;
     let baseline = if task.with_baseline {
         ctx.solve(doc, &task.start, &released.spec, Method::Baseline)?

@@ -381,7 +381,7 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
     let target: Vec<f64> = point.iter().map(|v| v * 1.2).collect();
     let body = json!({"spec": {
         "constraints": [{"kind": "drag", "source": point, "target": target}],
-        "solver": {"iterations": 300, "learning_rate": 0.005},
+        "solver": {"iterations": 300},
         "freeze": ["cx", "cy", "cz"]
     }});
     let e = post_on(&st, &id, "edit", Some(&body.to_string())).await;

@@ -113,6 +113,13 @@ fn take_lock(run: &Path) -> Result<LockFile, TrainError> {
             path: run.into(),
             message: "another trainer took its lock file at the same moment".into(),
         },
+        LockError::NotAFile { kind } => TrainError::Input {
+            path: run.into(),
+            message: format!(
+                "has {kind} at `{}`, where its lock file goes; move it away (it is not a lock this program wrote)",
+                path.display()
+            ),
+        },
         LockError::Io(e) => io(&path)(e),
     })
 }
