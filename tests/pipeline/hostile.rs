@@ -1009,6 +1009,35 @@ fn inputs_are_never_written_through_links_locks_or_half_bundles() {
         &strs(&train(&["--resume", "--config", &other])),
         "decoder.hidden: 16 → 32",
     );
+    // An option given to a resume is compared with the run's own config, not with
+    // the defaults: only the seed differs.
+    let err = refused(&strs(&train(&["--resume", "--seed", "5"])), "seed: ");
+    let differ = err.split("(the run's → given): ").nth(1).unwrap_or("");
+    assert!(
+        differ.trim().starts_with("seed: ") && !differ.contains(", "),
+        "{err}"
+    );
+    // A pipe or a directory where the lock goes is refused at once, and left.
+    let _ = std::fs::remove_file(&lock);
+    std::fs::create_dir(&lock).unwrap();
+    refused(
+        &strs(&train(&["--resume", "--epochs", "4"])),
+        "has a directory at",
+    );
+    assert!(lock.is_dir());
+    std::fs::remove_dir(&lock).unwrap();
+    let made = Command::new("mkfifo").arg(&lock).status();
+    if made.is_ok_and(|s| s.success()) {
+        let child = Command::new(env!("CARGO_BIN_EXE_idrag"))
+            .args(strs(&train(&["--resume", "--epochs", "4"])))
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let out = finishes(child, 60, "a resume whose lock is a pipe");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("has a pipe, device or socket at"), "{err}");
+        std::fs::remove_file(&lock).unwrap();
+    }
     // Two trainers at once: the second is refused while the first runs.
     let long = write(
         &d,

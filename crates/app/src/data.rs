@@ -73,16 +73,23 @@ pub fn train_config(
         }
         None => TrainConfig::new(dim),
     };
-    if let Some(e) = overrides.epochs {
-        config.epochs = e;
-    }
-    if let Some(s) = overrides.seed {
-        config.seed = s;
-    }
-    if let Some(e) = overrides.engine {
-        config.engine = e;
-    }
+    overrides.apply(&mut config);
     Ok(config)
+}
+
+impl TrainOverrides {
+    /// The options given on top of a config.
+    fn apply(&self, config: &mut TrainConfig) {
+        if let Some(e) = self.epochs {
+            config.epochs = e;
+        }
+        if let Some(s) = self.seed {
+            config.seed = s;
+        }
+        if let Some(e) = self.engine {
+            config.engine = e;
+        }
+    }
 }
 
 /// [`train_config`] for training on `devices`: the fused engine computes on this CPU
@@ -206,11 +213,17 @@ impl TrainRequest {
     pub fn plan(&self) -> Result<TrainPlan> {
         let file = self.config.as_deref();
         let (config, note) = if self.resume {
-            let mut config = train_config(&self.data, file, &self.overrides)?;
-            // Resumed with nothing that says otherwise, a run trains to its own end.
-            if file.is_none() && self.overrides.epochs.is_none() {
-                config.epochs = saved_config(&self.run)?.epochs;
-            }
+            // Resumed without a config file, a run continues with its own, and the
+            // options given are compared with it (not with the defaults): a run
+            // trains to its own end unless `epochs` says otherwise.
+            let config = match file {
+                Some(_) => train_config(&self.data, file, &self.overrides)?,
+                None => {
+                    let mut config = saved_config(&self.run)?;
+                    self.overrides.apply(&mut config);
+                    config
+                }
+            };
             (config, None)
         } else {
             train_config_on(&self.data, file, &self.overrides, &self.devices)?
@@ -265,7 +278,20 @@ pub fn train(r: &TrainRun<'_>, on_event: &mut dyn FnMut(TrainEvent)) -> Result<T
 /// `RUN/loss.png` from `RUN/train_log.csv` (`idrag plot RUN`; training redraws it
 /// at each checkpoint). Returns the picture's path.
 pub fn plot_loss(run: &Path) -> Result<std::path::PathBuf> {
-    let rows = idrag_train::read_log(&run.join("train_log.csv"))?;
+    if !run.is_dir() {
+        return crate::invalid!(
+            "`{}` is not a run directory (no such directory): give the directory `idrag train` wrote",
+            run.display()
+        );
+    }
+    let log = run.join("train_log.csv");
+    if !log.exists() {
+        return crate::invalid!(
+            "`{}` has no train_log.csv: it is not a training run, or one that has not finished an epoch",
+            run.display()
+        );
+    }
+    let rows = idrag_train::read_log(&log)?;
     if rows.is_empty() {
         return crate::invalid!(
             "`{}` has no epoch yet: nothing to plot",

@@ -545,6 +545,28 @@ fn escape(text: &str) -> String {
 mod tests {
     use super::*;
 
+    #[test]
+    fn a_users_own_index_page_is_not_replaced() {
+        let dir = std::env::temp_dir().join(format!("idrag-index-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // No page yet, then the one write_index wrote: both may be (re)written.
+        check_index(&dir).unwrap();
+        write_index(&dir).unwrap();
+        check_index(&dir).unwrap();
+        // The user's own page: refused, before and at the write, and left as it was.
+        let page = dir.join("index.html");
+        std::fs::write(&page, "<p>my notes</p>").unwrap();
+        let e = check_index(&dir).unwrap_err().to_string();
+        assert!(
+            e.contains("is not a page `idrag examples --run` wrote"),
+            "{e}"
+        );
+        assert!(write_index(&dir).is_err());
+        assert_eq!(std::fs::read_to_string(&page).unwrap(), "<p>my notes</p>");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     /// An example runs Adam exactly when it says why (the rest run the default).
     #[test]
     fn the_examples_that_run_adam_say_why_and_only_they() {

@@ -134,16 +134,20 @@ pub fn edit(a: EditArgs) -> Result<()> {
         cancel: None,
     };
     let r = bundle::run_edit(&model, &spec, options)?;
+    // The solve's bar goes; the pictures and the mesh are a stage of their own.
+    drop(progress);
     let opts = BundleOptions {
         size: a.size,
         mesh_resolution: a.resolution,
     };
+    let obj = if model.dim() == 3 { ", after.obj" } else { "" };
+    let drawing = crate::progress::spinner(&format!("drawing before.png, after.png{obj}"));
     bundle::write_edit(&model, &r, &a.out, opts)?;
+    drawing.finish_and_clear();
     println!(
         "{}",
         summary(if a.baseline { "baseline" } else { "edit" }, &r)
     );
-    let obj = if model.dim() == 3 { ", after.obj" } else { "" };
     println!(
         "wrote {}/{{report.json, result.json, before.png, after.png{obj}}}",
         a.out.display()

@@ -104,7 +104,9 @@ pub(crate) fn floating_outside(
             let x = c.final_position.as_ref()?;
             let far = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             (far > a || far.is_nan()).then(|| {
-                let at: Vec<String> = x.iter().map(|&v| idrag_limits::show(v)).collect();
+                let at: Vec<String> = (x.iter())
+                    .map(|&v| idrag_limits::show((v * 1e4).round() / 1e4))
+                    .collect();
                 format!("constraints[{i}] at ({})", at.join(", "))
             })
         })

@@ -62,13 +62,6 @@ impl<'py> Input<'py> {
         Ok(input)
     }
 
-    pub fn len(&self) -> usize {
-        match self {
-            Input::F32(a) => a.shape()[0],
-            Input::F64(a) => a.shape()[0],
-        }
-    }
-
     fn dim(&self) -> usize {
         match self {
             Input::F32(a) => a.shape()[1],

@@ -46,7 +46,18 @@ fn disc(img: &mut RgbImage, c: [f32; 2], r: f32, col: [u8; 3]) {
     }
 }
 
+/// A segment of discs every half pixel, clipped first to the image (with a margin of
+/// the line's width): a marker that ended a million pixels away (a floating point
+/// pushed off the shape) draws its part in the picture, not a million steps.
 fn line(img: &mut RgbImage, a: [f32; 2], b: [f32; 2], width: f32, col: [u8; 3]) {
+    let margin = width + 2.0;
+    let lo = [-margin, -margin];
+    let hi = [img.width() as f32 + margin, img.height() as f32 + margin];
+    let Some((t0, t1)) = clip(a, b, lo, hi) else {
+        return;
+    };
+    let at = |t: f32| [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+    let (a, b) = (at(t0), at(t1));
     let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
     let steps = (len * 2.0).ceil().max(1.0) as usize;
     for i in 0..=steps {
@@ -58,6 +69,28 @@ fn line(img: &mut RgbImage, a: [f32; 2], b: [f32; 2], width: f32, col: [u8; 3]) 
             col,
         );
     }
+}
+
+/// The part `t0..=t1` of the segment `a + t (b − a)`, `t` in `0..=1`, inside the box
+/// `lo..hi` (Liang–Barsky); `None` when it misses the box or is not finite.
+fn clip(a: [f32; 2], b: [f32; 2], lo: [f32; 2], hi: [f32; 2]) -> Option<(f32, f32)> {
+    let (mut t0, mut t1) = (0.0f32, 1.0f32);
+    for k in 0..2 {
+        let d = b[k] - a[k];
+        if !(a[k].is_finite() && d.is_finite()) {
+            return None;
+        }
+        if d == 0.0 {
+            if a[k] < lo[k] || a[k] > hi[k] {
+                return None;
+            }
+            continue;
+        }
+        let (ta, tb) = ((lo[k] - a[k]) / d, (hi[k] - a[k]) / d);
+        t0 = t0.max(ta.min(tb));
+        t1 = t1.min(ta.max(tb));
+    }
+    (t0 <= t1).then_some((t0, t1))
 }
 
 /// Draws the markers: drags as a dot and an arrow, pins as a green dot with a ring,
@@ -234,5 +267,36 @@ mod caption_tests {
             [0, 0, 255],
             "the panel below"
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_marker_that_ends_far_outside_draws_only_its_part_in_the_picture() {
+        let blank = RgbImage::from_pixel(16, 16, image::Rgb([255, 255, 255]));
+        let mut img = blank.clone();
+        let far = Marker {
+            kind: MarkerKind::Floating,
+            at: [8.0, 8.0],
+            to: Some([1e9, 8.0]),
+        };
+        let start = std::time::Instant::now();
+        draw_markers(&mut img, &[far]);
+        // Unclipped, the line took 2e9 steps (minutes); clipped, a few dozen.
+        assert!(start.elapsed().as_secs_f64() < 1.0, "{:?}", start.elapsed());
+        // The segment is drawn up to the picture's right edge, and no further
+        // up or down.
+        let col = colour(MarkerKind::Floating);
+        assert_ne!(img.get_pixel(15, 8).0, [255, 255, 255]);
+        assert_ne!(img.get_pixel(12, 8).0, [255, 255, 255]);
+        assert_eq!(img.get_pixel(15, 2).0, [255, 255, 255]);
+        // A segment wholly outside draws nothing.
+        let mut img = blank.clone();
+        line(&mut img, [-1e9, -50.0], [1e9, -50.0], 2.5, col);
+        assert_eq!(img, blank);
+        assert_eq!(clip([0.0, 0.0], [f32::NAN, 0.0], [0.0; 2], [1.0; 2]), None);
     }
 }

@@ -107,7 +107,7 @@ impl LiveControl {
 /// never queues them).
 pub struct LiveChannel {
     pub control: LiveControl,
-    pub events: tokio::sync::watch::Sender<Option<LiveEvent>>,
+    pub events: tokio::sync::watch::Sender<Option<Arc<LiveEvent>>>,
 }
 
 /// One server-sent event: its name (`surface`, `end`) and JSON data.
@@ -118,6 +118,42 @@ pub struct LiveEvent {
     /// The job's last event (its final surface, or how it ended): the stream ends
     /// after it.
     pub last: bool,
+    /// The mesh this surface is drawn on: a mesh frame's own version, or, for a
+    /// positions frame, the mesh frame it moves (which a stream that has not
+    /// delivered it sends first: the stream keeps only the newest event, so a slow
+    /// reader would otherwise get positions for a mesh it never saw).
+    pub mesh: Option<MeshRef>,
+}
+
+/// The mesh frame a surface event is drawn on.
+#[derive(Clone, Debug)]
+pub enum MeshRef {
+    /// This event is the mesh frame of this version.
+    Is(u64),
+    /// This event moves the vertices of this mesh frame.
+    Moves(Arc<LiveEvent>),
+}
+
+impl LiveEvent {
+    /// The version of the mesh this event is drawn on, if any.
+    pub fn mesh_version(&self) -> Option<u64> {
+        match &self.mesh {
+            Some(MeshRef::Is(v)) => Some(*v),
+            Some(MeshRef::Moves(m)) => m.mesh_version(),
+            None => None,
+        }
+    }
+
+    /// The events a stream that last delivered the mesh frame `delivered` sends for
+    /// this one: the mesh frame it moves first when that is another.
+    pub fn drawable_after(self: &Arc<Self>, delivered: Option<u64>) -> Vec<Arc<LiveEvent>> {
+        match &self.mesh {
+            Some(MeshRef::Moves(m)) if m.mesh_version() != delivered => {
+                vec![m.clone(), self.clone()]
+            }
+            _ => vec![self.clone()],
+        }
+    }
 }
 
 /// How a live drag spends its time.

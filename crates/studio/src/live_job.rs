@@ -11,7 +11,8 @@ use crate::jobs::{
     Finished, JobContext, JobKind, JobState, JobStatus, NewJob, Phase, checked_spec,
 };
 use crate::live::{
-    Frame, LiveChannel, LiveControl, LiveEdit, LiveEnd, LiveEvent, LiveOptions, Picture, run_live,
+    Frame, LiveChannel, LiveControl, LiveEdit, LiveEnd, LiveEvent, LiveOptions, MeshRef, Picture,
+    run_live,
 };
 use crate::session::Entry;
 use axum::Json;
@@ -208,22 +209,31 @@ pub(crate) async fn stream(
     };
     // The newest event first (one sent before the page listened), then each change;
     // the stream ends with the job's last event (a late listener gets just that one).
+    // A positions frame whose mesh this stream has not delivered comes after that
+    // mesh frame, so that every frame the page gets can be drawn.
     // The slots go with the stream's state: freed when it ends or its client leaves.
     let events = futures_util::stream::unfold(
-        (rx, true, false, slots),
-        |(mut rx, first, ended, slots)| async move {
+        (rx, true, false, None, slots),
+        |(mut rx, first, ended, delivered, slots)| async move {
             if ended || (!first && rx.changed().await.is_err()) {
                 return None;
             }
             let ev = rx.borrow_and_update().clone();
             let last = ev.as_ref().is_some_and(|e| e.last);
-            Some((ev, (rx, false, last, slots)))
+            let out = ev.map(|e| e.drawable_after(delivered)).unwrap_or_default();
+            let delivered = out
+                .iter()
+                .rev()
+                .find_map(|e| e.mesh_version())
+                .or(delivered);
+            Some((out, (rx, false, last, delivered, slots)))
         },
     );
     use futures_util::StreamExt;
-    let events = events.filter_map(|e| async move {
-        e.map(|e| Ok(Event::default().event(e.name).data(e.data.as_str())))
-    });
+    let events = events
+        .map(futures_util::stream::iter)
+        .flatten()
+        .map(|e| Ok(Event::default().event(e.name).data(e.data.as_str())));
     Ok(Sse::new(events).keep_alive(KeepAlive::default()))
 }
 
@@ -261,8 +271,9 @@ struct LiveTask {
 }
 
 /// The surface event the page draws: the frame's figures as JSON, its surface in
-/// base64 (`format`: `mesh` or `positions` in [`crate::surface`]'s binaries, `png`).
-fn surface_event(version: u64, f: &Frame, last: bool) -> LiveEvent {
+/// base64 (`format`: `mesh` or `positions` in [`crate::surface`]'s binaries, `png`);
+/// a positions frame names the version of the mesh frame it moves (`mesh`).
+fn surface_event(version: u64, f: &Frame, last: bool, moves: Option<u64>) -> LiveEvent {
     let (format, bytes) = match &f.picture {
         Picture::Mesh(m) => ("mesh", crate::surface::encode_mesh(m)),
         Picture::Positions(p) => ("positions", crate::surface::encode_positions(p)),
@@ -283,6 +294,7 @@ fn surface_event(version: u64, f: &Frame, last: bool) -> LiveEvent {
         "surface_ms": f.surface_ms,
         "refresh_ms": f.refresh_ms,
         "format": format,
+        "mesh": moves,
         "theta": f.theta,
         "data": base64::engine::general_purpose::STANDARD.encode(bytes),
     });
@@ -290,6 +302,7 @@ fn surface_event(version: u64, f: &Frame, last: bool) -> LiveEvent {
         name: "surface",
         data: Arc::new(data.to_string()),
         last,
+        mesh: None,
     }
 }
 
@@ -304,16 +317,10 @@ fn run_job(
     sent: &Mutex<Sent>,
 ) -> Result<Option<Finished>, AppError> {
     let mut send = |f: Frame| {
-        let version = {
-            let mut s = lock(sent);
-            s.version += 1;
-            s.version
-        };
+        let event = lock(sent).event(&f, false);
         let total = lock(&ctx.status).total;
         ctx.progress(f.iteration, total, f.energy);
-        channel
-            .events
-            .send_replace(Some(surface_event(version, &f, false)));
+        channel.events.send_replace(Some(event));
     };
     let edit = LiveEdit {
         start: &task.start,
@@ -368,25 +375,55 @@ fn run_job(
     }))))
 }
 
-/// The surfaces a live job has streamed, and its exact surface after release.
+/// The surfaces a live job has streamed (the last mesh frame among them, which
+/// the positions frames after it move), and its exact surface after release.
 #[derive(Default)]
 struct Sent {
     version: u64,
+    mesh: Option<Arc<LiveEvent>>,
     last: Option<Frame>,
+}
+
+impl Sent {
+    /// The next surface event, numbered and tied to the mesh it is drawn on.
+    fn event(&mut self, f: &Frame, last: bool) -> Arc<LiveEvent> {
+        self.version += 1;
+        let moves = match f.picture {
+            Picture::Positions(_) => self.mesh.clone(),
+            _ => None,
+        };
+        let mut event = surface_event(
+            self.version,
+            f,
+            last,
+            moves.as_ref().and_then(|m| m.mesh_version()),
+        );
+        event.mesh = match (&f.picture, moves) {
+            (Picture::Mesh(_), _) => Some(MeshRef::Is(self.version)),
+            (_, Some(m)) => Some(MeshRef::Moves(m)),
+            _ => None,
+        };
+        let event = Arc::new(event);
+        if let Picture::Mesh(_) = f.picture {
+            self.mesh = Some(event.clone());
+        }
+        event
+    }
 }
 
 /// The stream's last event: the exact surface of the edit (once it is in the
 /// history), or how the job ended.
 fn ended(channel: &LiveChannel, status: &JobStatus, sent: &mut Sent) {
     let event = match (status.state, sent.last.take()) {
-        (JobState::Done, Some(frame)) => surface_event(sent.version + 1, &frame, true),
+        (JobState::Done, Some(frame)) => sent.event(&frame, true),
         (state, _) => {
             let data = serde_json::json!({"state": state, "error": status.error});
-            LiveEvent {
+            Arc::new(LiveEvent {
                 name: "end",
                 data: Arc::new(data.to_string()),
                 last: true,
-            }
+                mesh: None,
+            })
         }
     };
     channel.events.send_replace(Some(event));

@@ -788,6 +788,88 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
     assert_eq!(s["length"], 1, "the cancelled drag left the history alone");
 }
 
+/// A client that reads the stream slowly still gets only frames it can draw: each
+/// positions frame names the mesh frame it moves, and that is the last mesh frame
+/// this client received (the stream sends it first when the newest event is
+/// positions for a mesh the client missed); the release's final surface arrives.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_slow_reader_gets_every_positions_frame_after_its_mesh() {
+    // The table: meshing it takes long enough that most frames carry the last mesh.
+    let st = studio("table", &[]);
+    let id = session(&st).await;
+    let url = |p: &str| format!("/api/sessions/{id}/{p}");
+    let body = json!({"spec": {
+        "constraints": [{"kind": "drag", "source": [0.0, 0.375, 0.0], "target": [0.0, 0.375, 0.0]}]
+    }})
+    .to_string();
+    let r = post(&st, &url("live"), Some(&body)).await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
+    let mut stream = live_stream(&st, &id).await;
+    let mover = {
+        let (st, url) = (st.clone(), url("live/target"));
+        tokio::spawn(async move {
+            for k in 1..=120 {
+                let t = format!(r#"{{"target": [0.0, {}, 0.0]}}"#, 0.375 + 0.001 * k as f64);
+                post(&st, &url, Some(&t)).await;
+                tokio::time::sleep(std::time::Duration::from_millis(8)).await;
+            }
+        })
+    };
+    let mut buffer = String::new();
+    let (mut mesh, mut versions, mut positions) = (None::<(u64, u64)>, Vec::new(), 0);
+    let mut check = |e: &Value| {
+        let version = e["version"].as_u64().unwrap();
+        versions.push(version);
+        match e["format"].as_str().unwrap() {
+            "mesh" => mesh = Some((version, e["vertices"].as_u64().unwrap())),
+            "positions" => {
+                positions += 1;
+                let (m, n) = mesh.expect("a mesh frame before any positions frame");
+                assert_eq!(
+                    e["mesh"].as_u64(),
+                    Some(m),
+                    "positions for mesh {} after mesh {m}",
+                    e["mesh"]
+                );
+                assert_eq!(
+                    e["vertices"].as_u64(),
+                    Some(n),
+                    "positions for the mesh's vertices"
+                );
+            }
+            f => panic!("format {f}"),
+        }
+    };
+    while !mover.is_finished() {
+        let (name, e) = next_event(&mut stream, &mut buffer).await;
+        assert_eq!(name, "surface", "{e}");
+        check(&e);
+        // A slow reader: the stream keeps only the newest event meanwhile.
+        tokio::time::sleep(std::time::Duration::from_millis(60)).await;
+    }
+    let r = post(
+        &st,
+        &url("live/release"),
+        Some(r#"{"target": [0.0, 0.5, 0.0]}"#),
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
+    loop {
+        let (name, e) = next_event(&mut stream, &mut buffer).await;
+        assert_eq!(name, "surface", "{e}");
+        check(&e);
+        if e["final"] == true {
+            break;
+        }
+    }
+    assert_eq!(wait(&st, &id).await["state"], "done");
+    let skipped = versions.windows(2).filter(|w| w[1] > w[0] + 1).count();
+    assert!(
+        skipped > 0 && positions > 0,
+        "the reader was slow enough to miss frames: {versions:?}"
+    );
+}
+
 /// Open live streams are bounded per session and per studio, each with a 429 that
 /// names the limit; a stream's slot comes back when its client leaves.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
