@@ -124,20 +124,12 @@ fn prepare(
     Ok(m)
 }
 
-/// Whether a shape is already complete: listed, with its sample file present and
-/// whole (its checksum, or for older manifests its arrays and their row counts).
+/// Whether a shape is already complete: listed, with its sample file present, whole
+/// and of samples ([`Manifest::verified_file`], the check a merge and a training
+/// make), so that a rerun remakes any file they would refuse.
 fn complete(m: &Manifest, dir: &Path, name: &str) -> bool {
     m.find(name)
-        .is_some_and(|e| match Manifest::checked_file(dir, e) {
-            Ok(_) if e.crc32.is_some() => true,
-            Ok(path) => idrag_dataset::read_npz(&path).is_ok_and(|a| {
-                a.get("pos")
-                    .is_some_and(|p| p.shape.first() == Some(&e.pos))
-                    && a.get("neg")
-                        .is_some_and(|n| n.shape.first() == Some(&e.neg))
-            }),
-            Err(_) => false,
-        })
+        .is_some_and(|e| m.verified_file(dir, e).is_ok())
 }
 
 fn write_shape(

@@ -15,6 +15,15 @@ new shapes and score them, as the `idrag` command line does.
 The guide is docs/python.md in the repository.
 """
 
+import os as _os
+
+# Without a Wayland session, Mesa's Vulkan driver prints "error: XDG_RUNTIME_DIR is
+# invalid or not set" at every GPU device survey (four times a training on wgpu);
+# naming a display that is not there says the same silently (the command line does
+# the same).
+if "XDG_RUNTIME_DIR" not in _os.environ and "WAYLAND_DISPLAY" not in _os.environ:
+    _os.environ["WAYLAND_DISPLAY"] = "/nonexistent/idrag-no-wayland-display"
+
 from ._native import (
     EditResult,
     Model,

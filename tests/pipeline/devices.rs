@@ -174,6 +174,19 @@ fn a_decoder_trains_on_wgpu_as_on_flex() {
         return;
     }
     eprintln!("adapters: {adapters:?}");
+    // Outside a Wayland session the survey says nothing about a display it has no use
+    // for (Mesa's driver printed an XDG_RUNTIME_DIR error at each survey).
+    let o = Command::new(env!("CARGO_BIN_EXE_idrag"))
+        .arg("devices")
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success() && !err.contains("XDG_RUNTIME_DIR"),
+        "{err}"
+    );
     let out = tmp("wgpu");
     let (data, cfg) = circle_data(&out);
     let flex = train_on(&data, &cfg, &out.join("flex"), &[]);
@@ -313,8 +326,39 @@ fn gen_parts_always_merge_and_a_merge_checks_every_file() {
     let left: Vec<_> = std::fs::read_dir(&target).unwrap().collect();
     assert_eq!(left.len(), 1, "the refused merge wrote into its target");
     std::fs::remove_file(target.join(&last)).unwrap();
-    // Checked, the parts merge, and the merged manifest records every checksum.
-    run(merge(&[&p[0], &p[1]], &target));
+    // A shape listed in both parts: named as a copied manifest, not as a part to
+    // finish.
+    let shapes_of = |dir: &Path| json(&std::fs::read_to_string(dir.join("manifest.json")).unwrap());
+    let saved = std::fs::read_to_string(p[1].join("manifest.json")).unwrap();
+    let mut copied = shapes_of(&p[1]);
+    let borrowed = shapes_of(&p[0])["shapes"][0].clone();
+    copied["shapes"]
+        .as_array_mut()
+        .unwrap()
+        .push(borrowed.clone());
+    std::fs::write(p[1].join("manifest.json"), copied.to_string()).unwrap();
+    let err = refused(merge(&[&p[0], &p[1]], &target));
+    assert!(
+        err.contains(&format!(
+            "the shape `{}` is listed in",
+            borrowed["name"].as_str().unwrap()
+        )) && !err.contains("rerun its gen command"),
+        "{err}"
+    );
+    std::fs::write(p[1].join("manifest.json"), &saved).unwrap();
+    // Checked by content, the parts merge, the merge says that p1 had no checksums,
+    // and the merged manifest records every checksum.
+    let args = merge(&[&p[0], &p[1]], &target);
+    let o = super::run(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(&format!(
+            "`{}` lists no checksum for 2 of its 2 shapes",
+            s(&p[1])
+        )) && !err.contains(s(&p[0])),
+        "{err}"
+    );
     let merged = Manifest::load(&target).unwrap();
     assert_eq!(merged.shapes.len(), 4);
     for e in &merged.shapes {
@@ -323,6 +367,70 @@ fn gen_parts_always_merge_and_a_merge_checks_every_file() {
             Some(idrag_files::file_checksum(&target.join(&e.file)).unwrap())
         );
     }
+    // Samples scaled a millionfold (checksums recomputed, so only the content can
+    // tell): refused by merge and by train, naming the row; a shape without outside
+    // samples likewise; a gen rerun remakes such a file instead of keeping it.
+    let q0 = Manifest::load(&q[0]).unwrap();
+    let scaled_file = q[0].join(&q0.shapes[0].file);
+    let made = std::fs::read(&scaled_file).unwrap();
+    let mut arrays = idrag_dataset::read_npz(&scaled_file).unwrap();
+    for a in arrays.values_mut() {
+        a.data.iter_mut().for_each(|v| *v *= 1e6);
+    }
+    let reseal = |arrays: &std::collections::BTreeMap<String, idrag_dataset::Array>| {
+        let sum = idrag_dataset::write_npz(
+            &scaled_file,
+            &[("pos", &arrays["pos"]), ("neg", &arrays["neg"])],
+        )
+        .unwrap();
+        let mut m = shapes_of(&q[0]);
+        m["shapes"][0]["crc32"] = sum.into();
+        m["shapes"][0]["pos"] = arrays["pos"].shape[0].into();
+        std::fs::write(q[0].join("manifest.json"), m.to_string()).unwrap();
+    };
+    reseal(&arrays);
+    let err = refused(merge(&[&q[0], &q[1], &q[2]], &out.join("q-scaled")));
+    assert!(
+        err.contains("row 0 of `pos` lies at") && err.contains("outside the box"),
+        "{err}"
+    );
+    let config = out.join("cfg.json");
+    std::fs::write(
+        &config,
+        r#"{"epochs": 1, "decoder": {"hidden": 8, "layers": 1}}"#,
+    )
+    .unwrap();
+    let train = |data: &Path| {
+        vec![
+            "train".to_string(),
+            "--data".into(),
+            s(data).into(),
+            "--out".into(),
+            s(&out.join("run")).into(),
+            "--config".into(),
+            s(&config).into(),
+        ]
+    };
+    let err = refused(train(&q[0]));
+    assert!(err.contains("outside the box"), "{err}");
+    let mut arrays = idrag_dataset::read_npz(&scaled_file).unwrap();
+    arrays.insert("pos".into(), idrag_dataset::Array::new(vec![0, 3], vec![]));
+    arrays
+        .values_mut()
+        .for_each(|a| a.data.iter_mut().for_each(|v| *v /= 1e6));
+    reseal(&arrays);
+    let err = refused(merge(&[&q[0], &q[1], &q[2]], &out.join("q-empty")));
+    assert!(
+        err.contains("`pos` holds no sample outside the surface"),
+        "{err}"
+    );
+    run(gen_args("glyph", "2", "0/3", &q[0]));
+    assert_eq!(
+        std::fs::read(&scaled_file).unwrap(),
+        made,
+        "the rerun remade the file gen makes"
+    );
+    run(merge(&[&q[0], &q[1], &q[2]], &out.join("q-again")));
     let _ = std::fs::remove_dir_all(&out);
 }
 

@@ -64,10 +64,13 @@ pub fn gen_command(g: GenCommand) -> Result<()> {
         GenCommand::Merge(a) => {
             let m = idrag_datasets_gen::merge(&a.parts, &a.out)
                 .with_context(|| format!("merging into `{}`", a.out.display()))?;
+            for note in &m.notes {
+                eprintln!("note: {note}");
+            }
             println!(
                 "merged {} parts: {} shapes in {}",
                 a.parts.len(),
-                m.shapes.len(),
+                m.manifest.shapes.len(),
                 a.out.display()
             );
             return Ok(());

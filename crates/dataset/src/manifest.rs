@@ -190,9 +190,9 @@ impl Manifest {
 
     /// The sample file of `entry` read whole and checked against its entry: its
     /// checksum when one is recorded, and its content in any case: arrays `pos` and
-    /// `neg` of rows `(x, sdf)` with `dim + 1` finite values, as many rows as the
-    /// entry lists, each on the side of the surface its array names. Returns the
-    /// file's checksum.
+    /// `neg` of rows `(x, sdf)` with `dim + 1` values, as many rows as the entry
+    /// lists, that are samples ([`crate::check_samples`]). Returns the file's
+    /// checksum.
     pub fn verified_file(&self, dir: &Path, entry: &ShapeEntry) -> Result<u32, DatasetError> {
         let path = dir.join(&entry.file);
         let bytes = idrag_files::read_file(&path).map_err(|e| DatasetError::io(&path, e))?;
@@ -208,7 +208,7 @@ impl Manifest {
         };
         let arrays = crate::read_npz_bytes(&path, &bytes)?;
         let width = self.dim as usize + 1;
-        for (name, rows, side) in [("pos", entry.pos, 1.0f32), ("neg", entry.neg, -1.0)] {
+        for (name, rows) in [("pos", entry.pos), ("neg", entry.neg)] {
             let a = arrays
                 .get(name)
                 .ok_or_else(|| bad(format!("has no `{name}` array")))?;
@@ -224,15 +224,7 @@ impl Manifest {
                     a.shape[0], entry.name
                 )));
             }
-            if let Some(r) = a
-                .rows()
-                .position(|r| !r.iter().all(|v| v.is_finite()) || r[width - 1] * side < 0.0)
-            {
-                return Err(bad(format!(
-                    "row {r} of `{name}` is not a finite sample {} the surface",
-                    if side > 0.0 { "outside" } else { "inside" }
-                )));
-            }
+            crate::check_samples(name, a).map_err(bad)?;
         }
         Ok(sum)
     }

@@ -65,7 +65,7 @@ impl FromStr for Shard {
 /// ([`Manifest::verified_file`]). `out` must not hold a dataset; nothing in it is
 /// replaced, and a refusal leaves it as it was. The merged manifest records every
 /// file's checksum.
-pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
+pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Merged, DatasetError> {
     let invalid = |m: String| DatasetError::Invalid(m);
     let mut loaded: Vec<(PathBuf, Manifest)> = parts
         .iter()
@@ -114,6 +114,36 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
             return Err(differs("the command that made them"));
         }
     }
+    // A shape listed in two parts (or twice in one): a manifest that was edited or
+    // copied, which no rerun of gen mends.
+    let mut seen: std::collections::HashMap<&str, &Path> = std::collections::HashMap::new();
+    for (dir, m) in &loaded {
+        for e in &m.shapes {
+            if let Some(other) = seen.insert(&e.name, dir) {
+                return Err(invalid(format!(
+                    "merge: the shape `{}` is listed in `{}` and in `{}`: each shape belongs to one part, so one of the manifests was edited or copied; remake that part with its gen command into a new directory",
+                    e.name,
+                    other.display(),
+                    dir.display()
+                )));
+            }
+        }
+    }
+    // gen records a checksum for every file; a part without them (an edited
+    // manifest, an older idrag) is checked by content alone, and the merge says so.
+    let notes: Vec<String> = loaded
+        .iter()
+        .filter_map(|(dir, m)| {
+            let unsummed = m.shapes.iter().filter(|e| e.crc32.is_none()).count();
+            (unsummed > 0).then(|| {
+                format!(
+                    "`{}` lists no checksum for {unsummed} of its {} shapes (gen records one for each: was the manifest edited?); their files were checked by their content only",
+                    dir.display(),
+                    m.shapes.len()
+                )
+            })
+        })
+        .collect();
     for (k, (dir, m)) in loaded.iter().enumerate() {
         let s = m.shard.expect("checked above");
         if s.index != k {
@@ -133,6 +163,13 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
         }
         if let Some(total) = m.total {
             let want = s.range(total).len();
+            if m.shapes.len() > want {
+                return Err(invalid(format!(
+                    "merge: `{}` (part {s}) lists {} shapes, more than its {want}: its manifest was edited; remake the part with its gen command",
+                    dir.display(),
+                    m.shapes.len()
+                )));
+            }
             if m.shapes.len() != want {
                 return Err(invalid(format!(
                     "merge: `{}` (part {s}) holds {} of its {want} shapes: finish it first (rerun its gen command)",
@@ -168,12 +205,6 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
     let mut files = Vec::new();
     for (dir, m) in &loaded {
         for e in &m.shapes {
-            if merged.find(&e.name).is_some() {
-                return Err(invalid(format!(
-                    "merge: the shape `{}` is in two parts",
-                    e.name
-                )));
-            }
             let sum = m.verified_file(dir, e)?;
             let to = out.join(&e.file);
             // Left by an interrupted merge of these parts, or someone else's file.
@@ -226,7 +257,17 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<Manifest, DatasetError> {
     });
     let _ = std::fs::remove_dir_all(&staging);
     placed?;
-    Ok(merged)
+    Ok(Merged {
+        manifest: merged,
+        notes,
+    })
+}
+
+/// A merged dataset's manifest, and what the merge noticed on the way.
+#[derive(Debug)]
+pub struct Merged {
+    pub manifest: Manifest,
+    pub notes: Vec<String>,
 }
 
 #[cfg(test)]

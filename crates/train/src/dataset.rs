@@ -129,27 +129,14 @@ pub fn read_samples(path: &Path, dim: usize) -> Result<ShapeSamples, TrainError>
                 ),
             });
         }
-        if a.data.iter().any(|v| !v.is_finite()) {
-            return Err(TrainError::Input {
-                path: path.into(),
-                message: format!("`{name}` holds NaN or infinite values"),
-            });
-        }
+        idrag_dataset::check_samples(name, &a).map_err(|message| TrainError::Input {
+            path: path.into(),
+            message,
+        })?;
         Ok(a.data)
     };
-    let s = ShapeSamples {
+    Ok(ShapeSamples {
         pos: take("pos")?,
         neg: take("neg")?,
-    };
-    if s.pos.is_empty() || s.neg.is_empty() {
-        return Err(TrainError::Input {
-            path: path.into(),
-            message: format!(
-                "holds {} samples outside and {} inside; a shape needs both (an open surface has no inside)",
-                s.pos.len() / (dim + 1),
-                s.neg.len() / (dim + 1)
-            ),
-        });
-    }
-    Ok(s)
+    })
 }
