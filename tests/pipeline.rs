@@ -1651,9 +1651,11 @@ fn no_string_of_a_model_file_runs_as_markup_on_the_studio_page() {
 #[test]
 fn plot_draws_a_runs_loss_from_its_log() {
     let run = tmp("plot");
+    let err = fails(&["plot", s(&run)]);
+    assert!(err.contains("is not a run directory"), "{err}");
     std::fs::create_dir_all(&run).unwrap();
     let err = fails(&["plot", s(&run)]);
-    assert!(err.contains("train_log.csv"), "{err}");
+    assert!(err.contains("has no train_log.csv"), "{err}");
     std::fs::copy(
         repo().join("checkpoints/tables/train_log.csv"),
         run.join("train_log.csv"),
@@ -1668,6 +1670,15 @@ fn plot_draws_a_runs_loss_from_its_log() {
         .filter(|p| p.0.iter().max().unwrap() - p.0.iter().min().unwrap() > 80)
         .count();
     assert!(coloured > 500, "{coloured} coloured pixels");
+    // The log's columns reordered (a spreadsheet's save): the same picture.
+    let text = std::fs::read_to_string(run.join("train_log.csv")).unwrap();
+    let reordered: String = text
+        .lines()
+        .map(|l| l.split(',').rev().collect::<Vec<_>>().join(",") + "\n")
+        .collect();
+    std::fs::write(run.join("train_log.csv"), reordered).unwrap();
+    ok(&["plot", s(&run)]);
+    assert_eq!(image::open(run.join("loss.png")).unwrap().to_rgb8(), img);
     let _ = std::fs::remove_dir_all(&run);
 }
 
