@@ -2,7 +2,7 @@
 //! edit — `report.json`, `result.json`, `before.png`, `after.png` and, in 3D,
 //! `after.obj` — and the side-by-side comparison of the baseline and the full method.
 
-use crate::{Context, Editable, Result, invalid, refuse, with_field};
+use crate::{Context, Editable, Result, invalid, refuse};
 use idrag_drag::{ConstraintSpec, EditResult, EditSpec, Kind, Method, SolveOptions};
 use idrag_mesh::{MeshOptions, ZeroSet};
 use idrag_render::{Camera, Marker, MarkerKind, draw_markers, world_to_pixel};
@@ -127,7 +127,7 @@ pub fn spec_text(path: &Path) -> Result<(String, String)> {
 /// Runs an edit: `options` carry the method, who is told of each iteration
 /// (iteration, of, E) and the flag that stops it.
 pub fn run_edit(model: &Editable, spec: &EditSpec, options: SolveOptions) -> Result<EditResult> {
-    Ok(with_field!(model, f => idrag_drag::solve(f, spec, options))?)
+    crate::whole::solve(model, spec, options)
 }
 
 /// An image of the model at θ with the edit's constraints drawn (`after`: floating

@@ -12,6 +12,7 @@
 //! - [`data`], [`eval`], [`reconstruct`], [`export`]: datasets and training configs,
 //!   decoded shapes scored against their dataset's ground truth, latent fitting,
 //!   weights for other tools;
+//! - [`whole`]: solving an edit, with a decoder's surface checked for parts torn loose;
 //! - [`bench`]: the benchmarks' problems and measurements;
 //! - [`shipped`]: the checkpoints embedded in the binary, found from any directory.
 
@@ -31,6 +32,7 @@ pub mod result_file;
 pub mod shipped;
 pub mod source;
 pub mod view;
+pub mod whole;
 
 pub use bundle::{BundleOptions, Comparison};
 pub use error::{AppError, Context, ErrorKind, Result, option_limit};

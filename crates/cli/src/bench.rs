@@ -97,6 +97,10 @@ pub struct BenchNeuralDrag {
     /// LM's trust radius per increment (the edit file's `solver.trust_radius`).
     #[arg(long)]
     pub trust_radius: Option<f64>,
+    /// The metric of LM's step: `latent` or `codes` (the edit file's
+    /// `solver.metric`; default: the solver's).
+    #[arg(long, value_parser = str::parse::<idrag_drag::StepMetric>)]
+    pub metric: Option<idrag_drag::StepMetric>,
     #[arg(long)]
     pub json: bool,
 }
@@ -462,6 +466,7 @@ pub fn neural_drag(a: BenchNeuralDrag) -> Result<()> {
         },
         alpha: a.alpha,
         trust_radius: a.trust_radius,
+        metric: a.metric,
     };
     let pb = bar(o.cases as u64, "cases");
     let v = neural_drag_bench(&o, &mut |i, c| {

@@ -43,9 +43,10 @@ pub use solver::{
     StopReason, check, solve, solve_constraints,
 };
 pub use spec::{
-    ADAM_ITERATIONS, Alpha, AlphaRule, CONTINUATION_LENGTH, ConstraintSpec, Continuation,
-    CurvatureSpec, DerivativePath, EditSpec, LM_ITERATIONS, LatentPriorSpec, LatentScale,
-    Optimizer, Precision, PriorCentre, SolverSpec, Start, TermsSpec, TiltSpec,
+    ADAM_ITERATIONS, Alpha, AlphaRule, CODES_RIDGE, CONTINUATION_LENGTH, ConstraintSpec,
+    Continuation, CurvatureSpec, DerivativePath, EditSpec, LM_ITERATIONS, LatentPriorSpec,
+    LatentScale, Optimizer, Precision, PriorCentre, SolverSpec, Start, StepMetric, TermsSpec,
+    TiltSpec,
 };
 
 /// Errors of an edit; each names the place in the edit file (or in the new targets

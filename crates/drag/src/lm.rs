@@ -20,7 +20,8 @@ use crate::constraint::Kind;
 use crate::energy::Residuals;
 use crate::report::StopReason;
 use crate::solver::{Optimiser, SolverCore, distance, largest_step};
-use idrag_model::dense::cholesky_solve;
+use crate::spec::{CODES_RIDGE, StepMetric};
+use idrag_model::dense::{cholesky, cholesky_solve};
 
 /// The damping at the start of each increment, and its bounds (as the reference:
 /// λ / 3 after a step that lowers E, × 4 after one that does not).
@@ -57,9 +58,17 @@ impl LmSolver {
 
 /// The unknowns of a step: the free θ entries (neither frozen nor pressed against a
 /// bound by the descent direction), each with its unit, then the floating points.
+///
+/// With the codes metric ([`StepMetric::Codes`]) the free latent entries move
+/// together: `Δθ_free = L v` with `L Lᵀ = Σ_ff + ρI` (the codes' covariance on the
+/// free entries), so that the damped least-norm step in `v` is the least change of
+/// `θ` in `|Δθ|²_G`, `G = (Σ_ff + ρI)⁻¹`: `|v|² = Δθᵀ G Δθ`.
 struct Unknowns {
     /// `(k, unit)`: θ_k moves by `unit` per unit of the step.
     columns: Vec<(usize, f64)>,
+    /// `L` (row-major `[c, c]` over `columns`, lower triangular): θ's columns
+    /// move by `L v`; `None`: each by its own unit.
+    mix: Option<Vec<f64>>,
     /// The floating constraints, `dim` unknowns each.
     floating: Vec<usize>,
     dim: usize,
@@ -93,11 +102,47 @@ impl Unknowns {
         let floating = (0..core.constraints.len())
             .filter(|&i| core.constraints[i].kind == Kind::Floating)
             .collect();
+        let metric = core.spec.metric.unwrap_or(StepMetric::DEFAULT);
+        let mix = match (&core.spread, metric) {
+            (Some(spread), StepMetric::Codes) => codes_factor(spread, &columns),
+            _ => None,
+        };
         Unknowns {
             columns,
+            mix,
             floating,
             dim: core.dim,
         }
+    }
+
+    /// θ's change for the step's first `columns.len()` entries `v`, per column.
+    fn theta_step(&self, v: &[f64]) -> Vec<f64> {
+        let c = self.columns.len();
+        match &self.mix {
+            None => (0..c).map(|a| v[a] * self.columns[a].1).collect(),
+            Some(l) => (0..c)
+                .map(|a| (0..=a).map(|b| l[a * c + b] * v[b]).sum())
+                .collect(),
+        }
+    }
+
+    /// The length of θ's change `dtheta` (per column) in the step's units: `|v|`
+    /// for `Δθ = L v`.
+    fn step_length(&self, dtheta: &[f64]) -> f64 {
+        let c = self.columns.len();
+        let v: Vec<f64> = match &self.mix {
+            None => (0..c).map(|a| dtheta[a] / self.columns[a].1).collect(),
+            Some(l) => {
+                // Forward substitution: L v = Δθ.
+                let mut v = vec![0.0; c];
+                for a in 0..c {
+                    let s: f64 = (0..a).map(|b| l[a * c + b] * v[b]).sum();
+                    v[a] = (dtheta[a] - s) / l[a * c + a];
+                }
+                v
+            }
+        };
+        v.iter().map(|x| x * x).sum::<f64>().sqrt()
     }
 
     fn len(&self) -> usize {
@@ -107,10 +152,23 @@ impl Unknowns {
     /// The Jacobian of the residuals in these unknowns, row-major `[m, len]`.
     fn jacobian(&self, r: &Residuals, nt: usize) -> Vec<f64> {
         let (m, n, d) = (r.values.len(), self.len(), self.dim);
+        let cols = self.columns.len();
         let mut j = vec![0.0; m * n];
         for p in 0..m {
-            for (c, &(k, unit)) in self.columns.iter().enumerate() {
-                j[p * n + c] = r.d_theta[p * nt + k] * unit;
+            match &self.mix {
+                None => {
+                    for (c, &(k, unit)) in self.columns.iter().enumerate() {
+                        j[p * n + c] = r.d_theta[p * nt + k] * unit;
+                    }
+                }
+                // ∂r/∂v = (∂r/∂θ) L.
+                Some(l) => {
+                    for b in 0..cols {
+                        j[p * n + b] = (b..cols)
+                            .map(|a| r.d_theta[p * nt + self.columns[a].0] * l[a * cols + b])
+                            .sum();
+                    }
+                }
             }
             for (f, &i) in self.floating.iter().enumerate() {
                 if r.owner[p] == i {
@@ -173,18 +231,16 @@ impl Optimiser for LmSolver {
             return Ok(energy);
         };
         let mut theta = core.theta.clone();
-        for (c, &(k, unit)) in unknowns.columns.iter().enumerate() {
-            theta[k] += du[c] * unit;
+        for (&(k, _), step) in unknowns.columns.iter().zip(unknowns.theta_step(&du)) {
+            theta[k] += step;
         }
         // The trust region: θ stays within `trust_radius` (in the step's units) of
         // where the increment began; a trial beyond it is drawn back onto it.
         if let Some(radius) = core.spec.trust_radius {
-            let reach = unknowns
-                .columns
-                .iter()
-                .map(|&(k, unit)| ((theta[k] - self.origin[k]) / unit).powi(2))
-                .sum::<f64>()
-                .sqrt();
+            let moved: Vec<f64> = (unknowns.columns.iter())
+                .map(|&(k, _)| theta[k] - self.origin[k])
+                .collect();
+            let reach = unknowns.step_length(&moved);
             if reach > radius {
                 for &(k, _) in &unknowns.columns {
                     theta[k] = self.origin[k] + (theta[k] - self.origin[k]) * radius / reach;
@@ -225,6 +281,30 @@ impl Optimiser for LmSolver {
         }
         Ok(energy)
     }
+}
+
+/// `L` with `L Lᵀ = Σ_ff + ρI`, `Σ` the training codes' covariance on the free
+/// columns (row-major `[c, c]`); `None` when a column has a unit other than 1 (a
+/// latent measured in its spread already) or the matrix is not positive definite.
+fn codes_factor(spread: &idrag_field::CodeSpread, columns: &[(usize, f64)]) -> Option<Vec<f64>> {
+    let (c, d) = (columns.len(), spread.mean.len());
+    if c == 0 || columns.iter().any(|&(k, unit)| unit != 1.0 || k >= d) {
+        return None;
+    }
+    let mut a: Vec<f64> = (0..c * c)
+        .map(|at| {
+            let (x, y) = (columns[at / c].0, columns[at % c].0);
+            spread.covariance[x * d + y] + if x == y { CODES_RIDGE } else { 0.0 }
+        })
+        .collect();
+    cholesky(&mut a, c)?;
+    // Only the lower triangle is the factor.
+    for x in 0..c {
+        for y in x + 1..c {
+            a[x * c + y] = 0.0;
+        }
+    }
+    Some(a)
 }
 
 /// `du` for the Jacobian `j` (row-major `[m, n]`), the residuals `r` (`m`) and the

@@ -350,6 +350,10 @@ pub struct SolverSpec {
     /// [`LatentScale`]).
     #[serde(skip_serializing_if = "LatentScale::is_unit")]
     pub latent_scale: LatentScale,
+    /// LM on a decoder's latent: the metric its step is the least change in (see
+    /// [`StepMetric`]); `None`: [`StepMetric::DEFAULT`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub metric: Option<StepMetric>,
     /// LM's trust region: θ moves at most this far (Euclidean, in the step's units:
     /// [`LatentScale`] on a latent, each parameter's range on a procedural model)
     /// within one continuation increment. None (default): no region.
@@ -369,6 +373,49 @@ pub enum LatentScale {
     Unit,
     Spread,
 }
+
+/// The metric of LM's step on a decoder's latent: of the steps that meet the
+/// linearised constraints, LM takes the least `|Δz|_G² = Δzᵀ G Δz` (docs/method.md,
+/// "The step's metric"). `latent`: `G = I`, the Euclidean step, which moves the code
+/// as little as possible in every coordinate alike; `codes`: `G = (Σ + ρI)⁻¹` with
+/// `Σ` the training codes' covariance (scaled to a mean variance of 1, `ρ` =
+/// [`CODES_RIDGE`]): DeepSDF's Gaussian prior on codes as the step's metric, so that
+/// the step goes along the directions the training shapes vary in together (a table
+/// raised keeps its legs). A procedural model's parameters are measured in their
+/// ranges under either.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepMetric {
+    Latent,
+    Codes,
+}
+
+impl StepMetric {
+    /// The metric an edit file that names none gets.
+    pub const DEFAULT: StepMetric = StepMetric::Latent;
+
+    pub fn name(self) -> &'static str {
+        match self {
+            StepMetric::Latent => "latent",
+            StepMetric::Codes => "codes",
+        }
+    }
+}
+
+impl std::str::FromStr for StepMetric {
+    type Err = String;
+    fn from_str(s: &str) -> Result<StepMetric, String> {
+        match s {
+            "latent" => Ok(StepMetric::Latent),
+            "codes" => Ok(StepMetric::Codes),
+            _ => Err(format!("metric `{s}` is neither `latent` nor `codes`")),
+        }
+    }
+}
+
+/// The ridge `ρ` of the codes metric `(Σ + ρI)⁻¹`: directions the training codes
+/// never vary in still cost a finite amount (the JAX reference's value).
+pub const CODES_RIDGE: f64 = 1e-3;
 
 /// `auto` (default): `f32` on the kernel path (decoders: their weights are trained
 /// in f32, and the paper's JAX stack runs f32), `f64` on the burn paths (procedural
@@ -451,7 +498,7 @@ impl LatentScale {
 }
 
 /// The solver settings that only one method reads.
-const LM_ONLY: [&str; 2] = ["trust_radius", "latent_scale"];
+const LM_ONLY: [&str; 3] = ["trust_radius", "latent_scale", "metric"];
 const ADAM_ONLY: [&str; 2] = ["learning_rate", "stop_window"];
 
 impl SolverSpec {
@@ -462,8 +509,8 @@ impl SolverSpec {
         given: impl Iterator<Item = &'k String>,
     ) -> Result<(), DragError> {
         let (others, other) = match self.method {
-            Optimizer::Lm => (ADAM_ONLY, Optimizer::Adam),
-            Optimizer::Adam => (LM_ONLY, Optimizer::Lm),
+            Optimizer::Lm => (&ADAM_ONLY[..], Optimizer::Adam),
+            Optimizer::Adam => (&LM_ONLY[..], Optimizer::Lm),
         };
         for key in given {
             if others.contains(&key.as_str()) {
@@ -524,6 +571,12 @@ impl SolverSpec {
                 format!("must be a positive number, not {r}"),
             ));
         }
+        if s.metric == Some(StepMetric::Codes) && s.latent_scale == LatentScale::Spread {
+            return Err(bad(
+                "latent_scale",
+                "and solver.metric both set the units of the step: `metric: codes` measures it in the training codes' covariance, which holds their spread; give one".into(),
+            ));
+        }
         if !(s.continuation_length > 0.0 && s.continuation_length.is_finite()) {
             return Err(bad(
                 "continuation_length",
@@ -580,6 +633,7 @@ impl Default for SolverSpec {
             stop_energy: None,
             latent_scale: LatentScale::default(),
             trust_radius: None,
+            metric: None,
             stop_step: None,
             path: DerivativePath::Auto,
             precision: Precision::Auto,

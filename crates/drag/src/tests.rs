@@ -1599,3 +1599,102 @@ fn the_latent_prior_holds_the_code_and_adds_its_energy() {
         "{e}"
     );
 }
+
+/// The codes metric: LM's first damped step is the least change of the code in
+/// `G = (Σ + ρI)⁻¹` that meets the linearised drag, `Δz = −S j r / (jᵀ S j + λ₀)` with
+/// `S = Σ + ρI`, `j = ∂f/∂z` at the target (by central differences here) and `λ₀` the
+/// first damping; the latent metric's is the same with `S = I`. With correlated
+/// training codes the two differ, and each is the shorter in its own metric.
+#[test]
+fn the_codes_metric_step_is_the_least_change_in_the_codes_covariance() {
+    let cfg = idrag_model::DecoderConfig::new(2)
+        .with_hidden(32)
+        .with_layers(2)
+        .with_latent(4);
+    let z0 = vec![0.2, -0.1, 0.3, 0.05];
+    let mut f = NeuralField::new(
+        cfg.init(&burn::tensor::Device::flex(), 3).to_plain(),
+        z0.clone(),
+    );
+    // Codes along one slanted line, with a little spread off it.
+    let codes: Vec<Vec<f64>> = (0..8)
+        .map(|i| {
+            let t = i as f64 / 7.0 - 0.5;
+            let e = 0.02 * (3.0 * i as f64).sin();
+            vec![0.2 + t, -0.1 + 0.8 * t + e, 0.3 - 0.5 * t, 0.05 + e]
+        })
+        .collect();
+    f.spread = idrag_field::CodeSpread::of(&codes);
+    let spread = f.spread.clone().unwrap();
+    let p = surface_point(&f, 0.1);
+    let q = [p[0] + 0.02, p[1]];
+    let step = |metric: &str| {
+        let e = edit(
+            &f,
+            &format!(
+                r#"{{"constraints": [{{"kind": "drag", "source": {p:?}, "target": {q:?}}}],
+                    "solver": {{"iterations": 1, "continuation": "off", "precision": "f64", "metric": "{metric}"}}}}"#
+            ),
+            true,
+        );
+        e.theta
+            .iter()
+            .zip(&z0)
+            .map(|(a, b)| a - b)
+            .collect::<Vec<f64>>()
+    };
+    let r = f.value(&z0, &q);
+    let h = 1e-6;
+    let j: Vec<f64> = (0..4)
+        .map(|k| {
+            let mut a = z0.clone();
+            let mut b = z0.clone();
+            a[k] += h;
+            b[k] -= h;
+            (f.value(&a, &q) - f.value(&b, &q)) / (2.0 * h)
+        })
+        .collect();
+    let lambda0 = 1e-3;
+    let least = |s: &dyn Fn(usize, usize) -> f64| -> Vec<f64> {
+        let sj: Vec<f64> = (0..4)
+            .map(|a| (0..4).map(|b| s(a, b) * j[b]).sum())
+            .collect();
+        let jsj: f64 = (0..4).map(|a| j[a] * sj[a]).sum();
+        sj.iter().map(|v| -v * r / (jsj + lambda0)).collect()
+    };
+    let identity = |a: usize, b: usize| if a == b { 1.0 } else { 0.0 };
+    let covariance =
+        |a: usize, b: usize| spread.covariance[a * 4 + b] + CODES_RIDGE * identity(a, b);
+    let close = |got: &[f64], want: &[f64], what: &str| {
+        let scale = want.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        for (g, w) in got.iter().zip(want) {
+            assert!(
+                (g - w).abs() <= 1e-5 * scale,
+                "{what}: {got:?} against {want:?}"
+            );
+        }
+    };
+    let (latent, codes_step) = (step("latent"), step("codes"));
+    close(&latent, &least(&identity), "latent");
+    close(&codes_step, &least(&covariance), "codes");
+    // Each is the shorter in its own metric (G-norm: Δzᵀ S⁻¹ Δz, by solving S y = Δz).
+    let g_norm = |dz: &[f64]| {
+        let mut a: Vec<f64> = (0..16).map(|at| covariance(at / 4, at % 4)).collect();
+        let y = idrag_model::dense::cholesky_solve(&mut a, 4, dz.to_vec()).unwrap();
+        dz.iter().zip(&y).map(|(d, y)| d * y).sum::<f64>()
+    };
+    let euclid = |dz: &[f64]| dz.iter().map(|d| d * d).sum::<f64>();
+    assert!(euclid(&latent) < euclid(&codes_step) && g_norm(&codes_step) < g_norm(&latent));
+    // The codes metric with the codes' spread as units is refused (both set the units).
+    let e = EditSpec::from_json(&format!(
+        r#"{{"constraints": [{{"kind": "drag", "source": {p:?}, "target": {q:?}}}], "solver": {{"metric": "codes", "latent_scale": "spread"}}}}"#
+    ))
+    .map(|s| solve(&f, &s, SolveOptions::default()).map(|_| ()))
+    .unwrap()
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("solver.latent_scale") && e.contains("metric"),
+        "{e}"
+    );
+}

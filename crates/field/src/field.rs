@@ -64,6 +64,11 @@ pub trait Field: Sync {
 pub struct CodeSpread {
     pub mean: Vec<f64>,
     pub std: Vec<f64>,
+    /// The codes' covariance `Σ` (row-major `[d, d]`, over the codes: `1/n`), scaled
+    /// to a mean diagonal of 1: the shape of their cloud, whose correlations say
+    /// which directions the training shapes vary in together (the codes metric of
+    /// an edit's step, docs/method.md).
+    pub covariance: Vec<f64>,
     /// The largest distance of a training code.
     pub farthest: f64,
 }
@@ -85,9 +90,24 @@ impl CodeSpread {
         let std = (0..d)
             .map(|k| var(k).sqrt().max(0.1 * scale).max(1e-6))
             .collect();
+        let mut covariance: Vec<f64> = (0..d * d)
+            .map(|at| {
+                let (k, l) = (at / d, at % d);
+                codes
+                    .iter()
+                    .map(|c| (c[k] - mean[k]) * (c[l] - mean[l]))
+                    .sum::<f64>()
+                    / n as f64
+            })
+            .collect();
+        let mean_variance = (0..d).map(|k| covariance[k * d + k]).sum::<f64>() / d as f64;
+        if mean_variance > 0.0 {
+            covariance.iter_mut().for_each(|c| *c /= mean_variance);
+        }
         let mut s = CodeSpread {
             mean,
             std,
+            covariance,
             farthest: 0.0,
         };
         s.farthest = codes.iter().map(|c| s.distance(c)).fold(0.0, f64::max);

@@ -115,11 +115,10 @@ pub fn product<T: Element>(
     }
 }
 
-/// Solves `A x = b` for a symmetric positive definite `A` (row-major `[n, n]`,
-/// overwritten by its Cholesky factor `L`, `A = L Lᵀ`); `None` when `A` is not
-/// numerically positive definite. For the small normal equations of
-/// Levenberg–Marquardt (edits, reconstruction): a few hundred unknowns at most.
-pub fn cholesky_solve(a: &mut [f64], n: usize, mut b: Vec<f64>) -> Option<Vec<f64>> {
+/// Factors a symmetric positive definite `A` (row-major `[n, n]`) in place: its
+/// lower triangle becomes `L` with `A = L Lᵀ` (the upper triangle is left as it
+/// was); `None` when `A` is not numerically positive definite.
+pub fn cholesky(a: &mut [f64], n: usize) -> Option<()> {
     for i in 0..n {
         for k in 0..=i {
             let s = a[i * n + k] - (0..k).map(|p| a[i * n + p] * a[k * n + p]).sum::<f64>();
@@ -133,6 +132,15 @@ pub fn cholesky_solve(a: &mut [f64], n: usize, mut b: Vec<f64>) -> Option<Vec<f6
             }
         }
     }
+    Some(())
+}
+
+/// Solves `A x = b` for a symmetric positive definite `A` (row-major `[n, n]`,
+/// overwritten by its Cholesky factor `L`, `A = L Lᵀ`); `None` when `A` is not
+/// numerically positive definite. For the small normal equations of
+/// Levenberg–Marquardt (edits, reconstruction): a few hundred unknowns at most.
+pub fn cholesky_solve(a: &mut [f64], n: usize, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    cholesky(a, n)?;
     for i in 0..n {
         b[i] = (b[i] - (0..i).map(|p| a[i * n + p] * b[p]).sum::<f64>()) / a[i * n + i];
     }

@@ -44,13 +44,14 @@ pub trait Document: Send + Sync + 'static {
     /// Checks an edit from θ before it is run (points, weights, frozen names):
     /// the error names the constraint.
     fn check(&self, theta: &[f64], spec: &EditSpec) -> Result<(), DragError>;
-    /// Runs an edit from θ (the options carry the method, progress and cancel flag).
+    /// Runs an edit from θ (the options carry the method, progress and cancel flag),
+    /// a decoder's surface checked for parts torn loose ([`idrag_app::whole`]).
     fn solve(
         &self,
         theta: &[f64],
         spec: &EditSpec,
         options: SolveOptions<'_>,
-    ) -> Result<EditResult, DragError>;
+    ) -> idrag_app::Result<EditResult>;
     /// Runs `drive` on a steerable solver of an edit from θ (a live drag, see
     /// [`crate::live`]).
     fn live(
@@ -136,8 +137,8 @@ impl Document for ModelDocument {
         theta: &[f64],
         spec: &EditSpec,
         options: SolveOptions<'_>,
-    ) -> Result<EditResult, DragError> {
-        with_field!(&self.model.at(theta), f => idrag_drag::solve(f, spec, options))
+    ) -> idrag_app::Result<EditResult> {
+        idrag_app::whole::solve(&self.model.at(theta), spec, options)
     }
     fn live(
         &self,

@@ -14,9 +14,10 @@ use super::{dist, median};
 use crate::bundle::surface;
 use crate::eval::truth;
 use crate::source::{ModelSource, open_editable};
+use crate::whole::parts;
 use crate::{Context, Editable, Result, invalid, refuse};
 use idrag_datasets_gen::{Manifest, ShapeEntry};
-use idrag_drag::{EditSpec, Method, Optimizer, SolveOptions, solve};
+use idrag_drag::{EditSpec, Method, Optimizer, SolveOptions};
 use idrag_field::Field;
 use idrag_mesh::Mesh;
 use idrag_model::ShapeDecoder;
@@ -46,6 +47,8 @@ pub struct NeuralDragOptions {
     pub alpha: idrag_drag::Alpha,
     /// LM's trust radius per increment.
     pub trust_radius: Option<f64>,
+    /// The metric of LM's step (the solver's default when `None`).
+    pub metric: Option<idrag_drag::StepMetric>,
 }
 
 impl Default for NeuralDragOptions {
@@ -61,6 +64,7 @@ impl Default for NeuralDragOptions {
             latent_scale: idrag_drag::LatentScale::default(),
             alpha: idrag_drag::Alpha::default(),
             trust_radius: None,
+            metric: None,
         }
     }
 }
@@ -166,12 +170,6 @@ fn crossing(sdf: &dyn Sdf, (o, d): ([f64; 3], [f64; 3])) -> Option<Vec<f64>> {
 
 /// Components with at least 0.5 % of the faces (marching cubes leaves specks of a
 /// few faces where a decoder grazes zero; those are not parts).
-fn parts(m: &Mesh) -> usize {
-    let sizes = m.component_sizes();
-    let total: usize = sizes.iter().sum();
-    sizes.iter().filter(|&&s| s * 200 >= total).count()
-}
-
 fn chamfer(a: &Mesh, b: &Mesh) -> f64 {
     idrag_mesh::chamfer(a, b, 30_000, 0).chamfer_l1
 }
@@ -238,6 +236,7 @@ fn edit_spec(o: &NeuralDragOptions, source: &[f64], target: &[f64]) -> Result<Ed
     spec.latent_prior = o.latent_prior.clone();
     spec.solver.latent_scale = o.latent_scale;
     spec.solver.trust_radius = o.trust_radius;
+    spec.solver.metric = o.metric;
     Ok(spec)
 }
 
@@ -351,8 +350,8 @@ pub fn neural_drag_bench(
             .map_or(f64::NAN, |s| s.farthest);
         let outcome = |method: Method| -> Result<NeuralOutcome> {
             let t = Instant::now();
-            let e = solve(
-                &neural.field,
+            let e = crate::whole::solve(
+                &opened,
                 &spec,
                 SolveOptions {
                     method,
@@ -406,6 +405,7 @@ pub fn neural_drag_bench(
         latent_prior: o.latent_prior.clone(),
         alpha: o.alpha,
         trust_radius: o.trust_radius,
+        metric: o.metric.unwrap_or(idrag_drag::StepMetric::DEFAULT).name(),
         summary: summarise(&cases, farthest),
         local_shape: summarise(&local, farthest),
         cases,
@@ -426,6 +426,8 @@ pub struct NeuralDragBench {
     pub latent_prior: Option<idrag_drag::LatentPriorSpec>,
     pub alpha: idrag_drag::Alpha,
     pub trust_radius: Option<f64>,
+    /// The metric of LM's step every case ran with (Adam has none).
+    pub metric: &'static str,
     pub summary: NeuralSummary,
     pub local_shape: NeuralSummary,
     pub cases: Vec<NeuralCase>,
