@@ -102,7 +102,7 @@ impl Unknowns {
         let floating = (0..core.constraints.len())
             .filter(|&i| core.constraints[i].kind == Kind::Floating)
             .collect();
-        let metric = core.spec.metric.unwrap_or(StepMetric::DEFAULT);
+        let metric = core.spec.step_metric();
         let mix = match (&core.spread, metric) {
             (Some(spread), StepMetric::Codes) => codes_factor(spread, &columns),
             _ => None,

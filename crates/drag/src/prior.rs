@@ -1,23 +1,27 @@
-//! The latent prior (docs/method.md, "Energies"): residuals `√w (θ_k − c_k) / σ_k`
-//! that keep a decoder's code near the training codes (their mean, or where the edit
-//! started), in units of the codes' spread, added to the energy after the
-//! constraints' terms.
+//! The latent prior (docs/method.md, "Energies"): residuals `M (θ − c)` that keep a
+//! decoder's code near the training codes (their mean, or where the edit started),
+//! measured as LM's step is (in units of the codes' spread, or in their covariance
+//! under `solver.metric: codes`), added to the energy after the constraints' terms.
 
 use crate::DragError;
 use crate::energy::{Evaluation, Residuals};
 use idrag_field::Field;
 
-/// The latent prior's residuals `√w (θ_k − c_k) / σ_k`, one per θ entry.
+/// The latent prior's residuals `r = M (θ − c)`, one per θ entry: `M` is
+/// `diag(√w / σ_k)` in the latent metric, and `√w L⁻¹` in the codes metric
+/// (`L Lᵀ = Σ + ρ v̄ I`, the codes' covariance in their own units, `v̄` their mean
+/// variance), so that `|r|² = w (θ − c)ᵀ G (θ − c)` is measured as the step is.
 pub(crate) struct Prior {
     centre: Vec<f64>,
-    /// `√w / σ_k`.
-    scale: Vec<f64>,
+    /// `M`, row-major `[n, n]`.
+    matrix: Vec<f64>,
 }
 
 impl Prior {
     pub(crate) fn of<F: Field>(
         field: &F,
         spec: Option<&crate::spec::LatentPriorSpec>,
+        metric: crate::spec::StepMetric,
     ) -> Result<Option<Prior>, DragError> {
         let Some(spec) = spec else {
             return Ok(None);
@@ -43,23 +47,66 @@ impl Prior {
             crate::spec::PriorCentre::Mean => spread.mean.clone(),
         };
         let w = spec.weight.sqrt();
-        Ok(Some(Prior {
-            centre,
-            scale: spread.std.iter().map(|s| w / s).collect(),
-        }))
+        let n = centre.len();
+        let mut matrix = vec![0.0; n * n];
+        match metric {
+            crate::spec::StepMetric::Latent => {
+                for k in 0..n {
+                    matrix[k * n + k] = w / spread.std[k];
+                }
+            }
+            crate::spec::StepMetric::Codes => {
+                let v = spread.mean_variance;
+                let mut l: Vec<f64> = (0..n * n)
+                    .map(|at| {
+                        let ridge = if at / n == at % n {
+                            crate::spec::CODES_RIDGE
+                        } else {
+                            0.0
+                        };
+                        v * (spread.covariance[at] + ridge)
+                    })
+                    .collect();
+                idrag_model::dense::cholesky(&mut l, n).ok_or_else(|| {
+                    bad("the training codes' covariance is not positive definite".into())
+                })?;
+                // M = √w L⁻¹, column by column (forward substitution on the unit vectors).
+                for c in 0..n {
+                    let mut x = vec![0.0; n];
+                    for a in 0..n {
+                        let e = if a == c { 1.0 } else { 0.0 };
+                        let s: f64 = (0..a).map(|b| l[a * n + b] * x[b]).sum();
+                        x[a] = (e - s) / l[a * n + a];
+                    }
+                    for a in 0..n {
+                        matrix[a * n + c] = w * x[a];
+                    }
+                }
+            }
+        }
+        Ok(Some(Prior { centre, matrix }))
     }
 
-    fn residual(&self, k: usize, theta: &[f64]) -> f64 {
-        self.scale[k] * (theta[k] - self.centre[k])
+    fn residuals(&self, theta: &[f64]) -> Vec<f64> {
+        let n = theta.len();
+        (0..n)
+            .map(|k| {
+                (0..n)
+                    .map(|l| self.matrix[k * n + l] * (theta[l] - self.centre[l]))
+                    .sum()
+            })
+            .collect()
     }
 
     /// `E` and `∂E/∂θ` with the prior's `Σ r_k²` added.
     pub(crate) fn add_to(&self, theta: &[f64], ev: &mut Evaluation) {
-        for k in 0..theta.len() {
-            let r = self.residual(k, theta);
+        let n = theta.len();
+        for (k, r) in self.residuals(theta).into_iter().enumerate() {
             ev.energy += r * r;
-            if let Some(g) = ev.grad_theta.get_mut(k) {
-                *g += 2.0 * r * self.scale[k];
+            for l in 0..n {
+                if let Some(g) = ev.grad_theta.get_mut(l) {
+                    *g += 2.0 * r * self.matrix[k * n + l];
+                }
             }
         }
     }
@@ -67,13 +114,12 @@ impl Prior {
     /// The residuals with the prior's rows appended (owned by no constraint).
     pub(crate) fn append(&self, theta: &[f64], dim: usize, r: &mut Residuals, jacobian: bool) {
         let n = theta.len();
-        for k in 0..n {
-            r.values.push(self.residual(k, theta));
+        for (k, v) in self.residuals(theta).into_iter().enumerate() {
+            r.values.push(v);
             r.owner.push(usize::MAX);
             if jacobian {
-                let mut row = vec![0.0; n];
-                row[k] = self.scale[k];
-                r.d_theta.extend(row);
+                r.d_theta
+                    .extend_from_slice(&self.matrix[k * n..(k + 1) * n]);
                 r.d_x.extend(std::iter::repeat_n(0.0, dim));
             }
         }

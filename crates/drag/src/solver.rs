@@ -99,7 +99,7 @@ pub fn solve<F: EditField>(
 pub fn check<F: Field>(field: &F, spec: &EditSpec) -> Result<(), DragError> {
     resolve(field, spec)?;
     movable_mask(&field.theta_names(), &spec.freeze)?;
-    Prior::of(field, spec.latent_prior.as_ref())?;
+    Prior::of(field, spec.latent_prior.as_ref(), spec.solver.step_metric())?;
     spec.solver.validate()
 }
 
@@ -319,7 +319,8 @@ impl<'a> Solver<'a> {
         } = problem;
         let baseline = method == Method::Baseline;
         // The baseline is the level-set energy alone: no prior either.
-        let prior = Prior::of(field, latent_prior.as_ref())?.filter(|_| !baseline);
+        let prior =
+            Prior::of(field, latent_prior.as_ref(), spec.step_metric())?.filter(|_| !baseline);
         spec.validate()?;
         let mut engine = field.energy_path(&constraints, &spec, baseline)?;
         let names = field.theta_names();

@@ -592,6 +592,15 @@ impl SolverSpec {
         Ok(())
     }
 
+    /// The metric LM's step is measured in (the default when none is given); Adam's
+    /// steps have none, and a latent prior under Adam is measured as under `latent`.
+    pub fn step_metric(&self) -> StepMetric {
+        match self.method {
+            Optimizer::Lm => self.metric.unwrap_or(StepMetric::DEFAULT),
+            Optimizer::Adam => StepMetric::Latent,
+        }
+    }
+
     /// Iterations per step, the method's default when not given.
     pub fn iterations(&self) -> usize {
         self.iterations.unwrap_or(match self.method {

@@ -1685,6 +1685,34 @@ fn the_codes_metric_step_is_the_least_change_in_the_codes_covariance() {
     };
     let euclid = |dz: &[f64]| dz.iter().map(|d| d * d).sum::<f64>();
     assert!(euclid(&latent) < euclid(&codes_step) && g_norm(&codes_step) < g_norm(&latent));
+    // A latent prior under the codes metric is measured in it: centred at the
+    // training mean, it adds w (z₀ − μ)ᵀ (v̄ (Σ + ρI))⁻¹ (z₀ − μ) at the start.
+    let energy_before = |prior: &str| {
+        edit(
+            &f,
+            &format!(
+                r#"{{"constraints": [{{"kind": "drag", "source": {p:?}, "target": {q:?}}}],
+                    "solver": {{"iterations": 1, "precision": "f64", "metric": "codes"}}{prior}}}"#
+            ),
+            false,
+        )
+        .report
+        .energy_before
+    };
+    let w = 0.01;
+    let added = energy_before(&format!(
+        r#", "latent_prior": {{"weight": {w}, "centre": "mean"}}"#
+    )) - energy_before("");
+    let off: Vec<f64> = z0.iter().zip(&spread.mean).map(|(z, m)| z - m).collect();
+    let mut a: Vec<f64> = (0..16)
+        .map(|at| spread.mean_variance * covariance(at / 4, at % 4))
+        .collect();
+    let y = idrag_model::dense::cholesky_solve(&mut a, 4, off.clone()).unwrap();
+    let want = w * off.iter().zip(&y).map(|(o, y)| o * y).sum::<f64>();
+    assert!(
+        (added - want).abs() <= 1e-9 * want.abs(),
+        "{added} against {want}"
+    );
     // The codes metric with the codes' spread as units is refused (both set the units).
     let e = EditSpec::from_json(&format!(
         r#"{{"constraints": [{{"kind": "drag", "source": {p:?}, "target": {q:?}}}], "solver": {{"metric": "codes", "latent_scale": "spread"}}}}"#

@@ -69,6 +69,9 @@ pub struct CodeSpread {
     /// which directions the training shapes vary in together (the codes metric of
     /// an edit's step, docs/method.md).
     pub covariance: Vec<f64>,
+    /// The codes' mean variance, the scale [`covariance`](Self::covariance) was
+    /// divided by.
+    pub mean_variance: f64,
     /// The largest distance of a training code.
     pub farthest: f64,
 }
@@ -108,6 +111,7 @@ impl CodeSpread {
             mean,
             std,
             covariance,
+            mean_variance,
             farthest: 0.0,
         };
         s.farthest = codes.iter().map(|c| s.distance(c)).fold(0.0, f64::max);
