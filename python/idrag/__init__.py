@@ -17,12 +17,13 @@ The guide is docs/python.md in the repository.
 
 import os as _os
 
+from . import _native
+
 # Without a Wayland session, Mesa's Vulkan driver prints "error: XDG_RUNTIME_DIR is
-# invalid or not set" at every GPU device survey (four times a training on wgpu);
-# naming a display that is not there says the same silently (the command line does
-# the same).
-if "XDG_RUNTIME_DIR" not in _os.environ and "WAYLAND_DISPLAY" not in _os.environ:
-    _os.environ["WAYLAND_DISPLAY"] = "/nonexistent/idrag-no-wayland-display"
+# invalid or not set" at every GPU device survey; the library names the absent
+# display that silences it, as the command line sets it.
+if _native._absent_wayland_display is not None:
+    _os.environ["WAYLAND_DISPLAY"] = _native._absent_wayland_display
 
 from ._native import (
     EditResult,

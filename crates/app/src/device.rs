@@ -14,6 +14,21 @@ use burn::tensor::Device;
 use std::fmt;
 use std::str::FromStr;
 
+/// The `WAYLAND_DISPLAY` a process should set, before any device survey, when its
+/// environment names no Wayland session (neither `XDG_RUNTIME_DIR` nor
+/// `WAYLAND_DISPLAY`): Mesa's Vulkan driver asks libwayland for a display at every
+/// survey, which then prints "error: XDG_RUNTIME_DIR is invalid or not set" (four
+/// times a training on wgpu). An absolute path where no display is says the same
+/// silently: libwayland takes it as the socket itself, without the runtime
+/// directory. Front ends set it (the CLI before any thread starts, Python through
+/// `os.environ`).
+pub fn absent_wayland_display() -> Option<&'static str> {
+    let session = ["XDG_RUNTIME_DIR", "WAYLAND_DISPLAY"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some());
+    (!session).then_some("/nonexistent/idrag-no-wayland-display")
+}
+
 /// A burn backend and, for GPUs, which adapter.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum DeviceSpec {

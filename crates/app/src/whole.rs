@@ -8,7 +8,7 @@
 use crate::source::Editable;
 use crate::{Result, with_field};
 use idrag_drag::{EditResult, EditSpec, Optimizer, SolveOptions, StopReason};
-use idrag_mesh::{Mesh, MeshOptions, ZeroSet};
+use idrag_mesh::Mesh;
 
 /// The grid the parts are counted on: the resolution `idrag edit` writes after.obj
 /// at and `bench neural-drag` compares on, fine enough for a vase's wall (0.012; on
@@ -18,8 +18,9 @@ pub const PARTS_RESOLUTION: usize = 128;
 /// A retry's continuation increments, as a share of the first solve's.
 const SHORTER: f64 = 0.25;
 
-/// The connected parts of a mesh that hold at least 0.5 % of its faces (a sliver
-/// of a few faces at a thin place is no part).
+/// The connected parts of a mesh that hold at least 0.5 % of its faces (marching
+/// cubes leaves specks of a few faces where a decoder grazes zero; those are not
+/// parts).
 pub fn parts(mesh: &Mesh) -> usize {
     let sizes = mesh.component_sizes();
     let total: usize = sizes.iter().sum();
@@ -29,17 +30,8 @@ pub fn parts(mesh: &Mesh) -> usize {
 /// The parts of `model`'s surface at θ, on [`PARTS_RESOLUTION`] (`None` in 2D, or
 /// when it has no surface).
 fn parts_at(model: &Editable, theta: &[f64]) -> Option<usize> {
-    let sdf = model.sdf_at(theta);
-    let meshed = idrag_mesh::mesh_zero_set(
-        sdf.as_ref(),
-        &MeshOptions::at(PARTS_RESOLUTION),
-        &mut |_| {},
-    )
-    .ok()?;
-    match meshed.zero_set {
-        ZeroSet::Surface(m) if !m.faces.is_empty() => Some(parts(&m)),
-        _ => None,
-    }
+    let mesh = crate::bundle::surface(model.sdf_at(theta).as_ref(), PARTS_RESOLUTION).ok()?;
+    (!mesh.faces.is_empty()).then(|| parts(&mesh))
 }
 
 /// Solves `spec` on `model` (a decoder's edit checked for parts, see the module
@@ -81,30 +73,26 @@ pub fn solve(model: &Editable, spec: &EditSpec, options: SolveOptions) -> Result
     if after <= before {
         return Ok(first);
     }
-    let mut kept = first;
-    let mut note = None;
+    let (mut kept, mut now) = (first, after);
     if spec.solver.method == Optimizer::Lm {
         let mut shorter = spec.clone();
         shorter.solver.continuation_length *= SHORTER;
         let again = run(&shorter)?;
         let parts_again = parts_at(model, &again.theta).unwrap_or(0);
         if again.report.stop_reason != StopReason::Cancelled && parts_again < after {
-            note = Some(format!(
-                "the edit came apart into {after} parts (it started as {before}) in increments of {}; solved again in increments of {}: {parts_again} parts",
+            (kept, now) = (again, parts_again);
+            kept.report.notes.push(format!(
+                "the edit came apart into {after} parts (it started as {before}) in increments of {}; solved again in increments of {}: {now} parts",
                 idrag_limits::show(spec.solver.continuation_length),
                 idrag_limits::show(shorter.solver.continuation_length)
             ));
-            kept = again;
         }
     }
-    let now = parts_at(model, &kept.theta).unwrap_or(0);
     if now > before {
-        kept.report.notes.extend(note.take());
         kept.report.notes.push(format!(
             "the surface ends in {now} parts; it started as {before}: the drag tore a part loose (the decoder has no shape between here and there that stays whole); a shorter drag, or pins on what should stay, keep it whole"
         ));
     }
-    kept.report.notes.extend(note);
     Ok(kept)
 }
 

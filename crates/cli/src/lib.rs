@@ -20,6 +20,7 @@ mod train;
 use clap::Parser;
 
 pub use commands::Cli;
+pub use idrag_app::device::absent_wayland_display;
 
 /// Runs `idrag` with the process arguments; an error is reported on stderr.
 pub fn main() -> std::process::ExitCode {

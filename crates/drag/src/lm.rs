@@ -21,7 +21,7 @@ use crate::energy::Residuals;
 use crate::report::StopReason;
 use crate::solver::{Optimiser, SolverCore, distance, largest_step};
 use crate::spec::{CODES_RIDGE, StepMetric};
-use idrag_model::dense::{cholesky, cholesky_solve};
+use idrag_model::dense::{cholesky, cholesky_solve, solve_lower};
 
 /// The damping at the start of each increment, and its bounds (as the reference:
 /// λ / 3 after a step that lowers E, × 4 after one that does not).
@@ -132,15 +132,7 @@ impl Unknowns {
         let c = self.columns.len();
         let v: Vec<f64> = match &self.mix {
             None => (0..c).map(|a| dtheta[a] / self.columns[a].1).collect(),
-            Some(l) => {
-                // Forward substitution: L v = Δθ.
-                let mut v = vec![0.0; c];
-                for a in 0..c {
-                    let s: f64 = (0..a).map(|b| l[a * c + b] * v[b]).sum();
-                    v[a] = (dtheta[a] - s) / l[a * c + a];
-                }
-                v
-            }
+            Some(l) => solve_lower(l, c, dtheta.to_vec()),
         };
         v.iter().map(|x| x * x).sum::<f64>().sqrt()
     }
@@ -287,13 +279,27 @@ impl Optimiser for LmSolver {
 /// columns (row-major `[c, c]`); `None` when a column has a unit other than 1 (a
 /// latent measured in its spread already) or the matrix is not positive definite.
 fn codes_factor(spread: &idrag_field::CodeSpread, columns: &[(usize, f64)]) -> Option<Vec<f64>> {
-    let (c, d) = (columns.len(), spread.mean.len());
-    if c == 0 || columns.iter().any(|&(k, unit)| unit != 1.0 || k >= d) {
+    if columns.iter().any(|&(_, unit)| unit != 1.0) {
+        return None;
+    }
+    let free: Vec<usize> = columns.iter().map(|&(k, _)| k).collect();
+    covariance_factor(spread, &free)
+}
+
+/// `L` with `L Lᵀ = Σ_ff + ρI` on the latent entries `free` (row-major `[c, c]`,
+/// zero above the diagonal), `Σ` the training codes' covariance at a mean variance
+/// of 1: the codes metric's factor, for LM's step and the latent prior.
+pub(crate) fn covariance_factor(
+    spread: &idrag_field::CodeSpread,
+    free: &[usize],
+) -> Option<Vec<f64>> {
+    let (c, d) = (free.len(), spread.mean.len());
+    if c == 0 || free.iter().any(|&k| k >= d) {
         return None;
     }
     let mut a: Vec<f64> = (0..c * c)
         .map(|at| {
-            let (x, y) = (columns[at / c].0, columns[at % c].0);
+            let (x, y) = (free[at / c], free[at % c]);
             spread.covariance[x * d + y] + if x == y { CODES_RIDGE } else { 0.0 }
         })
         .collect();

@@ -56,30 +56,18 @@ impl Prior {
                 }
             }
             crate::spec::StepMetric::Codes => {
-                let v = spread.mean_variance;
-                let mut l: Vec<f64> = (0..n * n)
-                    .map(|at| {
-                        let ridge = if at / n == at % n {
-                            crate::spec::CODES_RIDGE
-                        } else {
-                            0.0
-                        };
-                        v * (spread.covariance[at] + ridge)
-                    })
-                    .collect();
-                idrag_model::dense::cholesky(&mut l, n).ok_or_else(|| {
+                // In the codes' own units `L_a = √v̄ L`, so `M = √w L_a⁻¹ = (√w / √v̄) L⁻¹`,
+                // column by column.
+                let all: Vec<usize> = (0..n).collect();
+                let l = crate::lm::covariance_factor(spread, &all).ok_or_else(|| {
                     bad("the training codes' covariance is not positive definite".into())
                 })?;
-                // M = √w L⁻¹, column by column (forward substitution on the unit vectors).
+                let scale = w / spread.mean_variance.sqrt();
                 for c in 0..n {
-                    let mut x = vec![0.0; n];
-                    for a in 0..n {
-                        let e = if a == c { 1.0 } else { 0.0 };
-                        let s: f64 = (0..a).map(|b| l[a * n + b] * x[b]).sum();
-                        x[a] = (e - s) / l[a * n + a];
-                    }
-                    for a in 0..n {
-                        matrix[a * n + c] = w * x[a];
+                    let unit = (0..n).map(|a| if a == c { 1.0 } else { 0.0 }).collect();
+                    let column = idrag_model::dense::solve_lower(&l, n, unit);
+                    for (a, x) in column.into_iter().enumerate() {
+                        matrix[a * n + c] = scale * x;
                     }
                 }
             }

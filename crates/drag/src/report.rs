@@ -122,6 +122,23 @@ pub(crate) fn floating_outside(
     })
 }
 
+/// One note naming the constraints whose `alpha: "offset"` target was held at its
+/// floor ([`crate::Alpha::clamped`]): the drag passes the centre of curvature.
+pub(crate) fn offset_clamped(constraints: &[crate::constraint::Constraint]) -> Option<String> {
+    let clamped: Vec<String> = (constraints.iter().enumerate())
+        .filter(|(_, c)| c.curvature_clamped())
+        .map(|(i, _)| format!("constraints[{i}]"))
+        .collect();
+    let floor = crate::Alpha::OFFSET_FLOOR;
+    (!clamped.is_empty()).then(|| {
+        format!(
+            "{}: alpha \"offset\" asks for κ/(1 + κd), but the drag passes the centre of curvature (1 + κd ≤ {floor}), where the offset surface has a cusp; the target curvature is held at {}κ there",
+            clamped.join(", "),
+            1.0 / floor
+        )
+    })
+}
+
 /// One note naming the drags and pins that end off the surface, worst first, and by
 /// how much: constraints that contradict each other (one source to two targets, a
 /// drag and a pin at one point) or ask for a shape the model cannot take end with a

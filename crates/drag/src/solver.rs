@@ -11,8 +11,10 @@ use crate::lm::LmSolver;
 use crate::path::{At, EditField, EnergyPath};
 use crate::prior::Prior;
 pub use crate::report::{ConstraintReport, EditResult, Report, StopReason};
-use crate::report::{FAR_FROM_TRAINING, bounds_in_the_way, constraints_off, floating_outside};
-use crate::spec::{Alpha, EditSpec, Optimizer, SolverSpec};
+use crate::report::{
+    FAR_FROM_TRAINING, bounds_in_the_way, constraints_off, floating_outside, offset_clamped,
+};
+use crate::spec::{EditSpec, Optimizer, SolverSpec};
 use idrag_field::Field;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -709,18 +711,7 @@ impl SolverCore<'_> {
         self.notes.extend(in_the_way);
         self.notes.extend(constraints_off(&reports));
         self.notes.extend(floating_outside(&reports, self.domain));
-        let clamped: Vec<String> = (self.constraints.iter().enumerate())
-            .filter(|(_, c)| c.curvature_clamped())
-            .map(|(i, _)| format!("constraints[{i}]"))
-            .collect();
-        if !clamped.is_empty() {
-            self.notes.push(format!(
-                "{}: alpha \"offset\" asks for κ/(1 + κd), but the drag passes the centre of curvature (1 + κd ≤ {}), where the offset surface has a cusp; the target curvature is held at {}κ there",
-                clamped.join(", "),
-                Alpha::OFFSET_FLOOR,
-                1.0 / Alpha::OFFSET_FLOOR
-            ));
-        }
+        self.notes.extend(offset_clamped(&self.constraints));
         if let Some(s) = &self.spread {
             let d = s.distance(&self.theta);
             if d > FAR_FROM_TRAINING * s.farthest.max(1.0) {

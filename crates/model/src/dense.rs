@@ -135,15 +135,22 @@ pub fn cholesky(a: &mut [f64], n: usize) -> Option<()> {
     Some(())
 }
 
+/// Solves `L y = b` by forward substitution, `L` the lower triangle of `l`
+/// (row-major `[n, n]`, as [`cholesky`] leaves it; the upper triangle is not read).
+pub fn solve_lower(l: &[f64], n: usize, mut b: Vec<f64>) -> Vec<f64> {
+    for i in 0..n {
+        b[i] = (b[i] - (0..i).map(|p| l[i * n + p] * b[p]).sum::<f64>()) / l[i * n + i];
+    }
+    b
+}
+
 /// Solves `A x = b` for a symmetric positive definite `A` (row-major `[n, n]`,
 /// overwritten by its Cholesky factor `L`, `A = L Lᵀ`); `None` when `A` is not
 /// numerically positive definite. For the small normal equations of
 /// Levenberg–Marquardt (edits, reconstruction): a few hundred unknowns at most.
-pub fn cholesky_solve(a: &mut [f64], n: usize, mut b: Vec<f64>) -> Option<Vec<f64>> {
+pub fn cholesky_solve(a: &mut [f64], n: usize, b: Vec<f64>) -> Option<Vec<f64>> {
     cholesky(a, n)?;
-    for i in 0..n {
-        b[i] = (b[i] - (0..i).map(|p| a[i * n + p] * b[p]).sum::<f64>()) / a[i * n + i];
-    }
+    let mut b = solve_lower(a, n, b);
     for i in (0..n).rev() {
         b[i] = (b[i] - (i + 1..n).map(|p| a[p * n + i] * b[p]).sum::<f64>()) / a[i * n + i];
     }

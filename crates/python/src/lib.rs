@@ -26,6 +26,12 @@ mod watch;
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // What the package puts in os.environ before any device survey (see
+    // `idrag_app::device::absent_wayland_display`).
+    m.add(
+        "_absent_wayland_display",
+        idrag_app::device::absent_wayland_display(),
+    )?;
     m.add(
         "NumericalError",
         m.py().get_type::<errors::NumericalError>(),

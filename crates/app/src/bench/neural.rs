@@ -168,8 +168,6 @@ fn crossing(sdf: &dyn Sdf, (o, d): ([f64; 3], [f64; 3])) -> Option<Vec<f64>> {
     Some((0..3).map(|k| o[k] + t * d[k]).collect())
 }
 
-/// Components with at least 0.5 % of the faces (marching cubes leaves specks of a
-/// few faces where a decoder grazes zero; those are not parts).
 fn chamfer(a: &Mesh, b: &Mesh) -> f64 {
     idrag_mesh::chamfer(a, b, 30_000, 0).chamfer_l1
 }
@@ -405,7 +403,8 @@ pub fn neural_drag_bench(
         latent_prior: o.latent_prior.clone(),
         alpha: o.alpha,
         trust_radius: o.trust_radius,
-        metric: o.metric.unwrap_or(idrag_drag::StepMetric::DEFAULT).name(),
+        metric: (o.solver == Optimizer::Lm)
+            .then(|| o.metric.unwrap_or(idrag_drag::StepMetric::DEFAULT).name()),
         summary: summarise(&cases, farthest),
         local_shape: summarise(&local, farthest),
         cases,
@@ -426,8 +425,8 @@ pub struct NeuralDragBench {
     pub latent_prior: Option<idrag_drag::LatentPriorSpec>,
     pub alpha: idrag_drag::Alpha,
     pub trust_radius: Option<f64>,
-    /// The metric of LM's step every case ran with (Adam has none).
-    pub metric: &'static str,
+    /// The metric of LM's step every case ran with (none for Adam).
+    pub metric: Option<&'static str>,
     pub summary: NeuralSummary,
     pub local_shape: NeuralSummary,
     pub cases: Vec<NeuralCase>,
