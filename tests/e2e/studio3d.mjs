@@ -112,6 +112,8 @@ try {
   check(drag.kind === "drag" && drag.target[1] > drag.source[1] + 0.01, `the drag did not go up: ${JSON.stringify(drag)}`);
   const shot = await page.locator("#canvases").screenshot({ path: `${out}/after.png` });
   check(Buffer.compare(orbited, shot) !== 0, "the picture did not change after the edit");
+  const reportText = await page.locator("#report").textContent();
+  check(!reportText.includes("null"), `the report shows "null": ${reportText}`);
   await page.screenshot({ path: `${out}/page.png` });
   const edit = await page.evaluate(async () => (await fetch(document.getElementById("export-edit").href)).text());
   writeFileSync(`${out}/edit.json`, edit);

@@ -213,7 +213,8 @@ function showState() {
       h("h2", null, `${rep.baseline ? "Baseline" : "Edit"} ${state.position} of ${state.length}`),
       h("p", { id: "energies" }, `E ${rep.energy_before.toExponential(3)} → ${rep.energy_after.toExponential(3)} in ${rep.iterations} iterations (${rep.stop_reason}, ${fmt(rep.seconds, 2)} s, ${rep.path} ${rep.precision})`),
       h("table", null, rows),
-      rep.notes.length ? h("ul", { class: "notes" }, rep.notes.map((n) => h("li", null, n))) : null);
+      // replaceChildren writes a null argument as the text "null".
+      ...(rep.notes.length ? [h("ul", { class: "notes" }, rep.notes.map((n) => h("li", null, n)))] : []));
     lastDrag = null;
     const d = rep.constraints.find((c) => c.kind === "drag" || (c.kind === "pin" && c.weights.tilt > 0));
     if (d) lastDrag = { source: d.source, target: d.target };
