@@ -2181,10 +2181,14 @@ fn the_shipped_examples_run_from_an_empty_directory() {
     );
     // Each example's claim is tested where its figure is: the test sources name its file.
     let root = repo();
-    let sources: String = ["crates/drag/src/tests.rs", "tests/pipeline/fig10.rs"]
-        .iter()
-        .map(|f| std::fs::read_to_string(root.join(f)).unwrap())
-        .collect();
+    let sources: String = [
+        "crates/drag/src/tests.rs",
+        "crates/app/src/whole.rs",
+        "tests/pipeline/fig10.rs",
+    ]
+    .iter()
+    .map(|f| std::fs::read_to_string(root.join(f)).unwrap())
+    .collect();
     for e in names {
         let file = e["file"].as_str().unwrap();
         assert!(sources.contains(file), "no test of what {file} shows");

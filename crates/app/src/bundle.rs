@@ -2,6 +2,7 @@
 //! edit — `report.json`, `result.json`, `before.png`, `after.png` and, in 3D,
 //! `after.obj` — and the side-by-side comparison of the baseline and the full method.
 
+use crate::whole::Edited;
 use crate::{Context, Editable, Result, invalid, refuse};
 use idrag_drag::{ConstraintSpec, EditResult, EditSpec, Kind, Method, SolveOptions};
 use idrag_mesh::{MeshOptions, ZeroSet};
@@ -126,7 +127,7 @@ pub fn spec_text(path: &Path) -> Result<(String, String)> {
 
 /// Runs an edit: `options` carry the method, who is told of each iteration
 /// (iteration, of, E) and the flag that stops it.
-pub fn run_edit(model: &Editable, spec: &EditSpec, options: SolveOptions) -> Result<EditResult> {
+pub fn run_edit(model: &Editable, spec: &EditSpec, options: SolveOptions) -> Result<Edited> {
     crate::whole::solve(model, spec, options)
 }
 
@@ -192,10 +193,11 @@ pub fn save_json(v: &impl serde::Serialize, path: &Path) -> Result<()> {
 /// Writes the bundle of edit `r` into `dir`; returns the before and after images.
 pub fn write_edit(
     model: &Editable,
-    r: &EditResult,
+    edited: &Edited,
     dir: &Path,
     o: BundleOptions,
 ) -> Result<(image::RgbImage, image::RgbImage)> {
+    let r = &edited.result;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
     // Every file is made in a staging directory first and moved into `dir` only when
     // all are made: a failure (a full disk, a mesh error) leaves the old bundle whole.
@@ -208,8 +210,9 @@ pub fn write_edit(
     let after = picture(model, &r.theta, Some(r), true, o.size);
     save_png(&after, &at("after.png"))?;
     if model.dim() == 3 {
-        let sdf = model.sdf_at(&r.theta);
-        surface(sdf.as_ref(), o.mesh_resolution)?.save_obj(&at("after.obj"))?;
+        edited
+            .surface(model, o.mesh_resolution)?
+            .save_obj(&at("after.obj"))?;
     }
     staging.commit(dir)?;
     Ok((before, after))
@@ -323,11 +326,18 @@ pub fn compare_into(
     let ours = run(Method::Full, "ours")?;
     let (_, base_after) = write_edit(model, &baseline, &out.join("baseline"), o)?;
     let (before, ours_after) = write_edit(model, &ours, &out.join("ours"), o)?;
-    // Each caption says what ran: the terms, the optimiser and its iterations.
+    let (baseline, ours) = (baseline.result, ours.result);
+    // Each caption says what ran: the terms, the optimiser (with its step's metric
+    // when it is not the default) and its iterations.
     let ran = |e: &EditResult| {
         let method = match e.report.method {
-            "adam" => "Adam",
-            _ => "LM",
+            "adam" => "Adam".to_string(),
+            _ => match &e.report.metric {
+                Some(m) if *m != idrag_drag::StepMetric::DEFAULT.name() => {
+                    format!("LM, {m} metric")
+                }
+                _ => "LM".to_string(),
+            },
         };
         format!("{method}, {} it", e.report.iterations)
     };

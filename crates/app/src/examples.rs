@@ -248,6 +248,15 @@ pub const EXAMPLES: &[Example] = &[
     },
     Example {
         figure: None,
+        model: "checkpoints/tables",
+        shape: Some(0),
+        params: &[],
+        spec: shipped!("edits", "table-raise-codes"),
+        shows: "raising the table top by 0.14 with the step measured in the training codes' covariance (`solver.metric: codes`): the level-set edit keeps the legs (0.118 across, −0.002) and the footprint (width −0.012, depth −0.005), where the default latent metric swells the legs by 0.014 and deepens the table by 0.039 (the full method's terms widen it under either metric: docs/edit-files.md)",
+        adam_because: None,
+    },
+    Example {
+        figure: None,
         model: "circle",
         shape: None,
         params: &[],

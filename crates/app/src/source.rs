@@ -620,4 +620,96 @@ mod tests {
             }
         }
     }
+
+    /// The surface metric's `Δzᵀ G Δz` is the area-weighted squared normal motion
+    /// of the surface that `Δz` causes: measured independently by meshing the table
+    /// at `z` and `z + Δz` (128³) and summing each new vertex's area times its
+    /// squared distance to the old mesh.
+    #[test]
+    fn the_surface_metric_is_the_surfaces_squared_normal_motion() {
+        let table = open_editable(&ModelSource {
+            model: "checkpoints/tables".into(),
+            shape: Some(0),
+            ..Default::default()
+        })
+        .unwrap();
+        let Editable::Neural(n) = &table else {
+            panic!("a decoder")
+        };
+        let z = n.field.theta0();
+        let p = z.len();
+        let mut motion = idrag_drag::SurfaceMotion::of(&n.field).unwrap();
+        let g = motion.metric(&z, &[], 0.1);
+        let spread = n.field.spread.as_ref().unwrap();
+        let mesh_at =
+            |code: &[f64]| crate::bundle::surface(table.sdf_at(code).as_ref(), 128).unwrap();
+        let before = idrag_mesh::Bvh::new(&mesh_at(&z));
+        for (t, signs) in [(0.05, 0b1011_0110u32), (0.1, 0b0110_1101)] {
+            let dz: Vec<f64> = (0..p)
+                .map(|k| t * spread.std[k] * if signs >> (k % 8) & 1 == 1 { 1.0 } else { -1.0 })
+                .collect();
+            let predicted: f64 = (0..p)
+                .map(|a| (0..p).map(|b| dz[a] * g[a * p + b] * dz[b]).sum::<f64>())
+                .sum();
+            let code: Vec<f64> = z.iter().zip(&dz).map(|(a, b)| a + b).collect();
+            let after = mesh_at(&code);
+            let mut measured = 0.0;
+            for (k, f) in after.faces.iter().enumerate() {
+                let c = after.face_cross(k);
+                let third = (c.iter().map(|x| f64::from(x * x)).sum::<f64>()).sqrt() / 6.0;
+                for &v in f {
+                    let d = before.closest(after.vertices[v as usize]).unwrap().distance;
+                    measured += third * f64::from(d * d);
+                }
+            }
+            assert!(
+                (measured / predicted - 1.0).abs() < 0.2,
+                "Δz at {t} spreads: measured {measured:.3e}, G predicts {predicted:.3e}"
+            );
+        }
+        // Every vertex within the radius of a handle is left out.
+        let none = motion.metric(&z, &[vec![0.0; 3]], 10.0);
+        assert!(none.iter().all(|&x| x == 0.0));
+
+        // LM's first damped step under `metric: surface` is the least change in G
+        // (scaled to a mean diagonal of 1, plus 10⁻⁶ I, the handle's neighbourhood
+        // left out) that meets the linearised drag: Δz = −S j r / (jᵀ S j + λ₀) with
+        // S = G⁻¹, j = ∂f/∂z at the target by central differences, λ₀ = 10⁻³.
+        let (source, target) = ([0.0, 0.360494, 0.0], [0.0, 0.370494, 0.0]);
+        let spec = idrag_drag::EditSpec::from_json(&format!(
+            r#"{{"constraints": [{{"kind": "drag", "source": {source:?}, "target": {target:?}}}],
+                "solver": {{"iterations": 1, "continuation": "off", "precision": "f64", "metric": "surface"}}}}"#
+        ))
+        .unwrap();
+        let got = crate::with_field!(&table, f => idrag_drag::solve(f, &spec, idrag_drag::SolveOptions::baseline()))
+            .unwrap();
+        assert_eq!(got.report.metric.as_deref(), Some("surface"));
+        let mut fresh = idrag_drag::SurfaceMotion::of(&n.field).unwrap();
+        let mut g = fresh.metric(&z, &[target.to_vec()], idrag_drag::SURFACE_RADIUS);
+        let mean_diagonal = (0..p).map(|a| g[a * p + a]).sum::<f64>() / p as f64;
+        for (at, x) in g.iter_mut().enumerate() {
+            *x = *x / mean_diagonal + if at / p == at % p { 1e-6 } else { 0.0 };
+        }
+        let r = n.field.value(&z, &target);
+        let j: Vec<f64> = (0..p)
+            .map(|k| {
+                let (mut a, mut b) = (z.clone(), z.clone());
+                a[k] += 1e-5;
+                b[k] -= 1e-5;
+                (n.field.value(&a, &target) - n.field.value(&b, &target)) / 2e-5
+            })
+            .collect();
+        let sj = idrag_model::dense::cholesky_solve(&mut g, p, j.clone()).unwrap();
+        let jsj: f64 = j.iter().zip(&sj).map(|(a, b)| a * b).sum();
+        let want: Vec<f64> = sj.iter().map(|v| -v * r / (jsj + 1e-3)).collect();
+        let scale = want.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        for k in 0..p {
+            let step = got.theta[k] - z[k];
+            assert!(
+                (step - want[k]).abs() <= 1e-3 * scale,
+                "Δz[{k}] {step:e} against {:e}",
+                want[k]
+            );
+        }
+    }
 }

@@ -27,16 +27,35 @@ pub fn parts(mesh: &Mesh) -> usize {
     sizes.iter().filter(|&&s| s * 200 >= total).count()
 }
 
-/// The parts of `model`'s surface at θ, on [`PARTS_RESOLUTION`] (`None` in 2D, or
-/// when it has no surface).
-fn parts_at(model: &Editable, theta: &[f64]) -> Option<usize> {
+/// An edit's result with the surface its parts were counted on: the mesh a front
+/// end writes or draws next, so that the check costs no second meshing.
+pub struct Edited {
+    pub result: EditResult,
+    /// The result's surface at [`PARTS_RESOLUTION`], when the check meshed it.
+    surface: Option<Mesh>,
+}
+
+impl Edited {
+    /// The result's surface at `resolution` (the check's mesh when it has that
+    /// resolution).
+    pub fn surface(&self, model: &Editable, resolution: usize) -> Result<Mesh> {
+        match &self.surface {
+            Some(mesh) if resolution == PARTS_RESOLUTION => Ok(mesh.clone()),
+            _ => crate::bundle::surface(model.sdf_at(&self.result.theta).as_ref(), resolution),
+        }
+    }
+}
+
+/// The parts of `model`'s surface at θ, on [`PARTS_RESOLUTION`], with that mesh
+/// (`None` in 2D, or when it has no surface).
+fn parts_at(model: &Editable, theta: &[f64]) -> Option<(usize, Mesh)> {
     let mesh = crate::bundle::surface(model.sdf_at(theta).as_ref(), PARTS_RESOLUTION).ok()?;
-    (!mesh.faces.is_empty()).then(|| parts(&mesh))
+    (!mesh.faces.is_empty()).then(|| (parts(&mesh), mesh))
 }
 
 /// Solves `spec` on `model` (a decoder's edit checked for parts, see the module
 /// docs; other models as they are).
-pub fn solve(model: &Editable, spec: &EditSpec, options: SolveOptions) -> Result<EditResult> {
+pub fn solve(model: &Editable, spec: &EditSpec, options: SolveOptions) -> Result<Edited> {
     let SolveOptions {
         method,
         mut progress,
@@ -59,28 +78,34 @@ pub fn solve(model: &Editable, spec: &EditSpec, options: SolveOptions) -> Result
     let first = run(spec)?;
     let checked = matches!(model, Editable::Neural(_)) && model.dim() == 3;
     if !checked || first.report.stop_reason == StopReason::Cancelled {
-        return Ok(first);
+        return Ok(Edited {
+            result: first,
+            surface: None,
+        });
     }
     // One part after the edit cannot be more than it started with: the start's
     // surface is meshed only when the result has several.
-    let after = parts_at(model, &first.theta).unwrap_or(0);
-    if after <= 1 {
-        return Ok(first);
-    }
-    let Some(before) = parts_at(model, &first.report.theta0) else {
-        return Ok(first);
+    let (after, surface) = parts_at(model, &first.theta).unzip();
+    let after = after.unwrap_or(0);
+    let before = match after {
+        0 | 1 => None,
+        _ => parts_at(model, &first.report.theta0).map(|(n, _)| n),
     };
-    if after <= before {
-        return Ok(first);
-    }
-    let (mut kept, mut now) = (first, after);
+    let Some(before) = before.filter(|&b| after > b) else {
+        return Ok(Edited {
+            result: first,
+            surface,
+        });
+    };
+    let (mut kept, mut now, mut surface) = (first, after, surface);
     if spec.solver.method == Optimizer::Lm {
         let mut shorter = spec.clone();
         shorter.solver.continuation_length *= SHORTER;
         let again = run(&shorter)?;
-        let parts_again = parts_at(model, &again.theta).unwrap_or(0);
+        let (parts_again, mesh_again) = parts_at(model, &again.theta).unzip();
+        let parts_again = parts_again.unwrap_or(0);
         if again.report.stop_reason != StopReason::Cancelled && parts_again < after {
-            (kept, now) = (again, parts_again);
+            (kept, now, surface) = (again, parts_again, mesh_again);
             kept.report.notes.push(format!(
                 "the edit came apart into {after} parts (it started as {before}) in increments of {}; solved again in increments of {}: {now} parts",
                 idrag_limits::show(spec.solver.continuation_length),
@@ -93,7 +118,10 @@ pub fn solve(model: &Editable, spec: &EditSpec, options: SolveOptions) -> Result
             "the surface ends in {now} parts; it started as {before}: the drag tore a part loose (the decoder has no shape between here and there that stays whole); a shorter drag, or pins on what should stay, keep it whole"
         ));
     }
-    Ok(kept)
+    Ok(Edited {
+        result: kept,
+        surface,
+    })
 }
 
 #[cfg(test)]
@@ -122,14 +150,20 @@ mod tests {
         let plain =
             crate::with_field!(&vase, f => idrag_drag::solve(f, &spec, SolveOptions::default()))
                 .unwrap();
-        let torn = parts_at(&vase, &plain.theta).unwrap();
-        let before = parts_at(&vase, &plain.report.theta0).unwrap();
+        let torn = parts_at(&vase, &plain.theta).unwrap().0;
+        let before = parts_at(&vase, &plain.report.theta0).unwrap().0;
         assert!(
             torn > before + 2,
             "the plain solve tears it: {torn} parts against {before}"
         );
-        let checked = solve(&vase, &spec, SolveOptions::default()).unwrap();
-        let kept = parts_at(&vase, &checked.theta).unwrap();
+        let edited = solve(&vase, &spec, SolveOptions::default()).unwrap();
+        let kept = parts(&edited.surface(&vase, PARTS_RESOLUTION).unwrap());
+        let checked = edited.result;
+        assert_eq!(
+            parts_at(&vase, &checked.theta).unwrap().0,
+            kept,
+            "the kept mesh is the result's"
+        );
         assert!(kept < torn, "{kept} parts");
         assert!(
             checked
@@ -141,5 +175,74 @@ mod tests {
             checked.report.notes
         );
         assert!(checked.report.constraints[0].residual < 1e-3);
+    }
+
+    /// The table of `checkpoints/tables` shape 0, its top raised by 0.14 (the
+    /// shipped examples/edits/table-raise-codes.json): in the training codes' metric the level-set
+    /// edit keeps the legs' width within 0.006 and the footprint within 0.015; in
+    /// the Euclidean one the legs swell by more.
+    #[test]
+    fn the_codes_metric_raises_a_table_top_without_swelling_its_legs() {
+        let table = open_editable(&ModelSource {
+            model: "checkpoints/tables".into(),
+            shape: Some(0),
+            ..Default::default()
+        })
+        .unwrap();
+        let example = crate::examples::example("table-raise-codes").unwrap();
+        let codes = EditSpec::from_json(example.spec.text).unwrap();
+        let mut latent = codes.clone();
+        latent.solver.metric = None;
+        let measure = |theta: &[f64], mesh: &Mesh| -> [f64; 3] {
+            let (lo, hi) = mesh.bounds().unwrap();
+            [
+                legs(table.sdf_at(theta).as_ref(), lo[1], hi[1]),
+                f64::from(hi[0] - lo[0]),
+                f64::from(hi[2] - lo[2]),
+            ]
+        };
+        let theta0 = table.theta();
+        let before = measure(
+            &theta0,
+            &crate::bundle::surface(table.sdf_at(&theta0).as_ref(), 128).unwrap(),
+        );
+        let raised = |spec: &EditSpec| {
+            let e = solve(&table, spec, SolveOptions::baseline()).unwrap();
+            assert!(e.result.report.constraints[0].residual < 1e-4);
+            let mesh = e.surface(&table, PARTS_RESOLUTION).unwrap();
+            let m = measure(&e.result.theta, &mesh);
+            [m[0] - before[0], m[1] - before[1], m[2] - before[2]]
+        };
+        let (c, l) = (raised(&codes), raised(&latent));
+        eprintln!(
+            "legs {:.4}, width, depth of {before:?}: codes {c:?}, latent {l:?}",
+            before[0]
+        );
+        assert!(
+            c[0].abs() <= 0.006 && c[1].abs() <= 0.015 && c[2].abs() <= 0.015,
+            "codes: {c:?}"
+        );
+        assert!(l[0] > 0.006, "the Euclidean step swells the legs: {l:?}");
+    }
+
+    /// The mean width of the leg in the `x, z > 0.1` quadrant at 45, 55 and 65 %
+    /// of the height between `floor` and `top`: the diameter of a disc of the area
+    /// inside the surface on a 251² grid of that quadrant's slice.
+    fn legs(sdf: &dyn idrag_sdf::Sdf, floor: f32, top: f32) -> f64 {
+        let n = 251;
+        let at = |i: usize| 0.1 + 0.5 * i as f32 / (n - 1) as f32;
+        let cell = f64::from(at(1) - at(0));
+        let widths: Vec<f64> = [0.45f32, 0.55, 0.65]
+            .iter()
+            .map(|frac| {
+                let y = floor + frac * (top - floor);
+                let points: Vec<[f32; 3]> = (0..n * n).map(|k| [at(k % n), y, at(k / n)]).collect();
+                let mut values = vec![0.0; points.len()];
+                sdf.eval_batch(&points, &mut values);
+                let inside = values.iter().filter(|&&v| v < 0.0).count() as f64;
+                2.0 * (inside * cell * cell / std::f64::consts::PI).sqrt()
+            })
+            .collect();
+        widths.iter().sum::<f64>() / 3.0
     }
 }

@@ -97,7 +97,7 @@ pub struct BenchNeuralDrag {
     /// LM's trust radius per increment (the edit file's `solver.trust_radius`).
     #[arg(long)]
     pub trust_radius: Option<f64>,
-    /// The metric of LM's step: `latent` or `codes` (the edit file's
+    /// The metric of LM's step: `latent`, `codes`, `surface` or a blend such as `codes=0.7,surface=0.3` (the edit file's
     /// `solver.metric`; default: the solver's).
     #[arg(long, value_parser = str::parse::<idrag_drag::StepMetric>)]
     pub metric: Option<idrag_drag::StepMetric>,

@@ -133,7 +133,7 @@ pub fn edit(a: EditArgs) -> Result<()> {
         progress: Some(&mut |i, n, e| progress(name, i, n, e)),
         cancel: None,
     };
-    let r = bundle::run_edit(&model, &spec, options)?;
+    let edited = bundle::run_edit(&model, &spec, options)?;
     // The solve's bar goes; the pictures and the mesh are a stage of their own.
     drop(progress);
     let opts = BundleOptions {
@@ -142,8 +142,9 @@ pub fn edit(a: EditArgs) -> Result<()> {
     };
     let obj = if model.dim() == 3 { ", after.obj" } else { "" };
     let drawing = crate::progress::spinner(&format!("drawing before.png, after.png{obj}"));
-    bundle::write_edit(&model, &r, &a.out, opts)?;
+    bundle::write_edit(&model, &edited, &a.out, opts)?;
     drawing.finish_and_clear();
+    let r = edited.result;
     println!(
         "{}",
         summary(if a.baseline { "baseline" } else { "edit" }, &r)

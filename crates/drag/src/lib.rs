@@ -32,6 +32,7 @@ mod procedural_path;
 mod report;
 mod solver;
 mod spec;
+mod surface_metric;
 
 pub use constraint::{Constraint, Kind, NEAR_SURFACE, ON_SURFACE, Terms, resolve};
 pub use energy::{Evaluation, Residuals, TermValues, evaluate, residuals};
@@ -45,9 +46,10 @@ pub use solver::{
 pub use spec::{
     ADAM_ITERATIONS, Alpha, AlphaRule, CODES_RIDGE, CONTINUATION_LENGTH, ConstraintSpec,
     Continuation, CurvatureSpec, DerivativePath, EditSpec, LM_ITERATIONS, LatentPriorSpec,
-    LatentScale, Optimizer, Precision, PriorCentre, SolverSpec, Start, StepMetric, TermsSpec,
-    TiltSpec,
+    LatentScale, Optimizer, Precision, PriorCentre, SURFACE_RADIUS, SolverSpec, Start, StepMetric,
+    TermsSpec, TiltSpec,
 };
+pub use surface_metric::SurfaceMotion;
 
 /// Errors of an edit; each names the place in the edit file (or in the new targets
 /// of a live drag).

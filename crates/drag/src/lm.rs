@@ -20,7 +20,7 @@ use crate::constraint::Kind;
 use crate::energy::Residuals;
 use crate::report::StopReason;
 use crate::solver::{Optimiser, SolverCore, distance, largest_step};
-use crate::spec::{CODES_RIDGE, StepMetric};
+use crate::spec::{CODES_RIDGE, SURFACE_RADIUS, StepMetric};
 use idrag_model::dense::{cholesky, cholesky_solve, solve_lower};
 
 /// The damping at the start of each increment, and its bounds (as the reference:
@@ -44,6 +44,10 @@ pub(crate) struct LmSolver {
     at: Option<Residuals>,
     /// θ where the increment began: the trust region's centre.
     origin: Vec<f64>,
+    /// The increment's step metric `G` over θ (row-major `[p, p]`), when it is a
+    /// blend or the surface's (`Some(None)`: the latent or the codes metric
+    /// alone), made at the increment's first iteration.
+    metric: Option<Option<Vec<f64>>>,
 }
 
 impl LmSolver {
@@ -52,14 +56,112 @@ impl LmSolver {
             lambda: LAMBDA0,
             at: None,
             origin: core.theta.clone(),
+            metric: None,
         }
     }
+}
+
+/// The increment's `G = (w_l I + w_c Ĝ_codes + w_s Ĝ_surface) / (w_l + w_c + w_s)`,
+/// each `Ĝ` scaled to a mean diagonal of 1 (the JAX reference's blend), with `10⁻⁶ I`
+/// so that a direction no vertex sees still costs something; `None` when the
+/// metric is the latent or the codes one alone (those are factored directly), or
+/// the field is not a decoder.
+fn blended_metric(core: &mut SolverCore<'_>) -> Option<Vec<f64>> {
+    let m = core.spec.step_metric();
+    let spread = core.spread.as_ref()?;
+    if m.surface == 0.0 && (m.latent == 0.0 || m.codes == 0.0) {
+        return None;
+    }
+    let p = core.theta.len();
+    let total = m.latent + m.codes + m.surface;
+    let mut g = vec![0.0; p * p];
+    let mut add = |weight: f64, part: &[f64]| {
+        let trace: f64 = (0..p).map(|a| part[a * p + a]).sum();
+        if weight > 0.0 && trace > 0.0 {
+            let scale = weight / total / (trace / p as f64);
+            g.iter_mut().zip(part).for_each(|(x, y)| *x += scale * y);
+        }
+    };
+    add(m.latent, &identity(p));
+    if m.codes > 0.0 {
+        let all: Vec<usize> = (0..p).collect();
+        add(
+            m.codes,
+            &inverse_of_factored(&covariance_factor(spread, &all)?, p),
+        );
+    }
+    if m.surface > 0.0 {
+        let handles: Vec<Vec<f64>> = (core.constraints.iter().zip(&core.xs))
+            .filter(|(c, _)| c.kind == Kind::Drag)
+            .map(|(_, x)| x.clone())
+            .collect();
+        let theta = core.theta.clone();
+        let surface = core
+            .surface
+            .as_mut()?
+            .metric(&theta, &handles, SURFACE_RADIUS);
+        add(m.surface, &surface);
+    }
+    for a in 0..p {
+        g[a * p + a] += 1e-6;
+    }
+    Some(g)
+}
+
+fn identity(p: usize) -> Vec<f64> {
+    (0..p * p)
+        .map(|at| if at / p == at % p { 1.0 } else { 0.0 })
+        .collect()
+}
+
+/// `A⁻¹` for `A = L Lᵀ`, `L` lower triangular (row-major `[n, n]`).
+fn inverse_of_factored(l: &[f64], n: usize) -> Vec<f64> {
+    let mut inv = vec![0.0; n * n];
+    for c in 0..n {
+        let unit = (0..n).map(|a| if a == c { 1.0 } else { 0.0 }).collect();
+        let y = solve_lower(l, n, unit);
+        // Lᵀ x = y, backwards.
+        let mut x = y;
+        for i in (0..n).rev() {
+            x[i] = (x[i] - (i + 1..n).map(|q| l[q * n + i] * x[q]).sum::<f64>()) / l[i * n + i];
+        }
+        for (a, v) in x.into_iter().enumerate() {
+            inv[a * n + c] = v;
+        }
+    }
+    inv
+}
+
+/// The lower Cholesky factor of `a` (row-major `[n, n]`, symmetric positive
+/// definite), zero above the diagonal.
+fn lower_factor(mut a: Vec<f64>, n: usize) -> Option<Vec<f64>> {
+    cholesky(&mut a, n)?;
+    for x in 0..n {
+        for y in x + 1..n {
+            a[x * n + y] = 0.0;
+        }
+    }
+    Some(a)
+}
+
+/// `L` with `L Lᵀ = (G_ff)⁻¹` on the free columns of the blended metric `g`: the
+/// step `Δθ_f = L v` has `|v|² = Δθ_fᵀ G_ff Δθ_f`.
+fn blend_factor(g: &[f64], p: usize, columns: &[(usize, f64)]) -> Option<Vec<f64>> {
+    if columns.iter().any(|&(_, unit)| unit != 1.0) {
+        return None;
+    }
+    let c = columns.len();
+    let sub: Vec<f64> = (0..c * c)
+        .map(|at| g[columns[at / c].0 * p + columns[at % c].0])
+        .collect();
+    let inverse = inverse_of_factored(&lower_factor(sub, c)?, c);
+    lower_factor(inverse, c)
 }
 
 /// The unknowns of a step: the free θ entries (neither frozen nor pressed against a
 /// bound by the descent direction), each with its unit, then the floating points.
 ///
-/// With the codes metric ([`StepMetric::Codes`]) the free latent entries move
+/// With the codes metric ([`StepMetric::CODES`]) the free latent entries move
 /// together: `Δθ_free = L v` with `L Lᵀ = Σ_ff + ρI` (the codes' covariance on the
 /// free entries), so that the damped least-norm step in `v` is the least change of
 /// `θ` in `|Δθ|²_G`, `G = (Σ_ff + ρI)⁻¹`: `|v|² = Δθᵀ G Δθ`.
@@ -75,7 +177,7 @@ struct Unknowns {
 }
 
 impl Unknowns {
-    fn of(core: &SolverCore<'_>, r: &Residuals) -> Unknowns {
+    fn of(core: &SolverCore<'_>, r: &Residuals, metric: Option<&[f64]>) -> Unknowns {
         let (nt, m) = (core.theta.len(), r.values.len());
         let gradient =
             |k: usize| -> f64 { (0..m).map(|p| r.d_theta[p * nt + k] * r.values[p]).sum() };
@@ -102,9 +204,11 @@ impl Unknowns {
         let floating = (0..core.constraints.len())
             .filter(|&i| core.constraints[i].kind == Kind::Floating)
             .collect();
-        let metric = core.spec.step_metric();
         let mix = match (&core.spread, metric) {
-            (Some(spread), StepMetric::Codes) => codes_factor(spread, &columns),
+            (Some(_), Some(g)) => blend_factor(g, nt, &columns),
+            (Some(spread), None) if core.spec.step_metric() == StepMetric::CODES => {
+                codes_factor(spread, &columns)
+            }
             _ => None,
         };
         Unknowns {
@@ -205,7 +309,8 @@ impl Optimiser for LmSolver {
         if core.stop_reason != StopReason::Iterations {
             return Ok(energy);
         }
-        let unknowns = Unknowns::of(core, &r);
+        let metric = self.metric.get_or_insert_with(|| blended_metric(core));
+        let unknowns = Unknowns::of(core, &r, metric.as_deref());
         let (m, n) = (r.values.len(), unknowns.len());
         let du = (n > 0)
             .then(|| {
@@ -297,20 +402,13 @@ pub(crate) fn covariance_factor(
     if c == 0 || free.iter().any(|&k| k >= d) {
         return None;
     }
-    let mut a: Vec<f64> = (0..c * c)
+    let a: Vec<f64> = (0..c * c)
         .map(|at| {
             let (x, y) = (free[at / c], free[at % c]);
             spread.covariance[x * d + y] + if x == y { CODES_RIDGE } else { 0.0 }
         })
         .collect();
-    cholesky(&mut a, c)?;
-    // Only the lower triangle is the factor.
-    for x in 0..c {
-        for y in x + 1..c {
-            a[x * c + y] = 0.0;
-        }
-    }
-    Some(a)
+    lower_factor(a, c)
 }
 
 /// `du` for the Jacobian `j` (row-major `[m, n]`), the residuals `r` (`m`) and the

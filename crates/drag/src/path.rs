@@ -20,6 +20,7 @@ use crate::energy::{Evaluation, Residuals, evaluate};
 use crate::kernel_path::KernelPath;
 use crate::procedural_path::ProceduralPath;
 use crate::spec::{DerivativePath, Precision, SolverSpec};
+use crate::surface_metric::SurfaceMotion;
 use burn_backend::FloatDType;
 use idrag_field::{Field, NeuralField, ProceduralField};
 
@@ -89,6 +90,11 @@ pub trait EditField: Field {
         solver: &SolverSpec,
         baseline: bool,
     ) -> Result<Box<dyn EnergyPath + 'a>, DragError>;
+    /// The surface whose normal motion the `surface` step metric measures (decoders;
+    /// `None`: the field has none, and its parameters are measured as under `latent`).
+    fn surface_motion(&self) -> Option<SurfaceMotion> {
+        None
+    }
 }
 
 /// The burn path's float type: f64 unless f32 is asked for.
@@ -152,5 +158,8 @@ impl EditField for NeuralField {
             (DerivativePath::Fast, _) => burn(true),
             (DerivativePath::Reference, _) => burn(false),
         })
+    }
+    fn surface_motion(&self) -> Option<SurfaceMotion> {
+        SurfaceMotion::of(self)
     }
 }

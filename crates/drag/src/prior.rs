@@ -49,13 +49,15 @@ impl Prior {
         let w = spec.weight.sqrt();
         let n = centre.len();
         let mut matrix = vec![0.0; n * n];
-        match metric {
-            crate::spec::StepMetric::Latent => {
+        // A blend with a share of the codes metric measures the prior in it (the
+        // surface's metric changes with every increment; a prior stays put).
+        match metric.codes > 0.0 {
+            false => {
                 for k in 0..n {
                     matrix[k * n + k] = w / spread.std[k];
                 }
             }
-            crate::spec::StepMetric::Codes => {
+            true => {
                 // In the codes' own units `L_a = √v̄ L`, so `M = √w L_a⁻¹ = (√w / √v̄) L⁻¹`,
                 // column by column.
                 let all: Vec<usize> = (0..n).collect();

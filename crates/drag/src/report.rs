@@ -50,6 +50,10 @@ pub struct Report {
     pub baseline: bool,
     /// `lm` or `adam`.
     pub method: &'static str,
+    /// The metric LM's step on a decoder's latent was measured in
+    /// ([`crate::StepMetric::name`]); none for Adam and procedural models.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub metric: Option<String>,
     pub parameter_names: Vec<String>,
     pub theta0: Vec<f64>,
     pub theta: Vec<f64>,

@@ -276,6 +276,8 @@ pub(crate) struct SolverCore<'a> {
     pub(crate) spread: Option<idrag_field::CodeSpread>,
     /// The latent prior's residuals, when the edit asks for it.
     prior: Option<Prior>,
+    /// The surface the `surface` step metric measures, when the metric has a share of it.
+    pub(crate) surface: Option<crate::SurfaceMotion>,
     pub(crate) frozen: Vec<bool>,
     freeze: Vec<String>,
     theta0: Vec<f64>,
@@ -350,6 +352,24 @@ impl<'a> Solver<'a> {
         }
         let from: Vec<Vec<f64>> = constraints.iter().map(|c| c.source.clone()).collect();
         let xs = from.clone();
+        let surface = match spec.step_metric().surface > 0.0 && spec.method == Optimizer::Lm {
+            true => field.surface_motion(),
+            false => None,
+        };
+        if surface.is_none() && spec.step_metric().surface > 0.0 && field.theta_spread().is_some() {
+            let message = match field.dim() {
+                3 => {
+                    "the surface metric measures the motion of the decoder's surface, and this code has none in the domain"
+                }
+                _ => {
+                    "the surface metric is for 3D decoders (it measures the motion of a surface mesh); a 2D decoder's step takes `latent` or `codes`"
+                }
+            };
+            return Err(DragError::Solver {
+                at: "solver.metric".into(),
+                message: message.into(),
+            });
+        }
         let core = SolverCore {
             engine,
             describe: field.describe(),
@@ -359,6 +379,7 @@ impl<'a> Solver<'a> {
             domain: field.domain(),
             spread: field.theta_spread().cloned(),
             prior,
+            surface,
             frozen,
             freeze,
             theta: theta0.clone(),
@@ -725,6 +746,8 @@ impl SolverCore<'_> {
             field: self.describe,
             baseline: self.baseline,
             method: self.spec.method.name(),
+            metric: (self.spec.method == Optimizer::Lm && self.spread.is_some())
+                .then(|| self.spec.step_metric().name()),
             parameter_names: self.names,
             theta0: self.theta0,
             theta: self.theta.clone(),

@@ -376,29 +376,148 @@ pub enum LatentScale {
 
 /// The metric of LM's step on a decoder's latent: of the steps that meet the
 /// linearised constraints, LM takes the least `|Δz|_G² = Δzᵀ G Δz` (docs/method.md,
-/// "The step's metric"). `latent`: `G = I`, the Euclidean step, which moves the code
-/// as little as possible in every coordinate alike; `codes`: `G = (Σ + ρI)⁻¹` with
-/// `Σ` the training codes' covariance (scaled to a mean variance of 1, `ρ` =
-/// [`CODES_RIDGE`]): DeepSDF's Gaussian prior on codes as the step's metric, so that
-/// the step goes along the directions the training shapes vary in together (a table
-/// raised keeps its legs). A procedural model's parameters are measured in their
-/// ranges under either.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StepMetric {
-    Latent,
-    Codes,
+/// "Solvers"), `G` a blend `w_l I + w_c Ĝ_codes + w_s Ĝ_surface` of three
+/// metrics, each scaled to a mean diagonal of 1:
+/// - `latent`: `G = I`, the Euclidean step, which moves the code as little as possible
+///   in every coordinate alike;
+/// - `codes`: `G = (Σ + ρI)⁻¹` with `Σ` the training codes' covariance (scaled to a mean
+///   variance of 1, `ρ` = [`CODES_RIDGE`]): DeepSDF's Gaussian prior on codes as the
+///   step's metric, so that the step goes along the directions the training shapes vary
+///   in together (a table raised keeps its legs);
+/// - `surface`: `G = Σᵥ aᵥ Jᵥ Jᵥᵀ / |gᵥ|²` over the current surface's vertices farther
+///   than [`SURFACE_RADIUS`] from every dragged point (`Jᵥ = ∂f/∂z`, `gᵥ = ∇ₓf`, `aᵥ` the
+///   vertex's area): `|Δz|²_G` is the area-weighted squared normal motion of the surface
+///   away from the handles (boundary sensitivity, Berzins et al. 2023), so the step
+///   changes the shape where it is dragged.
+///
+/// An edit file names one (`"metric": "codes"`) or a blend (`"metric": {"codes": 0.7,
+/// "surface": 0.3}`). A procedural model's parameters are measured in their ranges
+/// under every metric.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "MetricText", into = "MetricText")]
+pub struct StepMetric {
+    pub latent: f64,
+    pub codes: f64,
+    pub surface: f64,
+}
+
+/// How an edit file writes a [`StepMetric`]: a name, or an object of the blend's
+/// weights (read through a JSON value so that a wrong one is named as such).
+#[derive(Serialize, Deserialize)]
+#[serde(transparent)]
+struct MetricText(serde_json::Value);
+
+impl TryFrom<MetricText> for StepMetric {
+    type Error = String;
+    fn try_from(t: MetricText) -> Result<StepMetric, String> {
+        let wrong = || {
+            format!(
+                "metric {} is neither a name (`latent`, `codes`, `surface`) nor the weights of a blend such as {{\"codes\": 0.7, \"surface\": 0.3}}",
+                t.0
+            )
+        };
+        match &t.0 {
+            serde_json::Value::String(name) => name.parse(),
+            serde_json::Value::Object(weights) => {
+                let mut w = [0.0; 3];
+                for (name, value) in weights {
+                    let k = ["latent", "codes", "surface"]
+                        .iter()
+                        .position(|n| n == name)
+                        .ok_or_else(wrong)?;
+                    w[k] = value.as_f64().ok_or_else(wrong)?;
+                }
+                StepMetric::blend(w[0], w[1], w[2])
+            }
+            _ => Err(wrong()),
+        }
+    }
+}
+
+impl From<StepMetric> for MetricText {
+    fn from(m: StepMetric) -> MetricText {
+        MetricText(match m.pure() {
+            Some(name) => name.into(),
+            None => {
+                let weights: serde_json::Map<String, serde_json::Value> = [
+                    ("latent", m.latent),
+                    ("codes", m.codes),
+                    ("surface", m.surface),
+                ]
+                .into_iter()
+                .filter(|(_, w)| *w != 0.0)
+                .map(|(n, w)| (n.to_string(), w.into()))
+                .collect();
+                weights.into()
+            }
+        })
+    }
 }
 
 impl StepMetric {
+    pub const LATENT: StepMetric = StepMetric {
+        latent: 1.0,
+        codes: 0.0,
+        surface: 0.0,
+    };
+    pub const CODES: StepMetric = StepMetric {
+        latent: 0.0,
+        codes: 1.0,
+        surface: 0.0,
+    };
+    pub const SURFACE: StepMetric = StepMetric {
+        latent: 0.0,
+        codes: 0.0,
+        surface: 1.0,
+    };
     /// The metric an edit file that names none gets.
-    pub const DEFAULT: StepMetric = StepMetric::Latent;
+    pub const DEFAULT: StepMetric = StepMetric::LATENT;
 
-    pub fn name(self) -> &'static str {
-        match self {
-            StepMetric::Latent => "latent",
-            StepMetric::Codes => "codes",
+    /// A blend of the three; its weights are numbers ≥ 0, not all 0, and are kept
+    /// as given (only their ratios matter).
+    pub fn blend(latent: f64, codes: f64, surface: f64) -> Result<StepMetric, String> {
+        let weights = [latent, codes, surface];
+        if weights.iter().any(|w| !(w.is_finite() && *w >= 0.0))
+            || weights.iter().sum::<f64>() <= 0.0
+        {
+            return Err(format!(
+                "a blend's weights are numbers ≥ 0, not all 0; got latent {latent}, codes {codes}, surface {surface}"
+            ));
         }
+        Ok(StepMetric {
+            latent,
+            codes,
+            surface,
+        })
+    }
+
+    /// The name of a metric that is one of the three alone.
+    fn pure(self) -> Option<&'static str> {
+        match (self.latent > 0.0, self.codes > 0.0, self.surface > 0.0) {
+            (true, false, false) => Some("latent"),
+            (false, true, false) => Some("codes"),
+            (false, false, true) => Some("surface"),
+            _ => None,
+        }
+    }
+
+    /// `latent`, `codes`, `surface`, or a blend as `codes=0.7,surface=0.3` (what
+    /// [`FromStr`](std::str::FromStr) reads).
+    pub fn name(self) -> String {
+        if let Some(name) = self.pure() {
+            return name.into();
+        }
+        let total = self.latent + self.codes + self.surface;
+        [
+            ("latent", self.latent),
+            ("codes", self.codes),
+            ("surface", self.surface),
+        ]
+        .iter()
+        .filter(|(_, w)| *w > 0.0)
+        .map(|(n, w)| format!("{n}={}", idrag_limits::show(w / total)))
+        .collect::<Vec<_>>()
+        .join(",")
     }
 }
 
@@ -406,12 +525,32 @@ impl std::str::FromStr for StepMetric {
     type Err = String;
     fn from_str(s: &str) -> Result<StepMetric, String> {
         match s {
-            "latent" => Ok(StepMetric::Latent),
-            "codes" => Ok(StepMetric::Codes),
-            _ => Err(format!("metric `{s}` is neither `latent` nor `codes`")),
+            "latent" => return Ok(StepMetric::LATENT),
+            "codes" => return Ok(StepMetric::CODES),
+            "surface" => return Ok(StepMetric::SURFACE),
+            _ => {}
         }
+        let unknown = || {
+            format!(
+                "metric `{s}` is none of `latent`, `codes`, `surface` or a blend such as `codes=0.7,surface=0.3`"
+            )
+        };
+        let mut w = [0.0; 3];
+        for part in s.split(',') {
+            let (name, weight) = part.split_once('=').ok_or_else(unknown)?;
+            let k = ["latent", "codes", "surface"]
+                .iter()
+                .position(|n| *n == name.trim())
+                .ok_or_else(unknown)?;
+            w[k] = weight.trim().parse().map_err(|_| unknown())?;
+        }
+        StepMetric::blend(w[0], w[1], w[2])
     }
 }
+
+/// The surface metric leaves out the vertices this close to a dragged point (the
+/// handle's neighbourhood, which the drag is there to move; the JAX reference's 0.1).
+pub const SURFACE_RADIUS: f64 = 0.1;
 
 /// The ridge `ρ` of the codes metric `(Σ + ρI)⁻¹`: directions the training codes
 /// never vary in still cost a finite amount (the JAX reference's value).
@@ -571,10 +710,12 @@ impl SolverSpec {
                 format!("must be a positive number, not {r}"),
             ));
         }
-        if s.metric == Some(StepMetric::Codes) && s.latent_scale == LatentScale::Spread {
+        if s.metric.is_some_and(|m| m != StepMetric::LATENT)
+            && s.latent_scale == LatentScale::Spread
+        {
             return Err(bad(
                 "latent_scale",
-                "and solver.metric both set the units of the step: `metric: codes` measures it in the training codes' covariance, which holds their spread; give one".into(),
+                "and solver.metric both set the units of the step: `metric` other than `latent` measures it in the training codes' covariance or the surface's motion; give one".into(),
             ));
         }
         if !(s.continuation_length > 0.0 && s.continuation_length.is_finite()) {
@@ -597,7 +738,7 @@ impl SolverSpec {
     pub fn step_metric(&self) -> StepMetric {
         match self.method {
             Optimizer::Lm => self.metric.unwrap_or(StepMetric::DEFAULT),
-            Optimizer::Adam => StepMetric::Latent,
+            Optimizer::Adam => StepMetric::LATENT,
         }
     }
 

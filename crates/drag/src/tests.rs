@@ -1633,7 +1633,7 @@ fn the_codes_metric_step_is_the_least_change_in_the_codes_covariance() {
             &f,
             &format!(
                 r#"{{"constraints": [{{"kind": "drag", "source": {p:?}, "target": {q:?}}}],
-                    "solver": {{"iterations": 1, "continuation": "off", "precision": "f64", "metric": "{metric}"}}}}"#
+                    "solver": {{"iterations": 1, "continuation": "off", "precision": "f64", "metric": {metric}}}}}"#
             ),
             true,
         );
@@ -1674,7 +1674,7 @@ fn the_codes_metric_step_is_the_least_change_in_the_codes_covariance() {
             );
         }
     };
-    let (latent, codes_step) = (step("latent"), step("codes"));
+    let (latent, codes_step) = (step(r#""latent""#), step(r#""codes""#));
     close(&latent, &least(&identity), "latent");
     close(&codes_step, &least(&covariance), "codes");
     // Each is the shorter in its own metric (G-norm: Δzᵀ S⁻¹ Δz, by solving S y = Δz).
@@ -1685,6 +1685,28 @@ fn the_codes_metric_step_is_the_least_change_in_the_codes_covariance() {
     };
     let euclid = |dz: &[f64]| dz.iter().map(|d| d * d).sum::<f64>();
     assert!(euclid(&latent) < euclid(&codes_step) && g_norm(&codes_step) < g_norm(&latent));
+    // A blend, `{"latent": 1, "codes": 3}`: G = (I + 3 Ĝ)/4 + 10⁻⁶ I with Ĝ the codes
+    // metric scaled to a mean diagonal of 1; its step is `S = G⁻¹`'s.
+    let inverse = |m: &dyn Fn(usize, usize) -> f64| -> Vec<f64> {
+        let mut inv = vec![0.0; 16];
+        for c in 0..4 {
+            let mut a: Vec<f64> = (0..16).map(|at| m(at / 4, at % 4)).collect();
+            let unit = (0..4).map(|k| identity(k, c)).collect();
+            let col = idrag_model::dense::cholesky_solve(&mut a, 4, unit).unwrap();
+            for (k, v) in col.into_iter().enumerate() {
+                inv[k * 4 + c] = v;
+            }
+        }
+        inv
+    };
+    let codes_g = inverse(&covariance);
+    let mean_diagonal = (0..4).map(|k| codes_g[k * 5]).sum::<f64>() / 4.0;
+    let blend_g = |a: usize, b: usize| {
+        (identity(a, b) + 3.0 * codes_g[a * 4 + b] / mean_diagonal) / 4.0 + 1e-6 * identity(a, b)
+    };
+    let blend_s = inverse(&blend_g);
+    let blend = step(r#"{"latent": 1, "codes": 3}"#);
+    close(&blend, &least(&|a, b| blend_s[a * 4 + b]), "latent + codes");
     // A latent prior under the codes metric is measured in it: centred at the
     // training mean, it adds w (z₀ − μ)ᵀ (v̄ (Σ + ρI))⁻¹ (z₀ − μ) at the start.
     let energy_before = |prior: &str| {
@@ -1724,5 +1746,50 @@ fn the_codes_metric_step_is_the_least_change_in_the_codes_covariance() {
     assert!(
         e.contains("solver.latent_scale") && e.contains("metric"),
         "{e}"
+    );
+}
+
+/// `solver.metric` is a name or a blend of weights; a blend writes back as it was
+/// read, the command line's `codes=0.7,surface=0.3` is the same blend, and a blend
+/// with a negative, non-finite or all-zero weight, or an unknown name, is refused
+/// naming what it got.
+#[test]
+fn a_step_metric_is_a_name_or_a_blend_of_weights() {
+    let metric = |text: &str| {
+        EditSpec::from_json(&format!(
+            r#"{{"constraints": [{{"kind": "pin", "point": [0.5, 0.0]}}], "solver": {{"metric": {text}}}}}"#
+        ))
+        .map(|s| s.solver.metric.unwrap())
+        .map_err(|e| e.to_string())
+    };
+    assert_eq!(metric(r#""surface""#).unwrap(), StepMetric::SURFACE);
+    assert_eq!(metric(r#"{"codes": 1}"#).unwrap(), StepMetric::CODES);
+    let blend = metric(r#"{"codes": 0.7, "surface": 0.3}"#).unwrap();
+    assert_eq!((blend.latent, blend.codes, blend.surface), (0.0, 0.7, 0.3));
+    assert_eq!(blend.name(), "codes=0.7,surface=0.3");
+    assert_eq!(
+        "codes=0.7,surface=0.3".parse::<StepMetric>().unwrap(),
+        blend
+    );
+    assert_eq!(
+        serde_json::to_value(blend).unwrap(),
+        serde_json::json!({"codes": 0.7, "surface": 0.3})
+    );
+    assert_eq!(serde_json::to_value(StepMetric::CODES).unwrap(), "codes");
+    for bad in [
+        r#"{"codes": -1, "surface": 1}"#,
+        r#"{"codes": 0}"#,
+        r#"{"latent": "x"}"#,
+        r#"{"codez": 1}"#,
+        r#""euclid""#,
+    ] {
+        let e = metric(bad).unwrap_err();
+        assert!(e.contains("metric") || e.contains("weights"), "{bad}: {e}");
+    }
+    assert!(
+        "codes=x"
+            .parse::<StepMetric>()
+            .unwrap_err()
+            .contains("codes=x")
     );
 }

@@ -448,7 +448,7 @@ impl Model {
                 }),
                 cancel: Some(&watch.stop),
             };
-            bundle::run_edit(&model, &spec, options)
+            bundle::run_edit(&model, &spec, options).map(|e| e.result)
         });
         let r = watch.finish(py, result.or_raise())?;
         let name = if method == Method::Baseline {

@@ -138,7 +138,7 @@ impl Document for ModelDocument {
         spec: &EditSpec,
         options: SolveOptions<'_>,
     ) -> idrag_app::Result<EditResult> {
-        idrag_app::whole::solve(&self.model.at(theta), spec, options)
+        idrag_app::whole::solve(&self.model.at(theta), spec, options).map(|e| e.result)
     }
     fn live(
         &self,

@@ -168,6 +168,7 @@ mod tests {
             field: "test".into(),
             baseline: false,
             method: "lm",
+            metric: None,
             parameter_names: vec!["a".into()],
             theta0: vec![theta - 1.0],
             theta: vec![theta],

@@ -183,6 +183,11 @@ pub struct NeuralOutcome {
     pub code_spread: f64,
     pub iterations: usize,
     pub steps: usize,
+    /// The metric LM's step was measured in (`None`: Adam).
+    pub metric: Option<String>,
+    /// Milliseconds from the solve's start to the edited surface at the bench's
+    /// resolution (the solve, its parts check, and the mesh, which at 128³ is the
+    /// check's own).
     pub ms: f64,
     pub stop_reason: idrag_drag::StopReason,
     /// `|f(z, q)|` at the drag's target after the edit.
@@ -357,9 +362,11 @@ pub fn neural_drag_bench(
                 },
             )
             .with_context(|| format!("case {}: shape {shape}, {}", cases.len(), kind.param))?;
+            // The time to the edited surface: the parts check's mesh is the one
+            // compared when it has the bench's resolution.
+            let mesh = e.surface(&opened, o.resolution)?;
             let ms = t.elapsed().as_secs_f64() * 1e3;
-            let z: Vec<f32> = e.theta.iter().map(|&v| v as f32).collect();
-            let mesh = surface(&ShapeDecoder::new(neural.net.clone(), &z), o.resolution)?;
+            let e = e.result;
             Ok(NeuralOutcome {
                 chamfer: chamfer(&mesh, &truth_mesh),
                 components: parts(&mesh),
@@ -367,6 +374,7 @@ pub fn neural_drag_bench(
                 code_spread: spread(&e.theta),
                 iterations: e.report.iterations,
                 steps: e.report.steps,
+                metric: e.report.metric.clone(),
                 ms,
                 stop_reason: e.report.stop_reason,
                 residual: e.report.constraints[0].residual,
@@ -426,7 +434,7 @@ pub struct NeuralDragBench {
     pub alpha: idrag_drag::Alpha,
     pub trust_radius: Option<f64>,
     /// The metric of LM's step every case ran with (none for Adam).
-    pub metric: Option<&'static str>,
+    pub metric: Option<String>,
     pub summary: NeuralSummary,
     pub local_shape: NeuralSummary,
     pub cases: Vec<NeuralCase>,
