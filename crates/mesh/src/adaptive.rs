@@ -25,7 +25,9 @@
 //! [`AdaptiveOptions::safety`]. A measured bound is verified as the mesher runs: where
 //! a cell's corners are steeper than it, it is widened to the steepest slope seen (times
 //! the safety factor) and the refinement is redone from the coarsest level
-//! ([`Bound::widened`] counts how often). That catches features the probe lattice
+//! ([`Bound::widened`] counts how often); a bound measured before the run
+//! ([`Lipschitz::Measured`], a live drag's) skips the lattice and is checked the same
+//! way. That catches features the probe lattice
 //! under-samples once any refined cell's edge crosses them; a feature narrower than
 //! every cell that reaches it (a spike inside a dropped coarse cell) can still be
 //! missed: only a proof rules that out.
@@ -376,7 +378,7 @@ fn refine<'a>(
     // values also predict the run's size.
     let proof = sdf.lipschitz(opts.extent);
     let per_side = match proof {
-        Lipschitz::Proven(_) => 8,
+        Lipschitz::Proven(_) | Lipschitz::Measured(_) => 8,
         Lipschitz::Unknown => opts.probe,
     };
     let mut level = 0;
@@ -389,6 +391,8 @@ fn refine<'a>(
     lat.ensure(pts.iter().copied().map(key).collect(), level, budget)?;
     let (bound, source) = match proof {
         Lipschitz::Proven(l) => (l, BoundSource::Proven),
+        // Measured elsewhere: checked and widened below like the lattice's.
+        Lipschitz::Measured(l) => (l, BoundSource::Measured),
         Lipschitz::Unknown => {
             let mut slope = 0.0f32;
             for c in &pts {
@@ -860,6 +864,47 @@ mod tests {
         assert_eq!(got.components(), want.components());
         assert_eq!(got.faces.len(), want.faces.len());
         assert!(got.is_watertight());
+    }
+
+    /// A bound measured before the run ([`Lipschitz::Measured`]) far below the
+    /// field's slope is checked like the mesher's own: widened, and the mesh is
+    /// the dense one; passed as a proof, the same number drops the plate.
+    #[test]
+    fn a_bound_measured_before_the_run_is_checked_and_widened() {
+        let plate = |p: [f32; 3]| {
+            let d = [p[0].abs() - 0.6, p[1].abs() - 0.015, p[2].abs() - 0.6];
+            let out = d.iter().map(|v| v.max(0.0).powi(2)).sum::<f32>().sqrt();
+            // Steep: 20 times a distance.
+            20.0 * (out + d[0].max(d[1]).max(d[2]).min(0.0))
+        };
+        let want = dense(&FnSdf::new(3, plate), 128);
+        assert!(!want.faces.is_empty());
+        struct Claimed<F>(FnSdf<F>, Lipschitz);
+        impl<F: Fn([f32; 3]) -> f32 + Sync> Sdf for Claimed<F> {
+            fn dim(&self) -> u8 {
+                3
+            }
+            fn eval_batch(&self, points: &[[f32; 3]], out: &mut [f32]) {
+                self.0.eval_batch(points, out)
+            }
+            fn lipschitz(&self, _extent: f32) -> Lipschitz {
+                self.1
+            }
+        }
+        let measured = Claimed(FnSdf::new(3, plate), Lipschitz::Measured(0.5));
+        let (got, stats) =
+            marching_cubes_adaptive(&measured, &AdaptiveOptions::at(128), &mut |_| {}).unwrap();
+        let bound = stats.bound.unwrap();
+        assert!(bound.widened >= 1 && bound.slope > 10.0, "{bound:?}");
+        assert_eq!(got.faces.len(), want.faces.len());
+        let proven = Claimed(FnSdf::new(3, plate), Lipschitz::Proven(0.5));
+        let (dropped, _) =
+            marching_cubes_adaptive(&proven, &AdaptiveOptions::at(128), &mut |_| {}).unwrap();
+        assert!(
+            dropped.faces.len() < want.faces.len() / 2,
+            "{}",
+            dropped.faces.len()
+        );
     }
 
     #[test]

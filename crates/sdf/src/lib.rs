@@ -33,6 +33,10 @@ pub enum Lipschitz {
     /// `|∇f| ≤ L` everywhere, proven by the field's construction (exact distances,
     /// and the operators that keep them 1-Lipschitz).
     Proven(f32),
+    /// A bound measured already (a live drag's, from the shape it started at): a
+    /// starting point, not a proof; users check it and widen it where values
+    /// contradict it, as they do their own measured bound.
+    Measured(f32),
     /// No proof: users of the bound measure one (see `idrag_mesh::AdaptiveOptions`).
     Unknown,
 }

@@ -337,19 +337,50 @@ async function runEdit(source, target, kind = "drag") {
 // behind it. On release the server solves the drag as one edit and streams the
 // exact surface.
 
-// The browser's own base64 decoder (a data: URL) is several times faster than atob
-// and a loop over a mesh's hundreds of kilobytes.
-async function base64Bytes(b64) {
-  const r = await fetch(`data:application/octet-stream;base64,${b64}`);
-  return new Uint8Array(await r.arrayBuffer());
+// The binary live stream (GET live/frames, crates/studio/src/live.rs): messages of
+// a u32 header length, the JSON header (with the event's name as `event`), a u32
+// payload length and the payload, little-endian. Each message goes to `onEvent`.
+async function readFrames(url, signal, onEvent) {
+  const r = await fetch(url, { signal, cache: "no-store" });
+  if (!r.ok) throw new Error(`live stream: ${(await r.json().catch(() => ({}))).error || r.status}`);
+  const reader = r.body.getReader();
+  const text = new TextDecoder();
+  let buf = new Uint8Array(1 << 16), len = 0;
+  for (;;) {
+    const { value, done } = await reader.read();
+    if (done) return;
+    if (len + value.length > buf.length) {
+      const grown = new Uint8Array(Math.max(2 * buf.length, len + value.length));
+      grown.set(buf.subarray(0, len));
+      buf = grown;
+    }
+    buf.set(value, len);
+    len += value.length;
+    let at = 0;
+    for (;;) {
+      const view = new DataView(buf.buffer, at, len - at);
+      if (len - at < 4) break;
+      const h = view.getUint32(0, true);
+      if (len - at < 8 + h) break;
+      const p = view.getUint32(4 + h, true);
+      if (len - at < 8 + h + p) break;
+      const header = JSON.parse(text.decode(buf.subarray(at + 4, at + 4 + h)));
+      const payload = buf.slice(at + 8 + h, at + 8 + h + p);
+      at += 8 + h + p;
+      onEvent(header, payload);
+    }
+    buf.copyWithin(0, at, len);
+    len -= at;
+  }
 }
 
 async function showSurface(f) {
   const t0 = performance.now();
-  const bytes = await base64Bytes(f.data);
+  const bytes = f.bytes;
   const t1 = performance.now();
-  if (f.format === "mesh" || f.format === "positions") {
-    const info = f.format === "mesh" ? meshView.setMesh(bytes.buffer) : meshView.setPositions(bytes.buffer);
+  if (f.format === "none") return;
+  if (f.format === "mesh" || f.format === "offsets") {
+    const info = f.format === "mesh" ? meshView.setMesh(bytes.buffer) : meshView.setOffsets(bytes.buffer);
     meshLoaded = { ...info, ms: f.solve_ms + f.surface_ms, at: performance.now(), resolution: f.resolution, kind: f.kind };
   } else {
     image = await createImageBitmap(new Blob([bytes], { type: "image/png" }));
@@ -378,7 +409,7 @@ async function showSurface(f) {
 }
 
 function endLive() {
-  if (live && live.events) live.events.close();
+  if (live && live.events) live.events.abort();
   live = null;
   if (meshView && !meshView.smooth) {
     meshView.smooth = true;
@@ -409,9 +440,9 @@ async function startLive(source) {
     await api("DELETE", sess("/job")).catch(() => {});
     return;
   }
-  live.events = new EventSource(sess("/live/stream"));
+  live.events = new AbortController();
   // One surface at a time, the newest first: frames that came while one was drawn
-  // are skipped, except the last whole mesh (the positions after it need it).
+  // are skipped, except the last whole mesh (the offsets after it need it).
   let newest = null, mesh = null, drawing = false;
   const drain = async () => {
     drawing = true;
@@ -428,22 +459,22 @@ async function startLive(source) {
       drawing = false;
     }
   };
-  const events = live.events;
-  live.events.addEventListener("surface", (ev) => {
-    const f = JSON.parse(ev.data);
-    // The server ends the stream after the final surface: no reconnect.
-    if (f.final) events.close();
-    if (f.format !== "positions") mesh = f;
-    newest = f;
-    if (!drawing) drain();
-  });
-  live.events.addEventListener("end", async (ev) => {
-    const e = JSON.parse(ev.data);
+  const ended = async (e) => {
     endLive();
     $("cancel").disabled = true;
     await refresh();
     if (e.state === "failed") { status(`edit failed: ${e.error}`, true); setState("error"); }
     else { status("edit cancelled; the shape is unchanged"); setState("idle"); }
+  };
+  // The server ends the stream after the final surface or the end event.
+  readFrames(sess("/live/frames"), live.events.signal, (f, bytes) => {
+    if (f.event === "end") { ended(f); return; }
+    f.bytes = bytes;
+    if (f.format !== "offsets") mesh = f;
+    newest = f;
+    if (!drawing) drain();
+  }).catch((e) => {
+    if (e.name !== "AbortError" && live === mine) status(`live stream: ${e.message}`, true);
   });
   live.ready = true;
   if (live.released) sendRelease(live.released);

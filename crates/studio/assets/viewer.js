@@ -98,6 +98,8 @@ export class MeshView {
     if (buffer.byteLength !== 12 + 24 * n + 12 * m) throw new Error("a truncated mesh");
     this.positions = new Float32Array(buffer, 12, 3 * n);
     const normals = new Float32Array(buffer, 12 + 12 * n, 3 * n);
+    // What the offsets frames after this mesh move its vertices along.
+    this.base = { positions: this.positions, normals };
     this.indices = new Uint32Array(buffer, 12 + 24 * n, 3 * m);
     const gl = this.gl;
     gl.bindVertexArray(this.vao);
@@ -116,15 +118,27 @@ export class MeshView {
     return { vertices: n, triangles: m };
   }
 
-  /// Takes new positions for the vertices of the mesh shown (a live drag's frame
-  /// that keeps the topology, crates/studio/src/surface.rs): normals and faces stay.
-  setPositions(buffer) {
+  /// Takes an offsets frame for the vertices of the mesh shown (a live drag's frame
+  /// that keeps the topology, crates/studio/src/surface.rs): `b"IDRQ"`, `u32` n,
+  /// `f32` scale, n `i16` q; vertex v moves to b_v + q_v · scale · n_v along the
+  /// normal the mesh gave it. Normals and faces stay.
+  setOffsets(buffer) {
     const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
-    if (magic !== "IDRP") throw new Error("not positions from the studio");
-    const n = new DataView(buffer, 4, 4).getUint32(0, true);
-    if (!this.positions || n * 3 !== this.positions.length) throw new Error(`positions for ${n} vertices, the mesh has ${this.positions ? this.positions.length / 3 : 0}`);
-    if (buffer.byteLength !== 8 + 12 * n) throw new Error("truncated positions");
-    this.positions = new Float32Array(buffer, 8, 3 * n);
+    if (magic !== "IDRQ") throw new Error("not offsets from the studio");
+    const head = new DataView(buffer, 4, 8);
+    const n = head.getUint32(0, true), scale = head.getFloat32(4, true);
+    if (!this.base || n * 3 !== this.base.positions.length) throw new Error(`offsets for ${n} vertices, the mesh has ${this.base ? this.base.positions.length / 3 : 0}`);
+    if (buffer.byteLength !== 12 + 2 * n) throw new Error("truncated offsets");
+    const q = new Int16Array(buffer, 12, n);
+    const { positions: b, normals: nv } = this.base;
+    const p = new Float32Array(3 * n);
+    for (let v = 0; v < n; v++) {
+      const s = q[v] * scale;
+      p[3 * v] = b[3 * v] + s * nv[3 * v];
+      p[3 * v + 1] = b[3 * v + 1] + s * nv[3 * v + 1];
+      p[3 * v + 2] = b[3 * v + 2] + s * nv[3 * v + 2];
+    }
+    this.positions = p;
     const gl = this.gl;
     gl.bindBuffer(gl.ARRAY_BUFFER, this.buffers.position);
     gl.bufferSubData(gl.ARRAY_BUFFER, 0, this.positions);

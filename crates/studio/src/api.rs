@@ -85,6 +85,7 @@ impl Studio {
             .route("/api/sessions/{id}/live/target", post(live_job::target))
             .route("/api/sessions/{id}/live/release", post(live_job::release))
             .route("/api/sessions/{id}/live/stream", get(live_job::stream))
+            .route("/api/sessions/{id}/live/frames", get(live_job::frames))
             .route("/api/sessions/{id}/undo", post(undo))
             .route("/api/sessions/{id}/redo", post(redo))
             .route("/api/sessions/{id}/reset", post(reset))

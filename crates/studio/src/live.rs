@@ -110,11 +110,13 @@ pub struct LiveChannel {
     pub events: tokio::sync::watch::Sender<Option<Arc<LiveEvent>>>,
 }
 
-/// One server-sent event: its name (`surface`, `end`) and JSON data.
+/// One event of a live stream: its name (`surface`, `end`), its JSON header and
+/// its binary payload (a surface's mesh, offsets or PNG; empty for `end`).
 #[derive(Clone, Debug)]
 pub struct LiveEvent {
     pub name: &'static str,
-    pub data: Arc<String>,
+    pub header: Arc<serde_json::Map<String, serde_json::Value>>,
+    pub payload: Arc<Vec<u8>>,
     /// The job's last event (its final surface, or how it ended): the stream ends
     /// after it.
     pub last: bool,
@@ -135,6 +137,32 @@ pub enum MeshRef {
 }
 
 impl LiveEvent {
+    /// The server-sent event's JSON: the header with the payload in base64 as
+    /// `data` (what an `EventSource` reads).
+    pub fn sse_data(&self) -> String {
+        let mut header = (*self.header).clone();
+        if !self.payload.is_empty() {
+            use base64::Engine;
+            let data = base64::engine::general_purpose::STANDARD.encode(self.payload.as_slice());
+            header.insert("data".into(), data.into());
+        }
+        serde_json::Value::Object(header).to_string()
+    }
+
+    /// The binary stream's message: `u32` header length, the JSON header with the
+    /// event's name as `event`, `u32` payload length, the payload (little-endian).
+    pub fn binary(&self) -> Vec<u8> {
+        let mut header = (*self.header).clone();
+        header.insert("event".into(), self.name.into());
+        let header = serde_json::Value::Object(header).to_string();
+        let mut out = Vec::with_capacity(8 + header.len() + self.payload.len());
+        out.extend_from_slice(&(header.len() as u32).to_le_bytes());
+        out.extend_from_slice(header.as_bytes());
+        out.extend_from_slice(&(self.payload.len() as u32).to_le_bytes());
+        out.extend_from_slice(&self.payload);
+        out
+    }
+
     /// The version of the mesh this event is drawn on, if any.
     pub fn mesh_version(&self) -> Option<u64> {
         match &self.mesh {
@@ -264,11 +292,12 @@ pub struct Frame {
     pub refresh_ms: Option<f64>,
 }
 
-/// A field with a slope bound given to the adaptive mesher as if proven: a decoder
-/// during a live drag, whose bound is measured once at the drag's start (a small
-/// latent move changes the slope little; the mesher widens the bound where corner
-/// values contradict it), so that a refresh evaluates only near the surface without
-/// sampling the probe lattice every time.
+/// A field with a slope bound measured once at a live drag's start, given to the
+/// adaptive mesher as what it is ([`idrag_render::Lipschitz::Measured`]): a small
+/// latent move changes the slope little, so a refresh skips the probe lattice and
+/// evaluates only near the surface, and the mesher still checks the bound on every
+/// cell and widens it where corner values contradict it (a part that grew steeper
+/// than the start's slope is not dropped).
 struct Bounded<'a> {
     sdf: &'a dyn idrag_render::Sdf,
     bound: f32,
@@ -285,7 +314,7 @@ impl idrag_render::Sdf for Bounded<'_> {
         self.sdf.gradient_batch(points, values, gradients)
     }
     fn lipschitz(&self, _extent: f32) -> idrag_render::Lipschitz {
-        idrag_render::Lipschitz::Proven(self.bound)
+        idrag_render::Lipschitz::Measured(self.bound)
     }
 }
 

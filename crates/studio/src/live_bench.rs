@@ -282,8 +282,13 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
 pub struct HttpFigures {
     /// `surface` events the stream delivered while the mouse moved, per second.
     pub surfaces_per_second: f64,
-    /// The mean size of an event (JSON with the base64 surface).
+    /// The mean size of a message of the binary stream (`live/frames`: the JSON
+    /// header and the surface).
     pub mean_event_kb: f64,
+    /// The binary stream's bytes while the mouse moved, per second.
+    pub kb_per_second: f64,
+    /// An offsets frame's bytes per vertex (header and JSON excluded; median).
+    pub offsets_bytes_per_vertex: Option<f64>,
     /// Release to the stream's final (exact) surface.
     pub release_to_surface_ms: f64,
 }
@@ -291,7 +296,7 @@ pub struct HttpFigures {
 /// Runs `o`'s drag from `source` on a studio serving `doc`: the page's mesh first
 /// (`GET mesh`, and its linearisation behind it), then `POST live`, a `POST
 /// live/target` every `o.interval` and `POST live/release`, reading `GET
-/// live/stream` all along.
+/// live/frames` (the binary stream the page reads) all along.
 pub fn live_bench_http(
     doc: Arc<dyn Document>,
     o: &LiveBenchOptions,
@@ -356,19 +361,31 @@ pub fn live_bench_http(
             let text = String::from_utf8_lossy(&body(r).await?).to_string();
             return Err(AppError::Invalid(format!("POST live: {text}")));
         }
-        let stream = call(Http::GET, url("live/stream"), None).await?;
-        // The reader: each event's arrival, size and whether it is the final one.
+        let stream = call(Http::GET, url("live/frames"), None).await?;
+        // The reader: each message's arrival, size, whether it is the final one, and
+        // an offsets frame's bytes per vertex.
         let reader = tokio::spawn(async move {
             let mut data = stream.into_body().into_data_stream();
-            let (mut buffer, mut events) = (String::new(), Vec::new());
+            let (mut buffer, mut events) = (Vec::<u8>::new(), Vec::new());
+            let word = |b: &[u8], at: usize| {
+                u32::from_le_bytes(b[at..at + 4].try_into().unwrap_or_default()) as usize
+            };
             while let Some(Ok(chunk)) = data.next().await {
-                buffer.push_str(&String::from_utf8_lossy(&chunk));
-                while let Some(end) = buffer.find("\n\n") {
-                    let event: String = buffer.drain(..end + 2).collect();
-                    let last = event.contains(r#""final":true"#) || event.starts_with("event: end");
-                    if event.starts_with("event: surface") || last {
-                        events.push((Instant::now(), event.len(), last));
-                    }
+                buffer.extend_from_slice(&chunk);
+                while buffer.len() >= 4
+                    && buffer.len() >= 8 + word(&buffer, 0)
+                    && buffer.len() >= 8 + word(&buffer, 0) + word(&buffer, 4 + word(&buffer, 0))
+                {
+                    let h = word(&buffer, 0);
+                    let size = 8 + h + word(&buffer, 4 + h);
+                    let header: serde_json::Value =
+                        serde_json::from_slice(&buffer[4..4 + h]).unwrap_or_default();
+                    let per_vertex = (header["format"] == "offsets").then(|| {
+                        (size - 8 - h) as f64 / header["vertices"].as_f64().unwrap_or(1.0)
+                    });
+                    buffer.drain(..size);
+                    let last = header["final"] == true || header["event"] == "end";
+                    events.push((Instant::now(), size, last, per_vertex));
                     if last {
                         return events;
                     }
@@ -389,16 +406,19 @@ pub fn live_bench_http(
             .await
             .map_err(|e| fail("the stream", &e))?
             .map_err(|e| fail("the stream", &e))?;
-        let moving: Vec<_> = events.iter().filter(|(t, _, _)| *t <= released).collect();
+        let moving: Vec<_> = events.iter().filter(|e| e.0 <= released).collect();
         let end = events
             .iter()
-            .find(|(_, _, last)| *last)
+            .find(|e| e.2)
             .ok_or_else(|| AppError::Invalid("the stream ended without a final surface".into()))?;
+        let seconds = released.duration_since(began).as_secs_f64();
+        let bytes: f64 = moving.iter().map(|e| e.1 as f64).sum();
+        let per_vertex: Vec<f64> = moving.iter().filter_map(|e| e.3).collect();
         Ok(HttpFigures {
-            surfaces_per_second: moving.len() as f64 / released.duration_since(began).as_secs_f64(),
-            mean_event_kb: moving.iter().map(|e| e.1 as f64).sum::<f64>()
-                / moving.len().max(1) as f64
-                / 1024.0,
+            surfaces_per_second: moving.len() as f64 / seconds,
+            mean_event_kb: bytes / moving.len().max(1) as f64 / 1024.0,
+            kb_per_second: bytes / seconds / 1024.0,
+            offsets_bytes_per_vertex: median(per_vertex),
             release_to_surface_ms: end.0.duration_since(released).as_secs_f64() * 1e3,
         })
     })

@@ -15,12 +15,12 @@ use crate::live::{
     run_live,
 };
 use crate::session::Entry;
+use crate::surface::FrameBase;
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::response::sse::{Event, KeepAlive, Sse};
-use base64::Engine;
 use idrag_app::AppError;
 use idrag_drag::{ConstraintSpec, EditSpec, Method, SolveOptions};
 use serde::Deserialize;
@@ -169,11 +169,42 @@ pub(crate) async fn release(
     Ok(StatusCode::ACCEPTED)
 }
 
+/// `GET live/stream`: the events as server-sent events, each surface's payload in
+/// base64 (what an `EventSource` or `curl` reads).
 pub(crate) async fn stream(
     State(st): State<Studio>,
     Path(id): Path<String>,
 ) -> ApiResult<Sse<impl futures_util::Stream<Item = Result<Event, std::convert::Infallible>>>> {
-    let session = st.session(&id)?;
+    use futures_util::StreamExt;
+    let events =
+        drawable_events(&st, &id)?.map(|e| Ok(Event::default().event(e.name).data(e.sse_data())));
+    Ok(Sse::new(events).keep_alive(KeepAlive::default()))
+}
+
+/// `GET live/frames`: the same events as one binary stream of messages
+/// ([`LiveEvent::binary`]; the page reads it with `fetch`): no base64, and an
+/// offsets frame is 2 bytes a vertex.
+pub(crate) async fn frames(
+    State(st): State<Studio>,
+    Path(id): Path<String>,
+) -> ApiResult<axum::response::Response> {
+    use futures_util::StreamExt;
+    let events = drawable_events(&st, &id)?
+        .map(|e| Ok::<_, std::convert::Infallible>(axum::body::Bytes::from(e.binary())));
+    axum::response::Response::builder()
+        .header(axum::http::header::CONTENT_TYPE, "application/octet-stream")
+        .header(axum::http::header::CACHE_CONTROL, "no-store")
+        .body(axum::body::Body::from_stream(events))
+        .map_err(|e| ApiError::bad(format!("the live stream: {e}")))
+}
+
+/// The live drag's events for one listener: the newest first (one sent before it
+/// listened), then each change, every one drawable on what this listener got.
+fn drawable_events(
+    st: &Studio,
+    id: &str,
+) -> ApiResult<impl futures_util::Stream<Item = Arc<LiveEvent>> + use<>> {
+    let session = st.session(id)?;
     let (rx, slots) = {
         let s = lock(&session);
         let rx = s
@@ -230,11 +261,7 @@ pub(crate) async fn stream(
         },
     );
     use futures_util::StreamExt;
-    let events = events
-        .map(futures_util::stream::iter)
-        .flatten()
-        .map(|e| Ok(Event::default().event(e.name).data(e.data.as_str())));
-    Ok(Sse::new(events).keep_alive(KeepAlive::default()))
+    Ok(events.map(futures_util::stream::iter).flatten())
 }
 
 /// Live streams open at once, counted (per session and per studio).
@@ -270,16 +297,31 @@ struct LiveTask {
     shown: Option<Arc<crate::live::ShownMesh>>,
 }
 
-/// The surface event the page draws: the frame's figures as JSON, its surface in
-/// base64 (`format`: `mesh` or `positions` in [`crate::surface`]'s binaries, `png`);
-/// a positions frame names the version of the mesh frame it moves (`mesh`).
-fn surface_event(version: u64, f: &Frame, last: bool, moves: Option<u64>) -> LiveEvent {
-    let (format, bytes) = match &f.picture {
-        Picture::Mesh(m) => ("mesh", crate::surface::encode_mesh(m)),
-        Picture::Positions(p) => ("positions", crate::surface::encode_positions(p)),
-        Picture::Png(png) => ("png", png.clone()),
+/// The surface event the page draws: the frame's figures as a JSON header, its
+/// surface as the payload (`format`: `mesh` or `offsets` in [`crate::surface`]'s
+/// binaries, `png`); an offsets frame names the version of the mesh frame it moves
+/// (`mesh`) and is encoded along that frame's normals (`base`).
+fn surface_event(
+    version: u64,
+    f: &Frame,
+    last: bool,
+    moves: Option<(u64, &FrameBase)>,
+) -> (LiveEvent, Option<FrameBase>) {
+    let (format, bytes, base) = match &f.picture {
+        Picture::Mesh(m) => {
+            let (bytes, base) = FrameBase::encode(m);
+            ("mesh", bytes, Some(base))
+        }
+        Picture::Positions(p) => {
+            match moves.and_then(|(_, b)| crate::surface::encode_offsets(b, p)) {
+                Some(bytes) => ("offsets", bytes, None),
+                // Positions for no mesh this stream sent: nothing to draw them on.
+                None => ("none", Vec::new(), None),
+            }
+        }
+        Picture::Png(png) => ("png", png.clone(), None),
     };
-    let data = serde_json::json!({
+    let header = serde_json::json!({
         "version": version,
         "final": last,
         "kind": f.kind,
@@ -294,16 +336,20 @@ fn surface_event(version: u64, f: &Frame, last: bool, moves: Option<u64>) -> Liv
         "surface_ms": f.surface_ms,
         "refresh_ms": f.refresh_ms,
         "format": format,
-        "mesh": moves,
+        "mesh": moves.map(|(v, _)| v),
         "theta": f.theta,
-        "data": base64::engine::general_purpose::STANDARD.encode(bytes),
     });
-    LiveEvent {
+    let serde_json::Value::Object(header) = header else {
+        unreachable!("a JSON object")
+    };
+    let event = LiveEvent {
         name: "surface",
-        data: Arc::new(data.to_string()),
+        header: Arc::new(header),
+        payload: Arc::new(bytes),
         last,
         mesh: None,
-    }
+    };
+    (event, base)
 }
 
 /// The job: the live loop, then on release the drag solved as one edit (and its
@@ -381,6 +427,8 @@ fn run_job(
 struct Sent {
     version: u64,
     mesh: Option<Arc<LiveEvent>>,
+    /// The last mesh frame's vertices and normals, which the offsets after it move.
+    base: Option<FrameBase>,
     last: Option<Frame>,
 }
 
@@ -392,12 +440,11 @@ impl Sent {
             Picture::Positions(_) => self.mesh.clone(),
             _ => None,
         };
-        let mut event = surface_event(
-            self.version,
-            f,
-            last,
-            moves.as_ref().and_then(|m| m.mesh_version()),
-        );
+        let against = moves
+            .as_ref()
+            .and_then(|m| m.mesh_version())
+            .zip(self.base.as_ref());
+        let (mut event, base) = surface_event(self.version, f, last, against);
         event.mesh = match (&f.picture, moves) {
             (Picture::Mesh(_), _) => Some(MeshRef::Is(self.version)),
             (_, Some(m)) => Some(MeshRef::Moves(m)),
@@ -406,6 +453,7 @@ impl Sent {
         let event = Arc::new(event);
         if let Picture::Mesh(_) = f.picture {
             self.mesh = Some(event.clone());
+            self.base = base;
         }
         event
     }
@@ -418,9 +466,13 @@ fn ended(channel: &LiveChannel, status: &JobStatus, sent: &mut Sent) {
         (JobState::Done, Some(frame)) => sent.event(&frame, true),
         (state, _) => {
             let data = serde_json::json!({"state": state, "error": status.error});
+            let serde_json::Value::Object(header) = data else {
+                unreachable!("a JSON object")
+            };
             Arc::new(LiveEvent {
                 name: "end",
-                data: Arc::new(data.to_string()),
+                header: Arc::new(header),
+                payload: Arc::default(),
                 last: true,
                 mesh: None,
             })

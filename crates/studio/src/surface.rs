@@ -3,8 +3,8 @@
 //!
 //! Layout (little-endian): `b"IDRM"`, `u32` vertex count `n`, `u32` triangle count
 //! `m`, then `3n` `f32` positions, `3n` `f32` unit normals and `3m` `u32` indices.
-//! A live drag's frames that keep the topology send only positions
-//! ([`encode_positions`]).
+//! A live drag's frames that keep the topology send one number per vertex: its
+//! offset along the normal the last mesh frame gave it ([`encode_offsets`]).
 
 use idrag_mesh::Mesh;
 use idrag_render::Sdf;
@@ -51,19 +51,6 @@ pub fn unit_normals(gradients: &[[f32; 3]], fallback: Option<&[[f32; 3]]>) -> Ve
         .collect()
 }
 
-/// `mesh` in the binary layout above with its own normals (the facets' where it has
-/// none).
-pub fn encode_mesh(mesh: &Mesh) -> Vec<u8> {
-    match &mesh.normals {
-        Some(ns) if ns.len() == mesh.vertices.len() => encode_with(mesh, ns),
-        _ => {
-            let mut m = mesh.clone();
-            m.compute_normals();
-            encode_with(mesh, m.normals.as_deref().unwrap_or(&[]))
-        }
-    }
-}
-
 fn encode_with(mesh: &Mesh, normals: &[[f32; 3]]) -> Vec<u8> {
     let n = mesh.vertices.len();
     let mut out = Vec::with_capacity(12 + 24 * n + 12 * mesh.faces.len());
@@ -83,16 +70,177 @@ fn encode_with(mesh: &Mesh, normals: &[[f32; 3]]) -> Vec<u8> {
     out
 }
 
-/// New positions for the vertices of the last mesh sent: `b"IDRP"`, `u32` vertex
-/// count `n`, then `3n` `f32` positions.
-pub fn encode_positions(positions: &[[f32; 3]]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(8 + 12 * positions.len());
-    out.extend_from_slice(b"IDRP");
-    out.extend_from_slice(&(positions.len() as u32).to_le_bytes());
-    for p in positions {
-        for c in p {
-            out.extend_from_slice(&c.to_le_bytes());
+/// A mesh frame's vertices `b` and the normals `n` it sends: the offsets frames
+/// after it place vertex `v` at `b_v + s_v n_v`.
+#[derive(Clone, Debug)]
+pub struct FrameBase {
+    pub vertices: Vec<[f32; 3]>,
+    pub normals: Vec<[f32; 3]>,
+}
+
+impl FrameBase {
+    /// `mesh`'s vertices with its own normals (the facets' where it has none).
+    pub fn of(mesh: &Mesh) -> FrameBase {
+        let normals = match &mesh.normals {
+            Some(ns) if ns.len() == mesh.vertices.len() => ns.clone(),
+            _ => {
+                let mut m = mesh.clone();
+                m.compute_normals();
+                m.normals.unwrap_or_default()
+            }
+        };
+        FrameBase {
+            vertices: mesh.vertices.clone(),
+            normals,
         }
     }
-    out
+
+    /// The mesh frame with its own normals, and its base.
+    pub fn encode(mesh: &Mesh) -> (Vec<u8>, FrameBase) {
+        let base = FrameBase::of(mesh);
+        (encode_with(mesh, &base.normals), base)
+    }
+}
+
+/// The largest quantised offset: `s_v = q_v · scale`, `q_v` an `i16`.
+const QUANTA: f32 = i16::MAX as f32;
+
+/// New positions `p` for the vertices of the mesh frame `base` as one quantised
+/// offset a vertex along its normal: `b"IDRQ"`, `u32` vertex count `n`, `f32`
+/// `scale`, then `n` `i16` `q_v`, vertex `v` at `b_v + q_v · scale · n_v` (2 bytes a
+/// vertex, a sixth of three `f32`s). `s_v = (p_v − b_v)·n_v / |n_v|²`: a carried
+/// vertex moves along its base normal, so only the corrections' small tangential
+/// slide is dropped; the quantisation step is `max |s| / 32767`. `None` when `p`
+/// is not one position per vertex of `base`.
+pub fn encode_offsets(base: &FrameBase, positions: &[[f32; 3]]) -> Option<Vec<u8>> {
+    let n = positions.len();
+    if base.vertices.len() != n || base.normals.len() != n {
+        return None;
+    }
+    let offsets: Vec<f32> = (0..n)
+        .map(|v| {
+            let (b, nv, p) = (base.vertices[v], base.normals[v], positions[v]);
+            let nn: f32 = nv.iter().map(|x| x * x).sum();
+            let s: f32 = (0..3).map(|e| (p[e] - b[e]) * nv[e]).sum::<f32>() / nn.max(1e-20);
+            if s.is_finite() { s } else { 0.0 }
+        })
+        .collect();
+    let largest = offsets.iter().fold(0.0f32, |m, s| m.max(s.abs()));
+    let scale = if largest > 0.0 { largest / QUANTA } else { 1.0 };
+    let mut out = Vec::with_capacity(12 + 2 * n);
+    out.extend_from_slice(b"IDRQ");
+    out.extend_from_slice(&(n as u32).to_le_bytes());
+    out.extend_from_slice(&scale.to_le_bytes());
+    for s in offsets {
+        out.extend_from_slice(&((s / scale).round() as i16).to_le_bytes());
+    }
+    Some(out)
+}
+
+/// The positions an offsets frame ([`encode_offsets`]) places `base`'s vertices at,
+/// as the page computes them; an error names what is wrong with the bytes.
+#[cfg(test)]
+pub(crate) fn decode_offsets(base: &FrameBase, bytes: &[u8]) -> Result<Vec<[f32; 3]>, String> {
+    if bytes.len() < 12 || &bytes[..4] != b"IDRQ" {
+        return Err("not an offsets frame (IDRQ)".into());
+    }
+    let word = |at: usize| <[u8; 4]>::try_from(&bytes[at..at + 4]).unwrap_or_default();
+    let n = u32::from_le_bytes(word(4)) as usize;
+    let scale = f32::from_le_bytes(word(8));
+    if bytes.len() != 12 + 2 * n {
+        return Err(format!("{} bytes for {n} offsets", bytes.len()));
+    }
+    if n != base.vertices.len() {
+        return Err(format!(
+            "offsets for {n} vertices, the mesh has {}",
+            base.vertices.len()
+        ));
+    }
+    Ok((0..n)
+        .map(|v| {
+            let q = i16::from_le_bytes([bytes[12 + 2 * v], bytes[13 + 2 * v]]);
+            let s = f32::from(q) * scale;
+            let (b, nv) = (base.vertices[v], base.normals[v]);
+            [b[0] + s * nv[0], b[1] + s * nv[1], b[2] + s * nv[2]]
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A carried frame of a table (the procedural one, its top raised by 0.06, and
+    /// the shipped decoder's shape 0 moved along a training code's direction),
+    /// every vertex carried along its normal as the live drag carries it, sent as
+    /// offsets: 2 bytes a vertex and a header, and the positions the page draws lie
+    /// within Chamfer 0.0002 of the carried ones. On the decoder, whose mesh normals
+    /// and carry directions are the same gradient, every vertex lies within half a
+    /// quantisation step; on the procedural table the mesh's normals are central
+    /// differences, which round its edges, so a vertex there is drawn where the
+    /// normal line nearest its carry meets it.
+    #[test]
+    fn an_offsets_frame_is_two_bytes_a_vertex_and_places_the_carried_vertices() {
+        for (model, shape) in [("table", None), ("checkpoints/tables", Some(0))] {
+            let table = idrag_app::open_editable(&idrag_app::ModelSource {
+                model: model.into(),
+                shape,
+                ..Default::default()
+            })
+            .unwrap();
+            let theta = table.theta();
+            let sdf = table.sdf_at(&theta);
+            let mut mesh = idrag_app::bundle::surface(sdf.as_ref(), 96).unwrap();
+            let n = mesh.vertices.len();
+            let (mut v, mut g) = (vec![0.0; n], vec![[0.0f32; 3]; n]);
+            sdf.gradient_batch(&mesh.vertices, &mut v, &mut g);
+            mesh.normals = Some(unit_normals(&g, None));
+            let s = table.sensitivities(&theta, &mesh.vertices);
+            let carried = idrag_mesh::CarriedMesh::new(&mesh, &theta, &s, 0.1).unwrap();
+            let names = idrag_app::with_field!(&table, f => idrag_field::Field::theta_names(f));
+            let mut moved_to = theta.clone();
+            match names.iter().position(|n| n == "height") {
+                Some(k) => moved_to[k] += 0.06,
+                None => moved_to.iter_mut().for_each(|t| *t *= 1.15),
+            }
+            let positions = carried.positions(&moved_to);
+            let (bytes, base) = FrameBase::encode(&mesh);
+            assert_eq!(&bytes[..4], b"IDRM");
+            let offsets = encode_offsets(&base, &positions).unwrap();
+            assert_eq!(offsets.len(), 12 + 2 * n);
+            assert!(offsets.len() as f64 / n as f64 <= 2.5);
+            let drawn = decode_offsets(&base, &offsets).unwrap();
+            let scale = f32::from_le_bytes(offsets[8..12].try_into().unwrap());
+            let far = |a: &[[f32; 3]], b: &[[f32; 3]]| {
+                a.iter()
+                    .zip(b)
+                    .map(|(a, b)| (0..3).map(|e| (a[e] - b[e]).powi(2)).sum::<f32>().sqrt())
+                    .fold(0.0f32, f32::max)
+            };
+            let (worst, moved) = (far(&positions, &drawn), far(&positions, &mesh.vertices));
+            let exact = carried.mesh(positions.clone());
+            let chamfer = idrag_mesh::chamfer(&carried.mesh(drawn), &exact, 20_000, 3).chamfer_l1;
+            eprintln!("{model}: moved {moved}, worst {worst}, step {scale}, chamfer {chamfer:e}");
+            assert!(
+                moved > 0.02,
+                "{model}: the carry moved the surface: {moved}"
+            );
+            assert!(chamfer <= 0.0002, "{model}: Chamfer {chamfer}");
+            if shape.is_some() {
+                assert!(
+                    worst <= 0.5 * scale + 1e-6,
+                    "{worst} against a step of {scale}"
+                );
+            }
+            // Positions that are not one a vertex of the mesh are not encoded; bytes
+            // that are not an offsets frame of this mesh are refused by name.
+            assert!(encode_offsets(&base, &positions[1..]).is_none());
+            assert!(
+                decode_offsets(&base, &offsets[..20])
+                    .unwrap_err()
+                    .contains("bytes")
+            );
+            assert!(decode_offsets(&base, &bytes).unwrap_err().contains("IDRQ"));
+        }
+    }
 }

@@ -1,6 +1,7 @@
 //! The API, driven in-process through the router (no sockets), on a procedural
 //! circle and sphere whose edits have known answers.
 
+use crate::surface::FrameBase;
 use crate::{ModelDocument, Studio};
 use axum::body::{Body, to_bytes};
 use axum::http::{Method, Request, StatusCode};
@@ -450,6 +451,58 @@ async fn live_stream(st: &Studio, id: &str) -> axum::body::BodyDataStream {
     resp.into_body().into_data_stream()
 }
 
+/// `GET live/frames` of session `id`: the binary stream.
+async fn live_frames(st: &Studio, id: &str) -> axum::body::BodyDataStream {
+    let req = Request::builder()
+        .uri(format!("/api/sessions/{id}/live/frames"))
+        .body(Body::empty())
+        .unwrap();
+    let resp = st.router().oneshot(req).await.unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    assert_eq!(resp.headers()["content-type"], "application/octet-stream");
+    resp.into_body().into_data_stream()
+}
+
+/// The next message of the binary stream: its JSON header and its payload.
+async fn next_message(
+    stream: &mut (impl futures_util::Stream<Item = Result<axum::body::Bytes, axum::Error>> + Unpin),
+    buffer: &mut Vec<u8>,
+) -> (Value, Vec<u8>) {
+    use futures_util::StreamExt;
+    let word = |b: &[u8], at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as usize;
+    loop {
+        if buffer.len() >= 4 {
+            let h = word(buffer, 0);
+            if buffer.len() >= 8 + h && buffer.len() >= 8 + h + word(buffer, 4 + h) {
+                let p = word(buffer, 4 + h);
+                let header = serde_json::from_slice(&buffer[4..4 + h]).unwrap();
+                let payload = buffer[8 + h..8 + h + p].to_vec();
+                buffer.drain(..8 + h + p);
+                return (header, payload);
+            }
+        }
+        let chunk = tokio::time::timeout(std::time::Duration::from_secs(20), stream.next())
+            .await
+            .expect("a message within 20 s")
+            .expect("the stream goes on")
+            .unwrap();
+        buffer.extend_from_slice(&chunk);
+    }
+}
+
+/// A mesh frame's vertices and normals (`IDRM`, [`crate::surface`]).
+fn mesh_base(bytes: &[u8]) -> FrameBase {
+    assert_eq!(&bytes[..4], b"IDRM");
+    let word = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap());
+    let n = word(4) as usize;
+    let float = |k: usize| f32::from_le_bytes(bytes[12 + 4 * k..16 + 4 * k].try_into().unwrap());
+    let triple = |k: usize| [float(3 * k), float(3 * k + 1), float(3 * k + 2)];
+    FrameBase {
+        vertices: (0..n).map(triple).collect(),
+        normals: (n..2 * n).map(triple).collect(),
+    }
+}
+
 /// The next server-sent event of a stream: `(name, data)`.
 async fn next_event(
     stream: &mut (impl futures_util::Stream<Item = Result<axum::body::Bytes, axum::Error>> + Unpin),
@@ -724,11 +777,11 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
                     assert_eq!(&bytes[..4], b"IDRM");
                     vertices = u32::from_le_bytes(bytes[4..8].try_into().unwrap()) as usize;
                 }
-                "positions" => {
-                    assert_eq!(&bytes[..4], b"IDRP");
+                "offsets" => {
+                    assert_eq!(&bytes[..4], b"IDRQ");
                     assert_eq!(
                         bytes.len(),
-                        8 + 12 * e["vertices"].as_u64().unwrap() as usize
+                        12 + 2 * e["vertices"].as_u64().unwrap() as usize
                     );
                 }
                 f => panic!("format {f}"),
@@ -743,7 +796,7 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
         }
     }
     assert!(
-        vertices > 0 || formats.iter().all(|f| f == "positions"),
+        vertices > 0 || formats.iter().all(|f| f == "offsets"),
         "{formats:?}"
     );
     let r = post(
@@ -788,10 +841,11 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
     assert_eq!(s["length"], 1, "the cancelled drag left the history alone");
 }
 
-/// A client that reads the stream slowly still gets only frames it can draw: each
-/// positions frame names the mesh frame it moves, and that is the last mesh frame
-/// this client received (the stream sends it first when the newest event is
-/// positions for a mesh the client missed); the release's final surface arrives.
+/// A client that reads the binary stream (`live/frames`) slowly still gets only
+/// frames it can draw: each offsets frame names the mesh frame it moves, that is
+/// the last mesh frame this client received (the stream sends it first when the
+/// newest event is offsets for a mesh the client missed), and it decodes onto that
+/// mesh (2 bytes a vertex); the release's final surface arrives.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_slow_reader_gets_every_positions_frame_after_its_mesh() {
     // The table: meshing it takes long enough that most frames carry the last mesh.
@@ -804,7 +858,7 @@ async fn a_slow_reader_gets_every_positions_frame_after_its_mesh() {
     .to_string();
     let r = post(&st, &url("live"), Some(&body)).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
-    let mut stream = live_stream(&st, &id).await;
+    let mut stream = live_frames(&st, &id).await;
     let mover = {
         let (st, url) = (st.clone(), url("live/target"));
         tokio::spawn(async move {
@@ -815,35 +869,35 @@ async fn a_slow_reader_gets_every_positions_frame_after_its_mesh() {
             }
         })
     };
-    let mut buffer = String::new();
-    let (mut mesh, mut versions, mut positions) = (None::<(u64, u64)>, Vec::new(), 0);
-    let mut check = |e: &Value| {
+    let mut buffer = Vec::new();
+    let (mut mesh, mut versions, mut positions) = (None::<(u64, FrameBase)>, Vec::new(), 0);
+    let mut check = |e: &Value, payload: &[u8]| {
         let version = e["version"].as_u64().unwrap();
         versions.push(version);
         match e["format"].as_str().unwrap() {
-            "mesh" => mesh = Some((version, e["vertices"].as_u64().unwrap())),
-            "positions" => {
+            "mesh" => mesh = Some((version, mesh_base(payload))),
+            "offsets" => {
                 positions += 1;
-                let (m, n) = mesh.expect("a mesh frame before any positions frame");
+                let (m, base) = mesh
+                    .as_ref()
+                    .expect("a mesh frame before any offsets frame");
                 assert_eq!(
                     e["mesh"].as_u64(),
-                    Some(m),
-                    "positions for mesh {} after mesh {m}",
+                    Some(*m),
+                    "offsets for mesh {} after mesh {m}",
                     e["mesh"]
                 );
-                assert_eq!(
-                    e["vertices"].as_u64(),
-                    Some(n),
-                    "positions for the mesh's vertices"
-                );
+                let drawn = crate::surface::decode_offsets(base, payload).unwrap();
+                assert!(drawn.iter().flatten().all(|c| c.is_finite()));
+                assert!(payload.len() as f64 <= 2.5 * drawn.len() as f64);
             }
             f => panic!("format {f}"),
         }
     };
     while !mover.is_finished() {
-        let (name, e) = next_event(&mut stream, &mut buffer).await;
-        assert_eq!(name, "surface", "{e}");
-        check(&e);
+        let (e, payload) = next_message(&mut stream, &mut buffer).await;
+        assert_eq!(e["event"], "surface", "{e}");
+        check(&e, &payload);
         // A slow reader: the stream keeps only the newest event meanwhile.
         tokio::time::sleep(std::time::Duration::from_millis(60)).await;
     }
@@ -855,9 +909,9 @@ async fn a_slow_reader_gets_every_positions_frame_after_its_mesh() {
     .await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
     loop {
-        let (name, e) = next_event(&mut stream, &mut buffer).await;
-        assert_eq!(name, "surface", "{e}");
-        check(&e);
+        let (e, payload) = next_message(&mut stream, &mut buffer).await;
+        assert_eq!(e["event"], "surface", "{e}");
+        check(&e, &payload);
         if e["final"] == true {
             break;
         }
