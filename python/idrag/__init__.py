@@ -27,6 +27,7 @@ if _native._absent_wayland_display is not None:
 
 from ._native import (
     EditResult,
+    LiveDrag,
     Model,
     NumericalError,
     Reconstruction,
@@ -42,6 +43,7 @@ from ._native import (
 
 __all__ = [
     "EditResult",
+    "LiveDrag",
     "Model",
     "NumericalError",
     "Reconstruction",

@@ -57,6 +57,24 @@ class Model:
         or a shipped example's name)."""
     def baseline(self, spec: Union[Mapping[str, Any], Path], progress: Progress = None) -> EditResult:
         """The same edit with level-set terms only (libfive's drag)."""
+    def live(self, spec: Union[Mapping[str, Any], Path], drag: int = 0, baseline: bool = False) -> LiveDrag:
+        """Starts a live drag of constraint `drag` (its target where the drag starts): the studio's loop on a thread of its own."""
+
+class LiveDrag:
+    def move(self, target: Sequence[float]) -> None:
+        """Moves the drag's target; the solver goes on from where it is."""
+    def frame(self) -> Optional[Union[Tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]], npt.NDArray[np.uint8]]]:
+        """The newest surface: (vertices, faces) in 3D, the field image (H, W, 3) in 2D; None before the first."""
+    @property
+    def theta(self) -> Optional[npt.NDArray[np.float64]]:
+        """θ of the newest frame."""
+    @property
+    def frames(self) -> int:
+        """Frames made so far."""
+    def release(self, target: Optional[Sequence[float]] = None) -> EditResult:
+        """Ends the drag (at the last target when omitted) and solves it as one edit from its start."""
+    def cancel(self) -> None:
+        """Stops the drag; nothing is solved."""
 
 class EditResult:
     @property

@@ -97,6 +97,42 @@ def test_an_edits_theta_replayed_by_the_cli_gives_the_same_surface(cli, tmp_path
     np.testing.assert_array_equal(faces, want_f)
 
 
+def test_a_live_drag_follows_its_target_and_releases_the_edit_the_cli_replays(cli, tmp_path):
+    import time
+
+    table = idrag.open("table")
+    source = [0.0, 0.375, 0.0]
+    drag = table.live({"constraints": [{"kind": "drag", "source": source, "target": source}]})
+    deadline = time.time() + 10
+    while drag.frame() is None and time.time() < deadline:
+        time.sleep(0.01)
+    v0, f0 = drag.frame()
+    assert v0.dtype == np.float32 and v0.shape[1] == 3 and f0.dtype == np.uint32 and f0.max() < len(v0)
+    for k in range(1, 21):
+        drag.move([0.0, 0.375 + 0.002 * k, 0.0])
+        time.sleep(0.015)
+    time.sleep(0.3)
+    v, f = drag.frame()
+    assert v[:, 1].max() > v0[:, 1].max() + 0.025, "the carried top rose"
+    assert drag.frames > 1 and drag.theta is not None
+    with pytest.raises(ValueError, match="3 finite numbers"):
+        drag.move([0.0, 0.4])
+    r = drag.release()
+    with pytest.raises(ValueError, match="ended"):
+        drag.move([0.0, 0.4, 0.0])
+    # The release is the edit `idrag edit` runs for the released target.
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps({"constraints": [{"kind": "drag", "source": source, "target": [0.0, 0.415, 0.0]}]}))
+    cli("edit", "--model", "table", "--spec", spec, "--out", tmp_path / "e")
+    want = json.load(open(tmp_path / "e" / "report.json"))
+    np.testing.assert_allclose(r.theta, want["theta"], rtol=0, atol=1e-9)
+    # A cancelled drag solves nothing.
+    other = table.live({"constraints": [{"kind": "drag", "source": source, "target": source}]})
+    other.cancel()
+    with pytest.raises(ValueError, match="ended"):
+        other.release()
+
+
 # --- against numpy -------------------------------------------------------------------
 
 

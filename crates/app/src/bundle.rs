@@ -170,14 +170,20 @@ pub fn picture(
     img
 }
 
-/// Writes a PNG atomically.
-pub fn save_png(img: &image::RgbImage, path: &Path) -> Result<()> {
+/// A picture as PNG bytes.
+pub fn png_bytes(img: &image::RgbImage) -> Result<Vec<u8>> {
     let mut bytes = Vec::new();
     img.write_to(
         &mut std::io::Cursor::new(&mut bytes),
         image::ImageFormat::Png,
     )
-    .with_context(|| format!("cannot encode `{}`", path.display()))?;
+    .context("encoding the picture as PNG")?;
+    Ok(bytes)
+}
+
+/// Writes a PNG atomically.
+pub fn save_png(img: &image::RgbImage, path: &Path) -> Result<()> {
+    let bytes = png_bytes(img).with_context(|| format!("cannot encode `{}`", path.display()))?;
     idrag_files::write_atomic(path, &bytes)
         .with_context(|| format!("cannot write `{}`", path.display()))
 }

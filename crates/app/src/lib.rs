@@ -25,6 +25,7 @@ mod error;
 pub mod eval;
 pub mod examples;
 pub mod export;
+pub mod live;
 pub mod metrics;
 pub mod probe;
 pub mod reconstruct;

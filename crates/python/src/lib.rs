@@ -5,6 +5,7 @@
 //! - [`model`]: `idrag.open` and the `Model` it returns (values, gradients,
 //!   curvatures, meshes, pictures, edits);
 //! - [`jobs`]: the long calls (`gen`, `train`, `reconstruct`, `eval`);
+//! - [`live`]: `Model.live`, a live drag steered from a script;
 //! - [`watch`]: how a long call runs without the GIL, tells a progress callback and
 //!   stops on Ctrl-C;
 //! - [`points`]: `(N, dim)` arrays in, in any layout, with at most one conversion;
@@ -17,6 +18,7 @@ use pyo3::prelude::*;
 
 mod errors;
 mod jobs;
+mod live;
 mod model;
 mod points;
 mod spec;
@@ -38,6 +40,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     )?;
     m.add_class::<model::Model>()?;
     m.add_class::<model::EditResult>()?;
+    m.add_class::<live::LiveDrag>()?;
     m.add_class::<jobs::Reconstruction>()?;
     m.add_function(wrap_pyfunction!(model::open, m)?)?;
     m.add_function(wrap_pyfunction!(model::models, m)?)?;

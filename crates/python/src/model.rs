@@ -379,6 +379,20 @@ impl Model {
         self.run_edit(py, spec, Method::Baseline, progress)
     }
 
+    /// Starts a live drag of constraint `drag` of `spec` (a drag whose target is
+    /// where the drag starts) with the full method (`baseline=True`: the level set
+    /// only), the loop the studio runs, on a thread of its own: `.move(target)`,
+    /// `.frame()`, `.release()`, `.cancel()` (see `LiveDrag`).
+    #[pyo3(signature = (spec, drag=0, baseline=false))]
+    fn live(
+        slf: Bound<'_, Self>,
+        spec: &Bound<'_, PyAny>,
+        drag: usize,
+        baseline: bool,
+    ) -> PyResult<crate::live::LiveDrag> {
+        crate::live::LiveDrag::start(slf, spec, drag, Method::baseline_if(baseline))
+    }
+
     fn __repr__(&self) -> String {
         format!("<idrag.Model {} ({}D)>", self.title, self.dim())
     }
@@ -414,13 +428,12 @@ impl Model {
             .or_raise()
     }
 
-    fn run_edit(
+    /// The model at its θ with `spec` read (a dict, an edit file or an example's
+    /// name) and resolved on it, and what the spec was (for titles).
+    pub(crate) fn read_spec(
         &self,
-        py: Python<'_>,
         spec: &Bound<'_, PyAny>,
-        method: Method,
-        progress: Option<Py<PyAny>>,
-    ) -> PyResult<EditResult> {
+    ) -> PyResult<(Editable, idrag_drag::EditSpec, String)> {
         let editable = self.editable()?;
         let (text, what) = if spec.is_instance_of::<PyDict>() {
             let json = crate::spec::spec_json(spec, "spec")?;
@@ -435,6 +448,43 @@ impl Model {
         };
         let mut model = editable.at(&editable.theta());
         let spec = bundle::parse_spec(&text, &what, &mut model).or_raise()?;
+        Ok((model, spec, what))
+    }
+
+    /// An edit's result as Python sees it: θ, the report, the model at θ.
+    pub(crate) fn edit_result(
+        &self,
+        py: Python<'_>,
+        model: &Editable,
+        what: &str,
+        method: Method,
+        r: &idrag_drag::EditResult,
+    ) -> PyResult<EditResult> {
+        let name = if method == Method::Baseline {
+            "baseline"
+        } else {
+            "edit"
+        };
+        let after = Model {
+            title: format!("{} after {what}", self.title),
+            opened: Opened::Editable(model.at(&r.theta)),
+        };
+        Ok(EditResult {
+            summary: bundle::summary(name, r),
+            theta: r.theta.clone().into_pyarray(py).unbind(),
+            report: to_python(py, &r.report)?,
+            model: Py::new(py, after)?,
+        })
+    }
+
+    fn run_edit(
+        &self,
+        py: Python<'_>,
+        spec: &Bound<'_, PyAny>,
+        method: Method,
+        progress: Option<Py<PyAny>>,
+    ) -> PyResult<EditResult> {
+        let (model, spec, what) = self.read_spec(spec)?;
         let watch = Watch::new(py, progress)?;
         let result = py.detach(|| {
             let options = SolveOptions {
@@ -451,21 +501,7 @@ impl Model {
             bundle::run_edit(&model, &spec, options).map(|e| e.result)
         });
         let r = watch.finish(py, result.or_raise())?;
-        let name = if method == Method::Baseline {
-            "baseline"
-        } else {
-            "edit"
-        };
-        let after = Model {
-            title: format!("{} after {what}", self.title),
-            opened: Opened::Editable(model.at(&r.theta)),
-        };
-        Ok(EditResult {
-            summary: bundle::summary(name, &r),
-            theta: r.theta.clone().into_pyarray(py).unbind(),
-            report: to_python(py, &r.report)?,
-            model: Py::new(py, after)?,
-        })
+        self.edit_result(py, &model, &what, method, &r)
     }
 }
 

@@ -178,7 +178,7 @@ async fn render(st: &Studio, id: &str, q: &ViewQuery) -> ApiResult<Vec<u8>> {
         idrag_render::picture(sdf.as_ref(), &cam, size, size)
     })
     .await?;
-    Ok(surface::png(&img)?)
+    Ok(idrag_app::bundle::png_bytes(&img)?)
 }
 
 async fn view(

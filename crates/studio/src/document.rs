@@ -4,7 +4,7 @@
 //! shape or latent).
 
 use idrag_app::{AppError, Editable, ModelSource, with_field};
-use idrag_drag::{DragError, EditResult, EditSpec, Method, SolveOptions, Solver};
+use idrag_drag::{DragError, EditResult, EditSpec, SolveOptions};
 use idrag_field::Field;
 use idrag_render::Sdf;
 use serde::Serialize;
@@ -38,9 +38,8 @@ pub trait Document: Send + Sync + 'static {
     fn theta0(&self) -> Vec<f64>;
     /// The field at θ: rendering, picking and meshing only ask for values.
     fn sdf_at<'a>(&'a self, theta: &[f64]) -> Box<dyn Sdf + 'a>;
-    /// `f`, `∇ₓf` and `∂f/∂θ` at points at θ: the linearisation a live drag carries
-    /// its last exact mesh by ([`idrag_mesh::CarriedMesh`]).
-    fn sensitivities(&self, theta: &[f64], points: &[[f32; 3]]) -> idrag_mesh::Sensitivities;
+    /// The model itself: what a live drag runs on ([`idrag_app::live`]).
+    fn editable(&self) -> &Editable;
     /// Checks an edit from θ before it is run (points, weights, frozen names):
     /// the error names the constraint.
     fn check(&self, theta: &[f64], spec: &EditSpec) -> Result<(), DragError>;
@@ -52,15 +51,6 @@ pub trait Document: Send + Sync + 'static {
         spec: &EditSpec,
         options: SolveOptions<'_>,
     ) -> idrag_app::Result<EditResult>;
-    /// Runs `drive` on a steerable solver of an edit from θ (a live drag, see
-    /// [`crate::live`]).
-    fn live(
-        &self,
-        theta: &[f64],
-        spec: &EditSpec,
-        method: Method,
-        drive: &mut dyn FnMut(&mut Solver<'_>) -> Result<(), DragError>,
-    ) -> Result<(), DragError>;
     /// The `idrag edit` command that replays an exported edit file `EDIT.json`
     /// (the file carries the state the edit started from).
     fn replay_command(&self) -> String;
@@ -126,8 +116,8 @@ impl Document for ModelDocument {
     fn sdf_at<'a>(&'a self, theta: &[f64]) -> Box<dyn Sdf + 'a> {
         self.model.sdf_at(theta)
     }
-    fn sensitivities(&self, theta: &[f64], points: &[[f32; 3]]) -> idrag_mesh::Sensitivities {
-        self.model.sensitivities(theta, points)
+    fn editable(&self) -> &Editable {
+        &self.model
     }
     fn check(&self, theta: &[f64], spec: &EditSpec) -> Result<(), DragError> {
         with_field!(&self.model.at(theta), f => idrag_drag::check(f, spec))
@@ -139,15 +129,6 @@ impl Document for ModelDocument {
         options: SolveOptions<'_>,
     ) -> idrag_app::Result<EditResult> {
         idrag_app::whole::solve(&self.model.at(theta), spec, options).map(|e| e.result)
-    }
-    fn live(
-        &self,
-        theta: &[f64],
-        spec: &EditSpec,
-        method: Method,
-        drive: &mut dyn FnMut(&mut Solver<'_>) -> Result<(), DragError>,
-    ) -> Result<(), DragError> {
-        with_field!(&self.model.at(theta), f => drive(&mut Solver::from_spec(f, spec, method)?))
     }
     fn replay_command(&self) -> String {
         self.replay.clone()

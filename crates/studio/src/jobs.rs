@@ -69,7 +69,7 @@ pub struct Job {
     pub status: Arc<Mutex<JobStatus>>,
     pub cancel: Arc<AtomicBool>,
     /// A live drag's channel to the page (targets in, surfaces out).
-    pub live: Option<Arc<crate::live::LiveChannel>>,
+    pub live: Option<Arc<crate::stream::LiveChannel>>,
 }
 
 /// The studio's jobs: fresh ids and the count of those running.
@@ -191,7 +191,7 @@ pub(crate) struct NewJob {
     pub(crate) kind: JobKind,
     pub(crate) total: usize,
     pub(crate) cancel: Arc<AtomicBool>,
-    pub(crate) live: Option<Arc<crate::live::LiveChannel>>,
+    pub(crate) live: Option<Arc<crate::stream::LiveChannel>>,
 }
 
 /// What a running job sees: its status (which it updates) and its cancel flag.

@@ -23,13 +23,14 @@ mod api;
 mod document;
 mod error;
 mod jobs;
-pub mod live;
+pub use idrag_app::live;
 pub mod live_bench;
 mod live_job;
 mod pick;
 mod server;
 mod session;
 mod sessions;
+mod stream;
 mod surface;
 mod views;
 

@@ -142,7 +142,7 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
     drop(sdf);
     let t = Instant::now();
     if let Some(s) = &shown {
-        s.linearise(doc, &options);
+        s.linearise(doc.editable(), &options);
     }
     let linearise_ms = t.elapsed().as_secs_f64() * 1e3;
     let target_at = |s: f64| o.target(&source, s);
@@ -167,7 +167,7 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
             control.release(target_at(1.0));
             at
         });
-        let end = crate::live::run_live(doc, &edit, &control, &options, &mut |f| {
+        let end = crate::live::run_live(doc.editable(), &edit, &control, &options, &mut |f| {
             frames.push((Instant::now(), f))
         });
         let moved_until = feeder.join();
@@ -185,7 +185,7 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
     };
     let released_at = Instant::now();
     let released = crate::live::release(
-        doc,
+        doc.editable(),
         &edit,
         target,
         bound,

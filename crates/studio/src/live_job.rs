@@ -10,11 +10,9 @@ use crate::error::{ApiError, ApiResult, lock};
 use crate::jobs::{
     Finished, JobContext, JobKind, JobState, JobStatus, NewJob, Phase, checked_spec,
 };
-use crate::live::{
-    Frame, LiveChannel, LiveControl, LiveEdit, LiveEnd, LiveEvent, LiveOptions, MeshRef, Picture,
-    run_live,
-};
+use crate::live::{Frame, LiveControl, LiveEdit, LiveEnd, LiveOptions, Picture, run_live};
 use crate::session::Entry;
+use crate::stream::{LiveChannel, LiveEvent, MeshRef};
 use crate::surface::FrameBase;
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
@@ -376,7 +374,7 @@ fn run_job(
         shown: task.shown.clone(),
     };
     let end = run_live(
-        doc,
+        doc.editable(),
         &edit,
         &channel.control,
         &LiveOptions::default(),
@@ -401,8 +399,14 @@ fn run_job(
         progress: Some(&mut progress),
         cancel: Some(&ctx.cancel),
     };
-    let Some(released) =
-        crate::live::release(doc, &edit, target, bound, carried.as_deref(), options)?
+    let Some(released) = crate::live::release(
+        doc.editable(),
+        &edit,
+        target,
+        bound,
+        carried.as_deref(),
+        options,
+    )?
     else {
         return Ok(None);
     };

@@ -73,7 +73,7 @@ impl Session {
         let shown = crate::live::ShownMesh::new(theta, mesh);
         self.shown = Some(shown.clone());
         let doc = doc.clone();
-        std::thread::spawn(move || shown.linearise(doc.as_ref(), &Default::default()));
+        std::thread::spawn(move || shown.linearise(doc.editable(), &Default::default()));
     }
 
     /// The exact mesh the page fetched at θ, if that is the last it fetched.

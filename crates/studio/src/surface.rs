@@ -6,25 +6,13 @@
 //! A live drag's frames that keep the topology send one number per vertex: its
 //! offset along the normal the last mesh frame gave it ([`encode_offsets`]).
 
+use idrag_app::live::unit_normals;
 use idrag_mesh::Mesh;
 use idrag_render::Sdf;
 
 /// The page's mesh resolution (a request may ask for any within
-/// [`idrag_limits::STUDIO_MESH_RESOLUTION`]).
-pub const DEFAULT_RESOLUTION: usize = 128;
-
-/// A picture as PNG bytes (the 2D view and the exported image).
-pub(crate) fn png(img: &image::RgbImage) -> idrag_app::Result<Vec<u8>> {
-    let mut bytes = Vec::new();
-    idrag_app::Context::context(
-        img.write_to(
-            &mut std::io::Cursor::new(&mut bytes),
-            image::ImageFormat::Png,
-        ),
-        "encoding the picture as PNG",
-    )?;
-    Ok(bytes)
-}
+/// [`idrag_limits::STUDIO_MESH_RESOLUTION`]): the live drag's exact surfaces'.
+pub const DEFAULT_RESOLUTION: usize = idrag_app::live::EXACT_RESOLUTION;
 
 /// `mesh` in the binary layout above, normals from `sdf`'s gradient.
 pub fn encode(sdf: &dyn Sdf, mesh: &Mesh) -> Vec<u8> {
@@ -32,23 +20,6 @@ pub fn encode(sdf: &dyn Sdf, mesh: &Mesh) -> Vec<u8> {
     let (mut v, mut g) = (vec![0.0; n], vec![[0.0f32; 3]; n]);
     sdf.gradient_batch(&mesh.vertices, &mut v, &mut g);
     encode_with(mesh, &unit_normals(&g, mesh.normals.as_deref()))
-}
-
-/// Unit normals from gradients; where a gradient vanishes or is not finite, the
-/// facets' normal (`fallback`) stands in.
-pub fn unit_normals(gradients: &[[f32; 3]], fallback: Option<&[[f32; 3]]>) -> Vec<[f32; 3]> {
-    gradients
-        .iter()
-        .enumerate()
-        .map(|(i, grad)| {
-            let len = grad.iter().map(|x| x * x).sum::<f32>().sqrt();
-            if len.is_finite() && len > 1e-12 {
-                grad.map(|x| x / len)
-            } else {
-                fallback.map_or([0.0, 0.0, 1.0], |ns| ns[i])
-            }
-        })
-        .collect()
 }
 
 fn encode_with(mesh: &Mesh, normals: &[[f32; 3]]) -> Vec<u8> {

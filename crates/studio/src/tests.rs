@@ -720,7 +720,8 @@ fn an_exact_frame_without_a_surface_is_empty_and_says_so() {
     })
     .unwrap();
     // The sphere moved out of the domain far enough that no lattice point is inside.
-    let gone = crate::live::exact_frame(&doc, &[0.05, 5.0, 5.0, 5.0], 108, None, None).unwrap();
+    let gone =
+        crate::live::exact_frame(&doc.model, &[0.05, 5.0, 5.0, 5.0], 108, None, None).unwrap();
     assert_eq!((gone.vertices, gone.faces), (0, 0));
     assert_eq!(gone.kind, crate::live::FrameKind::Exact);
     assert!(

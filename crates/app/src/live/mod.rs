@@ -4,7 +4,7 @@
 //! (`docs/studio.md`, "Live previews"):
 //!
 //! - every vertex of the last exact mesh keeps `f`, `∇ₓf` and `∂f/∂θ` from the θ it
-//!   was meshed at ([`Document::sensitivities`]), and moves along its normal by the
+//!   was meshed at ([`Editable::sensitivities`]), and moves along its normal by the
 //!   first-order change of `f`, `−(f + ∂f/∂θ·Δθ)/|∇ₓf|` ([`CarriedMesh`], a few
 //!   multiply-adds per vertex);
 //! - each update, a round-robin share of the vertices is evaluated exactly at the
@@ -23,16 +23,18 @@
 //! its field image, at a size that keeps the update rate.
 //!
 //! On release the drag is solved once more from where it started, as one edit with
-//! the released target (the same [`crate::Document::solve`] `idrag edit` runs), so
+//! the released target (the same [`crate::whole::solve`] `idrag edit` runs), so
 //! the history entry replays exactly from its exported edit file; its exact surface
 //! is the last frame ([`release`]).
 //!
 //! [`run_live`] is the loop without HTTP: the studio's live job runs it with the
-//! page's targets, `idrag bench live` with a scripted mouse path.
+//! page's targets, `idrag bench live` with a scripted mouse path, and Python's
+//! `model.live(spec)` with the script's.
 
-use crate::document::Document;
-use crate::error::lock;
-use idrag_app::AppError;
+use crate::{AppError, Editable};
+
+mod drag;
+pub use drag::{LiveDrag, LiveSurface};
 use idrag_drag::{
     ConstraintSpec, DragError, EditResult, EditSpec, Method, SolveOptions, Solver, StopReason,
 };
@@ -40,6 +42,42 @@ use idrag_mesh::{AdaptiveOptions, CarriedMesh, Mesh};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
+
+/// The resolution of a live drag's exact surfaces (the one shown before the drag
+/// and the release's): the studio page's mesh, `idrag edit`'s after.obj.
+pub const EXACT_RESOLUTION: usize = 128;
+
+/// A lock that outlives a panicked holder (its data stays usable: every writer
+/// here leaves it whole between statements).
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Unit normals from gradients; where a gradient vanishes or is not finite, the
+/// facets' normal (`fallback`) stands in.
+pub fn unit_normals(gradients: &[[f32; 3]], fallback: Option<&[[f32; 3]]>) -> Vec<[f32; 3]> {
+    gradients
+        .iter()
+        .enumerate()
+        .map(|(i, grad)| {
+            let len = grad.iter().map(|x| x * x).sum::<f32>().sqrt();
+            if len.is_finite() && len > 1e-12 {
+                grad.map(|x| x / len)
+            } else {
+                fallback.map_or([0.0, 0.0, 1.0], |ns| ns[i])
+            }
+        })
+        .collect()
+}
+
+/// Runs `drive` on a steerable solver of `edit` from its start.
+fn steer_solver(
+    doc: &Editable,
+    edit: &LiveEdit<'_>,
+    drive: &mut dyn FnMut(&mut Solver<'_>) -> Result<(), DragError>,
+) -> Result<(), DragError> {
+    crate::with_field!(&doc.at(edit.start), f => drive(&mut Solver::from_spec(f, edit.spec, edit.method)?))
+}
 
 /// What the page (or a script) tells a live drag, latest value wins.
 #[derive(Default)]
@@ -102,88 +140,6 @@ impl LiveControl {
     }
 }
 
-/// A live drag as the server holds it: the control the page's requests write, and
-/// the newest event for the page's stream (a watch: a slow page skips surfaces, it
-/// never queues them).
-pub struct LiveChannel {
-    pub control: LiveControl,
-    pub events: tokio::sync::watch::Sender<Option<Arc<LiveEvent>>>,
-}
-
-/// One event of a live stream: its name (`surface`, `end`), its JSON header and
-/// its binary payload (a surface's mesh, offsets or PNG; empty for `end`).
-#[derive(Clone, Debug)]
-pub struct LiveEvent {
-    pub name: &'static str,
-    pub header: Arc<serde_json::Map<String, serde_json::Value>>,
-    pub payload: Arc<Vec<u8>>,
-    /// The job's last event (its final surface, or how it ended): the stream ends
-    /// after it.
-    pub last: bool,
-    /// The mesh this surface is drawn on: a mesh frame's own version, or, for a
-    /// positions frame, the mesh frame it moves (which a stream that has not
-    /// delivered it sends first: the stream keeps only the newest event, so a slow
-    /// reader would otherwise get positions for a mesh it never saw).
-    pub mesh: Option<MeshRef>,
-}
-
-/// The mesh frame a surface event is drawn on.
-#[derive(Clone, Debug)]
-pub enum MeshRef {
-    /// This event is the mesh frame of this version.
-    Is(u64),
-    /// This event moves the vertices of this mesh frame.
-    Moves(Arc<LiveEvent>),
-}
-
-impl LiveEvent {
-    /// The server-sent event's JSON: the header with the payload in base64 as
-    /// `data` (what an `EventSource` reads).
-    pub fn sse_data(&self) -> String {
-        let mut header = (*self.header).clone();
-        if !self.payload.is_empty() {
-            use base64::Engine;
-            let data = base64::engine::general_purpose::STANDARD.encode(self.payload.as_slice());
-            header.insert("data".into(), data.into());
-        }
-        serde_json::Value::Object(header).to_string()
-    }
-
-    /// The binary stream's message: `u32` header length, the JSON header with the
-    /// event's name as `event`, `u32` payload length, the payload (little-endian).
-    pub fn binary(&self) -> Vec<u8> {
-        let mut header = (*self.header).clone();
-        header.insert("event".into(), self.name.into());
-        let header = serde_json::Value::Object(header).to_string();
-        let mut out = Vec::with_capacity(8 + header.len() + self.payload.len());
-        out.extend_from_slice(&(header.len() as u32).to_le_bytes());
-        out.extend_from_slice(header.as_bytes());
-        out.extend_from_slice(&(self.payload.len() as u32).to_le_bytes());
-        out.extend_from_slice(&self.payload);
-        out
-    }
-
-    /// The version of the mesh this event is drawn on, if any.
-    pub fn mesh_version(&self) -> Option<u64> {
-        match &self.mesh {
-            Some(MeshRef::Is(v)) => Some(*v),
-            Some(MeshRef::Moves(m)) => m.mesh_version(),
-            None => None,
-        }
-    }
-
-    /// The events a stream that last delivered the mesh frame `delivered` sends for
-    /// this one: the mesh frame it moves first when that is another.
-    pub fn drawable_after(self: &Arc<Self>, delivered: Option<u64>) -> Vec<Arc<LiveEvent>> {
-        match &self.mesh {
-            Some(MeshRef::Moves(m)) if m.mesh_version() != delivered => {
-                vec![m.clone(), self.clone()]
-            }
-            _ => vec![self.clone()],
-        }
-    }
-}
-
 /// How a live drag spends its time.
 #[derive(Clone, Debug)]
 pub struct LiveOptions {
@@ -193,7 +149,7 @@ pub struct LiveOptions {
     pub correct_budget: Duration,
     /// The exact refreshes' mesh resolution while the mouse moves, where it starts
     /// and its range: it follows `refresh_target` (the release's surface is at the
-    /// page's, [`crate::surface::DEFAULT_RESOLUTION`]).
+    /// page's, [`EXACT_RESOLUTION`]).
     pub resolution: usize,
     pub resolutions: (usize, usize),
     /// The fewest faces a refresh should have (the resolution goes no lower).
@@ -390,20 +346,20 @@ fn exact_mesh(
 /// What a stopped refresh unwinds with (caught by the worker).
 struct Stopped;
 
-fn image_at(sdf: &dyn idrag_render::Sdf, size: u32) -> idrag_app::Result<Vec<u8>> {
+fn image_at(sdf: &dyn idrag_render::Sdf, size: u32) -> crate::Result<Vec<u8>> {
     let cam = idrag_render::Camera::default();
-    crate::surface::png(&idrag_render::picture(sdf, &cam, size, size))
+    crate::bundle::png_bytes(&idrag_render::picture(sdf, &cam, size, size))
 }
 
 /// The exact frame at θ (release): the mesh at `resolution` (traced from `seeds`,
 /// or adaptive under `bound`), normals from the field's gradient; 2D the field image.
-pub(crate) fn exact_frame(
-    doc: &dyn Document,
+pub fn exact_frame(
+    doc: &Editable,
     theta: &[f64],
     resolution: usize,
     bound: Option<f32>,
     seeds: Option<&[[f32; 3]]>,
-) -> idrag_app::Result<Frame> {
+) -> crate::Result<Frame> {
     let t = Instant::now();
     let sdf = doc.sdf_at(theta);
     let (picture, vertices, faces, note) = if doc.dim() == 3 {
@@ -412,7 +368,7 @@ pub(crate) fn exact_frame(
         let n = mesh.vertices.len();
         let (mut v, mut g) = (vec![0.0; n], vec![[0.0f32; 3]; n]);
         sdf.gradient_batch(&mesh.vertices, &mut v, &mut g);
-        mesh.normals = Some(crate::surface::unit_normals(&g, mesh.normals.as_deref()));
+        mesh.normals = Some(unit_normals(&g, mesh.normals.as_deref()));
         let (n, m) = (mesh.vertices.len(), mesh.faces.len());
         let note = (m == 0).then(|| NO_SURFACE.to_string());
         (Picture::Mesh(mesh), n, m, note)
@@ -485,7 +441,7 @@ impl ShownMesh {
         })
     }
     /// Computes the sensitivities at the mesh's vertices (once).
-    pub fn linearise(&self, doc: &dyn Document, options: &LiveOptions) {
+    pub fn linearise(&self, doc: &Editable, options: &LiveOptions) {
         if self.linearised.get().is_some() || doc.dim() != 3 {
             return;
         }
@@ -574,7 +530,7 @@ impl Refresher {
     /// The worker: meshes each θ asked for on `pool` until stopped.
     fn run(
         &self,
-        doc: &dyn Document,
+        doc: &Editable,
         pool: &rayon::ThreadPool,
         bound: f32,
         options: &LiveOptions,
@@ -681,12 +637,12 @@ fn median_abs(v: &[f32]) -> Option<f64> {
 /// Runs a live drag until the control releases or cancels it; `send` gets every new
 /// surface.
 pub fn run_live(
-    doc: &dyn Document,
+    doc: &Editable,
     edit: &LiveEdit<'_>,
     control: &LiveControl,
     options: &LiveOptions,
     send: &mut dyn FnMut(Frame),
-) -> idrag_app::Result<LiveEnd> {
+) -> crate::Result<LiveEnd> {
     if doc.dim() == 3 {
         run_live_3d(doc, edit, control, options, send)
     } else {
@@ -738,12 +694,12 @@ fn iterate(
 }
 
 fn run_live_3d(
-    doc: &dyn Document,
+    doc: &Editable,
     edit: &LiveEdit<'_>,
     control: &LiveControl,
     options: &LiveOptions,
     send: &mut dyn FnMut(Frame),
-) -> idrag_app::Result<LiveEnd> {
+) -> crate::Result<LiveEnd> {
     let bound = slope_bound(doc.sdf_at(edit.start).as_ref());
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.refresh_threads.max(1))
@@ -770,15 +726,9 @@ fn run_live_3d(
             let mut heard = Instant::now();
             // The mesh carried, the θ it is exact at (if any), its refresh's time and
             // resolution.
-            let mut carried: Option<(CarriedMesh, Vec<f64>, f64, usize)> =
-                linearised.as_deref().map(|c| {
-                    (
-                        c.clone(),
-                        edit.start.to_vec(),
-                        0.0,
-                        crate::surface::DEFAULT_RESOLUTION,
-                    )
-                });
+            let mut carried: Option<(CarriedMesh, Vec<f64>, f64, usize)> = linearised
+                .as_deref()
+                .map(|c| (c.clone(), edit.start.to_vec(), 0.0, EXACT_RESOLUTION));
             // The refresh whose topology the page has, and the one loaded: the first
             // frame sends its mesh whole.
             let (mut topology, mut sent_topology) = (0u64, u64::MAX);
@@ -932,7 +882,7 @@ fn run_live_3d(
                 sent_at = Some(Instant::now());
             }
         };
-        let ran = doc.live(edit.start, edit.spec, edit.method, drive);
+        let ran = steer_solver(doc, edit, drive);
         refresher.stop();
         let _ = worker.join();
         ran
@@ -950,12 +900,12 @@ fn run_live_3d(
 
 /// 2D: the field image of each new θ, its size following the update rate.
 fn run_live_2d(
-    doc: &dyn Document,
+    doc: &Editable,
     edit: &LiveEdit<'_>,
     control: &LiveControl,
     options: &LiveOptions,
     send: &mut dyn FnMut(Frame),
-) -> idrag_app::Result<LiveEnd> {
+) -> crate::Result<LiveEnd> {
     let mut size = options.image_size;
     let mut released = None;
     let mut failed = None;
@@ -1008,7 +958,7 @@ fn run_live_2d(
             shown = Some(theta);
         }
     };
-    doc.live(edit.start, edit.spec, edit.method, drive)?;
+    steer_solver(doc, edit, drive)?;
     if let Some(e) = failed {
         return Err(e);
     }
@@ -1037,25 +987,25 @@ pub struct Released {
 /// to the result) or image size (2D); `None` when the solve was cancelled (no
 /// surface is made for a result nobody keeps).
 pub fn release(
-    doc: &dyn Document,
+    doc: &Editable,
     edit: &LiveEdit<'_>,
     target: Vec<f64>,
     bound: Option<f32>,
     carried: Option<&CarriedMesh>,
     options: SolveOptions<'_>,
-) -> idrag_app::Result<Option<Released>> {
+) -> crate::Result<Option<Released>> {
     let mut spec = edit.spec.clone();
     if let Some(ConstraintSpec::Drag { target: t, .. }) = spec.constraints.get_mut(edit.drag) {
         *t = target;
     }
     let began = Instant::now();
-    let result = doc.solve(edit.start, &spec, options)?;
+    let result = crate::whole::solve(&doc.at(edit.start), &spec, options)?.result;
     if result.report.stop_reason == StopReason::Cancelled {
         return Ok(None);
     }
     let solve_ms = began.elapsed().as_secs_f64() * 1e3;
     let full = if doc.dim() == 3 {
-        crate::surface::DEFAULT_RESOLUTION
+        EXACT_RESOLUTION
     } else {
         512
     };
