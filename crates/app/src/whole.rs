@@ -36,6 +36,11 @@ pub struct Edited {
 }
 
 impl Edited {
+    /// The check's mesh of the result at [`PARTS_RESOLUTION`], when it made one.
+    pub fn checked_surface(&self) -> Option<&Mesh> {
+        self.surface.as_ref()
+    }
+
     /// The result's surface at `resolution` (the check's mesh when it has that
     /// resolution).
     pub fn surface(&self, model: &Editable, resolution: usize) -> Result<Mesh> {

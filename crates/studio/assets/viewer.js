@@ -89,18 +89,29 @@ export class MeshView {
     this.smooth = true;
   }
 
-  /// Takes the server's binary mesh (crates/studio/src/surface.rs).
+  /// Takes the server's binary mesh (crates/studio/src/surface.rs): `IDRC`, n, m,
+  /// lo[3], step[3], 3n u16 positions (lo + q · step), 3n i16 normals (q / 32767),
+  /// 3m u16 (n ≤ 65536) or u32 indices.
   setMesh(buffer) {
-    const head = new DataView(buffer, 0, 12);
+    const head = new DataView(buffer, 0, 36);
     const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
-    if (magic !== "IDRM") throw new Error("not a mesh from the studio");
+    if (magic !== "IDRC") throw new Error("not a mesh from the studio");
     const n = head.getUint32(4, true), m = head.getUint32(8, true);
-    if (buffer.byteLength !== 12 + 24 * n + 12 * m) throw new Error("a truncated mesh");
-    this.positions = new Float32Array(buffer, 12, 3 * n);
-    const normals = new Float32Array(buffer, 12 + 12 * n, 3 * n);
+    const wide = n > 65536;
+    if (buffer.byteLength !== 36 + 12 * n + (wide ? 12 : 6) * m) throw new Error("a truncated mesh");
+    const lo = [0, 1, 2].map((e) => head.getFloat32(12 + 4 * e, true));
+    const step = [0, 1, 2].map((e) => head.getFloat32(24 + 4 * e, true));
+    const q = new Uint16Array(buffer, 36, 3 * n), qn = new Int16Array(buffer, 36 + 6 * n, 3 * n);
+    this.positions = new Float32Array(3 * n);
+    const normals = new Float32Array(3 * n);
+    for (let k = 0; k < 3 * n; k++) {
+      const e = k % 3;
+      this.positions[k] = lo[e] + q[k] * step[e];
+      normals[k] = qn[k] / 32767;
+    }
+    this.indices = wide ? new Uint32Array(buffer, 36 + 12 * n, 3 * m) : new Uint32Array(new Uint16Array(buffer, 36 + 12 * n, 3 * m));
     // What the offsets frames after this mesh move its vertices along.
     this.base = { positions: this.positions, normals };
-    this.indices = new Uint32Array(buffer, 12 + 24 * n, 3 * m);
     const gl = this.gl;
     gl.bindVertexArray(this.vao);
     for (const [name, data] of [["position", this.positions], ["normal", normals]]) {

@@ -1,10 +1,14 @@
 //! The shape as the page's WebGL view draws it: the adaptive mesh of the field, with
 //! normals from the field's gradient at the vertices, in a compact binary.
 //!
-//! Layout (little-endian): `b"IDRM"`, `u32` vertex count `n`, `u32` triangle count
-//! `m`, then `3n` `f32` positions, `3n` `f32` unit normals and `3m` `u32` indices.
-//! A live drag's frames that keep the topology send one number per vertex: its
-//! offset along the normal the last mesh frame gave it ([`encode_offsets`]).
+//! Layout (little-endian): `b"IDRC"`, `u32` vertex count `n`, `u32` triangle count
+//! `m`, `3` `f32` `lo` and `3` `f32` `step`, then `3n` `u16` positions (`lo + q ·
+//! step` per axis: the mesh's bounding box in 65,535 steps, 3·10⁻⁵ on the unit
+//! domain), `3n` `i16` normals (`q / 32767`), and `3m` indices, `u16` when `n` ≤
+//! 65,536 and `u32` otherwise: 12 bytes a vertex and 6 a triangle (against 24 and
+//! 12 in `f32`s). [`FrameBase`] holds the decoded vertices and normals, what the page
+//! draws. A live drag's frames that keep the topology send one number per vertex:
+//! its offset along the normal the last mesh frame gave it ([`encode_offsets`]).
 
 use idrag_app::live::unit_normals;
 use idrag_mesh::Mesh;
@@ -19,26 +23,104 @@ pub fn encode(sdf: &dyn Sdf, mesh: &Mesh) -> Vec<u8> {
     let n = mesh.vertices.len();
     let (mut v, mut g) = (vec![0.0; n], vec![[0.0f32; 3]; n]);
     sdf.gradient_batch(&mesh.vertices, &mut v, &mut g);
-    encode_with(mesh, &unit_normals(&g, mesh.normals.as_deref()))
+    encode_with(mesh, &unit_normals(&g, mesh.normals.as_deref())).0
 }
 
-fn encode_with(mesh: &Mesh, normals: &[[f32; 3]]) -> Vec<u8> {
-    let n = mesh.vertices.len();
-    let mut out = Vec::with_capacity(12 + 24 * n + 12 * mesh.faces.len());
-    out.extend_from_slice(b"IDRM");
+/// The largest quantised coordinate.
+const STEPS: f32 = u16::MAX as f32;
+/// A unit normal's quantisation: `q / NORMAL`.
+const NORMAL: f32 = i16::MAX as f32;
+
+/// The layout above, and the vertices and normals it decodes to.
+fn encode_with(mesh: &Mesh, normals: &[[f32; 3]]) -> (Vec<u8>, FrameBase) {
+    let (n, m) = (mesh.vertices.len(), mesh.faces.len());
+    let (lo, hi) = mesh.bounds().unwrap_or(([0.0; 3], [0.0; 3]));
+    let step: [f32; 3] = std::array::from_fn(|e| ((hi[e] - lo[e]) / STEPS).max(f32::MIN_POSITIVE));
+    let mut out = Vec::with_capacity(36 + 12 * n + 12 * m);
+    out.extend_from_slice(b"IDRC");
     out.extend_from_slice(&(n as u32).to_le_bytes());
-    out.extend_from_slice(&(mesh.faces.len() as u32).to_le_bytes());
-    for p in mesh.vertices.iter().chain(normals) {
-        for c in p {
-            out.extend_from_slice(&c.to_le_bytes());
+    out.extend_from_slice(&(m as u32).to_le_bytes());
+    for x in lo.iter().chain(&step) {
+        out.extend_from_slice(&x.to_le_bytes());
+    }
+    let mut base = FrameBase {
+        vertices: Vec::with_capacity(n),
+        normals: Vec::with_capacity(n),
+    };
+    for p in &mesh.vertices {
+        let q: [u16; 3] =
+            std::array::from_fn(|e| ((p[e] - lo[e]) / step[e]).round().clamp(0.0, STEPS) as u16);
+        q.iter()
+            .for_each(|c| out.extend_from_slice(&c.to_le_bytes()));
+        base.vertices
+            .push(std::array::from_fn(|e| lo[e] + f32::from(q[e]) * step[e]));
+    }
+    for k in 0..n {
+        let v = normals.get(k).copied().unwrap_or([0.0, 0.0, 1.0]);
+        let q: [i16; 3] =
+            std::array::from_fn(|e| (v[e] * NORMAL).round().clamp(-NORMAL, NORMAL) as i16);
+        q.iter()
+            .for_each(|c| out.extend_from_slice(&c.to_le_bytes()));
+        base.normals.push(q.map(|c| f32::from(c) / NORMAL));
+    }
+    let narrow = n <= 1 << 16;
+    for i in mesh.faces.iter().flatten() {
+        match narrow {
+            true => out.extend_from_slice(&(*i as u16).to_le_bytes()),
+            false => out.extend_from_slice(&i.to_le_bytes()),
         }
     }
-    for f in &mesh.faces {
-        for i in f {
-            out.extend_from_slice(&i.to_le_bytes());
-        }
+    (out, base)
+}
+
+/// A mesh in the layout above, decoded as the page decodes it: the vertices
+/// and normals ([`FrameBase`]) and the faces; an error names what is wrong.
+#[cfg(test)]
+pub(crate) fn decode_mesh(bytes: &[u8]) -> Result<(FrameBase, Vec<[u32; 3]>), String> {
+    if bytes.len() < 36 || &bytes[..4] != b"IDRC" {
+        return Err("not a mesh from the studio (IDRC)".into());
     }
-    out
+    let word = |at: usize| <[u8; 4]>::try_from(&bytes[at..at + 4]).unwrap_or_default();
+    let (n, m) = (
+        u32::from_le_bytes(word(4)) as usize,
+        u32::from_le_bytes(word(8)) as usize,
+    );
+    let float = |k: usize| f32::from_le_bytes(word(12 + 4 * k));
+    let (lo, step): ([f32; 3], [f32; 3]) = (
+        std::array::from_fn(float),
+        std::array::from_fn(|e| float(3 + e)),
+    );
+    let index_bytes = if n <= 1 << 16 { 2 } else { 4 };
+    if bytes.len() != 36 + 12 * n + 3 * index_bytes * m {
+        return Err(format!(
+            "{} bytes for {n} vertices and {m} triangles",
+            bytes.len()
+        ));
+    }
+    let half = |at: usize| [bytes[at], bytes[at + 1]];
+    let vertices = (0..n)
+        .map(|v| {
+            std::array::from_fn(|e| {
+                lo[e] + f32::from(u16::from_le_bytes(half(36 + 6 * v + 2 * e))) * step[e]
+            })
+        })
+        .collect();
+    let normals = (0..n)
+        .map(|v| {
+            std::array::from_fn(|e| {
+                f32::from(i16::from_le_bytes(half(36 + 6 * n + 6 * v + 2 * e))) / NORMAL
+            })
+        })
+        .collect();
+    let at = 36 + 12 * n;
+    let index = |k: usize| match index_bytes {
+        2 => u32::from(u16::from_le_bytes(half(at + 2 * k))),
+        _ => u32::from_le_bytes(word(at + 4 * k)),
+    };
+    let faces = (0..m)
+        .map(|f| std::array::from_fn(|c| index(3 * f + c)))
+        .collect();
+    Ok((FrameBase { vertices, normals }, faces))
 }
 
 /// A mesh frame's vertices `b` and the normals `n` it sends: the offsets frames
@@ -66,10 +148,10 @@ impl FrameBase {
         }
     }
 
-    /// The mesh frame with its own normals, and its base.
+    /// The mesh frame with its own normals, and its base: the vertices and normals
+    /// the page decodes from it.
     pub fn encode(mesh: &Mesh) -> (Vec<u8>, FrameBase) {
-        let base = FrameBase::of(mesh);
-        (encode_with(mesh, &base.normals), base)
+        encode_with(mesh, &FrameBase::of(mesh).normals)
     }
 }
 
@@ -176,7 +258,19 @@ mod tests {
             }
             let positions = carried.positions(&moved_to);
             let (bytes, base) = FrameBase::encode(&mesh);
-            assert_eq!(&bytes[..4], b"IDRM");
+            // The page's mesh: within a quantisation step of the mesh, 12 bytes a
+            // vertex and 6 a triangle; its decoded vertices are the base.
+            let (decoded, faces) = decode_mesh(&bytes).unwrap();
+            assert_eq!(faces, mesh.faces);
+            assert_eq!(bytes.len(), 36 + 12 * n + 6 * mesh.faces.len());
+            assert_eq!(decoded.vertices, base.vertices);
+            assert_eq!(decoded.normals, base.normals);
+            let step = (0..3)
+                .map(|e| f32::from_le_bytes(bytes[24 + 4 * e..28 + 4 * e].try_into().unwrap()))
+                .fold(0.0f32, f32::max);
+            for (a, b) in mesh.vertices.iter().zip(&decoded.vertices) {
+                assert!((0..3).all(|e| (a[e] - b[e]).abs() <= 0.51 * step));
+            }
             let offsets = encode_offsets(&base, &positions).unwrap();
             assert_eq!(offsets.len(), 12 + 2 * n);
             assert!(offsets.len() as f64 / n as f64 <= 2.5);
@@ -198,10 +292,10 @@ mod tests {
             );
             assert!(chamfer <= 0.0002, "{model}: Chamfer {chamfer}");
             if shape.is_some() {
-                assert!(
-                    worst <= 0.5 * scale + 1e-6,
-                    "{worst} against a step of {scale}"
-                );
+                // Half an offset's step, and the base's own quantisation (half a
+                // coordinate step per axis; the normal's is 3·10⁻⁵ of the offset).
+                let bound = 0.5 * scale + 0.87 * step + 3e-5 * moved + 1e-6;
+                assert!(worst <= bound, "{worst} against {bound}");
             }
             // Positions that are not one a vertex of the mesh are not encoded; bytes
             // that are not an offsets frame of this mesh are refused by name.
@@ -212,6 +306,7 @@ mod tests {
                     .contains("bytes")
             );
             assert!(decode_offsets(&base, &bytes).unwrap_err().contains("IDRQ"));
+            assert!(decode_mesh(&offsets).unwrap_err().contains("IDRC"));
         }
     }
 }

@@ -416,22 +416,17 @@ async fn a_3d_click_through_the_camera_picks_the_sphere_and_a_drag_grows_it() {
     // The WebGL view's mesh: the same surface, with the field's unit normals.
     let m = get_on(&st, &id, "mesh?resolution=32").await;
     assert_eq!(m.status, StatusCode::OK, "{}", m.error());
-    let b = &m.body;
-    assert_eq!(&b[..4], b"IDRM");
-    let word = |i: usize| u32::from_le_bytes(b[4 * i..4 * i + 4].try_into().unwrap());
-    let (n, faces) = (word(1) as usize, word(2) as usize);
-    assert_eq!(b.len(), 12 + 24 * n + 12 * faces);
-    let float = |i: usize| f32::from_le_bytes(b[12 + 4 * i..16 + 4 * i].try_into().unwrap()) as f64;
-    for i in 0..n {
-        let p: Vec<f64> = (0..3).map(|k| float(3 * i + k) - centre[k]).collect();
-        let nrm: Vec<f64> = (0..3).map(|k| float(3 * n + 3 * i + k)).collect();
+    let (base, faces) = crate::surface::decode_mesh(&m.body).unwrap();
+    assert!(!faces.is_empty());
+    for (v, nrm) in base.vertices.iter().zip(&base.normals) {
+        let p: Vec<f64> = (0..3).map(|k| v[k] as f64 - centre[k]).collect();
         let r = p.iter().map(|v| v * v).sum::<f64>().sqrt();
         assert!((r - radius).abs() < 0.01, "vertex at radius {r}");
-        let along: f64 = (0..3).map(|k| nrm[k] * p[k] / r).sum();
+        let along: f64 = (0..3).map(|k| nrm[k] as f64 * p[k] / r).sum();
         assert!(along > 0.999, "normal · radial direction {along}");
     }
-    let last = word(3 + 6 * n + 3 * faces - 1) as usize;
-    assert!(last < n);
+    let n = base.vertices.len() as u32;
+    assert!(faces.iter().flatten().all(|&i| i < n));
 }
 
 /// `GET live/stream` of session `id`: an event stream.
@@ -490,17 +485,9 @@ async fn next_message(
     }
 }
 
-/// A mesh frame's vertices and normals (`IDRM`, [`crate::surface`]).
+/// A mesh frame's vertices and normals as the page decodes them ([`crate::surface`]).
 fn mesh_base(bytes: &[u8]) -> FrameBase {
-    assert_eq!(&bytes[..4], b"IDRM");
-    let word = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap());
-    let n = word(4) as usize;
-    let float = |k: usize| f32::from_le_bytes(bytes[12 + 4 * k..16 + 4 * k].try_into().unwrap());
-    let triple = |k: usize| [float(3 * k), float(3 * k + 1), float(3 * k + 2)];
-    FrameBase {
-        vertices: (0..n).map(triple).collect(),
-        normals: (n..2 * n).map(triple).collect(),
-    }
+    crate::surface::decode_mesh(bytes).unwrap().0
 }
 
 /// The next server-sent event of a stream: `(name, data)`.
@@ -775,8 +762,11 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
             .unwrap();
             match e["format"].as_str().unwrap() {
                 "mesh" => {
-                    assert_eq!(&bytes[..4], b"IDRM");
-                    vertices = u32::from_le_bytes(bytes[4..8].try_into().unwrap()) as usize;
+                    vertices = crate::surface::decode_mesh(&bytes)
+                        .unwrap()
+                        .0
+                        .vertices
+                        .len();
                 }
                 "offsets" => {
                     assert_eq!(&bytes[..4], b"IDRQ");

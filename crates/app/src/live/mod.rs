@@ -361,26 +361,51 @@ pub fn exact_frame(
     seeds: Option<&[[f32; 3]]>,
 ) -> crate::Result<Frame> {
     let t = Instant::now();
-    let sdf = doc.sdf_at(theta);
-    let (picture, vertices, faces, note) = if doc.dim() == 3 {
-        let mut mesh = exact_mesh(sdf.as_ref(), resolution, bound, seeds, &|| false)
+    if doc.dim() == 3 {
+        let sdf = doc.sdf_at(theta);
+        let mesh = exact_mesh(sdf.as_ref(), resolution, bound, seeds, &|| false)
             .map_err(AppError::Invalid)?;
-        let n = mesh.vertices.len();
-        let (mut v, mut g) = (vec![0.0; n], vec![[0.0f32; 3]; n]);
-        sdf.gradient_batch(&mesh.vertices, &mut v, &mut g);
-        mesh.normals = Some(unit_normals(&g, mesh.normals.as_deref()));
-        let (n, m) = (mesh.vertices.len(), mesh.faces.len());
-        let note = (m == 0).then(|| NO_SURFACE.to_string());
-        (Picture::Mesh(mesh), n, m, note)
-    } else {
-        (
-            Picture::Png(image_at(sdf.as_ref(), resolution as u32)?),
-            0,
-            0,
-            None,
-        )
-    };
-    Ok(Frame {
+        return Ok(mesh_frame(doc, theta, resolution, mesh, t));
+    }
+    let png = image_at(doc.sdf_at(theta).as_ref(), resolution as u32)?;
+    Ok(frame_of(
+        theta,
+        resolution,
+        Picture::Png(png),
+        (0, 0),
+        None,
+        t,
+    ))
+}
+
+/// The exact frame of `mesh`, a mesh of the 3D field at θ at `resolution`, with
+/// normals from the field's gradient; `t` when its making began.
+fn mesh_frame(
+    doc: &Editable,
+    theta: &[f64],
+    resolution: usize,
+    mut mesh: Mesh,
+    t: Instant,
+) -> Frame {
+    let n = mesh.vertices.len();
+    let (mut v, mut g) = (vec![0.0; n], vec![[0.0f32; 3]; n]);
+    doc.sdf_at(theta)
+        .gradient_batch(&mesh.vertices, &mut v, &mut g);
+    mesh.normals = Some(unit_normals(&g, mesh.normals.as_deref()));
+    let counts = (mesh.vertices.len(), mesh.faces.len());
+    let note = (counts.1 == 0).then(|| NO_SURFACE.to_string());
+    frame_of(theta, resolution, Picture::Mesh(mesh), counts, note, t)
+}
+
+fn frame_of(
+    theta: &[f64],
+    resolution: usize,
+    picture: Picture,
+    (vertices, faces): (usize, usize),
+    note: Option<String>,
+    t: Instant,
+) -> Frame {
+    Frame {
         kind: FrameKind::Exact,
         theta: theta.to_vec(),
         iteration: 0,
@@ -394,7 +419,7 @@ pub fn exact_frame(
         solve_ms: 0.0,
         surface_ms: t.elapsed().as_secs_f64() * 1e3,
         refresh_ms: None,
-    })
+    }
 }
 
 const NO_SURFACE: &str = "no surface at this θ inside the domain";
@@ -999,8 +1024,8 @@ pub fn release(
         *t = target;
     }
     let began = Instant::now();
-    let result = crate::whole::solve(&doc.at(edit.start), &spec, options)?.result;
-    if result.report.stop_reason == StopReason::Cancelled {
+    let edited = crate::whole::solve(&doc.at(edit.start), &spec, options)?;
+    if edited.result.report.stop_reason == StopReason::Cancelled {
         return Ok(None);
     }
     let solve_ms = began.elapsed().as_secs_f64() * 1e3;
@@ -1009,11 +1034,21 @@ pub fn release(
     } else {
         512
     };
-    // Traced from the last mesh shown carried to the result, when there is one.
-    let seeds = carried
-        .filter(|c| !c.is_empty())
-        .map(|c| c.positions(&result.theta));
-    let mut frame = exact_frame(doc, &result.theta, full, bound, seeds.as_deref())?;
+    let result = &edited.result;
+    let mut frame = match edited.checked_surface() {
+        // A decoder's edit was meshed whole by its parts check: that is the surface.
+        Some(mesh) if full == crate::whole::PARTS_RESOLUTION => {
+            mesh_frame(doc, &result.theta, full, mesh.clone(), Instant::now())
+        }
+        // Else traced from the last mesh shown carried to the result, when there is one.
+        _ => {
+            let seeds = carried
+                .filter(|c| !c.is_empty())
+                .map(|c| c.positions(&result.theta));
+            exact_frame(doc, &result.theta, full, bound, seeds.as_deref())?
+        }
+    };
+    let result = edited.result;
     frame.iteration = result.report.iterations;
     frame.energy = result.report.energy_after;
     frame.solve_ms = solve_ms;
