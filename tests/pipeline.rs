@@ -1549,10 +1549,12 @@ fn the_studio_draws_a_table_decoder_with_webgl_and_a_drag_up_edits_it() {
         s(&exact),
     ]);
     let (drawn, _) = idrag_mesh::Mesh::load_obj(&out.join("live-frame.obj")).unwrap();
+    let (base, _) = idrag_mesh::Mesh::load_obj(&out.join("live-base.obj")).unwrap();
     let (truth, _) = idrag_mesh::Mesh::load_obj(&exact).unwrap();
     let chamfer = idrag_mesh::chamfer(&drawn, &truth, 20_000, 3).chamfer_l1;
+    let uncarried = idrag_mesh::chamfer(&base, &truth, 20_000, 3).chamfer_l1;
     eprintln!(
-        "studio 3D live drag: {} surfaces drawn while moving, {rate:.1} per second (median per frame: decode {} ms, upload {} ms, draw {} ms; a mouse move {} ms); the one half way: {}, Chamfer {chamfer:.4} to the exact mesh at its θ",
+        "studio 3D live drag: {} surfaces drawn while moving, {rate:.1} per second (median per frame: decode {} ms, upload {} ms, draw {} ms; a mouse move {} ms); the one half way: {}, Chamfer {chamfer:.4} to the exact mesh at its θ (the mesh it was carried from: {uncarried:.4})",
         summary["intermediate_surfaces"],
         summary["median_decode_ms"],
         summary["median_upload_ms"],
@@ -1562,11 +1564,15 @@ fn the_studio_draws_a_table_decoder_with_webgl_and_a_drag_up_edits_it() {
     );
     assert!(rate >= 4.0, "{summary}");
     assert!(drawn.faces.len() >= 15_000, "{} faces", drawn.faces.len());
-    // The frame half way is carried from the last exact mesh, and how far depends on
-    // how busy the machine is: the refresh lags under load (measured in full suites
-    // on 2 cores: Chamfer 0.0004 to 0.025). The bound catches a frame gone wrong;
+    // The frame half way is carried from the last mesh frame; how far depends on how
+    // busy the machine is (the refresh lags under load), so the check is relative:
+    // carried to its θ, the drawn frame is closer to the exact surface there than
+    // the mesh it was carried from (or as close, when that mesh is of that θ).
     // `idrag bench live` measures the frames' quality on a quiet machine.
-    assert!(chamfer <= 0.04, "Chamfer {chamfer} of the drawn frame");
+    assert!(
+        chamfer <= uncarried + 1e-5,
+        "the drawn frame is {chamfer} from the exact surface, the mesh it was carried from {uncarried}"
+    );
     // The edited table keeps the parts of the one it started from (no stretcher torn
     // loose, no leg broken).
     let parts = |source: &[&str], name: &str| {

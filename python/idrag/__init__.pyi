@@ -71,6 +71,12 @@ class LiveDrag:
     @property
     def frames(self) -> int:
         """Frames made so far."""
+    @property
+    def error(self) -> Optional[float]:
+        """The newest frame's measured error (median |f| of the vertices it evaluated)."""
+    @property
+    def note(self) -> Optional[str]:
+        """What the newest frame says of itself (a preview off the surface by more than 0.003, …)."""
     def release(self, target: Optional[Sequence[float]] = None) -> EditResult:
         """Ends the drag (at the last target when omitted) and solves it as one edit from its start."""
     def cancel(self) -> None:

@@ -115,6 +115,8 @@ def test_a_live_drag_follows_its_target_and_releases_the_edit_the_cli_replays(cl
     v, f = drag.frame()
     assert v[:, 1].max() > v0[:, 1].max() + 0.025, "the carried top rose"
     assert drag.frames > 1 and drag.theta is not None
+    assert drag.note is None or "off the surface" in drag.note
+    assert drag.error is None or 0 <= drag.error < 0.05
     with pytest.raises(ValueError, match="3 finite numbers"):
         drag.move([0.0, 0.4])
     r = drag.release()

@@ -90,10 +90,16 @@ try {
   check(version0 > versionAtPick, "no intermediate surface was drawn before the release");
   check(live.final === null, "the drag ended before the release");
   check(sample && sample.frame && sample.frame.theta, "no live frame was drawn half way");
-  const lines = [];
-  for (let k = 0; k < sample.positions.length; k += 3) lines.push(`v ${sample.positions[k]} ${sample.positions[k + 1]} ${sample.positions[k + 2]}`);
-  for (let k = 0; k < sample.indices.length; k += 3) lines.push(`f ${sample.indices[k] + 1} ${sample.indices[k + 1] + 1} ${sample.indices[k + 2] + 1}`);
-  writeFileSync(`${out}/live-frame.obj`, lines.join("\n") + "\n");
+  const obj = (positions) => {
+    const lines = [];
+    for (let k = 0; k < positions.length; k += 3) lines.push(`v ${positions[k]} ${positions[k + 1]} ${positions[k + 2]}`);
+    for (let k = 0; k < sample.indices.length; k += 3) lines.push(`f ${sample.indices[k] + 1} ${sample.indices[k + 1] + 1} ${sample.indices[k + 2] + 1}`);
+    return lines.join("\n") + "\n";
+  };
+  writeFileSync(`${out}/live-frame.obj`, obj(sample.positions));
+  // The mesh frame the drawn one was carried from.
+  check(sample.base && sample.base.length === sample.positions.length, "the drawn frame has no mesh frame it was carried from");
+  writeFileSync(`${out}/live-base.obj`, obj(sample.base));
   writeFileSync(`${out}/live-frame.json`, JSON.stringify({ latent: sample.frame.theta }));
   const moving = (released - dragStart) / 1000;
   const drawn = live.frames.length - framesAtPick;

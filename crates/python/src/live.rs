@@ -113,6 +113,21 @@ impl LiveDrag {
             .map(|(_, theta)| theta.into_pyarray(py)))
     }
 
+    /// The newest frame's measured error: the median `|f|` of the vertices it
+    /// evaluated (about their distance from the exact surface; `None` for exact
+    /// frames and images).
+    #[getter]
+    fn error(&self) -> PyResult<Option<f64>> {
+        self.with(|d| Ok(d.remarks().0))
+    }
+
+    /// What the newest frame says of itself: a preview off the surface by more than
+    /// 0.003, no surface at θ, a failed refresh (`None`: nothing).
+    #[getter]
+    fn note(&self) -> PyResult<Option<String>> {
+        self.with(|d| Ok(d.remarks().1))
+    }
+
     /// Frames made so far.
     #[getter]
     fn frames(&self) -> PyResult<usize> {

@@ -41,10 +41,12 @@ window.studio = {
   get camera() { return cam; },
   // The mesh under a pixel of the view (3D), as a click would find it.
   surfaceAt: (px, py) => (meshView ? meshView.intersect(cam, px, py, W) : null),
-  // The mesh drawn now and the θ of the live frame it came from (a test compares it
-  // with an exact mesh at that θ).
+  // The mesh drawn now, the mesh frame it was carried from (same faces) and the θ
+  // of the live frame it came from (a test compares both with an exact mesh at
+  // that θ).
   snapshot: () => meshView && meshView.positions && {
     positions: Array.from(meshView.positions), indices: Array.from(meshView.indices),
+    base: meshView.base ? Array.from(meshView.base.positions) : null,
     frame: liveStats.frames[liveStats.frames.length - 1] || null,
   },
 };

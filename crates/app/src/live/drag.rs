@@ -142,6 +142,16 @@ impl LiveDrag {
         Some((surface, f.theta.clone()))
     }
 
+    /// What the newest frame says of itself: its measured error (the median `|f|`
+    /// of the vertices it evaluated) and its note (a preview off the surface by more
+    /// than [`LiveOptions::error_bound`], no surface at θ, a failed refresh).
+    pub fn remarks(&self) -> (Option<f64>, Option<String>) {
+        let n = super::lock(&self.newest);
+        n.frame
+            .as_ref()
+            .map_or((None, None), |f| (f.error, f.note.clone()))
+    }
+
     /// Frames made so far.
     pub fn frames(&self) -> usize {
         super::lock(&self.newest).frames
@@ -257,6 +267,33 @@ mod tests {
             "{c:?}"
         );
         assert_eq!(released.frame.kind, super::super::FrameKind::Exact);
+    }
+
+    /// A carried frame off the surface by more than the bound says so (the bound
+    /// set below any error a carry has; the default 0.003 is what `idrag bench
+    /// live` holds frames to).
+    #[test]
+    fn a_preview_farther_off_the_surface_than_its_bound_says_so() {
+        let (table, spec) = table_drag(0.375);
+        let options = LiveOptions {
+            error_bound: 1e-12,
+            ..Default::default()
+        };
+        let mut drag = LiveDrag::start(table, spec, 0, Method::Full, options).unwrap();
+        let mut said = None;
+        for k in 1..=40 {
+            drag.retarget(vec![0.0, 0.375 + 0.001 * k as f64, 0.0])
+                .unwrap();
+            std::thread::sleep(std::time::Duration::from_millis(15));
+            if let (Some(e), Some(note)) = drag.remarks()
+                && note.contains("off the surface")
+            {
+                said = Some((e, note));
+            }
+        }
+        let (e, note) = said.expect("a carried frame said it is off the surface");
+        assert!(e > 1e-12 && note.contains(&format!("{e:.4}")), "{e} {note}");
+        drag.cancel().unwrap();
     }
 
     /// A cancelled drag solves nothing; a constraint that is no drag is refused.

@@ -177,6 +177,10 @@ pub struct LiveOptions {
     /// A drag that hears nothing (no target, no release) for this long is cancelled,
     /// so that a closed page does not hold a solver slot.
     pub idle: Duration,
+    /// A carried frame whose measured error (the median `|f|` of the vertices it
+    /// evaluated, about their distance from the exact surface) exceeds this says so
+    /// in its note.
+    pub error_bound: f64,
 }
 
 impl Default for LiveOptions {
@@ -198,6 +202,7 @@ impl Default for LiveOptions {
             image_sizes: (96, 512),
             image_budget: Duration::from_millis(28),
             idle: Duration::from_secs(60),
+            error_bound: 0.003,
         }
     }
 }
@@ -896,7 +901,13 @@ fn run_live_3d(
                     faces: c.faces.len(),
                     error,
                     picture,
-                    note: note.clone(),
+                    note: match error {
+                        Some(e) if !exact && e > options.error_bound => Some(format!(
+                            "this preview is about {e:.4} off the surface (more than {}): the exact refresh is behind",
+                            options.error_bound
+                        )),
+                        _ => note.clone(),
+                    },
                     solve_ms,
                     surface_ms,
                     refresh_ms: Some(*refresh_ms),
