@@ -1072,10 +1072,13 @@ fn the_neural_drag_benchmark_measures_edits_against_the_true_tables() {
         for c in cases {
             // The drag goes where the true table at p* has the feature.
             assert!(c["drag_length"].as_f64().unwrap() > 0.002, "{c}");
-            assert!(c["chamfer_unedited"].as_f64().unwrap() > 0.0, "{c}");
+            // The unedited table is not the intended one, and both are tables: the
+            // distance is of the drag's size, not of a broken surface.
+            let unedited = c["chamfer_unedited"].as_f64().unwrap();
+            assert!(unedited > 0.001 && unedited < 0.05, "{c}");
             for m in ["ours", "baseline"] {
                 let o = &c[m];
-                assert!(o["chamfer"].as_f64().unwrap().is_finite(), "{c}");
+                assert!(o["chamfer"].as_f64().unwrap() < 0.05, "{c}");
                 assert!(o["components"].as_u64().unwrap() >= 1, "{c}");
                 assert!(o["iterations"].as_u64().unwrap() >= 1, "{c}");
             }
@@ -1085,8 +1088,15 @@ fn the_neural_drag_benchmark_measures_edits_against_the_true_tables() {
     assert_eq!(lm["cases"][0]["target"], adam["cases"][0]["target"]);
     // LM lands its drags (the target on the edited surface) and ends closer to the
     // intended table than Adam with the demo's settings, which drifts the latent.
+    // These two cases (the default seed) end closer to the intended table than the
+    // unedited one (`bench neural-drag` measures how often over 24).
     for c in lm["cases"].as_array().unwrap() {
         assert!(c["ours"]["residual"].as_f64().unwrap() < 1e-4, "{c}");
+        let (ours, unedited) = (
+            c["ours"]["chamfer"].as_f64(),
+            c["chamfer_unedited"].as_f64(),
+        );
+        assert!(ours < unedited, "{c}");
     }
     // (At the default 128³: coarser meshes' own error hides the difference.)
     let chamfer = |v: &serde_json::Value| -> f64 {
@@ -1141,11 +1151,18 @@ fn the_live_benchmark_drags_a_circle_without_a_browser() {
     // A 2D model's frames are its field images, exact at their θ.
     assert_eq!(v["exact_frames"].as_u64(), Some(frames), "{v}");
     assert!(v["final_residual"].as_f64().unwrap() < 1e-4, "{v}");
-    assert!(v["release_to_surface_ms"].as_f64().unwrap() > 0.0, "{v}");
-    // The same drag through the HTTP API streamed surfaces and the final one.
+    // The release's surface comes after its solve.
+    let release = v["release_to_surface_ms"].as_f64().unwrap();
+    assert!(release >= v["release_solve_ms"].as_f64().unwrap(), "{v}");
+    // The same drag through the HTTP API streamed its surfaces: at least a third of
+    // the in-process loop's rate (the stream skips only frames made while one is
+    // sent); the bench fails when its stream ends without the final surface.
     let http = &v["http"];
-    assert!(http["surfaces_per_second"].as_f64().unwrap() > 0.0, "{v}");
-    assert!(http["release_to_surface_ms"].as_f64().unwrap() > 0.0, "{v}");
+    let rate = http["surfaces_per_second"].as_f64().unwrap();
+    assert!(
+        rate >= v["surfaces_per_second"].as_f64().unwrap() / 3.0,
+        "{v}"
+    );
 }
 
 #[test]

@@ -146,7 +146,36 @@ fn fuzz_edit_files() {
                 spec.solver.steps = spec.solver.steps.min(2);
                 // (A mutated target far away would take hundreds of increments.)
                 spec.solver.continuation_length = spec.solver.continuation_length.max(0.1);
-                let _ = idrag_drag::solve(&field, &spec, idrag_drag::SolveOptions::default());
+                // What it returns keeps the invariants of a report: one entry per
+                // constraint, finite energies and residuals, θ inside the model's
+                // ranges; a refusal names what it refuses.
+                match idrag_drag::solve(&field, &spec, idrag_drag::SolveOptions::default()) {
+                    Ok(r) => {
+                        let report = &r.report;
+                        assert_eq!(report.constraints.len(), spec.constraints.len(), "{text}");
+                        assert!(
+                            report.energy_before.is_finite() && report.energy_after.is_finite(),
+                            "{text}"
+                        );
+                        assert!(
+                            report
+                                .constraints
+                                .iter()
+                                .all(|c| c.residual.is_finite() && c.residual >= 0.0),
+                            "{text}"
+                        );
+                        let bounds = model.params.iter().map(|p| (p.min, p.max));
+                        assert!(
+                            r.theta
+                                .iter()
+                                .zip(bounds)
+                                .all(|(t, (lo, hi))| (lo..=hi).contains(t)),
+                            "{text}: θ {:?}",
+                            r.theta
+                        );
+                    }
+                    Err(e) => assert!(!e.to_string().is_empty(), "{text}"),
+                }
             }
             Ok(())
         })

@@ -767,8 +767,9 @@ fn eval_scores_a_dataset_drawn_from_a_model_file() {
         "--json",
     ]));
     let iou = v["train_mean"].as_f64().unwrap();
-    // A small decoder after 30 epochs: a rough disc, but a number that means something.
-    assert!(iou > 0.5 && iou <= 1.0, "{v}");
+    // A small decoder after 30 epochs: a rough disc, but a number that means
+    // something; a perfect 1 would be the truth compared with itself.
+    assert!(iou > 0.5 && iou < 0.999, "{v}");
     let _ = std::fs::remove_dir_all(&d);
 }
 
