@@ -9,6 +9,7 @@ use crate::source::Editable;
 use crate::{Result, with_field};
 use idrag_drag::{EditResult, EditSpec, Optimizer, SolveOptions, StopReason};
 use idrag_mesh::Mesh;
+use std::borrow::Cow;
 
 /// The grid the parts are counted on: the resolution `idrag edit` writes after.obj
 /// at and `bench neural-drag` compares on, fine enough for a vase's wall (0.012; on
@@ -43,10 +44,11 @@ impl Edited {
 
     /// The result's surface at `resolution` (the check's mesh when it has that
     /// resolution).
-    pub fn surface(&self, model: &Editable, resolution: usize) -> Result<Mesh> {
+    pub fn surface(&self, model: &Editable, resolution: usize) -> Result<Cow<'_, Mesh>> {
         match &self.surface {
-            Some(mesh) if resolution == PARTS_RESOLUTION => Ok(mesh.clone()),
-            _ => crate::bundle::surface(model.sdf_at(&self.result.theta).as_ref(), resolution),
+            Some(mesh) if resolution == PARTS_RESOLUTION => Ok(Cow::Borrowed(mesh)),
+            _ => crate::bundle::surface(model.sdf_at(&self.result.theta).as_ref(), resolution)
+                .map(Cow::Owned),
         }
     }
 }

@@ -21,7 +21,7 @@ use crate::energy::Residuals;
 use crate::report::StopReason;
 use crate::solver::{Optimiser, SolverCore, distance, largest_step};
 use crate::spec::{CODES_RIDGE, SURFACE_RADIUS, StepMetric};
-use idrag_model::dense::{cholesky, cholesky_solve, solve_lower};
+use idrag_model::dense::{cholesky, cholesky_solve, solve_lower, solve_lower_transposed};
 
 /// The damping at the start of each increment, and its bounds (as the reference:
 /// λ / 3 after a step that lowers E, × 4 after one that does not).
@@ -48,7 +48,13 @@ pub(crate) struct LmSolver {
     /// blend or the surface's (`Some(None)`: the latent or the codes metric
     /// alone), made at the increment's first iteration.
     metric: Option<Option<Vec<f64>>>,
+    /// The step's factor `L` in that metric and the free columns it was made for.
+    factors: Option<Factor>,
 }
+
+/// A metric's factor `L` (`None`: each column by its own unit) and the free
+/// columns it was made for.
+type Factor = (Vec<(usize, f64)>, Option<Vec<f64>>);
 
 impl LmSolver {
     pub(crate) fn new(core: &SolverCore<'_>) -> LmSolver {
@@ -57,6 +63,7 @@ impl LmSolver {
             at: None,
             origin: core.theta.clone(),
             metric: None,
+            factors: None,
         }
     }
 }
@@ -119,12 +126,7 @@ fn inverse_of_factored(l: &[f64], n: usize) -> Vec<f64> {
     let mut inv = vec![0.0; n * n];
     for c in 0..n {
         let unit = (0..n).map(|a| if a == c { 1.0 } else { 0.0 }).collect();
-        let y = solve_lower(l, n, unit);
-        // Lᵀ x = y, backwards.
-        let mut x = y;
-        for i in (0..n).rev() {
-            x[i] = (x[i] - (i + 1..n).map(|q| l[q * n + i] * x[q]).sum::<f64>()) / l[i * n + i];
-        }
+        let x = solve_lower_transposed(l, n, solve_lower(l, n, unit));
         for (a, v) in x.into_iter().enumerate() {
             inv[a * n + c] = v;
         }
@@ -177,7 +179,15 @@ struct Unknowns {
 }
 
 impl Unknowns {
-    fn of(core: &SolverCore<'_>, r: &Residuals, metric: Option<&[f64]>) -> Unknowns {
+    /// The unknowns at `r`; `factors` keeps the metric's factor `L` of the last
+    /// free columns (on a decoder's latent they stay the same within an increment,
+    /// so `L` is made once, not at every iteration).
+    fn of(
+        core: &SolverCore<'_>,
+        r: &Residuals,
+        metric: Option<&[f64]>,
+        factors: &mut Option<Factor>,
+    ) -> Unknowns {
         let (nt, m) = (core.theta.len(), r.values.len());
         let gradient =
             |k: usize| -> f64 { (0..m).map(|p| r.d_theta[p * nt + k] * r.values[p]).sum() };
@@ -204,12 +214,22 @@ impl Unknowns {
         let floating = (0..core.constraints.len())
             .filter(|&i| core.constraints[i].kind == Kind::Floating)
             .collect();
-        let mix = match (&core.spread, metric) {
-            (Some(_), Some(g)) => blend_factor(g, nt, &columns),
-            (Some(spread), None) if core.spec.step_metric() == StepMetric::CODES => {
-                codes_factor(spread, &columns)
+        let made = factors
+            .as_ref()
+            .filter(|(made_for, _)| *made_for == columns);
+        let mix = match made {
+            Some((_, mix)) => mix.clone(),
+            None => {
+                let mix = match (&core.spread, metric) {
+                    (Some(_), Some(g)) => blend_factor(g, nt, &columns),
+                    (Some(spread), None) if core.spec.step_metric() == StepMetric::CODES => {
+                        codes_factor(spread, &columns)
+                    }
+                    _ => None,
+                };
+                *factors = Some((columns.clone(), mix.clone()));
+                mix
             }
-            _ => None,
         };
         Unknowns {
             columns,
@@ -310,7 +330,7 @@ impl Optimiser for LmSolver {
             return Ok(energy);
         }
         let metric = self.metric.get_or_insert_with(|| blended_metric(core));
-        let unknowns = Unknowns::of(core, &r, metric.as_deref());
+        let unknowns = Unknowns::of(core, &r, metric.as_deref(), &mut self.factors);
         let (m, n) = (r.values.len(), unknowns.len());
         let du = (n > 0)
             .then(|| {

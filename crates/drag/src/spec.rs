@@ -421,13 +421,10 @@ impl TryFrom<MetricText> for StepMetric {
             serde_json::Value::Object(weights) => {
                 let mut w = [0.0; 3];
                 for (name, value) in weights {
-                    let k = ["latent", "codes", "surface"]
-                        .iter()
-                        .position(|n| n == name)
-                        .ok_or_else(wrong)?;
-                    w[k] = value.as_f64().ok_or_else(wrong)?;
+                    w[StepMetric::index(name).ok_or_else(wrong)?] =
+                        value.as_f64().ok_or_else(wrong)?;
                 }
-                StepMetric::blend(w[0], w[1], w[2])
+                StepMetric::from_weights(w)
             }
             _ => Err(wrong()),
         }
@@ -439,15 +436,11 @@ impl From<StepMetric> for MetricText {
         MetricText(match m.pure() {
             Some(name) => name.into(),
             None => {
-                let weights: serde_json::Map<String, serde_json::Value> = [
-                    ("latent", m.latent),
-                    ("codes", m.codes),
-                    ("surface", m.surface),
-                ]
-                .into_iter()
-                .filter(|(_, w)| *w != 0.0)
-                .map(|(n, w)| (n.to_string(), w.into()))
-                .collect();
+                let weights: serde_json::Map<String, serde_json::Value> = (METRICS.iter())
+                    .zip(m.weights())
+                    .filter(|(_, w)| *w != 0.0)
+                    .map(|(n, w)| (n.to_string(), w.into()))
+                    .collect();
                 weights.into()
             }
         })
@@ -476,14 +469,18 @@ impl StepMetric {
     /// A blend of the three; its weights are numbers ≥ 0, not all 0, and are kept
     /// as given (only their ratios matter).
     pub fn blend(latent: f64, codes: f64, surface: f64) -> Result<StepMetric, String> {
-        let weights = [latent, codes, surface];
-        if weights.iter().any(|w| !(w.is_finite() && *w >= 0.0))
-            || weights.iter().sum::<f64>() <= 0.0
-        {
+        StepMetric::from_weights([latent, codes, surface])
+    }
+
+    /// The blend of weights in the order of [`METRICS`].
+    fn from_weights(w: [f64; 3]) -> Result<StepMetric, String> {
+        if w.iter().any(|w| !(w.is_finite() && *w >= 0.0)) || w.iter().sum::<f64>() <= 0.0 {
             return Err(format!(
-                "a blend's weights are numbers ≥ 0, not all 0; got latent {latent}, codes {codes}, surface {surface}"
+                "a blend's weights are numbers ≥ 0, not all 0; got latent {}, codes {}, surface {}",
+                w[0], w[1], w[2]
             ));
         }
+        let [latent, codes, surface] = w;
         Ok(StepMetric {
             latent,
             codes,
@@ -491,12 +488,23 @@ impl StepMetric {
         })
     }
 
+    /// The weights in the order of [`METRICS`].
+    fn weights(self) -> [f64; 3] {
+        [self.latent, self.codes, self.surface]
+    }
+
+    /// The place of a metric's name in [`METRICS`].
+    fn index(name: &str) -> Option<usize> {
+        METRICS.iter().position(|n| *n == name)
+    }
+
     /// The name of a metric that is one of the three alone.
     fn pure(self) -> Option<&'static str> {
-        match (self.latent > 0.0, self.codes > 0.0, self.surface > 0.0) {
-            (true, false, false) => Some("latent"),
-            (false, true, false) => Some("codes"),
-            (false, false, true) => Some("surface"),
+        let mut given = (METRICS.iter())
+            .zip(self.weights())
+            .filter(|(_, w)| *w > 0.0);
+        match (given.next(), given.next()) {
+            (Some((name, _)), None) => Some(name),
             _ => None,
         }
     }
@@ -507,28 +515,26 @@ impl StepMetric {
         if let Some(name) = self.pure() {
             return name.into();
         }
-        let total = self.latent + self.codes + self.surface;
-        [
-            ("latent", self.latent),
-            ("codes", self.codes),
-            ("surface", self.surface),
-        ]
-        .iter()
-        .filter(|(_, w)| *w > 0.0)
-        .map(|(n, w)| format!("{n}={}", idrag_limits::show(w / total)))
-        .collect::<Vec<_>>()
-        .join(",")
+        let total: f64 = self.weights().iter().sum();
+        (METRICS.iter())
+            .zip(self.weights())
+            .filter(|(_, w)| *w > 0.0)
+            .map(|(n, w)| format!("{n}={}", idrag_limits::show(w / total)))
+            .collect::<Vec<_>>()
+            .join(",")
     }
 }
+
+/// The three metrics a [`StepMetric`] blends, by name.
+const METRICS: [&str; 3] = ["latent", "codes", "surface"];
 
 impl std::str::FromStr for StepMetric {
     type Err = String;
     fn from_str(s: &str) -> Result<StepMetric, String> {
-        match s {
-            "latent" => return Ok(StepMetric::LATENT),
-            "codes" => return Ok(StepMetric::CODES),
-            "surface" => return Ok(StepMetric::SURFACE),
-            _ => {}
+        if let Some(k) = StepMetric::index(s) {
+            let mut w = [0.0; 3];
+            w[k] = 1.0;
+            return StepMetric::from_weights(w);
         }
         let unknown = || {
             format!(
@@ -538,13 +544,10 @@ impl std::str::FromStr for StepMetric {
         let mut w = [0.0; 3];
         for part in s.split(',') {
             let (name, weight) = part.split_once('=').ok_or_else(unknown)?;
-            let k = ["latent", "codes", "surface"]
-                .iter()
-                .position(|n| *n == name.trim())
-                .ok_or_else(unknown)?;
-            w[k] = weight.trim().parse().map_err(|_| unknown())?;
+            w[StepMetric::index(name.trim()).ok_or_else(unknown)?] =
+                weight.trim().parse().map_err(|_| unknown())?;
         }
-        StepMetric::blend(w[0], w[1], w[2])
+        StepMetric::from_weights(w)
     }
 }
 

@@ -150,11 +150,17 @@ pub fn solve_lower(l: &[f64], n: usize, mut b: Vec<f64>) -> Vec<f64> {
 /// Levenberg–Marquardt (edits, reconstruction): a few hundred unknowns at most.
 pub fn cholesky_solve(a: &mut [f64], n: usize, b: Vec<f64>) -> Option<Vec<f64>> {
     cholesky(a, n)?;
-    let mut b = solve_lower(a, n, b);
+    let b = solve_lower(a, n, b);
+    Some(solve_lower_transposed(a, n, b))
+}
+
+/// Solves `Lᵀ x = b` by back substitution, `L` the lower triangle of `l` (as
+/// [`cholesky`] leaves it).
+pub fn solve_lower_transposed(l: &[f64], n: usize, mut b: Vec<f64>) -> Vec<f64> {
     for i in (0..n).rev() {
-        b[i] = (b[i] - (i + 1..n).map(|p| a[p * n + i] * b[p]).sum::<f64>()) / a[i * n + i];
+        b[i] = (b[i] - (i + 1..n).map(|p| l[p * n + i] * b[p]).sum::<f64>()) / l[i * n + i];
     }
-    Some(b)
+    b
 }
 
 #[cfg(test)]

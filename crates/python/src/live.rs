@@ -52,7 +52,7 @@ impl LiveDrag {
         &self,
         f: impl FnOnce(&mut idrag_app::live::LiveDrag) -> PyResult<T>,
     ) -> PyResult<T> {
-        let mut guard = self.drag.lock().unwrap_or_else(|e| e.into_inner());
+        let mut guard = idrag_files::lock(&self.drag);
         match guard.as_mut() {
             Some(d) => f(d),
             None => Err(PyValueError::new_err(
@@ -62,7 +62,7 @@ impl LiveDrag {
     }
 
     fn take(&self) -> PyResult<idrag_app::live::LiveDrag> {
-        let mut guard = self.drag.lock().unwrap_or_else(|e| e.into_inner());
+        let mut guard = idrag_files::lock(&self.drag);
         guard.take().ok_or_else(|| {
             PyValueError::new_err("this live drag has ended (released or cancelled)")
         })
@@ -109,8 +109,8 @@ impl LiveDrag {
     #[getter]
     fn theta<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
         Ok(self
-            .with(|d| Ok(d.latest()))?
-            .map(|(_, theta)| theta.into_pyarray(py)))
+            .with(|d| Ok(d.theta()))?
+            .map(|theta| theta.into_pyarray(py)))
     }
 
     /// The newest frame's measured error: the median `|f|` of the vertices it
@@ -153,7 +153,7 @@ impl LiveDrag {
     }
 
     fn __repr__(&self) -> String {
-        let state = match self.drag.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
+        let state = match idrag_files::lock(&self.drag).as_ref() {
             Some(d) => format!("{} frames", d.frames()),
             None => "ended".into(),
         };

@@ -339,7 +339,7 @@ async function runEdit(source, target, kind = "drag") {
 // behind it. On release the server solves the drag as one edit and streams the
 // exact surface.
 
-// The binary live stream (GET live/frames, crates/studio/src/live.rs): messages of
+// The binary live stream (GET live/frames, crates/studio/src/stream.rs): messages of
 // a u32 header length, the JSON header (with the event's name as `event`), a u32
 // payload length and the payload, little-endian. Each message goes to `onEvent`.
 async function readFrames(url, signal, onEvent) {
@@ -360,8 +360,8 @@ async function readFrames(url, signal, onEvent) {
     len += value.length;
     let at = 0;
     for (;;) {
-      const view = new DataView(buf.buffer, at, len - at);
       if (len - at < 4) break;
+      const view = new DataView(buf.buffer, at, len - at);
       const h = view.getUint32(0, true);
       if (len - at < 8 + h) break;
       const p = view.getUint32(4 + h, true);

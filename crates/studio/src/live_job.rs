@@ -122,11 +122,7 @@ fn channel(st: &Studio, id: &str) -> ApiResult<Arc<LiveChannel>> {
 
 fn checked_target(st: &Studio, t: Vec<f64>) -> ApiResult<Vec<f64>> {
     let dim = st.doc().dim();
-    if t.len() != dim || !t.iter().all(|v| v.is_finite()) {
-        return Err(ApiError::bad(format!(
-            "target must be {dim} finite numbers"
-        )));
-    }
+    idrag_app::live::check_target(dim, &t)?;
     // The surfaces are meshed in [-1, 1]^d: a target outside could not be shown.
     if t.iter().any(|v| v.abs() > 1.0) {
         return Err(ApiError::bad(format!(
@@ -238,7 +234,7 @@ fn drawable_events(
     };
     // The newest event first (one sent before the page listened), then each change;
     // the stream ends with the job's last event (a late listener gets just that one).
-    // A positions frame whose mesh this stream has not delivered comes after that
+    // An offsets frame whose mesh this stream has not delivered comes after that
     // mesh frame, so that every frame the page gets can be drawn.
     // The slots go with the stream's state: freed when it ends or its client leaves.
     let events = futures_util::stream::unfold(
@@ -426,7 +422,7 @@ fn run_job(
 }
 
 /// The surfaces a live job has streamed (the last mesh frame among them, which
-/// the positions frames after it move), and its exact surface after release.
+/// the offsets frames after it move), and its exact surface after release.
 #[derive(Default)]
 struct Sent {
     version: u64,

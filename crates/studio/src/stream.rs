@@ -24,10 +24,10 @@ pub struct LiveEvent {
     /// The job's last event (its final surface, or how it ended): the stream ends
     /// after it.
     pub last: bool,
-    /// The mesh this surface is drawn on: a mesh frame's own version, or, for a
-    /// positions frame, the mesh frame it moves (which a stream that has not
+    /// The mesh this surface is drawn on: a mesh frame's own version, or, for an
+    /// offsets frame, the mesh frame it moves (which a stream that has not
     /// delivered it sends first: the stream keeps only the newest event, so a slow
-    /// reader would otherwise get positions for a mesh it never saw).
+    /// reader would otherwise get offsets for a mesh it never saw).
     pub mesh: Option<MeshRef>,
 }
 

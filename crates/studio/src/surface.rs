@@ -10,9 +10,10 @@
 //! draws. A live drag's frames that keep the topology send one number per vertex:
 //! its offset along the normal the last mesh frame gave it ([`encode_offsets`]).
 
-use idrag_app::live::unit_normals;
+use idrag_app::live::field_normals;
 use idrag_mesh::Mesh;
 use idrag_render::Sdf;
+use std::borrow::Cow;
 
 /// The page's mesh resolution (a request may ask for any within
 /// [`idrag_limits::STUDIO_MESH_RESOLUTION`]): the live drag's exact surfaces'.
@@ -20,16 +21,14 @@ pub const DEFAULT_RESOLUTION: usize = idrag_app::live::EXACT_RESOLUTION;
 
 /// `mesh` in the binary layout above, normals from `sdf`'s gradient.
 pub fn encode(sdf: &dyn Sdf, mesh: &Mesh) -> Vec<u8> {
-    let n = mesh.vertices.len();
-    let (mut v, mut g) = (vec![0.0; n], vec![[0.0f32; 3]; n]);
-    sdf.gradient_batch(&mesh.vertices, &mut v, &mut g);
-    encode_with(mesh, &unit_normals(&g, mesh.normals.as_deref())).0
+    encode_with(mesh, &field_normals(sdf, mesh)).0
 }
 
 /// The largest quantised coordinate.
 const STEPS: f32 = u16::MAX as f32;
-/// A unit normal's quantisation: `q / NORMAL`.
-const NORMAL: f32 = i16::MAX as f32;
+/// The largest `i16`: a unit normal is sent as `q / I16`, an offset as
+/// `q · largest / I16`.
+const I16: f32 = i16::MAX as f32;
 
 /// The layout above, and the vertices and normals it decodes to.
 fn encode_with(mesh: &Mesh, normals: &[[f32; 3]]) -> (Vec<u8>, FrameBase) {
@@ -57,11 +56,10 @@ fn encode_with(mesh: &Mesh, normals: &[[f32; 3]]) -> (Vec<u8>, FrameBase) {
     }
     for k in 0..n {
         let v = normals.get(k).copied().unwrap_or([0.0, 0.0, 1.0]);
-        let q: [i16; 3] =
-            std::array::from_fn(|e| (v[e] * NORMAL).round().clamp(-NORMAL, NORMAL) as i16);
+        let q: [i16; 3] = std::array::from_fn(|e| (v[e] * I16).round().clamp(-I16, I16) as i16);
         q.iter()
             .for_each(|c| out.extend_from_slice(&c.to_le_bytes()));
-        base.normals.push(q.map(|c| f32::from(c) / NORMAL));
+        base.normals.push(q.map(|c| f32::from(c) / I16));
     }
     let narrow = n <= 1 << 16;
     for i in mesh.faces.iter().flatten() {
@@ -108,7 +106,7 @@ pub(crate) fn decode_mesh(bytes: &[u8]) -> Result<(FrameBase, Vec<[u32; 3]>), St
     let normals = (0..n)
         .map(|v| {
             std::array::from_fn(|e| {
-                f32::from(i16::from_le_bytes(half(36 + 6 * n + 6 * v + 2 * e))) / NORMAL
+                f32::from(i16::from_le_bytes(half(36 + 6 * n + 6 * v + 2 * e))) / I16
             })
         })
         .collect();
@@ -132,31 +130,20 @@ pub struct FrameBase {
 }
 
 impl FrameBase {
-    /// `mesh`'s vertices with its own normals (the facets' where it has none).
-    pub fn of(mesh: &Mesh) -> FrameBase {
+    /// The mesh frame with the mesh's own normals (the facets' where it has none),
+    /// and its base: the vertices and normals the page decodes from it.
+    pub fn encode(mesh: &Mesh) -> (Vec<u8>, FrameBase) {
         let normals = match &mesh.normals {
-            Some(ns) if ns.len() == mesh.vertices.len() => ns.clone(),
+            Some(ns) if ns.len() == mesh.vertices.len() => Cow::Borrowed(ns),
             _ => {
                 let mut m = mesh.clone();
                 m.compute_normals();
-                m.normals.unwrap_or_default()
+                Cow::Owned(m.normals.unwrap_or_default())
             }
         };
-        FrameBase {
-            vertices: mesh.vertices.clone(),
-            normals,
-        }
-    }
-
-    /// The mesh frame with its own normals, and its base: the vertices and normals
-    /// the page decodes from it.
-    pub fn encode(mesh: &Mesh) -> (Vec<u8>, FrameBase) {
-        encode_with(mesh, &FrameBase::of(mesh).normals)
+        encode_with(mesh, &normals)
     }
 }
-
-/// The largest quantised offset: `s_v = q_v · scale`, `q_v` an `i16`.
-const QUANTA: f32 = i16::MAX as f32;
 
 /// New positions `p` for the vertices of the mesh frame `base` as one quantised
 /// offset a vertex along its normal: `b"IDRQ"`, `u32` vertex count `n`, `f32`
@@ -179,7 +166,7 @@ pub fn encode_offsets(base: &FrameBase, positions: &[[f32; 3]]) -> Option<Vec<u8
         })
         .collect();
     let largest = offsets.iter().fold(0.0f32, |m, s| m.max(s.abs()));
-    let scale = if largest > 0.0 { largest / QUANTA } else { 1.0 };
+    let scale = if largest > 0.0 { largest / I16 } else { 1.0 };
     let mut out = Vec::with_capacity(12 + 2 * n);
     out.extend_from_slice(b"IDRQ");
     out.extend_from_slice(&(n as u32).to_le_bytes());
@@ -245,9 +232,7 @@ mod tests {
             let sdf = table.sdf_at(&theta);
             let mut mesh = idrag_app::bundle::surface(sdf.as_ref(), 96).unwrap();
             let n = mesh.vertices.len();
-            let (mut v, mut g) = (vec![0.0; n], vec![[0.0f32; 3]; n]);
-            sdf.gradient_batch(&mesh.vertices, &mut v, &mut g);
-            mesh.normals = Some(unit_normals(&g, None));
+            mesh.normals = Some(field_normals(sdf.as_ref(), &mesh));
             let s = table.sensitivities(&theta, &mesh.vertices);
             let carried = idrag_mesh::CarriedMesh::new(&mesh, &theta, &s, 0.1).unwrap();
             let names = idrag_app::with_field!(&table, f => idrag_field::Field::theta_names(f));

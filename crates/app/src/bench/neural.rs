@@ -366,7 +366,7 @@ pub fn neural_drag_bench(
             // compared when it has the bench's resolution.
             let mesh = e.surface(&opened, o.resolution)?;
             let ms = t.elapsed().as_secs_f64() * 1e3;
-            let e = e.result;
+            let e = &e.result;
             Ok(NeuralOutcome {
                 chamfer: chamfer(&mesh, &truth_mesh),
                 components: parts(&mesh),

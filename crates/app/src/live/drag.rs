@@ -6,6 +6,7 @@
 use super::{Frame, LiveControl, LiveEdit, LiveEnd, LiveOptions, Picture, Released};
 use crate::{AppError, Editable, Result};
 use idrag_drag::{ConstraintSpec, EditSpec, Method, SolveOptions};
+use idrag_files::lock;
 use idrag_mesh::Mesh;
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -23,7 +24,7 @@ pub enum LiveSurface {
 #[derive(Default)]
 struct Newest {
     frame: Option<Frame>,
-    /// The faces of the last mesh frame (the positions frames after it move its
+    /// The faces of the last mesh frame (the carried frames after it move its
     /// vertices).
     faces: Vec<[u32; 3]>,
     frames: usize,
@@ -75,7 +76,7 @@ impl LiveDrag {
                         shown: None,
                     };
                     let end = super::run_live(&model, &edit, &control, &options, &mut |f| {
-                        let mut n = super::lock(&newest);
+                        let mut n = lock(&newest);
                         if let Picture::Mesh(m) = &f.picture {
                             n.faces = m.faces.clone();
                         }
@@ -110,25 +111,20 @@ impl LiveDrag {
 
     /// Moves the drag's target (the solver goes on from where it is).
     pub fn retarget(&mut self, target: Vec<f64>) -> Result<()> {
-        self.check(&target)?;
+        super::check_target(self.dim, &target)?;
         self.target = target.clone();
         self.control.retarget(target);
         Ok(())
     }
 
-    fn check(&self, target: &[f64]) -> Result<()> {
-        if target.len() != self.dim || !target.iter().all(|t| t.is_finite()) {
-            return Err(AppError::Invalid(format!(
-                "a target is {} finite numbers for this {}D model, not {target:?}",
-                self.dim, self.dim
-            )));
-        }
-        Ok(())
+    /// θ of the newest frame (`None` before the first frame).
+    pub fn theta(&self) -> Option<Vec<f64>> {
+        lock(&self.newest).frame.as_ref().map(|f| f.theta.clone())
     }
 
     /// The newest frame's surface and its θ (`None` before the first frame).
     pub fn latest(&self) -> Option<(LiveSurface, Vec<f64>)> {
-        let n = super::lock(&self.newest);
+        let n = lock(&self.newest);
         let f = n.frame.as_ref()?;
         let surface = match &f.picture {
             Picture::Mesh(m) => LiveSurface::Mesh(m.clone()),
@@ -146,7 +142,7 @@ impl LiveDrag {
     /// of the vertices it evaluated) and its note (a preview off the surface by more
     /// than [`LiveOptions::error_bound`], no surface at θ, a failed refresh).
     pub fn remarks(&self) -> (Option<f64>, Option<String>) {
-        let n = super::lock(&self.newest);
+        let n = lock(&self.newest);
         n.frame
             .as_ref()
             .map_or((None, None), |f| (f.error, f.note.clone()))
@@ -154,7 +150,7 @@ impl LiveDrag {
 
     /// Frames made so far.
     pub fn frames(&self) -> usize {
-        super::lock(&self.newest).frames
+        lock(&self.newest).frames
     }
 
     /// Ends the drag at `target` (the last one asked for when `None`) and solves it
@@ -162,7 +158,7 @@ impl LiveDrag {
     /// exact surface (`None` when it was cancelled meanwhile).
     pub fn release(mut self, target: Option<Vec<f64>>) -> Result<Option<Released>> {
         let target = target.unwrap_or_else(|| self.target.clone());
-        self.check(&target)?;
+        super::check_target(self.dim, &target)?;
         self.control.release(target);
         self.join()
     }

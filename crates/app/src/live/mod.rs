@@ -32,6 +32,7 @@
 //! `model.live(spec)` with the script's.
 
 use crate::{AppError, Editable};
+use idrag_files::lock;
 
 mod drag;
 pub use drag::{LiveDrag, LiveSurface};
@@ -47,15 +48,19 @@ use std::time::{Duration, Instant};
 /// and the release's): the studio page's mesh, `idrag edit`'s after.obj.
 pub const EXACT_RESOLUTION: usize = 128;
 
-/// A lock that outlives a panicked holder (its data stays usable: every writer
-/// here leaves it whole between statements).
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
+/// `mesh`'s unit normals from the field's gradient at its vertices; where a
+/// gradient vanishes or is not finite, the mesh's own normal stands in (what the
+/// studio's page and a live drag's exact frames draw).
+pub fn field_normals(sdf: &dyn idrag_render::Sdf, mesh: &Mesh) -> Vec<[f32; 3]> {
+    let n = mesh.vertices.len();
+    let (mut v, mut g) = (vec![0.0; n], vec![[0.0f32; 3]; n]);
+    sdf.gradient_batch(&mesh.vertices, &mut v, &mut g);
+    unit_normals(&g, mesh.normals.as_deref())
 }
 
 /// Unit normals from gradients; where a gradient vanishes or is not finite, the
 /// facets' normal (`fallback`) stands in.
-pub fn unit_normals(gradients: &[[f32; 3]], fallback: Option<&[[f32; 3]]>) -> Vec<[f32; 3]> {
+fn unit_normals(gradients: &[[f32; 3]], fallback: Option<&[[f32; 3]]>) -> Vec<[f32; 3]> {
     gradients
         .iter()
         .enumerate()
@@ -68,6 +73,16 @@ pub fn unit_normals(gradients: &[[f32; 3]], fallback: Option<&[[f32; 3]]>) -> Ve
             }
         })
         .collect()
+}
+
+/// Checks a drag's new target: `dim` finite numbers.
+pub fn check_target(dim: usize, target: &[f64]) -> crate::Result<()> {
+    if target.len() != dim || !target.iter().all(|v| v.is_finite()) {
+        return Err(AppError::Invalid(format!(
+            "target must be {dim} finite numbers, not {target:?}"
+        )));
+    }
+    Ok(())
 }
 
 /// Runs `drive` on a steerable solver of `edit` from its start.
@@ -392,11 +407,7 @@ fn mesh_frame(
     mut mesh: Mesh,
     t: Instant,
 ) -> Frame {
-    let n = mesh.vertices.len();
-    let (mut v, mut g) = (vec![0.0; n], vec![[0.0f32; 3]; n]);
-    doc.sdf_at(theta)
-        .gradient_batch(&mesh.vertices, &mut v, &mut g);
-    mesh.normals = Some(unit_normals(&g, mesh.normals.as_deref()));
+    mesh.normals = Some(field_normals(doc.sdf_at(theta).as_ref(), &mesh));
     let counts = (mesh.vertices.len(), mesh.faces.len());
     let note = (counts.1 == 0).then(|| NO_SURFACE.to_string());
     frame_of(theta, resolution, Picture::Mesh(mesh), counts, note, t)
