@@ -350,13 +350,14 @@ fn live(a: BenchLive) -> Result<()> {
             .map_or("—".into(), |x| format!("{x:.digits$}"))
     };
     println!(
-        "{:<26} {:>7} {:>7} {:>7} {:>6} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10}",
+        "{:<26} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10}",
         "model",
         "surf/s",
         "http/s",
         "kB/s",
+        "kB/surf",
         "B/vtx",
-        "exact",
+        "meshes",
         "faces≥",
         "med |f|",
         "chamfer≤",
@@ -366,13 +367,14 @@ fn live(a: BenchLive) -> Result<()> {
     );
     for v in &rows {
         println!(
-            "{:<26} {:>7} {:>7} {:>7} {:>6} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10}",
+            "{:<26} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10}",
             v["model"].as_str().unwrap_or(""),
             num(v, "surfaces_per_second", 1),
             num(&v["http"], "surfaces_per_second", 1),
             num(&v["http"], "kb_per_second", 0),
+            num(&v["http"], "mean_event_kb", 1),
             num(&v["http"], "offsets_bytes_per_vertex", 2),
-            format!("{}/{}", v["exact_frames"], v["surfaces_while_moving"]),
+            format!("{}/{}", v["mesh_frames"], v["surfaces_while_moving"]),
             v["min_faces"],
             num(v, "median_error", 5),
             num(v, "max_chamfer", 4),

@@ -946,6 +946,10 @@ mod tests {
         let (torus, _) = marching_cubes_traced(&sdf, &opts, &seeds[..1], &mut |_| {}).unwrap();
         assert!(!torus.faces.is_empty() && torus.faces.len() < full.faces.len());
         assert_eq!(torus.components(), 1);
+        // A torus has χ = 0, a ball 2.
+        let topology = |parts, euler| crate::Topology { parts, euler };
+        assert_eq!(torus.topology(), topology(1, 0));
+        assert_eq!(full.topology(), topology(2, 2));
         let (none, _) = marching_cubes_traced(
             &sdf,
             &opts,

@@ -221,10 +221,36 @@ impl Mesh {
         sizes
     }
 
+    /// Its [`Topology`].
+    pub fn topology(&self) -> Topology {
+        let mut used = vec![false; self.vertices.len()];
+        for f in &self.faces {
+            for &v in f {
+                used[v as usize] = true;
+            }
+        }
+        let v = used.iter().filter(|u| **u).count() as i64;
+        let e = self.edge_uses().len() as i64;
+        Topology {
+            parts: self.component_sizes().len(),
+            euler: v - e + self.faces.len() as i64,
+        }
+    }
+
     /// Whether every edge is shared by exactly two faces (closed, manifold).
     pub fn is_watertight(&self) -> bool {
         !self.faces.is_empty() && self.edge_report() == (0, 0)
     }
+}
+
+/// A mesh's topology as counted on its faces: connected parts and the Euler
+/// characteristic `χ = V − E + F` (2 for each closed sphere-like part, 2 less for
+/// each handle). Two meshes of one surface at one resolution agree on both; a
+/// live preview that keeps its faces shows a new topology only when this changes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Topology {
+    pub parts: usize,
+    pub euler: i64,
 }
 
 pub(crate) fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {

@@ -15,6 +15,7 @@ const W = canvas.width;
 const FULL = 512;
 let meshView = null;
 let meshLoaded = null; // {vertices, triangles, ms} of the last mesh
+let meshToken = null; // the server's name for the mesh shown (a live drag from it sends no mesh again)
 
 let model = null;
 let session = null;
@@ -180,6 +181,7 @@ async function render() {
       const t0 = performance.now();
       const r = await fetch(sess(`/mesh?variant=${variant()}`));
       if (!r.ok) throw new Error((await r.json()).error || r.statusText);
+      meshToken = r.headers.get("x-idrag-mesh");
       const info = meshView.setMesh(await r.arrayBuffer());
       meshLoaded = { ...info, ms: performance.now() - t0, at: performance.now() };
     } else {
@@ -334,9 +336,9 @@ async function runEdit(source, target, kind = "drag") {
 // ---- live dragging ----
 // The drag starts on the server when the source is picked; every mouse move sends
 // the newest target (one request in flight, later moves replace the waiting one),
-// and the server streams back a surface for each θ it reaches: its last exact mesh
-// carried there (only new positions while the topology stays), with exact refreshes
-// behind it. On release the server solves the drag as one edit and streams the
+// and the server streams back a surface for each θ it reaches: the mesh shown
+// carried there (one offset a vertex along the normals the page has, while the
+// topology stays), with exact refreshes behind it. On release the server solves the drag as one edit and streams the
 // exact surface.
 
 // The binary live stream (GET live/frames, crates/studio/src/stream.rs): messages of
@@ -383,6 +385,7 @@ async function showSurface(f) {
   if (f.format === "none") return;
   if (f.format === "mesh" || f.format === "offsets") {
     const info = f.format === "mesh" ? meshView.setMesh(bytes.buffer) : meshView.setOffsets(bytes.buffer);
+    if (f.format === "mesh") meshToken = f.page_mesh === undefined ? null : String(f.page_mesh);
     meshLoaded = { ...info, ms: f.solve_ms + f.surface_ms, at: performance.now(), resolution: f.resolution, kind: f.kind };
   } else {
     image = await createImageBitmap(new Blob([bytes], { type: "image/png" }));
@@ -469,7 +472,10 @@ async function startLive(source) {
     else { status("edit cancelled; the shape is unchanged"); setState("idle"); }
   };
   // The server ends the stream after the final surface or the end event.
-  readFrames(sess("/live/frames"), live.events.signal, (f, bytes) => {
+  // The mesh shown is the drag's first mesh when the server made it: the stream
+  // then sends only offsets along its normals.
+  const have = meshToken ? `?mesh=${meshToken}` : "";
+  readFrames(sess(`/live/frames${have}`), live.events.signal, (f, bytes) => {
     if (f.event === "end") { ended(f); return; }
     f.bytes = bytes;
     if (f.format !== "offsets") mesh = f;

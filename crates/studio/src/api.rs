@@ -438,6 +438,10 @@ async fn meshed<T: Send + 'static>(
     Ok((made, at))
 }
 
+/// The response header naming the mesh a page was sent, when a live drag can
+/// start from it (`GET live/frames?mesh=` then sends no mesh the page has).
+pub(crate) const MESH_TOKEN: &str = "x-idrag-mesh";
+
 /// The 3D shape for the page's WebGL view ([`surface::encode`]'s binary).
 async fn surface_mesh(
     State(st): State<Studio>,
@@ -447,21 +451,28 @@ async fn surface_mesh(
     let q = q?.0;
     let keep = q.variant == Variant::Current
         && q.resolution.unwrap_or(surface::DEFAULT_RESOLUTION) == surface::DEFAULT_RESOLUTION;
-    let ((bytes, mesh), theta) =
-        meshed(&st, &id, q, |sdf, m| (surface::encode(sdf, m), m.clone())).await?;
-    if keep {
-        // The mesh the page now shows: a live drag from this θ starts from it,
-        // linearised behind this response.
-        lock(st.session(&id)?.as_ref()).show(st.doc(), theta, mesh);
+    let ((bytes, mesh), theta) = meshed(&st, &id, q, surface::encode).await?;
+    let bytes = std::sync::Arc::new(bytes);
+    // The mesh the page now shows: a live drag from this θ starts from it,
+    // linearised behind this response, and its stream names it by the token.
+    let token = keep.then(crate::session::new_token);
+    if let Some(token) = token {
+        lock(st.session(&id)?.as_ref()).show(st.doc(), token, theta, mesh, bytes.clone());
     }
-    Ok((
+    let mut response = (
         [
             (header::CONTENT_TYPE, "application/octet-stream"),
             (header::CACHE_CONTROL, "no-store"),
         ],
-        bytes,
+        bytes.as_ref().clone(),
     )
-        .into_response())
+        .into_response();
+    if let Some(token) = token {
+        response
+            .headers_mut()
+            .insert(MESH_TOKEN, header::HeaderValue::from(token));
+    }
+    Ok(response)
 }
 
 async fn export_png(

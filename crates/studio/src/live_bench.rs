@@ -95,8 +95,11 @@ pub struct LiveBench {
     pub median_error: Option<f64>,
     /// Chamfer of the checked frames to exact remeshes at their θ: the largest.
     pub max_chamfer: Option<f64>,
-    /// The exact refreshes behind the previews: how many, and their median time.
+    /// The exact refreshes behind the previews while the mouse moved (projections
+    /// and remeshes): how many, and their median time.
     pub refreshes: usize,
+    /// Frames that sent a new mesh whole while the mouse moved (a remesh).
+    pub mesh_frames: usize,
     pub median_refresh_ms: Option<f64>,
     /// The first surface after the first mouse move.
     pub first_surface_ms: Option<f64>,
@@ -135,10 +138,14 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
         let t = hit.interpolated();
         (0..dim).map(|k| o.origin[k] + t * o.toward[k]).collect()
     };
+    // The page's mesh as it decodes it (the drag moves its vertices along its normals).
     let shown = (dim == 3)
         .then(|| idrag_mesh::mesh_surface(sdf.as_ref(), options.resolution))
         .transpose()?
-        .map(|m| crate::live::ShownMesh::new(theta.clone(), m));
+        .map(|m| {
+            crate::live::ShownMesh::new(theta.clone(), crate::surface::encode(sdf.as_ref(), &m).1)
+        });
+    let shown_faces = shown.as_ref().map(|s| s.mesh.faces.clone());
     drop(sdf);
     let t = Instant::now();
     if let Some(s) = &shown {
@@ -198,7 +205,7 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
     // Each frame's mesh: the last full mesh's faces with the frame's positions.
     let moving: Vec<&(Instant, Frame)> = frames.iter().filter(|(t, _)| *t <= moved_until).collect();
     let step = (moving.len() / o.checked.max(1)).max(1);
-    let mut faces: Option<Vec<[u32; 3]>> = None;
+    let mut faces = shown_faces;
     let mut figures = Vec::new();
     for (k, (t, f)) in frames.iter().enumerate() {
         let mesh = match &f.picture {
@@ -242,10 +249,12 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
     }
     let during = moving.len();
     let seconds = moved_until.duration_since(began).as_secs_f64();
-    let mut refreshes: Vec<f64> = frames
+    // Each frame names the time of the refresh it was carried from (0 for the
+    // page's mesh, linearised before the drag).
+    let mut refreshes: Vec<f64> = moving
         .iter()
-        .filter(|(_, f)| matches!(f.picture, Picture::Mesh(_)))
         .filter_map(|(_, f)| f.refresh_ms)
+        .filter(|ms| *ms > 0.0)
         .collect();
     refreshes.dedup();
     let fig = &figures[..during];
@@ -263,6 +272,7 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
         median_error: median(fig.iter().filter_map(|f| f.error).collect()),
         max_chamfer: fig.iter().filter_map(|f| f.chamfer).reduce(f64::max),
         refreshes: refreshes.len(),
+        mesh_frames: fig.iter().filter(|f| f.full_mesh).count(),
         median_refresh_ms: median(refreshes),
         first_surface_ms: figures.first().map(|f| f.at_ms),
         linearise_ms,
@@ -294,7 +304,8 @@ pub struct HttpFigures {
 }
 
 /// Runs `o`'s drag from `source` on a studio serving `doc`: the page's mesh first
-/// (`GET mesh`, and its linearisation behind it), then `POST live`, a `POST
+/// (`GET mesh`, and its linearisation behind it, which the stream then need not
+/// send), then `POST live`, a `POST
 /// live/target` every `o.interval` and `POST live/release`, reading `GET
 /// live/frames` (the binary stream the page reads) all along.
 pub fn live_bench_http(
@@ -338,8 +349,14 @@ pub fn live_bench_http(
             serde_json::from_slice(&body(r).await?).map_err(|e| fail("a session", &e))?;
         let id = v["session"].as_str().unwrap_or_default().to_string();
         let url = |p: &str| format!("/api/sessions/{id}/{p}");
+        // The page's mesh, and the token its live stream names it by.
+        let mut have = String::new();
         if dim == 3 {
-            body(call(Http::GET, url("mesh"), None).await?).await?;
+            let r = call(Http::GET, url("mesh"), None).await?;
+            if let Some(token) = r.headers().get(crate::api::MESH_TOKEN) {
+                have = format!("?mesh={}", token.to_str().unwrap_or_default());
+            }
+            body(r).await?;
             // The page shows the mesh for a moment before the mouse goes down.
             let session = st
                 .session(&id)
@@ -348,7 +365,7 @@ pub fn live_bench_http(
                 let ready = crate::error::lock(&session)
                     .shown
                     .as_ref()
-                    .is_some_and(|s| s.linearised().is_some());
+                    .is_some_and(|s| s.shown.linearised().is_some());
                 if ready {
                     break;
                 }
@@ -361,7 +378,7 @@ pub fn live_bench_http(
             let text = String::from_utf8_lossy(&body(r).await?).to_string();
             return Err(AppError::Invalid(format!("POST live: {text}")));
         }
-        let stream = call(Http::GET, url("live/frames"), None).await?;
+        let stream = call(Http::GET, url(&format!("live/frames{have}")), None).await?;
         // The reader: each message's arrival, size, whether it is the final one, and
         // an offsets frame's bytes per vertex.
         let reader = tokio::spawn(async move {

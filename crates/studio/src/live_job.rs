@@ -15,8 +15,8 @@ use crate::session::Entry;
 use crate::stream::{LiveChannel, LiveEvent, MeshRef};
 use crate::surface::FrameBase;
 use axum::Json;
-use axum::extract::rejection::JsonRejection;
-use axum::extract::{Path, State};
+use axum::extract::rejection::{JsonRejection, QueryRejection};
+use axum::extract::{Path, Query, State};
 use axum::http::StatusCode;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use idrag_app::AppError;
@@ -64,10 +64,14 @@ pub(crate) async fn start(
     let start = st.checked_start(&session, &spec).await?;
     let mut s = lock(&session);
     Studio::unchanged(&s, &start)?;
+    // The exact mesh the page has, if it was meshed at this θ: the drag carries
+    // it (the first refresh only linearises it, when that has not run yet).
+    let shown = s.shown_mesh(&start);
     let cancel = Arc::new(AtomicBool::new(false));
     let channel = Arc::new(LiveChannel {
         control: LiveControl::with_cancel(cancel.clone()),
         events: tokio::sync::watch::channel(None).0,
+        page_mesh: shown.as_ref().map(|p| p.token),
     });
     let job = NewJob {
         kind: JobKind::Live,
@@ -75,9 +79,7 @@ pub(crate) async fn start(
         cancel,
         live: Some(channel.clone()),
     };
-    // The exact mesh the page shows, if it was meshed at this θ: the first
-    // refresh only linearises it.
-    let shown = s.shown_mesh(&start);
+    let last = Arc::new(Mutex::new(Sent::from_page(shown.as_ref())));
     let task = LiveTask {
         start,
         spec,
@@ -86,7 +88,6 @@ pub(crate) async fn start(
         shown,
     };
     let doc = st.doc().clone();
-    let last: Arc<Mutex<Sent>> = Arc::default();
     let (work_doc, work_channel, work_last) = (doc.clone(), channel.clone(), last.clone());
     let shown_in = session.clone();
     let status = st.jobs().spawn(
@@ -96,14 +97,11 @@ pub(crate) async fn start(
         move |ctx| run_job(work_doc.as_ref(), ctx, &work_channel, task, &work_last),
         move |status| {
             let mut sent = lock(&last);
-            // The release's exact mesh is what the page shows now: the next drag
+            // The release's exact mesh is what the page shows next: the next drag
             // starts from it, linearised behind.
-            if let (JobState::Done, Some(frame)) = (status.state, &sent.last)
-                && let Picture::Mesh(m) = &frame.picture
-            {
-                lock(&shown_in).show(&doc, frame.theta.clone(), m.clone());
-            }
-            ended(&channel, status, &mut sent)
+            let show =
+                |token, theta, mesh, bytes| lock(&shown_in).show(&doc, token, theta, mesh, bytes);
+            ended(&channel, status, &mut sent, show)
         },
     )?;
     Ok((StatusCode::ACCEPTED, Json(status)))
@@ -168,10 +166,11 @@ pub(crate) async fn release(
 pub(crate) async fn stream(
     State(st): State<Studio>,
     Path(id): Path<String>,
+    q: Result<Query<StreamQuery>, QueryRejection>,
 ) -> ApiResult<Sse<impl futures_util::Stream<Item = Result<Event, std::convert::Infallible>>>> {
     use futures_util::StreamExt;
-    let events =
-        drawable_events(&st, &id)?.map(|e| Ok(Event::default().event(e.name).data(e.sse_data())));
+    let events = drawable_events(&st, &id, q?.0)?
+        .map(|e| Ok(Event::default().event(e.name).data(e.sse_data())));
     Ok(Sse::new(events).keep_alive(KeepAlive::default()))
 }
 
@@ -181,9 +180,10 @@ pub(crate) async fn stream(
 pub(crate) async fn frames(
     State(st): State<Studio>,
     Path(id): Path<String>,
+    q: Result<Query<StreamQuery>, QueryRejection>,
 ) -> ApiResult<axum::response::Response> {
     use futures_util::StreamExt;
-    let events = drawable_events(&st, &id)?
+    let events = drawable_events(&st, &id, q?.0)?
         .map(|e| Ok::<_, std::convert::Infallible>(axum::body::Bytes::from(e.binary())));
     axum::response::Response::builder()
         .header(axum::http::header::CONTENT_TYPE, "application/octet-stream")
@@ -192,21 +192,32 @@ pub(crate) async fn frames(
         .map_err(|e| ApiError::bad(format!("the live stream: {e}")))
 }
 
+/// A live stream's query: `mesh`, the token of the mesh the page has (`GET mesh`'s
+/// `x-idrag-mesh`, a final surface's `page_mesh`): when the drag starts from it,
+/// the stream does not send it again.
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct StreamQuery {
+    mesh: Option<u64>,
+}
+
 /// The live drag's events for one listener: the newest first (one sent before it
 /// listened), then each change, every one drawable on what this listener got.
 fn drawable_events(
     st: &Studio,
     id: &str,
+    q: StreamQuery,
 ) -> ApiResult<impl futures_util::Stream<Item = Arc<LiveEvent>> + use<>> {
     let session = st.session(id)?;
-    let (rx, slots) = {
+    let (rx, slots, has_page_mesh) = {
         let s = lock(&session);
-        let rx = s
+        let channel = s
             .job
             .as_ref()
             .and_then(|j| j.live.as_ref())
-            .map(|c| c.events.subscribe())
             .ok_or_else(|| ApiError::conflict("no live drag in this session (POST live)"))?;
+        let rx = channel.events.subscribe();
+        let has_page_mesh = q.mesh.is_some() && q.mesh == channel.page_mesh;
         let limit = |l: idrag_limits::Limit, whose: &str| {
             ApiError::new(
                 StatusCode::TOO_MANY_REQUESTS,
@@ -219,7 +230,7 @@ fn drawable_events(
         // An ended drag's stream sends its last event and closes at once: it holds
         // no slot, so any number of late listeners are answered.
         if rx.borrow().as_ref().is_some_and(|e| e.last) {
-            (rx, None)
+            (rx, None, has_page_mesh)
         } else {
             let session_slot = s
                 .streams
@@ -229,16 +240,17 @@ fn drawable_events(
                 .streams()
                 .take(idrag_limits::STUDIO_STREAMS.max as usize)
                 .ok_or_else(|| limit(idrag_limits::STUDIO_STREAMS, "the studio"))?;
-            (rx, Some([session_slot, studio_slot]))
+            (rx, Some([session_slot, studio_slot]), has_page_mesh)
         }
     };
     // The newest event first (one sent before the page listened), then each change;
     // the stream ends with the job's last event (a late listener gets just that one).
     // An offsets frame whose mesh this stream has not delivered comes after that
-    // mesh frame, so that every frame the page gets can be drawn.
+    // mesh frame, so that every frame the page gets can be drawn (the page's own
+    // mesh, version 0, counts as delivered when the page names it).
     // The slots go with the stream's state: freed when it ends or its client leaves.
     let events = futures_util::stream::unfold(
-        (rx, true, false, None, slots),
+        (rx, true, false, has_page_mesh.then_some(0), slots),
         |(mut rx, first, ended, delivered, slots)| async move {
             if ended || (!first && rx.changed().await.is_err()) {
                 return None;
@@ -288,10 +300,10 @@ struct LiveTask {
     spec: EditSpec,
     drag: usize,
     with_baseline: bool,
-    shown: Option<Arc<crate::live::ShownMesh>>,
+    shown: Option<crate::session::PageMesh>,
 }
 
-/// The surface event the page draws: the frame's figures as a JSON header, its
+/// The surface event the page draws: the frame's figures as a JSON header and its
 /// surface as the payload (`format`: `mesh` or `offsets` in [`crate::surface`]'s
 /// binaries, `png`); an offsets frame names the version of the mesh frame it moves
 /// (`mesh`) and is encoded along that frame's normals (`base`).
@@ -300,7 +312,11 @@ fn surface_event(
     f: &Frame,
     last: bool,
     moves: Option<(u64, &FrameBase)>,
-) -> (LiveEvent, Option<FrameBase>) {
+) -> (
+    serde_json::Map<String, serde_json::Value>,
+    Vec<u8>,
+    Option<FrameBase>,
+) {
     let (format, bytes, base) = match &f.picture {
         Picture::Mesh(m) => {
             let (bytes, base) = FrameBase::encode(m);
@@ -336,14 +352,7 @@ fn surface_event(
     let serde_json::Value::Object(header) = header else {
         unreachable!("a JSON object")
     };
-    let event = LiveEvent {
-        name: "surface",
-        header: Arc::new(header),
-        payload: Arc::new(bytes),
-        last,
-        mesh: None,
-    };
-    (event, base)
+    (header, bytes, base)
 }
 
 /// The job: the live loop, then on release the drag solved as one edit (and its
@@ -357,7 +366,7 @@ fn run_job(
     sent: &Mutex<Sent>,
 ) -> Result<Option<Finished>, AppError> {
     let mut send = |f: Frame| {
-        let event = lock(sent).event(&f, false);
+        let event = lock(sent).event(&f, false, None);
         let total = lock(&ctx.status).total;
         ctx.progress(f.iteration, total, f.energy);
         channel.events.send_replace(Some(event));
@@ -367,7 +376,7 @@ fn run_job(
         spec: &task.spec,
         drag: task.drag,
         method: Method::Full,
-        shown: task.shown.clone(),
+        shown: task.shown.as_ref().map(|p| p.shown.clone()),
     };
     let end = run_live(
         doc.editable(),
@@ -422,7 +431,8 @@ fn run_job(
 }
 
 /// The surfaces a live job has streamed (the last mesh frame among them, which
-/// the offsets frames after it move), and its exact surface after release.
+/// the offsets frames after it move: at first the page's own mesh, version 0), and
+/// its exact surface after release.
 #[derive(Default)]
 struct Sent {
     version: u64,
@@ -433,8 +443,48 @@ struct Sent {
 }
 
 impl Sent {
-    /// The next surface event, numbered and tied to the mesh it is drawn on.
-    fn event(&mut self, f: &Frame, last: bool) -> Arc<LiveEvent> {
+    /// What a drag from `page`, the mesh the page has, has sent: that mesh, as the
+    /// mesh event of version 0 (sent first to a stream whose page lacks it).
+    fn from_page(page: Option<&crate::session::PageMesh>) -> Sent {
+        let Some(page) = page else {
+            return Sent::default();
+        };
+        let m = &page.shown.mesh;
+        let header = serde_json::json!({
+            "version": 0,
+            "final": false,
+            "kind": crate::live::FrameKind::Exact,
+            "format": "mesh",
+            "vertices": m.vertices.len(),
+            "faces": m.faces.len(),
+            "resolution": crate::surface::DEFAULT_RESOLUTION,
+            "theta": page.shown.theta,
+        });
+        let serde_json::Value::Object(header) = header else {
+            unreachable!("a JSON object")
+        };
+        let event = LiveEvent {
+            name: "surface",
+            header: Arc::new(header),
+            payload: page.bytes.clone(),
+            last: false,
+            mesh: Some(MeshRef::Is(0)),
+        };
+        Sent {
+            version: 0,
+            mesh: Some(Arc::new(event)),
+            base: Some(FrameBase {
+                vertices: m.vertices.clone(),
+                normals: m.normals.clone().unwrap_or_default(),
+            }),
+            last: None,
+        }
+    }
+
+    /// The next surface event, numbered and tied to the mesh it is drawn on; a
+    /// mesh frame the page keeps once the drag is over (the final one) names the
+    /// token the page names it by afterwards (`page_mesh`).
+    fn event(&mut self, f: &Frame, last: bool, token: Option<u64>) -> Arc<LiveEvent> {
         self.version += 1;
         let moves = match f.picture {
             Picture::Positions(_) => self.mesh.clone(),
@@ -444,13 +494,21 @@ impl Sent {
             .as_ref()
             .and_then(|m| m.mesh_version())
             .zip(self.base.as_ref());
-        let (mut event, base) = surface_event(self.version, f, last, against);
-        event.mesh = match (&f.picture, moves) {
-            (Picture::Mesh(_), _) => Some(MeshRef::Is(self.version)),
-            (_, Some(m)) => Some(MeshRef::Moves(m)),
-            _ => None,
-        };
-        let event = Arc::new(event);
+        let (mut header, payload, base) = surface_event(self.version, f, last, against);
+        if let Some(token) = token {
+            header.insert("page_mesh".into(), token.into());
+        }
+        let event = Arc::new(LiveEvent {
+            name: "surface",
+            header: Arc::new(header),
+            payload: Arc::new(payload),
+            last,
+            mesh: match (&f.picture, moves) {
+                (Picture::Mesh(_), _) => Some(MeshRef::Is(self.version)),
+                (_, Some(m)) => Some(MeshRef::Moves(m)),
+                _ => None,
+            },
+        });
         if let Picture::Mesh(_) = f.picture {
             self.mesh = Some(event.clone());
             self.base = base;
@@ -460,10 +518,27 @@ impl Sent {
 }
 
 /// The stream's last event: the exact surface of the edit (once it is in the
-/// history), or how the job ended.
-fn ended(channel: &LiveChannel, status: &JobStatus, sent: &mut Sent) {
+/// history; `show` makes it the page's mesh under a token), or how the job ended.
+fn ended(
+    channel: &LiveChannel,
+    status: &JobStatus,
+    sent: &mut Sent,
+    show: impl FnOnce(u64, Vec<f64>, idrag_mesh::Mesh, Arc<Vec<u8>>),
+) {
     let event = match (status.state, sent.last.take()) {
-        (JobState::Done, Some(frame)) => sent.event(&frame, true),
+        (JobState::Done, Some(frame)) => match &frame.picture {
+            Picture::Mesh(m) => {
+                let token = crate::session::new_token();
+                let event = sent.event(&frame, true, Some(token));
+                // The page's mesh is what it decodes from the frame's bytes.
+                if let Some(base) = sent.base.clone() {
+                    let mesh = base.mesh(m.faces.clone());
+                    show(token, frame.theta.clone(), mesh, event.payload.clone());
+                }
+                event
+            }
+            _ => sent.event(&frame, true, None),
+        },
         (state, _) => {
             let data = serde_json::json!({"state": state, "error": status.error});
             let serde_json::Value::Object(header) = data else {

@@ -34,6 +34,23 @@ pub struct Entry {
     pub baseline: Option<Outcome>,
 }
 
+/// The mesh a page has: as it decoded it (vertices and normals quantised), the
+/// token it names it by (`GET live/frames?mesh=`), and its bytes (what a live
+/// stream sends a page that does not have it).
+#[derive(Clone)]
+pub struct PageMesh {
+    pub shown: std::sync::Arc<crate::live::ShownMesh>,
+    pub token: u64,
+    pub bytes: std::sync::Arc<Vec<u8>>,
+}
+
+/// A token no page mesh had before.
+pub fn new_token() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static TOKENS: AtomicU64 = AtomicU64::new(1);
+    TOKENS.fetch_add(1, Ordering::Relaxed)
+}
+
 /// One user's history.
 pub struct Session {
     pub theta0: Vec<f64>,
@@ -42,9 +59,9 @@ pub struct Session {
     pub cursor: usize,
     pub job: Option<Job>,
     pub last_used: std::time::Instant,
-    /// The last exact mesh the page fetched at the page's resolution: a live drag
-    /// from its θ starts from it.
-    pub shown: Option<std::sync::Arc<crate::live::ShownMesh>>,
+    /// The last exact mesh the page has at the page's resolution (fetched, or a
+    /// drag's final surface): a live drag from its θ starts from it.
+    pub shown: Option<PageMesh>,
     /// The live streams open on this session.
     pub(crate) streams: crate::live_job::OpenStreams,
 }
@@ -62,23 +79,34 @@ impl Session {
         }
     }
 
-    /// `mesh`, exact at θ, is what the page shows now: a live drag from θ starts from
-    /// it, linearised on a thread of its own behind the caller.
+    /// `mesh`, exact at θ, is what the page shows now, as it decoded `bytes`
+    /// (`crate::surface`'s layout): a live drag from θ starts from it, linearised on a
+    /// thread of its own behind the caller; the page names it by `token`
+    /// ([`new_token`]).
     pub fn show(
         &mut self,
         doc: &std::sync::Arc<dyn crate::Document>,
+        token: u64,
         theta: Vec<f64>,
         mesh: idrag_mesh::Mesh,
+        bytes: std::sync::Arc<Vec<u8>>,
     ) {
         let shown = crate::live::ShownMesh::new(theta, mesh);
-        self.shown = Some(shown.clone());
+        self.shown = Some(PageMesh {
+            shown: shown.clone(),
+            token,
+            bytes,
+        });
         let doc = doc.clone();
         std::thread::spawn(move || shown.linearise(doc.editable(), &Default::default()));
     }
 
-    /// The exact mesh the page fetched at θ, if that is the last it fetched.
-    pub fn shown_mesh(&self, theta: &[f64]) -> Option<std::sync::Arc<crate::live::ShownMesh>> {
-        self.shown.as_ref().filter(|s| s.theta == theta).cloned()
+    /// The exact mesh the page has at θ, if that is the last it got.
+    pub fn shown_mesh(&self, theta: &[f64]) -> Option<PageMesh> {
+        self.shown
+            .as_ref()
+            .filter(|s| s.shown.theta == theta)
+            .cloned()
     }
 
     /// The entry whose result is shown, if any edit is applied.

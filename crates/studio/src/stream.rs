@@ -12,6 +12,9 @@ use std::sync::Arc;
 pub struct LiveChannel {
     pub control: LiveControl,
     pub events: tokio::sync::watch::Sender<Option<Arc<LiveEvent>>>,
+    /// The token of the page's mesh the drag starts from (its mesh event is
+    /// version 0), if it starts from one.
+    pub page_mesh: Option<u64>,
 }
 
 /// One event of a live stream: its name (`surface`, `end`), its JSON header and

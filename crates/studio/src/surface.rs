@@ -19,9 +19,12 @@ use std::borrow::Cow;
 /// [`idrag_limits::STUDIO_MESH_RESOLUTION`]): the live drag's exact surfaces'.
 pub const DEFAULT_RESOLUTION: usize = idrag_app::live::EXACT_RESOLUTION;
 
-/// `mesh` in the binary layout above, normals from `sdf`'s gradient.
-pub fn encode(sdf: &dyn Sdf, mesh: &Mesh) -> Vec<u8> {
-    encode_with(mesh, &field_normals(sdf, mesh)).0
+/// `mesh` in the binary layout above, normals from `sdf`'s gradient, and the mesh
+/// the page decodes from it (its vertices and normals as quantised, the faces): a
+/// live drag from the page's mesh moves these vertices along these normals.
+pub fn encode(sdf: &dyn Sdf, mesh: &Mesh) -> (Vec<u8>, Mesh) {
+    let (bytes, base) = encode_with(mesh, &field_normals(sdf, mesh));
+    (bytes, base.mesh(mesh.faces.clone()))
 }
 
 /// The largest quantised coordinate.
@@ -130,6 +133,15 @@ pub struct FrameBase {
 }
 
 impl FrameBase {
+    /// The mesh as the page draws it: these vertices and normals with `faces`.
+    pub fn mesh(self, faces: Vec<[u32; 3]>) -> Mesh {
+        Mesh {
+            vertices: self.vertices,
+            faces,
+            normals: Some(self.normals),
+        }
+    }
+
     /// The mesh frame with the mesh's own normals (the facets' where it has none),
     /// and its base: the vertices and normals the page decodes from it.
     pub fn encode(mesh: &Mesh) -> (Vec<u8>, FrameBase) {
@@ -149,8 +161,8 @@ impl FrameBase {
 /// offset a vertex along its normal: `b"IDRQ"`, `u32` vertex count `n`, `f32`
 /// `scale`, then `n` `i16` `q_v`, vertex `v` at `b_v + q_v · scale · n_v` (2 bytes a
 /// vertex, a sixth of three `f32`s). `s_v = (p_v − b_v)·n_v / |n_v|²`: a carried
-/// vertex moves along its base normal, so only the corrections' small tangential
-/// slide is dropped; the quantisation step is `max |s| / 32767`. `None` when `p`
+/// vertex moves along its base normal (`idrag_mesh::CarriedMesh`), so nothing but
+/// the quantisation is lost; its step is `max |s| / 32767`. `None` when `p`
 /// is not one position per vertex of `base`.
 pub fn encode_offsets(base: &FrameBase, positions: &[[f32; 3]]) -> Option<Vec<u8>> {
     let n = positions.len();

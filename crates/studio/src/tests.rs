@@ -25,6 +25,8 @@ fn studio(name: &str, overrides: &[(&str, f64)]) -> Studio {
 struct Reply {
     status: StatusCode,
     content_type: String,
+    /// `GET mesh`'s name for the mesh it sent (`x-idrag-mesh`).
+    mesh_token: Option<String>,
     body: Vec<u8>,
 }
 
@@ -54,10 +56,15 @@ async fn call(st: &Studio, method: Method, uri: &str, body: Option<&str>) -> Rep
         .get("content-type")
         .map(|v| v.to_str().unwrap().to_string())
         .unwrap_or_default();
+    let mesh_token = resp
+        .headers()
+        .get(crate::api::MESH_TOKEN)
+        .map(|v| v.to_str().unwrap().to_string());
     let body = to_bytes(resp.into_body(), 1 << 26).await.unwrap().to_vec();
     Reply {
         status,
         content_type,
+        mesh_token,
         body,
     }
 }
@@ -448,8 +455,13 @@ async fn live_stream(st: &Studio, id: &str) -> axum::body::BodyDataStream {
 
 /// `GET live/frames` of session `id`: the binary stream.
 async fn live_frames(st: &Studio, id: &str) -> axum::body::BodyDataStream {
+    live_frames_naming(st, id, "").await
+}
+
+/// `GET live/frames{query}` of session `id` (`?mesh=` the page's mesh).
+async fn live_frames_naming(st: &Studio, id: &str, query: &str) -> axum::body::BodyDataStream {
     let req = Request::builder()
-        .uri(format!("/api/sessions/{id}/live/frames"))
+        .uri(format!("/api/sessions/{id}/live/frames{query}"))
         .body(Body::empty())
         .unwrap();
     let resp = st.router().oneshot(req).await.unwrap();
@@ -687,8 +699,10 @@ fn a_live_drag_carries_the_exact_mesh_and_refreshes_it() {
         b.surfaces_per_second, b.max_chamfer, b.median_refresh_ms, b.release_to_surface_ms
     );
     assert!(b.surfaces_while_moving >= 5, "{b:?}");
-    assert!(b.frames[0].full_mesh, "the first frame sends the mesh");
-    assert!(b.frames.iter().any(|f| !f.full_mesh), "positions follow");
+    // The page has the mesh the drag starts from: positions only, and a growing
+    // sphere keeps its topology, so no mesh is sent whole while the mouse moves.
+    let moving = &b.frames[..b.surfaces_while_moving];
+    assert!(moving.iter().all(|f| !f.full_mesh), "{moving:?}");
     assert!(b.refreshes >= 1, "an exact refresh came while moving");
     assert!(b.min_faces > 10_000, "{}", b.min_faces);
     let chamfer = b.max_chamfer.expect("frames were checked");
@@ -782,7 +796,11 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
                 "{e}"
             );
             assert!(e["faces"].as_u64().unwrap() > 1000);
-            assert!(e["error"].as_f64().unwrap() < 0.01, "{}", e["error"]);
+            // (Version 0 is the page's own mesh, exact, sent to a stream that did
+            // not name it; the drag's frames measure their error.)
+            if e["version"] != 0 {
+                assert!(e["error"].as_f64().unwrap() < 0.01, "{}", e["error"]);
+            }
             formats.push(e["format"].as_str().unwrap().to_string());
         }
     }
@@ -802,7 +820,7 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
     let session = st.session(&id).unwrap();
     let theta = crate::error::lock(&session).theta().to_vec();
     let shown = crate::error::lock(&session).shown_mesh(&theta);
-    assert!(shown.is_some_and(|s| !s.mesh.faces.is_empty()));
+    assert!(shown.is_some_and(|s| !s.shown.mesh.faces.is_empty()));
     // A release solve that runs long is stopped by DELETE job.
     let r = post(&st, &url("live"), Some(&live(190_000))).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
@@ -913,6 +931,80 @@ async fn a_slow_reader_gets_every_positions_frame_after_its_mesh() {
         skipped > 0 && positions > 0,
         "the reader was slow enough to miss frames: {versions:?}"
     );
+}
+
+/// A page that names the mesh it fetched (`GET mesh`'s token) gets no mesh from
+/// the live stream, only offsets of that mesh (version 0) along the normals it
+/// has, and they decode onto the sphere at each frame's θ; a stream that does not
+/// name it (or names another) gets that mesh first, the very bytes `GET mesh` sent.
+/// The final surface names the token the next drag's stream can give.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stream_that_names_the_pages_mesh_sends_only_offsets_of_it() {
+    let st = studio("sphere", &[("radius", 0.4)]);
+    let id = session(&st).await;
+    let url = |p: &str| format!("/api/sessions/{id}/{p}");
+    let page = get(&st, &url("mesh")).await;
+    let token = page.mesh_token.clone().expect("GET mesh names its mesh");
+    let base = mesh_base(&page.body);
+    let body = json!({"spec": {
+        "constraints": [{"kind": "drag", "source": [0.0, 0.4, 0.0], "target": [0.0, 0.4, 0.0]}]
+    }})
+    .to_string();
+    let r = post(&st, &url("live"), Some(&body)).await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
+    let mut named = live_frames_naming(&st, &id, &format!("?mesh={token}")).await;
+    let mut unnamed = live_frames(&st, &id).await;
+    let mut other = live_frames_naming(&st, &id, "?mesh=999999999").await;
+    let (mut b1, mut b2, mut b3) = (Vec::new(), Vec::new(), Vec::new());
+    let doc = st.doc().clone();
+    let mut offsets = 0;
+    for k in 1..=30 {
+        let t = format!(r#"{{"target": [0.0, {}, 0.0]}}"#, 0.4 + 0.002 * k as f64);
+        post(&st, &url("live/target"), Some(&t)).await;
+        let (e, payload) = next_message(&mut named, &mut b1).await;
+        if e["format"] == "offsets" && e["mesh"] == 0 {
+            offsets += 1;
+            let drawn = crate::surface::decode_offsets(&base, &payload).unwrap();
+            let theta: Vec<f64> = serde_json::from_value(e["theta"].clone()).unwrap();
+            let mut f = vec![0.0; drawn.len()];
+            doc.sdf_at(&theta).eval_batch(&drawn, &mut f);
+            let worst = f.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            assert!(
+                worst < 3e-3,
+                "frame {} is {worst} off the sphere",
+                e["version"]
+            );
+        } else {
+            assert_ne!(e["version"], 0, "the page's own mesh came back: {e}");
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(16)).await;
+    }
+    assert!(offsets > 5, "{offsets} offsets frames of the page's mesh");
+    for (stream, buffer) in [(&mut unnamed, &mut b2), (&mut other, &mut b3)] {
+        let (e, payload) = next_message(stream, buffer).await;
+        assert_eq!(
+            (e["format"].as_str(), e["version"].as_u64()),
+            (Some("mesh"), Some(0)),
+            "{e}"
+        );
+        assert!(payload == page.body, "the page's mesh as GET mesh sent it");
+    }
+    post(
+        &st,
+        &url("live/release"),
+        Some(r#"{"target": [0.0, 0.46, 0.0]}"#),
+    )
+    .await;
+    let last = loop {
+        let (e, _) = next_message(&mut named, &mut b1).await;
+        if e["final"] == true {
+            break e;
+        }
+    };
+    assert_eq!(wait(&st, &id).await["state"], "done");
+    let session = st.session(&id).unwrap();
+    let kept = crate::error::lock(&session).shown.clone().unwrap();
+    assert_eq!(last["page_mesh"].as_u64(), Some(kept.token), "{last}");
 }
 
 /// Open live streams are bounded per session and per studio, each with a 429 that

@@ -1,26 +1,32 @@
 //! Live dragging: while the mouse moves, the drag's target is retargeted on one
 //! steerable [`Solver`] that goes on from the last θ, a few iterations per update,
-//! and each new θ is shown at once as the last exact mesh **carried** to it
-//! (`docs/studio.md`, "Live previews"):
+//! and each new θ is shown at once ([`run_live`], one loop for 2D and 3D): a 2D
+//! model as its field image, at a size that keeps the update rate; a 3D model as
+//! the last exact mesh **carried** to it (`docs/studio.md`, "Live previews"):
 //!
 //! - every vertex of the last exact mesh keeps `f`, `∇ₓf` and `∂f/∂θ` from the θ it
-//!   was meshed at ([`Editable::sensitivities`]), and moves along its normal by the
-//!   first-order change of `f`, `−(f + ∂f/∂θ·Δθ)/|∇ₓf|` ([`CarriedMesh`], a few
-//!   multiply-adds per vertex);
-//! - each update, a round-robin share of the vertices is evaluated exactly at the
-//!   new θ where it was carried to, and re-based there (a chord Newton step,
-//!   [`CarriedMesh::correct`]): the median `|f|` of that share is the frame's
-//!   measured error;
-//! - behind it a worker meshes the current θ exactly whenever its last refresh is
-//!   done (the adaptive mesher under the slope bound measured at the drag's start, on
-//!   a thread pool of its own so that updates keep their core) and the loop swaps
-//!   the new mesh in, linearised afresh: a topology change (a part separating or
-//!   joining, the surface vanishing) appears within one refresh.
+//!   was made exact at ([`Editable::sensitivities`]), and moves along its line (the
+//!   normal it was meshed with, `d`) by the first-order change of `f`,
+//!   `−(f + ∂f/∂θ·Δθ)/(∇ₓf·d)` ([`CarriedMesh`], a few multiply-adds per vertex);
+//! - each update, a share of the vertices is evaluated exactly at the new θ where
+//!   it was carried to, and re-based there (a chord Newton step,
+//!   [`CarriedMesh::correct`]): half round-robin, whose median `|f|` is the frame's
+//!   measured error, half where the last measurements found the carry furthest off;
+//! - behind it a worker refreshes the mesh whenever its last refresh is done
+//!   (`refresh`, on a thread pool of its own so that updates keep their core): it
+//!   **projects** the mesh shown onto the surface at the current θ along the
+//!   vertices' lines and linearises it there, keeping its faces, so the page only
+//!   ever gets one number a vertex; every `topology_check` it **remeshes** (traced
+//!   from the surface shown, or adaptive under the slope bound measured at the
+//!   drag's start), and the new faces replace the page's only when their topology
+//!   (parts, Euler characteristic) differs — a part separating or joining, the
+//!   surface vanishing — or when the projection left the mesh off the surface
+//!   (vertices whose surface turned away from their line, stretched faces whose
+//!   middles left it).
 //!
 //! Frames say what they are ([`FrameKind`]): `exact` when the mesh is the refresh of
 //! the θ shown, `advected` when it was carried there. A frame carries the whole mesh
-//! when its topology is new and only the vertex positions otherwise. A 2D model shows
-//! its field image, at a size that keeps the update rate.
+//! when its faces are new and only the vertex positions otherwise.
 //!
 //! On release the drag is solved once more from where it started, as one edit with
 //! the released target (the same [`crate::whole::solve`] `idrag edit` runs), so
@@ -35,11 +41,16 @@ use crate::{AppError, Editable};
 use idrag_files::lock;
 
 mod drag;
+mod preview;
+mod refresh;
 pub use drag::{LiveDrag, LiveSurface};
 use idrag_drag::{
     ConstraintSpec, DragError, EditResult, EditSpec, Method, SolveOptions, Solver, StopReason,
 };
-use idrag_mesh::{AdaptiveOptions, CarriedMesh, Mesh};
+use idrag_mesh::{CarriedMesh, Mesh};
+pub use preview::exact_frame;
+use preview::{ImagePreview, MeshPreview, Preview, mesh_frame};
+use refresh::Refresher;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
@@ -177,9 +188,16 @@ pub struct LiveOptions {
     pub max_step: f32,
     /// Threads of the refresh worker's pool.
     pub refresh_threads: usize,
-    /// Of the refreshes, every this many is a full adaptive run; the others are
-    /// traced from the surface shown.
-    pub full_refresh_every: usize,
+    /// How often a refresh remeshes the surface to see whether its topology
+    /// changed (the others keep the page's faces); of these checks, every
+    /// `full_check_every`th meshes the whole domain (a part appearing away from the
+    /// surface shows then), the others trace from the surface shown.
+    pub topology_check: Duration,
+    pub full_check_every: usize,
+    /// A projection that leaves more than this share of the mesh (its vertices,
+    /// and the area of stretched faces whose middles are) more than `error_bound`
+    /// off the surface is followed by a remesh.
+    pub max_off: f64,
     /// Frames come at most this often (the page draws no faster; the time left is
     /// the refreshes').
     pub frame_interval: Duration,
@@ -206,12 +224,14 @@ impl Default for LiveOptions {
             correct_budget: Duration::from_millis(10),
             // (Measured with `idrag bench live`, docs/studio.md.)
             resolution: 108,
-            resolutions: (80, 128),
+            resolutions: (80, 112),
             min_faces: 21_000,
-            refresh_target: Duration::from_millis(200),
+            refresh_target: Duration::from_millis(120),
             max_step: 0.04,
             refresh_threads: cores,
-            full_refresh_every: 4,
+            topology_check: Duration::from_millis(500),
+            full_check_every: 2,
+            max_off: 0.003,
             frame_interval: Duration::from_millis(28),
             image_size: 192,
             image_sizes: (96, 512),
@@ -237,7 +257,8 @@ pub enum FrameKind {
 pub enum Picture {
     /// A mesh with new topology (its normals are the field's, unit length).
     Mesh(Mesh),
-    /// New positions for the vertices of the last [`Picture::Mesh`].
+    /// New positions for the vertices of the last [`Picture::Mesh`] (before the
+    /// first, of the edit's [`LiveEdit::shown`] mesh): each on its vertex's line.
     Positions(Vec<[f32; 3]>),
     /// 2D: the field image as PNG.
     Png(Vec<u8>),
@@ -268,177 +289,7 @@ pub struct Frame {
     pub refresh_ms: Option<f64>,
 }
 
-/// A field with a slope bound measured once at a live drag's start, given to the
-/// adaptive mesher as what it is ([`idrag_render::Lipschitz::Measured`]): a small
-/// latent move changes the slope little, so a refresh skips the probe lattice and
-/// evaluates only near the surface, and the mesher still checks the bound on every
-/// cell and widens it where corner values contradict it (a part that grew steeper
-/// than the start's slope is not dropped).
-struct Bounded<'a> {
-    sdf: &'a dyn idrag_render::Sdf,
-    bound: f32,
-}
-
-impl idrag_render::Sdf for Bounded<'_> {
-    fn dim(&self) -> u8 {
-        self.sdf.dim()
-    }
-    fn eval_batch(&self, points: &[[f32; 3]], out: &mut [f32]) {
-        self.sdf.eval_batch(points, out)
-    }
-    fn gradient_batch(&self, points: &[[f32; 3]], values: &mut [f32], gradients: &mut [[f32; 3]]) {
-        self.sdf.gradient_batch(points, values, gradients)
-    }
-    fn lipschitz(&self, _extent: f32) -> idrag_render::Lipschitz {
-        idrag_render::Lipschitz::Measured(self.bound)
-    }
-}
-
-/// Twice the steepest slope along the edges of a 16³ lattice over the domain, or
-/// the field's own proven bound.
-fn slope_bound(sdf: &dyn idrag_render::Sdf) -> f32 {
-    if let idrag_render::Lipschitz::Proven(l) = sdf.lipschitz(1.0) {
-        return l;
-    }
-    let n = 16usize;
-    let h = 2.0 / n as f32;
-    let at = |i: usize| -1.0 + h * i as f32;
-    let pts: Vec<[f32; 3]> = (0..(n + 1).pow(3))
-        .map(|k| {
-            [
-                at(k % (n + 1)),
-                at(k / (n + 1) % (n + 1)),
-                at(k / (n + 1).pow(2)),
-            ]
-        })
-        .collect();
-    let mut v = vec![0.0; pts.len()];
-    sdf.eval_batch(&pts, &mut v);
-    let mut slope = 0.0f32;
-    for k in 0..pts.len() {
-        let c = [k % (n + 1), k / (n + 1) % (n + 1), k / (n + 1).pow(2)];
-        for (axis, stride) in [1, n + 1, (n + 1) * (n + 1)].into_iter().enumerate() {
-            if c[axis] < n {
-                slope = slope.max((v[k + stride] - v[k]).abs() / h);
-            }
-        }
-    }
-    2.0 * slope.max(1.0)
-}
-
-/// The exact mesh of a 3D field at `resolution`: traced from `seeds` (points near
-/// the surface, [`idrag_mesh::marching_cubes_traced`]) when given, else adaptive
-/// (with `bound`, under it); possibly empty. `stop` unwinds it (see [`Stopped`]).
-fn exact_mesh(
-    sdf: &dyn idrag_render::Sdf,
-    resolution: usize,
-    bound: Option<f32>,
-    seeds: Option<&[[f32; 3]]>,
-    stop: &dyn Fn() -> bool,
-) -> Result<Mesh, String> {
-    let bounded;
-    let field: &dyn idrag_render::Sdf = match bound {
-        Some(bound) => {
-            bounded = Bounded { sdf, bound };
-            &bounded
-        }
-        None => sdf,
-    };
-    let mut progress = |_: idrag_mesh::MeshProgress| {
-        if stop() {
-            std::panic::resume_unwind(Box::new(Stopped));
-        }
-    };
-    let opts = AdaptiveOptions::at(resolution);
-    match seeds {
-        Some(seeds) => idrag_mesh::marching_cubes_traced(field, &opts, seeds, &mut progress),
-        None => idrag_mesh::marching_cubes_adaptive(field, &opts, &mut progress),
-    }
-    .map(|(m, _)| m)
-    .map_err(|over| {
-        format!(
-            "the surface needs more than {} lattice values at resolution {resolution}",
-            over.evaluated
-        )
-    })
-}
-
-/// What a stopped refresh unwinds with (caught by the worker).
-struct Stopped;
-
-fn image_at(sdf: &dyn idrag_render::Sdf, size: u32) -> crate::Result<Vec<u8>> {
-    let cam = idrag_render::Camera::default();
-    crate::bundle::png_bytes(&idrag_render::picture(sdf, &cam, size, size))
-}
-
-/// The exact frame at θ (release): the mesh at `resolution` (traced from `seeds`,
-/// or adaptive under `bound`), normals from the field's gradient; 2D the field image.
-pub fn exact_frame(
-    doc: &Editable,
-    theta: &[f64],
-    resolution: usize,
-    bound: Option<f32>,
-    seeds: Option<&[[f32; 3]]>,
-) -> crate::Result<Frame> {
-    let t = Instant::now();
-    if doc.dim() == 3 {
-        let sdf = doc.sdf_at(theta);
-        let mesh = exact_mesh(sdf.as_ref(), resolution, bound, seeds, &|| false)
-            .map_err(AppError::Invalid)?;
-        return Ok(mesh_frame(doc, theta, resolution, mesh, t));
-    }
-    let png = image_at(doc.sdf_at(theta).as_ref(), resolution as u32)?;
-    Ok(frame_of(
-        theta,
-        resolution,
-        Picture::Png(png),
-        (0, 0),
-        None,
-        t,
-    ))
-}
-
-/// The exact frame of `mesh`, a mesh of the 3D field at θ at `resolution`, with
-/// normals from the field's gradient; `t` when its making began.
-fn mesh_frame(
-    doc: &Editable,
-    theta: &[f64],
-    resolution: usize,
-    mut mesh: Mesh,
-    t: Instant,
-) -> Frame {
-    mesh.normals = Some(field_normals(doc.sdf_at(theta).as_ref(), &mesh));
-    let counts = (mesh.vertices.len(), mesh.faces.len());
-    let note = (counts.1 == 0).then(|| NO_SURFACE.to_string());
-    frame_of(theta, resolution, Picture::Mesh(mesh), counts, note, t)
-}
-
-fn frame_of(
-    theta: &[f64],
-    resolution: usize,
-    picture: Picture,
-    (vertices, faces): (usize, usize),
-    note: Option<String>,
-    t: Instant,
-) -> Frame {
-    Frame {
-        kind: FrameKind::Exact,
-        theta: theta.to_vec(),
-        iteration: 0,
-        energy: f64::NAN,
-        resolution,
-        vertices,
-        faces,
-        error: None,
-        picture,
-        note,
-        solve_ms: 0.0,
-        surface_ms: t.elapsed().as_secs_f64() * 1e3,
-        refresh_ms: None,
-    }
-}
-
-const NO_SURFACE: &str = "no surface at this θ inside the domain";
+pub(super) const NO_SURFACE: &str = "no surface at this θ inside the domain";
 
 /// How a live drag ended.
 pub enum LiveEnd {
@@ -466,11 +317,28 @@ pub struct LiveEdit<'a> {
 
 /// The exact mesh a page shows at θ, and once [`linearise`](Self::linearise) has
 /// run (the studio runs it behind the mesh's request), its linearisation: a live
-/// drag from θ starts carrying it at once.
+/// drag from θ starts carrying it at once. When `mesh.normals` are given (the
+/// normals the page was sent), its vertices move along them, so that a carried
+/// frame is one offset a vertex along the normals the page has.
 pub struct ShownMesh {
     pub theta: Vec<f64>,
     pub mesh: Arc<Mesh>,
     linearised: std::sync::OnceLock<Arc<CarriedMesh>>,
+}
+
+/// `mesh`, exact at θ, linearised there: its vertices move along `mesh.normals`
+/// when it has them (the normals a page was sent), else along the field's.
+fn linearise(
+    doc: &Editable,
+    mesh: &Mesh,
+    theta: &[f64],
+    max_step: f32,
+) -> Result<CarriedMesh, idrag_mesh::MeshError> {
+    let s = doc.sensitivities(theta, &mesh.vertices);
+    match mesh.normals.as_deref() {
+        Some(normals) => CarriedMesh::along(mesh, theta, &s, normals, max_step),
+        None => CarriedMesh::new(mesh, theta, &s, max_step),
+    }
 }
 
 impl ShownMesh {
@@ -486,8 +354,7 @@ impl ShownMesh {
         if self.linearised.get().is_some() || doc.dim() != 3 {
             return;
         }
-        let s = doc.sensitivities(&self.theta, &self.mesh.vertices);
-        if let Ok(c) = CarriedMesh::new(&self.mesh, &self.theta, &s, options.max_step) {
+        if let Ok(c) = linearise(doc, &self.mesh, &self.theta, options.max_step) {
             let _ = self.linearised.set(Arc::new(c));
         }
     }
@@ -496,172 +363,8 @@ impl ShownMesh {
     }
 }
 
-/// The refresh worker's mailbox: the θ to mesh next (latest wins), the last
-/// refresh done, whether one is running.
-#[derive(Default)]
-struct Refresher {
-    state: Mutex<RefreshState>,
-    wake: Condvar,
-}
-
-#[derive(Default)]
-struct RefreshState {
-    want: Option<Vec<f64>>,
-    /// Points near the surface at `want` (the mesh shown, carried there) to trace
-    /// the exact mesh from; `None` for a full adaptive run.
-    seeds: Option<Vec<[f32; 3]>>,
-    resolution: usize,
-    /// The exact mesh at `want`, when it is known already (the drag's start).
-    known: Option<Arc<Mesh>>,
-    done: Option<Refreshed>,
-    busy: bool,
-    stop: bool,
-    /// The θ shown last: a refresh done is corrected there before it is handed over.
-    latest: Option<Vec<f64>>,
-}
-
-/// One exact refresh: the θ it was meshed at, the linearised mesh (or why there is
-/// none), whether it is still exact (not corrected to a later θ) and its time.
-struct Refreshed {
-    theta: Vec<f64>,
-    carried: Result<CarriedMesh, String>,
-    exact: bool,
-    /// Traced from the shown surface (the refreshes whose time steers the resolution).
-    traced: bool,
-    resolution: usize,
-    ms: f64,
-}
-
-impl Refresher {
-    fn lock(&self) -> std::sync::MutexGuard<'_, RefreshState> {
-        lock(&self.state)
-    }
-    /// Whether a refresh would be taken now (none running or waiting).
-    fn idle(&self) -> bool {
-        let s = self.lock();
-        !(s.busy || s.want.is_some() || s.done.is_some())
-    }
-    /// Asks for θ, traced from `seeds` (or a full run), unless a refresh is running
-    /// or waiting.
-    fn offer(&self, theta: &[f64], seeds: Option<Vec<[f32; 3]>>, resolution: usize) {
-        let mut s = self.lock();
-        if s.busy || s.want.is_some() || s.done.is_some() {
-            return;
-        }
-        s.want = Some(theta.to_vec());
-        s.seeds = seeds;
-        s.resolution = resolution;
-        self.wake.notify_all();
-    }
-    fn take_done(&self) -> Option<Refreshed> {
-        self.lock().done.take()
-    }
-    /// The θ shown now.
-    fn shown(&self, theta: &[f64]) {
-        self.lock().latest = Some(theta.to_vec());
-    }
-    fn stop(&self) {
-        self.lock().stop = true;
-        self.wake.notify_all();
-    }
-    fn stopped(&self) -> bool {
-        self.lock().stop
-    }
-
-    /// The worker: meshes each θ asked for on `pool` until stopped.
-    fn run(
-        &self,
-        doc: &Editable,
-        pool: &rayon::ThreadPool,
-        bound: f32,
-        options: &LiveOptions,
-        cancelled: &AtomicBool,
-    ) {
-        loop {
-            let (theta, known, seeds, res) = {
-                let mut s = self.lock();
-                while s.want.is_none() && !s.stop {
-                    s = self.wake.wait(s).unwrap_or_else(|e| e.into_inner());
-                }
-                if s.stop {
-                    return;
-                }
-                s.busy = true;
-                (
-                    s.want.take().expect("asked for"),
-                    s.known.take(),
-                    s.seeds.take(),
-                    s.resolution.max(1),
-                )
-            };
-            let t = Instant::now();
-            let traced = known.is_none() && seeds.is_some();
-            let stop = || self.stopped() || cancelled.load(Ordering::Relaxed);
-            let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                pool.install(|| {
-                    let mesh = match known {
-                        Some(m) => m,
-                        None => {
-                            let sdf = doc.sdf_at(&theta);
-                            let traced = match seeds.as_deref() {
-                                Some(seeds) => {
-                                    exact_mesh(sdf.as_ref(), res, None, Some(seeds), &stop)?
-                                }
-                                None => Mesh::default(),
-                            };
-                            // A trace that found nothing proves nothing: look everywhere.
-                            Arc::new(if traced.faces.is_empty() {
-                                exact_mesh(sdf.as_ref(), res, Some(bound), None, &stop)?
-                            } else {
-                                traced
-                            })
-                        }
-                    };
-                    // The drag went on while this was meshed: linearise the mesh at
-                    // the θ shown now instead, where its first carry is a Newton step
-                    // onto the surface there (and its ∂f/∂θ is the newest).
-                    let at = self.lock().latest.clone().unwrap_or_else(|| theta.clone());
-                    let s = doc.sensitivities(&at, &mesh.vertices);
-                    let c = CarriedMesh::new(&mesh, &at, &s, options.max_step)
-                        .map_err(|e| e.to_string())?;
-                    let exact = at == theta;
-                    Ok::<_, String>((c, exact))
-                })
-            }));
-            let (carried, exact) = match ran {
-                Ok(Ok((c, exact))) => (Ok(c), exact),
-                Ok(Err(e)) => (Err(e), false),
-                Err(p) if p.is::<Stopped>() => return,
-                Err(_) => (Err("the exact refresh failed unexpectedly".into()), false),
-            };
-            let mut s = self.lock();
-            s.busy = false;
-            s.done = Some(Refreshed {
-                theta,
-                carried,
-                exact,
-                traced,
-                resolution: res,
-                ms: t.elapsed().as_secs_f64() * 1e3,
-            });
-        }
-    }
-}
-
-/// Lowers the calling thread's scheduling priority (a refresh worker's): the
-/// updates, and a browser drawing them on the same machine, come first; a refresh
-/// takes the cores they leave idle.
-fn behind() {
-    // On Linux the nice value is per thread (setpriority(2), "Bugs").
-    #[cfg(target_os = "linux")]
-    // SAFETY: setpriority has no memory effects; who = 0 is the calling thread.
-    unsafe {
-        libc::setpriority(libc::PRIO_PROCESS, 0, 10);
-    }
-}
-
 /// The median of `|v|`.
-fn median_abs(v: &[f32]) -> Option<f64> {
+pub(super) fn median_abs(v: &[f32]) -> Option<f64> {
     let mut a: Vec<f32> = v
         .iter()
         .map(|x| x.abs())
@@ -684,10 +387,112 @@ pub fn run_live(
     options: &LiveOptions,
     send: &mut dyn FnMut(Frame),
 ) -> crate::Result<LiveEnd> {
-    if doc.dim() == 3 {
-        run_live_3d(doc, edit, control, options, send)
-    } else {
-        run_live_2d(doc, edit, control, options, send)
+    if doc.dim() != 3 {
+        let released = drive(
+            doc,
+            edit,
+            control,
+            options,
+            &mut ImagePreview::new(doc, options),
+            send,
+        )?;
+        return Ok(match released {
+            Some(target) => LiveEnd::Released {
+                target,
+                bound: None,
+                carried: None,
+            },
+            None => LiveEnd::Cancelled,
+        });
+    }
+    let bound = refresh::slope_bound(doc.sdf_at(edit.start).as_ref());
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.refresh_threads.max(1))
+        .thread_name(|i| format!("idrag-refresh-{i}"))
+        .start_handler(|_| refresh::behind())
+        .build()
+        .map_err(|e| AppError::Internal(format!("the refresh worker's threads: {e}")))?;
+    let refresher = Refresher::default();
+    let shown = edit.shown.as_ref().filter(|s| s.theta == edit.start);
+    let linearised = shown.and_then(|s| s.linearised());
+    if linearised.is_none() {
+        refresher.start_from(
+            edit.start,
+            shown.map(|s| s.mesh.clone()),
+            options.resolution,
+        );
+    }
+    let linearised = linearised.map(|c| ((*c).clone(), edit.start.to_vec()));
+    let mut preview = MeshPreview::new(doc, options, &refresher, linearised, shown.is_some());
+    let released = std::thread::scope(|scope| {
+        let worker = scope.spawn(|| {
+            refresher.run(doc, &pool, bound, options, control.cancel_flag());
+        });
+        let released = drive(doc, edit, control, options, &mut preview, send);
+        refresher.stop();
+        let _ = worker.join();
+        released
+    })?;
+    Ok(match released {
+        Some(target) => LiveEnd::Released {
+            target,
+            bound: Some(bound),
+            carried: preview.into_carried().map(Box::new),
+        },
+        None => LiveEnd::Cancelled,
+    })
+}
+
+/// The loop of a live drag, 2D and 3D alike: the control's news steer the solver,
+/// a few iterations run, and the preview's frame of the θ reached is sent, no
+/// faster than `frame_interval` (the page draws no faster; the time left is the
+/// refreshes'). The released target, or `None` when cancelled.
+fn drive(
+    doc: &Editable,
+    edit: &LiveEdit<'_>,
+    control: &LiveControl,
+    options: &LiveOptions,
+    preview: &mut dyn Preview,
+    send: &mut dyn FnMut(Frame),
+) -> crate::Result<Option<Vec<f64>>> {
+    let (mut released, mut failed) = (None, None);
+    steer_solver(doc, edit, &mut |solver| {
+        let mut heard = Instant::now();
+        let mut sent_at = None::<Instant>;
+        loop {
+            if let Some(end) = steer(solver, control, edit.drag, &mut heard, options.idle)? {
+                released = end;
+                return Ok(());
+            }
+            let (status, solve_ms) = iterate(solver, options.solve_budget)?;
+            let theta = solver.theta().to_vec();
+            let mut frame = match preview.frame(&theta, solve_ms) {
+                Ok(Some(frame)) => frame,
+                Ok(None) => {
+                    control.wait(Duration::from_millis(10));
+                    continue;
+                }
+                Err(e) => {
+                    failed = Some(e);
+                    return Ok(());
+                }
+            };
+            frame.iteration = status.iteration;
+            frame.energy = status.energy;
+            frame.solve_ms = solve_ms;
+            if let Some(left) =
+                sent_at.and_then(|t| options.frame_interval.checked_sub(t.elapsed()))
+            {
+                std::thread::sleep(left);
+            }
+            send(frame);
+            preview.shown(&theta);
+            sent_at = Some(Instant::now());
+        }
+    })?;
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(released),
     }
 }
 
@@ -732,291 +537,6 @@ fn iterate(
         }
     };
     Ok((status, began.elapsed().as_secs_f64() * 1e3))
-}
-
-fn run_live_3d(
-    doc: &Editable,
-    edit: &LiveEdit<'_>,
-    control: &LiveControl,
-    options: &LiveOptions,
-    send: &mut dyn FnMut(Frame),
-) -> crate::Result<LiveEnd> {
-    let bound = slope_bound(doc.sdf_at(edit.start).as_ref());
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.refresh_threads.max(1))
-        .thread_name(|i| format!("idrag-refresh-{i}"))
-        .start_handler(|_| behind())
-        .build()
-        .map_err(|e| AppError::Internal(format!("the refresh worker's threads: {e}")))?;
-    let refresher = Refresher::default();
-    let shown = edit.shown.as_ref().filter(|s| s.theta == edit.start);
-    let linearised = shown.and_then(|s| s.linearised());
-    if linearised.is_none() {
-        let mut s = refresher.lock();
-        s.want = Some(edit.start.to_vec());
-        s.known = shown.map(|s| s.mesh.clone());
-        s.resolution = options.resolution;
-    }
-    let mut released = None;
-    let mut last_carried = None;
-    let ran = std::thread::scope(|scope| {
-        let worker = scope.spawn(|| {
-            refresher.run(doc, &pool, bound, options, control.cancel_flag());
-        });
-        let drive = &mut |solver: &mut Solver<'_>| -> Result<(), DragError> {
-            let mut heard = Instant::now();
-            // The mesh carried, the θ it is exact at (if any), its refresh's time and
-            // resolution.
-            let mut carried: Option<(CarriedMesh, Vec<f64>, f64, usize)> = linearised
-                .as_deref()
-                .map(|c| (c.clone(), edit.start.to_vec(), 0.0, EXACT_RESOLUTION));
-            // The refresh whose topology the page has, and the one loaded: the first
-            // frame sends its mesh whole.
-            let (mut topology, mut sent_topology) = (0u64, u64::MAX);
-            let mut fresh = false;
-            let mut shown: Option<Vec<f64>> = None;
-            let mut note: Option<String> = None;
-            let (mut cursor, mut corrected) = (0usize, 0usize);
-            // Milliseconds per exact value, measured on the corrections.
-            let mut per_value = 0.01f64;
-            let (mut refreshes, mut sent_at) = (0usize, None::<Instant>);
-            let mut resolution = options.resolution;
-            loop {
-                if let Some(end) = steer(solver, control, edit.drag, &mut heard, options.idle)? {
-                    released = end;
-                    last_carried = carried.map(|(c, ..)| Box::new(c));
-                    return Ok(());
-                }
-                let (status, solve_ms) = iterate(solver, options.solve_budget)?;
-                let theta = solver.theta().to_vec();
-                if let Some(r) = refresher.take_done() {
-                    match r.carried {
-                        Ok(c) => {
-                            note = c.is_empty().then(|| NO_SURFACE.to_string());
-                            // (A refresh linearised at a later θ than it was meshed at
-                            // is exact at neither.)
-                            let at = if r.exact { r.theta } else { Vec::new() };
-                            // Keep refreshes near their target time.
-                            if r.traced && !c.is_empty() {
-                                // Faces go with the square of the resolution: no
-                                // coarser than `min_faces` allows.
-                                let faces = c.faces.len().max(1) as f64;
-                                let fewest = (r.resolution as f64
-                                    * (options.min_faces as f64 / faces).sqrt())
-                                .ceil() as usize;
-                                let scale = (options.refresh_target.as_secs_f64() * 1e3
-                                    / r.ms.max(1.0))
-                                .sqrt()
-                                .clamp(0.8, 1.25);
-                                let lo = fewest.clamp(options.resolutions.0, options.resolutions.1);
-                                resolution = ((resolution as f64 * scale).round() as usize)
-                                    .clamp(lo, options.resolutions.1);
-                            }
-                            carried = Some((c, at, r.ms, r.resolution));
-                            topology += 1;
-                            fresh = true;
-                            corrected = 0;
-                            cursor = 0;
-                        }
-                        // The last mesh stays; the page hears why.
-                        Err(e) => note = Some(format!("the exact refresh failed: {e}")),
-                    }
-                }
-                let Some((c, refreshed, refresh_ms, meshed_at)) = carried.as_mut() else {
-                    control.wait(Duration::from_millis(5));
-                    continue;
-                };
-                let n = c.vertex_count();
-                let moved = shown.as_deref() != Some(theta.as_slice());
-                if moved {
-                    corrected = 0;
-                }
-                if !moved && !fresh && corrected >= n {
-                    control.wait(Duration::from_millis(20));
-                    continue;
-                }
-                let t = Instant::now();
-                let exact = fresh && *refreshed == theta;
-                let mut error = None;
-                let positions = if exact {
-                    corrected = n;
-                    c.linearised_at().to_vec()
-                } else {
-                    let mut positions = c.positions(&theta);
-                    if n > 0 {
-                        // A round-robin share of the vertices, exact at θ where they
-                        // were carried: the frame's error, then each re-based there.
-                        let k = ((options.correct_budget.as_secs_f64() * 1e3 / per_value) as usize)
-                            .clamp(64.min(n), n);
-                        let idx: Vec<usize> = (cursor..cursor + k).map(|i| i % n).collect();
-                        let pts: Vec<[f32; 3]> = idx.iter().map(|&i| positions[i]).collect();
-                        let mut values = vec![0.0; k];
-                        let tv = Instant::now();
-                        doc.sdf_at(&theta).eval_batch(&pts, &mut values);
-                        per_value = (tv.elapsed().as_secs_f64() * 1e3 / k as f64).max(1e-5);
-                        error = median_abs(&values);
-                        // (The rows are built above, one per index: it cannot refuse them.)
-                        let _ = c.correct(&idx, &pts, &theta, &values);
-                        for &i in &idx {
-                            positions[i] = c.position(i, &theta);
-                        }
-                        cursor = (cursor + k) % n;
-                        corrected += k;
-                    }
-                    positions
-                };
-                if exact {
-                    // The refresh's own residual, on a sample of its vertices.
-                    let sample: Vec<[f32; 3]> = positions
-                        .iter()
-                        .step_by((n / 512).max(1))
-                        .copied()
-                        .collect();
-                    let mut values = vec![0.0; sample.len()];
-                    doc.sdf_at(&theta).eval_batch(&sample, &mut values);
-                    error = median_abs(&values);
-                }
-                if refresher.idle() {
-                    // Traced from the surface shown, but every so often a full run:
-                    // a part that appears away from the shown surface shows then.
-                    refreshes += 1;
-                    let traced = refreshes % options.full_refresh_every.max(1) != 0;
-                    let seeds = (traced && n > 0).then(|| positions.clone());
-                    refresher.offer(&theta, seeds, resolution);
-                }
-                let picture = if sent_topology != topology {
-                    sent_topology = topology;
-                    Picture::Mesh(c.mesh(positions))
-                } else {
-                    Picture::Positions(positions)
-                };
-                let surface_ms = t.elapsed().as_secs_f64() * 1e3;
-                // Frames no faster than the page draws: the time left is the
-                // refreshes'.
-                if let Some(left) =
-                    sent_at.and_then(|t: Instant| options.frame_interval.checked_sub(t.elapsed()))
-                {
-                    std::thread::sleep(left);
-                }
-                send(Frame {
-                    kind: if exact {
-                        FrameKind::Exact
-                    } else {
-                        FrameKind::Advected
-                    },
-                    theta: theta.clone(),
-                    iteration: status.iteration,
-                    energy: status.energy,
-                    resolution: *meshed_at,
-                    vertices: n,
-                    faces: c.faces.len(),
-                    error,
-                    picture,
-                    note: match error {
-                        Some(e) if !exact && e > options.error_bound => Some(format!(
-                            "this preview is about {e:.4} off the surface (more than {}): the exact refresh is behind",
-                            options.error_bound
-                        )),
-                        _ => note.clone(),
-                    },
-                    solve_ms,
-                    surface_ms,
-                    refresh_ms: Some(*refresh_ms),
-                });
-                fresh = false;
-                refresher.shown(&theta);
-                shown = Some(theta);
-                sent_at = Some(Instant::now());
-            }
-        };
-        let ran = steer_solver(doc, edit, drive);
-        refresher.stop();
-        let _ = worker.join();
-        ran
-    });
-    ran?;
-    Ok(match released {
-        Some(target) => LiveEnd::Released {
-            target,
-            bound: Some(bound),
-            carried: last_carried,
-        },
-        None => LiveEnd::Cancelled,
-    })
-}
-
-/// 2D: the field image of each new θ, its size following the update rate.
-fn run_live_2d(
-    doc: &Editable,
-    edit: &LiveEdit<'_>,
-    control: &LiveControl,
-    options: &LiveOptions,
-    send: &mut dyn FnMut(Frame),
-) -> crate::Result<LiveEnd> {
-    let mut size = options.image_size;
-    let mut released = None;
-    let mut failed = None;
-    let drive = &mut |solver: &mut Solver<'_>| -> Result<(), DragError> {
-        let mut heard = Instant::now();
-        let mut shown: Option<Vec<f64>> = None;
-        loop {
-            if let Some(end) = steer(solver, control, edit.drag, &mut heard, options.idle)? {
-                released = end;
-                return Ok(());
-            }
-            let (status, solve_ms) = iterate(solver, options.solve_budget)?;
-            if shown.as_deref() == Some(solver.theta()) {
-                control.wait(Duration::from_millis(20));
-                continue;
-            }
-            let theta = solver.theta().to_vec();
-            let t = Instant::now();
-            let png = match image_at(doc.sdf_at(&theta).as_ref(), size) {
-                Ok(png) => png,
-                Err(e) => {
-                    failed = Some(e);
-                    return Ok(());
-                }
-            };
-            let surface_ms = t.elapsed().as_secs_f64() * 1e3;
-            let used = size;
-            // The image's cost grows with its area: keep solve + image in the budget.
-            let want = options.image_budget.as_secs_f64() * 1e3 - solve_ms;
-            let scale = (want.max(1.0) / surface_ms.max(1e-3))
-                .sqrt()
-                .clamp(0.7, 1.25);
-            size = ((size as f64 * scale).round() as u32)
-                .clamp(options.image_sizes.0, options.image_sizes.1);
-            send(Frame {
-                kind: FrameKind::Exact,
-                theta: theta.clone(),
-                iteration: status.iteration,
-                energy: status.energy,
-                resolution: used as usize,
-                vertices: 0,
-                faces: 0,
-                error: None,
-                picture: Picture::Png(png),
-                note: None,
-                solve_ms,
-                surface_ms,
-                refresh_ms: None,
-            });
-            shown = Some(theta);
-        }
-    };
-    steer_solver(doc, edit, drive)?;
-    if let Some(e) = failed {
-        return Err(e);
-    }
-    Ok(match released {
-        Some(target) => LiveEnd::Released {
-            target,
-            bound: None,
-            carried: None,
-        },
-        None => LiveEnd::Cancelled,
-    })
 }
 
 /// A released drag: the edit file with the released target, the edit solved from

@@ -1,0 +1,477 @@
+//! What a live drag shows of each θ the solver reaches ([`Preview`]): a 2D
+//! model's field image ([`ImagePreview`]), a 3D model's mesh carried from its last
+//! exact refresh ([`MeshPreview`], `docs/studio.md`, "Live previews").
+
+use super::refresh::{Ask, Made, Refresher, exact_mesh};
+use super::{Frame, FrameKind, LiveOptions, NO_SURFACE, Picture, field_normals, median_abs};
+use crate::{AppError, Editable};
+use idrag_mesh::{CarriedMesh, Mesh, Topology};
+use std::time::Instant;
+
+/// A live drag's view of the θ it reaches: the loop ([`super::run_live`]) asks for
+/// a frame after each update and sends what it gets.
+pub(super) trait Preview {
+    /// The surface at θ, or `None` when there is nothing new to show.
+    fn frame(&mut self, theta: &[f64], solve_ms: f64) -> crate::Result<Option<Frame>>;
+    /// The frame at θ was sent.
+    fn shown(&mut self, theta: &[f64]);
+}
+
+/// 2D: the field image of each new θ, its size following the update rate.
+pub(super) struct ImagePreview<'a> {
+    doc: &'a Editable,
+    options: &'a LiveOptions,
+    size: u32,
+    shown: Option<Vec<f64>>,
+}
+
+impl<'a> ImagePreview<'a> {
+    pub fn new(doc: &'a Editable, options: &'a LiveOptions) -> Self {
+        ImagePreview {
+            doc,
+            options,
+            size: options.image_size,
+            shown: None,
+        }
+    }
+}
+
+impl Preview for ImagePreview<'_> {
+    fn frame(&mut self, theta: &[f64], solve_ms: f64) -> crate::Result<Option<Frame>> {
+        if self.shown.as_deref() == Some(theta) {
+            return Ok(None);
+        }
+        let t = Instant::now();
+        let png = image_at(self.doc.sdf_at(theta).as_ref(), self.size)?;
+        let surface_ms = t.elapsed().as_secs_f64() * 1e3;
+        let used = self.size;
+        // The image's cost grows with its area: keep solve + image in the budget.
+        let o = self.options;
+        let want = o.image_budget.as_secs_f64() * 1e3 - solve_ms;
+        let scale = (want.max(1.0) / surface_ms.max(1e-3))
+            .sqrt()
+            .clamp(0.7, 1.25);
+        self.size =
+            ((self.size as f64 * scale).round() as u32).clamp(o.image_sizes.0, o.image_sizes.1);
+        Ok(Some(frame_of(
+            theta,
+            used as usize,
+            Picture::Png(png),
+            (0, 0),
+            None,
+            t,
+        )))
+    }
+    fn shown(&mut self, theta: &[f64]) {
+        self.shown = Some(theta.to_vec());
+    }
+}
+
+/// The mesh being carried: its linearisation, the θ it is exact at (if any), its
+/// refresh's time and resolution, and its faces' topology (counted when first
+/// asked).
+struct Carried {
+    mesh: CarriedMesh,
+    exact_at: Option<Vec<f64>>,
+    refresh_ms: f64,
+    resolution: usize,
+    topology: Option<Topology>,
+}
+
+impl Carried {
+    fn topology(&mut self) -> Topology {
+        *self.topology.get_or_insert_with(|| self.mesh.topology())
+    }
+}
+
+/// 3D: the last exact refresh carried to each θ, corrected where it is furthest
+/// off, and refreshed behind it (see [`super::refresh`]). The refreshes keep the
+/// page's faces (projections) unless the mesh can no longer follow the surface
+/// (too many vertices lost, faces stretched) or a topology check finds the surface's
+/// topology changed: only then is a new mesh sent whole.
+pub(super) struct MeshPreview<'a> {
+    doc: &'a Editable,
+    options: &'a LiveOptions,
+    refresher: &'a Refresher,
+    carried: Option<Carried>,
+    /// Faces the page has (numbered as they change) and the faces carried.
+    sent_topology: Option<u64>,
+    topology: u64,
+    /// A refresh not yet shown.
+    fresh: bool,
+    shown: Option<Vec<f64>>,
+    note: Option<String>,
+    /// Round-robin cursor, and vertices corrected since θ last changed.
+    cursor: usize,
+    corrected: usize,
+    /// Per vertex: the last `|f|` measured at it (before its correction) and
+    /// frames since.
+    off: Vec<f32>,
+    since: Vec<u32>,
+    /// Milliseconds per exact value, measured on the corrections.
+    per_value: f64,
+    /// The last projection could not follow the surface: remesh next.
+    remesh: bool,
+    checks: usize,
+    checked_at: Instant,
+    resolution: usize,
+}
+
+impl<'a> MeshPreview<'a> {
+    /// Starts from `linearised`, the page's mesh at the drag's start, when it has
+    /// been linearised; `page_has` says the page has that mesh (its first carried
+    /// frames move it).
+    pub fn new(
+        doc: &'a Editable,
+        options: &'a LiveOptions,
+        refresher: &'a Refresher,
+        linearised: Option<(CarriedMesh, Vec<f64>)>,
+        page_has: bool,
+    ) -> Self {
+        let n = linearised.as_ref().map_or(0, |(c, _)| c.vertex_count());
+        MeshPreview {
+            doc,
+            options,
+            refresher,
+            carried: linearised.map(|(mesh, at)| Carried {
+                mesh,
+                exact_at: Some(at),
+                refresh_ms: 0.0,
+                resolution: super::EXACT_RESOLUTION,
+                topology: None,
+            }),
+            sent_topology: page_has.then_some(0),
+            topology: 0,
+            fresh: false,
+            shown: None,
+            note: None,
+            cursor: 0,
+            corrected: 0,
+            off: vec![0.0; n],
+            since: vec![0; n],
+            per_value: 0.01,
+            remesh: false,
+            checks: 0,
+            checked_at: Instant::now(),
+            resolution: options.resolution,
+        }
+    }
+
+    /// The mesh carried last (the release's exact mesh is traced from it).
+    pub fn into_carried(self) -> Option<CarriedMesh> {
+        self.carried.map(|c| c.mesh)
+    }
+
+    /// Takes in a refresh that is done.
+    fn take_refresh(&mut self) {
+        let Some(r) = self.refresher.take_done() else {
+            return;
+        };
+        let (c, made) = match r.carried {
+            Ok(done) => done,
+            // The last mesh stays; the page hears why.
+            Err(e) => {
+                self.note = Some(format!("the exact refresh failed: {e}"));
+                return;
+            }
+        };
+        let new_faces = match made {
+            Made::Projected { residual, off } => {
+                let o = self.options;
+                self.remesh = off > o.max_off || residual.is_some_and(|r| r > o.error_bound);
+                false
+            }
+            Made::Meshed {
+                traced,
+                shown,
+                check,
+                resolution,
+            } => {
+                if traced && !c.is_empty() {
+                    self.steer_resolution(c.faces.len(), resolution, r.ms);
+                }
+                if check {
+                    self.checked_at = Instant::now();
+                    let same = match self.carried.as_mut() {
+                        Some(old) if !old.mesh.is_empty() => old.topology() == c.topology(),
+                        _ => false,
+                    };
+                    if same {
+                        // The page's faces still fit the surface: keep them.
+                        return;
+                    }
+                }
+                self.remesh = false;
+                // The page's own mesh has the faces the page has.
+                !shown
+            }
+        };
+        self.note = c.is_empty().then(|| NO_SURFACE.to_string());
+        if new_faces {
+            self.topology += 1;
+        }
+        let n = c.vertex_count();
+        if new_faces || self.off.len() != n {
+            self.off = vec![0.0; n];
+            self.since = vec![0; n];
+            self.cursor = 0;
+        }
+        let resolution = match made {
+            Made::Meshed { resolution, .. } => resolution,
+            Made::Projected { .. } => self
+                .carried
+                .as_ref()
+                .map_or(self.resolution, |c| c.resolution),
+        };
+        let topology = match (&self.carried, new_faces) {
+            (Some(old), false) => old.topology,
+            _ => None,
+        };
+        self.carried = Some(Carried {
+            mesh: c,
+            // (A refresh linearised at a later θ than it was made for is exact at neither.)
+            exact_at: r.exact.then_some(r.theta),
+            refresh_ms: r.ms,
+            resolution,
+            topology,
+        });
+        self.fresh = true;
+        self.corrected = 0;
+    }
+
+    /// Keeps the remeshes near their target time: faces go with the square of the
+    /// resolution, no coarser than `min_faces` allows.
+    fn steer_resolution(&mut self, faces: usize, resolution: usize, ms: f64) {
+        let o = self.options;
+        let fewest =
+            (resolution as f64 * (o.min_faces as f64 / faces.max(1) as f64).sqrt()).ceil() as usize;
+        let scale = (o.refresh_target.as_secs_f64() * 1e3 / ms.max(1.0))
+            .sqrt()
+            .clamp(0.8, 1.25);
+        let lo = fewest.clamp(o.resolutions.0, o.resolutions.1);
+        self.resolution =
+            ((self.resolution as f64 * scale).round() as usize).clamp(lo, o.resolutions.1);
+    }
+
+    /// A share of the vertices evaluated exactly at θ where they were carried
+    /// (`positions`), and re-based there (a chord Newton step): half of it
+    /// round-robin, whose median `|f|` is the frame's measured error (returned), and
+    /// half where the carry was furthest off when last measured, weighted by the
+    /// frames since (the error grows with the distance from where a vertex was
+    /// exact).
+    fn correct(&mut self, theta: &[f64], positions: &mut [[f32; 3]]) -> Option<f64> {
+        let c = &mut self.carried.as_mut()?.mesh;
+        let n = c.vertex_count();
+        if n == 0 {
+            return None;
+        }
+        let k = ((self.options.correct_budget.as_secs_f64() * 1e3 / self.per_value) as usize)
+            .clamp(64.min(n), n);
+        let rr = k.div_ceil(2);
+        let mut idx: Vec<usize> = (self.cursor..self.cursor + rr).map(|i| i % n).collect();
+        self.cursor = (self.cursor + rr) % n;
+        if k < n {
+            let mut worst: Vec<usize> = (0..n).collect();
+            let priority = |i: usize| self.off[i] * (self.since[i] + 1) as f32;
+            let take = (k - rr).min(n - 1);
+            worst.select_nth_unstable_by(take, |&a, &b| priority(b).total_cmp(&priority(a)));
+            let chosen: std::collections::HashSet<usize> = idx.iter().copied().collect();
+            idx.extend(worst[..take].iter().filter(|i| !chosen.contains(i)));
+        }
+        let pts: Vec<[f32; 3]> = idx.iter().map(|&i| positions[i]).collect();
+        let mut values = vec![0.0; pts.len()];
+        let t = Instant::now();
+        self.doc.sdf_at(theta).eval_batch(&pts, &mut values);
+        self.per_value = (t.elapsed().as_secs_f64() * 1e3 / pts.len() as f64).max(1e-5);
+        let error = median_abs(&values[..rr]);
+        // (The rows are built above, one per index: it cannot refuse them.)
+        let _ = c.correct(&idx, &pts, theta, &values);
+        for s in &mut self.since {
+            *s = s.saturating_add(1);
+        }
+        for (&i, v) in idx.iter().zip(&values) {
+            positions[i] = c.position(i, theta);
+            self.off[i] = if v.is_finite() { v.abs() } else { f32::MAX };
+            self.since[i] = 0;
+        }
+        self.corrected += idx.len();
+        error
+    }
+
+    /// Asks the worker for the next refresh when it is idle: a remesh when the
+    /// mesh cannot follow (or there is none), a topology check every
+    /// `topology_check` (traced from `positions`, every `full_check_every`th over
+    /// the whole domain), else a projection.
+    fn ask(&mut self, theta: &[f64], positions: &[[f32; 3]]) {
+        if !self.refresher.idle() {
+            return;
+        }
+        let o = self.options;
+        let n = self.carried.as_ref().map_or(0, |c| c.mesh.vertex_count());
+        let check = self.checked_at.elapsed() >= o.topology_check;
+        let ask = if n == 0 || self.remesh || check {
+            let full = if n == 0 || self.remesh {
+                false
+            } else {
+                self.checks += 1;
+                self.checks.is_multiple_of(o.full_check_every.max(1))
+            };
+            Ask::Remesh {
+                seeds: (n > 0 && !full).then(|| positions.to_vec()),
+                resolution: self.resolution,
+                check: check && n > 0 && !self.remesh,
+            }
+        } else {
+            let c = self.carried.as_ref().expect("a mesh to project");
+            Ask::Project(Box::new(c.mesh.clone()))
+        };
+        if check {
+            self.checked_at = Instant::now();
+        }
+        self.refresher.offer(theta, ask);
+    }
+}
+
+impl Preview for MeshPreview<'_> {
+    fn frame(&mut self, theta: &[f64], _solve_ms: f64) -> crate::Result<Option<Frame>> {
+        self.take_refresh();
+        let Some(cur) = self.carried.as_ref() else {
+            return Ok(None);
+        };
+        let n = cur.mesh.vertex_count();
+        let moved = self.shown.as_deref() != Some(theta);
+        if moved {
+            self.corrected = 0;
+        }
+        if !moved && !self.fresh && self.corrected >= n {
+            return Ok(None);
+        }
+        let t = Instant::now();
+        let exact = self.fresh && cur.exact_at.as_deref() == Some(theta);
+        let (positions, error) = if exact {
+            self.corrected = n;
+            let positions = cur.mesh.linearised_at().to_vec();
+            // The refresh's own residual, on a sample of its vertices.
+            let sample: Vec<[f32; 3]> = positions
+                .iter()
+                .step_by((n / 512).max(1))
+                .copied()
+                .collect();
+            let mut values = vec![0.0; sample.len()];
+            self.doc.sdf_at(theta).eval_batch(&sample, &mut values);
+            (positions, median_abs(&values))
+        } else {
+            let mut positions = cur.mesh.positions(theta);
+            let error = self.correct(theta, &mut positions);
+            (positions, error)
+        };
+        self.ask(theta, &positions);
+        let cur = self.carried.as_ref().expect("carried above");
+        let picture = if self.sent_topology != Some(self.topology) {
+            self.sent_topology = Some(self.topology);
+            Picture::Mesh(cur.mesh.mesh(positions))
+        } else {
+            Picture::Positions(positions)
+        };
+        let bound = self.options.error_bound;
+        let note = match error {
+            Some(e) if !exact && e > bound => Some(format!(
+                "this preview is about {e:.4} off the surface (more than {bound}): the exact refresh is behind"
+            )),
+            _ => self.note.clone(),
+        };
+        let mut frame = frame_of(
+            theta,
+            cur.resolution,
+            picture,
+            (n, cur.mesh.faces.len()),
+            note,
+            t,
+        );
+        frame.kind = if exact {
+            FrameKind::Exact
+        } else {
+            FrameKind::Advected
+        };
+        frame.error = error;
+        frame.refresh_ms = Some(cur.refresh_ms);
+        self.fresh = false;
+        Ok(Some(frame))
+    }
+    fn shown(&mut self, theta: &[f64]) {
+        self.refresher.shown(theta);
+        self.shown = Some(theta.to_vec());
+    }
+}
+
+pub(super) fn image_at(sdf: &dyn idrag_render::Sdf, size: u32) -> crate::Result<Vec<u8>> {
+    let cam = idrag_render::Camera::default();
+    crate::bundle::png_bytes(&idrag_render::picture(sdf, &cam, size, size))
+}
+
+/// The exact frame at θ (release): the mesh at `resolution` (traced from `seeds`,
+/// or adaptive under `bound`), normals from the field's gradient; 2D the field image.
+pub fn exact_frame(
+    doc: &Editable,
+    theta: &[f64],
+    resolution: usize,
+    bound: Option<f32>,
+    seeds: Option<&[[f32; 3]]>,
+) -> crate::Result<Frame> {
+    let t = Instant::now();
+    if doc.dim() == 3 {
+        let sdf = doc.sdf_at(theta);
+        let mesh = exact_mesh(sdf.as_ref(), resolution, bound, seeds, &|| false)
+            .map_err(AppError::Invalid)?;
+        return Ok(mesh_frame(doc, theta, resolution, mesh, t));
+    }
+    let png = image_at(doc.sdf_at(theta).as_ref(), resolution as u32)?;
+    Ok(frame_of(
+        theta,
+        resolution,
+        Picture::Png(png),
+        (0, 0),
+        None,
+        t,
+    ))
+}
+
+/// The exact frame of `mesh`, a mesh of the 3D field at θ at `resolution`, with
+/// normals from the field's gradient; `t` when its making began.
+pub(super) fn mesh_frame(
+    doc: &Editable,
+    theta: &[f64],
+    resolution: usize,
+    mut mesh: Mesh,
+    t: Instant,
+) -> Frame {
+    mesh.normals = Some(field_normals(doc.sdf_at(theta).as_ref(), &mesh));
+    let counts = (mesh.vertices.len(), mesh.faces.len());
+    let note = (counts.1 == 0).then(|| NO_SURFACE.to_string());
+    frame_of(theta, resolution, Picture::Mesh(mesh), counts, note, t)
+}
+
+fn frame_of(
+    theta: &[f64],
+    resolution: usize,
+    picture: Picture,
+    (vertices, faces): (usize, usize),
+    note: Option<String>,
+    t: Instant,
+) -> Frame {
+    Frame {
+        kind: FrameKind::Exact,
+        theta: theta.to_vec(),
+        iteration: 0,
+        energy: f64::NAN,
+        resolution,
+        vertices,
+        faces,
+        error: None,
+        picture,
+        note,
+        solve_ms: 0.0,
+        surface_ms: t.elapsed().as_secs_f64() * 1e3,
+        refresh_ms: None,
+    }
+}
