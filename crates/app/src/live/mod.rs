@@ -184,6 +184,10 @@ pub struct LiveOptions {
     /// grows with the time since the last refresh, a refresh's cost with the square
     /// of its resolution.
     pub refresh_target: Duration,
+    /// After a refresh the worker rests this share of its time before the next:
+    /// the cores it leaves idle are a browser's on the same machine (0.5: a
+    /// third of the time).
+    pub refresh_rest: f64,
     /// The farthest a carry moves a vertex from where it was last exact or corrected.
     pub max_step: f32,
     /// Threads of the refresh worker's pool.
@@ -227,6 +231,7 @@ impl Default for LiveOptions {
             resolutions: (80, 112),
             min_faces: 21_000,
             refresh_target: Duration::from_millis(120),
+            refresh_rest: 0.25,
             max_step: 0.04,
             refresh_threads: cores,
             topology_check: Duration::from_millis(500),

@@ -6,7 +6,7 @@ use super::refresh::{Ask, Made, Refresher, exact_mesh};
 use super::{Frame, FrameKind, LiveOptions, NO_SURFACE, Picture, field_normals, median_abs};
 use crate::{AppError, Editable};
 use idrag_mesh::{CarriedMesh, Mesh, Topology};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// A live drag's view of the θ it reaches: the loop ([`super::run_live`]) asks for
 /// a frame after each update and sends what it gets.
@@ -110,10 +110,14 @@ pub(super) struct MeshPreview<'a> {
     since: Vec<u32>,
     /// Milliseconds per exact value, measured on the corrections.
     per_value: f64,
-    /// The last projection could not follow the surface: remesh next.
+    /// The share of the mesh the last projection left off the surface, and
+    /// whether that calls for a remesh next.
+    off_share: f64,
     remesh: bool,
     checks: usize,
     checked_at: Instant,
+    /// The next refresh waits until then (see `LiveOptions::refresh_rest`).
+    rest_until: Option<Instant>,
     resolution: usize,
 }
 
@@ -150,9 +154,11 @@ impl<'a> MeshPreview<'a> {
             off: vec![0.0; n],
             since: vec![0; n],
             per_value: 0.01,
+            off_share: 0.0,
             remesh: false,
             checks: 0,
             checked_at: Instant::now(),
+            rest_until: None,
             resolution: options.resolution,
         }
     }
@@ -167,6 +173,8 @@ impl<'a> MeshPreview<'a> {
         let Some(r) = self.refresher.take_done() else {
             return;
         };
+        let rest = Duration::from_secs_f64(r.ms.max(0.0) * 1e-3 * self.options.refresh_rest);
+        self.rest_until = Some(Instant::now() + rest);
         let (c, made) = match r.carried {
             Ok(done) => done,
             // The last mesh stays; the page hears why.
@@ -178,6 +186,7 @@ impl<'a> MeshPreview<'a> {
         let new_faces = match made {
             Made::Projected { residual, off } => {
                 let o = self.options;
+                self.off_share = off;
                 self.remesh = off > o.max_off || residual.is_some_and(|r| r > o.error_bound);
                 false
             }
@@ -196,12 +205,16 @@ impl<'a> MeshPreview<'a> {
                         Some(old) if !old.mesh.is_empty() => old.topology() == c.topology(),
                         _ => false,
                     };
-                    if same {
-                        // The page's faces still fit the surface: keep them.
+                    // The page's faces still fit the surface: keep them, unless the
+                    // last projection found them leaving it already.
+                    if same && self.off_share <= self.options.max_off / 4.0 {
                         return;
                     }
                 }
                 self.remesh = false;
+                self.off_share = 0.0;
+                // A mesh made just now needs no topology check soon.
+                self.checked_at = Instant::now();
                 // The page's own mesh has the faces the page has.
                 !shown
             }
@@ -303,10 +316,12 @@ impl<'a> MeshPreview<'a> {
     /// `topology_check` (traced from `positions`, every `full_check_every`th over
     /// the whole domain), else a projection.
     fn ask(&mut self, theta: &[f64], positions: &[[f32; 3]]) {
-        if !self.refresher.idle() {
+        let o = self.options;
+        // (A remesh the mesh needs does not wait.)
+        let rested = self.remesh || self.rest_until.is_none_or(|t| Instant::now() >= t);
+        if !rested || !self.refresher.idle() {
             return;
         }
-        let o = self.options;
         let n = self.carried.as_ref().map_or(0, |c| c.mesh.vertex_count());
         let check = self.checked_at.elapsed() >= o.topology_check;
         let ask = if n == 0 || self.remesh || check {
