@@ -185,8 +185,8 @@ pub struct LiveOptions {
     /// of its resolution.
     pub refresh_target: Duration,
     /// After a refresh the worker rests this share of its time before the next:
-    /// the cores it leaves idle are a browser's on the same machine (0.5: a
-    /// third of the time).
+    /// the cores it leaves idle are a browser's on the same machine (0.25: a
+    /// fifth of the time).
     pub refresh_rest: f64,
     /// The farthest a carry moves a vertex from where it was last exact or corrected.
     pub max_step: f32,
@@ -260,7 +260,8 @@ pub enum FrameKind {
 /// A frame's surface as sent.
 #[derive(Clone, Debug)]
 pub enum Picture {
-    /// A mesh with new topology (its normals are the field's, unit length).
+    /// A mesh with new faces (its normals, unit length, are the field's: the
+    /// lines its vertices move along).
     Mesh(Mesh),
     /// New positions for the vertices of the last [`Picture::Mesh`] (before the
     /// first, of the edit's [`LiveEdit::shown`] mesh): each on its vertex's line.

@@ -253,7 +253,7 @@ impl Refresher {
                     // the surface (and its ∂f/∂θ is the newest).
                     let at = self.lock().latest.clone().unwrap_or_else(|| theta.clone());
                     let (c, made) = match ask {
-                        Ask::Project(c) => project(doc, *c, &at, options.error_bound),
+                        Ask::Project(c) => project(doc, *c, &at, options.error_bound, &stop),
                         Ask::Remesh {
                             seeds,
                             resolution,
@@ -323,6 +323,9 @@ fn remesh(
     exact_mesh(sdf.as_ref(), resolution, Some(bound), None, stop)
 }
 
+/// Vertices a projection linearises between looks at its stop flag.
+const PROJECTED_AT_ONCE: usize = 4096;
+
 /// A face whose longest edge grew more than this many times is checked at its
 /// middle after a projection.
 pub(super) const STRETCHED: f32 = 1.5;
@@ -332,13 +335,26 @@ pub(super) const STRETCHED: f32 = 1.5;
 /// exact values, gradients and ∂f/∂θ), then a chord step from values at the
 /// positions that gives; the faces stay. What is left more than `bound` off the
 /// surface is counted ([`Made::Projected`]).
-fn project(doc: &Editable, mut c: CarriedMesh, theta: &[f64], bound: f64) -> (CarriedMesh, Made) {
+fn project(
+    doc: &Editable,
+    mut c: CarriedMesh,
+    theta: &[f64],
+    bound: f64,
+    stop: &dyn Fn() -> bool,
+) -> (CarriedMesh, Made) {
     let all: Vec<usize> = (0..c.vertex_count()).collect();
     let at = c.positions(theta);
     let sdf = doc.sdf_at(theta);
-    let s = doc.sensitivities(theta, &at);
-    // (One row per vertex, built above: it cannot refuse them.)
-    let _ = c.relinearise(&all, &at, theta, &s);
+    // In chunks, so that a release or cancel need not wait for the whole mesh.
+    for chunk in all.chunks(PROJECTED_AT_ONCE) {
+        if stop() {
+            std::panic::resume_unwind(Box::new(Stopped));
+        }
+        let points: Vec<[f32; 3]> = chunk.iter().map(|&i| at[i]).collect();
+        let s = doc.sensitivities(theta, &points);
+        // (One row per vertex, built above: it cannot refuse them.)
+        let _ = c.relinearise(chunk, &points, theta, &s);
+    }
     let at = c.positions(theta);
     let mut values = vec![0.0; at.len()];
     sdf.eval_batch(&at, &mut values);
