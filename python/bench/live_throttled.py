@@ -65,11 +65,14 @@ def throttling_proxy(upstream, rate):
     return server.getsockname()[1]
 
 
-def call(port, method, path, body=None):
+def call(port, method, path, body=None, headers=None):
+    """The response's body; with `headers` (a dict), its headers go there."""
     c = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
     c.request(method, path, body=None if body is None else json.dumps(body), headers={"content-type": "application/json"})
     r = c.getresponse()
     data = r.read()
+    if headers is not None:
+        headers.update({k.lower(): v for k, v in r.getheaders()})
     c.close()
     if r.status >= 400:
         raise SystemExit(f"{method} {path}: {r.status} {data.decode()}")
@@ -152,14 +155,17 @@ def main():
         session = json.loads(call(o.port, "POST", "/api/sessions"))["session"]
         base = f"/api/sessions/{session}"
         t = time.time()
-        mesh = call(proxy, "GET", base + "/mesh")
+        got = {}
+        mesh = call(proxy, "GET", base + "/mesh", headers=got)
+        # The stream then sends no mesh the page has (as the page names it).
+        have = f"?mesh={got['x-idrag-mesh']}" if "x-idrag-mesh" in got else ""
         print(f"the page's mesh: {len(mesh) / 1e3:.0f} kB through the proxy in {time.time() - t:.2f} s")
         time.sleep(1.0)
         source = [float(x) for x in o.source.split(",")]
         at = lambda s: [source[0], source[1] + o.length * s, source[2]]
         call(o.port, "POST", base + "/live", {"spec": {"constraints": [{"kind": "drag", "source": source, "target": source}]}})
         events, done = [], threading.Event()
-        threading.Thread(target=read_frames, args=(proxy, base + "/live/frames", events, done), daemon=True).start()
+        threading.Thread(target=read_frames, args=(proxy, base + "/live/frames" + have, events, done), daemon=True).start()
         began = time.time()
         for k in range(1, 61):
             time.sleep(0.016)
