@@ -8,10 +8,10 @@
 //!   was made exact at ([`Editable::sensitivities`]), and moves along its line (the
 //!   normal it was meshed with, `d`) by the first-order change of `f`,
 //!   `−(f + ∂f/∂θ·Δθ)/(∇ₓf·d)` ([`CarriedMesh`], a few multiply-adds per vertex);
-//! - each update, a share of the vertices is evaluated exactly at the new θ where
-//!   it was carried to, and re-based there (a chord Newton step,
-//!   [`CarriedMesh::correct`]): half round-robin, whose median `|f|` is the frame's
-//!   measured error, half where the last measurements found the carry furthest off;
+//! - each update, a round-robin share of the vertices is evaluated exactly at the
+//!   new θ where it was carried to, and re-based there (a chord Newton step,
+//!   [`CarriedMesh::correct`]): the median `|f|` of that share is the frame's
+//!   measured error;
 //! - behind it a worker refreshes the mesh whenever its last refresh is done
 //!   (`refresh`, on a thread pool of its own so that updates keep their core): it
 //!   **projects** the mesh shown onto the surface at the current θ along the

@@ -104,10 +104,6 @@ pub(super) struct MeshPreview<'a> {
     /// Round-robin cursor, and vertices corrected since θ last changed.
     cursor: usize,
     corrected: usize,
-    /// Per vertex: the last `|f|` measured at it (before its correction) and
-    /// frames since.
-    off: Vec<f32>,
-    since: Vec<u32>,
     /// Milliseconds per exact value, measured on the corrections.
     per_value: f64,
     /// The share of the mesh the last projection left off the surface, and
@@ -132,7 +128,6 @@ impl<'a> MeshPreview<'a> {
         linearised: Option<(CarriedMesh, Vec<f64>)>,
         page_has: bool,
     ) -> Self {
-        let n = linearised.as_ref().map_or(0, |(c, _)| c.vertex_count());
         MeshPreview {
             doc,
             options,
@@ -151,8 +146,6 @@ impl<'a> MeshPreview<'a> {
             note: None,
             cursor: 0,
             corrected: 0,
-            off: vec![0.0; n],
-            since: vec![0; n],
             per_value: 0.01,
             off_share: 0.0,
             remesh: false,
@@ -223,10 +216,7 @@ impl<'a> MeshPreview<'a> {
         if new_faces {
             self.topology += 1;
         }
-        let n = c.vertex_count();
-        if new_faces || self.off.len() != n {
-            self.off = vec![0.0; n];
-            self.since = vec![0; n];
+        if new_faces {
             self.cursor = 0;
         }
         let resolution = match made {
@@ -266,12 +256,11 @@ impl<'a> MeshPreview<'a> {
             ((self.resolution as f64 * scale).round() as usize).clamp(lo, o.resolutions.1);
     }
 
-    /// A share of the vertices evaluated exactly at θ where they were carried
-    /// (`positions`), and re-based there (a chord Newton step): half of it
-    /// round-robin, whose median `|f|` is the frame's measured error (returned), and
-    /// half where the carry was furthest off when last measured, weighted by the
-    /// frames since (the error grows with the distance from where a vertex was
-    /// exact).
+    /// A round-robin share of the vertices evaluated exactly at θ where they were
+    /// carried (`positions`), and re-based there (a chord Newton step); its median
+    /// `|f|` is the frame's measured error (returned). (Giving half of the share to
+    /// the vertices found furthest off was tried: repeated every update, their
+    /// chord steps with stale gradients walked them off the surface under load.)
     fn correct(&mut self, theta: &[f64], positions: &mut [[f32; 3]]) -> Option<f64> {
         let c = &mut self.carried.as_mut()?.mesh;
         let n = c.vertex_count();
@@ -280,35 +269,20 @@ impl<'a> MeshPreview<'a> {
         }
         let k = ((self.options.correct_budget.as_secs_f64() * 1e3 / self.per_value) as usize)
             .clamp(64.min(n), n);
-        let rr = k.div_ceil(2);
-        let mut idx: Vec<usize> = (self.cursor..self.cursor + rr).map(|i| i % n).collect();
-        self.cursor = (self.cursor + rr) % n;
-        if k < n {
-            let mut worst: Vec<usize> = (0..n).collect();
-            let priority = |i: usize| self.off[i] * (self.since[i] + 1) as f32;
-            let take = (k - rr).min(n - 1);
-            worst.select_nth_unstable_by(take, |&a, &b| priority(b).total_cmp(&priority(a)));
-            let chosen: std::collections::HashSet<usize> = idx.iter().copied().collect();
-            idx.extend(worst[..take].iter().filter(|i| !chosen.contains(i)));
-        }
+        let idx: Vec<usize> = (self.cursor..self.cursor + k).map(|i| i % n).collect();
+        self.cursor = (self.cursor + k) % n;
         let pts: Vec<[f32; 3]> = idx.iter().map(|&i| positions[i]).collect();
         let mut values = vec![0.0; pts.len()];
         let t = Instant::now();
         self.doc.sdf_at(theta).eval_batch(&pts, &mut values);
         self.per_value = (t.elapsed().as_secs_f64() * 1e3 / pts.len() as f64).max(1e-5);
-        let error = median_abs(&values[..rr]);
         // (The rows are built above, one per index: it cannot refuse them.)
         let _ = c.correct(&idx, &pts, theta, &values);
-        for s in &mut self.since {
-            *s = s.saturating_add(1);
-        }
-        for (&i, v) in idx.iter().zip(&values) {
+        for &i in &idx {
             positions[i] = c.position(i, theta);
-            self.off[i] = if v.is_finite() { v.abs() } else { f32::MAX };
-            self.since[i] = 0;
         }
         self.corrected += idx.len();
-        error
+        median_abs(&values)
     }
 
     /// Asks the worker for the next refresh when it is idle: a remesh when the
