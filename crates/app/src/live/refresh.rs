@@ -362,46 +362,36 @@ fn project(
     // (A value that is not finite is off.)
     let off_by = |v: f32| !v.is_finite() || v.abs() as f64 > bound;
     let stuck = values.iter().filter(|v| off_by(**v)).count();
-    let at = c.positions(theta);
-    let area = |f: &[u32; 3]| {
-        let [a, b, d] = f.map(|v| at[v as usize]);
-        let (u, w) = (
-            [0, 1, 2].map(|k| b[k] - a[k]),
-            [0, 1, 2].map(|k| d[k] - a[k]),
-        );
-        let x = [
-            u[1] * w[2] - u[2] * w[1],
-            u[2] * w[0] - u[0] * w[2],
-            u[0] * w[1] - u[1] * w[0],
-        ];
+    let shown = c.mesh(c.positions(theta));
+    let area = |f: usize| {
+        let x = shown.face_cross(f);
         0.5 * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt() as f64
     };
-    let stretched: Vec<&[u32; 3]> = c
-        .face_stretch(&at)
+    let stretched: Vec<usize> = c
+        .face_stretch(&shown.vertices)
         .iter()
-        .zip(&c.faces)
-        .filter(|(s, _)| **s > STRETCHED)
-        .map(|(_, f)| f)
+        .enumerate()
+        .filter(|(_, s)| **s > STRETCHED)
+        .map(|(f, _)| f)
         .collect();
     let middles: Vec<[f32; 3]> = stretched
         .iter()
-        .map(|f| {
-            let [a, b, d] = f.map(|v| at[v as usize]);
+        .map(|&f| {
+            let [a, b, d] = shown.triangle(f);
             std::array::from_fn(|k| (a[k] + b[k] + d[k]) / 3.0)
         })
         .collect();
     let mut mid = vec![0.0; middles.len()];
     sdf.eval_batch(&middles, &mut mid);
-    let total: f64 = c.faces.iter().map(area).sum();
     let off_area: f64 = stretched
         .iter()
         .zip(&mid)
         .filter(|(_, v)| off_by(**v))
-        .map(|(f, _)| area(f))
+        .map(|(&f, _)| area(f))
         .sum();
     let made = Made::Projected {
         residual: super::median_abs(&values),
-        off: stuck as f64 / at.len().max(1) as f64 + off_area / total.max(1e-12),
+        off: stuck as f64 / values.len().max(1) as f64 + off_area / shown.area().max(1e-12),
     };
     (c, made)
 }
