@@ -868,7 +868,7 @@ async fn a_slow_reader_gets_every_positions_frame_after_its_mesh() {
     let r = post(&st, &url("live"), Some(&body)).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
     let mut stream = live_frames(&st, &id).await;
-    let mover = {
+    let mut mover = {
         let (st, url) = (st.clone(), url("live/target"));
         tokio::spawn(async move {
             for k in 1..=120 {
@@ -903,8 +903,14 @@ async fn a_slow_reader_gets_every_positions_frame_after_its_mesh() {
             f => panic!("format {f}"),
         }
     };
-    while !mover.is_finished() {
-        let (e, payload) = next_message(&mut stream, &mut buffer).await;
+    // Read while the mouse moves. A stream sends nothing once the drag rests and its
+    // newest surface was read, so the mover's end (not a frame) ends this loop;
+    // `next_message` keeps what it read so far in `buffer`.
+    loop {
+        let (e, payload) = tokio::select! {
+            message = next_message(&mut stream, &mut buffer) => message,
+            _ = &mut mover => break,
+        };
         assert_eq!(e["event"], "surface", "{e}");
         check(&e, &payload);
         // A slow reader: the stream keeps only the newest event meanwhile.
