@@ -63,6 +63,19 @@ fn parts_at(model: &Editable, theta: &[f64]) -> Option<(usize, Mesh)> {
 /// Solves `spec` on `model` (a decoder's edit checked for parts, see the module
 /// docs; other models as they are).
 pub fn solve(model: &Editable, spec: &EditSpec, options: SolveOptions) -> Result<Edited> {
+    solve_then(model, spec, options, &mut |_| {})
+}
+
+/// [`solve`], telling `solved` the solve's result before its parts are checked
+/// (a decoder's check meshes the result at [`PARTS_RESOLUTION`], the most of a live
+/// release's time: a front end can show the result's surface meanwhile). Not told
+/// of a cancelled solve.
+pub fn solve_then(
+    model: &Editable,
+    spec: &EditSpec,
+    options: SolveOptions,
+    solved: &mut dyn FnMut(&EditResult),
+) -> Result<Edited> {
     let SolveOptions {
         method,
         mut progress,
@@ -84,6 +97,9 @@ pub fn solve(model: &Editable, spec: &EditSpec, options: SolveOptions) -> Result
     };
     let first = run(spec)?;
     let checked = matches!(model, Editable::Neural(_)) && model.dim() == 3;
+    if first.report.stop_reason != StopReason::Cancelled {
+        solved(&first);
+    }
     if !checked || first.report.stop_reason == StopReason::Cancelled {
         return Ok(Edited {
             result: first,

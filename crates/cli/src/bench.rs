@@ -350,7 +350,7 @@ fn live(a: BenchLive) -> Result<()> {
             .map_or("—".into(), |x| format!("{x:.digits$}"))
     };
     println!(
-        "{:<26} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10}",
+        "{:<26} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>9} {:>10}",
         "model",
         "surf/s",
         "http/s",
@@ -363,11 +363,12 @@ fn live(a: BenchLive) -> Result<()> {
         "chamfer≤",
         "refresh ms",
         "first ms",
+        "exact ms",
         "release ms"
     );
     for v in &rows {
         println!(
-            "{:<26} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>10}",
+            "{:<26} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} {:>8} {:>9} {:>9} {:>10} {:>9} {:>9} {:>10}",
             v["model"].as_str().unwrap_or(""),
             num(v, "surfaces_per_second", 1),
             num(&v["http"], "surfaces_per_second", 1),
@@ -380,6 +381,7 @@ fn live(a: BenchLive) -> Result<()> {
             num(v, "max_chamfer", 4),
             num(v, "median_refresh_ms", 0),
             num(v, "first_surface_ms", 0),
+            num(v, "release_to_exact_ms", 0),
             num(v, "release_to_surface_ms", 0),
         );
     }

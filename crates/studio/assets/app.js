@@ -5,7 +5,7 @@
 // onto the exact surface. Drag targets move on the plane through the picked point
 // parallel to the screen, as the paper's tool does.
 
-import { MeshView, cameraFrame, dot, sub } from "/viewer.js";
+import { MeshView, cameraFrame, dot, sub, unpackMesh, unpackOffsets } from "/viewer.js";
 
 const $ = (id) => document.getElementById(id);
 const canvas = $("view");
@@ -182,7 +182,7 @@ async function render() {
       const r = await fetch(sess(`/mesh?variant=${variant()}`));
       if (!r.ok) throw new Error((await r.json()).error || r.statusText);
       meshToken = r.headers.get("x-idrag-mesh");
-      const info = meshView.setMesh(await r.arrayBuffer());
+      const info = meshView.setMesh(await unpackMesh(await r.arrayBuffer()));
       meshLoaded = { ...info, ms: performance.now() - t0, at: performance.now() };
     } else {
       const blob = await api("GET", sess(`/view?size=${FULL}&variant=${variant()}`));
@@ -379,12 +379,13 @@ async function readFrames(url, signal, onEvent) {
 }
 
 async function showSurface(f) {
+  if (f.format === "none") return;
   const t0 = performance.now();
   const bytes = f.bytes;
+  const frame = f.format === "mesh" ? await f.unpacked : f.format === "offsets" ? unpackOffsets(bytes.buffer) : null;
   const t1 = performance.now();
-  if (f.format === "none") return;
-  if (f.format === "mesh" || f.format === "offsets") {
-    const info = f.format === "mesh" ? meshView.setMesh(bytes.buffer) : meshView.setOffsets(bytes.buffer);
+  if (frame) {
+    const info = f.format === "mesh" ? meshView.setMesh(frame) : meshView.setOffsets(frame);
     if (f.format === "mesh") meshToken = f.page_mesh === undefined ? null : String(f.page_mesh);
     meshLoaded = { ...info, ms: f.solve_ms + f.surface_ms, at: performance.now(), resolution: f.resolution, kind: f.kind };
   } else {
@@ -478,6 +479,11 @@ async function startLive(source) {
   readFrames(sess(`/live/frames${have}`), live.events.signal, (f, bytes) => {
     if (f.event === "end") { ended(f); return; }
     f.bytes = bytes;
+    // A mesh is inflated as it comes, so that it is ready when drawn.
+    if (f.format === "mesh") {
+      f.unpacked = unpackMesh(bytes.buffer);
+      f.unpacked.catch(() => {});
+    }
     if (f.format !== "offsets") mesh = f;
     newest = f;
     if (!drawing) drain();

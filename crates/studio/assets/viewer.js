@@ -50,6 +50,56 @@ const norm = (a) => { const l = Math.hypot(...a) || 1e-12; return a.map((v) => v
 const rad = (d) => (d * Math.PI) / 180;
 
 /// The orbit camera of idrag_render::Camera (target at the origin).
+/// A unit normal's component c is sent as round(c · NORMAL) (surface.rs).
+const NORMAL = 4095;
+
+/// A frame's packed numbers (crates/studio/src/surface.rs): each the difference to
+/// the one before it in its channel, as zigzag LEB128 varints.
+class Numbers {
+  constructor(bytes) { this.bytes = bytes; this.at = 0; }
+
+  /// Fills `out` with the next `out.length` numbers, `stride` channels interleaved.
+  deltas(out, stride) {
+    const b = this.bytes, last = new Float64Array(stride);
+    let at = this.at;
+    for (let k = 0, c = 0; k < out.length; k++) {
+      let z = 0, place = 1, byte;
+      do {
+        if (at >= b.length) throw new Error("a truncated frame");
+        byte = b[at++];
+        z += (byte & 127) * place;
+        place *= 128;
+      } while (byte & 128);
+      last[c] += z % 2 ? -(z + 1) / 2 : z / 2;
+      out[k] = last[c];
+      c = c + 1 === stride ? 0 : c + 1;
+    }
+    this.at = at;
+    return out;
+  }
+
+  end() {
+    if (this.at !== this.bytes.length) throw new Error(`${this.bytes.length - this.at} bytes after a frame's numbers`);
+  }
+}
+
+/// A mesh frame from the server as `setMesh` takes it: its magic, its header and
+/// its numbers, inflated (raw deflate, as the server packs them).
+export async function unpackMesh(buffer) {
+  const magic = String.fromCharCode(...new Uint8Array(buffer, 0, Math.min(4, buffer.byteLength)));
+  if (magic !== "IDRM" || buffer.byteLength < 36) throw new Error("not a mesh from the studio");
+  const packed = new Blob([new Uint8Array(buffer, 36)]).stream().pipeThrough(new DecompressionStream("deflate-raw"));
+  const bytes = new Uint8Array(await new Response(packed).arrayBuffer());
+  return { magic, head: new DataView(buffer, 0, 36), numbers: new Numbers(bytes) };
+}
+
+/// An offsets frame as `setOffsets` takes it (its numbers are not deflated).
+export function unpackOffsets(buffer) {
+  const magic = String.fromCharCode(...new Uint8Array(buffer, 0, Math.min(4, buffer.byteLength)));
+  if (magic !== "IDRO" || buffer.byteLength < 12) throw new Error("not offsets from the studio");
+  return { magic, head: new DataView(buffer, 0, 12), numbers: new Numbers(new Uint8Array(buffer, 12)) };
+}
+
 export function cameraFrame(cam) {
   const a = rad(cam.orbit), e = rad(cam.elevation);
   const eye = [cam.distance * Math.cos(e) * Math.sin(a), cam.distance * Math.sin(e), cam.distance * Math.cos(e) * Math.cos(a)];
@@ -89,27 +139,26 @@ export class MeshView {
     this.smooth = true;
   }
 
-  /// Takes the server's binary mesh (crates/studio/src/surface.rs): `IDRC`, n, m,
-  /// lo[3], step[3], 3n u16 positions (lo + q · step), 3n i16 normals (q / 32767),
-  /// 3m u16 (n ≤ 65536) or u32 indices.
-  setMesh(buffer) {
-    const head = new DataView(buffer, 0, 36);
-    const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
-    if (magic !== "IDRC") throw new Error("not a mesh from the studio");
+  /// Takes the server's binary mesh, unpacked ([`unpackMesh`]; the layout in
+  /// crates/studio/src/surface.rs): `IDRM`, n, m, lo[3], step[3], then 3n
+  /// positions (lo + q · step), 3n normals (q / 4095) and 3m indices.
+  setMesh(frame) {
+    if (frame.magic !== "IDRM") throw new Error("not a mesh from the studio");
+    const { head, numbers } = frame;
     const n = head.getUint32(4, true), m = head.getUint32(8, true);
-    const wide = n > 65536;
-    if (buffer.byteLength !== 36 + 12 * n + (wide ? 12 : 6) * m) throw new Error("a truncated mesh");
     const lo = [0, 1, 2].map((e) => head.getFloat32(12 + 4 * e, true));
     const step = [0, 1, 2].map((e) => head.getFloat32(24 + 4 * e, true));
-    const q = new Uint16Array(buffer, 36, 3 * n), qn = new Int16Array(buffer, 36 + 6 * n, 3 * n);
+    const q = numbers.deltas(new Float64Array(3 * n), 3);
+    const normals = numbers.deltas(new Float32Array(3 * n), 3);
+    const indices = numbers.deltas(new Uint32Array(3 * m), 1);
+    numbers.end();
+    if (indices.some((i) => i >= n)) throw new Error(`a face of a vertex beyond the ${n} sent`);
     this.positions = new Float32Array(3 * n);
-    const normals = new Float32Array(3 * n);
     for (let k = 0; k < 3 * n; k++) {
-      const e = k % 3;
-      this.positions[k] = lo[e] + q[k] * step[e];
-      normals[k] = qn[k] / 32767;
+      this.positions[k] = lo[k % 3] + q[k] * step[k % 3];
+      normals[k] /= NORMAL;
     }
-    this.indices = wide ? new Uint32Array(buffer, 36 + 12 * n, 3 * m) : new Uint32Array(new Uint16Array(buffer, 36 + 12 * n, 3 * m));
+    this.indices = indices;
     // What the offsets frames after this mesh move its vertices along.
     this.base = { positions: this.positions, normals };
     const gl = this.gl;
@@ -130,17 +179,16 @@ export class MeshView {
   }
 
   /// Takes an offsets frame for the vertices of the mesh shown (a live drag's frame
-  /// that keeps the topology, crates/studio/src/surface.rs): `b"IDRQ"`, `u32` n,
-  /// `f32` scale, n `i16` q; vertex v moves to b_v + q_v · scale · n_v along the
-  /// normal the mesh gave it. Normals and faces stay.
-  setOffsets(buffer) {
-    const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
-    if (magic !== "IDRQ") throw new Error("not offsets from the studio");
-    const head = new DataView(buffer, 4, 8);
-    const n = head.getUint32(0, true), scale = head.getFloat32(4, true);
+  /// that keeps the topology, [`unpackOffsets`]): `b"IDRO"`, `u32` n, `f32` scale, then n
+  /// numbers q; vertex v moves to b_v + q_v · scale · n_v along the normal the mesh
+  /// gave it. Normals and faces stay.
+  setOffsets(frame) {
+    if (frame.magic !== "IDRO") throw new Error("not offsets from the studio");
+    const { head, numbers } = frame;
+    const n = head.getUint32(4, true), scale = head.getFloat32(8, true);
     if (!this.base || n * 3 !== this.base.positions.length) throw new Error(`offsets for ${n} vertices, the mesh has ${this.base ? this.base.positions.length / 3 : 0}`);
-    if (buffer.byteLength !== 12 + 2 * n) throw new Error("truncated offsets");
-    const q = new Int16Array(buffer, 12, n);
+    const q = numbers.deltas(new Float64Array(n), 1);
+    numbers.end();
     const { positions: b, normals: nv } = this.base;
     const p = new Float32Array(3 * n);
     for (let v = 0; v < n; v++) {

@@ -107,7 +107,11 @@ pub struct LiveBench {
     /// page's mesh request).
     pub linearise_ms: f64,
     pub median_update_ms: f64,
-    /// Release to the exact surface of the edit: the solve from the start, then the mesh.
+    /// Release to the first exact surface of the edit: the solve from the start,
+    /// then the mesh traced from the last one shown (a decoder's parts check comes
+    /// after it).
+    pub release_to_exact_ms: f64,
+    /// Release to the released surface (a decoder's: after its parts check).
     pub release_to_surface_ms: f64,
     pub release_solve_ms: f64,
     pub final_iterations: usize,
@@ -182,22 +186,17 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
     });
     let moved_until =
         moved_until.map_err(|_| AppError::Internal("the bench's mouse thread".into()))?;
-    let LiveEnd::Released {
-        target,
-        bound,
-        carried,
-    } = end?
-    else {
+    let LiveEnd::Released(at) = end? else {
         return Err(AppError::Invalid("the drag was not released".into()));
     };
     let released_at = Instant::now();
+    let mut exact_ms = None;
     let released = crate::live::release(
         doc.editable(),
         &edit,
-        target,
-        bound,
-        carried.as_deref(),
+        at,
         SolveOptions::default(),
+        &mut |_| exact_ms = Some(released_at.elapsed().as_secs_f64() * 1e3),
     )?
     .ok_or_else(|| AppError::Internal("the bench's release solve".into()))?;
     let release_ms = released_at.elapsed().as_secs_f64() * 1e3;
@@ -278,6 +277,7 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
         linearise_ms,
         median_update_ms: median(fig.iter().map(|f| f.solve_ms + f.surface_ms).collect())
             .unwrap_or(f64::NAN),
+        release_to_exact_ms: exact_ms.unwrap_or(release_ms),
         release_to_surface_ms: release_ms,
         release_solve_ms: released.solve_ms,
         final_iterations: released.result.report.iterations,
@@ -299,7 +299,9 @@ pub struct HttpFigures {
     pub kb_per_second: f64,
     /// An offsets frame's bytes per vertex (header and JSON excluded; median).
     pub offsets_bytes_per_vertex: Option<f64>,
-    /// Release to the stream's final (exact) surface.
+    /// Release to the stream's first exact surface after it.
+    pub release_to_exact_ms: f64,
+    /// Release to the stream's final surface.
     pub release_to_surface_ms: f64,
 }
 
@@ -402,7 +404,8 @@ pub fn live_bench_http(
                     });
                     buffer.drain(..size);
                     let last = header["final"] == true || header["event"] == "end";
-                    events.push((Instant::now(), size, last, per_vertex));
+                    let exact = header["kind"] == "exact";
+                    events.push((Instant::now(), size, last, per_vertex, exact));
                     if last {
                         return events;
                     }
@@ -428,6 +431,7 @@ pub fn live_bench_http(
             .iter()
             .find(|e| e.2)
             .ok_or_else(|| AppError::Invalid("the stream ended without a final surface".into()))?;
+        let exact = events.iter().find(|e| e.0 > released && e.4).unwrap_or(end);
         let seconds = released.duration_since(began).as_secs_f64();
         let bytes: f64 = moving.iter().map(|e| e.1 as f64).sum();
         let per_vertex: Vec<f64> = moving.iter().filter_map(|e| e.3).collect();
@@ -436,6 +440,7 @@ pub fn live_bench_http(
             mean_event_kb: bytes / moving.len().max(1) as f64 / 1024.0,
             kb_per_second: bytes / seconds / 1024.0,
             offsets_bytes_per_vertex: median(per_vertex),
+            release_to_exact_ms: exact.0.duration_since(released).as_secs_f64() * 1e3,
             release_to_surface_ms: end.0.duration_since(released).as_secs_f64() * 1e3,
         })
     })

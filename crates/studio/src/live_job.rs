@@ -385,12 +385,7 @@ fn run_job(
         &LiveOptions::default(),
         &mut send,
     )?;
-    let LiveEnd::Released {
-        target,
-        bound,
-        carried,
-    } = end
-    else {
+    let LiveEnd::Released(at) = end else {
         return Ok(None);
     };
     ctx.phase(Phase::Ours);
@@ -404,14 +399,7 @@ fn run_job(
         progress: Some(&mut progress),
         cancel: Some(&ctx.cancel),
     };
-    let Some(released) = crate::live::release(
-        doc.editable(),
-        &edit,
-        target,
-        bound,
-        carried.as_deref(),
-        options,
-    )?
+    let Some(released) = crate::live::release(doc.editable(), &edit, at, options, &mut send)?
     else {
         return Ok(None);
     };

@@ -761,7 +761,7 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
     assert_eq!(out.status, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(out.error().contains("[-1, 1]"), "{}", out.error());
     let mut formats = Vec::new();
-    let mut vertices = 0;
+    let mut shown = None;
     for k in 1..=40 {
         let t = format!(r#"{{"target": [0.0, {}, 0.0]}}"#, 0.4 + 0.002 * k as f64);
         post(&st, &url("live/target"), Some(&t)).await;
@@ -775,19 +775,13 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
             )
             .unwrap();
             match e["format"].as_str().unwrap() {
-                "mesh" => {
-                    vertices = crate::surface::decode_mesh(&bytes)
-                        .unwrap()
-                        .0
-                        .vertices
-                        .len();
-                }
+                "mesh" => shown = Some(mesh_base(&bytes)),
                 "offsets" => {
-                    assert_eq!(&bytes[..4], b"IDRQ");
-                    assert_eq!(
-                        bytes.len(),
-                        12 + 2 * e["vertices"].as_u64().unwrap() as usize
-                    );
+                    // Of the mesh this stream sent last (a stream that named no
+                    // mesh gets the page's first).
+                    let base = shown.as_ref().expect("a mesh before offsets");
+                    let drawn = crate::surface::decode_offsets(base, &bytes).unwrap();
+                    assert_eq!(drawn.len() as u64, e["vertices"].as_u64().unwrap());
                 }
                 f => panic!("format {f}"),
             }
@@ -804,10 +798,7 @@ async fn a_3d_live_drag_streams_a_mesh_then_positions_and_delete_stops_the_relea
             formats.push(e["format"].as_str().unwrap().to_string());
         }
     }
-    assert!(
-        vertices > 0 || formats.iter().all(|f| f == "offsets"),
-        "{formats:?}"
-    );
+    assert!(shown.is_some(), "{formats:?}");
     let r = post(
         &st,
         &url("live/release"),
@@ -1069,4 +1060,76 @@ async fn open_live_streams_are_bounded_per_session_and_per_studio() {
     for id in &ids {
         delete_on(&st, id, "job").await;
     }
+}
+
+/// A decoder's release is checked for parts on a 128³ mesh of the whole domain
+/// (most of the release's time), so the stream sends the solve's exact surface,
+/// traced from the mesh shown, before it: an exact frame that is not the final
+/// one, at the final θ (the check kept the solve), and the same surface as the
+/// final's (the same marching cubes on the same lattice where the trace reached).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_decoders_release_streams_its_exact_surface_before_the_parts_check() {
+    let source = ModelSource {
+        model: "checkpoints/tables".into(),
+        shape: Some(0),
+        ..Default::default()
+    };
+    let st = Studio::new(Arc::new(ModelDocument::open(&source).unwrap()));
+    let id = session(&st).await;
+    let url = |p: &str| format!("/api/sessions/{id}/{p}");
+    let page = get(&st, &url("mesh")).await;
+    let token = page.mesh_token.clone().expect("GET mesh names its mesh");
+    let top = [0.0, 0.360494, 0.0];
+    let body = json!({"spec": {"constraints": [{"kind": "drag", "source": top, "target": top}]}});
+    let r = post(&st, &url("live"), Some(&body.to_string())).await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
+    let mut stream = live_frames_naming(&st, &id, &format!("?mesh={token}")).await;
+    for k in 1..=10 {
+        let t = json!({"target": [0.0, top[1] + 0.005 * k as f64, 0.0]});
+        post(&st, &url("live/target"), Some(&t.to_string())).await;
+        tokio::time::sleep(std::time::Duration::from_millis(16)).await;
+    }
+    let t = json!({"target": [0.0, top[1] + 0.05, 0.0]});
+    let r = post(&st, &url("live/release"), Some(&t.to_string())).await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.error());
+    // (The stream may still hold a frame of the drag, a remesh among them.)
+    let mut buffer = Vec::new();
+    let mut exact = None;
+    let last = loop {
+        let (e, payload) = next_message(&mut stream, &mut buffer).await;
+        assert_eq!(e["event"], "surface", "{e}");
+        if e["final"] == true {
+            break (e, mesh_base(&payload));
+        }
+        if e["kind"] == "exact" && e["format"] == "mesh" {
+            exact = Some((e, mesh_base(&payload)));
+        }
+    };
+    let (e, early) = exact.expect("an exact surface before the final one");
+    assert_eq!(
+        e["theta"], last.0["theta"],
+        "the check kept the solve's result"
+    );
+    let (a, b) = (
+        early.clone().mesh(Vec::new()),
+        last.1.clone().mesh(Vec::new()),
+    );
+    assert_eq!(a.vertices.len(), b.vertices.len());
+    let far = a
+        .vertices
+        .iter()
+        .map(|p| {
+            b.vertices
+                .iter()
+                .map(|q| (0..3).map(|k| (p[k] - q[k]).powi(2)).sum::<f32>())
+                .fold(f32::INFINITY, f32::min)
+        })
+        .step_by(97)
+        .fold(0.0f32, f32::max)
+        .sqrt();
+    assert!(
+        far < 1e-4,
+        "a vertex of the early surface {far} from the final one"
+    );
+    assert_eq!(wait(&st, &id).await["state"], "done");
 }

@@ -83,12 +83,7 @@ impl LiveDrag {
                         n.frames += 1;
                         n.frame = Some(f);
                     })?;
-                    let LiveEnd::Released {
-                        target,
-                        bound,
-                        carried,
-                    } = end
-                    else {
+                    let LiveEnd::Released(at) = end else {
                         return Ok(None);
                     };
                     let options = SolveOptions {
@@ -96,7 +91,8 @@ impl LiveDrag {
                         progress: None,
                         cancel: Some(control.cancel_flag()),
                     };
-                    super::release(&model, &edit, target, bound, carried.as_deref(), options)
+                    // (What this handle shows is the frame it returns.)
+                    super::release(&model, &edit, at, options, &mut |_| {})
                 })
                 .map_err(|e| AppError::Internal(format!("the live drag's thread: {e}")))?
         };

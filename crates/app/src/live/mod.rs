@@ -299,15 +299,17 @@ pub(super) const NO_SURFACE: &str = "no surface at this θ inside the domain";
 
 /// How a live drag ended.
 pub enum LiveEnd {
-    /// Released at `target`; `bound` is the slope bound the refreshes used, and
-    /// `carried` the last mesh shown (3D), from which the release's exact mesh is
-    /// traced.
-    Released {
-        target: Vec<f64>,
-        bound: Option<f32>,
-        carried: Option<Box<CarriedMesh>>,
-    },
+    Released(ReleasedAt),
     Cancelled,
+}
+
+/// A live drag released at `target`, what [`release`] solves: `bound` is the slope
+/// bound the refreshes used, and `carried` the last mesh shown (3D), from which the
+/// release's exact mesh is traced.
+pub struct ReleasedAt {
+    pub target: Vec<f64>,
+    pub bound: Option<f32>,
+    pub carried: Option<Box<CarriedMesh>>,
 }
 
 /// What a live drag edits: an edit from θ = `start` whose constraint `drag` the
@@ -403,11 +405,11 @@ pub fn run_live(
             send,
         )?;
         return Ok(match released {
-            Some(target) => LiveEnd::Released {
+            Some(target) => LiveEnd::Released(ReleasedAt {
                 target,
                 bound: None,
                 carried: None,
-            },
+            }),
             None => LiveEnd::Cancelled,
         });
     }
@@ -440,11 +442,11 @@ pub fn run_live(
         released
     })?;
     Ok(match released {
-        Some(target) => LiveEnd::Released {
+        Some(target) => LiveEnd::Released(ReleasedAt {
             target,
             bound: Some(bound),
             carried: preview.into_carried().map(Box::new),
-        },
+        }),
         None => LiveEnd::Cancelled,
     })
 }
@@ -554,34 +556,59 @@ pub struct Released {
     pub solve_ms: f64,
 }
 
-/// The drag released at `target`, solved as one edit from its start (what
+/// The drag released at `at.target`, solved as one edit from its start (what
 /// `idrag edit` replays) with `options` (progress, cancel), and its exact surface at
-/// the page's resolution (3D, traced from `carried`, the last mesh shown, carried
+/// the page's resolution (3D, traced from `at.carried`, the last mesh shown, carried
 /// to the result) or image size (2D); `None` when the solve was cancelled (no
-/// surface is made for a result nobody keeps).
+/// surface is made for a result nobody keeps). A decoder's result is checked for
+/// parts on a mesh of its whole domain, which takes most of the release's time:
+/// `exact` gets the traced exact frame of the solve's result before that check (the
+/// released frame is the check's mesh, the same surface unless the check solved
+/// again).
 pub fn release(
     doc: &Editable,
     edit: &LiveEdit<'_>,
-    target: Vec<f64>,
-    bound: Option<f32>,
-    carried: Option<&CarriedMesh>,
+    at: ReleasedAt,
     options: SolveOptions<'_>,
+    exact: &mut dyn FnMut(Frame),
 ) -> crate::Result<Option<Released>> {
     let mut spec = edit.spec.clone();
     if let Some(ConstraintSpec::Drag { target: t, .. }) = spec.constraints.get_mut(edit.drag) {
-        *t = target;
+        *t = at.target;
     }
-    let began = Instant::now();
-    let edited = crate::whole::solve(&doc.at(edit.start), &spec, options)?;
-    if edited.result.report.stop_reason == StopReason::Cancelled {
-        return Ok(None);
-    }
-    let solve_ms = began.elapsed().as_secs_f64() * 1e3;
     let full = if doc.dim() == 3 {
         EXACT_RESOLUTION
     } else {
         512
     };
+    let traced = |theta: &[f64]| {
+        let seeds = at
+            .carried
+            .as_deref()
+            .filter(|c| !c.is_empty())
+            .map(|c| c.positions(theta));
+        exact_frame(doc, theta, full, at.bound, seeds.as_deref())
+    };
+    let began = Instant::now();
+    let checked = matches!(doc, Editable::Neural(_)) && doc.dim() == 3;
+    let mut show_before_check = |r: &idrag_drag::EditResult| {
+        if !checked {
+            return;
+        }
+        // A mesh that fails here fails the check's too, which reports it.
+        if let Ok(mut frame) = traced(&r.theta) {
+            frame.iteration = r.report.iterations;
+            frame.energy = r.report.energy_after;
+            frame.solve_ms = began.elapsed().as_secs_f64() * 1e3 - frame.surface_ms;
+            exact(frame);
+        }
+    };
+    let edited =
+        crate::whole::solve_then(&doc.at(edit.start), &spec, options, &mut show_before_check)?;
+    if edited.result.report.stop_reason == StopReason::Cancelled {
+        return Ok(None);
+    }
+    let solve_ms = began.elapsed().as_secs_f64() * 1e3;
     let result = &edited.result;
     let mut frame = match edited.checked_surface() {
         // A decoder's edit was meshed whole by its parts check: that is the surface.
@@ -589,12 +616,7 @@ pub fn release(
             mesh_frame(doc, &result.theta, full, mesh.clone(), Instant::now())
         }
         // Else traced from the last mesh shown carried to the result, when there is one.
-        _ => {
-            let seeds = carried
-                .filter(|c| !c.is_empty())
-                .map(|c| c.positions(&result.theta));
-            exact_frame(doc, &result.theta, full, bound, seeds.as_deref())?
-        }
+        _ => traced(&result.theta)?,
     };
     let result = edited.result;
     frame.iteration = result.report.iterations;
