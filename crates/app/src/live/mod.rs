@@ -171,7 +171,12 @@ impl LiveControl {
 pub struct LiveOptions {
     /// Solver iterations per update stop after this (or when the solver is done).
     pub solve_budget: Duration,
-    /// Exact values per update for the carried mesh's corrections stop after about this.
+    /// Exact values per update for the carried mesh's corrections stop after about
+    /// this. They compete with the refreshes for the cores: with another process
+    /// busy on one of two, 4 ms a frame (against 10) brought the refreshes from
+    /// 160–270 ms to 130–210 and the largest Chamfer of the tables' and vases'
+    /// frames from 0.0042–0.0091 to 0.0030–0.0061 (`idrag bench live`, four runs
+    /// each), the same on a quiet machine.
     pub correct_budget: Duration,
     /// The exact refreshes' mesh resolution while the mouse moves, where it starts
     /// and its range: it follows `refresh_target` (the release's surface is at the
@@ -225,7 +230,7 @@ impl Default for LiveOptions {
         let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         LiveOptions {
             solve_budget: Duration::from_millis(12),
-            correct_budget: Duration::from_millis(10),
+            correct_budget: Duration::from_millis(4),
             // (Measured with `idrag bench live`, docs/studio.md.)
             resolution: 108,
             resolutions: (80, 112),
