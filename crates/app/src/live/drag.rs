@@ -185,6 +185,7 @@ impl Drop for LiveDrag {
 
 #[cfg(test)]
 mod tests {
+    use super::super::Picture;
     use super::*;
     use crate::source::{ModelSource, open_editable};
 
@@ -286,6 +287,81 @@ mod tests {
         let (e, note) = said.expect("a carried frame said it is off the surface");
         assert!(e > 1e-12 && note.contains(&format!("{e:.4}")), "{e} {note}");
         drag.cancel().unwrap();
+    }
+
+    /// A drag that closes a torus's hole (the top of its tube raised with its
+    /// bottom pinned, so that the tube grows past the centre circle): the live surface
+    /// changes its topology as the exact one does, from a torus (one part, χ 0) to
+    /// one closed surface (χ 2), while the mouse rests, and the release's too. A
+    /// carry keeps its faces, so only a remesh can do it: a topology check's, or
+    /// one after a projection left faces off the surface (with neither, the test
+    /// fails: the frames stay χ 0).
+    #[test]
+    fn a_live_drag_that_closes_a_torus_hole_changes_the_surfaces_topology() {
+        let open = || {
+            open_editable(&ModelSource {
+                model: "torus".into(),
+                params: vec!["major=0.22".into(), "minor=0.15".into()],
+                ..Default::default()
+            })
+            .unwrap()
+        };
+        let torus = open();
+        let exact = |theta: &[f64]| {
+            crate::bundle::surface(torus.sdf_at(theta).as_ref(), 96)
+                .unwrap()
+                .topology()
+        };
+        let before = exact(&torus.theta());
+        assert_eq!((before.parts, before.euler), (1, 0));
+        let top = [0.22, 0.15, 0.0];
+        let spec = EditSpec::from_json(
+            &serde_json::json!({"constraints": [
+                {"kind": "drag", "source": top, "target": top},
+                {"kind": "pin", "point": [0.22, -0.15, 0.0]}
+            ]})
+            .to_string(),
+        )
+        .unwrap();
+        let mut drag =
+            LiveDrag::start(open(), spec, 0, Method::Baseline, LiveOptions::default()).unwrap();
+        for k in 1..=26 {
+            drag.retarget(vec![top[0], top[1] + 0.01 * k as f64, top[2]])
+                .unwrap();
+            std::thread::sleep(std::time::Duration::from_millis(15));
+        }
+        let shown = |drag: &LiveDrag| {
+            let (LiveSurface::Mesh(m), theta) = drag.latest().expect("a frame") else {
+                panic!("a 3D model's frames are meshes")
+            };
+            (m.topology(), theta)
+        };
+        let mut seen = Vec::new();
+        let closed = (0..100).find_map(|_| {
+            std::thread::sleep(std::time::Duration::from_millis(30));
+            let (t, theta) = shown(&drag);
+            let e = exact(&theta);
+            seen.push((t.parts, t.euler, e.parts, e.euler, theta.clone()));
+            ((t.parts, t.euler) == (1, 2) && t == e).then_some(theta)
+        });
+        let theta = closed.unwrap_or_else(|| {
+            panic!(
+                "the live surface stayed {:?}",
+                &seen[seen.len().saturating_sub(3)..]
+            )
+        });
+        let names = crate::with_field!(&torus, f => idrag_field::Field::theta_names(f));
+        let minor = names.iter().position(|n| n == "minor").unwrap();
+        assert!(
+            theta[minor] > 0.22,
+            "the tube grew past the centre circle: {theta:?}"
+        );
+        let released = drag.release(None).unwrap().expect("not cancelled");
+        let Picture::Mesh(m) = &released.frame.picture else {
+            panic!("a 3D release is a mesh")
+        };
+        let t = m.topology();
+        assert_eq!((t.parts, t.euler), (1, 2));
     }
 
     /// A cancelled drag solves nothing; a constraint that is no drag is refused.
