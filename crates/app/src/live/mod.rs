@@ -191,7 +191,8 @@ pub struct LiveOptions {
     pub refresh_target: Duration,
     /// After a refresh the worker rests this share of its time before the next:
     /// the cores it leaves idle are a browser's on the same machine (0.25: a
-    /// fifth of the time).
+    /// fifth of the time). It does not rest while the frames' measured error is
+    /// over a quarter of `error_bound` (the refreshes are behind).
     pub refresh_rest: f64,
     /// The farthest a carry moves a vertex from where it was last exact or corrected.
     pub max_step: f32,

@@ -112,10 +112,18 @@ pub(super) struct MeshPreview<'a> {
     remesh: bool,
     checks: usize,
     checked_at: Instant,
-    /// The next refresh waits until then (see `LiveOptions::refresh_rest`).
+    /// The next refresh waits until then (see `LiveOptions::refresh_rest`),
+    /// unless the last frame's measured error says the refreshes are behind.
     rest_until: Option<Instant>,
+    error: Option<f64>,
     resolution: usize,
 }
+
+/// The worker rests between refreshes only while the frames' measured error is
+/// under this share of [`LiveOptions::error_bound`]: with another process busy on
+/// one of two cores, resting regardless left the refreshes later and the carry
+/// farther off.
+const REST_UNDER: f64 = 0.25;
 
 impl<'a> MeshPreview<'a> {
     /// Starts from `linearised`, the page's mesh at the drag's start, when it has
@@ -152,6 +160,7 @@ impl<'a> MeshPreview<'a> {
             checks: 0,
             checked_at: Instant::now(),
             rest_until: None,
+            error: None,
             resolution: options.resolution,
         }
     }
@@ -291,8 +300,9 @@ impl<'a> MeshPreview<'a> {
     /// the whole domain), else a projection.
     fn ask(&mut self, theta: &[f64], positions: &[[f32; 3]]) {
         let o = self.options;
-        // (A remesh the mesh needs does not wait.)
-        let rested = self.remesh || self.rest_until.is_none_or(|t| Instant::now() >= t);
+        // (A remesh the mesh needs does not wait, nor a refresh that is behind.)
+        let behind = self.error.is_some_and(|e| e > o.error_bound * REST_UNDER);
+        let rested = self.remesh || behind || self.rest_until.is_none_or(|t| Instant::now() >= t);
         if !rested || !self.refresher.idle() {
             return;
         }
@@ -354,6 +364,7 @@ impl Preview for MeshPreview<'_> {
             let error = self.correct(theta, &mut positions);
             (positions, error)
         };
+        self.error = error;
         self.ask(theta, &positions);
         let cur = self.carried.as_ref().expect("carried above");
         let picture = if self.sent_topology != Some(self.topology) {
