@@ -66,10 +66,10 @@ pub fn solve(model: &Editable, spec: &EditSpec, options: SolveOptions) -> Result
     solve_then(model, spec, options, &mut |_| {})
 }
 
-/// [`solve`], telling `solved` the solve's result before its parts are checked
-/// (a decoder's check meshes the result at [`PARTS_RESOLUTION`], the most of a live
-/// release's time: a front end can show the result's surface meanwhile). Not told
-/// of a cancelled solve.
+/// [`solve`], telling `solved` the solve's result before its parts are checked,
+/// when they are (a decoder's 3D edit, not cancelled): the check meshes the result
+/// at [`PARTS_RESOLUTION`], most of a live release's time, and a front end can
+/// show the result's surface meanwhile.
 pub fn solve_then(
     model: &Editable,
     spec: &EditSpec,
@@ -97,15 +97,13 @@ pub fn solve_then(
     };
     let first = run(spec)?;
     let checked = matches!(model, Editable::Neural(_)) && model.dim() == 3;
-    if first.report.stop_reason != StopReason::Cancelled {
-        solved(&first);
-    }
     if !checked || first.report.stop_reason == StopReason::Cancelled {
         return Ok(Edited {
             result: first,
             surface: None,
         });
     }
+    solved(&first);
     // One part after the edit cannot be more than it started with: the start's
     // surface is meshed only when the result has several.
     let (after, surface) = parts_at(model, &first.theta).unzip();

@@ -14,8 +14,8 @@
 //! triangle count `m`, `3` `f32` `lo` and `3` `f32` `step`, then deflated: `3n`
 //! positions (`lo + q · step` per axis: the mesh's bounding box in 65,535 steps,
 //! 3·10⁻⁵ on the unit domain), `3n` normals (`q / 4095`: 0.01° at most) and `3m`
-//! indices. The tables' 128³ mesh takes about 12 bytes a vertex (24 and 12 a
-//! triangle in `f32`s and `u32`s). [`FrameBase`] holds the decoded vertices and
+//! indices. The tables' 128³ mesh takes 174 kB, 11 bytes a vertex (in `f32`s and
+//! `u32`s: 24, and 12 a triangle). [`FrameBase`] holds the decoded vertices and
 //! normals, what the page draws. A live drag's frames that keep the topology send
 //! one number per vertex: its offset along the normal the last mesh frame gave it
 //! ([`encode_offsets`]).

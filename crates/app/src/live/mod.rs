@@ -596,11 +596,7 @@ pub fn release(
         exact_frame(doc, theta, full, at.bound, seeds.as_deref())
     };
     let began = Instant::now();
-    let checked = matches!(doc, Editable::Neural(_)) && doc.dim() == 3;
     let mut show_before_check = |r: &idrag_drag::EditResult| {
-        if !checked {
-            return;
-        }
         // A mesh that fails here fails the check's too, which reports it.
         if let Ok(mut frame) = traced(&r.theta) {
             frame.iteration = r.report.iterations;
