@@ -1568,8 +1568,24 @@ fn the_studio_draws_a_table_decoder_with_webgl_and_a_drag_up_edits_it() {
     let (drawn, _) = idrag_mesh::Mesh::load_obj(&out.join("live-frame.obj")).unwrap();
     let (base, _) = idrag_mesh::Mesh::load_obj(&out.join("live-base.obj")).unwrap();
     let (truth, _) = idrag_mesh::Mesh::load_obj(&exact).unwrap();
-    let chamfer = idrag_mesh::chamfer(&drawn, &truth, 20_000, 3).chamfer_l1;
-    let uncarried = idrag_mesh::chamfer(&base, &truth, 20_000, 3).chamfer_l1;
+    let chamfer = idrag_mesh::chamfer(
+        &drawn,
+        &truth,
+        idrag_mesh::Sampling {
+            samples: 20_000,
+            seed: 3,
+        },
+    )
+    .chamfer_l1;
+    let uncarried = idrag_mesh::chamfer(
+        &base,
+        &truth,
+        idrag_mesh::Sampling {
+            samples: 20_000,
+            seed: 3,
+        },
+    )
+    .chamfer_l1;
     eprintln!(
         "studio 3D live drag: {} surfaces drawn while moving, {rate:.1} per second (median per frame: decode {} ms, upload {} ms, draw {} ms; a mouse move {} ms); the one half way: {}, Chamfer {chamfer:.4} to the exact mesh at its θ (the mesh it was carried from: {uncarried:.4})",
         summary["intermediate_surfaces"],
@@ -1739,7 +1755,15 @@ fn adaptive_matches_dense(name: &str, sdf: &dyn idrag_sdf::Sdf, res: usize) {
         (ZeroSet::Surface(a), ZeroSet::Surface(d)) => {
             assert_eq!(a.components(), d.components(), "{name}: components");
             assert_eq!(a.is_watertight(), d.is_watertight(), "{name}: watertight");
-            let c = idrag_mesh::chamfer(&a, &d, 20_000, 3).chamfer_l1;
+            let c = idrag_mesh::chamfer(
+                &a,
+                &d,
+                idrag_mesh::Sampling {
+                    samples: 20_000,
+                    seed: 3,
+                },
+            )
+            .chamfer_l1;
             assert!(c <= 1e-4, "{name}: Chamfer {c}");
         }
         (ZeroSet::Contour(a), ZeroSet::Contour(d)) => {

@@ -851,7 +851,15 @@ fn the_adaptive_mesher_equals_the_dense_one_on_steep_warps() {
         assert_eq!(adaptive.components(), dense.components(), "{name}");
         let faces = adaptive.faces.len() as f64 / dense.faces.len() as f64;
         assert!((faces - 1.0).abs() <= 0.01, "{name}: faces {faces}");
-        let c = idrag_mesh::chamfer(&adaptive, &dense, 20_000, 1).chamfer_l1;
+        let c = idrag_mesh::chamfer(
+            &adaptive,
+            &dense,
+            idrag_mesh::Sampling {
+                samples: 20_000,
+                seed: 1,
+            },
+        )
+        .chamfer_l1;
         assert!(c <= 1e-4, "{name}: Chamfer {c}");
     }
     // 2D: a bend of 60 on a thin rectangle (310 segments against 612 before).

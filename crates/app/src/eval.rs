@@ -84,7 +84,10 @@ pub fn score(
     } else {
         let m = surface(&field, resolution)?;
         let t = surface(truth, resolution)?;
-        (chamfer(&m, &t, 30_000, 0).chamfer_l1, "Chamfer distance")
+        (
+            chamfer(&m, &t, idrag_mesh::Sampling::DEFAULT).chamfer_l1,
+            "Chamfer distance",
+        )
     };
     if !v.is_finite() {
         return invalid!(

@@ -72,8 +72,12 @@ pub fn compare_files(
         Ok(m)
     };
     let (ma, mb) = (load(&o.a)?, load(&o.b)?);
-    let c = chamfer(&ma, &mb, o.samples, o.seed);
-    let nc = normal_consistency(&ma, &mb, o.samples, o.seed);
+    let sampling = idrag_mesh::Sampling {
+        samples: o.samples,
+        seed: o.seed,
+    };
+    let c = chamfer(&ma, &mb, sampling);
+    let nc = normal_consistency(&ma, &mb, sampling);
     // Volumetric IoU over random points in the union of both bounding boxes.
     let (Some((la, ha)), Some((lb, hb))) = (ma.bounds(), mb.bounds()) else {
         return invalid!("`{}` or `{}` has no vertices", o.a.display(), o.b.display());

@@ -840,7 +840,18 @@ mod tests {
         let (got, _) =
             marching_cubes_adaptive(&proven, &AdaptiveOptions::at(128), &mut |_| {}).unwrap();
         assert_eq!(got.components(), 2);
-        assert!(chamfer(&got, &dense_mesh, 4000, 1).chamfer_l1 < 1e-6);
+        assert!(
+            chamfer(
+                &got,
+                &dense_mesh,
+                crate::Sampling {
+                    samples: 4000,
+                    seed: 1
+                }
+            )
+            .chamfer_l1
+                < 1e-6
+        );
     }
 
     #[test]

@@ -38,7 +38,7 @@ pub use bvh::{Bvh, Closest, MeshDistance};
 pub use carry::{CarriedMesh, Sensitivities};
 pub use marching::{Grid, MarchingSquaresOutput, icosphere, marching_cubes, marching_squares};
 pub use metrics::{
-    ChamferReport, Contours, SurfaceSamples, chamfer, contour_metrics, iou_from_inside,
+    ChamferReport, Contours, Sampling, SurfaceSamples, chamfer, contour_metrics, iou_from_inside,
     normal_consistency, sample_surface, uniform_points,
 };
 pub use obj::{LoadReport, Normalisation};

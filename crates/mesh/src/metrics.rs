@@ -71,9 +71,33 @@ fn one_sided(from: &SurfaceSamples, to: &Bvh) -> (f64, f64, f64, Vec<u32>) {
     (l1, l2, max, res.into_iter().map(|r| r.1).collect())
 }
 
+/// How a comparison of two meshes samples them: `samples` area-weighted points on
+/// each surface, drawn from `seed` (and `seed + 1` for the second).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Sampling {
+    pub samples: usize,
+    pub seed: u64,
+}
+
+impl Sampling {
+    /// What the project compares decoded, edited and live shapes with (evaluation,
+    /// the benchmarks, the live frames' checks): 30,000 points a mesh, seed 0.
+    pub const DEFAULT: Sampling = Sampling {
+        samples: 30_000,
+        seed: 0,
+    };
+}
+
+impl Default for Sampling {
+    fn default() -> Self {
+        Sampling::DEFAULT
+    }
+}
+
 /// Chamfer distance between samples of `a` and `b`, distances measured to the other
 /// *surface* (exact, through its BVH) rather than to its samples.
-pub fn chamfer(a: &Mesh, b: &Mesh, samples: usize, seed: u64) -> ChamferReport {
+pub fn chamfer(a: &Mesh, b: &Mesh, sampling: Sampling) -> ChamferReport {
+    let Sampling { samples, seed } = sampling;
     let (sa, sb) = (
         sample_surface(a, samples, seed),
         sample_surface(b, samples, seed + 1),
@@ -90,7 +114,8 @@ pub fn chamfer(a: &Mesh, b: &Mesh, samples: usize, seed: u64) -> ChamferReport {
 
 /// Mean `|n_a · n_b|` between each sample's normal and the normal of the closest face of
 /// the other mesh, both ways (1 for identical surfaces).
-pub fn normal_consistency(a: &Mesh, b: &Mesh, samples: usize, seed: u64) -> f64 {
+pub fn normal_consistency(a: &Mesh, b: &Mesh, sampling: Sampling) -> f64 {
+    let Sampling { samples, seed } = sampling;
     let (sa, sb) = (
         sample_surface(a, samples, seed),
         sample_surface(b, samples, seed + 1),
@@ -151,12 +176,35 @@ mod tests {
     #[test]
     fn chamfer_of_concentric_spheres_is_the_radius_gap() {
         let (a, b) = (icosphere(4, 0.5), icosphere(4, 0.6));
-        let c = chamfer(&a, &b, 4000, 1);
+        let c = chamfer(
+            &a,
+            &b,
+            Sampling {
+                samples: 4000,
+                seed: 1,
+            },
+        );
         assert!((c.chamfer_l1 - 0.1).abs() < 3e-3, "{c:?}");
         assert!((c.chamfer_l2 - 0.01).abs() < 6e-4, "{c:?}");
-        let same = chamfer(&a, &a, 2000, 1);
+        let same = chamfer(
+            &a,
+            &a,
+            Sampling {
+                samples: 2000,
+                seed: 1,
+            },
+        );
         assert!(same.chamfer_l1 < 1e-6, "{same:?}");
-        assert!(normal_consistency(&a, &b, 2000, 1) > 0.99);
+        assert!(
+            normal_consistency(
+                &a,
+                &b,
+                Sampling {
+                    samples: 2000,
+                    seed: 1
+                }
+            ) > 0.99
+        );
     }
 
     #[test]

@@ -224,7 +224,7 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
             (true, Some(mesh)) if !mesh.faces.is_empty() => {
                 let exact =
                     idrag_mesh::mesh_surface(doc.sdf_at(&f.theta).as_ref(), options.resolution)?;
-                Some(idrag_mesh::chamfer(&mesh, &exact, 20_000, 7).chamfer_l1)
+                Some(idrag_mesh::chamfer(&mesh, &exact, idrag_mesh::Sampling::DEFAULT).chamfer_l1)
             }
             _ => None,
         };

@@ -401,7 +401,15 @@ mod tests {
             };
             let (worst, moved) = (far(&positions, &drawn), far(&positions, &mesh.vertices));
             let exact = carried.mesh(positions.clone());
-            let chamfer = idrag_mesh::chamfer(&carried.mesh(drawn), &exact, 20_000, 3).chamfer_l1;
+            let chamfer = idrag_mesh::chamfer(
+                &carried.mesh(drawn),
+                &exact,
+                idrag_mesh::Sampling {
+                    samples: 20_000,
+                    seed: 3,
+                },
+            )
+            .chamfer_l1;
             eprintln!("{model}: moved {moved}, worst {worst}, step {scale}, chamfer {chamfer:e}");
             assert!(
                 moved > 0.02,

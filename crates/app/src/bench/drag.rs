@@ -304,7 +304,7 @@ fn chamfer(model: &Model, a: &[f64], b: &[f64]) -> Result<f64> {
         return Ok(r.chamfer_l1);
     }
     let (ma, mb) = (surface(&sdf(a), 48)?, surface(&sdf(b), 48)?);
-    Ok(idrag_mesh::chamfer(&ma, &mb, 4000, 7).chamfer_l1)
+    Ok(idrag_mesh::chamfer(&ma, &mb, idrag_mesh::Sampling::DEFAULT).chamfer_l1)
 }
 
 /// One method's outcome on a case of the drag benchmark.

@@ -165,7 +165,8 @@ pub fn mesh_bench(a: &MeshBenchOptions) -> Result<MeshBench> {
                 run.dense_points = Some(grid.values.len());
                 run.dense_components = Some(dense.components());
                 run.dense_lattice_slope = Some(lattice_slope(&grid));
-                run.chamfer_adaptive_dense = Some(chamfer(&adaptive, &dense, 30_000, 0).chamfer_l1);
+                run.chamfer_adaptive_dense =
+                    Some(chamfer(&adaptive, &dense, idrag_mesh::Sampling::DEFAULT).chamfer_l1);
             }
             runs.push((name, res, run));
         }

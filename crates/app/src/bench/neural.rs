@@ -169,7 +169,7 @@ fn crossing(sdf: &dyn Sdf, (o, d): ([f64; 3], [f64; 3])) -> Option<Vec<f64>> {
 }
 
 fn chamfer(a: &Mesh, b: &Mesh) -> f64 {
-    idrag_mesh::chamfer(a, b, 30_000, 0).chamfer_l1
+    idrag_mesh::chamfer(a, b, idrag_mesh::Sampling::DEFAULT).chamfer_l1
 }
 
 /// One method's outcome on a case.
