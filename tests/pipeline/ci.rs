@@ -159,3 +159,84 @@ fn the_ci_cache_rebuilds_what_changed_and_falls_back_when_it_cannot_be_used() {
     fallback(&[("IDRAG_CI_CACHE", "off")], open, "IDRAG_CI_CACHE=off");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `.ci/one-build.py` (one build for run, test and pip) on cargo messages written
+/// as cargo writes them: a test build that reuses the run build's burn passes; one
+/// that built a burn crate into another file (other features), or compiled it
+/// where the first had none, fails naming the crate; so does a burn library that
+/// `pip install` wrote after the marker.
+#[test]
+fn the_one_build_check_fails_when_burn_is_compiled_twice() {
+    let dir = tmp("one-build");
+    std::fs::create_dir_all(&dir).unwrap();
+    let artifact = |name: &str, file: &str, fresh: bool| {
+        serde_json::json!({
+            "reason": "compiler-artifact",
+            "package_id": format!("registry+https://github.com/rust-lang/crates.io-index#{name}@0.22.1"),
+            "target": {"name": name.replace('-', "_"), "kind": ["lib"]},
+            "features": ["std"],
+            "filenames": [format!("/t/release/deps/lib{}-{file}.rlib", name.replace('-', "_"))],
+            "fresh": fresh,
+        })
+        .to_string()
+    };
+    let write = |name: &str, lines: &[String]| {
+        let p = dir.join(name);
+        std::fs::write(&p, lines.join("\n") + "\n").unwrap();
+        p
+    };
+    let run = write(
+        "run.json",
+        &[
+            artifact("burn-core", "aaaa", false),
+            artifact("rand", "cccc", false),
+        ],
+    );
+    let check = |test: &Path| {
+        Command::new("python3")
+            .arg(super::repo().join(".ci/one-build.py"))
+            .args(["builds".as_ref(), run.as_os_str(), test.as_os_str()])
+            .output()
+            .expect("python3 runs")
+    };
+    let same = write("same.json", &[artifact("burn-core", "aaaa", true)]);
+    let o = check(&same);
+    assert!(o.status.success(), "{o:?}");
+    for (name, lines) in [
+        ("other.json", vec![artifact("burn-core", "bbbb", false)]),
+        ("cached.json", vec![artifact("burn-core", "bbbb", true)]),
+        (
+            "new.json",
+            vec![
+                artifact("burn-core", "aaaa", true),
+                artifact("burn-nn", "dddd", false),
+            ],
+        ),
+    ] {
+        let o = check(&write(name, &lines));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains("compiled burn_"),
+            "{name}: {err}"
+        );
+    }
+    let target = dir.join("target");
+    std::fs::create_dir_all(target.join("release/deps")).unwrap();
+    let marker = dir.join("before-pip");
+    std::fs::write(&marker, "").unwrap();
+    let pip = || {
+        Command::new("python3")
+            .arg(super::repo().join(".ci/one-build.py"))
+            .args(["pip".as_ref(), target.as_os_str(), marker.as_os_str()])
+            .output()
+            .expect("python3 runs")
+    };
+    assert!(pip().status.success());
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    std::fs::write(target.join("release/deps/libburn_core-eeee.rlib"), "").unwrap();
+    let o = pip();
+    assert!(
+        !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("libburn_core-eeee"),
+        "{o:?}"
+    );
+}
