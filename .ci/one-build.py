@@ -59,7 +59,7 @@ def messages(*paths):
 
 def pip(target, marker):
     since = pathlib.Path(marker).stat().st_mtime
-    libs = [p for p in pathlib.Path(target).glob("*/deps/libburn*") if p.stat().st_mtime > since]
+    libs = [p for p in pathlib.Path(target).glob("**/deps/libburn*") if p.stat().st_mtime > since]
     return [f"pip install ./python compiled {p.name} again" for p in sorted(libs)]
 
 
