@@ -98,3 +98,30 @@ pub fn compare_files(
         "samples": o.samples, "iou_points": o.iou_points,
     }))
 }
+
+/// The median of the finite values among `values` (the upper one of an even
+/// count), `None` when there are none: the one rule of the benchmarks' figures and
+/// the live frames' measured error.
+pub fn median(values: impl IntoIterator<Item = f64>) -> Option<f64> {
+    let mut v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(*m)
+}
+
+#[cfg(test)]
+mod tests {
+    /// The median skips what is not finite and takes the upper of an even count.
+    #[test]
+    fn the_median_of_finite_values() {
+        assert_eq!(super::median([3.0, f64::NAN, 1.0, 2.0]), Some(2.0));
+        assert_eq!(
+            super::median([4.0, 1.0, 3.0, 2.0, f64::INFINITY]),
+            Some(3.0)
+        );
+        assert_eq!(super::median([f64::NAN]), None);
+    }
+}

@@ -4,6 +4,7 @@
 use crate::document::Document;
 use crate::live::{Frame, FrameKind, LiveControl, LiveEdit, LiveEnd, LiveOptions, Picture};
 use idrag_app::AppError;
+use idrag_app::metrics::median;
 use idrag_drag::{EditSpec, Method, SolveOptions};
 use idrag_mesh::Mesh;
 use serde::Serialize;
@@ -117,12 +118,6 @@ pub struct LiveBench {
     pub final_iterations: usize,
     pub final_residual: f64,
     pub frames: Vec<FrameFigures>,
-}
-
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    v.retain(|x| x.is_finite());
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied()
 }
 
 /// Runs the scripted drag on `doc` (the studio's live loop, the mouse on a thread
@@ -268,15 +263,14 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
         exact_frames: fig.iter().filter(|f| f.kind == FrameKind::Exact).count(),
         advected_frames: fig.iter().filter(|f| f.kind == FrameKind::Advected).count(),
         min_faces: fig.iter().map(|f| f.faces).min().unwrap_or(0),
-        median_error: median(fig.iter().filter_map(|f| f.error).collect()),
+        median_error: median(fig.iter().filter_map(|f| f.error)),
         max_chamfer: fig.iter().filter_map(|f| f.chamfer).reduce(f64::max),
         refreshes: refreshes.len(),
         mesh_frames: fig.iter().filter(|f| f.full_mesh).count(),
         median_refresh_ms: median(refreshes),
         first_surface_ms: figures.first().map(|f| f.at_ms),
         linearise_ms,
-        median_update_ms: median(fig.iter().map(|f| f.solve_ms + f.surface_ms).collect())
-            .unwrap_or(f64::NAN),
+        median_update_ms: median(fig.iter().map(|f| f.solve_ms + f.surface_ms)).unwrap_or(f64::NAN),
         release_to_exact_ms: exact_ms.unwrap_or(release_ms),
         release_to_surface_ms: release_ms,
         release_solve_ms: released.solve_ms,

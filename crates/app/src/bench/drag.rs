@@ -618,9 +618,8 @@ pub fn drag_bench(
 }
 
 fn summarise(rows: &[CaseResult]) -> DragSummary {
-    let col = |f: &dyn Fn(&CaseResult) -> f64| -> f64 {
-        median(&mut rows.iter().map(f).collect::<Vec<_>>())
-    };
+    let col =
+        |f: &dyn Fn(&CaseResult) -> f64| -> f64 { median(&rows.iter().map(f).collect::<Vec<_>>()) };
     let share = |f: &dyn Fn(&CaseResult) -> bool| {
         if rows.is_empty() {
             f64::NAN

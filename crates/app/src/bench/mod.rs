@@ -20,10 +20,10 @@ pub use train::{
 };
 pub use values::{ValuesBench, ValuesBenchOptions, values_bench};
 
-/// The median (the upper one of an even count; NaN when empty).
-pub fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+/// A figure's median ([`crate::metrics::median`]; NaN, which JSON writes as
+/// `null`, when there is no finite value).
+pub fn median(v: &[f64]) -> f64 {
+    crate::metrics::median(v.iter().copied()).unwrap_or(f64::NAN)
 }
 
 /// The Euclidean distance between two points.

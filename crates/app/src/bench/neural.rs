@@ -472,7 +472,7 @@ pub struct MethodSummary {
 
 /// Medians and shares over cases, for each method.
 pub fn summarise(cases: &[NeuralCase], farthest: f64) -> NeuralSummary {
-    let med = |f: &dyn Fn(&NeuralCase) -> f64| median(&mut cases.iter().map(f).collect::<Vec<_>>());
+    let med = |f: &dyn Fn(&NeuralCase) -> f64| median(&cases.iter().map(f).collect::<Vec<_>>());
     let share = |f: &dyn Fn(&NeuralCase) -> bool| {
         cases.iter().filter(|c| f(c)).count() as f64 / cases.len().max(1) as f64
     };

@@ -274,14 +274,14 @@ pub fn edit_bench(
     let init_ref = arr("initial_loss").first().map(|&v| v as f64);
     let ref_trace = arr("loss_trace");
     let k = 100.min(trace.len()).min(ref_trace.len());
-    let mut rel: Vec<f64> = (0..k)
+    let rel: Vec<f64> = (0..k)
         .map(|i| (trace[i] - ref_trace[i] as f64).abs() / (ref_trace[i] as f64).abs().max(1e-12))
         .collect();
     let trace_err = (k > 0).then(|| rel.iter().copied().fold(0.0, f64::max));
-    let trace_median = (k > 0).then(|| median(&mut rel));
+    let trace_median = (k > 0).then(|| median(&rel));
     let first = trace.first().copied().unwrap_or(f64::NAN);
     let at = |i: usize| trace.get(i).copied().unwrap_or(f64::NAN);
-    let ms = median(&mut times[1..].to_vec());
+    let ms = median(&times[1..]);
     Ok(EditBench {
         problem: a
             .problem

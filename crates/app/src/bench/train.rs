@@ -94,7 +94,7 @@ pub fn train_bench(a: &TrainBenchOptions) -> Result<TrainBench> {
         engine: format!("{:?}", a.engine),
         params: decoder.num_params(),
         samples_per_step: n,
-        ms_per_step_median: median(&mut times[1..].to_vec()),
+        ms_per_step_median: median(&times[1..]),
         first_step_ms: first,
         steps: a.steps,
         last_loss: loss,
@@ -154,7 +154,7 @@ pub fn derivatives_bench(a: &DerivativesBenchOptions) -> Result<DerivativesBench
             std::hint::black_box(p);
             times.push(t.elapsed().as_secs_f64() * 1e6 / a.points as f64);
         }
-        median(&mut times)
+        median(&times)
     };
     Ok(DerivativesBench {
         reference_us_per_point: us_per_point(false),

@@ -43,7 +43,7 @@ pub fn values_bench(o: &ValuesBenchOptions) -> Result<ValuesBench> {
         .collect();
     let sdf = opened.sdf();
     let mut out = vec![0.0; o.points];
-    let mut seconds: Vec<f64> = (0..o.repeats)
+    let seconds: Vec<f64> = (0..o.repeats)
         .map(|_| {
             let t = std::time::Instant::now();
             sdf.eval_batch(&points, &mut out);
@@ -51,7 +51,7 @@ pub fn values_bench(o: &ValuesBenchOptions) -> Result<ValuesBench> {
         })
         .collect();
     let all = seconds.clone();
-    let median = super::median(&mut seconds);
+    let median = super::median(&seconds);
     Ok(ValuesBench {
         model: o.source.title(),
         points: o.points,

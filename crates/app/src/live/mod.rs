@@ -377,19 +377,9 @@ impl ShownMesh {
     }
 }
 
-/// The median of `|v|`.
+/// The median of `|v|` ([`crate::metrics::median`]).
 pub(super) fn median_abs(v: &[f32]) -> Option<f64> {
-    let mut a: Vec<f32> = v
-        .iter()
-        .map(|x| x.abs())
-        .filter(|x| x.is_finite())
-        .collect();
-    if a.is_empty() {
-        return None;
-    }
-    let mid = a.len() / 2;
-    let (_, m, _) = a.select_nth_unstable_by(mid, f32::total_cmp);
-    Some(*m as f64)
+    crate::metrics::median(v.iter().map(|x| f64::from(x.abs())))
 }
 
 /// Runs a live drag until the control releases or cancels it; `send` gets every new
