@@ -83,10 +83,13 @@ class Numbers {
   }
 }
 
+/// A frame's first four bytes as text (its kind).
+const magicOf = (buffer) => String.fromCharCode(...new Uint8Array(buffer, 0, Math.min(4, buffer.byteLength)));
+
 /// A mesh frame from the server as `setMesh` takes it: its magic, its header and
 /// its numbers, inflated (raw deflate, as the server packs them).
 export async function unpackMesh(buffer) {
-  const magic = String.fromCharCode(...new Uint8Array(buffer, 0, Math.min(4, buffer.byteLength)));
+  const magic = magicOf(buffer);
   if (magic !== "IDRM" || buffer.byteLength < 36) throw new Error("not a mesh from the studio");
   const packed = new Blob([new Uint8Array(buffer, 36)]).stream().pipeThrough(new DecompressionStream("deflate-raw"));
   const bytes = new Uint8Array(await new Response(packed).arrayBuffer());
@@ -95,7 +98,7 @@ export async function unpackMesh(buffer) {
 
 /// An offsets frame as `setOffsets` takes it (its numbers are not deflated).
 export function unpackOffsets(buffer) {
-  const magic = String.fromCharCode(...new Uint8Array(buffer, 0, Math.min(4, buffer.byteLength)));
+  const magic = magicOf(buffer);
   if (magic !== "IDRO" || buffer.byteLength < 12) throw new Error("not offsets from the studio");
   return { magic, head: new DataView(buffer, 0, 12), numbers: new Numbers(new Uint8Array(buffer, 12)) };
 }

@@ -1110,21 +1110,17 @@ async fn a_decoders_release_streams_its_exact_surface_before_the_parts_check() {
         e["theta"], last.0["theta"],
         "the check kept the solve's result"
     );
-    let (a, b) = (
-        early.clone().mesh(Vec::new()),
-        last.1.clone().mesh(Vec::new()),
-    );
-    assert_eq!(a.vertices.len(), b.vertices.len());
+    let (a, b) = (&early.vertices, &last.1.vertices);
+    assert_eq!(a.len(), b.len());
+    // Every 97th vertex of the early surface, to its nearest in the final one.
     let far = a
-        .vertices
         .iter()
+        .step_by(97)
         .map(|p| {
-            b.vertices
-                .iter()
+            b.iter()
                 .map(|q| (0..3).map(|k| (p[k] - q[k]).powi(2)).sum::<f32>())
                 .fold(f32::INFINITY, f32::min)
         })
-        .step_by(97)
         .fold(0.0f32, f32::max)
         .sqrt();
     assert!(
