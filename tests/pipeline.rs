@@ -1165,6 +1165,42 @@ fn the_live_benchmark_drags_a_circle_without_a_browser() {
     );
 }
 
+/// The live loop on a procedural sphere, as `idrag bench live` drives it: previews
+/// come as one mesh then positions, carried within a Chamfer of an exact remesh at
+/// their θ, with exact refreshes behind them, and the release's exact surface.
+#[test]
+fn a_live_drag_carries_the_exact_mesh_and_refreshes_it() {
+    let doc = idrag_studio::ModelDocument::open(&idrag_app::ModelSource {
+        model: "sphere".into(),
+        params: vec!["radius=0.4".into()],
+        ..Default::default()
+    })
+    .unwrap();
+    let o = idrag_bench::live::LiveBenchOptions {
+        length: 0.1,
+        moves: 40,
+        checked: 4,
+        ..Default::default()
+    };
+    let b = idrag_bench::live::live_bench(&doc, &o).unwrap();
+    eprintln!(
+        "sphere: {:.1} surfaces/s, chamfer ≤ {:?}, refresh {:?} ms, release {:.0} ms",
+        b.surfaces_per_second, b.max_chamfer, b.median_refresh_ms, b.release_to_surface_ms
+    );
+    assert!(b.surfaces_while_moving >= 5, "{b:?}");
+    // The page has the mesh the drag starts from: positions only, and a growing
+    // sphere keeps its topology, so no mesh is sent whole while the mouse moves.
+    let moving = &b.frames[..b.surfaces_while_moving];
+    assert!(moving.iter().all(|f| !f.full_mesh), "{moving:?}");
+    assert!(b.refreshes >= 1, "an exact refresh came while moving");
+    assert!(b.min_faces > 10_000, "{}", b.min_faces);
+    let chamfer = b.max_chamfer.expect("frames were checked");
+    assert!(chamfer < 0.004, "{chamfer}");
+    assert!(b.median_error.unwrap() < 1e-3);
+    // The dragged top followed the target: radius + cy reached the target's height.
+    assert!(b.final_residual < 1e-3, "{}", b.final_residual);
+}
+
 #[test]
 fn the_drag_benchmark_reports_ground_truth_errors() {
     let v = json(&ok(&[

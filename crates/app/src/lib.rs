@@ -13,10 +13,8 @@
 //!   decoded shapes scored against their dataset's ground truth, latent fitting,
 //!   weights for other tools;
 //! - [`whole`]: solving an edit, with a decoder's surface checked for parts torn loose;
-//! - [`bench`]: the benchmarks' problems and measurements;
 //! - [`shipped`]: the checkpoints embedded in the binary, found from any directory.
 
-pub mod bench;
 pub mod bundle;
 pub mod data;
 pub mod demo;

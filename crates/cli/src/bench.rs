@@ -5,9 +5,9 @@ use crate::commands::within;
 use crate::progress::bar;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use idrag_app::bench;
-use idrag_app::bench::drag::{CaseMode, DragBenchOptions, drag_bench, summary_line};
-use idrag_app::bench::neural::{NeuralDragOptions, neural_drag_bench};
+use idrag_bench as bench;
+use idrag_bench::drag::{CaseMode, DragBenchOptions, drag_bench, summary_line};
+use idrag_bench::neural::{NeuralDragOptions, neural_drag_bench};
 use std::path::PathBuf;
 
 #[derive(Subcommand, Debug)]
@@ -319,19 +319,19 @@ fn live(a: BenchLive) -> Result<()> {
             idrag_studio::ModelDocument::open(&source)
                 .with_context(|| format!("opening `{model}`"))?,
         );
-        let o = idrag_studio::live_bench::LiveBenchOptions {
+        let o = idrag_bench::live::LiveBenchOptions {
             origin,
             length: a.length,
             moves: a.moves,
             checked: a.checked,
             ..Default::default()
         };
-        let mut b = idrag_studio::live_bench::live_bench(doc.as_ref(), &o)
+        let mut b = idrag_bench::live::live_bench(doc.as_ref(), &o)
             .with_context(|| format!("the live drag on `{model}`"))?;
         if !a.frames {
             b.frames.clear();
         }
-        let http = idrag_studio::live_bench::live_bench_http(doc.clone(), &o, &b.source)
+        let http = idrag_bench::live::live_bench_http(doc.clone(), &o, &b.source)
             .with_context(|| format!("the live drag on `{model}` over HTTP"))?;
         let mut v = serde_json::to_value(&b)?;
         v["http"] = serde_json::to_value(&http)?;

@@ -75,7 +75,7 @@ choice! {
 
 choice! {
     /// The decoder a training benchmark steps.
-    TrainSize => idrag_app::bench::TrainSize {
+    TrainSize => idrag_bench::TrainSize {
         /// 4 × 256, 3D.
         Mid3d,
         /// DeepSDF's 8 × 512 with the latent re-injected at layer 4.
@@ -86,7 +86,7 @@ choice! {
 
 choice! {
     /// The curvature term of the drag benchmark's full method.
-    CurvatureForm => idrag_app::bench::drag::CurvatureForm {
+    CurvatureForm => idrag_bench::drag::CurvatureForm {
         /// The paper's `w (κ − κ⁰)²`.
         Absolute,
         /// The residual divided by the source's curvature scale.

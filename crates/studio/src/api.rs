@@ -106,6 +106,17 @@ impl Studio {
         self.inner.sessions.get(id)
     }
 
+    /// Whether session `id`'s page mesh has been linearised, so that a live drag
+    /// starts by moving it (`false` for an unknown session or before `GET mesh`).
+    pub fn page_mesh_linearised(&self, id: &str) -> bool {
+        self.session(id).is_ok_and(|s| {
+            crate::error::lock(&s)
+                .shown
+                .as_ref()
+                .is_some_and(|m| m.shown.linearised().is_some())
+        })
+    }
+
     pub(crate) fn jobs(&self) -> &Jobs {
         &self.inner.jobs
     }
@@ -440,7 +451,7 @@ async fn meshed<T: Send + 'static>(
 
 /// The response header naming the mesh a page was sent, when a live drag can
 /// start from it (`GET live/frames?mesh=` then sends no mesh the page has).
-pub(crate) const MESH_TOKEN: &str = "x-idrag-mesh";
+pub const MESH_TOKEN: &str = "x-idrag-mesh";
 
 /// The 3D shape for the page's WebGL view ([`surface::encode`]'s binary).
 async fn surface_mesh(

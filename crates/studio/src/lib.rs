@@ -24,7 +24,6 @@ mod document;
 mod error;
 mod jobs;
 pub use idrag_app::live;
-pub mod live_bench;
 mod live_job;
 mod pick;
 mod server;
@@ -34,7 +33,7 @@ mod stream;
 mod surface;
 mod views;
 
-pub use api::Studio;
+pub use api::{MESH_TOKEN, Studio};
 pub use document::{Document, ModelDocument, ModelKind};
 pub use jobs::{JobKind, JobState, JobStatus, MAX_ITERATIONS, Phase};
 pub use pick::{Picked, SNAP_3D, pick_3d, snap_2d, snap_3d};

@@ -3,7 +3,7 @@
 //! file (with its reference outputs) or on a DeepSDF-sized network built here.
 
 use super::median;
-use crate::{Context, Result, invalid};
+use idrag_app::{Context, Result, invalid};
 use idrag_drag::{
     Constraint, DerivativePath, Kind, Precision, Problem, SolveOptions, SolverSpec, Terms,
     solve_constraints,

@@ -2,8 +2,8 @@
 //! components, Chamfer between the two) of a procedural model and a decoder, their
 //! 512² renders, and signed-distance queries per second on a mesh.
 
-use crate::source::{ModelSource, load_procedural, open_editable};
-use crate::{Context, Result};
+use idrag_app::source::{ModelSource, load_procedural, open_editable};
+use idrag_app::{Context, Result};
 use idrag_mesh::{MeshOptions, ZeroSet, chamfer};
 use idrag_sdf::Sdf;
 use serde::Serialize;

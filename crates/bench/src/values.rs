@@ -1,7 +1,7 @@
 //! `idrag bench values`: the value path's time on a batch of points, the kernel
 //! time a binding (the Python package's `Model.values`) is measured against.
 
-use crate::{ModelSource, Result};
+use idrag_app::{ModelSource, Result};
 use rand::{Rng, SeedableRng, rngs::StdRng};
 
 /// Which model and how many points.
@@ -27,9 +27,9 @@ pub struct ValuesBench {
 pub fn values_bench(o: &ValuesBenchOptions) -> Result<ValuesBench> {
     idrag_limits::GEN_SAMPLES.check("points", o.points)?;
     if o.repeats == 0 {
-        return crate::refuse!("repeats", "must be at least 1");
+        return idrag_app::refuse!("repeats", "must be at least 1");
     }
-    let opened = crate::open(&o.source)?;
+    let opened = idrag_app::open(&o.source)?;
     let dim = opened.dim();
     let mut rng = StdRng::seed_from_u64(o.seed);
     let points: Vec<[f32; 3]> = (0..o.points)

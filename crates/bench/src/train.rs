@@ -2,8 +2,8 @@
 //! derivatives`).
 
 use super::median;
-use crate::{Result, invalid, refuse};
 use burn::tensor::Device;
+use idrag_app::{Result, invalid, refuse};
 use idrag_field::{Field, NeuralField};
 use idrag_train::{Batch, Engine, FusedStep};
 use serde::Serialize;

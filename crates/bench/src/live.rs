@@ -1,12 +1,14 @@
-//! `idrag bench live`: the studio's live drag without HTTP, driven by a scripted
-//! mouse, and what it shows measured against exact remeshes (`docs/studio.md`).
+//! `idrag bench live`: the studio's live drag driven by a scripted mouse, without
+//! HTTP ([`live_bench`], what it shows measured against exact remeshes) and through
+//! the studio's HTTP API ([`live_bench_http`], the stream the page reads), as
+//! `docs/studio.md` describes.
 
-use crate::document::Document;
-use crate::live::{Frame, FrameKind, LiveControl, LiveEdit, LiveEnd, LiveOptions, Picture};
 use idrag_app::AppError;
+use idrag_app::live::{Frame, FrameKind, LiveControl, LiveEdit, LiveEnd, LiveOptions, Picture};
 use idrag_app::metrics::median;
 use idrag_drag::{EditSpec, Method, SolveOptions};
 use idrag_mesh::Mesh;
+use idrag_studio::Document;
 use serde::Serialize;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -142,7 +144,10 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
         .then(|| idrag_mesh::mesh_surface(sdf.as_ref(), options.resolution))
         .transpose()?
         .map(|m| {
-            crate::live::ShownMesh::new(theta.clone(), crate::surface::encode(sdf.as_ref(), &m).1)
+            idrag_app::live::ShownMesh::new(
+                theta.clone(),
+                idrag_studio::encode_surface(sdf.as_ref(), &m).1,
+            )
         });
     let shown_faces = shown.as_ref().map(|s| s.mesh.faces.clone());
     drop(sdf);
@@ -173,7 +178,7 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
             control.release(target_at(1.0));
             at
         });
-        let end = crate::live::run_live(doc.editable(), &edit, &control, &options, &mut |f| {
+        let end = idrag_app::live::run_live(doc.editable(), &edit, &control, &options, &mut |f| {
             frames.push((Instant::now(), f))
         });
         let moved_until = feeder.join();
@@ -186,7 +191,7 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
     };
     let released_at = Instant::now();
     let mut exact_ms = None;
-    let released = crate::live::release(
+    let released = idrag_app::live::release(
         doc.editable(),
         &edit,
         at,
@@ -319,7 +324,7 @@ pub fn live_bench_http(
         .enable_all()
         .build()
         .map_err(|e| fail("the bench's runtime", &e))?;
-    let st = crate::Studio::new(doc.clone());
+    let st = idrag_studio::Studio::new(doc.clone());
     let dim = doc.dim();
     let at = |s: f64| o.target(source, s);
     runtime.block_on(async {
@@ -349,20 +354,13 @@ pub fn live_bench_http(
         let mut have = String::new();
         if dim == 3 {
             let r = call(Http::GET, url("mesh"), None).await?;
-            if let Some(token) = r.headers().get(crate::api::MESH_TOKEN) {
+            if let Some(token) = r.headers().get(idrag_studio::MESH_TOKEN) {
                 have = format!("?mesh={}", token.to_str().unwrap_or_default());
             }
             body(r).await?;
             // The page shows the mesh for a moment before the mouse goes down.
-            let session = st
-                .session(&id)
-                .map_err(|e| fail("the session", &e.message))?;
             for _ in 0..400 {
-                let ready = crate::error::lock(&session)
-                    .shown
-                    .as_ref()
-                    .is_some_and(|s| s.shown.linearised().is_some());
-                if ready {
+                if st.page_mesh_linearised(&id) {
                     break;
                 }
                 tokio::time::sleep(Duration::from_millis(5)).await;

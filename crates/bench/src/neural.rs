@@ -11,11 +11,11 @@
 //! stretcher torn loose, a broken leg).
 
 use super::{dist, median};
-use crate::bundle::surface;
-use crate::eval::truth;
-use crate::source::{ModelSource, open_editable};
-use crate::whole::parts;
-use crate::{Context, Editable, Result, invalid, refuse};
+use idrag_app::bundle::surface;
+use idrag_app::eval::truth;
+use idrag_app::source::{ModelSource, open_editable};
+use idrag_app::whole::parts;
+use idrag_app::{Context, Editable, Result, invalid, refuse};
 use idrag_datasets_gen::{Manifest, ShapeEntry};
 use idrag_drag::{EditSpec, Method, Optimizer, SolveOptions};
 use idrag_field::Field;
@@ -252,7 +252,7 @@ pub fn neural_drag_bench(
         return refuse!("cases", "must be at least 1");
     }
     idrag_limits::GRID_RESOLUTION.check("resolution", o.resolution)?;
-    let run = crate::shipped::locate(&o.checkpoint)?;
+    let run = idrag_app::shipped::locate(&o.checkpoint)?;
     let manifest = Manifest::load(run.as_path()).with_context(|| {
         format!(
             "`{}`: the checkpoint's copy of its dataset manifest",
@@ -353,7 +353,7 @@ pub fn neural_drag_bench(
             .map_or(f64::NAN, |s| s.farthest);
         let outcome = |method: Method| -> Result<NeuralOutcome> {
             let t = Instant::now();
-            let e = crate::whole::solve(
+            let e = idrag_app::whole::solve(
                 &opened,
                 &spec,
                 SolveOptions {

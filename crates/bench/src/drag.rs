@@ -16,8 +16,8 @@
 //! regions (|κ| < 0.1 everywhere at the point) are flagged.
 
 use super::{dist, median};
-use crate::bundle::surface;
-use crate::{Result, invalid, refuse};
+use idrag_app::bundle::surface;
+use idrag_app::{Result, invalid, refuse};
 use idrag_drag::{EditSpec, Method, Optimizer, SolveOptions, solve};
 use idrag_field::ProceduralField;
 use idrag_mesh::{MeshOptions, ZeroSet, mesh_zero_set};
