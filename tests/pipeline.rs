@@ -1201,6 +1201,47 @@ fn a_live_drag_carries_the_exact_mesh_and_refreshes_it() {
     assert!(b.final_residual < 1e-3, "{}", b.final_residual);
 }
 
+/// A page mesh far finer than a live drag needs (a cylinder of radius 0.4 across
+/// the domain at 128³: about 36,000 faces) is replaced by the first refresh, a
+/// remesh with fewer faces that keeps the live frames' least, although projections
+/// could follow the growing radius: its projections then cost what that mesh costs.
+#[test]
+fn a_live_drag_replaces_a_heavy_page_mesh_by_a_lighter_remesh() {
+    let doc = idrag_studio::ModelDocument::open(&idrag_app::ModelSource {
+        model: "cylinder".into(),
+        params: vec!["radius=0.4".into()],
+        ..Default::default()
+    })
+    .unwrap();
+    let o = idrag_bench::live::LiveBenchOptions {
+        origin: [1.0, 0.0, 0.0],
+        toward: [-1.0, 0.0, 0.0],
+        direction: [1.0, 0.0, 0.0],
+        length: 0.05,
+        moves: 30,
+        checked: 2,
+        ..Default::default()
+    };
+    let b = idrag_bench::live::live_bench(&doc, &o).unwrap();
+    let min = idrag_app::live::LiveOptions::default().min_faces;
+    let page = b.frames[0].faces;
+    assert!(
+        page as f64 > 1.25 * min as f64,
+        "the page mesh has {page} faces"
+    );
+    let moving = &b.frames[..b.surfaces_while_moving];
+    let remesh = moving
+        .iter()
+        .find(|f| f.full_mesh)
+        .unwrap_or_else(|| panic!("no mesh was sent while moving: {moving:?}"));
+    assert!(
+        remesh.faces < page && remesh.faces as f64 >= 0.9 * min as f64,
+        "the remesh has {} faces, the page's {page}",
+        remesh.faces
+    );
+    assert!(b.max_chamfer.unwrap() < 0.004, "{:?}", b.max_chamfer);
+}
+
 #[test]
 fn the_drag_benchmark_reports_ground_truth_errors() {
     let v = json(&ok(&[

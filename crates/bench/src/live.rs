@@ -141,7 +141,7 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
     };
     // The page's mesh as it decodes it (the drag moves its vertices along its normals).
     let shown = (dim == 3)
-        .then(|| idrag_mesh::mesh_surface(sdf.as_ref(), options.resolution))
+        .then(|| idrag_mesh::mesh_surface(sdf.as_ref(), idrag_app::live::EXACT_RESOLUTION))
         .transpose()?
         .map(|m| {
             idrag_app::live::ShownMesh::new(

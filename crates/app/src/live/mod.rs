@@ -14,7 +14,8 @@
 //!   measured error;
 //! - behind it a worker refreshes the mesh whenever its last refresh is done
 //!   (`refresh`, on a thread pool of its own so that updates keep their core): it
-//!   **projects** the mesh shown onto the surface at the current θ along the
+//!   **projects** the mesh shown onto the surface at the θ the drag is predicted
+//!   to reach when the refresh is done (`LiveOptions::refresh_lead`) along the
 //!   vertices' lines and linearises it there, keeping its faces, so the page only
 //!   ever gets one number a vertex; every `topology_check` it **remeshes** (traced
 //!   from the surface shown, or adaptive under the slope bound measured at the
@@ -183,7 +184,10 @@ pub struct LiveOptions {
     /// page's, [`EXACT_RESOLUTION`]).
     pub resolution: usize,
     pub resolutions: (usize, usize),
-    /// The fewest faces a refresh should have (the resolution goes no lower).
+    /// The fewest faces a refresh should have (the resolution goes no lower). A
+    /// remesh's faces follow the surface's area as the drag changes it: at 21,000
+    /// the vases' frames came down to 18,400 once, so 23,000 leaves a margin over
+    /// 20,000.
     pub min_faces: usize,
     /// How long a refresh should take: a preview's distance from the exact surface
     /// grows with the time since the last refresh, a refresh's cost with the square
@@ -194,6 +198,16 @@ pub struct LiveOptions {
     /// fifth of the time). It does not rest while the frames' measured error is
     /// over a quarter of `error_bound` (the refreshes are behind).
     pub refresh_rest: f64,
+    /// A refresh is made at the θ predicted this many refresh times ahead (θ's
+    /// velocity over the last frames, the refresh time its recent average): it is
+    /// carried from when it is done until the next one is, and the carry's error
+    /// grows with the square of the distance from where it was made. With another
+    /// process busy on one of two cores, 0.5 brought the largest Chamfer of the
+    /// tables' and vases' frames from 0.0016–0.0034 and 0.0026–0.0034 (0: at the θ
+    /// shown) to 0.0015–0.0022 and 0.0021–0.0027, and their median `|f|` from
+    /// 0.0003–0.0006 to 0.0002–0.0003 (`idrag bench live --checked 12`, three and
+    /// six runs); 1 overshot more often (0.0033–0.0037 in two of four runs).
+    pub refresh_lead: f64,
     /// The farthest a carry moves a vertex from where it was last exact or corrected.
     pub max_step: f32,
     /// Threads of the refresh worker's pool.
@@ -235,9 +249,10 @@ impl Default for LiveOptions {
             // (Measured with `idrag bench live`, docs/studio.md.)
             resolution: 108,
             resolutions: (80, 112),
-            min_faces: 21_000,
+            min_faces: 23_000,
             refresh_target: Duration::from_millis(120),
             refresh_rest: 0.25,
+            refresh_lead: 0.5,
             max_step: 0.04,
             refresh_threads: cores,
             topology_check: Duration::from_millis(500),
@@ -413,7 +428,6 @@ pub fn run_live(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.refresh_threads.max(1))
         .thread_name(|i| format!("idrag-refresh-{i}"))
-        .start_handler(|_| refresh::behind())
         .build()
         .map_err(|e| AppError::Internal(format!("the refresh worker's threads: {e}")))?;
     let refresher = Refresher::default();

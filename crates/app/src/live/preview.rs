@@ -117,7 +117,68 @@ pub(super) struct MeshPreview<'a> {
     rest_until: Option<Instant>,
     error: Option<f64>,
     resolution: usize,
+    /// How θ moves, and the refreshes' recent time (milliseconds): a refresh is
+    /// asked for where θ will be when it is done.
+    trend: ThetaTrend,
+    refresh_ms: f64,
 }
+
+/// θ's velocity (per second), from the θs of the frames asked for: each new
+/// difference quotient weighs half, so that it follows the mouse within a few
+/// frames and is zero a few frames after the drag rests.
+struct ThetaTrend {
+    last: Option<(Instant, Vec<f64>)>,
+    velocity: Vec<f64>,
+}
+
+impl ThetaTrend {
+    fn new(at: Option<&[f64]>) -> Self {
+        ThetaTrend {
+            last: at.map(|at| (Instant::now(), at.to_vec())),
+            velocity: Vec::new(),
+        }
+    }
+
+    /// θ reached at `now`.
+    fn update(&mut self, now: Instant, theta: &[f64]) {
+        let Some((then, before)) = &self.last else {
+            self.last = Some((now, theta.to_vec()));
+            return;
+        };
+        let dt = now.duration_since(*then).as_secs_f64();
+        // (Calls closer together say nothing about the speed.)
+        if dt < 1e-3 {
+            return;
+        }
+        let quotient = theta.iter().zip(before).map(|(a, b)| (a - b) / dt);
+        self.velocity = if self.velocity.len() == theta.len() {
+            quotient
+                .zip(&self.velocity)
+                .map(|(q, v)| 0.5 * (q + v))
+                .collect()
+        } else {
+            quotient.collect()
+        };
+        self.last = Some((now, theta.to_vec()));
+    }
+
+    /// θ in `seconds` at the current velocity.
+    fn ahead(&self, theta: &[f64], seconds: f64) -> Vec<f64> {
+        if self.velocity.len() != theta.len() {
+            return theta.to_vec();
+        }
+        theta
+            .iter()
+            .zip(&self.velocity)
+            .map(|(t, v)| t + v * seconds)
+            .collect()
+    }
+}
+
+/// A page mesh with more than this many times [`LiveOptions::min_faces`] faces
+/// (the studio's 128³ mesh) is replaced by the first refresh, a remesh at the
+/// resolution `min_faces` needs: a refresh's cost grows with the vertices.
+const HEAVY_PAGE_MESH: f64 = 1.25;
 
 /// The worker rests between refreshes only while the frames' measured error is
 /// under this share of [`LiveOptions::error_bound`]: with another process busy on
@@ -136,6 +197,14 @@ impl<'a> MeshPreview<'a> {
         linearised: Option<(CarriedMesh, Vec<f64>)>,
         page_has: bool,
     ) -> Self {
+        let trend = ThetaTrend::new(linearised.as_ref().map(|(_, at)| &at[..]));
+        let page_faces = linearised.as_ref().map_or(0, |(c, _)| c.faces.len());
+        let heavy = page_faces as f64 > HEAVY_PAGE_MESH * options.min_faces as f64;
+        let resolution = if page_faces > 0 {
+            fewest_resolution(options, page_faces, super::EXACT_RESOLUTION).min(options.resolution)
+        } else {
+            options.resolution
+        };
         MeshPreview {
             doc,
             options,
@@ -156,12 +225,14 @@ impl<'a> MeshPreview<'a> {
             corrected: 0,
             per_value: 0.01,
             off_share: 0.0,
-            remesh: false,
+            remesh: heavy,
             checks: 0,
             checked_at: Instant::now(),
             rest_until: None,
             error: None,
-            resolution: options.resolution,
+            resolution,
+            trend,
+            refresh_ms: options.refresh_target.as_secs_f64() * 1e3,
         }
     }
 
@@ -175,6 +246,7 @@ impl<'a> MeshPreview<'a> {
         let Some(r) = self.refresher.take_done() else {
             return;
         };
+        self.refresh_ms = 0.5 * (self.refresh_ms + r.ms.max(0.0));
         let rest = Duration::from_secs_f64(r.ms.max(0.0) * 1e-3 * self.options.refresh_rest);
         self.rest_until = Some(Instant::now() + rest);
         let (c, made) = match r.carried {
@@ -255,12 +327,10 @@ impl<'a> MeshPreview<'a> {
     /// resolution, no coarser than `min_faces` allows.
     fn steer_resolution(&mut self, faces: usize, resolution: usize, ms: f64) {
         let o = self.options;
-        let fewest =
-            (resolution as f64 * (o.min_faces as f64 / faces.max(1) as f64).sqrt()).ceil() as usize;
         let scale = (o.refresh_target.as_secs_f64() * 1e3 / ms.max(1.0))
             .sqrt()
             .clamp(0.8, 1.25);
-        let lo = fewest.clamp(o.resolutions.0, o.resolutions.1);
+        let lo = fewest_resolution(o, faces, resolution);
         self.resolution =
             ((self.resolution as f64 * scale).round() as usize).clamp(lo, o.resolutions.1);
     }
@@ -327,12 +397,24 @@ impl<'a> MeshPreview<'a> {
         if check {
             self.checked_at = Instant::now();
         }
-        self.refresher.offer(theta, ask);
+        // Made where θ will be when it is done (see `LiveOptions::refresh_lead`); a
+        // projection onto the surface the mesh is exact on already is no refresh.
+        let lead = o.refresh_lead * self.refresh_ms * 1e-3;
+        let at = self.trend.ahead(theta, lead);
+        let exact_there = self
+            .carried
+            .as_ref()
+            .is_some_and(|c| c.exact_at.as_deref() == Some(&at[..]));
+        if matches!(ask, Ask::Project(_)) && exact_there {
+            return;
+        }
+        self.refresher.offer(&at, ask);
     }
 }
 
 impl Preview for MeshPreview<'_> {
     fn frame(&mut self, theta: &[f64], _solve_ms: f64) -> crate::Result<Option<Frame>> {
+        self.trend.update(Instant::now(), theta);
         self.take_refresh();
         let Some(cur) = self.carried.as_ref() else {
             return Ok(None);
@@ -404,6 +486,15 @@ impl Preview for MeshPreview<'_> {
     }
 }
 
+/// The coarsest resolution (in [`LiveOptions::resolutions`]) at which a mesh like
+/// one of `faces` faces at `resolution` keeps [`LiveOptions::min_faces`]: faces
+/// go with the square of the resolution.
+fn fewest_resolution(o: &LiveOptions, faces: usize, resolution: usize) -> usize {
+    let fewest =
+        (resolution as f64 * (o.min_faces as f64 / faces.max(1) as f64).sqrt()).ceil() as usize;
+    fewest.clamp(o.resolutions.0, o.resolutions.1)
+}
+
 pub(super) fn image_at(sdf: &dyn idrag_render::Sdf, size: u32) -> crate::Result<Vec<u8>> {
     let cam = idrag_render::Camera::default();
     crate::bundle::png_bytes(&idrag_render::picture(sdf, &cam, size, size))
@@ -473,5 +564,44 @@ fn frame_of(
         solve_ms: 0.0,
         surface_ms: t.elapsed().as_secs_f64() * 1e3,
         refresh_ms: None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ThetaTrend;
+    use std::time::{Duration, Instant};
+
+    /// θ moving at a constant velocity is predicted ahead along it; once θ rests,
+    /// the prediction comes back to θ within a few frames.
+    #[test]
+    fn a_trend_predicts_a_steady_drag_and_forgets_a_resting_one() {
+        let start = Instant::now();
+        let v = [2.0, -1.0];
+        let at = |ms: u64| v.map(|v| v * ms as f64 * 1e-3);
+        let mut trend = ThetaTrend::new(Some(&at(0)));
+        for frame in 1..=6 {
+            trend.update(start + Duration::from_millis(28 * frame), &at(28 * frame));
+        }
+        let now = at(28 * 6);
+        let ahead = trend.ahead(&now, 0.1);
+        for k in 0..2 {
+            assert!((ahead[k] - (now[k] + 0.1 * v[k])).abs() < 1e-6, "{ahead:?}");
+        }
+        // (Calls within a millisecond leave the velocity alone.)
+        trend.update(start + Duration::from_micros(28 * 6_000 + 100), &[9.0, 9.0]);
+        assert!((trend.ahead(&now, 0.1)[0] - ahead[0]).abs() < 1e-12);
+        for frame in 7..=12 {
+            trend.update(start + Duration::from_millis(28 * frame), &now);
+        }
+        let rested = trend.ahead(&now, 0.1);
+        for k in 0..2 {
+            assert!(
+                (rested[k] - now[k]).abs() < 0.1 * v[k].abs() / 32.0,
+                "{rested:?}"
+            );
+        }
+        // Without a velocity yet, θ itself.
+        assert_eq!(ThetaTrend::new(None).ahead(&now, 0.1), now.to_vec());
     }
 }

@@ -163,7 +163,7 @@ struct RefreshState {
     done: Option<Refreshed>,
     busy: bool,
     stop: bool,
-    /// The θ shown last: a refresh done is linearised there before it is handed over.
+    /// The θ shown last: the page's own mesh is linearised there.
     latest: Option<Vec<f64>>,
 }
 
@@ -248,10 +248,14 @@ impl Refresher {
             let stop = || self.stopped() || cancelled.load(Ordering::Relaxed);
             let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 pool.install(|| {
-                    // The drag went on while the worker waited: refresh at the θ
-                    // shown now, where the mesh's first carry is a Newton step onto
-                    // the surface (and its ∂f/∂θ is the newest).
-                    let at = self.lock().latest.clone().unwrap_or_else(|| theta.clone());
+                    // A refresh asked for is made at its θ (where the drag is
+                    // predicted to be when it is done). The page's own mesh, exact
+                    // at the drag's start, is linearised at the θ shown now, where
+                    // its first carry is a Newton step onto the surface.
+                    let at = match known {
+                        Some(_) => self.lock().latest.clone().unwrap_or_else(|| theta.clone()),
+                        None => theta.clone(),
+                    };
                     let (c, made) = match ask {
                         Ask::Project(c) => project(doc, *c, &at, options.error_bound, &stop),
                         Ask::Remesh {
@@ -394,16 +398,4 @@ fn project(
         off: stuck as f64 / values.len().max(1) as f64 + off_area / shown.area().max(1e-12),
     };
     (c, made)
-}
-
-/// Lowers the calling thread's scheduling priority (a refresh worker's): the
-/// updates, and a browser drawing them on the same machine, come first; a refresh
-/// takes the cores they leave idle.
-pub(super) fn behind() {
-    // On Linux the nice value is per thread (setpriority(2), "Bugs").
-    #[cfg(target_os = "linux")]
-    // SAFETY: setpriority has no memory effects; who = 0 is the calling thread.
-    unsafe {
-        libc::setpriority(libc::PRIO_PROCESS, 0, 10);
-    }
 }
