@@ -129,6 +129,60 @@ def read_frames(port, path, events, done):
         done.set()
 
 
+def drag_through(idrag, model, shape, source, length, mbit, port):
+    """Runs the drag on `idrag studio --model MODEL [--shape SHAPE]` listening on
+    `port`, its stream and the page's mesh read through a proxy at `mbit` Mbit/s.
+    Returns the figures: surfaces a second while moving, the frames' formats then,
+    the stream's MB/s while moving, release to the final surface (seconds, None when
+    it never came) and the page mesh's bytes."""
+    command = [idrag, "studio", "--model", model, "--port", str(port)]
+    if shape is not None:
+        command += ["--shape", str(shape)]
+    studio = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(300):
+            try:
+                call(port, "GET", "/api/model")
+                break
+            except (ConnectionError, OSError):
+                time.sleep(0.1)
+        proxy = throttling_proxy(port, mbit * 1e6 / 8)
+        session = json.loads(call(port, "POST", "/api/sessions"))["session"]
+        base = f"/api/sessions/{session}"
+        got = {}
+        mesh = call(proxy, "GET", base + "/mesh", headers=got)
+        # The stream then sends no mesh the page has (as the page names it).
+        have = f"?mesh={got['x-idrag-mesh']}" if "x-idrag-mesh" in got else ""
+        time.sleep(1.0)
+        at = lambda s: [source[0], source[1] + length * s, source[2]]
+        call(port, "POST", base + "/live", {"spec": {"constraints": [{"kind": "drag", "source": source, "target": source}]}})
+        events, done = [], threading.Event()
+        threading.Thread(target=read_frames, args=(proxy, base + "/live/frames" + have, events, done), daemon=True).start()
+        began = time.time()
+        for k in range(1, 61):
+            time.sleep(0.016)
+            call(port, "POST", base + "/live/target", {"target": at(k / 60)})
+        released = time.time()
+        call(port, "POST", base + "/live/release", {"target": at(1.0)})
+        done.wait(120)
+    finally:
+        studio.terminate()
+        studio.wait()
+    moving = [e for e in events if e[0] <= released]
+    final = [e for e in events if e[2]]
+    kinds = {}
+    for e in moving:
+        kinds[e[1]] = kinds.get(e[1], 0) + 1
+    seconds = released - began
+    return {
+        "surfaces_per_second": len(moving) / seconds,
+        "formats": kinds,
+        "mb_per_second": sum(e[3] for e in moving) / seconds / 1e6,
+        "to_final": final[0][0] - released if final else None,
+        "page_mesh_bytes": len(mesh),
+    }
+
+
 def main():
     a = argparse.ArgumentParser()
     a.add_argument("--mbit", type=float, default=20.0)
@@ -139,54 +193,14 @@ def main():
     a.add_argument("--length", type=float, default=0.14)
     a.add_argument("--port", type=int, default=8893)
     o = a.parse_args()
-    studio = subprocess.Popen(
-        [o.idrag, "studio", "--model", o.model, "--shape", o.shape, "--port", str(o.port)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+    source = [float(x) for x in o.source.split(",")]
+    f = drag_through(o.idrag, o.model, o.shape, source, o.length, o.mbit, o.port)
+    to_final = f"{f['to_final'] * 1e3:.0f} ms" if f["to_final"] is not None else "never"
+    print(f"the page's mesh: {f['page_mesh_bytes'] / 1e3:.0f} kB through the proxy")
+    print(
+        f"{o.mbit:g} Mbit/s: {f['surfaces_per_second']:.1f} surfaces a second while moving {f['formats']}, "
+        f"{f['mb_per_second']:.2f} MB/s, release to the final surface {to_final}"
     )
-    try:
-        for _ in range(300):
-            try:
-                call(o.port, "GET", "/api/model")
-                break
-            except (ConnectionError, OSError):
-                time.sleep(0.1)
-        proxy = throttling_proxy(o.port, o.mbit * 1e6 / 8)
-        session = json.loads(call(o.port, "POST", "/api/sessions"))["session"]
-        base = f"/api/sessions/{session}"
-        t = time.time()
-        got = {}
-        mesh = call(proxy, "GET", base + "/mesh", headers=got)
-        # The stream then sends no mesh the page has (as the page names it).
-        have = f"?mesh={got['x-idrag-mesh']}" if "x-idrag-mesh" in got else ""
-        print(f"the page's mesh: {len(mesh) / 1e3:.0f} kB through the proxy in {time.time() - t:.2f} s")
-        time.sleep(1.0)
-        source = [float(x) for x in o.source.split(",")]
-        at = lambda s: [source[0], source[1] + o.length * s, source[2]]
-        call(o.port, "POST", base + "/live", {"spec": {"constraints": [{"kind": "drag", "source": source, "target": source}]}})
-        events, done = [], threading.Event()
-        threading.Thread(target=read_frames, args=(proxy, base + "/live/frames" + have, events, done), daemon=True).start()
-        began = time.time()
-        for k in range(1, 61):
-            time.sleep(0.016)
-            call(o.port, "POST", base + "/live/target", {"target": at(k / 60)})
-        released = time.time()
-        call(o.port, "POST", base + "/live/release", {"target": at(1.0)})
-        done.wait(120)
-        moving = [e for e in events if e[0] <= released]
-        final = [e for e in events if e[2]]
-        kinds = {}
-        for e in moving:
-            kinds[e[1]] = kinds.get(e[1], 0) + 1
-        seconds = released - began
-        to_final = f"{(final[0][0] - released) * 1e3:.0f} ms" if final else "never"
-        print(
-            f"{o.mbit:g} Mbit/s: {len(moving) / seconds:.1f} surfaces a second while moving {kinds}, "
-            f"{sum(e[3] for e in moving) / seconds / 1e6:.2f} MB/s, release to the final surface {to_final}"
-        )
-    finally:
-        studio.terminate()
-        studio.wait()
 
 
 if __name__ == "__main__":

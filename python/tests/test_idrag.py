@@ -217,6 +217,29 @@ def test_every_numpy_layout_gives_the_c_order_result_for_every_call_that_takes_p
         np.testing.assert_array_equal(g.values(a), want2)
 
 
+def test_a_live_drag_through_a_throttled_link_streams_within_the_link_and_ends():
+    """The studio's binary stream read through a proxy at 4 Mbit/s (python/bench's
+    throttled drag, the tables checkpoint): offsets frames while the mouse moves,
+    no more bytes a second than the link carries, and the final surface after
+    release. (The rate at 20 Mbit/s is that script's figure, not a test's.)"""
+    import socket
+
+    from conftest import REPO, idrag_binary
+
+    sys.path.insert(0, str(REPO / "python" / "bench"))
+    import live_throttled
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    f = live_throttled.drag_through(
+        idrag_binary(), "checkpoints/tables", 0, [0.0, 0.360494, 0.0], 0.14, 4.0, port
+    )
+    assert f["formats"].get("offsets", 0) >= 5, f
+    assert f["mb_per_second"] <= 0.5 * 1.1, f
+    assert f["to_final"] is not None, f
+
+
 def test_ctrl_c_stops_a_long_values_call_between_chunks():
     """A SIGINT while values() runs on many points is raised at once, not after the
     call; measured against the same call's own time on a tenth of the rows."""

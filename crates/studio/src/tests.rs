@@ -894,9 +894,10 @@ async fn a_slow_reader_gets_every_positions_frame_after_its_mesh() {
     );
 }
 
-/// A page that names the mesh it fetched (`GET mesh`'s token) gets no mesh from
-/// the live stream, only offsets of that mesh (version 0) along the normals it
-/// has, and they decode onto the sphere at each frame's θ; a stream that does not
+/// A page that names the mesh it fetched (`GET mesh`'s token) never gets that mesh
+/// from the live stream: offsets of it (version 0) along the normals it has, or of
+/// a remesh the stream sent (the first refresh replaces a page mesh finer than a
+/// live drag needs), and they decode onto the sphere at each frame's θ; a stream that does not
 /// name it (or names another) gets that mesh first, the very bytes `GET mesh` sent.
 /// The final surface names the token the next drag's stream can give.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -906,7 +907,8 @@ async fn a_stream_that_names_the_pages_mesh_sends_only_offsets_of_it() {
     let url = |p: &str| format!("/api/sessions/{id}/{p}");
     let page = get(&st, &url("mesh")).await;
     let token = page.mesh_token.clone().expect("GET mesh names its mesh");
-    let base = mesh_base(&page.body);
+    // The mesh each offsets frame may name: the page's (0), then any the stream sent.
+    let mut bases = std::collections::HashMap::from([(0u64, mesh_base(&page.body))]);
     let body = json!({"spec": {
         "constraints": [{"kind": "drag", "source": [0.0, 0.4, 0.0], "target": [0.0, 0.4, 0.0]}]
     }})
@@ -923,9 +925,10 @@ async fn a_stream_that_names_the_pages_mesh_sends_only_offsets_of_it() {
         let t = format!(r#"{{"target": [0.0, {}, 0.0]}}"#, 0.4 + 0.002 * k as f64);
         post(&st, &url("live/target"), Some(&t)).await;
         let (e, payload) = next_message(&mut named, &mut b1).await;
-        if e["format"] == "offsets" && e["mesh"] == 0 {
+        if e["format"] == "offsets" {
             offsets += 1;
-            let drawn = crate::surface::decode_offsets(&base, &payload).unwrap();
+            let base = &bases[&e["mesh"].as_u64().unwrap()];
+            let drawn = crate::surface::decode_offsets(base, &payload).unwrap();
             let theta: Vec<f64> = serde_json::from_value(e["theta"].clone()).unwrap();
             let mut f = vec![0.0; drawn.len()];
             doc.sdf_at(&theta).eval_batch(&drawn, &mut f);
@@ -937,10 +940,11 @@ async fn a_stream_that_names_the_pages_mesh_sends_only_offsets_of_it() {
             );
         } else {
             assert_ne!(e["version"], 0, "the page's own mesh came back: {e}");
+            bases.insert(e["version"].as_u64().unwrap(), mesh_base(&payload));
         }
         tokio::time::sleep(std::time::Duration::from_millis(16)).await;
     }
-    assert!(offsets > 5, "{offsets} offsets frames of the page's mesh");
+    assert!(offsets > 5, "{offsets} offsets frames");
     for (stream, buffer) in [(&mut unnamed, &mut b2), (&mut other, &mut b3)] {
         let (e, payload) = next_message(stream, buffer).await;
         assert_eq!(
