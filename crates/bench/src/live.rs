@@ -201,56 +201,20 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
     .ok_or_else(|| AppError::Internal("the bench's release solve".into()))?;
     let release_ms = released_at.elapsed().as_secs_f64() * 1e3;
 
-    // Each frame's mesh: the last full mesh's faces with the frame's positions.
-    let moving: Vec<&(Instant, Frame)> = frames.iter().filter(|(t, _)| *t <= moved_until).collect();
-    let step = (moving.len() / o.checked.max(1)).max(1);
-    let mut faces = shown_faces;
-    let mut figures = Vec::new();
-    for (k, (t, f)) in frames.iter().enumerate() {
-        let mesh = match &f.picture {
-            Picture::Mesh(m) => {
-                faces = Some(m.faces.clone());
-                Some(m.clone())
-            }
-            Picture::Positions(p) => faces.clone().map(|faces| Mesh {
-                vertices: p.clone(),
-                faces,
-                normals: None,
-            }),
-            Picture::Png(_) => None,
-        };
-        let checked = k < moving.len() && k % step == step / 2;
-        let chamfer = match (checked, mesh) {
-            (true, Some(mesh)) if !mesh.faces.is_empty() => {
-                let exact =
-                    idrag_mesh::mesh_surface(doc.sdf_at(&f.theta).as_ref(), options.resolution)?;
-                Some(idrag_mesh::chamfer(&mesh, &exact, idrag_mesh::Sampling::DEFAULT).chamfer_l1)
-            }
-            _ => None,
-        };
-        figures.push(FrameFigures {
-            at_ms: t.duration_since(began).as_secs_f64() * 1e3,
-            kind: f.kind,
-            faces: f.faces,
-            error: f.error,
-            chamfer,
-            solve_ms: f.solve_ms,
-            surface_ms: f.surface_ms,
-            full_mesh: matches!(f.picture, Picture::Mesh(_)),
-            theta_distance: f
-                .theta
-                .iter()
-                .zip(&theta)
-                .map(|(a, b)| (a - b).powi(2))
-                .sum::<f64>()
-                .sqrt(),
-        });
-    }
-    let during = moving.len();
+    let moving = frames.iter().filter(|(t, _)| *t <= moved_until).count();
+    let checks = Checks {
+        began,
+        theta0: &theta,
+        moving,
+        checked: o.checked,
+        resolution: options.resolution,
+    };
+    let figures = frame_figures(doc, &frames, shown_faces, &checks)?;
+    let during = moving;
     let seconds = moved_until.duration_since(began).as_secs_f64();
     // Each frame names the time of the refresh it was carried from (0 for the
     // page's mesh, linearised before the drag).
-    let mut refreshes: Vec<f64> = moving
+    let mut refreshes: Vec<f64> = frames[..moving]
         .iter()
         .filter_map(|(_, f)| f.refresh_ms)
         .filter(|ms| *ms > 0.0)
@@ -285,6 +249,70 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
     })
 }
 
+/// What [`frame_figures`] measures frames against: when the drag began, its θ₀,
+/// how many frames came while the mouse moved, how many of those to check and the
+/// resolution of the exact remeshes they are checked against.
+struct Checks<'a> {
+    began: Instant,
+    theta0: &'a [f64],
+    moving: usize,
+    checked: usize,
+    resolution: usize,
+}
+
+/// Each frame's figures; `checked` of the frames while moving (spread over them)
+/// with the Chamfer of their mesh (the last full mesh's faces, from `faces` on,
+/// with the frame's positions) to an exact remesh at their θ.
+fn frame_figures(
+    doc: &dyn Document,
+    frames: &[(Instant, Frame)],
+    mut faces: Option<Vec<[u32; 3]>>,
+    c: &Checks<'_>,
+) -> idrag_app::Result<Vec<FrameFigures>> {
+    let step = (c.moving / c.checked.max(1)).max(1);
+    let mut figures = Vec::new();
+    for (k, (t, f)) in frames.iter().enumerate() {
+        let mesh = match &f.picture {
+            Picture::Mesh(m) => {
+                faces = Some(m.faces.clone());
+                Some(m.clone())
+            }
+            Picture::Positions(p) => faces.clone().map(|faces| Mesh {
+                vertices: p.clone(),
+                faces,
+                normals: None,
+            }),
+            Picture::Png(_) => None,
+        };
+        let checked = k < c.moving && k % step == step / 2;
+        let chamfer = match (checked, mesh) {
+            (true, Some(mesh)) if !mesh.faces.is_empty() => {
+                let exact = idrag_mesh::mesh_surface(doc.sdf_at(&f.theta).as_ref(), c.resolution)?;
+                Some(idrag_mesh::chamfer(&mesh, &exact, idrag_mesh::Sampling::DEFAULT).chamfer_l1)
+            }
+            _ => None,
+        };
+        figures.push(FrameFigures {
+            at_ms: t.duration_since(c.began).as_secs_f64() * 1e3,
+            kind: f.kind,
+            faces: f.faces,
+            error: f.error,
+            chamfer,
+            solve_ms: f.solve_ms,
+            surface_ms: f.surface_ms,
+            full_mesh: matches!(f.picture, Picture::Mesh(_)),
+            theta_distance: f
+                .theta
+                .iter()
+                .zip(c.theta0)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt(),
+        });
+    }
+    Ok(figures)
+}
+
 /// The same scripted drag through the studio's HTTP API (its router in process,
 /// no sockets): what the page gets.
 #[derive(Clone, Debug, Serialize)]
@@ -316,7 +344,6 @@ pub fn live_bench_http(
 ) -> idrag_app::Result<HttpFigures> {
     use axum::body::Body;
     use axum::http::{Method as Http, Request};
-    use futures_util::StreamExt;
     use tower::ServiceExt;
     let fail = |what: &str, e: &dyn std::fmt::Display| AppError::Internal(format!("{what}: {e}"));
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -373,38 +400,7 @@ pub fn live_bench_http(
             return Err(AppError::Invalid(format!("POST live: {text}")));
         }
         let stream = call(Http::GET, url(&format!("live/frames{have}")), None).await?;
-        // The reader: each message's arrival, size, whether it is the final one, and
-        // an offsets frame's bytes per vertex.
-        let reader = tokio::spawn(async move {
-            let mut data = stream.into_body().into_data_stream();
-            let (mut buffer, mut events) = (Vec::<u8>::new(), Vec::new());
-            let word = |b: &[u8], at: usize| {
-                u32::from_le_bytes(b[at..at + 4].try_into().unwrap_or_default()) as usize
-            };
-            while let Some(Ok(chunk)) = data.next().await {
-                buffer.extend_from_slice(&chunk);
-                while buffer.len() >= 4
-                    && buffer.len() >= 8 + word(&buffer, 0)
-                    && buffer.len() >= 8 + word(&buffer, 0) + word(&buffer, 4 + word(&buffer, 0))
-                {
-                    let h = word(&buffer, 0);
-                    let size = 8 + h + word(&buffer, 4 + h);
-                    let header: serde_json::Value =
-                        serde_json::from_slice(&buffer[4..4 + h]).unwrap_or_default();
-                    let per_vertex = (header["format"] == "offsets").then(|| {
-                        (size - 8 - h) as f64 / header["vertices"].as_f64().unwrap_or(1.0)
-                    });
-                    buffer.drain(..size);
-                    let last = header["final"] == true || header["event"] == "end";
-                    let exact = header["kind"] == "exact";
-                    events.push((Instant::now(), size, last, per_vertex, exact));
-                    if last {
-                        return events;
-                    }
-                }
-            }
-            events
-        });
+        let reader = tokio::spawn(read_messages(stream.into_body()));
         let began = Instant::now();
         for i in 1..=o.moves {
             tokio::time::sleep(o.interval).await;
@@ -418,22 +414,76 @@ pub fn live_bench_http(
             .await
             .map_err(|e| fail("the stream", &e))?
             .map_err(|e| fail("the stream", &e))?;
-        let moving: Vec<_> = events.iter().filter(|e| e.0 <= released).collect();
+        let moving: Vec<_> = events.iter().filter(|e| e.arrived <= released).collect();
         let end = events
             .iter()
-            .find(|e| e.2)
+            .find(|e| e.last)
             .ok_or_else(|| AppError::Invalid("the stream ended without a final surface".into()))?;
-        let exact = events.iter().find(|e| e.0 > released && e.4).unwrap_or(end);
+        let exact = events
+            .iter()
+            .find(|e| e.arrived > released && e.exact)
+            .unwrap_or(end);
         let seconds = released.duration_since(began).as_secs_f64();
-        let bytes: f64 = moving.iter().map(|e| e.1 as f64).sum();
-        let per_vertex: Vec<f64> = moving.iter().filter_map(|e| e.3).collect();
+        let bytes: f64 = moving.iter().map(|e| e.bytes as f64).sum();
+        let per_vertex: Vec<f64> = moving.iter().filter_map(|e| e.per_vertex).collect();
+        let after = |e: &Message| e.arrived.duration_since(released).as_secs_f64() * 1e3;
         Ok(HttpFigures {
             surfaces_per_second: moving.len() as f64 / seconds,
             mean_event_kb: bytes / moving.len().max(1) as f64 / 1024.0,
             kb_per_second: bytes / seconds / 1024.0,
             offsets_bytes_per_vertex: median(per_vertex),
-            release_to_exact_ms: exact.0.duration_since(released).as_secs_f64() * 1e3,
-            release_to_surface_ms: end.0.duration_since(released).as_secs_f64() * 1e3,
+            release_to_exact_ms: after(exact),
+            release_to_surface_ms: after(end),
         })
     })
+}
+
+/// One message of the binary stream as the bench's reader got it.
+struct Message {
+    arrived: Instant,
+    /// Header and payload, with their two lengths.
+    bytes: usize,
+    /// The final surface (or the stream's end).
+    last: bool,
+    /// An offsets frame's payload bytes per vertex.
+    per_vertex: Option<f64>,
+    exact: bool,
+}
+
+/// Reads `GET live/frames` (messages of a `u32` header length, the JSON header, a
+/// `u32` payload length and the payload) until its final surface or its end.
+async fn read_messages(body: axum::body::Body) -> Vec<Message> {
+    use futures_util::StreamExt;
+    let mut data = body.into_data_stream();
+    let (mut buffer, mut events) = (Vec::<u8>::new(), Vec::new());
+    let word = |b: &[u8], at: usize| {
+        u32::from_le_bytes(b[at..at + 4].try_into().unwrap_or_default()) as usize
+    };
+    while let Some(Ok(chunk)) = data.next().await {
+        buffer.extend_from_slice(&chunk);
+        while buffer.len() >= 4
+            && buffer.len() >= 8 + word(&buffer, 0)
+            && buffer.len() >= 8 + word(&buffer, 0) + word(&buffer, 4 + word(&buffer, 0))
+        {
+            let h = word(&buffer, 0);
+            let size = 8 + h + word(&buffer, 4 + h);
+            let header: serde_json::Value =
+                serde_json::from_slice(&buffer[4..4 + h]).unwrap_or_default();
+            let per_vertex = (header["format"] == "offsets")
+                .then(|| (size - 8 - h) as f64 / header["vertices"].as_f64().unwrap_or(1.0));
+            buffer.drain(..size);
+            let last = header["final"] == true || header["event"] == "end";
+            events.push(Message {
+                arrived: Instant::now(),
+                bytes: size,
+                last,
+                per_vertex,
+                exact: header["kind"] == "exact",
+            });
+            if last {
+                return events;
+            }
+        }
+    }
+    events
 }
