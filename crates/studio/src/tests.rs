@@ -919,6 +919,17 @@ async fn a_stream_that_names_the_pages_mesh_sends_only_offsets_of_it() {
     let mut unnamed = live_frames(&st, &id).await;
     let mut other = live_frames_naming(&st, &id, "?mesh=999999999").await;
     let (mut b1, mut b2, mut b3) = (Vec::new(), Vec::new(), Vec::new());
+    // Before the mouse moves (no refresh can have replaced the page's mesh yet) a
+    // stream that does not name it gets it first.
+    for (stream, buffer) in [(&mut unnamed, &mut b2), (&mut other, &mut b3)] {
+        let (e, payload) = next_message(stream, buffer).await;
+        assert_eq!(
+            (e["format"].as_str(), e["version"].as_u64()),
+            (Some("mesh"), Some(0)),
+            "{e}"
+        );
+        assert!(payload == page.body, "the page's mesh as GET mesh sent it");
+    }
     let doc = st.doc().clone();
     let mut offsets = 0;
     for k in 1..=30 {
@@ -945,15 +956,6 @@ async fn a_stream_that_names_the_pages_mesh_sends_only_offsets_of_it() {
         tokio::time::sleep(std::time::Duration::from_millis(16)).await;
     }
     assert!(offsets > 5, "{offsets} offsets frames");
-    for (stream, buffer) in [(&mut unnamed, &mut b2), (&mut other, &mut b3)] {
-        let (e, payload) = next_message(stream, buffer).await;
-        assert_eq!(
-            (e["format"].as_str(), e["version"].as_u64()),
-            (Some("mesh"), Some(0)),
-            "{e}"
-        );
-        assert!(payload == page.body, "the page's mesh as GET mesh sent it");
-    }
     post(
         &st,
         &url("live/release"),
