@@ -1165,24 +1165,33 @@ fn the_live_benchmark_drags_a_circle_without_a_browser() {
     );
 }
 
+/// `idrag bench live`'s scripted drag `o` on built-in `model` with `param` set.
+fn live_bench_of(
+    model: &str,
+    param: &str,
+    o: &idrag_bench::live::LiveBenchOptions,
+) -> idrag_bench::live::LiveBench {
+    let doc = idrag_studio::ModelDocument::open(&idrag_app::ModelSource {
+        model: model.into(),
+        params: vec![param.into()],
+        ..Default::default()
+    })
+    .unwrap();
+    idrag_bench::live::live_bench(&doc, o).unwrap()
+}
+
 /// The live loop on a procedural sphere, as `idrag bench live` drives it: previews
 /// come as one mesh then positions, carried within a Chamfer of an exact remesh at
 /// their θ, with exact refreshes behind them, and the release's exact surface.
 #[test]
 fn a_live_drag_carries_the_exact_mesh_and_refreshes_it() {
-    let doc = idrag_studio::ModelDocument::open(&idrag_app::ModelSource {
-        model: "sphere".into(),
-        params: vec!["radius=0.4".into()],
-        ..Default::default()
-    })
-    .unwrap();
     let o = idrag_bench::live::LiveBenchOptions {
         length: 0.1,
         moves: 40,
         checked: 4,
         ..Default::default()
     };
-    let b = idrag_bench::live::live_bench(&doc, &o).unwrap();
+    let b = live_bench_of("sphere", "radius=0.4", &o);
     eprintln!(
         "sphere: {:.1} surfaces/s, chamfer ≤ {:?}, refresh {:?} ms, release {:.0} ms",
         b.surfaces_per_second, b.max_chamfer, b.median_refresh_ms, b.release_to_surface_ms
@@ -1202,17 +1211,11 @@ fn a_live_drag_carries_the_exact_mesh_and_refreshes_it() {
 }
 
 /// A page mesh far finer than a live drag needs (a cylinder of radius 0.4 across
-/// the domain at 128³: about 36,000 faces) is replaced by the first refresh, a
+/// the domain at 128³: about 52,000 faces) is replaced by the first refresh, a
 /// remesh with fewer faces that keeps the live frames' least, although projections
 /// could follow the growing radius: its projections then cost what that mesh costs.
 #[test]
 fn a_live_drag_replaces_a_heavy_page_mesh_by_a_lighter_remesh() {
-    let doc = idrag_studio::ModelDocument::open(&idrag_app::ModelSource {
-        model: "cylinder".into(),
-        params: vec!["radius=0.4".into()],
-        ..Default::default()
-    })
-    .unwrap();
     let o = idrag_bench::live::LiveBenchOptions {
         origin: [1.0, 0.0, 0.0],
         toward: [-1.0, 0.0, 0.0],
@@ -1222,11 +1225,11 @@ fn a_live_drag_replaces_a_heavy_page_mesh_by_a_lighter_remesh() {
         checked: 2,
         ..Default::default()
     };
-    let b = idrag_bench::live::live_bench(&doc, &o).unwrap();
+    let b = live_bench_of("cylinder", "radius=0.4", &o);
     let min = idrag_app::live::LiveOptions::default().min_faces;
     let page = b.frames[0].faces;
     assert!(
-        page as f64 > 1.25 * min as f64,
+        page as f64 > idrag_app::live::HEAVY_PAGE_MESH * min as f64,
         "the page mesh has {page} faces"
     );
     let moving = &b.frames[..b.surfaces_while_moving];

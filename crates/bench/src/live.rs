@@ -210,7 +210,6 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
         resolution: options.resolution,
     };
     let figures = frame_figures(doc, &frames, shown_faces, &checks)?;
-    let during = moving;
     let seconds = moved_until.duration_since(began).as_secs_f64();
     // Each frame names the time of the refresh it was carried from (0 for the
     // page's mesh, linearised before the drag).
@@ -220,15 +219,15 @@ pub fn live_bench(doc: &dyn Document, o: &LiveBenchOptions) -> idrag_app::Result
         .filter(|ms| *ms > 0.0)
         .collect();
     refreshes.dedup();
-    let fig = &figures[..during];
+    let fig = &figures[..moving];
     Ok(LiveBench {
         model: doc.describe(),
         source,
         drag_length: o.length,
         moves: o.moves,
         moving_seconds: seconds,
-        surfaces_while_moving: during,
-        surfaces_per_second: during as f64 / seconds,
+        surfaces_while_moving: moving,
+        surfaces_per_second: moving as f64 / seconds,
         exact_frames: fig.iter().filter(|f| f.kind == FrameKind::Exact).count(),
         advected_frames: fig.iter().filter(|f| f.kind == FrameKind::Advected).count(),
         min_faces: fig.iter().map(|f| f.faces).min().unwrap_or(0),
@@ -456,26 +455,19 @@ async fn read_messages(body: axum::body::Body) -> Vec<Message> {
     use futures_util::StreamExt;
     let mut data = body.into_data_stream();
     let (mut buffer, mut events) = (Vec::<u8>::new(), Vec::new());
-    let word = |b: &[u8], at: usize| {
-        u32::from_le_bytes(b[at..at + 4].try_into().unwrap_or_default()) as usize
-    };
     while let Some(Ok(chunk)) = data.next().await {
         buffer.extend_from_slice(&chunk);
-        while buffer.len() >= 4
-            && buffer.len() >= 8 + word(&buffer, 0)
-            && buffer.len() >= 8 + word(&buffer, 0) + word(&buffer, 4 + word(&buffer, 0))
-        {
-            let h = word(&buffer, 0);
-            let size = 8 + h + word(&buffer, 4 + h);
-            let header: serde_json::Value =
-                serde_json::from_slice(&buffer[4..4 + h]).unwrap_or_default();
+        loop {
+            let held = buffer.len();
+            let Some((header, payload)) = idrag_studio::take_message(&mut buffer) else {
+                break;
+            };
             let per_vertex = (header["format"] == "offsets")
-                .then(|| (size - 8 - h) as f64 / header["vertices"].as_f64().unwrap_or(1.0));
-            buffer.drain(..size);
+                .then(|| payload.len() as f64 / header["vertices"].as_f64().unwrap_or(1.0));
             let last = header["final"] == true || header["event"] == "end";
             events.push(Message {
                 arrived: Instant::now(),
-                bytes: size,
+                bytes: held - buffer.len(),
                 last,
                 per_vertex,
                 exact: header["kind"] == "exact",

@@ -38,6 +38,7 @@ pub use document::{Document, ModelDocument, ModelKind};
 pub use jobs::{JobKind, JobState, JobStatus, MAX_ITERATIONS, Phase};
 pub use pick::{Picked, SNAP_3D, pick_3d, snap_2d, snap_3d};
 pub use session::{Entry, Outcome, Session, export_spec};
+pub use stream::take_message;
 pub use surface::{DEFAULT_RESOLUTION, encode as encode_surface};
 
 use std::net::SocketAddr;

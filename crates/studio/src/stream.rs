@@ -43,6 +43,25 @@ pub enum MeshRef {
     Moves(Arc<LiveEvent>),
 }
 
+/// The binary stream's next whole message, taken off the front of `buffer`: its
+/// JSON header (`Null` if it is not JSON) and payload, or `None` while `buffer`
+/// holds only part of one (the reader of [`LiveEvent::binary`]'s messages).
+pub fn take_message(buffer: &mut Vec<u8>) -> Option<(serde_json::Value, Vec<u8>)> {
+    let word = |at: usize| {
+        let bytes = buffer.get(at..at + 4)?;
+        Some(u32::from_le_bytes(bytes.try_into().ok()?) as usize)
+    };
+    let h = word(0)?;
+    let p = word(4 + h)?;
+    if buffer.len() < 8 + h + p {
+        return None;
+    }
+    let header = serde_json::from_slice(&buffer[4..4 + h]).unwrap_or_default();
+    let payload = buffer[8 + h..8 + h + p].to_vec();
+    buffer.drain(..8 + h + p);
+    Some((header, payload))
+}
+
 impl LiveEvent {
     /// The server-sent event's JSON: the header with the payload in base64 as
     /// `data` (what an `EventSource` reads).

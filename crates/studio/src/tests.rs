@@ -476,17 +476,9 @@ async fn next_message(
     buffer: &mut Vec<u8>,
 ) -> (Value, Vec<u8>) {
     use futures_util::StreamExt;
-    let word = |b: &[u8], at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as usize;
     loop {
-        if buffer.len() >= 4 {
-            let h = word(buffer, 0);
-            if buffer.len() >= 8 + h && buffer.len() >= 8 + h + word(buffer, 4 + h) {
-                let p = word(buffer, 4 + h);
-                let header = serde_json::from_slice(&buffer[4..4 + h]).unwrap();
-                let payload = buffer[8 + h..8 + h + p].to_vec();
-                buffer.drain(..8 + h + p);
-                return (header, payload);
-            }
+        if let Some(message) = crate::take_message(buffer) {
+            return message;
         }
         let chunk = tokio::time::timeout(std::time::Duration::from_secs(20), stream.next())
             .await

@@ -49,7 +49,7 @@ use idrag_drag::{
     ConstraintSpec, DragError, EditResult, EditSpec, Method, SolveOptions, Solver, StopReason,
 };
 use idrag_mesh::{CarriedMesh, Mesh};
-pub use preview::exact_frame;
+pub use preview::{HEAVY_PAGE_MESH, exact_frame};
 use preview::{ImagePreview, MeshPreview, Preview, mesh_frame};
 use refresh::Refresher;
 use std::sync::atomic::{AtomicBool, Ordering};

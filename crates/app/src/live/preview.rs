@@ -178,7 +178,7 @@ impl ThetaTrend {
 /// A page mesh with more than this many times [`LiveOptions::min_faces`] faces
 /// (the studio's 128³ mesh) is replaced by the first refresh, a remesh at the
 /// resolution `min_faces` needs: a refresh's cost grows with the vertices.
-const HEAVY_PAGE_MESH: f64 = 1.25;
+pub const HEAVY_PAGE_MESH: f64 = 1.25;
 
 /// The worker rests between refreshes only while the frames' measured error is
 /// under this share of [`LiveOptions::error_bound`]: with another process busy on
